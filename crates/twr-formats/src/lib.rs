@@ -1,0 +1,103 @@
+//! Time-history file formats of twr, chosen by extension: CSV (`.csv`) and MTS RPC III
+//! (`.rsp`, `.drv`, `.tim`).
+//!
+//! This is the edge of the program: files may carry engineering units (mm, deg, g,
+//! kN, bar), which are converted to SI on reading ([`units`]); writes go to a temporary
+//! file in the target's folder and are renamed into place, so a failed write never
+//! leaves a partial file.
+
+pub mod atomic;
+pub mod csv;
+pub mod rpc3;
+pub mod units;
+
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+use twr_core::Signals;
+
+/// Why a time-history file could not be read or written.
+#[derive(Debug, Error)]
+pub enum FormatError {
+    #[error(transparent)]
+    Csv(#[from] csv::CsvError),
+    #[error(transparent)]
+    Rpc3(#[from] rpc3::Rpc3Error),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: unknown time-history extension '{ext}' (use .csv, .rsp, .drv or .tim)")]
+    Extension { path: PathBuf, ext: String },
+    #[error("{path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+}
+
+/// The file kinds twr reads and writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    Csv,
+    Rpc3,
+}
+
+/// The kind of a time-history file, from its extension.
+pub fn kind_of(path: &Path) -> Result<Kind, FormatError> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    match ext.as_str() {
+        "csv" => Ok(Kind::Csv),
+        "rsp" | "drv" | "tim" => Ok(Kind::Rpc3),
+        _ => Err(FormatError::Extension {
+            path: path.to_path_buf(),
+            ext,
+        }),
+    }
+}
+
+/// Reads a time history (any supported kind), converting known units to SI.
+/// `fs` (Hz) is needed for a CSV without a `time` column, and must agree with the
+/// file's own rate where it has one.
+pub fn read_signals(path: &Path, fs: Option<f64>) -> Result<Signals, FormatError> {
+    let s = match kind_of(path)? {
+        Kind::Csv => csv::read_csv(path, fs)?,
+        Kind::Rpc3 => {
+            let s = rpc3::read_rpc3(path)?.to_signals()?;
+            if let Some(fs) = fs {
+                check_rate(path, s.fs(), fs)?;
+            }
+            s
+        }
+    };
+    units::to_si(s).map_err(|message| FormatError::Invalid {
+        path: path.to_path_buf(),
+        message,
+    })
+}
+
+/// Writes a time history (kind by extension) atomically. Values are written in the SI
+/// units `Signals` carries.
+pub fn write_signals(path: &Path, s: &Signals) -> Result<(), FormatError> {
+    match kind_of(path)? {
+        Kind::Csv => csv::write_csv(path, s),
+        Kind::Rpc3 => {
+            let file = rpc3::Rpc3File::from_signals(s, &rpc3::Rpc3WriteOptions::default())?;
+            rpc3::write_rpc3(path, &file)?;
+            Ok(())
+        }
+    }
+}
+
+fn check_rate(path: &Path, file_fs: f64, given: f64) -> Result<(), FormatError> {
+    if ((file_fs - given) / given).abs() > 1e-6 {
+        return Err(FormatError::Invalid {
+            path: path.to_path_buf(),
+            message: format!(
+                "the file's sample rate is {file_fs} Hz but --fs says {given} Hz"
+            ),
+        });
+    }
+    Ok(())
+}
