@@ -1,0 +1,92 @@
+//! What every command shares: output-file policy, JSON writing, option parsing.
+
+use anyhow::{bail, Context, Result};
+use serde::Serialize;
+use std::path::Path;
+use twr_core::spectra::{Detrend, WelchConfig};
+use twr_core::window::Window;
+
+/// Refuses to overwrite an existing file unless `force`: nothing the user had is
+/// replaced without being asked.
+pub fn check_output(path: &Path, force: bool) -> Result<()> {
+    if path.exists() && !force {
+        bail!(
+            "{} already exists; pass --force to overwrite it",
+            path.display()
+        );
+    }
+    Ok(())
+}
+
+/// Writes `value` as pretty JSON to `path`, atomically.
+pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
+    let text = serde_json::to_vec_pretty(value).context("cannot encode JSON")?;
+    twr_formats::atomic::write_bytes_atomic(path, &text)
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Welch options shared by the spectral commands.
+#[derive(Debug, Clone, clap::Args)]
+pub struct WelchArgs {
+    /// Block (segment) length in samples; the line spacing is fs/block.
+    #[arg(long, default_value_t = 2048)]
+    pub block: usize,
+    /// Overlap of consecutive blocks, as a fraction in [0, 1).
+    #[arg(long, default_value_t = 0.5)]
+    pub overlap: f64,
+    /// Window: hann, hamming, flattop, rect, tukey or tukey:ALPHA.
+    #[arg(long, default_value = "hann")]
+    pub window: String,
+    /// Trend removal per block: none or mean.
+    #[arg(long, default_value = "none")]
+    pub detrend: String,
+}
+
+impl WelchArgs {
+    /// The checked Welch configuration.
+    pub fn config(&self) -> Result<WelchConfig> {
+        let window: Window = self
+            .window
+            .parse()
+            .map_err(|e| anyhow::anyhow!("--window: {e}"))?;
+        let detrend: Detrend = self
+            .detrend
+            .parse()
+            .map_err(|e| anyhow::anyhow!("--detrend: {e}"))?;
+        let cfg = WelchConfig {
+            block: self.block,
+            overlap: self.overlap,
+            window,
+            detrend,
+        };
+        cfg.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+        Ok(cfg)
+    }
+}
+
+/// Parses `LO:HI` (Hz).
+pub fn parse_band(s: &str) -> Result<(f64, f64)> {
+    let (lo, hi) = s
+        .split_once(':')
+        .with_context(|| format!("band '{s}' must be LO:HI in Hz, e.g. 0.5:50"))?;
+    let lo: f64 = lo
+        .trim()
+        .parse()
+        .with_context(|| format!("band '{s}': '{lo}' is not a number"))?;
+    let hi: f64 = hi
+        .trim()
+        .parse()
+        .with_context(|| format!("band '{s}': '{hi}' is not a number"))?;
+    if !(lo >= 0.0 && hi > lo) {
+        bail!("band '{s}' must have 0 <= LO < HI");
+    }
+    Ok((lo, hi))
+}
+
+/// Splits a comma-separated list of channel names.
+pub fn split_names(s: &str) -> Vec<String> {
+    s.split(',')
+        .map(|n| n.trim().to_string())
+        .filter(|n| !n.is_empty())
+        .collect()
+}

@@ -1,0 +1,70 @@
+//! `twr`: Time Waveform Replication for multi-axis servo-hydraulic test rigs.
+
+mod cmd_core;
+mod common;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Time Waveform Replication (drive-file iteration) for servo-hydraulic test rigs.
+///
+/// Identify a rig from noise runs, compute drives that make it reproduce a target,
+/// iterate, and measure how well it matches. Time histories are CSV (header of
+/// names, optionally `name [unit]`, optional first column `time`) or MTS RPC III
+/// (.rsp, .drv, .tim). Units are converted to SI on reading (mm -> m, deg -> rad, ...).
+#[derive(Debug, Parser)]
+#[command(name = "twr", version, propagate_version = true)]
+struct Cli {
+    /// Print only errors.
+    #[arg(short, long, global = true)]
+    quiet: bool,
+    /// More log output (-v info, -vv debug); RUST_LOG overrides.
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    verbose: u8,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// FRF matrix (H1, H2, Hv) and coherences of a response to a drive, as JSON.
+    Frf(cmd_core::FrfArgs),
+    /// Power or amplitude spectral densities of every channel of a file.
+    Psd(cmd_core::PsdArgs),
+    /// Error metrics of a response against a target, per channel.
+    Metrics(cmd_core::MetricsArgs),
+}
+
+fn init_logging(quiet: bool, verbose: u8) {
+    let default = match (quiet, verbose) {
+        (true, _) => "error",
+        (false, 0) => "warn",
+        (false, 1) => "info",
+        _ => "debug",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging(cli.quiet, cli.verbose);
+    let result = match &cli.command {
+        Command::Frf(a) => cmd_core::frf(a),
+        Command::Psd(a) => cmd_core::psd(a),
+        Command::Metrics(a) => cmd_core::metrics(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // One sentence: the context chain joined, most general first.
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,154 @@
+//! The analysis commands (`frf`, `psd`, `metrics`) driven as a user would.
+
+use std::path::Path;
+use std::process::Command;
+use twr_core::noise::{noise, NoiseSpec};
+use twr_core::Signals;
+
+fn twr(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_twr"))
+        .args(args)
+        .output()
+        .expect("twr runs")
+}
+
+fn write(path: &Path, s: &Signals) {
+    twr_formats::write_signals(path, s).unwrap();
+}
+
+/// y[n] = 0.5 x[n] + 0.25 x[n-1]: H(f) = 0.5 + 0.25 e^{-j 2 pi f / fs}.
+fn fir(x: &[f64]) -> Vec<f64> {
+    (0..x.len())
+        .map(|n| 0.5 * x[n] + if n > 0 { 0.25 * x[n - 1] } else { 0.0 })
+        .collect()
+}
+
+#[test]
+fn frf_of_a_known_fir_system_from_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let fs = 1024.0;
+    let n = 32 * 1024;
+    let x = noise(n, fs, &NoiseSpec::white(0.0, 512.0, 1.0), 5, 0);
+    let y = fir(&x);
+    let drive = Signals::from_channels(fs, &["u"], vec![x]).unwrap();
+    let resp = Signals::from_channels(fs, &["y"], vec![y]).unwrap();
+    let (d, r, out) = (
+        dir.path().join("d.csv"),
+        dir.path().join("r.csv"),
+        dir.path().join("frf.json"),
+    );
+    write(&d, &drive);
+    write(&r, &resp);
+    let o = twr(&[
+        "frf",
+        "--drive",
+        d.to_str().unwrap(),
+        "--response",
+        r.to_str().unwrap(),
+        "--block",
+        "1024",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    assert_eq!(j["inputs"][0], "u");
+    assert_eq!(j["outputs"][0], "y");
+    let freq = j["freq_hz"].as_array().unwrap();
+    assert_eq!(freq.len(), 513);
+    for k in [10usize, 100, 300, 500] {
+        let f = freq[k].as_f64().unwrap();
+        let w = 2.0 * std::f64::consts::PI * f / fs;
+        let (re, im) = (0.5 + 0.25 * w.cos(), -0.25 * w.sin());
+        let hre = j["h_re"][0][0][k].as_f64().unwrap();
+        let him = j["h_im"][0][0][k].as_f64().unwrap();
+        // A one-sample delay inside a 1024 block biases H1 by about 1/1024 (leakage of
+        // the delayed part), so 1e-2 is a meaningful bound; coherence is nearly 1.
+        assert!((hre - re).abs() < 1e-2 && (him - im).abs() < 1e-2, "{f} Hz");
+        assert!(j["coherence"][0][k].as_f64().unwrap() > 0.99);
+    }
+    // Refuses to overwrite without --force.
+    let o = twr(&[
+        "frf",
+        "--drive",
+        d.to_str().unwrap(),
+        "--response",
+        r.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--force"));
+}
+
+#[test]
+fn bad_input_is_one_clear_sentence_and_no_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(&bad, "time,a,b\n0,1,2\n0.1,3\n").unwrap();
+    let out = dir.path().join("o.json");
+    let o = twr(&[
+        "frf",
+        "--drive",
+        bad.to_str().unwrap(),
+        "--response",
+        bad.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("bad.csv: line 3: 2 cells, but the header has 3"), "{err}");
+    assert!(!out.exists());
+    let o = twr(&["psd", dir.path().join("missing.csv").to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("missing.csv: cannot open"));
+}
+
+#[test]
+fn metrics_and_psd_report_hand_checkable_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let fs = 1024.0;
+    let n = 8192;
+    let z: Vec<f64> = (0..n)
+        .map(|i| 1e-3 * (2.0 * std::f64::consts::PI * 5.0 * i as f64 / fs).sin())
+        .collect();
+    let target = Signals::from_channels(fs, &["Z", "P"], vec![z.clone(), vec![0.0; n]]).unwrap();
+    let resp = Signals::from_channels(
+        fs,
+        &["Z", "P"],
+        vec![z.iter().map(|v| 0.98 * v).collect(), z.iter().map(|v| 0.01 * v).collect()],
+    )
+    .unwrap();
+    let (t, r, j) = (
+        dir.path().join("t.csv"),
+        dir.path().join("r.csv"),
+        dir.path().join("m.json"),
+    );
+    write(&t, &target);
+    write(&r, &resp);
+    let o = twr(&[
+        "metrics",
+        "--target",
+        t.to_str().unwrap(),
+        "--response",
+        r.to_str().unwrap(),
+        "--normalise",
+        "P=Z",
+        "--json",
+        j.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&j).unwrap()).unwrap();
+    let z_err = v["channels"][0]["relative_rms_error"].as_f64().unwrap();
+    let p_err = v["channels"][1]["relative_rms_error"].as_f64().unwrap();
+    assert!((z_err - 0.02).abs() < 1e-9, "{z_err}");
+    assert!((p_err - 0.01).abs() < 1e-9, "{p_err}");
+    let o = twr(&["psd", t.to_str().unwrap(), "--block", "1024"]);
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout);
+    let zline = text.lines().find(|l| l.starts_with("Z ")).unwrap();
+    // rms of a 1 mm sine is 0.7071 mm, and the PSD integrates to the same.
+    assert!(zline.contains("7.071068e-4"), "{zline}");
+}
