@@ -27,7 +27,7 @@ pub fn apply_gain(x: &mut [f64], fs: f64, gain: impl Fn(f64) -> f64) {
     }
     // The inverse real FFT requires real DC and (for even n) Nyquist bins.
     spectrum[0].im = 0.0;
-    if n % 2 == 0 {
+    if n.is_multiple_of(2) {
         if let Some(last) = spectrum.last_mut() {
             last.im = 0.0;
         }

@@ -138,8 +138,8 @@ pub fn asd_error_db(
     Ok(AsdError { freq_hz: freq, db })
 }
 
-/// How [`compare`] computes its metrics.
-#[derive(Debug, Clone, PartialEq)]
+/// How [`compare`] computes its metrics (default: whole record, default Welch).
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct MetricOptions {
     /// Restrict every metric to this band, Hz (brick-wall over the whole record for the
     /// time-domain metrics; the line range for the ASD error). `None`: whole record.
@@ -149,16 +149,6 @@ pub struct MetricOptions {
     /// `(channel, reference)`: normalise the relative rms error of `channel` by the rms
     /// of the `reference` target channel (the paper's Pitch-by-Z normalisation).
     pub normalise_by: Vec<(String, String)>,
-}
-
-impl Default for MetricOptions {
-    fn default() -> Self {
-        Self {
-            band: None,
-            welch: WelchConfig::default(),
-            normalise_by: Vec::new(),
-        }
-    }
 }
 
 /// Every metric of one channel.

@@ -1,0 +1,27 @@
+//! The virtual 2-DOF (Z, pitch) servo-hydraulic shaker table of `MODEL.md` as a
+//! [`twr_core::Rig`]: rigid table about its CG, Merritt oil-column hydraulics with
+//! leakage, two-stage voice-coil valves with their spool loops and dither, LVDTs with
+//! calibration error and noise, hydraulic flow noise, and the digital modal PID at
+//! 10 kHz with one sample of computation delay.
+//!
+//! - [`RigParams`]: every parameter (SI units), the paper's presets
+//!   (`B`, `C`, `D`, `E`, `E-prime`, `F`), validation and TOML rig files
+//!   (schema: `RIG_FILE.md`).
+//! - [`VirtualRig`]: the simulation, implementing [`twr_core::Rig`]
+//!   (drive channels [`DRIVE_CHANNELS`], response channels [`OBSERVED_CHANNELS`]).
+//! - [`rig_info`], [`oil_column_modes`], [`closed_loop_poles`], [`square_wave_test`]:
+//!   analysis and the tuning aid of paper section 3.6.
+
+pub mod analysis;
+pub mod model;
+pub mod params;
+pub mod sim;
+
+pub use analysis::{
+    closed_loop_poles, oil_column_modes, rig_info, square_wave_test, Derived, LoopTuning,
+    ModalLoop, Mode, Pole, RigInfo, SquareWaveOptions, SquareWaveReport,
+};
+pub use params::{
+    Integrator, Observes, PidGains, RigParamError, RigParams, DEFAULT_HYDRAULIC_NOISE, PRESETS,
+};
+pub use sim::{VirtualRig, DRIVE_CHANNELS, NOBS, OBSERVED_CHANNELS, OBSERVED_UNITS};

@@ -1,0 +1,733 @@
+//! Parameters of the virtual 2-DOF table (`MODEL.md`), presets for the paper's shaker
+//! conditions, validation and TOML loading. SI units throughout; the unit of each field
+//! is part of its name or its doc comment.
+
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+use thiserror::Error;
+
+/// Names accepted by [`RigParams::preset`].
+pub const PRESETS: [&str; 6] = ["B", "C", "D", "E", "E-prime", "F"];
+
+/// Pitch inertia a 450 kg payload adds (MODEL.md: 105 kg m^2 in total at 450 kg, 36 of
+/// them the empty table's), kg m^2. A payload of `m` kg adds `m / 450` of it.
+pub const PAYLOAD_450_PITCH_INERTIA: f64 = 105.0 - 36.0;
+
+/// Why rig parameters were refused.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum RigParamError {
+    /// A parameter has a non-physical value.
+    #[error("{source_name}: rig parameter `{key}` = {value}: {reason}")]
+    Invalid {
+        source_name: String,
+        key: String,
+        value: String,
+        reason: String,
+    },
+    /// An unknown preset name.
+    #[error("{source_name}: unknown rig preset '{name}' (presets are: {allowed})")]
+    UnknownPreset {
+        source_name: String,
+        name: String,
+        allowed: String,
+    },
+    /// The rig file is not valid TOML or does not match the schema (unknown key, wrong type).
+    #[error("rig file '{source_name}': {message}")]
+    Toml {
+        source_name: String,
+        message: String,
+    },
+}
+
+impl RigParamError {
+    fn with_source(self, source: &str) -> Self {
+        match self {
+            RigParamError::Invalid {
+                key, value, reason, ..
+            } => RigParamError::Invalid {
+                source_name: source.to_string(),
+                key,
+                value,
+                reason,
+            },
+            RigParamError::UnknownPreset { name, allowed, .. } => RigParamError::UnknownPreset {
+                source_name: source.to_string(),
+                name,
+                allowed,
+            },
+            e => e,
+        }
+    }
+}
+
+/// Gains of one modal PID loop (Z or pitch). The controller works in volts per metre
+/// of modal error.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PidGains {
+    /// Proportional gain, V/m (MODEL.md: 1.0 V/mm = 1000 V/m).
+    pub kp: f64,
+    /// Integral gain, V/(m s) (MODEL.md: 3 V/(mm s) = 3000 V/(m s)).
+    pub ki: f64,
+    /// Derivative gain, V s/m (0 by default).
+    pub kd: f64,
+    /// Time constant of the derivative's first-order filter, s.
+    pub derivative_filter_s: f64,
+}
+
+impl Default for PidGains {
+    fn default() -> Self {
+        Self {
+            kp: 1000.0,
+            ki: 3000.0,
+            kd: 0.0,
+            derivative_filter_s: 1.0 / (2.0 * PI * 500.0),
+        }
+    }
+}
+
+/// What a TWR run on this rig should observe: the sensed LVDT positions (`a1`, `a2`,
+/// the paper's E') or the true positions (`a1_true`, `a2_true`, the paper's E, as if
+/// measured by an external reference such as a CMM).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Observes {
+    /// Sensed LVDT positions `a1`, `a2`.
+    #[default]
+    Sensed,
+    /// True positions `a1_true`, `a2_true`.
+    True,
+}
+
+impl Observes {
+    /// The two response channels a TWR run should control.
+    pub fn channels(self) -> [&'static str; 2] {
+        match self {
+            Observes::Sensed => ["a1", "a2"],
+            Observes::True => ["a1_true", "a2_true"],
+        }
+    }
+}
+
+/// How the plant is integrated between controller samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Integrator {
+    /// Exact zero-order-hold discretisation (matrix exponential) when the plant is
+    /// linear; fixed-step RK4 when a nonlinearity is on.
+    #[default]
+    Auto,
+    /// Always fixed-step RK4 (with `rk4_substeps` steps per plant step).
+    Rk4,
+}
+
+/// Every parameter of the virtual 2-DOF (Z, pitch) table. Defaults are MODEL.md's
+/// nominal values with the perfect pair of preset B; SI units.
+///
+/// Per-actuator arrays are `[actuator 1, actuator 2]`; actuator 1 sits at x = +d/2 from
+/// the pair midpoint, actuator 2 at x = -d/2. Gravity is not modelled: the states are
+/// motions about the static equilibrium.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RigParams {
+    /// Descriptive name (the preset's name, or "custom").
+    pub name: String,
+    /// Which response channels a TWR run should control (E: true, E': sensed).
+    pub twr_observes: Observes,
+
+    // --- table and payload ---
+    /// Moving mass of the empty table, kg.
+    pub table_mass_kg: f64,
+    /// Pitch inertia of the empty table about its CG, kg m^2.
+    pub table_pitch_inertia_kg_m2: f64,
+    /// Payload mass, kg (0-450 on the CUBE).
+    pub payload_kg: f64,
+    /// Payload pitch inertia about the CG, kg m^2; absent: `payload_kg / 450 * 69`
+    /// (MODEL.md: 105 kg m^2 in total with 450 kg).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub payload_pitch_inertia_kg_m2: Option<f64>,
+    /// Height of the payload's CG above the table top, m. Not used by the 2-DOF model
+    /// (kept for the 6-DOF extension).
+    pub payload_cg_height_m: f64,
+    /// Centre distance d between the two actuators of the pair, m.
+    pub actuator_spacing_m: f64,
+    /// Height h from the X-actuator line to the pitch centre, m (for `dX = h 2P/d`).
+    pub pitch_centre_height_m: f64,
+    /// Offset e of the CG from the actuator pair's midpoint along x, m (preset F: 0.05 d/2).
+    pub cg_offset_m: f64,
+
+    // --- hydraulics (Merritt) ---
+    /// Supply pressure P_s, Pa.
+    pub supply_pressure_pa: f64,
+    /// Effective bulk modulus beta_e, Pa.
+    pub bulk_modulus_pa: f64,
+    /// Piston area A per actuator, m^2.
+    pub piston_area_m2: f64,
+    /// Total trapped volume V_t per actuator, m^3.
+    pub trapped_volume_m3: f64,
+    /// Leakage coefficient K_ce, m^3/(s Pa).
+    pub leakage_m3_per_s_pa: f64,
+    /// Parasitic viscous damping c_a of each actuator, N s/m.
+    pub parasitic_damping_n_s_per_m: [f64; 2],
+    /// Stroke (half of the total travel), m.
+    pub stroke_m: f64,
+
+    // --- two-stage voice-coil valve with its spool loop ---
+    /// Flow gain K_q of the main-stage spool, m^3/s per m of spool travel.
+    pub spool_flow_gain_m2_per_s: f64,
+    /// Span: gain of the spool-position feedback, V/m, per valve. The static spool
+    /// position is u/span, so flow per volt = K_q/span.
+    pub valve_span_v_per_m: [f64; 2],
+    /// Valve-loop gain K_vl (coil current per volt of loop error), A/V, per valve.
+    pub valve_loop_gain_a_per_v: [f64; 2],
+    /// Voice-coil pilot static gain K_vc, m/A.
+    pub voice_coil_gain_m_per_a: f64,
+    /// Main-stage gain K_ps (spool velocity per pilot displacement), 1/s.
+    pub main_stage_gain_per_s: f64,
+    /// Pilot natural frequency, Hz.
+    pub pilot_freq_hz: f64,
+    /// Pilot damping ratio.
+    pub pilot_damping: f64,
+    /// Rated valve command, V (the dither level is a fraction of it).
+    pub rated_command_v: f64,
+    /// Dither frequency, Hz.
+    pub dither_freq_hz: f64,
+    /// Dither amplitude as a fraction of the rated command (0.02 = 2 %).
+    pub dither_fraction: f64,
+
+    // --- sensors ---
+    /// LVDT calibration error eps per actuator: sensed y = (1 + eps) a + n.
+    pub lvdt_eps: [f64; 2],
+
+    // --- noise ---
+    /// Master switch for the sensor and hydraulic noise (off in the presets).
+    pub noise: bool,
+    /// LVDT noise, m rms (white at the controller rate), when `noise` is on.
+    pub lvdt_noise_rms_m: f64,
+    /// Hydraulic noise: band-limited random flow at each valve, m^3/s rms, when `noise`
+    /// is on. The default gives about 5 um rms of table position noise.
+    pub hydraulic_noise_flow_rms_m3_per_s: f64,
+    /// Band of the hydraulic noise, [low, high] Hz (Butterworth band-pass).
+    pub hydraulic_noise_band_hz: [f64; 2],
+
+    // --- controller ---
+    /// Controller sample rate, Hz.
+    pub controller_rate_hz: f64,
+    /// Plant steps per controller sample (2 gives the 50 us plant step at 10 kHz).
+    pub plant_steps_per_sample: usize,
+    /// PID on the Z modal error.
+    pub pid_z: PidGains,
+    /// PID on the pitch modal error.
+    pub pid_pitch: PidGains,
+    /// Velocity feed-forward on each modal reference, V/(m/s) (0 = off; MODEL.md's
+    /// nominal value when used is A / (K_q/span) = 10).
+    pub velocity_ff_v_per_m_s: f64,
+    /// Delta-P feedback, V/Pa, subtracted from each valve command (0 = off; nominal
+    /// 5e-8 when used).
+    pub delta_p_feedback_v_per_pa: f64,
+
+    // --- nonlinearities and limits (off in the presets) ---
+    /// Orifice nonlinearity: flow scaled by sqrt(1 - sgn(x_s) p_L / P_s).
+    pub orifice_nonlinearity: bool,
+    /// Flow limit per valve, m^3/s (0 = no limit). A nonlinearity.
+    pub flow_limit_m3_per_s: f64,
+    /// Refuse drives beyond the stroke and stop a play whose true position leaves it.
+    pub stroke_limit: bool,
+    /// Integration method.
+    pub integrator: Integrator,
+    /// RK4 steps per plant step when RK4 is used.
+    pub rk4_substeps: usize,
+
+    // --- acquisition ---
+    /// Anti-alias low-pass cut-off, Hz (lowered to 0.4 x the drive rate for slow drives).
+    pub anti_alias_hz: f64,
+    /// Anti-alias Butterworth order.
+    pub anti_alias_order: usize,
+}
+
+impl Default for RigParams {
+    fn default() -> Self {
+        let span = 1.0e4; // V/m: 10 V rated command = 1 mm spool travel
+        let k_vl = 1.0; // A/V
+        let k_vc = 1.0e-3; // m/A
+        Self {
+            name: "B".to_string(),
+            twr_observes: Observes::Sensed,
+            table_mass_kg: 200.0,
+            table_pitch_inertia_kg_m2: 36.0,
+            payload_kg: 0.0,
+            payload_pitch_inertia_kg_m2: None,
+            payload_cg_height_m: 0.0,
+            actuator_spacing_m: 0.55,
+            pitch_centre_height_m: 0.55,
+            cg_offset_m: 0.0,
+            supply_pressure_pa: 20.7e6,
+            bulk_modulus_pa: 1.2e9,
+            piston_area_m2: 1.5e-3,
+            trapped_volume_m3: 9.0e-5,
+            leakage_m3_per_s_pa: 5e-12,
+            parasitic_damping_n_s_per_m: [1000.0, 1000.0],
+            stroke_m: 0.0127,
+            // flow per volt K_q/span = 1.5 / 1e4 = 1.5e-4 m^3/(s V)
+            spool_flow_gain_m2_per_s: 1.5,
+            valve_span_v_per_m: [span, span],
+            valve_loop_gain_a_per_v: [k_vl, k_vl],
+            voice_coil_gain_m_per_a: k_vc,
+            // w_v = K_vl K_vc K_ps span = 2 pi 600 rad/s
+            main_stage_gain_per_s: 2.0 * PI * 600.0 / (k_vl * k_vc * span),
+            pilot_freq_hz: 2000.0,
+            pilot_damping: 0.5,
+            rated_command_v: 10.0,
+            dither_freq_hz: 1250.0,
+            dither_fraction: 0.02,
+            lvdt_eps: [0.0, 0.0],
+            noise: false,
+            lvdt_noise_rms_m: 1.0e-6,
+            hydraulic_noise_flow_rms_m3_per_s: DEFAULT_HYDRAULIC_NOISE,
+            hydraulic_noise_band_hz: [1.0, 500.0],
+            controller_rate_hz: 10_000.0,
+            plant_steps_per_sample: 2,
+            pid_z: PidGains::default(),
+            pid_pitch: PidGains::default(),
+            velocity_ff_v_per_m_s: 0.0,
+            delta_p_feedback_v_per_pa: 0.0,
+            orifice_nonlinearity: false,
+            flow_limit_m3_per_s: 0.0,
+            stroke_limit: false,
+            integrator: Integrator::Auto,
+            rk4_substeps: 1,
+            anti_alias_hz: 400.0,
+            anti_alias_order: 4,
+        }
+    }
+}
+
+/// Hydraulic flow noise (m^3/s rms per valve) that gives about 5 um rms of table
+/// position noise on the nominal rig (measured by the `noise_level` test).
+pub const DEFAULT_HYDRAULIC_NOISE: f64 = 2.6e-6;
+
+impl RigParams {
+    /// The paper's shaker conditions (DESIGN.md): `B` perfect; `C` valve span mismatch
+    /// 5 % (+/-2.5 %); `D` valve-loop gain mismatch 5 %; `E` LVDT calibration error 5 %
+    /// with TWR on the true position; `E-prime` (also `E'`) the same rig with TWR on the
+    /// sensed position; `F` CG offset e = 0.05 d/2. Noise off, empty table.
+    pub fn preset(name: &str) -> Result<RigParams, RigParamError> {
+        let mut p = RigParams::default();
+        let m = 0.025;
+        match name {
+            "B" => {}
+            "C" => {
+                let s = p.valve_span_v_per_m[0];
+                p.valve_span_v_per_m = [s * (1.0 + m), s * (1.0 - m)];
+            }
+            "D" => {
+                let k = p.valve_loop_gain_a_per_v[0];
+                p.valve_loop_gain_a_per_v = [k * (1.0 + m), k * (1.0 - m)];
+            }
+            "E" => {
+                p.lvdt_eps = [m, -m];
+                p.twr_observes = Observes::True;
+            }
+            "E-prime" | "E'" => {
+                p.lvdt_eps = [m, -m];
+                p.twr_observes = Observes::Sensed;
+            }
+            "F" => {
+                p.cg_offset_m = 0.05 * p.actuator_spacing_m / 2.0;
+            }
+            _ => {
+                return Err(RigParamError::UnknownPreset {
+                    source_name: "preset".to_string(),
+                    name: name.to_string(),
+                    allowed: PRESETS.join(", "),
+                })
+            }
+        }
+        p.name = if name == "E'" { "E-prime" } else { name }.to_string();
+        Ok(p)
+    }
+
+    /// Total moving mass (table + payload), kg.
+    pub fn total_mass(&self) -> f64 {
+        self.table_mass_kg + self.payload_kg
+    }
+
+    /// Payload pitch inertia in use, kg m^2.
+    pub fn payload_pitch_inertia(&self) -> f64 {
+        self.payload_pitch_inertia_kg_m2
+            .unwrap_or(self.payload_kg / 450.0 * PAYLOAD_450_PITCH_INERTIA)
+    }
+
+    /// Total pitch inertia about the CG, kg m^2.
+    pub fn total_pitch_inertia(&self) -> f64 {
+        self.table_pitch_inertia_kg_m2 + self.payload_pitch_inertia()
+    }
+
+    /// Arms of the two actuators about the CG, m: `[d/2 - e, -d/2 - e]`.
+    pub fn arms(&self) -> [f64; 2] {
+        let h = self.actuator_spacing_m / 2.0;
+        [h - self.cg_offset_m, -h - self.cg_offset_m]
+    }
+
+    /// Oil-column stiffness per actuator K_h = 4 beta_e A^2 / V_t, N/m.
+    pub fn hydraulic_stiffness(&self) -> f64 {
+        4.0 * self.bulk_modulus_pa * self.piston_area_m2.powi(2) / self.trapped_volume_m3
+    }
+
+    /// Leakage decay rate 4 beta_e K_ce / V_t, 1/s.
+    pub fn leakage_rate(&self) -> f64 {
+        4.0 * self.bulk_modulus_pa * self.leakage_m3_per_s_pa / self.trapped_volume_m3
+    }
+
+    /// Closed valve-loop bandwidth w_v = K_vl K_vc K_ps span per valve, rad/s.
+    pub fn valve_bandwidth(&self) -> [f64; 2] {
+        let k = self.voice_coil_gain_m_per_a * self.main_stage_gain_per_s;
+        [
+            self.valve_loop_gain_a_per_v[0] * k * self.valve_span_v_per_m[0],
+            self.valve_loop_gain_a_per_v[1] * k * self.valve_span_v_per_m[1],
+        ]
+    }
+
+    /// Static flow per volt K_q / span per valve, m^3/(s V).
+    pub fn flow_per_volt(&self) -> [f64; 2] {
+        [
+            self.spool_flow_gain_m2_per_s / self.valve_span_v_per_m[0],
+            self.spool_flow_gain_m2_per_s / self.valve_span_v_per_m[1],
+        ]
+    }
+
+    /// Controller sample interval, s.
+    pub fn controller_dt(&self) -> f64 {
+        1.0 / self.controller_rate_hz
+    }
+
+    /// Plant integration step, s.
+    pub fn plant_dt(&self) -> f64 {
+        self.controller_dt() / self.plant_steps_per_sample as f64
+    }
+
+    /// True when a nonlinearity is on (then the plant is integrated with RK4).
+    pub fn is_nonlinear(&self) -> bool {
+        self.orifice_nonlinearity || self.flow_limit_m3_per_s > 0.0
+    }
+
+    /// Dither amplitude, V.
+    pub fn dither_amplitude_v(&self) -> f64 {
+        self.dither_fraction * self.rated_command_v
+    }
+
+    /// Refuses non-physical values, naming the key and the value.
+    pub fn validate(&self) -> Result<(), RigParamError> {
+        let bad = |key: &str, value: String, reason: &str| RigParamError::Invalid {
+            source_name: "rig parameters".to_string(),
+            key: key.to_string(),
+            value,
+            reason: reason.to_string(),
+        };
+        let positive = |key: &str, v: f64| -> Result<(), RigParamError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(bad(key, v.to_string(), "must be finite and positive"))
+            }
+        };
+        let non_negative = |key: &str, v: f64| -> Result<(), RigParamError> {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(bad(key, v.to_string(), "must be finite and not negative"))
+            }
+        };
+        let finite = |key: &str, v: f64| -> Result<(), RigParamError> {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                Err(bad(key, v.to_string(), "must be finite"))
+            }
+        };
+        positive("table_mass_kg", self.table_mass_kg)?;
+        positive("table_pitch_inertia_kg_m2", self.table_pitch_inertia_kg_m2)?;
+        non_negative("payload_kg", self.payload_kg)?;
+        if let Some(j) = self.payload_pitch_inertia_kg_m2 {
+            non_negative("payload_pitch_inertia_kg_m2", j)?;
+        }
+        finite("payload_cg_height_m", self.payload_cg_height_m)?;
+        positive("actuator_spacing_m", self.actuator_spacing_m)?;
+        finite("pitch_centre_height_m", self.pitch_centre_height_m)?;
+        finite("cg_offset_m", self.cg_offset_m)?;
+        if self.cg_offset_m.abs() >= self.actuator_spacing_m / 2.0 {
+            return Err(bad(
+                "cg_offset_m",
+                self.cg_offset_m.to_string(),
+                "the CG must lie between the two actuators (|e| < d/2)",
+            ));
+        }
+        positive("supply_pressure_pa", self.supply_pressure_pa)?;
+        positive("bulk_modulus_pa", self.bulk_modulus_pa)?;
+        positive("piston_area_m2", self.piston_area_m2)?;
+        positive("trapped_volume_m3", self.trapped_volume_m3)?;
+        non_negative("leakage_m3_per_s_pa", self.leakage_m3_per_s_pa)?;
+        for i in 0..2 {
+            non_negative(
+                &format!("parasitic_damping_n_s_per_m[{i}]"),
+                self.parasitic_damping_n_s_per_m[i],
+            )?;
+            positive(
+                &format!("valve_span_v_per_m[{i}]"),
+                self.valve_span_v_per_m[i],
+            )?;
+            positive(
+                &format!("valve_loop_gain_a_per_v[{i}]"),
+                self.valve_loop_gain_a_per_v[i],
+            )?;
+            let e = self.lvdt_eps[i];
+            if !(e.is_finite() && e > -1.0) {
+                return Err(bad(
+                    &format!("lvdt_eps[{i}]"),
+                    e.to_string(),
+                    "must be finite and greater than -1",
+                ));
+            }
+        }
+        positive("stroke_m", self.stroke_m)?;
+        positive("spool_flow_gain_m2_per_s", self.spool_flow_gain_m2_per_s)?;
+        positive("voice_coil_gain_m_per_a", self.voice_coil_gain_m_per_a)?;
+        positive("main_stage_gain_per_s", self.main_stage_gain_per_s)?;
+        positive("pilot_freq_hz", self.pilot_freq_hz)?;
+        positive("pilot_damping", self.pilot_damping)?;
+        positive("rated_command_v", self.rated_command_v)?;
+        positive("dither_freq_hz", self.dither_freq_hz)?;
+        non_negative("dither_fraction", self.dither_fraction)?;
+        non_negative("lvdt_noise_rms_m", self.lvdt_noise_rms_m)?;
+        non_negative(
+            "hydraulic_noise_flow_rms_m3_per_s",
+            self.hydraulic_noise_flow_rms_m3_per_s,
+        )?;
+        positive("controller_rate_hz", self.controller_rate_hz)?;
+        let nyq = self.controller_rate_hz / 2.0;
+        let [lo, hi] = self.hydraulic_noise_band_hz;
+        if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo < hi && hi < nyq) {
+            return Err(bad(
+                "hydraulic_noise_band_hz",
+                format!("[{lo}, {hi}]"),
+                &format!("must satisfy 0 < low < high < controller_rate_hz/2 = {nyq}"),
+            ));
+        }
+        if self.dither_freq_hz >= nyq {
+            return Err(bad(
+                "dither_freq_hz",
+                self.dither_freq_hz.to_string(),
+                &format!("must be below controller_rate_hz/2 = {nyq}"),
+            ));
+        }
+        if self.plant_steps_per_sample == 0 || self.plant_steps_per_sample > 100 {
+            return Err(bad(
+                "plant_steps_per_sample",
+                self.plant_steps_per_sample.to_string(),
+                "must be between 1 and 100",
+            ));
+        }
+        for (name, g) in [("pid_z", &self.pid_z), ("pid_pitch", &self.pid_pitch)] {
+            finite(&format!("{name}.kp"), g.kp)?;
+            finite(&format!("{name}.ki"), g.ki)?;
+            finite(&format!("{name}.kd"), g.kd)?;
+            non_negative(
+                &format!("{name}.derivative_filter_s"),
+                g.derivative_filter_s,
+            )?;
+        }
+        finite("velocity_ff_v_per_m_s", self.velocity_ff_v_per_m_s)?;
+        finite("delta_p_feedback_v_per_pa", self.delta_p_feedback_v_per_pa)?;
+        non_negative("flow_limit_m3_per_s", self.flow_limit_m3_per_s)?;
+        if self.rk4_substeps == 0 || self.rk4_substeps > 10_000 {
+            return Err(bad(
+                "rk4_substeps",
+                self.rk4_substeps.to_string(),
+                "must be between 1 and 10000",
+            ));
+        }
+        if !(self.anti_alias_hz.is_finite() && self.anti_alias_hz > 0.0 && self.anti_alias_hz < nyq)
+        {
+            return Err(bad(
+                "anti_alias_hz",
+                self.anti_alias_hz.to_string(),
+                &format!("must lie strictly between 0 and controller_rate_hz/2 = {nyq}"),
+            ));
+        }
+        if self.anti_alias_order == 0 || self.anti_alias_order > 12 {
+            return Err(bad(
+                "anti_alias_order",
+                self.anti_alias_order.to_string(),
+                "must be between 1 and 12",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Reads a rig file. The file may start from a preset (`preset = "F"`) and override
+    /// any field; fields it does not name keep the preset's (or the default) value.
+    /// Errors name `source_name` (the file) and the offending key.
+    pub fn from_toml_str(text: &str, source_name: &str) -> Result<RigParams, RigParamError> {
+        let toml_err = |message: String| RigParamError::Toml {
+            source_name: source_name.to_string(),
+            message,
+        };
+        let mut table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| toml_err(e.to_string().trim_end().to_string()))?;
+        let base = match table.remove("preset") {
+            None => RigParams::default(),
+            Some(toml::Value::String(name)) => {
+                RigParams::preset(&name).map_err(|e| e.with_source(source_name))?
+            }
+            Some(v) => {
+                return Err(toml_err(format!(
+                    "key `preset` must be a string (one of {}), got {v}",
+                    PRESETS.join(", ")
+                )))
+            }
+        };
+        // Schema check of the user's keys alone (unknown keys, wrong types).
+        RigParams::deserialize(toml::Value::Table(table.clone()))
+            .map_err(|e| toml_err(e.to_string().trim_end().to_string()))?;
+        // Overlay the user's keys on the base parameters.
+        let mut merged = match toml::Value::try_from(&base) {
+            Ok(toml::Value::Table(t)) => t,
+            _ => {
+                return Err(toml_err(
+                    "internal error: parameters do not serialise".into(),
+                ))
+            }
+        };
+        merge(&mut merged, table);
+        let params = RigParams::deserialize(toml::Value::Table(merged))
+            .map_err(|e| toml_err(e.to_string().trim_end().to_string()))?;
+        params
+            .validate()
+            .map_err(|e| e.with_source(&format!("rig file '{source_name}'")))?;
+        Ok(params)
+    }
+
+    /// The parameters as a TOML document (every field), loadable by
+    /// [`RigParams::from_toml_str`].
+    pub fn to_toml_string(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+}
+
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::field_reassign_with_default)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nominal_values_give_model_md_derived_quantities() {
+        let p = RigParams::default();
+        assert!((p.hydraulic_stiffness() - 1.2e8).abs() < 1.0);
+        for w in p.valve_bandwidth() {
+            assert!((w - 2.0 * PI * 600.0).abs() < 1e-9);
+        }
+        for q in p.flow_per_volt() {
+            assert!((q - 1.5e-4).abs() < 1e-18);
+        }
+        assert!((p.plant_dt() - 50e-6).abs() < 1e-18);
+        p.validate().unwrap();
+    }
+
+    #[test]
+    fn presets_split_the_mismatch_over_the_pair() {
+        let c = RigParams::preset("C").unwrap();
+        assert_eq!(c.valve_span_v_per_m, [1.025e4, 0.975e4]);
+        let d = RigParams::preset("D").unwrap();
+        assert_eq!(d.valve_loop_gain_a_per_v, [1.025, 0.975]);
+        let e = RigParams::preset("E").unwrap();
+        assert_eq!(e.lvdt_eps, [0.025, -0.025]);
+        assert_eq!(e.twr_observes, Observes::True);
+        let ep = RigParams::preset("E-prime").unwrap();
+        assert_eq!(ep.lvdt_eps, [0.025, -0.025]);
+        assert_eq!(ep.twr_observes, Observes::Sensed);
+        let f = RigParams::preset("F").unwrap();
+        assert!((f.cg_offset_m - 0.01375).abs() < 1e-15);
+        for n in PRESETS {
+            let p = RigParams::preset(n).unwrap();
+            assert!(!p.noise && p.payload_kg == 0.0 && !p.is_nonlinear());
+            p.validate().unwrap();
+        }
+        let err = RigParams::preset("G").unwrap_err().to_string();
+        assert!(
+            err.contains("'G'") && err.contains("B, C, D, E, E-prime, F"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn payload_adds_mass_and_inertia() {
+        let mut p = RigParams::default();
+        p.payload_kg = 450.0;
+        assert_eq!(p.total_mass(), 650.0);
+        assert!((p.total_pitch_inertia() - 105.0).abs() < 1e-12);
+        p.payload_pitch_inertia_kg_m2 = Some(10.0);
+        assert_eq!(p.total_pitch_inertia(), 46.0);
+    }
+
+    #[test]
+    fn toml_starts_from_a_preset_and_overrides() {
+        let text = "preset = \"F\"\npayload_kg = 450.0\nnoise = true\n[pid_z]\nkp = 1500.0\n";
+        let p = RigParams::from_toml_str(text, "rig.toml").unwrap();
+        assert_eq!(p.name, "F");
+        assert!((p.cg_offset_m - 0.01375).abs() < 1e-15);
+        assert_eq!(p.payload_kg, 450.0);
+        assert!(p.noise);
+        assert_eq!(p.pid_z.kp, 1500.0);
+        assert_eq!(p.pid_z.ki, 3000.0); // untouched field keeps its default
+        assert_eq!(p.pid_pitch.kp, 1000.0);
+        // round trip
+        let back = RigParams::from_toml_str(&p.to_toml_string(), "round.toml").unwrap();
+        assert_eq!(back, p);
+    }
+
+    #[test]
+    fn toml_errors_name_the_file_and_key() {
+        let e = RigParams::from_toml_str("table_mass = 3.0\n", "my_rig.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("my_rig.toml") && e.contains("table_mass"), "{e}");
+        let e = RigParams::from_toml_str("table_mass_kg = -200.0\n", "neg.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("neg.toml") && e.contains("table_mass_kg") && e.contains("-200"),
+            "{e}"
+        );
+        let e = RigParams::from_toml_str("preset = \"Q\"\n", "p.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("p.toml") && e.contains("'Q'"), "{e}");
+        let e = RigParams::from_toml_str("[pid_z]\nkq = 1.0\n", "k.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("k.toml") && e.contains("kq"), "{e}");
+        let e = RigParams::from_toml_str("valve_span_v_per_m = [1.0e4, 0.0]\n", "s.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("valve_span_v_per_m[1]") && e.contains("= 0"),
+            "{e}"
+        );
+        let e = RigParams::from_toml_str("payload_kg = \"heavy\"\n", "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("t.toml") && e.contains("payload_kg"), "{e}");
+    }
+}
