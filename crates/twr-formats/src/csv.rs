@@ -255,7 +255,7 @@ fn rate_from_time(path: &Path, t: &[f64], lines: &[u64]) -> Result<f64, CsvError
     let mut sorted = steps.clone();
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
-    if !(median > 0.0) {
+    if median.is_nan() || median <= 0.0 {
         return Err(CsvError::TimeNotIncreasing {
             path: path.to_path_buf(),
             dt: median,
@@ -360,7 +360,10 @@ mod tests {
     #[test]
     fn errors_name_file_line_and_column() {
         let e = read("time,a,b\n0,1,2\n0.1,3\n", None).unwrap_err();
-        assert_eq!(e.to_string(), "t.csv: line 3: 2 cells, but the header has 3");
+        assert_eq!(
+            e.to_string(),
+            "t.csv: line 3: 2 cells, but the header has 3"
+        );
         let e = read("time,a,b\n0,1,2\n0.1,3,x\n", None).unwrap_err();
         assert_eq!(
             e.to_string(),

@@ -94,9 +94,7 @@ fn check_rate(path: &Path, file_fs: f64, given: f64) -> Result<(), FormatError> 
     if ((file_fs - given) / given).abs() > 1e-6 {
         return Err(FormatError::Invalid {
             path: path.to_path_buf(),
-            message: format!(
-                "the file's sample rate is {file_fs} Hz but --fs says {given} Hz"
-            ),
+            message: format!("the file's sample rate is {file_fs} Hz but --fs says {given} Hz"),
         });
     }
     Ok(())
