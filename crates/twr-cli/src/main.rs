@@ -1,6 +1,10 @@
 //! `twr`: Time Waveform Replication for multi-axis servo-hydraulic test rigs.
 
 mod cmd_core;
+mod cmd_files;
+mod cmd_report;
+mod cmd_rig;
+mod cmd_twr;
 mod common;
 
 use clap::{Parser, Subcommand};
@@ -27,12 +31,43 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// The main job on built-in defaults: 2-stage TWR on the virtual rig (preset F)
+    /// with a synthetic road target; prints the error per update.
+    Demo(cmd_twr::DemoArgs),
+    /// A TWR session (identification and iteration) as configured in a TOML file.
+    Run(cmd_twr::RunArgs),
+    /// Parameter studies.
+    #[command(subcommand)]
+    Study(StudyCommand),
+    /// Play a drive file on the virtual rig and write the response.
+    Simulate(cmd_rig::SimulateArgs),
+    /// The virtual rig: parameters, modes, stability.
+    #[command(subcommand)]
+    Rig(RigCommand),
+    /// Write the self-contained HTML report (and PNG figures) of a session folder.
+    Report(cmd_report::ReportArgs),
+    /// Convert a time history between CSV and RPC III (by extension).
+    Convert(cmd_files::ConvertArgs),
+    /// Channels, units, sample rate, duration and statistics of a time-history file.
+    Info(cmd_files::InfoArgs),
     /// FRF matrix (H1, H2, Hv) and coherences of a response to a drive, as JSON.
     Frf(cmd_core::FrfArgs),
     /// Power or amplitude spectral densities of every channel of a file.
     Psd(cmd_core::PsdArgs),
     /// Error metrics of a response against a target, per channel.
     Metrics(cmd_core::MetricsArgs),
+}
+
+#[derive(Debug, Subcommand)]
+enum StudyCommand {
+    /// The paper's section 5 study: conditions B..F x the four strategies x sine and road.
+    Paper(cmd_twr::StudyPaperArgs),
+}
+
+#[derive(Debug, Subcommand)]
+enum RigCommand {
+    /// Parameters, derived quantities, oil-column modes, closed-loop poles, stability.
+    Info(cmd_rig::RigInfoArgs),
 }
 
 fn init_logging(quiet: bool, verbose: u8) {
@@ -54,10 +89,18 @@ fn init_logging(quiet: bool, verbose: u8) {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     init_logging(cli.quiet, cli.verbose);
-    let result = match &cli.command {
-        Command::Frf(a) => cmd_core::frf(a),
-        Command::Psd(a) => cmd_core::psd(a),
-        Command::Metrics(a) => cmd_core::metrics(a),
+    let result = match cli.command {
+        Command::Demo(a) => cmd_twr::demo(a),
+        Command::Run(a) => cmd_twr::run(a),
+        Command::Study(StudyCommand::Paper(a)) => cmd_twr::study_paper(a),
+        Command::Simulate(a) => cmd_rig::simulate(&a),
+        Command::Rig(RigCommand::Info(a)) => cmd_rig::rig_info(&a),
+        Command::Report(a) => cmd_report::report(&a),
+        Command::Convert(a) => cmd_files::convert(&a),
+        Command::Info(a) => cmd_files::info(&a),
+        Command::Frf(a) => cmd_core::frf(&a),
+        Command::Psd(a) => cmd_core::psd(&a),
+        Command::Metrics(a) => cmd_core::metrics(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

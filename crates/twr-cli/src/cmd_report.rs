@@ -1,0 +1,121 @@
+//! `twr report`: the HTML report (and PNG figures) of a session folder or of a study.
+
+use anyhow::{bail, Context, Result};
+use std::path::PathBuf;
+use twr_report::{load_session, load_study, study_report, write_html, write_pngs, SessionOptions};
+
+/// Write the report of a session (or of a study) as one self-contained HTML file.
+///
+/// DIR is a session folder (written by `twr run`, `twr demo` or `twr session`): the
+/// report shows target against response spectra, spectral error, errors per update,
+/// time traces (controlled and uncontrolled DOFs), the identified FRF with coherence
+/// and condition number, and the drive's peaks against its limits. DIR may also be the
+/// JSON file of `twr study paper --json`: the report then shows the errors per
+/// condition and strategy as grouped bars.
+#[derive(Debug, clap::Args)]
+pub struct ReportArgs {
+    /// Session folder, or a study JSON file.
+    #[arg(value_name = "DIR")]
+    pub dir: PathBuf,
+    /// Output HTML file [default: DIR/report.html; for a study, the JSON's name with .html].
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<PathBuf>,
+    /// Also write every figure as DIR/ID.png (1200 px wide), for slides.
+    #[arg(long, value_name = "DIR")]
+    pub png: Option<PathBuf>,
+    /// Time window of the trace figures, START:END in seconds [default: 2 s around the
+    /// largest target peak].
+    #[arg(long, value_name = "START:END")]
+    pub window: Option<String>,
+    /// Report title [default: from the folder name].
+    #[arg(long)]
+    pub title: Option<String>,
+    /// Overwrite an existing --out file.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// Parses `START:END` (seconds).
+fn parse_window(s: &str) -> Result<(f64, f64)> {
+    let (a, b) = s
+        .split_once(':')
+        .with_context(|| format!("--window '{s}' must be START:END in seconds, e.g. 10:12"))?;
+    let num = |x: &str| -> Result<f64> {
+        x.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .with_context(|| format!("--window '{s}': '{x}' is not a number of seconds"))
+    };
+    let (a, b) = (num(a)?, num(b)?);
+    if !(a >= 0.0 && b > a) {
+        bail!("--window '{s}' must have 0 <= START < END");
+    }
+    Ok((a, b))
+}
+
+/// Runs `twr report`.
+pub fn report(args: &ReportArgs) -> Result<()> {
+    if let Some(out) = &args.out {
+        if out.exists() && !args.force {
+            bail!(
+                "{} already exists; pass --force to overwrite it",
+                out.display()
+            );
+        }
+    }
+    let window = args.window.as_deref().map(parse_window).transpose()?;
+    let (report, default_out) = if args.dir.is_file() {
+        if window.is_some() {
+            bail!(
+                "--window applies to a session folder, not to the study file {}",
+                args.dir.display()
+            );
+        }
+        let (study, raw) = load_study(&args.dir)?;
+        (
+            study_report(&study, &raw, args.title.as_deref()),
+            args.dir.with_extension("html"),
+        )
+    } else if args.dir.is_dir() {
+        let opts = SessionOptions {
+            window,
+            title: args.title.clone(),
+        };
+        (
+            load_session(&args.dir, &opts)?,
+            args.dir.join("report.html"),
+        )
+    } else {
+        bail!(
+            "{}: no such session folder or study file",
+            args.dir.display()
+        );
+    };
+    let out = args.out.clone().unwrap_or(default_out);
+    write_html(&report, &out)?;
+    for w in &report.warnings {
+        tracing::warn!("{w}");
+    }
+    println!("{}", out.display());
+    if let Some(dir) = &args.png {
+        for p in write_pngs(&report, dir)? {
+            println!("{}", p.display());
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_window;
+
+    #[test]
+    fn windows_parse_and_bad_ones_are_named() {
+        assert_eq!(parse_window("10:12.5").unwrap(), (10.0, 12.5));
+        for bad in ["10", "a:2", "3:1", "-1:2"] {
+            let e = parse_window(bad).unwrap_err().to_string();
+            assert!(e.contains(bad), "{e}");
+        }
+    }
+}
