@@ -1,0 +1,19 @@
+//! Core numerics of twr: time histories, the rig interface, windows, Welch spectra,
+//! FRF estimation, random drives, filters and error metrics.
+//!
+//! Pure numerics: nothing here reads or writes files or talks to a terminal.
+//! Units are SI throughout (s, Hz, m, rad, N, Pa, V).
+
+pub mod fftfilt;
+pub mod noise;
+pub mod filter;
+pub mod frf;
+pub mod linalg;
+pub mod metrics;
+pub mod rig;
+pub mod signals;
+pub mod spectra;
+pub mod window;
+
+pub use rig::{Rig, RigError};
+pub use signals::{rms, SignalError, Signals};
