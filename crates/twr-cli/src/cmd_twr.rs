@@ -1,0 +1,293 @@
+//! `twr run`, `twr demo` and `twr study paper`: the TWR engine (twr-iter) on the virtual
+//! rig (twr-rig), with sessions in folders.
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use std::path::{Path, PathBuf};
+use twr_core::{Rig, Signals};
+use twr_iter::run::{FnPlayer, Player};
+use twr_iter::session::{self, RigSpec, RunConfig, SessionOptions, Summary};
+use twr_iter::study::{self, StudyConfig, StudyResult, CONDITIONS};
+use twr_iter::{IterError, PlayId, Strategy};
+use twr_rig::{RigParams, VirtualRig};
+
+/// Arguments of `twr run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The run configuration (TOML; see the twr-iter `session` documentation). Not
+    /// needed with --resume.
+    pub config: Option<PathBuf>,
+    /// Session folder to write (default: `<config name>-session` beside the config).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Continue the session in this folder from its last complete update.
+    #[arg(long, value_name = "DIR")]
+    pub resume: Option<PathBuf>,
+    /// Stop (resumably) after this update.
+    #[arg(long, value_name = "N")]
+    pub stop_after: Option<usize>,
+}
+
+/// Arguments of `twr demo`.
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Session folder to write.
+    #[arg(long, default_value = "twr-demo")]
+    pub out: PathBuf,
+    /// Seed of the SI noise and of the rig's noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Switch the rig's sensor and hydraulic noise on (MODEL.md levels).
+    #[arg(long)]
+    pub noise: bool,
+}
+
+/// Arguments of `twr study paper`.
+#[derive(Debug, Args)]
+pub struct StudyPaperArgs {
+    /// Write the results as JSON to this file.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// Switch the rig's sensor and hydraulic noise on (the presets have it off).
+    #[arg(long)]
+    pub noise: bool,
+    /// Seed of the SI noise and of the rig's noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Only this target (`sine` or `road`).
+    #[arg(long)]
+    pub target: Option<String>,
+}
+
+/// A player on the virtual rig: the rig's noise of play `id` is drawn from stream
+/// `id.index()`, so a resumed session meets the same noise as an uninterrupted one.
+pub fn virtual_player(params: RigParams, seed: u64) -> Result<Box<dyn Player>> {
+    let mut rig = VirtualRig::new(params, seed).context("building the virtual rig")?;
+    Ok(Box::new(FnPlayer(
+        move |id: PlayId, d: &Signals| -> Result<Signals, IterError> {
+            rig.set_plays(id.index());
+            Ok(rig.play(d)?)
+        },
+    )))
+}
+
+/// Rig parameters from a run configuration's `[rig]` (paths relative to `base`).
+pub fn rig_params(spec: &RigSpec, base: &Path) -> Result<RigParams> {
+    let mut p = match (spec.preset_or_default(), &spec.file) {
+        (Some(_), Some(_)) => bail!("[rig]: give either `preset` or `file`, not both"),
+        (Some(name), None) => RigParams::preset(name)?,
+        (None, Some(file)) => {
+            let path = base.join(file);
+            let text = std::fs::read_to_string(&path)
+                .with_context(|| format!("reading rig file {}", path.display()))?;
+            RigParams::from_toml_str(&text, &path.display().to_string())?
+        }
+        (None, None) => bail!(
+            "[rig]: give `preset = \"B\"|\"C\"|\"D\"|\"E\"|\"E-prime\"|\"F\"` or `file = \"...\"`"
+        ),
+    };
+    if let Some(n) = spec.noise {
+        p.noise = n;
+    }
+    Ok(p)
+}
+
+fn pct(x: f64) -> String {
+    if x.is_finite() {
+        format!("{:.3}", 100.0 * x)
+    } else {
+        "-".into()
+    }
+}
+
+/// Prints the per-update table of a session.
+pub fn print_history(s: &Summary) {
+    println!(
+        "{:>6}  {:>8}  {:>10}  {:>10}  {:>12}  {:>12}",
+        "update", "updated", "Z err %", "P err %", "Z true err %", "P true err %"
+    );
+    for r in &s.history {
+        let m = |space: &str, d: &str| {
+            r.monitors
+                .get(space)
+                .and_then(|m| m.get(d))
+                .copied()
+                .unwrap_or(f64::NAN)
+        };
+        println!(
+            "{:>6}  {:>8}  {:>10}  {:>10}  {:>12}  {:>12}",
+            r.number,
+            r.updated.join("+"),
+            pct(m("sensed", "Z")),
+            pct(m("sensed", "P")),
+            pct(m("true", "Z")),
+            pct(m("true", "P")),
+        );
+    }
+    let stop = s
+        .stop
+        .as_ref()
+        .map(|r| serde_json::to_string(r).unwrap_or_default())
+        .unwrap_or_else(|| "none".into());
+    println!(
+        "status: {}  stop: {stop}  best update: {:?}",
+        s.status, s.best
+    );
+    for w in &s.si.warnings {
+        println!("SI warning: {w}");
+    }
+}
+
+/// `twr run CONFIG.toml [--out DIR] [--resume DIR]`.
+pub fn run(args: RunArgs) -> Result<()> {
+    let opts = SessionOptions {
+        stop_after: args.stop_after,
+    };
+    let summary = if let Some(dir) = &args.resume {
+        let cfg = RunConfig::load(&dir.join("config.toml"))?;
+        // `twr run` stored absolute paths in the session's config.toml.
+        let params = rig_params(&cfg.rig, dir)?;
+        let mut player = virtual_player(params, cfg.seed)?;
+        let (_, s) = session::resume_session(dir, player.as_mut(), &opts)?;
+        println!("resumed session {}", dir.display());
+        s
+    } else {
+        let Some(path) = &args.config else {
+            bail!("give a configuration file, or --resume DIR");
+        };
+        let mut cfg = RunConfig::load(path)?;
+        let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        // Store absolute paths in the session's config.toml, so --resume finds them.
+        for f in [&mut cfg.rig.file, &mut cfg.target.file]
+            .into_iter()
+            .flatten()
+        {
+            let p = base.join(&*f);
+            *f = p
+                .canonicalize()
+                .with_context(|| format!("{}: no such file", p.display()))?;
+        }
+        let out = args.out.clone().unwrap_or_else(|| {
+            let stem = path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "twr".into());
+            base.join(format!("{stem}-session"))
+        });
+        let params = rig_params(&cfg.rig, &base)?;
+        let mut player = virtual_player(params, cfg.seed)?;
+        let (_, s) = session::run_session(&cfg, &base, &out, player.as_mut(), &opts)?;
+        println!("session written to {}", out.display());
+        s
+    };
+    print_history(&summary);
+    Ok(())
+}
+
+/// `twr demo`: `two-stage` on preset F with the built-in road target.
+pub fn demo(args: DemoArgs) -> Result<()> {
+    let mut cfg = RunConfig {
+        seed: args.seed,
+        ..RunConfig::default()
+    };
+    cfg.rig.noise = Some(args.noise);
+    let params = rig_params(&cfg.rig, Path::new("."))?;
+    let mut player = virtual_player(params, cfg.seed)?;
+    println!(
+        "twr demo: strategy {}, rig preset F (CG offset 5 %), road target (ISO 8608 class A, 1.6 mm rms, 60 s)",
+        cfg.strategy
+    );
+    let (_, s) = session::run_session(
+        &cfg,
+        Path::new("."),
+        &args.out,
+        player.as_mut(),
+        &SessionOptions::default(),
+    )?;
+    print_history(&s);
+    println!("session written to {}", args.out.display());
+    Ok(())
+}
+
+/// Prints the two tables of one target (Z and P error in %, conditions x strategies).
+pub fn print_study_table(r: &StudyResult, target: &str, title: &str) {
+    println!("{title}");
+    let head: Vec<String> = Strategy::ALL
+        .iter()
+        .map(|s| format!("{:>10}", s.name()))
+        .collect();
+    for (dof, label) in [
+        ("Z", "Z relative rms error, %"),
+        ("P", "Pitch relative rms error (by the Z target rms), %"),
+    ] {
+        println!("  {label}");
+        println!("  {:>9} {}", "condition", head.join(" "));
+        for c in CONDITIONS {
+            let cells: Vec<String> = Strategy::ALL
+                .iter()
+                .map(|&s| match r.get(target, c, s) {
+                    Some(k) => {
+                        let v = if dof == "Z" { k.z_error } else { k.p_error };
+                        format!(
+                            "{:>10}",
+                            format!("{}{}", pct(v), if k.diverged { "*" } else { "" })
+                        )
+                    }
+                    None => format!("{:>10}", "-"),
+                })
+                .collect();
+            println!("  {c:>9} {}", cells.join(" "));
+        }
+    }
+    println!(
+        "  (* divergence detected: a controlled DOF's error rose over 3 consecutive updates of it)"
+    );
+}
+
+/// `twr study paper [--json FILE]`.
+pub fn study_paper(args: StudyPaperArgs) -> Result<()> {
+    let mut cfg = StudyConfig::default();
+    cfg.engine.seed = args.seed;
+    let mut cases = study::paper_cases();
+    if let Some(t) = &args.target {
+        if !study::TARGETS.contains(&t.as_str()) {
+            bail!("--target '{t}': allowed are sine, road");
+        }
+        cases.retain(|c| &c.target == t);
+    }
+    let noise = args.noise;
+    let seed = args.seed;
+    let t0 = std::time::Instant::now();
+    let r = study::run_study(&cases, &cfg, |cond| {
+        let mut p = RigParams::preset(cond).map_err(|e| IterError::Config(e.to_string()))?;
+        p.noise = noise;
+        virtual_player(p, seed).map_err(|e| IterError::Config(e.to_string()))
+    })?;
+    let secs = t0.elapsed().as_secs_f64();
+    if args.target.as_deref() != Some("road") {
+        print_study_table(
+            &r,
+            "sine",
+            "Sine target, 5 Hz, 1 mm (paper figure 12): after the last update",
+        );
+    }
+    if args.target.as_deref() != Some("sine") {
+        print_study_table(
+            &r,
+            "road",
+            "Road target, 1-50 Hz, 1.6 mm rms (paper figure 14): after the last update",
+        );
+    }
+    println!(
+        "{} cases in {secs:.1} s; 1 SI + 8 updates (two-stage: 13, 8 Z + 5 P); errors as TWR observes (E: true positions, others: sensed); rig noise {}",
+        r.cases.len(),
+        if noise { "on" } else { "off" }
+    );
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&r)?;
+        twr_formats::atomic::write_bytes_atomic(path, text.as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!("results written to {}", path.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,849 @@
+//! The TWR engine as a pure state machine.
+//!
+//! - [`Engine::si_drive`]: the identification drive (seeded, deterministic);
+//! - [`Engine::identify`]: the FRF of the controlled DOFs and the SI report;
+//! - [`Engine::inverse`]: the regularised inverse, ready to apply;
+//! - [`Engine::start`]: the first drive, `C1 H^-1 target` (paper eq. 10), for the
+//!   first scheduled group;
+//! - [`Engine::step`]: from the state that proposed update `k` and the rig's response to
+//!   it, the record of update `k` and the next action: update `k + 1`,
+//!   `drive += C2 H^-1 (target - response)` on the scheduled group (eq. 11, 18, 19), or
+//!   a stop. Nothing here touches a file or a rig, so the same step serves an
+//!   in-process loop and an offline, file-based iteration.
+//!
+//! Update numbering: update 1 is the first drive; "8 updates" are 8 drives played after
+//! the identification, the errors of update `k` being those of the response to drive `k`.
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use twr_core::frf::Frf;
+use twr_core::{rms, Signals};
+
+use crate::apply::MimoKernel;
+use crate::control::ControlSpace;
+use crate::ident::{self, SiConfig, SiReport};
+use crate::inverse::{inverse_lines, InverseConfig};
+use crate::limits::{DriveLimits, LimitAction, Violation};
+use crate::schedule::{Cursor, Levels, Schedule};
+use crate::IterError;
+
+/// Iteration settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct IterConfig {
+    /// Gain of the first drive, `C1` (paper eq. 10; typically 0.5-0.8).
+    pub c1: f64,
+    /// Gain of the updates, `C2` (paper eq. 11).
+    pub c2: f64,
+    /// Updates of the single-stage strategies (`nonmodal`, `modal`, `modal-z`).
+    pub updates: usize,
+    /// The update schedule; `None`: the strategy's default.
+    pub schedule: Option<Schedule>,
+    /// Stop once the combined error (rms over controlled DOFs of the relative rms
+    /// errors) is at or below this (fraction).
+    pub error_goal: Option<f64>,
+    /// Divergence: a controlled DOF's error rising over this many consecutive updates of
+    /// that DOF.
+    pub divergence_updates: usize,
+    /// A rise counts when the error grows by more than this fraction of itself.
+    pub divergence_tolerance: f64,
+    /// Stop at divergence (the best drive is kept). `false` records it and goes on
+    /// (the paper's fixed-count study).
+    pub stop_on_divergence: bool,
+    /// Hard cap on the number of updates.
+    pub max_updates: usize,
+    /// The default schedule of the `two-stage` strategy.
+    pub two_stage: TwoStageConfig,
+    /// Quiet lead-in and lead-out added to the target, s: drives and responses are this
+    /// much longer than the target, so that the corrections the non-causal inverse puts
+    /// before the first and after the last target sample are played instead of cut off
+    /// (without a lead-out the error near the record end is not corrected and grows).
+    /// Errors are evaluated over the target's own span.
+    pub pad_s: (f64, f64),
+}
+
+/// The paper's 2-stage schedule (section 4.2), see [`Schedule::paper_two_stage`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TwoStageConfig {
+    /// Z-only updates until rms(Z response) >= `level` rms(Z target) (paper: 0.75-0.9).
+    pub level: f64,
+    /// At most this many Z-only updates in the first stage.
+    pub max_first: usize,
+    /// Total Z updates (paper's study: 8).
+    pub z_updates: usize,
+    /// Total P updates, the last one P-only (paper's study: 5).
+    pub p_updates: usize,
+}
+
+impl Default for TwoStageConfig {
+    fn default() -> Self {
+        Self {
+            level: 0.8,
+            max_first: 4,
+            z_updates: 8,
+            p_updates: 5,
+        }
+    }
+}
+
+impl Default for IterConfig {
+    fn default() -> Self {
+        Self {
+            c1: 0.8,
+            c2: 0.8,
+            updates: 8,
+            schedule: None,
+            error_goal: None,
+            divergence_updates: 3,
+            divergence_tolerance: 0.05,
+            stop_on_divergence: true,
+            max_updates: 100,
+            two_stage: TwoStageConfig::default(),
+            pad_s: (1.0, 2.0),
+        }
+    }
+}
+
+/// Everything the engine needs besides the control space and the target.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct EngineConfig {
+    /// Identification.
+    pub si: SiConfig,
+    /// Inverse model.
+    pub inverse: InverseConfig,
+    /// Iteration.
+    pub iteration: IterConfig,
+    /// Drive limits.
+    pub limits: DriveLimits,
+    /// Seed of every random drive.
+    pub seed: u64,
+}
+
+/// Why an iteration stopped.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "reason", rename_all = "kebab-case")]
+pub enum StopReason {
+    /// The schedule (fixed count) is complete.
+    Complete,
+    /// The error goal was reached.
+    Goal {
+        /// Update that reached it.
+        update: usize,
+        /// Its combined error.
+        error: f64,
+    },
+    /// Divergence was detected (and stopping on it is on).
+    Diverged {
+        /// Update at which it was detected.
+        update: usize,
+        /// DOFs whose error kept rising.
+        dofs: Vec<String>,
+    },
+    /// The proposed drive exceeded a limit and was not played.
+    Limit {
+        /// Number the refused update would have had.
+        update: usize,
+        /// What it exceeded.
+        violations: Vec<Violation>,
+    },
+    /// The hard cap on updates was reached.
+    MaxUpdates,
+    /// Stopped from outside (a hook); a session can be resumed.
+    Interrupted,
+}
+
+/// The record of one played update.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct UpdateRecord {
+    /// Update number (1 = first drive).
+    pub number: usize,
+    /// Stage name of the schedule.
+    pub stage: String,
+    /// DOFs whose drive this update changed.
+    pub updated: Vec<String>,
+    /// Relative rms error per DOF as TWR observes it (zero-target DOFs normalised by the
+    /// largest target rms of the space), fraction.
+    pub errors: BTreeMap<String, f64>,
+    /// rms(response) / rms(target) per DOF (zero-target DOFs: by the same reference).
+    pub levels: BTreeMap<String, f64>,
+    /// rms over the controlled DOFs of `errors`.
+    pub error: f64,
+    /// Errors in other spaces (e.g. `true`: the true positions), per DOF.
+    pub monitors: BTreeMap<String, BTreeMap<String, f64>>,
+    /// Factor the limits scaled this drive by (1 if not scaled).
+    pub drive_scale: f64,
+}
+
+/// The serialisable part of a state (a session's `state.json`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Progress {
+    /// Number of the update whose drive the state holds (0: none yet).
+    pub update: usize,
+    /// Stage index of that update.
+    pub stage: usize,
+    /// DOFs that update changed.
+    pub group: Vec<String>,
+    /// Limit scaling applied to that drive.
+    pub drive_scale: f64,
+    /// Position in the schedule after that update.
+    pub cursor: Cursor,
+    /// Records of the updates before it.
+    pub history: Vec<UpdateRecord>,
+    /// Update with the lowest combined error so far.
+    pub best: Option<usize>,
+    /// Consecutive rises per DOF.
+    pub rising: BTreeMap<String, usize>,
+    /// First update at which divergence was detected.
+    pub diverged_at: Option<usize>,
+    /// Why the iteration stopped, once it has.
+    pub stop: Option<StopReason>,
+}
+
+/// The engine state: progress plus the drives (DOF space, all DOFs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct State {
+    /// Bookkeeping.
+    pub progress: Progress,
+    /// DOF drives of update `progress.update` (`[dof][sample]`).
+    pub drive: Vec<Vec<f64>>,
+    /// DOF drives of the best update so far (if known in memory).
+    pub best_drive: Option<Vec<Vec<f64>>>,
+}
+
+/// What to do next.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// Play this drive (rig drive channels) as update `update`.
+    Play {
+        /// Update number.
+        update: usize,
+        /// The drive.
+        drive: Signals,
+    },
+    /// Stop.
+    Stop(StopReason),
+}
+
+/// The inverse model, ready to apply to records of any length.
+#[derive(Debug, Clone)]
+pub struct TwrInverse {
+    kernel: MimoKernel,
+}
+
+impl TwrInverse {
+    /// The kernel (controlled DOF drives from controlled DOF errors).
+    pub fn kernel(&self) -> &MimoKernel {
+        &self.kernel
+    }
+}
+
+/// One configured TWR job: control space, target, strategy-dependent schedule.
+#[derive(Debug, Clone)]
+pub struct Engine {
+    cfg: EngineConfig,
+    space: ControlSpace,
+    /// Padded target (lead-in and lead-out zeros), DOF space.
+    target: Signals,
+    /// The target as given (DOF space).
+    target_u: Signals,
+    /// Span of `target_u` within `target`, samples.
+    span: (usize, usize),
+    norm: Vec<f64>,
+    ctrl: Vec<usize>,
+    schedule: Schedule,
+    groups: Option<Vec<Vec<usize>>>,
+    monitors: Vec<Monitor>,
+}
+
+/// Errors of a response: per DOF, levels per DOF, the combined error over the
+/// controlled DOFs, and per monitor space.
+pub type Evaluation = (
+    BTreeMap<String, f64>,
+    BTreeMap<String, f64>,
+    f64,
+    BTreeMap<String, BTreeMap<String, f64>>,
+);
+
+/// Errors reported in another space (e.g. the true positions), not used for control.
+#[derive(Debug, Clone)]
+pub struct Monitor {
+    /// Name (key in [`UpdateRecord::monitors`]).
+    pub name: String,
+    /// The space (only `dofs`, `observed` and `t` matter).
+    pub space: ControlSpace,
+    /// Target in that space's DOFs.
+    pub target: Signals,
+}
+
+/// Per-DOF normaliser: its own target rms, or for a zero target the largest one.
+fn normalisers(target: &Signals) -> Vec<f64> {
+    let r: Vec<f64> = target.data().iter().map(|c| rms(c)).collect();
+    let max = r.iter().cloned().fold(0.0, f64::max);
+    r.iter()
+        .map(|&v| if v > 1e-9 * max { v } else { max })
+        .collect()
+}
+
+fn rel_error(t: &[f64], r: &[f64], norm: f64) -> f64 {
+    let d: f64 = t.iter().zip(r).map(|(a, b)| (a - b) * (a - b)).sum::<f64>();
+    let e = (d / t.len().max(1) as f64).sqrt();
+    if norm > 0.0 {
+        e / norm
+    } else if e == 0.0 {
+        0.0
+    } else {
+        f64::INFINITY
+    }
+}
+
+impl Engine {
+    /// An engine for `target` (channels: the DOFs of `space`, or its observed channels)
+    /// with the given schedule and inverse form (`groups`: DOF-name groups of a
+    /// block-diagonal inverse, `None` for the whole inverse).
+    pub fn new(
+        cfg: EngineConfig,
+        space: ControlSpace,
+        target: &Signals,
+        schedule: Schedule,
+        groups: Option<Vec<Vec<String>>>,
+    ) -> Result<Self, IterError> {
+        space.validate()?;
+        cfg.si.validate(target.fs())?;
+        let target_u = space.target_from(target)?;
+        if target_u.is_empty() {
+            return Err(IterError::Config("the target has no samples".into()));
+        }
+        let (p0, p1) = cfg.iteration.pad_s;
+        if !(p0 >= 0.0 && p1 >= 0.0 && p0.is_finite() && p1.is_finite()) {
+            return Err(IterError::Config(format!(
+                "iteration.pad_s = [{p0}, {p1}] must be non-negative seconds"
+            )));
+        }
+        let fs = target_u.fs();
+        let (lead, tail) = ((p0 * fs).round() as usize, (p1 * fs).round() as usize);
+        let n = target_u.len();
+        let padded: Vec<Vec<f64>> = target_u
+            .data()
+            .iter()
+            .map(|c| {
+                let mut v = vec![0.0; lead];
+                v.extend_from_slice(c);
+                v.resize(lead + n + tail, 0.0);
+                v
+            })
+            .collect();
+        let target = Signals::new(
+            fs,
+            target_u.names().to_vec(),
+            target_u.units().to_vec(),
+            padded,
+        )?;
+        let span = (lead, lead + n);
+        let ctrl = space.controlled_indices();
+        for d in schedule.dofs() {
+            if !space.controlled.contains(&d) {
+                return Err(IterError::Config(format!(
+                    "the schedule names DOF '{d}', which is not controlled (controlled: {})",
+                    space.controlled.join(", ")
+                )));
+            }
+        }
+        let groups = match groups {
+            None => None,
+            Some(gs) => {
+                let mut out = Vec::new();
+                for g in gs {
+                    let mut idx = Vec::new();
+                    for d in g {
+                        let p = ctrl
+                            .iter()
+                            .position(|&c| space.dofs[c] == d)
+                            .ok_or_else(|| {
+                                IterError::Config(format!(
+                                    "inverse group DOF '{d}' is not controlled"
+                                ))
+                            })?;
+                        idx.push(p);
+                    }
+                    out.push(idx);
+                }
+                Some(out)
+            }
+        };
+        let it = &cfg.iteration;
+        if !(it.c1 > 0.0 && it.c1.is_finite() && it.c2 > 0.0 && it.c2.is_finite()) {
+            return Err(IterError::Config(format!(
+                "iteration.c1 = {} and iteration.c2 = {} must be positive",
+                it.c1, it.c2
+            )));
+        }
+        Ok(Self {
+            norm: normalisers(&target_u),
+            cfg,
+            space,
+            target,
+            target_u,
+            span,
+            ctrl,
+            schedule,
+            groups,
+            monitors: Vec::new(),
+        })
+    }
+
+    /// Adds a monitor space.
+    pub fn with_monitor(mut self, m: Monitor) -> Self {
+        self.monitors.push(m);
+        self
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EngineConfig {
+        &self.cfg
+    }
+
+    /// The control space.
+    pub fn space(&self) -> &ControlSpace {
+        &self.space
+    }
+
+    /// The target in DOF space (all DOFs), with the lead-in and lead-out: the length
+    /// of every drive and response.
+    pub fn target(&self) -> &Signals {
+        &self.target
+    }
+
+    /// The target as given (DOF space), over which errors are evaluated.
+    pub fn target_unpadded(&self) -> &Signals {
+        &self.target_u
+    }
+
+    /// Span of the given target within drives and responses, samples.
+    pub fn span(&self) -> (usize, usize) {
+        self.span
+    }
+
+    /// The schedule.
+    pub fn schedule(&self) -> &Schedule {
+        &self.schedule
+    }
+
+    /// Sample rate, Hz.
+    pub fn fs(&self) -> f64 {
+        self.target.fs()
+    }
+
+    fn ctrl_names(&self) -> Vec<String> {
+        self.ctrl
+            .iter()
+            .map(|&i| self.space.dofs[i].clone())
+            .collect()
+    }
+
+    /// SI drive rms per DOF (zero for uncontrolled DOFs).
+    pub fn si_levels(&self) -> Vec<f64> {
+        let si = &self.cfg.si;
+        let tr: Vec<f64> = self.target_u.data().iter().map(|c| rms(c)).collect();
+        let max = tr.iter().cloned().fold(0.0, f64::max);
+        (0..self.space.n_dofs())
+            .map(|d| {
+                if !self.ctrl.contains(&d) {
+                    0.0
+                } else if let Some(l) = si.level {
+                    l
+                } else if tr[d] > 1e-9 * max {
+                    tr[d]
+                } else {
+                    si.zero_target_level * max
+                }
+            })
+            .collect()
+    }
+
+    /// The SI drive (rig drive channels): uncorrelated band-limited white noise on the
+    /// controlled DOFs, zero on the others.
+    pub fn si_drive(&self) -> Result<Signals, IterError> {
+        let dof = ident::si_noise(&self.cfg.si, self.fs(), &self.si_levels(), self.cfg.seed);
+        self.space.to_drive(self.fs(), &dof)
+    }
+
+    /// The refinement drive (see [`SiConfig::refine`]) from a first model.
+    pub fn refine_drive(&self, inv: &TwrInverse) -> Result<Signals, IterError> {
+        let si = &self.cfg.si;
+        let fs = self.fs();
+        let len = si.record_len(fs);
+        let levels = self.si_levels();
+        let tr: Vec<f64> = self.target_u.data().iter().map(|c| rms(c)).collect();
+        let max = tr.iter().cloned().fold(0.0, f64::max);
+        let mut resp_like = Vec::new();
+        for (k, &d) in self.ctrl.iter().enumerate() {
+            let seed = self.cfg.seed.wrapping_add(0x5eed);
+            let x = if tr[d] > 1e-9 * max {
+                ident::shaped_noise(self.target_u.channel(d), fs, len, si, tr[d], seed, k as u64)?
+            } else {
+                let level = si.refine_zero_target_level.map_or(levels[d], |l| l * max);
+                ident::si_noise(si, fs, &[level], seed.wrapping_add(k as u64 + 1)).remove(0)
+            };
+            resp_like.push(x);
+        }
+        let dctrl = inv.kernel.apply(&resp_like);
+        let mut dof = vec![vec![0.0; len]; self.space.n_dofs()];
+        for (k, &d) in self.ctrl.iter().enumerate() {
+            dof[d] = dctrl[k].clone();
+        }
+        self.space.to_drive(fs, &dof)
+    }
+
+    /// The FRF of the controlled DOFs (responses) to the controlled DOF drives, from an
+    /// SI drive (rig drive channels) and the rig's response, and the SI report.
+    pub fn identify(
+        &self,
+        drive: &Signals,
+        response: &Signals,
+    ) -> Result<(Frf, SiReport), IterError> {
+        let resp = self.space.to_dofs(response)?;
+        let ctrl_names = self.ctrl_names();
+        let names: Vec<&str> = ctrl_names.iter().map(String::as_str).collect();
+        let y = resp.select(&names)?;
+        // DOF drives from rig drives: the SI drive was built as D * dof; recover the DOF
+        // drives by least squares through the drive map (exact for the maps used here).
+        let dmap =
+            nalgebra::DMatrix::from_fn(self.space.drives.len(), self.space.n_dofs(), |i, j| {
+                self.space.drive_map[i][j]
+            });
+        let pinv = dmap
+            .clone()
+            .pseudo_inverse(1e-12)
+            .map_err(|e| IterError::Numerics(format!("drive map pseudo-inverse: {e}")))?;
+        let mut rig_drive = Vec::new();
+        for name in &self.space.drives {
+            rig_drive.push(drive.by_name(name)?);
+        }
+        let n = drive.len();
+        let xdata: Vec<Vec<f64>> = self
+            .ctrl
+            .iter()
+            .map(|&d| {
+                let mut v = vec![0.0; n];
+                for (c, ch) in rig_drive.iter().enumerate() {
+                    let w = pinv[(d, c)];
+                    if w != 0.0 {
+                        for (vi, xi) in v.iter_mut().zip(ch.iter()) {
+                            *vi += w * xi;
+                        }
+                    }
+                }
+                v
+            })
+            .collect();
+        let x = Signals::new(
+            drive.fs(),
+            ctrl_names.clone(),
+            vec!["m".into(); ctrl_names.len()],
+            xdata,
+        )?;
+        let frf = ident::estimate(&x, &y, &self.cfg.si)?;
+        let rep = ident::report(&frf, &self.cfg.si);
+        Ok((frf, rep))
+    }
+
+    /// The inverse of `frf` (outputs and inputs: the controlled DOFs, in order).
+    pub fn inverse(&self, frf: &Frf) -> Result<TwrInverse, IterError> {
+        let names = self.ctrl_names();
+        if frf.inputs != names || frf.outputs != names {
+            return Err(IterError::Config(format!(
+                "the FRF is of [{}] from [{}], the controlled DOFs are [{}]",
+                frf.outputs.join(", "),
+                frf.inputs.join(", "),
+                names.join(", ")
+            )));
+        }
+        let nl = frf.n_lines();
+        let df = if nl > 1 {
+            frf.freq[1] - frf.freq[0]
+        } else {
+            0.0
+        };
+        let n = 2 * (nl.max(2) - 1);
+        let fs_frf = df * n as f64;
+        if frf.freq[0] != 0.0 || ((fs_frf - self.fs()) / self.fs()).abs() > 1e-9 {
+            return Err(IterError::Config(format!(
+                "the FRF lines (from {} Hz, {} Hz apart, {} lines) are not the full one-sided grid of a {} Hz record",
+                frf.freq[0], df, nl, self.fs()
+            )));
+        }
+        let h: Vec<_> = (0..nl).map(|l| frf.block(l).into_owned()).collect();
+        let lines = inverse_lines(
+            &frf.freq,
+            &h,
+            Some(&frf.coherence),
+            self.groups.as_deref(),
+            &self.cfg.inverse,
+        );
+        let fine = crate::inverse::fine_lines(
+            &frf.freq,
+            &lines,
+            self.cfg.inverse.oversample,
+            &self.cfg.inverse,
+        );
+        Ok(TwrInverse {
+            kernel: MimoKernel::from_lines(&fine, self.cfg.inverse.kernel_taper),
+        })
+    }
+
+    fn ctrl_rows(&self, x: &Signals) -> Vec<Vec<f64>> {
+        self.ctrl.iter().map(|&d| x.channel(d).to_vec()).collect()
+    }
+
+    fn group_indices(&self, group: &[String]) -> Vec<usize> {
+        group
+            .iter()
+            .filter_map(|g| self.space.dof_index(g))
+            .collect()
+    }
+
+    /// Proposes `new_drive` (DOF space) as update `number`, applying the limits.
+    fn propose(
+        &self,
+        mut state: State,
+        mut new_drive: Vec<Vec<f64>>,
+        number: usize,
+        stage: usize,
+        group: Vec<String>,
+    ) -> Result<(State, Action), IterError> {
+        let fs = self.fs();
+        let mut drive = self.space.to_drive(fs, &new_drive)?;
+        let v = self.cfg.limits.check(&drive);
+        let mut scale = 1.0;
+        if !v.is_empty() {
+            match self.cfg.limits.action {
+                LimitAction::Stop => {
+                    let r = StopReason::Limit {
+                        update: number,
+                        violations: v,
+                    };
+                    state.progress.stop = Some(r.clone());
+                    return Ok((state, Action::Stop(r)));
+                }
+                LimitAction::Scale => {
+                    scale = DriveLimits::scale_factor(&v);
+                    new_drive.iter_mut().flatten().for_each(|x| *x *= scale);
+                    drive = self.space.to_drive(fs, &new_drive)?;
+                }
+            }
+        }
+        state.progress.cursor.record(&self.schedule, &group);
+        state.progress.update = number;
+        state.progress.stage = stage;
+        state.progress.group = group;
+        state.progress.drive_scale = scale;
+        state.drive = new_drive;
+        Ok((
+            state,
+            Action::Play {
+                update: number,
+                drive,
+            },
+        ))
+    }
+
+    /// The first drive: `C1 H^-1 target` on the first scheduled group (paper eq. 10, 17).
+    pub fn start(&self, inv: &TwrInverse) -> Result<(State, Action), IterError> {
+        let mut cursor = Cursor::default();
+        let state = State {
+            progress: Progress {
+                drive_scale: 1.0,
+                ..Default::default()
+            },
+            drive: vec![vec![0.0; self.target.len()]; self.space.n_dofs()],
+            best_drive: None,
+        };
+        let Some((stage, group)) = self.schedule.next(&mut cursor, None) else {
+            let mut state = state;
+            state.progress.stop = Some(StopReason::Complete);
+            return Ok((state, Action::Stop(StopReason::Complete)));
+        };
+        let mut state = state;
+        state.progress.cursor = cursor;
+        let d = inv.kernel.apply(&self.ctrl_rows(&self.target));
+        let c1 = self.cfg.iteration.c1;
+        let mut new_drive = state.drive.clone();
+        for gi in self.group_indices(&group) {
+            let k = self
+                .ctrl
+                .iter()
+                .position(|&c| c == gi)
+                .expect("group DOFs are controlled");
+            new_drive[gi] = d[k].iter().map(|v| c1 * v).collect();
+        }
+        self.propose(state, new_drive, 1, stage, group)
+    }
+
+    /// Errors, levels and monitors of a response (rig observed channels).
+    pub fn evaluate(&self, response: &Signals) -> Result<Evaluation, IterError> {
+        let resp = self.space.to_dofs(response)?;
+        if resp.len() != self.target.len() {
+            return Err(IterError::Rig(format!(
+                "the response has {} samples, the target {}",
+                resp.len(),
+                self.target.len()
+            )));
+        }
+        let (a, b) = self.span;
+        let mut errors = BTreeMap::new();
+        let mut levels = BTreeMap::new();
+        for (d, name) in self.space.dofs.iter().enumerate() {
+            let r = &resp.channel(d)[a..b];
+            errors.insert(
+                name.clone(),
+                rel_error(self.target_u.channel(d), r, self.norm[d]),
+            );
+            levels.insert(name.clone(), rms(r) / self.norm[d]);
+        }
+        let combined = (self
+            .ctrl
+            .iter()
+            .map(|&d| errors[&self.space.dofs[d]].powi(2))
+            .sum::<f64>()
+            / self.ctrl.len() as f64)
+            .sqrt();
+        let mut monitors = BTreeMap::new();
+        for m in &self.monitors {
+            let r = m.space.to_dofs(response)?;
+            let norm = normalisers(&m.target);
+            let mut e = BTreeMap::new();
+            for (d, name) in m.space.dofs.iter().enumerate() {
+                e.insert(
+                    name.clone(),
+                    rel_error(m.target.channel(d), &r.channel(d)[a..b], norm[d]),
+                );
+            }
+            monitors.insert(m.name.clone(), e);
+        }
+        Ok((errors, levels, combined, monitors))
+    }
+
+    /// One pure step: `state` proposed update `k` (its drive was played), `response` is
+    /// the rig's response to it. Returns the state with update `k` recorded and the next
+    /// action.
+    pub fn step(
+        &self,
+        inv: &TwrInverse,
+        state: &State,
+        response: &Signals,
+    ) -> Result<(State, Action), IterError> {
+        let mut st = state.clone();
+        let p = &mut st.progress;
+        let k = p.update;
+        if k == 0 {
+            return Err(IterError::Config(
+                "step needs a state that has proposed a drive (call start first)".into(),
+            ));
+        }
+        let (errors, levels, combined, monitors) = self.evaluate(response)?;
+        let stage_name = self
+            .schedule
+            .stages
+            .get(p.stage)
+            .map_or_else(String::new, |s| s.name.clone());
+        let prev = p.history.last().cloned();
+        p.history.push(UpdateRecord {
+            number: k,
+            stage: stage_name,
+            updated: p.group.clone(),
+            errors: errors.clone(),
+            levels: levels.clone(),
+            error: combined,
+            monitors,
+            drive_scale: p.drive_scale,
+        });
+        // Best drive.
+        let best_err = p
+            .best
+            .and_then(|b| p.history.iter().find(|r| r.number == b))
+            .map(|r| r.error);
+        if best_err.is_none_or(|e| combined < e) {
+            p.best = Some(k);
+            st.best_drive = Some(st.drive.clone());
+        }
+        let p = &mut st.progress;
+        // Divergence: per updated, controlled DOF.
+        let it = &self.cfg.iteration;
+        if let Some(prev) = prev {
+            for d in p.group.clone() {
+                let (a, b) = (prev.errors[&d], errors[&d]);
+                let c = p.rising.entry(d).or_insert(0);
+                if b > a * (1.0 + it.divergence_tolerance) {
+                    *c += 1;
+                } else {
+                    *c = 0;
+                }
+            }
+        }
+        let rising: Vec<String> = p
+            .rising
+            .iter()
+            .filter(|(_, &c)| it.divergence_updates > 0 && c >= it.divergence_updates)
+            .map(|(d, _)| d.clone())
+            .collect();
+        if !rising.is_empty() && p.diverged_at.is_none() {
+            p.diverged_at = Some(k);
+        }
+        let stop = if !rising.is_empty() && it.stop_on_divergence {
+            Some(StopReason::Diverged {
+                update: k,
+                dofs: rising,
+            })
+        } else if it.error_goal.is_some_and(|g| combined <= g) {
+            Some(StopReason::Goal {
+                update: k,
+                error: combined,
+            })
+        } else if k >= it.max_updates {
+            Some(StopReason::MaxUpdates)
+        } else {
+            None
+        };
+        if let Some(r) = stop {
+            p.stop = Some(r.clone());
+            return Ok((st, Action::Stop(r)));
+        }
+        let lv: Levels = levels;
+        let mut cursor = p.cursor.clone();
+        let Some((stage, group)) = self.schedule.next(&mut cursor, Some(&lv)) else {
+            p.stop = Some(StopReason::Complete);
+            return Ok((st, Action::Stop(StopReason::Complete)));
+        };
+        p.cursor = cursor;
+        // drive += C2 H^-1 (target - response) on the group.
+        let resp = self.space.to_dofs(response)?;
+        let err: Vec<Vec<f64>> = self
+            .ctrl
+            .iter()
+            .map(|&d| {
+                self.target
+                    .channel(d)
+                    .iter()
+                    .zip(resp.channel(d))
+                    .map(|(t, r)| t - r)
+                    .collect()
+            })
+            .collect();
+        let delta = inv.kernel.apply(&err);
+        let c2 = it.c2;
+        let mut new_drive = st.drive.clone();
+        for gi in self.group_indices(&group) {
+            let kk = self
+                .ctrl
+                .iter()
+                .position(|&c| c == gi)
+                .expect("group DOFs are controlled");
+            for (x, dx) in new_drive[gi].iter_mut().zip(&delta[kk]) {
+                *x += c2 * dx;
+            }
+        }
+        self.propose(st, new_drive, k + 1, stage, group)
+    }
+}

@@ -1,0 +1,65 @@
+//! The TWR engine of twr: system identification, regularised inverse, drive iteration,
+//! the four strategies of the paper (section 4), sessions and the paper's study.
+//!
+//! The engine sees a rig only through [`twr_core::Rig`] (wrapped as a [`run::Player`]).
+//! Layers, from the inside out:
+//! - [`control`]: the control space (DOFs from observed channels, drives from DOF drives);
+//! - [`ident`]: SI drives, H1 FRF, SI report; [`inverse`]: the per-line regularised
+//!   inverse; [`apply`]: applying it to records of any length;
+//! - [`schedule`]: update schedules as data; [`limits`]: drive limits;
+//! - [`engine`]: the pure state machine (`start`, `step`: next drive from a response);
+//! - [`run`]: the loop that plays drives on a rig; [`strategy`]: the paper's strategies;
+//! - [`targets`]: built-in targets; [`session`]: folder persistence (the only module
+//!   with file I/O) and `twr run`; [`study`]: the paper's section 5 study.
+
+pub mod apply;
+pub mod control;
+pub mod engine;
+pub mod ident;
+pub mod inverse;
+pub mod limits;
+pub mod offline;
+pub mod run;
+pub mod schedule;
+pub mod session;
+pub mod strategy;
+pub mod study;
+pub mod targets;
+
+use thiserror::Error;
+
+pub use control::ControlSpace;
+pub use engine::{Action, Engine, EngineConfig, IterConfig, State, StopReason, UpdateRecord};
+pub use run::{Outcome, PlayId, Player};
+pub use strategy::Strategy;
+
+/// Why the engine could not proceed.
+#[derive(Debug, Error)]
+pub enum IterError {
+    /// A configuration value is wrong (the message names it and what is allowed).
+    #[error("configuration: {0}")]
+    Config(String),
+    /// The rig refused a drive or returned something unusable.
+    #[error("rig: {0}")]
+    Rig(String),
+    /// A numerical step failed.
+    #[error("numerics: {0}")]
+    Numerics(String),
+    /// A time history was malformed.
+    #[error(transparent)]
+    Signal(#[from] twr_core::SignalError),
+    /// A session file could not be read or written.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file or folder.
+        path: String,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+impl From<twr_core::RigError> for IterError {
+    fn from(e: twr_core::RigError) -> Self {
+        IterError::Rig(e.to_string())
+    }
+}

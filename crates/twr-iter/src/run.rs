@@ -1,0 +1,204 @@
+//! The loop that plays the engine's drives on a rig: SI (and refinement), first drive,
+//! updates until a stop. No file I/O here; an [`Observer`] sees every step (sessions
+//! persist through it) and may interrupt.
+
+use std::ops::ControlFlow;
+use twr_core::frf::Frf;
+use twr_core::{Rig, Signals};
+
+use crate::engine::{Action, Engine, State, StopReason, TwrInverse};
+use crate::ident::SiReport;
+use crate::IterError;
+
+/// Which play this is: the rig may use it (e.g. a virtual rig seeds its noise from it,
+/// so a resumed session meets the same noise as an uninterrupted one).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum PlayId {
+    /// Identification run `pass` (0; 1 for the refinement).
+    Si {
+        /// Pass number.
+        pass: usize,
+    },
+    /// Drive update `n` (1 = first drive).
+    Update(usize),
+}
+
+impl PlayId {
+    /// A distinct number per play (SI passes 0, 1; update n is 100 + n).
+    pub fn index(self) -> u64 {
+        match self {
+            PlayId::Si { pass } => pass as u64,
+            PlayId::Update(n) => 100 + n as u64,
+        }
+    }
+}
+
+/// Something that plays drives.
+pub trait Player {
+    /// Plays `drive` as play `id`, returning the response.
+    fn play(&mut self, id: PlayId, drive: &Signals) -> Result<Signals, IterError>;
+}
+
+/// A [`Player`] over one [`Rig`] (the play id is ignored).
+pub struct RigPlayer<'a>(pub &'a mut dyn Rig);
+
+impl Player for RigPlayer<'_> {
+    fn play(&mut self, _id: PlayId, drive: &Signals) -> Result<Signals, IterError> {
+        Ok(self.0.play(drive)?)
+    }
+}
+
+/// A [`Player`] from a closure.
+pub struct FnPlayer<F>(pub F);
+
+impl<F: FnMut(PlayId, &Signals) -> Result<Signals, IterError>> Player for FnPlayer<F> {
+    fn play(&mut self, id: PlayId, drive: &Signals) -> Result<Signals, IterError> {
+        (self.0)(id, drive)
+    }
+}
+
+/// Sees every step of a run. Every method defaults to doing nothing.
+pub trait Observer {
+    /// An SI pass was played.
+    fn si(&mut self, _pass: usize, _drive: &Signals, _response: &Signals) -> Result<(), IterError> {
+        Ok(())
+    }
+    /// The FRF used for the iteration is known.
+    fn identified(&mut self, _frf: &Frf, _report: &SiReport) -> Result<(), IterError> {
+        Ok(())
+    }
+    /// `state` proposes `drive` (update `state.progress.update`), about to be played.
+    fn proposed(&mut self, _state: &State, _drive: &Signals) -> Result<(), IterError> {
+        Ok(())
+    }
+    /// The proposed drive was played; `response` is the rig's.
+    fn played(&mut self, _state: &State, _response: &Signals) -> Result<(), IterError> {
+        Ok(())
+    }
+    /// `state` has recorded the update just played (last of its history). Return
+    /// `Break` to interrupt the run (it can be resumed).
+    fn stepped(&mut self, _state: &State) -> Result<ControlFlow<()>, IterError> {
+        Ok(ControlFlow::Continue(()))
+    }
+}
+
+/// An observer that does nothing.
+pub struct Quiet;
+impl Observer for Quiet {}
+
+/// What a run produced.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// The FRF the iteration used.
+    pub frf: Frf,
+    /// The SI report.
+    pub report: SiReport,
+    /// The final state (history, best update, stop reason).
+    pub state: State,
+    /// Response to the last played drive.
+    pub last_response: Option<Signals>,
+}
+
+impl Outcome {
+    /// Why it stopped.
+    pub fn stop(&self) -> Option<&StopReason> {
+        self.state.progress.stop.as_ref()
+    }
+}
+
+/// SI drives are checked against the drive limits too: one over a limit is not played
+/// (lower `si.level`).
+fn check_si_limits(engine: &Engine, drive: &Signals) -> Result<(), IterError> {
+    let v = engine.config().limits.check(drive);
+    if v.is_empty() {
+        return Ok(());
+    }
+    let list: Vec<String> = v.iter().map(|v| v.to_string()).collect();
+    Err(IterError::Config(format!(
+        "the SI drive was not played: {} (lower si.level or raise the limits)",
+        list.join("; ")
+    )))
+}
+
+/// Identification: SI run, FRF, optional refinement.
+pub fn identify(
+    engine: &Engine,
+    player: &mut dyn Player,
+    obs: &mut dyn Observer,
+) -> Result<(Frf, SiReport), IterError> {
+    let drive = engine.si_drive()?;
+    check_si_limits(engine, &drive)?;
+    let resp = player.play(PlayId::Si { pass: 0 }, &drive)?;
+    obs.si(0, &drive, &resp)?;
+    let (mut frf, mut rep) = engine.identify(&drive, &resp)?;
+    if engine.config().si.refine {
+        let inv = engine.inverse(&frf)?;
+        let drive = engine.refine_drive(&inv)?;
+        check_si_limits(engine, &drive)?;
+        let resp = player.play(PlayId::Si { pass: 1 }, &drive)?;
+        obs.si(1, &drive, &resp)?;
+        (frf, rep) = engine.identify(&drive, &resp)?;
+    }
+    obs.identified(&frf, &rep)?;
+    Ok((frf, rep))
+}
+
+/// A whole run: identification, then the iteration until it stops.
+pub fn run(
+    engine: &Engine,
+    player: &mut dyn Player,
+    obs: &mut dyn Observer,
+) -> Result<Outcome, IterError> {
+    let (frf, report) = identify(engine, player, obs)?;
+    let inv = engine.inverse(&frf)?;
+    let (state, action) = engine.start(&inv)?;
+    iterate(engine, &inv, frf, report, state, action, None, player, obs)
+}
+
+/// Continues an iteration from `state` and its pending `action` (`last_response`: the
+/// response to the drive `state` holds, if any).
+#[allow(clippy::too_many_arguments)]
+pub fn iterate(
+    engine: &Engine,
+    inv: &TwrInverse,
+    frf: Frf,
+    report: SiReport,
+    mut state: State,
+    mut action: Action,
+    mut last_response: Option<Signals>,
+    player: &mut dyn Player,
+    obs: &mut dyn Observer,
+) -> Result<Outcome, IterError> {
+    loop {
+        match action {
+            Action::Stop(_) => {
+                return Ok(Outcome {
+                    frf,
+                    report,
+                    state,
+                    last_response,
+                })
+            }
+            Action::Play { update, drive } => {
+                obs.proposed(&state, &drive)?;
+                let resp = player.play(PlayId::Update(update), &drive)?;
+                obs.played(&state, &resp)?;
+                let (s, a) = engine.step(inv, &state, &resp)?;
+                state = s;
+                action = a;
+                last_response = Some(resp);
+                if let ControlFlow::Break(()) = obs.stepped(&state)? {
+                    if !matches!(action, Action::Stop(_)) {
+                        state.progress.stop = Some(StopReason::Interrupted);
+                    }
+                    return Ok(Outcome {
+                        frf,
+                        report,
+                        state,
+                        last_response,
+                    });
+                }
+            }
+        }
+    }
+}

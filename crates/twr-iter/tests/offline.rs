@@ -1,0 +1,422 @@
+//! Offline sessions (`twr session` in the library): the same result as `twr run`,
+//! refused responses that change nothing, and steps that survive a failure.
+
+mod common;
+
+use common::LinearRig;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use twr_core::{Rig, Signals};
+use twr_formats::rpc3::{self, OverflowPolicy, Rpc3WriteOptions};
+use twr_iter::offline::{self, FailPoint, FilesConfig, NextOptions, OfflineError, Play};
+use twr_iter::run::FnPlayer;
+use twr_iter::session::{self, RunConfig, SessionOptions, Summary};
+use twr_iter::{IterError, PlayId};
+
+const CONFIG: &str = r#"
+strategy = "two-stage"
+seed = 3
+[target]
+builtin = "sine"
+[si]
+averages = 12
+[iteration.two_stage]
+z_updates = 3
+p_updates = 2
+"#;
+
+fn config(files: &str) -> (RunConfig, FilesConfig) {
+    offline::config_from_str(&format!("{CONFIG}\n{files}"), "test.toml").unwrap()
+}
+
+/// The deterministic rig, as `twr simulate` plays a file: read, play, write.
+fn play_file(drive: &Path, out: &Path) {
+    let d = twr_formats::read_signals(drive, None).unwrap();
+    let r = LinearRig::coupled().play(&d).unwrap();
+    twr_formats::write_signals(out, &r).unwrap();
+}
+
+fn respond(dir: &Path, work: &Path, ext: &str) -> PathBuf {
+    let st = offline::read_state(dir).unwrap();
+    let p = st.awaiting.expect("a drive awaits a response");
+    let tag = match p.play {
+        Play::Si { pass } => format!("si{pass}"),
+        Play::Update { number } => format!("u{number}"),
+    };
+    let out = work.join(format!("resp_{tag}.{ext}"));
+    play_file(&dir.join(&p.file), &out);
+    out
+}
+
+/// Drives a whole offline session; returns the number of steps.
+fn drive_all(dir: &Path, work: &Path, ext: &str) -> usize {
+    let mut steps = 0;
+    while offline::read_state(dir).unwrap().awaiting.is_some() {
+        let r = respond(dir, work, ext);
+        offline::next(dir, &r, &NextOptions::default()).unwrap();
+        steps += 1;
+        assert!(steps < 50, "the session does not stop");
+    }
+    steps
+}
+
+fn run_reference(cfg: &RunConfig, dir: &Path) -> Summary {
+    let mut player = FnPlayer(|_: PlayId, d: &Signals| -> Result<Signals, IterError> {
+        Ok(LinearRig::coupled().play(d)?)
+    });
+    session::run_session(cfg, dir, dir, &mut player, &SessionOptions::default())
+        .unwrap()
+        .1
+}
+
+fn summary(dir: &Path) -> Summary {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+/// Every file under `dir` with its bytes.
+fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    fn walk(base: &Path, d: &Path, out: &mut BTreeMap<String, Vec<u8>>) {
+        for e in std::fs::read_dir(d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(base, &p, out);
+            } else {
+                let rel = p.strip_prefix(base).unwrap().display().to_string();
+                out.insert(rel, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    let mut out = BTreeMap::new();
+    walk(dir, dir, &mut out);
+    out
+}
+
+#[test]
+fn a_csv_offline_session_gives_exactly_the_result_of_a_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (cfg, files) = config("[files]\ndrive_format = \"csv\"\n");
+    let run_dir = tmp.path().join("run");
+    let reference = run_reference(&cfg, &run_dir);
+    assert_eq!(reference.updates, 5);
+
+    let dir = tmp.path().join("offline");
+    let p = offline::init(&cfg, &files, tmp.path(), &dir).unwrap();
+    assert_eq!(p.file, "si/drive.csv");
+    assert_eq!(p.play, Play::Si { pass: 0 });
+    let steps = drive_all(&dir, tmp.path(), "csv");
+    assert_eq!(steps, 1 + 5);
+    let s = summary(&dir);
+    assert_eq!(s.history, reference.history);
+    assert_eq!(s.best, reference.best);
+    assert_eq!(s.stop, reference.stop);
+    assert_eq!(s.status, "stopped");
+    // The same drives, bit for bit, and the same metrics files.
+    for n in 1..=5 {
+        for f in [
+            "drive.csv",
+            "drive_dofs.csv",
+            "metrics.json",
+            "response.csv",
+        ] {
+            let a = std::fs::read(run_dir.join(format!("update_{n:03}/{f}"))).unwrap();
+            let b = std::fs::read(dir.join(format!("update_{n:03}/{f}"))).unwrap();
+            assert!(a == b, "update {n} {f} differs");
+        }
+    }
+    assert_eq!(
+        std::fs::read(run_dir.join("frf.json")).unwrap(),
+        std::fs::read(dir.join("frf.json")).unwrap()
+    );
+    let st = offline::status(&dir).unwrap();
+    assert_eq!(st.phase, "stopped");
+    assert_eq!(st.history.len(), 5);
+    assert_eq!(st.margins_of.as_deref(), Some("update_005/drive.csv"));
+    let m = &st.margins[0];
+    assert_eq!(
+        (m.channel.as_str(), m.quantity.as_str()),
+        ("a1", "displacement")
+    );
+    assert!(m.peak > 5e-4 && m.peak < 5e-3, "{m:?}");
+    assert!((m.margin.unwrap() - (1.0 - m.peak / 12.7e-3)).abs() < 1e-12);
+    // A stopped session refuses more responses.
+    let extra = tmp.path().join("resp_u5.csv");
+    let e = offline::next(&dir, &extra, &NextOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("the session has stopped"), "{e}");
+}
+
+#[test]
+fn an_rpc_session_in_millimetres_converges_like_the_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (cfg, files) = config("[files]\ndrive_format = \"drv\"\ndrive_units = \"mm\"\n");
+    let reference = run_reference(&cfg, &tmp.path().join("run"));
+    let dir = tmp.path().join("offline");
+    let p = offline::init(&cfg, &files, tmp.path(), &dir).unwrap();
+    assert_eq!(p.file, "si/drive.drv");
+    let f = rpc3::read_rpc3(&dir.join("si/drive.drv")).unwrap();
+    assert_eq!(f.channels[0].units, "mm");
+    assert!(f
+        .extra
+        .iter()
+        .any(|(k, v)| k == "TIME_TYPE" && v == "DRIVE"));
+    // The file in mm holds the engine's drive in m to within half a count.
+    let eng = twr_formats::read_signals(&dir.join("si/drive.csv"), None).unwrap();
+    let scale_m = f.channels[0].scale * 1e-3;
+    let played = twr_formats::read_signals(&dir.join("si/drive.drv"), None).unwrap();
+    let worst = eng
+        .channel(0)
+        .iter()
+        .zip(played.channel(0))
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    assert!(
+        worst <= 0.5 * scale_m * (1.0 + 1e-9),
+        "{worst} vs {scale_m}"
+    );
+    drive_all(&dir, tmp.path(), "rsp");
+    let s = summary(&dir);
+    assert_eq!(s.updates, 5);
+    for (a, b) in s.history.iter().zip(&reference.history) {
+        // 16-bit drives and responses: the errors agree to a fraction of a percent.
+        assert!(
+            (a.error - b.error).abs() < 2e-3 + 0.05 * b.error,
+            "update {}: {} vs {}",
+            a.number,
+            a.error,
+            b.error
+        );
+    }
+    let last = s.history.last().unwrap().error;
+    assert!(last < 0.5 * s.history[0].error, "{:?}", s.history);
+}
+
+fn refused(dir: &Path, resp: &Path, want: &str) {
+    let before = snapshot(dir);
+    let e = offline::next(dir, resp, &NextOptions::default()).unwrap_err();
+    assert!(matches!(e, OfflineError::Refused { .. }), "{e}");
+    let msg = e.to_string();
+    assert!(msg.contains(want), "expected '{want}' in: {msg}");
+    assert!(msg.contains(&resp.display().to_string()), "{msg}");
+    assert!(
+        snapshot(dir) == before,
+        "a refused response changed the folder: {msg}"
+    );
+}
+
+fn write(path: &Path, s: &Signals) -> PathBuf {
+    twr_formats::write_signals(path, s).unwrap();
+    path.to_path_buf()
+}
+
+fn with_channel(s: &Signals, c: usize, f: impl Fn(&mut Vec<f64>)) -> Signals {
+    let mut data = s.data().to_vec();
+    f(&mut data[c]);
+    Signals::new(s.fs(), s.names().to_vec(), s.units().to_vec(), data).unwrap()
+}
+
+#[test]
+fn wrong_stale_duplicated_or_clipped_responses_are_refused_and_change_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let (cfg, files) = config("[files]\ndrive_format = \"csv\"\nfull_scale = { a2 = 0.05 }\n");
+    let dir = w.join("s");
+    offline::init(&cfg, &files, w, &dir).unwrap();
+    let good = respond(&dir, w, "csv");
+    let r = twr_formats::read_signals(&good, None).unwrap();
+
+    let mut names = r.names().to_vec();
+    names[0] = "LVDT1".into();
+    let bad = write(&w.join("names.csv"), &r.clone().renamed(names).unwrap());
+    refused(
+        &dir,
+        &bad,
+        "no channel 'a1' (the file has: LVDT1, a2, a1_true, a2_true)",
+    );
+
+    let half = Signals::new(
+        512.0,
+        r.names().to_vec(),
+        r.units().to_vec(),
+        r.data().to_vec(),
+    );
+    let bad = write(&w.join("rate.csv"), &half.unwrap());
+    refused(
+        &dir,
+        &bad,
+        "sample rate 512 Hz, but the drive si/drive.csv it should answer is at 1024 Hz",
+    );
+
+    let bad = write(&w.join("short.csv"), &r.slice(0, r.len() - 1));
+    refused(&dir, &bad, &format!("{} samples", r.len() - 1));
+
+    let mut units = r.units().to_vec();
+    units[1] = "V".into();
+    let volts = Signals::new(r.fs(), r.names().to_vec(), units, r.data().to_vec()).unwrap();
+    let bad = write(&w.join("volts.csv"), &volts);
+    refused(&dir, &bad, "channel 'a2' is in 'V'");
+
+    // A flat top at the channel's peak.
+    let flat = with_channel(&r, 0, |x| {
+        let (i, _) = x.iter().enumerate().fold((0, 0.0f64), |(im, m), (i, v)| {
+            if v.abs() > m {
+                (i, v.abs())
+            } else {
+                (im, m)
+            }
+        });
+        let v = x[i];
+        for y in &mut x[i..i + 6] {
+            *y = v;
+        }
+    });
+    let bad = write(&w.join("flat.csv"), &flat);
+    refused(
+        &dir,
+        &bad,
+        "clipped: channel 'a1' stays at its largest |value|",
+    );
+
+    // At the configured recorder full scale.
+    let big = with_channel(&r, 1, |x| x[100] = 0.06);
+    let bad = write(&w.join("fullscale.csv"), &big);
+    refused(&dir, &bad, "clipped: channel 'a2' sample 100");
+
+    // RPC III counts at the 16-bit limit.
+    let peak = r.channel(0).iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let opts = Rpc3WriteOptions {
+        scales: Some(vec![0.8 * peak / 32767.0, 1e-7, 1e-7, 1e-7]),
+        overflow: OverflowPolicy::Clip,
+        ..Rpc3WriteOptions::default()
+    };
+    let f = rpc3::Rpc3File::from_signals(&r, &opts).unwrap();
+    assert!(f.clipped[0] > 0);
+    let bad = w.join("clip.rsp");
+    rpc3::write_rpc3(&bad, &f).unwrap();
+    refused(&dir, &bad, "is at the 16-bit limit");
+
+    // The drive file changed after twr wrote it.
+    let drive = dir.join("si/drive.csv");
+    let keep = std::fs::read(&drive).unwrap();
+    let mut changed = keep.clone();
+    let last = changed.len() - 2;
+    changed[last] = if changed[last] == b'1' { b'2' } else { b'1' };
+    std::fs::write(&drive, &changed).unwrap();
+    refused(&dir, &good, "was changed since twr wrote it");
+    std::fs::write(&drive, &keep).unwrap();
+    // Restoring the bytes is not enough for the time check: the drive is newer now.
+    refused(&dir, &good, "stale: last modified");
+    let out = offline::next(
+        &dir,
+        &good,
+        &NextOptions {
+            ignore_time: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(out.accepted, Play::Si { pass: 0 });
+    assert_eq!(out.next.as_ref().unwrap().play, Play::Update { number: 1 });
+
+    // Update 1: the SI response again is refused (length), then a good one.
+    refused(&dir, &good, "samples");
+    let u1 = respond(&dir, w, "csv");
+    offline::next(&dir, &u1, &NextOptions::default()).unwrap();
+    // Update 2: update 1's response again is a duplicate; a copy of it too.
+    refused(
+        &dir,
+        &u1,
+        "duplicate: byte-identical to the response accepted for update 1",
+    );
+    let copy = w.join("copy.csv");
+    std::fs::copy(&u1, &copy).unwrap();
+    refused(&dir, &copy, "duplicate");
+    // A response recorded before the drive it should answer was written is stale.
+    let u2 = respond(&dir, w, "csv");
+    let old = std::time::SystemTime::now() - std::time::Duration::from_secs(3600);
+    std::fs::File::options()
+        .write(true)
+        .open(&u2)
+        .unwrap()
+        .set_modified(old)
+        .unwrap();
+    refused(
+        &dir,
+        &u2,
+        "before the drive update_002/drive.csv it should answer was written",
+    );
+    let u2 = respond(&dir, w, "csv");
+    let out = offline::next(&dir, &u2, &NextOptions::default()).unwrap();
+    assert_eq!(out.record.unwrap().number, 2);
+    let st = offline::read_state(&dir).unwrap();
+    assert_eq!(st.accepted.len(), 3);
+    assert_eq!(st.accepted[2].stored, "update_002/recorded.csv");
+}
+
+#[test]
+fn a_step_interrupted_anywhere_leaves_the_folder_before_or_after_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let (cfg, files) = config("[files]\ndrive_format = \"csv\"\n");
+    let clean = w.join("clean");
+    offline::init(&cfg, &files, w, &clean).unwrap();
+    drive_all(&clean, &w.join("."), "csv");
+    let reference = summary(&clean);
+
+    let dir = w.join("s");
+    let work = w.join("work");
+    std::fs::create_dir(&work).unwrap();
+    offline::init(&cfg, &files, w, &dir).unwrap();
+    let mut k = 0;
+    while offline::read_state(&dir).unwrap().awaiting.is_some() {
+        let r = respond(&dir, &work, "csv");
+        let before = snapshot(&dir);
+        // Fails before the commit: everything is as before once recovered.
+        let e = offline::next(
+            &dir,
+            &r,
+            &NextOptions {
+                fail: Some(FailPoint::BeforeCommit),
+                ..Default::default()
+            },
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("simulated failure"), "{e}");
+        let st = offline::status(&dir).unwrap();
+        assert!(st.recovered.unwrap().contains("discarded"));
+        assert!(snapshot(&dir) == before);
+        // Fails after some files were moved: the next command completes the step.
+        let e = offline::next(
+            &dir,
+            &r,
+            &NextOptions {
+                fail: Some(FailPoint::AfterMoves(1 + k % 3)),
+                ..Default::default()
+            },
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("simulated failure"), "{e}");
+        assert!(
+            offline::read_state(&dir).unwrap()
+                == serde_json::from_slice(&before["offline.json"]).unwrap()
+        );
+        let st = offline::status(&dir).unwrap();
+        assert!(st.recovered.unwrap().contains("completed"));
+        assert!(!dir.join(offline::STAGING).exists());
+        k += 1;
+    }
+    assert_eq!(k, 6);
+    assert_eq!(summary(&dir).history, reference.history);
+}
+
+#[test]
+fn init_refuses_a_used_folder_and_bad_file_settings() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (cfg, files) = config("");
+    assert_eq!(files.drive_format, "drv");
+    let dir = tmp.path().join("s");
+    offline::init(&cfg, &files, tmp.path(), &dir).unwrap();
+    let e = offline::init(&cfg, &files, tmp.path(), &dir).unwrap_err();
+    assert!(e.to_string().contains("is not empty"), "{e}");
+    let (_, bad) = config("[files]\ndrive_units = \"V\"\n");
+    let e = offline::init(&cfg, &bad, tmp.path(), &tmp.path().join("t")).unwrap_err();
+    assert!(e.to_string().contains("files.drive_units = 'V'"), "{e}");
+    assert!(!tmp.path().join("t").exists());
+}

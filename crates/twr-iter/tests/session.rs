@@ -1,0 +1,214 @@
+//! Session folders: layout, configuration errors, and resume equivalence.
+
+mod common;
+
+use common::LinearRig;
+use twr_core::{Rig, Signals};
+use twr_iter::run::FnPlayer;
+use twr_iter::session::{self, RunConfig, SessionOptions};
+use twr_iter::{IterError, PlayId, Strategy};
+
+/// A noisy linear rig whose noise depends only on the play (as the virtual rig's does).
+fn player() -> FnPlayer<impl FnMut(PlayId, &Signals) -> Result<Signals, IterError>> {
+    FnPlayer(|id: PlayId, d: &Signals| {
+        let mut r = LinearRig::coupled();
+        r.noise_rms = 2e-6;
+        r.eps = [0.01, -0.01];
+        r.plays = id.index() as usize;
+        Ok(r.play(d)?)
+    })
+}
+
+fn config(strategy: Strategy) -> RunConfig {
+    let text = format!(
+        r#"
+strategy = "{}"
+seed = 3
+[target]
+builtin = "sine"
+[si]
+averages = 12
+[iteration]
+updates = 5
+"#,
+        strategy.name()
+    );
+    RunConfig::from_toml_str(&text, "test.toml").unwrap()
+}
+
+fn files(dir: &std::path::Path) -> Vec<String> {
+    let mut v: Vec<String> = walk(dir)
+        .into_iter()
+        .map(|p| p.strip_prefix(dir).unwrap().display().to_string())
+        .collect();
+    v.sort();
+    v
+}
+
+fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}
+
+#[test]
+fn a_session_writes_its_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = config(Strategy::Modal);
+    let (out, summary) = session::run_session(
+        &cfg,
+        tmp.path(),
+        tmp.path(),
+        &mut player(),
+        &SessionOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(summary.status, "stopped");
+    assert_eq!(summary.updates, 5);
+    assert_eq!(out.state.progress.history.len(), 5);
+    let f = files(tmp.path());
+    for want in [
+        "config.toml",
+        "target.csv",
+        "frf.json",
+        "summary.json",
+        "si/drive.csv",
+        "si/response.csv",
+        "si/report.json",
+        "update_001/drive.csv",
+        "update_001/drive_dofs.csv",
+        "update_001/state.json",
+        "update_001/response.csv",
+        "update_001/metrics.json",
+        "update_005/metrics.json",
+    ] {
+        assert!(f.contains(&want.to_string()), "{want} missing from {f:?}");
+    }
+    assert!(!f.iter().any(|n| n.contains(".tmp")), "{f:?}");
+    // The configuration as used parses back to the same configuration.
+    let back = RunConfig::load(&tmp.path().join("config.toml")).unwrap();
+    assert_eq!(back, cfg);
+    let m: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(tmp.path().join("update_005/metrics.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(m["number"], 5);
+    assert!(m["errors"]["Z"].as_f64().unwrap() < 0.05);
+}
+
+#[test]
+fn unknown_keys_and_bad_values_are_named() {
+    let e = RunConfig::from_toml_str("strategy = \"modal\"\n[iteration]\nc3 = 1\n", "x.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("x.toml") && e.contains("c3"), "{e}");
+    let e = RunConfig::from_toml_str("strategy = \"sideways\"\n", "x.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("sideways") && e.contains("two-stage"), "{e}");
+    let cfg = RunConfig::from_toml_str("[target]\nbuiltin = \"gravel\"\n", "x.toml").unwrap();
+    let e = cfg
+        .load_target(std::path::Path::new("."))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("gravel") && e.contains("sine, road"), "{e}");
+}
+
+#[test]
+fn resume_gives_the_same_result_as_an_uninterrupted_run() {
+    for strategy in [Strategy::TwoStage, Strategy::Nonmodal] {
+        let a = tempfile::tempdir().unwrap();
+        let b = tempfile::tempdir().unwrap();
+        let cfg = config(strategy);
+        let (_, full) = session::run_session(
+            &cfg,
+            a.path(),
+            a.path(),
+            &mut player(),
+            &SessionOptions::default(),
+        )
+        .unwrap();
+        // Interrupted after 3 updates, then resumed (twice: once to 4, once to the end).
+        let (_, part) = session::run_session(
+            &cfg,
+            b.path(),
+            b.path(),
+            &mut player(),
+            &SessionOptions {
+                stop_after: Some(3),
+            },
+        )
+        .unwrap();
+        assert_eq!(part.status, "running");
+        assert_eq!(part.updates, 3);
+        let (_, mid) = session::resume_session(
+            b.path(),
+            &mut player(),
+            &SessionOptions {
+                stop_after: Some(4),
+            },
+        )
+        .unwrap();
+        assert_eq!(mid.updates, 4);
+        let (_, resumed) =
+            session::resume_session(b.path(), &mut player(), &SessionOptions::default()).unwrap();
+        assert_eq!(resumed.status, "stopped");
+        assert_eq!(resumed.history, full.history, "{strategy}");
+        assert_eq!(resumed.best, full.best);
+        let last = full.updates;
+        let d = |dir: &std::path::Path| {
+            std::fs::read_to_string(session::update_dir(dir, last).join("drive.csv")).unwrap()
+        };
+        assert_eq!(d(a.path()), d(b.path()));
+        // Resuming a finished session changes nothing.
+        let (_, again) =
+            session::resume_session(b.path(), &mut player(), &SessionOptions::default()).unwrap();
+        assert_eq!(again.history, full.history);
+    }
+}
+
+#[test]
+fn resume_replays_a_proposed_drive_whose_response_was_lost() {
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    let cfg = config(Strategy::ModalZ);
+    let (_, full) = session::run_session(
+        &cfg,
+        a.path(),
+        a.path(),
+        &mut player(),
+        &SessionOptions::default(),
+    )
+    .unwrap();
+    let (_, _) = session::run_session(
+        &cfg,
+        b.path(),
+        b.path(),
+        &mut player(),
+        &SessionOptions {
+            stop_after: Some(2),
+        },
+    )
+    .unwrap();
+    // Simulate a crash after update 3 was proposed and written but before its response.
+    let (_, _) = session::resume_session(
+        b.path(),
+        &mut player(),
+        &SessionOptions {
+            stop_after: Some(3),
+        },
+    )
+    .unwrap();
+    std::fs::remove_file(session::update_dir(b.path(), 3).join("response.csv")).unwrap();
+    std::fs::remove_file(session::update_dir(b.path(), 3).join("metrics.json")).unwrap();
+    let (_, resumed) =
+        session::resume_session(b.path(), &mut player(), &SessionOptions::default()).unwrap();
+    assert_eq!(resumed.history, full.history);
+}
