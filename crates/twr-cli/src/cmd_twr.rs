@@ -11,6 +11,9 @@ use twr_iter::study::{self, StudyConfig, StudyResult, CONDITIONS};
 use twr_iter::{IterError, PlayId, Strategy};
 use twr_rig::{RigParams, VirtualRig};
 
+use crate::common::check_output;
+use crate::progress::{self, SessionProgress};
+
 /// Arguments of `twr run`.
 #[derive(Debug, Args)]
 pub struct RunArgs {
@@ -26,6 +29,9 @@ pub struct RunArgs {
     /// Stop (resumably) after this update.
     #[arg(long, value_name = "N")]
     pub stop_after: Option<usize>,
+    /// Write into the session folder even if it already holds files.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Arguments of `twr demo`.
@@ -40,6 +46,9 @@ pub struct DemoArgs {
     /// Switch the rig's sensor and hydraulic noise on (MODEL.md levels).
     #[arg(long)]
     pub noise: bool,
+    /// Write into the session folder even if it already holds files.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Arguments of `twr study paper`.
@@ -57,6 +66,12 @@ pub struct StudyPaperArgs {
     /// Only this target (`sine` or `road`).
     #[arg(long)]
     pub target: Option<String>,
+    /// Write an HTML report with the paper-style bar charts to this file.
+    #[arg(long, value_name = "FILE")]
+    pub report: Option<PathBuf>,
+    /// Overwrite the JSON and report files if they exist.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// A player on the virtual rig: the rig's noise of play `id` is drawn from stream
@@ -148,8 +163,12 @@ pub fn run(args: RunArgs) -> Result<()> {
         // `twr run` stored absolute paths in the session's config.toml.
         let params = rig_params(&cfg.rig, dir)?;
         let mut player = virtual_player(params, cfg.seed)?;
-        let (_, s) = session::resume_session(dir, player.as_mut(), &opts)?;
+        let mut progress = SessionProgress::new();
+        let (_, s) =
+            session::resume_session_observed(dir, player.as_mut(), &opts, &mut progress)?;
+        progress.finish();
         println!("resumed session {}", dir.display());
+        write_report(dir);
         s
     } else {
         let Some(path) = &args.config else {
@@ -174,10 +193,15 @@ pub fn run(args: RunArgs) -> Result<()> {
                 .unwrap_or_else(|| "twr".into());
             base.join(format!("{stem}-session"))
         });
+        check_session_dir(&out, args.force)?;
         let params = rig_params(&cfg.rig, &base)?;
         let mut player = virtual_player(params, cfg.seed)?;
-        let (_, s) = session::run_session(&cfg, &base, &out, player.as_mut(), &opts)?;
+        let mut progress = SessionProgress::new();
+        let (_, s) =
+            session::run_session_observed(&cfg, &base, &out, player.as_mut(), &opts, &mut progress)?;
+        progress.finish();
         println!("session written to {}", out.display());
+        write_report(&out);
         s
     };
     print_history(&summary);
@@ -191,21 +215,26 @@ pub fn demo(args: DemoArgs) -> Result<()> {
         ..RunConfig::default()
     };
     cfg.rig.noise = Some(args.noise);
+    check_session_dir(&args.out, args.force)?;
     let params = rig_params(&cfg.rig, Path::new("."))?;
     let mut player = virtual_player(params, cfg.seed)?;
     println!(
         "twr demo: strategy {}, rig preset F (CG offset 5 %), road target (ISO 8608 class A, 1.6 mm rms, 60 s)",
         cfg.strategy
     );
-    let (_, s) = session::run_session(
+    let mut progress = SessionProgress::new();
+    let (_, s) = session::run_session_observed(
         &cfg,
         Path::new("."),
         &args.out,
         player.as_mut(),
         &SessionOptions::default(),
+        &mut progress,
     )?;
+    progress.finish();
     print_history(&s);
     println!("session written to {}", args.out.display());
+    write_report(&args.out);
     Ok(())
 }
 
@@ -246,6 +275,9 @@ pub fn print_study_table(r: &StudyResult, target: &str, title: &str) {
 
 /// `twr study paper [--json FILE]`.
 pub fn study_paper(args: StudyPaperArgs) -> Result<()> {
+    for p in [&args.json, &args.report].into_iter().flatten() {
+        check_output(p, args.force)?;
+    }
     let mut cfg = StudyConfig::default();
     cfg.engine.seed = args.seed;
     let mut cases = study::paper_cases();
@@ -258,11 +290,22 @@ pub fn study_paper(args: StudyPaperArgs) -> Result<()> {
     let noise = args.noise;
     let seed = args.seed;
     let t0 = std::time::Instant::now();
-    let r = study::run_study(&cases, &cfg, |cond| {
-        let mut p = RigParams::preset(cond).map_err(|e| IterError::Config(e.to_string()))?;
-        p.noise = noise;
-        virtual_player(p, seed).map_err(|e| IterError::Config(e.to_string()))
-    })?;
+    let pb = progress::bar(cases.len() as u64, "study");
+    let r = study::run_study_with(
+        &cases,
+        &cfg,
+        |cond| {
+            let mut p = RigParams::preset(cond).map_err(|e| IterError::Config(e.to_string()))?;
+            p.noise = noise;
+            virtual_player(p, seed).map_err(|e| IterError::Config(e.to_string()))
+        },
+        |c| {
+            tracing::info!(target = %c.target, condition = %c.condition, strategy = %c.strategy, "case done");
+            pb.set_message(format!("{} {} {}", c.target, c.condition, c.strategy));
+            pb.inc(1);
+        },
+    )?;
+    pb.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
     if args.target.as_deref() != Some("road") {
         print_study_table(
@@ -289,5 +332,35 @@ pub fn study_paper(args: StudyPaperArgs) -> Result<()> {
             .with_context(|| format!("writing {}", path.display()))?;
         println!("results written to {}", path.display());
     }
+    if let Some(path) = &args.report {
+        let value = serde_json::to_value(&r)?;
+        twr_report::write_study_report(&value, path)
+            .with_context(|| format!("writing the study report {}", path.display()))?;
+        println!("report written to {}", path.display());
+    }
     Ok(())
+}
+
+/// Refuses to write a session into a folder that already holds files, unless
+/// `--force`: an earlier session is never overwritten without being asked.
+fn check_session_dir(dir: &Path, force: bool) -> Result<()> {
+    let occupied = std::fs::read_dir(dir)
+        .map(|mut d| d.next().is_some())
+        .unwrap_or(false);
+    if occupied && !force {
+        bail!(
+            "{} already holds files; choose another --out, or pass --force to write into it",
+            dir.display()
+        );
+    }
+    Ok(())
+}
+
+/// Writes the session's HTML report; a report failure is reported but does not fail
+/// the run whose results are already on disk.
+fn write_report(dir: &Path) {
+    match twr_report::write_session_report(dir, &twr_report::SessionOptions::default(), None) {
+        Ok(p) => println!("report written to {}", p.display()),
+        Err(e) => eprintln!("warning: the report of {} could not be written: {e}", dir.display()),
+    }
 }

@@ -6,6 +6,7 @@ mod cmd_report;
 mod cmd_rig;
 mod cmd_twr;
 mod common;
+mod progress;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -89,6 +90,7 @@ fn init_logging(quiet: bool, verbose: u8) {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     init_logging(cli.quiet, cli.verbose);
+    progress::set_quiet(cli.quiet);
     let result = match cli.command {
         Command::Demo(a) => cmd_twr::demo(a),
         Command::Run(a) => cmd_twr::run(a),

@@ -24,6 +24,15 @@ pub fn write_atomic<E>(
         fill(&mut w).map_err(AtomicError::Fill)?;
         w.flush().map_err(AtomicError::Io)?;
     }
+    // Temporary files are created private (0600); a result file is an ordinary
+    // file, readable like any other the user writes.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        tmp.as_file()
+            .set_permissions(std::fs::Permissions::from_mode(0o644))
+            .map_err(AtomicError::Io)?;
+    }
     tmp.as_file().sync_all().map_err(AtomicError::Io)?;
     tmp.persist(path).map_err(|e| AtomicError::Io(e.error))?;
     Ok(())
@@ -61,5 +70,11 @@ mod tests {
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
         write_bytes_atomic(&p, b"new").unwrap();
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "new");
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let mode = std::fs::metadata(&p).unwrap().permissions().mode() & 0o777;
+            assert_eq!(mode, 0o644);
+        }
     }
 }

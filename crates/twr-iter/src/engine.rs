@@ -286,16 +286,9 @@ fn normalisers(target: &Signals) -> Vec<f64> {
         .collect()
 }
 
+/// Relative rms error against a normaliser: the one definition in twr-core.
 fn rel_error(t: &[f64], r: &[f64], norm: f64) -> f64 {
-    let d: f64 = t.iter().zip(r).map(|(a, b)| (a - b) * (a - b)).sum::<f64>();
-    let e = (d / t.len().max(1) as f64).sqrt();
-    if norm > 0.0 {
-        e / norm
-    } else if e == 0.0 {
-        0.0
-    } else {
-        f64::INFINITY
-    }
+    twr_core::metrics::relative_rms_error_ref(t, r, norm)
 }
 
 impl Engine {

@@ -86,6 +86,38 @@ pub trait Observer {
 pub struct Quiet;
 impl Observer for Quiet {}
 
+/// Two observers, called in turn (the first's error wins); the run breaks if either
+/// asks to. Used to add a progress display to a session's own persistence.
+pub struct Tee<'a>(pub &'a mut dyn Observer, pub &'a mut dyn Observer);
+
+impl Observer for Tee<'_> {
+    fn si(&mut self, pass: usize, drive: &Signals, response: &Signals) -> Result<(), IterError> {
+        self.0.si(pass, drive, response)?;
+        self.1.si(pass, drive, response)
+    }
+    fn identified(&mut self, frf: &Frf, report: &SiReport) -> Result<(), IterError> {
+        self.0.identified(frf, report)?;
+        self.1.identified(frf, report)
+    }
+    fn proposed(&mut self, state: &State, drive: &Signals) -> Result<(), IterError> {
+        self.0.proposed(state, drive)?;
+        self.1.proposed(state, drive)
+    }
+    fn played(&mut self, state: &State, response: &Signals) -> Result<(), IterError> {
+        self.0.played(state, response)?;
+        self.1.played(state, response)
+    }
+    fn stepped(&mut self, state: &State) -> Result<ControlFlow<()>, IterError> {
+        let a = self.0.stepped(state)?;
+        let b = self.1.stepped(state)?;
+        Ok(if a.is_break() || b.is_break() {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        })
+    }
+}
+
 /// What a run produced.
 #[derive(Debug, Clone)]
 pub struct Outcome {

@@ -438,6 +438,19 @@ pub fn run_session(
     player: &mut dyn Player,
     opts: &SessionOptions,
 ) -> Result<(run::Outcome, Summary), IterError> {
+    run_session_observed(cfg, base, dir, player, opts, &mut run::Quiet)
+}
+
+/// [`run_session`] with one more observer (e.g. a progress display) beside the
+/// session's own persistence.
+pub fn run_session_observed(
+    cfg: &RunConfig,
+    base: &Path,
+    dir: &Path,
+    player: &mut dyn Player,
+    opts: &SessionOptions,
+    extra: &mut dyn Observer,
+) -> Result<(run::Outcome, Summary), IterError> {
     mkdir(dir)?;
     let target = cfg.load_target(base)?;
     let text = toml::to_string(cfg).map_err(|e| io_err(&dir.join("config.toml"), e))?;
@@ -452,7 +465,7 @@ pub fn run_session(
         report: None,
         stop_after: opts.stop_after,
     };
-    let out = run::run(&engine, player, &mut w)?;
+    let out = run::run(&engine, player, &mut run::Tee(&mut w, extra))?;
     finish(&w, out)
 }
 
@@ -467,6 +480,16 @@ pub fn resume_session(
     player: &mut dyn Player,
     opts: &SessionOptions,
 ) -> Result<(run::Outcome, Summary), IterError> {
+    resume_session_observed(dir, player, opts, &mut run::Quiet)
+}
+
+/// [`resume_session`] with one more observer beside the session's persistence.
+pub fn resume_session_observed(
+    dir: &Path,
+    player: &mut dyn Player,
+    opts: &SessionOptions,
+    extra: &mut dyn Observer,
+) -> Result<(run::Outcome, Summary), IterError> {
     let cfg = RunConfig::load(&dir.join("config.toml"))?;
     let target = read_sig(&dir.join("target.csv"))?;
     let engine = cfg.engine(&target)?;
@@ -480,7 +503,7 @@ pub fn resume_session(
             report: None,
             stop_after: opts.stop_after,
         };
-        let out = run::run(&engine, player, &mut w)?;
+        let out = run::run(&engine, player, &mut run::Tee(&mut w, &mut *extra))?;
         return finish(&w, out);
     }
     let frf = read_json::<FrfFile>(&frf_path)?.to_frf()?;
@@ -501,7 +524,15 @@ pub fn resume_session(
     if last == 0 {
         let (state, action) = engine.start(&inv)?;
         let out = run::iterate(
-            &engine, &inv, frf, report, state, action, None, player, &mut w,
+            &engine,
+            &inv,
+            frf,
+            report,
+            state,
+            action,
+            None,
+            player,
+            &mut run::Tee(&mut w, &mut *extra),
         )?;
         return finish(&w, out);
     }
@@ -552,7 +583,7 @@ pub fn resume_session(
         action,
         last_response,
         player,
-        &mut w,
+        &mut run::Tee(&mut w, extra),
     )?;
     finish(&w, out)
 }

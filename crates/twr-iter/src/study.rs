@@ -224,6 +224,21 @@ pub fn run_study<F>(
 where
     F: Fn(&str) -> Result<Box<dyn Player>, IterError> + Sync,
 {
+    run_study_with(cases, cfg, make_player, |_| {})
+}
+
+/// [`run_study`], calling `done` as each case finishes (in completion order, from the
+/// worker threads: e.g. to advance a progress bar).
+pub fn run_study_with<F, D>(
+    cases: &[Case],
+    cfg: &StudyConfig,
+    make_player: F,
+    done: D,
+) -> Result<StudyResult, IterError>
+where
+    F: Fn(&str) -> Result<Box<dyn Player>, IterError> + Sync,
+    D: Fn(&CaseResult) + Sync,
+{
     let mut tgts = Vec::new();
     for t in TARGETS {
         if cases.iter().any(|c| c.target == t) {
@@ -239,12 +254,14 @@ where
                 .map(|(_, s)| s)
                 .ok_or_else(|| IterError::Config(format!("unknown target '{}'", c.target)))?;
             let mut p = make_player(&c.condition)?;
-            run_case(c, cfg, t, p.as_mut()).map_err(|e| {
+            let r = run_case(c, cfg, t, p.as_mut()).map_err(|e| {
                 IterError::Numerics(format!(
                     "case {} {} {}: {e}",
                     c.target, c.condition, c.strategy
                 ))
-            })
+            })?;
+            done(&r);
+            Ok(r)
         })
         .collect();
     Ok(StudyResult { cases: results? })
