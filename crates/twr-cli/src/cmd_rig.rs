@@ -37,6 +37,11 @@ pub struct SimulateArgs {
     /// Switch the sensor and hydraulic noise on (the presets have it off).
     #[arg(long)]
     pub noise: bool,
+    /// Which play of the seed's noise sequence this is (each play of a rig draws
+    /// fresh noise). `twr run` numbers its plays 0 for the identification, 1 for a
+    /// refinement and 100 + n for update n: pass the same to reproduce a noisy run.
+    #[arg(long, default_value_t = 0)]
+    pub play: u64,
     /// Overwrite the output if it exists.
     #[arg(long)]
     pub force: bool,
@@ -82,6 +87,7 @@ pub fn simulate(args: &SimulateArgs) -> Result<()> {
         params.noise = true;
     }
     let mut rig = VirtualRig::new(params, args.seed)?;
+    rig.set_plays(args.play);
     let drive = twr_formats::read_signals(&args.drive, args.fs)?;
     let response = rig
         .play(&drive)

@@ -4,6 +4,7 @@ mod cmd_core;
 mod cmd_files;
 mod cmd_report;
 mod cmd_rig;
+mod cmd_session;
 mod cmd_twr;
 mod common;
 mod progress;
@@ -37,6 +38,10 @@ enum Command {
     Demo(cmd_twr::DemoArgs),
     /// A TWR session (identification and iteration) as configured in a TOML file.
     Run(cmd_twr::RunArgs),
+    /// Offline iteration through files: a real rig whose controller plays the drive
+    /// files twr writes (init, then next with each measured response; status).
+    #[command(subcommand)]
+    Session(cmd_session::SessionCommand),
     /// Parameter studies.
     #[command(subcommand)]
     Study(StudyCommand),
@@ -94,6 +99,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Demo(a) => cmd_twr::demo(a),
         Command::Run(a) => cmd_twr::run(a),
+        Command::Session(c) => cmd_session::run(c),
         Command::Study(StudyCommand::Paper(a)) => cmd_twr::study_paper(a),
         Command::Simulate(a) => cmd_rig::simulate(&a),
         Command::Rig(RigCommand::Info(a)) => cmd_rig::rig_info(&a),

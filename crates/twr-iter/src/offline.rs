@@ -716,6 +716,8 @@ fn summary_bytes(strategy: &str, report: &SiReport, p: &Progress) -> Result<Vec<
     json_bytes(&s, "summary.json")
 }
 
+use crate::run::check_si_limits;
+
 /// Starts an offline session in `dir` (which must not exist, or be empty): writes the
 /// configuration as used, the target, the control space and the identification drive.
 /// `base`: folder of the configuration file (relative target and rig paths).
@@ -741,6 +743,7 @@ pub fn init(
     let target = cfg.load_target(base)?;
     let engine = engine_for(cfg, &target, &[])?;
     let drive = engine.si_drive()?;
+    check_si_limits(&engine, &drive)?;
     let mut out = StepFiles::default();
     let text = toml::to_string(cfg).map_err(|e| io_err(&dir.join("config.toml"), e))?;
     out.add("config.toml", text.into_bytes());
@@ -1099,6 +1102,7 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
             let inv = engine.inverse(&frf)?;
             if pass == 0 && cfg.si.refine {
                 let d = engine.refine_drive(&inv)?;
+                check_si_limits(&engine, &d)?;
                 let p = stage_drive(
                     &mut out,
                     &files,

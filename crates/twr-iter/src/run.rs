@@ -139,8 +139,8 @@ impl Outcome {
 }
 
 /// SI drives are checked against the drive limits too: one over a limit is not played
-/// (lower `si.level`).
-fn check_si_limits(engine: &Engine, drive: &Signals) -> Result<(), IterError> {
+/// (lower `si.level`). Shared by in-process runs and offline sessions.
+pub fn check_si_limits(engine: &Engine, drive: &Signals) -> Result<(), IterError> {
     let v = engine.config().limits.check(drive);
     if v.is_empty() {
         return Ok(());

@@ -200,6 +200,19 @@ impl RunConfig {
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
+    /// The same configuration with its defaulted choices written out (preset `F`, the
+    /// built-in road), so a session's `config.toml` says what ran.
+    pub fn explicit(&self) -> RunConfig {
+        let mut c = self.clone();
+        if c.rig.preset.is_none() && c.rig.file.is_none() {
+            c.rig.preset = Some("F".into());
+        }
+        if c.target.builtin.is_none() && c.target.file.is_none() {
+            c.target.builtin = Some("road".into());
+        }
+        c
+    }
+
     /// The engine settings.
     pub fn engine_config(&self) -> EngineConfig {
         EngineConfig {
@@ -453,7 +466,8 @@ pub fn run_session_observed(
 ) -> Result<(run::Outcome, Summary), IterError> {
     mkdir(dir)?;
     let target = cfg.load_target(base)?;
-    let text = toml::to_string(cfg).map_err(|e| io_err(&dir.join("config.toml"), e))?;
+    let text = toml::to_string(&cfg.explicit())
+        .map_err(|e| io_err(&dir.join("config.toml"), e))?;
     twr_formats::atomic::write_bytes_atomic(&dir.join("config.toml"), text.as_bytes())
         .map_err(|e| io_err(&dir.join("config.toml"), e))?;
     write_sig(&dir.join("target.csv"), &target)?;

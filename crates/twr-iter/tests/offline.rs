@@ -415,8 +415,60 @@ fn init_refuses_a_used_folder_and_bad_file_settings() {
     offline::init(&cfg, &files, tmp.path(), &dir).unwrap();
     let e = offline::init(&cfg, &files, tmp.path(), &dir).unwrap_err();
     assert!(e.to_string().contains("is not empty"), "{e}");
+    let (tight, _) = config("[limits]\ndisplacement = 1e-4\n");
+    let e = offline::init(&tight, &files, tmp.path(), &tmp.path().join("u")).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("the SI drive was not played: drive channel 'a1' displacement"),
+        "{e}"
+    );
+    assert!(!tmp.path().join("u").exists());
     let (_, bad) = config("[files]\ndrive_units = \"V\"\n");
     let e = offline::init(&cfg, &bad, tmp.path(), &tmp.path().join("t")).unwrap_err();
     assert!(e.to_string().contains("files.drive_units = 'V'"), "{e}");
     assert!(!tmp.path().join("t").exists());
+}
+
+#[test]
+fn a_refinement_pass_and_a_limit_stop_are_steps_like_in_a_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (name, si, extra, steps) in [
+        ("refine", "refine = true\n", "", 2 + 5),
+        (
+            "limit",
+            "level = 5e-5\n",
+            "[limits]\ndisplacement = 5e-4\n",
+            1,
+        ),
+    ] {
+        let text = format!(
+            "{}{extra}[files]\ndrive_format = \"csv\"\n",
+            CONFIG.replace("averages = 12\n", &format!("averages = 12\n{si}"))
+        );
+        let (cfg, files) = offline::config_from_str(&text, name).unwrap();
+        let reference = run_reference(&cfg, &tmp.path().join(format!("{name}-run")));
+        let dir = tmp.path().join(name);
+        offline::init(&cfg, &files, tmp.path(), &dir).unwrap();
+        assert_eq!(drive_all(&dir, tmp.path(), "csv"), steps, "{name}");
+        let s = summary(&dir);
+        assert_eq!(s.history, reference.history, "{name}");
+        assert_eq!(s.stop, reference.stop, "{name}");
+        let st = offline::status(&dir).unwrap();
+        assert_eq!(st.phase, "stopped");
+        if name == "refine" {
+            assert!(dir.join("si/drive_refine1.csv").is_file());
+            assert!(dir.join("si/response_refine1.csv").is_file());
+            assert_eq!(
+                std::fs::read(tmp.path().join("refine-run/frf.json")).unwrap(),
+                std::fs::read(dir.join("frf.json")).unwrap()
+            );
+        } else {
+            assert!(
+                matches!(s.stop, Some(twr_iter::StopReason::Limit { update: 1, .. })),
+                "{:?}",
+                s.stop
+            );
+            assert!(s.history.is_empty());
+        }
+    }
 }

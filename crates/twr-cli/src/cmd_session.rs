@@ -1,0 +1,280 @@
+//! `twr session init | next | status`: offline iteration through files, for a rig whose
+//! controller (MTS, Instron, Servotest, Moog, ...) plays drive files and records
+//! response files. The engine is the one of `twr run`; the session folder holds its
+//! state between steps (see the twr-iter `offline` documentation).
+//!
+//! This module uses only library crates (no other module of the binary), so the
+//! integration tests can compile it on its own.
+
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+use std::path::{Path, PathBuf};
+use twr_iter::offline::{self, FilesConfig, NextOptions, PendingDrive, StatusReport};
+
+/// The `twr session` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum SessionCommand {
+    /// Start an offline session: write the identification drive file and say what to
+    /// play and record.
+    Init(InitArgs),
+    /// Take the measured response to the drive awaiting one, check it, run one engine
+    /// step and write the next drive and the metrics.
+    Next(NextArgs),
+    /// Show the phase, the error per update and the drive's margin to its limits.
+    Status(StatusArgs),
+}
+
+/// Arguments of `twr session init`.
+#[derive(Debug, Args)]
+pub struct InitArgs {
+    /// The configuration: a `twr run` configuration (TOML) with an optional `[files]`
+    /// section (drive_format, rpc_data, drive_units, drive_channels, response_channels,
+    /// full_scale, clip_run).
+    pub config: PathBuf,
+    /// The session folder to create (must not exist, or be empty).
+    pub dir: PathBuf,
+    /// Kind of the drive files: drv, rsp, tim (RPC III) or csv; overrides
+    /// `[files].drive_format` (default drv).
+    #[arg(long)]
+    pub format: Option<String>,
+    /// Unit of the drive files (m, mm, ...); overrides `[files].drive_units` (default m).
+    #[arg(long)]
+    pub drive_units: Option<String>,
+}
+
+/// Arguments of `twr session next`.
+#[derive(Debug, Args)]
+pub struct NextArgs {
+    /// The session folder.
+    pub dir: PathBuf,
+    /// The response recorded while the awaited drive was played (.rsp, .tim, .drv, .csv).
+    #[arg(long, value_name = "FILE")]
+    pub response: PathBuf,
+    /// Accept a response file last modified before its drive was written.
+    #[arg(long)]
+    pub ignore_time: bool,
+}
+
+/// Arguments of `twr session status`.
+#[derive(Debug, Args)]
+pub struct StatusArgs {
+    /// The session folder.
+    pub dir: PathBuf,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs a `twr session` subcommand.
+pub fn run(cmd: SessionCommand) -> Result<()> {
+    match cmd {
+        SessionCommand::Init(a) => init(&a),
+        SessionCommand::Next(a) => next(&a),
+        SessionCommand::Status(a) => status(&a),
+    }
+}
+
+fn pct(x: f64) -> String {
+    if x.is_finite() {
+        format!("{:.3}", 100.0 * x)
+    } else {
+        "-".into()
+    }
+}
+
+/// Recorder channel names for engine channels (through `[files].response_channels`).
+fn recorder_names(files: &FilesConfig, engine: &[String]) -> Vec<String> {
+    engine
+        .iter()
+        .map(|c| {
+            files
+                .response_channels
+                .iter()
+                .find(|(_, v)| *v == c)
+                .map_or(c.clone(), |(k, _)| k.clone())
+        })
+        .collect()
+}
+
+fn print_play(dir: &Path, files: &FilesConfig, p: &PendingDrive) {
+    let units = files.drive_units.trim();
+    println!(
+        "play:   {}  ({}: channels {} in {units}, {} Hz, {} samples, {:.3} s)",
+        dir.join(&p.file).display(),
+        p.play,
+        p.channels.join(", "),
+        p.fs,
+        p.samples,
+        p.samples as f64 / p.fs
+    );
+    println!(
+        "record: channels {} at {} Hz, {} samples, into an RPC III or CSV file",
+        recorder_names(files, &p.record).join(", "),
+        p.fs,
+        p.samples
+    );
+    println!("then:   twr session next {} --response FILE", dir.display());
+}
+
+/// `twr session init CONFIG.toml DIR`.
+pub fn init(a: &InitArgs) -> Result<()> {
+    let (cfg, mut files) = offline::load_config(&a.config)?;
+    if let Some(f) = &a.format {
+        files.drive_format = f.trim_start_matches('.').to_ascii_lowercase();
+    }
+    if let Some(u) = &a.drive_units {
+        files.drive_units = u.clone();
+    }
+    let base = a.config.parent().map(Path::to_path_buf).unwrap_or_default();
+    let p = offline::init(&cfg, &files, &base, &a.dir)
+        .with_context(|| format!("cannot start the session in {}", a.dir.display()))?;
+    println!(
+        "session started in {} (strategy {}, drive files .{})",
+        a.dir.display(),
+        cfg.strategy,
+        files.drive_format
+    );
+    print_play(&a.dir, &files, &p);
+    Ok(())
+}
+
+/// `twr session next DIR --response FILE`.
+pub fn next(a: &NextArgs) -> Result<()> {
+    let opts = NextOptions {
+        ignore_time: a.ignore_time,
+        ..Default::default()
+    };
+    let out = offline::next(&a.dir, &a.response, &opts)?;
+    println!(
+        "accepted {} as the response to {}",
+        a.response.display(),
+        out.accepted
+    );
+    if let Some(r) = &out.record {
+        let errs: Vec<String> = r
+            .errors
+            .iter()
+            .map(|(d, e)| format!("{d} {} %", pct(*e)))
+            .collect();
+        println!(
+            "update {} ({}): error {} % ({})",
+            r.number,
+            r.updated.join("+"),
+            pct(r.error),
+            errs.join(", ")
+        );
+    }
+    for w in &out.si_warnings {
+        println!("SI warning: {w}");
+    }
+    let state = offline::read_state(&a.dir)?;
+    match (&out.next, &out.stop) {
+        (Some(p), _) => print_play(&a.dir, &state.files, p),
+        (None, Some(r)) => println!(
+            "the iteration stopped: {}; see twr session status {}",
+            serde_json::to_string(r).unwrap_or_default(),
+            a.dir.display()
+        ),
+        (None, None) => {}
+    }
+    Ok(())
+}
+
+fn render_status(dir: &Path, s: &StatusReport) -> String {
+    use std::fmt::Write;
+    let mut o = String::new();
+    if let Some(r) = &s.recovered {
+        let _ = writeln!(o, "note: {r}");
+    }
+    let _ = writeln!(o, "session {} (strategy {})", dir.display(), s.strategy);
+    let _ = writeln!(o, "phase: {}", s.phase);
+    match &s.awaiting {
+        Some(p) => {
+            let _ = writeln!(
+                o,
+                "awaiting the response to {}: {}",
+                p.play,
+                dir.join(&p.file).display()
+            );
+        }
+        None => {
+            let stop = s
+                .stop
+                .as_ref()
+                .map(|r| serde_json::to_string(r).unwrap_or_default())
+                .unwrap_or_else(|| "none".into());
+            let _ = writeln!(o, "stopped: {stop}");
+        }
+    }
+    if let Some(si) = &s.si {
+        for c in &si.coherence {
+            let _ = writeln!(
+                o,
+                "SI coherence {}: mean {:.3}, min {:.3} at {:.1} Hz",
+                c.dof, c.mean, c.min, c.min_at_hz
+            );
+        }
+        for w in &si.warnings {
+            let _ = writeln!(o, "SI warning: {w}");
+        }
+    }
+    if !s.history.is_empty() {
+        let dofs: Vec<String> = s.history[0].errors.keys().cloned().collect();
+        let mut head = format!("{:>6}  {:>8}  {:>8}", "update", "stage", "updated");
+        for d in &dofs {
+            let _ = write!(head, "  {:>10}", format!("{d} err %"));
+        }
+        let _ = write!(head, "  {:>10}", "error %");
+        let _ = writeln!(o, "{head}");
+        for r in &s.history {
+            let mut line = format!(
+                "{:>6}  {:>8}  {:>8}",
+                r.number,
+                r.stage,
+                r.updated.join("+")
+            );
+            for d in &dofs {
+                let _ = write!(
+                    line,
+                    "  {:>10}",
+                    pct(r.errors.get(d).copied().unwrap_or(f64::NAN))
+                );
+            }
+            let _ = write!(line, "  {:>10}", pct(r.error));
+            let _ = writeln!(o, "{line}");
+        }
+        let _ = writeln!(o, "best update: {:?}", s.best);
+    }
+    if let Some(f) = &s.margins_of {
+        let _ = writeln!(o, "drive margins ({f}):");
+        for m in &s.margins {
+            let lim = m.limit.map_or("none".to_string(), |l| format!("{l:.4e}"));
+            let mar = m
+                .margin
+                .map_or("-".to_string(), |x| format!("{:.1} %", 100.0 * x));
+            let _ = writeln!(
+                o,
+                "  {:>4} {:<12} peak {:.4e}  limit {lim}  margin {mar}",
+                m.channel, m.quantity, m.peak
+            );
+        }
+    }
+    o
+}
+
+/// `twr session status DIR`.
+pub fn status(a: &StatusArgs) -> Result<()> {
+    let s = offline::status(&a.dir)?;
+    let text = if a.json {
+        let mut t = serde_json::to_string_pretty(&s)?;
+        t.push('\n');
+        t
+    } else {
+        render_status(&a.dir, &s)
+    };
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|_| out.flush())
+        .context("cannot write to stdout")
+}

@@ -1,0 +1,259 @@
+//! Offline iteration end to end, driven only through the `twr` binary: `twr session
+//! init | next | status`, with the virtual rig playing each drive file in between
+//! (`twr simulate`), against `twr run` on the same configuration. The rig's noise is
+//! off (the presets' default), so both are deterministic; with noise on, `twr run`
+//! seeds the rig's noise per play and `twr simulate` would need that play index.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use twr_core::Signals;
+
+// The subcommand module compiles on its own (it uses only library crates): check its
+// clap definitions here too.
+#[allow(dead_code)]
+#[path = "../src/cmd_session.rs"]
+mod cmd_session;
+
+#[test]
+fn session_arguments_are_well_formed() {
+    use clap::{CommandFactory, Parser};
+    #[derive(Parser)]
+    struct Cli {
+        #[command(subcommand)]
+        cmd: cmd_session::SessionCommand,
+    }
+    Cli::command().debug_assert();
+    let c = Cli::try_parse_from(["t", "next", "dir", "--response", "r.rsp"]).unwrap();
+    assert!(
+        matches!(c.cmd, cmd_session::SessionCommand::Next(ref a) if a.response == Path::new("r.rsp"))
+    );
+}
+
+fn twr(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_twr"))
+        .args(args)
+        .output()
+        .expect("twr runs")
+}
+
+fn ok(args: &[&str]) -> String {
+    let o = twr(args);
+    assert!(
+        o.status.success(),
+        "twr {} failed: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// A 10 s, 5 Hz, 1 mm sine on Z with 1 s raised-cosine fades, at 1024 Hz.
+fn write_target(path: &Path) {
+    let fs = 1024.0;
+    let n = 10 * 1024;
+    let fade = 1024;
+    let z: Vec<f64> = (0..n)
+        .map(|i| {
+            let w = if i < fade {
+                0.5 - 0.5 * (std::f64::consts::PI * i as f64 / fade as f64).cos()
+            } else if i >= n - fade {
+                0.5 - 0.5 * (std::f64::consts::PI * (n - 1 - i) as f64 / fade as f64).cos()
+            } else {
+                1.0
+            };
+            w * 1.0 * (2.0 * std::f64::consts::PI * 5.0 * i as f64 / fs).sin()
+        })
+        .collect();
+    let t = Signals::new(fs, vec!["Z".into()], vec!["mm".into()], vec![z]).unwrap();
+    twr_formats::write_signals(path, &t).unwrap();
+}
+
+const CONFIG: &str = r#"
+strategy = "two-stage"
+seed = 5
+[rig]
+preset = "F"
+[target]
+file = "target.csv"
+[si]
+averages = 10
+[iteration.two_stage]
+z_updates = 3
+p_updates = 2
+"#;
+
+fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    fn walk(d: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
+        for e in std::fs::read_dir(d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(&p, out);
+            } else {
+                out.insert(p.clone(), std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    let mut out = BTreeMap::new();
+    walk(dir, &mut out);
+    out
+}
+
+fn awaiting(dir: &Path) -> Option<String> {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("offline.json")).unwrap()).unwrap();
+    v["awaiting"]["file"].as_str().map(str::to_string)
+}
+
+fn refused(dir: &Path, resp: &Path, want: &str) {
+    let before = snapshot(dir);
+    let o = twr(&["session", "next", s(dir), "--response", s(resp)]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "accepted {}", resp.display());
+    assert!(
+        err.contains("refused") && err.contains(want),
+        "expected '{want}' in: {err}"
+    );
+    assert!(
+        snapshot(dir) == before,
+        "a refused response changed the folder: {err}"
+    );
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+#[test]
+fn a_session_through_files_gives_the_result_of_twr_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    write_target(&w.join("target.csv"));
+    let cfg = w.join("twr.toml");
+    std::fs::write(&cfg, CONFIG).unwrap();
+    let run_dir = w.join("run");
+    ok(&["run", s(&cfg), "--out", s(&run_dir)]);
+
+    let dir = w.join("offline");
+    let out = ok(&["session", "init", s(&cfg), s(&dir), "--format", "csv"]);
+    assert!(
+        out.contains("si/drive.csv") && out.contains("record: channels a1, a2"),
+        "{out}"
+    );
+
+    let mut k = 0;
+    while let Some(file) = awaiting(&dir) {
+        let resp = w.join(format!("resp_{k}.csv"));
+        ok(&[
+            "simulate",
+            "--rig",
+            "F",
+            "--drive",
+            s(&dir.join(&file)),
+            "--out",
+            s(&resp),
+        ]);
+        if k == 0 {
+            // A recorder that names its channels otherwise is refused.
+            let r = twr_formats::read_signals(&resp, None).unwrap();
+            let mut names = r.names().to_vec();
+            names[1] = "LVDT_R".into();
+            let bad = w.join("names.csv");
+            twr_formats::write_signals(&bad, &r.renamed(names).unwrap()).unwrap();
+            refused(&dir, &bad, "no channel 'a2'");
+        }
+        if k == 2 {
+            // Update 1's response again, for update 2.
+            refused(&dir, &w.join("resp_1.csv"), "duplicate");
+        }
+        let o = ok(&["session", "next", s(&dir), "--response", s(&resp)]);
+        assert!(o.contains("accepted"), "{o}");
+        k += 1;
+        assert!(k < 20, "the session does not stop");
+    }
+    assert_eq!(k, 1 + 5);
+    let (a, b) = (
+        json(&run_dir.join("summary.json")),
+        json(&dir.join("summary.json")),
+    );
+    assert_eq!(a["history"], b["history"]);
+    assert_eq!(a["best"], b["best"]);
+    assert_eq!(a["stop"], b["stop"]);
+    for n in 1..=5 {
+        let f = format!("update_{n:03}/drive.csv");
+        assert!(
+            std::fs::read(run_dir.join(&f)).unwrap() == std::fs::read(dir.join(&f)).unwrap(),
+            "{f} differs"
+        );
+    }
+    let e = b["history"][4]["errors"]["Z"].as_f64().unwrap();
+    let e1 = b["history"][0]["errors"]["Z"].as_f64().unwrap();
+    assert!(e < e1, "Z error {e1} -> {e}");
+
+    let st = ok(&["session", "status", s(&dir)]);
+    assert!(st.contains("phase: stopped"), "{st}");
+    assert!(st.contains("drive margins (update_005/drive.csv)"), "{st}");
+    assert!(st.contains("displacement"), "{st}");
+    let js: serde_json::Value =
+        serde_json::from_str(&ok(&["session", "status", s(&dir), "--json"])).unwrap();
+    assert_eq!(js["history"].as_array().unwrap().len(), 5);
+
+    // The report reads offline sessions like those of `twr run`.
+    let html = w.join("offline.html");
+    ok(&["report", s(&dir), "--out", s(&html)]);
+    let text = std::fs::read_to_string(&html).unwrap();
+    assert!(
+        text.len() > 10_000 && text.contains("<svg"),
+        "{} bytes",
+        text.len()
+    );
+}
+
+#[test]
+fn an_rpc_session_plays_drv_files_in_millimetres() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    write_target(&w.join("target.csv"));
+    let cfg = w.join("twr.toml");
+    let text = CONFIG.replace(
+        "z_updates = 3\np_updates = 2",
+        "z_updates = 2\np_updates = 1",
+    ) + "[files]\ndrive_format = \"drv\"\ndrive_units = \"mm\"\n";
+    std::fs::write(&cfg, text).unwrap();
+    let dir = w.join("offline");
+    let out = ok(&["session", "init", s(&cfg), s(&dir)]);
+    assert!(
+        out.contains("si/drive.drv") && out.contains("in mm"),
+        "{out}"
+    );
+    let st = ok(&["session", "status", s(&dir)]);
+    assert!(st.contains("phase: identification"), "{st}");
+    let mut k = 0;
+    while let Some(file) = awaiting(&dir) {
+        let resp = w.join(format!("resp_{k}.rsp"));
+        ok(&[
+            "simulate",
+            "--rig",
+            "F",
+            "--drive",
+            s(&dir.join(&file)),
+            "--out",
+            s(&resp),
+        ]);
+        ok(&["session", "next", s(&dir), "--response", s(&resp)]);
+        k += 1;
+        assert!(k < 20);
+    }
+    assert_eq!(k, 1 + 3);
+    let b = json(&dir.join("summary.json"));
+    let h = b["history"].as_array().unwrap();
+    let z: Vec<f64> = h
+        .iter()
+        .map(|r| r["errors"]["Z"].as_f64().unwrap())
+        .collect();
+    assert!(z[1] < z[0], "{z:?}");
+}
