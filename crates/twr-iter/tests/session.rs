@@ -92,9 +92,11 @@ fn a_session_writes_its_folder() {
         assert!(f.contains(&want.to_string()), "{want} missing from {f:?}");
     }
     assert!(!f.iter().any(|n| n.contains(".tmp")), "{f:?}");
-    // The configuration as used parses back to the same configuration.
+    // The configuration as used parses back to the same configuration, its defaulted
+    // choices written out (here the rig preset F).
     let back = RunConfig::load(&tmp.path().join("config.toml")).unwrap();
-    assert_eq!(back, cfg);
+    assert_eq!(back, cfg.explicit());
+    assert_eq!(back.rig.preset.as_deref(), Some("F"));
     let m: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(tmp.path().join("update_005/metrics.json")).unwrap(),
     )
