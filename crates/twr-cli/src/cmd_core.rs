@@ -10,7 +10,7 @@ use twr_core::spectra::psd_matrix;
 use twr_core::Signals;
 use twr_formats::read_signals;
 
-fn read(path: &PathBuf, fs: Option<f64>) -> Result<Signals> {
+fn read(path: &std::path::Path, fs: Option<f64>) -> Result<Signals> {
     Ok(read_signals(path, fs)?)
 }
 
@@ -313,7 +313,10 @@ pub fn metrics(args: &MetricsArgs) -> Result<()> {
         );
     }
     if let Some(p) = &args.json {
-        write_json(p, &serde_json::json!({ "channels": m, "band_hz": opts.band }))?;
+        write_json(
+            p,
+            &serde_json::json!({ "channels": m, "band_hz": opts.band }),
+        )?;
         println!("wrote {}", p.display());
     }
     Ok(())

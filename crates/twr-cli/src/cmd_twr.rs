@@ -164,8 +164,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         let params = rig_params(&cfg.rig, dir)?;
         let mut player = virtual_player(params, cfg.seed)?;
         let mut progress = SessionProgress::new();
-        let (_, s) =
-            session::resume_session_observed(dir, player.as_mut(), &opts, &mut progress)?;
+        let (_, s) = session::resume_session_observed(dir, player.as_mut(), &opts, &mut progress)?;
         progress.finish();
         println!("resumed session {}", dir.display());
         write_report(dir);
@@ -197,8 +196,14 @@ pub fn run(args: RunArgs) -> Result<()> {
         let params = rig_params(&cfg.rig, &base)?;
         let mut player = virtual_player(params, cfg.seed)?;
         let mut progress = SessionProgress::new();
-        let (_, s) =
-            session::run_session_observed(&cfg, &base, &out, player.as_mut(), &opts, &mut progress)?;
+        let (_, s) = session::run_session_observed(
+            &cfg,
+            &base,
+            &out,
+            player.as_mut(),
+            &opts,
+            &mut progress,
+        )?;
         progress.finish();
         println!("session written to {}", out.display());
         write_report(&out);
@@ -361,6 +366,9 @@ fn check_session_dir(dir: &Path, force: bool) -> Result<()> {
 fn write_report(dir: &Path) {
     match twr_report::write_session_report(dir, &twr_report::SessionOptions::default(), None) {
         Ok(p) => println!("report written to {}", p.display()),
-        Err(e) => eprintln!("warning: the report of {} could not be written: {e}", dir.display()),
+        Err(e) => eprintln!(
+            "warning: the report of {} could not be written: {e}",
+            dir.display()
+        ),
     }
 }

@@ -1,5 +1,6 @@
 //! `twr`: Time Waveform Replication for multi-axis servo-hydraulic test rigs.
 
+mod cmd_calib;
 mod cmd_core;
 mod cmd_files;
 mod cmd_report;
@@ -38,6 +39,10 @@ enum Command {
     Demo(cmd_twr::DemoArgs),
     /// A TWR session (identification and iteration) as configured in a TOML file.
     Run(cmd_twr::RunArgs),
+    /// Calibration and tuning procedures of paper section 3 (span, valve-gain, lvdt,
+    /// offset, pid, all), measured through the rig's channels; writes findings and a
+    /// corrected rig file.
+    Calibrate(cmd_calib::CalibrateArgs),
     /// Offline iteration through files: a real rig whose controller plays the drive
     /// files twr writes (init, then next with each measured response; status).
     #[command(subcommand)]
@@ -68,6 +73,10 @@ enum Command {
 enum StudyCommand {
     /// The paper's section 5 study: conditions B..F x the four strategies x sine and road.
     Paper(cmd_twr::StudyPaperArgs),
+    /// Conditions C, D, E, F before and after calibration, through the four strategies.
+    Calibration(cmd_calib::StudyCalibrationArgs),
+    /// The TWR error floor against supply pressure, oil cleanliness and temperature.
+    Hydraulics(cmd_calib::StudyHydraulicsArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -100,6 +109,9 @@ fn main() -> ExitCode {
         Command::Demo(a) => cmd_twr::demo(a),
         Command::Run(a) => cmd_twr::run(a),
         Command::Session(c) => cmd_session::run(c),
+        Command::Calibrate(a) => cmd_calib::calibrate(&a),
+        Command::Study(StudyCommand::Calibration(a)) => cmd_calib::study_calibration(&a),
+        Command::Study(StudyCommand::Hydraulics(a)) => cmd_calib::study_hydraulics(&a),
         Command::Study(StudyCommand::Paper(a)) => cmd_twr::study_paper(a),
         Command::Simulate(a) => cmd_rig::simulate(&a),
         Command::Rig(RigCommand::Info(a)) => cmd_rig::rig_info(&a),

@@ -99,7 +99,10 @@ fn bad_input_is_one_clear_sentence_and_no_output() {
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(err.lines().count(), 1, "{err}");
-    assert!(err.contains("bad.csv: line 3: 2 cells, but the header has 3"), "{err}");
+    assert!(
+        err.contains("bad.csv: line 3: 2 cells, but the header has 3"),
+        "{err}"
+    );
     assert!(!out.exists());
     let o = twr(&["psd", dir.path().join("missing.csv").to_str().unwrap()]);
     assert!(!o.status.success());
@@ -118,7 +121,10 @@ fn metrics_and_psd_report_hand_checkable_values() {
     let resp = Signals::from_channels(
         fs,
         &["Z", "P"],
-        vec![z.iter().map(|v| 0.98 * v).collect(), z.iter().map(|v| 0.01 * v).collect()],
+        vec![
+            z.iter().map(|v| 0.98 * v).collect(),
+            z.iter().map(|v| 0.01 * v).collect(),
+        ],
     )
     .unwrap();
     let (t, r, j) = (

@@ -39,7 +39,11 @@ pub fn apply_gain(x: &mut [f64], fs: f64, gain: impl Fn(f64) -> f64) {
 /// `x` with every spectral line outside `[f_lo, f_hi]` Hz removed.
 pub fn band_pass(x: &[f64], fs: f64, f_lo: f64, f_hi: f64) -> Vec<f64> {
     let mut y = x.to_vec();
-    apply_gain(&mut y, fs, |f| if f >= f_lo && f <= f_hi { 1.0 } else { 0.0 });
+    apply_gain(
+        &mut y,
+        fs,
+        |f| if f >= f_lo && f <= f_hi { 1.0 } else { 0.0 },
+    );
     y
 }
 
@@ -54,7 +58,9 @@ mod tests {
         let n = 1000;
         let t = |i: usize| i as f64 / fs;
         let low: Vec<f64> = (0..n).map(|i| (2.0 * PI * 3.0 * t(i)).sin()).collect();
-        let high: Vec<f64> = (0..n).map(|i| 0.5 * (2.0 * PI * 20.0 * t(i)).cos()).collect();
+        let high: Vec<f64> = (0..n)
+            .map(|i| 0.5 * (2.0 * PI * 20.0 * t(i)).cos())
+            .collect();
         let sum: Vec<f64> = low.iter().zip(&high).map(|(a, b)| a + b).collect();
         let mut same = sum.clone();
         apply_gain(&mut same, fs, |_| 1.0);

@@ -5,11 +5,11 @@
 //! Units are SI throughout (s, Hz, m, rad, N, Pa, V).
 
 pub mod fftfilt;
-pub mod noise;
 pub mod filter;
 pub mod frf;
 pub mod linalg;
 pub mod metrics;
+pub mod noise;
 pub mod rig;
 pub mod signals;
 pub mod spectra;

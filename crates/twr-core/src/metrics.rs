@@ -68,12 +68,7 @@ pub fn rms_of_difference(a: &[f64], b: &[f64]) -> f64 {
     if n == 0 {
         return 0.0;
     }
-    (a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y) * (x - y))
-        .sum::<f64>()
-        / n as f64)
-        .sqrt()
+    (a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>() / n as f64).sqrt()
 }
 
 fn ratio(num: f64, den: f64) -> f64 {
@@ -307,8 +302,8 @@ mod tests {
         let ripple = sine(n, fs, 200.0, 1e-4, 0.0);
         let zr: Vec<f64> = z.iter().zip(&ripple).map(|(a, b)| a + b).collect();
         let pr = sine(n, fs, 5.0, 1e-5, 0.3);
-        let resp = Signals::from_channels(fs, &["P", "Z", "extra"], vec![pr, zr, vec![0.0; n]])
-            .unwrap();
+        let resp =
+            Signals::from_channels(fs, &["P", "Z", "extra"], vec![pr, zr, vec![0.0; n]]).unwrap();
         let opts = MetricOptions {
             normalise_by: vec![("P".into(), "Z".into())],
             welch: WelchConfig {

@@ -7,8 +7,8 @@
 //! smoothly. Each channel uses its own ChaCha stream of the same seed, so channels are
 //! independent and the result depends only on (seed, stream, length, spec).
 
-use crate::signals::{SignalError, Signals};
 use crate::fftfilt::apply_gain;
+use crate::signals::{SignalError, Signals};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -256,7 +256,12 @@ mod tests {
         // A 20 dB step: PSD 1 below 50 Hz, 100 above 60 Hz.
         let fs = 512.0;
         let n = 1 << 15;
-        let shape = Shape::Asd(vec![(10.0, 1.0), (50.0, 1.0), (60.0, 100.0), (200.0, 100.0)]);
+        let shape = Shape::Asd(vec![
+            (10.0, 1.0),
+            (50.0, 1.0),
+            (60.0, 100.0),
+            (200.0, 100.0),
+        ]);
         let x = noise(n, fs, &untapered(shape, 10.0, 200.0, 1.0), 11, 0);
         let s = spectrum(&x);
         let df = fs / n as f64;
@@ -286,8 +291,7 @@ mod tests {
         assert_ne!(a.channel(0), c.channel(0));
         let (x, y) = (a.channel(0), a.channel(1));
         let rho = x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>()
-            / (x.iter().map(|p| p * p).sum::<f64>() * y.iter().map(|q| q * q).sum::<f64>())
-                .sqrt();
+            / (x.iter().map(|p| p * p).sum::<f64>() * y.iter().map(|q| q * q).sum::<f64>()).sqrt();
         // For independent channels rho ~ N(0, 1/N_eff); 4.5 sigma with N_eff ~ N.
         assert!(rho.abs() < 4.5 / (n as f64).sqrt() * 1.5, "rho {rho}");
     }

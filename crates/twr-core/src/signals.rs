@@ -107,7 +107,12 @@ impl Signals {
         data: Vec<Vec<f64>>,
     ) -> Result<Self, SignalError> {
         let units = vec![String::new(); names.len()];
-        Self::new(fs, names.iter().map(|s| s.to_string()).collect(), units, data)
+        Self::new(
+            fs,
+            names.iter().map(|s| s.to_string()).collect(),
+            units,
+            data,
+        )
     }
 
     /// All-zero channels of `len` samples, with the given names and units.
@@ -272,9 +277,15 @@ mod tests {
 
     #[test]
     fn refuses_non_finite_naming_channel_and_index() {
-        let e = Signals::from_channels(10.0, &["a", "b"], vec![vec![0.0; 3], vec![0.0, 1.0, f64::NAN]])
-            .unwrap_err();
-        assert!(matches!(e, SignalError::NonFinite { ref channel, index: 2, .. } if channel == "b"));
+        let e = Signals::from_channels(
+            10.0,
+            &["a", "b"],
+            vec![vec![0.0; 3], vec![0.0, 1.0, f64::NAN]],
+        )
+        .unwrap_err();
+        assert!(
+            matches!(e, SignalError::NonFinite { ref channel, index: 2, .. } if channel == "b")
+        );
         assert!(e.to_string().contains("channel 'b'"));
         assert!(e.to_string().contains("index 2"));
     }
@@ -291,16 +302,26 @@ mod tests {
 
     #[test]
     fn refuses_duplicate_and_empty_names() {
-        let d = Signals::new(1.0, names(&["a", "a"]), names(&["", ""]), vec![vec![], vec![]]);
+        let d = Signals::new(
+            1.0,
+            names(&["a", "a"]),
+            names(&["", ""]),
+            vec![vec![], vec![]],
+        );
         assert_eq!(d.unwrap_err(), SignalError::DuplicateName("a".into()));
-        let e = Signals::new(1.0, names(&["a", " "]), names(&["", ""]), vec![vec![], vec![]]);
+        let e = Signals::new(
+            1.0,
+            names(&["a", " "]),
+            names(&["", ""]),
+            vec![vec![], vec![]],
+        );
         assert_eq!(e.unwrap_err(), SignalError::EmptyName(1));
     }
 
     #[test]
     fn select_and_missing_channel() {
-        let s = Signals::from_channels(2.0, &["x", "y"], vec![vec![1.0, 2.0], vec![3.0, 4.0]])
-            .unwrap();
+        let s =
+            Signals::from_channels(2.0, &["x", "y"], vec![vec![1.0, 2.0], vec![3.0, 4.0]]).unwrap();
         let y = s.select(&["y"]).unwrap();
         assert_eq!(y.channel(0), &[3.0, 4.0]);
         assert_eq!(s.duration(), 1.0);

@@ -466,8 +466,7 @@ pub fn run_session_observed(
 ) -> Result<(run::Outcome, Summary), IterError> {
     mkdir(dir)?;
     let target = cfg.load_target(base)?;
-    let text = toml::to_string(&cfg.explicit())
-        .map_err(|e| io_err(&dir.join("config.toml"), e))?;
+    let text = toml::to_string(&cfg.explicit()).map_err(|e| io_err(&dir.join("config.toml"), e))?;
     twr_formats::atomic::write_bytes_atomic(&dir.join("config.toml"), text.as_bytes())
         .map_err(|e| io_err(&dir.join("config.toml"), e))?;
     write_sig(&dir.join("target.csv"), &target)?;

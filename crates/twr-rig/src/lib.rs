@@ -9,6 +9,8 @@
 //!   (schema: `RIG_FILE.md`).
 //! - [`VirtualRig`]: the simulation, implementing [`twr_core::Rig`]
 //!   (drive channels [`DRIVE_CHANNELS`], response channels [`OBSERVED_CHANNELS`]).
+//! - [`ValveTestRig`]: the valve test mode (valve commands in, spool positions out,
+//!   actuators held), for span and valve-dynamics matching.
 //! - [`rig_info`], [`oil_column_modes`], [`closed_loop_poles`], [`square_wave_test`]:
 //!   analysis and the tuning aid of paper section 3.6.
 
@@ -16,12 +18,18 @@ pub mod analysis;
 pub mod model;
 pub mod params;
 pub mod sim;
+pub mod valve_test;
 
 pub use analysis::{
     closed_loop_poles, oil_column_modes, rig_info, square_wave_test, Derived, LoopTuning,
     ModalLoop, Mode, Pole, RigInfo, SquareWaveOptions, SquareWaveReport,
 };
 pub use params::{
-    Integrator, Observes, PidGains, RigParamError, RigParams, DEFAULT_HYDRAULIC_NOISE, PRESETS,
+    cleanliness_code6, ControllerSettings, Integrator, Observes, PidGains, RigParamError,
+    RigParams, DEFAULT_HYDRAULIC_NOISE, PRESETS,
 };
-pub use sim::{VirtualRig, DRIVE_CHANNELS, NOBS, OBSERVED_CHANNELS, OBSERVED_UNITS};
+pub use sim::{
+    VirtualRig, DRIVE_CHANNELS, NOBS, N_OBSERVED, OBSERVED_CHANNELS, OBSERVED_UNITS,
+    STREAMS_PER_PLAY,
+};
+pub use valve_test::{ValveTestRig, VALVE_DRIVE_CHANNELS, VALVE_OBSERVED_CHANNELS};

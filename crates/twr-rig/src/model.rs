@@ -194,10 +194,14 @@ pub fn discretise(p: &RigParams) -> Discrete {
 }
 
 /// Rows of the modal sensed positions as functions of the plant state:
-/// Z_s = cz . x, P_s = cp . x, with y_i = (1 + eps_i)(z + r_i th).
+/// Z_s = cz . x, P_s = cp . x, with y_i = gain_i (1 + eps_i)(z + r_i th) (constant
+/// offsets left out).
 pub fn sensed_modal_rows(p: &RigParams) -> ([f64; NX], [f64; NX]) {
     let r = p.arms();
-    let g = [1.0 + p.lvdt_eps[0], 1.0 + p.lvdt_eps[1]];
+    let g = [
+        p.lvdt_gain[0] * (1.0 + p.lvdt_eps[0]),
+        p.lvdt_gain[1] * (1.0 + p.lvdt_eps[1]),
+    ];
     let mut cz = [0.0; NX];
     let mut cp = [0.0; NX];
     cz[ix::Z] = (g[0] + g[1]) / 2.0;

@@ -86,6 +86,48 @@ impl Default for PidGains {
     }
 }
 
+/// The controller's tunable settings of the table (paper section 3): what calibration
+/// and tuning may read and change. SI units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ControllerSettings {
+    /// Span per valve, V/m.
+    pub valve_span_v_per_m: [f64; 2],
+    /// Valve-loop gain K_vl per valve, A/V.
+    pub valve_loop_gain_a_per_v: [f64; 2],
+    /// LVDT gain per actuator (reading = gain x raw + offset).
+    pub lvdt_gain: [f64; 2],
+    /// LVDT offset per actuator, m.
+    pub lvdt_offset_m: [f64; 2],
+    /// CG / force-centre offset correction, m.
+    pub cg_offset_correction_m: f64,
+    /// Z-loop PID.
+    pub pid_z: PidGains,
+    /// Pitch-loop PID.
+    pub pid_pitch: PidGains,
+    /// Dither amplitude, fraction of the rated command.
+    pub dither_fraction: f64,
+}
+
+/// The ISO 4406 code for particles >= 6 um (second number) of a cleanliness string:
+/// `"R4/R6/R14"` or `"R6/R14"` (ISO 4406), or `"NAS n"` (NAS 1638 class n, mapped as
+/// ISO R6 = n + 9 [est, the usual cross-reference]).
+pub fn cleanliness_code6(s: &str) -> Option<f64> {
+    let t = s.trim();
+    let up = t.to_ascii_uppercase();
+    if let Some(rest) = up.strip_prefix("NAS") {
+        let n: f64 = rest.trim().parse().ok()?;
+        return ((0.0..=12.0).contains(&n)).then_some(n + 9.0);
+    }
+    let parts: Vec<&str> = t.split('/').map(str::trim).collect();
+    let nums: Option<Vec<f64>> = parts.iter().map(|p| p.parse::<f64>().ok()).collect();
+    let nums = nums?;
+    let ok = |v: &f64| (0.0..=30.0).contains(v) && v.fract() == 0.0;
+    match nums.as_slice() {
+        [_, r6, _] | [r6, _] if nums.iter().all(ok) => Some(*r6),
+        _ => None,
+    }
+}
+
 /// What a TWR run on this rig should observe: the sensed LVDT positions (`a1`, `a2`,
 /// the paper's E') or the true positions (`a1_true`, `a2_true`, the paper's E, as if
 /// measured by an external reference such as a CMM).
@@ -196,8 +238,44 @@ pub struct RigParams {
     pub dither_fraction: f64,
 
     // --- sensors ---
-    /// LVDT calibration error eps per actuator: sensed y = (1 + eps) a + n.
+    /// LVDT calibration error eps per actuator: the transducer's raw signal is
+    /// (1 + eps) a + zero + n (a hidden imperfection, found by calibration, paper 3.4).
     pub lvdt_eps: [f64; 2],
+    /// LVDT zero error per actuator, m (a hidden imperfection, added to the raw signal).
+    pub lvdt_zero_m: [f64; 2],
+    /// Controller setting: LVDT gain per actuator (the reading the controller uses is
+    /// `lvdt_gain * raw + lvdt_offset_m`), dimensionless.
+    pub lvdt_gain: [f64; 2],
+    /// Controller setting: LVDT offset per actuator, m.
+    pub lvdt_offset_m: [f64; 2],
+    /// Correction of the CG / force-centre offset, m (paper 3.5: re-centring the outer
+    /// shell on the force centre, or a trim): the effective offset is
+    /// `cg_offset_m + cg_offset_correction_m`. A tunable setting.
+    pub cg_offset_correction_m: f64,
+
+    // --- external reference measurement (a Krypton K600-like camera system) ---
+    /// Sample rate of the external pose reference (`ref_a1`, `ref_a2`), Hz [est].
+    pub reference_rate_hz: f64,
+    /// Noise of the external reference per sample, m rms, when `noise` is on [est].
+    pub reference_noise_rms_m: f64,
+    /// Noise of the spool-position measurement in the valve test mode, m rms, when
+    /// `noise` is on [est].
+    pub spool_noise_rms_m: f64,
+
+    // --- hydraulic environment (paper 3.1) ---
+    /// Oil temperature, degC. Sets the viscosity (ISO VG 46 [est]), hence the laminar
+    /// leakage (`leakage_m3_per_s_pa` is its value at 40 degC) and the bearing's
+    /// laminar-turbulent transition pressure.
+    pub oil_temperature_c: f64,
+    /// Run-to-run oil-temperature variation, +/- degC (uniform, drawn per play when
+    /// `noise` is on): the non-repeatable part of the hydraulic environment.
+    pub oil_temperature_band_c: f64,
+    /// Oil cleanliness as an ISO 4406 code `"R4/R6/R14"` (e.g. `"15/13/10"`) or a NAS
+    /// 1638 class (`"NAS 4"`). Dirtier oil gives noisier valves.
+    pub oil_cleanliness: String,
+    /// Hydrostatic-bearing leakage: pressure at which it turns turbulent at 40 degC, Pa
+    /// [est]; it scales with the square of the viscosity.
+    pub bearing_transition_pressure_40c_pa: f64,
 
     // --- noise ---
     /// Master switch for the sensor and hydraulic noise (off in the presets).
@@ -281,6 +359,17 @@ impl Default for RigParams {
             dither_freq_hz: 1250.0,
             dither_fraction: 0.02,
             lvdt_eps: [0.0, 0.0],
+            lvdt_zero_m: [0.0, 0.0],
+            lvdt_gain: [1.0, 1.0],
+            lvdt_offset_m: [0.0, 0.0],
+            cg_offset_correction_m: 0.0,
+            reference_rate_hz: 500.0,
+            reference_noise_rms_m: 5.0e-6,
+            spool_noise_rms_m: 1.0e-7,
+            oil_temperature_c: 40.0,
+            oil_temperature_band_c: 0.0,
+            oil_cleanliness: "15/13/10".to_string(),
+            bearing_transition_pressure_40c_pa: 28.8e6,
             noise: false,
             lvdt_noise_rms_m: 1.0e-6,
             hydraulic_noise_flow_rms_m3_per_s: DEFAULT_HYDRAULIC_NOISE,
@@ -366,7 +455,87 @@ impl RigParams {
     /// Arms of the two actuators about the CG, m: `[d/2 - e, -d/2 - e]`.
     pub fn arms(&self) -> [f64; 2] {
         let h = self.actuator_spacing_m / 2.0;
-        [h - self.cg_offset_m, -h - self.cg_offset_m]
+        let e = self.effective_cg_offset();
+        [h - e, -h - e]
+    }
+
+    /// Effective CG offset `cg_offset_m + cg_offset_correction_m`, m.
+    pub fn effective_cg_offset(&self) -> f64 {
+        self.cg_offset_m + self.cg_offset_correction_m
+    }
+
+    /// The controller's tunable settings (what a calibration procedure may read and
+    /// change; everything else is the table's hidden physics).
+    pub fn settings(&self) -> ControllerSettings {
+        ControllerSettings {
+            valve_span_v_per_m: self.valve_span_v_per_m,
+            valve_loop_gain_a_per_v: self.valve_loop_gain_a_per_v,
+            lvdt_gain: self.lvdt_gain,
+            lvdt_offset_m: self.lvdt_offset_m,
+            cg_offset_correction_m: self.cg_offset_correction_m,
+            pid_z: self.pid_z,
+            pid_pitch: self.pid_pitch,
+            dither_fraction: self.dither_fraction,
+        }
+    }
+
+    /// These parameters with the given settings applied (not validated).
+    pub fn with_settings(&self, s: &ControllerSettings) -> RigParams {
+        let mut p = self.clone();
+        p.valve_span_v_per_m = s.valve_span_v_per_m;
+        p.valve_loop_gain_a_per_v = s.valve_loop_gain_a_per_v;
+        p.lvdt_gain = s.lvdt_gain;
+        p.lvdt_offset_m = s.lvdt_offset_m;
+        p.cg_offset_correction_m = s.cg_offset_correction_m;
+        p.pid_z = s.pid_z;
+        p.pid_pitch = s.pid_pitch;
+        p.dither_fraction = s.dither_fraction;
+        p
+    }
+
+    /// Kinematic viscosity of the oil at `t_c` degC relative to 40 degC (ISO VG 46:
+    /// 46 cSt at 40 degC, 6.8 cSt at 100 degC, exponential in between [est]).
+    pub fn viscosity_ratio(t_c: f64) -> f64 {
+        let k = (46.0f64 / 6.8).ln() / 60.0;
+        (-k * (t_c - 40.0)).exp()
+    }
+
+    /// Pressure at which the bearing leakage turns turbulent at `t_c` degC, Pa: the
+    /// slot-flow Reynolds number goes with p / viscosity^2.
+    pub fn bearing_transition_pressure(&self, t_c: f64) -> f64 {
+        self.bearing_transition_pressure_40c_pa * Self::viscosity_ratio(t_c).powi(2)
+    }
+
+    /// Valve noise factor of the oil cleanliness relative to `"15/13/10"`: noise power
+    /// proportional to the count of particles >= 6 um (ISO 4406 second number; one code
+    /// step doubles the count), so the amplitude grows by sqrt(2) per step [est].
+    pub fn cleanliness_noise_factor(&self) -> Result<f64, RigParamError> {
+        let code = cleanliness_code6(&self.oil_cleanliness).ok_or_else(|| RigParamError::Invalid {
+            source_name: "rig parameters".into(),
+            key: "oil_cleanliness".into(),
+            value: format!("\"{}\"", self.oil_cleanliness),
+            reason: "must be an ISO 4406 code like \"15/13/10\" or a NAS 1638 class like \"NAS 4\" (00-12)".into(),
+        })?;
+        Ok(2f64.powf((code - 13.0) / 2.0))
+    }
+
+    /// Bearing noise factor at `t_c` degC: 1 while the leakage is laminar, rising
+    /// smoothly (logistic over +/-5 % of the transition pressure) to 4 when turbulent [est].
+    pub fn bearing_noise_factor(&self, t_c: f64) -> f64 {
+        let pt = self.bearing_transition_pressure(t_c);
+        let x = (self.supply_pressure_pa - pt) / (0.05 * pt);
+        1.0 + 3.0 / (1.0 + (-x).exp())
+    }
+
+    /// Multiplier of `hydraulic_noise_flow_rms_m3_per_s` set by the hydraulic
+    /// environment at oil temperature `t_c`: exactly 1 at the defaults (20.7 MPa,
+    /// 40 degC, `"15/13/10"`).
+    pub fn hydraulic_noise_factor(&self, t_c: f64) -> Result<f64, RigParamError> {
+        let nominal = RigParams::default();
+        Ok(
+            self.cleanliness_noise_factor()? * self.bearing_noise_factor(t_c)
+                / nominal.bearing_noise_factor(40.0),
+        )
     }
 
     /// Oil-column stiffness per actuator K_h = 4 beta_e A^2 / V_t, N/m.
@@ -374,9 +543,12 @@ impl RigParams {
         4.0 * self.bulk_modulus_pa * self.piston_area_m2.powi(2) / self.trapped_volume_m3
     }
 
-    /// Leakage decay rate 4 beta_e K_ce / V_t, 1/s.
+    /// Leakage decay rate 4 beta_e K_ce(T) / V_t at the oil temperature, 1/s (laminar
+    /// leakage goes with 1/viscosity).
     pub fn leakage_rate(&self) -> f64 {
-        4.0 * self.bulk_modulus_pa * self.leakage_m3_per_s_pa / self.trapped_volume_m3
+        4.0 * self.bulk_modulus_pa * self.leakage_m3_per_s_pa
+            / Self::viscosity_ratio(self.oil_temperature_c)
+            / self.trapped_volume_m3
     }
 
     /// Closed valve-loop bandwidth w_v = K_vl K_vc K_ps span per valve, rad/s.
@@ -489,12 +661,62 @@ impl RigParams {
                 ));
             }
         }
+        let e_eff = self.effective_cg_offset();
+        if !(e_eff.is_finite() && e_eff.abs() < self.actuator_spacing_m / 2.0) {
+            return Err(bad(
+                "cg_offset_correction_m",
+                self.cg_offset_correction_m.to_string(),
+                "the corrected CG must lie between the two actuators (|e + correction| < d/2)",
+            ));
+        }
+        for i in 0..2 {
+            finite(&format!("lvdt_zero_m[{i}]"), self.lvdt_zero_m[i])?;
+            finite(&format!("lvdt_offset_m[{i}]"), self.lvdt_offset_m[i])?;
+            positive(&format!("lvdt_gain[{i}]"), self.lvdt_gain[i])?;
+        }
+        positive("reference_rate_hz", self.reference_rate_hz)?;
+        non_negative("reference_noise_rms_m", self.reference_noise_rms_m)?;
+        non_negative("spool_noise_rms_m", self.spool_noise_rms_m)?;
+        if !(self.oil_temperature_c.is_finite()
+            && (-20.0..=120.0).contains(&self.oil_temperature_c))
+        {
+            return Err(bad(
+                "oil_temperature_c",
+                self.oil_temperature_c.to_string(),
+                "must lie between -20 and 120 degC",
+            ));
+        }
+        non_negative("oil_temperature_band_c", self.oil_temperature_band_c)?;
+        positive(
+            "bearing_transition_pressure_40c_pa",
+            self.bearing_transition_pressure_40c_pa,
+        )?;
+        self.cleanliness_noise_factor()?;
         positive("stroke_m", self.stroke_m)?;
         positive("spool_flow_gain_m2_per_s", self.spool_flow_gain_m2_per_s)?;
         positive("voice_coil_gain_m_per_a", self.voice_coil_gain_m_per_a)?;
         positive("main_stage_gain_per_s", self.main_stage_gain_per_s)?;
         positive("pilot_freq_hz", self.pilot_freq_hz)?;
         positive("pilot_damping", self.pilot_damping)?;
+        // the spool loop x_s/u with the pilot: s^3 + 2 zp wp s^2 + wp^2 s + wp^2 w_v is
+        // stable (Routh) only for w_v < 2 zp wp
+        let wp = 2.0 * PI * self.pilot_freq_hz;
+        let limit = 2.0 * self.pilot_damping * wp;
+        for (i, w) in self.valve_bandwidth().iter().enumerate() {
+            if w.is_nan() || *w >= limit {
+                return Err(bad(
+                    &format!("valve_loop_gain_a_per_v[{i}]"),
+                    self.valve_loop_gain_a_per_v[i].to_string(),
+                    &format!(
+                        "makes valve {}'s spool loop unstable: K_vl K_vc K_ps span = {:.0} rad/s \
+                         reaches the pilot's limit 2 zeta_p w_p = {:.0} rad/s",
+                        i + 1,
+                        w,
+                        limit
+                    ),
+                ));
+            }
+        }
         positive("rated_command_v", self.rated_command_v)?;
         positive("dither_freq_hz", self.dither_freq_hz)?;
         non_negative("dither_fraction", self.dither_fraction)?;

@@ -3,11 +3,13 @@
 use crate::model::{self, ix, Mat, MatU, Vecx, NX};
 use crate::params::{Integrator, RigParamError, RigParams};
 use nalgebra::SVector;
+use rand::Rng;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use std::f64::consts::PI;
-use twr_core::filter::{butter_highpass, butter_lowpass, Sos, SosFilter};
+use twr_core::filter::{butter_highpass, butter_lowpass, sos_response, Sos};
+use twr_core::noise::{noise as seeded_noise, NoiseSpec, Shape};
 use twr_core::rig::check_drive_channels;
 use twr_core::{Rig, RigError, Signals};
 
@@ -20,14 +22,62 @@ pub const DRIVE_CHANNELS: [&str; 2] = ["a1", "a2"];
 /// - `a1_true`, `a2_true`: true actuator positions a = z + r theta, m (an external reference);
 /// - `spool1`, `spool2`: main-stage spool positions, m;
 /// - `dp1`, `dp2`: load pressures F/A, Pa;
-/// - `u1`, `u2`: valve commands from the controller (without the dither), V.
-pub const OBSERVED_CHANNELS: [&str; NOBS] = [
-    "a1", "a2", "a1_true", "a2_true", "spool1", "spool2", "dp1", "dp2", "u1", "u2",
+/// - `u1`, `u2`: valve commands from the controller (without the dither), V;
+/// - `ref_a1`, `ref_a2`: the external pose reference (a Krypton K600-like camera
+///   system) at the two actuator points, m: the TRUE positions sampled at
+///   `reference_rate_hz`, held between its samples, with their own noise
+///   (`reference_noise_rms_m` when `noise` is on), not through the anti-alias filter.
+pub const OBSERVED_CHANNELS: [&str; N_OBSERVED] = [
+    "a1", "a2", "a1_true", "a2_true", "spool1", "spool2", "dp1", "dp2", "u1", "u2", "ref_a1",
+    "ref_a2",
 ];
 /// Units of [`OBSERVED_CHANNELS`].
-pub const OBSERVED_UNITS: [&str; NOBS] = ["m", "m", "m", "m", "m", "m", "Pa", "Pa", "V", "V"];
-/// Number of observed channels.
+pub const OBSERVED_UNITS: [&str; N_OBSERVED] =
+    ["m", "m", "m", "m", "m", "m", "Pa", "Pa", "V", "V", "m", "m"];
+/// Number of quantities simulated per controller sample (the first `NOBS` observed
+/// channels; the reference channels are sampled from the true positions).
 pub const NOBS: usize = 10;
+/// Number of observed channels of a play.
+pub const N_OBSERVED: usize = NOBS + 2;
+
+/// Random streams used per play: play k draws ChaCha8 streams `STREAMS_PER_PLAY k + j`
+/// of the rig's seed: j = 0 LVDT noise, 1 and 2 the flow noise of valves 1 and 2
+/// (through `twr_core::noise::noise`), 3 the reference noise, 4 the play's oil
+/// temperature.
+pub const STREAMS_PER_PLAY: u64 = 5;
+
+/// The discretised plant for one oil temperature.
+#[derive(Debug, Clone)]
+struct Plant {
+    /// Continuous modal plant (for RK4).
+    a_c: Mat,
+    b_c: MatU,
+    /// Columns of [Phi | Gamma | dither columns] at the controller rate, for a fast
+    /// column-wise update.
+    cols: Vec<[f64; NX]>,
+}
+
+impl Plant {
+    fn new(params: &RigParams) -> Plant {
+        let disc = model::discretise(params);
+        let (a, b) = model::continuous_modal(params);
+        let mut cols: Vec<[f64; NX]> = Vec::new();
+        for j in 0..NX {
+            cols.push(std::array::from_fn(|i| disc.phi[(i, j)]));
+        }
+        for j in 0..model::NU {
+            cols.push(std::array::from_fn(|i| disc.gamma[(i, j)]));
+        }
+        for c in &disc.dither_cols {
+            cols.push(std::array::from_fn(|i| c[i]));
+        }
+        Plant {
+            a_c: model::to_static(&a),
+            b_c: model::to_static(&b),
+            cols,
+        }
+    }
+}
 
 /// The virtual 2-DOF servo-hydraulic table of MODEL.md, playable as a [`Rig`].
 ///
@@ -46,15 +96,10 @@ pub struct VirtualRig {
     params: RigParams,
     seed: u64,
     plays: u64,
-    /// Continuous modal plant (for RK4).
-    a_c: Mat,
-    b_c: MatU,
     use_rk4: bool,
-    /// Columns of [Phi | Gamma | dither columns] at the controller rate, for a fast
-    /// column-wise update.
-    cols: Vec<[f64; NX]>,
-    hyd_gain: f64,
-    hyd_sos: Vec<Sos>,
+    plant: Plant,
+    /// Spectrum of the hydraulic flow noise (the band-pass's |H|^2 as breakpoints).
+    hyd_spec: NoiseSpec,
 }
 
 /// A true position left the stroke during a play.
@@ -70,8 +115,6 @@ impl VirtualRig {
     /// `seed` seeds every noise source.
     pub fn new(params: RigParams, seed: u64) -> Result<VirtualRig, RigParamError> {
         params.validate()?;
-        let disc = model::discretise(&params);
-        let (a, b) = model::continuous_modal(&params);
         let fc = params.controller_rate_hz;
         let [lo, hi] = params.hydraulic_noise_band_hz;
         let mut hyd_sos = butter_highpass(2, lo, fc).map_err(|e| RigParamError::Invalid {
@@ -88,34 +131,31 @@ impl VirtualRig {
                 reason: e.to_string(),
             })?,
         );
-        // gain so that unit-variance white noise through the band-pass has unit rms
-        let mut f = SosFilter::new(hyd_sos.clone());
-        let n_imp = ((20.0 * fc / lo) as usize).clamp(10_000, 4_000_000);
-        let mut energy = 0.0;
-        for i in 0..n_imp {
-            let y = f.process(if i == 0 { 1.0 } else { 0.0 });
-            energy += y * y;
-        }
+        // The flow noise has the power spectrum of the Butterworth band-pass (HP 2 + LP 4)
+        // applied to white noise, drawn over the whole record by twr_core::noise.
+        let f0 = lo / 20.0;
+        let f1 = fc / 2.0;
+        let npts = 64; // 0.1 decade apart: the band-pass's |H|^2 is smooth
+        let points: Vec<(f64, f64)> = (0..npts)
+            .map(|i| {
+                let f = f0 * (f1 / f0).powf(i as f64 / (npts - 1) as f64);
+                (f, sos_response(&hyd_sos, f, fc).norm_sqr().max(1e-300))
+            })
+            .collect();
+        let hyd_spec = NoiseSpec {
+            shape: Shape::Asd(points),
+            f_lo: f0,
+            f_hi: f1,
+            rms: 1.0,
+            taper_s: 0.0,
+        };
         let use_rk4 = params.is_nonlinear() || params.integrator == Integrator::Rk4;
-        let mut cols: Vec<[f64; NX]> = Vec::new();
-        for j in 0..NX {
-            cols.push(std::array::from_fn(|i| disc.phi[(i, j)]));
-        }
-        for j in 0..model::NU {
-            cols.push(std::array::from_fn(|i| disc.gamma[(i, j)]));
-        }
-        for c in &disc.dither_cols {
-            cols.push(std::array::from_fn(|i| c[i]));
-        }
         Ok(VirtualRig {
-            cols,
+            plant: Plant::new(&params),
             seed,
             plays: 0,
-            a_c: model::to_static(&a),
-            b_c: model::to_static(&b),
             use_rk4,
-            hyd_gain: 1.0 / energy.sqrt(),
-            hyd_sos,
+            hyd_spec,
             params,
         })
     }
@@ -205,9 +245,33 @@ impl VirtualRig {
         S: FnMut(usize, &[f64; NOBS]),
     {
         let p = &self.params;
+        // the oil temperature of this play (run-to-run variation when noise is on)
+        let noise_on = p.noise;
+        let mut t_play = p.oil_temperature_c;
+        if noise_on && p.oil_temperature_band_c > 0.0 {
+            let mut trng = ChaCha8Rng::seed_from_u64(self.seed);
+            trng.set_stream(STREAMS_PER_PLAY * stream + 4);
+            t_play += p.oil_temperature_band_c * trng.random_range(-1.0..=1.0);
+        }
+        let varied;
+        let plant = if t_play != p.oil_temperature_c {
+            let mut q = p.clone();
+            q.oil_temperature_c = t_play;
+            varied = Plant::new(&q);
+            &varied
+        } else {
+            &self.plant
+        };
         let tc = p.controller_dt();
         let r = p.arms();
-        let g = [1.0 + p.lvdt_eps[0], 1.0 + p.lvdt_eps[1]];
+        let g = [
+            p.lvdt_gain[0] * (1.0 + p.lvdt_eps[0]),
+            p.lvdt_gain[1] * (1.0 + p.lvdt_eps[1]),
+        ];
+        let y0 = [
+            p.lvdt_gain[0] * p.lvdt_zero_m[0] + p.lvdt_offset_m[0],
+            p.lvdt_gain[1] * p.lvdt_zero_m[1] + p.lvdt_offset_m[1],
+        ];
         let inv_area = 1.0 / p.piston_area_m2;
         let kdp = p.delta_p_feedback_v_per_pa;
         let kff = p.velocity_ff_v_per_m_s / tc;
@@ -224,14 +288,27 @@ impl VirtualRig {
 
         // noise
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
-        rng.set_stream(stream);
-        let noise_on = p.noise;
+        rng.set_stream(STREAMS_PER_PLAY * stream);
         let lvdt_rms = p.lvdt_noise_rms_m;
-        let hyd_scale = p.hydraulic_noise_flow_rms_m3_per_s * self.hyd_gain;
-        let mut hyd_f = [
-            SosFilter::new(self.hyd_sos.clone()),
-            SosFilter::new(self.hyd_sos.clone()),
-        ];
+        let (hyd1, hyd2) = if noise_on {
+            // validated: the cleanliness code parses
+            let factor = p.hydraulic_noise_factor(t_play).unwrap_or(1.0);
+            let spec = NoiseSpec {
+                rms: p.hydraulic_noise_flow_rms_m3_per_s * factor,
+                ..self.hyd_spec.clone()
+            };
+            let fc = p.controller_rate_hz;
+            let s0 = STREAMS_PER_PLAY * stream;
+            // drawn at a fast FFT length and cut to the record (stationary noise)
+            let len = next_fast_len(ticks + 1);
+            let mut q1 = seeded_noise(len, fc, &spec, self.seed, s0 + 1);
+            let mut q2 = seeded_noise(len, fc, &spec, self.seed, s0 + 2);
+            q1.truncate(ticks + 1);
+            q2.truncate(ticks + 1);
+            (q1, q2)
+        } else {
+            (Vec::new(), Vec::new())
+        };
 
         // dither phasor, advanced once per plant step
         let nsub = p.plant_steps_per_sample;
@@ -266,19 +343,17 @@ impl VirtualRig {
             }
             let (mut n1, mut n2, mut q1, mut q2) = (0.0, 0.0, 0.0, 0.0);
             if noise_on {
-                let w: [f64; 4] = [
-                    StandardNormal.sample(&mut rng),
-                    StandardNormal.sample(&mut rng),
+                let w: [f64; 2] = [
                     StandardNormal.sample(&mut rng),
                     StandardNormal.sample(&mut rng),
                 ];
                 n1 = lvdt_rms * w[0];
                 n2 = lvdt_rms * w[1];
-                q1 = hyd_scale * hyd_f[0].process(w[2]);
-                q2 = hyd_scale * hyd_f[1].process(w[3]);
+                q1 = hyd1[k];
+                q2 = hyd2[k];
             }
-            let y1 = g[0] * a1 + n1;
-            let y2 = g[1] * a2 + n2;
+            let y1 = g[0] * a1 + y0[0] + p.lvdt_gain[0] * n1;
+            let y2 = g[1] * a2 + y0[1] + p.lvdt_gain[1] * n2;
             let sensed = [0.5 * (y1 + y2), 0.5 * (y1 - y2)];
             obs[0] = y1;
             obs[1] = y2;
@@ -308,7 +383,7 @@ impl VirtualRig {
             if self.use_rk4 {
                 for _ in 0..nsub {
                     let w = SVector::<f64, 4>::new(u_del[0] + damp * ds, u_del[1], qs, qd);
-                    self.rk4_step(&mut x, &w, hstep);
+                    rk4_step(p, plant, &mut x, &w, hstep);
                     let s2 = ds * cd + dc * sd;
                     dc = dc * cd - ds * sd;
                     ds = s2;
@@ -317,7 +392,7 @@ impl VirtualRig {
                 // x <- Phi x + Gamma w + sum_j dither_j d_j, column by column
                 let mut xn = [0.0f64; NX];
                 let w = [u_del[0], u_del[1], qs, qd];
-                let (phi_cols, rest) = self.cols.split_at(NX);
+                let (phi_cols, rest) = plant.cols.split_at(NX);
                 let (gam_cols, dith_cols) = rest.split_at(model::NU);
                 for (col, &c) in phi_cols.iter().zip(x.iter()) {
                     axpy(&mut xn, col, c);
@@ -340,46 +415,6 @@ impl VirtualRig {
             u_del = u_new;
         }
         Ok(())
-    }
-
-    fn deriv(&self, x: &Vecx, w: &SVector<f64, 4>) -> Vecx {
-        let mut dx = self.a_c * x + self.b_c * w;
-        let p = &self.params;
-        if p.is_nonlinear() {
-            let kq = p.spool_flow_gain_m2_per_s;
-            let kh_a = p.hydraulic_stiffness() / p.piston_area_m2;
-            let mut corr = [0.0; 2];
-            for (i, c) in corr.iter_mut().enumerate() {
-                let sgn = if i == 0 { 1.0 } else { -1.0 };
-                let xs = x[ix::XSS] + sgn * x[ix::XSD];
-                let pl = (x[ix::FS] + sgn * x[ix::FD]) / p.piston_area_m2;
-                let q_lin = kq * xs;
-                let mut q = q_lin;
-                if p.flow_limit_m3_per_s > 0.0 {
-                    q = q.clamp(-p.flow_limit_m3_per_s, p.flow_limit_m3_per_s);
-                }
-                if p.orifice_nonlinearity {
-                    let s = if xs >= 0.0 { 1.0 } else { -1.0 };
-                    q *= (1.0 - s * pl / p.supply_pressure_pa).max(0.0).sqrt();
-                }
-                *c = kh_a * (q - q_lin);
-            }
-            dx[ix::FS] += 0.5 * (corr[0] + corr[1]);
-            dx[ix::FD] += 0.5 * (corr[0] - corr[1]);
-        }
-        dx
-    }
-
-    fn rk4_step(&self, x: &mut Vecx, w: &SVector<f64, 4>, h: f64) {
-        let n = self.params.rk4_substeps;
-        let hs = h / n as f64;
-        for _ in 0..n {
-            let k1 = self.deriv(x, w);
-            let k2 = self.deriv(&(*x + k1 * (hs / 2.0)), w);
-            let k3 = self.deriv(&(*x + k2 * (hs / 2.0)), w);
-            let k4 = self.deriv(&(*x + k3 * hs), w);
-            *x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (hs / 6.0);
-        }
     }
 
     /// Runs the controller on references given at every controller sample (`refs[k]`,
@@ -410,6 +445,64 @@ impl VirtualRig {
             limit: self.params.stroke_m,
         }
     }
+}
+
+fn deriv(p: &RigParams, plant: &Plant, x: &Vecx, w: &SVector<f64, 4>) -> Vecx {
+    let mut dx = plant.a_c * x + plant.b_c * w;
+    if p.is_nonlinear() {
+        let kq = p.spool_flow_gain_m2_per_s;
+        let kh_a = p.hydraulic_stiffness() / p.piston_area_m2;
+        let mut corr = [0.0; 2];
+        for (i, c) in corr.iter_mut().enumerate() {
+            let sgn = if i == 0 { 1.0 } else { -1.0 };
+            let xs = x[ix::XSS] + sgn * x[ix::XSD];
+            let pl = (x[ix::FS] + sgn * x[ix::FD]) / p.piston_area_m2;
+            let q_lin = kq * xs;
+            let mut q = q_lin;
+            if p.flow_limit_m3_per_s > 0.0 {
+                q = q.clamp(-p.flow_limit_m3_per_s, p.flow_limit_m3_per_s);
+            }
+            if p.orifice_nonlinearity {
+                let s = if xs >= 0.0 { 1.0 } else { -1.0 };
+                q *= (1.0 - s * pl / p.supply_pressure_pa).max(0.0).sqrt();
+            }
+            *c = kh_a * (q - q_lin);
+        }
+        dx[ix::FS] += 0.5 * (corr[0] + corr[1]);
+        dx[ix::FD] += 0.5 * (corr[0] - corr[1]);
+    }
+    dx
+}
+
+fn rk4_step(p: &RigParams, plant: &Plant, x: &mut Vecx, w: &SVector<f64, 4>, h: f64) {
+    let n = p.rk4_substeps;
+    let hs = h / n as f64;
+    for _ in 0..n {
+        let k1 = deriv(p, plant, x, w);
+        let k2 = deriv(p, plant, &(*x + k1 * (hs / 2.0)), w);
+        let k3 = deriv(p, plant, &(*x + k2 * (hs / 2.0)), w);
+        let k4 = deriv(p, plant, &(*x + k3 * hs), w);
+        *x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (hs / 6.0);
+    }
+}
+
+/// The smallest 2^a 3^b 5^c >= n (a fast FFT length).
+fn next_fast_len(n: usize) -> usize {
+    let mut best = n.next_power_of_two();
+    let mut p5 = 1usize;
+    while p5 < best {
+        let mut p35 = p5;
+        while p35 < best {
+            let mut v = p35;
+            while v < n {
+                v *= 2;
+            }
+            best = best.min(v);
+            p35 *= 3;
+        }
+        p5 *= 5;
+    }
+    best
 }
 
 #[inline(always)]
@@ -504,11 +597,22 @@ impl Rig for VirtualRig {
         let aa = butter_lowpass(self.params.anti_alias_order, aa_fc, fc)
             .map_err(|e| RigError::Other(format!("anti-alias filter: {e}")))?;
         let mut bank = AaBank::new(&aa);
-        let mut out: Vec<Vec<f64>> = (0..NOBS).map(|_| Vec::with_capacity(n)).collect();
+        let mut out: Vec<Vec<f64>> = (0..N_OBSERVED).map(|_| Vec::with_capacity(n)).collect();
         let mut prev = [0.0f64; NOBS];
         let mut next_i = 0usize;
         let stream = self.plays;
         self.plays += 1;
+        // the external reference: true positions sampled every 1/reference_rate_hz
+        let ref_ratio = self.params.reference_rate_hz / fc;
+        let ref_noise = if self.params.noise {
+            self.params.reference_noise_rms_m
+        } else {
+            0.0
+        };
+        let mut ref_rng = ChaCha8Rng::seed_from_u64(self.seed);
+        ref_rng.set_stream(STREAMS_PER_PLAY * stream + 3);
+        let mut ref_sample: Option<u64> = None;
+        let mut ref_held = [0.0f64; 2];
         let reference = |k: usize| -> [f64; 2] {
             let q = k as f64 * inv_ratio;
             let j = q as usize; // q >= 0: truncation is floor (and avoids a libm call)
@@ -523,6 +627,18 @@ impl Rig for VirtualRig {
             }
         };
         let sink = |k: usize, o: &[f64; NOBS]| {
+            let j = (k as f64 * ref_ratio + 1e-9).floor() as u64;
+            if ref_sample != Some(j) {
+                ref_sample = Some(j);
+                for (c, held) in ref_held.iter_mut().enumerate() {
+                    let w: f64 = if ref_noise > 0.0 {
+                        StandardNormal.sample(&mut ref_rng)
+                    } else {
+                        0.0
+                    };
+                    *held = o[2 + c] + ref_noise * w;
+                }
+            }
             let mut y = *o;
             bank.process(&mut y);
             if k == 0 {
@@ -538,6 +654,8 @@ impl Rig for VirtualRig {
                 for c in 0..NOBS {
                     out[c].push(prev[c] + f * (y[c] - prev[c]));
                 }
+                out[NOBS].push(ref_held[0]);
+                out[NOBS + 1].push(ref_held[1]);
                 next_i += 1;
             }
             prev = y;
