@@ -155,6 +155,7 @@ pub fn print_history(s: &Summary) {
 
 /// `twr run CONFIG.toml [--out DIR] [--resume DIR]`.
 pub fn run(args: RunArgs) -> Result<()> {
+    let started = std::time::Instant::now();
     let opts = SessionOptions {
         stop_after: args.stop_after,
     };
@@ -167,6 +168,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         let (_, s) = session::resume_session_observed(dir, player.as_mut(), &opts, &mut progress)?;
         progress.finish();
         println!("resumed session {}", dir.display());
+        write_run_info(dir, "twr run --resume", started);
         write_report(dir);
         s
     } else {
@@ -206,6 +208,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         )?;
         progress.finish();
         println!("session written to {}", out.display());
+        write_run_info(&out, "twr run", started);
         write_report(&out);
         s
     };
@@ -215,6 +218,7 @@ pub fn run(args: RunArgs) -> Result<()> {
 
 /// `twr demo`: `two-stage` on preset F with the built-in road target.
 pub fn demo(args: DemoArgs) -> Result<()> {
+    let started = std::time::Instant::now();
     let mut cfg = RunConfig {
         seed: args.seed,
         ..RunConfig::default()
@@ -239,6 +243,7 @@ pub fn demo(args: DemoArgs) -> Result<()> {
     progress.finish();
     print_history(&s);
     println!("session written to {}", args.out.display());
+    write_run_info(&args.out, "twr demo", started);
     write_report(&args.out);
     Ok(())
 }
@@ -359,6 +364,24 @@ fn check_session_dir(dir: &Path, force: bool) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// Records which twr wrote the session and how long the command took (`run.json`, kept
+/// apart from `summary.json`, which must not depend on the wall clock).
+fn write_run_info(dir: &Path, command: &str, started: std::time::Instant) {
+    let finished = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let info = serde_json::json!({
+        "twr_version": env!("CARGO_PKG_VERSION"),
+        "command": command,
+        "elapsed_s": (started.elapsed().as_secs_f64() * 1000.0).round() / 1000.0,
+        "finished_unix_s": finished,
+    });
+    if let Err(e) = crate::common::write_json(&dir.join("run.json"), &info) {
+        eprintln!("warning: {e:#}");
+    }
 }
 
 /// Writes the session's HTML report; a report failure is reported but does not fail

@@ -41,12 +41,24 @@ fn resume_after_a_kill_equals_an_uninterrupted_run() {
     let cfg = tmp.path().join("run.toml");
     std::fs::write(&cfg, CONFIG).unwrap();
     let whole = tmp.path().join("whole");
-    let o = twr(&["-q", "run", cfg.to_str().unwrap(), "--out", whole.to_str().unwrap()]);
+    let o = twr(&[
+        "-q",
+        "run",
+        cfg.to_str().unwrap(),
+        "--out",
+        whole.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 
     let killed = tmp.path().join("killed");
     let mut child = Command::new(env!("CARGO_BIN_EXE_twr"))
-        .args(["-q", "run", cfg.to_str().unwrap(), "--out", killed.to_str().unwrap()])
+        .args([
+            "-q",
+            "run",
+            cfg.to_str().unwrap(),
+            "--out",
+            killed.to_str().unwrap(),
+        ])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -55,8 +67,14 @@ fn resume_after_a_kill_equals_an_uninterrupted_run() {
     let mark = killed.join("update_002").join("response.csv");
     let t0 = Instant::now();
     while !mark.exists() {
-        assert!(t0.elapsed() < Duration::from_secs(120), "the run never reached update 2");
-        assert!(child.try_wait().unwrap().is_none(), "the run ended before it was killed");
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "the run never reached update 2"
+        );
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before it was killed"
+        );
         std::thread::sleep(Duration::from_millis(2));
     }
     child.kill().unwrap();

@@ -123,6 +123,41 @@ pub struct CaseResult {
     pub stop: String,
     /// Per update.
     pub iterations: Vec<Iteration>,
+    /// The pitch response of the last update over one second in the middle of the
+    /// record, for the sine target on condition F (the paper's figure 13); absent
+    /// otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pitch_trace: Option<PitchTrace>,
+}
+
+/// A short pitch time history: P = (o1 - o2)/2 of the observed channels.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PitchTrace {
+    /// Sample rate, Hz.
+    pub fs_hz: f64,
+    /// Time of the first sample from the start of the played drive, s.
+    pub start_s: f64,
+    /// P, m.
+    pub p_m: Vec<f64>,
+}
+
+/// The case whose pitch the paper shows in figure 13.
+fn wants_pitch_trace(case: &Case) -> bool {
+    case.target == "sine" && case.condition == "F"
+}
+
+/// P over one second in the middle of `response` (observed channels `obs`).
+fn pitch_trace(response: &Signals, obs: [&str; 2]) -> Option<PitchTrace> {
+    let a = response.by_name(obs[0]).ok()?;
+    let b = response.by_name(obs[1]).ok()?;
+    let fs = response.fs();
+    let n = (fs.round() as usize).min(a.len());
+    let start = (a.len() - n) / 2;
+    Some(PitchTrace {
+        fs_hz: fs,
+        start_s: start as f64 / fs,
+        p_m: (start..start + n).map(|i| 0.5 * (a[i] - b[i])).collect(),
+    })
 }
 
 /// All results.
@@ -211,6 +246,13 @@ pub fn run_case(
         diverged: out.state.progress.diverged_at.is_some(),
         stop: stop_name(out.stop()),
         iterations,
+        pitch_trace: if wants_pitch_trace(case) {
+            out.last_response
+                .as_ref()
+                .and_then(|r| pitch_trace(r, observe.channels()))
+        } else {
+            None
+        },
     })
 }
 

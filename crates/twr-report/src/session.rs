@@ -17,7 +17,8 @@
 //! - `update_NNN/`: `drive.csv`, `response.csv`, `metrics.json` (the engine's update
 //!   record: `number`, `stage`, `updated`, `errors {dof: fraction}`, `error`,
 //!   `monitors`, `drive_scale`);
-//! - `summary.json`: shown in the header (scalars: versions, timings, stop reason...).
+//! - `summary.json`: shown in the header (scalars: stop reason, best update...);
+//!   `run.json` (twr version, command, elapsed time) likewise.
 //!
 //! Every metric plotted is computed here from the time histories with twr-core (so
 //! the figures are consistent with each other); the relative rms errors printed in the
@@ -574,6 +575,19 @@ pub fn load_session(dir: &Path, opts: &SessionOptions) -> Result<ReportData, Rep
             "Summary (summary.json)".to_string(),
             serde_json::to_string_pretty(&strip_arrays(s)).unwrap_or_default(),
         ));
+    }
+    // Versions and timings of the command that wrote the session (twr's run.json).
+    if let Some(run) = dir
+        .join("run.json")
+        .is_file()
+        .then(|| read_json(&dir.join("run.json")))
+        .transpose()?
+    {
+        for (k, v) in flatten_facts(&run) {
+            if !facts.iter().any(|(a, _)| a.eq_ignore_ascii_case(&k)) {
+                facts.push((k, v));
+            }
+        }
     }
     let space: Option<SpaceJson> = match dir.join("space.json") {
         p if p.is_file() => space_from(&read_json(&p)?),

@@ -12,8 +12,8 @@ use serde_json::Value;
 use std::path::Path;
 
 use crate::model::{
-    palette, Axis, BarPanel, BarSeries, Figure, FigureKind, LegendPos, Panel, ReportData, Section,
-    Table,
+    palette, Axis, BarPanel, BarSeries, Figure, FigureKind, LegendPos, LinePanel, Panel,
+    ReportData, Section, Series, Table,
 };
 use crate::session::fmt_sig;
 use crate::ReportError;
@@ -43,6 +43,21 @@ pub struct StudyCase {
     /// Updates played.
     #[serde(default)]
     pub iterations: Option<usize>,
+    /// The pitch of the last update over a short window (paper figure 13), if the
+    /// study recorded it.
+    #[serde(default)]
+    pub pitch_trace: Option<PitchTrace>,
+}
+
+/// A short pitch time history of one case.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct PitchTrace {
+    /// Sample rate, Hz.
+    pub fs_hz: f64,
+    /// Time of the first sample, s.
+    pub start_s: f64,
+    /// Pitch P, m.
+    pub p_m: Vec<f64>,
 }
 
 /// The study file.
@@ -245,9 +260,19 @@ pub fn study_report(study: &StudyFile, raw: &Value, title: Option<&str>) -> Repo
         sec.tables.push(tab);
         sections.push(sec);
     }
-    warnings.push(
-        "the figure-13 pitch traces of condition F need the study's time histories, which the study JSON does not carry".into(),
-    );
+    match pitch_traces_figure(study) {
+        Some(fig) => {
+            sections.push(Section {
+                title: "Pitch traces (cf. paper figure 13)".into(),
+                text: vec![],
+                tables: vec![],
+                figures: vec![fig],
+            });
+        }
+        None => warnings.push(
+            "no pitch traces in the study JSON: the figure-13 comparison of condition F is not shown".into(),
+        ),
+    }
     ReportData {
         title: title
             .unwrap_or("TWR study: the paper's simulation study")
@@ -257,4 +282,46 @@ pub fn study_report(study: &StudyFile, raw: &Value, title: Option<&str>) -> Repo
         sections,
         appendix: vec![],
     }
+}
+
+/// The paper's figure 13: the pitch of the last update on condition F (sine target),
+/// one curve per strategy, in mm.
+fn pitch_traces_figure(study: &StudyFile) -> Option<Figure> {
+    let series: Vec<Series> = study
+        .cases
+        .iter()
+        .filter_map(|c| c.pitch_trace.as_ref().map(|t| (c, t)))
+        .enumerate()
+        .map(|(i, (c, t))| {
+            let x = (0..t.p_m.len())
+                .map(|k| t.start_s + k as f64 / t.fs_hz)
+                .collect();
+            let y = t.p_m.iter().map(|p| 1e3 * p).collect();
+            Series::line(
+                format!("{} {} {}", c.strategy, c.target, c.condition),
+                x,
+                y,
+                palette::cycle(i),
+            )
+            .width(2)
+        })
+        .collect();
+    if series.is_empty() {
+        return None;
+    }
+    let panel = LinePanel::new(
+        "Pitch P = (a1 - a2)/2 after the last update",
+        Axis::linear("Time [s]"),
+        Axis::linear("P [mm]"),
+        series,
+    );
+    Some(Figure::new(
+        "study_pitch_traces",
+        FigureKind::Traces,
+        "Pitch levels for a Z target of 5 Hz, 1 mm, condition F (cf. paper figure 13)",
+        "The pitch each strategy leaves, over one second in the middle of the record, as TWR \
+         observes it (zero is the target).",
+        vec![Panel::Line(panel)],
+        1,
+    ))
 }

@@ -100,3 +100,47 @@ fn a_study_without_cases_is_refused() {
     let e = load_study(&path).unwrap_err().to_string();
     assert!(e.contains("not a study file"), "{e}");
 }
+
+#[test]
+fn pitch_traces_of_condition_f_make_the_figure_13_comparison() {
+    let mut v = study_json();
+    // No traces: no figure, and the report says why.
+    let study = twr_report::study::study_from_value(&v).unwrap();
+    let rep = study_report(&study, &v, None);
+    assert!(!rep.figures().any(|f| f.id == "study_pitch_traces"));
+    assert!(rep.warnings.iter().any(|w| w.contains("figure-13")));
+    // Traces on the sine F cases: one curve per strategy, in mm, with its time axis.
+    for c in v["cases"].as_array_mut().unwrap() {
+        if c["target"] == "sine" && c["condition"] == "F" {
+            let amp = if c["strategy"] == "modal-z" {
+                1e-5
+            } else {
+                1e-7
+            };
+            let p: Vec<f64> = (0..1024)
+                .map(|k| amp * (2.0 * std::f64::consts::PI * 5.0 * k as f64 / 1024.0).sin())
+                .collect();
+            c["pitch_trace"] = json!({"fs_hz": 1024.0, "start_s": 10.0, "p_m": p});
+        }
+    }
+    let study = twr_report::study::study_from_value(&v).unwrap();
+    let rep = study_report(&study, &v, None);
+    let fig = rep
+        .figures()
+        .find(|f| f.id == "study_pitch_traces")
+        .expect("the figure-13 comparison");
+    let Panel::Line(panel) = &fig.panels[0] else {
+        panic!("a line panel")
+    };
+    assert_eq!(panel.series.len(), 4);
+    let mz = panel
+        .series
+        .iter()
+        .find(|s| s.label.starts_with("modal-z"))
+        .unwrap();
+    assert_eq!(mz.x.len(), 1024);
+    assert!((mz.x[0] - 10.0).abs() < 1e-12);
+    let peak = mz.y.iter().cloned().fold(0.0, f64::max);
+    assert!((peak - 1e-2).abs() < 1e-4, "peak {peak} mm");
+    assert!(!rep.warnings.iter().any(|w| w.contains("figure-13")));
+}
