@@ -40,8 +40,9 @@ pub struct StudyCase {
     /// The iteration diverged.
     #[serde(default)]
     pub diverged: bool,
-    /// Updates played.
-    #[serde(default)]
+    /// Updates played: the study writes `iterations` as the list of its updates; a
+    /// plain count is accepted too.
+    #[serde(default, deserialize_with = "count_or_list")]
     pub iterations: Option<usize>,
     /// The pitch of the last update over a short window (paper figure 13), if the
     /// study recorded it.
@@ -58,6 +59,21 @@ pub struct PitchTrace {
     pub start_s: f64,
     /// Pitch P, m.
     pub p_m: Vec<f64>,
+}
+
+/// `iterations` as a number, or as a list (its length).
+fn count_or_list<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<usize>, D::Error> {
+    match Option::<Value>::deserialize(d)? {
+        None | Some(Value::Null) => Ok(None),
+        Some(Value::Array(a)) => Ok(Some(a.len())),
+        Some(Value::Number(n)) => n
+            .as_u64()
+            .map(|n| Some(n as usize))
+            .ok_or_else(|| serde::de::Error::custom("iterations must be a count or a list")),
+        Some(_) => Err(serde::de::Error::custom(
+            "iterations must be a count or a list",
+        )),
+    }
 }
 
 /// The study file.

@@ -144,3 +144,37 @@ fn pitch_traces_of_condition_f_make_the_figure_13_comparison() {
     assert!((peak - 1e-2).abs() < 1e-4, "peak {peak} mm");
     assert!(!rep.warnings.iter().any(|w| w.contains("figure-13")));
 }
+
+#[test]
+fn the_engines_own_study_json_is_read() {
+    use twr_iter::study::{CaseResult, Iteration, StudyResult};
+    let case = |strategy: &str, p: f64| CaseResult {
+        target: "sine".into(),
+        condition: "C".into(),
+        strategy: strategy.into(),
+        z_error: 1e-4,
+        p_error: p,
+        z_error_true: 1e-4,
+        p_error_true: p,
+        diverged: false,
+        stop: "complete".into(),
+        iterations: (1..=8)
+            .map(|n| Iteration {
+                number: n,
+                dof: "Z".into(),
+                z_error: 1e-4,
+                p_error: p,
+            })
+            .collect(),
+        pitch_trace: None,
+    };
+    let r = StudyResult {
+        cases: vec![case("modal-z", 7.75e-3), case("two-stage", 1e-5)],
+    };
+    let v = serde_json::to_value(&r).unwrap();
+    let study = twr_report::study::study_from_value(&v).unwrap();
+    assert_eq!(study.cases[0].iterations, Some(8));
+    assert_eq!(study.cases[0].p_error, Some(7.75e-3));
+    let rep = study_report(&study, &v, None);
+    assert!(rep.figures().any(|f| f.kind == FigureKind::StudyBars));
+}
