@@ -699,20 +699,7 @@ fn load(dir: &Path) -> Result<Loaded, IterError> {
 }
 
 fn summary_bytes(strategy: &str, report: &SiReport, p: &Progress) -> Result<Vec<u8>, IterError> {
-    let s = Summary {
-        strategy: strategy.into(),
-        status: if matches!(p.stop, None | Some(StopReason::Interrupted)) {
-            "running".into()
-        } else {
-            "stopped".into()
-        },
-        stop: p.stop.clone(),
-        updates: p.history.len(),
-        best: p.best,
-        diverged_at: p.diverged_at,
-        si: report.clone(),
-        history: p.history.clone(),
-    };
+    let s = Summary::new(strategy, report, p);
     json_bytes(&s, "summary.json")
 }
 

@@ -304,6 +304,26 @@ pub struct Summary {
     pub history: Vec<UpdateRecord>,
 }
 
+impl Summary {
+    /// The summary of a session whose engine progress is `p`.
+    pub fn new(strategy: &str, report: &SiReport, p: &Progress) -> Self {
+        Self {
+            strategy: strategy.into(),
+            status: if matches!(p.stop, None | Some(StopReason::Interrupted)) {
+                "running".into()
+            } else {
+                "stopped".into()
+            },
+            stop: p.stop.clone(),
+            updates: p.history.len(),
+            best: p.best,
+            diverged_at: p.diverged_at,
+            si: report.clone(),
+            history: p.history.clone(),
+        }
+    }
+}
+
 /// Options of a session run.
 #[derive(Debug, Clone, Default)]
 pub struct SessionOptions {
@@ -367,24 +387,11 @@ impl Writer<'_> {
     }
 
     fn summary(&self, state: &State) -> Result<Summary, IterError> {
-        let p = &state.progress;
-        let s = Summary {
-            strategy: self.strategy.name().into(),
-            status: if matches!(p.stop, None | Some(StopReason::Interrupted)) {
-                "running".into()
-            } else {
-                "stopped".into()
-            },
-            stop: p.stop.clone(),
-            updates: p.history.len(),
-            best: p.best,
-            diverged_at: p.diverged_at,
-            si: self
-                .report
-                .clone()
-                .expect("identified before the first update"),
-            history: p.history.clone(),
-        };
+        let report = self
+            .report
+            .as_ref()
+            .expect("identified before the first update");
+        let s = Summary::new(self.strategy.name(), report, &state.progress);
         write_json(&self.dir.join("summary.json"), &s)?;
         Ok(s)
     }
