@@ -177,6 +177,14 @@ pub fn next(a: &NextArgs) -> Result<()> {
         ),
         (None, None) => {}
     }
+    // The report follows every step; a failure to draw it does not undo the step.
+    match twr_report::write_session_report(&a.dir, &twr_report::SessionOptions::default(), None) {
+        Ok(p) => println!("report written to {}", p.display()),
+        Err(e) => eprintln!(
+            "warning: the report of {} could not be written: {e}",
+            a.dir.display()
+        ),
+    }
     Ok(())
 }
 

@@ -202,6 +202,10 @@ fn a_session_through_files_gives_the_result_of_twr_run() {
         serde_json::from_str(&ok(&["session", "status", s(&dir), "--json"])).unwrap();
     assert_eq!(js["history"].as_array().unwrap().len(), 5);
 
+    // Each `session next` refreshed the session's own report.
+    let own = std::fs::read_to_string(dir.join("report.html")).unwrap();
+    assert!(own.contains("<svg"), "{} bytes", own.len());
+
     // The report reads offline sessions like those of `twr run`.
     let html = w.join("offline.html");
     ok(&["report", s(&dir), "--out", s(&html)]);
