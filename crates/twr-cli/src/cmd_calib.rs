@@ -131,11 +131,14 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<()> {
             }
         }
     }
+    let html_path = args.out.join("calibration.html");
     check_output(&json_path, args.force)?;
     check_output(&rig_path, args.force)?;
+    check_output(&html_path, args.force)?;
     let mut table = VirtualTable::new(params, args.seed)?;
     let before = table.settings();
     let mut summary = Vec::new();
+    let mut figures = Vec::new();
     let out = &args.out;
     let report: serde_json::Value = match args.procedure {
         Procedure::Span => {
@@ -159,6 +162,7 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<()> {
                 r.after.as_ref().map_or(f64::NAN, |a| a.mismatch_pct),
                 if r.square_check.passes { "passed" } else { "failed" }
             ));
+            figures.extend(crate::calib_figures::valve(&r));
             let c = &r.square_check;
             write_steps(
                 &out.join("valve_square.csv"),
@@ -172,6 +176,7 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<()> {
         Procedure::Lvdt => {
             let r = lvdt::calibrate(&mut table, &lvdt::LvdtOptions::default(), true)?;
             summary.push(lvdt_line(&r));
+            figures.extend(crate::calib_figures::lvdt(&r));
             serde_json::to_value(&r)?
         }
         Procedure::Offset => {
@@ -183,6 +188,7 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<()> {
             let r = pid::tune(&mut table, &pid::PidOptions::default(), true)?;
             pid_lines(&r, &mut summary);
             write_pid_steps(&r, out, args.force)?;
+            figures.extend(crate::calib_figures::pid(&r));
             serde_json::to_value(&r)?
         }
         Procedure::All => {
@@ -197,9 +203,12 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<()> {
             ));
             summary.push(lvdt_line(&r.lvdt));
             summary.push(offset_line(&r.offset));
+            figures.extend(crate::calib_figures::valve(&r.valve));
+            figures.extend(crate::calib_figures::lvdt(&r.lvdt));
             if let Some(p) = &r.pid {
                 pid_lines(p, &mut summary);
                 write_pid_steps(p, out, args.force)?;
+                figures.extend(crate::calib_figures::pid(p));
             }
             serde_json::to_value(&r)?
         }
@@ -223,6 +232,21 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<()> {
     );
     twr_formats::atomic::write_bytes_atomic(&rig_path, corrected.to_toml_string().as_bytes())
         .with_context(|| format!("cannot write {}", rig_path.display()))?;
+    if !figures.is_empty() {
+        let facts = vec![
+            (
+                "Procedure".to_string(),
+                args.procedure.file_stem().to_string(),
+            ),
+            ("Rig".to_string(), args.rig.clone()),
+            ("Noise".to_string(), args.noise.to_string()),
+            ("Seed".to_string(), args.seed.to_string()),
+            ("twr".to_string(), env!("CARGO_PKG_VERSION").to_string()),
+        ];
+        let title = format!("twr calibrate {}", args.procedure.file_stem());
+        crate::calib_figures::write(&html_path, &title, facts, figures)?;
+        println!("wrote {}", html_path.display());
+    }
     for l in &summary {
         println!("{l}");
     }

@@ -1,5 +1,6 @@
 //! `twr`: Time Waveform Replication for multi-axis servo-hydraulic test rigs.
 
+mod calib_figures;
 mod cmd_calib;
 mod cmd_core;
 mod cmd_files;
