@@ -6,46 +6,11 @@
 
 use std::time::Instant;
 
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
+#[path = "../benches/common/frf_case.rs"]
+mod frf_case;
+use frf_case::*;
 use twr_core::frf::{estimate_frf, Estimator};
 use twr_core::spectra::{cross_spectra_with, SyyMode, WelchConfig};
-use twr_core::Signals;
-
-const FS: f64 = 1024.0;
-const SECONDS: usize = 300;
-const N_IN: usize = 6;
-const N_OUT: usize = 12;
-
-/// Seeded drives (white noise) and responses (short FIR mixes of the drives plus noise).
-fn data() -> (Signals, Signals) {
-    let n = SECONDS * FS as usize;
-    let mut rng = ChaCha8Rng::seed_from_u64(2048);
-    let mut white =
-        |n: usize| -> Vec<f64> { (0..n).map(|_| StandardNormal.sample(&mut rng)).collect() };
-    let x: Vec<Vec<f64>> = (0..N_IN).map(|_| white(n)).collect();
-    let mut y = Vec::with_capacity(N_OUT);
-    for o in 0..N_OUT {
-        let mut v = white(n);
-        v.iter_mut().for_each(|s| *s *= 0.1);
-        for (i, xi) in x.iter().enumerate() {
-            let g = 1.0 / (1.0 + ((o + 2 * i) % 5) as f64);
-            let d = (o + i) % 4;
-            for t in d..n {
-                v[t] += g * (xi[t] - 0.5 * xi[t - d]);
-            }
-        }
-        y.push(v);
-    }
-    let xn: Vec<String> = (0..N_IN).map(|i| format!("drive{i}")).collect();
-    let yn: Vec<String> = (0..N_OUT).map(|o| format!("resp{o}")).collect();
-    let units = |k| vec![String::new(); k];
-    (
-        Signals::new(FS, xn, units(N_IN), x).unwrap(),
-        Signals::new(FS, yn, units(N_OUT), y).unwrap(),
-    )
-}
 
 /// CPU time of the whole process (all threads) in seconds, from /proc/self/stat
 /// (Linux; clock ticks of 10 ms), or NaN elsewhere.
