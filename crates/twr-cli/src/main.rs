@@ -2,11 +2,12 @@
 
 mod calib_figures;
 mod cmd_calib;
-mod cmd_core;
 mod cmd_files;
+mod cmd_metrics;
 mod cmd_report;
 mod cmd_rig;
 mod cmd_session;
+mod cmd_spectra;
 mod cmd_twr;
 mod common;
 mod progress;
@@ -63,11 +64,11 @@ enum Command {
     /// Channels, units, sample rate, duration and statistics of a time-history file.
     Info(cmd_files::InfoArgs),
     /// FRF matrix (H1, H2, Hv) and coherences of a response to a drive, as JSON.
-    Frf(cmd_core::FrfArgs),
+    Frf(cmd_spectra::FrfArgs),
     /// Power or amplitude spectral densities of every channel of a file.
-    Psd(cmd_core::PsdArgs),
+    Psd(cmd_spectra::PsdArgs),
     /// Error metrics of a response against a target, per channel.
-    Metrics(cmd_core::MetricsArgs),
+    Metrics(cmd_metrics::MetricsArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -119,9 +120,9 @@ fn main() -> ExitCode {
         Command::Report(a) => cmd_report::report(&a),
         Command::Convert(a) => cmd_files::convert(&a),
         Command::Info(a) => cmd_files::info(&a),
-        Command::Frf(a) => cmd_core::frf(&a),
-        Command::Psd(a) => cmd_core::psd(&a),
-        Command::Metrics(a) => cmd_core::metrics(&a),
+        Command::Frf(a) => cmd_spectra::frf(&a),
+        Command::Psd(a) => cmd_spectra::psd(&a),
+        Command::Metrics(a) => cmd_metrics::metrics(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

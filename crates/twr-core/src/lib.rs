@@ -7,6 +7,7 @@
 pub mod fftfilt;
 pub mod filter;
 pub mod frf;
+pub mod kinematics;
 pub mod linalg;
 pub mod metrics;
 pub mod noise;
