@@ -126,7 +126,13 @@ pub fn init(a: &InitArgs) -> Result<()> {
         files.drive_units = u.clone();
     }
     let base = a.config.parent().map(Path::to_path_buf).unwrap_or_default();
-    let p = offline::init(&cfg, &files, &base, &a.dir)
+    // Without a [space], the channels are those of the virtual rig the configuration
+    // names (the 2-DOF table: a1, a2), as `twr run` would use.
+    let rig = cfg
+        .space
+        .is_none()
+        .then(|| twr_rig::table_description("the 2-DOF table"));
+    let p = offline::init(&cfg, &files, &base, &a.dir, rig.as_ref())
         .with_context(|| format!("cannot start the session in {}", a.dir.display()))?;
     println!(
         "session started in {} (strategy {}, drive files .{})",

@@ -86,9 +86,22 @@ pub fn virtual_player(params: RigParams, seed: u64) -> Result<Box<dyn Player>> {
     )))
 }
 
+/// The preset a `[rig]` without `preset` and `file` stands for.
+pub const DEFAULT_PRESET: &str = "F";
+
 /// Rig parameters from a run configuration's `[rig]` (paths relative to `base`).
 pub fn rig_params(spec: &RigSpec, base: &Path) -> Result<RigParams> {
-    let mut p = match (spec.preset_or_default(), &spec.file) {
+    if let Some(ph) = spec.physics.as_deref() {
+        if ph != "linear" {
+            bail!("[rig] physics = \"{ph}\": allowed is linear");
+        }
+    }
+    let preset = match (&spec.preset, &spec.file) {
+        (Some(p), _) => Some(p.as_str()),
+        (None, None) => Some(DEFAULT_PRESET),
+        (None, Some(_)) => None,
+    };
+    let mut p = match (preset, &spec.file) {
         (Some(_), Some(_)) => bail!("[rig]: give either `preset` or `file`, not both"),
         (Some(name), None) => RigParams::preset(name)?,
         (None, Some(file)) => {
@@ -196,12 +209,14 @@ pub fn run(args: RunArgs) -> Result<()> {
         });
         check_session_dir(&out, args.force)?;
         let params = rig_params(&cfg.rig, &base)?;
+        let description = twr_rig::table_description(&params.name);
         let mut player = virtual_player(params, cfg.seed)?;
         let mut progress = SessionProgress::new();
         let (_, s) = session::run_session_observed(
             &cfg,
             &base,
             &out,
+            Some(&description),
             player.as_mut(),
             &opts,
             &mut progress,
@@ -226,6 +241,7 @@ pub fn demo(args: DemoArgs) -> Result<()> {
     cfg.rig.noise = Some(args.noise);
     check_session_dir(&args.out, args.force)?;
     let params = rig_params(&cfg.rig, Path::new("."))?;
+    let description = twr_rig::table_description(&params.name);
     let mut player = virtual_player(params, cfg.seed)?;
     println!(
         "twr demo: strategy {}, rig preset F (CG offset 5 %), road target (ISO 8608 class A, 1.6 mm rms, 60 s)",
@@ -236,6 +252,7 @@ pub fn demo(args: DemoArgs) -> Result<()> {
         &cfg,
         Path::new("."),
         &args.out,
+        Some(&description),
         player.as_mut(),
         &SessionOptions::default(),
         &mut progress,

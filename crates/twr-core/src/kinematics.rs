@@ -144,6 +144,30 @@ impl CubeGeometry {
     }
 }
 
+/// Names of the four modal DOFs of a four-poster, in the order of [`four_poster_transform`].
+pub const FOUR_POSTER_DOFS: [&str; 4] = ["Heave", "Pitch", "Roll", "Warp"];
+
+/// The modal transform of a four-poster (actuators front-left, front-right, rear-left,
+/// rear-right, all vertical), in the pair convention of the paper: each DOF is a mean
+/// or half-difference of actuator displacements, in metres. `t` (4 x 4) gives
+/// `Heave = (FL + FR + RL + RR)/4`, `Pitch = (FL + FR - RL - RR)/4`,
+/// `Roll = (FL - FR + RL - RR)/4`, `Warp = (FL - FR - RL + RR)/4`; `drive_map` is its
+/// inverse (`FL = Heave + Pitch + Roll + Warp`, ...).
+pub fn four_poster_transform() -> (DMatrix<f64>, DMatrix<f64>) {
+    let signs = DMatrix::from_row_slice(
+        4,
+        4,
+        &[
+            1.0, 1.0, 1.0, 1.0, //
+            1.0, 1.0, -1.0, -1.0, //
+            1.0, -1.0, 1.0, -1.0, //
+            1.0, -1.0, -1.0, 1.0,
+        ],
+    );
+    // The sign matrix is symmetric with S S = 4 I: t = S/4 and its inverse is S.
+    (&signs * 0.25, signs)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -200,6 +224,20 @@ mod tests {
         }
         // x1 = X + (2h/d) Pitch + Yaw (the paper's dX = h 2P/d).
         assert!(close(dm[(0, 4)], 2.0 * k) && close(dm[(0, 5)], 1.0));
+    }
+
+    #[test]
+    fn four_poster_transform_inverts() {
+        let (t, dm) = four_poster_transform();
+        let id = &t * &dm;
+        for i in 0..4 {
+            for c in 0..4 {
+                assert!(close(id[(i, c)], if i == c { 1.0 } else { 0.0 }));
+            }
+        }
+        // A front-left-only displacement of 4 mm: 1 mm of each DOF.
+        let m = &t * nalgebra::DVector::from_vec(vec![4.0, 0.0, 0.0, 0.0]);
+        assert!(m.iter().all(|&v| close(v, 1.0)));
     }
 
     #[test]

@@ -16,5 +16,5 @@ pub mod signals;
 pub mod spectra;
 pub mod window;
 
-pub use rig::{Rig, RigError};
+pub use rig::{Channel, Kinematics, Rig, RigDescription, RigError};
 pub use signals::{rms, SignalError, Signals};

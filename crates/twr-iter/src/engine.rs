@@ -22,7 +22,7 @@ use twr_core::{rms, Signals};
 use crate::apply::MimoKernel;
 use crate::control::ControlSpace;
 use crate::ident::{self, SiConfig, SiReport};
-use crate::inverse::{inverse_lines, InverseConfig};
+use crate::inverse::{inverse_lines, Block, InverseConfig};
 use crate::limits::{DriveLimits, LimitAction, Violation};
 use crate::schedule::{Cursor, Levels, Schedule};
 use crate::IterError;
@@ -244,16 +244,21 @@ impl TwrInverse {
 pub struct Engine {
     cfg: EngineConfig,
     space: ControlSpace,
-    /// Padded target (lead-in and lead-out zeros), DOF space.
+    /// Padded target (lead-in and lead-out zeros), response-DOF space.
     target: Signals,
-    /// The target as given (DOF space).
+    /// The target as given (response-DOF space).
     target_u: Signals,
     /// Span of `target_u` within `target`, samples.
     span: (usize, usize),
+    /// Normaliser of each response DOF's relative error.
     norm: Vec<f64>,
-    ctrl: Vec<usize>,
+    /// Controlled drive DOFs (indices into the space's drive DOFs).
+    ctrl_in: Vec<usize>,
+    /// Corrected response DOFs (indices into the space's DOFs).
+    ctrl_out: Vec<usize>,
     schedule: Schedule,
-    groups: Option<Vec<Vec<usize>>>,
+    /// Blocks of a block-diagonal inverse, as positions in `ctrl_out` and `ctrl_in`.
+    groups: Option<Vec<Block>>,
     monitors: Vec<Monitor>,
 }
 
@@ -271,19 +276,56 @@ pub type Evaluation = (
 pub struct Monitor {
     /// Name (key in [`UpdateRecord::monitors`]).
     pub name: String,
-    /// The space (only `dofs`, `observed` and `t` matter).
+    /// The space (only `dofs`, `units`, `observed` and `t` matter).
     pub space: ControlSpace,
     /// Target in that space's DOFs.
     pub target: Signals,
 }
 
-/// Per-DOF normaliser: its own target rms, or for a zero target the largest one.
-fn normalisers(target: &Signals) -> Vec<f64> {
+/// Per-DOF normaliser: its own target rms, or for a zero target the largest target rms
+/// of the DOFs in the same unit (the paper's "relative to the Z target level"; the
+/// largest of all when no DOF of that unit has a target), or the rms of the target of
+/// the DOF `normalise` names for it.
+fn normalisers(
+    target: &Signals,
+    normalise: &BTreeMap<String, String>,
+) -> Result<Vec<f64>, IterError> {
     let r: Vec<f64> = target.data().iter().map(|c| rms(c)).collect();
-    let max = r.iter().cloned().fold(0.0, f64::max);
-    r.iter()
-        .map(|&v| if v > 1e-9 * max { v } else { max })
-        .collect()
+    let units = target.units();
+    let max_all = r.iter().cloned().fold(0.0, f64::max);
+    let max_of = |u: &str| {
+        let m = r
+            .iter()
+            .zip(units)
+            .filter(|(_, uu)| uu.as_str() == u)
+            .map(|(v, _)| *v)
+            .fold(0.0, f64::max);
+        if m > 1e-9 * max_all {
+            m
+        } else {
+            max_all
+        }
+    };
+    let mut out: Vec<f64> = r
+        .iter()
+        .zip(units)
+        .map(|(&v, u)| if v > 1e-9 * max_all { v } else { max_of(u) })
+        .collect();
+    for (dof, by) in normalise {
+        let (Some(d), Some(b)) = (target.index_of(dof), target.index_of(by)) else {
+            return Err(IterError::Config(format!(
+                "space.normalise.{dof} = '{by}': both must be DOFs of the space ({})",
+                target.names().join(", ")
+            )));
+        };
+        if r[b] <= 0.0 {
+            return Err(IterError::Config(format!(
+                "space.normalise.{dof} = '{by}': the target of {by} is zero"
+            )));
+        }
+        out[d] = r[b];
+    }
+    Ok(out)
 }
 
 /// Relative rms error against a normaliser: the one definition in twr-core.
@@ -291,10 +333,15 @@ fn rel_error(t: &[f64], r: &[f64], norm: f64) -> f64 {
     twr_core::metrics::relative_rms_error_ref(t, r, norm)
 }
 
+fn names_of(all: &[String], idx: &[usize]) -> Vec<String> {
+    idx.iter().map(|&i| all[i].clone()).collect()
+}
+
 impl Engine {
     /// An engine for `target` (channels: the DOFs of `space`, or its observed channels)
     /// with the given schedule and inverse form (`groups`: DOF-name groups of a
-    /// block-diagonal inverse, `None` for the whole inverse).
+    /// block-diagonal inverse, each naming its drive DOFs and the response DOFs it
+    /// corrects; `None` for the whole inverse).
     pub fn new(
         cfg: EngineConfig,
         space: ControlSpace,
@@ -302,6 +349,7 @@ impl Engine {
         schedule: Schedule,
         groups: Option<Vec<Vec<String>>>,
     ) -> Result<Self, IterError> {
+        let space = space.completed();
         space.validate()?;
         cfg.si.validate(target.fs())?;
         let target_u = space.target_from(target)?;
@@ -334,36 +382,19 @@ impl Engine {
             padded,
         )?;
         let span = (lead, lead + n);
-        let ctrl = space.controlled_indices();
+        let ctrl_in = space.controlled_indices();
+        let ctrl_out = space.output_indices();
         for d in schedule.dofs() {
-            if !space.controlled.contains(&d) {
+            if !space.controlled.contains(&d) && !space.outputs.contains(&d) {
                 return Err(IterError::Config(format!(
-                    "the schedule names DOF '{d}', which is not controlled (controlled: {})",
+                    "the schedule names DOF '{d}', which is neither controlled nor corrected (controlled: {})",
                     space.controlled.join(", ")
                 )));
             }
         }
         let groups = match groups {
             None => None,
-            Some(gs) => {
-                let mut out = Vec::new();
-                for g in gs {
-                    let mut idx = Vec::new();
-                    for d in g {
-                        let p = ctrl
-                            .iter()
-                            .position(|&c| space.dofs[c] == d)
-                            .ok_or_else(|| {
-                                IterError::Config(format!(
-                                    "inverse group DOF '{d}' is not controlled"
-                                ))
-                            })?;
-                        idx.push(p);
-                    }
-                    out.push(idx);
-                }
-                Some(out)
-            }
+            Some(gs) => Some(Self::blocks(&space, &ctrl_in, &ctrl_out, gs)?),
         };
         let it = &cfg.iteration;
         if !(it.c1 > 0.0 && it.c1.is_finite() && it.c2 > 0.0 && it.c2.is_finite()) {
@@ -373,17 +404,73 @@ impl Engine {
             )));
         }
         Ok(Self {
-            norm: normalisers(&target_u),
+            norm: normalisers(&target_u, &space.normalise)?,
             cfg,
             space,
             target,
             target_u,
             span,
-            ctrl,
+            ctrl_in,
+            ctrl_out,
             schedule,
             groups,
             monitors: Vec::new(),
         })
+    }
+
+    /// The blocks of a block-diagonal inverse from DOF-name groups: each group's drive
+    /// DOFs (controlled) and response DOFs (corrected), as positions in `ctrl_in` and
+    /// `ctrl_out`. Every controlled drive DOF must be in exactly one group.
+    fn blocks(
+        space: &ControlSpace,
+        ctrl_in: &[usize],
+        ctrl_out: &[usize],
+        groups: Vec<Vec<String>>,
+    ) -> Result<Vec<Block>, IterError> {
+        let mut out = Vec::new();
+        let mut seen_in = vec![0usize; ctrl_in.len()];
+        let mut seen_out = vec![0usize; ctrl_out.len()];
+        for g in groups {
+            let mut ins = Vec::new();
+            let mut outs = Vec::new();
+            for d in &g {
+                let pin = ctrl_in.iter().position(|&c| &space.drive_dofs[c] == d);
+                let pout = ctrl_out.iter().position(|&c| &space.dofs[c] == d);
+                if pin.is_none() && pout.is_none() {
+                    return Err(IterError::Config(format!(
+                        "inverse group DOF '{d}' is neither controlled nor corrected"
+                    )));
+                }
+                if let Some(p) = pin {
+                    ins.push(p);
+                    seen_in[p] += 1;
+                }
+                if let Some(p) = pout {
+                    outs.push(p);
+                    seen_out[p] += 1;
+                }
+            }
+            if ins.is_empty() || outs.is_empty() {
+                return Err(IterError::Config(format!(
+                    "inverse group [{}] needs at least one controlled drive DOF and one corrected response DOF",
+                    g.join(", ")
+                )));
+            }
+            out.push((outs, ins));
+        }
+        if let Some(p) = seen_in.iter().position(|&c| c != 1) {
+            return Err(IterError::Config(format!(
+                "controlled DOF '{}' must be in exactly one inverse group (it is in {})",
+                space.drive_dofs[ctrl_in[p]], seen_in[p]
+            )));
+        }
+        if let Some(p) = seen_out.iter().position(|&c| c > 1) {
+            return Err(IterError::Config(format!(
+                "corrected DOF '{}' is in {} inverse groups (at most one)",
+                space.dofs[ctrl_out[p]], seen_out[p]
+            )));
+        }
+        Ok(out)
     }
 
     /// Adds a monitor space.
@@ -402,13 +489,18 @@ impl Engine {
         &self.space
     }
 
-    /// The target in DOF space (all DOFs), with the lead-in and lead-out: the length
-    /// of every drive and response.
+    /// The monitor spaces.
+    pub fn monitors(&self) -> &[Monitor] {
+        &self.monitors
+    }
+
+    /// The target in response-DOF space (all DOFs), with the lead-in and lead-out: the
+    /// length of every drive and response.
     pub fn target(&self) -> &Signals {
         &self.target
     }
 
-    /// The target as given (DOF space), over which errors are evaluated.
+    /// The target as given (response-DOF space), over which errors are evaluated.
     pub fn target_unpadded(&self) -> &Signals {
         &self.target_u
     }
@@ -428,37 +520,70 @@ impl Engine {
         self.target.fs()
     }
 
-    fn ctrl_names(&self) -> Vec<String> {
-        self.ctrl
-            .iter()
-            .map(|&i| self.space.dofs[i].clone())
-            .collect()
+    /// Names of the controlled drive DOFs (the FRF's inputs).
+    pub fn input_names(&self) -> Vec<String> {
+        names_of(&self.space.drive_dofs, &self.ctrl_in)
     }
 
-    /// SI drive rms per DOF (zero for uncontrolled DOFs).
-    pub fn si_levels(&self) -> Vec<f64> {
+    /// Names of the corrected response DOFs (the FRF's outputs).
+    pub fn output_names(&self) -> Vec<String> {
+        names_of(&self.space.dofs, &self.ctrl_out)
+    }
+
+    /// SI drive rms per drive DOF (zero for uncontrolled DOFs), in the DOF's unit.
+    ///
+    /// `si.level` (one level for all) or `si.levels` (per DOF) when given; otherwise the
+    /// target rms of the response DOF of the same name, or for a zero target
+    /// `si.zero_target_level` times the largest target rms (with the roughly unit static
+    /// gain of a position-controlled table this puts the response level near the
+    /// target's); for a drive DOF with no response DOF of its name, the largest target
+    /// rms among the response DOFs of its unit.
+    pub fn si_levels(&self) -> Result<Vec<f64>, IterError> {
         let si = &self.cfg.si;
         let tr: Vec<f64> = self.target_u.data().iter().map(|c| rms(c)).collect();
         let max = tr.iter().cloned().fold(0.0, f64::max);
-        (0..self.space.n_dofs())
+        (0..self.space.n_drive_dofs())
             .map(|d| {
-                if !self.ctrl.contains(&d) {
-                    0.0
-                } else if let Some(l) = si.level {
-                    l
-                } else if tr[d] > 1e-9 * max {
-                    tr[d]
+                let name = &self.space.drive_dofs[d];
+                if !self.ctrl_in.contains(&d) {
+                    return Ok(0.0);
+                }
+                if let Some(l) = si.levels.get(name) {
+                    return Ok(*l);
+                }
+                if let Some(l) = si.level {
+                    return Ok(l);
+                }
+                if let Some(o) = self.space.dof_index(name) {
+                    return Ok(if tr[o] > 1e-9 * max {
+                        tr[o]
+                    } else {
+                        si.zero_target_level * max
+                    });
+                }
+                let unit = self.space.drive_dof_unit(d);
+                let same: f64 = tr
+                    .iter()
+                    .zip(&self.space.units)
+                    .filter(|(_, u)| u.as_str() == unit)
+                    .map(|(v, _)| *v)
+                    .fold(0.0, f64::max);
+                if same > 0.0 {
+                    Ok(same)
                 } else {
-                    si.zero_target_level * max
+                    Err(IterError::Config(format!(
+                        "si.levels.{name}: give the SI level of drive DOF '{name}' ({unit} rms): \
+                         no response DOF of that unit has a target to take it from"
+                    )))
                 }
             })
             .collect()
     }
 
     /// The SI drive (rig drive channels): uncorrelated band-limited white noise on the
-    /// controlled DOFs, zero on the others.
+    /// controlled drive DOFs, zero on the others.
     pub fn si_drive(&self) -> Result<Signals, IterError> {
-        let dof = ident::si_noise(&self.cfg.si, self.fs(), &self.si_levels(), self.cfg.seed);
+        let dof = ident::si_noise(&self.cfg.si, self.fs(), &self.si_levels()?, self.cfg.seed);
         self.space.to_drive(self.fs(), &dof)
     }
 
@@ -467,47 +592,48 @@ impl Engine {
         let si = &self.cfg.si;
         let fs = self.fs();
         let len = si.record_len(fs);
-        let levels = self.si_levels();
+        let levels = self.si_levels()?;
         let tr: Vec<f64> = self.target_u.data().iter().map(|c| rms(c)).collect();
         let max = tr.iter().cloned().fold(0.0, f64::max);
         let mut resp_like = Vec::new();
-        for (k, &d) in self.ctrl.iter().enumerate() {
+        for (k, &o) in self.ctrl_out.iter().enumerate() {
             let seed = self.cfg.seed.wrapping_add(0x5eed);
-            let x = if tr[d] > 1e-9 * max {
-                ident::shaped_noise(self.target_u.channel(d), fs, len, si, tr[d], seed, k as u64)?
+            let x = if tr[o] > 1e-9 * max {
+                ident::shaped_noise(self.target_u.channel(o), fs, len, si, tr[o], seed, k as u64)?
             } else {
-                let level = si.refine_zero_target_level.map_or(levels[d], |l| l * max);
+                let own = self
+                    .space
+                    .drive_dof_index(&self.space.dofs[o])
+                    .map_or(si.zero_target_level * max, |d| levels[d]);
+                let level = si.refine_zero_target_level.map_or(own, |l| l * max);
                 ident::si_noise(si, fs, &[level], seed.wrapping_add(k as u64 + 1)).remove(0)
             };
             resp_like.push(x);
         }
         let dctrl = inv.kernel.apply(&resp_like);
-        let mut dof = vec![vec![0.0; len]; self.space.n_dofs()];
-        for (k, &d) in self.ctrl.iter().enumerate() {
+        let mut dof = vec![vec![0.0; len]; self.space.n_drive_dofs()];
+        for (k, &d) in self.ctrl_in.iter().enumerate() {
             dof[d] = dctrl[k].clone();
         }
         self.space.to_drive(fs, &dof)
     }
 
-    /// The FRF of the controlled DOFs (responses) to the controlled DOF drives, from an
-    /// SI drive (rig drive channels) and the rig's response, and the SI report.
+    /// The FRF of the corrected response DOFs to the controlled drive DOFs, from an SI
+    /// drive (rig drive channels) and the rig's response, and the SI report.
     pub fn identify(
         &self,
         drive: &Signals,
         response: &Signals,
     ) -> Result<(Frf, SiReport), IterError> {
         let resp = self.space.to_dofs(response)?;
-        let ctrl_names = self.ctrl_names();
-        let names: Vec<&str> = ctrl_names.iter().map(String::as_str).collect();
+        let out_names = self.output_names();
+        let names: Vec<&str> = out_names.iter().map(String::as_str).collect();
         let y = resp.select(&names)?;
-        // DOF drives from rig drives: the SI drive was built as D * dof; recover the DOF
+        // Drive DOFs from rig drives: the SI drive was built as D * dof; recover the DOF
         // drives by least squares through the drive map (exact for the maps used here).
-        let dmap =
-            nalgebra::DMatrix::from_fn(self.space.drives.len(), self.space.n_dofs(), |i, j| {
-                self.space.drive_map[i][j]
-            });
-        let pinv = dmap
-            .clone()
+        let pinv = self
+            .space
+            .drive_map_matrix()
             .pseudo_inverse(1e-12)
             .map_err(|e| IterError::Numerics(format!("drive map pseudo-inverse: {e}")))?;
         let mut rig_drive = Vec::new();
@@ -516,7 +642,7 @@ impl Engine {
         }
         let n = drive.len();
         let xdata: Vec<Vec<f64>> = self
-            .ctrl
+            .ctrl_in
             .iter()
             .map(|&d| {
                 let mut v = vec![0.0; n];
@@ -531,26 +657,64 @@ impl Engine {
                 v
             })
             .collect();
-        let x = Signals::new(
-            drive.fs(),
-            ctrl_names.clone(),
-            vec!["m".into(); ctrl_names.len()],
-            xdata,
-        )?;
+        let in_units = self
+            .ctrl_in
+            .iter()
+            .map(|&d| self.space.drive_dof_unit(d).to_string())
+            .collect();
+        let x = Signals::new(drive.fs(), self.input_names(), in_units, xdata)?;
         let frf = ident::estimate(&x, &y, &self.cfg.si)?;
         let rep = ident::report(&frf, &self.cfg.si);
         Ok((frf, rep))
     }
 
-    /// The inverse of `frf` (outputs and inputs: the controlled DOFs, in order).
+    /// Weights of the corrected outputs, when any differs from 1.
+    fn output_weights(&self) -> Option<Vec<f64>> {
+        let w: Vec<f64> = self
+            .ctrl_out
+            .iter()
+            .map(|&o| {
+                self.space
+                    .weights
+                    .get(&self.space.dofs[o])
+                    .copied()
+                    .unwrap_or(1.0)
+            })
+            .collect();
+        w.iter().any(|&v| v != 1.0).then_some(w)
+    }
+
+    /// Bands of the corrected outputs, when any has its own.
+    fn output_bands(&self) -> Option<Vec<(f64, f64)>> {
+        let any = self
+            .ctrl_out
+            .iter()
+            .any(|&o| self.space.bands.contains_key(&self.space.dofs[o]));
+        any.then(|| {
+            self.ctrl_out
+                .iter()
+                .map(|&o| {
+                    self.space
+                        .bands
+                        .get(&self.space.dofs[o])
+                        .copied()
+                        .unwrap_or(self.cfg.inverse.band)
+                })
+                .collect()
+        })
+    }
+
+    /// The inverse of `frf` (outputs: the corrected response DOFs, inputs: the
+    /// controlled drive DOFs, in order).
     pub fn inverse(&self, frf: &Frf) -> Result<TwrInverse, IterError> {
-        let names = self.ctrl_names();
-        if frf.inputs != names || frf.outputs != names {
+        let (ins, outs) = (self.input_names(), self.output_names());
+        if frf.inputs != ins || frf.outputs != outs {
             return Err(IterError::Config(format!(
-                "the FRF is of [{}] from [{}], the controlled DOFs are [{}]",
+                "the FRF is of [{}] from [{}], the engine corrects [{}] from [{}]",
                 frf.outputs.join(", "),
                 frf.inputs.join(", "),
-                names.join(", ")
+                outs.join(", "),
+                ins.join(", ")
             )));
         }
         let nl = frf.n_lines();
@@ -568,36 +732,69 @@ impl Engine {
             )));
         }
         let h: Vec<_> = (0..nl).map(|l| frf.block(l).into_owned()).collect();
+        let weights = self.output_weights();
         let lines = inverse_lines(
             &frf.freq,
             &h,
             Some(&frf.coherence),
             self.groups.as_deref(),
+            weights.as_deref(),
             &self.cfg.inverse,
         );
+        let bands = self.output_bands();
         let fine = crate::inverse::fine_lines(
             &frf.freq,
             &lines,
             self.cfg.inverse.oversample,
             &self.cfg.inverse,
+            bands.as_deref(),
         );
         Ok(TwrInverse {
             kernel: MimoKernel::from_lines(&fine, self.cfg.inverse.kernel_taper),
         })
     }
 
-    fn ctrl_rows(&self, x: &Signals) -> Vec<Vec<f64>> {
-        self.ctrl.iter().map(|&d| x.channel(d).to_vec()).collect()
-    }
-
-    fn group_indices(&self, group: &[String]) -> Vec<usize> {
-        group
+    /// The rows of `x` (response-DOF space) of the corrected outputs.
+    fn out_rows(&self, x: &Signals) -> Vec<Vec<f64>> {
+        self.ctrl_out
             .iter()
-            .filter_map(|g| self.space.dof_index(g))
+            .map(|&d| x.channel(d).to_vec())
             .collect()
     }
 
-    /// Proposes `new_drive` (DOF space) as update `number`, applying the limits.
+    /// Positions in `ctrl_in` of the drive DOFs of `group`.
+    fn group_inputs(&self, group: &[String]) -> Vec<(usize, usize)> {
+        group
+            .iter()
+            .filter_map(|g| {
+                let d = self.space.drive_dof_index(g)?;
+                let k = self.ctrl_in.iter().position(|&c| c == d)?;
+                Some((d, k))
+            })
+            .collect()
+    }
+
+    /// The response DOFs an update of `group` corrects: those of the inverse blocks it
+    /// drives (every corrected DOF for the whole inverse).
+    fn group_outputs(&self, group: &[String]) -> Vec<String> {
+        let outs = self.output_names();
+        match &self.groups {
+            None => outs,
+            Some(blocks) => {
+                let ins: Vec<usize> = self.group_inputs(group).iter().map(|&(_, k)| k).collect();
+                let mut v: Vec<usize> = blocks
+                    .iter()
+                    .filter(|(_, bi)| bi.iter().any(|k| ins.contains(k)))
+                    .flat_map(|(bo, _)| bo.iter().copied())
+                    .collect();
+                v.sort_unstable();
+                v.dedup();
+                v.into_iter().map(|k| outs[k].clone()).collect()
+            }
+        }
+    }
+
+    /// Proposes `new_drive` (drive-DOF space) as update `number`, applying the limits.
     fn propose(
         &self,
         mut state: State,
@@ -650,7 +847,7 @@ impl Engine {
                 drive_scale: 1.0,
                 ..Default::default()
             },
-            drive: vec![vec![0.0; self.target.len()]; self.space.n_dofs()],
+            drive: vec![vec![0.0; self.target.len()]; self.space.n_drive_dofs()],
             best_drive: None,
         };
         let Some((stage, group)) = self.schedule.next(&mut cursor, None) else {
@@ -660,15 +857,10 @@ impl Engine {
         };
         let mut state = state;
         state.progress.cursor = cursor;
-        let d = inv.kernel.apply(&self.ctrl_rows(&self.target));
+        let d = inv.kernel.apply(&self.out_rows(&self.target));
         let c1 = self.cfg.iteration.c1;
         let mut new_drive = state.drive.clone();
-        for gi in self.group_indices(&group) {
-            let k = self
-                .ctrl
-                .iter()
-                .position(|&c| c == gi)
-                .expect("group DOFs are controlled");
+        for (gi, k) in self.group_inputs(&group) {
             new_drive[gi] = d[k].iter().map(|v| c1 * v).collect();
         }
         self.propose(state, new_drive, 1, stage, group)
@@ -696,16 +888,16 @@ impl Engine {
             levels.insert(name.clone(), rms(r) / self.norm[d]);
         }
         let combined = (self
-            .ctrl
+            .ctrl_out
             .iter()
             .map(|&d| errors[&self.space.dofs[d]].powi(2))
             .sum::<f64>()
-            / self.ctrl.len() as f64)
+            / self.ctrl_out.len() as f64)
             .sqrt();
         let mut monitors = BTreeMap::new();
         for m in &self.monitors {
             let r = m.space.to_dofs(response)?;
-            let norm = normalisers(&m.target);
+            let norm = normalisers(&m.target, &m.space.normalise)?;
             let mut e = BTreeMap::new();
             for (d, name) in m.space.dofs.iter().enumerate() {
                 e.insert(
@@ -761,11 +953,12 @@ impl Engine {
             p.best = Some(k);
             st.best_drive = Some(st.drive.clone());
         }
+        let updated_outputs = self.group_outputs(&st.progress.group);
         let p = &mut st.progress;
-        // Divergence: per updated, controlled DOF.
+        // Divergence: per response DOF the update corrected.
         let it = &self.cfg.iteration;
         if let Some(prev) = prev {
-            for d in p.group.clone() {
+            for d in updated_outputs {
                 let (a, b) = (prev.errors[&d], errors[&d]);
                 let c = p.rising.entry(d).or_insert(0);
                 if b > a * (1.0 + it.divergence_tolerance) {
@@ -813,7 +1006,7 @@ impl Engine {
         // drive += C2 H^-1 (target - response) on the group.
         let resp = self.space.to_dofs(response)?;
         let err: Vec<Vec<f64>> = self
-            .ctrl
+            .ctrl_out
             .iter()
             .map(|&d| {
                 self.target
@@ -827,12 +1020,7 @@ impl Engine {
         let delta = inv.kernel.apply(&err);
         let c2 = it.c2;
         let mut new_drive = st.drive.clone();
-        for gi in self.group_indices(&group) {
-            let kk = self
-                .ctrl
-                .iter()
-                .position(|&c| c == gi)
-                .expect("group DOFs are controlled");
+        for (gi, kk) in self.group_inputs(&group) {
             for (x, dx) in new_drive[gi].iter_mut().zip(&delta[kk]) {
                 *x += c2 * dx;
             }

@@ -4,6 +4,7 @@
 use nalgebra::DMatrix;
 use num_complex::Complex64;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use twr_core::frf::{estimate_frf, Estimator, Frf};
 use twr_core::noise::{noise, NoiseSpec, Shape};
 use twr_core::spectra::WelchConfig;
@@ -32,6 +33,11 @@ pub struct SiConfig {
     /// rms of the space (with the roughly unit static gain of a position-controlled
     /// table, this puts the response level near the target's).
     pub level: Option<f64>,
+    /// Drive rms of individual controlled drive DOFs (overrides `level`), in each DOF's
+    /// unit: needed where a drive DOF has no response DOF of its name and unit to take a
+    /// level from (e.g. displacement drives for acceleration targets).
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub levels: BTreeMap<String, f64>,
     /// Level of a zero-target DOF relative to the largest target rms (see `level`).
     pub zero_target_level: f64,
     /// Raised-cosine fade-in and fade-out of the SI drive, s.
@@ -58,6 +64,7 @@ impl Default for SiConfig {
             block: 2048,
             averages: 30,
             level: None,
+            levels: BTreeMap::new(),
             zero_target_level: 1.0,
             taper_s: 0.5,
             coherence_warn: 0.9,

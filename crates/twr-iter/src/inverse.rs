@@ -94,32 +94,51 @@ pub fn band_weight(f: f64, (lo, hi): (f64, f64), (w_lo, w_hi): (f64, f64)) -> f6
 }
 
 /// The inverse lines (at `freq`, spacing `df`, from DC) interpolated linearly onto a grid
-/// `factor` times finer (from DC to the same Nyquist) and multiplied by the band weight.
+/// `factor` times finer (from DC to the same Nyquist) and multiplied by the band weight:
+/// the inverse's band for every column, or `out_bands[o]` for the column of output `o`
+/// (each response DOF corrected in its own band).
 pub fn fine_lines(
     freq: &[f64],
     lines: &[DMatrix<Complex64>],
     factor: usize,
     cfg: &InverseConfig,
+    out_bands: Option<&[(f64, f64)]>,
 ) -> Vec<DMatrix<Complex64>> {
     let factor = factor.max(1);
     let nl = lines.len();
     let df = if nl > 1 { freq[1] - freq[0] } else { 1.0 };
     let n_fine = (nl - 1) * factor + 1;
+    let (rows, cols) = (lines[0].nrows(), lines[0].ncols());
     (0..n_fine)
         .map(|j| {
             let f = j as f64 * df / factor as f64;
-            let w = band_weight(f, cfg.band, cfg.rolloff);
-            let (a, r) = (j / factor, j % factor);
-            if w == 0.0 {
-                return DMatrix::zeros(lines[0].nrows(), lines[0].ncols());
+            let weights: Vec<f64> = match out_bands {
+                None => vec![band_weight(f, cfg.band, cfg.rolloff)],
+                Some(b) => b
+                    .iter()
+                    .map(|&band| band_weight(f, band, cfg.rolloff))
+                    .collect(),
+            };
+            if weights.iter().all(|&w| w == 0.0) {
+                return DMatrix::zeros(rows, cols);
             }
+            let (a, r) = (j / factor, j % factor);
             let m = if r == 0 || a + 1 >= nl {
                 lines[a.min(nl - 1)].clone()
             } else {
                 let t = r as f64 / factor as f64;
                 &lines[a] * Complex64::new(1.0 - t, 0.0) + &lines[a + 1] * Complex64::new(t, 0.0)
             };
-            m * Complex64::new(w, 0.0)
+            match out_bands {
+                None => m * Complex64::new(weights[0], 0.0),
+                Some(_) => {
+                    let mut m = m;
+                    for (o, &w) in weights.iter().enumerate() {
+                        m.column_mut(o).scale_mut(w);
+                    }
+                    m
+                }
+            }
         })
         .collect()
 }
@@ -134,17 +153,27 @@ pub fn regularised_inverse(h: &DMatrix<Complex64>, reg: Regularisation) -> DMatr
     }
 }
 
-/// Per-line inverse of `h[k]` (`n_out x n_in`) at `freq[k]` Hz, giving `n_in x n_out`
-/// matrices (drives from responses), zero outside the band (unweighted inside: see
-/// [`fine_lines`] for the roll-offs). `groups`: `None` for the whole inverse, or DOF
-/// groups (indices shared by inputs and outputs, square `h`) for the block-diagonal
-/// inverse (each block regularised relative to the largest singular value of the whole
-/// matrix). `coherence[o][k]` is needed only with `coherence_gain`.
+/// One block of a block-diagonal inverse: the outputs (rows of `H`) and inputs
+/// (columns) it couples, as indices.
+pub type Block = (Vec<usize>, Vec<usize>);
+
+/// Per-line inverse of `h[k]` (`n_out x n_in`, `n_out >= n_in`) at `freq[k]` Hz, giving
+/// `n_in x n_out` matrices (drives from responses), zero outside the band (unweighted
+/// inside: see [`fine_lines`] for the roll-offs).
+///
+/// - `weights[o]`: weight of output `o` in the least-squares sense: the inverse is
+///   `pinv(W H) W` with `W = diag(weights)`, which for a square, well-conditioned `H` is
+///   `H^-1` whatever the weights, and for `n_out > n_in` minimises the weighted error.
+/// - `groups`: `None` for the whole inverse, or blocks (output and input indices) for
+///   the block-diagonal inverse (each block regularised relative to the largest singular
+///   value of the whole weighted matrix).
+/// - `coherence[o][k]` is needed only with `coherence_gain`.
 pub fn inverse_lines(
     freq: &[f64],
     h: &[DMatrix<Complex64>],
     coherence: Option<&[Vec<f64>]>,
-    groups: Option<&[Vec<usize>]>,
+    groups: Option<&[Block]>,
+    weights: Option<&[f64]>,
     cfg: &InverseConfig,
 ) -> Vec<DMatrix<Complex64>> {
     freq.iter()
@@ -156,18 +185,32 @@ pub fn inverse_lines(
             if f <= 0.0 || f < cfg.band.0 || f > cfg.band.1 {
                 return inv;
             }
+            let weighted;
+            let hw = match weights {
+                None => hk,
+                Some(w) => {
+                    let mut m = hk.clone();
+                    for (o, &wo) in w.iter().enumerate() {
+                        m.row_mut(o).scale_mut(wo);
+                    }
+                    weighted = m;
+                    &weighted
+                }
+            };
             match groups {
-                None => inv = regularised_inverse(hk, cfg.regularisation),
+                None => inv = regularised_inverse(hw, cfg.regularisation),
                 Some(gs) => {
                     // Regularise every block relative to the whole matrix, so that a
                     // block that is negligible against the others (e.g. an FRF column
                     // that was never excited) is dropped, not inverted into huge gains.
-                    let s_full = singular_values(hk.as_view())
+                    let s_full = singular_values(hw.as_view())
                         .first()
                         .copied()
                         .unwrap_or(0.0);
-                    for g in gs {
-                        let sub = DMatrix::from_fn(g.len(), g.len(), |r, c| hk[(g[r], g[c])]);
+                    for (g_out, g_in) in gs {
+                        let sub = DMatrix::from_fn(g_out.len(), g_in.len(), |r, c| {
+                            hw[(g_out[r], g_in[c])]
+                        });
                         let s_sub = singular_values(sub.as_view())
                             .first()
                             .copied()
@@ -185,12 +228,17 @@ pub fn inverse_lines(
                         };
                         let Some(reg) = reg else { continue };
                         let si = regularised_inverse(&sub, reg);
-                        for (r, &gr) in g.iter().enumerate() {
-                            for (c, &gc) in g.iter().enumerate() {
-                                inv[(gr, gc)] = si[(r, c)];
+                        for (r, &gi) in g_in.iter().enumerate() {
+                            for (c, &go) in g_out.iter().enumerate() {
+                                inv[(gi, go)] = si[(r, c)];
                             }
                         }
                     }
+                }
+            }
+            if let Some(w) = weights {
+                for (o, &wo) in w.iter().enumerate() {
+                    inv.column_mut(o).scale_mut(wo);
                 }
             }
             if let (Some(thr), Some(coh)) = (cfg.coherence_gain, coherence) {
@@ -242,7 +290,7 @@ mod tests {
             rolloff: (0.0, 0.0),
             ..Default::default()
         };
-        let f = fine_lines(&freq, &lines, 4, &cfg);
+        let f = fine_lines(&freq, &lines, 4, &cfg, None);
         assert_eq!(f.len(), 13);
         assert_eq!(f[0][(0, 0)], c(0.0, 0.0)); // DC is always zero
         assert!((f[5][(0, 0)].re - 1.25).abs() < 1e-12);
@@ -270,7 +318,7 @@ mod tests {
                 regularisation: reg,
                 ..Default::default()
             };
-            let inv = inverse_lines(&freq, &h, None, None, &cfg);
+            let inv = inverse_lines(&freq, &h, None, None, None, &cfg);
             for (g, hk) in inv.iter().zip(&h) {
                 let p = g * hk;
                 let eye = DMatrix::<Complex64>::identity(2, 2);
@@ -286,8 +334,15 @@ mod tests {
         let hk =
             DMatrix::from_row_slice(2, 2, &[c(2.0, 0.0), c(0.5, 0.0), c(0.3, 0.0), c(4.0, 0.0)]);
         let h = vec![hk.clone(), hk.clone(), hk];
-        let groups = vec![vec![0], vec![1]];
-        let inv = inverse_lines(&freq, &h, None, Some(&groups), &InverseConfig::default());
+        let groups = vec![(vec![0], vec![0]), (vec![1], vec![1])];
+        let inv = inverse_lines(
+            &freq,
+            &h,
+            None,
+            Some(&groups),
+            None,
+            &InverseConfig::default(),
+        );
         assert_eq!(inv[0].norm(), 0.0);
         assert_eq!(inv[2].norm(), 0.0);
         assert!((inv[1][(0, 0)] - c(0.5, 0.0)).norm() < 1e-12);
@@ -305,15 +360,22 @@ mod tests {
             2,
             &[c(1.0, 0.0), c(0.0, 0.0), c(0.1, 0.0), c(1e-9, 0.0)],
         )];
-        let groups = vec![vec![0], vec![1]];
-        let inv = inverse_lines(&freq, &h, None, Some(&groups), &InverseConfig::default());
+        let groups = vec![(vec![0], vec![0]), (vec![1], vec![1])];
+        let inv = inverse_lines(
+            &freq,
+            &h,
+            None,
+            Some(&groups),
+            None,
+            &InverseConfig::default(),
+        );
         assert!((inv[0][(0, 0)] - c(1.0, 0.0)).norm() < 1e-12);
         assert_eq!(inv[0][(1, 1)], c(0.0, 0.0));
         let tik = InverseConfig {
             regularisation: Regularisation::Tikhonov { rel: 1e-4 },
             ..Default::default()
         };
-        let inv = inverse_lines(&freq, &h, None, Some(&groups), &tik);
+        let inv = inverse_lines(&freq, &h, None, Some(&groups), None, &tik);
         assert!(inv[0][(1, 1)].norm() < 1e-3, "{}", inv[0][(1, 1)]);
     }
 
@@ -326,7 +388,7 @@ mod tests {
             2,
             &[c(1.0, 0.0), c(1.0, 0.0), c(1.0, 0.0), c(1.0 + 1e-6, 0.0)],
         )];
-        let inv = inverse_lines(&freq, &h, None, None, &InverseConfig::default());
+        let inv = inverse_lines(&freq, &h, None, None, None, &InverseConfig::default());
         assert!(inv[0].norm() < 1.0, "{}", inv[0]);
         let eye = vec![DMatrix::<Complex64>::identity(2, 2)];
         let coh = vec![vec![0.25], vec![1.0]];
@@ -334,8 +396,88 @@ mod tests {
             coherence_gain: Some(0.5),
             ..Default::default()
         };
-        let inv = inverse_lines(&freq, &eye, Some(&coh), None, &cfg);
+        let inv = inverse_lines(&freq, &eye, Some(&coh), None, None, &cfg);
         assert!((inv[0][(0, 0)].re - 0.5).abs() < 1e-12);
         assert!((inv[0][(1, 1)].re - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn least_squares_inverse_of_a_tall_frf_solves_the_weighted_problem() {
+        // Three responses of two drives: the weighted least-squares solution of
+        // H x = e is (H^H W^2 H)^-1 H^H W^2 e.
+        let freq = vec![10.0];
+        let hk = DMatrix::from_row_slice(
+            3,
+            2,
+            &[
+                c(1.0, 0.1),
+                c(0.2, 0.0),
+                c(0.3, 0.0),
+                c(0.9, -0.2),
+                c(0.5, 0.5),
+                c(0.1, 0.0),
+            ],
+        );
+        let w = [1.0, 2.0, 0.5];
+        let inv = inverse_lines(
+            &freq,
+            std::slice::from_ref(&hk),
+            None,
+            None,
+            Some(&w),
+            &InverseConfig::default(),
+        );
+        let wm = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+            3,
+            w.iter().map(|&v| c(v * v, 0.0)),
+        ));
+        let normal = hk.adjoint() * &wm * &hk;
+        let want = normal.try_inverse().unwrap() * hk.adjoint() * &wm;
+        assert!(
+            (&inv[0] - &want).norm() < 1e-12 * want.norm(),
+            "{}\n{}",
+            inv[0],
+            want
+        );
+        // Unweighted square: weights do not change an exact inverse.
+        let sq = DMatrix::from_row_slice(
+            2,
+            2,
+            &[c(1.0, 0.2), c(0.1, 0.0), c(-0.05, 0.1), c(0.8, -0.3)],
+        );
+        let a = inverse_lines(
+            &freq,
+            std::slice::from_ref(&sq),
+            None,
+            None,
+            None,
+            &InverseConfig::default(),
+        );
+        let b = inverse_lines(
+            &freq,
+            &[sq],
+            None,
+            None,
+            Some(&[3.0, 0.2]),
+            &InverseConfig::default(),
+        );
+        assert!((&a[0] - &b[0]).norm() < 1e-12);
+    }
+
+    #[test]
+    fn per_output_bands_weight_their_own_columns() {
+        let freq = vec![0.0, 1.0, 2.0, 3.0];
+        let lines: Vec<_> = (0..4)
+            .map(|_| DMatrix::from_element(1, 2, c(1.0, 0.0)))
+            .collect();
+        let cfg = InverseConfig {
+            band: (0.0, 3.0),
+            rolloff: (0.0, 0.0),
+            ..Default::default()
+        };
+        let f = fine_lines(&freq, &lines, 1, &cfg, Some(&[(0.5, 1.5), (0.5, 3.0)]));
+        assert_eq!(f[1][(0, 0)], c(1.0, 0.0));
+        assert_eq!(f[2][(0, 0)], c(0.0, 0.0));
+        assert_eq!(f[2][(0, 1)], c(1.0, 0.0));
     }
 }

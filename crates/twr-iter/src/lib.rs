@@ -13,6 +13,7 @@
 //!   with file I/O) and `twr run`; [`study`]: the paper's section 5 study.
 
 pub mod apply;
+pub mod config;
 pub mod control;
 pub mod engine;
 pub mod ident;
@@ -22,16 +23,18 @@ pub mod offline;
 pub mod run;
 pub mod schedule;
 pub mod session;
+pub mod stepper;
 pub mod strategy;
 pub mod study;
 pub mod targets;
 
 use thiserror::Error;
 
+pub use config::RunConfig;
 pub use control::ControlSpace;
 pub use engine::{Action, Engine, EngineConfig, IterConfig, State, StopReason, UpdateRecord};
 pub use run::{Outcome, PlayId, Player};
-pub use strategy::Strategy;
+pub use strategy::{Strategy, StrategySpec};
 
 /// Why the engine could not proceed.
 #[derive(Debug, Error)]

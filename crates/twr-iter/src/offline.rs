@@ -632,41 +632,49 @@ pub fn recover(dir: &Path) -> Result<Option<String>, IterError> {
 // ---------------------------------------------------------------------------------
 // The engine of a session folder.
 
-const MONITORS: [(&str, [&str; 2]); 2] =
-    [("sensed", ["a1", "a2"]), ("true", ["a1_true", "a2_true"])];
-
+/// The engine of a session, with the monitors of `monitors` (names) only: those whose
+/// channels the first (SI) response carried.
 fn engine_for(cfg: &RunConfig, target: &Signals, monitors: &[String]) -> Result<Engine, IterError> {
-    let m: Vec<(&str, [&str; 2])> = MONITORS
-        .iter()
-        .filter(|(n, _)| monitors.iter().any(|x| x == n))
-        .copied()
+    let r = cfg.resolve_space(None)?;
+    let m: Vec<(String, Vec<String>)> = r
+        .monitors
+        .into_iter()
+        .filter(|(n, _)| monitors.contains(n))
         .collect();
-    cfg.strategy.engine(
-        cfg.engine_config(),
-        ["a1", "a2"],
-        cfg.observe.channels(),
-        target,
-        &m,
-    )
+    let target = crate::config::target_in_space(target, &r.space, &cfg.target.channels)?;
+    cfg.strategy
+        .engine(cfg.engine_config(), &r.space, &target, &m)
 }
 
-fn needed_channels(cfg: &RunConfig, monitors: &[String]) -> Vec<String> {
-    let mut v: Vec<String> = cfg
-        .observe
-        .channels()
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    for (n, ch) in MONITORS {
-        if monitors.iter().any(|x| x == n) {
-            for c in ch {
-                if !v.iter().any(|x| x == c) {
-                    v.push(c.to_string());
-                }
+/// The response channels a step needs (the space's, then the monitors'), each with the
+/// SI unit it must carry.
+fn needed_channels(
+    cfg: &RunConfig,
+    monitors: &[String],
+) -> Result<Vec<(String, String)>, IterError> {
+    let r = cfg.resolve_space(None)?;
+    let mut v: Vec<(String, String)> = Vec::new();
+    let mut add = |c: &String, u: &str| {
+        if !v.iter().any(|(x, _)| x == c) {
+            v.push((c.clone(), u.to_string()));
+        }
+    };
+    for (k, c) in r.space.observed.iter().enumerate() {
+        add(c, r.space.observed_unit(k));
+    }
+    for (n, ch) in &r.monitors {
+        if monitors.contains(n) {
+            for (k, c) in ch.iter().enumerate() {
+                add(c, r.space.observed_unit(k));
             }
         }
     }
-    v
+    Ok(v)
+}
+
+/// Every monitor of the configuration.
+fn all_monitors(cfg: &RunConfig) -> Result<Vec<(String, Vec<String>)>, IterError> {
+    Ok(cfg.resolve_space(None)?.monitors)
 }
 
 struct Loaded {
@@ -713,6 +721,7 @@ pub fn init(
     files: &FilesConfig,
     base: &Path,
     dir: &Path,
+    rig: Option<&twr_core::RigDescription>,
 ) -> Result<PendingDrive, IterError> {
     files.validate()?;
     if dir.exists() {
@@ -727,16 +736,21 @@ pub fn init(
             ));
         }
     }
-    let target = cfg.load_target(base)?;
-    let engine = engine_for(cfg, &target, &[])?;
+    let raw = cfg.load_target(base)?;
+    let cfg = &cfg.explicit(rig)?;
+    let prepared = cfg.prepare(&raw, None)?;
+    let engine = engine_for(cfg, &prepared.target, &[])?;
     let drive = engine.si_drive()?;
     check_si_limits(&engine, &drive)?;
     let mut out = StepFiles::default();
     let text = toml::to_string(cfg).map_err(|e| io_err(&dir.join("config.toml"), e))?;
     out.add("config.toml", text.into_bytes());
-    out.add("target.csv", csv_bytes(&target));
+    out.add("target.csv", csv_bytes(&prepared.target));
     out.add("space.json", json_bytes(engine.space(), "space.json")?);
-    let record = needed_channels(cfg, &[]);
+    let record: Vec<String> = needed_channels(cfg, &[])?
+        .into_iter()
+        .map(|(c, _)| c)
+        .collect();
     let pending = stage_drive(
         &mut out,
         files,
@@ -747,7 +761,7 @@ pub fn init(
     )?;
     let state = OfflineState {
         format_version: FORMAT_VERSION,
-        strategy: cfg.strategy.name().into(),
+        strategy: cfg.strategy.name(),
         files: files.clone(),
         awaiting: Some(pending.clone()),
         stop: None,
@@ -819,7 +833,7 @@ fn check_response(
     path: &Path,
     pending: &PendingDrive,
     files: &FilesConfig,
-    needed: &[String],
+    needed: &[(String, String)],
 ) -> Result<(Signals, Vec<u8>), OfflineError> {
     let bytes = std::fs::read(path).map_err(|e| refuse(path, format!("cannot read it: {e}")))?;
     let kind = twr_formats::kind_of(path).map_err(|e| refuse(path, e.to_string()))?;
@@ -853,7 +867,7 @@ fn check_response(
             format!("after [files].response_channels renaming: {e}"),
         )
     })?;
-    for c in needed {
+    for (c, _) in needed {
         if sig.index_of(c).is_none() {
             let mapped: Vec<&String> = files
                 .response_channels
@@ -895,13 +909,15 @@ fn check_response(
             ),
         ));
     }
-    for c in needed {
+    for (c, want) in needed {
         let i = sig.index_of(c).expect("checked");
         let u = &sig.units()[i];
-        if !(u == "m" || u.is_empty()) {
+        if !(u == want || u.is_empty()) {
             return Err(refuse(
                 path,
-                format!("channel '{c}' is in '{u}', expected a position in m (or mm, ...)"),
+                format!(
+                    "channel '{c}' is in '{u}', expected '{want}' (or a unit twr converts to it)"
+                ),
             ));
         }
         let x = sig.channel(i);
@@ -916,7 +932,7 @@ fn check_response(
                 return Err(refuse(
                     path,
                     format!(
-                        "clipped: channel '{c}' sample {k} ({:.3} s) = {:e} m reaches the recorder's full scale {fs:e} m",
+                        "clipped: channel '{c}' sample {k} ({:.3} s) = {:e} {want} reaches the recorder's full scale {fs:e} {want}",
                         k as f64 / sig.fs(),
                         x[k]
                     ),
@@ -946,7 +962,7 @@ fn check_response(
             return Err(refuse(
                 path,
                 format!(
-                    "clipped: channel '{}' stays at its largest |value| ({:e} m) for {run} consecutive samples from sample {at} ({:.3} s) (a flat top of {} or more is clipping; [files].clip_run)",
+                    "clipped: channel '{}' stays at its largest |value| ({:e} {want}) for {run} consecutive samples from sample {at} ({:.3} s) (a flat top of {} or more is clipping; [files].clip_run)",
                     file_names[fi],
                     x[at].abs(),
                     at as f64 / sig.fs(),
@@ -990,11 +1006,12 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
         ));
     }
     let monitors_known = state.monitors.clone();
-    let needed = needed_channels(&cfg, monitors_known.as_deref().unwrap_or(&[]));
+    let needed = needed_channels(&cfg, monitors_known.as_deref().unwrap_or(&[]))?;
     let (resp, rbytes) = check_response(response, &pending, &files, &needed)?;
     // Duplicate and stale.
     let rhash = fingerprint(&rbytes);
-    let dhash = data_fingerprint(&resp, &needed);
+    let needed_names: Vec<String> = needed.iter().map(|(c, _)| c.clone()).collect();
+    let dhash = data_fingerprint(&resp, &needed_names);
     if let Some(a) = state
         .accepted
         .iter()
@@ -1035,13 +1052,14 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
         }
     }
     // Monitors: fixed by the first (SI) response.
-    let monitors = monitors_known.unwrap_or_else(|| {
-        MONITORS
-            .iter()
+    let monitors = match monitors_known {
+        Some(m) => m,
+        None => all_monitors(&cfg)?
+            .into_iter()
             .filter(|(_, ch)| ch.iter().all(|c| resp.index_of(c).is_some()))
-            .map(|(n, _)| n.to_string())
-            .collect()
-    });
+            .map(|(n, _)| n)
+            .collect(),
+    };
     let engine = engine_for(&cfg, &target, &monitors)?;
     let ext = response
         .extension()
@@ -1051,7 +1069,10 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
     let mut out = StepFiles::default();
     let mut new = state.clone();
     new.monitors = Some(monitors.clone());
-    let needed = needed_channels(&cfg, &monitors);
+    let needed: Vec<String> = needed_channels(&cfg, &monitors)?
+        .into_iter()
+        .map(|(c, _)| c)
+        .collect();
     let mut outcome = NextOutcome {
         accepted: pending.play,
         record: None,
@@ -1146,10 +1167,13 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
                 needed,
             )?;
             let sp = engine.space();
+            let units = (0..sp.n_drive_dofs())
+                .map(|k| sp.drive_dof_unit(k).to_string())
+                .collect();
             let dofs = Signals::new(
                 engine.fs(),
-                sp.dofs.clone(),
-                sp.units.clone(),
+                sp.drive_dofs.clone(),
+                units,
                 state_out.drive.clone(),
             )
             .map_err(IterError::from)?;
@@ -1169,7 +1193,7 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
     }
     out.add(
         "summary.json",
-        summary_bytes(strategy, &report, &state_out.progress)?,
+        summary_bytes(&strategy, &report, &state_out.progress)?,
     );
     commit(dir, out, &new, opts.fail)?;
     Ok(outcome)

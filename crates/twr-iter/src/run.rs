@@ -8,6 +8,7 @@ use twr_core::{Rig, Signals};
 
 use crate::engine::{Action, Engine, State, StopReason, TwrInverse};
 use crate::ident::SiReport;
+use crate::stepper::{Event, Stepper};
 use crate::IterError;
 
 /// Which play this is: the rig may use it (e.g. a virtual rig seeds its noise from it,
@@ -152,27 +153,30 @@ pub fn check_si_limits(engine: &Engine, drive: &Signals) -> Result<(), IterError
     )))
 }
 
-/// Identification: SI run, FRF, optional refinement.
+/// Identification alone: SI run, FRF, optional refinement (the first part of [`run`]).
 pub fn identify(
     engine: &Engine,
     player: &mut dyn Player,
     obs: &mut dyn Observer,
 ) -> Result<(Frf, SiReport), IterError> {
-    let drive = engine.si_drive()?;
-    check_si_limits(engine, &drive)?;
-    let resp = player.play(PlayId::Si { pass: 0 }, &drive)?;
-    obs.si(0, &drive, &resp)?;
-    let (mut frf, mut rep) = engine.identify(&drive, &resp)?;
-    if engine.config().si.refine {
-        let inv = engine.inverse(&frf)?;
-        let drive = engine.refine_drive(&inv)?;
-        check_si_limits(engine, &drive)?;
-        let resp = player.play(PlayId::Si { pass: 1 }, &drive)?;
-        obs.si(1, &drive, &resp)?;
-        (frf, rep) = engine.identify(&drive, &resp)?;
+    let mut st = Stepper::new(engine.clone())?;
+    while let Some((PlayId::Si { pass }, drive)) = st.pending() {
+        let drive = drive.clone();
+        let resp = player.play(PlayId::Si { pass }, &drive)?;
+        obs.si(pass, &drive, &resp)?;
+        if st.submit(resp)? == Event::Identified {
+            break;
+        }
     }
-    obs.identified(&frf, &rep)?;
-    Ok((frf, rep))
+    match (st.frf(), st.report()) {
+        (Some(f), Some(r)) => {
+            obs.identified(f, r)?;
+            Ok((f.clone(), r.clone()))
+        }
+        _ => Err(IterError::Config(
+            "the identification did not complete".into(),
+        )),
+    }
 }
 
 /// A whole run: identification, then the iteration until it stops.
@@ -181,10 +185,7 @@ pub fn run(
     player: &mut dyn Player,
     obs: &mut dyn Observer,
 ) -> Result<Outcome, IterError> {
-    let (frf, report) = identify(engine, player, obs)?;
-    let inv = engine.inverse(&frf)?;
-    let (state, action) = engine.start(&inv)?;
-    iterate(engine, &inv, frf, report, state, action, None, player, obs)
+    drive(Stepper::new(engine.clone())?, player, obs)
 }
 
 /// Continues an iteration from `state` and its pending `action` (`last_response`: the
@@ -192,45 +193,71 @@ pub fn run(
 #[allow(clippy::too_many_arguments)]
 pub fn iterate(
     engine: &Engine,
-    inv: &TwrInverse,
+    _inv: &TwrInverse,
     frf: Frf,
     report: SiReport,
-    mut state: State,
-    mut action: Action,
-    mut last_response: Option<Signals>,
+    state: State,
+    action: Action,
+    last_response: Option<Signals>,
     player: &mut dyn Player,
     obs: &mut dyn Observer,
 ) -> Result<Outcome, IterError> {
-    loop {
-        match action {
-            Action::Stop(_) => {
-                return Ok(Outcome {
-                    frf,
-                    report,
-                    state,
-                    last_response,
-                })
+    let st = Stepper::resume(engine.clone(), frf, report, state, action, last_response)?;
+    drive(st, player, obs)
+}
+
+/// Plays a stepper's drives on `player` until it stops (or the observer interrupts).
+pub fn drive(
+    mut st: Stepper,
+    player: &mut dyn Player,
+    obs: &mut dyn Observer,
+) -> Result<Outcome, IterError> {
+    while let Some((id, drive)) = st.pending() {
+        let drive = drive.clone();
+        if let (PlayId::Update(_), Some(state)) = (id, st.state()) {
+            obs.proposed(state, &drive)?;
+        }
+        let resp = player.play(id, &drive)?;
+        match (id, st.state()) {
+            (PlayId::Si { pass }, _) => obs.si(pass, &drive, &resp)?,
+            (PlayId::Update(_), Some(state)) => obs.played(state, &resp)?,
+            (PlayId::Update(_), None) => {}
+        }
+        match st.submit(resp)? {
+            Event::Refining => {}
+            Event::Identified => {
+                let (f, r) = (
+                    st.frf().expect("identified"),
+                    st.report().expect("identified"),
+                );
+                obs.identified(f, r)?;
             }
-            Action::Play { update, drive } => {
-                obs.proposed(&state, &drive)?;
-                let resp = player.play(PlayId::Update(update), &drive)?;
-                obs.played(&state, &resp)?;
-                let (s, a) = engine.step(inv, &state, &resp)?;
-                state = s;
-                action = a;
-                last_response = Some(resp);
-                if let ControlFlow::Break(()) = obs.stepped(&state)? {
-                    if !matches!(action, Action::Stop(_)) {
-                        state.progress.stop = Some(StopReason::Interrupted);
+            Event::Updated => {
+                let state = st.state().expect("an update has a state");
+                if let ControlFlow::Break(()) = obs.stepped(state)? {
+                    if !st.done() {
+                        let s = st.state_mut().expect("an update has a state");
+                        s.progress.stop = Some(StopReason::Interrupted);
                     }
-                    return Ok(Outcome {
-                        frf,
-                        report,
-                        state,
-                        last_response,
-                    });
+                    return outcome(st);
                 }
             }
         }
+    }
+    outcome(st)
+}
+
+fn outcome(st: Stepper) -> Result<Outcome, IterError> {
+    let last_response = st.last_response().cloned();
+    match (st.frf(), st.report(), st.state()) {
+        (Some(frf), Some(report), Some(state)) => Ok(Outcome {
+            frf: frf.clone(),
+            report: report.clone(),
+            state: state.clone(),
+            last_response,
+        }),
+        _ => Err(IterError::Config(
+            "the run stopped before its first drive".into(),
+        )),
     }
 }

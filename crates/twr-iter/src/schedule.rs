@@ -134,43 +134,83 @@ impl Schedule {
         n_z: usize,
         n_p: usize,
     ) -> Self {
-        let caps: BTreeMap<String, usize> =
-            [(z.to_string(), n_z), (p.to_string(), n_p.saturating_sub(1))].into();
+        Self::two_group(
+            &[z.to_string()],
+            &[z.to_string()],
+            &[p.to_string()],
+            level,
+            max_z_only,
+            n_z,
+            n_p,
+        )
+    }
+
+    /// The 2-stage rule for two DOF groups (its 6-DOF case: translations, then
+    /// rotations): `first`-only updates until every DOF of `level_dofs` (the first
+    /// group's DOFs with a target) reaches `level` of its target rms (at most
+    /// `max_first`), then alternating `second` and `first` updates until `first` has
+    /// `n_first` updates and `second` has `n_second - 1`, then `second`-only updates until
+    /// it has `n_second`. A group is always updated as a whole, so its DOFs share their
+    /// counts. For one DOF per group this is [`Schedule::paper_two_stage`].
+    pub fn two_group(
+        first: &[String],
+        level_dofs: &[String],
+        second: &[String],
+        level: f64,
+        max_first: usize,
+        n_first: usize,
+        n_second: usize,
+    ) -> Self {
+        let name = |g: &[String]| g.join("+");
+        let caps_of = |g: &[String], n: usize| -> BTreeMap<String, usize> {
+            g.iter().map(|d| (d.clone(), n)).collect()
+        };
+        let mut level_until: Vec<Until> = level_dofs
+            .iter()
+            .map(|d| Until::Level {
+                dof: d.clone(),
+                fraction: level,
+            })
+            .collect();
+        let first_until = if level_until.len() == 1 {
+            level_until.remove(0)
+        } else {
+            Until::All { of: level_until }
+        };
+        let mut alt_caps = caps_of(first, n_first);
+        alt_caps.extend(caps_of(second, n_second.saturating_sub(1)));
         Schedule {
             stages: vec![
                 Stage {
-                    name: format!("{z}-only"),
-                    groups: vec![vec![z.into()]],
-                    caps: [(z.to_string(), max_z_only.min(n_z))].into(),
-                    until: Until::Level {
-                        dof: z.into(),
-                        fraction: level,
-                    },
+                    name: format!("{}-only", name(first)),
+                    groups: vec![first.to_vec()],
+                    caps: caps_of(first, max_first.min(n_first)),
+                    until: first_until,
                 },
                 Stage {
                     name: "alternate".into(),
-                    groups: vec![vec![p.into()], vec![z.into()]],
-                    caps,
+                    groups: vec![second.to_vec(), first.to_vec()],
+                    caps: alt_caps,
                     until: Until::All {
                         of: vec![
                             Until::Count {
-                                dof: z.into(),
-                                n: n_z,
+                                dof: first[0].clone(),
+                                n: n_first,
                             },
                             Until::Count {
-                                dof: p.into(),
-                                n: n_p.saturating_sub(1),
+                                dof: second[0].clone(),
+                                n: n_second.saturating_sub(1),
                             },
                         ],
                     },
                 },
                 Stage {
-                    name: format!("{p}-only"),
-                    groups: vec![vec![p.into()]],
-                    caps: [(p.to_string(), n_p)].into(),
+                    name: format!("{}-only", name(second)),
+                    groups: vec![second.to_vec()],
+                    caps: caps_of(second, n_second),
                     until: Until::Count {
-                        dof: p.into(),
-                        n: n_p,
+                        dof: second[0].clone(),
+                        n: n_second,
                     },
                 },
             ],

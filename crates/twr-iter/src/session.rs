@@ -1,39 +1,7 @@
 //! Sessions: a TWR run persisted in a folder, resumable. The only module of this crate
 //! that touches files; the numerical engine stays I/O-free behind [`crate::run`].
 //!
-//! # Configuration (`twr run CONFIG.toml`)
-//!
-//! Every key has a default; unknown keys are errors. Paths are relative to the file.
-//!
-//! ```toml
-//! strategy = "two-stage"   # nonmodal | modal | modal-z | two-stage
-//! observe = "sensed"       # TWR observes the sensed LVDTs (a1, a2) or "true" (a1_true, a2_true)
-//! seed = 1                 # seed of the SI noise (and of the virtual rig's noise)
-//!
-//! [rig]                    # neither preset nor file: preset F
-//! preset = "F"             # B, C, D, E, E-prime, F; or `file = "rig.toml"`
-//! noise = true             # optional: override the rig's noise switch
-//!
-//! [target]                 # neither builtin nor file: the built-in road
-//! builtin = "road"         # sine | road; or `file = "target.csv"` (channels Z[,P] or a1,a2)
-//! seed = 7                 # seed of the synthetic road
-//!
-//! [si]                     # see ident::SiConfig
-//! band = [0.5, 100.0]
-//! block = 2048
-//! averages = 30
-//!
-//! [inverse]                # see inverse::InverseConfig
-//! regularisation = { method = "truncated-svd", rel_threshold = 0.01 }
-//!
-//! [iteration]              # see engine::IterConfig
-//! c1 = 0.8
-//! c2 = 0.8
-//! updates = 8
-//!
-//! [limits]                 # see limits::DriveLimits
-//! displacement = 0.0127
-//! ```
+//! The configuration is [`crate::config::RunConfig`].
 //!
 //! # Folder layout
 //!
@@ -59,229 +27,12 @@ use twr_core::frf::Frf;
 use twr_core::Signals;
 use twr_formats::{read_signals, write_signals};
 
-use crate::engine::{
-    Action, Engine, EngineConfig, IterConfig, Progress, State, StopReason, UpdateRecord,
-};
-use crate::ident::{FrfFile, SiConfig, SiReport};
-use crate::inverse::InverseConfig;
-use crate::limits::DriveLimits;
+pub use crate::config::{RigSpec, RunConfig, TargetSpec};
+use crate::engine::{Action, Engine, Progress, State, StopReason, UpdateRecord};
+use crate::ident::{FrfFile, SiReport};
 use crate::run::{self, Observer, Player};
-use crate::strategy::Strategy;
-use crate::{targets, IterError};
-
-/// Which positions TWR observes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum Observe {
-    /// The sensed LVDT positions `a1`, `a2` (what a real controller has; condition E').
-    #[default]
-    Sensed,
-    /// The true positions `a1_true`, `a2_true` (condition E).
-    True,
-}
-
-impl Observe {
-    /// The observed channel names.
-    pub fn channels(self) -> [&'static str; 2] {
-        match self {
-            Observe::Sensed => ["a1", "a2"],
-            Observe::True => ["a1_true", "a2_true"],
-        }
-    }
-}
-
-/// Which rig to use (built by the caller: the engine only sees a [`Player`]).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct RigSpec {
-    /// A virtual-rig preset name (B, C, D, E, E-prime, F).
-    pub preset: Option<String>,
-    /// A virtual-rig parameter file (TOML), relative to the configuration file.
-    pub file: Option<PathBuf>,
-    /// Override the rig's sensor and hydraulic noise switch (the presets have it off).
-    pub noise: Option<bool>,
-}
-
-impl Default for RigSpec {
-    /// Neither preset nor file: the preset `F`.
-    fn default() -> Self {
-        Self {
-            preset: None,
-            file: None,
-            noise: None,
-        }
-    }
-}
-
-impl RigSpec {
-    /// The preset to use: the given one, or `F` when neither preset nor file is given.
-    pub fn preset_or_default(&self) -> Option<&str> {
-        match (&self.preset, &self.file) {
-            (Some(p), _) => Some(p),
-            (None, None) => Some("F"),
-            (None, Some(_)) => None,
-        }
-    }
-}
-
-/// Which target to reproduce.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct TargetSpec {
-    /// A built-in target: `sine` or `road`.
-    pub builtin: Option<String>,
-    /// A time-history file (`.csv` or RPC III) with channels `Z` (and optionally `P`)
-    /// or `a1`, `a2`, relative to the configuration file.
-    pub file: Option<PathBuf>,
-    /// Seed of the synthetic road.
-    pub seed: u64,
-}
-
-impl Default for TargetSpec {
-    /// Neither built-in nor file: the built-in road.
-    fn default() -> Self {
-        Self {
-            builtin: None,
-            file: None,
-            seed: 7,
-        }
-    }
-}
-
-/// A `twr run` configuration (see the module documentation).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct RunConfig {
-    /// Strategy.
-    pub strategy: Strategy,
-    /// Observed positions.
-    pub observe: Observe,
-    /// Seed of every random drive (and of the virtual rig's noise).
-    pub seed: u64,
-    /// The rig.
-    pub rig: RigSpec,
-    /// The target.
-    pub target: TargetSpec,
-    /// Identification.
-    pub si: SiConfig,
-    /// Inverse model.
-    pub inverse: InverseConfig,
-    /// Iteration.
-    pub iteration: IterConfig,
-    /// Drive limits.
-    pub limits: DriveLimits,
-}
-
-impl Default for RunConfig {
-    fn default() -> Self {
-        Self {
-            strategy: Strategy::TwoStage,
-            observe: Observe::Sensed,
-            seed: 1,
-            rig: RigSpec::default(),
-            target: TargetSpec::default(),
-            si: SiConfig::default(),
-            inverse: InverseConfig::default(),
-            iteration: IterConfig::default(),
-            limits: DriveLimits::default(),
-        }
-    }
-}
-
-impl RunConfig {
-    /// Parses a configuration; `source` names the file in errors.
-    pub fn from_toml_str(text: &str, source: &str) -> Result<Self, IterError> {
-        toml::from_str(text).map_err(|e| IterError::Config(format!("{source}: {e}")))
-    }
-
-    /// Reads a configuration file.
-    pub fn load(path: &Path) -> Result<Self, IterError> {
-        let text = std::fs::read_to_string(path).map_err(|e| io_err(path, e))?;
-        Self::from_toml_str(&text, &path.display().to_string())
-    }
-
-    /// The same configuration with its defaulted choices written out (preset `F`, the
-    /// built-in road), so a session's `config.toml` says what ran.
-    pub fn explicit(&self) -> RunConfig {
-        let mut c = self.clone();
-        if c.rig.preset.is_none() && c.rig.file.is_none() {
-            c.rig.preset = Some("F".into());
-        }
-        if c.target.builtin.is_none() && c.target.file.is_none() {
-            c.target.builtin = Some("road".into());
-        }
-        c
-    }
-
-    /// The engine settings.
-    pub fn engine_config(&self) -> EngineConfig {
-        EngineConfig {
-            si: self.si.clone(),
-            inverse: self.inverse.clone(),
-            iteration: self.iteration.clone(),
-            limits: self.limits.clone(),
-            seed: self.seed,
-        }
-    }
-
-    /// The target in Z, P (metres); file paths relative to `base`.
-    pub fn load_target(&self, base: &Path) -> Result<Signals, IterError> {
-        match (&self.target.builtin, &self.target.file) {
-            (Some(_), Some(_)) => Err(IterError::Config(
-                "target: give either `builtin` or `file`, not both".into(),
-            )),
-            (Some(name), None) => targets::builtin(name, self.target.seed),
-            (None, Some(file)) => {
-                let path = base.join(file);
-                let s = read_signals(&path, None).map_err(|e| IterError::Io {
-                    path: path.display().to_string(),
-                    message: e.to_string(),
-                })?;
-                target_zp(&s).map_err(|e| IterError::Config(format!("{}: {e}", path.display())))
-            }
-            (None, None) => targets::builtin("road", self.target.seed),
-        }
-    }
-
-    /// The engine for `target` (Z, P), with monitors on the sensed and true positions.
-    pub fn engine(&self, target: &Signals) -> Result<Engine, IterError> {
-        self.strategy.engine(
-            self.engine_config(),
-            ["a1", "a2"],
-            self.observe.channels(),
-            target,
-            &[("sensed", ["a1", "a2"]), ("true", ["a1_true", "a2_true"])],
-        )
-    }
-}
-
-/// A `Z`, `P` target from a file's channels: `Z` (with `P`, or zero pitch), or `a1`, `a2`.
-pub fn target_zp(s: &Signals) -> Result<Signals, IterError> {
-    let n = s.len();
-    let (z, p) = if let Some(zi) = s.index_of("Z") {
-        let p = s
-            .index_of("P")
-            .map_or(vec![0.0; n], |i| s.channel(i).to_vec());
-        (s.channel(zi).to_vec(), p)
-    } else if let (Some(a), Some(b)) = (s.index_of("a1"), s.index_of("a2")) {
-        let (a, b) = (s.channel(a), s.channel(b));
-        (
-            a.iter().zip(b).map(|(x, y)| 0.5 * (x + y)).collect(),
-            a.iter().zip(b).map(|(x, y)| 0.5 * (x - y)).collect(),
-        )
-    } else {
-        return Err(IterError::Config(format!(
-            "target channels [{}]: need Z (and optionally P) or a1 and a2",
-            s.names().join(", ")
-        )));
-    };
-    Ok(Signals::new(
-        s.fs(),
-        vec!["Z".into(), "P".into()],
-        vec!["m".into(), "m".into()],
-        vec![z, p],
-    )?)
-}
+use crate::IterError;
+use twr_core::RigDescription;
 
 /// Session state on disk, summarised.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -370,7 +121,7 @@ pub fn update_dir(dir: &Path, n: usize) -> PathBuf {
 struct Writer<'a> {
     dir: &'a Path,
     engine: &'a Engine,
-    strategy: Strategy,
+    strategy: String,
     report: Option<SiReport>,
     stop_after: Option<usize>,
 }
@@ -378,10 +129,13 @@ struct Writer<'a> {
 impl Writer<'_> {
     fn dof_signals(&self, dof: &[Vec<f64>]) -> Result<Signals, IterError> {
         let sp = self.engine.space();
+        let units = (0..sp.n_drive_dofs())
+            .map(|k| sp.drive_dof_unit(k).to_string())
+            .collect();
         Ok(Signals::new(
             self.engine.fs(),
-            sp.dofs.clone(),
-            sp.units.clone(),
+            sp.drive_dofs.clone(),
+            units,
             dof.to_vec(),
         )?)
     }
@@ -391,7 +145,7 @@ impl Writer<'_> {
             .report
             .as_ref()
             .expect("identified before the first update");
-        let s = Summary::new(self.strategy.name(), report, &state.progress);
+        let s = Summary::new(&self.strategy, report, &state.progress);
         write_json(&self.dir.join("summary.json"), &s)?;
         Ok(s)
     }
@@ -455,33 +209,38 @@ pub fn run_session(
     cfg: &RunConfig,
     base: &Path,
     dir: &Path,
+    rig: Option<&RigDescription>,
     player: &mut dyn Player,
     opts: &SessionOptions,
 ) -> Result<(run::Outcome, Summary), IterError> {
-    run_session_observed(cfg, base, dir, player, opts, &mut run::Quiet)
+    run_session_observed(cfg, base, dir, rig, player, opts, &mut run::Quiet)
 }
 
 /// [`run_session`] with one more observer (e.g. a progress display) beside the
 /// session's own persistence.
+#[allow(clippy::too_many_arguments)]
 pub fn run_session_observed(
     cfg: &RunConfig,
     base: &Path,
     dir: &Path,
+    rig: Option<&RigDescription>,
     player: &mut dyn Player,
     opts: &SessionOptions,
     extra: &mut dyn Observer,
 ) -> Result<(run::Outcome, Summary), IterError> {
+    let raw = cfg.load_target(base)?;
+    let prepared = cfg.prepare(&raw, rig)?;
+    let explicit = cfg.explicit(rig)?;
+    let text = toml::to_string(&explicit).map_err(|e| io_err(&dir.join("config.toml"), e))?;
     mkdir(dir)?;
-    let target = cfg.load_target(base)?;
-    let text = toml::to_string(&cfg.explicit()).map_err(|e| io_err(&dir.join("config.toml"), e))?;
     twr_formats::atomic::write_bytes_atomic(&dir.join("config.toml"), text.as_bytes())
         .map_err(|e| io_err(&dir.join("config.toml"), e))?;
-    write_sig(&dir.join("target.csv"), &target)?;
-    let engine = cfg.engine(&target)?;
+    write_sig(&dir.join("target.csv"), &prepared.target)?;
+    let engine = prepared.engine;
     let mut w = Writer {
         dir,
         engine: &engine,
-        strategy: cfg.strategy,
+        strategy: cfg.strategy.name(),
         report: None,
         stop_after: opts.stop_after,
     };
@@ -512,14 +271,14 @@ pub fn resume_session_observed(
 ) -> Result<(run::Outcome, Summary), IterError> {
     let cfg = RunConfig::load(&dir.join("config.toml"))?;
     let target = read_sig(&dir.join("target.csv"))?;
-    let engine = cfg.engine(&target)?;
+    let engine = cfg.engine(&target, None)?;
     let frf_path = dir.join("frf.json");
     if !frf_path.exists() {
         // Interrupted before the identification finished: start again.
         let mut w = Writer {
             dir,
             engine: &engine,
-            strategy: cfg.strategy,
+            strategy: cfg.strategy.name(),
             report: None,
             stop_after: opts.stop_after,
         };
@@ -532,7 +291,7 @@ pub fn resume_session_observed(
     let mut w = Writer {
         dir,
         engine: &engine,
-        strategy: cfg.strategy,
+        strategy: cfg.strategy.name(),
         report: Some(report.clone()),
         stop_after: opts.stop_after,
     };

@@ -1,17 +1,24 @@
-//! The paper's four control configurations for an actuator pair (section 4.1-4.2),
-//! named as DESIGN.md.
+//! Strategies: which DOFs TWR drives and corrects, with which inverse and in which
+//! order. The general forms (DESIGN.md) are `nonmodal` (the identity space of the drive
+//! channels), `modal` (every DOF of a space), `modal-subset` (some DOFs; the others left
+//! to the rig's own controller) and `staged` (DOF groups updated in turn, each with its
+//! own diagonal block of the inverse). The paper's four configurations for an actuator
+//! pair (section 4.1-4.2) are their pair cases and keep their names: `modal-z` is the
+//! modal subset of the target's DOFs, `two-stage` the staged strategy with the target's
+//! DOFs first and the zero-target DOFs second.
 
-use serde::{Deserialize, Serialize};
+use serde::de::{self, MapAccess, Visitor};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::fmt;
 use std::str::FromStr;
 use twr_core::Signals;
 
 use crate::control::ControlSpace;
-use crate::engine::{Engine, EngineConfig, Monitor};
+use crate::engine::{Engine, EngineConfig, IterConfig, Monitor};
 use crate::schedule::Schedule;
 use crate::IterError;
 
-/// A TWR configuration for a pair with a translation target and a zero rotation target.
+/// The paper's four configurations, by name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Strategy {
@@ -45,37 +52,13 @@ impl Strategy {
         }
     }
 
-    /// The control space on drive channels `drives` observed on `observed`.
-    pub fn space(self, drives: [&str; 2], observed: [&str; 2]) -> ControlSpace {
+    /// The general form of this configuration.
+    pub fn spec(self) -> StrategySpec {
         match self {
-            Strategy::Nonmodal => ControlSpace::identity(&drives, &observed, "m"),
-            Strategy::Modal | Strategy::TwoStage => {
-                ControlSpace::pair(drives, observed, &["Z", "P"])
-            }
-            Strategy::ModalZ => ControlSpace::pair(drives, observed, &["Z"]),
-        }
-    }
-
-    /// The default schedule for the configured counts.
-    pub fn schedule(self, cfg: &EngineConfig, space: &ControlSpace) -> Schedule {
-        let it = &cfg.iteration;
-        if let Some(s) = &it.schedule {
-            return s.clone();
-        }
-        match self {
-            Strategy::TwoStage => {
-                let t = &it.two_stage;
-                Schedule::paper_two_stage("Z", "P", t.level, t.max_first, t.z_updates, t.p_updates)
-            }
-            _ => Schedule::fixed(space.controlled.clone(), it.updates),
-        }
-    }
-
-    /// Inverse groups: block-diagonal (one group per DOF) for `two-stage`, whole otherwise.
-    pub fn groups(self, space: &ControlSpace) -> Option<Vec<Vec<String>>> {
-        match self {
-            Strategy::TwoStage => Some(space.controlled.iter().map(|d| vec![d.clone()]).collect()),
-            _ => None,
+            Strategy::Nonmodal => StrategySpec::Nonmodal,
+            Strategy::Modal => StrategySpec::Modal,
+            Strategy::ModalZ => StrategySpec::named("modal-z", StrategyKind::modal_subset()),
+            Strategy::TwoStage => StrategySpec::named("two-stage", StrategyKind::staged()),
         }
     }
 
@@ -90,33 +73,13 @@ impl Strategy {
         target_zp: &Signals,
         monitors: &[(&str, [&str; 2])],
     ) -> Result<Engine, IterError> {
-        let space = self.space(drives, observed);
-        let zp = target_zp.select(&["Z", "P"])?;
-        let target = if self == Strategy::Nonmodal {
-            let (z, p) = (zp.channel(0), zp.channel(1));
-            Signals::new(
-                zp.fs(),
-                space.dofs.clone(),
-                space.units.clone(),
-                vec![
-                    z.iter().zip(p).map(|(a, b)| a + b).collect(),
-                    z.iter().zip(p).map(|(a, b)| a - b).collect(),
-                ],
-            )?
-        } else {
-            zp.clone()
-        };
-        let schedule = self.schedule(&cfg, &space);
-        let groups = self.groups(&space);
-        let mut e = Engine::new(cfg, space, &target, schedule, groups)?;
-        for (name, obs) in monitors {
-            e = e.with_monitor(Monitor {
-                name: name.to_string(),
-                space: ControlSpace::pair(drives, *obs, &["Z", "P"]),
-                target: zp.clone(),
-            });
-        }
-        Ok(e)
+        let space = ControlSpace::pair(drives, observed, &["Z", "P"]);
+        let target = target_zp.select(&["Z", "P"])?;
+        let monitors: Vec<(String, Vec<String>)> = monitors
+            .iter()
+            .map(|(n, o)| (n.to_string(), o.iter().map(|s| s.to_string()).collect()))
+            .collect();
+        self.spec().engine(cfg, &space, &target, &monitors)
     }
 }
 
@@ -137,5 +100,611 @@ impl FromStr for Strategy {
                     "unknown strategy '{s}' (allowed: nonmodal, modal, modal-z, two-stage)"
                 ))
             })
+    }
+}
+
+/// The parameters of a general strategy.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StrategyKind {
+    /// A modal subset: `dofs` controlled (`None`: the DOFs with a non-zero target).
+    ModalSubset {
+        /// The DOFs TWR drives and corrects.
+        dofs: Option<Vec<String>>,
+    },
+    /// DOF groups updated in turn, each with its own diagonal block of the inverse.
+    Staged {
+        /// The two groups (`None`: the DOFs with a target, then the zero-target DOFs).
+        groups: Option<Vec<Vec<String>>>,
+        /// The first group's level that ends its first stage, as a fraction of its
+        /// target rms (`None`: `iteration.two_stage.level`).
+        level: Option<f64>,
+        /// Most updates of the first stage (`None`: `iteration.two_stage.max_first`).
+        max_first: Option<usize>,
+        /// Total updates per group (`None`: `iteration.two_stage.z_updates` and
+        /// `p_updates`).
+        updates: Option<Vec<usize>>,
+    },
+}
+
+impl StrategyKind {
+    fn modal_subset() -> Self {
+        StrategyKind::ModalSubset { dofs: None }
+    }
+
+    fn staged() -> Self {
+        StrategyKind::Staged {
+            groups: None,
+            level: None,
+            max_first: None,
+            updates: None,
+        }
+    }
+}
+
+/// A strategy as a configuration gives it: a name (`nonmodal`, `modal`, `modal-z`,
+/// `two-stage`, `modal-subset`, `staged`, `translations`) or a table with `kind` and its
+/// parameters:
+///
+/// ```toml
+/// strategy = "two-stage"
+/// # or
+/// [strategy]
+/// kind = "staged"
+/// groups = [["X", "Y", "Z"], ["Roll", "Pitch", "Yaw"]]
+/// updates = [8, 5]
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub enum StrategySpec {
+    /// The identity space of the drive channels.
+    Nonmodal,
+    /// Every DOF of the space.
+    Modal,
+    /// A modal subset or a staged strategy, under the name it was given by (`None`:
+    /// written as a table).
+    General {
+        /// The alias it was named by (`modal-z`, `two-stage`, ...), if any.
+        alias: Option<String>,
+        /// Its parameters.
+        kind: StrategyKind,
+    },
+}
+
+/// Names a strategy can be given by, with what they mean.
+const NAMES: &str = "nonmodal, modal, modal-z, two-stage, modal-subset, staged, translations";
+
+impl StrategySpec {
+    fn named(alias: &str, kind: StrategyKind) -> Self {
+        StrategySpec::General {
+            alias: Some(alias.into()),
+            kind,
+        }
+    }
+
+    /// The strategy a name stands for.
+    pub fn from_name(name: &str) -> Result<Self, IterError> {
+        Ok(match name {
+            "nonmodal" => StrategySpec::Nonmodal,
+            "modal" => StrategySpec::Modal,
+            "modal-z" | "modal-subset" | "translations" => {
+                StrategySpec::named(name, StrategyKind::modal_subset())
+            }
+            "two-stage" | "staged" => StrategySpec::named(name, StrategyKind::staged()),
+            other => {
+                return Err(IterError::Config(format!(
+                    "strategy = '{other}': unknown (allowed: {NAMES}, or a table with `kind`)"
+                )))
+            }
+        })
+    }
+
+    /// The name shown in reports: the alias, or the kind.
+    pub fn name(&self) -> String {
+        match self {
+            StrategySpec::Nonmodal => "nonmodal".into(),
+            StrategySpec::Modal => "modal".into(),
+            StrategySpec::General { alias: Some(a), .. } => a.clone(),
+            StrategySpec::General {
+                kind: StrategyKind::ModalSubset { .. },
+                ..
+            } => "modal-subset".into(),
+            StrategySpec::General {
+                kind: StrategyKind::Staged { .. },
+                ..
+            } => "staged".into(),
+        }
+    }
+
+    /// The paper configuration this is, if it is one by name.
+    pub fn paper(&self) -> Option<Strategy> {
+        Strategy::from_str(&self.name()).ok()
+    }
+
+    /// The control space, target, schedule and inverse groups of this strategy on
+    /// `space` (its controlled sets are set here) with `target` in its DOFs.
+    pub fn plan(
+        &self,
+        space: &ControlSpace,
+        target: &Signals,
+        it: &IterConfig,
+    ) -> Result<Plan, IterError> {
+        let with_target = |names: &[String]| -> Vec<String> {
+            names
+                .iter()
+                .filter(|d| {
+                    target
+                        .index_of(d)
+                        .is_some_and(|i| target.channel(i).iter().any(|v| *v != 0.0))
+                })
+                .cloned()
+                .collect()
+        };
+        let fixed = |sp: ControlSpace, target: Signals| {
+            let schedule = it
+                .schedule
+                .clone()
+                .unwrap_or_else(|| Schedule::fixed(sp.controlled.clone(), it.updates));
+            Plan {
+                space: sp,
+                target,
+                schedule,
+                groups: None,
+            }
+        };
+        match self {
+            StrategySpec::Nonmodal => {
+                let (sp, t) = nonmodal_space(space, target)?;
+                Ok(fixed(sp, t))
+            }
+            StrategySpec::Modal => {
+                let mut sp = space.clone();
+                sp.controlled = sp.drive_dofs.clone();
+                sp.outputs = sp.dofs.clone();
+                Ok(fixed(sp, target.clone()))
+            }
+            StrategySpec::General {
+                kind: StrategyKind::ModalSubset { dofs },
+                ..
+            } => {
+                let dofs = match dofs {
+                    Some(d) => d.clone(),
+                    None => with_target(&space.drive_dofs),
+                };
+                let sp = subset(space, &dofs, "strategy.dofs")?;
+                Ok(fixed(sp, target.clone()))
+            }
+            StrategySpec::General {
+                kind:
+                    StrategyKind::Staged {
+                        groups,
+                        level,
+                        max_first,
+                        updates,
+                    },
+                ..
+            } => {
+                let groups = match groups {
+                    Some(g) => g.clone(),
+                    None => {
+                        let first = with_target(&space.drive_dofs);
+                        let second: Vec<String> = space
+                            .drive_dofs
+                            .iter()
+                            .filter(|d| !first.contains(d))
+                            .cloned()
+                            .collect();
+                        vec![first, second]
+                    }
+                };
+                if groups.len() != 2 || groups.iter().any(Vec::is_empty) {
+                    return Err(IterError::Config(format!(
+                        "strategy.groups: the staged strategy needs two non-empty DOF groups \
+                         (the target's DOFs, then the DOFs to hold at zero), got [{}]; for \
+                         another order give [iteration.schedule]",
+                        groups
+                            .iter()
+                            .map(|g| format!("[{}]", g.join(", ")))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    )));
+                }
+                let all: Vec<String> = groups.concat();
+                let sp = subset(space, &all, "strategy.groups")?;
+                let ts = &it.two_stage;
+                let (n_first, n_second) = match updates {
+                    None => (ts.z_updates, ts.p_updates),
+                    Some(u) if u.len() == 2 => (u[0], u[1]),
+                    Some(u) => {
+                        return Err(IterError::Config(format!(
+                            "strategy.updates = {u:?}: give one count per group (2)"
+                        )))
+                    }
+                };
+                let mut level_dofs = with_target(&groups[0]);
+                if level_dofs.is_empty() {
+                    level_dofs = groups[0].clone();
+                }
+                let schedule = it.schedule.clone().unwrap_or_else(|| {
+                    Schedule::two_group(
+                        &groups[0],
+                        &level_dofs,
+                        &groups[1],
+                        level.unwrap_or(ts.level),
+                        max_first.unwrap_or(ts.max_first),
+                        n_first,
+                        n_second,
+                    )
+                });
+                Ok(Plan {
+                    space: sp,
+                    target: target.clone(),
+                    schedule,
+                    groups: Some(groups),
+                })
+            }
+        }
+    }
+
+    /// An engine on `space` (every DOF of it may be controlled) for `target` (in its
+    /// DOFs), with monitors: the same space observed on other channels (`(name,
+    /// observed)`), reporting the errors there.
+    pub fn engine(
+        &self,
+        cfg: EngineConfig,
+        space: &ControlSpace,
+        target: &Signals,
+        monitors: &[(String, Vec<String>)],
+    ) -> Result<Engine, IterError> {
+        let plan = self.plan(space, target, &cfg.iteration)?;
+        let mut e = Engine::new(cfg, plan.space, &plan.target, plan.schedule, plan.groups)?;
+        for (name, obs) in monitors {
+            if obs.len() != space.observed.len() {
+                return Err(IterError::Config(format!(
+                    "space.monitors.{name}: {} channels for a space that observes {}",
+                    obs.len(),
+                    space.observed.len()
+                )));
+            }
+            let mut ms = space.clone();
+            ms.observed = obs.clone();
+            e = e.with_monitor(Monitor {
+                name: name.clone(),
+                space: ms,
+                target: target.clone(),
+            });
+        }
+        Ok(e)
+    }
+}
+
+/// What a strategy makes of a space.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// The space with its controlled and corrected DOFs set.
+    pub space: ControlSpace,
+    /// The target in that space's DOFs.
+    pub target: Signals,
+    /// The update schedule.
+    pub schedule: Schedule,
+    /// Inverse groups (`None`: the whole inverse).
+    pub groups: Option<Vec<Vec<String>>>,
+}
+
+/// `space` with `dofs` controlled and corrected (a modal subset; `key` names the
+/// configuration key in errors).
+fn subset(space: &ControlSpace, dofs: &[String], key: &str) -> Result<ControlSpace, IterError> {
+    if dofs.is_empty() {
+        return Err(IterError::Config(format!(
+            "{key}: no DOF to control (the target is zero on every DOF)"
+        )));
+    }
+    for d in dofs {
+        if !space.drive_dofs.contains(d) || !space.dofs.contains(d) {
+            return Err(IterError::Config(format!(
+                "{key}: '{d}' is not a DOF of the space (DOFs: {})",
+                space.dofs.join(", ")
+            )));
+        }
+    }
+    let mut sp = space.clone();
+    sp.controlled = sp
+        .drive_dofs
+        .iter()
+        .filter(|d| dofs.contains(d))
+        .cloned()
+        .collect();
+    sp.outputs = sp
+        .dofs
+        .iter()
+        .filter(|d| dofs.contains(d))
+        .cloned()
+        .collect();
+    Ok(sp)
+}
+
+/// The non-modal form of `space`: one DOF per drive channel (named like it), observed on
+/// the space's observed channels, and the target mapped to them through the drive map
+/// (each actuator gets the motion that makes the target, paper eq. 12). Needs a square
+/// space whose drive map inverts `t`.
+fn nonmodal_space(
+    space: &ControlSpace,
+    target: &Signals,
+) -> Result<(ControlSpace, Signals), IterError> {
+    let (nd, no, ndr) = (space.n_dofs(), space.observed.len(), space.drives.len());
+    if space.drive_dofs == space.drives && space.dofs == space.observed {
+        // Already the identity space (e.g. N drives, M >= N responses): control it all.
+        let mut sp = space.clone();
+        sp.controlled = sp.drive_dofs.clone();
+        sp.outputs = sp.dofs.clone();
+        return Ok((sp, target.clone()));
+    }
+    let square =
+        nd == no && no == ndr && space.n_drive_dofs() == nd && space.drive_dofs == space.dofs;
+    let inverse = square && {
+        let p = space.t_matrix() * space.drive_map_matrix();
+        (p - nalgebra::DMatrix::identity(nd, nd)).norm() < 1e-9
+    };
+    if !inverse {
+        return Err(IterError::Config(
+            "strategy = \"nonmodal\" needs a square space whose drive map inverts t \
+             (or space.kind = \"identity\")"
+                .into(),
+        ));
+    }
+    let drives: Vec<&str> = space.drives.iter().map(String::as_str).collect();
+    let observed: Vec<&str> = space.observed.iter().map(String::as_str).collect();
+    let mut sp = ControlSpace::identity(&drives, &observed, "m");
+    sp.units = space.drive_units.clone();
+    sp.drive_units = space.drive_units.clone();
+    let act = space.to_drive(target.fs(), target.data())?;
+    let t = Signals::new(
+        target.fs(),
+        sp.dofs.clone(),
+        sp.units.clone(),
+        act.into_data(),
+    )?;
+    Ok((sp, t))
+}
+
+impl Serialize for StrategySpec {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        match self {
+            StrategySpec::Nonmodal | StrategySpec::Modal => s.serialize_str(&self.name()),
+            StrategySpec::General {
+                alias: Some(a),
+                kind: StrategyKind::ModalSubset { dofs: None },
+            } => s.serialize_str(a),
+            StrategySpec::General {
+                alias: Some(a),
+                kind:
+                    StrategyKind::Staged {
+                        groups: None,
+                        level: None,
+                        max_first: None,
+                        updates: None,
+                    },
+            } => s.serialize_str(a),
+            StrategySpec::General { kind, .. } => {
+                let mut m = s.serialize_map(None)?;
+                match kind {
+                    StrategyKind::ModalSubset { dofs } => {
+                        m.serialize_entry("kind", "modal-subset")?;
+                        if let Some(d) = dofs {
+                            m.serialize_entry("dofs", d)?;
+                        }
+                    }
+                    StrategyKind::Staged {
+                        groups,
+                        level,
+                        max_first,
+                        updates,
+                    } => {
+                        m.serialize_entry("kind", "staged")?;
+                        if let Some(g) = groups {
+                            m.serialize_entry("groups", g)?;
+                        }
+                        if let Some(l) = level {
+                            m.serialize_entry("level", l)?;
+                        }
+                        if let Some(x) = max_first {
+                            m.serialize_entry("max_first", x)?;
+                        }
+                        if let Some(u) = updates {
+                            m.serialize_entry("updates", u)?;
+                        }
+                    }
+                }
+                m.end()
+            }
+        }
+    }
+}
+
+/// The table form of a strategy.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StrategyTable {
+    kind: String,
+    dofs: Option<Vec<String>>,
+    groups: Option<Vec<Vec<String>>>,
+    level: Option<f64>,
+    max_first: Option<usize>,
+    updates: Option<Vec<usize>>,
+}
+
+impl StrategyTable {
+    fn into_spec(self) -> Result<StrategySpec, String> {
+        let only = |allowed: &[&str]| -> Result<(), String> {
+            let given = [
+                ("dofs", self.dofs.is_some()),
+                ("groups", self.groups.is_some()),
+                ("level", self.level.is_some()),
+                ("max_first", self.max_first.is_some()),
+                ("updates", self.updates.is_some()),
+            ];
+            match given.iter().find(|(k, g)| *g && !allowed.contains(k)) {
+                Some((k, _)) => Err(format!(
+                    "strategy.{k} does not apply to kind = \"{}\" (it takes: {})",
+                    self.kind,
+                    if allowed.is_empty() {
+                        "nothing".to_string()
+                    } else {
+                        allowed.join(", ")
+                    }
+                )),
+                None => Ok(()),
+            }
+        };
+        if let Some(l) = self.level {
+            if !(l > 0.0 && l <= 1.5) {
+                return Err(format!(
+                    "strategy.level = {l}: a fraction of the target rms in (0, 1.5]"
+                ));
+            }
+        }
+        match self.kind.as_str() {
+            "nonmodal" => only(&[]).map(|_| StrategySpec::Nonmodal),
+            "modal" => only(&[]).map(|_| StrategySpec::Modal),
+            "modal-subset" => only(&["dofs"]).map(|_| StrategySpec::General {
+                alias: None,
+                kind: StrategyKind::ModalSubset { dofs: self.dofs },
+            }),
+            "staged" => only(&["groups", "level", "max_first", "updates"]).map(|_| {
+                StrategySpec::General {
+                    alias: None,
+                    kind: StrategyKind::Staged {
+                        groups: self.groups,
+                        level: self.level,
+                        max_first: self.max_first,
+                        updates: self.updates,
+                    },
+                }
+            }),
+            other => Err(format!(
+                "strategy.kind = \"{other}\": unknown (allowed: nonmodal, modal, modal-subset, staged)"
+            )),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for StrategySpec {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = StrategySpec;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                write!(f, "a strategy name ({NAMES}) or a table with `kind`")
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<StrategySpec, E> {
+                StrategySpec::from_name(v).map_err(|e| E::custom(e.to_string()))
+            }
+            fn visit_map<A: MapAccess<'de>>(self, m: A) -> Result<StrategySpec, A::Error> {
+                let t = StrategyTable::deserialize(de::value::MapAccessDeserializer::new(m))?;
+                t.into_spec().map_err(de::Error::custom)
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+impl Default for StrategySpec {
+    /// The paper's 2-stage algorithm.
+    fn default() -> Self {
+        Strategy::TwoStage.spec()
+    }
+}
+
+impl fmt::Display for StrategySpec {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.name())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Deserialize, Serialize)]
+    struct C {
+        strategy: StrategySpec,
+    }
+
+    fn parse(text: &str) -> Result<StrategySpec, String> {
+        toml::from_str::<C>(text)
+            .map(|c| c.strategy)
+            .map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn names_and_tables_parse_and_round_trip() {
+        for name in [
+            "nonmodal",
+            "modal",
+            "modal-z",
+            "two-stage",
+            "staged",
+            "translations",
+        ] {
+            let s = parse(&format!("strategy = \"{name}\"")).unwrap();
+            assert_eq!(s.name(), name);
+            let text = toml::to_string(&C {
+                strategy: s.clone(),
+            })
+            .unwrap();
+            assert_eq!(parse(&text).unwrap(), s, "{text}");
+        }
+        let s = parse(
+            "[strategy]\nkind = \"staged\"\ngroups = [[\"X\", \"Y\", \"Z\"], [\"Roll\", \"Pitch\", \"Yaw\"]]\nupdates = [8, 5]\n",
+        )
+        .unwrap();
+        let text = toml::to_string(&C {
+            strategy: s.clone(),
+        })
+        .unwrap();
+        assert_eq!(parse(&text).unwrap(), s, "{text}");
+        assert_eq!(s.name(), "staged");
+    }
+
+    #[test]
+    fn bad_strategies_are_refused_with_the_key() {
+        let e = parse("strategy = \"twostage\"").unwrap_err();
+        assert!(e.contains("'twostage'") && e.contains("two-stage"), "{e}");
+        let e = parse("[strategy]\nkind = \"modal\"\ndofs = [\"Z\"]\n").unwrap_err();
+        assert!(e.contains("strategy.dofs does not apply"), "{e}");
+        let e = parse("[strategy]\nkind = \"staged\"\nlevel = 7.0\n").unwrap_err();
+        assert!(e.contains("strategy.level = 7"), "{e}");
+        let e = parse("[strategy]\nkind = \"staged\"\ngroup = []\n").unwrap_err();
+        assert!(e.contains("group"), "{e}");
+    }
+
+    #[test]
+    fn paper_aliases_plan_the_papers_configurations() {
+        let space = ControlSpace::pair(["a1", "a2"], ["a1", "a2"], &["Z", "P"]);
+        let target = crate::targets::sine(1024.0, 2.0);
+        let it = IterConfig::default();
+        let p = Strategy::ModalZ.spec().plan(&space, &target, &it).unwrap();
+        assert_eq!(p.space.controlled, ["Z"]);
+        assert!(p.groups.is_none());
+        let p = Strategy::TwoStage
+            .spec()
+            .plan(&space, &target, &it)
+            .unwrap();
+        assert_eq!(p.space.controlled, ["Z", "P"]);
+        assert_eq!(
+            p.groups,
+            Some(vec![vec!["Z".to_string()], vec!["P".to_string()]])
+        );
+        assert_eq!(
+            p.schedule,
+            Schedule::paper_two_stage("Z", "P", 0.8, 4, 8, 5)
+        );
+        let p = Strategy::Nonmodal
+            .spec()
+            .plan(&space, &target, &it)
+            .unwrap();
+        assert_eq!(p.space.dofs, ["a1", "a2"]);
+        // Each actuator gets the motion that makes the target: a1 = Z + P, a2 = Z - P.
+        assert_eq!(p.target.channel(0), target.channel(0));
+        assert_eq!(p.target.channel(1), target.channel(0));
     }
 }

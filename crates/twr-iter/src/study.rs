@@ -8,7 +8,6 @@ use twr_core::Signals;
 use crate::engine::{EngineConfig, StopReason};
 use crate::limits::DriveLimits;
 use crate::run::{self, Player, Quiet};
-use crate::session::Observe;
 use crate::strategy::Strategy;
 use crate::{targets, IterError};
 
@@ -30,11 +29,20 @@ pub struct Case {
 }
 
 /// Which positions TWR observes in a condition: the true ones in E, else the sensed.
-pub fn observe_for(condition: &str) -> Observe {
+pub fn observe_for(condition: &str) -> &'static str {
     if condition == "E" {
-        Observe::True
+        "true"
     } else {
-        Observe::Sensed
+        "sensed"
+    }
+}
+
+/// The virtual rig's channels of a view.
+fn view_channels(view: &str) -> [&'static str; 2] {
+    if view == "true" {
+        ["a1_true", "a2_true"]
+    } else {
+        ["a1", "a2"]
     }
 }
 
@@ -214,15 +222,12 @@ pub fn run_case(
     let engine = case.strategy.engine(
         cfg.engine.clone(),
         ["a1", "a2"],
-        observe.channels(),
+        view_channels(observe),
         target_zp,
         &[("sensed", ["a1", "a2"]), ("true", ["a1_true", "a2_true"])],
     )?;
     let out = run::run(&engine, player, &mut Quiet)?;
-    let seen = match observe {
-        Observe::True => "true",
-        Observe::Sensed => "sensed",
-    };
+    let seen = observe;
     let h = &out.state.progress.history;
     let iterations: Vec<Iteration> = h
         .iter()
@@ -249,7 +254,7 @@ pub fn run_case(
         pitch_trace: if wants_pitch_trace(case) {
             out.last_response
                 .as_ref()
-                .and_then(|r| pitch_trace(r, observe.channels()))
+                .and_then(|r| pitch_trace(r, view_channels(observe)))
         } else {
             None
         },

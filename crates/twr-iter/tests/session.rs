@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::LinearRig;
+use common::{pair_description, LinearRig};
 use twr_core::{Rig, Signals};
 use twr_iter::run::FnPlayer;
 use twr_iter::session::{self, RunConfig, SessionOptions};
@@ -66,6 +66,7 @@ fn a_session_writes_its_folder() {
         &cfg,
         tmp.path(),
         tmp.path(),
+        Some(&pair_description()),
         &mut player(),
         &SessionOptions::default(),
     )
@@ -93,10 +94,14 @@ fn a_session_writes_its_folder() {
     }
     assert!(!f.iter().any(|n| n.contains(".tmp")), "{f:?}");
     // The configuration as used parses back to the same configuration, its defaulted
-    // choices written out (here the rig preset F).
+    // choices written out (here the control space the rig described).
     let back = RunConfig::load(&tmp.path().join("config.toml")).unwrap();
-    assert_eq!(back, cfg.explicit());
-    assert_eq!(back.rig.preset.as_deref(), Some("F"));
+    assert_eq!(back, cfg.explicit(Some(&pair_description())).unwrap());
+    let space = back.space.as_ref().expect("the space is written out");
+    assert_eq!(
+        space.responses.as_deref(),
+        Some(&["a1".to_string(), "a2".to_string()][..])
+    );
     let m: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(tmp.path().join("update_005/metrics.json")).unwrap(),
     )
@@ -133,6 +138,7 @@ fn resume_gives_the_same_result_as_an_uninterrupted_run() {
             &cfg,
             a.path(),
             a.path(),
+            Some(&pair_description()),
             &mut player(),
             &SessionOptions::default(),
         )
@@ -142,6 +148,7 @@ fn resume_gives_the_same_result_as_an_uninterrupted_run() {
             &cfg,
             b.path(),
             b.path(),
+            Some(&pair_description()),
             &mut player(),
             &SessionOptions {
                 stop_after: Some(3),
@@ -185,6 +192,7 @@ fn resume_replays_a_proposed_drive_whose_response_was_lost() {
         &cfg,
         a.path(),
         a.path(),
+        Some(&pair_description()),
         &mut player(),
         &SessionOptions::default(),
     )
@@ -193,6 +201,7 @@ fn resume_replays_a_proposed_drive_whose_response_was_lost() {
         &cfg,
         b.path(),
         b.path(),
+        Some(&pair_description()),
         &mut player(),
         &SessionOptions {
             stop_after: Some(2),

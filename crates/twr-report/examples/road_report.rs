@@ -33,6 +33,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         &cfg,
         Path::new("."),
         &dir,
+        Some(&twr_rig::table_description("F")),
         &mut player,
         &RunOptions::default(),
     )?;

@@ -44,6 +44,7 @@ fn report_of_an_engine_session_agrees_with_its_json() {
         &cfg,
         Path::new("."),
         &sdir,
+        Some(&twr_rig::table_description("preset F")),
         &mut player,
         &RunOptions::default(),
     )

@@ -15,6 +15,7 @@
 //!   analysis and the tuning aid of paper section 3.6.
 
 pub mod analysis;
+pub mod describe;
 pub mod model;
 pub mod params;
 pub mod sim;
@@ -24,6 +25,7 @@ pub use analysis::{
     closed_loop_poles, oil_column_modes, rig_info, square_wave_test, Derived, LoopTuning,
     ModalLoop, Mode, Pole, RigInfo, SquareWaveOptions, SquareWaveReport,
 };
+pub use describe::table_description;
 pub use params::{
     cleanliness_code6, ControllerSettings, Integrator, Observes, PidGains, RigParamError,
     RigParams, DEFAULT_HYDRAULIC_NOISE, PRESETS,

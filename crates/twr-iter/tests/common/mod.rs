@@ -199,3 +199,24 @@ impl Rig for LinearRig {
         Ok(Signals::from_channels(fs, &["a1", "a2", "a1_true", "a2_true"], data).unwrap())
     }
 }
+
+/// The description [`LinearRig`] would give: an actuator pair with sensed and true views.
+#[allow(dead_code)]
+pub fn pair_description() -> twr_core::RigDescription {
+    use twr_core::{Channel, Kinematics, RigDescription};
+    RigDescription {
+        name: "linear test rig".into(),
+        drives: vec![Channel::new("a1", "m"), Channel::new("a2", "m")],
+        observed: ["a1", "a2", "a1_true", "a2_true"]
+            .iter()
+            .map(|c| Channel::new(*c, "m"))
+            .collect(),
+        kinematics: Kinematics::Pair {
+            drives: ["a1".into(), "a2".into()],
+            views: vec![
+                ("sensed".into(), ["a1".into(), "a2".into()]),
+                ("true".into(), ["a1_true".into(), "a2_true".into()]),
+            ],
+        },
+    }
+}
