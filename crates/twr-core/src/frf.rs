@@ -57,6 +57,19 @@ impl std::str::FromStr for Estimator {
     }
 }
 
+impl Estimator {
+    /// How much of `S_yy` the estimator needs: all of it for H2, the diagonal (the
+    /// output PSDs, for the coherences) otherwise. A streamed estimate
+    /// ([`crate::spectra::CrossSpectraStream`] then [`frf_from_spectra`]) uses this to
+    /// give exactly what [`estimate_frf`] gives.
+    pub fn syy_mode(self) -> SyyMode {
+        match self {
+            Estimator::H2 => SyyMode::Full,
+            Estimator::H1 | Estimator::Hv => SyyMode::Diagonal,
+        }
+    }
+}
+
 impl std::fmt::Display for Estimator {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
@@ -208,12 +221,7 @@ pub fn estimate_frf(
     }
     let x: Vec<&[f64]> = drive.data().iter().map(Vec::as_slice).collect();
     let y: Vec<&[f64]> = response.data().iter().map(Vec::as_slice).collect();
-    let mode = if est == Estimator::H2 {
-        SyyMode::Full
-    } else {
-        SyyMode::Diagonal
-    };
-    let cs = cross_spectra_with(&x, &y, drive.fs(), cfg, mode)?;
+    let cs = cross_spectra_with(&x, &y, drive.fs(), cfg, est.syy_mode())?;
     frf_from_spectra(&cs, est, drive.names().to_vec(), response.names().to_vec())
 }
 
@@ -781,6 +789,49 @@ mod tests {
         assert_eq!(f.block(0).into_owned(), b0);
         assert_eq!(f.coherence[2], vec![1.0, 1.0]);
         assert_eq!(f.line_of(0.9), 1);
+    }
+
+    #[test]
+    fn frf_is_bit_identical_for_any_thread_count_and_from_a_stream() {
+        use crate::spectra::CrossSpectraStream;
+        let n = 256 * 60 + 77;
+        let names = |p: &str, k: usize| (0..k).map(|i| format!("{p}{i}")).collect::<Vec<_>>();
+        let x: Vec<Vec<f64>> = (0..2).map(|i| noise(n, 40 + i)).collect();
+        let mut y: Vec<Vec<f64>> = (0..3).map(|o| noise(n, 50 + o)).collect();
+        for (o, yo) in y.iter_mut().enumerate() {
+            for t in 1..n {
+                yo[t] = 0.1 * yo[t] + x[0][t] - 0.3 * (o as f64) * x[1][t - 1];
+            }
+        }
+        let d = Signals::new(256.0, names("d", 2), vec![String::new(); 2], x.clone()).unwrap();
+        let r = Signals::new(256.0, names("r", 3), vec![String::new(); 3], y.clone()).unwrap();
+        let cfg = WelchConfig::with_block(256);
+        for est in [Estimator::H1, Estimator::Hv] {
+            let run = |threads: usize| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap()
+                    .install(|| estimate_frf(&d, &r, &cfg, est).unwrap())
+            };
+            // Debug prints every float in its shortest round-trip form: equal text is
+            // equal bits (and -0 differs from 0).
+            let one = format!("{:?}", run(1));
+            assert_eq!(one, format!("{:?}", run(2)), "{est}, 2 threads");
+            assert_eq!(one, format!("{:?}", run(3)), "{est}, 3 threads");
+            let mut st = CrossSpectraStream::new(2, 3, 256.0, &cfg, est.syy_mode()).unwrap();
+            let mut i = 0;
+            while i < n {
+                let e = (i + 1000).min(n);
+                let cx: Vec<&[f64]> = x.iter().map(|c| &c[i..e]).collect();
+                let cy: Vec<&[f64]> = y.iter().map(|c| &c[i..e]).collect();
+                st.push(&cx, &cy).unwrap();
+                i = e;
+            }
+            let cs = st.finish().unwrap();
+            let streamed = frf_from_spectra(&cs, est, names("d", 2), names("r", 3)).unwrap();
+            assert_eq!(one, format!("{streamed:?}"), "{est} from a stream");
+        }
     }
 
     #[test]

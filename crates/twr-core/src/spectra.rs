@@ -21,9 +21,12 @@
 //! ([`SpectraError::NonFinite`]); it is detected from the sums (the data are read
 //! once), so samples after the last whole segment, which are not used, are not checked.
 //!
-//! The work is parallel (rayon) over up to four groups of segments, each with its own
-//! FFT buffers and accumulator, summed in a fixed order: results do not depend on the
-//! number of threads.
+//! The work is parallel (rayon): the FFTs of a batch of segments, then the frequency
+//! lines, each line's products added in segment order. Every sum is thus one sequential
+//! sum over the segments, so results are bit-identical whatever the number of threads,
+//! and a record fed in chunks ([`CrossSpectraStream`], [`PsdStream`]: long files read
+//! block by block, in memory that does not grow with the record) gives bit for bit the
+//! result of the whole record in memory, whatever the chunk lengths.
 
 use nalgebra::DMatrixView;
 use num_complex::Complex64;
@@ -173,6 +176,12 @@ pub enum SpectraError {
         index: usize,
         value: f64,
     },
+    #[error("{what}: {given} channels were pushed into a stream of {expected}")]
+    ChannelCount {
+        what: &'static str,
+        given: usize,
+        expected: usize,
+    },
     #[error("drive sample rate {drive} Hz differs from response sample rate {response} Hz")]
     SampleRateMismatch { drive: f64, response: f64 },
     #[error("drive has {drive} samples but response has {response}")]
@@ -309,6 +318,28 @@ pub fn cross_spectra(
     cross_spectra_with(x, y, fs, cfg, SyyMode::Full)
 }
 
+/// Names channel `c` of the combined vector `z = [x; y]` in errors.
+fn xy_label(nx: usize) -> impl Fn(usize) -> String {
+    move |c: usize| {
+        if c < nx {
+            format!("input channel {c}")
+        } else {
+            format!("output channel {}", c - nx)
+        }
+    }
+}
+
+/// Cross rows of the combined vector `z = [x; y]`: rows `i < nx` (all of them when
+/// `S_yy` is wanted in full) take every `j >= i`; the other channels only their auto
+/// spectra.
+fn cross_rows(nx: usize, ny: usize, mode: SyyMode) -> usize {
+    if mode == SyyMode::Full {
+        nx + ny
+    } else {
+        nx
+    }
+}
+
 /// [`cross_spectra`] choosing how much of `S_yy` to compute ([`SyyMode::Diagonal`]
 /// saves about `n_y^2 / 2` products per line and segment).
 pub fn cross_spectra_with(
@@ -325,21 +356,23 @@ pub fn cross_spectra_with(
         return Err(SpectraError::NoChannels("output"));
     }
     let (nx, ny) = (x.len(), y.len());
-    let n = nx + ny;
-    let mut chans: Vec<&[f64]> = Vec::with_capacity(n);
+    let mut chans: Vec<&[f64]> = Vec::with_capacity(nx + ny);
     chans.extend_from_slice(x);
     chans.extend_from_slice(y);
-    let label = |c: usize| {
-        if c < nx {
-            format!("input channel {c}")
-        } else {
-            format!("output channel {}", c - nx)
-        }
-    };
-    // Pairs of the combined vector z = [x; y]: rows i < nx (all of them when S_yy is
-    // wanted in full) take every j >= i; the other channels only their auto spectra.
-    let cross = if mode == SyyMode::Full { n } else { nx };
-    let acc = welch_core(&chans, fs, cfg, cross, &label)?;
+    let acc = welch_core(&chans, fs, cfg, cross_rows(nx, ny, mode), &xy_label(nx))?;
+    Ok(assemble(&acc, nx, ny, mode, cfg.frequencies(fs)))
+}
+
+/// The [`CrossSpectra`] of summed, scaled products.
+fn assemble(
+    acc: &Accumulated,
+    nx: usize,
+    ny: usize,
+    mode: SyyMode,
+    freq: Vec<f64>,
+) -> CrossSpectra {
+    let n = nx + ny;
+    let cross = cross_rows(nx, ny, mode);
     let nl = acc.n_lines;
     let mut sxx = vec![Complex64::new(0.0, 0.0); nl * nx * nx];
     let mut sxy = vec![Complex64::new(0.0, 0.0); nl * nx * ny];
@@ -371,8 +404,8 @@ pub fn cross_spectra_with(
             syy[l * ny * ny + b * ny + b] = Complex64::new(acc.auto(l, c), 0.0);
         }
     }
-    Ok(CrossSpectra {
-        freq: cfg.frequencies(fs),
+    CrossSpectra {
+        freq,
         n_x: nx,
         n_y: ny,
         averages: acc.averages,
@@ -380,7 +413,71 @@ pub fn cross_spectra_with(
         sxx,
         sxy,
         syy,
-    })
+    }
+}
+
+/// Cross-spectral matrices of a record that arrives in chunks (a long file read block by
+/// block): the same segments, the same sums in the same order, hence **bit for bit** the
+/// [`CrossSpectra`] that [`cross_spectra_with`] gives for the whole record, whatever the
+/// chunk lengths. Memory: the sums, one batch of spectra, and the samples not yet used
+/// by a whole segment (at most a block plus a batch of hops per channel).
+pub struct CrossSpectraStream {
+    nx: usize,
+    ny: usize,
+    mode: SyyMode,
+    freq: Vec<f64>,
+    stream: WelchStream,
+}
+
+impl CrossSpectraStream {
+    /// A stream of `n_x` input and `n_y` output channels sampled at `fs` Hz.
+    pub fn new(
+        n_x: usize,
+        n_y: usize,
+        fs: f64,
+        cfg: &WelchConfig,
+        mode: SyyMode,
+    ) -> Result<Self, SpectraError> {
+        if n_x == 0 {
+            return Err(SpectraError::NoChannels("input"));
+        }
+        if n_y == 0 {
+            return Err(SpectraError::NoChannels("output"));
+        }
+        Ok(CrossSpectraStream {
+            nx: n_x,
+            ny: n_y,
+            mode,
+            freq: cfg.frequencies(fs),
+            stream: WelchStream::new(n_x + n_y, cross_rows(n_x, n_y, mode), fs, cfg)?,
+        })
+    }
+
+    /// Adds the next chunk: the same samples of every input (`x`) and output (`y`)
+    /// channel, one length for all (any length, also 0).
+    pub fn push(&mut self, x: &[&[f64]], y: &[&[f64]]) -> Result<(), SpectraError> {
+        let label = xy_label(self.nx);
+        let mut chans: Vec<&[f64]> = Vec::with_capacity(self.nx + self.ny);
+        check_chunk(x, self.nx, "inputs", &label)?;
+        check_chunk(y, self.ny, "outputs", &|c| label(c + self.nx))?;
+        chans.extend_from_slice(x);
+        chans.extend_from_slice(y);
+        check_chunk(&chans, self.nx + self.ny, "channels", &label)?;
+        self.stream.push(&chans, &label)
+    }
+
+    /// Samples per channel pushed so far.
+    pub fn samples(&self) -> usize {
+        self.stream.total
+    }
+
+    /// The cross spectra of everything pushed; [`SpectraError::RecordTooShort`] if that
+    /// is less than one block.
+    pub fn finish(self) -> Result<CrossSpectra, SpectraError> {
+        let label = xy_label(self.nx);
+        let acc = self.stream.finish(&label)?;
+        Ok(assemble(&acc, self.nx, self.ny, self.mode, self.freq))
+    }
 }
 
 /// One-sided power spectral density of one channel (scipy `welch`, density scaling):
@@ -388,6 +485,11 @@ pub fn cross_spectra_with(
 pub fn psd(x: &[f64], fs: f64, cfg: &WelchConfig) -> Result<(Vec<f64>, Vec<f64>), SpectraError> {
     let (f, mut p) = psd_matrix(&[x], fs, cfg)?;
     Ok((f, p.pop().expect("one channel")))
+}
+
+/// Names channel `c` of a PSD run in errors.
+fn channel_label(c: usize) -> String {
+    format!("channel {c}")
 }
 
 /// PSDs of many channels at once (same engine, only the diagonal products):
@@ -400,15 +502,58 @@ pub fn psd_matrix(
     if channels.is_empty() {
         return Err(SpectraError::NoChannels("input"));
     }
-    let label = |c: usize| format!("channel {c}");
-    let acc = welch_core(channels, fs, cfg, 0, &label)?;
-    let mut out = vec![vec![0.0; acc.n_lines]; channels.len()];
+    let acc = welch_core(channels, fs, cfg, 0, &channel_label)?;
+    Ok((cfg.frequencies(fs), autos(&acc, channels.len())))
+}
+
+/// The auto spectra `psd[channel][line]` of a run without cross rows.
+fn autos(acc: &Accumulated, n: usize) -> Vec<Vec<f64>> {
+    let mut out = vec![vec![0.0; acc.n_lines]; n];
     for l in 0..acc.n_lines {
         for (c, o) in out.iter_mut().enumerate() {
             o[l] = acc.auto(l, c);
         }
     }
-    Ok((cfg.frequencies(fs), out))
+    out
+}
+
+/// [`psd_matrix`] of a record that arrives in chunks: bit for bit the same result for
+/// any chunk lengths (see [`CrossSpectraStream`]).
+pub struct PsdStream {
+    n: usize,
+    freq: Vec<f64>,
+    stream: WelchStream,
+}
+
+impl PsdStream {
+    /// A stream of `n` channels sampled at `fs` Hz.
+    pub fn new(n: usize, fs: f64, cfg: &WelchConfig) -> Result<Self, SpectraError> {
+        if n == 0 {
+            return Err(SpectraError::NoChannels("input"));
+        }
+        Ok(PsdStream {
+            n,
+            freq: cfg.frequencies(fs),
+            stream: WelchStream::new(n, 0, fs, cfg)?,
+        })
+    }
+
+    /// Adds the next chunk: the same samples of every channel, one length for all.
+    pub fn push(&mut self, channels: &[&[f64]]) -> Result<(), SpectraError> {
+        check_chunk(channels, self.n, "channels", &channel_label)?;
+        self.stream.push(channels, &channel_label)
+    }
+
+    /// Samples per channel pushed so far.
+    pub fn samples(&self) -> usize {
+        self.stream.total
+    }
+
+    /// `(freq in Hz, psd[channel][line] in unit^2/Hz)` of everything pushed.
+    pub fn finish(self) -> Result<(Vec<f64>, Vec<Vec<f64>>), SpectraError> {
+        let acc = self.stream.finish(&channel_label)?;
+        Ok((self.freq, autos(&acc, self.n)))
+    }
 }
 
 /// Acceleration spectral density (ASD) in the vibration-testing sense of the paper's
@@ -527,23 +672,213 @@ impl Accumulated {
     }
 }
 
-/// Most parallel groups of segments (each with its own accumulator); fixed, so the
-/// summation order and thus the result do not depend on the number of threads.
-const MAX_GROUPS: usize = 4;
-/// Memory budget for the groups' accumulators, bytes (fewer groups when larger).
-const ACC_BUDGET: usize = 256 << 20;
-/// Segments whose products are added to the accumulators in one pass (a rank-`R`
-/// update per line: each accumulator is loaded and stored once per `R` segments).
+/// Spectra of at most this many bytes are held at once (one batch of segments x
+/// channels x lines); the batch is at least `R` and at most [`MAX_BATCH`] segments.
+const SPEC_BUDGET: usize = 8 << 20;
+/// Most segments transformed in one batch.
+const MAX_BATCH: usize = 64;
+/// Segments whose products are added to a line's sums in one pass (a rank-`R` update:
+/// the sums of a line are loaded and stored once per `R` segments).
 const R: usize = 4;
+/// Frequency lines per parallel task of the accumulation (their sums stay in cache
+/// while every pass of a batch is added).
+const LINES_PER_TASK: usize = 8;
 
-/// The one Welch engine: checks the inputs, then accumulates, over all segments,
-/// `conj(Z_i) Z_j` for `i < cross`, `j >= i`, and `|Z_c|^2` for the other channels.
+/// The one Welch engine: the sums over the segments seen so far of `conj(Z_i) Z_j` for
+/// the cross rows `i < cross`, `j >= i`, and of `|Z_c|^2` for the other channels.
 ///
-/// The segments are split into at most [`MAX_GROUPS`] contiguous groups, run in
-/// parallel, each with its own FFT buffers and accumulator, summed in group order.
-/// Within a group, `R` segments at a time: every channel's windowed real FFT once,
-/// then per line the `R x n` spectra are gathered and every requested pair's products
-/// added to that line's accumulator (which, per line, stays in L1 cache).
+/// Segments are fed in batches ([`Engine::add`]): every channel's windowed real FFT of
+/// every segment of the batch (in parallel), then per frequency line (lines in
+/// parallel) the products of the batch's segments added **in segment order**, `R` at a
+/// time. Each line's sum is thus the same sequential sum over all segments whatever the
+/// batches, the chunks a stream arrives in, or the number of threads: results are
+/// bit-identical for any of them.
+struct Engine {
+    block: usize,
+    step: usize,
+    nl: usize,
+    detrend: Detrend,
+    win: Vec<f64>,
+    fft: std::sync::Arc<dyn realfft::RealToComplex<f64>>,
+    layout: Layout,
+    /// Segments per batch.
+    batch: usize,
+    /// Unscaled sums, `nl x per_line` each.
+    re: Vec<f64>,
+    im: Vec<f64>,
+    /// Spectra of one batch, `[segment][channel][line]` (kept between batches).
+    spec: Vec<Complex64>,
+    /// Segments summed so far.
+    n_seg: usize,
+    /// Set when the sums went non-finite from finite samples (overflow): no more
+    /// searches for a culprit sample.
+    overflowed: bool,
+}
+
+impl Engine {
+    /// An empty engine for `n` channels, the first `cross` of them cross rows.
+    fn new(n: usize, cross: usize, cfg: &WelchConfig) -> Self {
+        let block = cfg.block;
+        let nl = cfg.n_lines();
+        let layout = Layout::new(n, cross);
+        let per_batch = (SPEC_BUDGET / (16 * n * nl).max(1)) / R * R;
+        let batch = per_batch.clamp(R, MAX_BATCH);
+        Engine {
+            block,
+            step: cfg.step(),
+            nl,
+            detrend: cfg.detrend,
+            win: cfg.window.coefficients(block),
+            fft: RealFftPlanner::<f64>::new().plan_fft_forward(block),
+            re: vec![0.0; nl * layout.per_line],
+            im: vec![0.0; nl * layout.per_line],
+            layout,
+            batch,
+            spec: Vec::new(),
+            n_seg: 0,
+            overflowed: false,
+        }
+    }
+
+    /// Adds the `count` segments of `chans` that start at `0, step, 2 step, ...` (each
+    /// channel must hold them all). `base` is the index of the channels' first sample
+    /// in the whole record and `label` names channel `c`, for the error that a
+    /// non-finite sample makes.
+    fn add(
+        &mut self,
+        chans: &[&[f64]],
+        count: usize,
+        base: usize,
+        label: &dyn Fn(usize) -> String,
+    ) -> Result<(), SpectraError> {
+        let n = chans.len();
+        debug_assert_eq!(n, self.layout.n);
+        let mut done = 0;
+        while done < count {
+            let bs = (count - done).min(self.batch);
+            self.transform(chans, done, bs);
+            self.accumulate_batch(bs);
+            done += bs;
+        }
+        self.n_seg += count;
+        // A non-finite sample turns the sums non-finite: only then look for it, so the
+        // happy path reads the data once. (Samples after the last whole segment are not
+        // used, hence not checked.)
+        if count > 0 && !self.overflowed && self.re.iter().chain(&self.im).any(|v| !v.is_finite()) {
+            let used = (count - 1) * self.step + self.block;
+            for (c, ch) in chans.iter().enumerate() {
+                if let Some(i) = ch[..used].iter().position(|v| !v.is_finite()) {
+                    return Err(SpectraError::NonFinite {
+                        channel: label(c),
+                        index: base + i,
+                        value: ch[i],
+                    });
+                }
+            }
+            self.overflowed = true;
+        }
+        Ok(())
+    }
+
+    /// Windowed FFTs of segments `first..first + bs` of every channel into `spec`.
+    fn transform(&mut self, chans: &[&[f64]], first: usize, bs: usize) {
+        let (n, nl) = (chans.len(), self.nl);
+        self.spec
+            .resize(self.batch * n * nl, Complex64::new(0.0, 0.0));
+        let (fft, win, detrend) = (&self.fft, &self.win, self.detrend);
+        let (block, step) = (self.block, self.step);
+        self.spec[..bs * n * nl]
+            .par_chunks_mut(nl)
+            .enumerate()
+            .for_each_init(
+                || (fft.make_input_vec(), fft.make_scratch_vec()),
+                |(inbuf, scratch), (k, out)| {
+                    let (r, c) = (k / n, k % n);
+                    let start = (first + r) * step;
+                    window_segment(&chans[c][start..start + block], win, detrend, inbuf);
+                    fft.process_with_scratch(inbuf, out, scratch)
+                        .expect("buffer sizes come from the plan");
+                },
+            );
+    }
+
+    /// Adds the products of the `bs` transformed segments to every line's sums.
+    fn accumulate_batch(&mut self, bs: usize) {
+        let (nl, lay, spec) = (self.nl, &self.layout, &self.spec);
+        let (n, per_line, width) = (lay.n, lay.per_line, lay.width);
+        let chunk = LINES_PER_TASK * per_line;
+        self.re
+            .par_chunks_mut(chunk)
+            .zip(self.im.par_chunks_mut(chunk))
+            .enumerate()
+            .for_each_init(
+                || (vec![0.0; R * width], vec![0.0; R * width]),
+                |(zr, zi), (t, (re, im))| {
+                    let l0 = t * LINES_PER_TASK;
+                    let mut p0 = 0;
+                    while p0 < bs {
+                        let pr = (bs - p0).min(R);
+                        for (dl, (ar, ai)) in re
+                            .chunks_exact_mut(per_line)
+                            .zip(im.chunks_exact_mut(per_line))
+                            .enumerate()
+                        {
+                            let l = l0 + dl;
+                            for r in 0..R {
+                                let row = r * width;
+                                if r < pr {
+                                    for c in 0..n {
+                                        let v = spec[((p0 + r) * n + c) * nl + l];
+                                        zr[row + c] = v.re;
+                                        zi[row + c] = v.im;
+                                    }
+                                } else {
+                                    // A short last pass: zero spectra add nothing.
+                                    zr[row..row + n].fill(0.0);
+                                    zi[row..row + n].fill(0.0);
+                                }
+                            }
+                            accumulate(zr, zi, lay, ar, ai);
+                        }
+                        p0 += pr;
+                    }
+                },
+            );
+    }
+
+    /// Density scaling, averaging and the one-sided doubling of the sums.
+    fn finish(mut self, fs: f64) -> Accumulated {
+        let wss: f64 = self.win.iter().map(|w| w * w).sum();
+        let scale = 1.0 / (fs * wss * self.n_seg as f64);
+        let (nl, per_line) = (self.nl, self.layout.per_line);
+        for l in 0..nl {
+            let edge = l == 0 || (self.block.is_multiple_of(2) && l == nl - 1);
+            let s = if edge { scale } else { 2.0 * scale };
+            let r = l * per_line..(l + 1) * per_line;
+            self.re[r.clone()].iter_mut().for_each(|v| *v *= s);
+            self.im[r].iter_mut().for_each(|v| *v *= s);
+        }
+        Accumulated {
+            n_lines: nl,
+            averages: self.n_seg,
+            layout: self.layout,
+            re: self.re,
+            im: self.im,
+        }
+    }
+}
+
+/// Checks a configuration and a sample rate.
+fn check_setup(fs: f64, cfg: &WelchConfig) -> Result<(), SpectraError> {
+    cfg.validate()?;
+    if !(fs.is_finite() && fs > 0.0) {
+        return Err(SpectraError::BadSampleRate(fs));
+    }
+    Ok(())
+}
+
+/// Welch over whole records held in memory: checks the inputs, then one [`Engine`] run
+/// over every segment.
 fn welch_core(
     chans: &[&[f64]],
     fs: f64,
@@ -551,10 +886,7 @@ fn welch_core(
     cross: usize,
     label: &dyn Fn(usize) -> String,
 ) -> Result<Accumulated, SpectraError> {
-    cfg.validate()?;
-    if !(fs.is_finite() && fs > 0.0) {
-        return Err(SpectraError::BadSampleRate(fs));
-    }
+    check_setup(fs, cfg)?;
     let len = chans[0].len();
     for (c, ch) in chans.iter().enumerate() {
         if ch.len() != len {
@@ -572,133 +904,114 @@ fn welch_core(
             block: cfg.block,
         });
     }
-    let block = cfg.block;
-    let nl = cfg.n_lines();
-    let n_seg = cfg.n_segments(len);
-    let layout = Layout::new(chans.len(), cross);
-    let per_line = layout.per_line;
+    let mut engine = Engine::new(chans.len(), cross, cfg);
+    engine.add(chans, cfg.n_segments(len), 0, label)?;
+    Ok(engine.finish(fs))
+}
 
-    let win = cfg.window.coefficients(block);
-    let job = Job {
-        chans,
-        block,
-        step: cfg.step(),
-        nl,
-        detrend: cfg.detrend,
-        win: &win,
-        fft: RealFftPlanner::<f64>::new().plan_fft_forward(block),
-        layout: &layout,
-    };
-    let acc_bytes = 16 * nl * per_line;
-    let n_groups = n_seg
-        .div_ceil(R)
-        .min(MAX_GROUPS)
-        .min((ACC_BUDGET / acc_bytes.max(1)).max(1));
-    let groups: Vec<(usize, usize)> = (0..n_groups)
-        .map(|g| (g * n_seg / n_groups, (g + 1) * n_seg / n_groups))
-        .collect();
-    let parts: Vec<(Vec<f64>, Vec<f64>)> =
-        groups.par_iter().map(|&(s0, s1)| job.run(s0, s1)).collect();
-    let mut parts = parts.into_iter();
-    let (mut re, mut im) = parts.next().expect("at least one group");
-    for (r, i) in parts {
-        re.iter_mut().zip(&r).for_each(|(a, b)| *a += b);
-        im.iter_mut().zip(&i).for_each(|(a, b)| *a += b);
+/// Welch fed chunk by chunk: the samples not yet used by a whole segment are kept
+/// (at most a block plus a batch of hops per channel); segments start at the same
+/// positions, `0, step, 2 step, ...` of the whole record, as in memory.
+struct WelchStream {
+    fs: f64,
+    cfg: WelchConfig,
+    engine: Engine,
+    /// Pending samples per channel, from record index `buf_start`.
+    bufs: Vec<Vec<f64>>,
+    buf_start: usize,
+    /// Samples per channel pushed so far.
+    total: usize,
+}
+
+impl WelchStream {
+    fn new(n: usize, cross: usize, fs: f64, cfg: &WelchConfig) -> Result<Self, SpectraError> {
+        check_setup(fs, cfg)?;
+        Ok(WelchStream {
+            fs,
+            cfg: *cfg,
+            engine: Engine::new(n, cross, cfg),
+            bufs: vec![Vec::new(); n],
+            buf_start: 0,
+            total: 0,
+        })
     }
-    // A non-finite sample turns the sums non-finite: only then look for it, so the
-    // happy path reads the data once. (Samples after the last whole segment are not
-    // used, hence not checked.)
-    if re.iter().chain(&im).any(|v| !v.is_finite()) {
+
+    /// Appends one chunk (`chans` in stream order, equal lengths, checked by the
+    /// caller) and sums the segments it completes, a whole batch at a time.
+    fn push(
+        &mut self,
+        chans: &[&[f64]],
+        label: &dyn Fn(usize) -> String,
+    ) -> Result<(), SpectraError> {
+        for (b, ch) in self.bufs.iter_mut().zip(chans) {
+            b.extend_from_slice(ch);
+        }
+        self.total += chans.first().map_or(0, |c| c.len());
+        self.run(false, label)
+    }
+
+    /// Sums the segments that lie whole in the pending samples (only whole batches
+    /// unless `all`) and drops the samples no later segment needs.
+    fn run(&mut self, all: bool, label: &dyn Fn(usize) -> String) -> Result<(), SpectraError> {
+        let avail = self.cfg.n_segments(self.bufs[0].len());
+        let count = if all {
+            avail
+        } else {
+            avail / self.engine.batch * self.engine.batch
+        };
+        if count == 0 {
+            return Ok(());
+        }
+        let refs: Vec<&[f64]> = self.bufs.iter().map(Vec::as_slice).collect();
+        self.engine.add(&refs, count, self.buf_start, label)?;
+        let used = count * self.cfg.step();
+        for b in &mut self.bufs {
+            b.drain(..used);
+        }
+        self.buf_start += used;
+        Ok(())
+    }
+
+    /// Sums the last segments and scales; an error if fewer than a block was pushed.
+    fn finish(mut self, label: &dyn Fn(usize) -> String) -> Result<Accumulated, SpectraError> {
+        if self.total < self.cfg.block {
+            return Err(SpectraError::RecordTooShort {
+                len: self.total,
+                block: self.cfg.block,
+            });
+        }
+        self.run(true, label)?;
+        Ok(self.engine.finish(self.fs))
+    }
+}
+
+/// Checks a pushed chunk: `want` channels of one length; `what` and `label` name them.
+fn check_chunk(
+    chans: &[&[f64]],
+    want: usize,
+    what: &'static str,
+    label: &dyn Fn(usize) -> String,
+) -> Result<(), SpectraError> {
+    if chans.len() != want {
+        return Err(SpectraError::ChannelCount {
+            what,
+            given: chans.len(),
+            expected: want,
+        });
+    }
+    if let Some(first) = chans.first() {
         for (c, ch) in chans.iter().enumerate() {
-            if let Some(index) = ch.iter().position(|v| !v.is_finite()) {
-                return Err(SpectraError::NonFinite {
+            if ch.len() != first.len() {
+                return Err(SpectraError::UnequalLength {
                     channel: label(c),
-                    index,
-                    value: ch[index],
+                    len: ch.len(),
+                    first: label(0),
+                    first_len: first.len(),
                 });
             }
         }
     }
-
-    // Density scaling, averaging and the one-sided doubling.
-    let wss: f64 = win.iter().map(|w| w * w).sum();
-    let scale = 1.0 / (fs * wss * n_seg as f64);
-    for l in 0..nl {
-        let edge = l == 0 || (block.is_multiple_of(2) && l == nl - 1);
-        let s = if edge { scale } else { 2.0 * scale };
-        let r = l * per_line..(l + 1) * per_line;
-        re[r.clone()].iter_mut().for_each(|v| *v *= s);
-        im[r].iter_mut().for_each(|v| *v *= s);
-    }
-    Ok(Accumulated {
-        n_lines: nl,
-        averages: n_seg,
-        layout,
-        re,
-        im,
-    })
-}
-
-/// Everything a group of segments needs, shared read-only between threads.
-struct Job<'a> {
-    chans: &'a [&'a [f64]],
-    block: usize,
-    step: usize,
-    nl: usize,
-    detrend: Detrend,
-    win: &'a [f64],
-    fft: std::sync::Arc<dyn realfft::RealToComplex<f64>>,
-    layout: &'a Layout,
-}
-
-impl Job<'_> {
-    /// Unscaled sums over segments `s0..s1`: `(re, im)`, `nl x per_line` each.
-    fn run(&self, s0: usize, s1: usize) -> (Vec<f64>, Vec<f64>) {
-        let (nl, n) = (self.nl, self.chans.len());
-        let lay = self.layout;
-        let mut acc_re = vec![0.0; nl * lay.per_line];
-        let mut acc_im = vec![0.0; nl * lay.per_line];
-        let mut inbuf = self.fft.make_input_vec();
-        let mut scratch = self.fft.make_scratch_vec();
-        // Spectra of R segments, [segment][channel][line].
-        let mut spec = vec![Complex64::new(0.0, 0.0); R * n * nl];
-        // One line of them, [segment][channel padded to width], re and im apart.
-        let mut zr = vec![0.0; R * lay.width];
-        let mut zi = vec![0.0; R * lay.width];
-        let mut s = s0;
-        while s < s1 {
-            let cs = (s1 - s).min(R);
-            for r in 0..cs {
-                let start = (s + r) * self.step;
-                for (c, ch) in self.chans.iter().enumerate() {
-                    let seg = &ch[start..start + self.block];
-                    window_segment(seg, self.win, self.detrend, &mut inbuf);
-                    let out = &mut spec[(r * n + c) * nl..(r * n + c + 1) * nl];
-                    self.fft
-                        .process_with_scratch(&mut inbuf, out, &mut scratch)
-                        .expect("buffer sizes come from the plan");
-                }
-            }
-            // A short last pass: zero spectra for the missing segments add nothing.
-            spec[cs * n * nl..].fill(Complex64::new(0.0, 0.0));
-            for (l, (ar, ai)) in acc_re
-                .chunks_exact_mut(lay.per_line)
-                .zip(acc_im.chunks_exact_mut(lay.per_line))
-                .enumerate()
-            {
-                for r in 0..R {
-                    for c in 0..n {
-                        let v = spec[(r * n + c) * nl + l];
-                        zr[r * lay.width + c] = v.re;
-                        zi[r * lay.width + c] = v.im;
-                    }
-                }
-                accumulate(&zr, &zi, lay, ar, ai);
-            }
-            s += cs;
-        }
-        (acc_re, acc_im)
-    }
+    Ok(())
 }
 
 /// `(seg - mean) * w` into `out` (the mean only with [`Detrend::Mean`]).
@@ -976,8 +1289,15 @@ mod tests {
                 .unwrap()
                 .install(|| cross_spectra(&[&x], &[&y], 1.0, &cfg).unwrap())
         };
-        let (one, three) = (run(1), run(3));
-        assert_eq!(one, three, "bitwise equal whatever the thread count");
+        let (one, two, three) = (run(1), run(2), run(3));
+        assert!(
+            bits(&one) == bits(&two),
+            "bitwise equal whatever the thread count"
+        );
+        assert!(
+            bits(&one) == bits(&three),
+            "bitwise equal whatever the thread count"
+        );
         for l in 0..cfg.n_lines() {
             assert!((p[l] - want[l].re).abs() < 1e-12 * want[l].re, "line {l}");
             let d = (one.sxy_at(0, 0, l) - wxy[l]).norm();
@@ -985,6 +1305,178 @@ mod tests {
                 d < 1e-12 * (want[l].re * one.syy_at(0, 0, l).re).sqrt(),
                 "line {l}"
             );
+        }
+    }
+
+    /// Every spectral value of `cs`, as bits (NaN-safe, and -0 differs from 0).
+    fn bits(cs: &CrossSpectra) -> Vec<u64> {
+        let mut v: Vec<u64> = cs.freq.iter().map(|f| f.to_bits()).collect();
+        v.push(cs.averages as u64);
+        for c in cs.sxx.iter().chain(&cs.sxy).chain(&cs.syy) {
+            v.push(c.re.to_bits());
+            v.push(c.im.to_bits());
+        }
+        v
+    }
+
+    /// Chunk lengths for a stream of `n` samples: `first`, then a varied sequence
+    /// (including empty chunks), so chunk and segment boundaries fall everywhere.
+    fn chunks(n: usize, first: usize) -> Vec<std::ops::Range<usize>> {
+        let mut out = Vec::new();
+        let (mut i, mut len, mut k) = (0, first, 0u64);
+        while i < n {
+            let e = (i + len).min(n);
+            out.push(i..e);
+            i = e;
+            k = k
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            len = [0, 1, 3, 17, 64, 129, 1000][(k >> 60) as usize % 7];
+        }
+        out
+    }
+
+    #[test]
+    fn streams_give_the_in_memory_result_bit_for_bit() {
+        let n = 64 * 37 + 29;
+        let x0 = noise(n, 11);
+        let x1: Vec<f64> = noise(n, 12).iter().map(|v| v - 0.7).collect();
+        let y0: Vec<f64> = x0.iter().zip(&x1).map(|(a, b)| a - 0.25 * b).collect();
+        let (y1, y2) = (noise(n, 13), noise(n, 14));
+        let xs = [x0.as_slice(), x1.as_slice()];
+        let ys = [y0.as_slice(), y1.as_slice(), y2.as_slice()];
+        for (block, overlap, detrend) in [
+            (64, 0.5, Detrend::None),
+            (50, 0.3, Detrend::Mean),
+            (33, 0.0, Detrend::None),
+            (n, 0.5, Detrend::Mean), // one segment: the whole record
+        ] {
+            let cfg = WelchConfig {
+                block,
+                overlap,
+                window: Window::Hann,
+                detrend,
+            };
+            for mode in [SyyMode::Full, SyyMode::Diagonal] {
+                let whole = cross_spectra_with(&xs, &ys, 100.0, &cfg, mode).unwrap();
+                for first in [1, 7, 64, 1000, n] {
+                    let mut st = CrossSpectraStream::new(2, 3, 100.0, &cfg, mode).unwrap();
+                    for r in chunks(n, first) {
+                        let cx: Vec<&[f64]> = xs.iter().map(|c| &c[r.clone()]).collect();
+                        let cy: Vec<&[f64]> = ys.iter().map(|c| &c[r.clone()]).collect();
+                        st.push(&cx, &cy).unwrap();
+                    }
+                    assert_eq!(st.samples(), n);
+                    let got = st.finish().unwrap();
+                    assert_eq!(got.averages, cfg.n_segments(n));
+                    assert!(
+                        bits(&got) == bits(&whole),
+                        "block {block}, {mode:?}, first chunk {first}"
+                    );
+                }
+            }
+            let all = [x0.as_slice(), x1.as_slice(), y0.as_slice(), y2.as_slice()];
+            let (f, p) = psd_matrix(&all, 100.0, &cfg).unwrap();
+            let mut st = PsdStream::new(4, 100.0, &cfg).unwrap();
+            for r in chunks(n, 5) {
+                let c: Vec<&[f64]> = all.iter().map(|c| &c[r.clone()]).collect();
+                st.push(&c).unwrap();
+            }
+            let (f2, p2) = st.finish().unwrap();
+            assert_eq!(f, f2);
+            let b = |p: &Vec<Vec<f64>>| -> Vec<u64> {
+                p.iter().flatten().map(|v| v.to_bits()).collect()
+            };
+            assert!(b(&p) == b(&p2), "psd stream, block {block}");
+        }
+    }
+
+    #[test]
+    fn stream_errors_name_what_is_wrong() {
+        let cfg = WelchConfig::with_block(32);
+        let x = noise(100, 1);
+        let mut st = PsdStream::new(2, 10.0, &cfg).unwrap();
+        st.push(&[&x[..20], &x[..20]]).unwrap();
+        assert_eq!(
+            st.finish().unwrap_err(),
+            SpectraError::RecordTooShort { len: 20, block: 32 }
+        );
+        let mut st = PsdStream::new(2, 10.0, &cfg).unwrap();
+        let e = st.push(&[&x[..20]]).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "channels: 1 channels were pushed into a stream of 2"
+        );
+        let e = st.push(&[&x[..20], &x[..19]]).unwrap_err();
+        assert!(matches!(
+            e,
+            SpectraError::UnequalLength {
+                len: 19,
+                first_len: 20,
+                ..
+            }
+        ));
+        // A non-finite sample is named by its index in the whole record.
+        let mut z = noise(64 * 40, 2);
+        z[64 * 30 + 5] = f64::INFINITY;
+        let mut st = CrossSpectraStream::new(1, 1, 10.0, &cfg, SyyMode::Diagonal).unwrap();
+        let mut err = None;
+        for r in chunks(z.len(), 100) {
+            if let Err(e) = st.push(&[&z[r.clone()]], &[&z[r]]) {
+                err = Some(e);
+                break;
+            }
+        }
+        let e = match err {
+            Some(e) => e,
+            None => st.finish().unwrap_err(),
+        };
+        assert_eq!(
+            e,
+            SpectraError::NonFinite {
+                channel: "input channel 0".into(),
+                index: 64 * 30 + 5,
+                value: f64::INFINITY
+            }
+        );
+        assert!(matches!(
+            CrossSpectraStream::new(0, 1, 10.0, &cfg, SyyMode::Full),
+            Err(SpectraError::NoChannels("input"))
+        ));
+        assert!(matches!(
+            PsdStream::new(1, -1.0, &cfg),
+            Err(SpectraError::BadSampleRate(_))
+        ));
+    }
+
+    #[test]
+    fn psd_and_streams_do_not_depend_on_threads() {
+        let n = 128 * 90 + 3;
+        let chans: Vec<Vec<f64>> = (0..5).map(|c| noise(n, 20 + c)).collect();
+        let refs: Vec<&[f64]> = chans.iter().map(Vec::as_slice).collect();
+        let cfg = WelchConfig::with_block(128);
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| {
+                    let (_, p) = psd_matrix(&refs, 1.0, &cfg).unwrap();
+                    let mut st = CrossSpectraStream::new(2, 3, 1.0, &cfg, SyyMode::Full).unwrap();
+                    for r in chunks(n, 999) {
+                        let c: Vec<&[f64]> = refs.iter().map(|c| &c[r.clone()]).collect();
+                        st.push(&c[..2], &c[2..]).unwrap();
+                    }
+                    (p, bits(&st.finish().unwrap()))
+                })
+        };
+        let one = run(1);
+        let p_bits =
+            |p: &Vec<Vec<f64>>| -> Vec<u64> { p.iter().flatten().map(|v| v.to_bits()).collect() };
+        for t in [2, 3] {
+            let other = run(t);
+            assert!(p_bits(&one.0) == p_bits(&other.0), "psd, {t} threads");
+            assert!(one.1 == other.1, "cross spectra stream, {t} threads");
         }
     }
 
