@@ -1,6 +1,7 @@
 //! Atomic file writes: write beside the target, then rename over it.
 
-use std::io::Write;
+use std::fs::File;
+use std::io::{BufWriter, Write};
 use std::path::Path;
 
 /// Writes `path` atomically: `fill` writes into a temporary file in the same folder,
@@ -10,31 +11,46 @@ pub fn write_atomic<E>(
     path: &Path,
     fill: impl FnOnce(&mut dyn Write) -> Result<(), E>,
 ) -> Result<(), AtomicError<E>> {
+    write_atomic_file(path, |w| fill(w))
+}
+
+/// [`write_atomic`] for writers that also seek (a header rewritten once the data are
+/// written, as the streaming RPC III writer does): `fill` gets the buffered temporary
+/// file itself.
+pub fn write_atomic_file<E>(
+    path: &Path,
+    fill: impl FnOnce(&mut BufWriter<File>) -> Result<(), E>,
+) -> Result<(), AtomicError<E>> {
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
     };
-    let mut tmp = tempfile::Builder::new()
+    let tmp = tempfile::Builder::new()
         .prefix(".twr-")
         .suffix(".tmp")
         .tempfile_in(dir)
         .map_err(AtomicError::Io)?;
-    {
-        let mut w = std::io::BufWriter::new(tmp.as_file_mut());
-        fill(&mut w).map_err(AtomicError::Fill)?;
-        w.flush().map_err(AtomicError::Io)?;
-    }
+    let (file, tmp_path) = tmp.into_parts();
+    // Dropping `tmp_path` on an error below removes the temporary file.
+    let mut w = BufWriter::with_capacity(1 << 20, file);
+    fill(&mut w).map_err(AtomicError::Fill)?;
+    w.flush().map_err(AtomicError::Io)?;
+    let file = w
+        .into_inner()
+        .map_err(|e| AtomicError::Io(e.into_error()))?;
     // Temporary files are created private (0600); a result file is an ordinary
     // file, readable like any other the user writes.
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;
-        tmp.as_file()
-            .set_permissions(std::fs::Permissions::from_mode(0o644))
+        file.set_permissions(std::fs::Permissions::from_mode(0o644))
             .map_err(AtomicError::Io)?;
     }
-    tmp.as_file().sync_all().map_err(AtomicError::Io)?;
-    tmp.persist(path).map_err(|e| AtomicError::Io(e.error))?;
+    file.sync_all().map_err(AtomicError::Io)?;
+    drop(file);
+    tmp_path
+        .persist(path)
+        .map_err(|e| AtomicError::Io(e.error))?;
     Ok(())
 }
 

@@ -121,11 +121,19 @@ fn parse_header_cell(cell: &str) -> Option<(String, String)> {
 /// Reads a CSV time history. `fs` (Hz) is required if the file has no `time` column,
 /// and must agree with it (to 1 ppm) if it has one.
 pub fn read_csv(path: &Path, fs: Option<f64>) -> Result<Signals, CsvError> {
+    open_csv(path, fs)?.read_all()
+}
+
+/// Opens a CSV file for streaming ([`CsvReader`]).
+pub fn open_csv(
+    path: &Path,
+    fs: Option<f64>,
+) -> Result<CsvReader<std::io::BufReader<std::fs::File>>, CsvError> {
     let file = std::fs::File::open(path).map_err(|source| CsvError::Open {
         path: path.to_path_buf(),
         source,
     })?;
-    read_csv_from(file, path, fs)
+    CsvReader::new(std::io::BufReader::with_capacity(1 << 20, file), path, fs)
 }
 
 /// Reads CSV from any reader; `path` is only used in error messages.
@@ -134,104 +142,296 @@ pub fn read_csv_from(
     path: &Path,
     fs: Option<f64>,
 ) -> Result<Signals, CsvError> {
-    let p = || path.to_path_buf();
-    let mut rdr = ::csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .trim(::csv::Trim::All)
-        .comment(Some(b'#'))
-        .from_reader(reader);
-    let mut records = rdr.records();
-    let header = match records.next() {
-        None => return Err(CsvError::Empty { path: p() }),
-        Some(r) => r.map_err(|e| syntax(path, &e))?,
-    };
-    let mut names = Vec::with_capacity(header.len());
-    let mut units = Vec::with_capacity(header.len());
-    for (c, cell) in header.iter().enumerate() {
-        let (name, unit) = parse_header_cell(cell).ok_or_else(|| CsvError::BadHeader {
-            path: p(),
-            column: c + 1,
-            cell: cell.to_string(),
-        })?;
-        if name.is_empty() {
-            return Err(CsvError::EmptyName {
+    CsvReader::new(reader, path, fs)?.read_all()
+}
+
+/// Rows read ahead, before any is handed out, to find the sample rate of a `time`
+/// column: the rate is `(rows - 1) / (t_last - t_first)` over them and each step is
+/// checked against their median step (so a file of up to this many rows is judged on
+/// all of it, and a longer one on its first rows).
+pub const RATE_ROWS: usize = 8192;
+
+/// A streaming CSV reader: the header row, the units and the sample rate are known when
+/// it is made ([`CsvReader::new`]); the samples then come in blocks of any length
+/// ([`CsvReader::read_block`]), so a file of any length is read in the memory of a block
+/// (and the [`RATE_ROWS`] read ahead). Every row is checked as it is read (cell count,
+/// finite numbers, the uniform time step); errors name the line and column.
+pub struct CsvReader<R: std::io::Read> {
+    path: PathBuf,
+    rdr: ::csv::Reader<R>,
+    record: ::csv::StringRecord,
+    /// Header names, the time column included (for error messages).
+    all_names: Vec<String>,
+    names: Vec<String>,
+    units: Vec<String>,
+    has_time: bool,
+    fs: f64,
+    /// The median time step of the first rows, s, against which every step is checked.
+    dt: f64,
+    /// Time of the last row read, s.
+    last_t: f64,
+    /// Rows read ahead and not yet handed out (values without the time).
+    ahead: std::collections::VecDeque<Vec<f64>>,
+    /// The row just parsed, time first when there is one.
+    row: Vec<f64>,
+    done: bool,
+}
+
+impl<R: std::io::Read> CsvReader<R> {
+    /// Reads the header row and, with a `time` column, the first [`RATE_ROWS`] rows to
+    /// find the sample rate; `fs` (Hz) is needed without one and must agree (1 ppm) with
+    /// it otherwise. `path` names the file in errors.
+    pub fn new(reader: R, path: &Path, fs: Option<f64>) -> Result<Self, CsvError> {
+        let p = || path.to_path_buf();
+        let mut rdr = ::csv::ReaderBuilder::new()
+            .has_headers(false)
+            .flexible(true)
+            .trim(::csv::Trim::All)
+            .comment(Some(b'#'))
+            .from_reader(reader);
+        let mut header = ::csv::StringRecord::new();
+        if !rdr.read_record(&mut header).map_err(|e| syntax(path, &e))? {
+            return Err(CsvError::Empty { path: p() });
+        }
+        let mut names = Vec::with_capacity(header.len());
+        let mut units = Vec::with_capacity(header.len());
+        for (c, cell) in header.iter().enumerate() {
+            let (name, unit) = parse_header_cell(cell).ok_or_else(|| CsvError::BadHeader {
                 path: p(),
                 column: c + 1,
-            });
-        }
-        if names.contains(&name) {
-            return Err(CsvError::DuplicateName {
-                path: p(),
-                column: c + 1,
-                name,
-            });
-        }
-        names.push(name);
-        units.push(unit);
-    }
-    let has_time = names[0].eq_ignore_ascii_case("time");
-    if has_time && !(units[0].is_empty() || units[0] == "s") {
-        return Err(CsvError::TimeUnit {
-            path: p(),
-            unit: units[0].clone(),
-        });
-    }
-    let width = names.len();
-    let mut columns: Vec<Vec<f64>> = vec![Vec::new(); width];
-    let mut lines: Vec<u64> = Vec::new();
-    for rec in records {
-        let rec = rec.map_err(|e| syntax(path, &e))?;
-        let line = rec.position().map_or(0, |pos| pos.line());
-        if rec.len() == 1 && rec.get(0) == Some("") {
-            continue; // a blank line
-        }
-        if rec.len() != width {
-            return Err(CsvError::Ragged {
-                path: p(),
-                line,
-                found: rec.len(),
-                expected: width,
-            });
-        }
-        for (c, cell) in rec.iter().enumerate() {
-            let v: f64 = cell
-                .parse()
-                .ok()
-                .filter(|v: &f64| v.is_finite())
-                .ok_or_else(|| CsvError::NotANumber {
+                cell: cell.to_string(),
+            })?;
+            if name.is_empty() {
+                return Err(CsvError::EmptyName {
                     path: p(),
-                    line,
                     column: c + 1,
-                    channel: names[c].clone(),
-                    cell: cell.to_string(),
-                })?;
-            columns[c].push(v);
-        }
-        lines.push(line);
-    }
-    let rate = if has_time {
-        let t = columns.remove(0);
-        names.remove(0);
-        units.remove(0);
-        let file_fs = rate_from_time(path, &t, &lines)?;
-        if let Some(given) = fs {
-            if ((file_fs - given) / given).abs() > 1e-6 {
-                return Err(CsvError::RateDisagrees {
-                    path: p(),
-                    file_fs,
-                    given,
                 });
             }
+            if names.contains(&name) {
+                return Err(CsvError::DuplicateName {
+                    path: p(),
+                    column: c + 1,
+                    name,
+                });
+            }
+            names.push(name);
+            units.push(unit);
         }
-        file_fs
-    } else {
-        fs.ok_or(CsvError::NoRate { path: p() })?
-    };
-    Signals::new(rate, names, units, columns).map_err(|e| CsvError::Invalid {
-        path: p(),
-        message: e.to_string(),
-    })
+        let has_time = names[0].eq_ignore_ascii_case("time");
+        if has_time && !(units[0].is_empty() || units[0] == "s") {
+            return Err(CsvError::TimeUnit {
+                path: p(),
+                unit: units[0].clone(),
+            });
+        }
+        let all_names = names.clone();
+        if has_time {
+            names.remove(0);
+            units.remove(0);
+        }
+        let mut r = CsvReader {
+            path: p(),
+            rdr,
+            record: ::csv::StringRecord::new(),
+            all_names,
+            names,
+            units,
+            has_time,
+            fs: f64::NAN,
+            dt: f64::NAN,
+            last_t: f64::NAN,
+            ahead: std::collections::VecDeque::new(),
+            row: Vec::new(),
+            done: false,
+        };
+        r.fs = if has_time {
+            let file_fs = r.rate_from_first_rows()?;
+            if let Some(given) = fs {
+                if ((file_fs - given) / given).abs() > 1e-6 {
+                    return Err(CsvError::RateDisagrees {
+                        path: p(),
+                        file_fs,
+                        given,
+                    });
+                }
+            }
+            file_fs
+        } else {
+            fs.ok_or(CsvError::NoRate { path: p() })?
+        };
+        // The checks a record must pass, made once for the stream.
+        Signals::new(
+            r.fs,
+            r.names.clone(),
+            r.units.clone(),
+            vec![Vec::new(); r.names.len()],
+        )
+        .map_err(|e| CsvError::Invalid {
+            path: p(),
+            message: e.to_string(),
+        })?;
+        Ok(r)
+    }
+
+    /// Channel names (the `time` column excluded), as written.
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+
+    /// Channel units, as written (empty when none).
+    pub fn units(&self) -> &[String] {
+        &self.units
+    }
+
+    /// Sample rate, Hz.
+    pub fn fs(&self) -> f64 {
+        self.fs
+    }
+
+    /// Reads the next data row into `self.row` (time first when there is one) and
+    /// returns its line, `None` at the end of the file.
+    fn next_row(&mut self) -> Result<Option<u64>, CsvError> {
+        loop {
+            if !self
+                .rdr
+                .read_record(&mut self.record)
+                .map_err(|e| syntax(&self.path, &e))?
+            {
+                return Ok(None);
+            }
+            let rec = &self.record;
+            let line = rec.position().map_or(0, |pos| pos.line());
+            if rec.len() == 1 && rec.get(0) == Some("") {
+                continue; // a blank line
+            }
+            let width = self.all_names.len();
+            if rec.len() != width {
+                return Err(CsvError::Ragged {
+                    path: self.path.clone(),
+                    line,
+                    found: rec.len(),
+                    expected: width,
+                });
+            }
+            self.row.clear();
+            for (c, cell) in rec.iter().enumerate() {
+                let v: f64 = cell
+                    .parse()
+                    .ok()
+                    .filter(|v: &f64| v.is_finite())
+                    .ok_or_else(|| CsvError::NotANumber {
+                        path: self.path.clone(),
+                        line,
+                        column: c + 1,
+                        channel: self.all_names[c].clone(),
+                        cell: cell.to_string(),
+                    })?;
+                self.row.push(v);
+            }
+            return Ok(Some(line));
+        }
+    }
+
+    /// Sample rate of the time column from the first [`RATE_ROWS`] rows (kept in
+    /// `ahead`). Each step is checked against their median step, so a gap or a repeated
+    /// stamp is reported at the line where it happens.
+    fn rate_from_first_rows(&mut self) -> Result<f64, CsvError> {
+        let mut t = Vec::new();
+        let mut lines = Vec::new();
+        while t.len() < RATE_ROWS {
+            let Some(line) = self.next_row()? else { break };
+            t.push(self.row[0]);
+            lines.push(line);
+            self.ahead.push_back(self.row[1..].to_vec());
+        }
+        if t.len() < 2 {
+            return Err(CsvError::TooShortForRate {
+                path: self.path.clone(),
+            });
+        }
+        let steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+        let mut sorted = steps.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted[sorted.len() / 2];
+        if median.is_nan() || median <= 0.0 {
+            return Err(CsvError::TimeNotIncreasing {
+                path: self.path.clone(),
+                dt: median,
+            });
+        }
+        self.dt = median;
+        for (i, &step) in steps.iter().enumerate() {
+            self.check_step(t[i], step, t[i + 1], lines[i + 1])?;
+        }
+        self.last_t = t[t.len() - 1];
+        let dt = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
+        Ok(1.0 / dt)
+    }
+
+    /// Checks the step from a row at `prev` s to the next at `time` s (line `line`).
+    fn check_step(&self, prev: f64, step: f64, time: f64, line: u64) -> Result<(), CsvError> {
+        if (step - self.dt).abs() > TIME_JITTER * self.dt {
+            return Err(CsvError::NonUniformTime {
+                path: self.path.clone(),
+                line,
+                time,
+                dt: self.dt,
+                expected: prev + self.dt,
+            });
+        }
+        Ok(())
+    }
+
+    /// Reads up to `max` samples of every channel, appending them to `out` (one vector
+    /// per channel); returns how many were read, 0 at the end of the file.
+    pub fn read_block(&mut self, max: usize, out: &mut [Vec<f64>]) -> Result<usize, CsvError> {
+        assert_eq!(out.len(), self.names.len(), "one vector per channel");
+        let mut n = 0;
+        while n < max {
+            if let Some(row) = self.ahead.pop_front() {
+                for (o, v) in out.iter_mut().zip(&row) {
+                    o.push(*v);
+                }
+                n += 1;
+                continue;
+            }
+            if self.done {
+                break;
+            }
+            let Some(line) = self.next_row()? else {
+                self.done = true;
+                break;
+            };
+            if self.has_time {
+                let t = self.row[0];
+                self.check_step(self.last_t, t - self.last_t, t, line)?;
+                self.last_t = t;
+            }
+            let skip = usize::from(self.has_time);
+            for (o, v) in out.iter_mut().zip(&self.row[skip..]) {
+                o.push(*v);
+            }
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    /// Reads the rest of the file as one record (units as written).
+    pub fn read_all(mut self) -> Result<Signals, CsvError> {
+        let mut columns: Vec<Vec<f64>> = vec![Vec::new(); self.names.len()];
+        if columns.is_empty() {
+            // Only a time column: rows to check, no samples to keep (a block counts
+            // its rows, so read a bounded number at a time).
+            while self.read_block(4096, &mut columns)? > 0 {}
+        } else {
+            while self.read_block(usize::MAX, &mut columns)? > 0 {}
+        }
+        let (fs, names, units) = (self.fs, self.names, self.units);
+        Signals::new(fs, names, units, columns).map_err(|e| CsvError::Invalid {
+            path: self.path,
+            message: e.to_string(),
+        })
+    }
 }
 
 fn syntax(path: &Path, e: &::csv::Error) -> CsvError {
@@ -241,39 +441,6 @@ fn syntax(path: &Path, e: &::csv::Error) -> CsvError {
         line,
         message: e.to_string(),
     }
-}
-
-/// Sample rate of a time column. Each step is checked against the median step, so
-/// a gap or a repeated stamp is reported at the line where it happens.
-fn rate_from_time(path: &Path, t: &[f64], lines: &[u64]) -> Result<f64, CsvError> {
-    if t.len() < 2 {
-        return Err(CsvError::TooShortForRate {
-            path: path.to_path_buf(),
-        });
-    }
-    let steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
-    let mut sorted = steps.clone();
-    sorted.sort_by(f64::total_cmp);
-    let median = sorted[sorted.len() / 2];
-    if median.is_nan() || median <= 0.0 {
-        return Err(CsvError::TimeNotIncreasing {
-            path: path.to_path_buf(),
-            dt: median,
-        });
-    }
-    for (i, step) in steps.iter().enumerate() {
-        if (step - median).abs() > TIME_JITTER * median {
-            return Err(CsvError::NonUniformTime {
-                path: path.to_path_buf(),
-                line: lines[i + 1],
-                time: t[i + 1],
-                dt: median,
-                expected: t[i] + median,
-            });
-        }
-    }
-    let dt = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
-    Ok(1.0 / dt)
 }
 
 fn header_cell(name: &str, unit: &str) -> String {
@@ -300,25 +467,65 @@ pub fn write_csv(path: &Path, s: &Signals) -> Result<(), crate::FormatError> {
 
 /// Writes `s` as CSV text to any writer.
 pub fn write_csv_to(w: &mut dyn Write, s: &Signals) -> std::io::Result<()> {
-    let mut line = String::from("time [s]");
-    for (n, u) in s.names().iter().zip(s.units()) {
-        line.push(',');
-        line.push_str(&quote(&header_cell(n, u)));
-    }
-    line.push('\n');
-    w.write_all(line.as_bytes())?;
-    let mut buf = String::with_capacity(24 * (s.n_channels() + 1));
-    for i in 0..s.len() {
-        buf.clear();
-        use std::fmt::Write as _;
-        let _ = write!(buf, "{}", s.time(i));
-        for c in 0..s.n_channels() {
-            let _ = write!(buf, ",{}", s.channel(c)[i]);
+    let mut cw = CsvWriter::new(w, s.names(), s.units(), s.fs())?;
+    let chans: Vec<&[f64]> = s.data().iter().map(Vec::as_slice).collect();
+    cw.write_block(&chans)
+}
+
+/// A streaming CSV writer: the header row first, then rows block by block, each with its
+/// time `i / fs` s (as [`Signals::time`]) and full-precision values, so the text is
+/// exactly what [`write_csv_to`] writes for the whole record.
+pub struct CsvWriter<'a> {
+    w: &'a mut dyn Write,
+    fs: f64,
+    n: usize,
+    /// Index of the next row.
+    row: usize,
+    buf: String,
+}
+
+impl<'a> CsvWriter<'a> {
+    /// Writes the header row (`time [s]`, then `name [unit]` per channel); `fs` in Hz.
+    pub fn new(
+        w: &'a mut dyn Write,
+        names: &[String],
+        units: &[String],
+        fs: f64,
+    ) -> std::io::Result<Self> {
+        let mut line = String::from("time [s]");
+        for (n, u) in names.iter().zip(units) {
+            line.push(',');
+            line.push_str(&quote(&header_cell(n, u)));
         }
-        buf.push('\n');
-        w.write_all(buf.as_bytes())?;
+        line.push('\n');
+        w.write_all(line.as_bytes())?;
+        Ok(CsvWriter {
+            w,
+            fs,
+            n: names.len(),
+            row: 0,
+            buf: String::with_capacity(24 * (names.len() + 1)),
+        })
     }
-    Ok(())
+
+    /// Writes the rows of one block: the same samples of every channel (one slice per
+    /// channel, equal lengths).
+    pub fn write_block(&mut self, chans: &[&[f64]]) -> std::io::Result<()> {
+        assert_eq!(chans.len(), self.n, "one slice per channel");
+        let len = chans.first().map_or(0, |c| c.len());
+        use std::fmt::Write as _;
+        for i in 0..len {
+            self.buf.clear();
+            let _ = write!(self.buf, "{}", self.row as f64 / self.fs);
+            for ch in chans {
+                let _ = write!(self.buf, ",{}", ch[i]);
+            }
+            self.buf.push('\n');
+            self.w.write_all(self.buf.as_bytes())?;
+            self.row += 1;
+        }
+        Ok(())
+    }
 }
 
 fn quote(cell: &str) -> String {

@@ -5,10 +5,15 @@
 //! kN, bar), which are converted to SI on reading ([`units`]); writes go to a temporary
 //! file in the target's folder and are renamed into place, so a failed write never
 //! leaves a partial file.
+//!
+//! Records of any length are read block by block with [`stream::TimeHistoryReader`]
+//! (and written with [`csv::CsvWriter`] and [`rpc3::Rpc3Writer`]); the in-memory
+//! [`read_signals`] is its user, so each format has one parser.
 
 pub mod atomic;
 pub mod csv;
 pub mod rpc3;
+pub mod stream;
 pub mod units;
 
 use std::path::{Path, PathBuf};
@@ -61,20 +66,7 @@ pub fn kind_of(path: &Path) -> Result<Kind, FormatError> {
 /// `fs` (Hz) is needed for a CSV without a `time` column, and must agree with the
 /// file's own rate where it has one.
 pub fn read_signals(path: &Path, fs: Option<f64>) -> Result<Signals, FormatError> {
-    let s = match kind_of(path)? {
-        Kind::Csv => csv::read_csv(path, fs)?,
-        Kind::Rpc3 => {
-            let s = rpc3::read_rpc3(path)?.to_signals()?;
-            if let Some(fs) = fs {
-                check_rate(path, s.fs(), fs)?;
-            }
-            s
-        }
-    };
-    units::to_si(s).map_err(|message| FormatError::Invalid {
-        path: path.to_path_buf(),
-        message,
-    })
+    stream::TimeHistoryReader::open(path, fs, stream::Units::Si)?.read_all()
 }
 
 /// Writes a time history (kind by extension) atomically. Values are written in the SI

@@ -31,19 +31,26 @@
 //! Everything the reader does not understand is an [`Rpc3Error`] that names the file, the
 //! key, its value and the byte offset of its record. Sizes from the header are checked
 //! against the real file size before anything is allocated, with checked arithmetic.
+//!
+//! # Streaming
+//!
+//! [`Rpc3Reader`] reads the header, then one group at a time, and [`Rpc3Writer`] writes
+//! one group at a time and the header's counts last: a file of any length is read or
+//! written in the memory of one group. The in-memory [`parse_rpc3`], [`read_rpc3`],
+//! [`encode_rpc3`] and [`write_rpc3`] are their users: one parser, one encoder.
 
 mod encode;
 mod parse;
 mod text;
 
-use std::io::Write;
+use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
 use thiserror::Error;
 use twr_core::{SignalError, Signals};
 
-pub use encode::encode_rpc3;
-pub use parse::parse_rpc3;
+pub use encode::{encode_rpc3, Rpc3Writer};
+pub use parse::{parse_rpc3, Rpc3Reader};
 
 /// Bytes in a header block.
 pub const BLOCK_BYTES: usize = 512;
@@ -184,6 +191,48 @@ impl Rpc3Data {
             Rpc3Data::Short(d) => d.get(c).map(Vec::len),
             Rpc3Data::Float(d) => d.get(c).map(Vec::len),
         }
+    }
+}
+
+/// Everything of an RPC III file but its samples: what [`Rpc3Reader`] reads up front
+/// and what [`Rpc3Writer`] needs to start.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rpc3Header {
+    /// Where the file came from (path or label), for error messages.
+    pub source: String,
+    /// Storage of the samples.
+    pub data_type: DataType,
+    /// `DELTA_T`, sample interval in s.
+    pub delta_t: f64,
+    /// `PTS_PER_FRAME`.
+    pub pts_per_frame: usize,
+    /// `PTS_PER_GROUP`.
+    pub pts_per_group: usize,
+    /// `INT_FULL_SCALE` when the file has one.
+    pub int_full_scale: Option<i32>,
+    /// One entry per channel, in file order.
+    pub channels: Vec<Rpc3Channel>,
+    /// Every other header record, in file order (see [`Rpc3File::extra`]).
+    pub extra: Vec<(String, String)>,
+    /// Valid samples per channel (`SAMPLES`, else `FRAMES x PTS_PER_FRAME`).
+    pub len: usize,
+}
+
+impl Rpc3Header {
+    /// Sample rate, Hz, as [`Rpc3File::sample_rate`].
+    pub fn sample_rate(&self) -> f64 {
+        rate_of(self.delta_t)
+    }
+}
+
+/// 1/`delta_t`, rounded to the nearest whole Hz when within 1 ppm of it.
+fn rate_of(delta_t: f64) -> f64 {
+    let fs = 1.0 / delta_t;
+    let whole = fs.round();
+    if whole >= 1.0 && (fs - whole).abs() <= 1e-6 * fs {
+        whole
+    } else {
+        fs
     }
 }
 
@@ -347,13 +396,7 @@ impl Rpc3File {
     /// Sample rate, Hz: 1/`DELTA_T`, rounded to the nearest whole Hz when within 1 ppm of
     /// it (headers hold `DELTA_T` to about 7 digits: `3.333333E-04` is 3000 Hz).
     pub fn sample_rate(&self) -> f64 {
-        let fs = 1.0 / self.delta_t;
-        let whole = fs.round();
-        if whole >= 1.0 && (fs - whole).abs() <= 1e-6 * fs {
-            whole
-        } else {
-            fs
-        }
+        rate_of(self.delta_t)
     }
 
     /// Values of channel `c` in its units: count × scale, or the stored float.
@@ -416,84 +459,36 @@ impl Rpc3File {
             }
         }
         let mut clipped = vec![0usize; n];
-        let mut channels = Vec::with_capacity(n);
-        let data = match opts.data_type {
+        let channels: Vec<Rpc3Channel> = (0..n)
+            .map(|c| {
+                let scale = match (opts.data_type, &opts.scales) {
+                    (DataType::FloatingPoint, _) => 1.0,
+                    (DataType::ShortInteger, Some(sc)) => sc[c],
+                    (DataType::ShortInteger, None) => auto_scale(peak(s.channel(c))),
+                };
+                channel_entry(&s.names()[c], &s.units()[c], scale)
+            })
+            .collect();
+        let mut data = match opts.data_type {
             DataType::ShortInteger => {
-                let mut out = Vec::with_capacity(n);
-                for c in 0..n {
-                    let x = s.channel(c);
-                    let scale = match &opts.scales {
-                        Some(sc) => sc[c],
-                        None => auto_scale(x),
-                    };
-                    let mut q = Vec::with_capacity(x.len());
-                    for (i, &v) in x.iter().enumerate() {
-                        let r = (v / scale).round();
-                        let m = f64::from(MAX_COUNT);
-                        let r = if r.abs() > m {
-                            if opts.overflow == OverflowPolicy::Refuse {
-                                return Err(Rpc3Error::Overflow {
-                                    channel: s.names()[c].clone(),
-                                    units: s.units()[c].clone(),
-                                    index: i,
-                                    value: v,
-                                    limit: m * scale,
-                                    scale,
-                                    data_type: DataType::ShortInteger.keyword(),
-                                });
-                            }
-                            clipped[c] += 1;
-                            m.copysign(r)
-                        } else {
-                            r
-                        };
-                        q.push(r as i16);
-                    }
-                    out.push(q);
-                    channels.push(channel_entry(s, c, scale));
-                }
-                Rpc3Data::Short(out)
+                Rpc3Data::Short((0..n).map(|_| Vec::with_capacity(s.len())).collect())
             }
             DataType::FloatingPoint => {
-                let mut out = Vec::with_capacity(n);
-                for (c, clip) in clipped.iter_mut().enumerate() {
-                    let mut q = Vec::with_capacity(s.len());
-                    for (i, &v) in s.channel(c).iter().enumerate() {
-                        let f = v as f32;
-                        let f = if f.is_finite() {
-                            f
-                        } else {
-                            if opts.overflow == OverflowPolicy::Refuse {
-                                return Err(Rpc3Error::Overflow {
-                                    channel: s.names()[c].clone(),
-                                    units: s.units()[c].clone(),
-                                    index: i,
-                                    value: v,
-                                    limit: f64::from(f32::MAX),
-                                    scale: 1.0,
-                                    data_type: DataType::FloatingPoint.keyword(),
-                                });
-                            }
-                            *clip += 1;
-                            f32::MAX.copysign(f)
-                        };
-                        q.push(f);
-                    }
-                    out.push(q);
-                    channels.push(channel_entry(s, c, 1.0));
-                }
-                Rpc3Data::Float(out)
+                Rpc3Data::Float((0..n).map(|_| Vec::with_capacity(s.len())).collect())
             }
         };
-        let extra = vec![
-            ("TIME_TYPE".to_string(), opts.time_type.clone()),
-            (
-                "OPERATION".to_string(),
-                format!("twr {}", env!("CARGO_PKG_VERSION")),
-            ),
-            ("BYPASS_FILTER".to_string(), "0".to_string()),
-            ("HALF_FRAMES".to_string(), "0".to_string()),
-        ];
+        for (c, ch) in channels.iter().enumerate() {
+            quantize(
+                s.channel(c),
+                0,
+                ch,
+                opts.overflow,
+                &mut clipped[c],
+                &mut data,
+                c,
+            )?;
+        }
+        let extra = default_extra(&opts.time_type);
         Ok(Rpc3File {
             source: String::new(),
             delta_t: s.dt(),
@@ -509,10 +504,19 @@ impl Rpc3File {
     }
 }
 
-/// The scale mapping max |x| to [`DEFAULT_INT_FULL_SCALE`] counts (1 for an all-zero
-/// channel).
-fn auto_scale(x: &[f64]) -> f64 {
-    let peak = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+/// Largest |value| of `x` (0 for none), the fold a streamed peak repeats chunk by chunk:
+/// `peak(b, peak(a, 0))` over consecutive chunks is `peak` of the whole.
+pub fn peak_from(x: &[f64], start: f64) -> f64 {
+    x.iter().fold(start, |m, v| m.max(v.abs()))
+}
+
+fn peak(x: &[f64]) -> f64 {
+    peak_from(x, 0.0)
+}
+
+/// The `SHORT_INTEGER` scale mapping a channel's largest |value| `peak` to
+/// [`DEFAULT_INT_FULL_SCALE`] counts (1 for an all-zero channel), units per count.
+pub fn auto_scale(peak: f64) -> f64 {
     let scale = peak / f64::from(DEFAULT_INT_FULL_SCALE);
     if scale > 0.0 && scale.is_finite() {
         scale
@@ -521,14 +525,97 @@ fn auto_scale(x: &[f64]) -> f64 {
     }
 }
 
-fn channel_entry(s: &Signals, c: usize, scale: f64) -> Rpc3Channel {
+/// The header entry the writer makes for a channel: limits ±1 (fraction of full scale).
+pub fn channel_entry(name: &str, units: &str, scale: f64) -> Rpc3Channel {
     Rpc3Channel {
-        name: s.names()[c].clone(),
-        units: s.units()[c].clone(),
+        name: name.to_string(),
+        units: units.to_string(),
         scale,
         lower_limit: Some(-1.0),
         upper_limit: Some(1.0),
     }
+}
+
+/// The header entries (other than the interpreted ones) the writer adds to a new file:
+/// `TIME_TYPE` (`RESPONSE`, `DRIVE`, ...), `OPERATION` (this program), `BYPASS_FILTER`,
+/// `HALF_FRAMES`.
+pub fn default_extra(time_type: &str) -> Vec<(String, String)> {
+    vec![
+        ("TIME_TYPE".to_string(), time_type.to_string()),
+        (
+            "OPERATION".to_string(),
+            format!("twr {}", env!("CARGO_PKG_VERSION")),
+        ),
+        ("BYPASS_FILTER".to_string(), "0".to_string()),
+        ("HALF_FRAMES".to_string(), "0".to_string()),
+    ]
+}
+
+/// Stores the values `x` of channel `c` (`first` is the index of `x[0]` in the record,
+/// for errors) into `out`: the nearest count at `ch.scale` for `SHORT_INTEGER` (error at
+/// most scale/2), the nearest `f32` for `FLOATING_POINT`; what does not fit is refused or
+/// clipped and counted, as `policy` says. The one quantiser of the writer.
+pub(crate) fn quantize(
+    x: &[f64],
+    first: usize,
+    ch: &Rpc3Channel,
+    policy: OverflowPolicy,
+    clipped: &mut usize,
+    out: &mut Rpc3Data,
+    c: usize,
+) -> Result<(), Rpc3Error> {
+    let overflow = |i: usize, v: f64, limit: f64, scale: f64, dt: DataType| Rpc3Error::Overflow {
+        channel: ch.name.clone(),
+        units: ch.units.clone(),
+        index: first + i,
+        value: v,
+        limit,
+        scale,
+        data_type: dt.keyword(),
+    };
+    match out {
+        Rpc3Data::Short(d) => {
+            let q = &mut d[c];
+            let scale = ch.scale;
+            let m = f64::from(MAX_COUNT);
+            for (i, &v) in x.iter().enumerate() {
+                let r = (v / scale).round();
+                let r = if r.abs() > m {
+                    if policy == OverflowPolicy::Refuse {
+                        return Err(overflow(i, v, m * scale, scale, DataType::ShortInteger));
+                    }
+                    *clipped += 1;
+                    m.copysign(r)
+                } else {
+                    r
+                };
+                q.push(r as i16);
+            }
+        }
+        Rpc3Data::Float(d) => {
+            let q = &mut d[c];
+            for (i, &v) in x.iter().enumerate() {
+                let f = v as f32;
+                let f = if f.is_finite() {
+                    f
+                } else {
+                    if policy == OverflowPolicy::Refuse {
+                        return Err(overflow(
+                            i,
+                            v,
+                            f64::from(f32::MAX),
+                            1.0,
+                            DataType::FloatingPoint,
+                        ));
+                    }
+                    *clipped += 1;
+                    f32::MAX.copysign(f)
+                };
+                q.push(f);
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Checks a writer's frame and group sizes: a power-of-two frame, a group of a power of
@@ -547,36 +634,36 @@ fn check_framing(ppf: usize, ppg: usize) -> Result<(), Rpc3Error> {
     Ok(())
 }
 
-/// Reads an RPC III time-history file.
-pub fn read_rpc3(path: &Path) -> Result<Rpc3File, Rpc3Error> {
-    let bytes = std::fs::read(path).map_err(|cause| Rpc3Error::Io {
+/// Opens an RPC III file for streaming: its header is read and checked, the samples
+/// are read group by group ([`Rpc3Reader::append_group`]).
+pub fn open_rpc3(path: &Path) -> Result<Rpc3Reader<BufReader<std::fs::File>>, Rpc3Error> {
+    let io = |cause| Rpc3Error::Io {
         op: "reading",
         path: path.to_path_buf(),
         cause,
-    })?;
-    parse_rpc3(&bytes, &path.display().to_string())
+    };
+    let f = std::fs::File::open(path).map_err(io)?;
+    let len = f.metadata().map_err(io)?.len();
+    Rpc3Reader::new(
+        BufReader::with_capacity(1 << 20, f),
+        len,
+        &path.display().to_string(),
+    )
 }
 
-/// Writes an RPC III file atomically: the bytes go to a temporary file in the same
-/// directory, which is then renamed over `path` (an existing file is replaced).
+/// Reads an RPC III time-history file.
+pub fn read_rpc3(path: &Path) -> Result<Rpc3File, Rpc3Error> {
+    parse::read_all(open_rpc3(path)?)
+}
+
+/// Writes an RPC III file atomically: the file is written to a temporary file in the
+/// same directory, which is then renamed over `path` (an existing file is replaced).
 pub fn write_rpc3(path: &Path, file: &Rpc3File) -> Result<(), Rpc3Error> {
+    // Encoded in memory first: every check passes before the file system is touched.
     let bytes = encode_rpc3(file)?;
-    let io = |cause| Rpc3Error::Io {
+    crate::atomic::write_bytes_atomic(path, &bytes).map_err(|cause| Rpc3Error::Io {
         op: "writing",
         path: path.to_path_buf(),
         cause,
-    };
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".twr-rpc3-")
-        .suffix(".tmp")
-        .tempfile_in(dir)
-        .map_err(io)?;
-    tmp.write_all(&bytes).map_err(io)?;
-    tmp.as_file().sync_all().map_err(io)?;
-    tmp.persist(path).map_err(|e| io(e.error))?;
-    Ok(())
+    })
 }

@@ -1,12 +1,15 @@
-//! The writer: header records and demultiplexed, padded groups.
+//! The writer: header records and demultiplexed, padded groups, streamed
+//! ([`Rpc3Writer`]); [`encode_rpc3`] is its in-memory user.
 
 use std::collections::HashSet;
+use std::io::{Cursor, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
 
 use super::parse::{channel_key_number, FILE_KEYS};
 use super::text::{encode_cp1252, format_real};
 use super::{
-    check_framing, Rpc3Data, Rpc3Error, Rpc3File, BLOCK_BYTES, KEY_BYTES, RECORDS_PER_BLOCK,
-    RECORD_BYTES, VALUE_BYTES,
+    check_framing, quantize, DataType, OverflowPolicy, Rpc3Data, Rpc3Error, Rpc3File, Rpc3Header,
+    BLOCK_BYTES, KEY_BYTES, RECORDS_PER_BLOCK, RECORD_BYTES, VALUE_BYTES,
 };
 
 fn unwritable(reason: String) -> Rpc3Error {
@@ -42,34 +45,279 @@ pub fn encode_rpc3(file: &Rpc3File) -> Result<Vec<u8>, Rpc3Error> {
             )));
         }
     }
-    if !(file.delta_t.is_finite() && file.delta_t > 0.0) {
+    let header = Rpc3Header {
+        source: file.source.clone(),
+        data_type: file.data_type(),
+        delta_t: file.delta_t,
+        pts_per_frame: file.pts_per_frame,
+        pts_per_group: file.pts_per_group,
+        int_full_scale: file.int_full_scale,
+        channels: file.channels.clone(),
+        extra: file.extra.clone(),
+        len,
+    };
+    let groups = len.div_ceil(file.pts_per_group);
+    let size = groups
+        .checked_mul(file.pts_per_group)
+        .and_then(|p| p.checked_mul(n))
+        .and_then(|p| p.checked_mul(file.data_type().bytes()))
+        .ok_or_else(|| unwritable("the data size overflows".into()))?;
+    let mut w = Rpc3Writer::new(Cursor::new(Vec::with_capacity(size)), &header, "memory")?;
+    w.write_raw(&file.data)?;
+    Ok(w.finish()?.into_inner())
+}
+
+/// A streaming RPC III writer: the header is written first with the counts still zero,
+/// the samples follow group by group as they come ([`Rpc3Writer::write_raw`],
+/// [`Rpc3Writer::write_values`]), and [`Rpc3Writer::finish`] pads the last group with
+/// each channel's last value and rewrites the header with the true `FRAMES` and
+/// `SAMPLES` (same records, so the same size). Memory: one group.
+pub struct Rpc3Writer<W: Write + Seek> {
+    w: W,
+    dest: PathBuf,
+    header: Rpc3Header,
+    /// Samples of the group being filled, per channel.
+    group: Rpc3Data,
+    /// Samples per channel accepted so far.
+    written: usize,
+    /// Values clipped per channel by [`Rpc3Writer::write_values`].
+    clipped: Vec<usize>,
+    /// Encoded group, reused.
+    bytes: Vec<u8>,
+}
+
+impl<W: Write + Seek> Rpc3Writer<W> {
+    /// Checks `header` (framing, channels, `DELTA_T`, scales, limits, extra keys) and
+    /// writes it to `w` with a length of zero; `header.len` is ignored. `dest` names the
+    /// destination in I/O errors.
+    pub fn new(mut w: W, header: &Rpc3Header, dest: impl AsRef<Path>) -> Result<Self, Rpc3Error> {
+        let mut header = header.clone();
+        header.len = 0;
+        let bytes = header_bytes(&header)?;
+        let dest = dest.as_ref().to_path_buf();
+        w.write_all(&bytes).map_err(|cause| Rpc3Error::Io {
+            op: "writing",
+            path: dest.clone(),
+            cause,
+        })?;
+        let n = header.channels.len();
+        let group = empty_data(header.data_type, n, header.pts_per_group);
+        Ok(Rpc3Writer {
+            w,
+            dest,
+            header,
+            group,
+            written: 0,
+            clipped: vec![0; n],
+            bytes: Vec::new(),
+        })
+    }
+
+    /// Samples per channel written so far.
+    pub fn len(&self) -> usize {
+        self.written
+    }
+
+    /// True when no sample has been written.
+    pub fn is_empty(&self) -> bool {
+        self.written == 0
+    }
+
+    /// Values clipped per channel so far by [`Rpc3Writer::write_values`] with
+    /// [`OverflowPolicy::Clip`].
+    pub fn clipped(&self) -> &[usize] {
+        &self.clipped
+    }
+
+    fn io(&self, cause: std::io::Error) -> Rpc3Error {
+        Rpc3Error::Io {
+            op: "writing",
+            path: self.dest.clone(),
+            cause,
+        }
+    }
+
+    /// Appends stored samples (the file's storage type, one equal-length run per
+    /// channel).
+    pub fn write_raw(&mut self, data: &Rpc3Data) -> Result<(), Rpc3Error> {
+        let n = self.header.channels.len();
+        if data.data_type() != self.header.data_type || data.n_channels() != n {
+            return Err(unwritable(format!(
+                "{} data for {} channels given to a {} writer of {n} channels",
+                data.data_type().keyword(),
+                data.n_channels(),
+                self.header.data_type.keyword()
+            )));
+        }
+        let len = data.channel_len(0).unwrap_or(0);
+        for c in 0..n {
+            let l = data.channel_len(c).unwrap_or(0);
+            if l != len {
+                return Err(unwritable(format!(
+                    "channel '{}' has {l} samples but channel '{}' has {len}",
+                    self.header.channels[c].name, self.header.channels[0].name
+                )));
+            }
+        }
+        if let Rpc3Data::Float(d) = data {
+            for (c, ch) in d.iter().enumerate() {
+                if let Some(i) = ch.iter().position(|v| !v.is_finite()) {
+                    return Err(unwritable(format!(
+                        "channel '{}' sample {} is {}, not a finite number",
+                        self.header.channels[c].name,
+                        self.written + i,
+                        ch[i]
+                    )));
+                }
+            }
+        }
+        let ppg = self.header.pts_per_group;
+        let mut done = 0;
+        while done < len {
+            let have = self.group.channel_len(0).unwrap_or(0);
+            let take = (ppg - have).min(len - done);
+            match (&mut self.group, data) {
+                (Rpc3Data::Short(g), Rpc3Data::Short(d)) => {
+                    for (g, d) in g.iter_mut().zip(d) {
+                        g.extend_from_slice(&d[done..done + take]);
+                    }
+                }
+                (Rpc3Data::Float(g), Rpc3Data::Float(d)) => {
+                    for (g, d) in g.iter_mut().zip(d) {
+                        g.extend_from_slice(&d[done..done + take]);
+                    }
+                }
+                _ => unreachable!("storage checked above"),
+            }
+            done += take;
+            self.written += take;
+            if have + take == ppg {
+                self.flush_group()?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Appends values in the channels' units: `SHORT_INTEGER` stores each as the nearest
+    /// count at its channel's `SCALE`, `FLOATING_POINT` as the nearest `f32`; a value the
+    /// storage cannot hold is refused (naming channel, sample and value) or clipped and
+    /// counted ([`Rpc3Writer::clipped`]), as `policy` says.
+    pub fn write_values(&mut self, x: &[&[f64]], policy: OverflowPolicy) -> Result<(), Rpc3Error> {
+        let n = self.header.channels.len();
+        if x.len() != n {
+            return Err(unwritable(format!(
+                "values for {} channels given to a writer of {n} channels",
+                x.len()
+            )));
+        }
+        let len = x.first().map_or(0, |c| c.len());
+        let mut raw = empty_data(self.header.data_type, n, len);
+        for (c, ch) in x.iter().enumerate() {
+            quantize(
+                ch,
+                self.written,
+                &self.header.channels[c],
+                policy,
+                &mut self.clipped[c],
+                &mut raw,
+                c,
+            )?;
+        }
+        self.write_raw(&raw)
+    }
+
+    /// Writes the full group buffer as one demultiplexed group, little-endian.
+    fn flush_group(&mut self) -> Result<(), Rpc3Error> {
+        self.bytes.clear();
+        match &mut self.group {
+            Rpc3Data::Short(g) => {
+                for ch in g.iter_mut() {
+                    self.bytes.extend(ch.iter().flat_map(|q| q.to_le_bytes()));
+                    ch.clear();
+                }
+            }
+            Rpc3Data::Float(g) => {
+                for ch in g.iter_mut() {
+                    self.bytes.extend(ch.iter().flat_map(|v| v.to_le_bytes()));
+                    ch.clear();
+                }
+            }
+        }
+        let r = self.w.write_all(&self.bytes);
+        r.map_err(|e| self.io(e))
+    }
+
+    /// Pads and writes the last group, rewrites the header with the true counts, and
+    /// returns the destination (positioned at its end).
+    pub fn finish(mut self) -> Result<W, Rpc3Error> {
+        let ppg = self.header.pts_per_group;
+        if self.group.channel_len(0).unwrap_or(0) > 0 {
+            match &mut self.group {
+                Rpc3Data::Short(g) => {
+                    for ch in g.iter_mut() {
+                        let last = ch.last().copied().unwrap_or(0);
+                        ch.resize(ppg, last);
+                    }
+                }
+                Rpc3Data::Float(g) => {
+                    for ch in g.iter_mut() {
+                        let last = ch.last().copied().unwrap_or(0.0);
+                        ch.resize(ppg, last);
+                    }
+                }
+            }
+            self.flush_group()?;
+        }
+        self.header.len = self.written;
+        let bytes = header_bytes(&self.header)?;
+        let r = self
+            .w
+            .seek(SeekFrom::Start(0))
+            .and_then(|_| self.w.write_all(&bytes))
+            .and_then(|_| self.w.seek(SeekFrom::End(0)))
+            .and_then(|_| self.w.flush());
+        r.map_err(|e| self.io(e))?;
+        Ok(self.w)
+    }
+}
+
+/// Empty per-channel buffers of a storage type, with room for `cap` samples each.
+fn empty_data(data_type: DataType, n: usize, cap: usize) -> Rpc3Data {
+    match data_type {
+        DataType::ShortInteger => {
+            Rpc3Data::Short((0..n).map(|_| Vec::with_capacity(cap)).collect())
+        }
+        DataType::FloatingPoint => {
+            Rpc3Data::Float((0..n).map(|_| Vec::with_capacity(cap)).collect())
+        }
+    }
+}
+
+/// The header blocks of `h` (its `len` gives `FRAMES` and `SAMPLES`), after checking
+/// everything that must hold for a valid file.
+fn header_bytes(h: &Rpc3Header) -> Result<Vec<u8>, Rpc3Error> {
+    check_framing(h.pts_per_frame, h.pts_per_group)?;
+    let n = h.channels.len();
+    if n == 0 {
+        return Err(unwritable(
+            "the file has no channels (CHANNELS must be at least 1)".into(),
+        ));
+    }
+    if !(h.delta_t.is_finite() && h.delta_t > 0.0) {
         return Err(unwritable(format!(
             "DELTA_T must be finite and positive, got {}",
-            file.delta_t
+            h.delta_t
         )));
     }
-    if let Some(fs) = file.int_full_scale {
+    if let Some(fs) = h.int_full_scale {
         if !(1..=32767).contains(&fs) {
             return Err(unwritable(format!(
                 "INT_FULL_SCALE must be between 1 and 32767, got {fs}"
             )));
         }
     }
-    if let Rpc3Data::Float(d) = &file.data {
-        for (c, ch) in d.iter().enumerate() {
-            if let Some(i) = ch.iter().position(|v| !v.is_finite()) {
-                return Err(unwritable(format!(
-                    "channel '{}' sample {i} is {}, not a finite number",
-                    file.channels[c].name, ch[i]
-                )));
-            }
-        }
-    }
-
-    let ppf = file.pts_per_frame;
-    let ppg = file.pts_per_group;
-    let frames = len.div_ceil(ppf);
-    let groups = frames.div_ceil(ppg / ppf);
+    let ppf = h.pts_per_frame;
+    let frames = h.len.div_ceil(ppf);
 
     let mut recs: Vec<(String, String)> = Vec::new();
     let mut put = |k: &str, v: String| recs.push((k.to_string(), v));
@@ -77,17 +325,17 @@ pub fn encode_rpc3(file: &Rpc3File) -> Result<Vec<u8>, Rpc3Error> {
     put("NUM_HEADER_BLOCKS", String::new());
     put("NUM_PARAMS", String::new());
     put("FILE_TYPE", "TIME_HISTORY".into());
-    put("DATA_TYPE", file.data_type().keyword().into());
-    put("DELTA_T", format_real(file.delta_t));
+    put("DATA_TYPE", h.data_type.keyword().into());
+    put("DELTA_T", format_real(h.delta_t));
     put("CHANNELS", n.to_string());
     put("PTS_PER_FRAME", ppf.to_string());
-    put("PTS_PER_GROUP", ppg.to_string());
+    put("PTS_PER_GROUP", h.pts_per_group.to_string());
     put("FRAMES", frames.to_string());
-    put("SAMPLES", len.to_string());
-    if let Some(fs) = file.int_full_scale {
+    put("SAMPLES", h.len.to_string());
+    if let Some(fs) = h.int_full_scale {
         put("INT_FULL_SCALE", fs.to_string());
     }
-    for (i, ch) in file.channels.iter().enumerate() {
+    for (i, ch) in h.channels.iter().enumerate() {
         let k = i + 1;
         for (what, x) in [
             ("SCALE", Some(ch.scale)),
@@ -114,7 +362,7 @@ pub fn encode_rpc3(file: &Rpc3File) -> Result<Vec<u8>, Rpc3Error> {
         }
     }
     let mut seen: HashSet<&str> = HashSet::new();
-    for (k, v) in &file.extra {
+    for (k, v) in &h.extra {
         if FILE_KEYS.contains(&k.as_str()) || channel_key_number(k).is_some_and(|c| c <= n) {
             return Err(Rpc3Error::Encode {
                 key: k.clone(),
@@ -130,49 +378,19 @@ pub fn encode_rpc3(file: &Rpc3File) -> Result<Vec<u8>, Rpc3Error> {
             });
         }
     }
-    recs.extend(file.extra.iter().cloned());
+    recs.extend(h.extra.iter().cloned());
     let num_params = recs.len();
     let blocks = num_params.div_ceil(RECORDS_PER_BLOCK).max(1);
     recs[1].1 = blocks.to_string();
     recs[2].1 = num_params.to_string();
 
-    let bpp = file.data_type().bytes();
-    let data_bytes = groups
-        .checked_mul(ppg)
-        .and_then(|p| p.checked_mul(n))
-        .and_then(|p| p.checked_mul(bpp))
-        .ok_or_else(|| unwritable("the data size overflows".into()))?;
-    let mut out = Vec::with_capacity(blocks * BLOCK_BYTES + data_bytes);
+    let mut out = Vec::with_capacity(blocks * BLOCK_BYTES);
     for (k, v) in &recs {
         out.extend_from_slice(&field(k, v, k, KEY_BYTES)?);
         out.extend_from_slice(&field(k, v, v, VALUE_BYTES)?);
     }
     out.resize(blocks * BLOCK_BYTES, 0);
     debug_assert_eq!(out.len() % RECORD_BYTES, 0);
-
-    for g in 0..groups {
-        let span = g * ppg..(g + 1) * ppg;
-        match &file.data {
-            Rpc3Data::Short(d) => {
-                for ch in d {
-                    let last = ch.last().copied().unwrap_or(0);
-                    for i in span.clone() {
-                        let q = ch.get(i).copied().unwrap_or(last);
-                        out.extend_from_slice(&q.to_le_bytes());
-                    }
-                }
-            }
-            Rpc3Data::Float(d) => {
-                for ch in d {
-                    let last = ch.last().copied().unwrap_or(0.0);
-                    for i in span.clone() {
-                        let v = ch.get(i).copied().unwrap_or(last);
-                        out.extend_from_slice(&v.to_le_bytes());
-                    }
-                }
-            }
-        }
-    }
     Ok(out)
 }
 

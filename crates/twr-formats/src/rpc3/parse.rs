@@ -1,11 +1,13 @@
-//! The reader: header records, checked sizes, demultiplexed groups.
+//! The reader: header records, checked sizes, demultiplexed groups, one group at a
+//! time from any byte source ([`Rpc3Reader`]); [`parse_rpc3`] is its in-memory user.
 
 use std::collections::HashMap;
+use std::io::Read;
 
 use super::text::{decode_cp1252, parse_int, parse_real};
 use super::{
-    DataType, Rpc3Channel, Rpc3Data, Rpc3Error, Rpc3File, BLOCK_BYTES, KEY_BYTES, MAX_CHANNELS,
-    RECORDS_PER_BLOCK, RECORD_BYTES,
+    DataType, Rpc3Channel, Rpc3Data, Rpc3Error, Rpc3File, Rpc3Header, BLOCK_BYTES, KEY_BYTES,
+    MAX_CHANNELS, RECORDS_PER_BLOCK, RECORD_BYTES,
 };
 
 /// Keys the reader interprets for the whole file; every other key (except the channel
@@ -159,352 +161,442 @@ fn truncated(file: &str, what: String, needed: u64, len: u64) -> Rpc3Error {
 
 /// Parses an RPC III time-history file held in memory; `source` names it in errors.
 pub fn parse_rpc3(bytes: &[u8], source: &str) -> Result<Rpc3File, Rpc3Error> {
-    let file = source;
-    let len = bytes.len() as u64;
-    let fixed = 3 * RECORD_BYTES;
-    if bytes.len() < fixed {
-        return Err(truncated(
-            file,
-            "the first three header records (FORMAT, NUM_HEADER_BLOCKS, NUM_PARAMS)".into(),
-            fixed as u64,
-            len,
-        ));
-    }
-    let mut first = Vec::with_capacity(3);
-    for (i, expected) in ["FORMAT", "NUM_HEADER_BLOCKS", "NUM_PARAMS"]
-        .iter()
-        .enumerate()
-    {
-        let r = record(bytes, i, file)?;
-        if r.key != *expected {
-            return Err(Rpc3Error::WrongKey {
-                file: file.to_string(),
-                index: i,
-                offset: r.offset,
-                expected,
-                found: r.key,
-                value: r.value,
-            });
+    read_all(Rpc3Reader::new(bytes, bytes.len() as u64, source)?)
+}
+
+/// Every group of a reader, as an [`Rpc3File`].
+pub(crate) fn read_all<R: Read>(mut r: Rpc3Reader<R>) -> Result<Rpc3File, Rpc3Error> {
+    let n = r.header.channels.len();
+    // The size check bounds these allocations by the file's real size.
+    let valid = r.header.len;
+    let mut data = match r.header.data_type {
+        DataType::ShortInteger => {
+            Rpc3Data::Short((0..n).map(|_| Vec::with_capacity(valid)).collect())
         }
-        first.push(r);
-    }
-    let bad = |r: &Record, reason: String| Rpc3Error::BadValue {
-        file: file.to_string(),
-        key: r.key.clone(),
-        value: r.value.clone(),
-        offset: r.offset,
-        reason,
+        DataType::FloatingPoint => {
+            Rpc3Data::Float((0..n).map(|_| Vec::with_capacity(valid)).collect())
+        }
     };
-    let endian = match first[0].value.as_str() {
-        "BINARY" | "BINARY_IEEE_LITTLE_END" => Endian::Little,
-        "BINARY_IEEE_BIG_END" => Endian::Big,
-        _ => return Err(bad(
-            &first[0],
-            "unsupported FORMAT (supported: BINARY, BINARY_IEEE_LITTLE_END, BINARY_IEEE_BIG_END)"
-                .into(),
-        )),
-    };
-    let blocks =
-        parse_int(&first[1].value).ok_or_else(|| bad(&first[1], "not an integer".into()))?;
-    if blocks < 1 {
-        return Err(bad(&first[1], "must be at least 1".into()));
-    }
-    let header_end = (blocks as u64)
-        .checked_mul(BLOCK_BYTES as u64)
-        .filter(|&e| e <= len)
-        .ok_or_else(|| {
-            truncated(
+    while r.append_group(&mut data)? {}
+    let h = r.header;
+    Ok(Rpc3File {
+        source: h.source,
+        delta_t: h.delta_t,
+        pts_per_frame: h.pts_per_frame,
+        pts_per_group: h.pts_per_group,
+        int_full_scale: h.int_full_scale,
+        clipped: vec![0; n],
+        channels: h.channels,
+        data,
+        extra: h.extra,
+    })
+}
+
+/// A streaming RPC III reader: the header is read and every size checked when it is
+/// made; then the samples come one group at a time ([`Rpc3Reader::append_group`]), so a
+/// file of any length is read in the memory of one group.
+pub struct Rpc3Reader<R> {
+    header: Rpc3Header,
+    reader: R,
+    endian: Endian,
+    /// Groups in the file.
+    groups: usize,
+    /// Points stored per channel (FRAMES x PTS_PER_FRAME).
+    stored: usize,
+    whole_groups: bool,
+    /// Next group to read.
+    group: usize,
+    /// Byte offset of the next group in the file.
+    offset: u64,
+    bytes: Vec<u8>,
+}
+
+impl<R: Read> Rpc3Reader<R> {
+    /// Reads and checks the header from `reader`, positioned at the start of a file of
+    /// `file_len` bytes (the sizes the header implies are checked against it before
+    /// anything is allocated); `source` names the file in errors.
+    pub fn new(mut reader: R, file_len: u64, source: &str) -> Result<Self, Rpc3Error> {
+        let file = source;
+        let len = file_len;
+        let io = |cause: std::io::Error| Rpc3Error::Io {
+            op: "reading",
+            path: source.into(),
+            cause,
+        };
+        let fixed = 3 * RECORD_BYTES;
+        if len < fixed as u64 {
+            return Err(truncated(
                 file,
-                format!(
-                    "NUM_HEADER_BLOCKS = {blocks} (record at byte offset {}) gives a header of {blocks} x {BLOCK_BYTES} bytes",
-                    first[1].offset
-                ),
-                (blocks as u64).saturating_mul(BLOCK_BYTES as u64),
+                "the first three header records (FORMAT, NUM_HEADER_BLOCKS, NUM_PARAMS)".into(),
+                fixed as u64,
                 len,
+            ));
+        }
+        let mut bytes = vec![0u8; fixed];
+        reader.read_exact(&mut bytes).map_err(io)?;
+        let mut first = Vec::with_capacity(3);
+        for (i, expected) in ["FORMAT", "NUM_HEADER_BLOCKS", "NUM_PARAMS"]
+            .iter()
+            .enumerate()
+        {
+            let r = record(&bytes, i, file)?;
+            if r.key != *expected {
+                return Err(Rpc3Error::WrongKey {
+                    file: file.to_string(),
+                    index: i,
+                    offset: r.offset,
+                    expected,
+                    found: r.key,
+                    value: r.value,
+                });
+            }
+            first.push(r);
+        }
+        let bad = |r: &Record, reason: String| Rpc3Error::BadValue {
+            file: file.to_string(),
+            key: r.key.clone(),
+            value: r.value.clone(),
+            offset: r.offset,
+            reason,
+        };
+        let endian = match first[0].value.as_str() {
+            "BINARY" | "BINARY_IEEE_LITTLE_END" => Endian::Little,
+            "BINARY_IEEE_BIG_END" => Endian::Big,
+            _ => return Err(bad(
+                &first[0],
+                "unsupported FORMAT (supported: BINARY, BINARY_IEEE_LITTLE_END, BINARY_IEEE_BIG_END)"
+                    .into(),
+            )),
+        };
+        let blocks =
+            parse_int(&first[1].value).ok_or_else(|| bad(&first[1], "not an integer".into()))?;
+        if blocks < 1 {
+            return Err(bad(&first[1], "must be at least 1".into()));
+        }
+        let header_end = (blocks as u64)
+            .checked_mul(BLOCK_BYTES as u64)
+            .filter(|&e| e <= len)
+            .ok_or_else(|| {
+                truncated(
+                    file,
+                    format!(
+                        "NUM_HEADER_BLOCKS = {blocks} (record at byte offset {}) gives a header of {blocks} x {BLOCK_BYTES} bytes",
+                        first[1].offset
+                    ),
+                    (blocks as u64).saturating_mul(BLOCK_BYTES as u64),
+                    len,
+                )
+            })?;
+        let max_params = blocks as u64 * RECORDS_PER_BLOCK as u64;
+        let num_params =
+            parse_int(&first[2].value).ok_or_else(|| bad(&first[2], "not an integer".into()))?;
+        if num_params < 3 || num_params as u64 > max_params {
+            return Err(bad(
+                &first[2],
+                format!(
+                    "must be between 3 and {max_params}, the records that NUM_HEADER_BLOCKS = {blocks} holds ({RECORDS_PER_BLOCK} per block)"
+                ),
+            ));
+        }
+        let num_params = num_params as usize;
+        // The header is within the file (checked above): read the rest of it.
+        bytes.resize(header_end as usize, 0);
+        reader.read_exact(&mut bytes[fixed..]).map_err(io)?;
+
+        let mut h = Header {
+            file,
+            records: Vec::with_capacity(num_params),
+            index: HashMap::with_capacity(num_params),
+            header_end,
+        };
+        for (i, r) in first.into_iter().enumerate() {
+            h.index.insert(r.key.clone(), i);
+            h.records.push(r);
+        }
+        for i in 3..num_params {
+            let r = record(&bytes, i, file)?;
+            if let Some(&j) = h.index.get(&r.key) {
+                let f = &h.records[j];
+                return Err(Rpc3Error::DuplicateKey {
+                    file: file.to_string(),
+                    key: r.key,
+                    first: f.offset,
+                    first_value: f.value.clone(),
+                    second: r.offset,
+                    second_value: r.value,
+                });
+            }
+            h.index.insert(r.key.clone(), i);
+            h.records.push(r);
+        }
+
+        if let Some(r) = h.get("FILE_TYPE") {
+            if r.value != "TIME_HISTORY" {
+                return Err(h.bad(r, "only TIME_HISTORY files are read"));
+            }
+        }
+        let data_type = match h.get("DATA_TYPE") {
+            None => DataType::ShortInteger,
+            Some(r) => match r.value.as_str() {
+                "SHORT_INTEGER" => DataType::ShortInteger,
+                "FLOATING_POINT" => DataType::FloatingPoint,
+                _ => {
+                    return Err(h.bad(
+                        r,
+                        "unknown DATA_TYPE (known: SHORT_INTEGER, FLOATING_POINT)",
+                    ))
+                }
+            },
+        };
+        let r = h.required("CHANNELS", "the number of channels")?;
+        let channels = parse_int(&r.value).ok_or_else(|| h.bad(r, "not an integer"))?;
+        if channels < 1 {
+            return Err(h.bad(r, "a file needs at least one channel"));
+        }
+        if channels > MAX_CHANNELS as i64 {
+            return Err(h.bad(r, format!("more than {MAX_CHANNELS} channels")));
+        }
+        let channels = channels as usize;
+        let r = h.required("DELTA_T", "the sample interval")?;
+        let delta_t = h.real(r)?;
+        if delta_t <= 0.0 {
+            return Err(h.bad(r, "the sample interval must be positive"));
+        }
+        let r = h.required("PTS_PER_FRAME", "the frame size")?;
+        let ppf = h.int_in(r, 1, i64::from(u32::MAX))? as u64;
+        let r = h.required("PTS_PER_GROUP", "the group size of the demultiplexed data")?;
+        let ppg = h.int_in(r, 1, i64::from(u32::MAX))? as u64;
+        if ppg < ppf || ppg.checked_rem(ppf) != Some(0) {
+            return Err(h.bad(
+                r,
+                format!("must be a whole number of frames of PTS_PER_FRAME = {ppf} points"),
+            ));
+        }
+        let r = h.required("FRAMES", "the number of frames of data")?;
+        let frames = h.int_in(r, 0, i64::MAX)? as u64;
+        let frames_rec_offset = r.offset;
+        let stored = frames.checked_mul(ppf).ok_or_else(|| {
+            h.bad(
+                r,
+                format!("FRAMES x PTS_PER_FRAME ({ppf}) overflows 64 bits"),
             )
         })?;
-    let max_params = blocks as u64 * RECORDS_PER_BLOCK as u64;
-    let num_params =
-        parse_int(&first[2].value).ok_or_else(|| bad(&first[2], "not an integer".into()))?;
-    if num_params < 3 || num_params as u64 > max_params {
-        return Err(bad(
-            &first[2],
-            format!(
-                "must be between 3 and {max_params}, the records that NUM_HEADER_BLOCKS = {blocks} holds ({RECORDS_PER_BLOCK} per block)"
-            ),
-        ));
-    }
-    let num_params = num_params as usize;
+        let valid = match h.get("SAMPLES") {
+            None => stored,
+            Some(r) => {
+                let v = parse_int(&r.value).ok_or_else(|| h.bad(r, "not an integer"))?;
+                if v < 0 || v as u64 > stored {
+                    return Err(h.bad(
+                        r,
+                        format!(
+                            "must be between 0 and FRAMES x PTS_PER_FRAME = {frames} x {ppf} = {stored}"
+                        ),
+                    ));
+                }
+                v as u64
+            }
+        };
+        let int_full_scale = h
+            .get("INT_FULL_SCALE")
+            .map(|r| h.int_in(r, 1, 32767).map(|v| v as i32))
+            .transpose()?;
 
-    let mut h = Header {
-        file,
-        records: Vec::with_capacity(num_params),
-        index: HashMap::with_capacity(num_params),
-        header_end,
-    };
-    for (i, r) in first.into_iter().enumerate() {
-        h.index.insert(r.key.clone(), i);
-        h.records.push(r);
-    }
-    for i in 3..num_params {
-        let r = record(bytes, i, file)?;
-        if let Some(&j) = h.index.get(&r.key) {
-            let f = &h.records[j];
-            return Err(Rpc3Error::DuplicateKey {
-                file: file.to_string(),
-                key: r.key,
-                first: f.offset,
-                first_value: f.value.clone(),
-                second: r.offset,
-                second_value: r.value,
+        // Channel entries.
+        let mut chans = Vec::with_capacity(channels);
+        for n in 1..=channels {
+            let name = h
+                .get(&format!("DESC.CHAN_{n}"))
+                .map(|r| r.value.clone())
+                .filter(|s| !s.is_empty())
+                .unwrap_or_else(|| format!("CHAN_{n}"));
+            let units = h
+                .get(&format!("UNITS.CHAN_{n}"))
+                .map(|r| r.value.clone())
+                .unwrap_or_default();
+            let scale_key = format!("SCALE.CHAN_{n}");
+            let scale = match (h.get(&scale_key), data_type) {
+                (Some(r), _) => {
+                    let s = h.real(r)?;
+                    if s == 0.0 {
+                        return Err(h.bad(r, "a scale of zero would make every value 0"));
+                    }
+                    s
+                }
+                (None, DataType::ShortInteger) => {
+                    return Err(h.missing(
+                        &scale_key,
+                        "SHORT_INTEGER data are counts that need a scale",
+                    ))
+                }
+                (None, DataType::FloatingPoint) => 1.0,
+            };
+            chans.push(Rpc3Channel {
+                name,
+                units,
+                scale,
+                lower_limit: h.opt_real(&format!("LOWER_LIMIT.CHAN_{n}"))?,
+                upper_limit: h.opt_real(&format!("UPPER_LIMIT.CHAN_{n}"))?,
             });
         }
-        h.index.insert(r.key.clone(), i);
-        h.records.push(r);
-    }
 
-    if let Some(r) = h.get("FILE_TYPE") {
-        if r.value != "TIME_HISTORY" {
-            return Err(h.bad(r, "only TIME_HISTORY files are read"));
-        }
-    }
-    let data_type = match h.get("DATA_TYPE") {
-        None => DataType::ShortInteger,
-        Some(r) => match r.value.as_str() {
-            "SHORT_INTEGER" => DataType::ShortInteger,
-            "FLOATING_POINT" => DataType::FloatingPoint,
-            _ => {
-                return Err(h.bad(
-                    r,
-                    "unknown DATA_TYPE (known: SHORT_INTEGER, FLOATING_POINT)",
-                ))
-            }
-        },
-    };
-    let r = h.required("CHANNELS", "the number of channels")?;
-    let channels = parse_int(&r.value).ok_or_else(|| h.bad(r, "not an integer"))?;
-    if channels < 1 {
-        return Err(h.bad(r, "a file needs at least one channel"));
-    }
-    if channels > MAX_CHANNELS as i64 {
-        return Err(h.bad(r, format!("more than {MAX_CHANNELS} channels")));
-    }
-    let channels = channels as usize;
-    let r = h.required("DELTA_T", "the sample interval")?;
-    let delta_t = h.real(r)?;
-    if delta_t <= 0.0 {
-        return Err(h.bad(r, "the sample interval must be positive"));
-    }
-    let r = h.required("PTS_PER_FRAME", "the frame size")?;
-    let ppf = h.int_in(r, 1, i64::from(u32::MAX))? as u64;
-    let r = h.required("PTS_PER_GROUP", "the group size of the demultiplexed data")?;
-    let ppg = h.int_in(r, 1, i64::from(u32::MAX))? as u64;
-    if ppg < ppf || ppg.checked_rem(ppf) != Some(0) {
-        return Err(h.bad(
-            r,
-            format!("must be a whole number of frames of PTS_PER_FRAME = {ppf} points"),
-        ));
-    }
-    let r = h.required("FRAMES", "the number of frames of data")?;
-    let frames = h.int_in(r, 0, i64::MAX)? as u64;
-    let frames_rec_offset = r.offset;
-    let stored = frames.checked_mul(ppf).ok_or_else(|| {
-        h.bad(
-            r,
-            format!("FRAMES x PTS_PER_FRAME ({ppf}) overflows 64 bits"),
-        )
-    })?;
-    let valid = match h.get("SAMPLES") {
-        None => stored,
-        Some(r) => {
-            let v = parse_int(&r.value).ok_or_else(|| h.bad(r, "not an integer"))?;
-            if v < 0 || v as u64 > stored {
-                return Err(h.bad(
-                    r,
-                    format!(
-                        "must be between 0 and FRAMES x PTS_PER_FRAME = {frames} x {ppf} = {stored}"
-                    ),
-                ));
-            }
-            v as u64
-        }
-    };
-    let int_full_scale = h
-        .get("INT_FULL_SCALE")
-        .map(|r| h.int_in(r, 1, 32767).map(|v| v as i32))
-        .transpose()?;
-
-    // Channel entries.
-    let mut chans = Vec::with_capacity(channels);
-    for n in 1..=channels {
-        let name = h
-            .get(&format!("DESC.CHAN_{n}"))
-            .map(|r| r.value.clone())
-            .filter(|s| !s.is_empty())
-            .unwrap_or_else(|| format!("CHAN_{n}"));
-        let units = h
-            .get(&format!("UNITS.CHAN_{n}"))
-            .map(|r| r.value.clone())
-            .unwrap_or_default();
-        let scale_key = format!("SCALE.CHAN_{n}");
-        let scale = match (h.get(&scale_key), data_type) {
-            (Some(r), _) => {
-                let s = h.real(r)?;
-                if s == 0.0 {
-                    return Err(h.bad(r, "a scale of zero would make every value 0"));
-                }
-                s
-            }
-            (None, DataType::ShortInteger) => {
-                return Err(h.missing(
-                    &scale_key,
-                    "SHORT_INTEGER data are counts that need a scale",
-                ))
-            }
-            (None, DataType::FloatingPoint) => 1.0,
-        };
-        chans.push(Rpc3Channel {
-            name,
-            units,
-            scale,
-            lower_limit: h.opt_real(&format!("LOWER_LIMIT.CHAN_{n}"))?,
-            upper_limit: h.opt_real(&format!("UPPER_LIMIT.CHAN_{n}"))?,
-        });
-    }
-
-    // Sizes: whole groups (the standard), or the last group cut after its last frame.
-    let bpp = data_type.bytes() as u64;
-    let frames_per_group = ppg / ppf;
-    let groups = frames.div_ceil(frames_per_group);
-    let geometry = format!(
-        "CHANNELS = {channels}, FRAMES = {frames}, PTS_PER_FRAME = {ppf}, PTS_PER_GROUP = {ppg}, DATA_TYPE = {}",
-        data_type.keyword()
-    );
-    let over = || Rpc3Error::BadValue {
-        file: file.to_string(),
-        key: "FRAMES".into(),
-        value: frames.to_string(),
-        offset: frames_rec_offset,
-        reason: format!("the data size it implies ({geometry}) overflows 64 bits"),
-    };
-    let full = groups
-        .checked_mul(ppg)
-        .and_then(|p| p.checked_mul(channels as u64))
-        .and_then(|p| p.checked_mul(bpp))
-        .ok_or_else(over)?;
-    let exact = stored
-        .checked_mul(channels as u64)
-        .and_then(|p| p.checked_mul(bpp))
-        .ok_or_else(over)?;
-    let actual = len - header_end;
-    let whole_groups = if actual == full {
-        true
-    } else if actual == exact {
-        false
-    } else {
-        let reason = if actual < full {
-            format!(
-                "file is truncated: the header ({geometry}) implies {full} bytes of data from byte offset {header_end} (end of the NUM_HEADER_BLOCKS = {blocks} header), but the file has {actual} bytes there (file size {len})"
-            )
-        } else {
-            format!(
-                "the header ({geometry}) implies {full} bytes of data from byte offset {header_end} (end of the NUM_HEADER_BLOCKS = {blocks} header){}, but the file has {actual} bytes there (file size {len})",
-                if exact != full { format!(", or {exact} if the last group stops after its last frame") } else { String::new() }
-            )
-        };
-        return Err(Rpc3Error::SizeMismatch {
+        // Sizes: whole groups (the standard), or the last group cut after its last frame.
+        let bpp = data_type.bytes() as u64;
+        let frames_per_group = ppg / ppf;
+        let groups = frames.div_ceil(frames_per_group);
+        let geometry = format!(
+            "CHANNELS = {channels}, FRAMES = {frames}, PTS_PER_FRAME = {ppf}, PTS_PER_GROUP = {ppg}, DATA_TYPE = {}",
+            data_type.keyword()
+        );
+        let over = || Rpc3Error::BadValue {
             file: file.to_string(),
-            data_offset: header_end,
-            expected: full,
-            actual,
-            reason,
-        });
-    };
-
-    // The size check bounds every allocation below by the file's real size.
-    let valid = valid as usize;
-    let data_bytes = &bytes[header_end as usize..];
-    let ppg_u = ppg as usize;
-    let stored_u = stored as usize;
-    let bpp_u = bpp as usize;
-    // (group start sample, points stored per channel in that group)
-    let group_spans = (0..groups as usize).map(|g| {
-        let start = g * ppg_u;
-        let pts = if whole_groups {
-            ppg_u
-        } else {
-            ppg_u.min(stored_u - start)
+            key: "FRAMES".into(),
+            value: frames.to_string(),
+            offset: frames_rec_offset,
+            reason: format!("the data size it implies ({geometry}) overflows 64 bits"),
         };
-        (start, pts)
-    });
-    let mut pos = 0usize;
-    let data = match data_type {
-        DataType::ShortInteger => {
-            let mut d: Vec<Vec<i16>> = (0..channels).map(|_| Vec::with_capacity(valid)).collect();
-            for (start, pts) in group_spans {
-                let keep = valid.saturating_sub(start).min(pts);
-                for ch in d.iter_mut() {
-                    let s = &data_bytes[pos..pos + pts * bpp_u];
-                    pos += s.len();
+        let full = groups
+            .checked_mul(ppg)
+            .and_then(|p| p.checked_mul(channels as u64))
+            .and_then(|p| p.checked_mul(bpp))
+            .ok_or_else(over)?;
+        let exact = stored
+            .checked_mul(channels as u64)
+            .and_then(|p| p.checked_mul(bpp))
+            .ok_or_else(over)?;
+        let actual = len - header_end;
+        let whole_groups = if actual == full {
+            true
+        } else if actual == exact {
+            false
+        } else {
+            let reason = if actual < full {
+                format!(
+                    "file is truncated: the header ({geometry}) implies {full} bytes of data from byte offset {header_end} (end of the NUM_HEADER_BLOCKS = {blocks} header), but the file has {actual} bytes there (file size {len})"
+                )
+            } else {
+                format!(
+                    "the header ({geometry}) implies {full} bytes of data from byte offset {header_end} (end of the NUM_HEADER_BLOCKS = {blocks} header){}, but the file has {actual} bytes there (file size {len})",
+                    if exact != full { format!(", or {exact} if the last group stops after its last frame") } else { String::new() }
+                )
+            };
+            return Err(Rpc3Error::SizeMismatch {
+                file: file.to_string(),
+                data_offset: header_end,
+                expected: full,
+                actual,
+                reason,
+            });
+        };
+
+        let extra = h
+            .records
+            .iter()
+            .filter(|r| {
+                !FILE_KEYS.contains(&r.key.as_str())
+                    && channel_key_number(&r.key).is_none_or(|n| n > channels)
+            })
+            .map(|r| (r.key.clone(), r.value.clone()))
+            .collect();
+
+        // The size check bounds every count below by the file's real size.
+        Ok(Rpc3Reader {
+            header: Rpc3Header {
+                source: file.to_string(),
+                data_type,
+                delta_t,
+                pts_per_frame: ppf as usize,
+                pts_per_group: ppg as usize,
+                int_full_scale,
+                channels: chans,
+                extra,
+                len: valid as usize,
+            },
+            reader,
+            endian,
+            groups: groups as usize,
+            stored: stored as usize,
+            whole_groups,
+            group: 0,
+            offset: header_end,
+            bytes: Vec::new(),
+        })
+    }
+
+    /// The header: channels, rate, framing, storage, other keys, valid length.
+    pub fn header(&self) -> &Rpc3Header {
+        &self.header
+    }
+
+    /// Reads the next group and appends its valid samples (the padding of the last
+    /// frame beyond `SAMPLES` is dropped) to each channel of `out`, which must be of
+    /// the file's storage type and channel count. Returns false, appending nothing,
+    /// when every group has been read. A `FLOATING_POINT` sample that is NaN or
+    /// infinite is an error naming the channel, the sample and its byte offset.
+    pub fn append_group(&mut self, out: &mut Rpc3Data) -> Result<bool, Rpc3Error> {
+        if self.group >= self.groups {
+            return Ok(false);
+        }
+        let h = &self.header;
+        let n = h.channels.len();
+        assert!(
+            out.data_type() == h.data_type && out.n_channels() == n,
+            "append_group: the buffer must match the file's storage and channels"
+        );
+        let ppg = h.pts_per_group;
+        let start = self.group * ppg;
+        let pts = if self.whole_groups {
+            ppg
+        } else {
+            ppg.min(self.stored - start)
+        };
+        let keep = h.len.saturating_sub(start).min(pts);
+        let bpp = h.data_type.bytes();
+        self.bytes.resize(n * pts * bpp, 0);
+        self.reader
+            .read_exact(&mut self.bytes)
+            .map_err(|cause| Rpc3Error::Io {
+                op: "reading",
+                path: h.source.clone().into(),
+                cause,
+            })?;
+        let endian = self.endian;
+        match out {
+            Rpc3Data::Short(d) => {
+                for (c, ch) in d.iter_mut().enumerate() {
+                    let s = &self.bytes[c * pts * 2..(c + 1) * pts * 2];
                     ch.extend(s.chunks_exact(2).take(keep).map(|b| match endian {
                         Endian::Little => i16::from_le_bytes([b[0], b[1]]),
                         Endian::Big => i16::from_be_bytes([b[0], b[1]]),
                     }));
                 }
             }
-            Rpc3Data::Short(d)
-        }
-        DataType::FloatingPoint => {
-            let mut d: Vec<Vec<f32>> = (0..channels).map(|_| Vec::with_capacity(valid)).collect();
-            for (start, pts) in group_spans {
-                let keep = valid.saturating_sub(start).min(pts);
+            Rpc3Data::Float(d) => {
                 for (c, ch) in d.iter_mut().enumerate() {
-                    let at = header_end + pos as u64;
-                    let s = &data_bytes[pos..pos + pts * bpp_u];
-                    pos += s.len();
-                    for (i, b) in s.chunks_exact(4).take(keep).enumerate() {
+                    let at = self.offset + (c * pts * 4) as u64;
+                    let s = &self.bytes[c * pts * 4..(c + 1) * pts * 4];
+                    let before = ch.len();
+                    ch.extend(s.chunks_exact(4).take(keep).map(|b| {
                         let b = [b[0], b[1], b[2], b[3]];
-                        let v = match endian {
+                        match endian {
                             Endian::Little => f32::from_le_bytes(b),
                             Endian::Big => f32::from_be_bytes(b),
-                        };
-                        if !v.is_finite() {
-                            return Err(Rpc3Error::NonFiniteSample {
-                                file: file.to_string(),
-                                channel: c + 1,
-                                name: chans[c].name.clone(),
-                                index: start + i,
-                                offset: at + 4 * i as u64,
-                                value: v,
-                            });
                         }
-                        ch.push(v);
+                    }));
+                    if let Some(i) = ch[before..].iter().position(|v| !v.is_finite()) {
+                        return Err(Rpc3Error::NonFiniteSample {
+                            file: h.source.clone(),
+                            channel: c + 1,
+                            name: h.channels[c].name.clone(),
+                            index: start + i,
+                            offset: at + 4 * i as u64,
+                            value: ch[before + i],
+                        });
                     }
                 }
             }
-            Rpc3Data::Float(d)
         }
-    };
-
-    let extra = h
-        .records
-        .iter()
-        .filter(|r| {
-            !FILE_KEYS.contains(&r.key.as_str())
-                && channel_key_number(&r.key).is_none_or(|n| n > channels)
-        })
-        .map(|r| (r.key.clone(), r.value.clone()))
-        .collect();
-
-    Ok(Rpc3File {
-        source: file.to_string(),
-        delta_t,
-        pts_per_frame: ppf as usize,
-        pts_per_group: ppg_u,
-        int_full_scale,
-        channels: chans,
-        data,
-        extra,
-        clipped: vec![0; channels],
-    })
+        self.offset += self.bytes.len() as u64;
+        self.group += 1;
+        Ok(true)
+    }
 }

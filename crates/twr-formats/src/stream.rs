@@ -1,0 +1,514 @@
+//! Time histories of any length, block by block: one reader for every kind of file,
+//! with the header (names, units, sample rate, and the length when the file says it)
+//! known before the first sample, and the samples in channel-major blocks of a chosen
+//! length. Memory does not grow with the record.
+//!
+//! [`crate::read_signals`] is this reader's in-memory user: the values a stream yields
+//! are bit for bit those of the whole record read at once, SI conversion included.
+
+use std::fs::File;
+use std::io::BufReader;
+use std::path::{Path, PathBuf};
+
+use twr_core::{SignalError, Signals};
+
+use crate::csv::CsvReader;
+use crate::rpc3::{Rpc3Data, Rpc3Error, Rpc3Header, Rpc3Reader};
+use crate::{check_rate, kind_of, units, FormatError, Kind};
+
+/// The units a stream yields values in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Units {
+    /// Known engineering units converted to SI (mm -> m, deg -> rad, ...; see
+    /// [`crate::units`]), as [`crate::read_signals`] does.
+    Si,
+    /// The units the file names, values as written (RPC III: count x scale).
+    AsWritten,
+}
+
+/// What a stream knows before its first sample.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StreamHeader {
+    /// Sample rate, Hz.
+    pub fs: f64,
+    /// Channel names, in file order.
+    pub names: Vec<String>,
+    /// Channel units (SI names after conversion with [`Units::Si`]).
+    pub units: Vec<String>,
+    /// Samples per channel, when the file's header says it (RPC III); `None` for CSV,
+    /// whose length is known only at its end.
+    pub len: Option<usize>,
+}
+
+impl StreamHeader {
+    /// Number of channels.
+    pub fn n_channels(&self) -> usize {
+        self.names.len()
+    }
+
+    /// Index of each channel named in `wanted` (all channels, in order, when `None`),
+    /// or the error [`Signals::select`] gives for a name that is not there.
+    pub fn indices(&self, wanted: Option<&[&str]>) -> Result<Vec<usize>, SignalError> {
+        match wanted {
+            None => Ok((0..self.names.len()).collect()),
+            Some(w) => w
+                .iter()
+                .map(|n| {
+                    self.names.iter().position(|m| m == n).ok_or_else(|| {
+                        SignalError::MissingChannel {
+                            wanted: n.to_string(),
+                            available: self.names.join(", "),
+                        }
+                    })
+                })
+                .collect(),
+        }
+    }
+}
+
+/// One block of samples, channel-major: `channel(c)[k]` is sample `start() + k` of
+/// channel `c`. Reused from block to block (no allocation once grown).
+#[derive(Debug, Clone, Default)]
+pub struct Block {
+    data: Vec<Vec<f64>>,
+    start: usize,
+}
+
+impl Block {
+    /// An empty block.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Samples per channel in this block.
+    pub fn len(&self) -> usize {
+        self.data.first().map_or(0, Vec::len)
+    }
+
+    /// True when the block holds no samples.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Index of the block's first sample in the record.
+    pub fn start(&self) -> usize {
+        self.start
+    }
+
+    /// Samples of channel `c`.
+    pub fn channel(&self, c: usize) -> &[f64] {
+        &self.data[c]
+    }
+
+    /// Every channel's samples, in order.
+    pub fn channels(&self) -> Vec<&[f64]> {
+        self.data.iter().map(Vec::as_slice).collect()
+    }
+
+    /// The channels at `idx`, in that order.
+    pub fn select(&self, idx: &[usize]) -> Vec<&[f64]> {
+        idx.iter().map(|&c| self.data[c].as_slice()).collect()
+    }
+
+    fn reset(&mut self, n: usize, start: usize) {
+        self.data.resize_with(n, Vec::new);
+        self.data.iter_mut().for_each(Vec::clear);
+        self.start = start;
+    }
+}
+
+/// The format-specific part of a [`TimeHistoryReader`].
+enum Source {
+    Csv(CsvReader<BufReader<File>>),
+    Rpc3 {
+        reader: Rpc3Reader<BufReader<File>>,
+        /// The group read last, and how much of it was handed out.
+        group: Rpc3Data,
+        used: usize,
+    },
+}
+
+/// Reads a time-history file (CSV or RPC III, by extension) block by block.
+///
+/// ```no_run
+/// use twr_formats::stream::{Block, TimeHistoryReader, Units};
+/// let mut r = TimeHistoryReader::open("run.rsp".as_ref(), None, Units::Si)?;
+/// let mut block = Block::new();
+/// while r.read_block(65536, &mut block)? > 0 {
+///     // block.channel(c): the next samples of channel c
+/// }
+/// # Ok::<(), twr_formats::FormatError>(())
+/// ```
+pub struct TimeHistoryReader {
+    path: PathBuf,
+    source: Source,
+    header: StreamHeader,
+    /// Per channel, the factor to SI (None: kept as it is).
+    factors: Vec<Option<f64>>,
+    /// Samples handed out so far.
+    index: usize,
+}
+
+impl TimeHistoryReader {
+    /// Opens `path` and reads its header. `fs` (Hz) is needed for a CSV without a `time`
+    /// column and must agree with the file's own rate where it has one (1 ppm).
+    pub fn open(path: &Path, fs: Option<f64>, units: Units) -> Result<Self, FormatError> {
+        let (source, fs_file, names, raw_units, len) = match kind_of(path)? {
+            Kind::Csv => {
+                let r = crate::csv::open_csv(path, fs)?;
+                let (f, n, u) = (r.fs(), r.names().to_vec(), r.units().to_vec());
+                (Source::Csv(r), f, n, u, None)
+            }
+            Kind::Rpc3 => {
+                let reader = crate::rpc3::open_rpc3(path)?;
+                let h = reader.header();
+                let f = h.sample_rate();
+                if let Some(fs) = fs {
+                    check_rate(path, f, fs)?;
+                }
+                let names: Vec<String> = h.channels.iter().map(|c| c.name.clone()).collect();
+                let u: Vec<String> = h.channels.iter().map(|c| c.units.clone()).collect();
+                // The checks a record must pass (unique, non-empty names), made once.
+                Signals::new(f, names.clone(), u.clone(), vec![Vec::new(); names.len()]).map_err(
+                    |cause| Rpc3Error::Signals {
+                        file: h.source.clone(),
+                        cause,
+                    },
+                )?;
+                let len = Some(h.len);
+                let group = empty_like(h);
+                (
+                    Source::Rpc3 {
+                        reader,
+                        group,
+                        used: 0,
+                    },
+                    f,
+                    names,
+                    u,
+                    len,
+                )
+            }
+        };
+        let factors: Vec<Option<f64>> = match units {
+            Units::AsWritten => vec![None; names.len()],
+            Units::Si => raw_units
+                .iter()
+                .map(|u| units::si_factor(u).map(|(f, _)| f))
+                .collect(),
+        };
+        let si_units = raw_units
+            .iter()
+            .zip(&factors)
+            .map(|(u, f)| match f {
+                Some(_) => units::si_factor(u).map_or(u.clone(), |(_, si)| si.to_string()),
+                None => u.clone(),
+            })
+            .collect();
+        Ok(TimeHistoryReader {
+            path: path.to_path_buf(),
+            source,
+            header: StreamHeader {
+                fs: fs_file,
+                names,
+                units: si_units,
+                len,
+            },
+            factors,
+            index: 0,
+        })
+    }
+
+    /// What the file says before its samples.
+    pub fn header(&self) -> &StreamHeader {
+        &self.header
+    }
+
+    /// The file's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The RPC III header, for an RPC III file.
+    pub fn rpc3_header(&self) -> Option<&Rpc3Header> {
+        match &self.source {
+            Source::Rpc3 { reader, .. } => Some(reader.header()),
+            Source::Csv(_) => None,
+        }
+    }
+
+    /// Samples per channel handed out so far.
+    pub fn position(&self) -> usize {
+        self.index
+    }
+
+    /// Reads the next up to `max` samples of every channel into `block` (replacing what
+    /// it held); returns how many, 0 at the end of the record. Fewer than `max` only at
+    /// the end.
+    pub fn read_block(&mut self, max: usize, block: &mut Block) -> Result<usize, FormatError> {
+        let n = self.header.names.len();
+        block.reset(n, self.index);
+        let got = match &mut self.source {
+            Source::Csv(r) => r.read_block(max, &mut block.data)?,
+            Source::Rpc3 {
+                reader,
+                group,
+                used,
+            } => {
+                let mut got = 0;
+                while got < max {
+                    let have = group.channel_len(0).unwrap_or(0);
+                    if *used == have {
+                        clear(group);
+                        *used = 0;
+                        if !reader.append_group(group)? {
+                            break;
+                        }
+                        continue;
+                    }
+                    let take = (have - *used).min(max - got);
+                    let h = reader.header();
+                    let span = *used..*used + take;
+                    match group {
+                        Rpc3Data::Short(d) => {
+                            for ((out, q), ch) in block.data.iter_mut().zip(d).zip(&h.channels) {
+                                let s = ch.scale;
+                                out.extend(q[span.clone()].iter().map(|&q| f64::from(q) * s));
+                            }
+                        }
+                        Rpc3Data::Float(d) => {
+                            for (out, q) in block.data.iter_mut().zip(d) {
+                                out.extend(q[span.clone()].iter().map(|&v| f64::from(v)));
+                            }
+                        }
+                    }
+                    *used += take;
+                    got += take;
+                }
+                got
+            }
+        };
+        self.to_si(block)?;
+        self.index += got;
+        Ok(got)
+    }
+
+    /// Converts a block to SI in place, exactly as [`units::to_si`] converts a record
+    /// (one multiplication per value), refusing a value that overflows.
+    fn to_si(&self, block: &mut Block) -> Result<(), FormatError> {
+        for (c, (ch, f)) in block.data.iter_mut().zip(&self.factors).enumerate() {
+            let Some(f) = *f else { continue };
+            ch.iter_mut().for_each(|v| *v *= f);
+            if let Some(i) = ch.iter().position(|v| !v.is_finite()) {
+                let e = SignalError::NonFinite {
+                    channel: self.header.names[c].clone(),
+                    index: block.start + i,
+                    value: ch[i],
+                };
+                return Err(FormatError::Invalid {
+                    path: self.path.clone(),
+                    message: e.to_string(),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Reads the rest of the record into memory.
+    pub fn read_all(mut self) -> Result<Signals, FormatError> {
+        let n = self.header.n_channels();
+        let cap = self.header.len.unwrap_or(0);
+        let mut data: Vec<Vec<f64>> = (0..n).map(|_| Vec::with_capacity(cap)).collect();
+        let mut block = Block::new();
+        while self.read_block(1 << 16, &mut block)? > 0 {
+            for (d, b) in data.iter_mut().zip(&block.data) {
+                d.extend_from_slice(b);
+            }
+        }
+        let h = self.header;
+        Signals::new(h.fs, h.names, h.units, data).map_err(|e| FormatError::Invalid {
+            path: self.path,
+            message: e.to_string(),
+        })
+    }
+}
+
+/// Empty per-channel buffers of an RPC III file's storage type.
+fn empty_like(h: &Rpc3Header) -> Rpc3Data {
+    let n = h.channels.len();
+    let cap = h.pts_per_group;
+    match h.data_type {
+        crate::rpc3::DataType::ShortInteger => {
+            Rpc3Data::Short((0..n).map(|_| Vec::with_capacity(cap)).collect())
+        }
+        crate::rpc3::DataType::FloatingPoint => {
+            Rpc3Data::Float((0..n).map(|_| Vec::with_capacity(cap)).collect())
+        }
+    }
+}
+
+fn clear(d: &mut Rpc3Data) {
+    match d {
+        Rpc3Data::Short(d) => d.iter_mut().for_each(Vec::clear),
+        Rpc3Data::Float(d) => d.iter_mut().for_each(Vec::clear),
+    }
+}
+
+/// Statistics of one channel over a record.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChannelStats {
+    /// Samples.
+    pub count: usize,
+    /// Smallest value (`None` without samples), the channel's units.
+    pub min: Option<f64>,
+    /// Largest value.
+    pub max: Option<f64>,
+    /// Mean.
+    pub mean: f64,
+    /// Root-mean-square, `sqrt(sum x^2 / n)`.
+    pub rms: f64,
+    /// Standard deviation about the mean, `sqrt(sum (x - mean)^2 / n)` (the population
+    /// form, so `rms^2 = mean^2 + std^2`).
+    pub std: f64,
+}
+
+/// Min, max, mean, rms and standard deviation per channel in one pass over a stream.
+///
+/// The rms is the in-memory [`twr_core::rms`] bit for bit (the same sum in the same
+/// order); mean and standard deviation are exact per block (two passes over the block
+/// in memory) and combined across blocks by Chan's parallel update, accurate to
+/// rounding whatever the record's length or offset.
+#[derive(Debug, Clone)]
+pub struct Stats {
+    ch: Vec<Running>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Running {
+    n: usize,
+    min: f64,
+    max: f64,
+    sum_sq: f64,
+    mean: f64,
+    /// Sum of squared deviations from `mean`.
+    m2: f64,
+}
+
+impl Stats {
+    /// No samples yet, `n` channels.
+    pub fn new(n: usize) -> Self {
+        Stats {
+            ch: vec![
+                Running {
+                    n: 0,
+                    min: f64::INFINITY,
+                    max: f64::NEG_INFINITY,
+                    sum_sq: 0.0,
+                    mean: 0.0,
+                    m2: 0.0,
+                };
+                n
+            ],
+        }
+    }
+
+    /// Adds the next samples of every channel (one slice per channel).
+    pub fn add(&mut self, chans: &[&[f64]]) {
+        assert_eq!(chans.len(), self.ch.len(), "one slice per channel");
+        for (r, x) in self.ch.iter_mut().zip(chans) {
+            if x.is_empty() {
+                continue;
+            }
+            for &v in x.iter() {
+                r.min = r.min.min(v);
+                r.max = r.max.max(v);
+                r.sum_sq += v * v;
+            }
+            let nb = x.len() as f64;
+            let mean_b = x.iter().sum::<f64>() / nb;
+            let m2_b: f64 = x.iter().map(|v| (v - mean_b) * (v - mean_b)).sum();
+            let na = r.n as f64;
+            let n = na + nb;
+            let delta = mean_b - r.mean;
+            r.mean += delta * nb / n;
+            r.m2 += m2_b + delta * delta * na * nb / n;
+            r.n += x.len();
+        }
+    }
+
+    /// The statistics of everything added.
+    pub fn finish(&self) -> Vec<ChannelStats> {
+        self.ch
+            .iter()
+            .map(|r| {
+                let n = r.n as f64;
+                let some = r.n > 0;
+                ChannelStats {
+                    count: r.n,
+                    min: some.then_some(r.min),
+                    max: some.then_some(r.max),
+                    mean: if some { r.mean } else { 0.0 },
+                    rms: if some { (r.sum_sq / n).sqrt() } else { 0.0 },
+                    std: if some {
+                        (r.m2 / n).max(0.0).sqrt()
+                    } else {
+                        0.0
+                    },
+                }
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stats_in_blocks_match_the_whole_record() {
+        // An offset far above the spread: a naive sum-of-squares variance would lose
+        // every digit here.
+        let x: Vec<f64> = (0..10_007)
+            .map(|i| 1e6 + ((i * 7919) % 1000) as f64 * 1e-3 - 0.5)
+            .collect();
+        let y: Vec<f64> = (0..10_007).map(|i| -((i % 13) as f64)).collect();
+        let mut st = Stats::new(2);
+        let mut i = 0;
+        for len in [0usize, 1, 999, 4096, 3, 10_000].iter().cycle() {
+            if i >= x.len() {
+                break;
+            }
+            let e = (i + len).min(x.len());
+            st.add(&[&x[i..e], &y[i..e]]);
+            i = e;
+        }
+        let s = st.finish();
+        for (c, v) in [&x, &y].iter().enumerate() {
+            let n = v.len() as f64;
+            let mean = v.iter().sum::<f64>() / n;
+            let var = v.iter().map(|a| (a - mean) * (a - mean)).sum::<f64>() / n;
+            assert_eq!(s[c].count, v.len());
+            assert_eq!(
+                s[c].rms,
+                twr_core::rms(v),
+                "rms is the in-memory one exactly"
+            );
+            assert!(
+                (s[c].mean - mean).abs() <= 1e-14 * mean.abs().max(1.0),
+                "{c}"
+            );
+            assert!(
+                (s[c].std - var.sqrt()).abs() <= 1e-9 * var.sqrt(),
+                "{c}: {} vs {}",
+                s[c].std,
+                var.sqrt()
+            );
+            assert_eq!(s[c].min, v.iter().copied().reduce(f64::min));
+            assert_eq!(s[c].max, v.iter().copied().reduce(f64::max));
+        }
+        // Spread of x: uniform over a grid of 1000 steps of 1e-3, std about 0.2887.
+        assert!((s[0].std - 0.2887).abs() < 1e-3, "{}", s[0].std);
+        let empty = Stats::new(1).finish();
+        assert_eq!((empty[0].min, empty[0].rms, empty[0].count), (None, 0.0, 0));
+    }
+}
