@@ -2,17 +2,23 @@
 //! extension), and what is in them.
 //!
 //! Both work in the file's own units: `convert` keeps names, units and values as written
-//! (unless `--si`), and `info` reports values in the units the file names.
+//! (unless `--si`), and `info` reports values in the units the file names. Both stream
+//! the file block by block, so memory does not grow with the record.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use serde::Serialize;
-use twr_core::{rms, Signals};
-use twr_formats::rpc3::{self, DataType, OverflowPolicy, Rpc3File, Rpc3WriteOptions};
+use twr_formats::atomic::{self, AtomicError};
+use twr_formats::csv::CsvWriter;
+use twr_formats::rpc3::{
+    self, DataType, OverflowPolicy, Rpc3Data, Rpc3Header, Rpc3WriteOptions, Rpc3Writer,
+};
+use twr_formats::stream::{Block, Stats, TimeHistoryReader, Units};
 use twr_formats::{kind_of, Kind};
 
+use crate::cmd_spectra::CHUNK;
 use crate::common::check_output;
 
 /// RPC III sample storage.
@@ -67,7 +73,7 @@ pub struct ConvertArgs {
 }
 
 /// Show what a time-history file holds: channels, units, sample rate, duration, and
-/// min/max/rms per channel in the file's units.
+/// min/max/mean/rms/std per channel in the file's units (one pass over the file).
 #[derive(Debug, Args)]
 pub struct InfoArgs {
     /// Time-history file (.csv, .rsp, .drv, .tim).
@@ -93,8 +99,13 @@ pub struct ChannelInfo {
     pub min: Option<f64>,
     /// Largest value, file units.
     pub max: Option<f64>,
+    /// Mean, file units (0 when there are no samples).
+    pub mean: f64,
     /// Root-mean-square, file units.
     pub rms: f64,
+    /// Standard deviation about the mean (population form: `rms^2 = mean^2 + std^2`),
+    /// file units.
+    pub std: f64,
     /// RPC III SCALE (units per count), for RPC III files.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub scale: Option<f64>,
@@ -118,136 +129,245 @@ pub struct FileInfo {
     pub channels: Vec<ChannelInfo>,
 }
 
-/// A file's contents in its own units, and its RPC III form when it is one.
-fn read_raw(path: &Path, fs: Option<f64>) -> Result<(Signals, Option<Rpc3File>)> {
+/// Opens a file for streaming in its own units (or SI with `si`); an RPC III file's
+/// rate is checked against `fs` when given.
+fn open_input(path: &Path, fs: Option<f64>, si: bool) -> Result<TimeHistoryReader> {
+    let units = if si { Units::Si } else { Units::AsWritten };
     match kind_of(path)? {
-        Kind::Csv => {
-            let s = twr_formats::csv::read_csv(path, fs)?;
-            Ok((s, None))
-        }
+        Kind::Csv => Ok(TimeHistoryReader::open(path, fs, units)?),
         Kind::Rpc3 => {
-            let f = rpc3::read_rpc3(path)?;
-            let s = f.to_signals()?;
-            if let Some(given) = fs {
-                if !(given.is_finite() && given > 0.0) || ((s.fs() - given) / given).abs() > 1e-6 {
-                    bail!(
-                        "{}: the file's sample rate is {} Hz (DELTA_T = {} s) but --fs says {given} Hz",
-                        path.display(),
-                        s.fs(),
-                        f.delta_t
-                    );
-                }
+            let r = TimeHistoryReader::open(path, None, units)?;
+            if let (Some(given), Some(h)) = (fs, r.rpc3_header()) {
+                check_rpc3_rate(path, h, given)?;
             }
-            Ok((s, Some(f)))
+            Ok(r)
         }
     }
 }
 
-/// `twr convert IN OUT`.
+fn check_rpc3_rate(path: &Path, h: &Rpc3Header, given: f64) -> Result<()> {
+    let fs = h.sample_rate();
+    if !(given.is_finite() && given > 0.0) || ((fs - given) / given).abs() > 1e-6 {
+        bail!(
+            "{}: the file's sample rate is {} Hz (DELTA_T = {} s) but --fs says {given} Hz",
+            path.display(),
+            fs,
+            h.delta_t
+        );
+    }
+    Ok(())
+}
+
+/// Writes `path` atomically through `fill` (a temporary file renamed into place only
+/// when `fill` succeeds).
+fn write_output(
+    path: &Path,
+    fill: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<()>,
+) -> Result<()> {
+    atomic::write_atomic_file(path, fill).map_err(|e| match e {
+        AtomicError::Fill(e) => e,
+        AtomicError::Io(e) => anyhow::anyhow!("cannot write {}: {e}", path.display()),
+    })
+}
+
+/// `twr convert IN OUT`, block by block: memory does not grow with the record.
 pub fn convert(args: &ConvertArgs) -> Result<()> {
     let out_kind = kind_of(&args.output)?;
     kind_of(&args.input)?;
     check_output(&args.output, args.force)?;
-    let (mut s, rpc_in) = read_raw(&args.input, args.fs)?;
-    if args.si {
-        s = twr_formats::units::to_si(s)
-            .map_err(|m| anyhow::anyhow!("{}: {m}", args.input.display()))?;
-    }
     match out_kind {
         Kind::Csv => {
-            twr_formats::csv::write_csv(&args.output, &s)?;
+            let mut r = open_input(&args.input, args.fs, args.si)?;
+            let h = r.header().clone();
+            write_output(&args.output, |w| {
+                let io = |e| anyhow::anyhow!("cannot write {}: {e}", args.output.display());
+                let mut cw = CsvWriter::new(w, &h.names, &h.units, h.fs).map_err(io)?;
+                let mut b = Block::new();
+                while r.read_block(CHUNK, &mut b)? > 0 {
+                    cw.write_block(&b.channels()).map_err(io)?;
+                }
+                Ok(())
+            })?;
             println!(
                 "wrote {}: {} channels, {} samples at {} Hz (CSV)",
                 args.output.display(),
-                s.n_channels(),
-                s.len(),
-                s.fs()
+                h.n_channels(),
+                r.position(),
+                h.fs
             );
         }
         Kind::Rpc3 => {
-            let file = rpc3_output(args, &s, rpc_in)?;
-            for (c, &n) in file.clipped.iter().enumerate() {
+            let (header, len, clipped) = convert_to_rpc3(args)?;
+            for (c, &n) in clipped.iter().enumerate() {
                 if n > 0 {
                     tracing::warn!(
-                        "clipped {n} of {} samples of channel '{}' to the RPC III range",
-                        file.len(),
-                        file.channels[c].name
+                        "clipped {n} of {len} samples of channel '{}' to the RPC III range",
+                        header.channels[c].name
                     );
                 }
             }
-            rpc3::write_rpc3(&args.output, &file)?;
             println!(
                 "wrote {}: {} channels, {} samples at {} Hz (RPC III {})",
                 args.output.display(),
-                file.n_channels(),
-                file.len(),
-                file.sample_rate(),
-                file.data_type().keyword()
+                header.channels.len(),
+                len,
+                header.sample_rate(),
+                header.data_type.keyword()
             );
         }
     }
     Ok(())
 }
 
-/// The RPC III file to write: an RPC III input re-encoded with its header when nothing
-/// asks to change its values, otherwise a new file (keeping the input's other header
-/// entries when the values are unchanged).
-fn rpc3_output(args: &ConvertArgs, s: &Signals, rpc_in: Option<Rpc3File>) -> Result<Rpc3File> {
+/// Writes the RPC III output: an RPC III input whose values nothing asks to change is
+/// copied with its header and stored samples as they are; otherwise a new file (keeping
+/// the input's other header entries when the values are unchanged) of the values,
+/// stored as 16-bit counts at a per-channel scale found in a first pass (each channel's
+/// largest |value| at 32752 counts) or as 32-bit floats. Returns the header written,
+/// the samples per channel and the clipped counts.
+fn convert_to_rpc3(args: &ConvertArgs) -> Result<(Rpc3Header, usize, Vec<usize>)> {
     let wanted = args.data_type.map(DataType::from);
-    if let Some(f) = &rpc_in {
-        if !args.si && wanted.is_none_or(|d| d == f.data_type()) {
-            return Ok(f.clone());
+    let rpc_in = kind_of(&args.input)? == Kind::Rpc3;
+    if rpc_in && !args.si {
+        let mut rd = rpc3::open_rpc3(&args.input)?;
+        if let Some(given) = args.fs {
+            check_rpc3_rate(&args.input, rd.header(), given)?;
+        }
+        let header = rd.header().clone();
+        if wanted.is_none_or(|d| d == header.data_type) {
+            let mut len = 0;
+            write_output(&args.output, |f| {
+                let mut w = Rpc3Writer::new(f, &header, &args.output)?;
+                let mut g = match header.data_type {
+                    DataType::ShortInteger => {
+                        Rpc3Data::Short(vec![Vec::new(); header.channels.len()])
+                    }
+                    DataType::FloatingPoint => {
+                        Rpc3Data::Float(vec![Vec::new(); header.channels.len()])
+                    }
+                };
+                loop {
+                    match &mut g {
+                        Rpc3Data::Short(d) => d.iter_mut().for_each(Vec::clear),
+                        Rpc3Data::Float(d) => d.iter_mut().for_each(Vec::clear),
+                    }
+                    if !rd.append_group(&mut g)? {
+                        break;
+                    }
+                    w.write_raw(&g)?;
+                }
+                len = w.len();
+                w.finish()?;
+                Ok(())
+            })?;
+            let n = header.channels.len();
+            return Ok((header, len, vec![0; n]));
         }
     }
-    let drive = args
-        .output
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("drv"));
-    let opts = Rpc3WriteOptions {
-        data_type: wanted.unwrap_or(DataType::ShortInteger),
-        overflow: if args.clip {
-            OverflowPolicy::Clip
-        } else {
-            OverflowPolicy::Refuse
-        },
-        time_type: if drive { "DRIVE" } else { "RESPONSE" }.to_string(),
-        ..Rpc3WriteOptions::default()
-    };
-    let mut file = Rpc3File::from_signals(s, &opts)
-        .with_context(|| format!("converting {}", args.input.display()))?;
-    if let (Some(f), false) = (rpc_in, args.si) {
-        file.extra = f.extra;
+    let data_type = wanted.unwrap_or(DataType::ShortInteger);
+    let open = || open_input(&args.input, args.fs, args.si);
+    let mut r = open()?;
+    let h = r.header().clone();
+    let n = h.n_channels();
+    if n == 0 {
+        bail!("{}: the record has no channels", args.input.display());
     }
-    Ok(file)
+    let scales = match data_type {
+        DataType::FloatingPoint => vec![1.0; n],
+        DataType::ShortInteger => {
+            // First pass: each channel's peak; then read again from the start.
+            let mut peaks = vec![0.0; n];
+            let mut b = Block::new();
+            while r.read_block(CHUNK, &mut b)? > 0 {
+                for (c, p) in peaks.iter_mut().enumerate() {
+                    *p = rpc3::peak_from(b.channel(c), *p);
+                }
+            }
+            r = open()?;
+            peaks.into_iter().map(rpc3::auto_scale).collect()
+        }
+    };
+    let extra = match (r.rpc3_header(), args.si) {
+        (Some(rh), false) => rh.extra.clone(),
+        _ => {
+            let drive = args
+                .output
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("drv"));
+            rpc3::default_extra(if drive { "DRIVE" } else { "RESPONSE" })
+        }
+    };
+    let defaults = Rpc3WriteOptions::default();
+    let header = Rpc3Header {
+        source: String::new(),
+        data_type,
+        delta_t: 1.0 / h.fs,
+        pts_per_frame: defaults.pts_per_frame,
+        pts_per_group: defaults.pts_per_group,
+        int_full_scale: (data_type == DataType::ShortInteger)
+            .then_some(rpc3::DEFAULT_INT_FULL_SCALE),
+        channels: (0..n)
+            .map(|c| rpc3::channel_entry(&h.names[c], &h.units[c], scales[c]))
+            .collect(),
+        extra,
+        len: 0,
+    };
+    let policy = if args.clip {
+        OverflowPolicy::Clip
+    } else {
+        OverflowPolicy::Refuse
+    };
+    let (mut len, mut clipped) = (0, Vec::new());
+    write_output(&args.output, |f| {
+        let mut w = Rpc3Writer::new(f, &header, &args.output)?;
+        let mut b = Block::new();
+        while r.read_block(CHUNK, &mut b)? > 0 {
+            w.write_values(&b.channels(), policy)
+                .with_context(|| format!("converting {}", args.input.display()))?;
+        }
+        (len, clipped) = (w.len(), w.clipped().to_vec());
+        w.finish()?;
+        Ok(())
+    })?;
+    Ok((header, len, clipped))
 }
 
-/// Summary of a file (values in its own units).
+/// Summary of a file (values in its own units), in one pass over it.
 pub fn file_info(path: &Path, fs: Option<f64>) -> Result<FileInfo> {
-    let (s, rpc) = read_raw(path, fs)?;
-    let channels = (0..s.n_channels())
-        .map(|c| {
-            let x = s.channel(c);
-            ChannelInfo {
-                index: c + 1,
-                name: s.names()[c].clone(),
-                unit: s.units()[c].clone(),
-                min: x.iter().copied().reduce(f64::min),
-                max: x.iter().copied().reduce(f64::max),
-                rms: rms(x),
-                scale: rpc
-                    .as_ref()
-                    .filter(|f| f.data_type() == DataType::ShortInteger)
-                    .map(|f| f.channels[c].scale),
-            }
+    let mut r = open_input(path, fs, false)?;
+    let h = r.header().clone();
+    let mut stats = Stats::new(h.n_channels());
+    let mut b = Block::new();
+    while r.read_block(CHUNK, &mut b)? > 0 {
+        stats.add(&b.channels());
+    }
+    let rpc = r.rpc3_header();
+    let channels = stats
+        .finish()
+        .into_iter()
+        .enumerate()
+        .map(|(c, st)| ChannelInfo {
+            index: c + 1,
+            name: h.names[c].clone(),
+            unit: h.units[c].clone(),
+            min: st.min,
+            max: st.max,
+            mean: st.mean,
+            rms: st.rms,
+            std: st.std,
+            scale: rpc
+                .filter(|f| f.data_type == DataType::ShortInteger)
+                .map(|f| f.channels[c].scale),
         })
         .collect();
+    let samples = r.position();
     Ok(FileInfo {
         file: path.display().to_string(),
         format: if rpc.is_some() { "rpc3" } else { "csv" },
-        data_type: rpc.as_ref().map(|f| f.data_type().keyword()),
-        fs_hz: s.fs(),
-        samples: s.len(),
-        duration_s: s.duration(),
+        data_type: rpc.map(|f| f.data_type.keyword()),
+        fs_hz: h.fs,
+        samples,
+        duration_s: samples as f64 / h.fs,
         channels,
     })
 }
@@ -304,25 +424,29 @@ pub fn info_table(i: &FileInfo) -> String {
         .max(4);
     let has_scale = i.channels.iter().any(|c| c.scale.is_some());
     out.push_str(&format!(
-        "{:>3}  {:<w$}  {:<wu$}  {:>13}  {:>13}  {:>13}{}\n",
+        "{:>3}  {:<w$}  {:<wu$}  {:>13}  {:>13}  {:>13}  {:>13}  {:>13}{}\n",
         "#",
         "name",
         "unit",
         "min",
         "max",
+        "mean",
         "rms",
+        "std",
         if has_scale { "          scale" } else { "" }
     ));
     let opt = |x: Option<f64>| x.map(num).unwrap_or_else(|| "-".into());
     for c in &i.channels {
         out.push_str(&format!(
-            "{:>3}  {:<w$}  {:<wu$}  {:>13}  {:>13}  {:>13}{}\n",
+            "{:>3}  {:<w$}  {:<wu$}  {:>13}  {:>13}  {:>13}  {:>13}  {:>13}{}\n",
             c.index,
             c.name,
             c.unit,
             opt(c.min),
             opt(c.max),
+            num(c.mean),
             num(c.rms),
+            num(c.std),
             c.scale.map(|s| format!("  {s:>13.6e}")).unwrap_or_default()
         ));
     }

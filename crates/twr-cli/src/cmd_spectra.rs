@@ -1,11 +1,30 @@
 //! `twr frf`, `twr psd`: the spectral analysis commands on time-history files.
+//!
+//! Both stream their files block by block ([`TimeHistoryReader`]) into the Welch
+//! accumulators of `twr_core::spectra`, so memory does not grow with the record, and the
+//! results are bit for bit those of the whole record in memory.
 
-use crate::common::{check_output, read_file as read, select as pick, write_json, WelchArgs};
+use crate::common::{check_output, split_names, write_json, WelchArgs};
 use anyhow::{Context, Result};
 use serde::Serialize;
 use std::path::PathBuf;
-use twr_core::frf::{estimate_frf, Estimator};
-use twr_core::spectra::psd_matrix;
+use twr_core::frf::{frf_from_spectra, Estimator};
+use twr_core::spectra::{CrossSpectraStream, PsdStream, SpectraError};
+use twr_formats::stream::{Block, Stats, StreamHeader, TimeHistoryReader, Units};
+
+/// Samples per channel read at a time (64 s at 1024 Hz: 24 channels take 12.6 MB).
+pub const CHUNK: usize = 1 << 16;
+
+/// Indices of the channels named in the comma-separated `names` (all when `None`);
+/// `what` names the option in errors.
+fn pick(h: &StreamHeader, names: &Option<String>, what: &str) -> Result<Vec<usize>> {
+    let list = names.as_deref().map(split_names);
+    let refs: Option<Vec<&str>> = list
+        .as_ref()
+        .map(|l| l.iter().map(String::as_str).collect());
+    h.indices(refs.as_deref())
+        .with_context(|| format!("--{what}"))
+}
 
 /// Estimate the FRF matrix and coherences from a drive and its response.
 #[derive(Debug, clap::Args)]
@@ -64,15 +83,60 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
         .estimator
         .parse()
         .map_err(|e| anyhow::anyhow!("--estimator: {e}"))?;
-    let drive = pick(read(&args.drive, args.fs)?, &args.inputs, "inputs")?;
-    let response = pick(read(&args.response, args.fs)?, &args.outputs, "outputs")?;
-    let frf = estimate_frf(&drive, &response, &cfg, est).with_context(|| {
+    let mut drive = TimeHistoryReader::open(&args.drive, args.fs, Units::Si)?;
+    let mut response = TimeHistoryReader::open(&args.response, args.fs, Units::Si)?;
+    let (dh, rh) = (drive.header().clone(), response.header().clone());
+    let di = pick(&dh, &args.inputs, "inputs")?;
+    let ri = pick(&rh, &args.outputs, "outputs")?;
+    let what = || {
         format!(
             "FRF of {} to {}",
             args.response.display(),
             args.drive.display()
         )
-    })?;
+    };
+    if dh.fs != rh.fs {
+        return Err(SpectraError::SampleRateMismatch {
+            drive: dh.fs,
+            response: rh.fs,
+        })
+        .with_context(what);
+    }
+    let mismatch = |d: usize, r: usize| {
+        Err(SpectraError::LengthMismatch {
+            drive: d,
+            response: r,
+        })
+        .with_context(what)
+    };
+    if let (Some(d), Some(r)) = (dh.len, rh.len) {
+        if d != r {
+            return mismatch(d, r);
+        }
+    }
+    let mut acc = CrossSpectraStream::new(di.len(), ri.len(), dh.fs, &cfg, est.syy_mode())
+        .with_context(what)?;
+    let (mut bd, mut br) = (Block::new(), Block::new());
+    loop {
+        let a = drive.read_block(CHUNK, &mut bd)?;
+        let b = response.read_block(CHUNK, &mut br)?;
+        if a != b {
+            // One record ends first (CSV files say their length only at their end).
+            let d = drive.position() + count_rest(&mut drive)?;
+            let r = response.position() + count_rest(&mut response)?;
+            return mismatch(d, r);
+        }
+        if a == 0 {
+            break;
+        }
+        acc.push(&bd.select(&di), &br.select(&ri))
+            .with_context(what)?;
+    }
+    let cs = acc.finish().with_context(what)?;
+    let names = |h: &StreamHeader, idx: &[usize]| -> Vec<String> {
+        idx.iter().map(|&i| h.names[i].clone()).collect()
+    };
+    let frf = frf_from_spectra(&cs, est, names(&dh, &di), names(&rh, &ri)).with_context(what)?;
     let per = |part: fn(&num_complex::Complex64) -> f64| -> Vec<Vec<Vec<f64>>> {
         (0..frf.n_out())
             .map(|o| {
@@ -148,16 +212,38 @@ struct PsdJson<'a> {
     values: Vec<Vec<f64>>,
 }
 
+/// Reads the rest of a stream, counting its samples.
+fn count_rest(r: &mut TimeHistoryReader) -> Result<usize> {
+    let mut b = Block::new();
+    let mut n = 0;
+    loop {
+        let k = r.read_block(CHUNK, &mut b)?;
+        if k == 0 {
+            return Ok(n);
+        }
+        n += k;
+    }
+}
+
 pub fn psd(args: &PsdArgs) -> Result<()> {
     if let Some(out) = &args.out {
         check_output(out, args.force)?;
     }
     let cfg = args.welch.config()?;
-    let s = read(&args.file, args.fs)?;
-    let chans: Vec<&[f64]> = s.data().iter().map(Vec::as_slice).collect();
-    let (freq, psds) = psd_matrix(&chans, s.fs(), &cfg)
-        .with_context(|| format!("PSD of {}", args.file.display()))?;
-    let df = s.fs() / cfg.block as f64;
+    let mut r = TimeHistoryReader::open(&args.file, args.fs, Units::Si)?;
+    let h = r.header().clone();
+    let what = || format!("PSD of {}", args.file.display());
+    let mut acc = PsdStream::new(h.n_channels(), h.fs, &cfg).with_context(what)?;
+    let mut stats = Stats::new(h.n_channels());
+    let mut b = Block::new();
+    while r.read_block(CHUNK, &mut b)? > 0 {
+        let c = b.channels();
+        acc.push(&c).with_context(what)?;
+        stats.add(&c);
+    }
+    let (freq, psds) = acc.finish().with_context(what)?;
+    let stats = stats.finish();
+    let df = h.fs / cfg.block as f64;
     println!(
         "{:<16} {:>14} {:>14} {:>12}",
         "channel", "rms", "rms from PSD", "peak at Hz"
@@ -170,8 +256,8 @@ pub fn psd(args: &PsdArgs) -> Result<()> {
             .fold((0, 0.0), |m, (k, v)| if *v > m.1 { (k, *v) } else { m });
         println!(
             "{:<16} {:>14.6e} {:>14.6e} {:>12.3}",
-            s.names()[c],
-            twr_core::rms(s.channel(c)),
+            h.names[c],
+            stats[c].rms,
             ms.sqrt(),
             freq[peak.0]
         );
@@ -188,8 +274,8 @@ pub fn psd(args: &PsdArgs) -> Result<()> {
         } else {
             ("psd", psds, "^2/Hz")
         };
-        let units = s
-            .units()
+        let units = h
+            .units
             .iter()
             .map(|u| {
                 if u.is_empty() {
@@ -203,7 +289,7 @@ pub fn psd(args: &PsdArgs) -> Result<()> {
             out,
             &PsdJson {
                 freq_hz: &freq,
-                channels: s.names(),
+                channels: &h.names,
                 units,
                 kind,
                 window: cfg.window.name(),

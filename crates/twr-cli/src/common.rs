@@ -96,20 +96,3 @@ pub fn split_names(s: &str) -> Vec<String> {
 pub fn read_file(path: &Path, fs: Option<f64>) -> Result<twr_core::Signals> {
     Ok(twr_formats::read_signals(path, fs)?)
 }
-
-/// The channels of `s` named in the comma-separated `names` (all of them when `None`);
-/// `what` names the option in errors.
-pub fn select(
-    s: twr_core::Signals,
-    names: &Option<String>,
-    what: &str,
-) -> Result<twr_core::Signals> {
-    match names {
-        None => Ok(s),
-        Some(list) => {
-            let names = split_names(list);
-            let refs: Vec<&str> = names.iter().map(String::as_str).collect();
-            s.select(&refs).with_context(|| format!("--{what}"))
-        }
-    }
-}

@@ -15,7 +15,9 @@ use std::str::FromStr;
 
 use num_complex::Complex64;
 use serde_json::Value;
-use twr_core::spectra::{cross_spectra, psd_matrix, Detrend, WelchConfig};
+use twr_core::spectra::{
+    cross_spectra, psd_matrix, CrossSpectraStream, Detrend, PsdStream, SyyMode, WelchConfig,
+};
 use twr_core::window::Window;
 
 const TOL: f64 = 1e-9;
@@ -160,4 +162,68 @@ fn welch_csd_and_coherence_match_scipy() {
         "worst norm-relative error against scipy: {:e} ({})",
         worst.0, worst.1
     );
+}
+
+/// The fixture's data fed in chunks of 37 samples (segments straddle every chunk
+/// boundary): scipy's values to the same tolerance, and the in-memory result bit for bit.
+#[test]
+fn streamed_welch_matches_scipy_and_the_in_memory_result() {
+    let fx = fixture();
+    let fs = fx["fs"].as_f64().unwrap();
+    let x: Vec<Vec<f64>> = fx["x"].as_array().unwrap().iter().map(floats).collect();
+    let refs: Vec<&[f64]> = x.iter().map(Vec::as_slice).collect();
+    let len = refs[0].len();
+    let mut worst = 0.0f64;
+    for case in fx["cases"].as_array().unwrap() {
+        let block = case["block"].as_u64().unwrap() as usize;
+        let noverlap = case["noverlap"].as_u64().unwrap() as usize;
+        let cfg = WelchConfig {
+            block,
+            overlap: noverlap as f64 / block as f64,
+            window: Window::from_str(case["window"].as_str().unwrap()).unwrap(),
+            detrend: match case["detrend"].as_str().unwrap() {
+                "mean" => Detrend::Mean,
+                _ => Detrend::None,
+            },
+        };
+        let mut st = CrossSpectraStream::new(3, 3, fs, &cfg, SyyMode::Full).unwrap();
+        let mut ps = PsdStream::new(3, fs, &cfg).unwrap();
+        for start in (0..len).step_by(37) {
+            let c: Vec<&[f64]> = refs
+                .iter()
+                .map(|ch| &ch[start..(start + 37).min(len)])
+                .collect();
+            st.push(&c, &c).unwrap();
+            ps.push(&c).unwrap();
+        }
+        let cs = st.finish().unwrap();
+        let whole = cross_spectra(&refs, &refs, fs, &cfg).unwrap();
+        // No NaN in full mode: equality of every f64 is equality of the bits here.
+        assert!(cs == whole, "{cfg:?}: stream differs from memory");
+        let (_, p) = ps.finish().unwrap();
+        let (_, pw) = psd_matrix(&refs, fs, &cfg).unwrap();
+        assert!(p == pw, "{cfg:?}: PSD stream differs from memory");
+        for c in case["csd"].as_array().unwrap() {
+            let (i, j) = (
+                c["i"].as_u64().unwrap() as usize,
+                c["j"].as_u64().unwrap() as usize,
+            );
+            let want: Vec<Complex64> = floats(&c["re"])
+                .into_iter()
+                .zip(floats(&c["im"]))
+                .map(|(r, m)| Complex64::new(r, m))
+                .collect();
+            let got: Vec<Complex64> = (0..cs.n_lines()).map(|l| cs.sxy_at(i, j, l)).collect();
+            let e = norm_rel(&got, &want);
+            assert!(e < TOL, "{cfg:?} S_xy[{i}][{j}]: {e:e}");
+            worst = worst.max(e);
+        }
+        for w in case["welch"].as_array().unwrap() {
+            let i = w["i"].as_u64().unwrap() as usize;
+            let e = norm_rel(&real(&p[i]), &real(&floats(&w["psd"])));
+            assert!(e < TOL, "{cfg:?} welch[{i}]: {e:e}");
+            worst = worst.max(e);
+        }
+    }
+    eprintln!("streamed: worst norm-relative error against scipy {worst:e}");
 }
