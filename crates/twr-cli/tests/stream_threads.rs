@@ -38,7 +38,7 @@ fn records(len: usize) -> (Signals, Signals) {
         .map(|o| {
             (0..len)
                 .map(|t| {
-                    let d = if t >= o + 1 { x[1][t - o - 1] } else { 0.0 };
+                    let d = if t > o { x[1][t - o - 1] } else { 0.0 };
                     0.8 * x[0][t] - 0.3 * d + 0.05 * next()
                 })
                 .collect()
