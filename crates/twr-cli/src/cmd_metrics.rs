@@ -1,9 +1,13 @@
-//! `twr metrics`: error metrics of a response against its target, per channel.
+//! `twr metrics`: error metrics of a response against its target, per channel, and
+//! with `--damage` the pseudo-damage ratio per channel and Basquin slope.
 
 use crate::common::{check_output, parse_band, read_file as read, write_json};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
+use twr_core::durability::{channel_damage, ChannelDamage, DEFAULT_SLOPES};
+use twr_core::fftfilt::band_pass;
 use twr_core::metrics::{compare, MetricOptions};
+use twr_core::Signals;
 
 /// Error metrics of a response against its target, per channel.
 #[derive(Debug, clap::Args)]
@@ -27,6 +31,13 @@ pub struct MetricsArgs {
     /// Welch block length of the ASD error, samples.
     #[arg(long, default_value_t = 2048)]
     pub block: usize,
+    /// Also the rainflow pseudo-damage D = sum n S^m (S the cycle range) of target and
+    /// response and their ratio response/target, per channel and slope.
+    #[arg(long)]
+    pub damage: bool,
+    /// Basquin slope m of the damage (repeatable; default 3, 5 and 8 side by side).
+    #[arg(long = "slope", value_name = "M", requires = "damage")]
+    pub slopes: Vec<f64>,
     /// Also write the metrics as JSON.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -82,12 +93,79 @@ pub fn metrics(args: &MetricsArgs) -> Result<()> {
                 .map_or("-".to_string(), |d| format!("{d:.2}")),
         );
     }
+    let damage = if args.damage {
+        let slopes = if args.slopes.is_empty() {
+            DEFAULT_SLOPES.to_vec()
+        } else {
+            args.slopes.clone()
+        };
+        let d = damage_per_channel(&target, &response, &slopes, opts.band)?;
+        print_damage(&d);
+        Some(d)
+    } else {
+        None
+    };
     if let Some(p) = &args.json {
+        let mut channels = serde_json::to_value(&m)?;
+        if let (Some(d), Some(list)) = (&damage, channels.as_array_mut()) {
+            for (c, d) in list.iter_mut().zip(d) {
+                c["damage"] = serde_json::to_value(&d.slopes)?;
+            }
+        }
         write_json(
             p,
-            &serde_json::json!({ "channels": m, "band_hz": opts.band }),
+            &serde_json::json!({ "channels": channels, "band_hz": opts.band }),
         )?;
         println!("wrote {}", p.display());
     }
     Ok(())
+}
+
+/// Damage of every target channel against the response channel of the same name, on
+/// the same band-limited signals as the other metrics. `compare` has already checked
+/// that the channels exist and the records agree.
+fn damage_per_channel(
+    target: &Signals,
+    response: &Signals,
+    slopes: &[f64],
+    band: Option<(f64, f64)>,
+) -> Result<Vec<ChannelDamage>> {
+    let fs = target.fs();
+    let limit = |x: &[f64]| match band {
+        Some((lo, hi)) => band_pass(x, fs, lo, hi),
+        None => x.to_vec(),
+    };
+    target
+        .names()
+        .iter()
+        .enumerate()
+        .map(|(i, name)| {
+            let r = response
+                .index_of(name)
+                .with_context(|| format!("target channel '{name}' is not in the response"))?;
+            channel_damage(
+                name,
+                &limit(target.channel(i)),
+                &limit(response.channel(r)),
+                slopes,
+            )
+            .with_context(|| format!("damage of channel '{name}' (--slope)"))
+        })
+        .collect()
+}
+
+fn print_damage(d: &[ChannelDamage]) {
+    println!();
+    println!(
+        "{:<12} {:>6} {:>14} {:>14} {:>10}",
+        "channel", "slope", "D target", "D response", "ratio"
+    );
+    for c in d {
+        for s in &c.slopes {
+            println!(
+                "{:<12} {:>6} {:>14.4e} {:>14.4e} {:>10.4}",
+                c.channel, s.slope, s.damage_target, s.damage_response, s.damage_ratio
+            );
+        }
+    }
 }

@@ -2,6 +2,7 @@
 
 mod calib_figures;
 mod cmd_calib;
+mod cmd_durability;
 mod cmd_files;
 mod cmd_metrics;
 mod cmd_report;
@@ -69,6 +70,8 @@ enum Command {
     Psd(cmd_spectra::PsdArgs),
     /// Error metrics of a response against a target, per channel.
     Metrics(cmd_metrics::MetricsArgs),
+    /// Rainflow cycles (ASTM E1049-85) and pseudo-damage of every channel of a file.
+    Rainflow(cmd_durability::RainflowArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -123,6 +126,7 @@ fn main() -> ExitCode {
         Command::Frf(a) => cmd_spectra::frf(&a),
         Command::Psd(a) => cmd_spectra::psd(&a),
         Command::Metrics(a) => cmd_metrics::metrics(&a),
+        Command::Rainflow(a) => cmd_durability::rainflow_cmd(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
