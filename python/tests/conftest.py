@@ -11,15 +11,16 @@ NCODE = ROOT / "crates/twr-formats/tests/data/ncode_5ch.rsp"
 
 
 def twr_binary():
-    """The `twr` command-line binary to compare with: $TWR_BIN, else a build in the
-    repository's target directory, else one on PATH; None if there is none."""
+    """The `twr` command-line binary to compare with: $TWR_BIN, else the newest build
+    in the repository's target directory (a stale release build must not win over a
+    fresh debug one), else one on PATH; None if there is none."""
     env = os.environ.get("TWR_BIN")
     if env:
         return env
-    for sub in ("release", "debug"):
-        p = ROOT / "target" / sub / "twr"
-        if p.exists():
-            return str(p)
+    target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
+    builds = [p for p in (target / "release/twr", target / "debug/twr") if p.exists()]
+    if builds:
+        return str(max(builds, key=lambda p: p.stat().st_mtime))
     return shutil.which("twr")
 
 
