@@ -6,12 +6,18 @@
 //! requested rms and given a raised-cosine taper at both ends so a rig starts and stops
 //! smoothly. Each channel uses its own ChaCha stream of the same seed, so channels are
 //! independent and the result depends only on (seed, stream, length, spec).
+//!
+//! [`NoiseGenerator`] does the same with its FFT plans, spectral gains and buffers made
+//! once for a length, rate and shape, for callers that draw many records of one length
+//! (the virtual rig's flow noise, every play); [`noise`] is a generator used once.
 
-use crate::fftfilt::apply_gain;
 use crate::signals::{SignalError, Signals};
+use num_complex::Complex64;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
+use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
+use std::sync::Arc;
 
 /// Spectral shape of a random signal inside its band.
 #[derive(Debug, Clone, PartialEq)]
@@ -61,16 +67,117 @@ impl NoiseSpec {
 /// `spec.rms` (before tapering); the spectrum is exactly zero outside `[f_lo, f_hi]`
 /// before tapering.
 pub fn noise(len: usize, fs: f64, spec: &NoiseSpec, seed: u64, stream: u64) -> Vec<f64> {
-    if len == 0 {
-        return Vec::new();
+    NoiseGenerator::new(len, fs, spec).draw(seed, stream)
+}
+
+/// Seeded noise records of one length, rate and [`NoiseSpec`], with the FFT plans, the
+/// gain of every spectral line and the spectrum buffers made once: each draw costs the
+/// Gaussian samples, one forward and one inverse real FFT. Every draw is bit-identical
+/// to [`noise`] with the same arguments (a test checks it against the unplanned
+/// computation).
+#[derive(Clone)]
+pub struct NoiseGenerator {
+    len: usize,
+    spec: NoiseSpec,
+    taper: usize,
+    /// `G(k fs / len) / len` per line of the real FFT: the shape's amplitude inside the
+    /// band, zero outside, with the inverse FFT's normalisation.
+    gains: Vec<f64>,
+    fwd: Arc<dyn RealToComplex<f64>>,
+    inv: Arc<dyn ComplexToReal<f64>>,
+    spectrum: Vec<Complex64>,
+    scratch: Vec<Complex64>,
+}
+
+impl std::fmt::Debug for NoiseGenerator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("NoiseGenerator")
+            .field("len", &self.len)
+            .field("spec", &self.spec)
+            .finish_non_exhaustive()
     }
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    rng.set_stream(stream);
-    let mut x: Vec<f64> = (0..len).map(|_| StandardNormal.sample(&mut rng)).collect();
-    shape_in_frequency(&mut x, fs, spec);
-    scale_to_rms(&mut x, spec.rms);
-    apply_taper(&mut x, (spec.taper_s * fs).round() as usize);
-    x
+}
+
+impl NoiseGenerator {
+    /// A generator of `len`-sample records at `fs` Hz with the spectrum of `spec`
+    /// (its `rms` is the default level of [`NoiseGenerator::draw`]).
+    pub fn new(len: usize, fs: f64, spec: &NoiseSpec) -> NoiseGenerator {
+        let mut planner = RealFftPlanner::<f64>::new();
+        // a zero-length record draws nothing; plan a trivial length so the type holds
+        let fwd = planner.plan_fft_forward(len.max(1));
+        let inv = planner.plan_fft_inverse(len.max(1));
+        let df = fs / len as f64;
+        let scale = 1.0 / len as f64;
+        let lines = if len == 0 { 0 } else { len / 2 + 1 };
+        let gains = (0..lines)
+            .map(|k| line_gain(spec, k as f64 * df) * scale)
+            .collect();
+        let scratch_len = fwd.get_scratch_len().max(inv.get_scratch_len());
+        NoiseGenerator {
+            len,
+            spec: spec.clone(),
+            taper: (spec.taper_s * fs).round() as usize,
+            gains,
+            spectrum: fwd.make_output_vec(),
+            scratch: vec![Complex64::new(0.0, 0.0); scratch_len],
+            fwd,
+            inv,
+        }
+    }
+
+    /// Record length, samples.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True when the records are empty.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// One record from `stream` of `seed` at the spec's rms.
+    pub fn draw(&mut self, seed: u64, stream: u64) -> Vec<f64> {
+        let rms = self.spec.rms;
+        self.draw_with_rms(seed, stream, rms)
+    }
+
+    /// One record from `stream` of `seed` with the stationary part scaled to `rms` (in
+    /// the channel's unit) instead of the spec's.
+    pub fn draw_with_rms(&mut self, seed: u64, stream: u64, rms: f64) -> Vec<f64> {
+        if self.len == 0 {
+            return Vec::new();
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(stream);
+        let mut x: Vec<f64> = (0..self.len)
+            .map(|_| StandardNormal.sample(&mut rng))
+            .collect();
+        self.shape(&mut x);
+        scale_to_rms(&mut x, rms);
+        apply_taper(&mut x, self.taper);
+        x
+    }
+
+    /// Multiplies the record's spectrum by the line gains (the operations, in order, of
+    /// `fftfilt::apply_gain`, so the result is the same to the bit).
+    fn shape(&mut self, x: &mut [f64]) {
+        self.fwd
+            .process_with_scratch(x, &mut self.spectrum, &mut self.scratch)
+            .expect("buffer sizes come from the plan");
+        for (c, g) in self.spectrum.iter_mut().zip(&self.gains) {
+            *c *= *g;
+        }
+        // The inverse real FFT requires real DC and (for even n) Nyquist bins.
+        self.spectrum[0].im = 0.0;
+        if self.len.is_multiple_of(2) {
+            if let Some(last) = self.spectrum.last_mut() {
+                last.im = 0.0;
+            }
+        }
+        self.inv
+            .process_with_scratch(&mut self.spectrum, x, &mut self.scratch)
+            .expect("buffer sizes come from the plan");
+    }
 }
 
 /// Mutually uncorrelated random channels (one spec per channel), channel `i` drawn
@@ -96,16 +203,14 @@ pub fn uncorrelated(
     Signals::new(fs, names, units, data)
 }
 
-/// Multiplies the record's spectrum by the amplitude shape (sqrt of the PSD shape)
-/// inside the band and zero outside it.
-fn shape_in_frequency(x: &mut [f64], fs: f64, spec: &NoiseSpec) {
-    apply_gain(x, fs, |f| {
-        if f >= spec.f_lo && f <= spec.f_hi && f > 0.0 {
-            psd_shape(&spec.shape, f).sqrt()
-        } else {
-            0.0
-        }
-    });
+/// Amplitude gain of the spectral line at `f` Hz: the square root of the PSD shape
+/// inside the band, zero outside it (and at DC).
+fn line_gain(spec: &NoiseSpec, f: f64) -> f64 {
+    if f >= spec.f_lo && f <= spec.f_hi && f > 0.0 {
+        psd_shape(&spec.shape, f).sqrt()
+    } else {
+        0.0
+    }
 }
 
 /// Relative PSD of a shape at frequency `f` > 0.
@@ -170,9 +275,55 @@ pub fn apply_taper(x: &mut [f64], n: usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fftfilt::apply_gain;
     use crate::signals::rms;
-    use num_complex::Complex64;
-    use realfft::RealFftPlanner;
+
+    /// The unplanned computation `noise` did before [`NoiseGenerator`]: draws, then
+    /// `fftfilt::apply_gain` with the line gain as a closure, rms scaling and taper.
+    fn noise_unplanned(len: usize, fs: f64, spec: &NoiseSpec, seed: u64, stream: u64) -> Vec<f64> {
+        if len == 0 {
+            return Vec::new();
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(stream);
+        let mut x: Vec<f64> = (0..len).map(|_| StandardNormal.sample(&mut rng)).collect();
+        apply_gain(&mut x, fs, |f| line_gain(spec, f));
+        scale_to_rms(&mut x, spec.rms);
+        apply_taper(&mut x, (spec.taper_s * fs).round() as usize);
+        x
+    }
+
+    #[test]
+    fn planned_generator_draws_the_unplanned_bits() {
+        let asd = Shape::Asd(vec![(0.05, 1e-3), (3.0, 1.0), (400.0, 1.0), (5000.0, 1e-9)]);
+        let specs = [
+            NoiseSpec::white(1.0, 200.0, 1.0),
+            untapered(Shape::Pink, 3.0, 300.0, 2e-3),
+            untapered(asd, 0.05, 5000.0, 2.6e-6),
+        ];
+        // even, odd and 5-smooth lengths, several draws from one generator
+        for (spec, len, fs) in [
+            (&specs[0], 4096, 1024.0),
+            (&specs[1], 3001, 1000.0),
+            (&specs[2], 60_000, 10_000.0),
+            (&specs[2], 1, 10_000.0),
+        ] {
+            let mut g = NoiseGenerator::new(len, fs, spec);
+            for stream in [0, 1, 7, 501] {
+                let a = g.draw(42, stream);
+                let b = noise_unplanned(len, fs, spec, 42, stream);
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&a), bits(&b), "len {len}, stream {stream}");
+            }
+            let scaled = g.draw_with_rms(3, 2, 5.0);
+            let spec5 = NoiseSpec {
+                rms: 5.0,
+                ..spec.clone()
+            };
+            assert_eq!(scaled, noise_unplanned(len, fs, &spec5, 3, 2));
+        }
+        assert!(NoiseGenerator::new(0, 1.0, &specs[0]).draw(1, 1).is_empty());
+    }
 
     fn spectrum(x: &[f64]) -> Vec<Complex64> {
         let mut planner = RealFftPlanner::<f64>::new();

@@ -3,7 +3,7 @@
 //! serialisable results.
 
 use crate::model;
-use crate::params::RigParams;
+use crate::params::{Physics, RigParamError, RigParams};
 use crate::sim::VirtualRig;
 use nalgebra::DMatrix;
 use num_complex::Complex64;
@@ -71,13 +71,23 @@ pub struct Derived {
     pub controller_rate_hz: f64,
     /// Plant step, s.
     pub plant_step_s: f64,
-    /// "zoh" (exact discretisation) or "rk4".
+    /// How a play integrates the plant: "zoh" (exact discretisation, linear plant),
+    /// "zoh-flow-correction" (exact ZOH of the linear part with the nonlinear flow
+    /// correction as a held input) or "rk4".
     pub integrator: String,
+    /// Where the spool stops when `spool_saturation` is on, m (`null` when it is off).
+    pub spool_stop_m: Option<f64>,
 }
 
 /// Everything `twr rig info` prints.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RigInfo {
+    /// The physics bundle the rig was built with (`linear` or `lab`; its parts are in
+    /// `params` and may have been overridden one by one).
+    pub physics: Physics,
+    /// True when a nonlinearity is on (orifice law, flow limit or spool saturation):
+    /// the poles below are then those of the linearised rig.
+    pub nonlinear: bool,
     /// The parameters.
     pub params: RigParams,
     /// Derived quantities.
@@ -118,15 +128,14 @@ pub fn rig_info(p: &RigParams) -> RigInfo {
         dither_amplitude_v: p.dither_amplitude_v(),
         controller_rate_hz: p.controller_rate_hz,
         plant_step_s: p.plant_dt(),
-        integrator: if p.is_nonlinear() || p.integrator == crate::params::Integrator::Rk4 {
-            "rk4".into()
-        } else {
-            "zoh".into()
-        },
+        integrator: p.integration_method().into(),
+        spool_stop_m: p.spool_saturation.then(|| p.spool_stop_m()),
     };
     let poles = closed_loop_poles(p);
     let spectral_radius = poles.iter().map(|q| q.z_abs).fold(0.0, f64::max);
     RigInfo {
+        physics: p.physics,
+        nonlinear: p.is_nonlinear(),
         params: p.clone(),
         derived,
         oil_column_modes: oil_column_modes(p),
@@ -276,6 +285,57 @@ pub fn closed_loop_poles(p: &RigParams) -> Vec<Pole> {
     // maps to s = -inf, which JSON cannot carry)
     poles.retain(|q| q.z_abs > 0.0);
     poles
+}
+
+/// The check behind [`RigParams::check_closed_loop_stable`]: the pole of largest |z|
+/// of the linear closed loop, refused when |z| >= 1 - 1e-12 (the same bound as
+/// [`RigInfo::stable`]), with the modal loop whose sensed coordinate its mode moves
+/// most.
+pub(crate) fn check_closed_loop(p: &RigParams) -> Result<(), RigParamError> {
+    let m = model::closed_loop_matrix(p);
+    let eig = balance(m.clone()).complex_eigenvalues();
+    let Some(&z) = eig.iter().max_by(|a, b| a.norm().total_cmp(&b.norm())) else {
+        return Ok(());
+    };
+    if z.norm() < 1.0 - 1e-12 {
+        return Ok(());
+    }
+    // the mode's share in the sensed modal coordinates Z_s = cz.x and P_s = cp.x (both
+    // in m, so comparable whatever the scaling of the other states)
+    let v = eigenvector(&m, z);
+    let (cz, cp) = model::sensed_modal_rows(p);
+    let proj = |row: &[f64; model::NX]| -> f64 {
+        row.iter()
+            .zip(&v)
+            .map(|(c, vi)| vi * *c)
+            .sum::<Complex64>()
+            .norm()
+    };
+    let (loop_name, g, key) = if proj(&cz) >= proj(&cp) {
+        ("Z", &p.pid_z, "pid_z")
+    } else {
+        ("pitch", &p.pid_pitch, "pid_pitch")
+    };
+    let tc = p.controller_dt();
+    let s = if z.norm() > 0.0 {
+        z.ln() / tc
+    } else {
+        Complex64::new(0.0, 0.0)
+    };
+    Err(RigParamError::ClosedLoopUnstable {
+        source_name: "rig parameters".into(),
+        loop_name: loop_name.into(),
+        z_re: z.re,
+        z_im: z.im,
+        magnitude: z.norm(),
+        s_re: s.re,
+        freq_hz: s.norm() / (2.0 * PI),
+        controller_rate_hz: p.controller_rate_hz,
+        gains: format!(
+            "{key}.kp = {} V/m, {key}.ki = {} V/(m s), {key}.kd = {} V s/m",
+            g.kp, g.ki, g.kd
+        ),
+    })
 }
 
 /// Which modal loop a square-wave test excites.

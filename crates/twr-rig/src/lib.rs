@@ -25,8 +25,8 @@ pub use analysis::{
     ModalLoop, Mode, Pole, RigInfo, SquareWaveOptions, SquareWaveReport,
 };
 pub use params::{
-    cleanliness_code6, ControllerSettings, Integrator, Observes, PidGains, RigParamError,
-    RigParams, DEFAULT_HYDRAULIC_NOISE, PRESETS,
+    cleanliness_code6, ControllerSettings, Integrator, Observes, Physics, PidGains, RigParamError,
+    RigParams, DEFAULT_HYDRAULIC_NOISE, LAB_PAYLOAD_KG, LAB_RATED_FLOW, PHYSICS_NAMES, PRESETS,
 };
 pub use sim::{
     VirtualRig, DRIVE_CHANNELS, NOBS, N_OBSERVED, OBSERVED_CHANNELS, OBSERVED_UNITS,

@@ -37,6 +37,33 @@ pub enum RigParamError {
         source_name: String,
         message: String,
     },
+    /// The linear closed loop (controller, delay, plant) has a pole on or outside the
+    /// unit circle: a play would diverge.
+    #[error(
+        "{source_name}: the closed loop is unstable: the {loop_name} loop has the pole \
+         z = {z_re:.6} {z_im:+.6}i at the {controller_rate_hz} Hz controller rate, |z| = \
+         {magnitude:.6} >= 1 (s = {s_re:+.1} 1/s, {freq_hz:.1} Hz): lower its gains ({gains}); \
+         `twr rig info` lists every pole"
+    )]
+    ClosedLoopUnstable {
+        source_name: String,
+        /// `Z` or `pitch`: the modal loop the unstable pole's mode moves most.
+        loop_name: String,
+        /// The pole z, real part.
+        z_re: f64,
+        /// The pole z, imaginary part.
+        z_im: f64,
+        /// |z|.
+        magnitude: f64,
+        /// Re(ln(z) / T), 1/s (positive: growth rate).
+        s_re: f64,
+        /// |ln(z) / T| / (2 pi), Hz.
+        freq_hz: f64,
+        /// Controller rate, Hz.
+        controller_rate_hz: f64,
+        /// The loop's PID gains, as `pid_z.kp = ..., ki = ..., kd = ...`.
+        gains: String,
+    },
 }
 
 impl RigParamError {
@@ -54,6 +81,27 @@ impl RigParamError {
                 source_name: source.to_string(),
                 name,
                 allowed,
+            },
+            RigParamError::ClosedLoopUnstable {
+                loop_name,
+                z_re,
+                z_im,
+                magnitude,
+                s_re,
+                freq_hz,
+                controller_rate_hz,
+                gains,
+                ..
+            } => RigParamError::ClosedLoopUnstable {
+                source_name: source.to_string(),
+                loop_name,
+                z_re,
+                z_im,
+                magnitude,
+                s_re,
+                freq_hz,
+                controller_rate_hz,
+                gains,
             },
             e => e,
         }
@@ -155,12 +203,66 @@ impl Observes {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Integrator {
-    /// Exact zero-order-hold discretisation (matrix exponential) when the plant is
-    /// linear; fixed-step RK4 when a nonlinearity is on.
+    /// Exact zero-order-hold discretisation (matrix exponential) at the controller
+    /// rate when the plant is linear; when a nonlinearity is on, the exact ZOH step of
+    /// the linear part at the plant step with the nonlinear flow correction (orifice
+    /// factor, flow limit, spool stop) entering as a held flow input per step.
     #[default]
     Auto,
     /// Always fixed-step RK4 (with `rk4_substeps` steps per plant step).
     Rk4,
+}
+
+/// Names accepted for [`Physics`], as a rig file writes them.
+pub const PHYSICS_NAMES: [&str; 2] = ["linear", "lab"];
+
+/// Rated flow of each valve under `lab` physics (MODEL.md, "Realistic hydraulics"):
+/// 1.5e-3 m^3/s (90 l/min), a table velocity limit near 1 m/s.
+pub const LAB_RATED_FLOW: f64 = 1.5e-3;
+
+/// Payload of `lab` physics, kg (the paper's SDOF TWR mass, table 1).
+pub const LAB_PAYLOAD_KG: f64 = 450.0;
+
+/// A bundle of physics switched on together (MODEL.md, "Realistic hydraulics"). Each
+/// part keeps its own key; the bundle only sets them (order of precedence in a rig
+/// file: preset, then the bundle, then the keys the file writes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Physics {
+    /// The paper's linear, noise-free table: orifice law, spool saturation, flow limit
+    /// and noise off, no payload (exactly the presets).
+    #[default]
+    Linear,
+    /// A rig as a lab meets it, all at once: orifice flow, spool saturation at the
+    /// rated flow ([`LAB_RATED_FLOW`]), sensor and hydraulic noise, a 450 kg payload
+    /// with its pitch inertia.
+    Lab,
+}
+
+impl std::fmt::Display for Physics {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Physics::Linear => "linear",
+            Physics::Lab => "lab",
+        })
+    }
+}
+
+impl std::str::FromStr for Physics {
+    type Err = RigParamError;
+
+    fn from_str(s: &str) -> Result<Physics, RigParamError> {
+        match s {
+            "linear" => Ok(Physics::Linear),
+            "lab" => Ok(Physics::Lab),
+            _ => Err(RigParamError::Invalid {
+                source_name: "physics".into(),
+                key: "physics".into(),
+                value: format!("\"{s}\""),
+                reason: format!("unknown physics (allowed: {})", PHYSICS_NAMES.join(", ")),
+            }),
+        }
+    }
 }
 
 /// Every parameter of the virtual 2-DOF (Z, pitch) table. Defaults are MODEL.md's
@@ -176,6 +278,9 @@ pub struct RigParams {
     pub name: String,
     /// Which response channels a TWR run should control (E: true, E': sensed).
     pub twr_observes: Observes,
+    /// The physics bundle last applied ([`RigParams::apply_physics`]); the parts it
+    /// set are the fields below and may have been overridden one by one since.
+    pub physics: Physics,
 
     // --- table and payload ---
     /// Moving mass of the empty table, kg.
@@ -307,8 +412,16 @@ pub struct RigParams {
     // --- nonlinearities and limits (off in the presets) ---
     /// Orifice nonlinearity: flow scaled by sqrt(1 - sgn(x_s) p_L / P_s).
     pub orifice_nonlinearity: bool,
-    /// Flow limit per valve, m^3/s (0 = no limit). A nonlinearity.
+    /// Flow limit per valve, m^3/s (0 = no limit). A nonlinearity: the flow is clipped
+    /// while the spool moves on (use `spool_saturation` for a spool that stops).
     pub flow_limit_m3_per_s: f64,
+    /// Spool saturation: each main-stage spool stops at its rated opening
+    /// `rated_flow_m3_per_s / spool_flow_gain_m2_per_s` (it cannot travel, nor wind
+    /// up, beyond the stop). A nonlinearity.
+    pub spool_saturation: bool,
+    /// Rated flow of each valve at full opening and no load, m^3/s (> 0): where the
+    /// spool stops when `spool_saturation` is on.
+    pub rated_flow_m3_per_s: f64,
     /// Refuse drives beyond the stroke and stop a play whose true position leaves it.
     pub stroke_limit: bool,
     /// Integration method.
@@ -331,6 +444,7 @@ impl Default for RigParams {
         Self {
             name: "B".to_string(),
             twr_observes: Observes::Sensed,
+            physics: Physics::Linear,
             table_mass_kg: 200.0,
             table_pitch_inertia_kg_m2: 36.0,
             payload_kg: 0.0,
@@ -382,6 +496,8 @@ impl Default for RigParams {
             delta_p_feedback_v_per_pa: 0.0,
             orifice_nonlinearity: false,
             flow_limit_m3_per_s: 0.0,
+            spool_saturation: false,
+            rated_flow_m3_per_s: LAB_RATED_FLOW,
             stroke_limit: false,
             integrator: Integrator::Auto,
             rk4_substeps: 1,
@@ -578,9 +694,61 @@ impl RigParams {
         self.controller_dt() / self.plant_steps_per_sample as f64
     }
 
-    /// True when a nonlinearity is on (then the plant is integrated with RK4).
+    /// True when a nonlinearity is on (orifice law, flow limit or spool saturation).
     pub fn is_nonlinear(&self) -> bool {
-        self.orifice_nonlinearity || self.flow_limit_m3_per_s > 0.0
+        self.orifice_nonlinearity || self.flow_limit_m3_per_s > 0.0 || self.spool_saturation
+    }
+
+    /// How a play integrates the plant: `"zoh"` (exact zero-order hold, the linear
+    /// plant), `"zoh-flow-correction"` (the exact ZOH step of the linear part with the
+    /// nonlinear flow correction as a held input, the default when a nonlinearity is
+    /// on) or `"rk4"` (fixed-step RK4, `integrator = "rk4"`).
+    pub fn integration_method(&self) -> &'static str {
+        match (self.integrator, self.is_nonlinear()) {
+            (Integrator::Rk4, _) => "rk4",
+            (Integrator::Auto, false) => "zoh",
+            (Integrator::Auto, true) => "zoh-flow-correction",
+        }
+    }
+
+    /// Spool travel at which the spool stops when `spool_saturation` is on, m
+    /// (`rated_flow_m3_per_s / spool_flow_gain_m2_per_s`; 1 mm by default, the spool
+    /// position of the 10 V rated command at the nominal span).
+    pub fn spool_stop_m(&self) -> f64 {
+        self.rated_flow_m3_per_s / self.spool_flow_gain_m2_per_s
+    }
+
+    /// Applies a physics bundle: `Lab` switches on the orifice law, spool saturation at
+    /// [`LAB_RATED_FLOW`], the noise and a [`LAB_PAYLOAD_KG`] payload (its pitch
+    /// inertia from the payload mass); `Linear` switches all of them (and the flow
+    /// limit) off and removes the payload. Every other field is left as it is.
+    pub fn apply_physics(&mut self, physics: Physics) {
+        match physics {
+            Physics::Lab => {
+                self.orifice_nonlinearity = true;
+                self.spool_saturation = true;
+                self.rated_flow_m3_per_s = LAB_RATED_FLOW;
+                self.noise = true;
+                self.payload_kg = LAB_PAYLOAD_KG;
+            }
+            Physics::Linear => {
+                self.orifice_nonlinearity = false;
+                self.spool_saturation = false;
+                self.flow_limit_m3_per_s = 0.0;
+                self.noise = false;
+                self.payload_kg = 0.0;
+            }
+        }
+        self.payload_pitch_inertia_kg_m2 = None;
+        self.physics = physics;
+    }
+
+    /// Refuses a rig whose linear closed loop (controller, one sample of delay, plant;
+    /// `twr rig info`'s poles) is unstable, naming the modal loop, the pole and its
+    /// magnitude. Call it before playing a drive: an unstable loop diverges whatever
+    /// the drive.
+    pub fn check_closed_loop_stable(&self) -> Result<(), RigParamError> {
+        crate::analysis::check_closed_loop(self)
     }
 
     /// Dither amplitude, V.
@@ -761,6 +929,7 @@ impl RigParams {
         finite("velocity_ff_v_per_m_s", self.velocity_ff_v_per_m_s)?;
         finite("delta_p_feedback_v_per_pa", self.delta_p_feedback_v_per_pa)?;
         non_negative("flow_limit_m3_per_s", self.flow_limit_m3_per_s)?;
+        positive("rated_flow_m3_per_s", self.rated_flow_m3_per_s)?;
         if self.rk4_substeps == 0 || self.rk4_substeps > 10_000 {
             return Err(bad(
                 "rk4_substeps",
@@ -797,7 +966,7 @@ impl RigParams {
         let mut table: toml::Table = text
             .parse()
             .map_err(|e: toml::de::Error| toml_err(e.to_string().trim_end().to_string()))?;
-        let base = match table.remove("preset") {
+        let mut base = match table.remove("preset") {
             None => RigParams::default(),
             Some(toml::Value::String(name)) => {
                 RigParams::preset(&name).map_err(|e| e.with_source(source_name))?
@@ -809,6 +978,22 @@ impl RigParams {
                 )))
             }
         };
+        // preset, then the physics bundle, then the keys the file writes
+        match table.remove("physics") {
+            None => {}
+            Some(toml::Value::String(name)) => {
+                let physics: Physics = name.parse().map_err(|e: RigParamError| {
+                    e.with_source(&format!("rig file '{source_name}'"))
+                })?;
+                base.apply_physics(physics);
+            }
+            Some(v) => {
+                return Err(toml_err(format!(
+                    "key `physics` must be a string (one of {}), got {v}",
+                    PHYSICS_NAMES.join(", ")
+                )))
+            }
+        }
         // Schema check of the user's keys alone (unknown keys, wrong types).
         RigParams::deserialize(toml::Value::Table(table.clone()))
             .map_err(|e| toml_err(e.to_string().trim_end().to_string()))?;

@@ -1,7 +1,7 @@
 //! The time-domain simulation of the virtual table and its `Rig` interface.
 
 use crate::model::{self, ix, Mat, MatU, Vecx, NX};
-use crate::params::{Integrator, RigParamError, RigParams};
+use crate::params::{RigParamError, RigParams};
 use nalgebra::SVector;
 use rand::Rng;
 use rand::SeedableRng;
@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use std::f64::consts::PI;
 use twr_core::filter::{butter_highpass, butter_lowpass, sos_response, Sos};
-use twr_core::noise::{noise as seeded_noise, NoiseSpec, Shape};
+use twr_core::noise::{NoiseGenerator, NoiseSpec, Shape};
 use twr_core::rig::check_drive_channels;
 use twr_core::{Rig, RigError, Signals};
 
@@ -55,6 +55,8 @@ struct Plant {
     /// Columns of [Phi | Gamma | dither columns] at the controller rate, for a fast
     /// column-wise update.
     cols: Vec<[f64; NX]>,
+    /// Columns of [Phi_h | Gamma_h] over one plant step (the flow-corrected path).
+    step_cols: Vec<[f64; NX]>,
 }
 
 impl Plant {
@@ -71,13 +73,37 @@ impl Plant {
         for c in &disc.dither_cols {
             cols.push(std::array::from_fn(|i| c[i]));
         }
+        let mut step_cols: Vec<[f64; NX]> = Vec::new();
+        for j in 0..NX {
+            step_cols.push(std::array::from_fn(|i| disc.phi_step[(i, j)]));
+        }
+        for j in 0..model::NU {
+            step_cols.push(std::array::from_fn(|i| disc.gamma_step[(i, j)]));
+        }
         Plant {
             a_c: model::to_static(&a),
             b_c: model::to_static(&b),
             cols,
+            step_cols,
         }
     }
 }
+
+/// How a play steps the plant between controller samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stepper {
+    /// The exact ZOH update over a whole controller sample (linear plant).
+    Zoh,
+    /// The exact ZOH update over each plant step with the nonlinear flow correction
+    /// held as a flow input over the step.
+    FlowCorrected,
+    /// Fixed-step RK4 of the full nonlinear plant.
+    Rk4,
+}
+
+/// Record lengths whose flow-noise generators a rig keeps (a TWR session alternates
+/// between an identification record and the target's length).
+const NOISE_CACHE: usize = 3;
 
 /// The virtual 2-DOF servo-hydraulic table of MODEL.md, playable as a [`Rig`].
 ///
@@ -89,25 +115,160 @@ impl Plant {
 /// at the drive's time stamps, so the response has the drive's rate and length.
 ///
 /// Noise (when `params.noise` is on) is seeded: play number `k` of a rig made with
-/// `seed` draws from ChaCha8 stream `k` of that seed, so repeated plays differ, as on
-/// real hydraulics, while a whole session is reproducible from the seed.
+/// `seed` draws from ChaCha8 streams `STREAMS_PER_PLAY k + j` of that seed, so
+/// repeated plays differ, as on real hydraulics, while a whole session is reproducible
+/// from the seed. The flow-noise generators (FFT plans, spectral gains) are made once
+/// per record length and kept by the rig.
+///
+/// A play whose true positions become non-finite or grow beyond 100 x the larger of
+/// the stroke and the drive's peak stops with a [`RigError`] saying that the rig's
+/// closed loop diverged, when, and that its gains may be unstable.
 #[derive(Debug, Clone)]
 pub struct VirtualRig {
     params: RigParams,
     seed: u64,
     plays: u64,
-    use_rk4: bool,
+    stepper: Stepper,
     plant: Plant,
     /// Spectrum of the hydraulic flow noise (the band-pass's |H|^2 as breakpoints).
     hyd_spec: NoiseSpec,
+    /// Flow-noise generators by record length, most recently used last.
+    noise_gens: Vec<NoiseGenerator>,
 }
 
-/// A true position left the stroke during a play.
+/// Why a simulation stopped early.
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct StrokeTrip {
-    pub actuator: usize,
-    pub tick: usize,
-    pub value: f64,
+pub(crate) enum Trip {
+    /// A true position left the stroke (with `stroke_limit` on).
+    Stroke {
+        actuator: usize,
+        tick: usize,
+        value: f64,
+    },
+    /// A true position became non-finite or exceeded the divergence bound.
+    Diverged {
+        actuator: usize,
+        tick: usize,
+        value: f64,
+        bound: f64,
+    },
+}
+
+/// Where a drive's references come from, one controller sample at a time.
+pub(crate) trait References {
+    /// Actuator references at controller sample `k`, m.
+    fn at(&mut self, k: usize) -> [f64; 2];
+}
+
+/// Where the observed quantities of each controller sample go.
+pub(crate) trait Observer {
+    /// The observed quantities at controller sample `k` (order of
+    /// [`OBSERVED_CHANNELS`], unfiltered).
+    fn take(&mut self, k: usize, obs: &[f64; NOBS]);
+}
+
+/// The nonlinear flow law of a valve, as constants for the hot loop.
+#[derive(Debug, Clone, Copy)]
+struct FlowLaw {
+    kq: f64,
+    /// K_h / A: force rate per unit of flow, N/m^3.
+    kh_a: f64,
+    inv_area: f64,
+    inv_ps: f64,
+    orifice: bool,
+    /// Flow limit, m^3/s (infinite when off).
+    limit: f64,
+    /// Spool stop, m (infinite when off).
+    stop: f64,
+    /// Main-stage gain K_ps (spool velocity per pilot displacement), 1/s.
+    kps: f64,
+}
+
+/// Width of the band of `1 - sgn(x_s) p_L / P_s` around zero where the orifice
+/// factor is linear instead of a square root: a finite slope, so the flow stays smooth
+/// and the integration stable as |p_L| reaches P_s (within 0.1 % of it).
+const ORIFICE_LINEAR_BAND: f64 = 1e-3;
+
+/// The orifice factor g(r) for r = 1 - sgn(x_s) p_L / P_s: sqrt(r) for r >= the
+/// band, sgn(r) sqrt(|r|) beyond P_s (the flow reverses into the supply, pushing the
+/// load pressure back), and linear through zero inside the band (continuous at its
+/// edges).
+#[inline(always)]
+fn orifice_factor(r: f64) -> f64 {
+    if r >= ORIFICE_LINEAR_BAND {
+        r.sqrt()
+    } else if r <= -ORIFICE_LINEAR_BAND {
+        -(-r).sqrt()
+    } else {
+        r / ORIFICE_LINEAR_BAND.sqrt()
+    }
+}
+
+impl FlowLaw {
+    fn new(p: &RigParams) -> FlowLaw {
+        FlowLaw {
+            kq: p.spool_flow_gain_m2_per_s,
+            kh_a: p.hydraulic_stiffness() / p.piston_area_m2,
+            inv_area: 1.0 / p.piston_area_m2,
+            inv_ps: 1.0 / p.supply_pressure_pa,
+            orifice: p.orifice_nonlinearity,
+            limit: if p.flow_limit_m3_per_s > 0.0 {
+                p.flow_limit_m3_per_s
+            } else {
+                f64::INFINITY
+            },
+            stop: if p.spool_saturation {
+                p.spool_stop_m()
+            } else {
+                f64::INFINITY
+            },
+            kps: p.main_stage_gain_per_s,
+        }
+    }
+
+    /// Flow of one valve less the linear model's K_q x_s, m^3/s: the spool stop, the
+    /// flow limit and the orifice factor at spool position `xs` (m) and load pressure
+    /// `pl` (Pa).
+    #[inline(always)]
+    fn correction(&self, xs: f64, pl: f64) -> f64 {
+        let q_lin = self.kq * xs;
+        let mut q = (self.kq * xs.clamp(-self.stop, self.stop)).clamp(-self.limit, self.limit);
+        if self.orifice {
+            let s = if xs >= 0.0 { 1.0 } else { -1.0 };
+            q *= orifice_factor(1.0 - s * pl * self.inv_ps);
+        }
+        q - q_lin
+    }
+
+    /// Modal flow corrections [S, D] of the state (pair-modal coordinates), m^3/s.
+    #[inline(always)]
+    fn modal_correction(&self, x: &[f64; NX]) -> [f64; 2] {
+        let c1 = self.correction(
+            x[ix::XSS] + x[ix::XSD],
+            (x[ix::FS] + x[ix::FD]) * self.inv_area,
+        );
+        let c2 = self.correction(
+            x[ix::XSS] - x[ix::XSD],
+            (x[ix::FS] - x[ix::FD]) * self.inv_area,
+        );
+        [0.5 * (c1 + c2), 0.5 * (c1 - c2)]
+    }
+
+    /// Puts spools that passed their stop back on it (the stop absorbs the spool's
+    /// motion: nothing winds up beyond it).
+    #[inline(always)]
+    fn project(&self, x: &mut [f64; NX]) {
+        let xs1 = x[ix::XSS] + x[ix::XSD];
+        let xs2 = x[ix::XSS] - x[ix::XSD];
+        if xs1.abs() > self.stop || xs2.abs() > self.stop {
+            let (s1, s2) = (
+                xs1.clamp(-self.stop, self.stop),
+                xs2.clamp(-self.stop, self.stop),
+            );
+            x[ix::XSS] = 0.5 * (s1 + s2);
+            x[ix::XSD] = 0.5 * (s1 - s2);
+        }
+    }
 }
 
 impl VirtualRig {
@@ -149,13 +310,18 @@ impl VirtualRig {
             rms: 1.0,
             taper_s: 0.0,
         };
-        let use_rk4 = params.is_nonlinear() || params.integrator == Integrator::Rk4;
+        let stepper = match params.integration_method() {
+            "rk4" => Stepper::Rk4,
+            "zoh" => Stepper::Zoh,
+            _ => Stepper::FlowCorrected,
+        };
         Ok(VirtualRig {
             plant: Plant::new(&params),
             seed,
             plays: 0,
-            use_rk4,
+            stepper,
             hyd_spec,
+            noise_gens: Vec::new(),
             params,
         })
     }
@@ -185,22 +351,87 @@ impl VirtualRig {
         self.plays = plays;
     }
 
-    /// Simulates `ticks + 1` controller samples (0..=ticks) from rest.
-    ///
-    /// `reference(k)` gives the actuator references at controller sample `k`;
-    /// `sink(k, obs)` receives the observed quantities at sample `k` in the order of
-    /// [`OBSERVED_CHANNELS`] (unfiltered).
-    pub(crate) fn simulate<R, S>(
-        &self,
+    /// The oil temperature of play `stream`, degC: the rig's, or drawn uniformly in
+    /// its band (run-to-run variation) when the noise is on and the band is not zero.
+    fn play_temperature(&self, stream: u64) -> f64 {
+        let p = &self.params;
+        let mut t_play = p.oil_temperature_c;
+        if p.noise && p.oil_temperature_band_c > 0.0 {
+            let mut trng = ChaCha8Rng::seed_from_u64(self.seed);
+            trng.set_stream(STREAMS_PER_PLAY * stream + 4);
+            t_play += p.oil_temperature_band_c * trng.random_range(-1.0..=1.0);
+        }
+        t_play
+    }
+
+    /// The two valves' flow noise of play `stream` over `samples` controller samples,
+    /// m^3/s, drawn at a fast FFT length and cut to the record (stationary noise), from
+    /// the generator this rig keeps for that length.
+    fn flow_noise(&mut self, samples: usize, stream: u64, t_play: f64) -> [Vec<f64>; 2] {
+        let p = &self.params;
+        // validated: the cleanliness code parses
+        let factor = p.hydraulic_noise_factor(t_play).unwrap_or(1.0);
+        let rms = p.hydraulic_noise_flow_rms_m3_per_s * factor;
+        let fc = p.controller_rate_hz;
+        let len = next_fast_len(samples);
+        let gen = match self.noise_gens.iter().position(|g| g.len() == len) {
+            Some(i) => {
+                let g = self.noise_gens.remove(i);
+                self.noise_gens.push(g);
+                self.noise_gens.last_mut()
+            }
+            None => {
+                if self.noise_gens.len() == NOISE_CACHE {
+                    self.noise_gens.remove(0);
+                }
+                self.noise_gens
+                    .push(NoiseGenerator::new(len, fc, &self.hyd_spec));
+                self.noise_gens.last_mut()
+            }
+        }
+        .expect("a generator was just put in place");
+        let s0 = STREAMS_PER_PLAY * stream;
+        [1, 2].map(|j| {
+            let mut q = gen.draw_with_rms(self.seed, s0 + j, rms);
+            q.truncate(samples);
+            q
+        })
+    }
+
+    /// Simulates `ticks + 1` controller samples (0..=ticks) from rest as play number
+    /// `stream`, with the references of `reference` and every sample's observed
+    /// quantities given to `observer`. `divergence_bound` (m) is the largest true
+    /// position a play may reach before it counts as diverged.
+    pub(crate) fn simulate<R: References, O: Observer>(
+        &mut self,
         ticks: usize,
         stream: u64,
-        reference: R,
-        sink: S,
-    ) -> Result<(), StrokeTrip>
-    where
-        R: FnMut(usize) -> [f64; 2],
-        S: FnMut(usize, &[f64; NOBS]),
-    {
+        divergence_bound: f64,
+        reference: &mut R,
+        observer: &mut O,
+    ) -> Result<(), Trip> {
+        let t_play = self.play_temperature(stream);
+        let hyd = if self.params.noise {
+            Some(self.flow_noise(ticks + 1, stream, t_play))
+        } else {
+            None
+        };
+        let varied;
+        let plant = if t_play != self.params.oil_temperature_c {
+            let mut q = self.params.clone();
+            q.oil_temperature_c = t_play;
+            varied = Plant::new(&q);
+            &varied
+        } else {
+            &self.plant
+        };
+        let run = Run {
+            rig: self,
+            plant,
+            hyd: hyd.as_ref(),
+            stream,
+            divergence_bound,
+        };
         // The same code compiled with 4-wide AVX vectors where the CPU has them. AVX
         // (without FMA, which is not enabled) rounds exactly like SSE2, so both paths
         // give bit-identical results.
@@ -208,60 +439,125 @@ impl VirtualRig {
         {
             if std::is_x86_feature_detected!("avx") {
                 // SAFETY: the CPU supports AVX, checked just above.
-                return unsafe { self.simulate_avx(ticks, stream, reference, sink) };
+                return unsafe { run.simulate_avx(ticks, reference, observer) };
             }
         }
-        self.simulate_impl(ticks, stream, reference, sink)
+        run.simulate_impl(ticks, reference, observer)
     }
 
+    /// Runs the controller on references given at every controller sample (`refs[k]`,
+    /// actuator references in m) and returns the unfiltered observed quantities at the
+    /// controller rate, one `[f64; NOBS]` per sample (order of [`OBSERVED_CHANNELS`]).
+    /// Uses (and advances) the noise stream like a play.
+    pub fn run_at_controller_rate(
+        &mut self,
+        refs: &[[f64; 2]],
+    ) -> Result<Vec<[f64; NOBS]>, RigError> {
+        if refs.is_empty() {
+            return Ok(Vec::new());
+        }
+        let stream = self.plays;
+        self.plays += 1;
+        let peak = refs.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+        let bound = self.divergence_bound(peak);
+        let mut source = SampleRefs(refs);
+        let mut sink = Collect(Vec::with_capacity(refs.len()));
+        let fc = self.params.controller_rate_hz;
+        self.simulate(refs.len() - 1, stream, bound, &mut source, &mut sink)
+            .map_err(|t| self.trip_error(t, fc, 1.0))?;
+        Ok(sink.0)
+    }
+
+    /// The true position beyond which a play counts as diverged: 100 x the larger of
+    /// the stroke and the drive's peak `drive_peak_m` (a table that follows its drive
+    /// never gets there; an unstable loop grows exponentially and does at once).
+    fn divergence_bound(&self, drive_peak_m: f64) -> f64 {
+        100.0 * self.params.stroke_m.max(drive_peak_m)
+    }
+
+    /// The error of a trip at controller sample `tick`; `ratio` controller samples per
+    /// drive sample at the drive's rate `fs`.
+    fn trip_error(&self, t: Trip, fs: f64, ratio: f64) -> RigError {
+        match t {
+            Trip::Stroke {
+                actuator,
+                tick,
+                value,
+            } => RigError::Limit {
+                channel: OBSERVED_CHANNELS[2 + actuator].to_string(),
+                index: (tick as f64 / ratio).floor() as usize,
+                value: value.abs(),
+                limit: self.params.stroke_m,
+            },
+            Trip::Diverged {
+                actuator,
+                tick,
+                value,
+                bound,
+            } => {
+                let t_s = tick as f64 / self.params.controller_rate_hz;
+                let what = if value.is_finite() {
+                    format!(
+                        "reached {value:.3e} m, beyond {bound:.3e} m (100 x the larger of the \
+                         stroke and the drive's peak)"
+                    )
+                } else {
+                    format!("became {value}")
+                };
+                let p = &self.params;
+                RigError::Other(format!(
+                    "the rig's closed loop diverged at t = {t_s:.4} s (sample {} at {fs} Hz): \
+                     the true position {} {what}; the controller gains may be unstable \
+                     (pid_z kp {} ki {} kd {}, pid_pitch kp {} ki {} kd {}): `twr rig info` \
+                     shows the closed-loop poles",
+                    (tick as f64 / ratio).floor() as usize,
+                    OBSERVED_CHANNELS[2 + actuator],
+                    p.pid_z.kp,
+                    p.pid_z.ki,
+                    p.pid_z.kd,
+                    p.pid_pitch.kp,
+                    p.pid_pitch.ki,
+                    p.pid_pitch.kd,
+                ))
+            }
+        }
+    }
+}
+
+/// One play's inputs, shared by the SSE2 and the AVX compilation of the loop.
+struct Run<'a> {
+    rig: &'a VirtualRig,
+    plant: &'a Plant,
+    hyd: Option<&'a [Vec<f64>; 2]>,
+    stream: u64,
+    divergence_bound: f64,
+}
+
+impl Run<'_> {
     /// # Safety
     /// The CPU must support AVX.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
-    unsafe fn simulate_avx<R, S>(
+    unsafe fn simulate_avx<R: References, O: Observer>(
         &self,
         ticks: usize,
-        stream: u64,
-        reference: R,
-        sink: S,
-    ) -> Result<(), StrokeTrip>
-    where
-        R: FnMut(usize) -> [f64; 2],
-        S: FnMut(usize, &[f64; NOBS]),
-    {
-        self.simulate_impl(ticks, stream, reference, sink)
+        reference: &mut R,
+        observer: &mut O,
+    ) -> Result<(), Trip> {
+        self.simulate_impl(ticks, reference, observer)
     }
 
     #[inline(always)]
-    fn simulate_impl<R, S>(
+    fn simulate_impl<R: References, O: Observer>(
         &self,
         ticks: usize,
-        stream: u64,
-        mut reference: R,
-        mut sink: S,
-    ) -> Result<(), StrokeTrip>
-    where
-        R: FnMut(usize) -> [f64; 2],
-        S: FnMut(usize, &[f64; NOBS]),
-    {
-        let p = &self.params;
-        // the oil temperature of this play (run-to-run variation when noise is on)
+        reference: &mut R,
+        observer: &mut O,
+    ) -> Result<(), Trip> {
+        let p = &self.rig.params;
+        let plant = self.plant;
+        let stepper = self.rig.stepper;
         let noise_on = p.noise;
-        let mut t_play = p.oil_temperature_c;
-        if noise_on && p.oil_temperature_band_c > 0.0 {
-            let mut trng = ChaCha8Rng::seed_from_u64(self.seed);
-            trng.set_stream(STREAMS_PER_PLAY * stream + 4);
-            t_play += p.oil_temperature_band_c * trng.random_range(-1.0..=1.0);
-        }
-        let varied;
-        let plant = if t_play != p.oil_temperature_c {
-            let mut q = p.clone();
-            q.oil_temperature_c = t_play;
-            varied = Plant::new(&q);
-            &varied
-        } else {
-            &self.plant
-        };
         let tc = p.controller_dt();
         let r = p.arms();
         let g = [
@@ -285,30 +581,15 @@ impl VirtualRig {
         } else {
             f64::INFINITY
         };
+        let bound = self.divergence_bound;
+        let law = FlowLaw::new(p);
 
         // noise
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
-        rng.set_stream(STREAMS_PER_PLAY * stream);
+        let mut rng = ChaCha8Rng::seed_from_u64(self.rig.seed);
+        rng.set_stream(STREAMS_PER_PLAY * self.stream);
         let lvdt_rms = p.lvdt_noise_rms_m;
-        let (hyd1, hyd2) = if noise_on {
-            // validated: the cleanliness code parses
-            let factor = p.hydraulic_noise_factor(t_play).unwrap_or(1.0);
-            let spec = NoiseSpec {
-                rms: p.hydraulic_noise_flow_rms_m3_per_s * factor,
-                ..self.hyd_spec.clone()
-            };
-            let fc = p.controller_rate_hz;
-            let s0 = STREAMS_PER_PLAY * stream;
-            // drawn at a fast FFT length and cut to the record (stationary noise)
-            let len = next_fast_len(ticks + 1);
-            let mut q1 = seeded_noise(len, fc, &spec, self.seed, s0 + 1);
-            let mut q2 = seeded_noise(len, fc, &spec, self.seed, s0 + 2);
-            q1.truncate(ticks + 1);
-            q2.truncate(ticks + 1);
-            (q1, q2)
-        } else {
-            (Vec::new(), Vec::new())
-        };
+        let empty: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+        let [hyd1, hyd2] = self.hyd.unwrap_or(&empty);
 
         // dither phasor, advanced once per plant step
         let nsub = p.plant_steps_per_sample;
@@ -326,7 +607,7 @@ impl VirtualRig {
         let mut obs = [0.0f64; NOBS];
 
         for k in 0..=ticks {
-            let rf = reference(k);
+            let rf = reference.at(k);
             let mref = [0.5 * (rf[0] + rf[1]), 0.5 * (rf[0] - rf[1])];
             let rp = ref_prev.unwrap_or(mref);
             ref_prev = Some(mref);
@@ -335,10 +616,20 @@ impl VirtualRig {
             let a2 = x[ix::Z] + r[1] * x[ix::TH];
             if a1.abs() > stroke || a2.abs() > stroke {
                 let (actuator, value) = if a1.abs() > stroke { (0, a1) } else { (1, a2) };
-                return Err(StrokeTrip {
+                return Err(Trip::Stroke {
                     actuator,
                     tick: k,
                     value,
+                });
+            }
+            // written so that NaN fails the test too
+            if !(a1.abs() <= bound && a2.abs() <= bound) {
+                let (actuator, value) = if a1.abs() <= bound { (1, a2) } else { (0, a1) };
+                return Err(Trip::Diverged {
+                    actuator,
+                    tick: k,
+                    value,
+                    bound,
                 });
             }
             let (mut n1, mut n2, mut q1, mut q2) = (0.0, 0.0, 0.0, 0.0);
@@ -365,7 +656,7 @@ impl VirtualRig {
             obs[7] = (x[ix::FS] - x[ix::FD]) * inv_area;
             obs[8] = u_del[0] + u_del[1];
             obs[9] = u_del[0] - u_del[1];
-            sink(k, &obs);
+            observer.take(k, &obs);
             // controller: modal PID, output applied from the next sample on
             let fmod = [x[ix::FS] * inv_area, x[ix::FD] * inv_area];
             let mut u_new = [0.0; 2];
@@ -380,109 +671,217 @@ impl VirtualRig {
             // plant over one controller sample with u_del held
             let qs = 0.5 * (q1 + q2);
             let qd = 0.5 * (q1 - q2);
-            if self.use_rk4 {
-                for _ in 0..nsub {
-                    let w = SVector::<f64, 4>::new(u_del[0] + damp * ds, u_del[1], qs, qd);
-                    rk4_step(p, plant, &mut x, &w, hstep);
-                    let s2 = ds * cd + dc * sd;
-                    dc = dc * cd - ds * sd;
-                    ds = s2;
-                }
-            } else {
-                // x <- Phi x + Gamma w + sum_j dither_j d_j, column by column
-                let mut xn = [0.0f64; NX];
-                let w = [u_del[0], u_del[1], qs, qd];
-                let (phi_cols, rest) = plant.cols.split_at(NX);
-                let (gam_cols, dith_cols) = rest.split_at(model::NU);
-                for (col, &c) in phi_cols.iter().zip(x.iter()) {
-                    axpy(&mut xn, col, c);
-                }
-                // the flow-noise columns only when noise is on (they would add zeros)
-                let nw = if noise_on { model::NU } else { 2 };
-                for (col, &c) in gam_cols[..nw].iter().zip(w.iter()) {
-                    axpy(&mut xn, col, c);
-                }
-                if damp != 0.0 {
-                    for col in dith_cols {
-                        axpy(&mut xn, col, damp * ds);
+            match stepper {
+                Stepper::Rk4 => {
+                    for _ in 0..nsub {
+                        let w = SVector::<f64, 4>::new(u_del[0] + damp * ds, u_del[1], qs, qd);
+                        rk4_step(p, &law, plant, &mut x, &w, hstep);
                         let s2 = ds * cd + dc * sd;
                         dc = dc * cd - ds * sd;
                         ds = s2;
                     }
                 }
-                x = Vecx::from(xn);
+                Stepper::FlowCorrected => {
+                    // x <- Phi_h x + Gamma_h [u_S + dither, u_D, q_S + c_S, q_D + c_D] per
+                    // plant step, the flow correction c of the step's initial state held
+                    let (phi_cols, gam_cols) = plant.step_cols.split_at(NX);
+                    let mut xa: [f64; NX] = x.into();
+                    for _ in 0..nsub {
+                        let c = law.modal_correction(&xa);
+                        let w = [u_del[0] + damp * ds, u_del[1], qs + c[0], qd + c[1]];
+                        let mut xn = [0.0f64; NX];
+                        for (col, &v) in phi_cols.iter().zip(xa.iter()) {
+                            axpy(&mut xn, col, v);
+                        }
+                        for (col, &v) in gam_cols.iter().zip(w.iter()) {
+                            axpy(&mut xn, col, v);
+                        }
+                        law.project(&mut xn);
+                        xa = xn;
+                        let s2 = ds * cd + dc * sd;
+                        dc = dc * cd - ds * sd;
+                        ds = s2;
+                    }
+                    x = Vecx::from(xa);
+                }
+                Stepper::Zoh => {
+                    // x <- Phi x + Gamma w + sum_j dither_j d_j, column by column
+                    let mut xn = [0.0f64; NX];
+                    let w = [u_del[0], u_del[1], qs, qd];
+                    let (phi_cols, rest) = plant.cols.split_at(NX);
+                    let (gam_cols, dith_cols) = rest.split_at(model::NU);
+                    for (col, &c) in phi_cols.iter().zip(x.iter()) {
+                        axpy(&mut xn, col, c);
+                    }
+                    // the flow-noise columns only when noise is on (they would add zeros)
+                    let nw = if noise_on { model::NU } else { 2 };
+                    for (col, &c) in gam_cols[..nw].iter().zip(w.iter()) {
+                        axpy(&mut xn, col, c);
+                    }
+                    if damp != 0.0 {
+                        for col in dith_cols {
+                            axpy(&mut xn, col, damp * ds);
+                            let s2 = ds * cd + dc * sd;
+                            dc = dc * cd - ds * sd;
+                            ds = s2;
+                        }
+                    }
+                    x = Vecx::from(xn);
+                }
             }
             u_del = u_new;
         }
         Ok(())
     }
+}
 
-    /// Runs the controller on references given at every controller sample (`refs[k]`,
-    /// actuator references in m) and returns the unfiltered observed quantities at the
-    /// controller rate, one `[f64; NOBS]` per sample (order of [`OBSERVED_CHANNELS`]).
-    /// Uses (and advances) the noise stream like a play.
-    pub fn run_at_controller_rate(
-        &mut self,
-        refs: &[[f64; 2]],
-    ) -> Result<Vec<[f64; NOBS]>, RigError> {
-        if refs.is_empty() {
-            return Ok(Vec::new());
-        }
-        let stream = self.plays;
-        self.plays += 1;
-        let mut out = Vec::with_capacity(refs.len());
-        self.simulate(refs.len() - 1, stream, |k| refs[k], |_, o| out.push(*o))
-            .map_err(|t| self.trip_error(t, self.params.controller_rate_hz, 1.0))?;
-        Ok(out)
+/// References given at every controller sample.
+struct SampleRefs<'a>(&'a [[f64; 2]]);
+
+impl References for SampleRefs<'_> {
+    #[inline(always)]
+    fn at(&mut self, k: usize) -> [f64; 2] {
+        self.0[k]
     }
+}
 
-    fn trip_error(&self, t: StrokeTrip, fs: f64, ratio: f64) -> RigError {
-        let _ = fs;
-        RigError::Limit {
-            channel: OBSERVED_CHANNELS[2 + t.actuator].to_string(),
-            index: (t.tick as f64 / ratio).floor() as usize,
-            value: t.value.abs(),
-            limit: self.params.stroke_m,
+/// Keeps every controller sample's observed quantities.
+struct Collect(Vec<[f64; NOBS]>);
+
+impl Observer for Collect {
+    #[inline(always)]
+    fn take(&mut self, _k: usize, obs: &[f64; NOBS]) {
+        self.0.push(*obs);
+    }
+}
+
+/// A drive's two channels interpolated linearly to the controller rate.
+struct DriveRefs<'a> {
+    d1: &'a [f64],
+    d2: &'a [f64],
+    /// Drive samples per controller sample.
+    inv_ratio: f64,
+}
+
+impl References for DriveRefs<'_> {
+    #[inline(always)]
+    fn at(&mut self, k: usize) -> [f64; 2] {
+        let (d1, d2) = (self.d1, self.d2);
+        let n = d1.len();
+        let q = k as f64 * self.inv_ratio;
+        let j = q as usize; // q >= 0: truncation is floor (and avoids a libm call)
+        if j + 1 >= n {
+            [d1[n - 1], d2[n - 1]]
+        } else {
+            let f = q - j as f64;
+            [
+                d1[j] + f * (d1[j + 1] - d1[j]),
+                d2[j] + f * (d2[j + 1] - d2[j]),
+            ]
         }
     }
 }
 
-fn deriv(p: &RigParams, plant: &Plant, x: &Vecx, w: &SVector<f64, 4>) -> Vecx {
-    let mut dx = plant.a_c * x + plant.b_c * w;
-    if p.is_nonlinear() {
-        let kq = p.spool_flow_gain_m2_per_s;
-        let kh_a = p.hydraulic_stiffness() / p.piston_area_m2;
-        let mut corr = [0.0; 2];
-        for (i, c) in corr.iter_mut().enumerate() {
-            let sgn = if i == 0 { 1.0 } else { -1.0 };
-            let xs = x[ix::XSS] + sgn * x[ix::XSD];
-            let pl = (x[ix::FS] + sgn * x[ix::FD]) / p.piston_area_m2;
-            let q_lin = kq * xs;
-            let mut q = q_lin;
-            if p.flow_limit_m3_per_s > 0.0 {
-                q = q.clamp(-p.flow_limit_m3_per_s, p.flow_limit_m3_per_s);
+/// The acquisition of a play: the external reference sampled and held at its own
+/// rate, the anti-alias filter at the controller rate and the linear resampling at
+/// the drive's time stamps.
+struct Acquisition {
+    bank: AaBank,
+    out: Vec<Vec<f64>>,
+    prev: [f64; NOBS],
+    next_i: usize,
+    n: usize,
+    /// Controller samples per drive sample.
+    ratio: f64,
+    /// Reference samples per controller sample.
+    ref_ratio: f64,
+    ref_noise: f64,
+    ref_rng: ChaCha8Rng,
+    ref_sample: Option<u64>,
+    ref_held: [f64; 2],
+}
+
+impl Observer for Acquisition {
+    #[inline(always)]
+    fn take(&mut self, k: usize, o: &[f64; NOBS]) {
+        let j = (k as f64 * self.ref_ratio + 1e-9).floor() as u64;
+        if self.ref_sample != Some(j) {
+            self.ref_sample = Some(j);
+            for (c, held) in self.ref_held.iter_mut().enumerate() {
+                let w: f64 = if self.ref_noise > 0.0 {
+                    StandardNormal.sample(&mut self.ref_rng)
+                } else {
+                    0.0
+                };
+                *held = o[2 + c] + self.ref_noise * w;
             }
-            if p.orifice_nonlinearity {
-                let s = if xs >= 0.0 { 1.0 } else { -1.0 };
-                q *= (1.0 - s * pl / p.supply_pressure_pa).max(0.0).sqrt();
-            }
-            *c = kh_a * (q - q_lin);
         }
-        dx[ix::FS] += 0.5 * (corr[0] + corr[1]);
-        dx[ix::FD] += 0.5 * (corr[0] - corr[1]);
+        let mut y = *o;
+        self.bank.process(&mut y);
+        if k == 0 {
+            self.prev = y;
+        }
+        let kf = k as f64;
+        while self.next_i < self.n {
+            let pi = self.next_i as f64 * self.ratio;
+            if pi > kf {
+                break;
+            }
+            let f = pi - (kf - 1.0);
+            for c in 0..NOBS {
+                self.out[c].push(self.prev[c] + f * (y[c] - self.prev[c]));
+            }
+            self.out[NOBS].push(self.ref_held[0]);
+            self.out[NOBS + 1].push(self.ref_held[1]);
+            self.next_i += 1;
+        }
+        self.prev = y;
+    }
+}
+
+fn deriv(law: &FlowLaw, plant: &Plant, x: &Vecx, w: &SVector<f64, 4>) -> Vecx {
+    let mut dx = plant.a_c * x + plant.b_c * w;
+    let xa: [f64; NX] = (*x).into();
+    let [cs, cd] = law.modal_correction(&xa);
+    dx[ix::FS] += law.kh_a * cs;
+    dx[ix::FD] += law.kh_a * cd;
+    if law.stop.is_finite() {
+        // a spool on its stop does not move further out
+        let xs = [x[ix::XSS] + x[ix::XSD], x[ix::XSS] - x[ix::XSD]];
+        let mut v = [
+            law.kps * (x[ix::XPS] + x[ix::XPD]),
+            law.kps * (x[ix::XPS] - x[ix::XPD]),
+        ];
+        for i in 0..2 {
+            if xs[i].abs() >= law.stop && v[i] * xs[i] > 0.0 {
+                v[i] = 0.0;
+            }
+        }
+        dx[ix::XSS] = 0.5 * (v[0] + v[1]);
+        dx[ix::XSD] = 0.5 * (v[0] - v[1]);
     }
     dx
 }
 
-fn rk4_step(p: &RigParams, plant: &Plant, x: &mut Vecx, w: &SVector<f64, 4>, h: f64) {
+fn rk4_step(
+    p: &RigParams,
+    law: &FlowLaw,
+    plant: &Plant,
+    x: &mut Vecx,
+    w: &SVector<f64, 4>,
+    h: f64,
+) {
     let n = p.rk4_substeps;
     let hs = h / n as f64;
     for _ in 0..n {
-        let k1 = deriv(p, plant, x, w);
-        let k2 = deriv(p, plant, &(*x + k1 * (hs / 2.0)), w);
-        let k3 = deriv(p, plant, &(*x + k2 * (hs / 2.0)), w);
-        let k4 = deriv(p, plant, &(*x + k3 * hs), w);
+        let k1 = deriv(law, plant, x, w);
+        let k2 = deriv(law, plant, &(*x + k1 * (hs / 2.0)), w);
+        let k3 = deriv(law, plant, &(*x + k2 * (hs / 2.0)), w);
+        let k4 = deriv(law, plant, &(*x + k3 * hs), w);
         *x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (hs / 6.0);
+        let mut xa: [f64; NX] = (*x).into();
+        law.project(&mut xa);
+        *x = Vecx::from(xa);
     }
 }
 
@@ -548,6 +947,22 @@ impl AaBank {
     }
 }
 
+/// Refuses drive channels whose unit is not `si` (or empty: SI by convention), naming
+/// the channel, its unit and what the rig plays. `what` says what the channels are.
+pub(crate) fn check_drive_units(drive: &Signals, si: &str, what: &str) -> Result<(), RigError> {
+    for (name, unit) in drive.names().iter().zip(drive.units()) {
+        let u = unit.trim();
+        if !(u.is_empty() || u == si) {
+            return Err(RigError::Other(format!(
+                "drive channel '{name}' is in '{unit}': the rig plays {what} in {si} (files in \
+                 mm, um, cm or in are converted when read; any other unit is refused rather \
+                 than played as {si})"
+            )));
+        }
+    }
+    Ok(())
+}
+
 impl Rig for VirtualRig {
     fn drive_channels(&self) -> Vec<String> {
         DRIVE_CHANNELS.iter().map(|s| s.to_string()).collect()
@@ -559,6 +974,7 @@ impl Rig for VirtualRig {
 
     fn play(&mut self, drive: &Signals) -> Result<Signals, RigError> {
         check_drive_channels(&self.drive_channels(), drive)?;
+        check_drive_units(drive, "m", "actuator position references (a length)")?;
         let fs = drive.fs();
         let fc = self.params.controller_rate_hz;
         if !(fs.is_finite() && fs > 0.0 && fs <= fc / 2.0) {
@@ -592,76 +1008,41 @@ impl Rig for VirtualRig {
         }
         let ratio = fc / fs; // controller samples per drive sample
         let last_tick = ((n - 1) as f64 * ratio).ceil() as usize;
-        let inv_ratio = fs / fc;
         let aa_fc = self.params.anti_alias_hz.min(0.4 * fs);
         let aa = butter_lowpass(self.params.anti_alias_order, aa_fc, fc)
             .map_err(|e| RigError::Other(format!("anti-alias filter: {e}")))?;
-        let mut bank = AaBank::new(&aa);
-        let mut out: Vec<Vec<f64>> = (0..N_OBSERVED).map(|_| Vec::with_capacity(n)).collect();
-        let mut prev = [0.0f64; NOBS];
-        let mut next_i = 0usize;
         let stream = self.plays;
         self.plays += 1;
-        // the external reference: true positions sampled every 1/reference_rate_hz
-        let ref_ratio = self.params.reference_rate_hz / fc;
-        let ref_noise = if self.params.noise {
-            self.params.reference_noise_rms_m
-        } else {
-            0.0
-        };
         let mut ref_rng = ChaCha8Rng::seed_from_u64(self.seed);
         ref_rng.set_stream(STREAMS_PER_PLAY * stream + 3);
-        let mut ref_sample: Option<u64> = None;
-        let mut ref_held = [0.0f64; 2];
-        let reference = |k: usize| -> [f64; 2] {
-            let q = k as f64 * inv_ratio;
-            let j = q as usize; // q >= 0: truncation is floor (and avoids a libm call)
-            if j + 1 >= n {
-                [d1[n - 1], d2[n - 1]]
+        let mut acq = Acquisition {
+            bank: AaBank::new(&aa),
+            out: (0..N_OBSERVED).map(|_| Vec::with_capacity(n)).collect(),
+            prev: [0.0; NOBS],
+            next_i: 0,
+            n,
+            ratio,
+            // the external reference: true positions sampled every 1/reference_rate_hz
+            ref_ratio: self.params.reference_rate_hz / fc,
+            ref_noise: if self.params.noise {
+                self.params.reference_noise_rms_m
             } else {
-                let f = q - j as f64;
-                [
-                    d1[j] + f * (d1[j + 1] - d1[j]),
-                    d2[j] + f * (d2[j + 1] - d2[j]),
-                ]
-            }
+                0.0
+            },
+            ref_rng,
+            ref_sample: None,
+            ref_held: [0.0; 2],
         };
-        let sink = |k: usize, o: &[f64; NOBS]| {
-            let j = (k as f64 * ref_ratio + 1e-9).floor() as u64;
-            if ref_sample != Some(j) {
-                ref_sample = Some(j);
-                for (c, held) in ref_held.iter_mut().enumerate() {
-                    let w: f64 = if ref_noise > 0.0 {
-                        StandardNormal.sample(&mut ref_rng)
-                    } else {
-                        0.0
-                    };
-                    *held = o[2 + c] + ref_noise * w;
-                }
-            }
-            let mut y = *o;
-            bank.process(&mut y);
-            if k == 0 {
-                prev = y;
-            }
-            let kf = k as f64;
-            while next_i < n {
-                let pi = next_i as f64 * ratio;
-                if pi > kf {
-                    break;
-                }
-                let f = pi - (kf - 1.0);
-                for c in 0..NOBS {
-                    out[c].push(prev[c] + f * (y[c] - prev[c]));
-                }
-                out[NOBS].push(ref_held[0]);
-                out[NOBS + 1].push(ref_held[1]);
-                next_i += 1;
-            }
-            prev = y;
+        let mut refs = DriveRefs {
+            d1,
+            d2,
+            inv_ratio: fs / fc,
         };
-        self.simulate(last_tick, stream, reference, sink)
+        let peak = d1.iter().chain(d2).fold(0.0f64, |m, v| m.max(v.abs()));
+        let bound = self.divergence_bound(peak);
+        self.simulate(last_tick, stream, bound, &mut refs, &mut acq)
             .map_err(|t| self.trip_error(t, fs, ratio))?;
+        let mut out = acq.out;
         for ch in out.iter_mut() {
             while ch.len() < n {
                 let last = *ch.last().unwrap_or(&0.0);

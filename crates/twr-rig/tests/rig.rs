@@ -331,14 +331,38 @@ fn closed_loop_is_stable_at_default_gains_and_not_past_the_margin() {
     p.pid_z.kp = 3000.0;
     let info = rig_info(&p);
     assert!(!info.stable);
-    // the time simulation agrees: a small step grows without bound
+    // the check a CLI calls before playing names the loop, the pole and |z|
+    let e = p.check_closed_loop_stable().unwrap_err();
+    match &e {
+        RigParamError::ClosedLoopUnstable {
+            loop_name,
+            magnitude,
+            ..
+        } => {
+            assert_eq!(loop_name, "Z");
+            assert!((*magnitude - info.spectral_radius).abs() < 1e-9);
+        }
+        other => panic!("{other}"),
+    }
+    let text = e.to_string();
+    assert!(
+        text.contains("Z loop") && text.contains("pid_z.kp = 3000") && text.contains("|z| = 1.0"),
+        "{text}"
+    );
+    let e = p_only.check_closed_loop_stable().unwrap_err().to_string();
+    assert!(
+        e.contains("pitch loop") && e.contains("pid_pitch.kp = 2500"),
+        "{e}"
+    );
+    RigParams::default().check_closed_loop_stable().unwrap();
+    // the time simulation agrees: a small step grows without bound, and the play
+    // reports the rig's divergence, not a fault of the drive
     let mut rig = VirtualRig::new(p, 0).unwrap();
     let refs: Vec<[f64; 2]> = (0..20_000).map(|_| [1e-4, 1e-4]).collect();
-    let out = rig.run_at_controller_rate(&refs).unwrap();
+    let e = rig.run_at_controller_rate(&refs).unwrap_err().to_string();
     assert!(
-        out.last().unwrap()[2].abs() > 1.0,
-        "{:?}",
-        out.last().unwrap()
+        e.contains("closed loop diverged at t = 0.") && e.contains("gains may be unstable"),
+        "{e}"
     );
 }
 
