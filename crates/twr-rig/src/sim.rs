@@ -57,6 +57,9 @@ struct Plant {
     cols: Vec<[f64; NX]>,
     /// Columns of [Phi_h | Gamma_h] over one plant step (the flow-corrected path).
     step_cols: Vec<[f64; NX]>,
+    /// Effect over one plant step of a unit spool-velocity input on x_S and on x_D,
+    /// held over the step (m/s): how a spool on its stop is held there.
+    hold_cols: [[f64; NX]; 2],
 }
 
 impl Plant {
@@ -80,11 +83,17 @@ impl Plant {
         for j in 0..model::NU {
             step_cols.push(std::array::from_fn(|i| disc.gamma_step[(i, j)]));
         }
+        let mut e = nalgebra::DMatrix::<f64>::zeros(NX, 2);
+        e[(ix::XSS, 0)] = 1.0;
+        e[(ix::XSD, 1)] = 1.0;
+        let (_, hold) = model::zoh(&a, &e, params.plant_dt());
+        let hold_cols = [0, 1].map(|j| std::array::from_fn(|i| hold[(i, j)]));
         Plant {
             a_c: model::to_static(&a),
             b_c: model::to_static(&b),
             cols,
             step_cols,
+            hold_cols,
         }
     }
 }
@@ -252,6 +261,69 @@ impl FlowLaw {
             (x[ix::FS] - x[ix::FD]) * self.inv_area,
         );
         [0.5 * (c1 + c2), 0.5 * (c1 - c2)]
+    }
+
+    /// Modal spool-velocity inputs [S, D] (m/s) over a plant step from `x0` that hold
+    /// each spool on its stop: for a spool on its stop pushing outward, minus its
+    /// velocity; for one that reaches its stop during the step (inside at `x0`, beyond
+    /// it after the free linear step `x1`), minus its velocity at the crossing for the
+    /// part of the step after it (first order in the crossing time); zero otherwise.
+    #[inline(always)]
+    fn spool_hold(&self, x0: &[f64; NX], x1: &[f64; NX]) -> [f64; 2] {
+        let on = self.stop * (1.0 - 1e-12);
+        let xs = |x: &[f64; NX]| [x[ix::XSS] + x[ix::XSD], x[ix::XSS] - x[ix::XSD]];
+        let v = |x: &[f64; NX]| {
+            [
+                self.kps * (x[ix::XPS] + x[ix::XPD]),
+                self.kps * (x[ix::XPS] - x[ix::XPD]),
+            ]
+        };
+        let (s0, s1, v0) = (xs(x0), xs(x1), v(x0));
+        let h = [0, 1].map(|i| {
+            if s0[i].abs() >= on {
+                // on the stop: held while it pushes outward
+                if v0[i] * s0[i] > 0.0 {
+                    -v0[i]
+                } else {
+                    0.0
+                }
+            } else if s1[i].abs() > self.stop {
+                let lim = self.stop.copysign(s1[i]);
+                let th = ((lim - s0[i]) / (s1[i] - s0[i])).clamp(0.0, 1.0);
+                let vc = v0[i] + th * (v(x1)[i] - v0[i]);
+                if vc * s1[i] > 0.0 {
+                    -vc * (1.0 - th)
+                } else {
+                    0.0
+                }
+            } else {
+                0.0
+            }
+        });
+        [0.5 * (h[0] + h[1]), 0.5 * (h[0] - h[1])]
+    }
+
+    /// A spool that was held on its stop over a step and still pushes outward at the
+    /// step's end is on the stop (the hold input cancels only the initial velocity, so
+    /// the linear step leaves it a little inside).
+    #[inline(always)]
+    fn keep_on_stop(&self, x: &mut [f64; NX]) {
+        let mut xs = [x[ix::XSS] + x[ix::XSD], x[ix::XSS] - x[ix::XSD]];
+        let v = [
+            self.kps * (x[ix::XPS] + x[ix::XPD]),
+            self.kps * (x[ix::XPS] - x[ix::XPD]),
+        ];
+        let mut moved = false;
+        for i in 0..2 {
+            if xs[i].abs() >= 0.99 * self.stop && v[i] * xs[i] > 0.0 {
+                xs[i] = self.stop.copysign(xs[i]);
+                moved = true;
+            }
+        }
+        if moved {
+            x[ix::XSS] = 0.5 * (xs[0] + xs[1]);
+            x[ix::XSD] = 0.5 * (xs[0] - xs[1]);
+        }
     }
 
     /// Puts spools that passed their stop back on it (the stop absorbs the spool's
@@ -605,6 +677,8 @@ impl Run<'_> {
         let mut e_prev = [0.0f64; 2];
         let mut ref_prev: Option<[f64; 2]> = None;
         let mut obs = [0.0f64; NOBS];
+        // the flow correction of the previous plant step (flow-corrected path)
+        let mut c_prev = [0.0f64; 2];
 
         for k in 0..=ticks {
             let rf = reference.at(k);
@@ -682,22 +756,10 @@ impl Run<'_> {
                     }
                 }
                 Stepper::FlowCorrected => {
-                    // x <- Phi_h x + Gamma_h [u_S + dither, u_D, q_S + c_S, q_D + c_D] per
-                    // plant step, the flow correction c of the step's initial state held
-                    let (phi_cols, gam_cols) = plant.step_cols.split_at(NX);
                     let mut xa: [f64; NX] = x.into();
                     for _ in 0..nsub {
-                        let c = law.modal_correction(&xa);
-                        let w = [u_del[0] + damp * ds, u_del[1], qs + c[0], qd + c[1]];
-                        let mut xn = [0.0f64; NX];
-                        for (col, &v) in phi_cols.iter().zip(xa.iter()) {
-                            axpy(&mut xn, col, v);
-                        }
-                        for (col, &v) in gam_cols.iter().zip(w.iter()) {
-                            axpy(&mut xn, col, v);
-                        }
-                        law.project(&mut xn);
-                        xa = xn;
+                        let u = [u_del[0] + damp * ds, u_del[1], qs, qd];
+                        flow_corrected_step(&law, plant, &mut xa, &mut c_prev, u);
                         let s2 = ds * cd + dc * sd;
                         dc = dc * cd - ds * sd;
                         ds = s2;
@@ -733,6 +795,59 @@ impl Run<'_> {
         }
         Ok(())
     }
+}
+
+/// One plant step of the flow-corrected integrator: the exact ZOH step of the linear
+/// plant, `x <- Phi_h x + Gamma_h [u_S, u_D, q_S + c_S, q_D + c_D]`, with the nonlinear
+/// flow correction c (spool stop, flow limit, orifice factor; `FlowLaw::correction`)
+/// entering as a flow input held over the step. `u` holds the modal valve commands
+/// (dither included) and the modal flow noise; `c_prev` the previous step's
+/// correction.
+///
+/// - The correction is extrapolated to the step's midpoint from this step's and the
+///   previous one's, `1.5 c_k - 0.5 c_(k-1)` (second order, like Adams-Bashforth 2;
+///   holding c_k alone is first order and ten times less accurate, see the test
+///   `flow_corrected_zoh_matches_fine_rk4`).
+/// - A spool on its stop that pushes outward is held there by a spool-velocity input
+///   cancelling its velocity; a spool that reaches its stop during the step is held
+///   from the crossing on (first order in the crossing time), and a held spool still
+///   pushing outward at the step's end is put exactly on the stop. So the oil column
+///   sees the flow of a spool that stops, and the pilot stage sees the spool where it
+///   is: no windup beyond the stop.
+#[inline(always)]
+fn flow_corrected_step(
+    law: &FlowLaw,
+    plant: &Plant,
+    x: &mut [f64; NX],
+    c_prev: &mut [f64; 2],
+    u: [f64; 4],
+) {
+    let (phi_cols, gam_cols) = plant.step_cols.split_at(NX);
+    let c = law.modal_correction(x);
+    let w = [
+        u[0],
+        u[1],
+        u[2] + 1.5 * c[0] - 0.5 * c_prev[0],
+        u[3] + 1.5 * c[1] - 0.5 * c_prev[1],
+    ];
+    *c_prev = c;
+    let mut xn = [0.0f64; NX];
+    for (col, &v) in phi_cols.iter().zip(x.iter()) {
+        axpy(&mut xn, col, v);
+    }
+    for (col, &v) in gam_cols.iter().zip(w.iter()) {
+        axpy(&mut xn, col, v);
+    }
+    if law.stop.is_finite() {
+        let hold = law.spool_hold(x, &xn);
+        if hold != [0.0, 0.0] {
+            axpy(&mut xn, &plant.hold_cols[0], hold[0]);
+            axpy(&mut xn, &plant.hold_cols[1], hold[1]);
+            law.keep_on_stop(&mut xn);
+        }
+        law.project(&mut xn);
+    }
+    *x = xn;
 }
 
 /// References given at every controller sample.
@@ -828,8 +943,8 @@ impl Observer for Acquisition {
                 break;
             }
             let f = pi - (kf - 1.0);
-            for c in 0..NOBS {
-                self.out[c].push(self.prev[c] + f * (y[c] - self.prev[c]));
+            for ((ch, &p), &v) in self.out.iter_mut().zip(&self.prev).zip(&y) {
+                ch.push(p + f * (v - p));
             }
             self.out[NOBS].push(self.ref_held[0]);
             self.out[NOBS + 1].push(self.ref_held[1]);
@@ -1050,5 +1165,55 @@ impl Rig for VirtualRig {
             }
         }
         Signals::new(fs, names, units, out).map_err(|e| RigError::Other(e.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn orifice_factor_is_a_guarded_signed_square_root() {
+        for r in [0.0025, 0.3, 1.0, 1.7, 2.0] {
+            assert_eq!(orifice_factor(r), r.sqrt());
+            assert_eq!(orifice_factor(-r), -r.sqrt());
+        }
+        // continuous at the edges of the linear band, finite slope inside it
+        let b = ORIFICE_LINEAR_BAND;
+        assert!((orifice_factor(b * (1.0 - 1e-12)) - b.sqrt()).abs() < 1e-12);
+        assert_eq!(orifice_factor(0.0), 0.0);
+        let slope = (orifice_factor(b / 2.0) - orifice_factor(-b / 2.0)) / b;
+        assert!((slope - 1.0 / b.sqrt()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn flow_law_of_the_lab_valve() {
+        let mut p = RigParams::default();
+        p.apply_physics(crate::Physics::Lab);
+        let law = FlowLaw::new(&p);
+        let (kq, ps) = (p.spool_flow_gain_m2_per_s, p.supply_pressure_pa);
+        let flow = |xs: f64, pl: f64| kq * xs + law.correction(xs, pl);
+        let xs = 4e-4;
+        // no load: the linear flow; Merritt's law q = K_q x_s sqrt(1 - sgn(x_s) p_L/P_s)
+        assert_eq!(flow(xs, 0.0), kq * xs);
+        assert!((flow(xs, 0.75 * ps) - 0.5 * kq * xs).abs() < 1e-18);
+        assert!((flow(-xs, 0.75 * ps) + kq * xs * 1.75f64.sqrt()).abs() < 1e-18);
+        assert!((flow(-xs, -0.75 * ps) + 0.5 * kq * xs).abs() < 1e-18);
+        // at and beyond P_s: no flow, then reversed flow into the supply
+        assert_eq!(flow(xs, ps), 0.0);
+        assert!((flow(xs, 1.25 * ps) + 0.5 * kq * xs).abs() < 1e-18);
+        // the spool stop caps the opening at the rated flow
+        let stop = p.spool_stop_m();
+        assert_eq!(flow(3.0 * stop, 0.0), p.rated_flow_m3_per_s);
+        assert_eq!(flow(-3.0 * stop, 0.0), -p.rated_flow_m3_per_s);
+        assert!((flow(3.0 * stop, 0.75 * ps) - 0.5 * p.rated_flow_m3_per_s).abs() < 1e-18);
+    }
+
+    #[test]
+    fn next_fast_len_is_the_smallest_5_smooth_length() {
+        assert_eq!(next_fast_len(599_991), 600_000);
+        assert_eq!(next_fast_len(1025), 1080);
+        assert_eq!(next_fast_len(7), 8);
+        assert_eq!(next_fast_len(1), 1);
     }
 }

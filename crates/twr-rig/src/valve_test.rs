@@ -113,6 +113,7 @@ impl Rig for ValveTestRig {
 
     fn play(&mut self, drive: &Signals) -> Result<Signals, RigError> {
         check_drive_channels(&self.drive_channels(), drive)?;
+        crate::sim::check_drive_units(drive, "V", "valve commands (a voltage)")?;
         let fs = drive.fs();
         let fp = 1.0 / self.params.plant_dt();
         if !(fs.is_finite() && fs > 0.0 && fs <= fp) {
@@ -137,6 +138,12 @@ impl Rig for ValveTestRig {
         let last = ((n - 1) as f64 * ratio).round() as usize;
         let damp = p.dither_amplitude_v();
         let wd = 2.0 * PI * p.dither_freq_hz / fp;
+        // the spool stop of `spool_saturation` (a projection after each exact step)
+        let stop = if p.spool_saturation {
+            p.spool_stop_m()
+        } else {
+            f64::INFINITY
+        };
         let mut x = [V3::zeros(); 2];
         let mut out: Vec<Vec<f64>> = (0..4).map(|_| Vec::with_capacity(n)).collect();
         let mut next_i = 0usize;
@@ -172,6 +179,9 @@ impl Rig for ValveTestRig {
                 x[c] = self.phi[c] * x[c]
                     + self.gam[c] * (u[c] + dith)
                     + self.gam1[c] * (u_next[c] - u[c]);
+                if x[c][2].abs() > stop {
+                    x[c][2] = stop.copysign(x[c][2]);
+                }
             }
             u = u_next;
         }
