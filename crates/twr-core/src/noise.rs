@@ -144,18 +144,24 @@ impl NoiseGenerator {
     /// One record from `stream` of `seed` with the stationary part scaled to `rms` (in
     /// the channel's unit) instead of the spec's.
     pub fn draw_with_rms(&mut self, seed: u64, stream: u64, rms: f64) -> Vec<f64> {
+        let mut x = Vec::new();
+        self.draw_into(seed, stream, rms, &mut x);
+        x
+    }
+
+    /// [`NoiseGenerator::draw_with_rms`] into `out` (cleared first), reusing its
+    /// allocation: a caller drawing record after record touches no fresh memory.
+    pub fn draw_into(&mut self, seed: u64, stream: u64, rms: f64, out: &mut Vec<f64>) {
+        out.clear();
         if self.len == 0 {
-            return Vec::new();
+            return;
         }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(stream);
-        let mut x: Vec<f64> = (0..self.len)
-            .map(|_| StandardNormal.sample(&mut rng))
-            .collect();
-        self.shape(&mut x);
-        scale_to_rms(&mut x, rms);
-        apply_taper(&mut x, self.taper);
-        x
+        out.extend((0..self.len).map(|_| -> f64 { StandardNormal.sample(&mut rng) }));
+        self.shape(out);
+        scale_to_rms(out, rms);
+        apply_taper(out, self.taper);
     }
 
     /// Multiplies the record's spectrum by the line gains (the operations, in order, of

@@ -1,9 +1,14 @@
-//! 60 s of drive at 1024 Hz through preset F (the issue's speed target: at least 1000x
-//! real time on one core, i.e. under 60 ms per play).
+//! 60 s of drive at 1024 Hz through preset F (614 401 controller samples), the real-time
+//! factor being 60 s over the time per play:
+//! - noise off (the paper study's linear rig; issue 14 aims at >= 1000x, < 60 ms);
+//! - noise on (issue 14 item 3: the same aim with the sensor and flow noise);
+//! - lab physics (issue 10: orifice law, spool stop, noise and 450 kg; at least 300x,
+//!   i.e. under 200 ms), with the flow-corrected ZOH integrator and, for contrast, with
+//!   RK4 at the plant step (`integrator = "rk4"`).
 
 use std::f64::consts::PI;
 use twr_core::{Rig, Signals};
-use twr_rig::VirtualRig;
+use twr_rig::{Integrator, Physics, RigParams, VirtualRig};
 
 fn main() {
     divan::main();
@@ -22,18 +27,35 @@ fn road_like_drive() -> Signals {
     Signals::from_channels(fs, &["a1", "a2"], vec![a1, a2]).unwrap()
 }
 
-#[divan::bench(sample_count = 10)]
-fn preset_f_60s_at_1024hz(bencher: divan::Bencher) {
+fn bench_rig(bencher: divan::Bencher, p: RigParams) {
     let drive = road_like_drive();
-    let mut rig = VirtualRig::preset("F", 1).unwrap();
+    let mut rig = VirtualRig::new(p, 1).unwrap();
     bencher.bench_local(|| rig.play(divan::black_box(&drive)).unwrap());
 }
 
 #[divan::bench(sample_count = 10)]
+fn preset_f_60s_at_1024hz(bencher: divan::Bencher) {
+    bench_rig(bencher, RigParams::preset("F").unwrap());
+}
+
+#[divan::bench(sample_count = 10)]
 fn preset_f_with_noise_60s_at_1024hz(bencher: divan::Bencher) {
-    let drive = road_like_drive();
-    let mut p = twr_rig::RigParams::preset("F").unwrap();
+    let mut p = RigParams::preset("F").unwrap();
     p.noise = true;
-    let mut rig = VirtualRig::new(p, 1).unwrap();
-    bencher.bench_local(|| rig.play(divan::black_box(&drive)).unwrap());
+    bench_rig(bencher, p);
+}
+
+#[divan::bench(sample_count = 10)]
+fn preset_f_lab_physics_60s_at_1024hz(bencher: divan::Bencher) {
+    let mut p = RigParams::preset("F").unwrap();
+    p.apply_physics(Physics::Lab);
+    bench_rig(bencher, p);
+}
+
+#[divan::bench(sample_count = 3)]
+fn preset_f_lab_physics_rk4_60s_at_1024hz(bencher: divan::Bencher) {
+    let mut p = RigParams::preset("F").unwrap();
+    p.apply_physics(Physics::Lab);
+    p.integrator = Integrator::Rk4;
+    bench_rig(bencher, p);
 }

@@ -46,6 +46,9 @@ pub const N_OBSERVED: usize = NOBS + 2;
 /// temperature.
 pub const STREAMS_PER_PLAY: u64 = 5;
 
+/// Columns of one plant step of the flow-corrected path: the states and the inputs.
+const NSTEP: usize = NX + model::NU;
+
 /// The discretised plant for one oil temperature.
 #[derive(Debug, Clone)]
 struct Plant {
@@ -56,7 +59,7 @@ struct Plant {
     /// column-wise update.
     cols: Vec<[f64; NX]>,
     /// Columns of [Phi_h | Gamma_h] over one plant step (the flow-corrected path).
-    step_cols: Vec<[f64; NX]>,
+    step_cols: [[f64; NX]; NSTEP],
     /// Effect over one plant step of a unit spool-velocity input on x_S and on x_D,
     /// held over the step (m/s): how a spool on its stop is held there.
     hold_cols: [[f64; NX]; 2],
@@ -76,13 +79,15 @@ impl Plant {
         for c in &disc.dither_cols {
             cols.push(std::array::from_fn(|i| c[i]));
         }
-        let mut step_cols: Vec<[f64; NX]> = Vec::new();
-        for j in 0..NX {
-            step_cols.push(std::array::from_fn(|i| disc.phi_step[(i, j)]));
-        }
-        for j in 0..model::NU {
-            step_cols.push(std::array::from_fn(|i| disc.gamma_step[(i, j)]));
-        }
+        let step_cols: [[f64; NX]; NSTEP] = std::array::from_fn(|j| {
+            std::array::from_fn(|i| {
+                if j < NX {
+                    disc.phi_step[(i, j)]
+                } else {
+                    disc.gamma_step[(i, j - NX)]
+                }
+            })
+        });
         let mut e = nalgebra::DMatrix::<f64>::zeros(NX, 2);
         e[(ix::XSS, 0)] = 1.0;
         e[(ix::XSD, 1)] = 1.0;
@@ -143,6 +148,8 @@ pub struct VirtualRig {
     hyd_spec: NoiseSpec,
     /// Flow-noise generators by record length, most recently used last.
     noise_gens: Vec<NoiseGenerator>,
+    /// The flow noise of the current play, valves 1 and 2 (kept to reuse the memory).
+    flow_noise_bufs: [Vec<f64>; 2],
 }
 
 /// Why a simulation stopped early.
@@ -394,6 +401,7 @@ impl VirtualRig {
             stepper,
             hyd_spec,
             noise_gens: Vec::new(),
+            flow_noise_bufs: [Vec::new(), Vec::new()],
             params,
         })
     }
@@ -436,10 +444,10 @@ impl VirtualRig {
         t_play
     }
 
-    /// The two valves' flow noise of play `stream` over `samples` controller samples,
-    /// m^3/s, drawn at a fast FFT length and cut to the record (stationary noise), from
-    /// the generator this rig keeps for that length.
-    fn flow_noise(&mut self, samples: usize, stream: u64, t_play: f64) -> [Vec<f64>; 2] {
+    /// Draws the two valves' flow noise of play `stream` over `samples` controller
+    /// samples, m^3/s, into `flow_noise_bufs`: drawn at a fast FFT length and cut to the
+    /// record (stationary noise), from the generator this rig keeps for that length.
+    fn flow_noise(&mut self, samples: usize, stream: u64, t_play: f64) {
         let p = &self.params;
         // validated: the cleanliness code parses
         let factor = p.hydraulic_noise_factor(t_play).unwrap_or(1.0);
@@ -463,11 +471,10 @@ impl VirtualRig {
         }
         .expect("a generator was just put in place");
         let s0 = STREAMS_PER_PLAY * stream;
-        [1, 2].map(|j| {
-            let mut q = gen.draw_with_rms(self.seed, s0 + j, rms);
+        for (j, q) in self.flow_noise_bufs.iter_mut().enumerate() {
+            gen.draw_into(self.seed, s0 + 1 + j as u64, rms, q);
             q.truncate(samples);
-            q
-        })
+        }
     }
 
     /// Simulates `ticks + 1` controller samples (0..=ticks) from rest as play number
@@ -483,11 +490,9 @@ impl VirtualRig {
         observer: &mut O,
     ) -> Result<(), Trip> {
         let t_play = self.play_temperature(stream);
-        let hyd = if self.params.noise {
-            Some(self.flow_noise(ticks + 1, stream, t_play))
-        } else {
-            None
-        };
+        if self.params.noise {
+            self.flow_noise(ticks + 1, stream, t_play);
+        }
         let varied;
         let plant = if t_play != self.params.oil_temperature_c {
             let mut q = self.params.clone();
@@ -500,7 +505,7 @@ impl VirtualRig {
         let run = Run {
             rig: self,
             plant,
-            hyd: hyd.as_ref(),
+            hyd: self.params.noise.then_some(&self.flow_noise_bufs),
             stream,
             divergence_bound,
         };
@@ -822,21 +827,26 @@ fn flow_corrected_step(
     c_prev: &mut [f64; 2],
     u: [f64; 4],
 ) {
-    let (phi_cols, gam_cols) = plant.step_cols.split_at(NX);
     let c = law.modal_correction(x);
-    let w = [
+    let mut v = [0.0f64; NSTEP];
+    v[..NX].copy_from_slice(x);
+    v[NX..].copy_from_slice(&[
         u[0],
         u[1],
         u[2] + 1.5 * c[0] - 0.5 * c_prev[0],
         u[3] + 1.5 * c[1] - 0.5 * c_prev[1],
-    ];
+    ]);
     *c_prev = c;
-    let mut xn = [0.0f64; NX];
-    for (col, &v) in phi_cols.iter().zip(x.iter()) {
-        axpy(&mut xn, col, v);
+    // four partial sums: a dependency chain a quarter as long as one running sum
+    let mut acc = [[0.0f64; NX]; 4];
+    for j in (0..NSTEP).step_by(4) {
+        for q in 0..4 {
+            axpy(&mut acc[q], &plant.step_cols[j + q], v[j + q]);
+        }
     }
-    for (col, &v) in gam_cols.iter().zip(w.iter()) {
-        axpy(&mut xn, col, v);
+    let mut xn = [0.0f64; NX];
+    for i in 0..NX {
+        xn[i] = (acc[0][i] + acc[1][i]) + (acc[2][i] + acc[3][i]);
     }
     if law.stop.is_finite() {
         let hold = law.spool_hold(x, &xn);
