@@ -959,6 +959,18 @@ impl RigParams {
     /// any field; fields it does not name keep the preset's (or the default) value.
     /// Errors name `source_name` (the file) and the offending key.
     pub fn from_toml_str(text: &str, source_name: &str) -> Result<RigParams, RigParamError> {
+        RigParams::from_toml_str_with(text, source_name, None)
+    }
+
+    /// [`RigParams::from_toml_str`] with the physics bundle given from outside (a
+    /// command line's `--physics`): `physics`, when given, replaces the file's
+    /// `physics` key and takes its place in the order of precedence (preset, bundle,
+    /// the file's other keys), so a key the file writes still wins over the bundle.
+    pub fn from_toml_str_with(
+        text: &str,
+        source_name: &str,
+        physics: Option<Physics>,
+    ) -> Result<RigParams, RigParamError> {
         let toml_err = |message: String| RigParamError::Toml {
             source_name: source_name.to_string(),
             message,
@@ -979,7 +991,8 @@ impl RigParams {
             }
         };
         // preset, then the physics bundle, then the keys the file writes
-        match table.remove("physics") {
+        let from_file = table.remove("physics");
+        match physics.map_or(from_file, |ph| Some(toml::Value::String(ph.to_string()))) {
             None => {}
             Some(toml::Value::String(name)) => {
                 let physics: Physics = name.parse().map_err(|e: RigParamError| {

@@ -257,6 +257,16 @@ fn physics_bundle_keys_and_precedence() {
     .unwrap();
     assert_eq!((q.payload_kg, q.total_pitch_inertia()), (0.0, 36.0));
     assert!(!q.noise && q.orifice_nonlinearity && q.spool_saturation);
+    // a bundle from outside (a command line's --physics) replaces the file's and
+    // still yields to the file's own keys
+    let text = "preset = \"F\"\nphysics = \"linear\"\npayload_kg = 100.0\n";
+    let c = RigParams::from_toml_str_with(text, "cli.toml", Some(Physics::Lab)).unwrap();
+    assert_eq!(c.physics, Physics::Lab);
+    assert!(c.orifice_nonlinearity && c.noise && c.payload_kg == 100.0);
+    let c = RigParams::from_toml_str_with(&p.to_toml_string(), "l.toml", Some(Physics::Linear))
+        .unwrap();
+    assert_eq!(c.physics, Physics::Linear);
+    assert!(c.noise, "the complete file writes noise = true itself");
     // linear leaves every preset as it is
     for name in PRESETS {
         let text = format!("preset = \"{name}\"\nphysics = \"linear\"\n");
