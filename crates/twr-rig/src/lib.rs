@@ -13,17 +13,25 @@
 //!   actuators held), for span and valve-dynamics matching.
 //! - [`rig_info`], [`oil_column_modes`], [`closed_loop_poles`], [`square_wave_test`]:
 //!   analysis and the tuning aid of paper section 3.6.
+//! - [`cube6`]: the virtual 6-DOF CUBE (`CUBE6.md`), [`Cube6Rig`].
+//! - [`statespace`]: a linear state-space rig from a file (`STATESPACE.md`).
+//! - [`spec`]: the one loader of every virtual rig (presets and rig files of every
+//!   kind), [`RigModel`].
 
 pub mod analysis;
+pub mod cube6;
 pub mod model;
 pub mod params;
 pub mod sim;
+pub mod spec;
+pub mod statespace;
 pub mod valve_test;
 
 pub use analysis::{
     closed_loop_poles, oil_column_modes, rig_info, square_wave_test, Derived, LoopTuning,
     ModalLoop, Mode, Pole, RigInfo, SquareWaveOptions, SquareWaveReport,
 };
+pub use cube6::{Cube6Params, Cube6Rig};
 pub use params::{
     cleanliness_code6, ControllerSettings, Integrator, Observes, PidGains, RigParamError,
     RigParams, DEFAULT_HYDRAULIC_NOISE, PRESETS,
@@ -32,4 +40,8 @@ pub use sim::{
     VirtualRig, DRIVE_CHANNELS, NOBS, N_OBSERVED, OBSERVED_CHANNELS, OBSERVED_UNITS,
     STREAMS_PER_PLAY,
 };
+pub use spec::{
+    preset_names, Kinematics, Overrides, RigDescription, RigModel, RigReport, SimRig, SpecError,
+};
+pub use statespace::{StateSpaceRig, StateSpaceSpec};
 pub use valve_test::{ValveTestRig, VALVE_DRIVE_CHANNELS, VALVE_OBSERVED_CHANNELS};

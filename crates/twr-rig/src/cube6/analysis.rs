@@ -1,0 +1,384 @@
+//! `twr rig info` for the 6-DOF table: derived quantities, the six oil-column modes,
+//! the quarter car's own modes, the closed-loop poles and stability, and the
+//! square-wave test of every modal loop (paper section 3.6).
+
+use super::model::{self, Dims, IQ};
+use super::params::{Cube6Error, Cube6Params};
+use super::sim::Cube6Rig;
+use crate::analysis::{Mode, Pole, SquareWaveOptions};
+use crate::statespace::pole_of;
+use nalgebra::DMatrix;
+use num_complex::Complex64;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+use twr_core::kinematics::DOF6;
+
+/// Quantities derived from the parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Cube6Derived {
+    /// Rigid moving mass (table and rigid payload), kg.
+    pub rigid_mass_kg: f64,
+    /// Its CG from O, m.
+    pub cg_m: [f64; 3],
+    /// The 6 x 6 mass matrix about O (rows), kg and kg m.
+    pub mass_matrix: Vec<[f64; 6]>,
+    /// Oil-column stiffness per actuator, N/m.
+    pub hydraulic_stiffness_n_per_m: f64,
+    /// Leakage decay rate, 1/s.
+    pub leakage_rate_per_s: f64,
+    /// Valve-loop bandwidth per valve (x1 .. z2), Hz.
+    pub valve_bandwidth_hz: [f64; 6],
+    /// Static flow per volt per valve, m^3/(s V).
+    pub flow_per_volt_m3_per_s_v: [f64; 6],
+    /// Number of plant states (mechanics, hydraulics, valves, quarter car).
+    pub plant_states: usize,
+    /// Controller rate, Hz.
+    pub controller_rate_hz: f64,
+    /// Plant step, s.
+    pub plant_step_s: f64,
+    /// How the plant is integrated.
+    pub integrator: String,
+}
+
+/// Square-wave response of one modal loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DofTuning {
+    /// The DOF (X Y Z Roll Pitch Yaw; rotations in metres at their pair).
+    pub dof: String,
+    /// Largest overshoot over all steps, % of the step height.
+    pub overshoot_pct: f64,
+    /// Longest 10-90 % rise time, s.
+    pub rise_time_s: f64,
+    /// rms of (reference - sensed) of the DOF over the record, m.
+    pub tracking_error_rms_m: f64,
+    /// Largest number of alternating excursions outside +/-1 % after a step reached 90 %.
+    pub oscillation_lobes: usize,
+    /// True when `oscillation_lobes >= 2`.
+    pub oscillates: bool,
+    /// Largest excursion of any other DOF (sensed), relative to the amplitude.
+    pub cross_talk_rel: f64,
+    /// True when the overshoot is at most 5 % and there is no oscillation.
+    pub meets_5pct_rule: bool,
+}
+
+/// Square-wave tests of the six modal loops.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Cube6SquareWave {
+    /// Settings (the 2-DOF table's defaults).
+    pub options: SquareWaveOptions,
+    /// One per DOF, in the order X Y Z Roll Pitch Yaw.
+    pub dofs: Vec<DofTuning>,
+}
+
+/// Everything `twr rig info` shows for the 6-DOF table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Cube6Info {
+    /// The parameters.
+    pub params: Cube6Params,
+    /// Derived quantities.
+    pub derived: Cube6Derived,
+    /// The six oil-column modes of the table (valves blocked), labelled by the DOF that
+    /// dominates the mode shape (rotations weighted by d/2).
+    pub oil_column_modes: Vec<Mode>,
+    /// The quarter car's own modes on a table held still (wheel hop, body, spindle in x
+    /// and y); empty without it.
+    pub specimen_modes: Vec<Mode>,
+    /// How the closed-loop poles were computed.
+    pub closed_loop_pole_basis: String,
+    /// Poles of the linear closed loop, sorted by |z| descending.
+    pub closed_loop_poles: Vec<Pole>,
+    /// Largest |z|.
+    pub spectral_radius: f64,
+    /// True when every closed-loop pole lies inside the unit circle.
+    pub stable: bool,
+    /// The square-wave test of every modal loop.
+    pub square_wave: Cube6SquareWave,
+}
+
+/// Derived quantities, modes, poles and the square-wave tests.
+pub fn info(p: &Cube6Params) -> Result<Cube6Info, Cube6Error> {
+    p.validate()?;
+    let mp = p.mass_properties();
+    let views: Vec<crate::params::RigParams> = (0..3).map(|i| p.pair_view(i)).collect();
+    let per6 = |f: &dyn Fn(&crate::params::RigParams) -> [f64; 2]| -> [f64; 6] {
+        let mut o = [0.0; 6];
+        for (i, v) in views.iter().enumerate() {
+            let two = f(v);
+            o[2 * i] = two[0];
+            o[2 * i + 1] = two[1];
+        }
+        o
+    };
+    let dims = Dims::of(p);
+    let derived = Cube6Derived {
+        rigid_mass_kg: mp.mass_kg,
+        cg_m: mp.cg_m,
+        mass_matrix: (0..6)
+            .map(|r| std::array::from_fn(|c| mp.mass_matrix[(r, c)]))
+            .collect(),
+        hydraulic_stiffness_n_per_m: views[0].hydraulic_stiffness(),
+        leakage_rate_per_s: views[0].leakage_rate(),
+        valve_bandwidth_hz: per6(&|v| v.valve_bandwidth().map(|w| w / (2.0 * PI))),
+        flow_per_volt_m3_per_s_v: per6(&|v| v.flow_per_volt()),
+        plant_states: dims.n,
+        controller_rate_hz: p.controller_rate_hz,
+        plant_step_s: 1.0 / (p.controller_rate_hz * p.plant_steps_per_sample as f64),
+        integrator: if dims.qc {
+            "zoh (linear part) + the quarter car's nonlinear force held per sample".into()
+        } else {
+            "zoh".into()
+        },
+    };
+    let (oil, specimen) = modes(p);
+    let poles = closed_loop_poles(p);
+    let spectral_radius = poles.iter().map(|q| q.z_abs).fold(0.0, f64::max);
+    Ok(Cube6Info {
+        params: p.clone(),
+        derived,
+        oil_column_modes: oil,
+        specimen_modes: specimen,
+        closed_loop_pole_basis: format!(
+            "eigenvalues z of the discrete closed loop at the {} Hz controller rate (plant \
+             discretised exactly with a zero-order hold, one sample of computation delay, \
+             six modal PIDs in pair coordinates; dither, noise and the quarter car's \
+             damper asymmetry and bump stop left out), mapped to s = ln(z)/T",
+            p.controller_rate_hz
+        ),
+        closed_loop_poles: poles,
+        spectral_radius,
+        stable: spectral_radius < 1.0 - 1e-12,
+        square_wave: square_wave_test(p, &SquareWaveOptions::default())?,
+    })
+}
+
+/// Eigenvalues of a real matrix after Parlett-Reinsch balancing (these matrices mix
+/// forces of 1e3 N with positions of 1e-3 m).
+pub(crate) fn balanced_eigenvalues(m: &DMatrix<f64>) -> Vec<Complex64> {
+    let mut b = m.clone();
+    nalgebra::linalg::balancing::balance_parlett_reinsch(&mut b);
+    b.complex_eigenvalues().iter().copied().collect()
+}
+
+/// An eigenvector of `a` for the eigenvalue `l`, by one step of inverse iteration.
+fn eigenvector(a: &DMatrix<f64>, l: Complex64) -> Vec<Complex64> {
+    let n = a.nrows();
+    let shift = l * (1.0 + 1e-10);
+    let m = DMatrix::<Complex64>::from_fn(n, n, |i, j| {
+        let v = Complex64::new(a[(i, j)], 0.0);
+        if i == j {
+            v - shift
+        } else {
+            v
+        }
+    });
+    let b = nalgebra::DVector::<Complex64>::from_fn(n, |i, _| Complex64::new(1.0 + i as f64, 0.5));
+    match m.lu().solve(&b) {
+        Some(v) => v.iter().copied().collect(),
+        None => vec![Complex64::new(1.0, 0.0); n],
+    }
+}
+
+/// The table's oil-column modes (valves blocked: the mechanical and hydraulic states
+/// with the spools held) and the quarter car's modes on a motionless table.
+pub fn modes(p: &Cube6Params) -> (Vec<Mode>, Vec<Mode>) {
+    let dims = Dims::of(p);
+    let (a, _) = model::continuous(p);
+    let nm = dims.nm;
+    let amm = a.view((0, 0), (nm, nm)).into_owned();
+    let half_d = p.actuator_spacing_m / 2.0;
+    let oscillatory = |m: &DMatrix<f64>| -> Vec<Complex64> {
+        balanced_eigenvalues(m)
+            .into_iter()
+            .filter(|l| l.im > 1e-9 * l.norm().max(1.0))
+            .collect()
+    };
+    let mut oil = Vec::new();
+    for l in oscillatory(&amm) {
+        let v = eigenvector(&amm, l);
+        // table motion with rotations in metres at their pair, against the specimen's
+        let table: Vec<f64> = (0..6)
+            .map(|i| v[i].norm() * if i < 3 { 1.0 } else { half_d })
+            .collect();
+        let spec: f64 = if dims.qc {
+            (IQ..IQ + 4).map(|i| v[i].norm()).fold(0.0, f64::max)
+        } else {
+            0.0
+        };
+        let (imax, tmax) =
+            table.iter().enumerate().fold(
+                (0, 0.0),
+                |acc, (i, &t)| if t > acc.1 { (i, t) } else { acc },
+            );
+        if tmax >= spec {
+            oil.push(mode(l, DOF6[imax]));
+        }
+    }
+    oil.sort_by(|a, b| a.freq_hz.total_cmp(&b.freq_hz));
+    let mut specimen = Vec::new();
+    if dims.qc {
+        let aq = a.view((IQ, IQ), (8, 8)).into_owned();
+        for l in oscillatory(&aq) {
+            let v = eigenvector(&aq, l);
+            let names = ["spindle x", "spindle y", "wheel hop", "body"];
+            let (imax, _) = (0..4).fold((0, 0.0), |acc, i| {
+                if v[i].norm() > acc.1 {
+                    (i, v[i].norm())
+                } else {
+                    acc
+                }
+            });
+            specimen.push(mode(l, names[imax]));
+        }
+        specimen.sort_by(|a, b| a.freq_hz.total_cmp(&b.freq_hz));
+    }
+    (oil, specimen)
+}
+
+fn mode(l: Complex64, dof: &str) -> Mode {
+    Mode {
+        freq_hz: l.norm() / (2.0 * PI),
+        damping_ratio: -l.re / l.norm(),
+        dof: dof.into(),
+    }
+}
+
+/// Poles of the discrete linear closed loop, sorted by |z| descending.
+pub fn closed_loop_poles(p: &Cube6Params) -> Vec<Pole> {
+    let d = model::discretise(p);
+    let m = model::closed_loop_matrix(p, &d);
+    let mut poles: Vec<Pole> = balanced_eigenvalues(&m)
+        .into_iter()
+        .filter(|z| z.norm() > 0.0)
+        .map(|z| pole_of(z, p.controller_rate_hz))
+        .collect();
+    poles.sort_by(|a, b| b.z_abs.total_cmp(&a.z_abs));
+    poles
+}
+
+/// Square-wave test of every modal loop: a square wave of `amplitude_m` on one DOF
+/// (pair coordinates, through the drive map), the others at zero, observed as the
+/// sensed modal DOF at the controller rate; noise off.
+pub fn square_wave_test(
+    p: &Cube6Params,
+    o: &SquareWaveOptions,
+) -> Result<Cube6SquareWave, Cube6Error> {
+    let mut q = p.clone();
+    q.noise = false;
+    let mut rig = Cube6Rig::new(q, 0)?;
+    let (t, dmap) = model::transforms(p);
+    let fc = p.controller_rate_hz;
+    let half = ((fc / (2.0 * o.freq_hz)).round() as usize).max(2);
+    let nhalf = 1 + 2 * o.periods.max(1);
+    let nt = half * nhalf;
+    let amp = o.amplitude_m;
+    let level = |k: usize| {
+        if (k / half).is_multiple_of(2) {
+            -amp
+        } else {
+            amp
+        }
+    };
+    let mut dofs = Vec::new();
+    for (dof, name) in DOF6.iter().enumerate() {
+        let refs: Vec<[f64; 6]> = (0..nt)
+            .map(|k| std::array::from_fn(|i| dmap[(i, dof)] * level(k)))
+            .collect();
+        let tuning = match rig.run_at_controller_rate(&refs) {
+            Ok(obs) => {
+                let sensed: Vec<[f64; 6]> = obs
+                    .iter()
+                    .map(|o| {
+                        let y: [f64; 6] = std::array::from_fn(|i| o[i]);
+                        std::array::from_fn(|r| (0..6).map(|c| t[(r, c)] * y[c]).sum())
+                    })
+                    .collect();
+                let y: Vec<f64> = sensed.iter().map(|s| s[dof]).collect();
+                let cross = sensed
+                    .iter()
+                    .flat_map(|s| (0..6).filter(|&d| d != dof).map(move |d| s[d].abs()))
+                    .fold(0.0, f64::max)
+                    / amp;
+                step_metrics(name, &y, &level, half, nhalf, fc, amp, cross)
+            }
+            Err(_) => DofTuning {
+                dof: name.to_string(),
+                overshoot_pct: f64::INFINITY,
+                rise_time_s: f64::INFINITY,
+                tracking_error_rms_m: f64::INFINITY,
+                oscillation_lobes: usize::MAX,
+                oscillates: true,
+                cross_talk_rel: f64::INFINITY,
+                meets_5pct_rule: false,
+            },
+        };
+        dofs.push(tuning);
+    }
+    Ok(Cube6SquareWave { options: *o, dofs })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn step_metrics(
+    name: &str,
+    y: &[f64],
+    level: &dyn Fn(usize) -> f64,
+    half: usize,
+    nhalf: usize,
+    fc: f64,
+    amp: f64,
+    cross: f64,
+) -> DofTuning {
+    let err: Vec<f64> = (0..y.len()).map(|k| level(k) - y[k]).collect();
+    let mut overshoot: f64 = 0.0;
+    let mut rise: f64 = 0.0;
+    let mut lobes_max = 0usize;
+    for h in 1..nhalf {
+        let s = h * half;
+        let e = (s + half).min(y.len());
+        let (l0, l1) = (level(s - 1), level(s));
+        let dl = l1 - l0;
+        let sg = dl.signum();
+        let w = &y[s..e];
+        let peak = w
+            .iter()
+            .map(|v| (v - l1) * sg)
+            .fold(f64::NEG_INFINITY, f64::max);
+        overshoot = overshoot.max(peak.max(0.0) / dl.abs() * 100.0);
+        let t10 = w.iter().position(|v| (v - l0) * sg >= 0.1 * dl.abs());
+        let t90 = w.iter().position(|v| (v - l0) * sg >= 0.9 * dl.abs());
+        match (t10, t90) {
+            (Some(a), Some(b)) => rise = rise.max((b - a) as f64 / fc),
+            _ => rise = f64::INFINITY,
+        }
+        if let Some(b) = t90 {
+            let band = 0.01 * dl.abs();
+            let (mut lobes, mut side) = (0usize, -1i32);
+            for v in &w[b..] {
+                let d = (v - l1) * sg;
+                let now = if d > band {
+                    1
+                } else if d < -band {
+                    -1
+                } else {
+                    0
+                };
+                if now != 0 && now != side {
+                    lobes += 1;
+                    side = now;
+                }
+            }
+            lobes_max = lobes_max.max(lobes);
+        }
+    }
+    let oscillates = lobes_max >= 2;
+    let _ = amp;
+    DofTuning {
+        dof: name.into(),
+        overshoot_pct: overshoot,
+        rise_time_s: rise,
+        tracking_error_rms_m: twr_core::rms(&err),
+        oscillation_lobes: lobes_max,
+        oscillates,
+        cross_talk_rel: cross,
+        meets_5pct_rule: overshoot <= 5.0 && !oscillates,
+    }
+}
