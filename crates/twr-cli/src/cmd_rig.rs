@@ -1,28 +1,29 @@
-//! `twr simulate` and `twr rig info`: the virtual 2-DOF table from the command line.
+//! `twr simulate` and `twr rig info`: every virtual rig (the 2-DOF table, the 6-DOF
+//! CUBE, a state-space rig file) from the command line, through the one loader
+//! `twr_rig::spec`.
 
 use crate::common::check_output;
 use anyhow::{bail, Context, Result};
-use serde::Serialize;
-use std::path::{Path, PathBuf};
-use twr_core::Rig;
-use twr_rig::{
-    rig_info as analyse, square_wave_test, RigInfo, RigParams, SquareWaveOptions, SquareWaveReport,
-    VirtualRig, PRESETS,
-};
+use std::path::PathBuf;
+use twr_rig::cube6::Cube6Info;
+use twr_rig::statespace::StateSpaceInfo;
+use twr_rig::{Overrides, RigInfo, RigModel, RigParams, RigReport, SquareWaveReport};
 
-/// Play a drive on the virtual table and write its response.
+/// Play a drive on a virtual rig and write its response.
 ///
-/// The drive carries the actuator position references `a1`, `a2` (m, or a unit the
-/// reader converts, e.g. `a1 [mm]`) at any rate up to half the controller rate. The
-/// response has the drive's rate and length, with the channels a1, a2 (sensed LVDT),
-/// a1_true, a2_true, spool1, spool2 (m), dp1, dp2 (Pa), u1, u2 (V). Each run starts
-/// from rest.
+/// The drive carries the rig's drive channels: `a1`, `a2` on the 2-DOF table,
+/// `x1 x2 y1 y2 z1 z2` on the 6-DOF CUBE (actuator position references, m, or a unit
+/// the reader converts, e.g. `a1 [mm]`), the `inputs` of a state-space rig file. The
+/// table and the CUBE play any rate up to half their controller rate, a state-space rig
+/// only its own. The response has the drive's rate and length (channels: `twr rig info
+/// RIG`); each run starts from rest.
 #[derive(Debug, clap::Args)]
 pub struct SimulateArgs {
-    /// Rig: a preset (B, C, D, E, E-prime, F) or a TOML rig file.
+    /// Rig: a preset (B, C, D, E, E-prime, F, cube6, cube6-C, ..., cube6-qc) or a TOML
+    /// rig file (`kind = "table"`, `"cube6"` or `"statespace"`).
     #[arg(long, default_value = "B")]
     pub rig: String,
-    /// Drive time history (.csv, .rsp, .drv, .tim) with channels a1, a2.
+    /// Drive time history (.csv, .rsp, .drv, .tim) with the rig's drive channels.
     #[arg(long)]
     pub drive: PathBuf,
     /// Sample rate (Hz) for a CSV drive without a time column.
@@ -48,10 +49,12 @@ pub struct SimulateArgs {
 }
 
 /// Show a rig's parameters, derived quantities, oil-column modes, closed-loop poles
-/// and stability, and the square-wave tuning test of each modal loop.
+/// and stability, and the square-wave tuning test of each modal loop (a state-space
+/// rig: its poles, stability and static gains).
 #[derive(Debug, clap::Args)]
 pub struct RigInfoArgs {
-    /// Rig: a preset (B, C, D, E, E-prime, F) or a TOML rig file.
+    /// Rig: a preset (B, C, D, E, E-prime, F, cube6, cube6-C, ..., cube6-qc) or a TOML
+    /// rig file.
     #[arg(value_name = "RIG")]
     pub rig: String,
     /// Print JSON instead of text.
@@ -59,35 +62,30 @@ pub struct RigInfoArgs {
     pub json: bool,
 }
 
-/// A preset name or the path of a TOML rig file.
+/// The 2-DOF table of a preset name or rig file (the calibration procedures are the
+/// 2-DOF table's).
 pub fn load_rig(spec: &str) -> Result<RigParams> {
-    if PRESETS.contains(&spec) || spec == "E'" {
-        return Ok(RigParams::preset(spec)?);
+    match RigModel::load(spec, &Overrides::default())? {
+        RigModel::Table(p) => Ok(p),
+        other => bail!(
+            "rig '{spec}' ({}) is not the 2-DOF table: this command works on the 2-DOF \
+             table (presets B, C, D, E, E-prime, F or a `kind = \"table\"` rig file)",
+            other.name()
+        ),
     }
-    let path = Path::new(spec);
-    if !path.exists() {
-        bail!(
-            "rig '{spec}' is neither a preset ({}) nor an existing rig file",
-            PRESETS.join(", ")
-        );
-    }
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read rig file {}", path.display()))?;
-    Ok(RigParams::from_toml_str(
-        &text,
-        &path.display().to_string(),
-    )?)
 }
 
 /// `twr simulate`.
 pub fn simulate(args: &SimulateArgs) -> Result<()> {
     check_output(&args.out, args.force)?;
-    let mut params = load_rig(&args.rig)?;
-    if args.noise {
-        params.noise = true;
-    }
-    let mut rig = VirtualRig::new(params, args.seed)?;
-    rig.set_plays(args.play);
+    let model = RigModel::load(
+        &args.rig,
+        &Overrides {
+            noise: args.noise.then_some(true),
+        },
+    )?;
+    let mut rig = model.build(args.seed)?;
+    rig.set_play(args.play);
     let drive = twr_formats::read_signals(&args.drive, args.fs)?;
     let response = rig
         .play(&drive)
@@ -103,29 +101,21 @@ pub fn simulate(args: &SimulateArgs) -> Result<()> {
     Ok(())
 }
 
-#[derive(Serialize)]
-struct InfoJson {
-    #[serde(flatten)]
-    info: RigInfo,
-    square_wave: SquareWaveReport,
-}
-
 /// `twr rig info`.
 pub fn rig_info(args: &RigInfoArgs) -> Result<()> {
-    let params = load_rig(&args.rig)?;
-    params.validate()?;
-    let info = analyse(&params);
-    let sq = square_wave_test(&params, &SquareWaveOptions::default())?;
+    let model = RigModel::load(&args.rig, &Overrides::default())?;
+    let report = model.report()?;
     if args.json {
-        let j = InfoJson {
-            info,
-            square_wave: sq,
-        };
-        let mut text = serde_json::to_string_pretty(&j)?;
+        let mut text = serde_json::to_string_pretty(&report)?;
         text.push('\n');
         return write_stdout(&text);
     }
-    write_stdout(&render_text(&args.rig, &info, &sq))
+    let text = match &report {
+        RigReport::Table { info, square_wave } => render_text(&args.rig, info, square_wave),
+        RigReport::Cube6(info) => render_cube6(&args.rig, info),
+        RigReport::StateSpace(info) => render_statespace(&args.rig, info),
+    };
+    write_stdout(&text)
 }
 
 /// Writes to stdout, returning an error (not a panic) on a closed pipe.
@@ -236,9 +226,129 @@ fn render_text(spec: &str, info: &RigInfo, sq: &SquareWaveReport) -> String {
     s
 }
 
+fn render_cube6(spec: &str, info: &Cube6Info) -> String {
+    use std::fmt::Write;
+    let p = &info.params;
+    let d = &info.derived;
+    let mut s = String::new();
+    let _ = writeln!(s, "rig {spec} ({}): the 6-DOF CUBE", p.name);
+    let _ = writeln!(
+        s,
+        "  rigid moving mass {:.1} kg, CG ({:+.4}, {:+.4}, {:+.4}) m from the top centre; payload: {}",
+        d.rigid_mass_kg,
+        d.cg_m[0],
+        d.cg_m[1],
+        d.cg_m[2],
+        match &p.payload {
+            twr_rig::cube6::Payload::None => "none".to_string(),
+            twr_rig::cube6::Payload::Rigid(r) => format!("rigid {:.1} kg", r.mass_kg),
+            twr_rig::cube6::Payload::QuarterCar(q) => format!(
+                "quarter car ({:.0} kg unsprung, {:.0} kg body)",
+                q.unsprung_mass_kg, q.body_mass_kg
+            ),
+        }
+    );
+    let _ = writeln!(
+        s,
+        "  K_h {:.4e} N/m, leakage rate {:.1} 1/s, valve bandwidth {:.1}..{:.1} Hz, {} plant states ({}), noise {}, TWR observes {:?}",
+        d.hydraulic_stiffness_n_per_m,
+        d.leakage_rate_per_s,
+        d.valve_bandwidth_hz.iter().copied().fold(f64::INFINITY, f64::min),
+        d.valve_bandwidth_hz.iter().copied().fold(0.0, f64::max),
+        d.plant_states,
+        d.integrator,
+        if p.noise { "on" } else { "off" },
+        p.twr_observes
+    );
+    let _ = writeln!(s, "oil-column modes (valves blocked):");
+    for m in &info.oil_column_modes {
+        let _ = writeln!(s, "  {:>5}  {:8.2} Hz  damping {:.3}", m.dof, m.freq_hz, m.damping_ratio);
+    }
+    if !info.specimen_modes.is_empty() {
+        let _ = writeln!(s, "quarter-car modes (table held):");
+        for m in &info.specimen_modes {
+            let _ = writeln!(s, "  {:>9}  {:8.2} Hz  damping {:.3}", m.dof, m.freq_hz, m.damping_ratio);
+        }
+    }
+    let _ = writeln!(
+        s,
+        "closed loop: {} (spectral radius {:.6}); least damped poles:",
+        if info.stable { "STABLE" } else { "UNSTABLE" },
+        info.spectral_radius
+    );
+    let mut osc: Vec<_> = info.closed_loop_poles.iter().filter(|q| q.s_im > 0.0).collect();
+    osc.sort_by(|a, b| a.damping_ratio.total_cmp(&b.damping_ratio));
+    for q in osc.iter().take(4) {
+        let _ = writeln!(s, "  {:8.2} Hz  damping {:+.3}  |z| {:.6}", q.freq_hz, q.damping_ratio, q.z_abs);
+    }
+    let sq = &info.square_wave;
+    let _ = writeln!(
+        s,
+        "square-wave test per DOF ({} mm, {} Hz; paper 3.6: <= 5 % overshoot, no oscillation):",
+        sq.options.amplitude_m * 1e3,
+        sq.options.freq_hz
+    );
+    for l in &sq.dofs {
+        let _ = writeln!(
+            s,
+            "  {:>5}  overshoot {:6.2} %  rise {:6.2} ms  cross-talk {:5.1} %  {}  {}",
+            l.dof,
+            l.overshoot_pct,
+            l.rise_time_s * 1e3,
+            100.0 * l.cross_talk_rel,
+            if l.oscillates { "oscillates" } else { "no oscillation" },
+            if l.meets_5pct_rule { "OK" } else { "FAILS the 5 % rule" }
+        );
+    }
+    s
+}
+
+fn render_statespace(spec: &str, info: &StateSpaceInfo) -> String {
+    use std::fmt::Write;
+    let sp = &info.spec;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "rig {spec} ({}): state-space model, {:?} at {} Hz, {} states, {} inputs, {} outputs",
+        sp.name,
+        sp.time,
+        sp.fs,
+        info.states,
+        sp.inputs.len(),
+        sp.outputs.len()
+    );
+    let _ = writeln!(
+        s,
+        "{} (spectral radius {:.6}); poles:",
+        if info.stable { "STABLE" } else { "UNSTABLE" },
+        info.spectral_radius
+    );
+    for q in info.poles.iter().filter(|q| q.z_im >= 0.0) {
+        let _ = writeln!(
+            s,
+            "  z = {:+.6} {:+.6}i  |z| {:.6}  {:8.3} Hz  damping {:+.3}",
+            q.z_re, q.z_im, q.z_abs, q.freq_hz, q.damping_ratio
+        );
+    }
+    match &info.dc_gain {
+        Some(g) => {
+            let _ = writeln!(s, "static gains (rows: outputs, columns: {}):", sp.inputs.join(" "));
+            for (name, row) in sp.outputs.iter().zip(g) {
+                let cells: Vec<String> = row.iter().map(|v| format!("{v:+.4e}")).collect();
+                let _ = writeln!(s, "  {name:>8}  {}", cells.join("  "));
+            }
+        }
+        None => {
+            let _ = writeln!(s, "static gains: none (a pole at z = 1: an integrator)");
+        }
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use twr_rig::{rig_info as analyse, square_wave_test, SquareWaveOptions};
 
     #[test]
     fn load_rig_takes_presets_and_files() {
@@ -254,6 +364,25 @@ mod tests {
         assert!(e.contains("r.toml") && e.contains("table_mass_kg"), "{e}");
         let e = load_rig("nope").unwrap_err().to_string();
         assert!(e.contains("'nope'") && e.contains("B, C, D"), "{e}");
+        let e = load_rig("cube6-F").unwrap_err().to_string();
+        assert!(e.contains("cube6-F") && e.contains("2-DOF"), "{e}");
+    }
+
+    #[test]
+    fn cube6_text_report_lists_six_modes_and_every_loop() {
+        let RigReport::Cube6(info) = RigModel::load("cube6", &Overrides::default())
+            .unwrap()
+            .report()
+            .unwrap()
+        else {
+            panic!("not a cube6 report")
+        };
+        let t = render_cube6("cube6", &info);
+        assert!(t.contains("STABLE") && t.contains("6-DOF"), "{t}");
+        for dof in ["X", "Y", "Z", "Roll", "Pitch", "Yaw"] {
+            assert!(t.lines().any(|l| l.trim_start().starts_with(dof) && l.contains("overshoot")), "{dof}: {t}");
+        }
+        assert_eq!(info.oil_column_modes.len(), 6);
     }
 
     #[test]
