@@ -4,12 +4,12 @@
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
-use twr_core::{Rig, Signals};
+use twr_core::Signals;
 use twr_iter::run::{FnPlayer, Player};
 use twr_iter::session::{self, RigSpec, RunConfig, SessionOptions, Summary};
 use twr_iter::study::{self, StudyConfig, StudyResult, CONDITIONS};
 use twr_iter::{IterError, PlayId, Strategy};
-use twr_rig::{RigParams, VirtualRig};
+use twr_rig::{Overrides, Physics, RigModel, RigParams, PHYSICS_NAMES};
 
 use crate::common::check_output;
 use crate::progress::{self, SessionProgress};
@@ -46,6 +46,13 @@ pub struct DemoArgs {
     /// Switch the rig's sensor and hydraulic noise on (MODEL.md levels).
     #[arg(long)]
     pub noise: bool,
+    /// The virtual rig: a preset (B..F, cube6, cube6-C, ..., cube6-qc) or a rig file.
+    #[arg(long, default_value = DEFAULT_PRESET)]
+    pub rig: String,
+    /// Physics of the 2-DOF table: `linear` (the paper's) or `lab` (orifice flow,
+    /// rated-flow saturation, noise, 450 kg payload).
+    #[arg(long, value_name = "linear|lab")]
+    pub physics: Option<Physics>,
     /// Write into the session folder even if it already holds files.
     #[arg(long)]
     pub force: bool,
@@ -74,13 +81,13 @@ pub struct StudyPaperArgs {
     pub force: bool,
 }
 
-/// A player on the virtual rig: the rig's noise of play `id` is drawn from stream
+/// A player on a virtual rig: the rig's noise of play `id` is drawn from stream
 /// `id.index()`, so a resumed session meets the same noise as an uninterrupted one.
-pub fn virtual_player(params: RigParams, seed: u64) -> Result<Box<dyn Player>> {
-    let mut rig = VirtualRig::new(params, seed).context("building the virtual rig")?;
+pub fn virtual_player(model: &RigModel, seed: u64) -> Result<Box<dyn Player>> {
+    let mut rig = model.build(seed).context("building the virtual rig")?;
     Ok(Box::new(FnPlayer(
         move |id: PlayId, d: &Signals| -> Result<Signals, IterError> {
-            rig.set_plays(id.index());
+            rig.set_play(id.index());
             Ok(rig.play(d)?)
         },
     )))
@@ -89,35 +96,38 @@ pub fn virtual_player(params: RigParams, seed: u64) -> Result<Box<dyn Player>> {
 /// The preset a `[rig]` without `preset` and `file` stands for.
 pub const DEFAULT_PRESET: &str = "F";
 
-/// Rig parameters from a run configuration's `[rig]` (paths relative to `base`).
-pub fn rig_params(spec: &RigSpec, base: &Path) -> Result<RigParams> {
-    if let Some(ph) = spec.physics.as_deref() {
-        if ph != "linear" {
-            bail!("[rig] physics = \"{ph}\": allowed is linear");
-        }
-    }
-    let preset = match (&spec.preset, &spec.file) {
-        (Some(p), _) => Some(p.as_str()),
-        (None, None) => Some(DEFAULT_PRESET),
-        (None, Some(_)) => None,
+/// The virtual rig of a run configuration's `[rig]` (paths relative to `base`): a
+/// preset of any kind or a rig file, with the `physics` and `noise` overrides.
+pub fn rig_model(spec: &RigSpec, base: &Path) -> Result<RigModel> {
+    let physics = spec
+        .physics
+        .as_deref()
+        .map(|ph| {
+            ph.parse::<Physics>().map_err(|_| {
+                anyhow::anyhow!(
+                    "[rig] physics = \"{ph}\": allowed are {}",
+                    PHYSICS_NAMES.join(", ")
+                )
+            })
+        })
+        .transpose()?;
+    let overrides = Overrides {
+        noise: spec.noise,
+        physics,
     };
-    let mut p = match (preset, &spec.file) {
+    let what = match (&spec.preset, &spec.file) {
         (Some(_), Some(_)) => bail!("[rig]: give either `preset` or `file`, not both"),
-        (Some(name), None) => RigParams::preset(name)?,
+        (Some(p), None) => p.clone(),
         (None, Some(file)) => {
             let path = base.join(file);
-            let text = std::fs::read_to_string(&path)
-                .with_context(|| format!("reading rig file {}", path.display()))?;
-            RigParams::from_toml_str(&text, &path.display().to_string())?
+            if !path.is_file() {
+                bail!("[rig] file = \"{}\": no such file", path.display());
+            }
+            path.display().to_string()
         }
-        (None, None) => bail!(
-            "[rig]: give `preset = \"B\"|\"C\"|\"D\"|\"E\"|\"E-prime\"|\"F\"` or `file = \"...\"`"
-        ),
+        (None, None) => DEFAULT_PRESET.to_string(),
     };
-    if let Some(n) = spec.noise {
-        p.noise = n;
-    }
-    Ok(p)
+    Ok(RigModel::load(&what, &overrides)?)
 }
 
 fn pct(x: f64) -> String {
@@ -175,8 +185,8 @@ pub fn run(args: RunArgs) -> Result<()> {
     let summary = if let Some(dir) = &args.resume {
         let cfg = RunConfig::load(&dir.join("config.toml"))?;
         // `twr run` stored absolute paths in the session's config.toml.
-        let params = rig_params(&cfg.rig, dir)?;
-        let mut player = virtual_player(params, cfg.seed)?;
+        let model = rig_model(&cfg.rig, dir)?;
+        let mut player = virtual_player(&model, cfg.seed)?;
         let mut progress = SessionProgress::new();
         let (_, s) = session::resume_session_observed(dir, player.as_mut(), &opts, &mut progress)?;
         progress.finish();
@@ -208,9 +218,9 @@ pub fn run(args: RunArgs) -> Result<()> {
             base.join(format!("{stem}-session"))
         });
         check_session_dir(&out, args.force)?;
-        let params = rig_params(&cfg.rig, &base)?;
-        let description = twr_rig::table_description(&params.name);
-        let mut player = virtual_player(params, cfg.seed)?;
+        let model = rig_model(&cfg.rig, &base)?;
+        let description = model.describe();
+        let mut player = virtual_player(&model, cfg.seed)?;
         let mut progress = SessionProgress::new();
         let (_, s) = session::run_session_observed(
             &cfg,
@@ -238,14 +248,24 @@ pub fn demo(args: DemoArgs) -> Result<()> {
         seed: args.seed,
         ..RunConfig::default()
     };
-    cfg.rig.noise = Some(args.noise);
+    // --noise switches noise on; without it a bundle's own noise (lab) stays.
+    cfg.rig.noise = args.noise.then_some(true);
+    cfg.rig.physics = args.physics.map(|p| p.to_string());
+    if std::path::Path::new(&args.rig).is_file() {
+        cfg.rig.file = Some(PathBuf::from(&args.rig));
+    } else {
+        cfg.rig.preset = Some(args.rig.clone());
+    }
     check_session_dir(&args.out, args.force)?;
-    let params = rig_params(&cfg.rig, Path::new("."))?;
-    let description = twr_rig::table_description(&params.name);
-    let mut player = virtual_player(params, cfg.seed)?;
+    let model = rig_model(&cfg.rig, Path::new("."))?;
+    let description = model.describe();
+    let mut player = virtual_player(&model, cfg.seed)?;
     println!(
-        "twr demo: strategy {}, rig preset F (CG offset 5 %), road target (ISO 8608 class A, 1.6 mm rms, 60 s)",
-        cfg.strategy
+        "twr demo: strategy {}, rig {} ({} drives, physics {}), road target (ISO 8608 class A, 1.6 mm rms, 60 s)",
+        cfg.strategy,
+        model.name(),
+        description.drives.len(),
+        cfg.rig.physics.as_deref().unwrap_or("linear")
     );
     let mut progress = SessionProgress::new();
     let (_, s) = session::run_session_observed(
@@ -324,7 +344,7 @@ pub fn study_paper(args: StudyPaperArgs) -> Result<()> {
         |cond| {
             let mut p = RigParams::preset(cond).map_err(|e| IterError::Config(e.to_string()))?;
             p.noise = noise;
-            virtual_player(p, seed).map_err(|e| IterError::Config(e.to_string()))
+            virtual_player(&RigModel::Table(p), seed).map_err(|e| IterError::Config(e.to_string()))
         },
         |c| {
             tracing::info!(target = %c.target, condition = %c.condition, strategy = %c.strategy, "case done");

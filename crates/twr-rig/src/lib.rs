@@ -13,19 +13,27 @@
 //!   actuators held), for span and valve-dynamics matching.
 //! - [`rig_info`], [`oil_column_modes`], [`closed_loop_poles`], [`square_wave_test`]:
 //!   analysis and the tuning aid of paper section 3.6.
+//! - [`cube6`]: the virtual 6-DOF CUBE (`CUBE6.md`), [`Cube6Rig`].
+//! - [`statespace`]: a linear state-space rig from a file (`STATESPACE.md`).
+//! - [`spec`]: the one loader of every virtual rig (presets and rig files of every
+//!   kind), [`RigModel`].
 
 pub mod analysis;
+pub mod cube6;
 pub mod describe;
 pub mod model;
 pub mod params;
 pub mod sim;
+pub mod spec;
+pub mod statespace;
 pub mod valve_test;
 
 pub use analysis::{
     closed_loop_poles, oil_column_modes, rig_info, square_wave_test, Derived, LoopTuning,
     ModalLoop, Mode, Pole, RigInfo, SquareWaveOptions, SquareWaveReport,
 };
-pub use describe::table_description;
+pub use cube6::{Cube6Params, Cube6Rig};
+pub use describe::{cube6_description, table_description, table_description_observing};
 pub use params::{
     cleanliness_code6, ControllerSettings, Integrator, Observes, Physics, PidGains, RigParamError,
     RigParams, DEFAULT_HYDRAULIC_NOISE, LAB_PAYLOAD_KG, LAB_RATED_FLOW, PHYSICS_NAMES, PRESETS,
@@ -34,4 +42,6 @@ pub use sim::{
     VirtualRig, DRIVE_CHANNELS, NOBS, N_OBSERVED, OBSERVED_CHANNELS, OBSERVED_UNITS,
     STREAMS_PER_PLAY,
 };
+pub use spec::{preset_names, Overrides, RigModel, RigReport, SimRig, SpecError};
+pub use statespace::{StateSpaceRig, StateSpaceSpec};
 pub use valve_test::{ValveTestRig, VALVE_DRIVE_CHANNELS, VALVE_OBSERVED_CHANNELS};
