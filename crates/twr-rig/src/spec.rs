@@ -350,6 +350,7 @@ impl RigModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::OBSERVED_CHANNELS;
 
     fn write(dir: &Path, name: &str, text: &str) -> String {
         let f = dir.join(name);
