@@ -24,6 +24,7 @@ use crate::control::ControlSpace;
 use crate::ident::{self, SiConfig, SiReport};
 use crate::inverse::{inverse_lines, InverseConfig};
 use crate::limits::{DriveLimits, LimitAction, Violation};
+use crate::robust::{self, LineTrust, NoiseFloor, RobustConfig, RobustProgress};
 use crate::schedule::{Cursor, Levels, Schedule};
 use crate::IterError;
 
@@ -119,6 +120,8 @@ pub struct EngineConfig {
     pub limits: DriveLimits,
     /// Seed of every random drive.
     pub seed: u64,
+    /// Robust mechanisms (all off: the paper's plain algorithms).
+    pub robust: RobustConfig,
 }
 
 /// Why an iteration stopped.
@@ -174,6 +177,10 @@ pub struct UpdateRecord {
     pub monitors: BTreeMap<String, BTreeMap<String, f64>>,
     /// Factor the limits scaled this drive by (1 if not scaled).
     pub drive_scale: f64,
+    /// Robust per-line gains: the trust behind the update computed from this one's
+    /// error (absent without `robust.line_gain`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trust: Option<LineTrust>,
 }
 
 /// The serialisable part of a state (a session's `state.json`).
@@ -199,6 +206,9 @@ pub struct Progress {
     pub diverged_at: Option<usize>,
     /// Why the iteration stopped, once it has.
     pub stop: Option<StopReason>,
+    /// State of the robust back-off (absent without `robust.backoff`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robust: Option<RobustProgress>,
 }
 
 /// The engine state: progress plus the drives (DOF space, all DOFs).
@@ -230,6 +240,8 @@ pub enum Action {
 #[derive(Debug, Clone)]
 pub struct TwrInverse {
     kernel: MimoKernel,
+    /// Noise floor of the identification (with `robust.line_gain`).
+    noise: Option<NoiseFloor>,
 }
 
 impl TwrInverse {
@@ -365,6 +377,7 @@ impl Engine {
                 Some(out)
             }
         };
+        cfg.robust.validate(&cfg.si)?;
         let it = &cfg.iteration;
         if !(it.c1 > 0.0 && it.c1.is_finite() && it.c2 > 0.0 && it.c2.is_finite()) {
             return Err(IterError::Config(format!(
@@ -458,8 +471,30 @@ impl Engine {
     /// The SI drive (rig drive channels): uncorrelated band-limited white noise on the
     /// controlled DOFs, zero on the others.
     pub fn si_drive(&self) -> Result<Signals, IterError> {
-        let dof = ident::si_noise(&self.cfg.si, self.fs(), &self.si_levels(), self.cfg.seed);
+        let dof = self.si_dof_drive()?;
         self.space.to_drive(self.fs(), &dof)
+    }
+
+    /// The SI drive per DOF (`[dof][sample]`): the plain white noise, or with a robust
+    /// mechanism that needs it the level-true and/or half-repeating drive.
+    fn si_dof_drive(&self) -> Result<Vec<Vec<f64>>, IterError> {
+        let r = &self.cfg.robust;
+        if r.si.is_none() && r.line_gain.is_none() {
+            return Ok(ident::si_noise(
+                &self.cfg.si,
+                self.fs(),
+                &self.si_levels(),
+                self.cfg.seed,
+            ));
+        }
+        robust::si_dof_drive(
+            r.si.as_ref(),
+            &self.si_levels(),
+            &self.cfg.si,
+            &self.target_u,
+            &self.ctrl,
+            self.cfg.seed,
+        )
     }
 
     /// The refinement drive (see [`SiConfig::refine`]) from a first model.
@@ -538,7 +573,15 @@ impl Engine {
             xdata,
         )?;
         let frf = ident::estimate(&x, &y, &self.cfg.si)?;
-        let rep = ident::report(&frf, &self.cfg.si);
+        let mut rep = ident::report(&frf, &self.cfg.si);
+        if self.cfg.robust.line_gain.is_some() {
+            rep.noise = Some(robust::repeat_noise_floor(
+                &frf,
+                y.data(),
+                self.fs(),
+                &self.cfg.si,
+            )?);
+        }
         Ok((frf, rep))
     }
 
@@ -583,7 +626,24 @@ impl Engine {
         );
         Ok(TwrInverse {
             kernel: MimoKernel::from_lines(&fine, self.cfg.inverse.kernel_taper),
+            noise: None,
         })
+    }
+
+    /// [`Engine::inverse`] with what the identification learned besides the FRF (the
+    /// noise floor of `robust.line_gain`, from the SI report).
+    pub fn inverse_for(&self, frf: &Frf, report: &SiReport) -> Result<TwrInverse, IterError> {
+        let mut inv = self.inverse(frf)?;
+        if self.cfg.robust.line_gain.is_some() {
+            inv.noise = Some(report.noise.clone().ok_or_else(|| {
+                IterError::Config(
+                    "robust.line_gain needs the SI report's noise floor (si/report.json \
+                     has none: identify again)"
+                        .into(),
+                )
+            })?);
+        }
+        Ok(inv)
     }
 
     fn ctrl_rows(&self, x: &Signals) -> Vec<Vec<f64>> {
@@ -751,12 +811,20 @@ impl Engine {
             error: combined,
             monitors,
             drive_scale: p.drive_scale,
+            trust: None,
         });
         // Best drive.
         let best_err = p
             .best
             .and_then(|b| p.history.iter().find(|r| r.number == b))
             .map(|r| r.error);
+        let best_rec = p
+            .best
+            .and_then(|b| p.history.iter().find(|r| r.number == b));
+        let failed = match (self.cfg.robust.backoff, best_rec) {
+            (Some(b), Some(best)) => robust::update_failed(&b, best, combined, &errors, &p.group),
+            _ => false,
+        };
         if best_err.is_none_or(|e| combined < e) {
             p.best = Some(k);
             st.best_drive = Some(st.drive.clone());
@@ -810,9 +878,35 @@ impl Engine {
             return Ok((st, Action::Stop(StopReason::Complete)));
         };
         p.cursor = cursor;
+        if let Some(b) = self.cfg.robust.backoff {
+            // Not accepting a worse update: retry a fraction of the failed step from
+            // the best drive, and go on with a smaller gain.
+            let rp = p.robust.get_or_insert_with(RobustProgress::default);
+            if failed {
+                rp.gain_scale = (rp.gain_scale * b.factor).max(b.min_scale);
+                rp.retreats.push(k + 1);
+                let best = st.best_drive.as_ref().ok_or_else(|| {
+                    IterError::Config("back-off needs the best drive in memory".into())
+                })?;
+                let new_drive: Vec<Vec<f64>> = best
+                    .iter()
+                    .zip(&st.drive)
+                    .map(|(bd, cd)| {
+                        bd.iter()
+                            .zip(cd)
+                            .map(|(x0, x1)| x0 + b.factor * (x1 - x0))
+                            .collect()
+                    })
+                    .collect();
+                return self.propose(st, new_drive, k + 1, stage, group);
+            }
+            if p.best == Some(k) {
+                rp.gain_scale = (rp.gain_scale / b.factor.sqrt()).min(1.0);
+            }
+        }
         // drive += C2 H^-1 (target - response) on the group.
         let resp = self.space.to_dofs(response)?;
-        let err: Vec<Vec<f64>> = self
+        let mut err: Vec<Vec<f64>> = self
             .ctrl
             .iter()
             .map(|&d| {
@@ -824,8 +918,23 @@ impl Engine {
                     .collect()
             })
             .collect();
+        if let (Some(lg), Some(noise)) = (&self.cfg.robust.line_gain, &inv.noise) {
+            let welch = self.cfg.si.welch();
+            let (gains, epsd) = robust::line_gains(&err, self.fs(), noise, lg, &welch)?;
+            robust::apply_line_gains(&mut err, self.fs(), &noise.freq, &gains);
+            let rec = robust::trust_record(
+                self.ctrl_names(),
+                noise,
+                &epsd,
+                &gains,
+                self.cfg.inverse.band,
+            );
+            if let Some(last) = st.progress.history.last_mut() {
+                last.trust = Some(rec);
+            }
+        }
         let delta = inv.kernel.apply(&err);
-        let c2 = it.c2;
+        let c2 = it.c2 * st.progress.robust.as_ref().map_or(1.0, |r| r.gain_scale);
         let mut new_drive = st.drive.clone();
         for gi in self.group_indices(&group) {
             let kk = self

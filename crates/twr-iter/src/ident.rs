@@ -228,6 +228,9 @@ pub struct SiReport {
     pub averages: usize,
     /// Human-readable warnings naming frequency ranges (Hz).
     pub warnings: Vec<String>,
+    /// Noise floor per DOF (non-repeatable response PSD), with `robust.line_gain`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise: Option<crate::robust::NoiseFloor>,
 }
 
 /// Contiguous ranges of `freq` (restricted to `band`) where `bad` holds, as `(lo, hi)`.
@@ -329,6 +332,7 @@ pub fn report(frf: &Frf, cfg: &SiConfig) -> SiReport {
         condition_median,
         averages: frf.averages,
         warnings,
+        noise: None,
     }
 }
 

@@ -19,6 +19,7 @@ pub mod ident;
 pub mod inverse;
 pub mod limits;
 pub mod offline;
+pub mod robust;
 pub mod run;
 pub mod schedule;
 pub mod session;

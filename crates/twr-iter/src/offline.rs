@@ -1086,7 +1086,7 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
             // The drive as played (what the file holds), in engine names and SI.
             let played = played_drive(dir, &pending, &files)?;
             let (frf, rep) = engine.identify(&played, &resp)?;
-            let inv = engine.inverse(&frf)?;
+            let inv = engine.inverse_for(&frf, &rep)?;
             if pass == 0 && cfg.si.refine {
                 let d = engine.refine_drive(&inv)?;
                 check_si_limits(&engine, &d)?;
@@ -1115,7 +1115,7 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
         Play::Update { number } => {
             let frf = read_json::<FrfFile>(&dir.join("frf.json"))?.to_frf()?;
             let rep: SiReport = read_json(&dir.join("si").join("report.json"))?;
-            let inv: TwrInverse = engine.inverse(&frf)?;
+            let inv: TwrInverse = engine.inverse_for(&frf, &rep)?;
             let st = load_state(dir, number)?;
             let ud = format!("update_{number:03}");
             out.add(format!("{ud}/response.csv"), csv_bytes(&resp));

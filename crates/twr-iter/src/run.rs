@@ -182,7 +182,7 @@ pub fn run(
     obs: &mut dyn Observer,
 ) -> Result<Outcome, IterError> {
     let (frf, report) = identify(engine, player, obs)?;
-    let inv = engine.inverse(&frf)?;
+    let inv = engine.inverse_for(&frf, &report)?;
     let (state, action) = engine.start(&inv)?;
     iterate(engine, &inv, frf, report, state, action, None, player, obs)
 }

@@ -65,6 +65,7 @@ use crate::engine::{
 use crate::ident::{FrfFile, SiConfig, SiReport};
 use crate::inverse::InverseConfig;
 use crate::limits::DriveLimits;
+use crate::robust::RobustConfig;
 use crate::run::{self, Observer, Player};
 use crate::strategy::Strategy;
 use crate::{targets, IterError};
@@ -170,6 +171,10 @@ pub struct RunConfig {
     pub iteration: IterConfig,
     /// Drive limits.
     pub limits: DriveLimits,
+    /// Robust mechanisms: a variant name (`"robust"`, the default; `"plain"` for the
+    /// paper's algorithms) or a `[robust]` table (see `robust::RobustConfig`).
+    #[serde(deserialize_with = "crate::robust::de_config")]
+    pub robust: RobustConfig,
 }
 
 impl Default for RunConfig {
@@ -184,6 +189,7 @@ impl Default for RunConfig {
             inverse: InverseConfig::default(),
             iteration: IterConfig::default(),
             limits: DriveLimits::default(),
+            robust: RobustConfig::robust(),
         }
     }
 }
@@ -221,6 +227,7 @@ impl RunConfig {
             iteration: self.iteration.clone(),
             limits: self.limits.clone(),
             seed: self.seed,
+            robust: self.robust,
         }
     }
 
@@ -528,7 +535,7 @@ pub fn resume_session_observed(
     }
     let frf = read_json::<FrfFile>(&frf_path)?.to_frf()?;
     let report: SiReport = read_json(&dir.join("si").join("report.json"))?;
-    let inv = engine.inverse(&frf)?;
+    let inv = engine.inverse_for(&frf, &report)?;
     let mut w = Writer {
         dir,
         engine: &engine,

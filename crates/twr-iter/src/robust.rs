@@ -1,0 +1,682 @@
+//! Robust iteration for rigs with real hydraulics (issue 10): mechanisms that keep TWR
+//! converging when the FRF depends on the excitation (orifice flow, rated-flow
+//! saturation, a heavy payload) and the response carries noise.
+//!
+//! Each mechanism is data in [`RobustConfig`] and can be switched on alone:
+//! - [`LevelTrueSi`]: identification at the target's level and spectral shape. The
+//!   paper's SI drive is white noise at the target rms over 0.5-100 Hz on every DOF, so
+//!   a road target (displacement falling as 1/f) is identified at table velocities many
+//!   times the road's, where orifice flow and the rated-flow limit lower the apparent
+//!   gain; a zero-target DOF is driven as hard as the translation. The estimate is then
+//!   too small where the iteration runs, `C2 H_true / H_est` exceeds 2 on some lines and
+//!   those lines grow every update. Here each DOF with a target is driven by noise
+//!   shaped like its target (with a floor, so every line of the band stays
+//!   identifiable) at the target's rms, and a zero-target DOF by white noise at a small
+//!   fraction of the largest target rms.
+//! - [`LineGain`]: per-line update gains from the noise floor. The SI drive's second
+//!   half repeats its first, so the difference of the two response halves is the
+//!   non-repeatable part `N_o(f)` alone: what no drive can correct. (The non-coherent
+//!   power `S_yy (1 - gamma^2)` of a random SI is no substitute: on this rig it is
+//!   dominated by nonlinear distortion, which repeats for a fixed drive and which the
+//!   iteration does correct.) With the error's own PSD `E_o(f)` at an update, the gain
+//!   `g = 1 - kappa N / E` (clipped to `[0, 1]`) is the Wiener gain that minimises the
+//!   expected error after the update (`(1 - g)^2 R + g^2 N` with `R = E - N`), so lines
+//!   whose error is only noise are left alone instead of being filled with last play's
+//!   noise.
+//! - [`Backoff`]: an update whose combined error is worse than the best one's is not
+//!   accepted: the next drive goes back to the best drive plus `factor` times the step
+//!   that failed, and later updates use the gain scaled by `factor` (recovering by
+//!   `1/sqrt(factor)` per improving update).
+//!
+//! Everything the engine learns is persisted: the noise floor in the SI report
+//! (`si/report.json`), the gain scale and the retreats in the engine's progress
+//! (`state.json`), the per-line trust in each update's record. A resumed session therefore equals
+//! an uninterrupted one bit for bit.
+
+use serde::{Deserialize, Serialize};
+use twr_core::fftfilt::apply_gain;
+use twr_core::frf::Frf;
+use twr_core::spectra::{psd, WelchConfig};
+use twr_core::Signals;
+
+use crate::ident::SiConfig;
+use crate::IterError;
+
+/// Identification at the target's level and spectral shape.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LevelTrueSi {
+    /// rms of the white noise on a zero-target DOF, relative to the largest target rms
+    /// of the space (dimensionless, `(0, 1]`): small, so the DOF's FRF column stays
+    /// identifiable without driving the hydraulics far from where the iteration runs.
+    pub zero_target_level: f64,
+    /// Floor of the shaped drive's PSD relative to its largest line, dB (`< 0`): lines
+    /// where the target has nothing are still excited this much, so the inverse is not
+    /// built from noise there.
+    pub floor_db: f64,
+}
+
+impl Default for LevelTrueSi {
+    fn default() -> Self {
+        Self {
+            zero_target_level: 0.1,
+            floor_db: -30.0,
+        }
+    }
+}
+
+/// Per-line update gains from the noise floor (Wiener gain).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LineGain {
+    /// Weight of the noise floor in `g = 1 - kappa N / E` (dimensionless, `> 0`): 1 is
+    /// the Wiener gain; above 1 is more cautious.
+    pub kappa: f64,
+}
+
+impl Default for LineGain {
+    fn default() -> Self {
+        Self { kappa: 1.0 }
+    }
+}
+
+/// Backing the gain off when the error grows.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Backoff {
+    /// Fraction of a failed step that is retried, and factor on the gain after a failure
+    /// (dimensionless, `(0, 1)`).
+    pub factor: f64,
+    /// An update counts as failed when its combined error exceeds the best one's by more
+    /// than this fraction (dimensionless, `>= 0`).
+    pub tolerance: f64,
+    /// The gain scale never drops below this (dimensionless, `(0, 1]`).
+    pub min_scale: f64,
+}
+
+impl Default for Backoff {
+    fn default() -> Self {
+        Self {
+            factor: 0.5,
+            tolerance: 0.05,
+            min_scale: 0.125,
+        }
+    }
+}
+
+/// The robust mechanisms of an engine; all `None` is the paper's plain algorithm.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct RobustConfig {
+    /// Identification at the target's level and shape (`None`: the plain SI).
+    pub si: Option<LevelTrueSi>,
+    /// Per-line update gains (`None`: every line at the full gain).
+    pub line_gain: Option<LineGain>,
+    /// Back-off on a worse error (`None`: every update accepted).
+    pub backoff: Option<Backoff>,
+}
+
+/// The named robust variants, in the order the study runs them.
+pub const VARIANTS: [&str; 5] = ["plain", "si", "gain", "backoff", "robust"];
+
+impl RobustConfig {
+    /// The paper's algorithm: no robust mechanism.
+    pub fn plain() -> Self {
+        Self::default()
+    }
+
+    /// Every mechanism at its default: twr's robust iteration.
+    pub fn robust() -> Self {
+        Self {
+            si: Some(LevelTrueSi::default()),
+            line_gain: Some(LineGain::default()),
+            backoff: Some(Backoff::default()),
+        }
+    }
+
+    /// A named variant: `plain`, `si` (level-true SI only), `gain` (per-line gains
+    /// only), `backoff` (back-off only) or `robust` (all three).
+    pub fn variant(name: &str) -> Result<Self, IterError> {
+        let all = Self::robust();
+        Ok(match name {
+            "plain" => Self::plain(),
+            "si" => Self {
+                si: all.si,
+                ..Self::plain()
+            },
+            "gain" => Self {
+                line_gain: all.line_gain,
+                ..Self::plain()
+            },
+            "backoff" => Self {
+                backoff: all.backoff,
+                ..Self::plain()
+            },
+            "robust" => all,
+            other => {
+                return Err(IterError::Config(format!(
+                    "unknown robust variant '{other}' (allowed: {})",
+                    VARIANTS.join(", ")
+                )))
+            }
+        })
+    }
+
+    /// The variant's name if it is one of [`VARIANTS`], else `custom`.
+    pub fn name(&self) -> &'static str {
+        VARIANTS
+            .into_iter()
+            .find(|v| Self::variant(v).is_ok_and(|c| c == *self))
+            .unwrap_or("custom")
+    }
+
+    /// Whether no mechanism is on.
+    pub fn is_plain(&self) -> bool {
+        *self == Self::plain()
+    }
+
+    /// Checks the values (`robust.*` keys).
+    pub fn validate(&self, si: &SiConfig) -> Result<(), IterError> {
+        let bad = |key: &str, v: f64, allowed: &str| {
+            Err(IterError::Config(format!(
+                "robust.{key} = {v} is not allowed ({allowed})"
+            )))
+        };
+        if let Some(s) = &self.si {
+            let z = s.zero_target_level;
+            if !(z > 0.0 && z <= 1.0) {
+                return bad("si.zero_target_level", z, "0 < level <= 1");
+            }
+            if !(s.floor_db < 0.0 && s.floor_db.is_finite()) {
+                return bad("si.floor_db", s.floor_db, "a finite negative dB value");
+            }
+        }
+        if let Some(g) = &self.line_gain {
+            if !(g.kappa > 0.0 && g.kappa.is_finite()) {
+                return bad("line_gain.kappa", g.kappa, "a positive number");
+            }
+            if si.refine {
+                return Err(IterError::Config(
+                    "robust.line_gain needs the noise floor of the first SI pass: \
+                     it cannot be combined with si.refine = true"
+                        .into(),
+                ));
+            }
+        }
+        if let Some(b) = &self.backoff {
+            if !(b.factor > 0.0 && b.factor < 1.0) {
+                return bad("backoff.factor", b.factor, "0 < factor < 1");
+            }
+            if !(b.tolerance >= 0.0 && b.tolerance.is_finite()) {
+                return bad("backoff.tolerance", b.tolerance, "a finite fraction >= 0");
+            }
+            if !(b.min_scale > 0.0 && b.min_scale <= 1.0) {
+                return bad("backoff.min_scale", b.min_scale, "0 < scale <= 1");
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Reads a [`RobustConfig`] from a variant name (`robust = "plain"`) or a table
+/// (`[robust]` with `si`, `line_gain`, `backoff`; an empty table is `plain`).
+pub fn de_config<'de, D: serde::Deserializer<'de>>(d: D) -> Result<RobustConfig, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Repr {
+        Name(String),
+        Table(RobustConfig),
+    }
+    match Repr::deserialize(d)? {
+        Repr::Name(n) => RobustConfig::variant(&n).map_err(serde::de::Error::custom),
+        Repr::Table(t) => Ok(t),
+    }
+}
+
+/// What the robust iteration has learned and decided so far (part of the engine's
+/// persisted progress).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobustProgress {
+    /// Factor on `C2` from the back-off (1 until an update fails).
+    pub gain_scale: f64,
+    /// Updates that were retreats towards the best drive (their number).
+    pub retreats: Vec<usize>,
+}
+
+impl Default for RobustProgress {
+    fn default() -> Self {
+        Self {
+            gain_scale: 1.0,
+            retreats: Vec::new(),
+        }
+    }
+}
+
+/// The per-line trust behind one update: noise floor, error PSD and the gain applied,
+/// per controlled DOF, on the FRF lines inside the inverse band (for the report).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LineTrust {
+    /// DOF names (controlled DOFs).
+    pub dofs: Vec<String>,
+    /// Line frequencies, Hz.
+    pub freq: Vec<f64>,
+    /// Multiple coherence of the identification per DOF and line (0-1).
+    pub coherence: Vec<Vec<f64>>,
+    /// Noise floor (non-coherent SI output power) per DOF and line, unit^2/Hz.
+    pub noise_psd: Vec<Vec<f64>>,
+    /// PSD of the error the update corrected, per DOF and line, unit^2/Hz.
+    pub error_psd: Vec<Vec<f64>>,
+    /// Gain applied to that error per DOF and line (0-1), before `C2` and the back-off
+    /// scale.
+    pub gain: Vec<Vec<f64>>,
+}
+
+/// Noise floor per controlled output DOF on the FRF lines (part of the SI report).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NoiseFloor {
+    /// Line frequencies, Hz (the FRF's).
+    pub freq: Vec<f64>,
+    /// Multiple coherence per DOF and line.
+    pub coherence: Vec<Vec<f64>>,
+    /// PSD of the non-repeatable part of the SI response per DOF and line,
+    /// unit^2/Hz.
+    pub psd: Vec<Vec<f64>>,
+}
+
+/// Whether an update failed: its combined error, or the error of a DOF it changed
+/// (`group`), exceeds the best update's by more than the tolerance. The DOF test
+/// matters in staged schedules, where a pitch update hardly moves the combined error
+/// while Z is still far from its target.
+pub fn update_failed(
+    b: &Backoff,
+    best: &crate::engine::UpdateRecord,
+    combined: f64,
+    errors: &std::collections::BTreeMap<String, f64>,
+    group: &[String],
+) -> bool {
+    let worse = |now: f64, then: f64| now > then * (1.0 + b.tolerance);
+    worse(combined, best.error)
+        || group
+            .iter()
+            .any(|d| match (errors.get(d), best.errors.get(d)) {
+                (Some(&now), Some(&then)) => worse(now, then),
+                _ => false,
+            })
+}
+
+/// A shaped SI channel: noise with the PSD of `target` inside `si.band` (floored at
+/// `floor_db` below its largest line), at `rms`.
+fn shaped_channel(
+    target: &[f64],
+    fs: f64,
+    si: &SiConfig,
+    len: usize,
+    floor_db: f64,
+    rms: f64,
+    seed: u64,
+    stream: u64,
+) -> Result<Vec<f64>, IterError> {
+    let welch = WelchConfig::with_block(si.block.min(target.len().max(16)) & !1);
+    let (f, p) =
+        psd(target, fs, &welch).map_err(|e| IterError::Numerics(format!("target PSD: {e}")))?;
+    let inband = |fk: f64| fk > 0.0 && fk >= si.band.0 && fk <= si.band.1;
+    let peak = f
+        .iter()
+        .zip(&p)
+        .filter(|(fk, _)| inband(**fk))
+        .map(|(_, pk)| *pk)
+        .fold(0.0, f64::max);
+    let floor = peak * 10f64.powf(floor_db / 10.0);
+    let pts: Vec<(f64, f64)> = f
+        .iter()
+        .zip(&p)
+        .filter(|(fk, _)| inband(**fk))
+        .map(|(fk, pk)| (*fk, pk.max(floor).max(1e-300)))
+        .collect();
+    let shape = if pts.len() >= 2 && peak > 0.0 {
+        twr_core::noise::Shape::Asd(pts)
+    } else {
+        twr_core::noise::Shape::White
+    };
+    let spec = twr_core::noise::NoiseSpec {
+        shape,
+        f_lo: si.band.0,
+        f_hi: si.band.1,
+        rms,
+        taper_s: 0.0,
+    };
+    Ok(twr_core::noise::noise(len, fs, &spec, seed, stream))
+}
+
+/// Samples of each repeated half of an SI record of `len` samples.
+fn half_len(len: usize) -> usize {
+    len / 2
+}
+
+/// A record of `len` samples whose second half repeats the first (`half`, untapered),
+/// with the SI's raised-cosine fade-in and fade-out at the record's ends.
+fn repeated(half: &[f64], len: usize, taper: usize) -> Vec<f64> {
+    let mut x: Vec<f64> = half.iter().chain(half).copied().collect();
+    x.resize(len, 0.0);
+    twr_core::noise::apply_taper(&mut x, taper);
+    x
+}
+
+/// The SI drive per DOF (`[dof][sample]`, all DOFs of the space) with its second half
+/// a repeat of the first, so the response's non-repeatable part (noise, as opposed to
+/// nonlinear distortion, which repeats) can be measured within the one SI play.
+/// `level_true`: shaped noise at the target rms on DOFs with a target and white noise
+/// at `zero_target_level x` the largest target rms on zero-target DOFs; `None`: white
+/// noise at `levels` (the plain SI's levels). DOFs not in `controlled` get zero; DOF
+/// `d` draws stream `d` of `seed`.
+pub fn si_dof_drive(
+    level_true: Option<&LevelTrueSi>,
+    levels: &[f64],
+    si: &SiConfig,
+    target: &Signals,
+    controlled: &[usize],
+    seed: u64,
+) -> Result<Vec<Vec<f64>>, IterError> {
+    let fs = target.fs();
+    let len = si.record_len(fs);
+    let half = half_len(len);
+    let taper = (si.taper_s * fs).round() as usize;
+    let tr: Vec<f64> = target.data().iter().map(|c| twr_core::rms(c)).collect();
+    let max = tr.iter().cloned().fold(0.0, f64::max);
+    let white = |rms: f64, d: usize| {
+        let spec = twr_core::noise::NoiseSpec {
+            shape: twr_core::noise::Shape::White,
+            f_lo: si.band.0,
+            f_hi: si.band.1,
+            rms,
+            taper_s: 0.0,
+        };
+        twr_core::noise::noise(half, fs, &spec, seed, d as u64)
+    };
+    (0..target.n_channels())
+        .map(|d| {
+            let h = if !controlled.contains(&d) {
+                return Ok(vec![0.0; len]);
+            } else if let Some(lt) = level_true {
+                if tr[d] > 1e-9 * max {
+                    shaped_channel(
+                        target.channel(d),
+                        fs,
+                        si,
+                        half,
+                        lt.floor_db,
+                        tr[d],
+                        seed,
+                        d as u64,
+                    )?
+                } else {
+                    white(lt.zero_target_level * max, d)
+                }
+            } else {
+                white(levels[d], d)
+            };
+            Ok(repeated(&h, len, taper))
+        })
+        .collect()
+}
+
+/// The noise floor per controlled DOF on the FRF lines from the response `y`
+/// (`[dof][sample]`) to an SI drive made by [`si_dof_drive`] with repeated halves: the
+/// Welch PSD of the difference of the two halves (away from the fades and a settling
+/// second) halved, i.e. the PSD of what does not repeat. Nonlinear distortion repeats
+/// and is left out: the iteration can correct it.
+pub fn repeat_noise_floor(
+    frf: &Frf,
+    y: &[Vec<f64>],
+    fs: f64,
+    si: &SiConfig,
+) -> Result<NoiseFloor, IterError> {
+    let len = y.first().map_or(0, Vec::len);
+    let half = half_len(len);
+    let skip = ((si.taper_s + 1.0) * fs).round() as usize;
+    if half < skip + si.block * 2 {
+        return Err(IterError::Config(format!(
+            "robust.line_gain: the SI record ({len} samples) is too short to measure the \
+             noise from its repeated halves (raise si.averages above {})",
+            si.averages
+        )));
+    }
+    let welch = si.welch();
+    let mut out = Vec::with_capacity(y.len());
+    for r in y {
+        let d: Vec<f64> = (skip..half).map(|i| r[i + half] - r[i]).collect();
+        let (_, p) =
+            psd(&d, fs, &welch).map_err(|e| IterError::Numerics(format!("noise PSD: {e}")))?;
+        out.push(p.into_iter().map(|v| 0.5 * v).collect());
+    }
+    Ok(NoiseFloor {
+        freq: frf.freq.clone(),
+        coherence: frf.coherence.clone(),
+        psd: out,
+    })
+}
+
+/// Wiener gains per DOF and line for the errors `err` (controlled DOFs, `[dof][sample]`):
+/// `clip(1 - kappa N / E, 0, 1)` with `E` the error's Welch PSD on the FRF lines.
+/// Returns the gains and the error PSDs.
+pub fn line_gains(
+    err: &[Vec<f64>],
+    fs: f64,
+    noise: &NoiseFloor,
+    cfg: &LineGain,
+    welch: &WelchConfig,
+) -> Result<(Vec<Vec<f64>>, Vec<Vec<f64>>), IterError> {
+    let mut gains = Vec::with_capacity(err.len());
+    let mut psds = Vec::with_capacity(err.len());
+    for (o, e) in err.iter().enumerate() {
+        let (_, p) =
+            psd(e, fs, welch).map_err(|x| IterError::Numerics(format!("error PSD: {x}")))?;
+        let g: Vec<f64> = p
+            .iter()
+            .zip(&noise.psd[o])
+            .map(|(&ep, &np)| {
+                if ep <= 0.0 || !np.is_finite() {
+                    0.0
+                } else {
+                    (1.0 - cfg.kappa * np / ep).clamp(0.0, 1.0)
+                }
+            })
+            .collect();
+        gains.push(g);
+        psds.push(p);
+    }
+    Ok((gains, psds))
+}
+
+/// Multiplies each error record by its per-line gains (zero-phase, over the whole
+/// record; gains linearly interpolated between the lines `freq`, Hz).
+pub fn apply_line_gains(err: &mut [Vec<f64>], fs: f64, freq: &[f64], gains: &[Vec<f64>]) {
+    let df = if freq.len() > 1 {
+        freq[1] - freq[0]
+    } else {
+        1.0
+    };
+    for (e, g) in err.iter_mut().zip(gains) {
+        apply_gain(e, fs, |f| {
+            let x = f / df;
+            let a = x.floor() as usize;
+            if a + 1 >= g.len() {
+                return *g.last().unwrap_or(&0.0);
+            }
+            let t = x - a as f64;
+            g[a] * (1.0 - t) + g[a + 1] * t
+        });
+    }
+}
+
+/// The per-line trust record of one update, restricted to `band` (Hz).
+pub fn trust_record(
+    dofs: Vec<String>,
+    noise: &NoiseFloor,
+    error_psd: &[Vec<f64>],
+    gains: &[Vec<f64>],
+    band: (f64, f64),
+) -> LineTrust {
+    let idx: Vec<usize> = (0..noise.freq.len())
+        .filter(|&k| noise.freq[k] > 0.0 && noise.freq[k] >= band.0 && noise.freq[k] <= band.1)
+        .collect();
+    let pick = |v: &[Vec<f64>]| -> Vec<Vec<f64>> {
+        v.iter()
+            .map(|r| idx.iter().map(|&k| r[k]).collect())
+            .collect()
+    };
+    LineTrust {
+        dofs,
+        freq: idx.iter().map(|&k| noise.freq[k]).collect(),
+        coherence: pick(&noise.coherence),
+        noise_psd: pick(&noise.psd)
+            .into_iter()
+            .map(|r| {
+                r.into_iter()
+                    .map(|v| if v.is_finite() { v } else { f64::MAX })
+                    .collect()
+            })
+            .collect(),
+        error_psd: pick(error_psd),
+        gain: pick(gains),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn variants_round_trip_by_name() {
+        for v in VARIANTS {
+            assert_eq!(RobustConfig::variant(v).unwrap().name(), v);
+        }
+        assert!(RobustConfig::plain().is_plain());
+        let e = RobustConfig::variant("fast").unwrap_err().to_string();
+        assert!(
+            e.contains("'fast'") && e.contains("plain, si, gain, backoff, robust"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn validate_names_key_and_value() {
+        let si = SiConfig::default();
+        let mut c = RobustConfig::robust();
+        c.validate(&si).unwrap();
+        c.backoff.as_mut().unwrap().factor = 1.5;
+        let e = c.validate(&si).unwrap_err().to_string();
+        assert!(
+            e.contains("robust.backoff.factor = 1.5") && e.contains("0 < factor < 1"),
+            "{e}"
+        );
+        let mut c = RobustConfig::robust();
+        c.si.as_mut().unwrap().zero_target_level = 0.0;
+        let e = c.validate(&si).unwrap_err().to_string();
+        assert!(e.contains("robust.si.zero_target_level = 0"), "{e}");
+        let si_refine = SiConfig {
+            refine: true,
+            ..SiConfig::default()
+        };
+        assert!(RobustConfig::robust().validate(&si_refine).is_err());
+    }
+
+    /// A drive with repeated halves into `2 x` plus independent output noise: the
+    /// noise floor is the added noise's PSD (the repeating part cancels), and the
+    /// Wiener gain of an error that is that noise alone is near 0, of an error 100x
+    /// above it (in power) near 1.
+    #[test]
+    fn repeat_noise_floor_and_wiener_gain_of_additive_noise() {
+        let fs = 1024.0;
+        let si = SiConfig {
+            averages: 60,
+            ..SiConfig::default()
+        };
+        let target = Signals::new(
+            fs,
+            vec!["Z".into()],
+            vec!["m".into()],
+            vec![vec![1.0; 4096]],
+        )
+        .unwrap();
+        let x = si_dof_drive(None, &[1.0], &si, &target, &[0], 3)
+            .unwrap()
+            .remove(0);
+        let n = x.len();
+        let h = half_len(n);
+        let taper = (si.taper_s * fs).round() as usize;
+        assert!(
+            (taper..h - taper).all(|i| x[i] == x[i + h]),
+            "second half repeats the first"
+        );
+        let white = |rms: f64, stream: u64| {
+            let spec = twr_core::noise::NoiseSpec {
+                shape: twr_core::noise::Shape::White,
+                f_lo: 0.0,
+                f_hi: fs / 2.0,
+                rms,
+                taper_s: 0.0,
+            };
+            twr_core::noise::noise(n, fs, &spec, 3, stream)
+        };
+        let v = white(0.1, 7);
+        let y: Vec<f64> = x.iter().zip(&v).map(|(a, b)| 2.0 * a + b).collect();
+        let xs = Signals::new(fs, vec!["Z".into()], vec!["m".into()], vec![x]).unwrap();
+        let ys = Signals::new(fs, vec!["Z".into()], vec!["m".into()], vec![y.clone()]).unwrap();
+        let frf = crate::ident::estimate(&xs, &ys, &si).unwrap();
+        let nf = repeat_noise_floor(&frf, &[y], fs, &si).unwrap();
+        // White of variance 0.01 at 1024 Hz: one-sided PSD 2 * 0.01 / 1024.
+        let expect = 0.01 / 512.0;
+        let lines: Vec<usize> = (20..1000).collect();
+        let mean = lines.iter().map(|&k| nf.psd[0][k]).sum::<f64>() / lines.len() as f64;
+        assert!(
+            (mean / expect - 1.0).abs() < 0.1,
+            "noise floor {mean} vs {expect}"
+        );
+        let welch = si.welch();
+        let (g_noise, _) =
+            line_gains(&[white(0.1, 2)], fs, &nf, &LineGain::default(), &welch).unwrap();
+        let (g_big, _) =
+            line_gains(&[white(1.0, 3)], fs, &nf, &LineGain::default(), &welch).unwrap();
+        let avg = |g: &Vec<f64>| lines.iter().map(|&k| g[k]).sum::<f64>() / lines.len() as f64;
+        assert!(
+            avg(&g_noise[0]) < 0.25,
+            "gain on noise {}",
+            avg(&g_noise[0])
+        );
+        assert!(
+            avg(&g_big[0]) > 0.95,
+            "gain on a large error {}",
+            avg(&g_big[0])
+        );
+    }
+
+    #[test]
+    fn line_gains_filter_lines_apart() {
+        let fs = 64.0;
+        let n = 640;
+        let t: Vec<f64> = (0..n).map(|i| i as f64 / fs).collect();
+        let sig: Vec<f64> = t
+            .iter()
+            .map(|&t| {
+                (2.0 * std::f64::consts::PI * 2.0 * t).sin()
+                    + (2.0 * std::f64::consts::PI * 10.0 * t).sin()
+            })
+            .collect();
+        let freq: Vec<f64> = (0..=32).map(|k| k as f64).collect();
+        let gains = vec![freq
+            .iter()
+            .map(|&f| if f < 6.0 { 1.0 } else { 0.0 })
+            .collect::<Vec<_>>()];
+        let mut e = vec![sig];
+        apply_line_gains(&mut e, fs, &freq, &gains);
+        for (i, &ti) in t.iter().enumerate() {
+            let want = (2.0 * std::f64::consts::PI * 2.0 * ti).sin();
+            assert!(
+                (e[0][i] - want).abs() < 1e-9,
+                "sample {i}: {} vs {want}",
+                e[0][i]
+            );
+        }
+    }
+}
