@@ -20,6 +20,7 @@ pub mod inverse;
 pub mod limits;
 pub mod offline;
 pub mod robust;
+pub mod robust_study;
 pub mod run;
 pub mod schedule;
 pub mod session;

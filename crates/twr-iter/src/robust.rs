@@ -70,13 +70,16 @@ impl Default for LevelTrueSi {
 #[serde(default, deny_unknown_fields)]
 pub struct LineGain {
     /// Weight of the noise floor in `g = 1 - kappa N / E` (dimensionless, `> 0`): 1 is
-    /// the Wiener gain; above 1 is more cautious.
+    /// the Wiener gain for exact spectra; the default 2 allows for the scatter of the
+    /// estimated `N` and `E` (15 and about 60 Welch averages), which with 1 still passes
+    /// some noise where `E` is near `N` (measured on B: pitch 0.224 % with 1, 0.215 %
+    /// with 2, the PID alone 0.215 %).
     pub kappa: f64,
 }
 
 impl Default for LineGain {
     fn default() -> Self {
-        Self { kappa: 1.0 }
+        Self { kappa: 2.0 }
     }
 }
 
@@ -197,8 +200,11 @@ impl RobustConfig {
             }
             if si.refine {
                 return Err(IterError::Config(
-                    "robust.line_gain needs the noise floor of the first SI pass: \
-                     it cannot be combined with si.refine = true"
+                    "si.refine = true cannot be combined with robust.line_gain (the noise \
+                     floor is measured on the first SI pass, whose halves repeat); the \
+                     robust SI (robust.si) already identifies at the target's level and \
+                     shape: drop si.refine, or set robust = \"plain\" for the paper's \
+                     refinement"
                         .into(),
                 ));
             }

@@ -433,7 +433,7 @@ fn init_refuses_a_used_folder_and_bad_file_settings() {
 fn a_refinement_pass_and_a_limit_stop_are_steps_like_in_a_run() {
     let tmp = tempfile::tempdir().unwrap();
     for (name, si, extra, steps) in [
-        ("refine", "refine = true\n", "", 2 + 5),
+        ("refine", "refine = true\n", "[robust]\n", 2 + 5),
         (
             "limit",
             "level = 5e-5\n",
