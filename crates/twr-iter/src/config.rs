@@ -52,6 +52,7 @@ use crate::engine::{Engine, EngineConfig, IterConfig};
 use crate::ident::SiConfig;
 use crate::inverse::InverseConfig;
 use crate::limits::DriveLimits;
+use crate::robust::RobustConfig;
 use crate::strategy::StrategySpec;
 use crate::{targets, IterError};
 
@@ -242,6 +243,10 @@ pub struct RunConfig {
     pub iteration: IterConfig,
     /// Drive limits.
     pub limits: DriveLimits,
+    /// Robust mechanisms: a variant name (`"robust"`, the default; `"plain"` for the
+    /// paper's algorithms) or a `[robust]` table (see [`crate::robust::RobustConfig`]).
+    #[serde(deserialize_with = "crate::robust::de_config")]
+    pub robust: RobustConfig,
 }
 
 impl Default for RunConfig {
@@ -257,6 +262,7 @@ impl Default for RunConfig {
             inverse: InverseConfig::default(),
             iteration: IterConfig::default(),
             limits: DriveLimits::default(),
+            robust: RobustConfig::robust(),
         }
     }
 }
@@ -317,6 +323,7 @@ impl RunConfig {
             iteration: self.iteration.clone(),
             limits: self.limits.clone(),
             seed: self.seed,
+            robust: self.robust,
         }
     }
 

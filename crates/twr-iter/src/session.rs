@@ -287,7 +287,7 @@ pub fn resume_session_observed(
     }
     let frf = read_json::<FrfFile>(&frf_path)?.to_frf()?;
     let report: SiReport = read_json(&dir.join("si").join("report.json"))?;
-    let inv = engine.inverse(&frf)?;
+    let inv = engine.inverse_for(&frf, &report)?;
     let mut w = Writer {
         dir,
         engine: &engine,

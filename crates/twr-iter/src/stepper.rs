@@ -65,7 +65,7 @@ impl Stepper {
         action: Action,
         last_response: Option<Signals>,
     ) -> Result<Self, IterError> {
-        let inverse = engine.inverse(&frf)?;
+        let inverse = engine.inverse_for(&frf, &report)?;
         let mut s = Self {
             engine,
             pending: None,
@@ -170,13 +170,13 @@ impl Stepper {
             PlayId::Si { pass } => {
                 let (frf, rep) = e.identify(drive, response)?;
                 if pass == 0 && e.config().si.refine {
-                    let inv = e.inverse(&frf)?;
+                    let inv = e.inverse_for(&frf, &rep)?;
                     let d = e.refine_drive(&inv)?;
                     check_si_limits(e, &d)?;
                     self.pending = Some((PlayId::Si { pass: 1 }, d));
                     return Ok(Event::Refining);
                 }
-                let inv = e.inverse(&frf)?;
+                let inv = e.inverse_for(&frf, &rep)?;
                 let (state, action) = e.start(&inv)?;
                 self.frf = Some(frf);
                 self.report = Some(rep);
