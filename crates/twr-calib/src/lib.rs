@@ -11,16 +11,16 @@
 //! - [`lvdt`]: LVDT calibration against the external reference (3.4);
 //! - [`offset`]: CG / force-centre offset removal (3.5);
 //! - [`pid`]: square-wave PID tuning of the modal loops (3.6);
-//! - [`all`]: the procedures in the paper's order;
-//! - [`study`]: the calibration study (TWR before and after) and the hydraulic
-//!   environment study (3.1).
+//! - [`all`]: the procedures in the paper's order.
+//!
+//! The calibration study (TWR before and after) and the hydraulic environment study
+//! (3.1) compose these procedures with the TWR engine: crate `twr-study`.
 
 pub mod all;
 pub mod lvdt;
 pub mod offset;
 pub mod pid;
 pub mod span;
-pub mod study;
 pub mod table;
 pub mod util;
 pub mod valve;

@@ -1,6 +1,6 @@
-//! `twr calibrate span|valve-gain|lvdt|offset|pid|all` and `twr study calibration`,
-//! `twr study hydraulics`: the calibration and tuning procedures of paper section 3 on
-//! a rig, through its measurement channels only (crate twr-calib).
+//! `twr calibrate span|valve-gain|lvdt|offset|pid|all`: the calibration and tuning
+//! procedures of paper section 3 on a rig, through its measurement channels only (crate
+//! twr-calib). (`twr study calibration` and `hydraulics`: `cmd_study`.)
 //!
 //! Each `calibrate` run writes into `--out DIR`: `<procedure>.json` (measurements and
 //! findings), the corrected rig file `rig_corrected.toml` (every parameter, the new
@@ -12,10 +12,8 @@ use crate::common::{check_output, write_json};
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
-use twr_calib::study::{self, CalibrationStudyConfig, HydraulicsStudyConfig};
 use twr_calib::{all, lvdt, offset, pid, span, valve, Table, VirtualTable};
 use twr_core::Signals;
-use twr_iter::Strategy;
 
 /// Which procedure `twr calibrate` runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -304,148 +302,4 @@ fn write_pid_steps(r: &pid::PidReport, out: &Path, force: bool) -> Result<()> {
         vec![r.z.step_response.clone(), r.pitch.step_response.clone()],
         force,
     )
-}
-
-/// The paper's dual approach measured: conditions C, D, E, F through the four TWR
-/// strategies, before and after the calibration procedures.
-#[derive(Debug, clap::Args)]
-pub struct StudyCalibrationArgs {
-    /// Write the cases as JSON (`cases`: target, condition, strategy, before, after).
-    #[arg(long)]
-    pub json: Option<PathBuf>,
-    /// Only this target (sine or road).
-    #[arg(long)]
-    pub target: Option<String>,
-    /// Skip the PID tuning (3.6).
-    #[arg(long)]
-    pub no_pid: bool,
-    /// Seed of the calibration noise and the TWR runs.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Overwrite an existing JSON file.
-    #[arg(long)]
-    pub force: bool,
-}
-
-/// `twr study calibration`.
-pub fn study_calibration(args: &StudyCalibrationArgs) -> Result<()> {
-    if let Some(p) = &args.json {
-        check_output(p, args.force)?;
-    }
-    let mut cfg = CalibrationStudyConfig {
-        tune_pid: !args.no_pid,
-        seed: args.seed,
-        ..CalibrationStudyConfig::default()
-    };
-    cfg.study.engine.seed = args.seed;
-    if let Some(t) = &args.target {
-        if !twr_iter::study::TARGETS.contains(&t.as_str()) {
-            bail!("--target '{t}': allowed are sine, road");
-        }
-        cfg.targets = vec![t.clone()];
-    }
-    println!(
-        "{:<5} {:<4} {:<10} {:>9} {:>9} {:>9} {:>9}",
-        "target", "cond", "strategy", "Z before", "Z after", "P before", "P after"
-    );
-    let r = study::calibration_study(&cfg, |c| {
-        println!(
-            "{:<6} {:<4} {:<10} {:>8.2}% {:>8.2}% {:>8.2}% {:>8.2}%",
-            c.target,
-            c.condition,
-            c.strategy,
-            100.0 * c.before.z_error,
-            100.0 * c.after.z_error,
-            100.0 * c.before.p_error,
-            100.0 * c.after.p_error
-        )
-    })?;
-    for c in &r.corrections {
-        println!(
-            "{}: measured span {:.2} %, valve loop {:.2} %, LVDT {:.2} %, offset {:.2} % of d/2",
-            c.condition,
-            c.span_mismatch_pct,
-            c.valve_mismatch_pct,
-            c.lvdt_mismatch_pct,
-            c.offset_pct_of_half_spacing
-        );
-    }
-    println!("errors: relative rms after the last update, as TWR observes (E: true positions; P relative to the Z target's rms)");
-    if let Some(p) = &args.json {
-        write_json(p, &r)?;
-        println!("wrote {}", p.display());
-    }
-    Ok(())
-}
-
-/// The TWR error floor against the hydraulic environment (paper 3.1): supply pressure,
-/// oil temperature (and its run-to-run variation) and oil cleanliness.
-#[derive(Debug, clap::Args)]
-pub struct StudyHydraulicsArgs {
-    /// Write the results as JSON.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
-    /// Target (sine or road).
-    #[arg(long, default_value = "sine")]
-    pub target: String,
-    /// Seed of the rig noise.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Overwrite an existing JSON file.
-    #[arg(long)]
-    pub force: bool,
-}
-
-/// `twr study hydraulics`.
-pub fn study_hydraulics(args: &StudyHydraulicsArgs) -> Result<()> {
-    if let Some(p) = &args.json {
-        check_output(p, args.force)?;
-    }
-    if !twr_iter::study::TARGETS.contains(&args.target.as_str()) {
-        bail!("--target '{}': allowed are sine, road", args.target);
-    }
-    let mut cfg = HydraulicsStudyConfig {
-        target: args.target.clone(),
-        strategy: Strategy::Modal,
-        seed: args.seed,
-        ..HydraulicsStudyConfig::default()
-    };
-    cfg.study.engine.seed = args.seed;
-    println!(
-        "{:>8} {:>6} {:>5} {:>10} {:>7} {:>9} {:>9} {:>9} {:>9}",
-        "P_s MPa", "T degC", "+/-", "oil", "noise x", "noise um", "non-rep", "Z error", "P error"
-    );
-    let r = study::hydraulics_study(&cfg, |h| {
-        println!(
-            "{:>8.1} {:>6.0} {:>5.0} {:>10} {:>7.2} {:>9.2} {:>8.2}% {:>8.2}% {:>8.2}%",
-            h.setting.supply_pressure_pa / 1e6,
-            h.setting.oil_temperature_c,
-            h.setting.oil_temperature_band_c,
-            h.setting.oil_cleanliness,
-            h.noise_factor,
-            1e6 * h.position_noise_rms_m,
-            100.0 * h.non_repeatability,
-            100.0 * h.twr.z_error,
-            100.0 * h.twr.p_error
-        )
-    })?;
-    println!("TWR (modal strategy) on preset B with noise: the error floor follows the run-to-run non-repeatability, which no iteration removes");
-    if let Some(p) = &args.json {
-        #[derive(Serialize)]
-        struct Out<'a> {
-            target: &'a str,
-            strategy: &'a str,
-            settings: &'a [study::HydraulicResult],
-        }
-        write_json(
-            p,
-            &Out {
-                target: &args.target,
-                strategy: "modal",
-                settings: &r,
-            },
-        )?;
-        println!("wrote {}", p.display());
-    }
-    Ok(())
 }

@@ -1,5 +1,5 @@
-//! `twr run`, `twr demo` and `twr study paper`: the TWR engine (twr-iter) on the virtual
-//! rig (twr-rig), with sessions in folders.
+//! `twr run` and `twr demo`: the TWR engine (twr-iter) on the virtual rig (twr-rig), with
+//! sessions in folders.
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -7,12 +7,10 @@ use std::path::{Path, PathBuf};
 use twr_core::{Rig, Signals};
 use twr_iter::run::{FnPlayer, Player};
 use twr_iter::session::{self, RigSpec, RunConfig, SessionOptions, Summary};
-use twr_iter::study::{self, StudyConfig, StudyResult, CONDITIONS};
-use twr_iter::{IterError, PlayId, Strategy};
+use twr_iter::{IterError, PlayId};
 use twr_rig::{RigParams, VirtualRig};
 
-use crate::common::check_output;
-use crate::progress::{self, SessionProgress};
+use crate::progress::SessionProgress;
 
 /// Arguments of `twr run`.
 #[derive(Debug, Args)]
@@ -51,29 +49,6 @@ pub struct DemoArgs {
     pub force: bool,
 }
 
-/// Arguments of `twr study paper`.
-#[derive(Debug, Args)]
-pub struct StudyPaperArgs {
-    /// Write the results as JSON to this file.
-    #[arg(long, value_name = "FILE")]
-    pub json: Option<PathBuf>,
-    /// Switch the rig's sensor and hydraulic noise on (the presets have it off).
-    #[arg(long)]
-    pub noise: bool,
-    /// Seed of the SI noise and of the rig's noise.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Only this target (`sine` or `road`).
-    #[arg(long)]
-    pub target: Option<String>,
-    /// Write an HTML report with the paper-style bar charts to this file.
-    #[arg(long, value_name = "FILE")]
-    pub report: Option<PathBuf>,
-    /// Overwrite the JSON and report files if they exist.
-    #[arg(long)]
-    pub force: bool,
-}
-
 /// A player on the virtual rig: the rig's noise of play `id` is drawn from stream
 /// `id.index()`, so a resumed session meets the same noise as an uninterrupted one.
 pub fn virtual_player(params: RigParams, seed: u64) -> Result<Box<dyn Player>> {
@@ -107,7 +82,8 @@ pub fn rig_params(spec: &RigSpec, base: &Path) -> Result<RigParams> {
     Ok(p)
 }
 
-fn pct(x: f64) -> String {
+/// `x` (a fraction) in percent with 3 decimals, `-` when not finite.
+pub(crate) fn pct(x: f64) -> String {
     if x.is_finite() {
         format!("{:.3}", 100.0 * x)
     } else {
@@ -245,109 +221,6 @@ pub fn demo(args: DemoArgs) -> Result<()> {
     println!("session written to {}", args.out.display());
     write_run_info(&args.out, "twr demo", started);
     write_report(&args.out);
-    Ok(())
-}
-
-/// Prints the two tables of one target (Z and P error in %, conditions x strategies).
-pub fn print_study_table(r: &StudyResult, target: &str, title: &str) {
-    println!("{title}");
-    let head: Vec<String> = Strategy::ALL
-        .iter()
-        .map(|s| format!("{:>10}", s.name()))
-        .collect();
-    for (dof, label) in [
-        ("Z", "Z relative rms error, %"),
-        ("P", "Pitch relative rms error (by the Z target rms), %"),
-    ] {
-        println!("  {label}");
-        println!("  {:>9} {}", "condition", head.join(" "));
-        for c in CONDITIONS {
-            let cells: Vec<String> = Strategy::ALL
-                .iter()
-                .map(|&s| match r.get(target, c, s) {
-                    Some(k) => {
-                        let v = if dof == "Z" { k.z_error } else { k.p_error };
-                        format!(
-                            "{:>10}",
-                            format!("{}{}", pct(v), if k.diverged { "*" } else { "" })
-                        )
-                    }
-                    None => format!("{:>10}", "-"),
-                })
-                .collect();
-            println!("  {c:>9} {}", cells.join(" "));
-        }
-    }
-    println!(
-        "  (* divergence detected: a controlled DOF's error rose over 3 consecutive updates of it)"
-    );
-}
-
-/// `twr study paper [--json FILE]`.
-pub fn study_paper(args: StudyPaperArgs) -> Result<()> {
-    for p in [&args.json, &args.report].into_iter().flatten() {
-        check_output(p, args.force)?;
-    }
-    let mut cfg = StudyConfig::default();
-    cfg.engine.seed = args.seed;
-    let mut cases = study::paper_cases();
-    if let Some(t) = &args.target {
-        if !study::TARGETS.contains(&t.as_str()) {
-            bail!("--target '{t}': allowed are sine, road");
-        }
-        cases.retain(|c| &c.target == t);
-    }
-    let noise = args.noise;
-    let seed = args.seed;
-    let t0 = std::time::Instant::now();
-    let pb = progress::bar(cases.len() as u64, "study");
-    let r = study::run_study_with(
-        &cases,
-        &cfg,
-        |cond| {
-            let mut p = RigParams::preset(cond).map_err(|e| IterError::Config(e.to_string()))?;
-            p.noise = noise;
-            virtual_player(p, seed).map_err(|e| IterError::Config(e.to_string()))
-        },
-        |c| {
-            tracing::info!(target = %c.target, condition = %c.condition, strategy = %c.strategy, "case done");
-            pb.set_message(format!("{} {} {}", c.target, c.condition, c.strategy));
-            pb.inc(1);
-        },
-    )?;
-    pb.finish_and_clear();
-    let secs = t0.elapsed().as_secs_f64();
-    if args.target.as_deref() != Some("road") {
-        print_study_table(
-            &r,
-            "sine",
-            "Sine target, 5 Hz, 1 mm (paper figure 12): after the last update",
-        );
-    }
-    if args.target.as_deref() != Some("sine") {
-        print_study_table(
-            &r,
-            "road",
-            "Road target, 1-50 Hz, 1.6 mm rms (paper figure 14): after the last update",
-        );
-    }
-    println!(
-        "{} cases in {secs:.1} s; 1 SI + 8 updates (two-stage: 13, 8 Z + 5 P); errors as TWR observes (E: true positions, others: sensed); rig noise {}",
-        r.cases.len(),
-        if noise { "on" } else { "off" }
-    );
-    if let Some(path) = &args.json {
-        let text = serde_json::to_string_pretty(&r)?;
-        twr_formats::atomic::write_bytes_atomic(path, text.as_bytes())
-            .with_context(|| format!("writing {}", path.display()))?;
-        println!("results written to {}", path.display());
-    }
-    if let Some(path) = &args.report {
-        let value = serde_json::to_value(&r)?;
-        twr_report::write_study_report(&value, path)
-            .with_context(|| format!("writing the study report {}", path.display()))?;
-        println!("report written to {}", path.display());
-    }
     Ok(())
 }
 

@@ -8,6 +8,7 @@ mod cmd_report;
 mod cmd_rig;
 mod cmd_session;
 mod cmd_spectra;
+mod cmd_study;
 mod cmd_twr;
 mod common;
 mod progress;
@@ -51,7 +52,7 @@ enum Command {
     Session(cmd_session::SessionCommand),
     /// Parameter studies.
     #[command(subcommand)]
-    Study(StudyCommand),
+    Study(cmd_study::StudyCommand),
     /// Play a drive file on the virtual rig and write the response.
     Simulate(cmd_rig::SimulateArgs),
     /// The virtual rig: parameters, modes, stability.
@@ -69,16 +70,6 @@ enum Command {
     Psd(cmd_spectra::PsdArgs),
     /// Error metrics of a response against a target, per channel.
     Metrics(cmd_metrics::MetricsArgs),
-}
-
-#[derive(Debug, Subcommand)]
-enum StudyCommand {
-    /// The paper's section 5 study: conditions B..F x the four strategies x sine and road.
-    Paper(cmd_twr::StudyPaperArgs),
-    /// Conditions C, D, E, F before and after calibration, through the four strategies.
-    Calibration(cmd_calib::StudyCalibrationArgs),
-    /// The TWR error floor against supply pressure, oil cleanliness and temperature.
-    Hydraulics(cmd_calib::StudyHydraulicsArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -112,9 +103,7 @@ fn main() -> ExitCode {
         Command::Run(a) => cmd_twr::run(a),
         Command::Session(c) => cmd_session::run(c),
         Command::Calibrate(a) => cmd_calib::calibrate(&a),
-        Command::Study(StudyCommand::Calibration(a)) => cmd_calib::study_calibration(&a),
-        Command::Study(StudyCommand::Hydraulics(a)) => cmd_calib::study_hydraulics(&a),
-        Command::Study(StudyCommand::Paper(a)) => cmd_twr::study_paper(a),
+        Command::Study(c) => cmd_study::run(c),
         Command::Simulate(a) => cmd_rig::simulate(&a),
         Command::Rig(RigCommand::Info(a)) => cmd_rig::rig_info(&a),
         Command::Report(a) => cmd_report::report(&a),

@@ -1,14 +1,22 @@
 //! Benchmarks of the TWR engine on the virtual rig: one run (SI + 8 updates, 60 s road,
-//! 2-DOF) and the whole paper study (48 cases, parallel over the cores).
+//! 2-DOF) and one update's numerics. (The whole paper study: `twr-study`'s bench.)
 
 use twr_core::{Rig, Signals};
 use twr_iter::run::{self, FnPlayer, Player, Quiet};
-use twr_iter::study::{self, StudyConfig};
-use twr_iter::{targets, IterError, PlayId, Strategy};
+use twr_iter::{targets, EngineConfig, IterError, PlayId, Strategy};
 use twr_rig::{RigParams, VirtualRig};
 
 fn main() {
     divan::main();
+}
+
+/// The paper study's engine settings: 8 updates, divergence recorded, not stopped on.
+fn study_engine_config() -> EngineConfig {
+    let mut cfg = EngineConfig::default();
+    cfg.iteration.stop_on_divergence = false;
+    cfg.iteration.updates = 8;
+    cfg.seed = 1;
+    cfg
 }
 
 fn player(condition: &str) -> Box<dyn Player> {
@@ -25,7 +33,7 @@ fn player(condition: &str) -> Box<dyn Player> {
 #[divan::bench(sample_count = 3, sample_size = 1)]
 fn one_run_road_60s() {
     let target = targets::road(targets::FS, 60.0, 7);
-    let cfg = StudyConfig::default().engine;
+    let cfg = study_engine_config();
     let e = Strategy::Modal
         .engine(cfg, ["a1", "a2"], ["a1", "a2"], &target, &[])
         .unwrap();
@@ -38,7 +46,7 @@ fn one_run_road_60s() {
 #[divan::bench(sample_count = 10)]
 fn inverse_apply_60s(b: divan::Bencher) {
     let target = targets::road(targets::FS, 60.0, 7);
-    let cfg = StudyConfig::default().engine;
+    let cfg = study_engine_config();
     let e = Strategy::Modal
         .engine(cfg, ["a1", "a2"], ["a1", "a2"], &target, &[])
         .unwrap();
@@ -47,14 +55,4 @@ fn inverse_apply_60s(b: divan::Bencher) {
     let inv = e.inverse(&frf).unwrap();
     let x = target.data().to_vec();
     b.bench(|| inv.kernel().apply(divan::black_box(&x)));
-}
-
-/// The paper's study: 6 conditions x 4 strategies x 2 targets.
-#[divan::bench(sample_count = 1, sample_size = 1)]
-fn paper_study() {
-    let r = study::run_study(&study::paper_cases(), &StudyConfig::default(), |c| {
-        Ok(player(c))
-    })
-    .unwrap();
-    assert_eq!(r.cases.len(), 48);
 }

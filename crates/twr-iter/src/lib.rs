@@ -1,5 +1,5 @@
 //! The TWR engine of twr: system identification, regularised inverse, drive iteration,
-//! the four strategies of the paper (section 4), sessions and the paper's study.
+//! the four strategies of the paper (section 4) and sessions.
 //!
 //! The engine sees a rig only through [`twr_core::Rig`] (wrapped as a [`run::Player`]).
 //! Layers, from the inside out:
@@ -10,7 +10,10 @@
 //! - [`engine`]: the pure state machine (`start`, `step`: next drive from a response);
 //! - [`run`]: the loop that plays drives on a rig; [`strategy`]: the paper's strategies;
 //! - [`targets`]: built-in targets; [`session`]: folder persistence (the only module
-//!   with file I/O) and `twr run`; [`study`]: the paper's section 5 study.
+//!   with file I/O) and `twr run`.
+//!
+//! The paper's section 5 study composes this engine with the virtual rig: crate
+//! `twr-study`.
 
 pub mod apply;
 pub mod control;
@@ -23,7 +26,6 @@ pub mod run;
 pub mod schedule;
 pub mod session;
 pub mod strategy;
-pub mod study;
 pub mod targets;
 
 use thiserror::Error;

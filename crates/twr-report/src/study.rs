@@ -139,6 +139,35 @@ fn label_condition(c: &str) -> String {
     }
 }
 
+/// The scalars of `v` (and lists of scalars, joined) as facts named by their dotted
+/// key path under `path`.
+fn setting_facts(path: &str, v: &Value, facts: &mut Vec<(String, String)>) {
+    let scalar = |v: &Value| match v {
+        Value::String(s) => Some(s.clone()),
+        Value::Number(n) => Some(n.to_string()),
+        Value::Bool(b) => Some(b.to_string()),
+        _ => None,
+    };
+    match v {
+        Value::Object(o) => {
+            for (k, x) in o {
+                setting_facts(&format!("{path}.{k}"), x, facts);
+            }
+        }
+        Value::Array(a) => {
+            let items: Option<Vec<String>> = a.iter().map(scalar).collect();
+            if let Some(items) = items {
+                facts.push((path.to_string(), items.join(", ")));
+            }
+        }
+        other => {
+            if let Some(s) = scalar(other) {
+                facts.push((path.to_string(), s));
+            }
+        }
+    }
+}
+
 /// The study report of `study` (`raw`: the whole JSON, for the header).
 pub fn study_report(study: &StudyFile, raw: &Value, title: Option<&str>) -> ReportData {
     let mut facts = vec![("Cases".to_string(), study.cases.len().to_string())];
@@ -148,6 +177,8 @@ pub fn study_report(study: &StudyFile, raw: &Value, title: Option<&str>) -> Repo
                 Value::String(s) => facts.push((k.clone(), s.clone())),
                 Value::Number(n) => facts.push((k.clone(), n.to_string())),
                 Value::Bool(b) => facts.push((k.clone(), b.to_string())),
+                // the study's settings (twr-study's study files), as `settings.key`
+                Value::Object(_) if k == "settings" => setting_facts(k, v, &mut facts),
                 _ => {}
             }
         }

@@ -146,9 +146,10 @@ fn pitch_traces_of_condition_f_make_the_figure_13_comparison() {
 }
 
 #[test]
-fn the_engines_own_study_json_is_read() {
-    use twr_iter::study::{CaseResult, Iteration, StudyResult};
-    let case = |strategy: &str, p: f64| CaseResult {
+fn the_study_frameworks_own_study_file_is_read() {
+    use twr_study::paper::{PaperOutput, PaperSettings};
+    use twr_study::twr::{Iteration, TwrResult};
+    let case = |strategy: &str, p: f64| TwrResult {
         target: "sine".into(),
         condition: "C".into(),
         strategy: strategy.into(),
@@ -168,13 +169,27 @@ fn the_engines_own_study_json_is_read() {
             .collect(),
         pitch_trace: None,
     };
-    let r = StudyResult {
+    let r = PaperOutput {
         cases: vec![case("modal-z", 7.75e-3), case("two-stage", 1e-5)],
     };
-    let v = serde_json::to_value(&r).unwrap();
+    // A study file: its header (study, version, settings), then the study's fields.
+    let mut v = serde_json::to_value(&r).unwrap();
+    v["study"] = json!("paper");
+    v["twr_version"] = json!(twr_study::TWR_VERSION);
+    v["settings"] = serde_json::to_value(PaperSettings::default()).unwrap();
     let study = twr_report::study::study_from_value(&v).unwrap();
     assert_eq!(study.cases[0].iterations, Some(8));
     assert_eq!(study.cases[0].p_error, Some(7.75e-3));
     let rep = study_report(&study, &v, None);
     assert!(rep.figures().any(|f| f.kind == FigureKind::StudyBars));
+    let fact = |k: &str| {
+        rep.facts
+            .iter()
+            .find(|(n, _)| n == k)
+            .map(|(_, v)| v.as_str())
+    };
+    assert_eq!(fact("study"), Some("paper"));
+    assert_eq!(fact("settings.noise"), Some("false"));
+    assert_eq!(fact("settings.twr.seed"), Some("1"));
+    assert_eq!(fact("settings.targets"), Some("sine, road"));
 }

@@ -1,0 +1,436 @@
+//! `twr study paper|calibration|hydraulics|merge`: the parameter studies of crate
+//! twr-study, whole or one case at a time (DESIGN.md "Beyond one machine").
+//!
+//! Every study command takes `--list` (its case ids, one a line), `--case ID --json
+//! FILE` (one case into a case file; skipped when FILE already holds that case for
+//! the same settings) and, without either, runs every case in parallel and writes the
+//! study file with `--json`. `twr study merge FILES... --json OUT` writes exactly the
+//! study file the whole run writes, from the case files.
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand};
+use std::path::{Path, PathBuf};
+use twr_iter::Strategy;
+use twr_study::calibration::{CalibrationOutput, CalibrationSettings, CalibrationStudy};
+use twr_study::hydraulics::{HydraulicsOutput, HydraulicsSettings, HydraulicsStudy};
+use twr_study::paper::{PaperOutput, PaperSettings, PaperStudy};
+use twr_study::twr::TwrSettings;
+use twr_study::{CaseOutcome, Study, Whole};
+
+use crate::cmd_twr::pct;
+use crate::common::{check_output, split_names};
+use crate::progress;
+
+/// Parameter studies: whole, one case at a time (for a cluster), or merged.
+#[derive(Debug, Subcommand)]
+pub enum StudyCommand {
+    /// The paper's section 5 study: conditions B..F x the four strategies x sine and road.
+    Paper(PaperArgs),
+    /// Conditions C, D, E, F before and after calibration, through the four strategies.
+    Calibration(CalibrationArgs),
+    /// The TWR error floor against supply pressure, oil cleanliness and temperature.
+    Hydraulics(HydraulicsArgs),
+    /// Merge case files (from `twr study NAME --case ID --json FILE`) into the study
+    /// file, byte for byte what the whole study's `--json` writes.
+    Merge(MergeArgs),
+}
+
+/// Runs a `twr study` command.
+pub fn run(c: StudyCommand) -> Result<()> {
+    match c {
+        StudyCommand::Paper(a) => paper(&a),
+        StudyCommand::Calibration(a) => calibration(&a),
+        StudyCommand::Hydraulics(a) => hydraulics(&a),
+        StudyCommand::Merge(a) => merge(&a),
+    }
+}
+
+/// Sharding options every study takes.
+#[derive(Debug, Args)]
+pub struct ShardArgs {
+    /// Print the study's case ids (for these settings), one a line, and exit.
+    #[arg(long, conflicts_with = "case")]
+    pub list: bool,
+    /// Run only case ID (one of --list) and write its case file to --json FILE;
+    /// nothing is done when FILE already holds that case for the same settings, and a
+    /// FILE holding anything else is refused (unless --force).
+    #[arg(long, value_name = "ID", requires = "json")]
+    pub case: Option<String>,
+    /// Write the study file (or with --case, the case file) to FILE.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// Overwrite existing output files.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// TWR options every study takes (recorded in its files).
+#[derive(Debug, Args)]
+pub struct TwrArgs {
+    /// Seed of the SI noise and of the rig's noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Duration of the sine target, s (the paper's 20; shorter runs faster).
+    #[arg(long, value_name = "S", default_value_t = 20.0)]
+    pub sine_s: f64,
+    /// Duration of the road target, s (the paper's 60).
+    #[arg(long, value_name = "S", default_value_t = 60.0)]
+    pub road_s: f64,
+}
+
+impl TwrArgs {
+    fn settings(&self) -> TwrSettings {
+        TwrSettings {
+            seed: self.seed,
+            sine_s: self.sine_s,
+            road_s: self.road_s,
+            ..TwrSettings::default()
+        }
+    }
+}
+
+/// `--target T`: only that target, checked.
+fn targets(target: &Option<String>, all: Vec<String>) -> Result<Vec<String>> {
+    match target {
+        None => Ok(all),
+        Some(t) if twr_study::twr::TARGETS.contains(&t.as_str()) => Ok(vec![t.clone()]),
+        Some(t) => bail!("--target '{t}': allowed are sine, road"),
+    }
+}
+
+/// A comma-separated list option, or `all` when not given.
+fn list_or(opt: &Option<String>, all: Vec<String>) -> Vec<String> {
+    opt.as_ref().map_or(all, |s| split_names(s))
+}
+
+/// A comma-separated list of strategies, or all four.
+fn strategies(opt: &Option<String>) -> Result<Vec<Strategy>> {
+    match opt {
+        None => Ok(Strategy::ALL.to_vec()),
+        Some(s) => split_names(s)
+            .iter()
+            .map(|n| {
+                n.parse::<Strategy>()
+                    .with_context(|| "--strategies".to_string())
+            })
+            .collect(),
+    }
+}
+
+/// Lists, runs one case, or runs the whole study (then `show` prints its tables and
+/// `after` writes anything beyond the study file).
+fn drive<S: Study>(
+    study: S,
+    shard: &ShardArgs,
+    show: impl FnOnce(&S, &Whole<S::Output>),
+    after: impl FnOnce(&Whole<S::Output>) -> Result<()>,
+) -> Result<()> {
+    if shard.list {
+        print!("{}", twr_study::list_cases(&study));
+        return Ok(());
+    }
+    if let Some(id) = &shard.case {
+        let path = shard
+            .json
+            .as_deref()
+            .expect("clap requires --json with --case");
+        match twr_study::run_case_file(&study, id, path, shard.force)? {
+            CaseOutcome::Ran => println!("case {id} written to {}", path.display()),
+            CaseOutcome::Skipped => println!(
+                "case {id}: {} already holds its result for these settings; nothing to do",
+                path.display()
+            ),
+        }
+        return Ok(());
+    }
+    if let Some(p) = &shard.json {
+        check_output(p, shard.force)?;
+    }
+    let n = study.case_ids().len();
+    let t0 = std::time::Instant::now();
+    let pb = progress::bar(n as u64, S::NAME);
+    let whole = twr_study::run_whole(&study, &|id| {
+        tracing::info!(study = S::NAME, case = %id, "case done");
+        pb.set_message(id.to_string());
+        pb.inc(1);
+    })?;
+    pb.finish_and_clear();
+    show(&study, &whole);
+    println!(
+        "{n} cases in {:.1} s (study {})",
+        t0.elapsed().as_secs_f64(),
+        S::NAME
+    );
+    if let Some(p) = &shard.json {
+        write_text(p, &whole.json)?;
+        println!("results written to {}", p.display());
+    }
+    after(&whole)
+}
+
+/// Writes `text` to `path` atomically.
+fn write_text(path: &Path, text: &str) -> Result<()> {
+    twr_formats::atomic::write_bytes_atomic(path, text.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// Arguments of `twr study paper`.
+#[derive(Debug, Args)]
+pub struct PaperArgs {
+    #[command(flatten)]
+    pub shard: ShardArgs,
+    #[command(flatten)]
+    pub twr: TwrArgs,
+    /// Switch the rig's sensor and hydraulic noise on (the presets have it off).
+    #[arg(long)]
+    pub noise: bool,
+    /// Only this target (`sine` or `road`).
+    #[arg(long)]
+    pub target: Option<String>,
+    /// Only these conditions, comma-separated (of B, C, D, E, E-prime, F).
+    #[arg(long, value_name = "LIST")]
+    pub conditions: Option<String>,
+    /// Only these strategies, comma-separated (of nonmodal, modal, modal-z, two-stage).
+    #[arg(long, value_name = "LIST")]
+    pub strategies: Option<String>,
+    /// Write an HTML report with the paper-style bar charts to this file.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["list", "case"])]
+    pub report: Option<PathBuf>,
+}
+
+/// `twr study paper`.
+fn paper(args: &PaperArgs) -> Result<()> {
+    let d = PaperSettings::default();
+    let settings = PaperSettings {
+        twr: args.twr.settings(),
+        noise: args.noise,
+        targets: targets(&args.target, d.targets)?,
+        conditions: list_or(&args.conditions, d.conditions),
+        strategies: strategies(&args.strategies)?,
+    };
+    let study = PaperStudy::new(settings)?;
+    if let Some(p) = &args.report {
+        check_output(p, args.shard.force)?;
+    }
+    drive(study, &args.shard, print_paper, |w| {
+        if let Some(path) = &args.report {
+            let value: serde_json::Value = serde_json::from_str(&w.json)?;
+            twr_report::write_study_report(&value, path)
+                .with_context(|| format!("writing the study report {}", path.display()))?;
+            println!("report written to {}", path.display());
+        }
+        Ok(())
+    })
+}
+
+/// The paper study's tables, one pair per target.
+fn print_paper(study: &PaperStudy, w: &Whole<PaperOutput>) {
+    let s = study.settings();
+    for t in &s.targets {
+        let title = match t.as_str() {
+            "sine" => "Sine target, 5 Hz, 1 mm (paper figure 12): after the last update",
+            _ => "Road target, 1-50 Hz, 1.6 mm rms (paper figure 14): after the last update",
+        };
+        print_paper_table(&w.output, s, t, title);
+    }
+    println!(
+        "1 SI + {} updates (two-stage: 13, 8 Z + 5 P); errors as TWR observes (E: true positions, others: sensed); rig noise {}",
+        s.twr.updates,
+        if s.noise { "on" } else { "off" }
+    );
+}
+
+/// The two tables of one target (Z and P error in %, conditions x strategies).
+fn print_paper_table(r: &PaperOutput, s: &PaperSettings, target: &str, title: &str) {
+    println!("{title}");
+    let head: Vec<String> = s
+        .strategies
+        .iter()
+        .map(|k| format!("{:>10}", k.name()))
+        .collect();
+    for (dof, label) in [
+        ("Z", "Z relative rms error, %"),
+        ("P", "Pitch relative rms error (by the Z target rms), %"),
+    ] {
+        println!("  {label}");
+        println!("  {:>9} {}", "condition", head.join(" "));
+        for c in &s.conditions {
+            let cells: Vec<String> = s
+                .strategies
+                .iter()
+                .map(|&k| match r.get(target, c, k) {
+                    Some(k) => {
+                        let v = if dof == "Z" { k.z_error } else { k.p_error };
+                        format!(
+                            "{:>10}",
+                            format!("{}{}", pct(v), if k.diverged { "*" } else { "" })
+                        )
+                    }
+                    None => format!("{:>10}", "-"),
+                })
+                .collect();
+            println!("  {c:>9} {}", cells.join(" "));
+        }
+    }
+    println!(
+        "  (* divergence detected: a controlled DOF's error rose over 3 consecutive updates of it)"
+    );
+}
+
+/// Arguments of `twr study calibration`: the paper's dual approach measured,
+/// conditions C, D, E, F through the four TWR strategies, before and after the
+/// calibration procedures.
+#[derive(Debug, Args)]
+pub struct CalibrationArgs {
+    #[command(flatten)]
+    pub shard: ShardArgs,
+    #[command(flatten)]
+    pub twr: TwrArgs,
+    /// Only this target (sine or road).
+    #[arg(long)]
+    pub target: Option<String>,
+    /// Only these conditions, comma-separated (of B, C, D, E, E-prime, F).
+    #[arg(long, value_name = "LIST")]
+    pub conditions: Option<String>,
+    /// Only these strategies, comma-separated (of nonmodal, modal, modal-z, two-stage).
+    #[arg(long, value_name = "LIST")]
+    pub strategies: Option<String>,
+    /// Skip the PID tuning (3.6).
+    #[arg(long)]
+    pub no_pid: bool,
+}
+
+/// `twr study calibration`.
+fn calibration(args: &CalibrationArgs) -> Result<()> {
+    let d = CalibrationSettings::default();
+    let settings = CalibrationSettings {
+        twr: args.twr.settings(),
+        conditions: list_or(&args.conditions, d.conditions),
+        targets: targets(&args.target, d.targets)?,
+        strategies: strategies(&args.strategies)?,
+        tune_pid: !args.no_pid,
+        calibration_seed: args.twr.seed,
+        ..d
+    };
+    drive(
+        CalibrationStudy::new(settings)?,
+        &args.shard,
+        |_, w| print_calibration(&w.output),
+        |_| Ok(()),
+    )
+}
+
+fn print_calibration(r: &CalibrationOutput) {
+    println!(
+        "{:<6} {:<7} {:<10} {:>9} {:>9} {:>9} {:>9}",
+        "target", "cond", "strategy", "Z before", "Z after", "P before", "P after"
+    );
+    for c in &r.cases {
+        println!(
+            "{:<6} {:<7} {:<10} {:>8.2}% {:>8.2}% {:>8.2}% {:>8.2}%",
+            c.target,
+            c.condition,
+            c.strategy,
+            100.0 * c.before.z_error,
+            100.0 * c.after.z_error,
+            100.0 * c.before.p_error,
+            100.0 * c.after.p_error
+        );
+    }
+    for c in &r.corrections {
+        println!(
+            "{}: measured span {:.2} %, valve loop {:.2} %, LVDT {:.2} %, offset {:.2} % of d/2",
+            c.condition,
+            c.span_mismatch_pct,
+            c.valve_mismatch_pct,
+            c.lvdt_mismatch_pct,
+            c.offset_pct_of_half_spacing
+        );
+    }
+    println!("errors: relative rms after the last update, as TWR observes (E: true positions; P relative to the Z target's rms)");
+}
+
+/// Arguments of `twr study hydraulics`: the TWR error floor against the hydraulic
+/// environment (paper 3.1): supply pressure, oil temperature (and its run-to-run
+/// variation) and oil cleanliness.
+#[derive(Debug, Args)]
+pub struct HydraulicsArgs {
+    #[command(flatten)]
+    pub shard: ShardArgs,
+    #[command(flatten)]
+    pub twr: TwrArgs,
+    /// Target (sine or road).
+    #[arg(long, default_value = "sine")]
+    pub target: String,
+}
+
+/// `twr study hydraulics`.
+fn hydraulics(args: &HydraulicsArgs) -> Result<()> {
+    let targets = targets(&Some(args.target.clone()), Vec::new())?;
+    let settings = HydraulicsSettings {
+        twr: args.twr.settings(),
+        target: targets[0].clone(),
+        strategy: Strategy::Modal,
+        rig_seed: args.twr.seed,
+        ..HydraulicsSettings::default()
+    };
+    drive(
+        HydraulicsStudy::new(settings)?,
+        &args.shard,
+        |s, w| print_hydraulics(s.settings(), &w.output),
+        |_| Ok(()),
+    )
+}
+
+fn print_hydraulics(s: &HydraulicsSettings, r: &HydraulicsOutput) {
+    println!(
+        "{:>8} {:>6} {:>5} {:>10} {:>7} {:>9} {:>9} {:>9} {:>9}",
+        "P_s MPa", "T degC", "+/-", "oil", "noise x", "noise um", "non-rep", "Z error", "P error"
+    );
+    for h in &r.cases {
+        println!(
+            "{:>8.1} {:>6.0} {:>5.0} {:>10} {:>7.2} {:>9.2} {:>8.2}% {:>8.2}% {:>8.2}%",
+            h.setting.supply_pressure_pa / 1e6,
+            h.setting.oil_temperature_c,
+            h.setting.oil_temperature_band_c,
+            h.setting.oil_cleanliness,
+            h.noise_factor,
+            1e6 * h.position_noise_rms_m,
+            100.0 * h.non_repeatability,
+            100.0 * h.twr.z_error,
+            100.0 * h.twr.p_error
+        );
+    }
+    println!(
+        "TWR ({} strategy) on preset B with noise: the error floor follows the run-to-run non-repeatability, which no iteration removes",
+        s.strategy
+    );
+}
+
+/// Arguments of `twr study merge`.
+#[derive(Debug, Args)]
+pub struct MergeArgs {
+    /// Case files, or folders of `*.json` case files (keep OUT outside them).
+    #[arg(required = true, value_name = "FILES")]
+    pub files: Vec<PathBuf>,
+    /// The study file to write: exactly what the whole study's --json writes.
+    #[arg(long, value_name = "OUT")]
+    pub json: PathBuf,
+    /// Overwrite OUT if it exists.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `twr study merge FILES... --json OUT`.
+fn merge(args: &MergeArgs) -> Result<()> {
+    check_output(&args.json, args.force)?;
+    let m = twr_study::merge_files(&args.files)?;
+    write_text(&args.json, &m.json)?;
+    println!(
+        "{} cases of study {} merged into {}",
+        m.cases,
+        m.study,
+        args.json.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,336 @@
+//! One TWR case on the virtual table: the settings every study shares, the built-in
+//! targets, the one function that builds an engine ([`engine`]), the player on the
+//! virtual rig and the per-case result ([`TwrResult`], the paper study's case JSON).
+
+use serde::{Deserialize, Serialize};
+use twr_core::{Rig, Signals};
+use twr_iter::engine::StopReason;
+use twr_iter::limits::DriveLimits;
+use twr_iter::run::{self, FnPlayer, Player, Quiet};
+use twr_iter::{targets, Engine, EngineConfig, IterError, PlayId, Strategy};
+use twr_rig::{Observes, RigParams, VirtualRig};
+
+use crate::json::{f64_or_nan, vec_f64_or_nan};
+use crate::StudyError;
+
+/// The built-in targets a study runs: the 5 Hz sine (paper figure 12) and the road
+/// (figure 14), in that order.
+pub const TARGETS: [&str; 2] = ["sine", "road"];
+
+/// TWR settings shared by every study's runs (the paper's, unless changed).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TwrSettings {
+    /// Seed of the SI noise (and of the rig's noise where a study switches it on).
+    pub seed: u64,
+    /// Seed of the road target.
+    pub target_seed: u64,
+    /// Duration of the sine target, s (the paper's: 20).
+    pub sine_s: f64,
+    /// Duration of the road target, s (the paper's: 60).
+    pub road_s: f64,
+    /// Updates after the SI for `nonmodal`, `modal` and `modal-z` (the paper's: 8;
+    /// `two-stage` always runs its 8 Z + 5 P).
+    pub updates: usize,
+}
+
+impl Default for TwrSettings {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            target_seed: 7,
+            sine_s: 20.0,
+            road_s: 60.0,
+            updates: 8,
+        }
+    }
+}
+
+impl TwrSettings {
+    /// Refuses target durations shorter than their fades plus one second (sine: 1 s
+    /// fades, at least 3 s; road: 2 s fades, at least 5 s) and a zero update count.
+    pub fn validate(&self) -> Result<(), StudyError> {
+        for (key, v, min) in [("sine_s", self.sine_s, 3.0), ("road_s", self.road_s, 5.0)] {
+            if !(v.is_finite() && v >= min) {
+                return Err(StudyError::Settings(format!(
+                    "twr.{key} = {v}: the target duration must be at least {min} s (its fades and one second)"
+                )));
+            }
+        }
+        if self.updates == 0 {
+            return Err(StudyError::Settings(
+                "twr.updates = 0: at least one update after the SI".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The engine settings of every study case: fixed update counts (divergence is
+    /// recorded, not stopped on), the stroke limit, the SI seed.
+    pub fn engine_config(&self) -> EngineConfig {
+        let mut engine = EngineConfig::default();
+        engine.iteration.stop_on_divergence = false;
+        engine.iteration.updates = self.updates;
+        engine.limits = DriveLimits::default();
+        engine.seed = self.seed;
+        engine
+    }
+
+    /// The target `name` (`sine` or `road`), channels `Z`, `P`.
+    pub fn target(&self, name: &str) -> Result<Signals, StudyError> {
+        match name {
+            "sine" => Ok(targets::sine(targets::FS, self.sine_s)),
+            "road" => Ok(targets::road(targets::FS, self.road_s, self.target_seed)),
+            other => Err(unknown_target(other)),
+        }
+    }
+}
+
+/// The refusal of a target name.
+pub fn unknown_target(name: &str) -> StudyError {
+    StudyError::Settings(format!(
+        "unknown target '{name}' (allowed: {})",
+        TARGETS.join(", ")
+    ))
+}
+
+/// Refuses an empty list, a repeated item or an item `valid` refuses (`what` names the
+/// setting in the message).
+pub fn check_list<T: PartialEq + std::fmt::Display>(
+    what: &str,
+    items: &[T],
+    valid: impl Fn(&T) -> Result<(), StudyError>,
+) -> Result<(), StudyError> {
+    if items.is_empty() {
+        return Err(StudyError::Settings(format!("{what}: give at least one")));
+    }
+    for (i, x) in items.iter().enumerate() {
+        valid(x)?;
+        if items[..i].contains(x) {
+            return Err(StudyError::Settings(format!("{what}: '{x}' given twice")));
+        }
+    }
+    Ok(())
+}
+
+/// Refuses a condition that is not a virtual-rig preset.
+pub fn check_condition(name: &String) -> Result<(), StudyError> {
+    RigParams::preset(name)
+        .map(|_| ())
+        .map_err(|e| StudyError::Settings(format!("condition: {e}")))
+}
+
+/// Refuses a target other than `sine` and `road`.
+pub fn check_target(name: &String) -> Result<(), StudyError> {
+    if TARGETS.contains(&name.as_str()) {
+        Ok(())
+    } else {
+        Err(unknown_target(name))
+    }
+}
+
+/// The virtual table's drive channels.
+const DRIVES: [&str; 2] = ["a1", "a2"];
+
+/// The engine of `strategy` for the table of `params` (observed as its preset says:
+/// true positions for E, sensed otherwise) and the target `target_zp`, monitoring Z
+/// and P on the sensed and the true positions. Every study builds its engines here.
+pub fn engine(
+    strategy: Strategy,
+    settings: &TwrSettings,
+    params: &RigParams,
+    target_zp: &Signals,
+) -> Result<Engine, IterError> {
+    strategy.engine(
+        settings.engine_config(),
+        DRIVES,
+        params.twr_observes.channels(),
+        target_zp,
+        &[("sensed", ["a1", "a2"]), ("true", ["a1_true", "a2_true"])],
+    )
+}
+
+/// A player on the virtual rig of `params`: the noise of play `id` is drawn from
+/// stream `id.index()` (what `twr run` does, so a study case equals a session run).
+pub fn virtual_player(params: RigParams, seed: u64) -> Result<Box<dyn Player>, StudyError> {
+    let mut rig = VirtualRig::new(params, seed)
+        .map_err(|e| StudyError::Settings(format!("virtual rig: {e}")))?;
+    Ok(Box::new(FnPlayer(
+        move |id: PlayId, d: &Signals| -> Result<Signals, IterError> {
+            rig.set_plays(id.index());
+            Ok(rig.play(d)?)
+        },
+    )))
+}
+
+/// A player on `rig` whose noise streams follow the order of its plays (the
+/// calibration and hydraulics studies, which play other drives on the same seed first).
+pub fn sequential_player(rig: VirtualRig) -> Box<dyn Player> {
+    let mut rig = rig;
+    Box::new(FnPlayer(
+        move |_: PlayId, d: &Signals| -> Result<Signals, IterError> { Ok(rig.play(d)?) },
+    ))
+}
+
+/// One update of a case.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Iteration {
+    /// Update number (1 = first drive).
+    pub number: usize,
+    /// DOFs the update changed, joined by `+` (e.g. `Z`, `P`, `Z+P`, `a1+a2`).
+    pub dof: String,
+    /// Z relative rms error as TWR observes, fraction.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub z_error: f64,
+    /// P relative rms error (by the Z target rms) as TWR observes, fraction.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub p_error: f64,
+}
+
+/// The result of one TWR case (the paper study's case JSON).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TwrResult {
+    /// `sine` or `road`.
+    pub target: String,
+    /// Shaker condition.
+    pub condition: String,
+    /// Strategy name.
+    pub strategy: String,
+    /// Z relative rms error after the last update, as TWR observes (fraction).
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub z_error: f64,
+    /// P relative rms error by the Z target rms after the last update, as TWR observes.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub p_error: f64,
+    /// Z error on the true positions.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub z_error_true: f64,
+    /// P error on the true positions.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub p_error_true: f64,
+    /// Whether divergence was detected (some controlled DOF's error rising over
+    /// consecutive updates of it).
+    pub diverged: bool,
+    /// Why the case stopped (`complete` for the full count).
+    pub stop: String,
+    /// Per update.
+    pub iterations: Vec<Iteration>,
+    /// The pitch response of the last update over one second in the middle of the
+    /// record, for the sine target on condition F (the paper's figure 13); absent
+    /// otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pitch_trace: Option<PitchTrace>,
+}
+
+/// A short pitch time history: P = (o1 - o2)/2 of the observed channels.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PitchTrace {
+    /// Sample rate, Hz.
+    pub fs_hz: f64,
+    /// Time of the first sample from the start of the played drive, s.
+    pub start_s: f64,
+    /// P, m.
+    #[serde(deserialize_with = "vec_f64_or_nan")]
+    pub p_m: Vec<f64>,
+}
+
+/// P over one second in the middle of `response` (observed channels `obs`).
+fn pitch_trace(response: &Signals, obs: [&str; 2]) -> Option<PitchTrace> {
+    let a = response.by_name(obs[0]).ok()?;
+    let b = response.by_name(obs[1]).ok()?;
+    let fs = response.fs();
+    let n = (fs.round() as usize).min(a.len());
+    let start = (a.len() - n) / 2;
+    Some(PitchTrace {
+        fs_hz: fs,
+        start_s: start as f64 / fs,
+        p_m: (start..start + n).map(|i| 0.5 * (a[i] - b[i])).collect(),
+    })
+}
+
+fn stop_name(s: Option<&StopReason>) -> String {
+    match s {
+        None => "none".into(),
+        Some(StopReason::Complete) => "complete".into(),
+        Some(StopReason::Goal { .. }) => "goal".into(),
+        Some(StopReason::Diverged { .. }) => "diverged".into(),
+        Some(StopReason::Limit { violations, .. }) => format!(
+            "limit: {}",
+            violations
+                .first()
+                .map(|v| v.to_string())
+                .unwrap_or_default()
+        ),
+        Some(StopReason::MaxUpdates) => "max-updates".into(),
+        Some(StopReason::Interrupted) => "interrupted".into(),
+    }
+}
+
+/// What a TWR case is: which target, condition (the preset's name, for the record),
+/// strategy and rig.
+pub struct TwrCase<'a> {
+    /// Target name (`sine`, `road`).
+    pub target_name: &'a str,
+    /// The target (channels `Z`, `P`).
+    pub target: &'a Signals,
+    /// Condition name.
+    pub condition: &'a str,
+    /// Strategy.
+    pub strategy: Strategy,
+    /// The rig's parameters (which positions TWR observes comes from them).
+    pub params: &'a RigParams,
+    /// Record the pitch of the last update ([`TwrResult::pitch_trace`]).
+    pub pitch_trace: bool,
+}
+
+/// Runs `case` with `settings`, playing on `player` (a rig of `case.params`).
+pub fn run_twr(
+    case: &TwrCase<'_>,
+    settings: &TwrSettings,
+    player: &mut dyn Player,
+) -> Result<TwrResult, IterError> {
+    let engine = engine(case.strategy, settings, case.params, case.target)?;
+    let out = run::run(&engine, player, &mut Quiet)?;
+    let observed = case.params.twr_observes.channels();
+    let seen = match case.params.twr_observes {
+        Observes::Sensed => "sensed",
+        Observes::True => "true",
+    };
+    let h = &out.state.progress.history;
+    let monitor = |r: &twr_iter::UpdateRecord, space: &str, dof: &str| -> f64 {
+        r.monitors
+            .get(space)
+            .and_then(|m| m.get(dof))
+            .copied()
+            .unwrap_or(f64::NAN)
+    };
+    let iterations: Vec<Iteration> = h
+        .iter()
+        .map(|r| Iteration {
+            number: r.number,
+            dof: r.updated.join("+"),
+            z_error: monitor(r, seen, "Z"),
+            p_error: monitor(r, seen, "P"),
+        })
+        .collect();
+    let last = |space: &str, dof: &str| h.last().map_or(f64::NAN, |r| monitor(r, space, dof));
+    Ok(TwrResult {
+        target: case.target_name.into(),
+        condition: case.condition.into(),
+        strategy: case.strategy.name().into(),
+        z_error: last(seen, "Z"),
+        p_error: last(seen, "P"),
+        z_error_true: last("true", "Z"),
+        p_error_true: last("true", "P"),
+        diverged: out.state.progress.diverged_at.is_some(),
+        stop: stop_name(out.stop()),
+        iterations,
+        pitch_trace: if case.pitch_trace {
+            out.last_response
+                .as_ref()
+                .and_then(|r| pitch_trace(r, observed))
+        } else {
+            None
+        },
+    })
+}
