@@ -12,9 +12,12 @@
 //!   eigenvalue of the augmented matrix `[[S_xx, s_xy], [s_yx, S_yy]]`: assumes equal
 //!   noise levels on inputs and output in their units, so scale channels comparably.
 //!
-//! **Ill-conditioned inputs.** The 2-norm condition number of `S_xx` is reported per line
-//! ([`Frf::condition`]). Where it exceeds [`COND_LIMIT`] (including a singular `S_xx`,
-//! condition `inf`), H1 and the multiple coherence use the minimum-norm
+//! **Ill-conditioned inputs.** The 2-norm condition number of the inputs' normalised
+//! spectral matrix `D^-1/2 S_xx D^-1/2` (`D` its diagonal: the inputs' coherence matrix)
+//! is reported per line ([`Frf::condition`]): it measures how correlated the inputs are
+//! and not how different their levels are (uncorrelated inputs 100x apart in power are
+//! perfectly identifiable). Where the condition of `S_xx` itself exceeds [`COND_LIMIT`]
+//! (including a singular `S_xx`, condition `inf`), H1 and the multiple coherence use the minimum-norm
 //! pseudo-inverse solution, which drops the eigen-directions of `S_xx` below
 //! `1 / COND_LIMIT` of its largest eigenvalue: the FRF is then finite but not unique,
 //! and the condition number is what tells the user their inputs are correlated.
@@ -98,8 +101,8 @@ pub struct Frf {
     pub coherence: Vec<Vec<f64>>,
     /// Ordinary coherence `|S_xy|^2 / (S_xx S_yy)`, `[out][inp][line]`.
     pub ordinary_coherence: Vec<Vec<Vec<f64>>>,
-    /// 2-norm condition number of `S_xx` per line (`inf` when singular); see the module
-    /// documentation for what happens above [`COND_LIMIT`].
+    /// 2-norm condition number of the normalised `S_xx` per line (`inf` when singular;
+    /// 1 for uncorrelated inputs of any levels); see the module documentation.
     pub condition: Vec<f64>,
     /// Number of Welch segments averaged (0 for an analytic FRF from [`Frf::from_parts`]).
     pub averages: usize,
@@ -231,6 +234,8 @@ struct LineFrf {
     coherence: Vec<f64>,
     ordinary: Vec<f64>,
     cond: f64,
+    /// Condition of the normalised `S_xx` (what is reported).
+    cond_norm: f64,
 }
 
 /// FRF from cross spectra, with the input and output names (one per channel).
@@ -278,7 +283,7 @@ pub fn frf_from_spectra(
                 oi[l] = r.ordinary[o * ni + i];
             }
         }
-        condition.push(r.cond);
+        condition.push(r.cond_norm);
     }
     Ok(Frf {
         freq: cs.freq.clone(),
@@ -389,7 +394,21 @@ fn line_frf(cs: &CrossSpectra, l: usize, est: Estimator) -> LineFrf {
         coherence,
         ordinary,
         cond,
+        cond_norm: normalised_condition(sxx),
     }
+}
+
+/// The condition number of `D^-1/2 A D^-1/2` (`D` the diagonal of Hermitian PSD `A`):
+/// `inf` when an input has no power or the normalised matrix is singular.
+fn normalised_condition(a: DMatrixView<'_, Complex64>) -> f64 {
+    let n = a.nrows();
+    let d: Vec<f64> = (0..n).map(|i| a[(i, i)].re).collect();
+    if d.iter().any(|&v| !(v > 0.0)) {
+        return f64::INFINITY;
+    }
+    let s: Vec<f64> = d.iter().map(|v| 1.0 / v.sqrt()).collect();
+    let m = DMatrix::from_fn(n, n, |i, j| a[(i, j)] * (s[i] * s[j]));
+    linalg::cond_from_eigenvalues(&linalg::hermitian_eigenvalues(m.as_view()))
 }
 
 #[cfg(test)]
@@ -710,6 +729,27 @@ mod tests {
         // Uncorrelated inputs: S_xx well conditioned, inputs' mutual coherence small.
         let worst_cond = frf.condition.iter().cloned().fold(0.0, f64::max);
         assert!(worst_cond < 2.0, "condition {worst_cond}");
+    }
+
+    #[test]
+    fn inputs_of_different_levels_are_not_ill_conditioned() {
+        // Uncorrelated inputs 60 dB apart in power: S_xx's own condition is ~1e6, the
+        // reported (normalised) one stays near 1 (sampling scatter of 40 averages).
+        let fs = 256.0;
+        let n = 256 * 40;
+        let x1 = noise(n, 71);
+        let x2: Vec<f64> = noise(n, 72).iter().map(|v| 1e-3 * v).collect();
+        let y: Vec<f64> = x1.iter().zip(&x2).map(|(a, b)| a + 100.0 * b).collect();
+        let frf = estimate_frf(
+            &sig(fs, &["a", "b"], vec![x1, x2]),
+            &sig(fs, &["y"], vec![y]),
+            &WelchConfig::with_block(256),
+            Estimator::H1,
+        )
+        .unwrap();
+        let worst = frf.condition.iter().cloned().fold(0.0, f64::max);
+        assert!(worst < 3.0, "condition {worst}");
+        assert!((frf.h(0, 1, 10) - Complex64::new(100.0, 0.0)).norm() < 1e-6);
     }
 
     #[test]

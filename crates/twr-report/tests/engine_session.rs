@@ -20,7 +20,7 @@ preset = "F"
 builtin = "sine"
 
 [si]
-averages = 8
+averages = 16
 
 [iteration.two_stage]
 z_updates = 3
