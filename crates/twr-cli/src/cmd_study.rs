@@ -11,9 +11,11 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
 use twr_iter::Strategy;
+use twr_rig::Physics;
 use twr_study::calibration::{CalibrationOutput, CalibrationSettings, CalibrationStudy};
 use twr_study::hydraulics::{HydraulicsOutput, HydraulicsSettings, HydraulicsStudy};
 use twr_study::paper::{PaperOutput, PaperSettings, PaperStudy};
+use twr_study::robust::{RobustOutput, RobustSettings, RobustStudy};
 use twr_study::twr::TwrSettings;
 use twr_study::{CaseOutcome, Study, Whole};
 
@@ -26,6 +28,9 @@ use crate::progress;
 pub enum StudyCommand {
     /// The paper's section 5 study: conditions B..F x the four strategies x sine and road.
     Paper(PaperArgs),
+    /// The paper's cases on a rig with real hydraulics (`lab` physics), each strategy
+    /// plain and with twr's robust mechanisms, over seeds.
+    Robust(RobustArgs),
     /// Conditions C, D, E, F before and after calibration, through the four strategies.
     Calibration(CalibrationArgs),
     /// The TWR error floor against supply pressure, oil cleanliness and temperature.
@@ -39,6 +44,7 @@ pub enum StudyCommand {
 pub fn run(c: StudyCommand) -> Result<()> {
     match c {
         StudyCommand::Paper(a) => paper(&a),
+        StudyCommand::Robust(a) => robust(&a),
         StudyCommand::Calibration(a) => calibration(&a),
         StudyCommand::Hydraulics(a) => hydraulics(&a),
         StudyCommand::Merge(a) => merge(&a),
@@ -184,6 +190,10 @@ pub struct PaperArgs {
     /// Switch the rig's sensor and hydraulic noise on (the presets have it off).
     #[arg(long)]
     pub noise: bool,
+    /// Physics of the table: `linear` (the paper's) or `lab` (orifice flow, rated-flow
+    /// saturation, noise, 450 kg payload; MODEL.md "Realistic hydraulics").
+    #[arg(long, value_name = "linear|lab", default_value = "linear")]
+    pub physics: Physics,
     /// Only this target (`sine` or `road`).
     #[arg(long)]
     pub target: Option<String>,
@@ -198,11 +208,42 @@ pub struct PaperArgs {
     pub report: Option<PathBuf>,
 }
 
+/// Arguments of `twr study robust`.
+#[derive(Debug, Args)]
+pub struct RobustArgs {
+    #[command(flatten)]
+    pub shard: ShardArgs,
+    #[command(flatten)]
+    pub twr: TwrArgs,
+    /// Physics of the table (default `lab`).
+    #[arg(long, value_name = "linear|lab", default_value = "lab")]
+    pub physics: Physics,
+    /// Switch the noise on on top of the physics (`lab` has it on anyway).
+    #[arg(long)]
+    pub noise: bool,
+    /// Only this target (`sine` or `road`).
+    #[arg(long)]
+    pub target: Option<String>,
+    /// Only these conditions, comma-separated (of B, C, D, E, E-prime, F).
+    #[arg(long, value_name = "LIST")]
+    pub conditions: Option<String>,
+    /// Only these strategies, comma-separated (of nonmodal, modal, modal-z, two-stage).
+    #[arg(long, value_name = "LIST")]
+    pub strategies: Option<String>,
+    /// Only these variants, comma-separated (of plain, si, gain, backoff, robust).
+    #[arg(long, value_name = "LIST")]
+    pub variants: Option<String>,
+    /// Seeds of the SI and rig noise, comma-separated (default 1,2,3).
+    #[arg(long, value_name = "LIST")]
+    pub seeds: Option<String>,
+}
+
 /// `twr study paper`.
 fn paper(args: &PaperArgs) -> Result<()> {
     let d = PaperSettings::default();
     let settings = PaperSettings {
         twr: args.twr.settings(),
+        physics: args.physics,
         noise: args.noise,
         targets: targets(&args.target, d.targets)?,
         conditions: list_or(&args.conditions, d.conditions),
@@ -234,9 +275,94 @@ fn print_paper(study: &PaperStudy, w: &Whole<PaperOutput>) {
         print_paper_table(&w.output, s, t, title);
     }
     println!(
-        "1 SI + {} updates (two-stage: 13, 8 Z + 5 P); errors as TWR observes (E: true positions, others: sensed); rig noise {}",
+        "1 SI + {} updates (two-stage: 13, 8 Z + 5 P); errors as TWR observes (E: true positions, others: sensed); physics {}, rig noise {}",
         s.twr.updates,
-        if s.noise { "on" } else { "off" }
+        s.physics,
+        if s.noise || s.physics == Physics::Lab { "on" } else { "off" }
+    );
+}
+
+/// `twr study robust`.
+fn robust(args: &RobustArgs) -> Result<()> {
+    let d = RobustSettings::default();
+    let seeds = match &args.seeds {
+        None => d.seeds,
+        Some(s) => split_names(s)
+            .iter()
+            .map(|x| {
+                x.parse::<u64>()
+                    .with_context(|| format!("--seeds: '{x}' is not a seed"))
+            })
+            .collect::<Result<_>>()?,
+    };
+    let settings = RobustSettings {
+        twr: args.twr.settings(),
+        physics: args.physics,
+        noise: args.noise,
+        targets: targets(&args.target, d.targets)?,
+        conditions: list_or(&args.conditions, d.conditions),
+        strategies: strategies(&args.strategies)?,
+        variants: list_or(&args.variants, d.variants),
+        seeds,
+    };
+    let study = RobustStudy::new(settings)?;
+    drive(study, &args.shard, print_robust, |_| Ok(()))
+}
+
+/// The robust study's table: per target, condition, strategy and variant, the worst
+/// case over the seeds (best update's Z and P errors, and how many seeds diverged).
+fn print_robust(study: &RobustStudy, w: &Whole<RobustOutput>) {
+    let s = study.settings();
+    println!(
+        "{:<6} {:<8} {:<10} {:<8} {:>12} {:>12} {:>12} {:>12} {:>9}",
+        "target",
+        "cond",
+        "strategy",
+        "variant",
+        "Z best max%",
+        "P best max%",
+        "Z last max%",
+        "P last max%",
+        "diverged"
+    );
+    for t in &s.targets {
+        for c in &s.conditions {
+            for k in &s.strategies {
+                for v in &s.variants {
+                    let rows: Vec<_> = w
+                        .output
+                        .cases
+                        .iter()
+                        .filter(|r| {
+                            &r.case.target == t
+                                && &r.case.condition == c
+                                && r.case.strategy == k.name()
+                                && &r.variant == v
+                        })
+                        .collect();
+                    let max = |f: &dyn Fn(&twr_study::robust::RobustResult) -> f64| {
+                        rows.iter().map(|r| f(r)).fold(f64::NAN, f64::max)
+                    };
+                    println!(
+                        "{:<6} {:<8} {:<10} {:<8} {:>12} {:>12} {:>12} {:>12} {:>6}/{}",
+                        t,
+                        c,
+                        k.name(),
+                        v,
+                        pct(max(&|r| r.z_error_best)),
+                        pct(max(&|r| r.p_error_best)),
+                        pct(max(&|r| r.case.z_error)),
+                        pct(max(&|r| r.case.p_error)),
+                        rows.iter().filter(|r| r.case.diverged).count(),
+                        rows.len()
+                    );
+                }
+            }
+        }
+    }
+    println!(
+        "errors: relative rms as TWR observes (P by the Z target rms), worst over seeds {:?}; physics {}",
+        s.seeds, s.physics
     );
 }
 

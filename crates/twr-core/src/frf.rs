@@ -233,7 +233,6 @@ struct LineFrf {
     h: DMatrix<Complex64>,
     coherence: Vec<f64>,
     ordinary: Vec<f64>,
-    cond: f64,
     /// Condition of the normalised `S_xx` (what is reported).
     cond_norm: f64,
 }
@@ -393,7 +392,6 @@ fn line_frf(cs: &CrossSpectra, l: usize, est: Estimator) -> LineFrf {
         h,
         coherence,
         ordinary,
-        cond,
         cond_norm: normalised_condition(sxx),
     }
 }
@@ -403,7 +401,7 @@ fn line_frf(cs: &CrossSpectra, l: usize, est: Estimator) -> LineFrf {
 fn normalised_condition(a: DMatrixView<'_, Complex64>) -> f64 {
     let n = a.nrows();
     let d: Vec<f64> = (0..n).map(|i| a[(i, i)].re).collect();
-    if d.iter().any(|&v| !(v > 0.0)) {
+    if d.iter().any(|&v| v.is_nan() || v <= 0.0) {
         return f64::INFINITY;
     }
     let s: Vec<f64> = d.iter().map(|v| 1.0 / v.sqrt()).collect();

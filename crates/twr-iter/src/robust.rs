@@ -312,6 +312,7 @@ pub fn update_failed(
 
 /// A shaped SI channel: noise with the PSD of `target` inside `si.band` (floored at
 /// `floor_db` below its largest line), at `rms`.
+#[allow(clippy::too_many_arguments)] // one shaped record: its target, rate and SI settings
 fn shaped_channel(
     target: &[f64],
     fs: f64,
@@ -462,6 +463,9 @@ pub fn repeat_noise_floor(
     })
 }
 
+/// Per-DOF, per-line gains and the error PSDs they were computed from.
+pub type GainsAndPsds = (Vec<Vec<f64>>, Vec<Vec<f64>>);
+
 /// Wiener gains per DOF and line for the errors `err` (controlled DOFs, `[dof][sample]`):
 /// `clip(1 - kappa N / E, 0, 1)` with `E` the error's Welch PSD on the FRF lines.
 /// Returns the gains and the error PSDs.
@@ -471,7 +475,7 @@ pub fn line_gains(
     noise: &NoiseFloor,
     cfg: &LineGain,
     welch: &WelchConfig,
-) -> Result<(Vec<Vec<f64>>, Vec<Vec<f64>>), IterError> {
+) -> Result<GainsAndPsds, IterError> {
     let mut gains = Vec::with_capacity(err.len());
     let mut psds = Vec::with_capacity(err.len());
     for (o, e) in err.iter().enumerate() {

@@ -17,6 +17,7 @@ pub mod model;
 pub mod plot;
 pub mod session;
 pub mod study;
+pub mod trust;
 
 use std::path::Path;
 use thiserror::Error;

@@ -105,6 +105,22 @@ fn read_ts(path: &Path) -> Result<Signals, ReportError> {
     twr_formats::read_signals(path, None).map_err(|e| io(path, e))
 }
 
+/// The `state.json` of the session's last `update_NNN` folder, if readable.
+fn last_update_state(dir: &Path) -> Option<Value> {
+    let mut ups: Vec<std::path::PathBuf> = std::fs::read_dir(dir)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("update_"))
+                && p.join("state.json").is_file()
+        })
+        .collect();
+    ups.sort();
+    read_json(&ups.pop()?.join("state.json")).ok()
+}
+
 /// The first existing `dir/stem.EXT` for the time-history extensions.
 fn find_ts(dir: &Path, stem: &str) -> Option<PathBuf> {
     ["csv", "rsp", "drv", "tim"]
@@ -800,6 +816,16 @@ pub fn load_session(dir: &Path, opts: &SessionOptions) -> Result<ReportData, Rep
     }
     if let Some(f) = &frf {
         sections.push(frf_section(f, &ctx, space.as_ref()));
+    }
+    if let Some(sum) = &summary {
+        let backoff = last_update_state(dir)
+            .or_else(|| state.clone())
+            .and_then(|s| crate::trust::backoff_of(&s));
+        if let Some(sec) =
+            crate::trust::trust_section(&crate::trust::history_trust(sum), ctx.band, backoff)
+        {
+            sections.push(sec);
+        }
     }
     sections.push(drive_section(&cv, si_drive.as_ref(), &updates));
 

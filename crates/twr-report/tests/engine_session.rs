@@ -125,6 +125,24 @@ fn report_of_an_engine_session_agrees_with_its_json() {
             k + 1
         );
     }
+    // The default run configuration is twr's robust iteration: its per-line trust is
+    // in the report, one row per update that recorded it and controlled DOF.
+    let with_trust = hist.iter().filter(|r| r.get("trust").is_some()).count();
+    assert!(with_trust >= 1, "no update recorded trust");
+    let trust = rep
+        .tables()
+        .find(|t| t.caption.starts_with("Trust per update"))
+        .expect("a trust table");
+    assert_eq!(trust.rows.len() % with_trust, 0);
+    for row in &trust.rows {
+        let coh: f64 = row[2].parse().unwrap();
+        let gain: f64 = row[3].parse().unwrap();
+        assert!(
+            (0.0..=1.0).contains(&coh) && (0.0..=1.0).contains(&gain),
+            "{row:?}"
+        );
+    }
+    assert!(rep.figures().any(|f| f.id == "trust"));
     let html = twr_report::html::render(&rep).unwrap();
     let keep = Path::new(env!("CARGO_TARGET_TMPDIR")).join("engine_report.html");
     std::fs::write(keep, html).unwrap();

@@ -168,6 +168,8 @@ fn the_study_frameworks_own_study_file_is_read() {
             })
             .collect(),
         pitch_trace: None,
+        physics: None,
+        best_update: None,
     };
     let r = PaperOutput {
         cases: vec![case("modal-z", 7.75e-3), case("two-stage", 1e-5)],

@@ -16,6 +16,7 @@
 //! - [`paper`]: the paper's section 5 study (conditions x strategies x targets);
 //! - [`calibration`]: TWR before and after the paper's section 3 calibration;
 //! - [`hydraulics`]: the TWR error floor against the hydraulic environment (3.1);
+//! - [`robust`]: the paper's cases on `lab` physics, plain and robust, over seeds;
 //! - [`registry`]: the studies by name (what `twr study merge` dispatches on).
 
 pub mod calibration;
@@ -25,6 +26,7 @@ mod json;
 mod memo;
 pub mod paper;
 pub mod registry;
+pub mod robust;
 pub mod twr;
 
 pub use framework::{

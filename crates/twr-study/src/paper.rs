@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 use twr_iter::Strategy;
-use twr_rig::RigParams;
+use twr_rig::Physics;
 
 use crate::framework::{CaseId, Study};
 use crate::twr::{self, TwrCase, TwrResult, TwrSettings, TARGETS};
@@ -20,8 +20,11 @@ pub const CONDITIONS: [&str; 6] = ["B", "C", "D", "E", "E-prime", "F"];
 pub struct PaperSettings {
     /// TWR settings (seeds, target durations, update count).
     pub twr: TwrSettings,
-    /// The rig's sensor and hydraulic noise on (the presets have it off), seeded by
-    /// `twr.seed`.
+    /// The rig's physics bundle (`linear`: the paper's table; `lab`: orifice flow,
+    /// rated-flow saturation, noise and a 450 kg payload, MODEL.md).
+    pub physics: Physics,
+    /// The rig's sensor and hydraulic noise on (the presets have it off; `lab` physics
+    /// has it on either way), seeded by `twr.seed`.
     pub noise: bool,
     /// Targets, in study order (`sine`, `road`).
     pub targets: Vec<String>,
@@ -35,6 +38,7 @@ impl Default for PaperSettings {
     fn default() -> Self {
         Self {
             twr: TwrSettings::default(),
+            physics: Physics::Linear,
             noise: false,
             targets: TARGETS.map(String::from).to_vec(),
             conditions: CONDITIONS.map(String::from).to_vec(),
@@ -121,8 +125,8 @@ impl Study for PaperStudy {
         let p = self.parts(id)?;
         let s = &self.settings;
         let target = s.twr.target(p.target)?;
-        let mut params = RigParams::preset(p.condition).map_err(|e| StudyError::case(id, e))?;
-        params.noise = s.noise;
+        let params = twr::condition_params(p.condition, s.physics, s.noise)
+            .map_err(|e| StudyError::case(id, e))?;
         let mut player = twr::virtual_player(params.clone(), s.twr.seed)?;
         let case = TwrCase {
             target_name: p.target,
@@ -133,7 +137,10 @@ impl Study for PaperStudy {
             // The paper's figure 13: the pitch of the sine on the offset table.
             pitch_trace: p.target == "sine" && p.condition == "F",
         };
-        twr::run_twr(&case, &s.twr, player.as_mut()).map_err(|e| StudyError::case(id, e))
+        let mut r =
+            twr::run_twr(&case, &s.twr, player.as_mut()).map_err(|e| StudyError::case(id, e))?;
+        r.physics = Some(s.physics.to_string());
+        Ok(r)
     }
 
     fn assemble(&self, cases: Vec<TwrResult>) -> Result<PaperOutput, StudyError> {

@@ -7,11 +7,13 @@ use crate::calibration::CalibrationStudy;
 use crate::framework::{merge_as, read_case_file, RawCaseFile, Study};
 use crate::hydraulics::HydraulicsStudy;
 use crate::paper::PaperStudy;
+use crate::robust::RobustStudy;
 use crate::StudyError;
 
 /// The names of the studies.
-pub const STUDIES: [&str; 3] = [
+pub const STUDIES: [&str; 4] = [
     PaperStudy::NAME,
+    RobustStudy::NAME,
     CalibrationStudy::NAME,
     HydraulicsStudy::NAME,
 ];
@@ -87,6 +89,7 @@ pub fn merge_files(inputs: &[PathBuf]) -> Result<MergeOutcome, StudyError> {
     let cases = files.len();
     let json = match name.as_str() {
         PaperStudy::NAME => merge_as::<PaperStudy>(files)?.json,
+        RobustStudy::NAME => merge_as::<RobustStudy>(files)?.json,
         CalibrationStudy::NAME => merge_as::<CalibrationStudy>(files)?.json,
         HydraulicsStudy::NAME => merge_as::<HydraulicsStudy>(files)?.json,
         other => {

@@ -6,9 +6,10 @@ use serde::{Deserialize, Serialize};
 use twr_core::{Rig, Signals};
 use twr_iter::engine::StopReason;
 use twr_iter::limits::DriveLimits;
+use twr_iter::robust::RobustConfig;
 use twr_iter::run::{self, FnPlayer, Player, Quiet};
 use twr_iter::{targets, Engine, EngineConfig, IterError, PlayId, Strategy};
-use twr_rig::{Observes, RigParams, VirtualRig};
+use twr_rig::{Observes, Physics, RigParamError, RigParams, VirtualRig};
 
 use crate::json::{f64_or_nan, vec_f64_or_nan};
 use crate::StudyError;
@@ -114,6 +115,7 @@ pub fn check_list<T: PartialEq + std::fmt::Display>(
 }
 
 /// Refuses a condition that is not a virtual-rig preset.
+#[allow(clippy::ptr_arg)] // a check_list validator of Vec<String>
 pub fn check_condition(name: &String) -> Result<(), StudyError> {
     RigParams::preset(name)
         .map(|_| ())
@@ -121,12 +123,28 @@ pub fn check_condition(name: &String) -> Result<(), StudyError> {
 }
 
 /// Refuses a target other than `sine` and `road`.
+#[allow(clippy::ptr_arg)] // a check_list validator of Vec<String>
 pub fn check_target(name: &String) -> Result<(), StudyError> {
     if TARGETS.contains(&name.as_str()) {
         Ok(())
     } else {
         Err(unknown_target(name))
     }
+}
+
+/// The table of condition `condition` (a preset) with the physics bundle `physics`;
+/// `noise` switches the noise on (it never switches a bundle's noise off).
+pub fn condition_params(
+    condition: &str,
+    physics: Physics,
+    noise: bool,
+) -> Result<RigParams, RigParamError> {
+    let mut p = RigParams::preset(condition)?;
+    if physics != Physics::Linear {
+        p.apply_physics(physics);
+    }
+    p.noise = p.noise || noise;
+    Ok(p)
 }
 
 /// The virtual table's drive channels.
@@ -141,8 +159,21 @@ pub fn engine(
     params: &RigParams,
     target_zp: &Signals,
 ) -> Result<Engine, IterError> {
+    engine_with(strategy, settings, RobustConfig::plain(), params, target_zp)
+}
+
+/// [`engine`] with the robust mechanisms `robust` (the robust study's variants).
+pub fn engine_with(
+    strategy: Strategy,
+    settings: &TwrSettings,
+    robust: RobustConfig,
+    params: &RigParams,
+    target_zp: &Signals,
+) -> Result<Engine, IterError> {
+    let mut cfg = settings.engine_config();
+    cfg.robust = robust;
     strategy.engine(
-        settings.engine_config(),
+        cfg,
         DRIVES,
         params.twr_observes.channels(),
         target_zp,
@@ -220,6 +251,13 @@ pub struct TwrResult {
     /// otherwise.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pitch_trace: Option<PitchTrace>,
+    /// The rig's physics bundle (`linear`, `lab`), where the study varies it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub physics: Option<String>,
+    /// The update with the lowest combined error of the controlled DOFs (the drive a
+    /// session hands over), where the study records it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub best_update: Option<usize>,
 }
 
 /// A short pitch time history: P = (o1 - o2)/2 of the observed channels.
@@ -289,7 +327,20 @@ pub fn run_twr(
     settings: &TwrSettings,
     player: &mut dyn Player,
 ) -> Result<TwrResult, IterError> {
-    let engine = engine(case.strategy, settings, case.params, case.target)?;
+    // The paper's files record the last update only.
+    let mut r = run_twr_with(case, settings, RobustConfig::plain(), player)?;
+    r.best_update = None;
+    Ok(r)
+}
+
+/// [`run_twr`] with the robust mechanisms `robust`.
+pub fn run_twr_with(
+    case: &TwrCase<'_>,
+    settings: &TwrSettings,
+    robust: RobustConfig,
+    player: &mut dyn Player,
+) -> Result<TwrResult, IterError> {
+    let engine = engine_with(case.strategy, settings, robust, case.params, case.target)?;
     let out = run::run(&engine, player, &mut Quiet)?;
     let observed = case.params.twr_observes.channels();
     let seen = match case.params.twr_observes {
@@ -332,5 +383,7 @@ pub fn run_twr(
         } else {
             None
         },
+        physics: None,
+        best_update: out.state.progress.best,
     })
 }

@@ -21,6 +21,7 @@ fn small() -> PaperSettings {
             updates: 2,
             ..TwrSettings::default()
         },
+        physics: twr_rig::Physics::Linear,
         noise: true,
         targets: vec!["sine".into(), "road".into()],
         conditions: vec!["E".into(), "F".into()],
@@ -223,7 +224,9 @@ fn merge_refuses_missing_duplicated_and_mixed_cases() {
 
     let junk = bad.join("junk.json");
     std::fs::write(&junk, "{\"cases\": []}").unwrap();
-    let e = merge_files(&[junk.clone()]).unwrap_err().to_string();
+    let e = merge_files(std::slice::from_ref(&junk))
+        .unwrap_err()
+        .to_string();
     assert!(
         e.contains("junk.json") && e.contains("not a twr study case file"),
         "{e}"

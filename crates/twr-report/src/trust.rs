@@ -1,0 +1,239 @@
+//! The robust iteration's per-line trust (`history[i].trust` of a session's
+//! `summary.json`, type [`LineTrust`] of twr-iter): where the update believed the error
+//! and where it left lines alone because their error was noise, and the back-off.
+
+use serde_json::Value;
+use twr_iter::robust::LineTrust;
+
+use crate::model::{
+    palette, Axis, Figure, FigureKind, HLine, LinePanel, Panel, Rgb, Section, Series, Table,
+};
+
+/// Per-line trust of one update: the update number and what it recorded.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UpdateTrust {
+    /// The update whose error the trust was computed from.
+    pub number: usize,
+    /// The trust.
+    pub trust: LineTrust,
+}
+
+/// The trust records of a summary's history, in update order (empty for the paper's
+/// plain algorithms, which record none).
+pub fn history_trust(summary: &Value) -> Vec<UpdateTrust> {
+    summary
+        .get("history")
+        .and_then(Value::as_array)
+        .map(|h| {
+            h.iter()
+                .filter_map(|r| {
+                    let number = r.get("number")?.as_u64()? as usize;
+                    let trust = serde_json::from_value(r.get("trust")?.clone()).ok()?;
+                    Some(UpdateTrust { number, trust })
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// The back-off state (gain scale, retreats) of a session's last `state.json`
+/// (`progress.robust`, or `robust` at the top of an update's state), if recorded.
+pub fn backoff_of(state: &Value) -> Option<(f64, Vec<usize>)> {
+    let r = state
+        .pointer("/progress/robust")
+        .or_else(|| state.get("robust"))?;
+    let scale = r.get("gain_scale")?.as_f64()?;
+    let retreats = r
+        .get("retreats")?
+        .as_array()?
+        .iter()
+        .filter_map(|v| v.as_u64().map(|u| u as usize))
+        .collect();
+    Some((scale, retreats))
+}
+
+/// Mean of `v` over the lines of `freq` inside `band` (Hz).
+fn band_mean(freq: &[f64], v: &[f64], band: (f64, f64)) -> f64 {
+    let (s, n) = freq
+        .iter()
+        .zip(v)
+        .filter(|(f, _)| **f >= band.0 && **f <= band.1)
+        .fold((0.0, 0usize), |(s, n), (_, x)| (s + x, n + 1));
+    if n == 0 {
+        f64::NAN
+    } else {
+        s / n as f64
+    }
+}
+
+/// Fraction of the lines of `freq` inside `band` where `gain` is below 0.5.
+fn held_fraction(freq: &[f64], gain: &[f64], band: (f64, f64)) -> f64 {
+    let held: Vec<f64> = gain
+        .iter()
+        .map(|&g| if g < 0.5 { 1.0 } else { 0.0 })
+        .collect();
+    band_mean(freq, &held, band)
+}
+
+const GAIN: Rgb = Rgb(148, 103, 189);
+
+/// The section "Per-line trust" of a session whose updates recorded trust; `None` when
+/// none did. `band` is the control band (Hz); `backoff` the state's gain scale and
+/// retreats, when known.
+pub fn trust_section(
+    records: &[UpdateTrust],
+    band: (f64, f64),
+    backoff: Option<(f64, Vec<usize>)>,
+) -> Option<Section> {
+    let last = records.last()?;
+    let t = &last.trust;
+    let mut sec = Section {
+        title: "Per-line trust (robust iteration)".into(),
+        ..Section::default()
+    };
+    sec.text.push(format!(
+        "Each update corrected the error line by line with the gain g = 1 - kappa N/E \
+         (clipped to 0..1): N is the noise floor the identification measured from its \
+         repeated halves (what no drive can correct), E the error's PSD. Lines whose error \
+         is only noise are left alone (g near 0) instead of being filled with the last \
+         play's noise. {} of the updates recorded trust; the figure shows update {}.",
+        records.len(),
+        last.number
+    ));
+    if let Some((scale, retreats)) = backoff {
+        sec.text.push(if retreats.is_empty() {
+            format!("Back-off: no update was worse than the best; gain scale {scale:.3}.")
+        } else {
+            format!(
+                "Back-off: updates {} went back towards the best drive after a worse error; \
+                 gain scale now {scale:.3}.",
+                retreats
+                    .iter()
+                    .map(|r| r.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        });
+    }
+    let mut rows = Vec::new();
+    for u in records {
+        for (d, dof) in u.trust.dofs.iter().enumerate() {
+            let f = &u.trust.freq;
+            rows.push(vec![
+                u.number.to_string(),
+                dof.clone(),
+                format!("{:.3}", band_mean(f, &u.trust.coherence[d], band)),
+                format!("{:.3}", band_mean(f, &u.trust.gain[d], band)),
+                format!("{:.1} %", 100.0 * held_fraction(f, &u.trust.gain[d], band)),
+            ]);
+        }
+    }
+    sec.tables.push(Table {
+        caption: format!(
+            "Trust per update and DOF in the band {}-{} Hz: mean SI coherence, mean gain, \
+             share of lines held back (gain < 0.5)",
+            band.0, band.1
+        ),
+        header: ["update", "DOF", "coherence", "mean gain", "held back"]
+            .map(String::from)
+            .to_vec(),
+        rows,
+    });
+    let mut panels = Vec::new();
+    for (d, dof) in t.dofs.iter().enumerate() {
+        let mut p = LinePanel::new(
+            format!("{dof}: gain and coherence per line"),
+            Axis::log("Frequency [Hz]"),
+            Axis::linear("[-]").with_range(0.0, 1.05),
+            vec![
+                Series::line(
+                    "SI coherence",
+                    t.freq.clone(),
+                    t.coherence[d].clone(),
+                    palette::SI,
+                ),
+                Series::line("update gain", t.freq.clone(), t.gain[d].clone(), GAIN).width(2),
+            ],
+        );
+        p.hlines.push(HLine {
+            y: 0.5,
+            label: "0.5".into(),
+            color: palette::ERROR,
+            width: 1,
+        });
+        panels.push(Panel::Line(p));
+        panels.push(Panel::Line(LinePanel::new(
+            format!("{dof}: error and noise floor"),
+            Axis::log("Frequency [Hz]"),
+            Axis::log("PSD [unit^2/Hz]"),
+            vec![
+                Series::line(
+                    "error PSD",
+                    t.freq.clone(),
+                    t.error_psd[d].clone(),
+                    palette::LAST,
+                ),
+                Series::line(
+                    "noise floor",
+                    t.freq.clone(),
+                    t.noise_psd[d].clone(),
+                    palette::ERROR,
+                ),
+            ],
+        )));
+    }
+    sec.figures.push(Figure::new(
+        "trust",
+        FigureKind::Other,
+        format!("Per-line trust of update {}", last.number),
+        "Left: the SI coherence and the gain the update applied per line. Right: the \
+         error's PSD against the noise floor; where they meet, the gain falls to zero.",
+        panels,
+        2,
+    ));
+    Some(sec)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trust(gain: Vec<f64>) -> LineTrust {
+        let n = gain.len();
+        LineTrust {
+            dofs: vec!["Z".into()],
+            freq: (1..=n).map(|k| k as f64).collect(),
+            coherence: vec![vec![0.9; n]],
+            noise_psd: vec![vec![1e-12; n]],
+            error_psd: vec![vec![1e-10; n]],
+            gain: vec![gain],
+        }
+    }
+
+    #[test]
+    fn the_table_counts_held_lines_in_band() {
+        let t = trust(vec![1.0, 0.2, 0.9, 0.0]);
+        let summary = serde_json::json!({
+            "history": [
+                {"number": 1, "trust": serde_json::to_value(&t).unwrap()},
+                {"number": 2}
+            ]
+        });
+        let recs = history_trust(&summary);
+        assert_eq!(recs.len(), 1);
+        assert_eq!(recs[0].number, 1);
+        let sec = trust_section(&recs, (1.0, 3.0), Some((0.5, vec![4]))).unwrap();
+        let row = &sec.tables[0].rows[0];
+        // lines 1, 2, 3 in band: gains 1.0, 0.2, 0.9 -> mean 0.7, one of three held
+        assert_eq!(row[3], "0.700");
+        assert_eq!(row[4], "33.3 %");
+        assert!(sec.text[1].contains("updates 4"), "{}", sec.text[1]);
+        assert_eq!(sec.figures[0].panels.len(), 2);
+    }
+
+    #[test]
+    fn plain_sessions_have_no_trust_section() {
+        let summary = serde_json::json!({"history": [{"number": 1}]});
+        assert!(trust_section(&history_trust(&summary), (1.0, 50.0), None).is_none());
+    }
+}
