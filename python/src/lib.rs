@@ -120,12 +120,7 @@ fn matrix(v: &[Vec<f64>], n: usize) -> Array2<f64> {
     a
 }
 
-fn welch(
-    block: usize,
-    overlap: f64,
-    window: &str,
-    detrend: &str,
-) -> Out<WelchConfig> {
+fn welch(block: usize, overlap: f64, window: &str, detrend: &str) -> Out<WelchConfig> {
     let window = Window::from_str(window).map_err(|e| value_err(format!("window: {e}")))?;
     let detrend = Detrend::from_str(detrend).map_err(|e| value_err(format!("detrend: {e}")))?;
     let cfg = WelchConfig {
@@ -336,7 +331,9 @@ fn metrics_json(
         let t = signals("target", td, t_fs, t_names, tu)?;
         let r = signals("response", rd, r_fs, r_names, ru)?;
         let welch = WelchConfig::with_block(block);
-        welch.validate().map_err(|e| value_err(format!("block: {e}")))?;
+        welch
+            .validate()
+            .map_err(|e| value_err(format!("block: {e}")))?;
         let opts = MetricOptions {
             band,
             welch,
@@ -438,9 +435,7 @@ fn level_crossings(
     let x = x.as_array().to_vec();
     guard(py, || {
         if levels.windows(2).any(|w| !(w[0] < w[1])) || levels.iter().any(|l| !l.is_finite()) {
-            return Err(value_err(
-                "levels: must be finite and strictly increasing",
-            ));
+            return Err(value_err("levels: must be finite and strictly increasing"));
         }
         let grid = durability::LevelGrid { levels };
         durability::level_crossings(&x, &grid).map_err(value_err)
@@ -479,7 +474,13 @@ impl PyVirtualRig {
 
     /// A rig from the text of a TOML rig file (`source` names it in errors).
     #[staticmethod]
-    fn from_toml(py: Python<'_>, text: &str, source: &str, seed: u64, noise: bool) -> PyResult<Self> {
+    fn from_toml(
+        py: Python<'_>,
+        text: &str,
+        source: &str,
+        seed: u64,
+        noise: bool,
+    ) -> PyResult<Self> {
         guard(py, || {
             let mut p = RigParams::from_toml_str(text, source).map_err(value_err)?;
             p.noise |= noise;
@@ -528,10 +529,112 @@ impl PyVirtualRig {
         let rig = &mut self.rig;
         let s = guard(py, || {
             let drive = signals("drive", d, fs, names, units)?;
-            rig.play(&drive).map_err(|e| Failure(Kind::Rig, e.to_string()))
+            rig.play(&drive)
+                .map_err(|e| Failure(Kind::Rig, e.to_string()))
         })?;
         Ok(signals_parts(py, s))
     }
+}
+
+/// The TWR engine step by step (`twr_iter::stepper::Stepper`): the drive it wants
+/// played next, the response submitted back, until it stops.
+#[pyclass(name = "_Engine", module = "twr._twr", unsendable)]
+struct PyEngine {
+    stepper: twr_iter::stepper::Stepper,
+}
+
+#[pymethods]
+impl PyEngine {
+    /// An engine from the text of a run configuration (`source` names it in errors).
+    /// `target`: `(data, fs, names, units)`, or `None` for the configuration's own
+    /// (`[target]`, paths relative to `base`). Without a `[space]`, the configuration's
+    /// `[rig]` (a virtual rig preset or file) describes the channels.
+    #[staticmethod]
+    #[pyo3(signature = (text, source, base, target=None))]
+    fn from_config<'py>(
+        py: Python<'py>,
+        text: &str,
+        source: &str,
+        base: &str,
+        target: Option<(PyReadonlyArray2<'py, f64>, f64, Vec<String>, Vec<String>)>,
+    ) -> PyResult<Self> {
+        let target = target.map(|(d, fs, n, u)| (d.as_array().to_owned(), fs, n, u));
+        guard(py, || {
+            let cfg = twr_iter::RunConfig::from_toml_str(text, source).map_err(value_err)?;
+            let base = Path::new(base);
+            let raw = match target {
+                Some((d, fs, n, u)) => signals("target", d.view(), fs, n, u)?,
+                None => cfg.load_target(base).map_err(value_err)?,
+            };
+            let description = match &cfg.space {
+                Some(_) => None,
+                None => Some(rig_description(&cfg, base)?),
+            };
+            let engine = cfg.engine(&raw, description.as_ref()).map_err(value_err)?;
+            let stepper = twr_iter::stepper::Stepper::new(engine).map_err(value_err)?;
+            Ok(Self { stepper })
+        })
+    }
+
+    /// The drive to play next as `(data, fs, names, units)` and the play's number
+    /// (0 the identification, 1 its refinement, 100 + n update n: what `twr run` seeds
+    /// the virtual rig's noise of the play with), or `None` when the iteration has
+    /// stopped.
+    fn next_drive<'py>(&self, py: Python<'py>) -> Option<(SignalsParts<'py>, u64)> {
+        self.stepper
+            .pending()
+            .map(|(id, d)| (signals_parts(py, d.clone()), id.index()))
+    }
+
+    /// Submits the response to the pending drive; returns what happened
+    /// (`refining`, `identified`, `updated`).
+    fn submit<'py>(
+        &mut self,
+        py: Python<'py>,
+        data: PyReadonlyArray2<'py, f64>,
+        fs: f64,
+        names: Vec<String>,
+        units: Vec<String>,
+    ) -> PyResult<String> {
+        let d = data.as_array();
+        let st = &mut self.stepper;
+        guard(py, || {
+            let r = signals("response", d, fs, names, units)?;
+            let ev = st.submit(r).map_err(value_err)?;
+            Ok(format!("{ev:?}").to_lowercase())
+        })
+    }
+
+    /// Whether the iteration has stopped.
+    #[getter]
+    fn done(&self) -> bool {
+        self.stepper.pending().is_none()
+    }
+
+    /// The per-update records as JSON (errors per DOF, monitors, what was updated).
+    fn history_json(&self) -> String {
+        serde_json::to_string(self.stepper.history()).unwrap_or_else(|_| "[]".into())
+    }
+
+    /// Why the iteration stopped, as JSON (`null` while it runs).
+    fn stop_json(&self) -> String {
+        serde_json::to_string(&self.stepper.stop()).unwrap_or_else(|_| "null".into())
+    }
+}
+
+/// The channels of the configuration's virtual rig (`[rig]` preset or file).
+fn rig_description(cfg: &twr_iter::RunConfig, base: &Path) -> Out<twr_core::RigDescription> {
+    let what = match (&cfg.rig.preset, &cfg.rig.file) {
+        (Some(p), None) => p.clone(),
+        (None, Some(f)) => base.join(f).display().to_string(),
+        (None, None) => "F".to_string(),
+        (Some(_), Some(_)) => {
+            return Err(value_err("[rig]: give either `preset` or `file`, not both"))
+        }
+    };
+    let model =
+        twr_rig::RigModel::load(&what, &twr_rig::Overrides::default()).map_err(value_err)?;
+    Ok(model.describe())
 }
 
 /// The native module of `twr`.
@@ -549,6 +652,7 @@ fn _twr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(level_crossings, m)?)?;
     m.add_function(wrap_pyfunction!(level_grid, m)?)?;
     m.add_class::<PyVirtualRig>()?;
+    m.add_class::<PyEngine>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -53,6 +53,8 @@ __all__ = [
     "damage_ratio",
     "level_crossings",
     "VirtualRig",
+    "Engine",
+    "run",
     "DEFAULT_SLOPES",
     "TwrError",
     "TwrValueError",
@@ -686,3 +688,126 @@ class VirtualRig:
             f"VirtualRig(drives {self.drive_channels}, observes {self.observed_channels}, "
             f"{self.plays} plays)"
         )
+
+
+# ------------------------------------------------------------------ the TWR engine
+
+
+class Engine:
+    """The TWR engine step by step, for any rig driven from Python.
+
+    >>> eng = twr.Engine.from_config(toml_text)          # or target=Signals
+    >>> while not eng.done:
+    ...     drive = eng.next_drive()
+    ...     eng.submit(my_rig(drive))
+    >>> eng.history[-1]["errors"]
+
+    The configuration is a ``twr run`` configuration (TOML text): strategy, ``[space]``
+    (or the ``[rig]`` preset whose channels it describes), ``[target]``, ``[si]``,
+    ``[iteration]``, ``[limits]``, ``robust``. :attr:`play` is the number of the pending
+    play (0 the identification, 100 + n update n), what ``twr run`` seeds the virtual
+    rig's noise with: set ``VirtualRig.plays`` to it to reproduce ``twr run`` bit for bit.
+    """
+
+    __slots__ = ("_eng", "_play")
+
+    def __init__(self, _native: Any) -> None:
+        self._eng = _native
+        self._play: Optional[int] = None
+
+    @classmethod
+    def from_config(
+        cls,
+        toml_text: str,
+        target: Optional[Signals] = None,
+        base: Union[str, "os.PathLike[str]"] = ".",
+        source: str = "configuration",
+    ) -> "Engine":
+        """An engine from the text of a run configuration. ``target`` replaces the
+        configuration's ``[target]``; relative paths in the configuration are taken from
+        ``base``. Raises :class:`TwrValueError` naming the key for a bad configuration."""
+        if not isinstance(toml_text, str):
+            raise TwrValueError(f"toml_text: must be a str, got {type(toml_text).__name__}")
+        if target is not None and not isinstance(target, Signals):
+            raise TwrValueError(f"target: must be a twr.Signals, got {type(target).__name__}")
+        parts = None if target is None else target._parts()
+        return cls(_twr._Engine.from_config(toml_text, str(source), os.fspath(base), parts))
+
+    @property
+    def done(self) -> bool:
+        """Whether the iteration has stopped (no drive awaits a response)."""
+        return bool(self._eng.done)
+
+    @property
+    def play(self) -> Optional[int]:
+        """Number of the pending play (see the class documentation), ``None`` when done."""
+        nd = self._eng.next_drive()
+        return None if nd is None else int(nd[1])
+
+    def next_drive(self) -> Optional[Signals]:
+        """The drive to play next (the rig's drive channels), ``None`` when done."""
+        nd = self._eng.next_drive()
+        return None if nd is None else Signals._from_parts(nd[0])
+
+    def submit(self, response: Signals) -> str:
+        """Gives the engine the rig's response to :meth:`next_drive`; returns what
+        happened (``"refining"``, ``"identified"``, ``"updated"``)."""
+        if not isinstance(response, Signals):
+            raise TwrValueError(f"response: must be a twr.Signals, got {type(response).__name__}")
+        return str(self._eng.submit(*response._parts()))
+
+    @property
+    def history(self) -> List[Dict[str, Any]]:
+        """One record per update: ``number``, ``updated`` DOFs, ``errors`` (relative rms
+        per DOF), ``monitors``, ``error`` (combined), ..."""
+        return json.loads(self._eng.history_json())
+
+    @property
+    def stop(self) -> Optional[Dict[str, Any]]:
+        """Why the iteration stopped (``{"reason": "complete"}``, ...), ``None`` while
+        it runs."""
+        return json.loads(self._eng.stop_json())
+
+    def __repr__(self) -> str:
+        return f"Engine({len(self.history)} updates, done={self.done})"
+
+
+def run(config_path: Union[str, "os.PathLike[str]"], rig: Any) -> Engine:
+    """Runs the whole iteration of the configuration file ``config_path`` with ``rig``,
+    a callable from drive :class:`Signals` to response :class:`Signals` (for example a
+    :class:`VirtualRig`); a callable that takes a second argument gets the play number.
+    Returns the finished :class:`Engine` (its :attr:`Engine.history`)."""
+    p = os.fspath(config_path)
+    try:
+        with open(p, encoding="utf-8") as f:
+            text = f.read()
+    except FileNotFoundError:
+        raise TwrFileNotFoundError(f"{p}: no such configuration file") from None
+    eng = Engine.from_config(text, base=os.path.dirname(os.path.abspath(p)), source=p)
+    if not callable(rig):
+        raise TwrValueError(f"rig: must be callable (drive -> response), got {type(rig).__name__}")
+    takes_play = _takes_two_args(rig)
+    while not eng.done:
+        play = eng.play
+        drive = eng.next_drive()
+        assert drive is not None and play is not None
+        if isinstance(rig, VirtualRig):
+            # the virtual rig's noise of play k, as `twr run` plays it
+            rig.plays = play
+        response = rig(drive, play) if takes_play else rig(drive)
+        eng.submit(response)
+    return eng
+
+
+def _takes_two_args(f: Any) -> bool:
+    import inspect
+
+    try:
+        params = [
+            q
+            for q in inspect.signature(f).parameters.values()
+            if q.kind in (q.POSITIONAL_ONLY, q.POSITIONAL_OR_KEYWORD)
+        ]
+    except (TypeError, ValueError):
+        return False
+    return len(params) >= 2

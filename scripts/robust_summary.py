@@ -1,0 +1,64 @@
+#!/usr/bin/env python3
+"""Summarises `twr study robust --json FILE` (issue 10's acceptance): per condition and
+target, the best plain strategy (the paper's algorithms; errors at their best update,
+the drive a session keeps, which favours plain) against the best robust combination
+(strategy x non-plain variant, errors after the last update), means over the seeds;
+and every divergence. Usage: robust_summary.py FILE [--markdown]."""
+import json
+import sys
+from collections import defaultdict
+from statistics import mean
+
+
+def main():
+    path = sys.argv[1]
+    md = "--markdown" in sys.argv
+    cases = json.load(open(path))["cases"]
+    by = defaultdict(list)
+    for c in cases:
+        by[(c["target"], c["condition"], c["strategy"], c["variant"])].append(c)
+    targets = sorted({c["target"] for c in cases}, key=["sine", "road"].index)
+    conds = list(dict.fromkeys(c["condition"] for c in cases))
+    diverged = [c for c in cases if c["diverged"] and c["variant"] != "plain"]
+    plain_div = sum(1 for c in cases if c["diverged"] and c["variant"] == "plain")
+    n_plain = sum(1 for c in cases if c["variant"] == "plain")
+    rows = []
+    ok_all = True
+    for t in targets:
+        for cond in conds:
+            plain = {k[2]: v for k, v in by.items() if k[:2] == (t, cond) and k[3] == "plain"}
+            robust = {(k[2], k[3]): v for k, v in by.items() if k[:2] == (t, cond) and k[3] != "plain"}
+            pz = {s: mean(c["z_error_best"] for c in v) for s, v in plain.items()}
+            pp = {s: mean(c["p_error_best"] for c in v) for s, v in plain.items()}
+            bz_s = min(pz, key=pz.get)
+            bp_s = min(pp, key=pp.get)
+            rz = {k: mean(c["z_error"] for c in v) for k, v in robust.items()}
+            rp = {k: mean(c["p_error"] for c in v) for k, v in robust.items()}
+            meets = [k for k in robust if rz[k] <= 1.05 * pz[bz_s] and rp[k] <= pp[bp_s]]
+            best = min(meets or robust, key=lambda k: (rz[k] ** 2 + rp[k] ** 2))
+            ok = bool(meets)
+            ok_all &= ok
+            rows.append((t, cond, bz_s, pz[bz_s], bp_s, pp[bp_s], best, rz[best], rp[best], pz[bz_s] / rz[best], ok))
+    if md:
+        print("| target | cond | best plain Z (strategy) | best plain P (strategy) | best robust (strategy/variant) | robust Z | robust P | plain Z / robust Z | meets |")
+        print("|---|---|---|---|---|---|---|---|---|")
+        for r in rows:
+            print(f"| {r[0]} | {r[1]} | {100*r[3]:.3f} ({r[2]}) | {100*r[5]:.3f} ({r[4]}) | {r[6][0]}/{r[6][1]} | {100*r[7]:.3f} | {100*r[8]:.3f} | {r[9]:.2f} | {'yes' if r[10] else 'no'} |")
+    else:
+        for r in rows:
+            print(r)
+    print(f"\nrobust cases diverged: {len(diverged)} of {len(cases) - n_plain}; plain diverged: {plain_div} of {n_plain}")
+    for c in diverged:
+        print("  diverged:", c["target"], c["condition"], c["strategy"], c["variant"], c["seed"])
+    # each mechanism alone: mean over all cases of last-update Z and P, and divergences
+    print("\nper variant (mean over conditions, targets, strategies, seeds): Z last, P last, diverged")
+    for v in dict.fromkeys(c["variant"] for c in cases):
+        cs = [c for c in cases if c["variant"] == v]
+        for t in targets:
+            ct = [c for c in cs if c["target"] == t]
+            print(f"  {v:8} {t:5} Z {100*mean(c['z_error'] for c in ct):.3f} %  P {100*mean(c['p_error'] for c in ct):.3f} %  diverged {sum(c['diverged'] for c in ct)}/{len(ct)}")
+    print("\nacceptance met in every condition and target:", ok_all)
+
+
+if __name__ == "__main__":
+    main()
