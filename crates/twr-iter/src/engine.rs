@@ -61,6 +61,14 @@ pub struct IterConfig {
     /// (without a lead-out the error near the record end is not corrected and grows).
     /// Errors are evaluated over the target's own span.
     pub pad_s: (f64, f64),
+    /// Damage-band stop rule `[lo, hi]` (durability practice, e.g. `[0.8, 1.25]`): each
+    /// update records the pseudo-damage ratio response/target of every controlled DOF
+    /// for each of `damage_slopes` (rainflow, Basquin), and the iteration stops (as
+    /// `goal`) once every ratio lies in the band. `None`: no damage is computed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub damage_band: Option<[f64; 2]>,
+    /// Basquin slopes of the damage-band rule (dimensionless, > 0).
+    pub damage_slopes: Vec<f64>,
 }
 
 /// The paper's 2-stage schedule (section 4.2), see [`Schedule::paper_two_stage`].
@@ -102,8 +110,35 @@ impl Default for IterConfig {
             max_updates: 100,
             two_stage: TwoStageConfig::default(),
             pad_s: (1.0, 2.0),
+            damage_band: None,
+            damage_slopes: twr_core::durability::DEFAULT_SLOPES.to_vec(),
         }
     }
+}
+
+/// Refuses a damage band that cannot make sense (`0 < lo <= 1 <= hi`, finite) and
+/// slopes that are not positive.
+fn check_damage_rule(it: &IterConfig) -> Result<(), IterError> {
+    if let Some([lo, hi]) = it.damage_band {
+        if !(lo > 0.0 && lo <= 1.0 && hi >= 1.0 && hi.is_finite()) {
+            return Err(IterError::Config(format!(
+                "iteration.damage_band = [{lo}, {hi}]: give [lo, hi] with 0 < lo <= 1 <= hi \
+                 (e.g. [0.8, 1.25])"
+            )));
+        }
+        if it.damage_slopes.is_empty()
+            || it
+                .damage_slopes
+                .iter()
+                .any(|m| !(*m > 0.0 && m.is_finite()))
+        {
+            return Err(IterError::Config(format!(
+                "iteration.damage_slopes = {:?}: give one or more positive Basquin slopes",
+                it.damage_slopes
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Everything the engine needs besides the control space and the target.
@@ -181,6 +216,10 @@ pub struct UpdateRecord {
     /// error (absent without `robust.line_gain`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trust: Option<LineTrust>,
+    /// Pseudo-damage ratio response/target per controlled DOF, one per slope of
+    /// `iteration.damage_slopes` (absent without `iteration.damage_band`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub damage: Option<BTreeMap<String, Vec<f64>>>,
 }
 
 /// The serialisable part of a state (a session's `state.json`).
@@ -409,6 +448,7 @@ impl Engine {
             Some(gs) => Some(Self::blocks(&space, &ctrl_in, &ctrl_out, gs)?),
         };
         cfg.robust.validate(&cfg.si)?;
+        check_damage_rule(&cfg.iteration)?;
         let it = &cfg.iteration;
         if !(it.c1 > 0.0 && it.c1.is_finite() && it.c2 > 0.0 && it.c2.is_finite()) {
             return Err(IterError::Config(format!(
@@ -939,6 +979,49 @@ impl Engine {
         self.propose(state, new_drive, 1, stage, group)
     }
 
+    /// Pseudo-damage ratios response/target per corrected output DOF and slope, over
+    /// the target's span (`None` without `iteration.damage_band`).
+    fn damage_ratios(
+        &self,
+        response: &Signals,
+    ) -> Result<Option<BTreeMap<String, Vec<f64>>>, IterError> {
+        if self.cfg.iteration.damage_band.is_none() {
+            return Ok(None);
+        }
+        let resp = self.space.to_dofs(response)?;
+        let (a, b) = self.span;
+        let slopes = &self.cfg.iteration.damage_slopes;
+        let mut out = BTreeMap::new();
+        for &d in &self.ctrl_out {
+            let name = &self.space.dofs[d];
+            let c = twr_core::durability::channel_damage(
+                name,
+                self.target_u.channel(d),
+                &resp.channel(d)[a..b],
+                slopes,
+            )
+            .map_err(|e| IterError::Numerics(format!("damage of {name}: {e}")))?;
+            out.insert(name.clone(), c.ratios());
+        }
+        Ok(Some(out))
+    }
+
+    /// Whether every damage ratio of a DOF with a target lies in the band (a zero-target
+    /// DOF has no damage to replicate and is left out).
+    fn damage_within(&self, damage: &BTreeMap<String, Vec<f64>>) -> bool {
+        let Some([lo, hi]) = self.cfg.iteration.damage_band else {
+            return false;
+        };
+        let tmax = self.norm.iter().cloned().fold(0.0, f64::max);
+        damage.iter().all(|(name, ratios)| {
+            let zero_target = self
+                .space
+                .dof_index(name)
+                .is_some_and(|d| rms(self.target_u.channel(d)) <= 1e-9 * tmax);
+            zero_target || ratios.iter().all(|r| *r >= lo && *r <= hi)
+        })
+    }
+
     /// Errors, levels and monitors of a response (rig observed channels).
     pub fn evaluate(&self, response: &Signals) -> Result<Evaluation, IterError> {
         let resp = self.space.to_dofs(response)?;
@@ -1001,6 +1084,7 @@ impl Engine {
             ));
         }
         let (errors, levels, combined, monitors) = self.evaluate(response)?;
+        let damage = self.damage_ratios(response)?;
         let stage_name = self
             .schedule
             .stages
@@ -1017,6 +1101,7 @@ impl Engine {
             monitors,
             drive_scale: p.drive_scale,
             trust: None,
+            damage: damage.clone(),
         });
         // Best drive.
         let best_err = p
@@ -1063,7 +1148,9 @@ impl Engine {
                 update: k,
                 dofs: rising,
             })
-        } else if it.error_goal.is_some_and(|g| combined <= g) {
+        } else if it.error_goal.is_some_and(|g| combined <= g)
+            || damage.as_ref().is_some_and(|d| self.damage_within(d))
+        {
             Some(StopReason::Goal {
                 update: k,
                 error: combined,

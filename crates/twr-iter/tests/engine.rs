@@ -387,3 +387,44 @@ fn an_si_drive_over_a_limit_is_not_played() {
     );
     assert_eq!(played, 0);
 }
+
+/// The damage-band stop rule: with the exact FRF, C1 = 0.5 and C2 = 0.8 the response
+/// level goes 0.5, 0.9, 0.98, 0.996: the pseudo-damage ratio of slope m is the level to
+/// the m-th power, so [0.9, 1.1] is first met by every slope (3, 5, 8) at update 4.
+#[test]
+fn the_damage_band_stops_the_iteration_once_every_ratio_is_inside() {
+    let sine = targets::sine(FS, 20.0);
+    let mut rig = LinearRig::coupled();
+    let mut cfg = EngineConfig::default();
+    cfg.iteration.c1 = 0.5;
+    cfg.iteration.damage_band = Some([0.9, 1.1]);
+    let e = engine(Strategy::Modal, cfg.clone(), &sine);
+    let inv = e.inverse(&exact_frf(&rig, Strategy::Modal)).unwrap();
+    let (mut state, mut action) = e.start(&inv).unwrap();
+    while let Action::Play { drive, .. } = &action {
+        let resp = twr_core::Rig::play(&mut rig, drive).unwrap();
+        (state, action) = e.step(&inv, &state, &resp).unwrap();
+    }
+    let h = &state.progress.history;
+    assert!(
+        matches!(action, Action::Stop(StopReason::Goal { update: 4, .. })),
+        "{action:?}"
+    );
+    assert_eq!(h.len(), 4);
+    let z1 = &h[0].damage.as_ref().unwrap()["Z"];
+    for (m, r) in [3.0, 5.0, 8.0].iter().zip(z1) {
+        let want = 0.5f64.powf(*m);
+        assert!((r / want - 1.0).abs() < 0.05, "slope {m}: {r} vs {want}");
+    }
+    let z3 = &h[2].damage.as_ref().unwrap()["Z"];
+    assert!(z3[2] < 0.9, "update 3, slope 8: {}", z3[2]);
+    let z4 = &h[3].damage.as_ref().unwrap()["Z"];
+    assert!(z4.iter().all(|r| (0.9..=1.1).contains(r)), "{z4:?}");
+    // A band that cannot make sense is refused with its key.
+    cfg.iteration.damage_band = Some([1.2, 1.5]);
+    let err = Strategy::Modal
+        .engine(cfg, ["a1", "a2"], ["a1", "a2"], &sine, &[])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("iteration.damage_band"), "{err}");
+}

@@ -105,6 +105,41 @@ fn read_ts(path: &Path) -> Result<Signals, ReportError> {
     twr_formats::read_signals(path, None).map_err(|e| io(path, e))
 }
 
+/// Pseudo-damage ratio response/target per update, DOF with a target and Basquin
+/// slope (the durability engineer's measure: 1 is the target's damage).
+fn damage_table(ctx: &Ctx, played: &[&Update], metrics: &[(usize, Vec<DofMetrics>)]) -> Table {
+    let slopes = twr_core::durability::DEFAULT_SLOPES;
+    let mut header = vec!["update".to_string()];
+    for (i, d) in ctx.dofs.iter().enumerate() {
+        if !ctx.zero_target[i] {
+            header.extend(slopes.iter().map(|m| format!("{d} m={m}")));
+        }
+    }
+    let rows = played
+        .iter()
+        .zip(metrics)
+        .map(|(u, (_, m))| {
+            let mut row = vec![u.number.to_string()];
+            for (i, dm) in m.iter().enumerate() {
+                if !ctx.zero_target[i] {
+                    row.extend(
+                        (0..slopes.len())
+                            .map(|k| dm.damage.get(k).map_or("-".into(), |r| format!("{r:.3}"))),
+                    );
+                }
+            }
+            row
+        })
+        .collect();
+    Table {
+        caption: "Damage ratio per update: pseudo-damage of the response over the target's \
+                  (ASTM E1049 rainflow, Basquin slope m; 1 = the target's damage)"
+            .into(),
+        header,
+        rows,
+    }
+}
+
 /// The `state.json` of the session's last `update_NNN` folder, if readable.
 fn last_update_state(dir: &Path) -> Option<Value> {
     let mut ups: Vec<std::path::PathBuf> = std::fs::read_dir(dir)
@@ -436,6 +471,9 @@ struct DofMetrics {
     peak: f64,
     max_db: Option<f64>,
     response_rms: f64,
+    /// Pseudo-damage ratio response/target per slope of `DEFAULT_SLOPES` (rainflow,
+    /// Basquin); empty for a zero target.
+    damage: Vec<f64>,
 }
 
 struct Ctx {
@@ -486,6 +524,18 @@ impl Ctx {
                     },
                     max_db,
                     response_rms: rms(r),
+                    damage: if self.zero_target[i] {
+                        Vec::new()
+                    } else {
+                        twr_core::durability::channel_damage(
+                            &self.dofs[i],
+                            t,
+                            r,
+                            &twr_core::durability::DEFAULT_SLOPES,
+                        )
+                        .map(|c| c.ratios())
+                        .unwrap_or_default()
+                    },
                 }
             })
             .collect()
@@ -1023,6 +1073,7 @@ fn results_section(
         per.rows.push(row);
     }
     sec.tables.push(per);
+    sec.tables.push(damage_table(ctx, played, metrics));
 
     // Convergence figure.
     let xs: Vec<f64> = metrics.iter().map(|(n, _)| *n as f64).collect();

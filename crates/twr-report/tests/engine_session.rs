@@ -125,6 +125,18 @@ fn report_of_an_engine_session_agrees_with_its_json() {
             k + 1
         );
     }
+    // Damage ratios per update: the first drive (C1 = 0.8) leaves the response low in
+    // damage, the last is close to the target's.
+    let dmg = rep
+        .tables()
+        .find(|t| t.caption.starts_with("Damage ratio per update"))
+        .expect("a damage table");
+    assert_eq!(dmg.rows.len(), hist.len());
+    assert_eq!(dmg.header[1], "Z m=3");
+    let z3 = |row: &Vec<String>| row[1].parse::<f64>().unwrap();
+    let (first, last) = (z3(&dmg.rows[0]), z3(dmg.rows.last().unwrap()));
+    assert!(first < 0.75, "update 1: {first}");
+    assert!((0.9..1.1).contains(&last), "last update: {last}");
     // The default run configuration is twr's robust iteration: its per-line trust is
     // in the report, one row per update that recorded it and controlled DOF.
     let with_trust = hist.iter().filter(|r| r.get("trust").is_some()).count();
