@@ -1,13 +1,16 @@
 #!/usr/bin/env python3
 """Summarises `twr study robust --json FILE` (issue 10's acceptance): per condition and
-target, the best plain strategy (the paper's algorithms; errors at their best update,
-the drive a session keeps, which favours plain) against the best robust combination
-(strategy x non-plain variant, errors after the last update), means over the seeds;
-and every divergence. Usage: robust_summary.py FILE [--markdown]."""
+target, the best plain strategy (the paper's algorithms) against the best robust combination (strategy x non-plain
+variant), means over the seeds, both after the last update (the study's case fields)
+or with --best both at their best update (the drive a session keeps); and every
+divergence. Usage: robust_summary.py FILE [--markdown] [--best]."""
 import json
 import sys
 from collections import defaultdict
 from statistics import mean
+
+
+BEST = "--best" in sys.argv
 
 
 def main():
@@ -28,12 +31,13 @@ def main():
         for cond in conds:
             plain = {k[2]: v for k, v in by.items() if k[:2] == (t, cond) and k[3] == "plain"}
             robust = {(k[2], k[3]): v for k, v in by.items() if k[:2] == (t, cond) and k[3] != "plain"}
-            pz = {s: mean(c["z_error_best"] for c in v) for s, v in plain.items()}
-            pp = {s: mean(c["p_error_best"] for c in v) for s, v in plain.items()}
+            zk, pk = ("z_error_best", "p_error_best") if BEST else ("z_error", "p_error")
+            pz = {s: mean(c[zk] for c in v) for s, v in plain.items()}
+            pp = {s: mean(c[pk] for c in v) for s, v in plain.items()}
             bz_s = min(pz, key=pz.get)
             bp_s = min(pp, key=pp.get)
-            rz = {k: mean(c["z_error"] for c in v) for k, v in robust.items()}
-            rp = {k: mean(c["p_error"] for c in v) for k, v in robust.items()}
+            rz = {k: mean(c[zk] for c in v) for k, v in robust.items()}
+            rp = {k: mean(c[pk] for c in v) for k, v in robust.items()}
             meets = [k for k in robust if rz[k] <= 1.05 * pz[bz_s] and rp[k] <= pp[bp_s]]
             best = min(meets or robust, key=lambda k: (rz[k] ** 2 + rp[k] ** 2))
             ok = bool(meets)
