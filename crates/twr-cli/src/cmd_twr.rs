@@ -193,12 +193,11 @@ pub fn run(args: RunArgs) -> Result<()> {
                 .unwrap_or_else(|| "twr".into());
             base.join(format!("{stem}-session"))
         });
-        check_session_dir(&out, args.force)?;
         let model = rig_model(&cfg.rig, &base)?;
         let description = model.describe();
         let mut player = virtual_player(&model, cfg.seed)?;
         let mut progress = SessionProgress::new();
-        let (_, s) = session::run_session_observed(
+        let (_, s) = session::run_user_session(
             &cfg,
             &base,
             &out,
@@ -206,6 +205,7 @@ pub fn run(args: RunArgs) -> Result<()> {
             player.as_mut(),
             &opts,
             &mut progress,
+            args.force,
         )?;
         progress.finish();
         println!("session written to {}", out.display());

@@ -135,7 +135,29 @@ fn main() -> ExitCode {
         Err(e) => {
             // One sentence: the context chain joined, most general first.
             eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+            exit_code(&e)
         }
+    }
+}
+
+/// Exit code of a failed command (DESIGN.md): 3 for an input refused on purpose with
+/// nothing changed (a response that does not answer its drive, a session folder that
+/// another command holds, a folder that already holds a session), 1 for every other
+/// error. Clap's usage errors exit with 2 by themselves.
+fn exit_code(e: &anyhow::Error) -> ExitCode {
+    let refused = e.chain().any(|c| {
+        if let Some(o) = c.downcast_ref::<twr_iter::offline::OfflineError>() {
+            return match o {
+                twr_iter::offline::OfflineError::Refused { .. } => true,
+                twr_iter::offline::OfflineError::Iter(i) => i.is_refusal(),
+            };
+        }
+        c.downcast_ref::<twr_iter::IterError>()
+            .is_some_and(twr_iter::IterError::is_refusal)
+    });
+    if refused {
+        ExitCode::from(3)
+    } else {
+        ExitCode::FAILURE
     }
 }

@@ -292,7 +292,12 @@ pub struct ResolvedSpace {
 impl RunConfig {
     /// Parses a configuration; `source` names the file in errors.
     pub fn from_toml_str(text: &str, source: &str) -> Result<Self, IterError> {
-        toml::from_str(text).map_err(|e| IterError::Config(format!("{source}: {e}")))
+        let table: toml::Table =
+            toml::from_str(text).map_err(|e| IterError::Config(format!("{source}: {e}")))?;
+        check_pairs(&table, source)?;
+        toml::Value::Table(table)
+            .try_into()
+            .map_err(|e| IterError::Config(format!("{source}: {e}")))
     }
 
     /// Reads a configuration file.
@@ -582,6 +587,256 @@ impl RunConfig {
     ) -> Result<Engine, IterError> {
         Ok(self.prepare(raw_target, rig)?.engine)
     }
+}
+
+/// Keys whose value is a pair `[a, b]`: a longer or shorter array is refused (serde's
+/// tuples would take the first two numbers of a longer one).
+const PAIR_KEYS: [(&str, &str); 4] = [
+    ("si", "band"),
+    ("inverse", "band"),
+    ("inverse", "rolloff"),
+    ("iteration", "pad_s"),
+];
+
+/// Refuses a pair key (see [`PAIR_KEYS`], and every `space.bands` entry) that is not
+/// an array of exactly two numbers; `source` names the file.
+pub fn check_pairs(table: &toml::Table, source: &str) -> Result<(), IterError> {
+    let check = |key: String, v: &toml::Value| -> Result<(), IterError> {
+        match v.as_array() {
+            Some(a) if a.len() == 2 => Ok(()),
+            _ => Err(cfg_err(format!(
+                "{source}: {key} = {v}: must be exactly two numbers [low, high]"
+            ))),
+        }
+    };
+    for (section, key) in PAIR_KEYS {
+        if let Some(v) = table.get(section).and_then(|s| s.get(key)) {
+            check(format!("{section}.{key}"), v)?;
+        }
+    }
+    if let Some(bands) = table
+        .get("space")
+        .and_then(|s| s.get("bands"))
+        .and_then(toml::Value::as_table)
+    {
+        for (dof, v) in bands {
+            check(format!("space.bands.{dof}"), v)?;
+        }
+    }
+    Ok(())
+}
+
+/// Samples per channel the SI record may hold (8 bytes each: 1 GiB per channel), so
+/// that a huge `si.block` or `si.averages` is refused instead of exhausting memory.
+pub const MAX_RECORD_SAMPLES: usize = 1 << 27;
+
+/// `key = value` is refused unless `ok`; `range` says what is allowed.
+fn in_range(key: &str, value: f64, ok: bool, range: &str) -> Result<(), IterError> {
+    if ok && value.is_finite() {
+        Ok(())
+    } else {
+        Err(cfg_err(format!("{key} = {value}: must be in {range}")))
+    }
+}
+
+/// `key` in the open interval `(lo, hi)`.
+fn open_range(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), IterError> {
+    in_range(key, v, v > lo && v < hi, &format!("({lo}, {hi})"))
+}
+
+/// `key` strictly positive (and finite).
+fn positive(key: &str, v: f64) -> Result<(), IterError> {
+    in_range(key, v, v > 0.0, "(0, inf)")
+}
+
+/// `key` at least zero (and finite).
+fn non_negative(key: &str, v: f64) -> Result<(), IterError> {
+    in_range(key, v, v >= 0.0, "[0, inf)")
+}
+
+/// `key` (a count) at least `min`.
+fn at_least(key: &str, v: usize, min: usize) -> Result<(), IterError> {
+    if v >= min {
+        Ok(())
+    } else {
+        Err(cfg_err(format!("{key} = {v}: must be at least {min}")))
+    }
+}
+
+/// A frequency band `[lo, hi]` Hz: two increasing numbers inside (0, fs/2].
+fn band_range(key: &str, (lo, hi): (f64, f64), fs: f64) -> Result<(), IterError> {
+    let ny = fs / 2.0;
+    if lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > lo && hi <= ny {
+        Ok(())
+    } else {
+        Err(cfg_err(format!(
+            "{key} = [{lo}, {hi}] Hz: must be two increasing numbers with 0 < low < high <= fs/2 = {ny} Hz"
+        )))
+    }
+}
+
+impl RunConfig {
+    /// Checks every numeric key against its allowed range, and the target `prepared`
+    /// holds against the identification, before a session writes anything. The errors
+    /// name the key, its value and the allowed range.
+    ///
+    /// The engine itself ([`Engine::new`]) accepts wider gains (studies of divergence
+    /// and back-off play `c2` above 2); a configuration file run by a user is held to
+    /// the ranges here.
+    pub fn validate(&self, prepared: &Prepared) -> Result<(), IterError> {
+        let fs = prepared.target.fs();
+        self.validate_iteration()?;
+        self.validate_inverse(fs)?;
+        self.validate_si(fs, &prepared.engine)?;
+        self.validate_limits()?;
+        self.validate_space(&prepared.resolved.space, fs)?;
+        validate_target(&prepared.target, self.si.block)
+    }
+
+    fn validate_iteration(&self) -> Result<(), IterError> {
+        let it = &self.iteration;
+        open_range("iteration.c1", it.c1, 0.0, 2.0)?;
+        open_range("iteration.c2", it.c2, 0.0, 2.0)?;
+        at_least("iteration.updates", it.updates, 1)?;
+        at_least("iteration.max_updates", it.max_updates, 1)?;
+        at_least("iteration.divergence_updates", it.divergence_updates, 1)?;
+        non_negative("iteration.divergence_tolerance", it.divergence_tolerance)?;
+        if let Some(g) = it.error_goal {
+            open_range("iteration.error_goal", g, 0.0, 1.0)?;
+        }
+        let lv = it.two_stage.level;
+        in_range(
+            "iteration.two_stage.level",
+            lv,
+            lv > 0.0 && lv <= 1.0,
+            "(0, 1]",
+        )?;
+        at_least("iteration.two_stage.z_updates", it.two_stage.z_updates, 1)?;
+        non_negative("iteration.pad_s[0]", it.pad_s.0)?;
+        non_negative("iteration.pad_s[1]", it.pad_s.1)
+    }
+
+    fn validate_inverse(&self, fs: f64) -> Result<(), IterError> {
+        let inv = &self.inverse;
+        match inv.regularisation {
+            crate::inverse::Regularisation::TruncatedSvd { rel_threshold } => open_range(
+                "inverse.regularisation.rel_threshold",
+                rel_threshold,
+                0.0,
+                1.0,
+            )?,
+            crate::inverse::Regularisation::Tikhonov { rel } => {
+                open_range("inverse.regularisation.rel", rel, 0.0, 1.0)?
+            }
+        }
+        band_range("inverse.band", inv.band, fs)?;
+        non_negative("inverse.rolloff[0]", inv.rolloff.0)?;
+        non_negative("inverse.rolloff[1]", inv.rolloff.1)?;
+        let width = inv.band.1 - inv.band.0;
+        let r = inv.rolloff.0 + inv.rolloff.1;
+        in_range(
+            "inverse.rolloff (sum)",
+            r,
+            r <= width,
+            &format!("[0, {width}] Hz, the width of inverse.band"),
+        )?;
+        if let Some(c) = inv.coherence_gain {
+            in_range("inverse.coherence_gain", c, c > 0.0 && c <= 1.0, "(0, 1]")?;
+        }
+        if !(1..=64).contains(&inv.oversample) {
+            return Err(cfg_err(format!(
+                "inverse.oversample = {}: must be in [1, 64]",
+                inv.oversample
+            )));
+        }
+        let t = inv.kernel_taper;
+        in_range(
+            "inverse.kernel_taper",
+            t,
+            (0.0..=0.5).contains(&t),
+            "[0, 0.5]",
+        )
+    }
+
+    fn validate_si(&self, fs: f64, engine: &Engine) -> Result<(), IterError> {
+        let si = &self.si;
+        band_range("si.band", si.band, fs)?;
+        non_negative("si.taper_s", si.taper_s)?;
+        if let Some(l) = si.level {
+            positive("si.level", l)?;
+        }
+        for (dof, l) in &si.levels {
+            positive(&format!("si.levels.{dof}"), *l)?;
+        }
+        non_negative("si.zero_target_level", si.zero_target_level)?;
+        if let Some(l) = si.refine_zero_target_level {
+            non_negative("si.refine_zero_target_level", l)?;
+        }
+        let c = si.coherence_warn;
+        in_range("si.coherence_warn", c, (0.0..=1.0).contains(&c), "[0, 1]")?;
+        let k = si.condition_warn;
+        in_range("si.condition_warn", k, k >= 1.0, "[1, inf)")?;
+        let record = engine.target().len();
+        if si.block > record {
+            return Err(cfg_err(format!(
+                "si.block = {}: must be at most the record's {record} samples (the target with iteration.pad_s)",
+                si.block
+            )));
+        }
+        Ok(())
+    }
+
+    fn validate_limits(&self) -> Result<(), IterError> {
+        let l = &self.limits;
+        for (key, v) in [
+            ("limits.displacement", l.displacement),
+            ("limits.velocity", l.velocity),
+            ("limits.acceleration", l.acceleration),
+        ] {
+            if let Some(v) = v {
+                positive(key, v)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_space(&self, space: &ControlSpace, fs: f64) -> Result<(), IterError> {
+        for (dof, w) in &space.weights {
+            positive(&format!("space.weights.{dof}"), *w)?;
+        }
+        for (dof, b) in &space.bands {
+            band_range(&format!("space.bands.{dof}"), *b, fs)?;
+        }
+        Ok(())
+    }
+}
+
+/// A target the iteration can reproduce: finite, at least one SI block long, and not
+/// zero on every DOF (its errors would be 0/0).
+pub fn validate_target(target: &Signals, block: usize) -> Result<(), IterError> {
+    if target.len() < block {
+        return Err(cfg_err(format!(
+            "target: {} samples ({:.3} s) is shorter than one SI block (si.block = {block} samples, {:.3} s)",
+            target.len(),
+            target.len() as f64 / target.fs(),
+            block as f64 / target.fs()
+        )));
+    }
+    for (name, x) in target.names().iter().zip(target.data()) {
+        if let Some(k) = x.iter().position(|v| !v.is_finite()) {
+            return Err(cfg_err(format!(
+                "target channel '{name}' sample {k} is {}: a target must be finite",
+                x[k]
+            )));
+        }
+    }
+    if target.data().iter().all(|x| x.iter().all(|v| *v == 0.0)) {
+        return Err(cfg_err(format!(
+            "target: every DOF ({}) is all zero; there is nothing to reproduce",
+            target.names().join(", ")
+        )));
+    }
+    Ok(())
 }
 
 /// A configuration made ready to run (see [`RunConfig::prepare`]).

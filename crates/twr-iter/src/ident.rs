@@ -110,7 +110,26 @@ impl SiConfig {
                 self.averages
             )));
         }
-        Ok(())
+        self.check_memory(fs)
+    }
+
+    /// Refuses an SI record longer than [`crate::config::MAX_RECORD_SAMPLES`] per
+    /// channel (a huge `si.block` or `si.averages`), before anything is allocated.
+    fn check_memory(&self, fs: f64) -> Result<(), IterError> {
+        let max = crate::config::MAX_RECORD_SAMPLES;
+        let taper = self.taper_s * fs;
+        let len = (self.averages - 1)
+            .checked_mul(self.block / 2)
+            .and_then(|n| n.checked_add(self.block))
+            .filter(|_| taper.is_finite() && taper >= 0.0 && 2.0 * taper < max as f64)
+            .and_then(|n| n.checked_add(2 * taper.round() as usize));
+        match len {
+            Some(n) if n <= max => Ok(()),
+            _ => Err(IterError::Config(format!(
+                "si.block = {}, si.averages = {}, si.taper_s = {}: the SI record would exceed the memory budget of {max} samples per channel (1 GiB); lower si.block or si.averages",
+                self.block, self.averages, self.taper_s
+            ))),
+        }
     }
 }
 

@@ -54,6 +54,19 @@ pub enum IterError {
     /// A time history was malformed.
     #[error(transparent)]
     Signal(#[from] twr_core::SignalError),
+    /// An input refused on purpose, with nothing changed (the message names the file,
+    /// key or value and why); the command line exits with code 3.
+    #[error("{0}")]
+    Refused(String),
+    /// Another process writes the session folder (its lock is held); nothing was
+    /// changed; the command line exits with code 3.
+    #[error("{dir}: the session is being written by another process ({holder}); wait for it to finish, then try again")]
+    Locked {
+        /// The session folder.
+        dir: String,
+        /// The holder as its lock file names it (pid and command line).
+        holder: String,
+    },
     /// A session file could not be read or written.
     #[error("{path}: {message}")]
     Io {
@@ -62,6 +75,13 @@ pub enum IterError {
         /// What went wrong.
         message: String,
     },
+}
+
+impl IterError {
+    /// True for an input refused on purpose with nothing changed (exit code 3).
+    pub fn is_refusal(&self) -> bool {
+        matches!(self, IterError::Refused(_) | IterError::Locked { .. })
+    }
 }
 
 impl From<twr_core::RigError> for IterError {

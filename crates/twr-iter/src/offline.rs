@@ -82,7 +82,7 @@ use twr_formats::rpc3::{self, DataType, Rpc3Data, Rpc3WriteOptions};
 
 use crate::engine::{Action, Engine, Progress, State, StopReason, TwrInverse, UpdateRecord};
 use crate::ident::{FrfFile, SiReport};
-use crate::session::{update_dir, RunConfig, Summary};
+use crate::session::{update_dir, RunConfig, SessionLock, Summary};
 use crate::IterError;
 
 /// The cycle's state file in a session folder.
@@ -724,24 +724,26 @@ pub fn init(
     rig: Option<&twr_core::RigDescription>,
 ) -> Result<PendingDrive, IterError> {
     files.validate()?;
+    let raw = cfg.load_target(base)?;
+    let cfg = &cfg.explicit(rig)?;
+    let prepared = cfg.prepare(&raw, None)?;
+    cfg.validate(&prepared)?;
+    let engine = engine_for(cfg, &prepared.target, &[])?;
+    let drive = engine.si_drive()?;
+    check_si_limits(&engine, &drive)?;
+    let _lock = SessionLock::acquire(dir)?;
     if dir.exists() {
         let empty = std::fs::read_dir(dir)
             .map_err(|e| io_err(dir, e))?
             .next()
             .is_none();
         if !empty {
-            return Err(io_err(
-                dir,
-                "exists and is not empty; give a new folder for the session",
-            ));
+            return Err(IterError::Refused(format!(
+                "{}: exists and is not empty; give a new folder for the session",
+                dir.display()
+            )));
         }
     }
-    let raw = cfg.load_target(base)?;
-    let cfg = &cfg.explicit(rig)?;
-    let prepared = cfg.prepare(&raw, None)?;
-    let engine = engine_for(cfg, &prepared.target, &[])?;
-    let drive = engine.si_drive()?;
-    check_si_limits(&engine, &drive)?;
     let mut out = StepFiles::default();
     let text = toml::to_string(cfg).map_err(|e| io_err(&dir.join("config.toml"), e))?;
     out.add("config.toml", text.into_bytes());
@@ -977,6 +979,10 @@ fn check_response(
 /// Takes the measured `response` to the drive awaiting one, checks it, runs one engine
 /// step and writes the next drive and the metrics (see the module documentation).
 pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutcome, OfflineError> {
+    if !dir.join(STATE_FILE).is_file() {
+        load(dir)?; // names what is missing
+    }
+    let _lock = SessionLock::acquire(dir)?;
     recover(dir)?;
     let Loaded { cfg, target, state } = load(dir)?;
     let files = state.files.clone();
@@ -1269,7 +1275,18 @@ pub fn margins(drive: &Signals, limits: &crate::limits::DriveLimits) -> Vec<Marg
 
 /// The state of an offline session (completing an interrupted step first).
 pub fn status(dir: &Path) -> Result<StatusReport, IterError> {
-    let recovered = recover(dir)?;
+    if !dir.join(STATE_FILE).is_file() {
+        load(dir)?; // names what is missing
+    }
+    // An interrupted step is completed only when no other command is writing the
+    // folder (status itself never waits for the lock).
+    let recovered = match SessionLock::acquire(dir) {
+        Ok(_lock) => recover(dir)?,
+        Err(IterError::Locked { holder, .. }) => Some(format!(
+            "a step is being written by {holder}; shown as before it"
+        )),
+        Err(e) => return Err(e),
+    };
     let Loaded { cfg, state, .. } = load(dir)?;
     let summary: Option<Summary> = match dir.join("summary.json") {
         p if p.is_file() => Some(read_json(&p)?),

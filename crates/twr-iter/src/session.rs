@@ -112,6 +112,116 @@ fn mkdir(path: &Path) -> Result<(), IterError> {
     std::fs::create_dir_all(path).map_err(|e| io_err(path, e))
 }
 
+// ---------------------------------------------------------------------------------
+// One writer per session folder.
+
+/// Suffix of the lock file kept beside a session folder (`.NAME.twr-lock`).
+pub const LOCK_SUFFIX: &str = ".twr-lock";
+
+/// The lock file of session folder `dir`: `.NAME.twr-lock` beside it, so that a folder
+/// that does not exist yet (being built under a temporary name) can be locked too, and
+/// the folder's own contents are only the session's. The file is never removed
+/// (removing a lock file races with a process about to lock it).
+pub fn lock_path(dir: &Path) -> PathBuf {
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "session".into());
+    parent_of(dir).join(format!(".{name}{LOCK_SUFFIX}"))
+}
+
+/// The folder `dir` is in (`.` for a bare name).
+pub(crate) fn parent_of(dir: &Path) -> PathBuf {
+    match dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    }
+}
+
+/// An exclusive OS lock (`flock`/`LockFileEx` through [`std::fs::File::try_lock`]) on
+/// one session folder, held while a command writes it: `twr run`, `run --resume`,
+/// `session init` and `session next`. A second writer is refused at once with
+/// [`IterError::Locked`], naming the holder's pid and command line, which the holder
+/// writes into the lock file. The OS releases the lock when the holder exits, however
+/// it ends (a SIGKILL included), so a stale lock never blocks a session.
+#[derive(Debug)]
+pub struct SessionLock {
+    file: std::fs::File,
+    path: PathBuf,
+}
+
+impl SessionLock {
+    /// Takes the lock of `dir` (creating the folder it is in, if needed) or refuses.
+    pub fn acquire(dir: &Path) -> Result<Self, IterError> {
+        use std::io::{Read, Seek, Write};
+        let path = lock_path(dir);
+        let parent = parent_of(dir);
+        std::fs::create_dir_all(&parent).map_err(|e| io_err(&parent, e))?;
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(|e| io_err(&path, e))?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                let mut holder = String::new();
+                let _ = file.read_to_string(&mut holder);
+                let holder = holder.trim();
+                return Err(IterError::Locked {
+                    dir: dir.display().to_string(),
+                    holder: if holder.is_empty() {
+                        "a twr process that is just starting".into()
+                    } else {
+                        holder.to_string()
+                    },
+                });
+            }
+            Err(std::fs::TryLockError::Error(e)) => return Err(io_err(&path, e)),
+        }
+        let me = format!("pid {}: {}", std::process::id(), command_line());
+        file.set_len(0)
+            .and_then(|_| file.rewind())
+            .and_then(|_| file.write_all(me.as_bytes()))
+            .and_then(|_| file.flush())
+            .map_err(|e| io_err(&path, e))?;
+        Ok(Self { file, path })
+    }
+
+    /// The lock file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Drop for SessionLock {
+    fn drop(&mut self) {
+        // The holder's line is cleared before the lock is released; closing the file
+        // releases it in any case.
+        let _ = self.file.set_len(0);
+        let _ = self.file.unlock();
+    }
+}
+
+/// This process's command line, as the lock file names its holder.
+fn command_line() -> String {
+    let args: Vec<String> = std::env::args().collect();
+    let mut line = args.join(" ");
+    if let Some(first) = args.first() {
+        // The program's own name, not its build path.
+        let name = Path::new(first)
+            .file_name()
+            .map_or(first.clone(), |n| n.to_string_lossy().into_owned());
+        line = std::iter::once(name)
+            .chain(args.iter().skip(1).cloned())
+            .collect::<Vec<_>>()
+            .join(" ");
+    }
+    line
+}
+
 /// Folder of update `n`.
 pub fn update_dir(dir: &Path, n: usize) -> PathBuf {
     dir.join(format!("update_{n:03}"))
@@ -228,14 +338,67 @@ pub fn run_session_observed(
     opts: &SessionOptions,
     extra: &mut dyn Observer,
 ) -> Result<(run::Outcome, Summary), IterError> {
+    new_session(cfg, base, dir, rig, player, opts, extra, Checks::Engine)
+}
+
+/// [`run_session_observed`] for a configuration a user wrote: every key is first held
+/// to its range ([`RunConfig::validate`]) and, under the session's lock, `dir` must be
+/// empty or absent unless `force`. Nothing is written before these checks pass.
+#[allow(clippy::too_many_arguments)]
+pub fn run_user_session(
+    cfg: &RunConfig,
+    base: &Path,
+    dir: &Path,
+    rig: Option<&RigDescription>,
+    player: &mut dyn Player,
+    opts: &SessionOptions,
+    extra: &mut dyn Observer,
+    force: bool,
+) -> Result<(run::Outcome, Summary), IterError> {
+    new_session(
+        cfg,
+        base,
+        dir,
+        rig,
+        player,
+        opts,
+        extra,
+        Checks::User { force },
+    )
+}
+
+/// How much a new session checks before it writes.
+#[derive(Debug, Clone, Copy)]
+enum Checks {
+    /// What the engine needs (library callers, studies).
+    Engine,
+    /// Every range of a user's configuration, and an empty folder unless `force`.
+    User { force: bool },
+}
+
+#[allow(clippy::too_many_arguments)]
+fn new_session(
+    cfg: &RunConfig,
+    base: &Path,
+    dir: &Path,
+    rig: Option<&RigDescription>,
+    player: &mut dyn Player,
+    opts: &SessionOptions,
+    extra: &mut dyn Observer,
+    checks: Checks,
+) -> Result<(run::Outcome, Summary), IterError> {
     let raw = cfg.load_target(base)?;
     let prepared = cfg.prepare(&raw, rig)?;
+    if let Checks::User { .. } = checks {
+        cfg.validate(&prepared)?;
+    }
     let explicit = cfg.explicit(rig)?;
     let text = toml::to_string(&explicit).map_err(|e| io_err(&dir.join("config.toml"), e))?;
-    mkdir(dir)?;
-    twr_formats::atomic::write_bytes_atomic(&dir.join("config.toml"), text.as_bytes())
-        .map_err(|e| io_err(&dir.join("config.toml"), e))?;
-    write_sig(&dir.join("target.csv"), &prepared.target)?;
+    let _lock = SessionLock::acquire(dir)?;
+    if let Checks::User { force: false } = checks {
+        refuse_occupied(dir)?;
+    }
+    create_session_dir(dir, text.as_bytes(), &prepared.target)?;
     let engine = prepared.engine;
     let mut w = Writer {
         dir,
@@ -246,6 +409,93 @@ pub fn run_session_observed(
     };
     let out = run::run(&engine, player, &mut run::Tee(&mut w, extra))?;
     finish(&w, out)
+}
+
+/// Refuses a folder that already holds files (an earlier session is never overwritten
+/// without being asked).
+fn refuse_occupied(dir: &Path) -> Result<(), IterError> {
+    let occupied = std::fs::read_dir(dir)
+        .map(|mut d| d.next().is_some())
+        .unwrap_or(false);
+    if occupied {
+        return Err(IterError::Refused(format!(
+            "{} already holds files; choose another --out, or pass --force to write into it",
+            dir.display()
+        )));
+    }
+    Ok(())
+}
+
+/// Prefix of the folder a new session is built in, beside its destination.
+const BUILD_PREFIX: &str = ".twr-new-";
+
+/// Brings the session folder `dir` into being with its definition (`config.toml` and
+/// `target.csv`): built under a temporary name beside it and renamed into place, so
+/// that a kill at any moment leaves either no session or one `resume` can finish.
+/// Into an existing folder (`--force`, or an empty one), the target is moved in before
+/// the configuration (a folder with `config.toml` always has its target). Build
+/// folders left by killed runs are removed first (the caller holds the lock).
+fn create_session_dir(dir: &Path, config: &[u8], target: &Signals) -> Result<(), IterError> {
+    let parent = parent_of(dir);
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "session".into());
+    let prefix = format!("{BUILD_PREFIX}{name}-");
+    remove_stale_builds(&parent, &prefix);
+    let tmp = tempfile::Builder::new()
+        .prefix(&prefix)
+        .tempdir_in(&parent)
+        .map_err(|e| io_err(&parent, e))?;
+    write_sig(&tmp.path().join("target.csv"), target)?;
+    twr_formats::atomic::write_bytes_atomic(&tmp.path().join("config.toml"), config)
+        .map_err(|e| io_err(&dir.join("config.toml"), e))?;
+    if dir.exists() {
+        for f in ["target.csv", "config.toml"] {
+            std::fs::rename(tmp.path().join(f), dir.join(f))
+                .map_err(|e| io_err(&dir.join(f), e))?;
+        }
+        return Ok(());
+    }
+    let built = tmp.keep();
+    std::fs::rename(&built, dir).map_err(|e| {
+        let _ = std::fs::remove_dir_all(&built);
+        io_err(dir, e)
+    })
+}
+
+/// Removes build folders (`prefix*`) that killed runs left in `parent`.
+fn remove_stale_builds(parent: &Path, prefix: &str) {
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    for e in entries.flatten() {
+        if e.file_name().to_string_lossy().starts_with(prefix) {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
+}
+
+/// Removes the temporary files (`.twr-*.tmp`) that an interrupted atomic write left in
+/// `dir` and its subfolders; returns how many.
+pub fn remove_stale_temporaries(dir: &Path) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let mut n = 0;
+    for e in entries.flatten() {
+        let p = e.path();
+        let name = e.file_name().to_string_lossy().into_owned();
+        if p.is_dir() {
+            n += remove_stale_temporaries(&p);
+        } else if name.starts_with(".twr-")
+            && name.ends_with(".tmp")
+            && std::fs::remove_file(&p).is_ok()
+        {
+            n += 1;
+        }
+    }
+    n
 }
 
 fn finish(w: &Writer<'_>, out: run::Outcome) -> Result<(run::Outcome, Summary), IterError> {
@@ -269,7 +519,16 @@ pub fn resume_session_observed(
     opts: &SessionOptions,
     extra: &mut dyn Observer,
 ) -> Result<(run::Outcome, Summary), IterError> {
-    let cfg = RunConfig::load(&dir.join("config.toml"))?;
+    let cfg_path = dir.join("config.toml");
+    if !cfg_path.is_file() {
+        return Err(io_err(
+            dir,
+            "not a session folder (no config.toml); start a session with `twr run CONFIG`",
+        ));
+    }
+    let _lock = SessionLock::acquire(dir)?;
+    remove_stale_temporaries(dir);
+    let cfg = RunConfig::load(&cfg_path)?;
     let target = read_sig(&dir.join("target.csv"))?;
     let engine = cfg.engine(&target, None)?;
     let frf_path = dir.join("frf.json");
