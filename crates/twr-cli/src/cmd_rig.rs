@@ -51,6 +51,10 @@ pub struct SimulateArgs {
     /// Overwrite the output if it exists.
     #[arg(long)]
     pub force: bool,
+    /// Play a rig whose closed loop `twr rig info` finds unstable (its response grows
+    /// without bound; refused by default).
+    #[arg(long)]
+    pub allow_unstable: bool,
 }
 
 /// Show a rig's parameters, derived quantities, oil-column modes, closed-loop poles
@@ -90,12 +94,24 @@ pub fn simulate(args: &SimulateArgs) -> Result<()> {
             physics: args.physics,
         },
     )?;
+    if !args.allow_unstable {
+        refuse_unstable(&args.rig, &model)?;
+    }
+    let drive = twr_formats::read_signals(&args.drive, args.fs)?;
+    check_drive_units(&args.rig, &model.describe(), &drive, &args.drive)?;
     let mut rig = model.build(args.seed)?;
     rig.set_play(args.play);
-    let drive = twr_formats::read_signals(&args.drive, args.fs)?;
     let response = rig
         .play(&drive)
         .with_context(|| format!("rig '{}' cannot play {}", args.rig, args.drive.display()))?;
+    if let Some((c, k)) = first_non_finite(&response) {
+        bail!(
+            "rig '{}' diverged while playing {}: its channel '{c}' is not finite from sample {k}; the rig's closed loop cannot follow this drive (see twr rig info {})",
+            args.rig,
+            args.drive.display(),
+            args.rig
+        );
+    }
     twr_formats::write_signals(&args.out, &response)?;
     tracing::info!(
         "wrote {} ({} channels, {} samples at {} Hz)",
@@ -105,6 +121,58 @@ pub fn simulate(args: &SimulateArgs) -> Result<()> {
         response.fs()
     );
     Ok(())
+}
+
+/// Refuses a rig whose closed loop is unstable (spectral radius >= 1), as `twr rig
+/// info` reports it.
+fn refuse_unstable(spec: &str, model: &RigModel) -> Result<()> {
+    let radius = match model {
+        RigModel::Table(p) => twr_rig::analysis::rig_info(p).spectral_radius,
+        other => match other.report()? {
+            RigReport::Cube6(i) => i.spectral_radius,
+            RigReport::StateSpace(i) => i.spectral_radius,
+            RigReport::Table { info, .. } => info.spectral_radius,
+        },
+    };
+    if radius.is_nan() || radius >= 1.0 - 1e-12 {
+        bail!(
+            "rig '{spec}': its closed loop is UNSTABLE (largest |z| of the closed-loop poles = {radius:.6}, needs < 1; see twr rig info {spec}); nothing was played. Pass --allow-unstable to play it anyway"
+        );
+    }
+    Ok(())
+}
+
+/// Refuses a drive channel of the rig in a unit other than the rig's (after the
+/// reader's conversion of known units to SI): an unknown unit (`furlong`) or another
+/// quantity (`N` for a position). A channel without a unit is taken in the rig's.
+fn check_drive_units(
+    spec: &str,
+    rig: &twr_core::RigDescription,
+    drive: &twr_core::Signals,
+    path: &std::path::Path,
+) -> Result<()> {
+    for (name, unit) in drive.names().iter().zip(drive.units()) {
+        let Some(want) = rig.drives.iter().find(|c| &c.name == name) else {
+            continue;
+        };
+        if !unit.is_empty() && unit != &want.unit {
+            bail!(
+                "{}: drive channel '{name}' is in '{unit}', but rig '{spec}' takes '{}' (or a unit twr converts to it, e.g. mm)",
+                path.display(),
+                want.unit
+            );
+        }
+    }
+    Ok(())
+}
+
+/// The first non-finite sample of `s`: channel name and sample index.
+fn first_non_finite(s: &twr_core::Signals) -> Option<(String, usize)> {
+    s.names().iter().zip(s.data()).find_map(|(n, x)| {
+        x.iter()
+            .position(|v| !v.is_finite())
+            .map(|k| (n.clone(), k))
+    })
 }
 
 /// `twr rig info`.

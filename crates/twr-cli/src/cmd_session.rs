@@ -65,11 +65,11 @@ pub struct StatusArgs {
     pub json: bool,
 }
 
-/// Runs a `twr session` subcommand.
-pub fn run(cmd: SessionCommand) -> Result<()> {
+/// Runs a `twr session` subcommand; `quiet`: print nothing on success (`-q`).
+pub fn run(cmd: SessionCommand, quiet: bool) -> Result<()> {
     match cmd {
-        SessionCommand::Init(a) => init(&a),
-        SessionCommand::Next(a) => next(&a),
+        SessionCommand::Init(a) => init(&a, quiet),
+        SessionCommand::Next(a) => next(&a, quiet),
         SessionCommand::Status(a) => status(&a),
     }
 }
@@ -79,6 +79,30 @@ fn pct(x: f64) -> String {
         format!("{:.3}", 100.0 * x)
     } else {
         "-".into()
+    }
+}
+
+/// Why an iteration stopped, as a sentence fragment.
+pub fn stop_text(r: &twr_iter::StopReason) -> String {
+    use twr_iter::StopReason as S;
+    match r {
+        S::Complete => "the schedule is complete".into(),
+        S::Goal { update, error } => {
+            format!("update {update} reached the error goal ({} %)", pct(*error))
+        }
+        S::Diverged { update, dofs } => {
+            format!("diverged at update {update} ({})", dofs.join(", "))
+        }
+        S::Limit { update, violations } => format!(
+            "update {update} would exceed a drive limit ({})",
+            violations
+                .iter()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+                .join("; ")
+        ),
+        S::MaxUpdates => "the cap on updates (iteration.max_updates) was reached".into(),
+        S::Interrupted => "interrupted (resumable with --resume)".into(),
     }
 }
 
@@ -117,7 +141,7 @@ fn print_play(dir: &Path, files: &FilesConfig, p: &PendingDrive) {
 }
 
 /// `twr session init CONFIG.toml DIR`.
-pub fn init(a: &InitArgs) -> Result<()> {
+pub fn init(a: &InitArgs, quiet: bool) -> Result<()> {
     let (cfg, mut files) = offline::load_config(&a.config)?;
     if let Some(f) = &a.format {
         files.drive_format = f.trim_start_matches('.').to_ascii_lowercase();
@@ -134,6 +158,9 @@ pub fn init(a: &InitArgs) -> Result<()> {
         .then(|| twr_rig::table_description("the 2-DOF table"));
     let p = offline::init(&cfg, &files, &base, &a.dir, rig.as_ref())
         .with_context(|| format!("cannot start the session in {}", a.dir.display()))?;
+    if quiet {
+        return Ok(());
+    }
     println!(
         "session started in {} (strategy {}, drive files .{})",
         a.dir.display(),
@@ -145,12 +172,24 @@ pub fn init(a: &InitArgs) -> Result<()> {
 }
 
 /// `twr session next DIR --response FILE`.
-pub fn next(a: &NextArgs) -> Result<()> {
+pub fn next(a: &NextArgs, quiet: bool) -> Result<()> {
     let opts = NextOptions {
         ignore_time: a.ignore_time,
         ..Default::default()
     };
     let out = offline::next(&a.dir, &a.response, &opts)?;
+    if quiet {
+        // The report follows every step; its failure does not undo the step.
+        if let Err(e) =
+            twr_report::write_session_report(&a.dir, &twr_report::SessionOptions::default(), None)
+        {
+            eprintln!(
+                "warning: the report of {} could not be written: {e}",
+                a.dir.display()
+            );
+        }
+        return Ok(());
+    }
     println!(
         "accepted {} as the response to {}",
         a.response.display(),
@@ -178,7 +217,7 @@ pub fn next(a: &NextArgs) -> Result<()> {
         (Some(p), _) => print_play(&a.dir, &state.files, p),
         (None, Some(r)) => println!(
             "the iteration stopped: {}; see twr session status {}",
-            serde_json::to_string(r).unwrap_or_default(),
+            stop_text(r),
             a.dir.display()
         ),
         (None, None) => {}
@@ -212,11 +251,7 @@ fn render_status(dir: &Path, s: &StatusReport) -> String {
             );
         }
         None => {
-            let stop = s
-                .stop
-                .as_ref()
-                .map(|r| serde_json::to_string(r).unwrap_or_default())
-                .unwrap_or_else(|| "none".into());
+            let stop = s.stop.as_ref().map_or("none".to_string(), stop_text);
             let _ = writeln!(o, "stopped: {stop}");
         }
     }
@@ -257,7 +292,8 @@ fn render_status(dir: &Path, s: &StatusReport) -> String {
             let _ = write!(line, "  {:>10}", pct(r.error));
             let _ = writeln!(o, "{line}");
         }
-        let _ = writeln!(o, "best update: {:?}", s.best);
+        let best = s.best.map_or("none".to_string(), |b| b.to_string());
+        let _ = writeln!(o, "best update: {best}");
     }
     if let Some(f) = &s.margins_of {
         let _ = writeln!(o, "drive margins ({f}):");

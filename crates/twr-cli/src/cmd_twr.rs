@@ -141,12 +141,9 @@ pub fn print_history(s: &Summary) {
     let stop = s
         .stop
         .as_ref()
-        .map(|r| serde_json::to_string(r).unwrap_or_default())
-        .unwrap_or_else(|| "none".into());
-    println!(
-        "status: {}  stop: {stop}  best update: {:?}",
-        s.status, s.best
-    );
+        .map_or("none".to_string(), crate::cmd_session::stop_text);
+    let best = s.best.map_or("none".to_string(), |b| b.to_string());
+    println!("status: {}  stop: {stop}  best update: {best}", s.status);
     for w in &s.si.warnings {
         println!("SI warning: {w}");
     }
@@ -166,7 +163,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         let mut progress = SessionProgress::new();
         let (_, s) = session::resume_session_observed(dir, player.as_mut(), &opts, &mut progress)?;
         progress.finish();
-        println!("resumed session {}", dir.display());
+        say(&format!("resumed session {}", dir.display()));
         write_run_info(dir, "twr run --resume", started);
         write_report(dir);
         s
@@ -208,12 +205,14 @@ pub fn run(args: RunArgs) -> Result<()> {
             args.force,
         )?;
         progress.finish();
-        println!("session written to {}", out.display());
+        say(&format!("session written to {}", out.display()));
         write_run_info(&out, "twr run", started);
         write_report(&out);
         s
     };
-    print_history(&summary);
+    if !crate::common::quiet() {
+        print_history(&summary);
+    }
     Ok(())
 }
 
@@ -261,6 +260,13 @@ pub fn demo(args: DemoArgs) -> Result<()> {
     Ok(())
 }
 
+/// Prints a line unless `-q`.
+fn say(line: &str) {
+    if !crate::common::quiet() {
+        println!("{line}");
+    }
+}
+
 /// Refuses to write a session into a folder that already holds files, unless
 /// `--force`: an earlier session is never overwritten without being asked.
 fn check_session_dir(dir: &Path, force: bool) -> Result<()> {
@@ -298,7 +304,7 @@ fn write_run_info(dir: &Path, command: &str, started: std::time::Instant) {
 /// the run whose results are already on disk.
 fn write_report(dir: &Path) {
     match twr_report::write_session_report(dir, &twr_report::SessionOptions::default(), None) {
-        Ok(p) => println!("report written to {}", p.display()),
+        Ok(p) => say(&format!("report written to {}", p.display())),
         Err(e) => eprintln!(
             "warning: the report of {} could not be written: {e}",
             dir.display()

@@ -6,6 +6,18 @@ use std::path::Path;
 use twr_core::spectra::{Detrend, WelchConfig};
 use twr_core::window::Window;
 
+static QUIET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Set once from `--quiet` ("print only errors").
+pub fn set_quiet(q: bool) {
+    QUIET.store(q, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// True under `--quiet`: a command that succeeds prints nothing.
+pub fn quiet() -> bool {
+    QUIET.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 /// Refuses to overwrite an existing file unless `force`: nothing the user had is
 /// replaced without being asked.
 pub fn check_output(path: &Path, force: bool) -> Result<()> {

@@ -105,6 +105,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     init_logging(cli.quiet, cli.verbose);
     progress::set_quiet(cli.quiet);
+    common::set_quiet(cli.quiet);
     // The one global pool, built once; 0 asks rayon for its default (all cores).
     let threads = cli.threads.map_or(0, std::num::NonZeroUsize::get);
     if let Err(e) = rayon::ThreadPoolBuilder::new()
@@ -117,7 +118,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Demo(a) => cmd_twr::demo(a),
         Command::Run(a) => cmd_twr::run(a),
-        Command::Session(c) => cmd_session::run(c),
+        Command::Session(c) => cmd_session::run(c, cli.quiet),
         Command::Calibrate(a) => cmd_calib::calibrate(&a),
         Command::Study(c) => cmd_study::run(c),
         Command::Simulate(a) => cmd_rig::simulate(&a),

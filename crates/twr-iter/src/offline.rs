@@ -617,6 +617,12 @@ pub fn recover(dir: &Path) -> Result<Option<String>, IterError> {
         return Ok(None);
     }
     if st.join(COMMIT).exists() {
+        if let Err(e) = read_json::<Vec<String>>(&st.join(COMMIT)) {
+            return Err(IterError::Refused(format!(
+                "{e}: the list of an interrupted step is unreadable, so the step cannot be completed; delete the folder {} to discard it (the session returns to before that step)",
+                st.display()
+            )));
+        }
         apply(dir, None)?;
         Ok(Some(
             "completed a committed step that had been interrupted".into(),
@@ -829,6 +835,70 @@ fn flat_top(x: &[f64]) -> (usize, usize, f64) {
     (best, at, peak)
 }
 
+/// Refuses an RPC III file whose header says it is a drive (`TIME_TYPE = DRIVE`): a
+/// drive file given as its own response.
+fn refuse_drive_header(path: &Path, f: &rpc3::Rpc3File) -> Result<(), OfflineError> {
+    let drive = f.extra.iter().any(|(k, v)| {
+        k.eq_ignore_ascii_case("TIME_TYPE") && v.trim().eq_ignore_ascii_case("DRIVE")
+    });
+    if drive {
+        return Err(refuse(
+            path,
+            "its header says TIME_TYPE = DRIVE: it is a drive file, not a recorded response; give the file the recorder wrote",
+        ));
+    }
+    Ok(())
+}
+
+/// Refuses a dead channel: every sample the same value (all zero, or a disconnected
+/// transducer's constant), which no response to a played drive is.
+fn refuse_dead_channel(path: &Path, c: &str, unit: &str, x: &[f64]) -> Result<(), OfflineError> {
+    let (lo, hi) = x
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
+    if !x.is_empty() && lo == hi {
+        return Err(refuse(
+            path,
+            format!(
+                "dead channel: '{c}' is {lo:e} {unit} at every one of its {} samples; check the transducer and the recorder channel",
+                x.len()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Refuses a response whose channels of the drive's names hold exactly the drive: the
+/// drive file given as its own response.
+fn refuse_drive_as_response(
+    path: &Path,
+    resp: &Signals,
+    drive: &Signals,
+) -> Result<(), OfflineError> {
+    let same: Vec<&String> = drive
+        .names()
+        .iter()
+        .enumerate()
+        .filter(|(i, n)| {
+            resp.index_of(n)
+                .is_some_and(|j| resp.channel(j) == drive.channel(*i))
+        })
+        .map(|(_, n)| n)
+        .collect();
+    if !same.is_empty() && same.len() == drive.n_channels() {
+        return Err(refuse(
+            path,
+            format!(
+                "channels {} hold exactly the drive they should answer: it is the drive file, not a recorded response",
+                same.iter().map(|n| format!("'{n}'")).collect::<Vec<_>>().join(", ")
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Reads and checks a response against the pending drive; returns it in engine channel
 /// names (SI) and its bytes.
 fn check_response(
@@ -844,6 +914,7 @@ fn check_response(
         twr_formats::Kind::Rpc3 => {
             let f = rpc3::parse_rpc3(&bytes, &path.display().to_string())
                 .map_err(|e| refuse(path, e.to_string()))?;
+            refuse_drive_header(path, &f)?;
             let s = f.to_signals().map_err(|e| refuse(path, e.to_string()))?;
             let s = twr_formats::units::to_si(s).map_err(|e| refuse(path, e))?;
             (s, Some(f.data))
@@ -929,6 +1000,7 @@ fn check_response(
                 format!("channel '{c}' sample {k} is {}", x[k]),
             ));
         }
+        refuse_dead_channel(path, c, want, x)?;
         if let Some(&fs) = files.full_scale.get(c) {
             if let Some(k) = x.iter().position(|v| v.abs() >= fs) {
                 return Err(refuse(
@@ -1014,6 +1086,8 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
     let monitors_known = state.monitors.clone();
     let needed = needed_channels(&cfg, monitors_known.as_deref().unwrap_or(&[]))?;
     let (resp, rbytes) = check_response(response, &pending, &files, &needed)?;
+    let engine_drive = read_sig(&dir.join(&pending.engine_file))?;
+    refuse_drive_as_response(response, &resp, &engine_drive)?;
     // Duplicate and stale.
     let rhash = fingerprint(&rbytes);
     let needed_names: Vec<String> = needed.iter().map(|(c, _)| c.clone()).collect();
@@ -1226,6 +1300,7 @@ fn played_drive(
 fn load_state(dir: &Path, number: usize) -> Result<State, IterError> {
     let d = update_dir(dir, number);
     let progress: Progress = read_json(&d.join("state.json"))?;
+    crate::session::check_progress(&d.join("state.json"), number, &progress)?;
     let drive = read_sig(&d.join("drive_dofs.csv"))?.into_data();
     let best_drive = match progress.best {
         Some(b) => Some(read_sig(&update_dir(dir, b).join("drive_dofs.csv"))?.into_data()),

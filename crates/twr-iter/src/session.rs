@@ -222,6 +222,26 @@ fn command_line() -> String {
     line
 }
 
+/// Refuses an update's `state.json` (at `path`) that does not belong to update
+/// `number`: an edited or misplaced file, which would make the session write the wrong
+/// update folders.
+pub fn check_progress(path: &Path, number: usize, p: &Progress) -> Result<(), IterError> {
+    let consistent = p.update == number
+        && p.history.len() < number
+        && p.best.is_none_or(|b| b >= 1 && b < number)
+        && p.history.iter().enumerate().all(|(i, r)| r.number == i + 1);
+    if consistent {
+        return Ok(());
+    }
+    Err(IterError::Refused(format!(
+        "{}: \"update\": {}, {} history records, best {:?}: not the state of update {number} (edited or moved); restore the file twr wrote",
+        path.display(),
+        p.update,
+        p.history.len(),
+        p.best
+    )))
+}
+
 /// Folder of update `n`.
 pub fn update_dir(dir: &Path, n: usize) -> PathBuf {
     dir.join(format!("update_{n:03}"))
@@ -576,6 +596,7 @@ pub fn resume_session_observed(
     }
     let d = update_dir(dir, last);
     let progress: Progress = read_json(&d.join("state.json"))?;
+    check_progress(&d.join("state.json"), last, &progress)?;
     let drive = read_sig(&d.join("drive_dofs.csv"))?.into_data();
     let best_drive = match progress.best {
         Some(b) => Some(read_sig(&update_dir(dir, b).join("drive_dofs.csv"))?.into_data()),
