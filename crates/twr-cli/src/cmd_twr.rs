@@ -156,6 +156,12 @@ pub fn run(args: RunArgs) -> Result<()> {
         stop_after: args.stop_after,
     };
     let summary = if let Some(dir) = &args.resume {
+        if !dir.join("config.toml").is_file() {
+            bail!(
+                "{}: not a session folder (no config.toml); start a session with `twr run CONFIG`",
+                dir.display()
+            );
+        }
         let cfg = RunConfig::load(&dir.join("config.toml"))?;
         // `twr run` stored absolute paths in the session's config.toml.
         let model = rig_model(&cfg.rig, dir)?;

@@ -41,21 +41,27 @@ fn tree(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
 /// Runs `args` in a state where `watch` holds `before`; asserts the exit code, that
 /// stderr names every one of `want`, and that `watch` is unchanged.
 fn refused(watch: &Path, args: &[&str], code: i32, want: &[&str]) {
+    if let Err(e) = try_refused(watch, args, code, want) {
+        panic!("{e}");
+    }
+}
+
+/// [`refused`], returning the failure instead of panicking (to report every case).
+fn try_refused(watch: &Path, args: &[&str], code: i32, want: &[&str]) -> Result<(), String> {
     let before = tree(watch);
     let o = twr(args);
     let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(
-        o.status.code(),
-        Some(code),
-        "twr {}: expected exit {code}; stderr: {err}",
-        args.join(" ")
-    );
+    if o.status.code() != Some(code) {
+        return Err(format!(
+            "twr {}: expected exit {code}, got {:?}; stderr: {err}",
+            args.join(" "),
+            o.status.code()
+        ));
+    }
     for w in want {
-        assert!(
-            err.contains(w),
-            "twr {}: expected '{w}' in: {err}",
-            args.join(" ")
-        );
+        if !err.contains(w) {
+            return Err(format!("twr {}: expected '{w}' in: {err}", args.join(" ")));
+        }
     }
     let after = tree(watch);
     let created: Vec<&PathBuf> = after.keys().filter(|k| !before.contains_key(*k)).collect();
@@ -64,11 +70,13 @@ fn refused(watch: &Path, args: &[&str], code: i32, want: &[&str]) {
         .filter(|(k, v)| after.get(*k) != Some(v))
         .map(|(k, _)| k)
         .collect();
-    assert!(
-        created.is_empty() && changed.is_empty(),
-        "twr {}: created {created:?}, changed or removed {changed:?}",
-        args.join(" ")
-    );
+    if !(created.is_empty() && changed.is_empty()) {
+        return Err(format!(
+            "twr {}: created {created:?}, changed or removed {changed:?}",
+            args.join(" ")
+        ));
+    }
+    Ok(())
 }
 
 /// The base configuration's sections, with `overrides` (section, `key = value` line)
@@ -336,29 +344,28 @@ const CONFIG_CASES: &[Case] = &[
 
 #[test]
 fn refused_configurations_leave_nothing_behind() {
+    let mut failures = Vec::new();
     for (k, (over, want)) in CONFIG_CASES.iter().enumerate() {
         let tmp = tempfile::tempdir().unwrap();
         let cfg = tmp.path().join("c.toml");
         std::fs::write(&cfg, config(over)).unwrap();
         let out = tmp.path().join("out");
-        refused(
-            tmp.path(),
-            &["-q", "run", s(&cfg), "--out", s(&out)],
-            1,
-            want,
-        );
-        // The same configuration is refused by `session init` too (a few suffice:
-        // the checks are the same function).
-        if k % 6 == 0 {
+        let run = ["-q", "run", s(&cfg), "--out", s(&out)];
+        failures.extend(try_refused(tmp.path(), &run, 1, want).err());
+        // The same configuration is refused by `session init` too (the numeric
+        // checks are the same function; `session init` does not build the rig).
+        if k % 5 == 0 && !over.iter().any(|(sec, _)| *sec == "rig") {
             let dir = tmp.path().join("sess");
-            refused(
-                tmp.path(),
-                &["-q", "session", "init", s(&cfg), s(&dir)],
-                1,
-                want,
-            );
+            let init = ["-q", "session", "init", s(&cfg), s(&dir)];
+            failures.extend(try_refused(tmp.path(), &init, 1, want).err());
         }
     }
+    assert!(
+        failures.is_empty(),
+        "{} failures:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
     assert!(CONFIG_CASES.len() >= 55);
 }
 

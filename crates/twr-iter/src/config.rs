@@ -684,12 +684,30 @@ impl RunConfig {
     /// and back-off play `c2` above 2); a configuration file run by a user is held to
     /// the ranges here.
     pub fn validate(&self, prepared: &Prepared) -> Result<(), IterError> {
-        let fs = prepared.target.fs();
+        self.validate_ranges(prepared.target.fs())?;
+        self.validate_prepared(prepared)
+    }
+
+    /// The ranges of every numeric key ([`RunConfig::validate`]'s first half), for a
+    /// target sampled at `fs` Hz: what can be checked before the engine is built.
+    pub fn validate_ranges(&self, fs: f64) -> Result<(), IterError> {
         self.validate_iteration()?;
         self.validate_inverse(fs)?;
-        self.validate_si(fs, &prepared.engine)?;
+        self.validate_si(fs)?;
         self.validate_limits()?;
-        self.validate_space(&prepared.resolved.space, fs)?;
+        self.validate_space(fs)
+    }
+
+    /// The checks that need the prepared engine and target ([`RunConfig::validate`]'s
+    /// second half): the SI block within the record, a target that can be reproduced.
+    pub fn validate_prepared(&self, prepared: &Prepared) -> Result<(), IterError> {
+        let record = prepared.engine.target().len();
+        if self.si.block > record {
+            return Err(cfg_err(format!(
+                "si.block = {}: must be at most the record's {record} samples (the target with iteration.pad_s)",
+                self.si.block
+            )));
+        }
         validate_target(&prepared.target, self.si.block)
     }
 
@@ -758,7 +776,7 @@ impl RunConfig {
         )
     }
 
-    fn validate_si(&self, fs: f64, engine: &Engine) -> Result<(), IterError> {
+    fn validate_si(&self, fs: f64) -> Result<(), IterError> {
         let si = &self.si;
         band_range("si.band", si.band, fs)?;
         non_negative("si.taper_s", si.taper_s)?;
@@ -776,14 +794,7 @@ impl RunConfig {
         in_range("si.coherence_warn", c, (0.0..=1.0).contains(&c), "[0, 1]")?;
         let k = si.condition_warn;
         in_range("si.condition_warn", k, k >= 1.0, "[1, inf)")?;
-        let record = engine.target().len();
-        if si.block > record {
-            return Err(cfg_err(format!(
-                "si.block = {}: must be at most the record's {record} samples (the target with iteration.pad_s)",
-                si.block
-            )));
-        }
-        Ok(())
+        si.validate(fs)
     }
 
     fn validate_limits(&self) -> Result<(), IterError> {
@@ -800,7 +811,10 @@ impl RunConfig {
         Ok(())
     }
 
-    fn validate_space(&self, space: &ControlSpace, fs: f64) -> Result<(), IterError> {
+    fn validate_space(&self, fs: f64) -> Result<(), IterError> {
+        let Some(space) = &self.space else {
+            return Ok(());
+        };
         for (dof, w) in &space.weights {
             positive(&format!("space.weights.{dof}"), *w)?;
         }

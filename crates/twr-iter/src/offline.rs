@@ -232,6 +232,7 @@ pub fn load_config(path: &Path) -> Result<(RunConfig, FilesConfig), IterError> {
 pub fn config_from_str(text: &str, source: &str) -> Result<(RunConfig, FilesConfig), IterError> {
     let mut table: toml::Table =
         toml::from_str(text).map_err(|e| IterError::Config(format!("{source}: {e}")))?;
+    crate::config::check_pairs(&table, source)?;
     let files = match table.remove("files") {
         Some(v) => v
             .try_into::<FilesConfig>()
@@ -731,9 +732,10 @@ pub fn init(
 ) -> Result<PendingDrive, IterError> {
     files.validate()?;
     let raw = cfg.load_target(base)?;
+    cfg.validate_ranges(raw.fs())?;
     let cfg = &cfg.explicit(rig)?;
     let prepared = cfg.prepare(&raw, None)?;
-    cfg.validate(&prepared)?;
+    cfg.validate_prepared(&prepared)?;
     let engine = engine_for(cfg, &prepared.target, &[])?;
     let drive = engine.si_drive()?;
     check_si_limits(&engine, &drive)?;

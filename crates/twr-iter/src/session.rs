@@ -408,9 +408,13 @@ fn new_session(
     checks: Checks,
 ) -> Result<(run::Outcome, Summary), IterError> {
     let raw = cfg.load_target(base)?;
+    let user = matches!(checks, Checks::User { .. });
+    if user {
+        cfg.validate_ranges(raw.fs())?;
+    }
     let prepared = cfg.prepare(&raw, rig)?;
-    if let Checks::User { .. } = checks {
-        cfg.validate(&prepared)?;
+    if user {
+        cfg.validate_prepared(&prepared)?;
     }
     let explicit = cfg.explicit(rig)?;
     let text = toml::to_string(&explicit).map_err(|e| io_err(&dir.join("config.toml"), e))?;
