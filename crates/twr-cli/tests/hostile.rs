@@ -466,3 +466,368 @@ fn usage_errors_exit_2_and_quiet_success_prints_nothing() {
         &["not a session folder"],
     );
 }
+
+/// An offline session (CSV or RPC drive files) awaiting its identification response,
+/// and that response as the virtual rig F plays it.
+fn offline_session(tmp: &Path, format: &str) -> (PathBuf, Signals) {
+    let cfg = tmp.join("off.toml");
+    std::fs::write(
+        &cfg,
+        format!("{}[files]\ndrive_format = \"{format}\"\n", config(&[])),
+    )
+    .unwrap();
+    let dir = tmp.join("sess");
+    let o = twr(&["-q", "session", "init", s(&cfg), s(&dir)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(o.stdout.is_empty(), "-q printed on success");
+    let resp = tmp.join("good.csv");
+    let drive = if format == "csv" {
+        "si/drive.csv"
+    } else {
+        "si/drive.drv"
+    };
+    let o = twr(&[
+        "simulate",
+        "--rig",
+        "F",
+        "--drive",
+        s(&dir.join(drive)),
+        "--out",
+        s(&resp),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let good = twr_formats::read_signals(&resp, None).unwrap();
+    std::fs::remove_file(&resp).unwrap();
+    (dir, good)
+}
+
+/// `good` with `edit` applied to its data and units.
+fn edited(good: &Signals, edit: impl Fn(&mut Vec<Vec<f64>>, &mut Vec<String>)) -> Signals {
+    let mut data = good.data().to_vec();
+    let mut units = good.units().to_vec();
+    edit(&mut data, &mut units);
+    Signals::new(good.fs(), good.names().to_vec(), units, data).unwrap()
+}
+
+#[test]
+fn refused_responses_leave_the_session_unchanged() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (dir, good) = offline_session(tmp.path(), "csv");
+    let n = good.len();
+    let a2 = good.index_of("a2").unwrap();
+    let cases: Vec<(&str, Signals, Vec<&str>)> = vec![
+        (
+            "zero",
+            edited(&good, |d, _| d.iter_mut().for_each(|c| c.fill(0.0))),
+            vec!["dead channel", "'a1'"],
+        ),
+        (
+            "a2_zero",
+            edited(&good, |d, _| d[a2].fill(0.0)),
+            vec!["dead channel", "'a2'"],
+        ),
+        (
+            "a2_const",
+            edited(&good, |d, _| d[a2].fill(0.003)),
+            vec!["dead channel", "'a2'", "3e-3"],
+        ),
+        (
+            "furlong",
+            edited(&good, |_, u| u[a2] = "furlong".into()),
+            vec!["'a2'", "'furlong'"],
+        ),
+        (
+            "newton",
+            edited(&good, |_, u| u[a2] = "N".into()),
+            vec!["'a2'", "'N'"],
+        ),
+        (
+            "clipped",
+            edited(&good, |d, _| {
+                let peak = d[a2].iter().fold(0.0f64, |m, v| m.max(v.abs())) * 1.5;
+                d[a2][2000..2008].fill(peak);
+            }),
+            vec!["clipped", "'a2'", "8 consecutive samples"],
+        ),
+        (
+            "short",
+            Signals::new(
+                good.fs(),
+                good.names().to_vec(),
+                good.units().to_vec(),
+                good.data().iter().map(|c| c[..n - 10].to_vec()).collect(),
+            )
+            .unwrap(),
+            vec![
+                &*Box::leak(format!("{} samples", n - 10).into_boxed_str()),
+                "has",
+            ],
+        ),
+        (
+            "rate",
+            Signals::new(
+                good.fs() / 2.0,
+                good.names().to_vec(),
+                good.units().to_vec(),
+                good.data().to_vec(),
+            )
+            .unwrap(),
+            vec!["sample rate 512 Hz", "1024 Hz"],
+        ),
+        (
+            "no_a2",
+            good.select(&["a1"]).unwrap(),
+            vec!["no channel 'a2'"],
+        ),
+    ];
+    let mut failures = Vec::new();
+    for (name, sig, want) in &cases {
+        let f = tmp.path().join(format!("{name}.csv"));
+        twr_formats::write_signals(&f, sig).unwrap();
+        let args = ["-q", "session", "next", s(&dir), "--response", s(&f)];
+        failures.extend(try_refused(&dir, &args, 3, want).err());
+    }
+    // A non-finite sample (the CSV text "NaN" in channel a2 at sample 100).
+    let f = tmp.path().join("nan.csv");
+    twr_formats::write_signals(&f, &good).unwrap();
+    let text = std::fs::read_to_string(&f).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let row = &mut lines[101];
+    let cut = row.rfind(',').unwrap();
+    row.truncate(cut + 1);
+    row.push_str("NaN");
+    std::fs::write(&f, lines.join("\n") + "\n").unwrap();
+    let args = ["-q", "session", "next", s(&dir), "--response", s(&f)];
+    failures.extend(try_refused(&dir, &args, 3, &["nan.csv", "NaN"]).err());
+    // Files that are not responses at all.
+    let raw: &[(&str, &[u8], &[&str])] = &[
+        ("empty.csv", b"", &["empty.csv", "refused"]),
+        (
+            "garbage.csv",
+            b"\x00\x01\x02 not a csv\n\xff",
+            &["garbage.csv", "refused"],
+        ),
+        ("words.csv", b"time,a1,a2\n0,x,y\n", &["words.csv", "'x'"]),
+        ("notes.txt", b"a1,a2\n1,2\n", &["notes.txt", "txt"]),
+        (
+            "junk.rsp",
+            b"FORMAT  BINARY  junk",
+            &["junk.rsp", "refused"],
+        ),
+    ];
+    for (name, bytes, want) in raw {
+        let f = tmp.path().join(name);
+        std::fs::write(&f, bytes).unwrap();
+        let args = ["-q", "session", "next", s(&dir), "--response", s(&f)];
+        failures.extend(try_refused(&dir, &args, 3, want).err());
+    }
+    // A missing file, and the drive file given as its own response.
+    let missing = tmp.path().join("missing.csv");
+    let args = ["-q", "session", "next", s(&dir), "--response", s(&missing)];
+    failures.extend(try_refused(&dir, &args, 3, &["missing.csv", "cannot read"]).err());
+    let own = dir.join("si/drive.csv");
+    let copy = tmp.path().join("drive_copy.csv");
+    std::fs::copy(&own, &copy).unwrap();
+    let args = ["-q", "session", "next", s(&dir), "--response", s(&copy)];
+    failures.extend(try_refused(&dir, &args, 3, &["exactly the drive", "'a1'"]).err());
+    assert!(
+        failures.is_empty(),
+        "{} failures:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+    // The good response is accepted; given again it does not answer the next drive.
+    let f = tmp.path().join("good.csv");
+    twr_formats::write_signals(&f, &good).unwrap();
+    let o = twr(&["-q", "session", "next", s(&dir), "--response", s(&f)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(o.stdout.is_empty(), "-q printed on success");
+    refused(
+        &dir,
+        &["-q", "session", "next", s(&dir), "--response", s(&f)],
+        3,
+        &["refused", "update_001/drive.csv"],
+    );
+}
+
+#[test]
+fn an_rpc_drive_given_as_its_response_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (dir, _) = offline_session(tmp.path(), "drv");
+    let copy = tmp.path().join("played.rsp");
+    std::fs::copy(dir.join("si/drive.drv"), &copy).unwrap();
+    refused(
+        &dir,
+        &["-q", "session", "next", s(&dir), "--response", s(&copy)],
+        3,
+        &["TIME_TYPE = DRIVE", "played.rsp"],
+    );
+    // A drive file edited after twr wrote it.
+    let good = tmp.path().join("good.csv");
+    let o = twr(&[
+        "simulate",
+        "--rig",
+        "F",
+        "--drive",
+        s(&dir.join("si/drive.drv")),
+        "--out",
+        s(&good),
+    ]);
+    assert!(o.status.success());
+    let mut bytes = std::fs::read(dir.join("si/drive.drv")).unwrap();
+    let last = bytes.len() - 1;
+    bytes[last] ^= 0x55;
+    std::fs::write(dir.join("si/drive.drv"), &bytes).unwrap();
+    refused(
+        &dir,
+        &["-q", "session", "next", s(&dir), "--response", s(&good)],
+        3,
+        &["si/drive.drv", "was changed"],
+    );
+}
+
+#[test]
+fn edited_session_state_is_refused_with_the_file_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (dir, good) = offline_session(tmp.path(), "csv");
+    let f = tmp.path().join("si.csv");
+    twr_formats::write_signals(&f, &good).unwrap();
+    let o = twr(&["-q", "session", "next", s(&dir), "--response", s(&f)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The response to update 1.
+    let r1 = tmp.path().join("r1.csv");
+    let o = twr(&[
+        "simulate",
+        "--rig",
+        "F",
+        "--drive",
+        s(&dir.join("update_001/drive.csv")),
+        "--out",
+        s(&r1),
+    ]);
+    assert!(o.status.success());
+    let next = ["-q", "session", "next", s(&dir), "--response", s(&r1)];
+
+    // update_001/state.json claiming to be update 5.
+    let sp = dir.join("update_001/state.json");
+    let orig = std::fs::read_to_string(&sp).unwrap();
+    std::fs::write(&sp, orig.replacen("\"update\": 1", "\"update\": 5", 1)).unwrap();
+    refused(
+        &dir,
+        &next,
+        3,
+        &["update_001/state.json", "\"update\": 5", "restore"],
+    );
+    std::fs::write(&sp, &orig).unwrap();
+
+    // A junk commit list of an interrupted step.
+    std::fs::create_dir(dir.join(".step")).unwrap();
+    std::fs::write(dir.join(".step/COMMIT"), "{ not json").unwrap();
+    refused(&dir, &next, 3, &["COMMIT", "delete the folder", ".step"]);
+    std::fs::remove_dir_all(dir.join(".step")).unwrap();
+
+    // offline.json that is not JSON; no offline.json at all.
+    let st = dir.join("offline.json");
+    let state = std::fs::read(&st).unwrap();
+    std::fs::write(&st, "garbage").unwrap();
+    refused(&dir, &next, 1, &["offline.json"]);
+    std::fs::remove_file(&st).unwrap();
+    refused(
+        &dir,
+        &next,
+        1,
+        &["not an offline session folder", "twr session init"],
+    );
+    std::fs::write(&st, &state).unwrap();
+
+    // target.csv removed.
+    let t = dir.join("target.csv");
+    let target = std::fs::read(&t).unwrap();
+    std::fs::remove_file(&t).unwrap();
+    refused(&dir, &next, 1, &["target.csv"]);
+    std::fs::write(&t, &target).unwrap();
+
+    // Restored, the step goes through.
+    let o = twr(&next);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(dir.join("update_002/drive.csv").is_file());
+}
+
+#[test]
+fn edited_run_state_is_refused_on_resume() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("c.toml");
+    std::fs::write(&cfg, config(&[])).unwrap();
+    let out = tmp.path().join("out");
+    let o = twr(&["-q", "run", s(&cfg), "--out", s(&out), "--stop-after", "1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let sp = out.join("update_001/state.json");
+    let orig = std::fs::read_to_string(&sp).unwrap();
+    std::fs::write(&sp, orig.replacen("\"update\": 1", "\"update\": 5", 1)).unwrap();
+    refused(
+        tmp.path(),
+        &["-q", "run", "--resume", s(&out)],
+        3,
+        &["update_001/state.json", "\"update\": 5"],
+    );
+}
+
+#[test]
+fn simulate_refuses_unknown_units_unstable_rigs_and_bad_rig_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let fs = 1024.0;
+    let x: Vec<f64> = (0..2048)
+        .map(|i| 1e-3 * (2.0 * std::f64::consts::PI * 3.0 * i as f64 / fs).sin())
+        .collect();
+    let drive = |unit: &str, name: &str| {
+        let p = tmp.path().join(name);
+        let d = Signals::new(
+            fs,
+            vec!["a1".into(), "a2".into()],
+            vec![unit.into(), unit.into()],
+            vec![x.clone(), x.clone()],
+        )
+        .unwrap();
+        twr_formats::write_signals(&p, &d).unwrap();
+        p
+    };
+    let furlong = drive("furlong", "furlong.csv");
+    let newton = drive("N", "newton.csv");
+    let metres = drive("m", "m.csv");
+    let out = tmp.path().join("resp.csv");
+    let sim = |rig: &str, d: &Path| -> Vec<String> {
+        ["simulate", "--rig", rig, "--drive", s(d), "--out", s(&out)]
+            .iter()
+            .map(|a| a.to_string())
+            .collect()
+    };
+    let call = |v: &[String], code: i32, want: &[&str]| {
+        let a: Vec<&str> = v.iter().map(String::as_str).collect();
+        refused(tmp.path(), &a, code, want);
+    };
+    call(&sim("F", &furlong), 1, &["'a1'", "'furlong'", "takes 'm'"]);
+    call(&sim("F", &newton), 1, &["'a1'", "'N'"]);
+    let unstable = tmp.path().join("unstable.toml");
+    std::fs::write(&unstable, "preset = \"F\"\n[pid_z]\nkp = -1000.0\n").unwrap();
+    call(
+        &sim(s(&unstable), &metres),
+        1,
+        &["UNSTABLE", "--allow-unstable"],
+    );
+    let unknown = tmp.path().join("unknown.toml");
+    std::fs::write(&unknown, "preset = \"F\"\nwobble = 3\n").unwrap();
+    call(&sim(s(&unknown), &metres), 1, &["wobble"]);
+    call(&sim("Q", &metres), 1, &["'Q'", "preset"]);
+    call(&sim("F", &tmp.path().join("none.csv")), 1, &["none.csv"]);
+    // The unstable rig plays with the override, and the stable one without.
+    let o = twr(&[
+        "simulate",
+        "--rig",
+        "F",
+        "--drive",
+        s(&metres),
+        "--out",
+        s(&out),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
