@@ -53,6 +53,10 @@ pub struct NextArgs {
     /// Accept a response file last modified before its drive was written.
     #[arg(long)]
     pub ignore_time: bool,
+    /// Continue with a config.toml edited since the session started (the change is
+    /// recorded in offline.json); without it an edited configuration is refused.
+    #[arg(long)]
+    pub accept_config_change: bool,
 }
 
 /// Arguments of `twr session status`.
@@ -175,6 +179,7 @@ pub fn init(a: &InitArgs, quiet: bool) -> Result<()> {
 pub fn next(a: &NextArgs, quiet: bool) -> Result<()> {
     let opts = NextOptions {
         ignore_time: a.ignore_time,
+        accept_config_change: a.accept_config_change,
         ..Default::default()
     };
     let out = offline::next(&a.dir, &a.response, &opts)?;

@@ -747,10 +747,51 @@ fn edited_session_state_is_refused_with_the_file_named() {
     refused(&dir, &next, 1, &["target.csv"]);
     std::fs::write(&t, &target).unwrap();
 
-    // Restored, the step goes through.
-    let o = twr(&next);
+    // config.toml edited mid-session: refused with the key named; accepted on request
+    // (and recorded), but still held to the ranges.
+    let cp = dir.join("config.toml");
+    let text = std::fs::read_to_string(&cp).unwrap();
+    assert!(text.contains("c2 = 0.8"), "{text}");
+    std::fs::write(&cp, text.replace("c2 = 0.8", "c2 = 2.5")).unwrap();
+    refused(
+        &dir,
+        &next,
+        3,
+        &[
+            "config.toml",
+            "iteration.c2 = 2.5 (was 0.8)",
+            "--accept-config-change",
+        ],
+    );
+    let mut accept = next.to_vec();
+    accept.push("--accept-config-change");
+    refused(&dir, &accept, 1, &["iteration.c2 = 2.5", "(0, 2)"]);
+    std::fs::write(&cp, text.replace("c2 = 0.8", "c2 = 0.5")).unwrap();
+    refused(&dir, &next, 3, &["iteration.c2 = 0.5 (was 0.8)"]);
+    let st = twr(&["session", "status", s(&dir)]);
+    assert!(String::from_utf8_lossy(&st.stdout).contains("config.toml was changed"));
+    let o = twr(&accept);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(dir.join("update_002/drive.csv").is_file());
+    let state = std::fs::read_to_string(dir.join("offline.json")).unwrap();
+    assert!(
+        state.contains("before update 1: iteration.c2 = 0.5 (was 0.8)"),
+        "{state}"
+    );
+    // The accepted text is the session's configuration from now on.
+    let r2 = tmp.path().join("r2.csv");
+    let o = twr(&[
+        "simulate",
+        "--rig",
+        "F",
+        "--drive",
+        s(&dir.join("update_002/drive.csv")),
+        "--out",
+        s(&r2),
+    ]);
+    assert!(o.status.success());
+    let o = twr(&["-q", "session", "next", s(&dir), "--response", s(&r2)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 #[test]

@@ -326,6 +326,14 @@ pub struct OfflineState {
     pub monitors: Option<Vec<String>>,
     /// Every accepted response, in order.
     pub accepted: Vec<Accepted>,
+    /// The session's `config.toml` as `init` wrote it (or as a change was last
+    /// accepted): a file edited since is refused, naming the key that changed, unless
+    /// the change is accepted ([`NextOptions::accept_config_change`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub config: Option<String>,
+    /// Configuration changes accepted during the session, each as `before: KEY ...`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub config_changes: Vec<String>,
 }
 
 impl OfflineState {
@@ -345,6 +353,9 @@ impl OfflineState {
 pub struct NextOptions {
     /// Accept a response last modified before its drive was written.
     pub ignore_time: bool,
+    /// Continue with a `config.toml` edited since the session started (the change is
+    /// recorded in `offline.json`); without it such a file is refused.
+    pub accept_config_change: bool,
     /// Test hook: fail the step at this point (the folder must stay consistent).
     #[doc(hidden)]
     pub fail: Option<FailPoint>,
@@ -688,6 +699,57 @@ struct Loaded {
     cfg: RunConfig,
     target: Signals,
     state: OfflineState,
+    /// The text of `config.toml`.
+    config_text: String,
+    /// How `config.toml` differs from the text the session recorded, if it does.
+    change: Option<String>,
+}
+
+/// The first key whose value differs between two configuration texts, as
+/// `KEY = NEW (was OLD)`; `path` names the file in errors.
+fn config_change(path: &Path, before: &str, after: &str) -> Result<String, IterError> {
+    let parse = |t: &str| -> Result<toml::Value, IterError> {
+        toml::from_str::<toml::Table>(t)
+            .map(toml::Value::Table)
+            .map_err(|e| io_err(path, e))
+    };
+    let (a, b) = (parse(before)?, parse(after)?);
+    Ok(first_difference("", &a, &b).unwrap_or_else(|| "its layout (no value)".into()))
+}
+
+/// The first dotted key at which `a` and `b` differ (`KEY = B (was A)`).
+fn first_difference(key: &str, a: &toml::Value, b: &toml::Value) -> Option<String> {
+    let join = |k: &str| {
+        if key.is_empty() {
+            k.to_string()
+        } else {
+            format!("{key}.{k}")
+        }
+    };
+    match (a, b) {
+        (toml::Value::Table(x), toml::Value::Table(y)) => {
+            let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+            keys.into_iter().find_map(|k| match (x.get(k), y.get(k)) {
+                (Some(u), Some(v)) => first_difference(&join(k), u, v),
+                (Some(u), None) => Some(format!("{} removed (was {u})", join(k))),
+                (None, Some(v)) => Some(format!("{} = {v} added", join(k))),
+                (None, None) => None,
+            })
+        }
+        _ if a == b => None,
+        _ => Some(format!("{key} = {b} (was {a})")),
+    }
+}
+
+/// Refuses a `config.toml` edited since the session recorded it, unless `accept`.
+fn check_config(dir: &Path, l: &Loaded, accept: bool) -> Result<(), IterError> {
+    match &l.change {
+        Some(c) if !accept => Err(IterError::Refused(format!(
+            "{}: changed since the session recorded it: {c}; restore the file, or pass --accept-config-change to continue with it (the change is recorded in {STATE_FILE})",
+            dir.join("config.toml").display()
+        ))),
+        _ => Ok(()),
+    }
 }
 
 fn load(dir: &Path) -> Result<Loaded, IterError> {
@@ -708,9 +770,21 @@ fn load(dir: &Path) -> Result<Loaded, IterError> {
             ),
         ));
     }
-    let cfg = RunConfig::load(&dir.join("config.toml"))?;
+    let cp = dir.join("config.toml");
+    let config_text = std::fs::read_to_string(&cp).map_err(|e| io_err(&cp, e))?;
+    let cfg = RunConfig::from_toml_str(&config_text, &cp.display().to_string())?;
     let target = read_sig(&dir.join("target.csv"))?;
-    Ok(Loaded { cfg, target, state })
+    let change = match &state.config {
+        Some(orig) if *orig != config_text => Some(config_change(&cp, orig, &config_text)?),
+        _ => None,
+    };
+    Ok(Loaded {
+        cfg,
+        target,
+        state,
+        config_text,
+        change,
+    })
 }
 
 fn summary_bytes(strategy: &str, report: &SiReport, p: &Progress) -> Result<Vec<u8>, IterError> {
@@ -754,7 +828,7 @@ pub fn init(
     }
     let mut out = StepFiles::default();
     let text = toml::to_string(cfg).map_err(|e| io_err(&dir.join("config.toml"), e))?;
-    out.add("config.toml", text.into_bytes());
+    out.add("config.toml", text.clone().into_bytes());
     out.add("target.csv", csv_bytes(&prepared.target));
     out.add("space.json", json_bytes(engine.space(), "space.json")?);
     let record: Vec<String> = needed_channels(cfg, &[])?
@@ -777,6 +851,8 @@ pub fn init(
         stop: None,
         monitors: None,
         accepted: Vec::new(),
+        config: Some(text.clone()),
+        config_changes: Vec::new(),
     };
     out.add(STATE_FILE, json_bytes(&state, STATE_FILE)?);
     // Build beside the destination, then rename into place.
@@ -1058,7 +1134,28 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
     }
     let _lock = SessionLock::acquire(dir)?;
     recover(dir)?;
-    let Loaded { cfg, target, state } = load(dir)?;
+    let loaded = load(dir)?;
+    check_config(dir, &loaded, opts.accept_config_change)?;
+    if loaded.change.is_some() {
+        loaded.cfg.validate_ranges(loaded.target.fs())?;
+    }
+    let Loaded {
+        cfg,
+        target,
+        mut state,
+        config_text,
+        change,
+    } = loaded;
+    if let Some(c) = change {
+        state.config_changes.push(format!(
+            "before {}: {c}",
+            state
+                .awaiting
+                .as_ref()
+                .map_or("the end".to_string(), |p| p.play.to_string())
+        ));
+        state.config = Some(config_text);
+    }
     let files = state.files.clone();
     let Some(pending) = state.awaiting.clone() else {
         let why = state
@@ -1364,7 +1461,16 @@ pub fn status(dir: &Path) -> Result<StatusReport, IterError> {
         )),
         Err(e) => return Err(e),
     };
-    let Loaded { cfg, state, .. } = load(dir)?;
+    let Loaded {
+        cfg, state, change, ..
+    } = load(dir)?;
+    let recovered = match change {
+        Some(c) => Some(format!(
+            "config.toml was changed since the session recorded it ({c}); `session next` refuses it until restored or accepted{}",
+            recovered.map(|r| format!("; {r}")).unwrap_or_default()
+        )),
+        None => recovered,
+    };
     let summary: Option<Summary> = match dir.join("summary.json") {
         p if p.is_file() => Some(read_json(&p)?),
         _ => None,
