@@ -1,0 +1,128 @@
+//! `twr session next` SIGKILLed at moments spread over its step: the folder is always
+//! before or after the whole step. `session status` completes or discards what the
+//! kill left, and stepping again gives exactly the files of an undisturbed step.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const CONFIG: &str = r#"
+strategy = "modal"
+seed = 3
+[target]
+builtin = "sine"
+[si]
+averages = 12
+[iteration]
+updates = 2
+[files]
+drive_format = "csv"
+"#;
+
+fn twr(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_twr"))
+        .args(args)
+        .output()
+        .expect("twr runs")
+}
+
+fn ok(args: &[&str]) {
+    let o = twr(args);
+    assert!(
+        o.status.success(),
+        "twr {}: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// The files of the identification step whose bytes must not depend on a kill.
+const RESULTS: &[&str] = &[
+    "frf.json",
+    "si/report.json",
+    "si/response.csv",
+    "update_001/drive.csv",
+    "update_001/drive_dofs.csv",
+    "update_001/state.json",
+    "summary.json",
+];
+
+/// A new session `name` in `tmp` awaiting its identification response, and that
+/// response (the virtual rig F's).
+fn fresh(tmp: &Path, name: &str) -> (PathBuf, PathBuf) {
+    let cfg = tmp.join("off.toml");
+    std::fs::write(&cfg, CONFIG).unwrap();
+    let dir = tmp.join(name);
+    ok(&["-q", "session", "init", s(&cfg), s(&dir)]);
+    let resp = tmp.join(format!("{name}-si.csv"));
+    ok(&[
+        "simulate",
+        "--rig",
+        "F",
+        "--drive",
+        s(&dir.join("si/drive.csv")),
+        "--out",
+        s(&resp),
+    ]);
+    (dir, resp)
+}
+
+#[test]
+fn a_kill_during_session_next_leaves_the_step_whole_or_undone() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (whole, resp) = fresh(tmp.path(), "whole");
+    let t0 = Instant::now();
+    ok(&["-q", "session", "next", s(&whole), "--response", s(&resp)]);
+    let span = t0.elapsed().as_secs_f64();
+    let mut moments = vec![0.0, 0.001, 0.003, 0.006, 0.01];
+    let mut x: u64 = 0x2545_f491_4f6c_dd1d;
+    for _ in 0..9 {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        moments.push(span * (x % 1000) as f64 / 1000.0);
+    }
+    let (mut before, mut after) = (0, 0);
+    for (k, at) in moments.iter().enumerate() {
+        let (dir, resp) = fresh(tmp.path(), &format!("k{k}"));
+        let mut child = Command::new(env!("CARGO_BIN_EXE_twr"))
+            .args(["-q", "session", "next", s(&dir), "--response", s(&resp)])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let t = Instant::now();
+        while t.elapsed() < Duration::from_secs_f64(*at) && child.try_wait().unwrap().is_none() {
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        let _ = child.kill();
+        child.wait().unwrap();
+        // Status completes a committed step or discards an uncommitted one.
+        ok(&["session", "status", s(&dir)]);
+        assert!(!dir.join(".step").exists(), "trial {k}: staging left");
+        let state: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("offline.json")).unwrap()).unwrap();
+        match state["accepted"].as_array().unwrap().len() {
+            0 => {
+                before += 1;
+                assert!(!dir.join("frf.json").exists(), "trial {k}: half a step");
+                ok(&["-q", "session", "next", s(&dir), "--response", s(&resp)]);
+            }
+            1 => after += 1,
+            n => panic!("trial {k}: {n} accepted responses"),
+        }
+        for f in RESULTS {
+            assert_eq!(
+                std::fs::read(dir.join(f)).unwrap(),
+                std::fs::read(whole.join(f)).unwrap(),
+                "trial {k} (killed at {at:.4} s): {f} differs from an undisturbed step"
+            );
+        }
+    }
+    assert!(before >= 1, "no kill came before the step was committed");
+    assert!(before + after == moments.len());
+}
