@@ -720,6 +720,25 @@ fn edited_session_state_is_refused_with_the_file_named() {
     );
     std::fs::write(&sp, &orig).unwrap();
 
+    // frf.json with every H zero, and with a NaN.
+    let fp = dir.join("frf.json");
+    let frf = std::fs::read(&fp).unwrap();
+    let mut v: serde_json::Value = serde_json::from_slice(&frf).unwrap();
+    let zero = |x: &mut serde_json::Value| {
+        for o in x.as_array_mut().unwrap() {
+            for i in o.as_array_mut().unwrap() {
+                for h in i.as_array_mut().unwrap() {
+                    *h = serde_json::json!(0.0);
+                }
+            }
+        }
+    };
+    zero(&mut v["h_re"]);
+    zero(&mut v["h_im"]);
+    std::fs::write(&fp, serde_json::to_vec(&v).unwrap()).unwrap();
+    refused(&dir, &next, 3, &["frf.json", "every H is zero", "restore"]);
+    std::fs::write(&fp, &frf).unwrap();
+
     // A junk commit list of an interrupted step.
     std::fs::create_dir(dir.join(".step")).unwrap();
     std::fs::write(dir.join(".step/COMMIT"), "{ not json").unwrap();

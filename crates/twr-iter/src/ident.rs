@@ -384,6 +384,25 @@ pub struct FrfFile {
 }
 
 impl FrfFile {
+    /// Refuses an FRF file (at `path`) no identification writes: a non-finite value,
+    /// or every H zero (an inverse of it would leave every drive unchanged).
+    pub fn check(&self, path: &std::path::Path) -> Result<(), IterError> {
+        let all = || self.h_re.iter().chain(&self.h_im).flatten().flatten();
+        let refuse = |why: String| {
+            Err(IterError::Refused(format!(
+                "{}: {why}: not an FRF twr identified (edited or corrupt); restore it, or delete it to identify again",
+                path.display()
+            )))
+        };
+        if let Some(v) = all().find(|v| !v.is_finite()) {
+            return refuse(format!("H holds {v}"));
+        }
+        if all().all(|v| *v == 0.0) {
+            return refuse("every H is zero".into());
+        }
+        Ok(())
+    }
+
     /// From an FRF.
     pub fn from_frf(f: &Frf) -> Self {
         let h = |part: fn(Complex64) -> f64| -> Vec<Vec<Vec<f64>>> {

@@ -1313,7 +1313,10 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
             (s, a, rep)
         }
         Play::Update { number } => {
-            let frf = read_json::<FrfFile>(&dir.join("frf.json"))?.to_frf()?;
+            let frf_path = dir.join("frf.json");
+            let frf_file: FrfFile = read_json(&frf_path)?;
+            frf_file.check(&frf_path)?;
+            let frf = frf_file.to_frf()?;
             let rep: SiReport = read_json(&dir.join("si").join("report.json"))?;
             let inv: TwrInverse = engine.inverse_for(&frf, &rep)?;
             let st = load_state(dir, number)?;

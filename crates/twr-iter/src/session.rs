@@ -568,7 +568,9 @@ pub fn resume_session_observed(
         let out = run::run(&engine, player, &mut run::Tee(&mut w, &mut *extra))?;
         return finish(&w, out);
     }
-    let frf = read_json::<FrfFile>(&frf_path)?.to_frf()?;
+    let frf_file: FrfFile = read_json(&frf_path)?;
+    frf_file.check(&frf_path)?;
+    let frf = frf_file.to_frf()?;
     let report: SiReport = read_json(&dir.join("si").join("report.json"))?;
     let inv = engine.inverse_for(&frf, &report)?;
     let mut w = Writer {
