@@ -163,6 +163,11 @@ pub fn run(args: RunArgs) -> Result<()> {
             );
         }
         let cfg = RunConfig::load(&dir.join("config.toml"))?;
+        // A hand-edited config.toml is held to the ranges a new run's is.
+        let target = twr_formats::read_signals(&dir.join("target.csv"), None)
+            .with_context(|| format!("{}: the session's target", dir.display()))?;
+        cfg.validate_ranges(target.fs())
+            .with_context(|| format!("{}", dir.join("config.toml").display()))?;
         // `twr run` stored absolute paths in the session's config.toml.
         let model = rig_model(&cfg.rig, dir)?;
         let mut player = virtual_player(&model, cfg.seed)?;

@@ -830,6 +830,22 @@ fn edited_run_state_is_refused_on_resume() {
         3,
         &["update_001/state.json", "\"update\": 5"],
     );
+    std::fs::write(&sp, &orig).unwrap();
+    // config.toml edited out of range.
+    let cp = out.join("config.toml");
+    let text = std::fs::read_to_string(&cp).unwrap();
+    std::fs::write(&cp, text.replace("c2 = 0.8", "c2 = 2.5")).unwrap();
+    refused(
+        tmp.path(),
+        &["-q", "run", "--resume", s(&out)],
+        1,
+        &["config.toml", "iteration.c2 = 2.5", "(0, 2)"],
+    );
+    std::fs::write(&cp, &text).unwrap();
+    // Restored, the resume finishes.
+    let o = twr(&["-q", "run", "--resume", s(&out)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.join("update_002/metrics.json").is_file());
 }
 
 #[test]
