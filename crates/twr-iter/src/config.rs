@@ -598,7 +598,8 @@ const PAIR_KEYS: [(&str, &str); 4] = [
     ("iteration", "pad_s"),
 ];
 
-/// Refuses a pair key (see [`PAIR_KEYS`], and every `space.bands` entry) that is not
+/// Refuses a pair key (`si.band`, `inverse.band`, `inverse.rolloff`, `iteration.pad_s`
+/// and every `space.bands` entry) that is not
 /// an array of exactly two numbers; `source` names the file.
 pub fn check_pairs(table: &toml::Table, source: &str) -> Result<(), IterError> {
     let check = |key: String, v: &toml::Value| -> Result<(), IterError> {

@@ -62,7 +62,17 @@
 //! - it is stale: last modified before the drive it should answer was written
 //!   (override with [`NextOptions::ignore_time`]);
 //! - the drive file awaiting a response was changed since twr wrote it;
+//! - a needed channel is dead (every sample the same value, all zero included);
+//! - it is a drive, not a response: an RPC III header with `TIME_TYPE = DRIVE`, or
+//!   channels holding exactly the drive they should answer;
+//! - the session's `config.toml` was edited since it was recorded in `offline.json`
+//!   (the changed key is named; [`NextOptions::accept_config_change`] accepts it);
+//! - an update's `state.json` or `frf.json` is not one twr wrote, or a `.step/COMMIT`
+//!   is unreadable (the message says what to restore or delete);
 //! - the session has stopped.
+//!
+//! Refusals leave the folder unchanged (exit code 3 on the command line), and so does
+//! a second command on a folder another one is writing ([`crate::session::SessionLock`]).
 //!
 //! # Atomicity
 //!

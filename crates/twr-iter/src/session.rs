@@ -15,7 +15,19 @@
 //! summary.json         status, stop reason, best update, every update's errors
 //! ```
 //!
-//! Every file is written atomically (temporary file in the same folder, then rename).
+//! One writer at a time: [`SessionLock`] (an OS lock on `.NAME.twr-lock` beside the
+//! folder, naming its holder) is held by every command that writes a session; a second
+//! one is refused at once ([`IterError::Locked`]).
+//!
+//! A new folder comes into being atomically: `config.toml` and `target.csv` are written
+//! into `.twr-new-NAME-*` beside it, which is renamed into place, so a kill at any moment
+//! leaves either no session or one that `resume` finishes (from the identification on,
+//! with the same result). A user's configuration is checked whole before anything is
+//! written ([`run_user_session`], [`RunConfig::validate`]).
+//!
+//! Every file is written atomically (temporary file in the same folder, then rename);
+//! `resume` removes the temporaries (`.twr-*.tmp`) an interrupted write left, and refuses
+//! a `state.json` or `frf.json` that no run writes (edited), naming the file.
 //! An update is complete once its `response.csv` exists; `resume` continues from the
 //! last complete update by the engine's pure step and gives the same result as an
 //! uninterrupted run (the virtual rig seeds its noise per play).
