@@ -599,8 +599,8 @@ const PAIR_KEYS: [(&str, &str); 4] = [
 ];
 
 /// Refuses a pair key (`si.band`, `inverse.band`, `inverse.rolloff`, `iteration.pad_s`
-/// and every `space.bands` entry) that is not
-/// an array of exactly two numbers; `source` names the file.
+/// and every `space.bands` entry) that is not an array of exactly two numbers; `source`
+/// names the file.
 pub fn check_pairs(table: &toml::Table, source: &str) -> Result<(), IterError> {
     let check = |key: String, v: &toml::Value| -> Result<(), IterError> {
         match v.as_array() {
