@@ -141,12 +141,9 @@ pub fn print_history(s: &Summary) {
     let stop = s
         .stop
         .as_ref()
-        .map(|r| serde_json::to_string(r).unwrap_or_default())
-        .unwrap_or_else(|| "none".into());
-    println!(
-        "status: {}  stop: {stop}  best update: {:?}",
-        s.status, s.best
-    );
+        .map_or("none".to_string(), crate::cmd_session::stop_text);
+    let best = s.best.map_or("none".to_string(), |b| b.to_string());
+    println!("status: {}  stop: {stop}  best update: {best}", s.status);
     for w in &s.si.warnings {
         println!("SI warning: {w}");
     }
@@ -159,14 +156,25 @@ pub fn run(args: RunArgs) -> Result<()> {
         stop_after: args.stop_after,
     };
     let summary = if let Some(dir) = &args.resume {
+        if !dir.join("config.toml").is_file() {
+            bail!(
+                "{}: not a session folder (no config.toml); start a session with `twr run CONFIG`",
+                dir.display()
+            );
+        }
         let cfg = RunConfig::load(&dir.join("config.toml"))?;
+        // A hand-edited config.toml is held to the ranges a new run's is.
+        let target = twr_formats::read_signals(&dir.join("target.csv"), None)
+            .with_context(|| format!("{}: the session's target", dir.display()))?;
+        cfg.validate_ranges(target.fs())
+            .with_context(|| format!("{}", dir.join("config.toml").display()))?;
         // `twr run` stored absolute paths in the session's config.toml.
         let model = rig_model(&cfg.rig, dir)?;
         let mut player = virtual_player(&model, cfg.seed)?;
         let mut progress = SessionProgress::new();
         let (_, s) = session::resume_session_observed(dir, player.as_mut(), &opts, &mut progress)?;
         progress.finish();
-        println!("resumed session {}", dir.display());
+        say(&format!("resumed session {}", dir.display()));
         write_run_info(dir, "twr run --resume", started);
         write_report(dir);
         s
@@ -193,12 +201,11 @@ pub fn run(args: RunArgs) -> Result<()> {
                 .unwrap_or_else(|| "twr".into());
             base.join(format!("{stem}-session"))
         });
-        check_session_dir(&out, args.force)?;
         let model = rig_model(&cfg.rig, &base)?;
         let description = model.describe();
         let mut player = virtual_player(&model, cfg.seed)?;
         let mut progress = SessionProgress::new();
-        let (_, s) = session::run_session_observed(
+        let (_, s) = session::run_user_session(
             &cfg,
             &base,
             &out,
@@ -206,14 +213,17 @@ pub fn run(args: RunArgs) -> Result<()> {
             player.as_mut(),
             &opts,
             &mut progress,
+            args.force,
         )?;
         progress.finish();
-        println!("session written to {}", out.display());
+        say(&format!("session written to {}", out.display()));
         write_run_info(&out, "twr run", started);
         write_report(&out);
         s
     };
-    print_history(&summary);
+    if !crate::common::quiet() {
+        print_history(&summary);
+    }
     Ok(())
 }
 
@@ -261,6 +271,13 @@ pub fn demo(args: DemoArgs) -> Result<()> {
     Ok(())
 }
 
+/// Prints a line unless `-q`.
+fn say(line: &str) {
+    if !crate::common::quiet() {
+        println!("{line}");
+    }
+}
+
 /// Refuses to write a session into a folder that already holds files, unless
 /// `--force`: an earlier session is never overwritten without being asked.
 fn check_session_dir(dir: &Path, force: bool) -> Result<()> {
@@ -298,7 +315,7 @@ fn write_run_info(dir: &Path, command: &str, started: std::time::Instant) {
 /// the run whose results are already on disk.
 fn write_report(dir: &Path) {
     match twr_report::write_session_report(dir, &twr_report::SessionOptions::default(), None) {
-        Ok(p) => println!("report written to {}", p.display()),
+        Ok(p) => say(&format!("report written to {}", p.display())),
         Err(e) => eprintln!(
             "warning: the report of {} could not be written: {e}",
             dir.display()

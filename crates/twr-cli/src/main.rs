@@ -105,6 +105,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     init_logging(cli.quiet, cli.verbose);
     progress::set_quiet(cli.quiet);
+    common::set_quiet(cli.quiet);
     // The one global pool, built once; 0 asks rayon for its default (all cores).
     let threads = cli.threads.map_or(0, std::num::NonZeroUsize::get);
     if let Err(e) = rayon::ThreadPoolBuilder::new()
@@ -117,7 +118,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Demo(a) => cmd_twr::demo(a),
         Command::Run(a) => cmd_twr::run(a),
-        Command::Session(c) => cmd_session::run(c),
+        Command::Session(c) => cmd_session::run(c, cli.quiet),
         Command::Calibrate(a) => cmd_calib::calibrate(&a),
         Command::Study(c) => cmd_study::run(c),
         Command::Simulate(a) => cmd_rig::simulate(&a),
@@ -135,7 +136,29 @@ fn main() -> ExitCode {
         Err(e) => {
             // One sentence: the context chain joined, most general first.
             eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+            exit_code(&e)
         }
+    }
+}
+
+/// Exit code of a failed command (DESIGN.md): 3 for an input refused on purpose with
+/// nothing changed (a response that does not answer its drive, a session folder that
+/// another command holds, a folder that already holds a session), 1 for every other
+/// error. Clap's usage errors exit with 2 by themselves.
+fn exit_code(e: &anyhow::Error) -> ExitCode {
+    let refused = e.chain().any(|c| {
+        if let Some(o) = c.downcast_ref::<twr_iter::offline::OfflineError>() {
+            return match o {
+                twr_iter::offline::OfflineError::Refused { .. } => true,
+                twr_iter::offline::OfflineError::Iter(i) => i.is_refusal(),
+            };
+        }
+        c.downcast_ref::<twr_iter::IterError>()
+            .is_some_and(twr_iter::IterError::is_refusal)
+    });
+    if refused {
+        ExitCode::from(3)
+    } else {
+        ExitCode::FAILURE
     }
 }

@@ -62,7 +62,17 @@
 //! - it is stale: last modified before the drive it should answer was written
 //!   (override with [`NextOptions::ignore_time`]);
 //! - the drive file awaiting a response was changed since twr wrote it;
+//! - a needed channel is dead (every sample the same value, all zero included);
+//! - it is a drive, not a response: an RPC III header with `TIME_TYPE = DRIVE`, or
+//!   channels holding exactly the drive they should answer;
+//! - the session's `config.toml` was edited since it was recorded in `offline.json`
+//!   (the changed key is named; [`NextOptions::accept_config_change`] accepts it);
+//! - an update's `state.json` or `frf.json` is not one twr wrote, or a `.step/COMMIT`
+//!   is unreadable (the message says what to restore or delete);
 //! - the session has stopped.
+//!
+//! Refusals leave the folder unchanged (exit code 3 on the command line), and so does
+//! a second command on a folder another one is writing ([`crate::session::SessionLock`]).
 //!
 //! # Atomicity
 //!
@@ -82,7 +92,7 @@ use twr_formats::rpc3::{self, DataType, Rpc3Data, Rpc3WriteOptions};
 
 use crate::engine::{Action, Engine, Progress, State, StopReason, TwrInverse, UpdateRecord};
 use crate::ident::{FrfFile, SiReport};
-use crate::session::{update_dir, RunConfig, Summary};
+use crate::session::{update_dir, RunConfig, SessionLock, Summary};
 use crate::IterError;
 
 /// The cycle's state file in a session folder.
@@ -232,6 +242,7 @@ pub fn load_config(path: &Path) -> Result<(RunConfig, FilesConfig), IterError> {
 pub fn config_from_str(text: &str, source: &str) -> Result<(RunConfig, FilesConfig), IterError> {
     let mut table: toml::Table =
         toml::from_str(text).map_err(|e| IterError::Config(format!("{source}: {e}")))?;
+    crate::config::check_pairs(&table, source)?;
     let files = match table.remove("files") {
         Some(v) => v
             .try_into::<FilesConfig>()
@@ -325,6 +336,14 @@ pub struct OfflineState {
     pub monitors: Option<Vec<String>>,
     /// Every accepted response, in order.
     pub accepted: Vec<Accepted>,
+    /// The session's `config.toml` as `init` wrote it (or as a change was last
+    /// accepted): a file edited since is refused, naming the key that changed, unless
+    /// the change is accepted ([`NextOptions::accept_config_change`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub config: Option<String>,
+    /// Configuration changes accepted during the session, each as `before: KEY ...`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub config_changes: Vec<String>,
 }
 
 impl OfflineState {
@@ -344,6 +363,9 @@ impl OfflineState {
 pub struct NextOptions {
     /// Accept a response last modified before its drive was written.
     pub ignore_time: bool,
+    /// Continue with a `config.toml` edited since the session started (the change is
+    /// recorded in `offline.json`); without it such a file is refused.
+    pub accept_config_change: bool,
     /// Test hook: fail the step at this point (the folder must stay consistent).
     #[doc(hidden)]
     pub fail: Option<FailPoint>,
@@ -617,6 +639,12 @@ pub fn recover(dir: &Path) -> Result<Option<String>, IterError> {
         return Ok(None);
     }
     if st.join(COMMIT).exists() {
+        if let Err(e) = read_json::<Vec<String>>(&st.join(COMMIT)) {
+            return Err(IterError::Refused(format!(
+                "{e}: the list of an interrupted step is unreadable, so the step cannot be completed; delete the folder {} to discard it (the session returns to before that step)",
+                st.display()
+            )));
+        }
         apply(dir, None)?;
         Ok(Some(
             "completed a committed step that had been interrupted".into(),
@@ -681,6 +709,57 @@ struct Loaded {
     cfg: RunConfig,
     target: Signals,
     state: OfflineState,
+    /// The text of `config.toml`.
+    config_text: String,
+    /// How `config.toml` differs from the text the session recorded, if it does.
+    change: Option<String>,
+}
+
+/// The first key whose value differs between two configuration texts, as
+/// `KEY = NEW (was OLD)`; `path` names the file in errors.
+fn config_change(path: &Path, before: &str, after: &str) -> Result<String, IterError> {
+    let parse = |t: &str| -> Result<toml::Value, IterError> {
+        toml::from_str::<toml::Table>(t)
+            .map(toml::Value::Table)
+            .map_err(|e| io_err(path, e))
+    };
+    let (a, b) = (parse(before)?, parse(after)?);
+    Ok(first_difference("", &a, &b).unwrap_or_else(|| "its layout (no value)".into()))
+}
+
+/// The first dotted key at which `a` and `b` differ (`KEY = B (was A)`).
+fn first_difference(key: &str, a: &toml::Value, b: &toml::Value) -> Option<String> {
+    let join = |k: &str| {
+        if key.is_empty() {
+            k.to_string()
+        } else {
+            format!("{key}.{k}")
+        }
+    };
+    match (a, b) {
+        (toml::Value::Table(x), toml::Value::Table(y)) => {
+            let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+            keys.into_iter().find_map(|k| match (x.get(k), y.get(k)) {
+                (Some(u), Some(v)) => first_difference(&join(k), u, v),
+                (Some(u), None) => Some(format!("{} removed (was {u})", join(k))),
+                (None, Some(v)) => Some(format!("{} = {v} added", join(k))),
+                (None, None) => None,
+            })
+        }
+        _ if a == b => None,
+        _ => Some(format!("{key} = {b} (was {a})")),
+    }
+}
+
+/// Refuses a `config.toml` edited since the session recorded it, unless `accept`.
+fn check_config(dir: &Path, l: &Loaded, accept: bool) -> Result<(), IterError> {
+    match &l.change {
+        Some(c) if !accept => Err(IterError::Refused(format!(
+            "{}: changed since the session recorded it: {c}; restore the file, or pass --accept-config-change to continue with it (the change is recorded in {STATE_FILE})",
+            dir.join("config.toml").display()
+        ))),
+        _ => Ok(()),
+    }
 }
 
 fn load(dir: &Path) -> Result<Loaded, IterError> {
@@ -701,9 +780,21 @@ fn load(dir: &Path) -> Result<Loaded, IterError> {
             ),
         ));
     }
-    let cfg = RunConfig::load(&dir.join("config.toml"))?;
+    let cp = dir.join("config.toml");
+    let config_text = std::fs::read_to_string(&cp).map_err(|e| io_err(&cp, e))?;
+    let cfg = RunConfig::from_toml_str(&config_text, &cp.display().to_string())?;
     let target = read_sig(&dir.join("target.csv"))?;
-    Ok(Loaded { cfg, target, state })
+    let change = match &state.config {
+        Some(orig) if *orig != config_text => Some(config_change(&cp, orig, &config_text)?),
+        _ => None,
+    };
+    Ok(Loaded {
+        cfg,
+        target,
+        state,
+        config_text,
+        change,
+    })
 }
 
 fn summary_bytes(strategy: &str, report: &SiReport, p: &Progress) -> Result<Vec<u8>, IterError> {
@@ -724,27 +815,30 @@ pub fn init(
     rig: Option<&twr_core::RigDescription>,
 ) -> Result<PendingDrive, IterError> {
     files.validate()?;
+    let raw = cfg.load_target(base)?;
+    cfg.validate_ranges(raw.fs())?;
+    let cfg = &cfg.explicit(rig)?;
+    let prepared = cfg.prepare(&raw, None)?;
+    cfg.validate_prepared(&prepared)?;
+    let engine = engine_for(cfg, &prepared.target, &[])?;
+    let drive = engine.si_drive()?;
+    check_si_limits(&engine, &drive)?;
+    let _lock = SessionLock::acquire(dir)?;
     if dir.exists() {
         let empty = std::fs::read_dir(dir)
             .map_err(|e| io_err(dir, e))?
             .next()
             .is_none();
         if !empty {
-            return Err(io_err(
-                dir,
-                "exists and is not empty; give a new folder for the session",
-            ));
+            return Err(IterError::Refused(format!(
+                "{}: exists and is not empty; give a new folder for the session",
+                dir.display()
+            )));
         }
     }
-    let raw = cfg.load_target(base)?;
-    let cfg = &cfg.explicit(rig)?;
-    let prepared = cfg.prepare(&raw, None)?;
-    let engine = engine_for(cfg, &prepared.target, &[])?;
-    let drive = engine.si_drive()?;
-    check_si_limits(&engine, &drive)?;
     let mut out = StepFiles::default();
     let text = toml::to_string(cfg).map_err(|e| io_err(&dir.join("config.toml"), e))?;
-    out.add("config.toml", text.into_bytes());
+    out.add("config.toml", text.clone().into_bytes());
     out.add("target.csv", csv_bytes(&prepared.target));
     out.add("space.json", json_bytes(engine.space(), "space.json")?);
     let record: Vec<String> = needed_channels(cfg, &[])?
@@ -767,6 +861,8 @@ pub fn init(
         stop: None,
         monitors: None,
         accepted: Vec::new(),
+        config: Some(text.clone()),
+        config_changes: Vec::new(),
     };
     out.add(STATE_FILE, json_bytes(&state, STATE_FILE)?);
     // Build beside the destination, then rename into place.
@@ -827,6 +923,70 @@ fn flat_top(x: &[f64]) -> (usize, usize, f64) {
     (best, at, peak)
 }
 
+/// Refuses an RPC III file whose header says it is a drive (`TIME_TYPE = DRIVE`): a
+/// drive file given as its own response.
+fn refuse_drive_header(path: &Path, f: &rpc3::Rpc3File) -> Result<(), OfflineError> {
+    let drive = f.extra.iter().any(|(k, v)| {
+        k.eq_ignore_ascii_case("TIME_TYPE") && v.trim().eq_ignore_ascii_case("DRIVE")
+    });
+    if drive {
+        return Err(refuse(
+            path,
+            "its header says TIME_TYPE = DRIVE: it is a drive file, not a recorded response; give the file the recorder wrote",
+        ));
+    }
+    Ok(())
+}
+
+/// Refuses a dead channel: every sample the same value (all zero, or a disconnected
+/// transducer's constant), which no response to a played drive is.
+fn refuse_dead_channel(path: &Path, c: &str, unit: &str, x: &[f64]) -> Result<(), OfflineError> {
+    let (lo, hi) = x
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
+    if !x.is_empty() && lo == hi {
+        return Err(refuse(
+            path,
+            format!(
+                "dead channel: '{c}' is {lo:e} {unit} at every one of its {} samples; check the transducer and the recorder channel",
+                x.len()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Refuses a response whose channels of the drive's names hold exactly the drive: the
+/// drive file given as its own response.
+fn refuse_drive_as_response(
+    path: &Path,
+    resp: &Signals,
+    drive: &Signals,
+) -> Result<(), OfflineError> {
+    let same: Vec<&String> = drive
+        .names()
+        .iter()
+        .enumerate()
+        .filter(|(i, n)| {
+            resp.index_of(n)
+                .is_some_and(|j| resp.channel(j) == drive.channel(*i))
+        })
+        .map(|(_, n)| n)
+        .collect();
+    if !same.is_empty() && same.len() == drive.n_channels() {
+        return Err(refuse(
+            path,
+            format!(
+                "channels {} hold exactly the drive they should answer: it is the drive file, not a recorded response",
+                same.iter().map(|n| format!("'{n}'")).collect::<Vec<_>>().join(", ")
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Reads and checks a response against the pending drive; returns it in engine channel
 /// names (SI) and its bytes.
 fn check_response(
@@ -842,6 +1002,7 @@ fn check_response(
         twr_formats::Kind::Rpc3 => {
             let f = rpc3::parse_rpc3(&bytes, &path.display().to_string())
                 .map_err(|e| refuse(path, e.to_string()))?;
+            refuse_drive_header(path, &f)?;
             let s = f.to_signals().map_err(|e| refuse(path, e.to_string()))?;
             let s = twr_formats::units::to_si(s).map_err(|e| refuse(path, e))?;
             (s, Some(f.data))
@@ -927,6 +1088,7 @@ fn check_response(
                 format!("channel '{c}' sample {k} is {}", x[k]),
             ));
         }
+        refuse_dead_channel(path, c, want, x)?;
         if let Some(&fs) = files.full_scale.get(c) {
             if let Some(k) = x.iter().position(|v| v.abs() >= fs) {
                 return Err(refuse(
@@ -977,8 +1139,33 @@ fn check_response(
 /// Takes the measured `response` to the drive awaiting one, checks it, runs one engine
 /// step and writes the next drive and the metrics (see the module documentation).
 pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutcome, OfflineError> {
+    if !dir.join(STATE_FILE).is_file() {
+        load(dir)?; // names what is missing
+    }
+    let _lock = SessionLock::acquire(dir)?;
     recover(dir)?;
-    let Loaded { cfg, target, state } = load(dir)?;
+    let loaded = load(dir)?;
+    check_config(dir, &loaded, opts.accept_config_change)?;
+    if loaded.change.is_some() {
+        loaded.cfg.validate_ranges(loaded.target.fs())?;
+    }
+    let Loaded {
+        cfg,
+        target,
+        mut state,
+        config_text,
+        change,
+    } = loaded;
+    if let Some(c) = change {
+        state.config_changes.push(format!(
+            "before {}: {c}",
+            state
+                .awaiting
+                .as_ref()
+                .map_or("the end".to_string(), |p| p.play.to_string())
+        ));
+        state.config = Some(config_text);
+    }
     let files = state.files.clone();
     let Some(pending) = state.awaiting.clone() else {
         let why = state
@@ -1008,6 +1195,8 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
     let monitors_known = state.monitors.clone();
     let needed = needed_channels(&cfg, monitors_known.as_deref().unwrap_or(&[]))?;
     let (resp, rbytes) = check_response(response, &pending, &files, &needed)?;
+    let engine_drive = read_sig(&dir.join(&pending.engine_file))?;
+    refuse_drive_as_response(response, &resp, &engine_drive)?;
     // Duplicate and stale.
     let rhash = fingerprint(&rbytes);
     let needed_names: Vec<String> = needed.iter().map(|(c, _)| c.clone()).collect();
@@ -1134,7 +1323,10 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
             (s, a, rep)
         }
         Play::Update { number } => {
-            let frf = read_json::<FrfFile>(&dir.join("frf.json"))?.to_frf()?;
+            let frf_path = dir.join("frf.json");
+            let frf_file: FrfFile = read_json(&frf_path)?;
+            frf_file.check(&frf_path)?;
+            let frf = frf_file.to_frf()?;
             let rep: SiReport = read_json(&dir.join("si").join("report.json"))?;
             let inv: TwrInverse = engine.inverse_for(&frf, &rep)?;
             let st = load_state(dir, number)?;
@@ -1220,6 +1412,7 @@ fn played_drive(
 fn load_state(dir: &Path, number: usize) -> Result<State, IterError> {
     let d = update_dir(dir, number);
     let progress: Progress = read_json(&d.join("state.json"))?;
+    crate::session::check_progress(&d.join("state.json"), number, &progress)?;
     let drive = read_sig(&d.join("drive_dofs.csv"))?.into_data();
     let best_drive = match progress.best {
         Some(b) => Some(read_sig(&update_dir(dir, b).join("drive_dofs.csv"))?.into_data()),
@@ -1269,8 +1462,28 @@ pub fn margins(drive: &Signals, limits: &crate::limits::DriveLimits) -> Vec<Marg
 
 /// The state of an offline session (completing an interrupted step first).
 pub fn status(dir: &Path) -> Result<StatusReport, IterError> {
-    let recovered = recover(dir)?;
-    let Loaded { cfg, state, .. } = load(dir)?;
+    if !dir.join(STATE_FILE).is_file() {
+        load(dir)?; // names what is missing
+    }
+    // An interrupted step is completed only when no other command is writing the
+    // folder (status itself never waits for the lock).
+    let recovered = match SessionLock::acquire(dir) {
+        Ok(_lock) => recover(dir)?,
+        Err(IterError::Locked { holder, .. }) => Some(format!(
+            "a step is being written by {holder}; shown as before it"
+        )),
+        Err(e) => return Err(e),
+    };
+    let Loaded {
+        cfg, state, change, ..
+    } = load(dir)?;
+    let recovered = match change {
+        Some(c) => Some(format!(
+            "config.toml was changed since the session recorded it ({c}); `session next` refuses it until restored or accepted{}",
+            recovered.map(|r| format!("; {r}")).unwrap_or_default()
+        )),
+        None => recovered,
+    };
     let summary: Option<Summary> = match dir.join("summary.json") {
         p if p.is_file() => Some(read_json(&p)?),
         _ => None,
