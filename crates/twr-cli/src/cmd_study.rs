@@ -30,6 +30,8 @@ pub enum StudyCommand {
     Calibration(CalibrationArgs),
     /// The TWR error floor against supply pressure, oil cleanliness and temperature.
     Hydraulics(HydraulicsArgs),
+    /// The paper's table 1 (SDOF and MDOF TWR) on the virtual 6-DOF CUBE.
+    Cube(CubeArgs),
     /// Merge case files (from `twr study NAME --case ID --json FILE`) into the study
     /// file, byte for byte what the whole study's `--json` writes.
     Merge(MergeArgs),
@@ -41,6 +43,7 @@ pub fn run(c: StudyCommand) -> Result<()> {
         StudyCommand::Paper(a) => paper(&a),
         StudyCommand::Calibration(a) => calibration(&a),
         StudyCommand::Hydraulics(a) => hydraulics(&a),
+        StudyCommand::Cube(a) => cube(&a),
         StudyCommand::Merge(a) => merge(&a),
     }
 }
@@ -405,6 +408,53 @@ fn print_hydraulics(s: &HydraulicsSettings, r: &HydraulicsOutput) {
         "TWR ({} strategy) on preset B with noise: the error floor follows the run-to-run non-repeatability, which no iteration removes",
         s.strategy
     );
+}
+
+/// Arguments of `twr study cube`: the paper's table 1 rows (SDOF: Z, 450 kg, 0.6 g
+/// rms; MDOF: quarter car, X, Y, Z, 3 g peak; 5-150 Hz) with the strategies
+/// translations, modal and staged.
+#[derive(Debug, Args)]
+pub struct CubeArgs {
+    #[command(flatten)]
+    pub shard: ShardArgs,
+    /// Seed of the SI noise, the targets and the rig's noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Duration of each target, s.
+    #[arg(long, value_name = "S", default_value_t = 30.0)]
+    pub target_s: f64,
+    /// Switch the rig's sensor and hydraulic noise on.
+    #[arg(long)]
+    pub noise: bool,
+    /// Write an HTML table of the results to this file.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["list", "case"])]
+    pub report: Option<PathBuf>,
+}
+
+/// `twr study cube`.
+fn cube(args: &CubeArgs) -> Result<()> {
+    use twr_study::cube::{CubeSettings, CubeStudy};
+    let settings = CubeSettings {
+        seed: args.seed,
+        target_s: args.target_s,
+        noise: args.noise,
+        ..CubeSettings::default()
+    };
+    if let Some(p) = &args.report {
+        check_output(p, args.shard.force)?;
+    }
+    drive(
+        CubeStudy::new(settings)?,
+        &args.shard,
+        |_, w| print!("{}", twr_study::cube::table(&w.output)),
+        |w| {
+            if let Some(path) = &args.report {
+                write_text(path, &twr_study::cube::report_html(&w.output))?;
+                println!("report written to {}", path.display());
+            }
+            Ok(())
+        },
+    )
 }
 
 /// Arguments of `twr study merge`.

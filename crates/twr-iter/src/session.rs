@@ -237,6 +237,9 @@ pub fn run_session_observed(
         .map_err(|e| io_err(&dir.join("config.toml"), e))?;
     write_sig(&dir.join("target.csv"), &prepared.target)?;
     let engine = prepared.engine;
+    // The control space, as offline sessions write it: the report maps the rig's
+    // channels to the DOFs with it (any rig, not only the pair).
+    write_json(&dir.join("space.json"), engine.space())?;
     let mut w = Writer {
         dir,
         engine: &engine,

@@ -19,6 +19,7 @@
 //! - [`registry`]: the studies by name (what `twr study merge` dispatches on).
 
 pub mod calibration;
+pub mod cube;
 pub mod framework;
 pub mod hydraulics;
 mod json;

@@ -4,16 +4,18 @@
 use std::path::{Path, PathBuf};
 
 use crate::calibration::CalibrationStudy;
+use crate::cube::CubeStudy;
 use crate::framework::{merge_as, read_case_file, RawCaseFile, Study};
 use crate::hydraulics::HydraulicsStudy;
 use crate::paper::PaperStudy;
 use crate::StudyError;
 
 /// The names of the studies.
-pub const STUDIES: [&str; 3] = [
+pub const STUDIES: [&str; 4] = [
     PaperStudy::NAME,
     CalibrationStudy::NAME,
     HydraulicsStudy::NAME,
+    CubeStudy::NAME,
 ];
 
 /// A merge's result.
@@ -89,6 +91,7 @@ pub fn merge_files(inputs: &[PathBuf]) -> Result<MergeOutcome, StudyError> {
         PaperStudy::NAME => merge_as::<PaperStudy>(files)?.json,
         CalibrationStudy::NAME => merge_as::<CalibrationStudy>(files)?.json,
         HydraulicsStudy::NAME => merge_as::<HydraulicsStudy>(files)?.json,
+        CubeStudy::NAME => merge_as::<CubeStudy>(files)?.json,
         other => {
             return Err(StudyError::Refused(format!(
                 "{}: unknown study '{other}' (known: {})",

@@ -1,0 +1,195 @@
+//! The virtual 6-DOF CUBE through the `twr` binary: the demo converges and writes its
+//! session and report, and an offline session (drive and response files, CSV and RPC
+//! III) gives what `twr run` gives.
+
+use std::path::Path;
+use std::process::{Command, Output};
+use twr_core::Signals;
+
+fn twr(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_twr"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("twr runs")
+}
+
+fn ok(args: &[&str], dir: &Path) -> String {
+    let o = twr(args, dir);
+    assert!(
+        o.status.success(),
+        "twr {} failed: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+const DOFS: [&str; 6] = ["X", "Y", "Z", "Roll", "Pitch", "Yaw"];
+
+#[test]
+fn the_cube6_demo_converges_and_writes_its_session_and_report() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let out = ok(&["demo", "--rig", "cube6", "--out", "demo"], w);
+    let s = json(&w.join("demo/summary.json"));
+    assert_eq!(s["status"], "stopped", "{out}");
+    assert_eq!(s["stop"]["reason"], "complete", "{}", s["stop"]);
+    assert!(s["diverged_at"].is_null(), "diverged at {}", s["diverged_at"]);
+    let h = s["history"].as_array().unwrap();
+    let best = s["best"].as_u64().unwrap() as usize;
+    let e = &h[best - 1]["errors"];
+    let z = e["Z"].as_f64().unwrap();
+    let z1 = h[0]["errors"]["Z"].as_f64().unwrap();
+    assert!(
+        z < 0.003,
+        "Z error {:.3} % at the best update {best}",
+        100.0 * z
+    );
+    assert!(z < 0.1 * z1, "Z error {z1} -> {z}");
+    // The zero-target DOFs stay small relative to the Z target.
+    for d in DOFS.iter().filter(|d| **d != "Z") {
+        let v = e[*d].as_f64().unwrap();
+        assert!(v < 0.01, "{d}: {:.3} % of the Z target", 100.0 * v);
+    }
+    // Session files in the DOFs of the space, and the report.
+    let space = json(&w.join("demo/space.json"));
+    assert_eq!(space["dofs"].as_array().unwrap().len(), 6);
+    let target = twr_formats::read_signals(&w.join("demo/target.csv"), None).unwrap();
+    assert_eq!(target.names(), &DOFS.map(String::from));
+    let html = std::fs::read_to_string(w.join("demo/report.html")).unwrap();
+    assert!(html.contains("<svg") && html.contains("Pitch"), "{} bytes", html.len());
+}
+
+/// A 12 s target on Z: 5 Hz and 23 Hz sines, 1 mm and 0.3 mm, with 1 s fades.
+fn write_target(path: &Path) {
+    let fs = 1024.0;
+    let n = 12 * 1024;
+    let fade = 1024;
+    let pi = std::f64::consts::PI;
+    let z: Vec<f64> = (0..n)
+        .map(|i| {
+            let w = if i < fade {
+                0.5 - 0.5 * (pi * i as f64 / fade as f64).cos()
+            } else if i >= n - fade {
+                0.5 - 0.5 * (pi * (n - 1 - i) as f64 / fade as f64).cos()
+            } else {
+                1.0
+            };
+            let t = i as f64 / fs;
+            w * (1e-3 * (2.0 * pi * 5.0 * t).sin() + 0.3e-3 * (2.0 * pi * 23.0 * t + 0.4).sin())
+        })
+        .collect();
+    let t = Signals::new(fs, vec!["Z".into()], vec!["m".into()], vec![z]).unwrap();
+    twr_formats::write_signals(path, &t).unwrap();
+}
+
+const CONFIG: &str = r#"
+strategy = "staged"
+seed = 4
+[rig]
+preset = "cube6"
+[target]
+file = "target.csv"
+[si]
+averages = 8
+[iteration.two_stage]
+z_updates = 3
+p_updates = 2
+"#;
+
+fn awaiting(dir: &Path) -> Option<String> {
+    let v = json(&dir.join("offline.json"));
+    v["awaiting"]["file"].as_str().map(str::to_string)
+}
+
+/// Runs `twr session init` with `config` in `w`, then plays every drive it asks for on
+/// the virtual cube6 (`twr simulate`) into responses with extension `ext`, until it
+/// stops; returns the number of responses given.
+fn offline(w: &Path, config: &str, dir: &str, ext: &str) -> usize {
+    ok(&["session", "init", config, dir], w);
+    let d = w.join(dir);
+    let mut k = 0;
+    while let Some(file) = awaiting(&d) {
+        let resp = format!("{dir}_resp_{k}.{ext}");
+        let drive = format!("{dir}/{file}");
+        ok(
+            &[
+                "simulate", "--rig", "cube6", "--drive", &drive, "--out", &resp,
+            ],
+            w,
+        );
+        ok(&["session", "next", dir, "--response", &resp], w);
+        k += 1;
+        assert!(k < 20, "the session does not stop");
+    }
+    k
+}
+
+#[test]
+fn an_offline_cube6_session_gives_what_twr_run_gives() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    write_target(&w.join("target.csv"));
+    std::fs::write(w.join("twr.toml"), CONFIG).unwrap();
+    ok(&["run", "twr.toml", "--out", "run"], w);
+    let run = json(&w.join("run/summary.json"));
+    let n = run["history"].as_array().unwrap().len();
+    assert_eq!(n, 5, "{}", run["stop"]);
+
+    // CSV files carry the full f64: bit for bit.
+    std::fs::write(
+        w.join("csv.toml"),
+        format!("{CONFIG}[files]\ndrive_format = \"csv\"\n"),
+    )
+    .unwrap();
+    assert_eq!(offline(w, "csv.toml", "csv", "csv"), 1 + n);
+    let csv = json(&w.join("csv/summary.json"));
+    assert_eq!(run["history"], csv["history"]);
+    assert_eq!(run["best"], csv["best"]);
+    assert_eq!(run["stop"], csv["stop"]);
+    for u in 1..=n {
+        for f in ["drive.csv", "drive_dofs.csv", "state.json"] {
+            let f = format!("update_{u:03}/{f}");
+            assert!(
+                std::fs::read(w.join("run").join(&f)).unwrap()
+                    == std::fs::read(w.join("csv").join(&f)).unwrap(),
+                "{f} differs"
+            );
+        }
+    }
+
+    // RPC III drive (.drv) and response (.rsp) files in mm: the rig plays the 16-bit
+    // drive, so the errors agree to the quantisation, not bit for bit.
+    std::fs::write(
+        w.join("rpc.toml"),
+        format!("{CONFIG}[files]\ndrive_format = \"drv\"\ndrive_units = \"mm\"\n"),
+    )
+    .unwrap();
+    assert_eq!(offline(w, "rpc.toml", "rpc", "rsp"), 1 + n);
+    let rpc = json(&w.join("rpc/summary.json"));
+    assert_eq!(run["best"], rpc["best"]);
+    assert_eq!(run["stop"], rpc["stop"]);
+    for u in 0..n {
+        let (a, b) = (&run["history"][u], &rpc["history"][u]);
+        assert_eq!(a["updated"], b["updated"], "update {}", u + 1);
+        for d in DOFS {
+            let (x, y) = (
+                a["errors"][d].as_f64().unwrap(),
+                b["errors"][d].as_f64().unwrap(),
+            );
+            assert!(
+                (x - y).abs() <= 1e-3 * x.abs().max(1e-3),
+                "update {} {d}: run {x}, RPC III session {y}",
+                u + 1
+            );
+        }
+    }
+    let z = rpc["history"][n - 1]["errors"]["Z"].as_f64().unwrap();
+    let z1 = rpc["history"][0]["errors"]["Z"].as_f64().unwrap();
+    assert!(z < z1, "Z {z1} -> {z}");
+}
