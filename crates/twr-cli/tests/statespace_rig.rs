@@ -144,6 +144,11 @@ file = "ss.toml"
 kind = "identity"
 [target]
 file = "target.csv"
+# The drives d1..d4 have no response of their name to take a level from, and the
+# default (the largest response target rms) would be ~3x the known drive's 1 mm rms on
+# this resonant rig, beyond the 12.7 mm stroke at its peaks: the SI level is given.
+[si]
+level = 1.0e-3
 [iteration]
 updates = 8
 "#;

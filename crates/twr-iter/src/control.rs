@@ -255,20 +255,6 @@ impl ControlSpace {
                 return bad(format!("{what}: '{d}' is named twice"));
             }
         }
-        if self.units.len() != nd {
-            return bad(format!(
-                "space.units: {} units for {} DOFs",
-                self.units.len(),
-                nd
-            ));
-        }
-        if self.drive_units.len() != self.drives.len() {
-            return bad(format!(
-                "space.drive_units: {} units for {} drive channels",
-                self.drive_units.len(),
-                self.drives.len()
-            ));
-        }
         let (no, ndr, ndd) = (
             self.observed.len(),
             self.drives.len(),
@@ -284,6 +270,21 @@ impl ControlSpace {
             return bad(format!(
                 "space.drive_map must be {ndr} x {ndd} (drive channels x drive DOFs), it is {}",
                 shape(&self.drive_map)
+            ));
+        }
+        // Units after the shapes: units derived from a misshapen t follow its shape.
+        if self.units.len() != nd {
+            return bad(format!(
+                "space.units: {} units for {} DOFs",
+                self.units.len(),
+                nd
+            ));
+        }
+        if self.drive_units.len() != self.drives.len() {
+            return bad(format!(
+                "space.drive_units: {} units for {} drive channels",
+                self.drive_units.len(),
+                self.drives.len()
             ));
         }
         if let Some(v) = self

@@ -238,8 +238,10 @@ impl CubeStudy {
             .as_ref()
             .ok_or("no update was played")?;
         let space = &prepared.resolved.space;
-        let y = space.to_dofs(resp).map_err(|e| e.to_string())?;
-        let t = &prepared.target;
+        // Errors over the target as given: the response without the lead-in and -out.
+        let (a, b) = prepared.engine.span();
+        let y = space.to_dofs(resp).map_err(|e| e.to_string())?.slice(a, b);
+        let t = prepared.engine.target_unpadded();
         let fs = t.fs();
         let welch = WelchConfig::with_block(2048);
         let spectra = |x: &[f64]| psd(x, fs, &welch).map_err(|e| e.to_string());
