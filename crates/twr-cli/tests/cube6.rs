@@ -89,17 +89,16 @@ fn write_target(path: &Path) {
 }
 
 const CONFIG: &str = r#"
-strategy = "staged"
+strategy = "modal"
 seed = 4
 [rig]
 preset = "cube6"
 [target]
 file = "target.csv"
 [si]
-averages = 8
-[iteration.two_stage]
-z_updates = 3
-p_updates = 2
+averages = 20
+[iteration]
+updates = 5
 "#;
 
 fn awaiting(dir: &Path) -> Option<String> {
@@ -177,13 +176,15 @@ fn an_offline_cube6_session_gives_what_twr_run_gives() {
     for u in 0..n {
         let (a, b) = (&run["history"][u], &rpc["history"][u]);
         assert_eq!(a["updated"], b["updated"], "update {}", u + 1);
+        assert_eq!(a["updated"].as_array().unwrap().len(), 6);
         for d in DOFS {
             let (x, y) = (
                 a["errors"][d].as_f64().unwrap(),
                 b["errors"][d].as_f64().unwrap(),
             );
             assert!(
-                (x - y).abs() <= 1e-3 * x.abs().max(1e-3),
+                // 16-bit counts of drive and response: about 2e-5 of the target rms.
+                (x - y).abs() <= 1e-2 * x.abs() + 5e-5,
                 "update {} {d}: run {x}, RPC III session {y}",
                 u + 1
             );
