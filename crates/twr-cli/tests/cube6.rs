@@ -39,7 +39,11 @@ fn the_cube6_demo_converges_and_writes_its_session_and_report() {
     let s = json(&w.join("demo/summary.json"));
     assert_eq!(s["status"], "stopped", "{out}");
     assert_eq!(s["stop"]["reason"], "complete", "{}", s["stop"]);
-    assert!(s["diverged_at"].is_null(), "diverged at {}", s["diverged_at"]);
+    assert!(
+        s["diverged_at"].is_null(),
+        "diverged at {}",
+        s["diverged_at"]
+    );
     let h = s["history"].as_array().unwrap();
     let best = s["best"].as_u64().unwrap() as usize;
     let e = &h[best - 1]["errors"];
@@ -62,7 +66,11 @@ fn the_cube6_demo_converges_and_writes_its_session_and_report() {
     let target = twr_formats::read_signals(&w.join("demo/target.csv"), None).unwrap();
     assert_eq!(target.names(), &DOFS.map(String::from));
     let html = std::fs::read_to_string(w.join("demo/report.html")).unwrap();
-    assert!(html.contains("<svg") && html.contains("Pitch"), "{} bytes", html.len());
+    assert!(
+        html.contains("<svg") && html.contains("Pitch"),
+        "{} bytes",
+        html.len()
+    );
 }
 
 /// A 12 s target on Z: 5 Hz and 23 Hz sines, 1 mm and 0.3 mm, with 1 s fades.

@@ -105,7 +105,12 @@ fn known_drive() -> Signals {
     let mut data = Vec::new();
     for _ in 0..4 {
         let comps: Vec<(f64, f64)> = (0..40)
-            .map(|i| (2.0 + 58.0 * i as f64 / 39.0, 2.0 * std::f64::consts::PI * next()))
+            .map(|i| {
+                (
+                    2.0 + 58.0 * i as f64 / 39.0,
+                    2.0 * std::f64::consts::PI * next(),
+                )
+            })
             .collect();
         let amp = 1e-3 * (2.0f64 / 40.0).sqrt();
         let x: Vec<f64> = (0..n)
@@ -267,7 +272,11 @@ fn wrong_configurations_are_refused_with_the_key_and_the_shape() {
     check(
         "singular",
         matrix_config(
-            &T_OK.replacen("[0, 0, 0, 1.0, 0, 0, 0, 0]", "[0, 0, 1.0, 0, 0, 0, 0, 0]", 1),
+            &T_OK.replacen(
+                "[0, 0, 0, 1.0, 0, 0, 0, 0]",
+                "[0, 0, 1.0, 0, 0, 0, 0, 0]",
+                1,
+            ),
             DOFS_OK,
             "",
         ),
@@ -276,7 +285,10 @@ fn wrong_configurations_are_refused_with_the_key_and_the_shape() {
     // A target channel the target file does not have.
     check(
         "missing",
-        CONFIG.replace("file = \"target.csv\"", "file = \"target.csv\"\nchannels = { y3 = \"acc3\" }"),
+        CONFIG.replace(
+            "file = \"target.csv\"",
+            "file = \"target.csv\"\nchannels = { y3 = \"acc3\" }",
+        ),
         &["target.channels.y3", "acc3"],
     );
 }

@@ -11,7 +11,8 @@
 //! displacement PSD proportional to f^-4). The errors are evaluated on the
 //! accelerations (second differences of target and response at the sample rate):
 //! relative rms error, max |ASD error| in 5-150 Hz and the relative rms error in 55-85
-//! Hz (the paper's figure 2 band). A zero-target DOF's errors are relative to the
+//! Hz (the paper's figure 2 band), of the table's true motion (the LVDTs' noise,
+//! differentiated twice, would stand in for accelerometers badly). A zero-target DOF's errors are relative to the
 //! largest translation target (rotations in rad/s^2 against m/s^2, as the 2-DOF study
 //! puts P against Z); its ASD error is not defined (NaN, `null` in JSON).
 //!
@@ -185,7 +186,10 @@ impl CubeStudy {
             .map_err(|e| e.to_string())
         };
         match name {
-            "sdof" => sig(&["Z"], vec![displacement(len, fs, s.sdof_rms_m_s2, s.seed, 0)]),
+            "sdof" => sig(
+                &["Z"],
+                vec![displacement(len, fs, s.sdof_rms_m_s2, s.seed, 0)],
+            ),
             _ => {
                 // Z scaled to its peak acceleration; X, Y at 1/3 and 1/4 of its rms.
                 let mut z = displacement(len, fs, 1.0, s.seed, 1);
@@ -204,7 +208,11 @@ impl CubeStudy {
     /// Runs row `name` with `strategy`.
     fn twr(&self, name: &str, strategy: &str) -> Result<CubeCase, String> {
         let s = &self.settings;
-        let condition = if name == "sdof" { "cube6-450" } else { "cube6-qc" };
+        let condition = if name == "sdof" {
+            "cube6-450"
+        } else {
+            "cube6-qc"
+        };
         let model = RigModel::load(
             condition,
             &Overrides {
@@ -233,14 +241,25 @@ impl CubeStudy {
         let out = twr_iter::run::run(&prepared.engine, &mut player, &mut twr_iter::run::Quiet)
             .map_err(|e| e.to_string())?;
         let p = &out.state.progress;
-        let resp = out
-            .last_response
-            .as_ref()
-            .ok_or("no update was played")?;
+        let resp = out.last_response.as_ref().ok_or("no update was played")?;
         let space = &prepared.resolved.space;
         // Errors over the target as given: the response without the lead-in and -out.
         let (a, b) = prepared.engine.span();
-        let y = space.to_dofs(resp).map_err(|e| e.to_string())?.slice(a, b);
+        // The table's true motion (the rig's `true` view): differentiated LVDT noise
+        // would swamp the accelerations, which the lab measures with accelerometers.
+        let observed = match prepared.resolved.monitors.iter().find(|(n, _)| n == "true") {
+            Some((_, ch)) => {
+                let names: Vec<&str> = ch.iter().map(String::as_str).collect();
+                resp.select(&names)
+                    .and_then(|r| r.renamed(space.observed.clone()))
+                    .map_err(|e| e.to_string())?
+            }
+            None => resp.clone(),
+        };
+        let y = space
+            .to_dofs(&observed)
+            .map_err(|e| e.to_string())?
+            .slice(a, b);
         let t = prepared.engine.target_unpadded();
         let fs = t.fs();
         let welch = WelchConfig::with_block(2048);
@@ -381,7 +400,15 @@ fn db(x: f64) -> String {
 pub fn table(out: &CubeOutput) -> String {
     let mut t = format!(
         "{:<5} {:<13} {:<10} {:>4} {:>5} {:<6} {:>9} {:>9} {:>12}\n",
-        "row", "strategy", "condition", "div", "iter", "DOF", "rms err %", "max ASD dB", "55-85 Hz %"
+        "row",
+        "strategy",
+        "condition",
+        "div",
+        "iter",
+        "DOF",
+        "rms err %",
+        "max ASD dB",
+        "55-85 Hz %"
     );
     for c in &out.cases {
         for d in DOFS {
@@ -461,6 +488,37 @@ mod tests {
         assert!((peak / (3.0 * G) - 1.0).abs() < 1e-12, "{peak}");
         assert_eq!(st.case_ids().len(), 6);
         assert_eq!(st.case_ids()[0].as_str(), "sdof/translations");
+    }
+
+    #[test]
+    fn noise_free_cases_converge_and_shard_like_the_whole() {
+        let st = CubeStudy::new(CubeSettings {
+            target_s: 10.0,
+            updates: 4,
+            ..CubeSettings::default()
+        })
+        .unwrap();
+        let id = CaseId::from_parts(&["sdof", "modal"]).unwrap();
+        let c = st.run_case(&id).unwrap();
+        assert!(!c.diverged && c.iterations == 4, "{c:?}");
+        let z = &c.dofs["Z"];
+        assert!(z.rms_error < 0.01, "Z {:?}", z);
+        assert!(z.max_asd_db < 0.5, "Z {:?}", z);
+        assert!(z.max_asd_db.is_finite() && c.dofs["Pitch"].max_asd_db.is_nan());
+        for d in ["X", "Y", "Roll", "Pitch", "Yaw"] {
+            assert!(c.dofs[d].rms_error < 0.01, "{d} {:?}", c.dofs[d]);
+        }
+        // A case run alone is the case of a whole run, to the bit.
+        let tmp = tempfile::tempdir().unwrap();
+        let f = tmp.path().join("case.json");
+        crate::run_case_file(&st, id.as_str(), &f, false).unwrap();
+        let text = std::fs::read_to_string(&f).unwrap();
+        let again: crate::CaseFile<CubeSettings, CubeCase> = serde_json::from_str(&text).unwrap();
+        // (NaN fields: compare the JSON, as the merge does.)
+        assert_eq!(
+            serde_json::to_string(&again.result).unwrap(),
+            serde_json::to_string(&c).unwrap()
+        );
     }
 
     #[test]
