@@ -8,6 +8,7 @@
 //! ```text
 //! config.toml          the configuration as used (all defaults written out)
 //! target.csv           the target (Z, P) as used
+//! space.json           the control space (DOFs, t, drive map; as offline sessions)
 //! si/drive.csv         SI drive (rig drive channels); si/response.csv; si/report.json
 //! frf.json             the FRF of the controlled DOFs (ident::FrfFile)
 //! update_NNN/          drive.csv (rig drive), drive_dofs.csv (DOF drives), state.json
