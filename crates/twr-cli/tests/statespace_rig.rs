@@ -204,6 +204,7 @@ fn a_4_drive_8_response_statespace_rig_converges_nonmodal_in_8_updates() {
             100.0 * e1
         );
         assert!(e < e1, "{name}: {e1} -> {e}");
+        println!("{name}: {:.4} % -> {:.4} %", 100.0 * e1, 100.0 * e);
     }
     // The inverse is 4 x 8 (least squares): the FRF has every response as an output.
     let frf: serde_json::Value =
