@@ -202,3 +202,50 @@ fn an_offline_cube6_session_gives_what_twr_run_gives() {
     let z1 = rpc["history"][0]["errors"]["Z"].as_f64().unwrap();
     assert!(z < z1, "Z {z1} -> {z}");
 }
+
+#[test]
+fn twr_study_cube_lists_its_cases_and_runs_one_into_a_case_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let list = ok(&["study", "cube", "--list"], w);
+    let ids: Vec<&str> = list.lines().collect();
+    assert_eq!(
+        ids,
+        [
+            "sdof/translations",
+            "sdof/modal",
+            "sdof/staged",
+            "mdof/translations",
+            "mdof/modal",
+            "mdof/staged"
+        ]
+    );
+    ok(
+        &[
+            "study",
+            "cube",
+            "--target-s",
+            "10",
+            "--case",
+            "mdof/modal",
+            "--json",
+            "c.json",
+        ],
+        w,
+    );
+    let c = json(&w.join("c.json"));
+    assert_eq!(c["study"], "cube");
+    let r = &c["result"];
+    assert_eq!(r["name"], "mdof");
+    assert_eq!(r["strategy"], "modal");
+    assert_eq!(r["condition"], "cube6-qc");
+    assert_eq!(r["diverged"], false);
+    assert_eq!(r["iterations"], 8);
+    for d in DOFS {
+        let e = r["dofs"][d]["rms_error"].as_f64().unwrap();
+        assert!(e < 0.01, "{d}: {:.3} %", 100.0 * e);
+    }
+    let asd = r["dofs"]["Z"]["max_asd_db"].as_f64().unwrap();
+    assert!(asd < 0.5, "Z max ASD error {asd} dB");
+    assert!(r["dofs"]["Roll"]["max_asd_db"].is_null());
+}
