@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::calibration::CalibrationStudy;
+use crate::cube::CubeStudy;
 use crate::framework::{merge_as, read_case_file, RawCaseFile, Study};
 use crate::hydraulics::HydraulicsStudy;
 use crate::paper::PaperStudy;
@@ -16,6 +17,7 @@ pub const STUDIES: [&str; 4] = [
     RobustStudy::NAME,
     CalibrationStudy::NAME,
     HydraulicsStudy::NAME,
+    CubeStudy::NAME,
 ];
 
 /// A merge's result.
@@ -92,6 +94,7 @@ pub fn merge_files(inputs: &[PathBuf]) -> Result<MergeOutcome, StudyError> {
         RobustStudy::NAME => merge_as::<RobustStudy>(files)?.json,
         CalibrationStudy::NAME => merge_as::<CalibrationStudy>(files)?.json,
         HydraulicsStudy::NAME => merge_as::<HydraulicsStudy>(files)?.json,
+        CubeStudy::NAME => merge_as::<CubeStudy>(files)?.json,
         other => {
             return Err(StudyError::Refused(format!(
                 "{}: unknown study '{other}' (known: {})",
