@@ -12,7 +12,7 @@ use crate::robust::RobustStudy;
 use crate::StudyError;
 
 /// The names of the studies.
-pub const STUDIES: [&str; 4] = [
+pub const STUDIES: [&str; 5] = [
     PaperStudy::NAME,
     RobustStudy::NAME,
     CalibrationStudy::NAME,
