@@ -116,27 +116,48 @@ pub(crate) fn pct(x: f64) -> String {
 
 /// Prints the per-update table of a session.
 pub fn print_history(s: &Summary) {
-    println!(
-        "{:>6}  {:>8}  {:>10}  {:>10}  {:>12}  {:>12}",
-        "update", "updated", "Z err %", "P err %", "Z true err %", "P true err %"
-    );
+    // Columns: every DOF's error as TWR observes it (the engine's own), then the same
+    // DOFs in the `true` monitor where the rig has one (an external reference).
+    const ORDER: [&str; 7] = ["X", "Y", "Z", "P", "Roll", "Pitch", "Yaw"];
+    let rank = |d: &str| ORDER.iter().position(|o| *o == d).unwrap_or(ORDER.len());
+    let mut dofs: Vec<String> = s
+        .history
+        .first()
+        .map(|r| r.errors.keys().cloned().collect())
+        .unwrap_or_default();
+    dofs.sort_by_key(|d| (rank(d), d.clone()));
+    // The true-position columns fit for a few DOFs; the report has them all.
+    let has_true = dofs.len() <= 3 && s.history.iter().any(|r| r.monitors.contains_key("true"));
+    let mut head = format!("{:>6}  {:>12}", "update", "updated");
+    for d in &dofs {
+        head.push_str(&format!("  {:>10}", format!("{d} err %")));
+    }
+    if has_true {
+        for d in &dofs {
+            head.push_str(&format!("  {:>12}", format!("{d} true err %")));
+        }
+    }
+    println!("{head}");
     for r in &s.history {
-        let m = |space: &str, d: &str| {
-            r.monitors
-                .get(space)
-                .and_then(|m| m.get(d))
-                .copied()
-                .unwrap_or(f64::NAN)
-        };
-        println!(
-            "{:>6}  {:>8}  {:>10}  {:>10}  {:>12}  {:>12}",
-            r.number,
-            r.updated.join("+"),
-            pct(m("sensed", "Z")),
-            pct(m("sensed", "P")),
-            pct(m("true", "Z")),
-            pct(m("true", "P")),
-        );
+        let mut line = format!("{:>6}  {:>12}", r.number, r.updated.join("+"));
+        for d in &dofs {
+            line.push_str(&format!(
+                "  {:>10}",
+                pct(r.errors.get(d).copied().unwrap_or(f64::NAN))
+            ));
+        }
+        if has_true {
+            for d in &dofs {
+                let v = r
+                    .monitors
+                    .get("true")
+                    .and_then(|m| m.get(d))
+                    .copied()
+                    .unwrap_or(f64::NAN);
+                line.push_str(&format!("  {:>12}", pct(v)));
+            }
+        }
+        println!("{line}");
     }
     let stop = s
         .stop
