@@ -624,14 +624,7 @@ impl PyEngine {
 
 /// The channels of the configuration's virtual rig (`[rig]` preset or file).
 fn rig_description(cfg: &twr_iter::RunConfig, base: &Path) -> Out<twr_core::RigDescription> {
-    let what = match (&cfg.rig.preset, &cfg.rig.file) {
-        (Some(p), None) => p.clone(),
-        (None, Some(f)) => base.join(f).display().to_string(),
-        (None, None) => "F".to_string(),
-        (Some(_), Some(_)) => {
-            return Err(value_err("[rig]: give either `preset` or `file`, not both"))
-        }
-    };
+    let what = cfg.rig.source(base).map_err(value_err)?;
     let model =
         twr_rig::RigModel::load(&what, &twr_rig::Overrides::default()).map_err(value_err)?;
     Ok(model.describe())

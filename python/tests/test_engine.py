@@ -51,7 +51,7 @@ def test_engine_loop_equals_twr_run(tmp_path, twr_bin):
     for g, c in zip(got, cli):
         assert g["number"] == c["number"]
         assert g["errors"] == c["errors"]  # bit for bit: the same rig, the same noise
-    assert eng.stop == {"reason": "complete"} or eng.stop["reason"] in ("complete", "goal")
+    assert eng.stop == {"reason": "complete"}
 
     # twr.run with the rig as a callable gives the same history
     again = twr.run(cfg, twr.VirtualRig.preset("F", seed=3, noise=True))

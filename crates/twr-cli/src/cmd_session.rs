@@ -157,14 +157,12 @@ pub fn init(a: &InitArgs, quiet: bool) -> Result<()> {
     // Without a [space], the channels are those of the virtual rig the configuration
     // names ([rig] preset or file, e.g. cube6's x1..z2; else the 2-DOF table's a1, a2),
     // as `twr run` would use.
-    let named = |what: String| -> Result<_> {
-        Ok(twr_rig::RigModel::load(&what, &twr_rig::Overrides::default())?.describe())
-    };
-    let rig = match (&cfg.space, &cfg.rig.preset, &cfg.rig.file) {
-        (Some(_), _, _) => None,
-        (None, Some(p), None) => Some(named(p.clone())?),
-        (None, None, Some(f)) => Some(named(base.join(f).display().to_string())?),
-        _ => Some(twr_rig::table_description("the 2-DOF table")),
+    let rig = match &cfg.space {
+        Some(_) => None,
+        None => Some(
+            twr_rig::RigModel::load(&cfg.rig.source(&base)?, &twr_rig::Overrides::default())?
+                .describe(),
+        ),
     };
     let p = offline::init(&cfg, &files, &base, &a.dir, rig.as_ref())
         .with_context(|| format!("cannot start the session in {}", a.dir.display()))?;

@@ -69,7 +69,7 @@ pub fn virtual_player(model: &RigModel, seed: u64) -> Result<Box<dyn Player>> {
 }
 
 /// The preset a `[rig]` without `preset` and `file` stands for.
-pub const DEFAULT_PRESET: &str = "F";
+pub use twr_iter::config::DEFAULT_PRESET;
 
 /// The virtual rig of a run configuration's `[rig]` (paths relative to `base`): a
 /// preset of any kind or a rig file, with the `physics` and `noise` overrides.
@@ -90,19 +90,7 @@ pub fn rig_model(spec: &RigSpec, base: &Path) -> Result<RigModel> {
         noise: spec.noise,
         physics,
     };
-    let what = match (&spec.preset, &spec.file) {
-        (Some(_), Some(_)) => bail!("[rig]: give either `preset` or `file`, not both"),
-        (Some(p), None) => p.clone(),
-        (None, Some(file)) => {
-            let path = base.join(file);
-            if !path.is_file() {
-                bail!("[rig] file = \"{}\": no such file", path.display());
-            }
-            path.display().to_string()
-        }
-        (None, None) => DEFAULT_PRESET.to_string(),
-    };
-    Ok(RigModel::load(&what, &overrides)?)
+    Ok(RigModel::load(&spec.source(base)?, &overrides)?)
 }
 
 /// `x` (a fraction) in percent with 3 decimals, `-` when not finite.

@@ -71,6 +71,32 @@ pub struct RigSpec {
     pub physics: Option<String>,
 }
 
+/// The preset a `[rig]` without `preset` and `file` stands for.
+pub const DEFAULT_PRESET: &str = "F";
+
+impl RigSpec {
+    /// What a virtual-rig loader should load: the preset's name, or the rig file's path
+    /// (relative to `base`; it must exist), or [`DEFAULT_PRESET`] when neither is given.
+    pub fn source(&self, base: &Path) -> Result<String, IterError> {
+        match (&self.preset, &self.file) {
+            (Some(_), Some(_)) => Err(cfg_err("[rig]: give either `preset` or `file`, not both")),
+            (Some(p), None) => Ok(p.clone()),
+            (None, Some(file)) => {
+                let path = base.join(file);
+                if path.is_file() {
+                    Ok(path.display().to_string())
+                } else {
+                    Err(cfg_err(format!(
+                        "[rig] file = \"{}\": no such file",
+                        path.display()
+                    )))
+                }
+            }
+            (None, None) => Ok(DEFAULT_PRESET.to_string()),
+        }
+    }
+}
+
 /// Which target to reproduce.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -145,7 +145,8 @@ fn report_of_an_engine_session_agrees_with_its_json() {
         .tables()
         .find(|t| t.caption.starts_with("Trust per update"))
         .expect("a trust table");
-    assert_eq!(trust.rows.len() % with_trust, 0);
+    // one row per recording update and corrected DOF (Z and P)
+    assert_eq!(trust.rows.len(), 2 * with_trust);
     for row in &trust.rows {
         let coh: f64 = row[2].parse().unwrap();
         let gain: f64 = row[3].parse().unwrap();
