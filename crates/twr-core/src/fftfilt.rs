@@ -4,7 +4,6 @@
 //! limiting of error metrics, and brick-wall band-passes all go through here.
 
 use num_complex::Complex64;
-use realfft::RealFftPlanner;
 
 /// Replaces `x` (sampled at `fs` Hz) by the inverse FFT of `G(f) X(f)` over the whole
 /// record, `gain(f)` taking the frequency in Hz of each line `k fs / n`. The result is
@@ -14,9 +13,8 @@ pub fn apply_gain(x: &mut [f64], fs: f64, gain: impl Fn(f64) -> f64) {
     if n == 0 {
         return;
     }
-    let mut planner = RealFftPlanner::<f64>::new();
-    let fwd = planner.plan_fft_forward(n);
-    let inv = planner.plan_fft_inverse(n);
+    let fwd = crate::fftplan::forward(n);
+    let inv = crate::fftplan::inverse(n);
     let mut spectrum: Vec<Complex64> = fwd.make_output_vec();
     fwd.process(x, &mut spectrum)
         .expect("buffer sizes come from the plan");

@@ -6,6 +6,7 @@
 
 pub mod durability;
 pub mod fftfilt;
+pub mod fftplan;
 pub mod filter;
 pub mod frf;
 pub mod kinematics;

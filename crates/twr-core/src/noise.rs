@@ -16,7 +16,7 @@ use num_complex::Complex64;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
-use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
+use realfft::{ComplexToReal, RealToComplex};
 use std::sync::Arc;
 
 /// Spectral shape of a random signal inside its band.
@@ -102,10 +102,9 @@ impl NoiseGenerator {
     /// A generator of `len`-sample records at `fs` Hz with the spectrum of `spec`
     /// (its `rms` is the default level of [`NoiseGenerator::draw`]).
     pub fn new(len: usize, fs: f64, spec: &NoiseSpec) -> NoiseGenerator {
-        let mut planner = RealFftPlanner::<f64>::new();
         // a zero-length record draws nothing; plan a trivial length so the type holds
-        let fwd = planner.plan_fft_forward(len.max(1));
-        let inv = planner.plan_fft_inverse(len.max(1));
+        let fwd = crate::fftplan::forward(len.max(1));
+        let inv = crate::fftplan::inverse(len.max(1));
         let df = fs / len as f64;
         let scale = 1.0 / len as f64;
         let lines = if len == 0 { 0 } else { len / 2 + 1 };
@@ -283,6 +282,7 @@ mod tests {
     use super::*;
     use crate::fftfilt::apply_gain;
     use crate::signals::rms;
+    use realfft::RealFftPlanner;
 
     /// The unplanned computation `noise` did before [`NoiseGenerator`]: draws, then
     /// `fftfilt::apply_gain` with the line gain as a closure, rms scaling and taper.

@@ -31,7 +31,6 @@
 use nalgebra::DMatrixView;
 use num_complex::Complex64;
 use rayon::prelude::*;
-use realfft::RealFftPlanner;
 use thiserror::Error;
 
 use crate::window::Window;
@@ -729,7 +728,7 @@ impl Engine {
             nl,
             detrend: cfg.detrend,
             win: cfg.window.coefficients(block),
-            fft: RealFftPlanner::<f64>::new().plan_fft_forward(block),
+            fft: crate::fftplan::forward(block),
             re: vec![0.0; nl * layout.per_line],
             im: vec![0.0; nl * layout.per_line],
             layout,

@@ -12,7 +12,6 @@
 
 use nalgebra::DMatrix;
 use num_complex::Complex64;
-use realfft::RealFftPlanner;
 use std::f64::consts::PI;
 
 /// A MIMO FIR filter `y_o = sum_i k_oi * x_i` with taps at lags `-n/2 .. n/2 - 1`.
@@ -40,8 +39,7 @@ impl MimoKernel {
         );
         let n = 2 * (lines.len() - 1);
         let (n_out, n_in) = lines[0].shape();
-        let mut planner = RealFftPlanner::<f64>::new();
-        let inv = planner.plan_fft_inverse(n);
+        let inv = twr_core::fftplan::inverse(n);
         let half = n / 2;
         let taper_len = ((taper.clamp(0.0, 1.0)) * half as f64).round() as usize;
         let mut taps = Vec::with_capacity(n_out * n_in);
@@ -120,9 +118,8 @@ impl MimoKernel {
         let frame = 2 * n;
         let hop = n;
         let m = frame + n; // >= frame + n - 1: linear convolution
-        let mut planner = RealFftPlanner::<f64>::new();
-        let fwd = planner.plan_fft_forward(m);
-        let inv = planner.plan_fft_inverse(m);
+        let fwd = twr_core::fftplan::forward(m);
+        let inv = twr_core::fftplan::inverse(m);
         // Kernel spectra at size m.
         let kspec: Vec<Vec<Complex64>> = self
             .taps
@@ -201,6 +198,7 @@ fn tukey(p: usize, n: usize, alpha: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use realfft::RealFftPlanner;
 
     /// Direct time-domain linear convolution with the kernel's taps.
     fn direct(k: &MimoKernel, x: &[Vec<f64>]) -> Vec<Vec<f64>> {

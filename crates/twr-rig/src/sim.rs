@@ -146,10 +146,14 @@ pub struct VirtualRig {
     plant: Plant,
     /// Spectrum of the hydraulic flow noise (the band-pass's |H|^2 as breakpoints).
     hyd_spec: NoiseSpec,
-    /// Flow-noise generators by record length, most recently used last.
-    noise_gens: Vec<NoiseGenerator>,
+    /// Flow-noise generators by record length, one per valve (so the two draw at
+    /// once), most recently used last.
+    noise_gens: Vec<[NoiseGenerator; 2]>,
     /// The flow noise of the current play, valves 1 and 2 (kept to reuse the memory).
     flow_noise_bufs: [Vec<f64>; 2],
+    /// The LVDTs' standard normal draws of the current play, actuator 1 and 2
+    /// interleaved per controller sample (the order the loop once drew them in).
+    lvdt_noise_buf: Vec<f64>,
 }
 
 /// Why a simulation stopped early.
@@ -402,6 +406,7 @@ impl VirtualRig {
             hyd_spec,
             noise_gens: Vec::new(),
             flow_noise_bufs: [Vec::new(), Vec::new()],
+            lvdt_noise_buf: Vec::new(),
             params,
         })
     }
@@ -444,17 +449,23 @@ impl VirtualRig {
         t_play
     }
 
-    /// Draws the two valves' flow noise of play `stream` over `samples` controller
-    /// samples, m^3/s, into `flow_noise_bufs`: drawn at a fast FFT length and cut to the
-    /// record (stationary noise), from the generator this rig keeps for that length.
-    fn flow_noise(&mut self, samples: usize, stream: u64, t_play: f64) {
+    /// Draws the noise of play `stream` over `samples` controller samples: the two
+    /// valves' flow noise, m^3/s, into `flow_noise_bufs` (drawn at a fast FFT length
+    /// and cut to the record: stationary noise, from the generators this rig keeps for
+    /// that length), and the LVDTs' standard normal draws into `lvdt_noise_buf`.
+    ///
+    /// The three are independent streams, so they are drawn in parallel (`rayon::join`:
+    /// inside a busy pool, such as a study's, the same thread runs them in turn). Each
+    /// stream's values do not depend on the order, so the play is bit-identical on any
+    /// number of threads.
+    fn draw_noise(&mut self, samples: usize, stream: u64, t_play: f64) {
         let p = &self.params;
         // validated: the cleanliness code parses
         let factor = p.hydraulic_noise_factor(t_play).unwrap_or(1.0);
         let rms = p.hydraulic_noise_flow_rms_m3_per_s * factor;
         let fc = p.controller_rate_hz;
         let len = next_fast_len(samples);
-        let gen = match self.noise_gens.iter().position(|g| g.len() == len) {
+        let gens = match self.noise_gens.iter().position(|g| g[0].len() == len) {
             Some(i) => {
                 let g = self.noise_gens.remove(i);
                 self.noise_gens.push(g);
@@ -464,17 +475,25 @@ impl VirtualRig {
                 if self.noise_gens.len() == NOISE_CACHE {
                     self.noise_gens.remove(0);
                 }
-                self.noise_gens
-                    .push(NoiseGenerator::new(len, fc, &self.hyd_spec));
+                let g = NoiseGenerator::new(len, fc, &self.hyd_spec);
+                self.noise_gens.push([g.clone(), g]);
                 self.noise_gens.last_mut()
             }
         }
         .expect("a generator was just put in place");
+        let seed = self.seed;
         let s0 = STREAMS_PER_PLAY * stream;
-        for (j, q) in self.flow_noise_bufs.iter_mut().enumerate() {
-            gen.draw_into(self.seed, s0 + 1 + j as u64, rms, q);
+        let [g1, g2] = gens;
+        let [q1, q2] = &mut self.flow_noise_bufs;
+        let lvdt = &mut self.lvdt_noise_buf;
+        let flow = |g: &mut NoiseGenerator, j: u64, q: &mut Vec<f64>| {
+            g.draw_into(seed, s0 + 1 + j, rms, q);
             q.truncate(samples);
-        }
+        };
+        rayon::join(
+            || flow(g1, 0, q1),
+            || rayon::join(|| flow(g2, 1, q2), || lvdt_normals(seed, s0, samples, lvdt)),
+        );
     }
 
     /// Simulates `ticks + 1` controller samples (0..=ticks) from rest as play number
@@ -491,7 +510,7 @@ impl VirtualRig {
     ) -> Result<(), Trip> {
         let t_play = self.play_temperature(stream);
         if self.params.noise {
-            self.flow_noise(ticks + 1, stream, t_play);
+            self.draw_noise(ticks + 1, stream, t_play);
         }
         let varied;
         let plant = if t_play != self.params.oil_temperature_c {
@@ -506,7 +525,7 @@ impl VirtualRig {
             rig: self,
             plant,
             hyd: self.params.noise.then_some(&self.flow_noise_bufs),
-            stream,
+            lvdt: &self.lvdt_noise_buf,
             divergence_bound,
         };
         // The same code compiled with 4-wide AVX vectors where the CPU has them. AVX
@@ -601,12 +620,23 @@ impl VirtualRig {
     }
 }
 
+/// Standard normal draws for the two LVDTs over `samples` controller samples, into
+/// `out` (cleared first): stream `stream` of `seed`, two per sample.
+fn lvdt_normals(seed: u64, stream: u64, samples: usize, out: &mut Vec<f64>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(stream);
+    out.clear();
+    out.extend((0..2 * samples).map(|_| -> f64 { StandardNormal.sample(&mut rng) }));
+}
+
 /// One play's inputs, shared by the SSE2 and the AVX compilation of the loop.
 struct Run<'a> {
     rig: &'a VirtualRig,
     plant: &'a Plant,
     hyd: Option<&'a [Vec<f64>; 2]>,
-    stream: u64,
+    /// The LVDTs' standard normal draws (two per controller sample; read when the
+    /// noise is on).
+    lvdt: &'a [f64],
     divergence_bound: f64,
 }
 
@@ -662,8 +692,6 @@ impl Run<'_> {
         let law = FlowLaw::new(p);
 
         // noise
-        let mut rng = ChaCha8Rng::seed_from_u64(self.rig.seed);
-        rng.set_stream(STREAMS_PER_PLAY * self.stream);
         let lvdt_rms = p.lvdt_noise_rms_m;
         let empty: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
         let [hyd1, hyd2] = self.hyd.unwrap_or(&empty);
@@ -713,12 +741,8 @@ impl Run<'_> {
             }
             let (mut n1, mut n2, mut q1, mut q2) = (0.0, 0.0, 0.0, 0.0);
             if noise_on {
-                let w: [f64; 2] = [
-                    StandardNormal.sample(&mut rng),
-                    StandardNormal.sample(&mut rng),
-                ];
-                n1 = lvdt_rms * w[0];
-                n2 = lvdt_rms * w[1];
+                n1 = lvdt_rms * self.lvdt[2 * k];
+                n2 = lvdt_rms * self.lvdt[2 * k + 1];
                 q1 = hyd1[k];
                 q2 = hyd2[k];
             }
