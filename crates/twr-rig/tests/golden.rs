@@ -178,3 +178,24 @@ fn linear_plays_and_their_noise_are_bit_identical_to_main() {
         assert_eq!(c, g, "{name}: checksum 0x{c:016x}, main gives 0x{g:016x}");
     }
 }
+
+/// The three noise streams of a play are drawn in parallel: one worker thread or two,
+/// the bytes are those of the golden table.
+#[test]
+fn noisy_plays_are_bit_identical_on_one_or_two_threads() {
+    let d = road_like(1024.0, 4.0);
+    let on = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| play(noisy("F"), 7, 1, &d))
+    };
+    let want = GOLDEN
+        .iter()
+        .find(|(n, _)| *n == "F noise seed 7 play 1")
+        .unwrap()
+        .1;
+    assert_eq!(on(1), want);
+    assert_eq!(on(2), want);
+}
