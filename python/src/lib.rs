@@ -624,7 +624,7 @@ impl PyEngine {
 
 /// The channels of the configuration's virtual rig (`[rig]` preset or file).
 fn rig_description(cfg: &twr_iter::RunConfig, base: &Path) -> Out<twr_core::RigDescription> {
-    let what = cfg.rig.source(base).map_err(value_err)?;
+    let what = cfg.rig.source(base, twr_rig::DEFAULT_PRESET).map_err(value_err)?;
     let model =
         twr_rig::RigModel::load(&what, &twr_rig::Overrides::default()).map_err(value_err)?;
     Ok(model.describe())

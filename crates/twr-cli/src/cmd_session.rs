@@ -160,8 +160,11 @@ pub fn init(a: &InitArgs, quiet: bool) -> Result<()> {
     let rig = match &cfg.space {
         Some(_) => None,
         None => Some(
-            twr_rig::RigModel::load(&cfg.rig.source(&base)?, &twr_rig::Overrides::default())?
-                .describe(),
+            twr_rig::RigModel::load(
+                &cfg.rig.source(&base, twr_rig::DEFAULT_PRESET)?,
+                &twr_rig::Overrides::default(),
+            )?
+            .describe(),
         ),
     };
     let p = offline::init(&cfg, &files, &base, &a.dir, rig.as_ref())

@@ -69,7 +69,7 @@ pub fn virtual_player(model: &RigModel, seed: u64) -> Result<Box<dyn Player>> {
 }
 
 /// The preset a `[rig]` without `preset` and `file` stands for.
-pub use twr_iter::config::DEFAULT_PRESET;
+pub use twr_rig::DEFAULT_PRESET;
 
 /// The virtual rig of a run configuration's `[rig]` (paths relative to `base`): a
 /// preset of any kind or a rig file, with the `physics` and `noise` overrides.
@@ -90,7 +90,10 @@ pub fn rig_model(spec: &RigSpec, base: &Path) -> Result<RigModel> {
         noise: spec.noise,
         physics,
     };
-    Ok(RigModel::load(&spec.source(base)?, &overrides)?)
+    Ok(RigModel::load(
+        &spec.source(base, DEFAULT_PRESET)?,
+        &overrides,
+    )?)
 }
 
 /// `x` (a fraction) in percent with 3 decimals, `-` when not finite.

@@ -71,13 +71,11 @@ pub struct RigSpec {
     pub physics: Option<String>,
 }
 
-/// The preset a `[rig]` without `preset` and `file` stands for.
-pub const DEFAULT_PRESET: &str = "F";
-
 impl RigSpec {
     /// What a virtual-rig loader should load: the preset's name, or the rig file's path
-    /// (relative to `base`; it must exist), or [`DEFAULT_PRESET`] when neither is given.
-    pub fn source(&self, base: &Path) -> Result<String, IterError> {
+    /// (relative to `base`; it must exist), or `default_preset` when neither is given
+    /// (the iteration crate knows no rig: the caller names its default).
+    pub fn source(&self, base: &Path, default_preset: &str) -> Result<String, IterError> {
         match (&self.preset, &self.file) {
             (Some(_), Some(_)) => Err(cfg_err("[rig]: give either `preset` or `file`, not both")),
             (Some(p), None) => Ok(p.clone()),
@@ -92,7 +90,7 @@ impl RigSpec {
                     )))
                 }
             }
-            (None, None) => Ok(DEFAULT_PRESET.to_string()),
+            (None, None) => Ok(default_preset.to_string()),
         }
     }
 }

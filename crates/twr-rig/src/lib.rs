@@ -42,6 +42,10 @@ pub use sim::{
     VirtualRig, DRIVE_CHANNELS, NOBS, N_OBSERVED, OBSERVED_CHANNELS, OBSERVED_UNITS,
     STREAMS_PER_PLAY,
 };
+/// The virtual rig a configuration without `[rig] preset` or `file` plays on: the
+/// paper's condition F (the CLI's and the Python package's default).
+pub const DEFAULT_PRESET: &str = "F";
+
 pub use spec::{preset_names, Overrides, RigModel, RigReport, SimRig, SpecError};
 pub use statespace::{StateSpaceRig, StateSpaceSpec};
 pub use valve_test::{ValveTestRig, VALVE_DRIVE_CHANNELS, VALVE_OBSERVED_CHANNELS};
