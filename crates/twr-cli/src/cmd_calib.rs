@@ -243,12 +243,12 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<()> {
         ];
         let title = format!("twr calibrate {}", args.procedure.file_stem());
         crate::calib_figures::write(&html_path, &title, facts, figures)?;
-        println!("wrote {}", html_path.display());
+        crate::say!("wrote {}", html_path.display());
     }
     for l in &summary {
-        println!("{l}");
+        crate::say!("{l}");
     }
-    println!("wrote {} and {}", json_path.display(), rig_path.display());
+    crate::say!("wrote {} and {}", json_path.display(), rig_path.display());
     Ok(())
 }
 

@@ -87,7 +87,7 @@ pub fn rainflow_cmd(args: &RainflowArgs) -> Result<()> {
                 "channels": out,
             }),
         )?;
-        println!("wrote {}", p.display());
+        crate::say!("wrote {}", p.display());
     }
     Ok(())
 }
@@ -103,7 +103,7 @@ fn print_table(out: &[ChannelCycles]) {
     for d in &first.damage {
         head.push_str(&format!(" {:>12}", format!("D (m={})", d.slope)));
     }
-    println!("{head}");
+    crate::say!("{head}");
     for c in out {
         let full = c.cycles.iter().filter(|c| c.count == 1.0).count();
         let half = c.cycles.len() - full;
@@ -115,6 +115,6 @@ fn print_table(out: &[ChannelCycles]) {
         for d in &c.damage {
             line.push_str(&format!(" {:>12.4e}", d.damage));
         }
-        println!("{line}");
+        crate::say!("{line}");
     }
 }

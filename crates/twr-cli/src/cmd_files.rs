@@ -188,7 +188,7 @@ pub fn convert(args: &ConvertArgs) -> Result<()> {
                 }
                 Ok(())
             })?;
-            println!(
+            crate::say!(
                 "wrote {}: {} channels, {} samples at {} Hz (CSV)",
                 args.output.display(),
                 h.n_channels(),
@@ -206,7 +206,7 @@ pub fn convert(args: &ConvertArgs) -> Result<()> {
                     );
                 }
             }
-            println!(
+            crate::say!(
                 "wrote {}: {} channels, {} samples at {} Hz (RPC III {})",
                 args.output.display(),
                 header.channels.len(),

@@ -71,9 +71,15 @@ pub fn metrics(args: &MetricsArgs) -> Result<()> {
             args.target.display()
         )
     })?;
-    println!(
+    crate::say!(
         "{:<12} {:>12} {:>12} {:>10} {:>10} {:>10} {:>10}",
-        "channel", "target rms", "resp. rms", "rel rms %", "sig rms %", "peak %", "ASD dB"
+        "channel",
+        "target rms",
+        "resp. rms",
+        "rel rms %",
+        "sig rms %",
+        "peak %",
+        "ASD dB"
     );
     for c in &m {
         let norm = if c.normalised_by != c.channel {
@@ -81,7 +87,7 @@ pub fn metrics(args: &MetricsArgs) -> Result<()> {
         } else {
             String::new()
         };
-        println!(
+        crate::say!(
             "{:<12} {:>12.4e} {:>12.4e} {:>10.3} {:>10.3} {:>10.3} {:>10}{norm}",
             c.channel,
             c.target_rms,
@@ -116,7 +122,7 @@ pub fn metrics(args: &MetricsArgs) -> Result<()> {
             p,
             &serde_json::json!({ "channels": channels, "band_hz": opts.band }),
         )?;
-        println!("wrote {}", p.display());
+        crate::say!("wrote {}", p.display());
     }
     Ok(())
 }
@@ -155,16 +161,24 @@ fn damage_per_channel(
 }
 
 fn print_damage(d: &[ChannelDamage]) {
-    println!();
-    println!(
+    crate::say!();
+    crate::say!(
         "{:<12} {:>6} {:>14} {:>14} {:>10}",
-        "channel", "slope", "D target", "D response", "ratio"
+        "channel",
+        "slope",
+        "D target",
+        "D response",
+        "ratio"
     );
     for c in d {
         for s in &c.slopes {
-            println!(
+            crate::say!(
                 "{:<12} {:>6} {:>14.4e} {:>14.4e} {:>10.4}",
-                c.channel, s.slope, s.damage_target, s.damage_response, s.damage_ratio
+                c.channel,
+                s.slope,
+                s.damage_target,
+                s.damage_response,
+                s.damage_ratio
             );
         }
     }

@@ -97,10 +97,10 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     for w in &report.warnings {
         tracing::warn!("{w}");
     }
-    println!("{}", out.display());
+    crate::say!("{}", out.display());
     if let Some(dir) = &args.png {
         for p in write_pngs(&report, dir)? {
-            println!("{}", p.display());
+            crate::say!("{}", p.display());
         }
     }
     Ok(())

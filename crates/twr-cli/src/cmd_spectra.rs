@@ -166,7 +166,7 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
     };
     write_json(&args.out, &json)?;
     let worst = frf.condition.iter().cloned().fold(0.0, f64::max);
-    println!(
+    crate::say!(
         "FRF {} outputs x {} inputs, {} lines of {:.4} Hz, {} averages; worst input condition number {:.3e}",
         frf.n_out(),
         frf.n_in(),
@@ -175,7 +175,7 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
         frf.averages,
         worst
     );
-    println!("wrote {}", args.out.display());
+    crate::say!("wrote {}", args.out.display());
     Ok(())
 }
 
@@ -244,9 +244,12 @@ pub fn psd(args: &PsdArgs) -> Result<()> {
     let (freq, psds) = acc.finish().with_context(what)?;
     let stats = stats.finish();
     let df = h.fs / cfg.block as f64;
-    println!(
+    crate::say!(
         "{:<16} {:>14} {:>14} {:>12}",
-        "channel", "rms", "rms from PSD", "peak at Hz"
+        "channel",
+        "rms",
+        "rms from PSD",
+        "peak at Hz"
     );
     for (c, p) in psds.iter().enumerate() {
         let ms: f64 = p.iter().sum::<f64>() * df;
@@ -254,7 +257,7 @@ pub fn psd(args: &PsdArgs) -> Result<()> {
             .iter()
             .enumerate()
             .fold((0, 0.0), |m, (k, v)| if *v > m.1 { (k, *v) } else { m });
-        println!(
+        crate::say!(
             "{:<16} {:>14.6e} {:>14.6e} {:>12.3}",
             h.names[c],
             stats[c].rms,
@@ -298,7 +301,7 @@ pub fn psd(args: &PsdArgs) -> Result<()> {
                 values,
             },
         )?;
-        println!("wrote {}", out.display());
+        crate::say!("wrote {}", out.display());
     }
     Ok(())
 }

@@ -144,8 +144,8 @@ fn drive<S: Study>(
             .as_deref()
             .expect("clap requires --json with --case");
         match twr_study::run_case_file(&study, id, path, shard.force)? {
-            CaseOutcome::Ran => println!("case {id} written to {}", path.display()),
-            CaseOutcome::Skipped => println!(
+            CaseOutcome::Ran => crate::say!("case {id} written to {}", path.display()),
+            CaseOutcome::Skipped => crate::say!(
                 "case {id}: {} already holds its result for these settings; nothing to do",
                 path.display()
             ),
@@ -164,15 +164,17 @@ fn drive<S: Study>(
         pb.inc(1);
     })?;
     pb.finish_and_clear();
-    show(&study, &whole);
-    println!(
+    if !crate::common::quiet() {
+        show(&study, &whole);
+    }
+    crate::say!(
         "{n} cases in {:.1} s (study {})",
         t0.elapsed().as_secs_f64(),
         S::NAME
     );
     if let Some(p) = &shard.json {
         write_text(p, &whole.json)?;
-        println!("results written to {}", p.display());
+        crate::say!("results written to {}", p.display());
     }
     after(&whole)
 }
@@ -261,7 +263,7 @@ fn paper(args: &PaperArgs) -> Result<()> {
             let value: serde_json::Value = serde_json::from_str(&w.json)?;
             twr_report::write_study_report(&value, path)
                 .with_context(|| format!("writing the study report {}", path.display()))?;
-            println!("report written to {}", path.display());
+            crate::say!("report written to {}", path.display());
         }
         Ok(())
     })
@@ -277,7 +279,7 @@ fn print_paper(study: &PaperStudy, w: &Whole<PaperOutput>) {
         };
         print_paper_table(&w.output, s, t, title);
     }
-    println!(
+    crate::say!(
         "1 SI + {} updates (two-stage: 13, 8 Z + 5 P); errors as TWR observes (E: true positions, others: sensed); physics {}, rig noise {}",
         s.twr.updates,
         s.physics,
@@ -316,7 +318,7 @@ fn robust(args: &RobustArgs) -> Result<()> {
 /// case over the seeds (best update's Z and P errors, and how many seeds diverged).
 fn print_robust(study: &RobustStudy, w: &Whole<RobustOutput>) {
     let s = study.settings();
-    println!(
+    crate::say!(
         "{:<6} {:<8} {:<10} {:<8} {:>12} {:>12} {:>12} {:>12} {:>9}",
         "target",
         "cond",
@@ -346,7 +348,7 @@ fn print_robust(study: &RobustStudy, w: &Whole<RobustOutput>) {
                     let max = |f: &dyn Fn(&twr_study::robust::RobustResult) -> f64| {
                         rows.iter().map(|r| f(r)).fold(f64::NAN, f64::max)
                     };
-                    println!(
+                    crate::say!(
                         "{:<6} {:<8} {:<10} {:<8} {:>12} {:>12} {:>12} {:>12} {:>6}/{}",
                         t,
                         c,
@@ -363,7 +365,7 @@ fn print_robust(study: &RobustStudy, w: &Whole<RobustOutput>) {
             }
         }
     }
-    println!(
+    crate::say!(
         "errors: relative rms as TWR observes (P by the Z target rms), worst over seeds {:?}; physics {}",
         s.seeds, s.physics
     );
@@ -371,7 +373,7 @@ fn print_robust(study: &RobustStudy, w: &Whole<RobustOutput>) {
 
 /// The two tables of one target (Z and P error in %, conditions x strategies).
 fn print_paper_table(r: &PaperOutput, s: &PaperSettings, target: &str, title: &str) {
-    println!("{title}");
+    crate::say!("{title}");
     let head: Vec<String> = s
         .strategies
         .iter()
@@ -381,8 +383,8 @@ fn print_paper_table(r: &PaperOutput, s: &PaperSettings, target: &str, title: &s
         ("Z", "Z relative rms error, %"),
         ("P", "Pitch relative rms error (by the Z target rms), %"),
     ] {
-        println!("  {label}");
-        println!("  {:>9} {}", "condition", head.join(" "));
+        crate::say!("  {label}");
+        crate::say!("  {:>9} {}", "condition", head.join(" "));
         for c in &s.conditions {
             let cells: Vec<String> = s
                 .strategies
@@ -398,10 +400,10 @@ fn print_paper_table(r: &PaperOutput, s: &PaperSettings, target: &str, title: &s
                     None => format!("{:>10}", "-"),
                 })
                 .collect();
-            println!("  {c:>9} {}", cells.join(" "));
+            crate::say!("  {c:>9} {}", cells.join(" "));
         }
     }
-    println!(
+    crate::say!(
         "  (* divergence detected: a controlled DOF's error rose over 3 consecutive updates of it)"
     );
 }
@@ -450,12 +452,18 @@ fn calibration(args: &CalibrationArgs) -> Result<()> {
 }
 
 fn print_calibration(r: &CalibrationOutput) {
-    println!(
+    crate::say!(
         "{:<6} {:<7} {:<10} {:>9} {:>9} {:>9} {:>9}",
-        "target", "cond", "strategy", "Z before", "Z after", "P before", "P after"
+        "target",
+        "cond",
+        "strategy",
+        "Z before",
+        "Z after",
+        "P before",
+        "P after"
     );
     for c in &r.cases {
-        println!(
+        crate::say!(
             "{:<6} {:<7} {:<10} {:>8.2}% {:>8.2}% {:>8.2}% {:>8.2}%",
             c.target,
             c.condition,
@@ -467,7 +475,7 @@ fn print_calibration(r: &CalibrationOutput) {
         );
     }
     for c in &r.corrections {
-        println!(
+        crate::say!(
             "{}: measured span {:.2} %, valve loop {:.2} %, LVDT {:.2} %, offset {:.2} % of d/2",
             c.condition,
             c.span_mismatch_pct,
@@ -476,7 +484,7 @@ fn print_calibration(r: &CalibrationOutput) {
             c.offset_pct_of_half_spacing
         );
     }
-    println!("errors: relative rms after the last update, as TWR observes (E: true positions; P relative to the Z target's rms)");
+    crate::say!("errors: relative rms after the last update, as TWR observes (E: true positions; P relative to the Z target's rms)");
 }
 
 /// Arguments of `twr study hydraulics`: the TWR error floor against the hydraulic
@@ -512,12 +520,20 @@ fn hydraulics(args: &HydraulicsArgs) -> Result<()> {
 }
 
 fn print_hydraulics(s: &HydraulicsSettings, r: &HydraulicsOutput) {
-    println!(
+    crate::say!(
         "{:>8} {:>6} {:>5} {:>10} {:>7} {:>9} {:>9} {:>9} {:>9}",
-        "P_s MPa", "T degC", "+/-", "oil", "noise x", "noise um", "non-rep", "Z error", "P error"
+        "P_s MPa",
+        "T degC",
+        "+/-",
+        "oil",
+        "noise x",
+        "noise um",
+        "non-rep",
+        "Z error",
+        "P error"
     );
     for h in &r.cases {
-        println!(
+        crate::say!(
             "{:>8.1} {:>6.0} {:>5.0} {:>10} {:>7.2} {:>9.2} {:>8.2}% {:>8.2}% {:>8.2}%",
             h.setting.supply_pressure_pa / 1e6,
             h.setting.oil_temperature_c,
@@ -530,7 +546,7 @@ fn print_hydraulics(s: &HydraulicsSettings, r: &HydraulicsOutput) {
             100.0 * h.twr.p_error
         );
     }
-    println!(
+    crate::say!(
         "TWR ({} strategy) on preset B with noise: the error floor follows the run-to-run non-repeatability, which no iteration removes",
         s.strategy
     );
@@ -576,7 +592,7 @@ fn cube(args: &CubeArgs) -> Result<()> {
         |w| {
             if let Some(path) = &args.report {
                 write_text(path, &twr_study::cube::report_html(&w.output))?;
-                println!("report written to {}", path.display());
+                crate::say!("report written to {}", path.display());
             }
             Ok(())
         },
@@ -602,7 +618,7 @@ fn merge(args: &MergeArgs) -> Result<()> {
     check_output(&args.json, args.force)?;
     let m = twr_study::merge_files(&args.files)?;
     write_text(&args.json, &m.json)?;
-    println!(
+    crate::say!(
         "{} cases of study {} merged into {}",
         m.cases,
         m.study,

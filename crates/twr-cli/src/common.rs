@@ -18,6 +18,16 @@ pub fn quiet() -> bool {
     QUIET.load(std::sync::atomic::Ordering::Relaxed)
 }
 
+/// `println!` unless `--quiet`: the human output of a command that succeeds.
+#[macro_export]
+macro_rules! say {
+    ($($arg:tt)*) => {
+        if !$crate::common::quiet() {
+            println!($($arg)*);
+        }
+    };
+}
+
 /// Refuses to overwrite an existing file unless `force`: nothing the user had is
 /// replaced without being asked.
 pub fn check_output(path: &Path, force: bool) -> Result<()> {
