@@ -1,0 +1,334 @@
+//! Reading the session folder: the files, the updates, the mapping of rig responses to
+//! the DOFs of the control space.
+
+use serde::Deserialize;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use twr_core::Signals;
+
+use crate::ReportError;
+
+/// The control space as the engine serialises it.
+#[derive(Debug, Clone, Deserialize)]
+pub(super) struct SpaceJson {
+    pub(super) dofs: Vec<String>,
+    #[serde(default)]
+    pub(super) units: Vec<String>,
+    pub(super) observed: Vec<String>,
+    pub(super) t: Vec<Vec<f64>>,
+    #[serde(default)]
+    pub(super) controlled: Vec<String>,
+}
+
+/// `frf.json` (the engine's `FrfFile` or the `twr frf` output).
+#[derive(Debug, Clone, Deserialize)]
+pub(super) struct FrfJson {
+    #[serde(alias = "freq_hz")]
+    pub(super) freq: Vec<f64>,
+    pub(super) inputs: Vec<String>,
+    pub(super) outputs: Vec<String>,
+    pub(super) h_re: Vec<Vec<Vec<f64>>>,
+    pub(super) h_im: Vec<Vec<Vec<f64>>>,
+    #[serde(default)]
+    pub(super) coherence: Vec<Vec<f64>>,
+    #[serde(default, alias = "condition_number")]
+    pub(super) condition: Vec<Option<f64>>,
+    #[serde(default)]
+    pub(super) averages: Option<usize>,
+}
+
+/// One update as found on disk.
+pub(super) struct Update {
+    pub(super) number: usize,
+    pub(super) drive: Option<Signals>,
+    /// Response in DOFs.
+    pub(super) response: Option<Signals>,
+    pub(super) metrics: Option<Value>,
+}
+
+pub(super) fn io(path: &Path, message: impl std::fmt::Display) -> ReportError {
+    ReportError::Io {
+        path: path.display().to_string(),
+        message: message.to_string(),
+    }
+}
+
+pub(super) fn read_text(path: &Path) -> Result<String, ReportError> {
+    std::fs::read_to_string(path).map_err(|e| io(path, e))
+}
+
+pub(super) fn read_json(path: &Path) -> Result<Value, ReportError> {
+    serde_json::from_str(&read_text(path)?).map_err(|e| io(path, format!("invalid JSON: {e}")))
+}
+
+pub(super) fn read_ts(path: &Path) -> Result<Signals, ReportError> {
+    twr_formats::read_signals(path, None).map_err(|e| io(path, e))
+}
+
+/// The `state.json` of the session's last `update_NNN` folder, if readable.
+pub(super) fn last_update_state(dir: &Path) -> Option<Value> {
+    let mut ups: Vec<std::path::PathBuf> = std::fs::read_dir(dir)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("update_"))
+                && p.join("state.json").is_file()
+        })
+        .collect();
+    ups.sort();
+    read_json(&ups.pop()?.join("state.json")).ok()
+}
+
+/// The first existing `dir/stem.EXT` for the time-history extensions.
+pub(super) fn find_ts(dir: &Path, stem: &str) -> Option<PathBuf> {
+    ["csv", "rsp", "drv", "tim"]
+        .iter()
+        .map(|e| dir.join(format!("{stem}.{e}")))
+        .find(|p| p.is_file())
+}
+
+/// The control space of an actuator pair as a `twr run` configuration implies it:
+/// DOFs `Z = (o1 + o2)/2`, `P = (o1 - o2)/2` of the observed channels (`observe =
+/// "sensed"`: `a1`, `a2`; `"true"`: `a1_true`, `a2_true`), controlled as the strategy
+/// says (`modal-z`: Z only; `nonmodal` drives both actuators, so Z and P both).
+pub(super) fn pair_space(cfg: &toml::Value) -> Option<SpaceJson> {
+    let strategy = cfg.get("strategy")?.as_str()?;
+    let observed = match cfg
+        .get("observe")
+        .and_then(|v| v.as_str())
+        .unwrap_or("sensed")
+    {
+        "true" => ["a1_true", "a2_true"],
+        _ => ["a1", "a2"],
+    };
+    let controlled: Vec<String> = match strategy {
+        "modal-z" => vec!["Z".into()],
+        "nonmodal" | "modal" | "two-stage" => vec!["Z".into(), "P".into()],
+        _ => return None,
+    };
+    Some(SpaceJson {
+        dofs: vec!["Z".into(), "P".into()],
+        units: vec!["m".into(), "m".into()],
+        observed: observed.iter().map(|s| s.to_string()).collect(),
+        t: vec![vec![0.5, 0.5], vec![0.5, -0.5]],
+        controlled,
+    })
+}
+
+pub(super) fn space_from(v: &Value) -> Option<SpaceJson> {
+    serde_json::from_value(v.clone()).ok()
+}
+
+/// DOFs of a response: as they are if it carries every target DOF, else through the
+/// control space.
+pub(super) fn to_dofs(
+    resp: &Signals,
+    dofs: &[String],
+    space: Option<&SpaceJson>,
+    path: &Path,
+) -> Result<Signals, ReportError> {
+    if dofs.iter().all(|d| resp.index_of(d).is_some()) {
+        let r: Vec<&str> = dofs.iter().map(String::as_str).collect();
+        return resp.select(&r).map_err(|e| io(path, e));
+    }
+    let Some(sp) = space else {
+        return Err(io(
+            path,
+            format!(
+                "response channels [{}] are not the target DOFs [{}] and the session has no control space (space.json) to map them",
+                resp.names().join(", "),
+                dofs.join(", ")
+            ),
+        ));
+    };
+    let mut obs = Vec::new();
+    for o in &sp.observed {
+        obs.push(
+            resp.by_name(o)
+                .map_err(|e| io(path, format!("observed channel of the control space: {e}")))?,
+        );
+    }
+    let n = resp.len();
+    let mut data = Vec::new();
+    for d in dofs {
+        let i = sp.dofs.iter().position(|x| x == d).ok_or_else(|| {
+            io(
+                path,
+                format!(
+                    "target DOF '{d}' is not in the control space [{}]",
+                    sp.dofs.join(", ")
+                ),
+            )
+        })?;
+        let mut y = vec![0.0; n];
+        for (c, &w) in sp.t[i].iter().enumerate() {
+            for (yi, xi) in y.iter_mut().zip(obs[c]) {
+                *yi += w * xi;
+            }
+        }
+        data.push(y);
+    }
+    let units = dofs
+        .iter()
+        .map(|d| {
+            let i = sp.dofs.iter().position(|x| x == d).unwrap_or(0);
+            sp.units.get(i).cloned().unwrap_or_else(|| "m".into())
+        })
+        .collect();
+    Signals::new(resp.fs(), dofs.to_vec(), units, data).map_err(|e| io(path, e))
+}
+
+/// The part of an update's response that lines up with the target: the engine plays
+/// the target with a quiet lead-in and lead-out (`iteration.pad_s`), so a response may
+/// be longer than the target by those.
+pub(super) fn align(
+    resp: Signals,
+    target: &Signals,
+    pad_s: Option<(f64, f64)>,
+    path: &Path,
+    warnings: &mut Vec<String>,
+) -> Result<Signals, ReportError> {
+    let (n, m) = (target.len(), resp.len());
+    if m == n {
+        return Ok(resp);
+    }
+    if m < n {
+        return Err(io(
+            path,
+            format!("{m} samples, shorter than the target's {n}"),
+        ));
+    }
+    let lead = match pad_s {
+        Some((p0, p1)) => {
+            let (a, b) = (
+                (p0 * resp.fs()).round() as usize,
+                (p1 * resp.fs()).round() as usize,
+            );
+            if a + n + b != m {
+                warnings.push(format!(
+                    "{}: {m} samples is not the target's {n} plus the lead-in {a} and lead-out {b} of iteration.pad_s; aligned by the lead-in",
+                    path.display()
+                ));
+            }
+            a.min(m - n)
+        }
+        None => {
+            warnings.push(format!(
+                "{}: {m} samples for a target of {n} and no iteration.pad_s in config.toml: compared from the first sample",
+                path.display()
+            ));
+            0
+        }
+    };
+    Ok(resp.slice(lead, lead + n))
+}
+
+pub(super) fn update_dirs(dir: &Path) -> Result<Vec<(usize, PathBuf)>, ReportError> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).map_err(|e| io(dir, e))? {
+        let e = e.map_err(|e| io(dir, e))?;
+        let name = e.file_name().to_string_lossy().to_string();
+        if let Some(n) = name
+            .strip_prefix("update_")
+            .and_then(|n| n.parse::<usize>().ok())
+        {
+            if e.path().is_dir() {
+                out.push((n, e.path()));
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// The last file in `dir` whose name starts with `prefix` and is a time history.
+pub(super) fn last_with_prefix(dir: &Path, prefix: &str) -> Option<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with(prefix))
+                && twr_formats::kind_of(p).is_ok()
+        })
+        .collect();
+    v.sort();
+    v.pop()
+}
+
+/// Scalar fields of a JSON object (one level of nesting flattened as `a.b`), for the
+/// header.
+pub(super) fn flatten_facts(v: &Value) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    let Some(obj) = v.as_object() else { return out };
+    for (k, x) in obj {
+        match x {
+            Value::Object(inner) => {
+                for (k2, y) in inner {
+                    if let Some(s) = scalar(y) {
+                        out.push((format!("{k}.{k2}"), s));
+                    }
+                }
+            }
+            other => {
+                if let Some(s) = scalar(other) {
+                    out.push((k.clone(), s));
+                }
+            }
+        }
+    }
+    out
+}
+
+pub(super) fn scalar(v: &Value) -> Option<String> {
+    match v {
+        Value::String(s) => Some(s.clone()),
+        Value::Number(n) => Some(match n.as_f64() {
+            Some(f) if n.is_f64() => crate::plot::format_number(f),
+            _ => n.to_string(),
+        }),
+        Value::Bool(b) => Some(b.to_string()),
+        _ => None,
+    }
+}
+
+/// The JSON with long arrays shortened (for the appendix).
+pub(super) fn strip_arrays(v: &Value) -> Value {
+    match v {
+        Value::Array(a) if a.len() > 20 => Value::String(format!("[{} values]", a.len())),
+        Value::Array(a) => Value::Array(a.iter().map(strip_arrays).collect()),
+        Value::Object(o) => Value::Object(
+            o.iter()
+                .map(|(k, v)| (k.clone(), strip_arrays(v)))
+                .collect(),
+        ),
+        other => other.clone(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    pub(super) fn responses_with_the_engine_padding_are_aligned() {
+        let t = Signals::from_channels(10.0, &["Z"], vec![vec![1.0, 2.0, 3.0]]).unwrap();
+        let r =
+            Signals::from_channels(10.0, &["Z"], vec![vec![0.0, 1.0, 2.0, 3.0, 0.0, 0.0]]).unwrap();
+        let mut w = Vec::new();
+        let a = align(r.clone(), &t, Some((0.1, 0.2)), Path::new("r.csv"), &mut w).unwrap();
+        assert_eq!(a.channel(0), &[1.0, 2.0, 3.0]);
+        assert!(w.is_empty());
+        let a = align(r, &t, None, Path::new("r.csv"), &mut w).unwrap();
+        assert_eq!(a.channel(0), &[0.0, 1.0, 2.0]);
+        assert!(w[0].contains("r.csv") && w[0].contains("pad_s"), "{w:?}");
+        let short = Signals::from_channels(10.0, &["Z"], vec![vec![1.0]]).unwrap();
+        let e = align(short, &t, None, Path::new("s.csv"), &mut w)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("s.csv") && e.contains("shorter"), "{e}");
+    }
+}

@@ -1,0 +1,366 @@
+//! Builds a [`ReportData`] from a session folder.
+//!
+//! The layout read (every file but the target and one update is optional, and what is
+//! missing is named in the report's warnings):
+//! - `config.toml`: the configuration used (shown verbatim; `seed`, `si.band`,
+//!   `si.block` and `limits.*` are read from it);
+//! - `target.csv` (or `.rsp`/`.tim`): the target, in DOF channels or in the observed
+//!   channels of the control space;
+//! - `space.json` (or a `space` object in `summary.json` or `state.json`): the control
+//!   space (`dofs`, `units`, `observed`, `drives`, `t`, `drive_map`, `controlled`),
+//!   used to turn rig responses into DOFs;
+//! - `frf.json`: `freq` (or `freq_hz`), `inputs`, `outputs`, `h_re`/`h_im`
+//!   `[out][in][line]`, `coherence [out][line]`, `condition` (or `condition_number`)
+//!   `[line]`;
+//! - `si/`: identification drive and response (`drive*.csv`, `response*.csv`; the last
+//!   pass in name order is shown);
+//! - `update_NNN/`: `drive.csv`, `response.csv`, `metrics.json` (the engine's update
+//!   record: `number`, `stage`, `updated`, `errors {dof: fraction}`, `error`,
+//!   `monitors`, `drive_scale`);
+//! - `summary.json`: shown in the header (scalars: stop reason, best update...);
+//!   `run.json` (twr version, command, elapsed time) likewise.
+//!
+//! Every metric plotted is computed here from the time histories with twr-core (so
+//! the figures are consistent with each other); the relative rms errors printed in the
+//! per-update table are the engine's own from `metrics.json` where present.
+
+mod config;
+mod drive;
+mod files;
+mod frf;
+mod metrics;
+mod results;
+mod spectra;
+mod traces;
+
+use serde_json::Value;
+use std::path::Path;
+use twr_core::rms;
+use twr_core::spectra::WelchConfig;
+
+use crate::model::ReportData;
+use crate::ReportError;
+use config::config_view;
+use drive::drive_section;
+use files::*;
+use frf::frf_section;
+pub use metrics::fmt_sig;
+use metrics::{Ctx, DofMetrics};
+use results::results_section;
+use spectra::spectra_section;
+use traces::traces_section;
+
+/// Options of a session report.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct SessionOptions {
+    /// Time window of the trace figures `(start, end)`, s; `None`: 2 s around the
+    /// largest target peak.
+    pub window: Option<(f64, f64)>,
+    /// Title; `None`: from the folder name.
+    pub title: Option<String>,
+}
+
+/// Builds the report of the session in `dir`.
+pub fn load_session(dir: &Path, opts: &SessionOptions) -> Result<ReportData, ReportError> {
+    if !dir.is_dir() {
+        return Err(io(dir, "not a session folder (no such folder)"));
+    }
+    let mut warnings = Vec::new();
+    let mut facts: Vec<(String, String)> = vec![("Session".into(), dir.display().to_string())];
+    let mut appendix = Vec::new();
+
+    // Configuration.
+    let cfg_path = dir.join("config.toml");
+    let cfg = if cfg_path.is_file() {
+        let text = read_text(&cfg_path)?;
+        let v: toml::Value =
+            toml::from_str(&text).map_err(|e| io(&cfg_path, format!("invalid TOML: {e}")))?;
+        appendix.push(("Configuration (config.toml)".to_string(), text));
+        Some(v)
+    } else {
+        None
+    };
+    let cv = config_view(cfg.as_ref(), &mut warnings);
+    facts.extend(cv.facts.iter().cloned());
+
+    // Summary and state.
+    let summary = match dir.join("summary.json") {
+        p if p.is_file() => Some(read_json(&p)?),
+        _ => {
+            warnings
+                .push("no summary.json: versions, timings and the stop reason are unknown".into());
+            None
+        }
+    };
+    let state = match dir.join("state.json") {
+        p if p.is_file() => read_json(&p).ok(),
+        _ => None,
+    };
+    if let Some(s) = &summary {
+        for (k, v) in flatten_facts(s) {
+            if !facts.iter().any(|(a, _)| a.eq_ignore_ascii_case(&k)) {
+                facts.push((k, v));
+            }
+        }
+        appendix.push((
+            "Summary (summary.json)".to_string(),
+            serde_json::to_string_pretty(&strip_arrays(s)).unwrap_or_default(),
+        ));
+    }
+    // Versions and timings of the command that wrote the session (twr's run.json).
+    if let Some(run) = dir
+        .join("run.json")
+        .is_file()
+        .then(|| read_json(&dir.join("run.json")))
+        .transpose()?
+    {
+        for (k, v) in flatten_facts(&run) {
+            if !facts.iter().any(|(a, _)| a.eq_ignore_ascii_case(&k)) {
+                facts.push((k, v));
+            }
+        }
+    }
+    let space: Option<SpaceJson> = match dir.join("space.json") {
+        p if p.is_file() => space_from(&read_json(&p)?),
+        _ => None,
+    }
+    .or_else(|| {
+        summary
+            .as_ref()
+            .and_then(|s| s.get("space"))
+            .and_then(space_from)
+    })
+    .or_else(|| {
+        state
+            .as_ref()
+            .and_then(|s| s.get("space"))
+            .and_then(space_from)
+    })
+    .or_else(|| cfg.as_ref().and_then(pair_space));
+    if let Some(w) = summary
+        .as_ref()
+        .and_then(|s| s.pointer("/si/warnings"))
+        .and_then(Value::as_array)
+    {
+        warnings.extend(
+            w.iter()
+                .filter_map(Value::as_str)
+                .map(|w| format!("identification: {w}")),
+        );
+    }
+    if let Some(stop) = summary.as_ref().and_then(|s| s.get("stop")) {
+        if let Some(r) = stop.get("reason").and_then(Value::as_str) {
+            if r != "complete" && r != "goal" {
+                warnings.push(format!(
+                    "the iteration stopped: {}",
+                    serde_json::to_string(stop).unwrap_or_default()
+                ));
+            }
+        }
+    }
+
+    // Target.
+    let tpath = find_ts(dir, "target")
+        .ok_or_else(|| io(dir, "no target.csv (the target the session replicates)"))?;
+    let traw = read_ts(&tpath)?;
+    let target = match &space {
+        Some(sp) if !sp.dofs.iter().all(|d| traw.index_of(d).is_some()) => {
+            to_dofs(&traw, &sp.dofs, Some(sp), &tpath)?
+        }
+        Some(sp) => {
+            let r: Vec<&str> = sp.dofs.iter().map(String::as_str).collect();
+            traw.select(&r).map_err(|e| io(&tpath, e))?
+        }
+        None => traw,
+    };
+    let dofs: Vec<String> = target.names().to_vec();
+    let units: Vec<String> = target
+        .units()
+        .iter()
+        .enumerate()
+        .map(|(i, u)| {
+            if !u.is_empty() {
+                u.clone()
+            } else {
+                space
+                    .as_ref()
+                    .and_then(|s| s.units.get(i).cloned())
+                    .unwrap_or_else(|| "m".into())
+            }
+        })
+        .collect();
+    let fs = target.fs();
+    let trms: Vec<f64> = target.data().iter().map(|c| rms(c)).collect();
+    let tmax = trms.iter().cloned().fold(0.0, f64::max);
+    let zero_target: Vec<bool> = trms.iter().map(|&r| r <= 1e-9 * tmax).collect();
+    let norm: Vec<f64> = trms
+        .iter()
+        .zip(&zero_target)
+        .map(|(&r, &z)| if z { tmax } else { r })
+        .collect();
+    let controlled: Vec<bool> = match &space {
+        Some(sp) if !sp.controlled.is_empty() => {
+            dofs.iter().map(|d| sp.controlled.contains(d)).collect()
+        }
+        _ => {
+            if space.is_none() {
+                warnings
+                    .push("no control space (space.json): every DOF is taken as controlled".into());
+            }
+            vec![true; dofs.len()]
+        }
+    };
+    let block = cv.block.min(target.len()) & !1;
+    let ctx = Ctx {
+        fs,
+        band: cv.band,
+        welch: WelchConfig::with_block(block.max(16)),
+        dofs: dofs.clone(),
+        units,
+        target,
+        norm,
+        zero_target,
+    };
+    facts.push((
+        "Target file".into(),
+        format!(
+            "{} ({}), {} s at {} Hz",
+            tpath
+                .file_name()
+                .map(|n| n.to_string_lossy().to_string())
+                .unwrap_or_default(),
+            dofs.iter()
+                .zip(&controlled)
+                .map(|(d, c)| if *c {
+                    d.clone()
+                } else {
+                    format!("{d} (uncontrolled)")
+                })
+                .collect::<Vec<_>>()
+                .join(", "),
+            fmt_sig(ctx.target.duration(), 4),
+            fmt_sig(fs, 6)
+        ),
+    ));
+    facts.push((
+        "Band".into(),
+        format!("{}-{} Hz", fmt_sig(cv.band.0, 3), fmt_sig(cv.band.1, 4)),
+    ));
+
+    // Updates.
+    let mut updates = Vec::new();
+    for (n, p) in update_dirs(dir)? {
+        let drive = match find_ts(&p, "drive") {
+            Some(f) => Some(read_ts(&f)?),
+            None => {
+                warnings.push(format!("{}: no drive.csv", p.display()));
+                None
+            }
+        };
+        let response = match find_ts(&p, "response") {
+            Some(f) => {
+                let r = to_dofs(&read_ts(&f)?, &dofs, space.as_ref(), &f)?;
+                Some(align(r, &ctx.target, cv.pad_s, &f, &mut warnings)?)
+            }
+            None => {
+                warnings.push(format!(
+                    "{}: no response.csv (update not played?)",
+                    p.display()
+                ));
+                None
+            }
+        };
+        let metrics = match p.join("metrics.json") {
+            m if m.is_file() => Some(read_json(&m)?),
+            _ => None,
+        };
+        updates.push(Update {
+            number: n,
+            drive,
+            response,
+            metrics,
+        });
+    }
+    let played: Vec<&Update> = updates.iter().filter(|u| u.response.is_some()).collect();
+    if played.is_empty() {
+        warnings.push("no played update (update_NNN/response.csv) in the session".into());
+    }
+    facts.push(("Updates played".into(), played.len().to_string()));
+
+    // SI.
+    let si_dir = dir.join("si");
+    let si_resp = match last_with_prefix(&si_dir, "response") {
+        Some(p) => match to_dofs(&read_ts(&p)?, &dofs, space.as_ref(), &p) {
+            Ok(s) => Some(s),
+            Err(e) => {
+                warnings.push(e.to_string());
+                None
+            }
+        },
+        None => {
+            warnings.push("no si/response.csv: the identification response is not shown".into());
+            None
+        }
+    };
+    let si_drive = last_with_prefix(&si_dir, "drive")
+        .map(|p| read_ts(&p))
+        .transpose()?;
+
+    // FRF.
+    let frf_path = dir.join("frf.json");
+    let frf: Option<FrfJson> = if frf_path.is_file() {
+        Some(
+            serde_json::from_value(read_json(&frf_path)?)
+                .map_err(|e| io(&frf_path, format!("not an FRF file: {e}")))?,
+        )
+    } else {
+        warnings.push("no frf.json: the FRF figures are left out".into());
+        None
+    };
+
+    let metrics: Vec<(usize, Vec<DofMetrics>)> = played
+        .iter()
+        .map(|u| (u.number, ctx.metrics(u.response.as_ref().expect("played"))))
+        .collect();
+
+    let mut sections = Vec::new();
+    sections.push(results_section(&ctx, &controlled, &played, &metrics));
+    if let (Some(first), Some(last)) = (played.first(), played.last()) {
+        sections.push(spectra_section(&ctx, si_resp.as_ref(), first, last));
+        sections.push(traces_section(&ctx, &controlled, first, last, opts.window)?);
+    }
+    if let Some(f) = &frf {
+        sections.push(frf_section(f, &ctx, space.as_ref()));
+    }
+    if let Some(sum) = &summary {
+        let backoff = last_update_state(dir)
+            .or_else(|| state.clone())
+            .and_then(|s| crate::trust::backoff_of(&s));
+        if let Some(sec) =
+            crate::trust::trust_section(&crate::trust::history_trust(sum), ctx.band, backoff)
+        {
+            sections.push(sec);
+        }
+    }
+    sections.push(drive_section(&cv, si_drive.as_ref(), &updates));
+
+    let title = opts.title.clone().unwrap_or_else(|| {
+        format!(
+            "TWR session {}",
+            dir.file_name()
+                .map(|n| n.to_string_lossy().to_string())
+                .unwrap_or_default()
+        )
+    });
+    facts.push((
+        "Report".into(),
+        format!("twr-report {}", env!("CARGO_PKG_VERSION")),
+    ));
+    Ok(ReportData {
+        title,
+        facts,
+        warnings,
+        sections,
+        appendix,
+    })
+}

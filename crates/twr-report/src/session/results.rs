@@ -1,0 +1,310 @@
+//! The results section: errors of the last update, errors and damage per update, the
+//! convergence figure.
+
+use serde_json::Value;
+use std::collections::BTreeMap;
+use twr_core::rms;
+
+use super::files::Update;
+use super::metrics::{fmt_sig, pct, Ctx, DofMetrics};
+use crate::model::{
+    palette, Axis, Figure, FigureKind, HLine, LinePanel, Panel, Rgb, Section, Series, Table,
+};
+
+/// Pseudo-damage ratio response/target per update, DOF with a target and Basquin
+/// slope (the durability engineer's measure: 1 is the target's damage).
+pub(super) fn damage_table(
+    ctx: &Ctx,
+    played: &[&Update],
+    metrics: &[(usize, Vec<DofMetrics>)],
+) -> Table {
+    let slopes = twr_core::durability::DEFAULT_SLOPES;
+    let mut header = vec!["update".to_string()];
+    for (i, d) in ctx.dofs.iter().enumerate() {
+        if !ctx.zero_target[i] {
+            header.extend(slopes.iter().map(|m| format!("{d} m={m}")));
+        }
+    }
+    let rows = played
+        .iter()
+        .zip(metrics)
+        .map(|(u, (_, m))| {
+            let mut row = vec![u.number.to_string()];
+            for (i, dm) in m.iter().enumerate() {
+                if !ctx.zero_target[i] {
+                    row.extend(
+                        (0..slopes.len())
+                            .map(|k| dm.damage.get(k).map_or("-".into(), |r| format!("{r:.3}"))),
+                    );
+                }
+            }
+            row
+        })
+        .collect();
+    Table {
+        caption: "Damage ratio per update: pseudo-damage of the response over the target's \
+                  (ASTM E1049 rainflow, Basquin slope m; 1 = the target's damage)"
+            .into(),
+        header,
+        rows,
+    }
+}
+
+/// The engine's relative error of `dof` from an update's metrics.json, if present.
+pub(super) fn engine_error(m: &Value, dof: &str) -> Option<f64> {
+    m.get("errors")
+        .and_then(|e| e.get(dof))
+        .and_then(Value::as_f64)
+        .or_else(|| {
+            // A list of twr-core ChannelMetrics.
+            m.as_array()
+                .or_else(|| m.get("channels").and_then(Value::as_array))?
+                .iter()
+                .find(|c| c.get("channel").and_then(Value::as_str) == Some(dof))?
+                .get("relative_rms_error")?
+                .as_f64()
+        })
+}
+
+pub(super) fn results_section(
+    ctx: &Ctx,
+    controlled: &[bool],
+    played: &[&Update],
+    metrics: &[(usize, Vec<DofMetrics>)],
+) -> Section {
+    let mut sec = Section {
+        title: "Results".into(),
+        ..Default::default()
+    };
+    let Some((last_n, last)) = metrics.last() else {
+        sec.text.push("No update was played.".into());
+        return sec;
+    };
+    let last_upd = played.last().expect("played");
+    // Final errors per DOF.
+    let mut t = Table {
+        caption: format!("Errors of the last update ({last_n}) per DOF"),
+        header: vec![
+            "DOF".into(),
+            "controlled".into(),
+            "target rms".into(),
+            "response rms".into(),
+            "relative rms error [%]".into(),
+            "signal rms error [%]".into(),
+            "peak error [%]".into(),
+            format!(
+                "max |ASD error| {}-{} Hz [dB]",
+                fmt_sig(ctx.band.0, 3),
+                fmt_sig(ctx.band.1, 4)
+            ),
+        ],
+        rows: vec![],
+    };
+    for (i, d) in ctx.dofs.iter().enumerate() {
+        let (k, u) = ctx.unit(i);
+        let m = &last[i];
+        let rel = last_upd
+            .metrics
+            .as_ref()
+            .and_then(|j| engine_error(j, d))
+            .unwrap_or(m.rel);
+        t.rows.push(vec![
+            d.clone(),
+            if controlled[i] { "yes" } else { "no" }.into(),
+            format!("{} {u}", fmt_sig(k * rms(ctx.target.channel(i)), 4)),
+            format!("{} {u}", fmt_sig(k * m.response_rms, 4)),
+            pct(rel),
+            pct(m.signal),
+            pct(m.peak),
+            m.max_db.map_or("-".into(), |v| fmt_sig(v, 3)),
+        ]);
+    }
+    sec.tables.push(t);
+
+    // Per update, the engine's numbers.
+    let any_engine = played.iter().any(|u| u.metrics.is_some());
+    let mut h = vec!["update".to_string(), "stage".into(), "updated".into()];
+    for d in &ctx.dofs {
+        h.push(format!("{d} rel. rms error [%]"));
+    }
+    h.push("combined [%]".into());
+    h.push("drive scale".into());
+    let mut per = Table {
+        caption: if any_engine {
+            "Errors per update (the engine's metrics.json)".into()
+        } else {
+            "Errors per update (computed; the session has no metrics.json)".into()
+        },
+        header: h,
+        rows: vec![],
+    };
+    for (u, (_, m)) in played.iter().zip(metrics) {
+        let j = u.metrics.as_ref();
+        let s = |k: &str| {
+            j.and_then(|j| j.get(k)).map(|v| match v {
+                Value::String(s) => s.clone(),
+                Value::Array(a) => a
+                    .iter()
+                    .filter_map(Value::as_str)
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                Value::Number(n) => n.as_f64().map_or(n.to_string(), |f| fmt_sig(f, 4)),
+                other => other.to_string(),
+            })
+        };
+        let mut row = vec![
+            u.number.to_string(),
+            s("stage").unwrap_or_default(),
+            s("updated").unwrap_or_default(),
+        ];
+        for (i, d) in ctx.dofs.iter().enumerate() {
+            row.push(pct(j.and_then(|j| engine_error(j, d)).unwrap_or(m[i].rel)));
+        }
+        row.push(
+            j.and_then(|j| j.get("error"))
+                .and_then(Value::as_f64)
+                .map_or("-".into(), pct),
+        );
+        row.push(
+            j.and_then(|j| j.get("drive_scale"))
+                .and_then(Value::as_f64)
+                .map_or("-".into(), |v| fmt_sig(v, 4)),
+        );
+        per.rows.push(row);
+    }
+    sec.tables.push(per);
+    sec.tables.push(damage_table(ctx, played, metrics));
+
+    // Convergence figure.
+    let xs: Vec<f64> = metrics.iter().map(|(n, _)| *n as f64).collect();
+    let mut rel = Vec::new();
+    let mut sig = Vec::new();
+    let mut db = Vec::new();
+    for (i, d) in ctx.dofs.iter().enumerate() {
+        let c = palette::cycle(i);
+        let tag = if controlled[i] {
+            d.clone()
+        } else {
+            format!("{d} (uncontrolled)")
+        };
+        rel.push(
+            Series::line(
+                &tag,
+                xs.clone(),
+                metrics.iter().map(|(_, m)| 100.0 * m[i].rel).collect(),
+                c,
+            )
+            .width(2)
+            .with_markers(),
+        );
+        if !ctx.zero_target[i] {
+            sig.push(
+                Series::line(
+                    &tag,
+                    xs.clone(),
+                    metrics.iter().map(|(_, m)| 100.0 * m[i].signal).collect(),
+                    c,
+                )
+                .width(2)
+                .with_markers(),
+            );
+            db.push(
+                Series::line(
+                    &tag,
+                    xs.clone(),
+                    metrics
+                        .iter()
+                        .map(|(_, m)| m[i].max_db.unwrap_or(f64::NAN))
+                        .collect(),
+                    c,
+                )
+                .width(2)
+                .with_markers(),
+            );
+        }
+    }
+    // Monitors (errors in another space, e.g. the true positions).
+    let mut mon: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    for u in played {
+        if let Some(m) = u
+            .metrics
+            .as_ref()
+            .and_then(|m| m.get("monitors"))
+            .and_then(Value::as_object)
+        {
+            for (space, errs) in m {
+                if let Some(errs) = errs.as_object() {
+                    for (d, v) in errs {
+                        let key = format!("{d} ({space})");
+                        let e = mon
+                            .entry(key)
+                            .or_insert_with(|| vec![f64::NAN; played.len()]);
+                        let idx = played
+                            .iter()
+                            .position(|p| p.number == u.number)
+                            .unwrap_or(0);
+                        e[idx] = v.as_f64().unwrap_or(f64::NAN) * 100.0;
+                    }
+                }
+            }
+        }
+    }
+    // A monitor equal to what TWR observes (e.g. `sensed` when it observes the sensed
+    // positions) repeats a curve: only those that differ are drawn.
+    let mut k = 0;
+    for (label, ys) in mon {
+        let dof = label.split(' ').next().unwrap_or("");
+        if let Some(i) = ctx.dofs.iter().position(|d| d == dof) {
+            let same = ys
+                .iter()
+                .zip(metrics.iter())
+                .all(|(y, (_, m))| (y - 100.0 * m[i].rel).abs() <= 1e-6 * y.abs().max(1e-12));
+            if same {
+                continue;
+            }
+        }
+        rel.push(
+            Series::line(label, xs.clone(), ys, palette::cycle(ctx.dofs.len() + k)).with_markers(),
+        );
+        k += 1;
+    }
+    let x = || {
+        Axis::linear("Update number")
+            .integer()
+            .with_range(xs[0] - 0.5, xs[xs.len() - 1] + 0.5)
+    };
+    let mut p_sig = LinePanel::new(
+        "Signal rms error (eq. 1)",
+        x(),
+        Axis::linear("Signal rms error [%]"),
+        sig,
+    );
+    p_sig
+        .hlines
+        .push(HLine::reference(0.0, "", Rgb(60, 60, 60)));
+    let panels = vec![
+        Panel::Line(LinePanel::new(
+            "Relative rms error",
+            x(),
+            Axis::log("rms(target - response) / rms(target) [%]"),
+            rel,
+        )),
+        Panel::Line(p_sig),
+        Panel::Line(LinePanel::new(
+            "Max |ASD error| in band (eq. 2)",
+            x(),
+            Axis::linear("Max |ASD error| [dB]"),
+            db,
+        )),
+    ];
+    sec.figures.push(Figure::new(
+        "convergence",
+        FigureKind::Convergence,
+        "Error per update",
+        "Relative rms error (zero-target DOFs relative to the largest target rms), signal rms error \
+         (positive: response too small) and the largest |ASD error| in the band, for each update.",
+        panels,
+        3,
+    ));
+    sec
+}
