@@ -35,11 +35,19 @@ th:first-child, td:first-child { text-align: left; }
 td { text-align: right; }
 pre { background: #f6f8fa; border: 1px solid var(--rule); padding: 10px; font-size: 12px; overflow-x: auto; white-space: pre-wrap; }
 p.text { max-width: 95ch; }
+/* Wide tables (a column per channel) scroll sideways with their first column kept. */
+.table-wrap { overflow-x: auto; max-width: 100%; }
+.table-wrap th:first-child, .table-wrap td:first-child { position: sticky; left: 0; background: #fff; }
+.table-wrap th:first-child { background: #f1f3f6; }
+details.figure { border: 1px solid var(--rule); margin: 6px 0; padding: 4px 10px; }
+details.figure > summary { cursor: pointer; font-weight: bold; padding: 3px 0; }
+details.figure[open] > summary { margin-bottom: 6px; }
 @media print {
   body { max-width: none; padding: 0; font-size: 11px; }
   nav { display: none; }
   h2 { break-before: auto; break-after: avoid; }
   figure svg { border: none; }
+  details.figure { border: none; padding: 0; }
   a { color: inherit; }
 }
 @page { size: A4; margin: 12mm; }
@@ -47,7 +55,7 @@ p.text { max-width: 95ch; }
 
 fn table(t: &Table) -> Markup {
     html! {
-        table {
+        div class="table-wrap" { table {
             @if !t.caption.is_empty() { caption { (t.caption) } }
             thead { tr { @for h in &t.header { th { (h) } } } }
             tbody {
@@ -55,18 +63,26 @@ fn table(t: &Table) -> Markup {
                     tr { @for c in row { td { (c) } } }
                 }
             }
-        }
+        } }
     }
 }
 
 fn figure(f: &Figure) -> Result<Markup, ReportError> {
     let svg = figure_svg(f)?;
-    Ok(html! {
-        figure id=(format!("fig-{}", f.id)) class=(format!("figure kind-{:?}", f.kind)) {
-            h3 { (f.title) }
+    let grid = f.grid.as_ref().map(|_| "grid");
+    let body = html! {
+        figure id=(format!("fig-{}", f.id)) class=(format!("figure kind-{:?}", f.kind))
+            data-panels=(f.panels.len()) data-columns=(f.columns) data-layout=[grid] {
+            @if !f.collapsed { h3 { (f.title) } }
             (PreEscaped(svg))
             @if !f.caption.is_empty() { figcaption { (f.caption) } }
         }
+    };
+    // A folded figure (one of many per-channel figures) opens on a click, no script.
+    Ok(if f.collapsed {
+        html! { details class="figure" { summary { (f.title) } (body) } }
+    } else {
+        body
     })
 }
 

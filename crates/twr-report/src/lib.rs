@@ -23,8 +23,8 @@ use std::path::Path;
 use thiserror::Error;
 
 pub use model::{
-    Axis, BarPanel, BarSeries, Figure, FigureKind, HLine, LegendPos, LinePanel, Panel, ReportData,
-    Rgb, Section, Series, Table,
+    Axis, BarPanel, BarSeries, Figure, FigureKind, Grid, HLine, LegendPos, LinePanel, Panel,
+    ReportData, Rgb, Section, Series, Table,
 };
 pub use plot::{figure_png, figure_svg, write_figure_png};
 pub use session::{load_session, SessionOptions};

@@ -309,6 +309,31 @@ pub enum FigureKind {
     Other,
 }
 
+/// The layout of a figure of small multiples (e.g. the FRF matrix: one panel per
+/// (response, drive) pair): panels share their axes, the rows' y range and the
+/// columns' x range, and only the outer panels carry tick labels; rows and columns are
+/// labelled once at the left and at the top.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Grid {
+    /// Label of each row of panels, drawn at its left (empty: none).
+    pub row_labels: Vec<String>,
+    /// Label of each column of panels, drawn above it (empty: none).
+    pub col_labels: Vec<String>,
+    /// Height of each row of panels, px (empty or short: the figure's `row_height`).
+    pub row_heights: Vec<u32>,
+}
+
+impl Grid {
+    /// Left band for the row labels, px.
+    pub const ROW_LABEL_W: u32 = 26;
+    /// Band above the panels for the column labels, px.
+    pub const COL_LABEL_H: u32 = 24;
+    /// Band above everything for the legend, px.
+    pub const LEGEND_H: u32 = 24;
+    /// Band under the panels for the x tick labels and the x axis label, px.
+    pub const BOTTOM_H: u32 = 48;
+}
+
 /// A figure: one or more panels laid out on a grid, with a caption.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Figure {
@@ -326,6 +351,12 @@ pub struct Figure {
     pub columns: usize,
     /// Height of one row of panels, px.
     pub row_height: u32,
+    /// Small multiples with shared axes (`None`: panels each with their own axes,
+    /// title and legend).
+    pub grid: Option<Grid>,
+    /// Shown folded in the HTML page (one of many per-channel figures: the reader opens
+    /// the channel wanted).
+    pub collapsed: bool,
 }
 
 impl Figure {
@@ -349,13 +380,52 @@ impl Figure {
             panels,
             columns: columns.max(1),
             row_height: 340,
+            grid: None,
+            collapsed: false,
         }
+    }
+
+    /// The same figure as small multiples laid out by `grid`, rows `row_height` px
+    /// high unless `grid.row_heights` says otherwise.
+    pub fn with_grid(mut self, grid: Grid, row_height: u32) -> Self {
+        self.grid = Some(grid);
+        self.row_height = row_height;
+        self
+    }
+
+    /// The same figure, folded in the HTML page.
+    pub fn collapsed(mut self) -> Self {
+        self.collapsed = true;
+        self
+    }
+
+    /// Number of rows of panels.
+    pub fn rows(&self) -> usize {
+        self.panels.len().div_ceil(self.columns).max(1)
+    }
+
+    /// Height of row `r` of panels, px.
+    pub fn row_height_of(&self, r: usize) -> u32 {
+        self.grid
+            .as_ref()
+            .and_then(|g| g.row_heights.get(r).copied())
+            .unwrap_or(self.row_height)
     }
 
     /// Rendered size, px.
     pub fn size(&self) -> (u32, u32) {
-        let rows = self.panels.len().div_ceil(self.columns).max(1) as u32;
-        (Self::WIDTH, rows * self.row_height)
+        let rows = self.rows();
+        let panels: u32 = (0..rows).map(|r| self.row_height_of(r)).sum();
+        let bands = self.grid.as_ref().map_or(0, |g| {
+            Grid::LEGEND_H
+                + Grid::BOTTOM_H
+                + if g.col_labels.is_empty() {
+                    0
+                } else {
+                    Grid::COL_LABEL_H
+                }
+        });
+        (Self::WIDTH, panels + bands)
     }
 }
 

@@ -13,7 +13,7 @@ use plotters::style::text_anchor;
 use std::path::Path;
 use std::sync::OnceLock;
 
-use crate::model::{Axis, BarPanel, Figure, HLine, LegendPos, LinePanel, Panel, Rgb};
+use crate::model::{Axis, BarPanel, Figure, Grid, HLine, LegendPos, LinePanel, Panel, Rgb};
 use crate::ReportError;
 
 /// The embedded font (DejaVu Sans, see `assets/DejaVu-LICENSE.txt`): plotters measures
@@ -91,6 +91,15 @@ fn draw_figure<DB: DrawingBackend>(
     bitmap: bool,
 ) -> Result<(), ReportError> {
     root.fill(&WHITE).map_err(err(fig))?;
+    if let Some(g) = &fig.grid {
+        if fig.panels.iter().any(|p| matches!(p, Panel::Bars(_))) {
+            return Err(ReportError::Plot {
+                figure: fig.id.clone(),
+                message: "a grid of small multiples holds line panels only".into(),
+            });
+        }
+        return draw_grid_figure(root, fig, g, bitmap).map_err(err(fig));
+    }
     let cols = fig.columns.max(1);
     let rows = fig.panels.len().div_ceil(cols).max(1);
     let areas = root.split_evenly((rows, cols));
@@ -204,6 +213,14 @@ fn prepare_floor(
     }
     let (bold, light) = if axis.log {
         log_ticks(lo, hi)
+    } else if axis.range == Some((-180.0, 180.0)) {
+        // A phase in degrees: ticks at the quadrants (a 1-2-5 step misses +-180).
+        let q = if ticks >= 5 { 90.0 } else { 180.0 };
+        let bold = (-2..=2)
+            .map(|k| k as f64 * 90.0)
+            .filter(|v| (v / q).fract() == 0.0)
+            .collect();
+        (bold, vec![-90.0, 90.0])
     } else {
         let mut step = nice_step(hi - lo, ticks);
         if axis.integer {
@@ -490,32 +507,62 @@ fn title_font() -> TextStyle<'static> {
         .color(&BLACK)
 }
 
-fn draw_line_panel<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    p: &LinePanel,
-    bitmap: bool,
-) -> DrawResult<DB> {
-    let dx = data_range(p.series.iter().flat_map(|s| s.x.iter().cloned()), p.x.log);
-    let dy = data_range(
-        p.series
+/// The x axis of line panels drawn on one range (one panel, or a column of a grid).
+fn x_prepared(axis: &Axis, panels: &[&LinePanel], ticks: usize) -> Prepared {
+    let dx = data_range(
+        panels
             .iter()
-            .flat_map(|s| s.y.iter().cloned())
-            .chain(p.hlines.iter().map(|h| h.y)),
-        p.y.log,
+            .flat_map(|p| p.series.iter().flat_map(|s| s.x.iter().cloned())),
+        axis.log,
     );
-    let ax = prepare(&p.x, dx, false, 8);
+    prepare(axis, dx, false, ticks)
+}
+
+/// The y axis of line panels drawn on one range (one panel, or a row of a grid).
+fn y_prepared(axis: &Axis, panels: &[&LinePanel], ticks: usize) -> Prepared {
+    let dy = data_range(
+        panels.iter().flat_map(|p| {
+            p.series
+                .iter()
+                .flat_map(|s| s.y.iter().cloned())
+                .chain(p.hlines.iter().map(|h| h.y))
+        }),
+        axis.log,
+    );
     // A log axis spans at most 7 decades under the largest value, but reaches down to
     // 6 decades under each curve's own peak, so a small curve (the pitch a 2-stage TWR
     // has removed) stays in view.
-    let floor = if p.y.log {
-        p.series
+    let floor = if axis.log {
+        panels
             .iter()
+            .flat_map(|p| p.series.iter())
             .filter_map(|s| data_range(s.y.iter().cloned(), true).map(|r| r.1 - 6.0))
             .fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.min(v))))
     } else {
         None
     };
-    let ay = prepare_floor(&p.y, dy, true, 6, floor);
+    prepare_floor(axis, dy, true, ticks, floor)
+}
+
+/// The same axis with labels at decades only (a narrow panel of a grid: 1-2-5 labels
+/// would run into each other).
+fn decades_only(mut a: Prepared) -> Prepared {
+    if a.log && a.bold.iter().filter(|v| v.fract().abs() < 1e-9).count() >= 2 {
+        let (dec, rest): (Vec<f64>, Vec<f64>) =
+            a.bold.iter().partition(|v| (*v - v.round()).abs() < 1e-9);
+        a.bold = dec;
+        a.light.extend(rest);
+    }
+    a
+}
+
+fn draw_line_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    p: &LinePanel,
+    bitmap: bool,
+) -> DrawResult<DB> {
+    let ax = x_prepared(&p.x, &[p], 8);
+    let ay = y_prepared(&p.y, &[p], 6);
     let xr = TickedAxis::new(ax.lo, ax.hi, ax.bold.clone(), ax.light.clone());
     let yr = TickedAxis::new(ay.lo, ay.hi, ay.bold.clone(), ay.light.clone());
     let top = p.legend == LegendPos::Top;
@@ -548,6 +595,29 @@ fn draw_line_panel<DB: DrawingBackend>(
         .axis_desc_style((FAMILY, 14))
         .label_style((FAMILY, 12))
         .draw()?;
+    let any_label = draw_line_content(&mut chart, p, &ax, &ay, bitmap)?;
+    if let (Some(pos), true) = (legend_pos(p.legend), any_label) {
+        chart
+            .configure_series_labels()
+            .position(pos)
+            .margin(8)
+            .background_style(WHITE.mix(0.88))
+            .border_style(BLACK.mix(0.35))
+            .label_font((FAMILY, 12))
+            .draw()?;
+    }
+    Ok(())
+}
+
+/// Draws the shades, reference lines and curves of `p` on a chart whose axes are `ax`,
+/// `ay`; true if a curve carries a legend label.
+fn draw_line_content<DB: DrawingBackend>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<TickedAxis, TickedAxis>>,
+    p: &LinePanel,
+    ax: &Prepared,
+    ay: &Prepared,
+    bitmap: bool,
+) -> Result<bool, DrawingAreaErrorKind<DB::ErrorType>> {
     // Shaded intervals and band limits first, under the curves.
     for &(a, b) in &p.shade_x {
         if let (Some(a), Some(b)) = (ax.to_plot(a), ax.to_plot(b)) {
@@ -569,12 +639,12 @@ fn draw_line_panel<DB: DrawingBackend>(
         }
     }
     for h in &p.hlines {
-        draw_hline(&mut chart, h, &ax, &ay)?;
+        draw_hline(chart, h, ax, ay)?;
     }
     let mut any_label = false;
     for s in &p.series {
         let style = color(s.color).stroke_width(s.width);
-        let segs = segments(&s.x, &s.y, &ax, &ay);
+        let segs = segments(&s.x, &s.y, ax, ay);
         let mut labelled = false;
         for seg in &segs {
             let ann = if bitmap && s.width > 1 {
@@ -586,11 +656,9 @@ fn draw_line_panel<DB: DrawingBackend>(
                 chart.draw_series(LineSeries::new(seg.iter().cloned(), style))?
             };
             if !labelled && !s.label.is_empty() {
-                ann.label(s.label.as_str()).legend(move |(x, y)| {
-                    PathElement::new(
-                        vec![(x, y), (x + 18, y)],
-                        style.stroke_width(s.width.max(2)),
-                    )
+                let lw = s.width.max(2);
+                ann.label(s.label.clone()).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], style.stroke_width(lw))
                 });
                 labelled = true;
                 any_label = true;
@@ -603,15 +671,175 @@ fn draw_line_panel<DB: DrawingBackend>(
             }
         }
     }
-    if let (Some(pos), true) = (legend_pos(p.legend), any_label) {
-        chart
-            .configure_series_labels()
-            .position(pos)
-            .margin(8)
-            .background_style(WHITE.mix(0.88))
-            .border_style(BLACK.mix(0.35))
-            .label_font((FAMILY, 12))
-            .draw()?;
+    Ok(any_label)
+}
+
+/// Width of the y tick and axis label area left of a grid's first column, px.
+const GRID_Y_AREA: u32 = 80;
+/// Height of the x tick label area under a grid's bottom panels, px.
+const GRID_X_TICKS: u32 = 22;
+
+/// Draws a figure of small multiples ([`Grid`]): the panels of a row share their y
+/// range, those of a column their x range; tick labels on the left column and the
+/// bottom panel of each column only; one legend for the figure.
+fn draw_grid_figure<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    fig: &Figure,
+    grid: &Grid,
+    bitmap: bool,
+) -> DrawResult<DB> {
+    let panels: Vec<&LinePanel> = fig
+        .panels
+        .iter()
+        .filter_map(|p| match p {
+            Panel::Line(lp) => Some(lp),
+            Panel::Bars(_) => None,
+        })
+        .collect();
+    let cols = fig.columns.max(1);
+    let rows = fig.rows();
+    let (w, _) = root.dim_in_pixel();
+    let rl = if grid.row_labels.is_empty() {
+        0
+    } else {
+        Grid::ROW_LABEL_W as i32
+    };
+    let left = rl + GRID_Y_AREA as i32;
+    let cw = (w as i32 - left - 14) / cols as i32;
+    // One legend for the figure: every distinct labelled curve.
+    let mut entries: Vec<(String, RGBColor, Mark)> = Vec::new();
+    for s in panels.iter().flat_map(|p| p.series.iter()) {
+        if !s.label.is_empty() && !entries.iter().any(|(l, _, _)| *l == s.label) {
+            entries.push((s.label.clone(), color(s.color), Mark::Line(s.width)));
+        }
+    }
+    let small: TextStyle = (FAMILY, 12).into_font().color(&BLACK);
+    let centre = text_anchor::Pos::new(text_anchor::HPos::Center, text_anchor::VPos::Center);
+    let mut x = left;
+    for (label, c, mark) in &entries {
+        let y = Grid::LEGEND_H as i32 / 2;
+        if let Mark::Line(wd) = *mark {
+            root.draw(&PathElement::new(
+                vec![(x, y), (x + 20, y)],
+                c.stroke_width(wd.max(2)),
+            ))?;
+        }
+        let lf = small.pos(text_anchor::Pos::new(
+            text_anchor::HPos::Left,
+            text_anchor::VPos::Center,
+        ));
+        root.draw(&Text::new(label.clone(), (x + 24, y), lf))?;
+        let (tw, _) = root.estimate_text_size(label, &small)?;
+        x += 24 + tw as i32 + 18;
+    }
+    let mut top = Grid::LEGEND_H as i32;
+    if !grid.col_labels.is_empty() {
+        let cf = (FAMILY, 14).into_font().color(&BLACK).pos(centre);
+        for (c, l) in grid.col_labels.iter().enumerate().take(cols) {
+            let cx = left + c as i32 * cw + cw / 2;
+            root.draw(&Text::new(
+                l.clone(),
+                (cx, top + Grid::COL_LABEL_H as i32 / 2),
+                cf.clone(),
+            ))?;
+        }
+        top += Grid::COL_LABEL_H as i32;
+    }
+    let heights: Vec<i32> = (0..rows).map(|r| fig.row_height_of(r) as i32).collect();
+    let row_y = |r: usize| top + heights[..r].iter().sum::<i32>();
+    let rot = (FAMILY, 13)
+        .into_font()
+        .transform(FontTransform::Rotate270)
+        .color(&BLACK)
+        .pos(centre);
+    for (r, l) in grid.row_labels.iter().enumerate().take(rows) {
+        root.draw(&Text::new(
+            l.clone(),
+            (rl / 2, row_y(r) + heights[r] / 2),
+            rot.clone(),
+        ))?;
+    }
+    // Shared ranges: y per row, x per column.
+    let row_axes: Vec<Prepared> = (0..rows)
+        .map(|r| {
+            let ps: Vec<&LinePanel> = panels.iter().skip(r * cols).take(cols).copied().collect();
+            let ticks = (heights[r] / 45).clamp(2, 6) as usize;
+            ps.first()
+                .map(|p| decades_only(y_prepared(&p.y, &ps, ticks)))
+                .unwrap_or_else(|| prepare(&Axis::linear(""), None, false, 2))
+        })
+        .collect();
+    let col_axes: Vec<Prepared> = (0..cols)
+        .map(|c| {
+            let ps: Vec<&LinePanel> = panels.iter().skip(c).step_by(cols).copied().collect();
+            ps.first()
+                .map(|p| decades_only(x_prepared(&p.x, &ps, 4)))
+                .unwrap_or_else(|| prepare(&Axis::linear(""), None, false, 2))
+        })
+        .collect();
+    let tf = (FAMILY, 12)
+        .into_font()
+        .color(&BLACK)
+        .pos(text_anchor::Pos::new(
+            text_anchor::HPos::Center,
+            text_anchor::VPos::Top,
+        ));
+    for (k, p) in panels.iter().enumerate() {
+        let (r, c) = (k / cols, k % cols);
+        let (ax, ay) = (&col_axes[c], &row_axes[r]);
+        let x0 = left + c as i32 * cw;
+        let y0 = row_y(r);
+        let title_h = if p.title.is_empty() { 0 } else { 16 };
+        if title_h > 0 {
+            root.draw(&Text::new(
+                p.title.clone(),
+                (x0 + cw / 2, y0 + 2),
+                tf.clone(),
+            ))?;
+        }
+        let first_col = c == 0;
+        let bottom = k + cols >= panels.len();
+        let (ya, xa) = (
+            if first_col { GRID_Y_AREA as i32 } else { 0 },
+            if bottom { GRID_X_TICKS as i32 } else { 0 },
+        );
+        let area = root.clone().shrink(
+            (x0 + 4 - ya, y0 + 3 + title_h),
+            (cw - 8 + ya, heights[r] - 6 - title_h + xa),
+        );
+        let xr = TickedAxis::new(ax.lo, ax.hi, ax.bold.clone(), ax.light.clone());
+        let yr = TickedAxis::new(ay.lo, ay.hi, ay.bold.clone(), ay.light.clone());
+        let mut chart = ChartBuilder::on(&area)
+            .x_label_area_size(xa as u32)
+            .y_label_area_size(ya as u32)
+            .build_cartesian_2d(xr, yr)?;
+        let fx = |v: &f64| ax.label(*v);
+        let fy = |v: &f64| ay.label(*v);
+        let mut mesh = chart.configure_mesh();
+        mesh.x_label_formatter(&fx)
+            .y_label_formatter(&fy)
+            .bold_line_style(BLACK.mix(0.16))
+            .light_line_style(BLACK.mix(0.06))
+            .axis_desc_style((FAMILY, 12))
+            .label_style((FAMILY, 11));
+        if first_col {
+            mesh.y_desc(p.y.label.as_str());
+        }
+        mesh.draw()?;
+        // The frame of the plot area: panels without tick labels still read as boxes.
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [(ax.lo, ay.lo), (ax.hi, ay.hi)],
+            BLACK.mix(0.45).stroke_width(1),
+        )))?;
+        draw_line_content(&mut chart, p, ax, ay, bitmap)?;
+    }
+    if let Some(p) = panels.first() {
+        let y = top + heights.iter().sum::<i32>() + GRID_X_TICKS as i32 + 14;
+        root.draw(&Text::new(
+            p.x.label.clone(),
+            (left + cols as i32 * cw / 2, y),
+            (FAMILY, 14).into_font().color(&BLACK).pos(centre),
+        ))?;
     }
     Ok(())
 }

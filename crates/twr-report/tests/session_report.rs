@@ -283,3 +283,76 @@ fn missing_files_are_named() {
     );
     assert!(rep.figures().all(|f| f.kind != FigureKind::Frf));
 }
+
+#[test]
+fn files_the_current_types_cannot_read_are_named_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    common::write_session(dir.path());
+    // An FRF file of another schema (`freq_hz` for `freq`, no `averages`): a warning
+    // naming it, the report without its FRF figures.
+    let p = dir.path().join("frf.json");
+    let text = std::fs::read_to_string(&p).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let o = v.as_object_mut().unwrap();
+    let freq = o.remove("freq").unwrap();
+    o.insert("freq_hz".into(), freq);
+    o.remove("averages");
+    std::fs::write(&p, serde_json::to_string(&v).unwrap()).unwrap();
+    let rep = load_session(dir.path(), &SessionOptions::default()).unwrap();
+    let w = rep
+        .warnings
+        .iter()
+        .find(|w| w.contains("frf.json"))
+        .unwrap_or_else(|| panic!("{:?}", rep.warnings));
+    assert!(w.contains("not an FRF file") && w.contains("freq"), "{w}");
+    assert!(rep.figures().all(|f| f.kind != FigureKind::Frf));
+    // A control space of an older schema (no drives, no drive map): the responses in
+    // rig channels cannot be mapped, and the error says why.
+    std::fs::write(
+        dir.path().join("space.json"),
+        r#"{"dofs": ["Z", "P"], "observed": ["a1", "a2"], "t": [[0.5, 0.5], [0.5, -0.5]]}"#,
+    )
+    .unwrap();
+    let e = load_session(dir.path(), &SessionOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("no control space (space.json)") && e.contains("a1, a2"),
+        "{e}"
+    );
+    // A space whose matrices do not fit its names is refused by the engine's check.
+    std::fs::write(
+        dir.path().join("space.json"),
+        r#"{"dofs": ["Z", "P"], "units": ["m", "m"], "observed": ["a1", "a2"], "drives": ["a1", "a2"],
+            "t": [[0.5, 0.5, 0.0], [0.5, -0.5, 0.0]], "drive_map": [[1.0, 1.0], [1.0, -1.0]], "controlled": ["Z"]}"#,
+    )
+    .unwrap();
+    let e = load_session(dir.path(), &SessionOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("space.json"), "{e}");
+    // An update record of another schema: a warning, the report's own errors instead.
+    common::write_session(dir.path());
+    std::fs::write(
+        dir.path().join("update_002/metrics.json"),
+        r#"[{"channel": "Z", "relative_rms_error": 0.5}]"#,
+    )
+    .unwrap();
+    let rep = load_session(dir.path(), &SessionOptions::default()).unwrap();
+    assert!(
+        rep.warnings
+            .iter()
+            .any(|w| w.contains("update_002") && w.contains("not an update record")),
+        "{:?}",
+        rep.warnings
+    );
+    let per = rep
+        .tables()
+        .find(|t| t.caption.starts_with("Errors per update"))
+        .unwrap();
+    assert_eq!(per.rows[1][0], "2");
+    assert_ne!(
+        per.rows[1][3], "50",
+        "the unreadable record's number is not shown"
+    );
+}

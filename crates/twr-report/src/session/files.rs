@@ -1,41 +1,14 @@
 //! Reading the session folder: the files, the updates, the mapping of rig responses to
 //! the DOFs of the control space.
 
-use serde::Deserialize;
+use serde::de::DeserializeOwned;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use twr_core::Signals;
+use twr_iter::ident::FrfFile;
+use twr_iter::{ControlSpace, UpdateRecord};
 
 use crate::ReportError;
-
-/// The control space as the engine serialises it.
-#[derive(Debug, Clone, Deserialize)]
-pub(super) struct SpaceJson {
-    pub(super) dofs: Vec<String>,
-    #[serde(default)]
-    pub(super) units: Vec<String>,
-    pub(super) observed: Vec<String>,
-    pub(super) t: Vec<Vec<f64>>,
-    #[serde(default)]
-    pub(super) controlled: Vec<String>,
-}
-
-/// `frf.json` (the engine's `FrfFile` or the `twr frf` output).
-#[derive(Debug, Clone, Deserialize)]
-pub(super) struct FrfJson {
-    #[serde(alias = "freq_hz")]
-    pub(super) freq: Vec<f64>,
-    pub(super) inputs: Vec<String>,
-    pub(super) outputs: Vec<String>,
-    pub(super) h_re: Vec<Vec<Vec<f64>>>,
-    pub(super) h_im: Vec<Vec<Vec<f64>>>,
-    #[serde(default)]
-    pub(super) coherence: Vec<Vec<f64>>,
-    #[serde(default, alias = "condition_number")]
-    pub(super) condition: Vec<Option<f64>>,
-    #[serde(default)]
-    pub(super) averages: Option<usize>,
-}
 
 /// One update as found on disk.
 pub(super) struct Update {
@@ -43,7 +16,8 @@ pub(super) struct Update {
     pub(super) drive: Option<Signals>,
     /// Response in DOFs.
     pub(super) response: Option<Signals>,
-    pub(super) metrics: Option<Value>,
+    /// The engine's record of the update (`metrics.json`), if readable.
+    pub(super) metrics: Option<UpdateRecord>,
 }
 
 pub(super) fn io(path: &Path, message: impl std::fmt::Display) -> ReportError {
@@ -89,49 +63,102 @@ pub(super) fn find_ts(dir: &Path, stem: &str) -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
-/// The control space of an actuator pair as a `twr run` configuration implies it:
-/// DOFs `Z = (o1 + o2)/2`, `P = (o1 - o2)/2` of the observed channels (`observe =
-/// "sensed"`: `a1`, `a2`; `"true"`: `a1_true`, `a2_true`), controlled as the strategy
-/// says (`modal-z`: Z only; `nonmodal` drives both actuators, so Z and P both).
-pub(super) fn pair_space(cfg: &toml::Value) -> Option<SpaceJson> {
-    let strategy = cfg.get("strategy")?.as_str()?;
-    let observed = match cfg
-        .get("observe")
-        .and_then(|v| v.as_str())
-        .unwrap_or("sensed")
-    {
-        "true" => ["a1_true", "a2_true"],
-        _ => ["a1", "a2"],
-    };
-    let controlled: Vec<String> = match strategy {
-        "modal-z" => vec!["Z".into()],
-        "nonmodal" | "modal" | "two-stage" => vec!["Z".into(), "P".into()],
-        _ => return None,
-    };
-    Some(SpaceJson {
-        dofs: vec!["Z".into(), "P".into()],
-        units: vec!["m".into(), "m".into()],
-        observed: observed.iter().map(|s| s.to_string()).collect(),
-        t: vec![vec![0.5, 0.5], vec![0.5, -0.5]],
-        controlled,
-    })
+/// A session file read into the type twr-iter writes it with; `Ok(None)` with a
+/// warning when the file exists but that type cannot read it (a folder written by an
+/// older or newer twr, or an edited file): the report goes on without it.
+pub(super) fn read_typed<T: DeserializeOwned>(
+    path: &Path,
+    what: &str,
+    warnings: &mut Vec<String>,
+) -> Result<Option<T>, ReportError> {
+    if !path.is_file() {
+        return Ok(None);
+    }
+    match serde_json::from_str(&read_text(path)?) {
+        Ok(v) => Ok(Some(v)),
+        Err(e) => {
+            warnings.push(format!(
+                "{}: not {what} this version of twr reads ({e}); {}",
+                path.display(),
+                "written by another twr version or edited? It is left out of the report"
+            ));
+            Ok(None)
+        }
+    }
 }
 
-pub(super) fn space_from(v: &Value) -> Option<SpaceJson> {
-    serde_json::from_value(v.clone()).ok()
+/// The control space of `space.json` (the engine's [`ControlSpace`], its defaulted
+/// fields written out), if the file is there, readable and valid.
+pub(super) fn read_space(
+    dir: &Path,
+    warnings: &mut Vec<String>,
+) -> Result<Option<ControlSpace>, ReportError> {
+    let path = dir.join("space.json");
+    let Some(space) = read_typed::<ControlSpace>(&path, "a control space", warnings)? else {
+        return Ok(None);
+    };
+    let space = space.completed();
+    // A space whose matrices do not match its names would index out of range when
+    // mapping responses: refused here, named.
+    if let Err(e) = space.validate() {
+        warnings.push(format!(
+            "{}: {e}; the control space is left out of the report",
+            path.display()
+        ));
+        return Ok(None);
+    }
+    Ok(Some(space))
 }
 
-/// DOFs of a response: as they are if it carries every target DOF, else through the
-/// control space.
+/// The identified FRF of `frf.json` (the engine's [`FrfFile`]), if the file is there,
+/// readable and its arrays match its names and lines.
+pub(super) fn read_frf(
+    dir: &Path,
+    warnings: &mut Vec<String>,
+) -> Result<Option<FrfFile>, ReportError> {
+    let path = dir.join("frf.json");
+    if !path.is_file() {
+        warnings.push("no frf.json: the FRF figures are left out".into());
+        return Ok(None);
+    }
+    let Some(frf) = read_typed::<FrfFile>(&path, "an FRF file", warnings)? else {
+        return Ok(None);
+    };
+    // The engine's own shape check (frf.json arrays against outputs x inputs x lines).
+    if let Err(e) = frf.to_frf() {
+        warnings.push(format!(
+            "{}: {e}; the FRF figures are left out",
+            path.display()
+        ));
+        return Ok(None);
+    }
+    Ok(Some(frf))
+}
+
+/// The target in the DOFs of the control space (the engine's own
+/// [`ControlSpace::target_from`]), or as it is without a space.
+pub(super) fn target_dofs(
+    raw: Signals,
+    space: Option<&ControlSpace>,
+    path: &Path,
+) -> Result<Signals, ReportError> {
+    match space {
+        Some(sp) => sp.target_from(&raw).map_err(|e| io(path, e)),
+        None => Ok(raw),
+    }
+}
+
+/// DOFs `dofs` of a response: as they are if it carries every one by name, else
+/// through the control space (the engine's own [`ControlSpace::to_dofs`]).
 pub(super) fn to_dofs(
     resp: &Signals,
     dofs: &[String],
-    space: Option<&SpaceJson>,
+    space: Option<&ControlSpace>,
     path: &Path,
 ) -> Result<Signals, ReportError> {
+    let names: Vec<&str> = dofs.iter().map(String::as_str).collect();
     if dofs.iter().all(|d| resp.index_of(d).is_some()) {
-        let r: Vec<&str> = dofs.iter().map(String::as_str).collect();
-        return resp.select(&r).map_err(|e| io(path, e));
+        return resp.select(&names).map_err(|e| io(path, e));
     }
     let Some(sp) = space else {
         return Err(io(
@@ -143,41 +170,10 @@ pub(super) fn to_dofs(
             ),
         ));
     };
-    let mut obs = Vec::new();
-    for o in &sp.observed {
-        obs.push(
-            resp.by_name(o)
-                .map_err(|e| io(path, format!("observed channel of the control space: {e}")))?,
-        );
-    }
-    let n = resp.len();
-    let mut data = Vec::new();
-    for d in dofs {
-        let i = sp.dofs.iter().position(|x| x == d).ok_or_else(|| {
-            io(
-                path,
-                format!(
-                    "target DOF '{d}' is not in the control space [{}]",
-                    sp.dofs.join(", ")
-                ),
-            )
-        })?;
-        let mut y = vec![0.0; n];
-        for (c, &w) in sp.t[i].iter().enumerate() {
-            for (yi, xi) in y.iter_mut().zip(obs[c]) {
-                *yi += w * xi;
-            }
-        }
-        data.push(y);
-    }
-    let units = dofs
-        .iter()
-        .map(|d| {
-            let i = sp.dofs.iter().position(|x| x == d).unwrap_or(0);
-            sp.units.get(i).cloned().unwrap_or_else(|| "m".into())
-        })
-        .collect();
-    Signals::new(resp.fs(), dofs.to_vec(), units, data).map_err(|e| io(path, e))
+    sp.to_dofs(resp)
+        .map_err(|e| io(path, format!("mapping to the DOFs of space.json: {e}")))?
+        .select(&names)
+        .map_err(|e| io(path, format!("target DOFs in the control space: {e}")))
 }
 
 /// The part of an update's response that lines up with the target: the engine plays

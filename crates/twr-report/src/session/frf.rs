@@ -1,30 +1,21 @@
 //! The identification section: the FRF matrix, coherence and conditioning.
 
-use super::files::{FrfJson, SpaceJson};
+use twr_iter::ident::FrfFile;
+use twr_iter::ControlSpace;
+
 use super::metrics::{fmt_sig, shade_outside, Ctx};
 use crate::model::{
-    palette, Axis, Figure, FigureKind, LegendPos, LinePanel, Panel, Section, Series, Table,
+    palette, Axis, Figure, FigureKind, Grid, LegendPos, LinePanel, Panel, Section, Series, Table,
 };
 
-pub(super) fn frf_section(f: &FrfJson, ctx: &Ctx, _space: Option<&SpaceJson>) -> Section {
+/// The identification section of the FRF `f` (its shapes checked by the loader).
+pub(super) fn frf_section(f: &FrfFile, ctx: &Ctx, space: Option<&ControlSpace>) -> Section {
     let mut sec = Section {
         title: "Identification".into(),
         ..Default::default()
     };
-    let (no, ni) = (f.outputs.len(), f.inputs.len());
+    let no = f.outputs.len();
     let nl = f.freq.len();
-    let ok = f.h_re.len() == no
-        && f.h_im.len() == no
-        && f.h_re
-            .iter()
-            .chain(&f.h_im)
-            .all(|r| r.len() == ni && r.iter().all(|v| v.len() == nl));
-    if !ok {
-        sec.text.push(format!(
-            "frf.json: arrays do not match {no} outputs x {ni} inputs x {nl} lines; not shown."
-        ));
-        return sec;
-    }
     let band = ctx.band;
     let inb: Vec<usize> = (0..nl)
         .filter(|&l| f.freq[l] >= band.0 && f.freq[l] <= band.1)
@@ -38,75 +29,9 @@ pub(super) fn frf_section(f: &FrfJson, ctx: &Ctx, _space: Option<&SpaceJson>) ->
     let xa = || Axis::log("Frequency [Hz]").with_range(fmin, fmax);
     let shade = shade_outside(band, fmax);
     let n_h = f.freq.iter().take_while(|&&v| v <= f_hi).count();
-    let mut panels = Vec::new();
-    for o in 0..no {
-        let mut mag = Vec::new();
-        let mut ph = Vec::new();
-        for i in 0..ni {
-            let c = palette::cycle(o * ni + i);
-            let name = format!("H {}/{}", f.outputs[o], f.inputs[i]);
-            let m: Vec<f64> = (0..n_h)
-                .map(|l| f.h_re[o][i][l].hypot(f.h_im[o][i][l]))
-                .collect();
-            let p: Vec<f64> = (0..n_h)
-                .map(|l| f.h_im[o][i][l].atan2(f.h_re[o][i][l]).to_degrees())
-                .collect();
-            let fr = f.freq[..n_h].to_vec();
-            mag.push(Series::line(&name, fr.clone(), m, c).width(if o == i { 2 } else { 1 }));
-            ph.push(Series::line(&name, fr, p, c).width(if o == i { 2 } else { 1 }));
-        }
-        let mut pm = LinePanel::new(
-            format!("Magnitude, output {}", f.outputs[o]),
-            xa_h(),
-            Axis::log("|H| [output unit / input unit]"),
-            mag,
-        );
-        pm.shade_x = shade.clone();
-        let mut pp = LinePanel::new(
-            format!("Phase, output {}", f.outputs[o]),
-            xa_h(),
-            Axis::linear("Phase [deg]").with_range(-180.0, 180.0),
-            ph,
-        );
-        pp.shade_x = shade.clone();
-        panels.push(Panel::Line(pm));
-        panels.push(Panel::Line(pp));
-    }
-    sec.figures.push(Figure::new(
-        "frf",
-        FigureKind::Frf,
-        "Identified FRF matrix",
-        format!(
-            "H1 estimate{} from the identification run, up to 1.5 times the band's upper limit; \
-             diagonal terms thick. Grey: outside the band.",
-            f.averages
-                .map_or(String::new(), |a| format!(" ({a} averages)"))
-        ),
-        panels,
-        2,
-    ));
-    let mut coh = Vec::new();
-    for (o, c) in f.coherence.iter().enumerate() {
-        if c.len() == nl {
-            coh.push(
-                Series::line(
-                    f.outputs.get(o).cloned().unwrap_or_default(),
-                    f.freq.clone(),
-                    c.clone(),
-                    palette::cycle(o),
-                )
-                .width(2),
-            );
-        }
-    }
+    let units = frf_units(f, ctx, space);
+    sec.figures.push(frf_grid(f, n_h, &units, xa_h, &shade));
     let cond: Vec<f64> = f.condition.iter().map(|c| c.unwrap_or(f64::NAN)).collect();
-    let mut pc = LinePanel::new(
-        "Multiple coherence",
-        xa(),
-        Axis::linear("Coherence [-]").with_range(0.0, 1.05),
-        coh,
-    );
-    pc.shade_x = shade.clone();
     let mut pk = LinePanel::new(
         "Condition number of Sxx",
         xa(),
@@ -119,17 +44,75 @@ pub(super) fn frf_section(f: &FrfJson, ctx: &Ctx, _space: Option<&SpaceJson>) ->
             vec![]
         },
     );
-    pk.shade_x = shade;
+    pk.shade_x = shade.clone();
     pk.legend = LegendPos::None;
-    sec.figures.push(Figure::new(
-        "coherence",
-        FigureKind::Coherence,
-        "Coherence and conditioning of the identification",
-        "Multiple coherence per output DOF (1: the response is fully explained by the drives) and \
-         the condition number of the drive cross-spectral matrix (1 for a single drive).",
-        vec![Panel::Line(pc), Panel::Line(pk)],
-        2,
-    ));
+    let caption = "Multiple coherence per output DOF (1: the response is fully explained by the \
+                   drives) and the condition number of the drive cross-spectral matrix (1 for a \
+                   single drive).";
+    if no <= FEW_OUTPUTS {
+        let coh = (0..no)
+            .map(|o| {
+                Series::line(
+                    f.outputs[o].clone(),
+                    f.freq.clone(),
+                    f.coherence[o].clone(),
+                    palette::cycle(o),
+                )
+                .width(2)
+            })
+            .collect();
+        let mut pc = LinePanel::new(
+            "Multiple coherence",
+            xa(),
+            Axis::linear("Coherence [-]").with_range(0.0, 1.05),
+            coh,
+        );
+        pc.shade_x = shade.clone();
+        sec.figures.push(Figure::new(
+            "coherence",
+            FigureKind::Coherence,
+            "Coherence and conditioning of the identification",
+            caption,
+            vec![Panel::Line(pc), Panel::Line(pk)],
+            2,
+        ));
+    } else {
+        // One small panel per output: a dozen curves on one axis cannot be told apart.
+        let panels = (0..no)
+            .map(|o| {
+                let mut p = LinePanel::new(
+                    f.outputs[o].clone(),
+                    xa(),
+                    Axis::linear("Coherence [-]").with_range(0.0, 1.05),
+                    vec![
+                        Series::line("", f.freq.clone(), f.coherence[o].clone(), palette::TARGET)
+                            .width(2),
+                    ],
+                );
+                p.shade_x = shade.clone();
+                Panel::Line(p)
+            })
+            .collect();
+        sec.figures.push(
+            Figure::new(
+                "coherence",
+                FigureKind::Coherence,
+                "Multiple coherence per output",
+                caption,
+                panels,
+                no.min(GRID_COLUMNS),
+            )
+            .with_grid(Grid::default(), 120),
+        );
+        sec.figures.push(Figure::new(
+            "condition",
+            FigureKind::Coherence,
+            "Conditioning of the identification",
+            "Condition number of the drive cross-spectral matrix per line (1 for a single drive).",
+            vec![Panel::Line(pk)],
+            1,
+        ));
+    }
     let mut t = Table {
         caption: format!(
             "Identification in the band {}-{} Hz",
@@ -174,4 +157,135 @@ pub(super) fn frf_section(f: &FrfJson, ctx: &Ctx, _space: Option<&SpaceJson>) ->
     }
     sec.tables.push(t);
     sec
+}
+
+/// Up to this many outputs share one coherence panel; more get one panel each.
+const FEW_OUTPUTS: usize = 4;
+/// Columns of a grid of per-output panels.
+const GRID_COLUMNS: usize = 6;
+/// A term's phase is drawn where its |H| is at least this fraction of the largest
+/// |H| of its output at that line.
+const PHASE_FLOOR: f64 = 0.01;
+/// Heights of an FRF grid's magnitude and phase rows, px.
+const MAG_ROW: u32 = 130;
+const PHASE_ROW: u32 = 80;
+
+/// The unit of `|H|` per (output, input): output DOF unit over drive DOF unit (SI, as
+/// the FRF is stored), `None` where unknown.
+fn frf_units(f: &FrfFile, ctx: &Ctx, space: Option<&ControlSpace>) -> Vec<Vec<Option<String>>> {
+    let out_unit = |o: &str| -> Option<String> {
+        ctx.dofs
+            .iter()
+            .position(|d| d == o)
+            .and_then(|i| ctx.units.get(i).cloned())
+    };
+    let in_unit = |i: &str| -> Option<String> {
+        let sp = space?;
+        sp.drive_dof_index(i)
+            .map(|k| sp.drive_dof_unit(k).to_string())
+    };
+    f.outputs
+        .iter()
+        .map(|o| {
+            f.inputs
+                .iter()
+                .map(|i| Some(format!("{}/{}", out_unit(o)?, in_unit(i)?)))
+                .collect()
+        })
+        .collect()
+}
+
+/// The FRF matrix as small multiples: per output a magnitude row and a phase row (a
+/// Bode pair), one column per input, the rows' y ranges and the columns' x range
+/// shared, so a 6 x 12 matrix reads as 24 rows of 6 panels.
+fn frf_grid(
+    f: &FrfFile,
+    n_h: usize,
+    units: &[Vec<Option<String>>],
+    xa: impl Fn() -> Axis,
+    shade: &[(f64, f64)],
+) -> Figure {
+    let (no, ni) = (f.outputs.len(), f.inputs.len());
+    let fr = f.freq[..n_h].to_vec();
+    let mut panels = Vec::with_capacity(2 * no * ni);
+    let mut grid = Grid {
+        col_labels: f.inputs.clone(),
+        ..Default::default()
+    };
+    for (o, row_units) in units.iter().enumerate().take(no) {
+        // One unit for the row's axis label when every drive has the same.
+        let unit = row_units
+            .first()
+            .cloned()
+            .flatten()
+            .filter(|u| row_units.iter().all(|v| v.as_deref() == Some(u.as_str())));
+        let mag_label = unit.map_or("|H|".to_string(), |u| format!("|H| [{u}]"));
+        let mut mags = Vec::with_capacity(ni);
+        let mut phases = Vec::with_capacity(ni);
+        let mag = |i: usize, l: usize| f.h_re[o][i][l].hypot(f.h_im[o][i][l]);
+        // The largest |H| of the output's row per line: a term far under it is the
+        // estimate's noise floor, whose phase is noise and only hides the others.
+        let row_max: Vec<f64> = (0..n_h)
+            .map(|l| (0..ni).map(|i| mag(i, l)).fold(0.0, f64::max))
+            .collect();
+        for i in 0..ni {
+            let (re, im) = (&f.h_re[o][i], &f.h_im[o][i]);
+            let m: Vec<f64> = (0..n_h).map(|l| mag(i, l)).collect();
+            let p: Vec<f64> = (0..n_h)
+                .map(|l| {
+                    if m[l] >= PHASE_FLOOR * row_max[l] {
+                        im[l].atan2(re[l]).to_degrees()
+                    } else {
+                        f64::NAN
+                    }
+                })
+                .collect();
+            // The direct term (a drive on the DOF of its name) stands out.
+            let (c, w) = if f.outputs[o] == f.inputs[i] {
+                (palette::LAST, 2)
+            } else {
+                (palette::TARGET, 1)
+            };
+            let mut pm = LinePanel::new(
+                "",
+                xa(),
+                Axis::log(mag_label.clone()),
+                vec![Series::line("", fr.clone(), m, c).width(w)],
+            );
+            pm.shade_x = shade.to_vec();
+            pm.legend = LegendPos::None;
+            let mut pp = LinePanel::new(
+                "",
+                xa(),
+                Axis::linear("Phase [deg]").with_range(-180.0, 180.0),
+                vec![Series::line("", fr.clone(), p, c).width(w)],
+            );
+            pp.shade_x = shade.to_vec();
+            pp.legend = LegendPos::None;
+            mags.push(Panel::Line(pm));
+            phases.push(Panel::Line(pp));
+        }
+        panels.extend(mags);
+        panels.extend(phases);
+        grid.row_labels.push(f.outputs[o].clone());
+        grid.row_labels.push(format!("{} phase", f.outputs[o]));
+        grid.row_heights.push(MAG_ROW);
+        grid.row_heights.push(PHASE_ROW);
+    }
+    Figure::new(
+        "frf",
+        FigureKind::Frf,
+        format!("Identified FRF matrix ({no} outputs x {ni} drives)"),
+        format!(
+            "H1 estimate ({} averages) from the identification run, up to 1.5 times the band's \
+             upper limit: one column per drive, per output a magnitude row and a phase row (drawn \
+             where |H| is at least 1 % of the row's largest, elsewhere it is noise); the panels \
+             of a row share their scale. Red: a drive on the DOF of its own name. Grey: \
+             outside the band.",
+            f.averages
+        ),
+        panels,
+        ni,
+    )
+    .with_grid(grid, MAG_ROW)
 }

@@ -5,7 +5,7 @@ use twr_core::metrics::{asd_error_db, peak_error, signal_rms_error};
 use twr_core::spectra::{psd, WelchConfig};
 use twr_core::{rms, Signals};
 
-use crate::model::{display_unit, Rgb, Series};
+use crate::model::{display_unit, Figure, Panel, Rgb, Series};
 
 /// Samples of `[start, end)` s.
 pub(super) fn window_idx(fs: f64, len: usize, w: (f64, f64)) -> (usize, usize) {
@@ -165,6 +165,51 @@ pub(super) fn db_series(ctx: &Ctx, i: usize, r: &[f64], label: &str, color: Rgb)
 
 pub(super) fn shade_outside(band: (f64, f64), fmax: f64) -> Vec<(f64, f64)> {
     vec![(1e-6, band.0), (band.1, fmax.max(band.1) * 10.0)]
+}
+
+/// Up to this many DOFs share one figure of each per-channel kind; more get one folded
+/// figure per DOF (a 12-channel figure of 24 panels cannot be read).
+pub(super) const FEW_DOFS: usize = 4;
+
+/// The figures of per-DOF `panels` (DOF index, panel) made like `proto`: one figure of
+/// them all for a few DOFs; for more, one folded figure per DOF, its id and title
+/// naming the DOF.
+pub(super) fn per_dof_figures(
+    ctx: &Ctx,
+    proto: Figure,
+    panels: Vec<(usize, Panel)>,
+) -> Vec<Figure> {
+    if ctx.dofs.len() <= FEW_DOFS {
+        let mut f = proto;
+        f.panels = panels.into_iter().map(|(_, p)| p).collect();
+        return vec![f];
+    }
+    let mut out: Vec<Figure> = Vec::new();
+    for (i, p) in panels {
+        match out.last_mut() {
+            Some(f) if f.id == dof_id(&proto.id, &ctx.dofs[i]) => f.panels.push(p),
+            _ => {
+                let mut f = proto.clone();
+                f.id = dof_id(&proto.id, &ctx.dofs[i]);
+                f.title = format!("{}: {}", ctx.dofs[i], proto.title);
+                f.panels = vec![p];
+                out.push(f.collapsed());
+            }
+        }
+    }
+    for f in &mut out {
+        f.columns = f.columns.min(f.panels.len()).max(1);
+    }
+    out
+}
+
+/// A file-name-safe figure id for DOF `dof` of figure `id`.
+fn dof_id(id: &str, dof: &str) -> String {
+    let safe: String = dof
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    format!("{id}-{safe}")
 }
 
 #[cfg(test)]

@@ -6,19 +6,20 @@
 //!   `si.block` and `limits.*` are read from it);
 //! - `target.csv` (or `.rsp`/`.tim`): the target, in DOF channels or in the observed
 //!   channels of the control space;
-//! - `space.json` (or a `space` object in `summary.json` or `state.json`): the control
-//!   space (`dofs`, `units`, `observed`, `drives`, `t`, `drive_map`, `controlled`),
-//!   used to turn rig responses into DOFs;
-//! - `frf.json`: `freq` (or `freq_hz`), `inputs`, `outputs`, `h_re`/`h_im`
-//!   `[out][in][line]`, `coherence [out][line]`, `condition` (or `condition_number`)
-//!   `[line]`;
+//! - `space.json`: the control space, read as the engine writes it
+//!   ([`twr_iter::ControlSpace`]) and used through its own maps (`target_from`,
+//!   `to_dofs`) to turn rig responses into DOFs;
+//! - `frf.json`: the identified FRF ([`twr_iter::ident::FrfFile`]), shown as a grid of
+//!   one panel per (response, drive) pair;
 //! - `si/`: identification drive and response (`drive*.csv`, `response*.csv`; the last
 //!   pass in name order is shown);
 //! - `update_NNN/`: `drive.csv`, `response.csv`, `metrics.json` (the engine's update
-//!   record: `number`, `stage`, `updated`, `errors {dof: fraction}`, `error`,
-//!   `monitors`, `drive_scale`);
+//!   record, [`twr_iter::UpdateRecord`]);
 //! - `summary.json`: shown in the header (scalars: stop reason, best update...);
 //!   `run.json` (twr version, command, elapsed time) likewise.
+//!
+//! The JSON files are read with the types twr-iter writes them with: a file those types
+//! cannot read (another twr version, an edit) is named in a warning and left out.
 //!
 //! Every metric plotted is computed here from the time histories with twr-core (so
 //! the figures are consistent with each other); the relative rms errors printed in the
@@ -120,23 +121,7 @@ pub fn load_session(dir: &Path, opts: &SessionOptions) -> Result<ReportData, Rep
             }
         }
     }
-    let space: Option<SpaceJson> = match dir.join("space.json") {
-        p if p.is_file() => space_from(&read_json(&p)?),
-        _ => None,
-    }
-    .or_else(|| {
-        summary
-            .as_ref()
-            .and_then(|s| s.get("space"))
-            .and_then(space_from)
-    })
-    .or_else(|| {
-        state
-            .as_ref()
-            .and_then(|s| s.get("space"))
-            .and_then(space_from)
-    })
-    .or_else(|| cfg.as_ref().and_then(pair_space));
+    let space = read_space(dir, &mut warnings)?;
     if let Some(w) = summary
         .as_ref()
         .and_then(|s| s.pointer("/si/warnings"))
@@ -163,16 +148,7 @@ pub fn load_session(dir: &Path, opts: &SessionOptions) -> Result<ReportData, Rep
     let tpath = find_ts(dir, "target")
         .ok_or_else(|| io(dir, "no target.csv (the target the session replicates)"))?;
     let traw = read_ts(&tpath)?;
-    let target = match &space {
-        Some(sp) if !sp.dofs.iter().all(|d| traw.index_of(d).is_some()) => {
-            to_dofs(&traw, &sp.dofs, Some(sp), &tpath)?
-        }
-        Some(sp) => {
-            let r: Vec<&str> = sp.dofs.iter().map(String::as_str).collect();
-            traw.select(&r).map_err(|e| io(&tpath, e))?
-        }
-        None => traw,
-    };
+    let target = target_dofs(traw, space.as_ref(), &tpath)?;
     let dofs: Vec<String> = target.names().to_vec();
     let units: Vec<String> = target
         .units()
@@ -198,15 +174,12 @@ pub fn load_session(dir: &Path, opts: &SessionOptions) -> Result<ReportData, Rep
         .zip(&zero_target)
         .map(|(&r, &z)| if z { tmax } else { r })
         .collect();
+    // A response DOF is "controlled" when TWR corrects it (the space's `outputs`: with
+    // M > N responses these are not the drive DOFs the space calls `controlled`).
     let controlled: Vec<bool> = match &space {
-        Some(sp) if !sp.controlled.is_empty() => {
-            dofs.iter().map(|d| sp.controlled.contains(d)).collect()
-        }
-        _ => {
-            if space.is_none() {
-                warnings
-                    .push("no control space (space.json): every DOF is taken as controlled".into());
-            }
+        Some(sp) => dofs.iter().map(|d| sp.outputs.contains(d)).collect(),
+        None => {
+            warnings.push("no control space (space.json): every DOF is taken as controlled".into());
             vec![true; dofs.len()]
         }
     };
@@ -270,10 +243,7 @@ pub fn load_session(dir: &Path, opts: &SessionOptions) -> Result<ReportData, Rep
                 None
             }
         };
-        let metrics = match p.join("metrics.json") {
-            m if m.is_file() => Some(read_json(&m)?),
-            _ => None,
-        };
+        let metrics = read_typed(&p.join("metrics.json"), "an update record", &mut warnings)?;
         updates.push(Update {
             number: n,
             drive,
@@ -307,16 +277,7 @@ pub fn load_session(dir: &Path, opts: &SessionOptions) -> Result<ReportData, Rep
         .transpose()?;
 
     // FRF.
-    let frf_path = dir.join("frf.json");
-    let frf: Option<FrfJson> = if frf_path.is_file() {
-        Some(
-            serde_json::from_value(read_json(&frf_path)?)
-                .map_err(|e| io(&frf_path, format!("not an FRF file: {e}")))?,
-        )
-    } else {
-        warnings.push("no frf.json: the FRF figures are left out".into());
-        None
-    };
+    let frf = read_frf(dir, &mut warnings)?;
 
     let metrics: Vec<(usize, Vec<DofMetrics>)> = played
         .iter()

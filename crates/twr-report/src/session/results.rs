@@ -1,9 +1,9 @@
 //! The results section: errors of the last update, errors and damage per update, the
 //! convergence figure.
 
-use serde_json::Value;
 use std::collections::BTreeMap;
 use twr_core::rms;
+use twr_iter::UpdateRecord;
 
 use super::files::Update;
 use super::metrics::{fmt_sig, pct, Ctx, DofMetrics};
@@ -50,20 +50,9 @@ pub(super) fn damage_table(
     }
 }
 
-/// The engine's relative error of `dof` from an update's metrics.json, if present.
-pub(super) fn engine_error(m: &Value, dof: &str) -> Option<f64> {
-    m.get("errors")
-        .and_then(|e| e.get(dof))
-        .and_then(Value::as_f64)
-        .or_else(|| {
-            // A list of twr-core ChannelMetrics.
-            m.as_array()
-                .or_else(|| m.get("channels").and_then(Value::as_array))?
-                .iter()
-                .find(|c| c.get("channel").and_then(Value::as_str) == Some(dof))?
-                .get("relative_rms_error")?
-                .as_f64()
-        })
+/// The engine's relative error of `dof` in an update's record (`metrics.json`).
+fn engine_error(m: &UpdateRecord, dof: &str) -> Option<f64> {
+    m.errors.get(dof).copied()
 }
 
 pub(super) fn results_section(
@@ -140,36 +129,16 @@ pub(super) fn results_section(
     };
     for (u, (_, m)) in played.iter().zip(metrics) {
         let j = u.metrics.as_ref();
-        let s = |k: &str| {
-            j.and_then(|j| j.get(k)).map(|v| match v {
-                Value::String(s) => s.clone(),
-                Value::Array(a) => a
-                    .iter()
-                    .filter_map(Value::as_str)
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                Value::Number(n) => n.as_f64().map_or(n.to_string(), |f| fmt_sig(f, 4)),
-                other => other.to_string(),
-            })
-        };
         let mut row = vec![
             u.number.to_string(),
-            s("stage").unwrap_or_default(),
-            s("updated").unwrap_or_default(),
+            j.map(|j| j.stage.clone()).unwrap_or_default(),
+            j.map(|j| j.updated.join(", ")).unwrap_or_default(),
         ];
         for (i, d) in ctx.dofs.iter().enumerate() {
             row.push(pct(j.and_then(|j| engine_error(j, d)).unwrap_or(m[i].rel)));
         }
-        row.push(
-            j.and_then(|j| j.get("error"))
-                .and_then(Value::as_f64)
-                .map_or("-".into(), pct),
-        );
-        row.push(
-            j.and_then(|j| j.get("drive_scale"))
-                .and_then(Value::as_f64)
-                .map_or("-".into(), |v| fmt_sig(v, 4)),
-        );
+        row.push(j.map_or("-".into(), |j| pct(j.error)));
+        row.push(j.map_or("-".into(), |j| fmt_sig(j.drive_scale, 4)));
         per.rows.push(row);
     }
     sec.tables.push(per);
@@ -226,26 +195,19 @@ pub(super) fn results_section(
     // Monitors (errors in another space, e.g. the true positions).
     let mut mon: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     for u in played {
-        if let Some(m) = u
-            .metrics
-            .as_ref()
-            .and_then(|m| m.get("monitors"))
-            .and_then(Value::as_object)
-        {
-            for (space, errs) in m {
-                if let Some(errs) = errs.as_object() {
-                    for (d, v) in errs {
-                        let key = format!("{d} ({space})");
-                        let e = mon
-                            .entry(key)
-                            .or_insert_with(|| vec![f64::NAN; played.len()]);
-                        let idx = played
-                            .iter()
-                            .position(|p| p.number == u.number)
-                            .unwrap_or(0);
-                        e[idx] = v.as_f64().unwrap_or(f64::NAN) * 100.0;
-                    }
-                }
+        let Some(m) = u.metrics.as_ref() else {
+            continue;
+        };
+        let idx = played
+            .iter()
+            .position(|p| p.number == u.number)
+            .unwrap_or(0);
+        for (space, errs) in &m.monitors {
+            for (d, v) in errs {
+                let e = mon
+                    .entry(format!("{d} ({space})"))
+                    .or_insert_with(|| vec![f64::NAN; played.len()]);
+                e[idx] = v * 100.0;
             }
         }
     }

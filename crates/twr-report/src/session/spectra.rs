@@ -4,8 +4,12 @@
 use twr_core::Signals;
 
 use super::files::Update;
-use super::metrics::{asd_series, db_series, fmt_sig, shade_outside, Ctx};
-use crate::model::{palette, Axis, Figure, FigureKind, HLine, LinePanel, Panel, Rgb, Section};
+use super::metrics::{
+    asd_series, db_series, fmt_sig, per_dof_figures, shade_outside, Ctx, FEW_DOFS,
+};
+use crate::model::{
+    palette, Axis, Figure, FigureKind, Grid, HLine, LegendPos, LinePanel, Panel, Rgb, Section,
+};
 
 pub(super) fn spectra_section(
     ctx: &Ctx,
@@ -78,7 +82,7 @@ pub(super) fn spectra_section(
             s,
         );
         p.shade_x = shade_outside(ctx.band, fmax);
-        asd.push(Panel::Line(p));
+        asd.push((i, Panel::Line(p)));
         if !ctx.zero_target[i] {
             let mut s = Vec::new();
             if first.number != last.number {
@@ -110,11 +114,15 @@ pub(super) fn spectra_section(
                     .push(HLine::reference(y, format!("{y:+} dB"), Rgb(130, 130, 130)));
             }
             p.hlines.push(HLine::reference(0.0, "", Rgb(40, 40, 40)));
-            err.push(Panel::Line(p));
+            err.push((i, Panel::Line(p)));
         }
     }
     let cols = if asd.len() > 1 { 2 } else { 1 };
-    sec.figures.push(Figure::new(
+    let many = ctx.dofs.len() > FEW_DOFS;
+    if many && !err.is_empty() {
+        sec.figures.push(error_overview(ctx, &err));
+    }
+    let spectra = Figure::new(
         "spectra",
         FigureKind::Spectra,
         "Target against response spectra (cf. paper figure 1)",
@@ -126,20 +134,61 @@ pub(super) fn spectra_section(
             fmt_sig(ctx.band.0, 3),
             fmt_sig(ctx.band.1, 4)
         ),
-        asd,
+        vec![],
         cols,
-    ));
+    );
+    sec.figures.extend(per_dof_figures(ctx, spectra, asd));
     if !err.is_empty() {
         let cols = if err.len() > 1 { 2 } else { 1 };
-        sec.figures.push(Figure::new(
+        let spectral_error = Figure::new(
             "spectral_error",
             FigureKind::SpectralError,
             "Spectral error (cf. paper figure 2)",
             "ASD error in dB per frequency line (paper eq. 2), first and last update. Lines where the \
              target carries no energy are left out; grey: outside the band; thin lines at ±3 dB.",
-            err,
+            vec![],
             cols,
-        ));
+        );
+        sec.figures
+            .extend(per_dof_figures(ctx, spectral_error, err));
     }
     sec
+}
+
+/// Height of a row of the spectral-error overview, px.
+const OVERVIEW_ROW: u32 = 150;
+/// Columns of the spectral-error overview.
+const OVERVIEW_COLUMNS: usize = 4;
+
+/// Every DOF's last-update ASD error on one page (small multiples, dB):
+/// where each channel misses, before the folded per-channel figures.
+fn error_overview(ctx: &Ctx, err: &[(usize, Panel)]) -> Figure {
+    let panels: Vec<Panel> = err
+        .iter()
+        .map(|(i, p)| {
+            let Panel::Line(p) = p else {
+                return p.clone();
+            };
+            let mut p = p.clone();
+            // The last update only: the overview compares channels, not updates.
+            p.series.retain(|s| s.color == palette::LAST);
+            p.title = ctx.dofs[*i].clone();
+            p.y = Axis::linear("ASD error [dB]");
+            p.hlines.retain(|h| h.y != 0.0);
+            p.legend = LegendPos::None;
+            Panel::Line(p)
+        })
+        .collect();
+    let cols = panels.len().min(OVERVIEW_COLUMNS);
+    Figure::new(
+        "spectral_error_overview",
+        FigureKind::SpectralError,
+        "Spectral error of the last update, every DOF",
+        "ASD error in dB per frequency line (paper eq. 2) of the last update, one panel per DOF (the \
+         panels of a row share their scale); thin lines at ±3 dB, grey: outside the band. Each DOF's spectra, errors and \
+         traces follow, folded: open the one wanted.",
+        panels,
+        cols,
+    )
+    .with_grid(Grid::default(), OVERVIEW_ROW)
 }

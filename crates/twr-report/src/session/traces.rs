@@ -2,7 +2,7 @@
 //! uncontrolled and zero-target DOFs.
 
 use super::files::Update;
-use super::metrics::{fmt_sig, window_idx, Ctx};
+use super::metrics::{fmt_sig, per_dof_figures, window_idx, Ctx};
 use crate::model::{palette, Axis, Figure, FigureKind, LinePanel, Panel, Rgb, Section, Series};
 use crate::ReportError;
 
@@ -91,12 +91,15 @@ pub(super) fn traces_section(
                 s.push(trace(ctx, i, fr.channel(i), w, &lbl_f, palette::FIRST, 1));
             }
             s.push(trace(ctx, i, lr.channel(i), w, &lbl_l, palette::LAST, 1));
-            ctrl.push(Panel::Line(LinePanel::new(
-                format!("{d}: target and response"),
-                xa(),
-                Axis::linear(format!("{d} [{u}]")),
-                s,
-            )));
+            ctrl.push((
+                i,
+                Panel::Line(LinePanel::new(
+                    format!("{d}: target and response"),
+                    xa(),
+                    Axis::linear(format!("{d} [{u}]")),
+                    s,
+                )),
+            ));
             let mut s = Vec::new();
             if !same {
                 s.push(trace(
@@ -118,12 +121,15 @@ pub(super) fn traces_section(
                 palette::LAST,
                 2,
             ));
-            ctrl.push(Panel::Line(LinePanel::new(
-                format!("{d}: error (target - response)"),
-                xa(),
-                Axis::linear(format!("{d} error [{u}]")),
-                s,
-            )));
+            ctrl.push((
+                i,
+                Panel::Line(LinePanel::new(
+                    format!("{d}: error (target - response)"),
+                    xa(),
+                    Axis::linear(format!("{d} error [{u}]")),
+                    s,
+                )),
+            ));
         } else {
             let mut s = Vec::new();
             if !same {
@@ -138,12 +144,15 @@ pub(super) fn traces_section(
             } else {
                 "uncontrolled"
             };
-            unc.push(Panel::Line(LinePanel::new(
-                format!("{d} ({what}): window"),
-                xa(),
-                Axis::linear(format!("{d} [{u}]")),
-                s,
-            )));
+            unc.push((
+                i,
+                Panel::Line(LinePanel::new(
+                    format!("{d} ({what}): window"),
+                    xa(),
+                    Axis::linear(format!("{d} [{u}]")),
+                    s,
+                )),
+            ));
             let all = (0, n);
             let mut s = Vec::new();
             if !same {
@@ -157,31 +166,39 @@ pub(super) fn traces_section(
                 s,
             );
             p.vlines = vec![win.0, win.1];
-            unc.push(Panel::Line(p));
+            unc.push((i, Panel::Line(p)));
         }
     }
     let span = format!("{}-{} s", fmt_sig(win.0, 4), fmt_sig(win.1, 4));
     if !ctrl.is_empty() {
-        sec.figures.push(Figure::new(
-            "traces",
-            FigureKind::Traces,
-            format!("Controlled DOFs over {span} (cf. paper figure 13)"),
-            "Left: target and the first and last update's response; right: the error target - response.",
+        sec.figures.extend(per_dof_figures(
+            ctx,
+            Figure::new(
+                "traces",
+                FigureKind::Traces,
+                format!("Controlled DOFs over {span} (cf. paper figure 13)"),
+                "Left: target and the first and last update's response; right: the error target - response.",
+                vec![],
+                2,
+            ),
             ctrl,
-            2,
         ));
     }
     if !unc.is_empty() {
-        sec.figures.push(Figure::new(
-            "uncontrolled",
-            FigureKind::Uncontrolled,
-            "Uncontrolled and zero-target DOFs",
-            format!(
-                "The rotation a translation-only TWR leaves to the rig's PID (paper section 4): \
-                 over {span} (left) and over the whole record (right, window marked)."
+        sec.figures.extend(per_dof_figures(
+            ctx,
+            Figure::new(
+                "uncontrolled",
+                FigureKind::Uncontrolled,
+                "Uncontrolled and zero-target DOFs",
+                format!(
+                    "The rotation a translation-only TWR leaves to the rig's PID (paper section 4): \
+                     over {span} (left) and over the whole record (right, window marked)."
+                ),
+                vec![],
+                2,
             ),
             unc,
-            2,
         ));
     }
     Ok(sec)
