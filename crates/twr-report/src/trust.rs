@@ -182,7 +182,7 @@ pub fn trust_section(
             ],
         )));
     }
-    sec.figures.push(Figure::new(
+    let fig = Figure::new(
         "trust",
         FigureKind::Other,
         format!("Per-line trust of update {}", last.number),
@@ -190,8 +190,31 @@ pub fn trust_section(
          error's PSD against the noise floor; where they meet, the gain falls to zero.",
         panels,
         2,
-    ));
+    );
+    if t.dofs.len() <= FEW_DOFS {
+        sec.figures.push(fig);
+    } else {
+        // Many DOFs: one folded figure each (its two panels), opened on demand.
+        for (d, dof) in t.dofs.iter().enumerate() {
+            let mut f = fig.clone();
+            f.id = format!("trust-{}", file_safe(dof));
+            f.title = format!("{dof}: {}", fig.title);
+            f.panels = fig.panels[2 * d..2 * d + 2].to_vec();
+            sec.figures.push(f.collapsed());
+        }
+    }
     Some(sec)
+}
+
+/// Up to this many DOFs share one trust figure; more get one folded figure each.
+const FEW_DOFS: usize = 4;
+
+/// `name` with every character but ASCII letters and digits replaced by `_` (figure ids
+/// name PNG files).
+fn file_safe(name: &str) -> String {
+    name.chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect()
 }
 
 #[cfg(test)]

@@ -244,6 +244,13 @@ fn a_6_by_12_session_reports_its_frf_matrix_as_a_grid_and_folds_the_channels() {
         assert_eq!(per[11].id, format!("{id}-y12"));
         assert!(per[11].title.starts_with("y12: "), "{}", per[11].title);
     }
+    // The robust iteration's per-line trust (the default): folded per DOF as well.
+    let trust: Vec<_> = rep
+        .figures()
+        .filter(|f| f.id.starts_with("trust-"))
+        .collect();
+    assert_eq!(trust.len(), M);
+    assert!(trust.iter().all(|f| f.collapsed && f.panels.len() == 2));
     let html = twr_report::html::render(&rep).unwrap();
     let folded = rep.figures().filter(|f| f.collapsed).count();
     assert_eq!(html.matches("<details class=\"figure\">").count(), folded);
