@@ -225,6 +225,39 @@ fn a_6_by_12_session_reports_its_frf_matrix_as_a_grid_and_folds_the_channels() {
         .unwrap();
     assert_eq!(fin.rows.len(), M);
     assert!(fin.rows.iter().all(|r| r[1] == "yes"), "{:?}", fin.rows);
+    // Per update: a row per quantity and a column per update (not 16 columns), with
+    // the engine's own errors (summary.json's history).
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(sdir.join("summary.json")).unwrap()).unwrap();
+    let hist = summary["history"].as_array().unwrap();
+    let per = rep
+        .tables()
+        .find(|t| t.caption.starts_with("Errors per update"))
+        .unwrap();
+    assert_eq!(per.header.len(), 1 + hist.len());
+    let y12 = per
+        .rows
+        .iter()
+        .find(|r| r[0].starts_with("y12 rel"))
+        .expect("a y12 row");
+    for (k, rec) in hist.iter().enumerate() {
+        let want = 100.0 * rec["errors"]["y12"].as_f64().unwrap();
+        let got: f64 = y12[1 + k].parse().unwrap();
+        assert!(
+            (got - want).abs() <= 5e-4 * want,
+            "update {}: {got} vs {want}",
+            k + 1
+        );
+    }
+    let dmg = rep
+        .tables()
+        .find(|t| t.caption.starts_with("Damage ratio"))
+        .unwrap();
+    assert_eq!(
+        dmg.rows.len(),
+        M * twr_core::durability::DEFAULT_SLOPES.len()
+    );
+    assert_eq!(dmg.header.len(), 1 + hist.len());
 
     // Per channel: one folded figure per DOF of spectra, spectral error and traces,
     // after an unfolded overview of every DOF's spectral error.

@@ -6,7 +6,7 @@ use twr_core::rms;
 use twr_iter::UpdateRecord;
 
 use super::files::Update;
-use super::metrics::{fmt_sig, pct, Ctx, DofMetrics};
+use super::metrics::{fmt_sig, pct, Ctx, DofMetrics, FEW_DOFS};
 use crate::model::{
     palette, Axis, Figure, FigureKind, HLine, LinePanel, Panel, Rgb, Section, Series, Table,
 };
@@ -141,8 +141,15 @@ pub(super) fn results_section(
         row.push(j.map_or("-".into(), |j| fmt_sig(j.drive_scale, 4)));
         per.rows.push(row);
     }
-    sec.tables.push(per);
-    sec.tables.push(damage_table(ctx, played, metrics));
+    let damage = damage_table(ctx, played, metrics);
+    if ctx.dofs.len() > FEW_DOFS {
+        // A column per DOF (and per slope) is too wide for many DOFs: a row each.
+        sec.tables.push(by_rows(per, "per update"));
+        sec.tables.push(by_rows(damage, "DOF and slope"));
+    } else {
+        sec.tables.push(per);
+        sec.tables.push(damage);
+    }
 
     // Convergence figure.
     let xs: Vec<f64> = metrics.iter().map(|(n, _)| *n as f64).collect();
@@ -269,4 +276,23 @@ pub(super) fn results_section(
         3,
     ));
     sec
+}
+
+/// `t` (a row per update, the first column its number) turned to a row per column and
+/// a column per update; `corner` heads the first column.
+fn by_rows(t: Table, corner: &str) -> Table {
+    let mut header = vec![corner.to_string()];
+    header.extend(t.rows.iter().map(|r| format!("update {}", r[0])));
+    let rows = (1..t.header.len())
+        .map(|c| {
+            let mut row = vec![t.header[c].clone()];
+            row.extend(t.rows.iter().map(|r| r.get(c).cloned().unwrap_or_default()));
+            row
+        })
+        .collect();
+    Table {
+        caption: t.caption,
+        header,
+        rows,
+    }
 }
