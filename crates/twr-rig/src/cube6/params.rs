@@ -154,6 +154,59 @@ impl QuarterCar {
         };
         (c - self.linear_damping()) * v + bump
     }
+
+    /// The quarter car on a road (no table, no bushes): the spindle's and the body's
+    /// vertical accelerations (m/s^2), sampled at `fs` Hz, for the road height `road`
+    /// (m, at the tyre, sampled at `fs`, linear between samples), from rest. The same
+    /// vertical model as on the table (tyre spring and damper, suspension spring,
+    /// asymmetric damper and bump stop; the body guided vertically), integrated by
+    /// fourth-order Runge-Kutta with `substeps` steps per sample. This is how a road
+    /// measurement at the spindle is made from an ISO 8608 profile (MODEL.md, "Targets").
+    pub fn road_response(&self, road: &[f64], fs: f64, substeps: usize) -> [Vec<f64>; 2] {
+        let n = road.len();
+        let substeps = substeps.max(1);
+        let h = 1.0 / (fs * substeps as f64);
+        let (mu, mb) = (self.unsprung_mass_kg, self.body_mass_kg);
+        let (kt, ct) = (self.tyre_stiffness_n_per_m, self.tyre_damping_n_s_per_m);
+        let (ks, cs) = (self.suspension_stiffness_n_per_m, self.linear_damping());
+        // State [z_u, v_u, z_b, v_b]; road height r and velocity rv at the instant.
+        let accel = |x: &[f64; 4], r: f64, rv: f64| -> [f64; 2] {
+            let (s, sv) = (x[0] - x[2], x[1] - x[3]);
+            let susp = ks * s + cs * sv + self.nonlinear_force(s, sv);
+            let tyre = kt * (r - x[0]) + ct * (rv - x[1]);
+            [(tyre - susp) / mu, susp / mb]
+        };
+        let deriv = |x: &[f64; 4], r: f64, rv: f64| -> [f64; 4] {
+            let a = accel(x, r, rv);
+            [x[1], a[0], x[3], a[1]]
+        };
+        let mut x = [0.0; 4];
+        let mut out = [Vec::with_capacity(n), Vec::with_capacity(n)];
+        for i in 0..n {
+            let r0 = road[i];
+            let r1 = road.get(i + 1).copied().unwrap_or(r0);
+            let rv = (r1 - r0) * fs;
+            let a = accel(&x, r0, rv);
+            out[0].push(a[0]);
+            out[1].push(a[1]);
+            for j in 0..substeps {
+                let t0 = j as f64 / substeps as f64;
+                let r_at = |t: f64| r0 + (r1 - r0) * t;
+                let dt = 1.0 / substeps as f64;
+                let k1 = deriv(&x, r_at(t0), rv);
+                let step = |x: &[f64; 4], k: &[f64; 4], c: f64| -> [f64; 4] {
+                    std::array::from_fn(|m| x[m] + c * h * k[m])
+                };
+                let k2 = deriv(&step(&x, &k1, 0.5), r_at(t0 + 0.5 * dt), rv);
+                let k3 = deriv(&step(&x, &k2, 0.5), r_at(t0 + 0.5 * dt), rv);
+                let k4 = deriv(&step(&x, &k3, 1.0), r_at(t0 + dt), rv);
+                for m in 0..4 {
+                    x[m] += h / 6.0 * (k1[m] + 2.0 * k2[m] + 2.0 * k3[m] + k4[m]);
+                }
+            }
+        }
+        out
+    }
 }
 
 /// What the table carries.
@@ -259,7 +312,10 @@ pub struct Cube6Params {
     pub lvdt_gain: [f64; 6],
     /// Controller setting: LVDT offset per actuator, m.
     pub lvdt_offset_m: [f64; 6],
-    /// The two corner accelerometers' positions from O, m (a third sits at O).
+    /// The two corner accelerometers' positions from O, m (a third sits at O). Two
+    /// adjacent corners: with O they are not on one line, so the three tri-axial
+    /// accelerometers observe all three angular accelerations (two opposite corners
+    /// and O are collinear and leave the rotation about their diagonal unseen).
     pub accelerometer_corners_m: [[f64; 3]; 2],
 
     // --- hydraulic environment (as the 2-DOF table; no run-to-run variation) ---
@@ -352,7 +408,7 @@ impl Default for Cube6Params {
             lvdt_zero_m: [t.lvdt_zero_m[0]; 6],
             lvdt_gain: [t.lvdt_gain[0]; 6],
             lvdt_offset_m: [t.lvdt_offset_m[0]; 6],
-            accelerometer_corners_m: [[0.4, 0.4, 0.0], [-0.4, -0.4, 0.0]],
+            accelerometer_corners_m: [[0.4, 0.4, 0.0], [-0.4, 0.4, 0.0]],
             oil_temperature_c: t.oil_temperature_c,
             oil_cleanliness: t.oil_cleanliness.clone(),
             bearing_transition_pressure_40c_pa: t.bearing_transition_pressure_40c_pa,
@@ -450,6 +506,31 @@ impl Cube6Params {
             z_depth: self.z_actuator_depth_m,
             y_offset: self.y_actuator_offset_m,
         }
+    }
+
+    /// The table's angular accelerations (roll, pitch, yaw about O, rad/s^2) from its
+    /// nine accelerometer channels (`table_ax .. corner2_az`, m/s^2, the order of
+    /// [`crate::cube6::ACCELEROMETERS`]): rows of the least-squares solution of
+    /// `a_p = a_O + alpha x r_p` at the three points (small rotations: the simulation's
+    /// own kinematics). `None` when the points are collinear (one rotation unseen).
+    pub fn angular_acceleration_rows(&self) -> Option<[[f64; 9]; 3]> {
+        let points = [
+            [0.0; 3],
+            self.accelerometer_corners_m[0],
+            self.accelerometer_corners_m[1],
+        ];
+        let a = nalgebra::DMatrix::<f64>::from_fn(9, 6, |r, c| {
+            twr_core::kinematics::point_jacobian(points[r / 3])[r % 3][c]
+        });
+        let svd = a.clone().svd(false, false);
+        let smax = svd.singular_values.max();
+        if svd.singular_values.min() <= 1e-9 * smax {
+            return None;
+        }
+        let pinv = a.pseudo_inverse(0.0).ok()?;
+        Some(std::array::from_fn(|r| {
+            std::array::from_fn(|c| pinv[(3 + r, c)])
+        }))
     }
 
     /// The quarter car, if that is the payload.
@@ -826,6 +907,73 @@ mod tests {
             p.validate().unwrap();
         }
         assert!(Cube6Params::preset("cube7").is_err());
+    }
+
+    #[test]
+    fn table_accelerometers_observe_every_angular_acceleration() {
+        let p = Cube6Params::preset("cube6").unwrap();
+        let rows = p
+            .angular_acceleration_rows()
+            .expect("three points not on a line");
+        // The accelerometers of a pure pitch acceleration of 2 rad/s^2 (and 1 m/s^2 in
+        // x): the rows give back the pitch and nothing else.
+        let alpha = [0.0, 2.0, 0.0];
+        let pts = [
+            [0.0; 3],
+            p.accelerometer_corners_m[0],
+            p.accelerometer_corners_m[1],
+        ];
+        let mut ch = [0.0; 9];
+        for (k, pt) in pts.iter().enumerate() {
+            let pj = twr_core::kinematics::point_jacobian(*pt);
+            for ax in 0..3 {
+                ch[3 * k + ax] = pj[ax][0] + (0..3).map(|j| pj[ax][3 + j] * alpha[j]).sum::<f64>();
+            }
+        }
+        for (r, want) in rows.iter().zip(alpha) {
+            let got: f64 = r.iter().zip(&ch).map(|(w, x)| w * x).sum();
+            assert!((got - want).abs() < 1e-12, "{got} vs {want}");
+        }
+        // Opposite corners and O lie on one line: a rotation about it is unseen.
+        let mut q = p.clone();
+        q.accelerometer_corners_m = [[0.4, 0.4, 0.0], [-0.4, -0.4, 0.0]];
+        assert!(q.angular_acceleration_rows().is_none());
+    }
+
+    #[test]
+    fn the_quarter_car_on_a_road_has_its_wheel_hop_and_is_nonlinear() {
+        let q = QuarterCar::default();
+        let fs = 1024.0;
+        // A 1 mm step-free sine at the wheel hop (12 Hz): the spindle's acceleration
+        // exceeds the road's (resonance), the body's is far below it.
+        let road: Vec<f64> = (0..4096)
+            .map(|i| 1e-3 * (2.0 * std::f64::consts::PI * 12.0 * i as f64 / fs).sin())
+            .collect();
+        let [su, sb] = q.road_response(&road, fs, 8);
+        let tail = |x: &[f64]| twr_core::rms(&x[2048..]);
+        let a_road = 1e-3 * (2.0 * std::f64::consts::PI * 12.0).powi(2) / 2f64.sqrt();
+        assert!(tail(&su) > 1.5 * a_road, "{} vs {a_road}", tail(&su));
+        assert!(tail(&sb) < 0.2 * a_road, "{}", tail(&sb));
+        // The road upside down is not the response upside down: the damper is softer
+        // in compression than in rebound.
+        let flipped: Vec<f64> = road.iter().map(|v| -v).collect();
+        let [sf, _] = q.road_response(&flipped, fs, 8);
+        let asym: Vec<f64> = sf.iter().zip(&su).map(|(a, b)| a + b).collect();
+        assert!(tail(&asym) > 0.01 * tail(&su), "{}", tail(&asym));
+        // The symmetric car answers the flipped road with the flipped response.
+        let sym = QuarterCar {
+            damper_compression_n_s_per_m: 1000.0,
+            damper_rebound_n_s_per_m: 1000.0,
+            ..q
+        };
+        let [a, _] = sym.road_response(&road, fs, 8);
+        let [b, _] = sym.road_response(&flipped, fs, 8);
+        let d = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x + y).abs())
+            .fold(0.0, f64::max);
+        assert!(d < 1e-9 * tail(&a), "{d}");
     }
 
     #[test]
