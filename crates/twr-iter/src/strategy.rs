@@ -1,11 +1,13 @@
 //! Strategies: which DOFs TWR drives and corrects, with which inverse and in which
 //! order. The general forms (DESIGN.md) are `nonmodal` (the identity space of the drive
 //! channels), `modal` (every DOF of a space), `modal-subset` (some DOFs; the others left
-//! to the rig's own controller) and `staged` (DOF groups updated in turn, each with its
-//! own diagonal block of the inverse). The paper's four configurations for an actuator
-//! pair (section 4.1-4.2) are their pair cases and keep their names: `modal-z` is the
-//! modal subset of the target's DOFs, `two-stage` the staged strategy with the target's
-//! DOFs first and the zero-target DOFs second.
+//! to the rig's own controller) and `staged` (DOF groups updated in turn, one group's
+//! drive per loop, each group's update from its rows of the whole inverse or, as the
+//! paper's decoupled loops, from its own diagonal block: [`StagedInverse`]). The
+//! paper's four configurations for an actuator pair (section 4.1-4.2) are their pair
+//! cases and keep their names: `modal-z` is the modal subset of the target's DOFs,
+//! `two-stage` the staged strategy with the target's DOFs first and the zero-target DOFs
+//! second, on diagonal blocks.
 
 use serde::de::{self, MapAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
@@ -123,7 +125,56 @@ pub enum StrategyKind {
         /// Total updates per group (`None`: `iteration.two_stage.z_updates` and
         /// `p_updates`).
         updates: Option<Vec<usize>>,
+        /// Which inverse a group's update comes from (`None`: [`StagedInverse::Blocks`],
+        /// the paper's decoupled loops).
+        inverse: Option<StagedInverse>,
     },
+}
+
+/// Where a staged strategy's group update comes from.
+///
+/// With `blocks` each group is inverted on its own (`delta_g = H_gg^-1 e_g`): the
+/// paper's decoupled 1x1 loops (eq. 15-19), exact only when the groups do not couple.
+/// With `whole` a group's update is its rows of the whole inverse (`delta_g = [H^-1]_g
+/// e`): its share of the full correction `H^-1 e`. Only one group's drive still changes
+/// per loop (the paper's alternation and level rule are kept), but what one group's
+/// drive does to the other group's DOFs is accounted for: on a linear rig, updating
+/// group 1 leaves exactly group 2's share of the correction to do, so two alternating
+/// loops make one full update. On the 6-DOF table the tall payload and the X pair acting
+/// below the top plate couple X with pitch and Y with roll, which the blocks leave
+/// uncorrected (`twr study cube`). One group's `whole` update is half a correction:
+/// it can raise the combined error until the other group's share is played, so it is
+/// refused together with `robust.backoff`, which judges every update on its own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StagedInverse {
+    /// Each group inverted on its own (block-diagonal inverse).
+    Blocks,
+    /// Each group's rows of the whole inverse.
+    Whole,
+}
+
+impl StagedInverse {
+    /// The name in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            StagedInverse::Blocks => "blocks",
+            StagedInverse::Whole => "whole",
+        }
+    }
+}
+
+impl FromStr for StagedInverse {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "blocks" => Ok(StagedInverse::Blocks),
+            "whole" => Ok(StagedInverse::Whole),
+            other => Err(format!(
+                "strategy.inverse = \"{other}\": unknown (allowed: blocks, whole)"
+            )),
+        }
+    }
 }
 
 impl StrategyKind {
@@ -137,6 +188,7 @@ impl StrategyKind {
             level: None,
             max_first: None,
             updates: None,
+            inverse: None,
         }
     }
 }
@@ -152,6 +204,7 @@ impl StrategyKind {
 /// kind = "staged"
 /// groups = [["X", "Y", "Z"], ["Roll", "Pitch", "Yaw"]]
 /// updates = [8, 5]
+/// inverse = "whole"     # or "blocks" (see StagedInverse)
 /// ```
 #[derive(Debug, Clone, PartialEq)]
 pub enum StrategySpec {
@@ -248,6 +301,7 @@ impl StrategySpec {
                 target,
                 schedule,
                 groups: None,
+                shares: false,
             }
         };
         match self {
@@ -279,6 +333,7 @@ impl StrategySpec {
                         level,
                         max_first,
                         updates,
+                        inverse,
                     },
                 ..
             } => {
@@ -334,11 +389,16 @@ impl StrategySpec {
                         n_second,
                     )
                 });
+                let groups = match inverse.unwrap_or(StagedInverse::Blocks) {
+                    StagedInverse::Blocks => Some(groups),
+                    StagedInverse::Whole => None,
+                };
                 Ok(Plan {
                     space: sp,
                     target: target.clone(),
                     schedule,
-                    groups: Some(groups),
+                    shares: groups.is_none(),
+                    groups,
                 })
             }
         }
@@ -355,6 +415,16 @@ impl StrategySpec {
         monitors: &[(String, Vec<String>)],
     ) -> Result<Engine, IterError> {
         let plan = self.plan(space, target, &cfg.iteration)?;
+        if plan.shares && cfg.robust.backoff.is_some() {
+            return Err(IterError::Config(
+                "strategy.inverse = \"whole\" with robust.backoff: a group's update is its \
+                 share of the whole correction and may raise the combined error until the \
+                 other group's share is played, which back-off would reject; give robust \
+                 without backoff (e.g. robust = \"plain\" or \"si\") or strategy.inverse = \
+                 \"blocks\""
+                    .into(),
+            ));
+        }
         let mut e = Engine::new(cfg, plan.space, &plan.target, plan.schedule, plan.groups)?;
         for (name, obs) in monitors {
             if obs.len() != space.observed.len() {
@@ -387,6 +457,10 @@ pub struct Plan {
     pub schedule: Schedule,
     /// Inverse groups (`None`: the whole inverse).
     pub groups: Option<Vec<Vec<String>>>,
+    /// Whether an update is one group's share of a whole correction (a staged strategy
+    /// on the whole inverse), which may raise the combined error until the other
+    /// groups' shares are played.
+    pub shares: bool,
 }
 
 /// `space` with `dofs` controlled and corrected (a modal subset; `key` names the
@@ -397,11 +471,23 @@ fn subset(space: &ControlSpace, dofs: &[String], key: &str) -> Result<ControlSpa
             "{key}: no DOF to control (the target is zero on every DOF)"
         )));
     }
+    // A name is a drive DOF (controlled), a response DOF (corrected) or, in a square
+    // space, both; with M > N responses the two sides have their own names.
     for d in dofs {
-        if !space.drive_dofs.contains(d) || !space.dofs.contains(d) {
+        if !space.drive_dofs.contains(d) && !space.dofs.contains(d) {
             return Err(IterError::Config(format!(
-                "{key}: '{d}' is not a DOF of the space (DOFs: {})",
-                space.dofs.join(", ")
+                "{key}: '{d}' is not a DOF of the space (DOFs: {}; drive DOFs: {})",
+                space.dofs.join(", "),
+                space.drive_dofs.join(", ")
+            )));
+        }
+    }
+    for (side, names) in [("drive", &space.drive_dofs), ("response", &space.dofs)] {
+        if !dofs.iter().any(|d| names.contains(d)) {
+            return Err(IterError::Config(format!(
+                "{key}: [{}] names no {side} DOF (they are: {})",
+                dofs.join(", "),
+                names.join(", ")
             )));
         }
     }
@@ -482,6 +568,7 @@ impl Serialize for StrategySpec {
                         level: None,
                         max_first: None,
                         updates: None,
+                        inverse: None,
                     },
             } => s.serialize_str(a),
             StrategySpec::General { kind, .. } => {
@@ -498,8 +585,12 @@ impl Serialize for StrategySpec {
                         level,
                         max_first,
                         updates,
+                        inverse,
                     } => {
                         m.serialize_entry("kind", "staged")?;
+                        if let Some(i) = inverse {
+                            m.serialize_entry("inverse", i.name())?;
+                        }
                         if let Some(g) = groups {
                             m.serialize_entry("groups", g)?;
                         }
@@ -530,6 +621,7 @@ struct StrategyTable {
     level: Option<f64>,
     max_first: Option<usize>,
     updates: Option<Vec<usize>>,
+    inverse: Option<String>,
 }
 
 impl StrategyTable {
@@ -541,6 +633,7 @@ impl StrategyTable {
                 ("level", self.level.is_some()),
                 ("max_first", self.max_first.is_some()),
                 ("updates", self.updates.is_some()),
+                ("inverse", self.inverse.is_some()),
             ];
             match given.iter().find(|(k, g)| *g && !allowed.contains(k)) {
                 Some((k, _)) => Err(format!(
@@ -569,17 +662,24 @@ impl StrategyTable {
                 alias: None,
                 kind: StrategyKind::ModalSubset { dofs: self.dofs },
             }),
-            "staged" => only(&["groups", "level", "max_first", "updates"]).map(|_| {
-                StrategySpec::General {
+            "staged" => {
+                only(&["groups", "level", "max_first", "updates", "inverse"])?;
+                let inverse = self
+                    .inverse
+                    .as_deref()
+                    .map(StagedInverse::from_str)
+                    .transpose()?;
+                Ok(StrategySpec::General {
                     alias: None,
                     kind: StrategyKind::Staged {
                         groups: self.groups,
                         level: self.level,
                         max_first: self.max_first,
                         updates: self.updates,
+                        inverse,
                     },
-                }
-            }),
+                })
+            }
             other => Err(format!(
                 "strategy.kind = \"{other}\": unknown (allowed: nonmodal, modal, modal-subset, staged)"
             )),
@@ -675,6 +775,97 @@ mod tests {
         assert!(e.contains("strategy.level = 7"), "{e}");
         let e = parse("[strategy]\nkind = \"staged\"\ngroup = []\n").unwrap_err();
         assert!(e.contains("group"), "{e}");
+    }
+
+    #[test]
+    fn staged_on_the_whole_inverse_parses_plans_and_refuses_backoff() {
+        let s = parse("[strategy]\nkind = \"staged\"\ninverse = \"whole\"\n").unwrap();
+        let text = toml::to_string(&C {
+            strategy: s.clone(),
+        })
+        .unwrap();
+        assert!(text.contains("inverse = \"whole\""), "{text}");
+        assert_eq!(parse(&text).unwrap(), s);
+        let e = parse("[strategy]\nkind = \"staged\"\ninverse = \"all\"\n").unwrap_err();
+        assert!(e.contains("strategy.inverse = \"all\""), "{e}");
+        let e = parse("[strategy]\nkind = \"modal\"\ninverse = \"whole\"\n").unwrap_err();
+        assert!(e.contains("strategy.inverse does not apply"), "{e}");
+        let space = ControlSpace::pair(["a1", "a2"], ["a1", "a2"], &["Z", "P"]);
+        let target = crate::targets::sine(1024.0, 2.0);
+        let it = IterConfig::default();
+        let p = s.plan(&space, &target, &it).unwrap();
+        // The same schedule as the paper's, the whole inverse.
+        assert!(p.groups.is_none() && p.shares);
+        assert_eq!(
+            p.schedule,
+            Schedule::paper_two_stage("Z", "P", 0.8, 4, 8, 5)
+        );
+        let p = Strategy::TwoStage
+            .spec()
+            .plan(&space, &target, &it)
+            .unwrap();
+        assert!(p.groups.is_some() && !p.shares);
+        let cfg = EngineConfig {
+            robust: crate::robust::RobustConfig::robust(),
+            ..EngineConfig::default()
+        };
+        let e = s
+            .engine(cfg.clone(), &space, &target, &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("robust.backoff"), "{e}");
+        // Without back-off it builds.
+        let plain = EngineConfig {
+            robust: crate::robust::RobustConfig::plain(),
+            ..cfg
+        };
+        assert!(s.engine(plain, &space, &target, &[]).is_ok());
+    }
+
+    #[test]
+    fn subsets_name_drive_and_response_dofs_of_an_m_by_n_space() {
+        // 2 drives, 3 responses: the drive DOFs and the response DOFs have their names.
+        let space = ControlSpace::identity_mn(
+            &["d1", "d2"],
+            &["m", "m"],
+            &["y1", "y2", "y3"],
+            &["m", "m", "m"],
+        );
+        let target = Signals::from_channels(
+            1024.0,
+            &["y1", "y2", "y3"],
+            vec![vec![1.0; 8], vec![0.5; 8], vec![0.0; 8]],
+        )
+        .unwrap();
+        let it = IterConfig::default();
+        let spec = StrategySpec::General {
+            alias: None,
+            kind: StrategyKind::ModalSubset {
+                dofs: Some(vec!["d1".into(), "y1".into(), "y2".into()]),
+            },
+        };
+        let p = spec.plan(&space, &target, &it).unwrap();
+        assert_eq!(p.space.controlled, ["d1"]);
+        assert_eq!(p.space.outputs, ["y1", "y2"]);
+        let only_responses = StrategySpec::General {
+            alias: None,
+            kind: StrategyKind::ModalSubset {
+                dofs: Some(vec!["y1".into()]),
+            },
+        };
+        let e = only_responses
+            .plan(&space, &target, &it)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("names no drive DOF"), "{e}");
+        let unknown = StrategySpec::General {
+            alias: None,
+            kind: StrategyKind::ModalSubset {
+                dofs: Some(vec!["d1".into(), "q".into()]),
+            },
+        };
+        let e = unknown.plan(&space, &target, &it).unwrap_err().to_string();
+        assert!(e.contains("'q' is not a DOF"), "{e}");
     }
 
     #[test]
