@@ -537,8 +537,9 @@ fn print_hydraulics(s: &HydraulicsSettings, r: &HydraulicsOutput) {
 }
 
 /// Arguments of `twr study cube`: the paper's table 1 rows (SDOF: Z, 450 kg, 0.6 g
-/// rms; MDOF: quarter car, X, Y, Z, 3 g peak; 5-150 Hz) with the strategies
-/// translations, modal and staged.
+/// rms; MDOF: the quarter car's spindle x, y, z accelerations, 3 g peak, by remote
+/// parameter control; `mdof-table`: the same car, TWR on the table's X, Y, Z; 5-150 Hz)
+/// with the strategies translations, modal and staged.
 #[derive(Debug, Args)]
 pub struct CubeArgs {
     #[command(flatten)]

@@ -1,32 +1,56 @@
 //! The paper's table 1 on the virtual 6-DOF CUBE (MODEL.md "Targets"): the lab's SDOF
 //! TWR (Z, 450 kg rigid payload, 5-150 Hz, 0.6 g rms) and MDOF TWR (the quarter car on
-//! the table, X, Y and Z, 5-150 Hz, 3 g peak on Z, X and Y at 1/3 and 1/4 of its rms),
-//! each with three strategies: `translations` (the target's translations controlled,
-//! the rotations left to the PID, as the lab ran it), `modal` (all six DOFs, the
-//! rotations controlled to zero) and `staged` (translations, then rotations).
+//! the table, its spindle's x, y, z accelerations, 5-150 Hz, 3 g peak vertical), each
+//! with three strategies: `translations` (the target's translations controlled, the
+//! rotations left to the PID, as the lab ran it), `modal` (all six drive DOFs, the
+//! rotations controlled to zero) and `staged` (translations, then rotations: the
+//! paper's 2-stage rule in 6-DOF, each group's update from its rows of the whole
+//! inverse, [`twr_iter::strategy::StagedInverse::Whole`]).
 //!
-//! TWR iterates on the table's six DOFs from the actuator LVDTs (the `cube6` control
-//! space) in metres and radians; the targets are acceleration spectra (flat in 5-150
-//! Hz), turned into table displacements by their PSD shape (acceleration flat means
-//! displacement PSD proportional to f^-4). The errors are evaluated on the
-//! accelerations (second differences of target and response at the sample rate):
-//! relative rms error, max |ASD error| in 5-150 Hz and the relative rms error in 55-85
-//! Hz (the paper's figure 2 band), of the table's true motion (the LVDTs' noise,
-//! differentiated twice, would stand in for accelerometers badly). A zero-target DOF's errors are relative to the
-//! largest translation target (rotations in rad/s^2 against m/s^2, as the 2-DOF study
-//! puts P against Z); its ASD error is not defined (NaN, `null` in JSON).
+//! Rows:
+//! - `sdof`: TWR on the table's six DOFs from the actuator LVDTs (the `cube6` control
+//!   space, metres and radians); the Z target is an acceleration spectrum flat in 5-150
+//!   Hz turned into a table displacement (acceleration flat means displacement PSD
+//!   proportional to f^-4).
+//! - `mdof`: remote parameter control, the row the paper's table 1 reports. The six
+//!   drive DOFs are the table's (X .. Yaw, through the cube6 drive map); the response
+//!   DOFs are seven, from 13 accelerometer channels (M > N: the weighted, regularised
+//!   least-squares inverse): `spindle_ax spindle_ay spindle_az` (the target), `body_az`
+//!   (the quarter body, also in the road measurement) and the table's angular
+//!   accelerations `Roll Pitch Yaw` (rad/s^2, from the three table accelerometers,
+//!   target zero). The vertical target is an ISO 8608 road (PSD proportional to f^-2,
+//!   5-150 Hz) run through the quarter car ([`twr_rig::cube6::QuarterCar::road_response`])
+//!   and scaled to 3 g peak at the spindle; x and y are band-limited random (flat, 5-150
+//!   Hz) at 1/3 and 1/4 of the vertical rms (MODEL.md [est]).
+//! - `mdof-table`: the quarter car on the table, but TWR on the table's own X, Y, Z (the
+//!   cube6 space, targets as table displacements like `sdof`): what the lab's table
+//!   motion would be iterated on without the spindle sensors.
 //!
-//! Case ids: `sdof/translations`, `sdof/modal`, `sdof/staged`, `mdof/...`.
+//! Errors (accelerations): relative rms error, max |ASD error| in 5-150 Hz and the
+//! relative rms error in 55-85 Hz (the paper's figure 2 band). `sdof` and `mdof-table`
+//! evaluate the table's true motion (second differences at the sample rate: the LVDTs'
+//! noise, differentiated twice, would stand in for accelerometers badly) on `X Y Z Roll
+//! Pitch Yaw`; `mdof` evaluates its response DOFs as the accelerometers give them,
+//! keyed by their names (`spindle_ax spindle_ay spindle_az body_az Roll Pitch Yaw`). A
+//! zero-target DOF's errors are relative to the largest translation target (rotations in
+//! rad/s^2 against m/s^2, as the 2-DOF study puts P against Z); its ASD error is not
+//! defined (NaN, `null` in JSON).
+//!
+//! Case ids: `sdof/translations`, `sdof/modal`, `sdof/staged`, `mdof/...`,
+//! `mdof-table/...`.
 
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use twr_core::noise::{NoiseSpec, Shape};
 use twr_core::spectra::{psd, WelchConfig};
-use twr_core::Signals;
-use twr_iter::config::RunConfig;
+use twr_core::{Kinematics, RigDescription, Signals};
+use twr_iter::config::{RunConfig, SpaceKind, SpaceSpec};
+use twr_iter::robust::RobustConfig;
 use twr_iter::run::{PlayId, Player};
+use twr_iter::strategy::{StagedInverse, StrategyKind};
 use twr_iter::{IterError, StrategySpec};
-use twr_rig::{Overrides, RigModel, SimRig};
+use twr_rig::cube6::{ACCELEROMETERS, QC_CHANNELS};
+use twr_rig::{Cube6Params, Overrides, RigModel, SimRig};
 
 use crate::framework::{CaseId, Study};
 use crate::json::f64_or_nan;
@@ -34,16 +58,57 @@ use crate::StudyError;
 
 /// Standard gravity, m/s^2.
 const G: f64 = 9.806_65;
-/// The six DOFs of the table, in the study file's order.
+/// The six DOFs of the table, in the study file's order (rows `sdof`, `mdof-table`).
 pub const DOFS: [&str; 6] = ["X", "Y", "Z", "Roll", "Pitch", "Yaw"];
+/// The response DOFs of row `mdof`, in the study file's order: the spindle's and the
+/// body's accelerations (m/s^2) and the table's angular accelerations (rad/s^2).
+pub const SPINDLE_DOFS: [&str; 7] = [
+    "spindle_ax",
+    "spindle_ay",
+    "spindle_az",
+    "body_az",
+    "Roll",
+    "Pitch",
+    "Yaw",
+];
 /// The target band (table 1), Hz.
 const BAND: (f64, f64) = (5.0, 150.0);
 /// The band the paper's figure 2 shows worst, Hz.
 const BAND_55_85: (f64, f64) = (55.0, 85.0);
+/// The band of identification and inverse, Hz: the target band with room for the
+/// inverse's roll-offs.
+const TWR_BAND: (f64, f64) = (2.0, 170.0);
+/// The weight of the table's angular accelerations (rad/s^2) against the spindle's
+/// accelerations (m/s^2) in the `mdof` least-squares inverse, m: a rotation counts as
+/// the tangential acceleration this far from O. The spindle follows the table through
+/// a 17 Hz bush, so at 150 Hz its rows of the FRF are about 1/80 of the table's and,
+/// with weight 1, the truncated SVD (1 % of the largest singular value) drops them
+/// (measured, noise off: modal leaves 62 % rms in spindle_ax with weight 1, 0.02 % with
+/// 0.1; with 0.01 the rotations keep 3.8 %).
+const ROTATION_WEIGHT_M: f64 = 0.1;
 /// The names of the table 1 rows.
-pub const ROWS: [&str; 2] = ["sdof", "mdof"];
+pub const ROWS: [&str; 3] = ["sdof", "mdof", "mdof-table"];
 /// The strategies of each row.
 pub const STRATEGIES: [&str; 3] = ["translations", "modal", "staged"];
+
+/// The DOFs a row's errors are keyed by, in order.
+pub fn row_dofs(row: &str) -> &'static [&'static str] {
+    if row == "mdof" {
+        &SPINDLE_DOFS
+    } else {
+        &DOFS
+    }
+}
+
+/// The translation DOFs of a row (those with a target; the errors of a zero-target DOF
+/// are relative to the largest of them).
+fn row_translations(row: &str) -> &'static [&'static str] {
+    if row == "mdof" {
+        &SPINDLE_DOFS[..3]
+    } else {
+        &DOFS[..3]
+    }
+}
 
 /// Settings of the cube study.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -170,43 +235,283 @@ fn band_power(f: &[f64], p: &[f64], band: (f64, f64)) -> f64 {
         .sum()
 }
 
+/// Band-limited random (flat in [`BAND`]) at `rms`, in the signal's own unit.
+fn flat(len: usize, fs: f64, rms: f64, seed: u64, stream: u64) -> Vec<f64> {
+    let spec = NoiseSpec {
+        shape: Shape::White,
+        f_lo: BAND.0,
+        f_hi: BAND.1,
+        rms,
+        taper_s: 1.0,
+    };
+    twr_core::noise::noise(len, fs, &spec, seed, stream)
+}
+
+/// The largest absolute value.
+fn peak(x: &[f64]) -> f64 {
+    x.iter().fold(0.0f64, |m, v| m.max(v.abs()))
+}
+
+/// The SI drive rms (m) of a table translation whose response acceleration should be
+/// near `acc_rms` m/s^2: white displacement over [`TWR_BAND`] has the acceleration rms
+/// `(2 pi)^2 sqrt((f2^5 - f1^5) / (5 (f2 - f1)))` per metre rms.
+fn si_level(acc_rms: f64) -> f64 {
+    let (f1, f2) = TWR_BAND;
+    let gain = (2.0 * std::f64::consts::PI).powi(2)
+        * ((f2.powi(5) - f1.powi(5)) / (5.0 * (f2 - f1))).sqrt();
+    acc_rms / gain
+}
+
+/// Relative rms error, max |ASD error| in [`BAND`] and relative rms error in 55-85 Hz
+/// of each DOF of `dofs`: `target` and `response` are accelerations keyed by DOF name;
+/// `translations` name the DOFs whose largest target normalises the zero-target DOFs.
+fn errors(
+    target: &Signals,
+    response: &Signals,
+    dofs: &[&str],
+    translations: &[&str],
+) -> Result<BTreeMap<String, DofErrors>, String> {
+    let fs = target.fs();
+    let welch = WelchConfig::with_block(2048);
+    let spectra = |x: &[f64]| psd(x, fs, &welch).map_err(|e| e.to_string());
+    let chan = |s: &Signals, d: &str| s.by_name(d).map(<[f64]>::to_vec).map_err(|e| e.to_string());
+    // Largest translation target: rms and 55-85 Hz rms.
+    let mut ref_rms: f64 = 0.0;
+    let mut ref_band: f64 = 0.0;
+    for d in translations {
+        let a = chan(target, d)?;
+        let (f, pa) = spectra(&a)?;
+        if twr_core::rms(&a) > ref_rms {
+            ref_rms = twr_core::rms(&a);
+            ref_band = band_power(&f, &pa, BAND_55_85).sqrt();
+        }
+    }
+    let mut out = BTreeMap::new();
+    for d in dofs {
+        let at = chan(target, d)?;
+        let ay = chan(response, d)?;
+        let e: Vec<f64> = ay.iter().zip(&at).map(|(a, b)| a - b).collect();
+        let trms = twr_core::rms(&at);
+        let zero = trms <= 1e-9 * ref_rms;
+        let (f, pt) = spectra(&at)?;
+        let (_, py) = spectra(&ay)?;
+        let (_, pe) = spectra(&e)?;
+        let (norm, norm_band) = if zero {
+            (ref_rms, ref_band)
+        } else {
+            (trms, band_power(&f, &pt, BAND_55_85).sqrt())
+        };
+        let max_asd_db = if zero {
+            f64::NAN
+        } else {
+            f.iter()
+                .zip(pt.iter().zip(&py))
+                .filter(|(f, _)| **f >= BAND.0 && **f <= BAND.1)
+                .map(|(_, (t, y))| (10.0 * (y / t).log10()).abs())
+                .fold(0.0, f64::max)
+        };
+        out.insert(
+            d.to_string(),
+            DofErrors {
+                rms_error: twr_core::rms(&e) / norm,
+                max_asd_db,
+                rms_error_55_85: band_power(&f, &pe, BAND_55_85).sqrt() / norm_band,
+            },
+        );
+    }
+    Ok(out)
+}
+
+/// Signals of `names` (all in `unit`) at `fs`.
+fn signals(fs: f64, names: &[&str], unit: &str, data: Vec<Vec<f64>>) -> Result<Signals, String> {
+    Signals::new(
+        fs,
+        names.iter().map(|n| n.to_string()).collect(),
+        vec![unit.into(); names.len()],
+        data,
+    )
+    .map_err(|e| e.to_string())
+}
+
+/// The `mdof` row's control space, written out as a `[space] kind = "matrix"` section:
+/// drives the rig's six actuators, drive DOFs the table's `X .. Yaw` (the cube6 drive
+/// map of the rig's geometry, pair coordinates), response DOFs [`SPINDLE_DOFS`] from the
+/// quarter car's four accelerometers and the table's nine (M = 13 channels).
+fn spindle_space(rig: &RigDescription, params: &Cube6Params) -> Result<SpaceSpec, String> {
+    let Kinematics::Cube6 {
+        drives, geometry, ..
+    } = &rig.kinematics
+    else {
+        return Err(format!("rig {}: not a 6-DOF table", rig.name));
+    };
+    let (_, dm) = geometry
+        .modal_transform()
+        .ok_or("the table's Jacobian is singular")?;
+    let rot = params
+        .angular_acceleration_rows()
+        .ok_or("the table accelerometers are collinear: a rotation is unseen")?;
+    let mut responses: Vec<String> = QC_CHANNELS.iter().map(|c| c.to_string()).collect();
+    for s in ACCELEROMETERS {
+        for ax in ["ax", "ay", "az"] {
+            responses.push(format!("{s}_{ax}"));
+        }
+    }
+    let m = responses.len();
+    let mut t = vec![vec![0.0; m]; SPINDLE_DOFS.len()];
+    for (k, row) in t.iter_mut().enumerate().take(QC_CHANNELS.len()) {
+        row[k] = 1.0;
+    }
+    for (r, w) in rot.iter().enumerate() {
+        t[QC_CHANNELS.len() + r][QC_CHANNELS.len()..].copy_from_slice(w);
+    }
+    let mut units = vec!["m/s^2".to_string(); QC_CHANNELS.len()];
+    units.extend(vec!["rad/s^2".to_string(); 3]);
+    Ok(SpaceSpec {
+        kind: SpaceKind::Matrix,
+        drives: Some(drives.to_vec()),
+        responses: Some(responses),
+        drive_units: None,
+        dofs: Some(SPINDLE_DOFS.iter().map(|d| d.to_string()).collect()),
+        drive_dofs: Some(DOFS.iter().map(|d| d.to_string()).collect()),
+        t: Some(t),
+        drive_map: Some(
+            (0..dm.nrows())
+                .map(|i| (0..dm.ncols()).map(|j| dm[(i, j)]).collect())
+                .collect(),
+        ),
+        units: Some(units),
+        geometry: None,
+        weights: ["Roll", "Pitch", "Yaw"]
+            .iter()
+            .map(|d| (d.to_string(), ROTATION_WEIGHT_M))
+            .collect(),
+        bands: BTreeMap::new(),
+        normalise: BTreeMap::new(),
+        monitors: Some(BTreeMap::new()),
+    })
+}
+
+/// The strategy `name` of row `row`. `staged` updates one group per loop (the paper's
+/// level rule and update counts) from the group's rows of the whole inverse: on the
+/// table the diagonal blocks leave the X-pitch and Y-roll coupling uncorrected
+/// (measured on `mdof-table`: 69 % rms left in X, all of it in 85-150 Hz; 0.09 % with
+/// the whole inverse's rows). On `mdof` the drive and response DOFs have their own
+/// names, so the translation group is named on both sides: drives `X Y Z` and the
+/// accelerations they correct; the rotations `Roll Pitch Yaw` are one name on both.
+fn strategy(row: &str, name: &str) -> Result<StrategySpec, String> {
+    let strings = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let first = strings(&[
+        "X",
+        "Y",
+        "Z",
+        "spindle_ax",
+        "spindle_ay",
+        "spindle_az",
+        "body_az",
+    ]);
+    let spindle = row == "mdof";
+    Ok(match name {
+        "translations" if spindle => StrategySpec::General {
+            alias: Some(name.into()),
+            kind: StrategyKind::ModalSubset { dofs: Some(first) },
+        },
+        "staged" => StrategySpec::General {
+            alias: Some(name.into()),
+            kind: StrategyKind::Staged {
+                groups: spindle.then(|| vec![first, strings(&["Roll", "Pitch", "Yaw"])]),
+                level: None,
+                max_first: None,
+                updates: None,
+                inverse: Some(StagedInverse::Whole),
+            },
+        },
+        _ => StrategySpec::from_name(name).map_err(|e| e.to_string())?,
+    })
+}
+
+/// The robust mechanisms of every case: level-true SI and per-line gains, no back-off.
+/// Back-off judges each update on its own, and one group's update of the staged
+/// strategy is only its share of the whole correction (it may raise the combined error
+/// until the other group's share is played); the three strategies get the same
+/// mechanisms so that they compare.
+fn robust() -> RobustConfig {
+    RobustConfig {
+        backoff: None,
+        ..RobustConfig::robust()
+    }
+}
+
 impl CubeStudy {
-    /// The target (table displacements, m) of row `name`.
+    /// The target of row `name`: table displacements (m) for `sdof` and `mdof-table`,
+    /// the quarter car's accelerations (m/s^2) for `mdof`.
     fn target(&self, name: &str) -> Result<Signals, String> {
         let s = &self.settings;
         let fs = 1024.0;
         let len = (s.target_s * fs).round() as usize;
-        let sig = |names: &[&str], data| {
-            Signals::new(
-                fs,
-                names.iter().map(|n| n.to_string()).collect(),
-                vec!["m".into(); names.len()],
-                data,
-            )
-            .map_err(|e| e.to_string())
-        };
         match name {
-            "sdof" => sig(
+            "sdof" => signals(
+                fs,
                 &["Z"],
+                "m",
                 vec![displacement(len, fs, s.sdof_rms_m_s2, s.seed, 0)],
             ),
+            "mdof" => {
+                let [su, sb] = self.spindle_vertical(len, fs)?;
+                let rms_z = twr_core::rms(&su);
+                let x = flat(len, fs, rms_z / 3.0, s.seed, 2);
+                let y = flat(len, fs, rms_z / 4.0, s.seed, 3);
+                signals(fs, &QC_CHANNELS, "m/s^2", vec![x, y, su, sb])
+            }
             _ => {
                 // Z scaled to its peak acceleration; X, Y at 1/3 and 1/4 of its rms.
                 let mut z = displacement(len, fs, 1.0, s.seed, 1);
                 let az = accel(&z, fs);
-                let peak = az.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-                let k = s.mdof_peak_m_s2 / peak;
+                let k = s.mdof_peak_m_s2 / peak(&az);
                 z.iter_mut().for_each(|v| *v *= k);
                 let rms_z = k * twr_core::rms(&az);
                 let x = displacement(len, fs, rms_z / 3.0, s.seed, 2);
                 let y = displacement(len, fs, rms_z / 4.0, s.seed, 3);
-                sig(&["X", "Y", "Z"], vec![x, y, z])
+                signals(fs, &["X", "Y", "Z"], "m", vec![x, y, z])
             }
         }
     }
 
-    /// Runs row `name` with `strategy`.
-    fn twr(&self, name: &str, strategy: &str) -> Result<CubeCase, String> {
+    /// The spindle's and the body's vertical accelerations (m/s^2) on an ISO 8608 road
+    /// (displacement PSD proportional to f^-2, [`BAND`]), scaled so that the spindle
+    /// peaks at `mdof_peak_m_s2`. The quarter car is nonlinear (bump stop), so the road
+    /// is rescaled and run again until the peak is within 1e-6.
+    fn spindle_vertical(&self, len: usize, fs: f64) -> Result<[Vec<f64>; 2], String> {
+        let s = &self.settings;
+        let car = twr_rig::cube6::Cube6Params::preset("cube6-qc")
+            .map_err(|e| e.to_string())?
+            .quarter_car()
+            .copied()
+            .ok_or("preset cube6-qc has no quarter car")?;
+        let pts: Vec<(f64, f64)> = [5.0, 10.0, 20.0, 40.0, 80.0, 150.0]
+            .iter()
+            .map(|&f: &f64| (f, f.powi(-2)))
+            .collect();
+        let spec = NoiseSpec {
+            shape: Shape::Asd(pts),
+            f_lo: BAND.0,
+            f_hi: BAND.1,
+            rms: 1e-3,
+            taper_s: 1.0,
+        };
+        let mut road = twr_core::noise::noise(len, fs, &spec, s.seed, 1);
+        for _ in 0..8 {
+            let out = car.road_response(&road, fs, 8);
+            let k = s.mdof_peak_m_s2 / peak(&out[0]);
+            if (k - 1.0).abs() < 1e-6 {
+                return Ok(out);
+            }
+            road.iter_mut().for_each(|v| *v *= k);
+        }
+        Err("the quarter car's spindle peak did not settle on the road's scale".into())
+    }
+
+    /// Runs row `name` with strategy `strategy`.
+    fn twr(&self, name: &str, strategy_name: &str) -> Result<CubeCase, String> {
         let s = &self.settings;
         let condition = if name == "sdof" {
             "cube6-450"
@@ -225,15 +530,30 @@ impl CubeStudy {
         let target = self.target(name)?;
         let mut cfg = RunConfig {
             seed: s.seed,
-            strategy: StrategySpec::from_name(strategy).map_err(|e| e.to_string())?,
+            strategy: strategy(name, strategy_name)?,
+            robust: robust(),
             ..RunConfig::default()
         };
-        let band = (2.0, 170.0);
-        cfg.si.band = band;
-        cfg.inverse.band = band;
+        cfg.si.band = TWR_BAND;
+        cfg.inverse.band = TWR_BAND;
         cfg.iteration.updates = s.updates;
         cfg.iteration.two_stage.z_updates = s.updates;
         cfg.iteration.two_stage.p_updates = s.updates;
+        if name == "mdof" {
+            let params = Cube6Params::preset(condition).map_err(|e| e.to_string())?;
+            cfg.space = Some(spindle_space(&description, &params)?);
+            // SI levels: the drive DOFs are table positions, the targets accelerations.
+            let lv: Vec<f64> = ["spindle_ax", "spindle_ay", "spindle_az"]
+                .iter()
+                .map(|c| target.by_name(c).map(|x| si_level(twr_core::rms(x))))
+                .collect::<Result<_, _>>()
+                .map_err(|e| e.to_string())?;
+            let max = lv.iter().cloned().fold(0.0, f64::max);
+            let rot = cfg.si.zero_target_level * max;
+            for (d, l) in DOFS.iter().zip([lv[0], lv[1], lv[2], rot, rot, rot]) {
+                cfg.si.levels.insert(d.to_string(), l);
+            }
+        }
         let prepared = cfg
             .prepare(&target, Some(&description))
             .map_err(|e| e.to_string())?;
@@ -245,72 +565,41 @@ impl CubeStudy {
         let space = &prepared.resolved.space;
         // Errors over the target as given: the response without the lead-in and -out.
         let (a, b) = prepared.engine.span();
-        // The table's true motion (the rig's `true` view): differentiated LVDT noise
-        // would swamp the accelerations, which the lab measures with accelerometers.
-        let observed = match prepared.resolved.monitors.iter().find(|(n, _)| n == "true") {
-            Some((_, ch)) => {
-                let names: Vec<&str> = ch.iter().map(String::as_str).collect();
-                resp.select(&names)
-                    .and_then(|r| r.renamed(space.observed.clone()))
-                    .map_err(|e| e.to_string())?
-            }
-            None => resp.clone(),
-        };
-        let y = space
-            .to_dofs(&observed)
-            .map_err(|e| e.to_string())?
-            .slice(a, b);
         let t = prepared.engine.target_unpadded();
         let fs = t.fs();
-        let welch = WelchConfig::with_block(2048);
-        let spectra = |x: &[f64]| psd(x, fs, &welch).map_err(|e| e.to_string());
-        // Largest translation target: rms and 55-85 Hz rms of its acceleration.
-        let mut ref_rms: f64 = 0.0;
-        let mut ref_band: f64 = 0.0;
-        for d in ["X", "Y", "Z"] {
-            let a = accel(t.by_name(d).map_err(|e| e.to_string())?, fs);
-            let (f, pa) = spectra(&a)?;
-            if twr_core::rms(&a) > ref_rms {
-                ref_rms = twr_core::rms(&a);
-                ref_band = band_power(&f, &pa, BAND_55_85).sqrt();
-            }
-        }
-        let mut dofs = BTreeMap::new();
-        for d in DOFS {
-            let at = accel(t.by_name(d).map_err(|e| e.to_string())?, fs);
-            let ay = accel(y.by_name(d).map_err(|e| e.to_string())?, fs);
-            let e: Vec<f64> = ay.iter().zip(&at).map(|(a, b)| a - b).collect();
-            let trms = twr_core::rms(&at);
-            let zero = trms <= 1e-9 * ref_rms;
-            let (f, pt) = spectra(&at)?;
-            let (_, py) = spectra(&ay)?;
-            let (_, pe) = spectra(&e)?;
-            let (norm, norm_band) = if zero {
-                (ref_rms, ref_band)
-            } else {
-                (trms, band_power(&f, &pt, BAND_55_85).sqrt())
+        let dofs = if name == "mdof" {
+            // The accelerometers, as TWR observed them.
+            let y = space.to_dofs(resp).map_err(|e| e.to_string())?.slice(a, b);
+            errors(t, &y, &SPINDLE_DOFS, row_translations(name))?
+        } else {
+            // The table's true motion (the rig's `true` view): differentiated LVDT noise
+            // would swamp the accelerations, which the lab measures with accelerometers.
+            let observed = match prepared.resolved.monitors.iter().find(|(n, _)| n == "true") {
+                Some((_, ch)) => {
+                    let names: Vec<&str> = ch.iter().map(String::as_str).collect();
+                    resp.select(&names)
+                        .and_then(|r| r.renamed(space.observed.clone()))
+                        .map_err(|e| e.to_string())?
+                }
+                None => resp.clone(),
             };
-            let max_asd_db = if zero {
-                f64::NAN
-            } else {
-                f.iter()
-                    .zip(pt.iter().zip(&py))
-                    .filter(|(f, _)| **f >= BAND.0 && **f <= BAND.1)
-                    .map(|(_, (t, y))| (10.0 * (y / t).log10()).abs())
-                    .fold(0.0, f64::max)
+            let y = space
+                .to_dofs(&observed)
+                .map_err(|e| e.to_string())?
+                .slice(a, b);
+            let acc = |x: &Signals| -> Result<Signals, String> {
+                let data = DOFS
+                    .iter()
+                    .map(|d| x.by_name(d).map(|c| accel(c, fs)))
+                    .collect::<Result<Vec<_>, _>>()
+                    .map_err(|e| e.to_string())?;
+                signals(fs, &DOFS, "m/s^2", data)
             };
-            dofs.insert(
-                d.to_string(),
-                DofErrors {
-                    rms_error: twr_core::rms(&e) / norm,
-                    max_asd_db,
-                    rms_error_55_85: band_power(&f, &pe, BAND_55_85).sqrt() / norm_band,
-                },
-            );
-        }
+            errors(&acc(t)?, &acc(&y)?, &DOFS, row_translations(name))?
+        };
         Ok(CubeCase {
             name: name.into(),
-            strategy: strategy.into(),
+            strategy: strategy_name.into(),
             condition: condition.into(),
             diverged: p.diverged_at.is_some(),
             iterations: p.history.len(),
@@ -399,7 +688,7 @@ fn db(x: f64) -> String {
 /// The study as a plain-text table: one line per case and DOF.
 pub fn table(out: &CubeOutput) -> String {
     let mut t = format!(
-        "{:<5} {:<13} {:<10} {:>4} {:>5} {:<6} {:>9} {:>9} {:>12}\n",
+        "{:<10} {:<13} {:<10} {:>4} {:>5} {:<10} {:>9} {:>9} {:>12}\n",
         "row",
         "strategy",
         "condition",
@@ -411,10 +700,10 @@ pub fn table(out: &CubeOutput) -> String {
         "55-85 Hz %"
     );
     for c in &out.cases {
-        for d in DOFS {
-            let e = &c.dofs[d];
+        for d in row_dofs(&c.name) {
+            let Some(e) = c.dofs.get(*d) else { continue };
             t.push_str(&format!(
-                "{:<5} {:<13} {:<10} {:>4} {:>5} {:<6} {:>9} {:>9} {:>12}\n",
+                "{:<10} {:<13} {:<10} {:>4} {:>5} {:<10} {:>9} {:>9} {:>12}\n",
                 c.name,
                 c.strategy,
                 c.condition,
@@ -437,7 +726,9 @@ pub fn report_html(out: &CubeOutput) -> String {
          <style>body{font-family:sans-serif}td,th{padding:2px 8px;text-align:right}\
          th{background:#eee}</style></head><body><h1>twr study cube: the paper's table 1 \
          on the virtual 6-DOF CUBE</h1><p>Accelerations, 5-150 Hz; zero-target DOFs \
-         relative to the largest translation target. Paper (CUBE with LMS TWR): SDOF 2 % \
+         relative to the largest translation target. Row mdof: remote parameter \
+         control on the quarter car's spindle (table rotations as angular \
+         accelerations, rad/s<sup>2</sup>). Paper (CUBE with LMS TWR): SDOF 2 % \
          rms, 2 dB max ASD error; MDOF 3.5 % rms, 5.2 dB.</p><table><tr><th>row</th>\
          <th>strategy</th><th>condition</th><th>diverged</th><th>updates</th><th>DOF</th>\
          <th>rms error %</th><th>max ASD error dB</th><th>rms error 55-85 Hz %</th>\
@@ -445,10 +736,10 @@ pub fn report_html(out: &CubeOutput) -> String {
     );
     for c in &out.cases {
         let paper = PAPER.iter().find(|p| p.0 == c.name);
-        for d in DOFS {
-            let e = &c.dofs[d];
+        for &d in row_dofs(&c.name) {
+            let Some(e) = c.dofs.get(d) else { continue };
             let (pr, pa) = match paper {
-                Some(p) if d == "Z" => (pct(p.1), db(p.2)),
+                Some(p) if d == "Z" || d == "spindle_az" => (pct(p.1), db(p.2)),
                 _ => ("".into(), "".into()),
             };
             h.push_str(&format!(
@@ -483,11 +774,98 @@ mod tests {
         let r = twr_core::rms(&a[2048..n - 2048]);
         assert!((r / (0.6 * G) - 1.0).abs() < 0.05, "{r} m/s^2 rms");
         let t = st.target("mdof").unwrap();
+        let pk = peak(t.by_name("spindle_az").unwrap());
+        assert!((pk / (3.0 * G) - 1.0).abs() < 1e-6, "{pk}");
+        let rms = |d: &str| twr_core::rms(t.by_name(d).unwrap());
+        let z = rms("spindle_az");
+        // x and y at 1/3 and 1/4 of the vertical rms (the fades cost a little).
+        assert!((rms("spindle_ax") / (z / 3.0) - 1.0).abs() < 0.05);
+        assert!((rms("spindle_ay") / (z / 4.0) - 1.0).abs() < 0.05);
+        // The body rides on the suspension: far less than the spindle in 5-150 Hz.
+        assert!(rms("body_az") < 0.3 * z, "{} vs {z}", rms("body_az"));
+        let t = st.target("mdof-table").unwrap();
         let az = accel(t.by_name("Z").unwrap(), t.fs());
-        let peak = az.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        assert!((peak / (3.0 * G) - 1.0).abs() < 1e-12, "{peak}");
-        assert_eq!(st.case_ids().len(), 6);
+        assert!((peak(&az) / (3.0 * G) - 1.0).abs() < 1e-12);
+        assert_eq!(st.case_ids().len(), 9);
         assert_eq!(st.case_ids()[0].as_str(), "sdof/translations");
+        assert_eq!(st.case_ids()[3].as_str(), "mdof/translations");
+    }
+
+    fn short() -> CubeStudy {
+        CubeStudy::new(CubeSettings {
+            target_s: 10.0,
+            updates: 4,
+            ..CubeSettings::default()
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn the_spindle_case_converges_by_least_squares_and_shards_like_the_whole() {
+        // Remote parameter control, M > N: 6 drive DOFs, 7 response DOFs from 13
+        // accelerometer channels, rotations controlled to zero.
+        let st = short();
+        let id = CaseId::from_parts(&["mdof", "modal"]).unwrap();
+        let c = st.run_case(&id).unwrap();
+        assert!(!c.diverged && c.iterations == 4, "{c:?}");
+        let keys: Vec<&str> = c.dofs.keys().map(String::as_str).collect();
+        let mut want = SPINDLE_DOFS.to_vec();
+        want.sort();
+        assert_eq!(keys, want);
+        for d in ["spindle_ax", "spindle_ay", "spindle_az"] {
+            let e = &c.dofs[d];
+            assert!(e.rms_error < 0.01 && e.max_asd_db < 0.5, "{d} {e:?}");
+        }
+        for d in ["Roll", "Pitch", "Yaw"] {
+            let e = &c.dofs[d];
+            assert!(e.rms_error < 0.02 && e.max_asd_db.is_nan(), "{d} {e:?}");
+        }
+        let tmp = tempfile::tempdir().unwrap();
+        let f = tmp.path().join("case.json");
+        crate::run_case_file(&st, id.as_str(), &f, false).unwrap();
+        let text = std::fs::read_to_string(&f).unwrap();
+        let again: crate::CaseFile<CubeSettings, CubeCase> = serde_json::from_str(&text).unwrap();
+        assert_eq!(
+            serde_json::to_string(&again.result).unwrap(),
+            serde_json::to_string(&c).unwrap()
+        );
+    }
+
+    /// Issue 12's acceptance: MDOF TWR converges on the translations; staged control
+    /// leaves less rotation than translations-only, at no more than 1.05x its
+    /// translation errors (noise off, a 10 s target, 8 updates per group). Both
+    /// strategies end at the noise-free floor (0.02-0.1 % rms), where two residuals
+    /// differ by up to 0.01 percentage points whatever the strategy: that much is
+    /// allowed on top of 1.05x (the study's 30 s targets meet 1.05x alone, see
+    /// `results/study_cube.json`).
+    #[test]
+    fn staged_leaves_less_rotation_than_translations_at_their_translation_errors() {
+        let st = CubeStudy::new(CubeSettings {
+            target_s: 10.0,
+            ..CubeSettings::default()
+        })
+        .unwrap();
+        for row in ["mdof", "mdof-table"] {
+            let run = |s: &str| {
+                st.run_case(&CaseId::from_parts(&[row, s]).unwrap())
+                    .unwrap()
+            };
+            let (tr, sg) = (run("translations"), run("staged"));
+            assert!(!tr.diverged && !sg.diverged, "{row}");
+            let dofs = row_dofs(row);
+            for d in row_translations(row) {
+                let (a, b) = (tr.dofs[*d].rms_error, sg.dofs[*d].rms_error);
+                assert!(a < 0.01, "{row} translations {d} {a}");
+                assert!(
+                    b <= (1.05 * a).max(a + 1e-4),
+                    "{row} {d}: staged {b} vs translations {a}"
+                );
+            }
+            for d in &dofs[dofs.len() - 3..] {
+                let (a, b) = (tr.dofs[*d].rms_error, sg.dofs[*d].rms_error);
+                assert!(b < a, "{row} {d}: staged {b} vs translations {a}");
+            }
+        }
     }
 
     #[test]
