@@ -244,21 +244,13 @@ fn twr_study_cube_lists_its_cases_and_runs_one_into_a_case_file() {
     assert_eq!(r["condition"], "cube6-qc");
     assert_eq!(r["diverged"], false);
     assert_eq!(r["iterations"], 8);
-    // The MDOF row is remote parameter control: its errors are keyed by the target's
-    // accelerometer channels, with the table's rotations.
-    for d in [
-        "spindle_ax",
-        "spindle_ay",
-        "spindle_az",
-        "body_az",
-        "Roll",
-        "Pitch",
-        "Yaw",
-    ] {
+    // The MDOF row is remote parameter control: X, Y, Z are the spindle's
+    // accelerations, with the body's and the table's rotations.
+    for d in ["X", "Y", "Z", "body_az", "Roll", "Pitch", "Yaw"] {
         let e = r["dofs"][d]["rms_error"].as_f64().unwrap();
         assert!(e < 0.01, "{d}: {:.3} %", 100.0 * e);
     }
-    let asd = r["dofs"]["spindle_az"]["max_asd_db"].as_f64().unwrap();
-    assert!(asd < 0.5, "spindle_az max ASD error {asd} dB");
+    let asd = r["dofs"]["Z"]["max_asd_db"].as_f64().unwrap();
+    assert!(asd < 0.5, "spindle Z max ASD error {asd} dB");
     assert!(r["dofs"]["Roll"]["max_asd_db"].is_null());
 }

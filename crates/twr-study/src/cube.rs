@@ -31,7 +31,8 @@
 //! evaluate the table's true motion (second differences at the sample rate: the LVDTs'
 //! noise, differentiated twice, would stand in for accelerometers badly) on `X Y Z Roll
 //! Pitch Yaw`; `mdof` evaluates its response DOFs as the accelerometers give them,
-//! keyed by their names (`spindle_ax spindle_ay spindle_az body_az Roll Pitch Yaw`). A
+//! in the study file keyed `X Y Z body_az Roll Pitch Yaw` (X, Y, Z being the spindle's
+//! `spindle_ax spindle_ay spindle_az`, so every row has the six keys). A
 //! zero-target DOF's errors are relative to the largest translation target (rotations in
 //! rad/s^2 against m/s^2, as the 2-DOF study puts P against Z); its ASD error is not
 //! defined (NaN, `null` in JSON).
@@ -71,6 +72,11 @@ pub const SPINDLE_DOFS: [&str; 7] = [
     "Pitch",
     "Yaw",
 ];
+/// The keys of row `mdof`'s errors in the study file: [`SPINDLE_DOFS`] with the
+/// spindle's x, y, z accelerations as `X Y Z`, so every row's `dofs` hold X, Y, Z,
+/// Roll, Pitch, Yaw (issue 12's JSON contract; on `mdof` they are the spindle's
+/// translations and the table's rotations) and `mdof` adds `body_az`.
+pub const SPINDLE_KEYS: [&str; 7] = ["X", "Y", "Z", "body_az", "Roll", "Pitch", "Yaw"];
 /// The target band (table 1), Hz.
 const BAND: (f64, f64) = (5.0, 150.0);
 /// The band the paper's figure 2 shows worst, Hz.
@@ -94,20 +100,17 @@ pub const STRATEGIES: [&str; 3] = ["translations", "modal", "staged"];
 /// The DOFs a row's errors are keyed by, in order.
 pub fn row_dofs(row: &str) -> &'static [&'static str] {
     if row == "mdof" {
-        &SPINDLE_DOFS
+        &SPINDLE_KEYS
     } else {
         &DOFS
     }
 }
 
-/// The translation DOFs of a row (those with a target; the errors of a zero-target DOF
-/// are relative to the largest of them).
-fn row_translations(row: &str) -> &'static [&'static str] {
-    if row == "mdof" {
-        &SPINDLE_DOFS[..3]
-    } else {
-        &DOFS[..3]
-    }
+/// The keys of the translation DOFs in every row's errors (those with a target; the
+/// errors of a zero-target DOF are relative to the largest of them).
+#[cfg(test)]
+fn row_translations(_row: &str) -> &'static [&'static str] {
+    &DOFS[..3]
 }
 
 /// Settings of the cube study.
@@ -166,6 +169,10 @@ pub struct CubeCase {
     pub condition: String,
     /// Whether the engine detected divergence.
     pub diverged: bool,
+    /// Why the case stopped: `complete` for the full count, `diverged`, or `limit: ...`
+    /// when the next drive would leave the rig's limits (the drive is not played, the
+    /// errors are the last played update's).
+    pub stop: String,
     /// Updates played.
     pub iterations: usize,
     /// Per DOF, after the last update.
@@ -570,7 +577,12 @@ impl CubeStudy {
         let dofs = if name == "mdof" {
             // The accelerometers, as TWR observed them.
             let y = space.to_dofs(resp).map_err(|e| e.to_string())?.slice(a, b);
-            errors(t, &y, &SPINDLE_DOFS, row_translations(name))?
+            let by_channel = errors(t, &y, &SPINDLE_DOFS, &SPINDLE_DOFS[..3])?;
+            SPINDLE_DOFS
+                .iter()
+                .zip(SPINDLE_KEYS)
+                .filter_map(|(d, k)| by_channel.get(*d).map(|e| (k.to_string(), e.clone())))
+                .collect()
         } else {
             // The table's true motion (the rig's `true` view): differentiated LVDT noise
             // would swamp the accelerations, which the lab measures with accelerometers.
@@ -595,13 +607,14 @@ impl CubeStudy {
                     .map_err(|e| e.to_string())?;
                 signals(fs, &DOFS, "m/s^2", data)
             };
-            errors(&acc(t)?, &acc(&y)?, &DOFS, row_translations(name))?
+            errors(&acc(t)?, &acc(&y)?, &DOFS, &DOFS[..3])?
         };
         Ok(CubeCase {
             name: name.into(),
             strategy: strategy_name.into(),
             condition: condition.into(),
             diverged: p.diverged_at.is_some(),
+            stop: crate::twr::stop_name(p.stop.as_ref()),
             iterations: p.history.len(),
             dofs,
         })
@@ -688,11 +701,11 @@ fn db(x: f64) -> String {
 /// The study as a plain-text table: one line per case and DOF.
 pub fn table(out: &CubeOutput) -> String {
     let mut t = format!(
-        "{:<10} {:<13} {:<10} {:>4} {:>5} {:<10} {:>9} {:>9} {:>12}\n",
+        "{:<10} {:<13} {:<10} {:<8} {:>5} {:<10} {:>9} {:>9} {:>12}\n",
         "row",
         "strategy",
         "condition",
-        "div",
+        "stop",
         "iter",
         "DOF",
         "rms err %",
@@ -703,11 +716,12 @@ pub fn table(out: &CubeOutput) -> String {
         for d in row_dofs(&c.name) {
             let Some(e) = c.dofs.get(*d) else { continue };
             t.push_str(&format!(
-                "{:<10} {:<13} {:<10} {:>4} {:>5} {:<10} {:>9} {:>9} {:>12}\n",
+                "{:<10} {:<13} {:<10} {:<8} {:>5} {:<10} {:>9} {:>9} {:>12}\n",
                 c.name,
                 c.strategy,
                 c.condition,
-                if c.diverged { "yes" } else { "no" },
+                // `limit: <violation>` in the file; its first word here
+                c.stop.split(':').next().unwrap_or_default(),
                 c.iterations,
                 d,
                 pct(e.rms_error),
@@ -730,7 +744,7 @@ pub fn report_html(out: &CubeOutput) -> String {
          control on the quarter car's spindle (table rotations as angular \
          accelerations, rad/s<sup>2</sup>). Paper (CUBE with LMS TWR): SDOF 2 % \
          rms, 2 dB max ASD error; MDOF 3.5 % rms, 5.2 dB.</p><table><tr><th>row</th>\
-         <th>strategy</th><th>condition</th><th>diverged</th><th>updates</th><th>DOF</th>\
+         <th>strategy</th><th>condition</th><th>stop</th><th>updates</th><th>DOF</th>\
          <th>rms error %</th><th>max ASD error dB</th><th>rms error 55-85 Hz %</th>\
          <th>paper rms %</th><th>paper ASD dB</th></tr>",
     );
@@ -739,7 +753,7 @@ pub fn report_html(out: &CubeOutput) -> String {
         for &d in row_dofs(&c.name) {
             let Some(e) = c.dofs.get(d) else { continue };
             let (pr, pa) = match paper {
-                Some(p) if d == "Z" || d == "spindle_az" => (pct(p.1), db(p.2)),
+                Some(p) if d == "Z" => (pct(p.1), db(p.2)),
                 _ => ("".into(), "".into()),
             };
             h.push_str(&format!(
@@ -748,7 +762,7 @@ pub fn report_html(out: &CubeOutput) -> String {
                 c.name,
                 c.strategy,
                 c.condition,
-                c.diverged,
+                c.stop,
                 c.iterations,
                 pct(e.rms_error),
                 db(e.max_asd_db),
@@ -807,12 +821,15 @@ mod tests {
         let st = short();
         let id = CaseId::from_parts(&["mdof", "modal"]).unwrap();
         let c = st.run_case(&id).unwrap();
-        assert!(!c.diverged && c.iterations == 4, "{c:?}");
+        assert!(
+            !c.diverged && c.stop == "complete" && c.iterations == 4,
+            "{c:?}"
+        );
         let keys: Vec<&str> = c.dofs.keys().map(String::as_str).collect();
-        let mut want = SPINDLE_DOFS.to_vec();
+        let mut want = SPINDLE_KEYS.to_vec();
         want.sort();
         assert_eq!(keys, want);
-        for d in ["spindle_ax", "spindle_ay", "spindle_az"] {
+        for d in ["X", "Y", "Z"] {
             let e = &c.dofs[d];
             assert!(e.rms_error < 0.01 && e.max_asd_db < 0.5, "{d} {e:?}");
         }
@@ -878,7 +895,10 @@ mod tests {
         .unwrap();
         let id = CaseId::from_parts(&["sdof", "modal"]).unwrap();
         let c = st.run_case(&id).unwrap();
-        assert!(!c.diverged && c.iterations == 4, "{c:?}");
+        assert!(
+            !c.diverged && c.stop == "complete" && c.iterations == 4,
+            "{c:?}"
+        );
         let z = &c.dofs["Z"];
         assert!(z.rms_error < 0.01, "Z {:?}", z);
         assert!(z.max_asd_db < 0.5, "Z {:?}", z);

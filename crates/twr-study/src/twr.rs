@@ -286,7 +286,8 @@ fn pitch_trace(response: &Signals, obs: [&str; 2]) -> Option<PitchTrace> {
     })
 }
 
-fn stop_name(s: Option<&StopReason>) -> String {
+/// The study files' name of a stop reason (`limit: ...` names the first violation).
+pub(crate) fn stop_name(s: Option<&StopReason>) -> String {
     match s {
         None => "none".into(),
         Some(StopReason::Complete) => "complete".into(),
