@@ -30,6 +30,11 @@ pub struct RunArgs {
     /// Write into the session folder even if it already holds files.
     #[arg(long)]
     pub force: bool,
+    /// With --resume: continue with a config.toml edited since the session started
+    /// (the change is recorded in session.json); without it an edited configuration
+    /// is refused, naming the key that changed.
+    #[arg(long)]
+    pub accept_config_change: bool,
 }
 
 /// Arguments of `twr demo`.
@@ -163,6 +168,7 @@ pub fn run(args: RunArgs) -> Result<()> {
     let started = std::time::Instant::now();
     let opts = SessionOptions {
         stop_after: args.stop_after,
+        accept_config_change: args.accept_config_change,
     };
     let summary = if let Some(dir) = &args.resume {
         if !dir.join("config.toml").is_file() {
@@ -171,6 +177,14 @@ pub fn run(args: RunArgs) -> Result<()> {
                 dir.display()
             );
         }
+        // An edit since the session started is refused (exit 3, naming the key) before
+        // its values are checked; the library checks again under the session's lock.
+        twr_iter::recorded::refuse_unless_accepted(
+            &dir.join("config.toml"),
+            session::config_change(dir)?.as_deref(),
+            args.accept_config_change,
+            twr_iter::recorded::RUN_RECORD,
+        )?;
         let cfg = RunConfig::load(&dir.join("config.toml"))?;
         // A hand-edited config.toml is held to the ranges a new run's is.
         let target = twr_formats::read_signals(&dir.join("target.csv"), None)

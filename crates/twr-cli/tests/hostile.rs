@@ -708,17 +708,49 @@ fn edited_session_state_is_refused_with_the_file_named() {
     assert!(o.status.success());
     let next = ["-q", "session", "next", s(&dir), "--response", s(&r1)];
 
-    // update_001/state.json claiming to be update 5.
+    let status = ["session", "status", s(&dir)];
+    let changed = "was changed since twr wrote it";
+
+    // update_001/state.json claiming to be update 5: the index names it, for `next`
+    // and for `status`.
     let sp = dir.join("update_001/state.json");
     let orig = std::fs::read_to_string(&sp).unwrap();
     std::fs::write(&sp, orig.replacen("\"update\": 1", "\"update\": 5", 1)).unwrap();
-    refused(
-        &dir,
-        &next,
-        3,
-        &["update_001/state.json", "\"update\": 5", "restore"],
-    );
+    let want = ["update_001/state.json", changed, "restore the file"];
+    refused(&dir, &next, 3, &want);
+    refused(&dir, &status, 3, &want);
     std::fs::write(&sp, &orig).unwrap();
+
+    // The drive awaiting its response, one byte changed; a file of the session removed.
+    let dp = dir.join("update_001/drive.csv");
+    let drive = std::fs::read(&dp).unwrap();
+    let written = std::fs::metadata(&dp).unwrap().modified().unwrap();
+    let mut edited = drive.clone();
+    let k = edited.len() - 2;
+    edited[k] = if edited[k] == b'1' { b'2' } else { b'1' };
+    std::fs::write(&dp, &edited).unwrap();
+    let want = ["update_001/drive.csv", changed, "restore the file"];
+    refused(&dir, &next, 3, &want);
+    refused(&dir, &status, 3, &want);
+    // Restored with its time too (else the response would be older than the drive).
+    std::fs::write(&dp, &drive).unwrap();
+    let f = std::fs::File::options().write(true).open(&dp).unwrap();
+    f.set_modified(written).unwrap();
+    for rel in ["update_001/drive_dofs.csv", "si/response.csv", "space.json"] {
+        let p = dir.join(rel);
+        let keep = std::fs::read(&p).unwrap();
+        std::fs::remove_file(&p).unwrap();
+        let want = [rel, "missing", "restore the file"];
+        refused(&dir, &next, 3, &want);
+        refused(&dir, &status, 3, &want);
+        std::fs::write(&p, &keep).unwrap();
+    }
+    // A file of the same length with other bytes (not only appended or cut).
+    let rp = dir.join("si/recorded.csv");
+    let keep = std::fs::read(&rp).unwrap();
+    std::fs::write(&rp, keep.iter().rev().copied().collect::<Vec<u8>>()).unwrap();
+    refused(&dir, &next, 3, &["si/recorded.csv", changed]);
+    std::fs::write(&rp, &keep).unwrap();
 
     // frf.json with every H zero, and with a NaN.
     let fp = dir.join("frf.json");
@@ -736,7 +768,8 @@ fn edited_session_state_is_refused_with_the_file_named() {
     zero(&mut v["h_re"]);
     zero(&mut v["h_im"]);
     std::fs::write(&fp, serde_json::to_vec(&v).unwrap()).unwrap();
-    refused(&dir, &next, 3, &["frf.json", "every H is zero", "restore"]);
+    refused(&dir, &next, 3, &["frf.json", changed, "restore the file"]);
+    refused(&dir, &status, 3, &["frf.json", changed]);
     std::fs::write(&fp, &frf).unwrap();
 
     // A junk commit list of an interrupted step.
@@ -763,8 +796,16 @@ fn edited_session_state_is_refused_with_the_file_named() {
     let t = dir.join("target.csv");
     let target = std::fs::read(&t).unwrap();
     std::fs::remove_file(&t).unwrap();
-    refused(&dir, &next, 1, &["target.csv"]);
+    refused(
+        &dir,
+        &next,
+        3,
+        &["target.csv", "missing", "restore the file"],
+    );
     std::fs::write(&t, &target).unwrap();
+    // Restored, the session is whole again.
+    let o = twr(&status);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 
     // config.toml edited mid-session: refused with the key named; accepted on request
     // (and recorded), but still held to the ranges.
@@ -831,21 +872,52 @@ fn edited_run_state_is_refused_on_resume() {
         &["update_001/state.json", "\"update\": 5"],
     );
     std::fs::write(&sp, &orig).unwrap();
-    // config.toml edited out of range.
+    // config.toml edited since the run started: refused naming the key (as offline
+    // sessions do); accepted on request, but still held to the ranges.
     let cp = out.join("config.toml");
     let text = std::fs::read_to_string(&cp).unwrap();
+    let resume = ["-q", "run", "--resume", s(&out)];
+    let accept = ["-q", "run", "--resume", s(&out), "--accept-config-change"];
     std::fs::write(&cp, text.replace("c2 = 0.8", "c2 = 2.5")).unwrap();
     refused(
         tmp.path(),
-        &["-q", "run", "--resume", s(&out)],
+        &resume,
+        3,
+        &[
+            "config.toml",
+            "iteration.c2 = 2.5 (was 0.8)",
+            "--accept-config-change",
+        ],
+    );
+    refused(
+        tmp.path(),
+        &accept,
         1,
         &["config.toml", "iteration.c2 = 2.5", "(0, 2)"],
     );
+    std::fs::write(&cp, text.replace("seed = 3", "seed = 4")).unwrap();
+    refused(tmp.path(), &resume, 3, &["seed = 4 (was 3)"]);
+    // Restored, the resume is accepted without a word.
     std::fs::write(&cp, &text).unwrap();
-    // Restored, the resume finishes.
-    let o = twr(&["-q", "run", "--resume", s(&out)]);
+    let record = std::fs::read_to_string(out.join("session.json")).unwrap();
+    let o = twr(&["-q", "run", "--resume", s(&out), "--stop-after", "2"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.join("update_002/metrics.json").is_file());
+    assert_eq!(
+        std::fs::read_to_string(out.join("session.json")).unwrap(),
+        record
+    );
+    // A change accepted is recorded, and the configuration from then on.
+    std::fs::write(&cp, text.replace("c2 = 0.8", "c2 = 0.5")).unwrap();
+    let o = twr(&accept);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let record = std::fs::read_to_string(out.join("session.json")).unwrap();
+    assert!(
+        record.contains("on resume after update 2: iteration.c2 = 0.5 (was 0.8)"),
+        "{record}"
+    );
+    let o = twr(&resume);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 #[test]
@@ -906,4 +978,115 @@ fn simulate_refuses_unknown_units_unstable_rigs_and_bad_rig_files() {
         s(&out),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// A 20 s target with road profiles on Z and, half as large and independent, on P:
+/// the two actuators move differently, so swapped channels are not the same response.
+fn road_target(path: &Path, seed: u64) {
+    let z = twr_iter::targets::road(1024.0, 20.0, seed);
+    let p = twr_iter::targets::road(1024.0, 20.0, seed + 1);
+    let t = Signals::new(
+        1024.0,
+        vec!["Z".into(), "P".into()],
+        vec!["m".into(), "m".into()],
+        vec![
+            z.channel(0).to_vec(),
+            p.channel(0).iter().map(|v| 0.5 * v).collect(),
+        ],
+    )
+    .unwrap();
+    twr_formats::write_signals(path, &t).unwrap();
+}
+
+/// `twr simulate --rig F` of the drive `drive` into `out`.
+fn simulate_f(drive: &Path, out: &Path) -> Signals {
+    let o = twr(&[
+        "simulate",
+        "--rig",
+        "F",
+        "--drive",
+        s(drive),
+        "--out",
+        s(out),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    twr_formats::read_signals(out, None).unwrap()
+}
+
+/// An offline CSV session on the road target of `seed` (in `tmp/NAME`), past its
+/// identification: awaiting the response to update 1.
+fn session_at_update_1(tmp: &Path, name: &str, seed: u64) -> PathBuf {
+    let target = tmp.join(format!("{name}-target.csv"));
+    road_target(&target, seed);
+    let cfg = tmp.join(format!("{name}.toml"));
+    let text = config(&[("target", "file = \"TARGET\"")])
+        .replace("builtin = \"sine\"\n", "")
+        .replace("TARGET", s(&target));
+    std::fs::write(&cfg, format!("{text}[files]\ndrive_format = \"csv\"\n")).unwrap();
+    let dir = tmp.join(name);
+    let o = twr(&["-q", "session", "init", s(&cfg), s(&dir)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let si = tmp.join(format!("{name}-si.csv"));
+    simulate_f(&dir.join("si/drive.csv"), &si);
+    let o = twr(&["-q", "session", "next", s(&dir), "--response", s(&si)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    dir
+}
+
+#[test]
+fn responses_the_frf_does_not_predict_are_refused_naming_the_channel() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = session_at_update_1(tmp.path(), "sess", 5);
+    let good = simulate_f(
+        &dir.join("update_001/drive.csv"),
+        &tmp.path().join("r1.csv"),
+    );
+    std::fs::remove_file(tmp.path().join("r1.csv")).unwrap();
+    // The response to update 1 of a session on another target (the same length).
+    let other = session_at_update_1(tmp.path(), "other", 9);
+    let foreign = simulate_f(
+        &other.join("update_001/drive.csv"),
+        &tmp.path().join("foreign.csv"),
+    );
+    let (a1, a2) = (good.index_of("a1").unwrap(), good.index_of("a2").unwrap());
+    let shift = (0.25 * good.fs()) as usize;
+    let cases: Vec<(&str, Signals)> = vec![
+        ("swapped", edited(&good, |d, _| d.swap(a1, a2))),
+        (
+            "reversed",
+            edited(&good, |d, _| d.iter_mut().for_each(|c| c.reverse())),
+        ),
+        (
+            "shifted",
+            edited(&good, |d, _| {
+                d.iter_mut().for_each(|c| c.rotate_right(shift))
+            }),
+        ),
+        ("foreign", foreign),
+    ];
+    let mut failures = Vec::new();
+    for (name, sig) in &cases {
+        let f = tmp.path().join(format!("{name}.csv"));
+        twr_formats::write_signals(&f, sig).unwrap();
+        let args = ["-q", "session", "next", s(&dir), "--response", s(&f)];
+        let want = [
+            "channel 'a",
+            "correlates",
+            "update_001/drive.csv",
+            "record the response to",
+        ];
+        failures.extend(try_refused(&dir, &args, 3, &want).err());
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    // Swapping the channels is refused on a2, whose prediction a1 does not match.
+    let f = tmp.path().join("swapped.csv");
+    let o = twr(&["-q", "session", "next", s(&dir), "--response", s(&f)]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("correlates 0.6"), "{err}");
+    // The genuine response is accepted.
+    let f = tmp.path().join("good.csv");
+    twr_formats::write_signals(&f, &good).unwrap();
+    let o = twr(&["-q", "session", "next", s(&dir), "--response", s(&f)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(dir.join("update_002/drive.csv").is_file());
 }

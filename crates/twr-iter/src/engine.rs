@@ -717,8 +717,24 @@ impl Engine {
         let out_names = self.output_names();
         let names: Vec<&str> = out_names.iter().map(String::as_str).collect();
         let y = resp.select(&names)?;
-        // Drive DOFs from rig drives: the SI drive was built as D * dof; recover the DOF
-        // drives by least squares through the drive map (exact for the maps used here).
+        let x = self.controlled_drive_dofs(drive)?;
+        let frf = ident::estimate(&x, &y, &self.cfg.si)?;
+        let mut rep = ident::report(&frf, &self.cfg.si);
+        if self.cfg.robust.line_gain.is_some() {
+            rep.noise = Some(robust::repeat_noise_floor(
+                &frf,
+                y.data(),
+                self.fs(),
+                &self.cfg.si,
+            )?);
+        }
+        Ok((frf, rep))
+    }
+
+    /// The controlled drive DOFs (the FRF's inputs) of a rig drive (its drive
+    /// channels): the SI drive was built as D * dof, so the DOF drives are recovered by
+    /// least squares through the drive map (exact for the maps used here).
+    pub fn controlled_drive_dofs(&self, drive: &Signals) -> Result<Signals, IterError> {
         let pinv = self
             .space
             .drive_map_matrix()
@@ -750,18 +766,12 @@ impl Engine {
             .iter()
             .map(|&d| self.space.drive_dof_unit(d).to_string())
             .collect();
-        let x = Signals::new(drive.fs(), self.input_names(), in_units, xdata)?;
-        let frf = ident::estimate(&x, &y, &self.cfg.si)?;
-        let mut rep = ident::report(&frf, &self.cfg.si);
-        if self.cfg.robust.line_gain.is_some() {
-            rep.noise = Some(robust::repeat_noise_floor(
-                &frf,
-                y.data(),
-                self.fs(),
-                &self.cfg.si,
-            )?);
-        }
-        Ok((frf, rep))
+        Ok(Signals::new(
+            drive.fs(),
+            self.input_names(),
+            in_units,
+            xdata,
+        )?)
     }
 
     /// Weights of the corrected outputs, when any differs from 1.

@@ -23,6 +23,7 @@ pub mod ident;
 pub mod inverse;
 pub mod limits;
 pub mod offline;
+pub mod recorded;
 pub mod robust;
 pub mod run;
 pub mod schedule;

@@ -14,6 +14,8 @@
 //! update_NNN/          drive.csv (rig drive), drive_dofs.csv (DOF drives), state.json
 //!                      (engine progress that proposed it), response.csv, metrics.json
 //! summary.json         status, stop reason, best update, every update's errors
+//! session.json         the configuration as the session started, and the changes
+//!                      accepted on resume since (crate::recorded::ConfigRecord)
 //! ```
 //!
 //! One writer at a time: [`SessionLock`] (an OS lock on `.NAME.twr-lock` beside the
@@ -24,7 +26,10 @@
 //! into `.twr-new-NAME-*` beside it, which is renamed into place, so a kill at any moment
 //! leaves either no session or one that `resume` finishes (from the identification on,
 //! with the same result). A user's configuration is checked whole before anything is
-//! written ([`run_user_session`], [`RunConfig::validate`]).
+//! written ([`run_user_session`], [`RunConfig::validate`]). `session.json` records the
+//! configuration as the session started: `resume` refuses a `config.toml` edited since,
+//! naming the key that changed, unless the change is accepted (recorded there; the
+//! mechanism of offline sessions, [`crate::recorded`]).
 //!
 //! Every file is written atomically (temporary file in the same folder, then rename);
 //! `resume` removes the temporaries (`.twr-*.tmp`) an interrupted write left, and refuses
@@ -43,6 +48,7 @@ use twr_formats::{read_signals, write_signals};
 pub use crate::config::{RigSpec, RunConfig, TargetSpec};
 use crate::engine::{Action, Engine, Progress, State, StopReason, UpdateRecord};
 use crate::ident::{FrfFile, SiReport};
+use crate::recorded::{self, ConfigRecord, RUN_RECORD};
 use crate::run::{self, Observer, Player};
 use crate::IterError;
 use twr_core::RigDescription;
@@ -94,6 +100,9 @@ pub struct SessionOptions {
     /// Interrupt after this update is complete (a resumable stop; for tests and for
     /// stepping through a run).
     pub stop_after: Option<usize>,
+    /// Resume with a `config.toml` edited since the session started (the change is
+    /// recorded in `session.json`); without it such a file is refused, naming the key.
+    pub accept_config_change: bool,
 }
 
 fn io_err(path: &Path, e: impl std::fmt::Display) -> IterError {
@@ -472,8 +481,10 @@ const BUILD_PREFIX: &str = ".twr-new-";
 /// Brings the session folder `dir` into being with its definition (`config.toml` and
 /// `target.csv`): built under a temporary name beside it and renamed into place, so
 /// that a kill at any moment leaves either no session or one `resume` can finish.
-/// Into an existing folder (`--force`, or an empty one), the target is moved in before
-/// the configuration (a folder with `config.toml` always has its target). Build
+/// `session.json` records the configuration ([`ConfigRecord`]), so that `resume` sees
+/// an edit. Into an existing folder (`--force`, or an empty one), the target and the
+/// record are moved in before the configuration (a folder with `config.toml` always
+/// has them). Build
 /// folders left by killed runs are removed first (the caller holds the lock).
 fn create_session_dir(dir: &Path, config: &[u8], target: &Signals) -> Result<(), IterError> {
     let parent = parent_of(dir);
@@ -488,10 +499,12 @@ fn create_session_dir(dir: &Path, config: &[u8], target: &Signals) -> Result<(),
         .tempdir_in(&parent)
         .map_err(|e| io_err(&parent, e))?;
     write_sig(&tmp.path().join("target.csv"), target)?;
+    let text = String::from_utf8_lossy(config);
+    write_json(&tmp.path().join(RUN_RECORD), &ConfigRecord::new(&text))?;
     twr_formats::atomic::write_bytes_atomic(&tmp.path().join("config.toml"), config)
         .map_err(|e| io_err(&dir.join("config.toml"), e))?;
     if dir.exists() {
-        for f in ["target.csv", "config.toml"] {
+        for f in ["target.csv", RUN_RECORD, "config.toml"] {
             std::fs::rename(tmp.path().join(f), dir.join(f))
                 .map_err(|e| io_err(&dir.join(f), e))?;
         }
@@ -543,6 +556,47 @@ fn finish(w: &Writer<'_>, out: run::Outcome) -> Result<(run::Outcome, Summary), 
     Ok((out, s))
 }
 
+/// How the `config.toml` of the session in `dir` differs from the configuration its
+/// `session.json` recorded, as `KEY = NEW (was OLD)` (`None`: it does not, or the
+/// session has no record: one of an older twr).
+pub fn config_change(dir: &Path) -> Result<Option<String>, IterError> {
+    let (record, path, text) = config_record(dir)?;
+    record.map_or(Ok(None), |r| r.change(&path, &text))
+}
+
+/// The session's record (if any), the path of its `config.toml` and its text.
+fn config_record(dir: &Path) -> Result<(Option<ConfigRecord>, PathBuf, String), IterError> {
+    let path = dir.join("config.toml");
+    let text = std::fs::read_to_string(&path).map_err(|e| io_err(&path, e))?;
+    let rp = dir.join(RUN_RECORD);
+    let record = if rp.is_file() {
+        Some(read_json::<ConfigRecord>(&rp)?)
+    } else {
+        None
+    };
+    Ok((record, path, text))
+}
+
+/// Refuses a `config.toml` changed since the session recorded it unless `accept`
+/// (the offline session's rule, [`recorded::refuse_unless_accepted`]); an accepted
+/// change is recorded in `session.json` with the updates complete when it was made.
+pub fn accept_config(dir: &Path, accept: bool) -> Result<(), IterError> {
+    let (record, path, text) = config_record(dir)?;
+    let Some(mut record) = record else {
+        return Ok(());
+    };
+    let Some(change) = record.change(&path, &text)? else {
+        return Ok(());
+    };
+    recorded::refuse_unless_accepted(&path, Some(&change), accept, RUN_RECORD)?;
+    let mut done = 0;
+    while update_dir(dir, done + 1).join("metrics.json").is_file() {
+        done += 1;
+    }
+    record.accept(&text, &format!("on resume after update {done}"), &change);
+    write_json(&dir.join(RUN_RECORD), &record)
+}
+
 /// Continues the session in `dir` from its last complete update.
 pub fn resume_session(
     dir: &Path,
@@ -568,6 +622,7 @@ pub fn resume_session_observed(
     }
     let _lock = SessionLock::acquire(dir)?;
     remove_stale_temporaries(dir);
+    accept_config(dir, opts.accept_config_change)?;
     let cfg = RunConfig::load(&cfg_path)?;
     let target = read_sig(&dir.join("target.csv"))?;
     let engine = cfg.engine(&target, None)?;

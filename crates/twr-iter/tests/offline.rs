@@ -320,7 +320,20 @@ fn wrong_stale_duplicated_or_clipped_responses_are_refused_and_change_nothing() 
     let last = changed.len() - 2;
     changed[last] = if changed[last] == b'1' { b'2' } else { b'1' };
     std::fs::write(&drive, &changed).unwrap();
-    refused(&dir, &good, "was changed since twr wrote it");
+    // The session's index names the file (whatever response is given).
+    let before = snapshot(&dir);
+    let e = offline::next(&dir, &good, &NextOptions::default()).unwrap_err();
+    assert!(
+        matches!(e, OfflineError::Iter(IterError::Refused(_))),
+        "{e}"
+    );
+    let msg = e.to_string();
+    assert!(
+        msg.contains("si/drive.csv: was changed since twr wrote it"),
+        "{msg}"
+    );
+    assert!(msg.contains("restore the file"), "{msg}");
+    assert!(snapshot(&dir) == before, "{msg}");
     std::fs::write(&drive, &keep).unwrap();
     // Restoring the bytes is not enough for the time check: the drive is newer now.
     refused(&dir, &good, "stale: last modified");

@@ -182,6 +182,7 @@ p_updates = 2
     assert!(full.history.iter().any(|r| r.trust.is_some()));
     let stop = |k| SessionOptions {
         stop_after: Some(k),
+        ..Default::default()
     };
     session::run_session(
         &cfg,

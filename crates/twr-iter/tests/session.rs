@@ -152,6 +152,7 @@ fn resume_gives_the_same_result_as_an_uninterrupted_run() {
             &mut player(),
             &SessionOptions {
                 stop_after: Some(3),
+                ..Default::default()
             },
         )
         .unwrap();
@@ -162,6 +163,7 @@ fn resume_gives_the_same_result_as_an_uninterrupted_run() {
             &mut player(),
             &SessionOptions {
                 stop_after: Some(4),
+                ..Default::default()
             },
         )
         .unwrap();
@@ -205,6 +207,7 @@ fn resume_replays_a_proposed_drive_whose_response_was_lost() {
         &mut player(),
         &SessionOptions {
             stop_after: Some(2),
+            ..Default::default()
         },
     )
     .unwrap();
@@ -214,6 +217,7 @@ fn resume_replays_a_proposed_drive_whose_response_was_lost() {
         &mut player(),
         &SessionOptions {
             stop_after: Some(3),
+            ..Default::default()
         },
     )
     .unwrap();

@@ -35,7 +35,9 @@
 //!                              as for `twr run`; plus drive.<ext> and recorded.<ext>
 //! offline.json                 the state of the cycle: which drive awaits a response
 //!                              (its file and hash), every accepted response (its
-//!                              hash, data hash and the drive it answered), the stop
+//!                              hash, data hash and the drive it answered), the stop,
+//!                              the configuration as recorded, and the index: every
+//!                              file above with its SHA-256 (see [`checksum`])
 //! ```
 //!
 //! # Files written for the rig
@@ -65,10 +67,17 @@
 //! - a needed channel is dead (every sample the same value, all zero included);
 //! - it is a drive, not a response: an RPC III header with `TIME_TYPE = DRIVE`, or
 //!   channels holding exactly the drive they should answer;
+//! - it is not the rig's answer to its drive (an update's): on a channel, its
+//!   correlation in the SI band with the response the identified FRF predicts for the
+//!   drive is below [`MIN_PREDICTED_CORRELATION`] (another drive's response, shifted
+//!   or reversed in time, channels swapped; see [`predicted_correlation`]);
 //! - the session's `config.toml` was edited since it was recorded in `offline.json`
 //!   (the changed key is named; [`NextOptions::accept_config_change`] accepts it);
-//! - an update's `state.json` or `frf.json` is not one twr wrote, or a `.step/COMMIT`
-//!   is unreadable (the message says what to restore or delete);
+//! - a file of the session differs from the index in `offline.json` (edited,
+//!   truncated, replaced or removed: `next` and `status` name it and say to restore
+//!   it), an update's `state.json` or `frf.json` is not one twr wrote (sessions of an
+//!   older twr, without an index), or a `.step/COMMIT` is unreadable (the message says
+//!   what to delete);
 //! - the session has stopped.
 //!
 //! Refusals leave the folder unchanged (exit code 3 on the command line), and so does
@@ -78,7 +87,8 @@
 //!
 //! [`init`] builds the folder beside its destination and renames it into place. Each
 //! [`next`] writes every file of the step into `DIR/.step/`, then a `COMMIT` list, then
-//! moves the files into place, `offline.json` last, and removes `.step`. Every command
+//! moves the files into place, `offline.json` (with the index of the step's files)
+//! last, and removes `.step`. Every command
 //! first completes a committed step left by an interrupted one (or discards an
 //! uncommitted one), so the folder is always either before or after a whole step.
 
@@ -92,8 +102,16 @@ use twr_formats::rpc3::{self, DataType, Rpc3Data, Rpc3WriteOptions};
 
 use crate::engine::{Action, Engine, Progress, State, StopReason, TwrInverse, UpdateRecord};
 use crate::ident::{FrfFile, SiReport};
+use crate::recorded::{self, ConfigRecord};
 use crate::session::{update_dir, RunConfig, SessionLock, Summary};
 use crate::IterError;
+
+mod index;
+mod plausible;
+pub use index::checksum;
+pub use plausible::{
+    predicted_correlation, ChannelCorrelation, MIN_JUDGED_LEVEL, MIN_PREDICTED_CORRELATION,
+};
 
 /// The cycle's state file in a session folder.
 pub const STATE_FILE: &str = "offline.json";
@@ -337,13 +355,16 @@ pub struct OfflineState {
     /// Every accepted response, in order.
     pub accepted: Vec<Accepted>,
     /// The session's `config.toml` as `init` wrote it (or as a change was last
-    /// accepted): a file edited since is refused, naming the key that changed, unless
-    /// the change is accepted ([`NextOptions::accept_config_change`]).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub config: Option<String>,
-    /// Configuration changes accepted during the session, each as `before: KEY ...`.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub config_changes: Vec<String>,
+    /// accepted) and the changes accepted (`config`, `config_changes`): a file edited
+    /// since is refused, naming the key that changed, unless the change is accepted
+    /// ([`NextOptions::accept_config_change`]). The mechanism of `twr run` sessions.
+    #[serde(flatten)]
+    pub record: ConfigRecord,
+    /// The index: every file the session wrote (relative path) with the SHA-256 of its
+    /// bytes ([`checksum`]), as of the last whole step; `next` and `status` refuse a
+    /// file that differs (empty in sessions of an older twr: not checked).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub index: BTreeMap<String, String>,
 }
 
 impl OfflineState {
@@ -592,6 +613,11 @@ fn commit(
         ));
     }
     std::fs::create_dir(&st).map_err(|e| io_err(&st, e))?;
+    // The index is part of the state this step commits: it names the files of the
+    // step as they will be once it is applied.
+    let mut state = state.clone();
+    index::record(&mut state.index, files.0.iter().map(|(r, b)| (r, b)));
+    let state = &state;
     let mut list = Vec::new();
     for (rel, bytes) in &files.0 {
         write_file(&st.join(rel), bytes)?;
@@ -715,54 +741,19 @@ struct Loaded {
     change: Option<String>,
 }
 
-/// The first key whose value differs between two configuration texts, as
-/// `KEY = NEW (was OLD)`; `path` names the file in errors.
-fn config_change(path: &Path, before: &str, after: &str) -> Result<String, IterError> {
-    let parse = |t: &str| -> Result<toml::Value, IterError> {
-        toml::from_str::<toml::Table>(t)
-            .map(toml::Value::Table)
-            .map_err(|e| io_err(path, e))
-    };
-    let (a, b) = (parse(before)?, parse(after)?);
-    Ok(first_difference("", &a, &b).unwrap_or_else(|| "its layout (no value)".into()))
-}
-
-/// The first dotted key at which `a` and `b` differ (`KEY = B (was A)`).
-fn first_difference(key: &str, a: &toml::Value, b: &toml::Value) -> Option<String> {
-    let join = |k: &str| {
-        if key.is_empty() {
-            k.to_string()
-        } else {
-            format!("{key}.{k}")
-        }
-    };
-    match (a, b) {
-        (toml::Value::Table(x), toml::Value::Table(y)) => {
-            let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
-            keys.into_iter().find_map(|k| match (x.get(k), y.get(k)) {
-                (Some(u), Some(v)) => first_difference(&join(k), u, v),
-                (Some(u), None) => Some(format!("{} removed (was {u})", join(k))),
-                (None, Some(v)) => Some(format!("{} = {v} added", join(k))),
-                (None, None) => None,
-            })
-        }
-        _ if a == b => None,
-        _ => Some(format!("{key} = {b} (was {a})")),
-    }
-}
-
 /// Refuses a `config.toml` edited since the session recorded it, unless `accept`.
 fn check_config(dir: &Path, l: &Loaded, accept: bool) -> Result<(), IterError> {
-    match &l.change {
-        Some(c) if !accept => Err(IterError::Refused(format!(
-            "{}: changed since the session recorded it: {c}; restore the file, or pass --accept-config-change to continue with it (the change is recorded in {STATE_FILE})",
-            dir.join("config.toml").display()
-        ))),
-        _ => Ok(()),
-    }
+    recorded::refuse_unless_accepted(
+        &dir.join("config.toml"),
+        l.change.as_deref(),
+        accept,
+        STATE_FILE,
+    )
 }
 
-fn load(dir: &Path) -> Result<Loaded, IterError> {
+/// Reads a session folder; with `verify`, first holds its files to the index (before
+/// any is parsed, so that a file edited or removed is named as such).
+fn load(dir: &Path, verify: bool) -> Result<Loaded, IterError> {
     let sp = dir.join(STATE_FILE);
     if !sp.is_file() {
         return Err(io_err(
@@ -780,14 +771,14 @@ fn load(dir: &Path) -> Result<Loaded, IterError> {
             ),
         ));
     }
+    if verify {
+        index::verify(dir, &state)?;
+    }
     let cp = dir.join("config.toml");
     let config_text = std::fs::read_to_string(&cp).map_err(|e| io_err(&cp, e))?;
     let cfg = RunConfig::from_toml_str(&config_text, &cp.display().to_string())?;
     let target = read_sig(&dir.join("target.csv"))?;
-    let change = match &state.config {
-        Some(orig) if *orig != config_text => Some(config_change(&cp, orig, &config_text)?),
-        _ => None,
-    };
+    let change = state.record.change(&cp, &config_text)?;
     Ok(Loaded {
         cfg,
         target,
@@ -853,7 +844,7 @@ pub fn init(
         &drive,
         record,
     )?;
-    let state = OfflineState {
+    let mut state = OfflineState {
         format_version: FORMAT_VERSION,
         strategy: cfg.strategy.name(),
         files: files.clone(),
@@ -861,9 +852,10 @@ pub fn init(
         stop: None,
         monitors: None,
         accepted: Vec::new(),
-        config: Some(text.clone()),
-        config_changes: Vec::new(),
+        record: ConfigRecord::new(&text),
+        index: BTreeMap::new(),
     };
+    index::record(&mut state.index, out.0.iter().map(|(r, b)| (r, b)));
     out.add(STATE_FILE, json_bytes(&state, STATE_FILE)?);
     // Build beside the destination, then rename into place.
     let parent = match dir.parent() {
@@ -1140,11 +1132,11 @@ fn check_response(
 /// step and writes the next drive and the metrics (see the module documentation).
 pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutcome, OfflineError> {
     if !dir.join(STATE_FILE).is_file() {
-        load(dir)?; // names what is missing
+        load(dir, false)?; // names what is missing
     }
     let _lock = SessionLock::acquire(dir)?;
     recover(dir)?;
-    let loaded = load(dir)?;
+    let loaded = load(dir, true)?;
     check_config(dir, &loaded, opts.accept_config_change)?;
     if loaded.change.is_some() {
         loaded.cfg.validate_ranges(loaded.target.fs())?;
@@ -1157,14 +1149,17 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
         change,
     } = loaded;
     if let Some(c) = change {
-        state.config_changes.push(format!(
-            "before {}: {c}",
+        let when = format!(
+            "before {}",
             state
                 .awaiting
                 .as_ref()
                 .map_or("the end".to_string(), |p| p.play.to_string())
-        ));
-        state.config = Some(config_text);
+        );
+        state.record.accept(&config_text, &when, &c);
+        state
+            .index
+            .insert("config.toml".into(), checksum(config_text.as_bytes()));
     }
     let files = state.files.clone();
     let Some(pending) = state.awaiting.clone() else {
@@ -1329,6 +1324,9 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
             let frf = frf_file.to_frf()?;
             let rep: SiReport = read_json(&dir.join("si").join("report.json"))?;
             let inv: TwrInverse = engine.inverse_for(&frf, &rep)?;
+            let played = played_drive(dir, &pending, &files)?;
+            let rho = predicted_correlation(&engine, &frf, &played, &resp)?;
+            plausible::refuse_implausible(response, &pending.file, &rho)?;
             let st = load_state(dir, number)?;
             let ud = format!("update_{number:03}");
             out.add(format!("{ud}/response.csv"), csv_bytes(&resp));
@@ -1389,6 +1387,42 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
     );
     commit(dir, out, &new, opts.fail)?;
     Ok(outcome)
+}
+
+/// Per channel, the correlation of `response` with the response the identified FRF
+/// predicts for the drive awaiting one (an update's; see [`MIN_PREDICTED_CORRELATION`]):
+/// what [`next`] checks, without taking the response.
+pub fn response_correlation(
+    dir: &Path,
+    response: &Path,
+) -> Result<Vec<ChannelCorrelation>, OfflineError> {
+    let Loaded {
+        cfg, target, state, ..
+    } = load(dir, true)?;
+    let pending = match &state.awaiting {
+        Some(
+            p @ PendingDrive {
+                play: Play::Update { .. },
+                ..
+            },
+        ) => p.clone(),
+        _ => {
+            return Err(refuse(
+                response,
+                "no update drive awaits a response (the check needs the identified FRF)",
+            ))
+        }
+    };
+    let monitors = state.monitors.clone().unwrap_or_default();
+    let needed = needed_channels(&cfg, &monitors)?;
+    let (resp, _) = check_response(response, &pending, &state.files, &needed)?;
+    let engine = engine_for(&cfg, &target, &monitors)?;
+    let frf_path = dir.join("frf.json");
+    let frf_file: FrfFile = read_json(&frf_path)?;
+    frf_file.check(&frf_path)?;
+    let frf = frf_file.to_frf()?;
+    let played = played_drive(dir, &pending, &state.files)?;
+    Ok(predicted_correlation(&engine, &frf, &played, &resp)?)
 }
 
 /// The drive of `pending` as the rig played it: the file read back (SI), in engine names.
@@ -1463,20 +1497,24 @@ pub fn margins(drive: &Signals, limits: &crate::limits::DriveLimits) -> Vec<Marg
 /// The state of an offline session (completing an interrupted step first).
 pub fn status(dir: &Path) -> Result<StatusReport, IterError> {
     if !dir.join(STATE_FILE).is_file() {
-        load(dir)?; // names what is missing
+        load(dir, false)?; // names what is missing
     }
     // An interrupted step is completed only when no other command is writing the
     // folder (status itself never waits for the lock).
-    let recovered = match SessionLock::acquire(dir) {
-        Ok(_lock) => recover(dir)?,
-        Err(IterError::Locked { holder, .. }) => Some(format!(
-            "a step is being written by {holder}; shown as before it"
-        )),
+    let (recovered, settled) = match SessionLock::acquire(dir) {
+        Ok(_lock) => (recover(dir)?, true),
+        Err(IterError::Locked { holder, .. }) => (
+            Some(format!(
+                "a step is being written by {holder}; shown as before it (files not checked against the index)"
+            )),
+            false,
+        ),
         Err(e) => return Err(e),
     };
+    // A step being written changes files the index lists: checked when settled.
     let Loaded {
         cfg, state, change, ..
-    } = load(dir)?;
+    } = load(dir, settled)?;
     let recovered = match change {
         Some(c) => Some(format!(
             "config.toml was changed since the session recorded it ({c}); `session next` refuses it until restored or accepted{}",

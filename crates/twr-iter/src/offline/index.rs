@@ -1,0 +1,102 @@
+//! The session's index of its files: every file a step wrote (configuration, target,
+//! space, drives, the responses as accepted, the FRF, the states, the metrics, the
+//! summary), each with the SHA-256 of its bytes, kept in `offline.json`.
+//!
+//! The index is part of the state a step commits (`.step/offline.json`, moved into
+//! place last), so it always describes the files of the last whole step: a kill at any
+//! moment leaves a folder whose index holds (the interrupted step is completed or
+//! discarded first). [`verify`] refuses a file edited, truncated or removed since, with
+//! its name and what to do. `config.toml` is held by the configuration check instead
+//! (which names the changed key and can accept the change).
+
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use super::{OfflineState, STATE_FILE};
+use crate::IterError;
+
+/// The index's checksum of `bytes`: `sha256:` and 64 hex digits.
+pub fn checksum(bytes: &[u8]) -> String {
+    let d = Sha256::digest(bytes);
+    let mut s = String::with_capacity(7 + 64);
+    s.push_str("sha256:");
+    for b in d {
+        s.push_str(&format!("{b:02x}"));
+    }
+    s
+}
+
+/// Records `files` (relative path -> bytes) in `index`, replacing older entries of the
+/// same path.
+pub(super) fn record<'a>(
+    index: &mut BTreeMap<String, String>,
+    files: impl IntoIterator<Item = (&'a String, &'a Vec<u8>)>,
+) {
+    for (rel, bytes) in files {
+        if rel != STATE_FILE {
+            index.insert(rel.clone(), checksum(bytes));
+        }
+    }
+}
+
+/// The file of `dir` a session's configuration check holds instead of the index.
+const CONFIG: &str = "config.toml";
+
+/// Refuses a session whose files differ from its index: the first file (in path
+/// order) that is missing or whose bytes have another checksum, named with the way
+/// out. A session of an older twr (no index) is not checked.
+pub fn verify(dir: &Path, state: &OfflineState) -> Result<(), IterError> {
+    for (rel, want) in &state.index {
+        if rel == CONFIG {
+            continue;
+        }
+        let path = dir.join(rel);
+        let bytes = match std::fs::read(&path) {
+            Ok(b) => b,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Err(IterError::Refused(format!(
+                    "{}: missing: twr wrote it and {STATE_FILE} lists it, so the session cannot go on without it; restore the file (from a backup or the recorder), or start a new session with `twr session init`",
+                    path.display()
+                )))
+            }
+            Err(e) => {
+                return Err(IterError::Io {
+                    path: path.display().to_string(),
+                    message: e.to_string(),
+                })
+            }
+        };
+        let got = checksum(&bytes);
+        if got != *want {
+            return Err(IterError::Refused(format!(
+                "{}: was changed since twr wrote it ({} in {STATE_FILE}, the file has {}): edited, truncated or replaced; restore the file twr wrote (from a backup), or start a new session with `twr session init`",
+                path.display(),
+                short(want),
+                short(&got)
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The first 12 hex digits of a checksum, enough to tell two apart in a message.
+fn short(c: &str) -> &str {
+    let end = "sha256:".len() + 12;
+    &c[..c.len().min(end)]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn checksums_are_sha256_and_differ_for_one_changed_byte() {
+        // SHA-256("abc"), FIPS 180-2 appendix B.1.
+        assert_eq!(
+            checksum(b"abc"),
+            "sha256:ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+        assert_ne!(checksum(b"abc"), checksum(b"abd"));
+    }
+}

@@ -1,0 +1,240 @@
+//! Is a response the rig's answer to the drive it is given for? The session knows the
+//! identified FRF `H` (`frf.json`) and the drive: the response it predicts is
+//! `y_hat = H x` (`x`: the controlled drive DOFs), and a genuine response correlates
+//! with it, while a response to another drive, one shifted or reversed in time, one
+//! whose channels are swapped, or one of another rig does not.
+//!
+//! The statistic is the correlation coefficient of `y_hat` and `y` band-limited to the
+//! SI band, from Welch spectra of the same blocks as the identification:
+//!
+//! ```text
+//! rho = sum_k Re S_yhat_y(k) / sqrt(sum_k S_yhat_yhat(k) * sum_k S_yy(k))
+//! S_yhat_y(k)    = sum_i conj(H_ci(k)) S_x_i y_c(k)
+//! S_yhat_yhat(k) = sum_ij conj(H_ci(k)) H_cj(k) S_x_i x_j(k)
+//! ```
+//!
+//! over the lines `k` inside `si.band`. It is the correlation of the two band-passed
+//! time signals (Parseval), insensitive to a gain error of the FRF (a nonlinear rig
+//! played at another level than the SI), sensitive to the sign (swapped channels of a
+//! pair give about -1 on the pitch side) and to time (a shift beyond a block leaves no
+//! cross spectrum; a shorter one turns the phase of every line).
+//!
+//! The correlation is computed per observed rig channel when the corrected DOFs
+//! determine them (`t` restricted to them has full column rank: the pair, cube6, an
+//! identity space), else per corrected DOF.
+
+use nalgebra::DMatrix;
+use num_complex::Complex64;
+use serde::Serialize;
+use twr_core::frf::Frf;
+use twr_core::spectra::{cross_spectra_with, SyyMode};
+use twr_core::Signals;
+
+use crate::engine::Engine;
+use crate::IterError;
+
+/// The smallest correlation (in band, between the response and the FRF's prediction
+/// for its drive) a response must reach on every channel to be taken as the rig's
+/// answer to that drive.
+///
+/// Measured (`tests/plausible.rs`, printed with `--nocapture`; a road target on Z and
+/// an independent one half as large on P, modal, 2 updates): genuine responses give
+/// 0.9998 on presets B and F (linear) and 0.9995 on preset F with `lab` physics and
+/// noise (orifice flow, saturation, 450 kg, played at another level than the SI).
+/// Wrong files give at most 0.61: swapped channels 0.61 (it is the correlation of a1
+/// with a2, so it rises as the two actuators move alike), a response shifted by 50 ms
+/// 0.57, by 0.25 s -0.33, reversed in time -0.09. `rho^2` is the fraction of the
+/// response's in-band power the prediction explains: an FRF of coherence 0.9 at every
+/// line (the level below which the SI warns) would still give about 0.95, so 0.85
+/// leaves a genuine response of a noisier rig than the virtual one a margin of 0.1 and
+/// refuses every wrong file above with a margin of 0.24. Not distinguishable by it
+/// (nor by any check on the FRF): a shift of a few ms (5 ms: 0.98; 20 ms: 0.83, just
+/// refused), a response of another position-controlled table (preset C for F:
+/// 0.9994), the previous update's response once the iteration has converged (0.999).
+pub const MIN_PREDICTED_CORRELATION: f64 = 0.85;
+
+/// One channel's correlation with the predicted response.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ChannelCorrelation {
+    /// The rig channel (or corrected DOF, when the DOFs do not determine the channels).
+    pub channel: String,
+    /// Whether `channel` names a DOF rather than a rig channel.
+    pub dof: bool,
+    /// Band-limited correlation coefficient, in [-1, 1].
+    pub correlation: f64,
+    /// Predicted in-band rms relative to the largest of the compared channels of the
+    /// same unit (1 for that one).
+    pub level: f64,
+    /// Whether the channel is judged: its predicted level is at least
+    /// [`MIN_JUDGED_LEVEL`] (a channel the drive hardly moves, e.g. a cross axis, holds
+    /// mostly noise and crosstalk, whose correlation means nothing).
+    pub judged: bool,
+}
+
+/// Channels whose predicted in-band rms is below this fraction of the largest of their
+/// unit are not judged (see [`ChannelCorrelation::judged`]). Measured on cube6 with a
+/// vertical target (`tests/cube6.rs`): the horizontal actuators' channels are predicted
+/// at 0.02-0.03 % of the vertical ones and correlate -0.66 to -0.31 even for a genuine
+/// response, while the vertical ones give 0.9999. A swap that moves a large channel's
+/// signal elsewhere is still seen on the large channel.
+pub const MIN_JUDGED_LEVEL: f64 = 0.1;
+
+/// How the prediction maps to what is compared: per rig channel (`H_ch = pinv(T_out) H`)
+/// or per corrected DOF (`H`).
+struct Compared {
+    names: Vec<String>,
+    dof: bool,
+    /// The measured signals compared (rig channels or DOFs).
+    y: Signals,
+    /// `n_compared x n_out` map applied to `H` (identity for DOFs).
+    map: DMatrix<f64>,
+}
+
+fn compared(engine: &Engine, frf: &Frf, response: &Signals) -> Result<Compared, IterError> {
+    let sp = engine.space();
+    let rows: Vec<usize> = frf
+        .outputs
+        .iter()
+        .map(|o| {
+            sp.dofs.iter().position(|d| d == o).ok_or_else(|| {
+                IterError::Config(format!("frf.json output '{o}' is not a DOF of the space"))
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    let t = sp.t_matrix();
+    let t_out = DMatrix::from_fn(rows.len(), sp.observed.len(), |i, j| t[(rows[i], j)]);
+    let full_rank = t_out.clone().svd(false, false).rank(1e-9) == sp.observed.len();
+    if full_rank {
+        let pinv = t_out
+            .pseudo_inverse(1e-12)
+            .map_err(|e| IterError::Numerics(format!("t pseudo-inverse: {e}")))?;
+        let names: Vec<&str> = sp.observed.iter().map(String::as_str).collect();
+        Ok(Compared {
+            names: sp.observed.clone(),
+            dof: false,
+            y: response.select(&names)?,
+            map: pinv,
+        })
+    } else {
+        let names: Vec<&str> = frf.outputs.iter().map(String::as_str).collect();
+        Ok(Compared {
+            names: frf.outputs.clone(),
+            dof: true,
+            y: sp.to_dofs(response)?.select(&names)?,
+            map: DMatrix::identity(rows.len(), rows.len()),
+        })
+    }
+}
+
+/// Per compared channel, the band-limited correlation of `response` with the response
+/// `frf` predicts for `drive` (rig drive channels, SI, engine names; `response` in
+/// engine names, SI). The lines are those of the SI's Welch blocks inside `si.band`.
+pub fn predicted_correlation(
+    engine: &Engine,
+    frf: &Frf,
+    drive: &Signals,
+    response: &Signals,
+) -> Result<Vec<ChannelCorrelation>, IterError> {
+    let si = &engine.config().si;
+    let x = engine.controlled_drive_dofs(drive)?;
+    if x.names() != frf.inputs.as_slice() {
+        return Err(IterError::Config(format!(
+            "frf.json inputs {:?} are not the controlled drive DOFs {:?}",
+            frf.inputs,
+            x.names()
+        )));
+    }
+    let c = compared(engine, frf, response)?;
+    let xs: Vec<&[f64]> = x.data().iter().map(Vec::as_slice).collect();
+    let ys: Vec<&[f64]> = c.y.data().iter().map(Vec::as_slice).collect();
+    let cs = cross_spectra_with(&xs, &ys, x.fs(), &si.welch(), SyyMode::Diagonal)
+        .map_err(|e| IterError::Numerics(format!("response check spectra: {e}")))?;
+    if cs.n_lines() != frf.n_lines() {
+        return Err(IterError::Config(format!(
+            "frf.json has {} lines, the SI blocks give {}",
+            frf.n_lines(),
+            cs.n_lines()
+        )));
+    }
+    let (lo, hi) = si.band;
+    let lines: Vec<usize> = (0..cs.n_lines())
+        .filter(|&l| cs.freq[l] >= lo && cs.freq[l] <= hi)
+        .collect();
+    let n_in = frf.n_in();
+    let mut sums = Vec::with_capacity(c.names.len());
+    for (ci, name) in c.names.iter().enumerate() {
+        let (mut cross, mut p_hat, mut p_y) = (0.0, 0.0, 0.0);
+        for &l in &lines {
+            // The row of H mapped to this channel, at line l.
+            let h: Vec<Complex64> = (0..n_in)
+                .map(|i| {
+                    (0..frf.n_out())
+                        .map(|o| frf.h(o, i, l) * c.map[(ci, o)])
+                        .sum()
+                })
+                .collect();
+            for i in 0..n_in {
+                cross += (h[i].conj() * cs.sxy_at(i, ci, l)).re;
+                for j in 0..n_in {
+                    p_hat += (h[i].conj() * h[j] * cs.sxx_at(i, j, l)).re;
+                }
+            }
+            p_y += cs.syy_at(ci, ci, l).re;
+        }
+        sums.push((name, cross, p_hat, p_y));
+    }
+    // The largest predicted power per unit.
+    let units = c.y.units();
+    let max_of = |u: &str| {
+        sums.iter()
+            .zip(units)
+            .filter(|(_, v)| v.as_str() == u)
+            .fold(0.0f64, |m, ((_, _, p, _), _)| m.max(*p))
+    };
+    Ok(sums
+        .iter()
+        .zip(units)
+        .map(|(&(name, cross, p_hat, p_y), u)| {
+            let den = (p_hat * p_y).sqrt();
+            let max = max_of(u);
+            let level = if max > 0.0 { (p_hat / max).sqrt() } else { 0.0 };
+            ChannelCorrelation {
+                channel: name.clone(),
+                dof: c.dof,
+                correlation: if den > 0.0 && den.is_finite() {
+                    cross / den
+                } else {
+                    0.0
+                },
+                level,
+                judged: level >= MIN_JUDGED_LEVEL,
+            }
+        })
+        .collect())
+}
+
+/// Refuses `response` (at `path`, the answer to the drive file `drive_file`) when a
+/// channel's correlation with the predicted response is below
+/// [`MIN_PREDICTED_CORRELATION`], naming the channel and the value.
+pub(super) fn refuse_implausible(
+    path: &std::path::Path,
+    drive_file: &str,
+    correlations: &[ChannelCorrelation],
+) -> Result<(), super::OfflineError> {
+    let worst = correlations
+        .iter()
+        .filter(|c| c.judged)
+        .min_by(|a, b| a.correlation.total_cmp(&b.correlation));
+    match worst {
+        Some(w) if w.correlation < MIN_PREDICTED_CORRELATION => Err(super::refuse(
+            path,
+            format!(
+                "{} '{}' correlates {:.3} with the response the identified FRF predicts for the drive {drive_file} (a genuine response gives at least {MIN_PREDICTED_CORRELATION}): it is not the rig's response to that drive (another drive's, shifted in time, channels swapped or mapped wrong, another rig?); record the response to {drive_file}, or check [files].response_channels",
+                if w.dof { "DOF" } else { "channel" },
+                w.channel,
+                w.correlation
+            ),
+        )),
+        _ => Ok(()),
+    }
+}
