@@ -1,0 +1,372 @@
+//! `twr session next`: one engine step on an accepted response.
+
+use super::*;
+
+/// Options of [`next`].
+#[derive(Debug, Clone, Default)]
+pub struct NextOptions {
+    /// Accept a response last modified before its drive was written.
+    pub ignore_time: bool,
+    /// Continue with a `config.toml` edited since the session started (the change is
+    /// recorded in `offline.json`); without it such a file is refused.
+    pub accept_config_change: bool,
+    /// Test hook: fail the step at this point (the folder must stay consistent).
+    #[doc(hidden)]
+    pub fail: Option<FailPoint>,
+}
+
+/// Where [`NextOptions::fail`] interrupts a step.
+#[doc(hidden)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FailPoint {
+    /// After staging every file, before the commit list.
+    BeforeCommit,
+    /// After this many files were moved into place.
+    AfterMoves(usize),
+}
+
+/// What [`next`] did.
+#[derive(Debug, Clone)]
+pub struct NextOutcome {
+    /// The play the response answered.
+    pub accepted: Play,
+    /// The record of the update it answered (none for identification).
+    pub record: Option<UpdateRecord>,
+    /// The next drive to play.
+    pub next: Option<PendingDrive>,
+    /// Why the iteration stopped, if it has.
+    pub stop: Option<StopReason>,
+    /// Warnings of the identification report (after an SI step).
+    pub si_warnings: Vec<String>,
+}
+
+/// Takes the measured `response` to the drive awaiting one, checks it, runs one engine
+/// step and writes the next drive and the metrics (see the module documentation).
+pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutcome, OfflineError> {
+    if !dir.join(STATE_FILE).is_file() {
+        load(dir, false)?; // names what is missing
+    }
+    let _lock = SessionLock::acquire(dir)?;
+    recover(dir)?;
+    let loaded = load(dir, true)?;
+    check_config(dir, &loaded, opts.accept_config_change)?;
+    if loaded.change.is_some() {
+        loaded.cfg.validate_ranges(loaded.target.fs())?;
+    }
+    let Loaded {
+        cfg,
+        target,
+        mut state,
+        config_text,
+        change,
+    } = loaded;
+    if let Some(c) = change {
+        let when = format!(
+            "before {}",
+            state
+                .awaiting
+                .as_ref()
+                .map_or("the end".to_string(), |p| p.play.to_string())
+        );
+        state.record.accept(&config_text, &when, &c);
+        state
+            .index
+            .insert("config.toml".into(), checksum(config_text.as_bytes()));
+    }
+    let files = state.files.clone();
+    let Some(pending) = state.awaiting.clone() else {
+        let why = state
+            .stop
+            .as_ref()
+            .map(|s| serde_json::to_string(s).unwrap_or_default())
+            .unwrap_or_else(|| "unknown".into());
+        return Err(refuse(
+            response,
+            format!("the session has stopped ({why}); no drive awaits a response"),
+        ));
+    };
+    // The drive file must be the one twr wrote.
+    let drive_path = dir.join(&pending.file);
+    let dbytes = std::fs::read(&drive_path).map_err(|e| io_err(&drive_path, e))?;
+    if fingerprint(&dbytes) != pending.hash {
+        return Err(refuse(
+            response,
+            format!(
+                "the drive {} it should answer was changed since twr wrote it (hash {} != {}); restore it",
+                pending.file,
+                fingerprint(&dbytes),
+                pending.hash
+            ),
+        ));
+    }
+    let monitors_known = state.monitors.clone();
+    let needed = needed_channels(&cfg, monitors_known.as_deref().unwrap_or(&[]))?;
+    let (resp, rbytes) = check_response(response, &pending, &files, &needed)?;
+    let engine_drive = read_sig(&dir.join(&pending.engine_file))?;
+    refuse_drive_as_response(response, &resp, &engine_drive)?;
+    // Duplicate and stale.
+    let rhash = fingerprint(&rbytes);
+    let needed_names: Vec<String> = needed.iter().map(|(c, _)| c.clone()).collect();
+    let dhash = data_fingerprint(&resp, &needed_names);
+    if let Some(a) = state
+        .accepted
+        .iter()
+        .find(|a| a.hash == rhash || a.data_hash == dhash)
+    {
+        return Err(refuse(
+            response,
+            format!(
+                "duplicate: {} the response accepted for {} ({}, stored as {})",
+                if a.hash == rhash {
+                    "byte-identical to"
+                } else {
+                    "the same data as"
+                },
+                a.play,
+                a.source,
+                a.stored
+            ),
+        ));
+    }
+    if !opts.ignore_time {
+        let rt = std::fs::metadata(response).and_then(|m| m.modified());
+        let dt = std::fs::metadata(&drive_path).and_then(|m| m.modified());
+        if let (Ok(rt), Ok(dt)) = (rt, dt) {
+            if rt < dt {
+                let ago = dt
+                    .duration_since(rt)
+                    .map(|d| d.as_secs_f64())
+                    .unwrap_or(0.0);
+                return Err(refuse(
+                    response,
+                    format!(
+                        "stale: last modified {ago:.3} s before the drive {} it should answer was written; record the response to that drive (or pass --ignore-time if it is)",
+                        pending.file
+                    ),
+                ));
+            }
+        }
+    }
+    // Monitors: fixed by the first (SI) response.
+    let monitors = match monitors_known {
+        Some(m) => m,
+        None => all_monitors(&cfg)?
+            .into_iter()
+            .filter(|(_, ch)| ch.iter().all(|c| resp.index_of(c).is_some()))
+            .map(|(n, _)| n)
+            .collect(),
+    };
+    let engine = engine_for(&cfg, &target, &monitors)?;
+    let ext = response
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("csv")
+        .to_ascii_lowercase();
+    let mut out = StepFiles::default();
+    let mut new = state.clone();
+    new.monitors = Some(monitors.clone());
+    let needed: Vec<String> = needed_channels(&cfg, &monitors)?
+        .into_iter()
+        .map(|(c, _)| c)
+        .collect();
+    let mut outcome = NextOutcome {
+        accepted: pending.play,
+        record: None,
+        next: None,
+        stop: None,
+        si_warnings: Vec::new(),
+    };
+    let stored_stem = match pending.play {
+        Play::Si { pass: 0 } => "si/recorded".to_string(),
+        Play::Si { pass } => format!("si/recorded_refine{pass}"),
+        Play::Update { number } => format!("update_{number:03}/recorded"),
+    };
+    let stored = format!("{stored_stem}.{ext}");
+    out.add(stored.clone(), rbytes);
+    new.accepted.push(Accepted {
+        play: pending.play,
+        source: response.display().to_string(),
+        stored: stored.clone(),
+        hash: rhash,
+        data_hash: dhash,
+        drive_hash: pending.hash.clone(),
+    });
+    let strategy = cfg.strategy.name();
+    let (state_out, action, report) = match pending.play {
+        Play::Si { pass } => {
+            let resp_name = if pass == 0 {
+                "si/response.csv".to_string()
+            } else {
+                format!("si/response_refine{pass}.csv")
+            };
+            out.add(resp_name, csv_bytes(&resp));
+            // The drive as played (what the file holds), in engine names and SI.
+            let played = played_drive(dir, &pending, &files)?;
+            let (frf, rep) = engine.identify(&played, &resp)?;
+            let inv = engine.inverse_for(&frf, &rep)?;
+            if pass == 0 && cfg.si.refine {
+                let d = engine.refine_drive(&inv)?;
+                check_si_limits(&engine, &d)?;
+                let p = stage_drive(
+                    &mut out,
+                    &files,
+                    Play::Si { pass: 1 },
+                    "si/drive_refine1",
+                    &d,
+                    needed.clone(),
+                )?;
+                new.awaiting = Some(p.clone());
+                outcome.next = Some(p);
+                commit(dir, out, &new, opts.fail)?;
+                return Ok(outcome);
+            }
+            out.add("si/report.json", json_bytes(&rep, "si/report.json")?);
+            out.add(
+                "frf.json",
+                json_bytes(&FrfFile::from_frf(&frf), "frf.json")?,
+            );
+            outcome.si_warnings = rep.warnings.clone();
+            let (s, a) = engine.start(&inv)?;
+            (s, a, rep)
+        }
+        Play::Update { number } => {
+            let frf_path = dir.join("frf.json");
+            let frf_file: FrfFile = read_json(&frf_path)?;
+            frf_file.check(&frf_path)?;
+            let frf = frf_file.to_frf()?;
+            let rep: SiReport = read_json(&dir.join("si").join("report.json"))?;
+            let inv: TwrInverse = engine.inverse_for(&frf, &rep)?;
+            let played = played_drive(dir, &pending, &files)?;
+            let rho = predicted_correlation(&engine, &frf, &played, &resp)?;
+            plausible::refuse_implausible(response, &pending.file, &rho)?;
+            let st = load_state(dir, number)?;
+            let ud = format!("update_{number:03}");
+            out.add(format!("{ud}/response.csv"), csv_bytes(&resp));
+            let (s, a) = engine.step(&inv, &st, &resp)?;
+            let rec = s
+                .progress
+                .history
+                .last()
+                .cloned()
+                .expect("a step records its update");
+            out.add(
+                format!("{ud}/metrics.json"),
+                json_bytes(&rec, "metrics.json")?,
+            );
+            outcome.record = Some(rec);
+            (s, a, rep)
+        }
+    };
+    match action {
+        Action::Play { update, drive } => {
+            let ud = format!("update_{update:03}");
+            let p = stage_drive(
+                &mut out,
+                &files,
+                Play::Update { number: update },
+                &format!("{ud}/drive"),
+                &drive,
+                needed,
+            )?;
+            let sp = engine.space();
+            let units = (0..sp.n_drive_dofs())
+                .map(|k| sp.drive_dof_unit(k).to_string())
+                .collect();
+            let dofs = Signals::new(
+                engine.fs(),
+                sp.drive_dofs.clone(),
+                units,
+                state_out.drive.clone(),
+            )
+            .map_err(IterError::from)?;
+            out.add(format!("{ud}/drive_dofs.csv"), csv_bytes(&dofs));
+            out.add(
+                format!("{ud}/state.json"),
+                json_bytes(&state_out.progress, "state.json")?,
+            );
+            new.awaiting = Some(p.clone());
+            outcome.next = Some(p);
+        }
+        Action::Stop(r) => {
+            new.awaiting = None;
+            new.stop = Some(r.clone());
+            outcome.stop = Some(r);
+        }
+    }
+    out.add(
+        "summary.json",
+        summary_bytes(&strategy, &report, &state_out.progress)?,
+    );
+    commit(dir, out, &new, opts.fail)?;
+    Ok(outcome)
+}
+
+/// Per channel, the correlation of `response` with the response the identified FRF
+/// predicts for the drive awaiting one (an update's; see [`MIN_PREDICTED_CORRELATION`]):
+/// what [`next`] checks, without taking the response.
+pub fn response_correlation(
+    dir: &Path,
+    response: &Path,
+) -> Result<Vec<ChannelCorrelation>, OfflineError> {
+    let Loaded {
+        cfg, target, state, ..
+    } = load(dir, true)?;
+    let pending = match &state.awaiting {
+        Some(
+            p @ PendingDrive {
+                play: Play::Update { .. },
+                ..
+            },
+        ) => p.clone(),
+        _ => {
+            return Err(refuse(
+                response,
+                "no update drive awaits a response (the check needs the identified FRF)",
+            ))
+        }
+    };
+    let monitors = state.monitors.clone().unwrap_or_default();
+    let needed = needed_channels(&cfg, &monitors)?;
+    let (resp, _) = check_response(response, &pending, &state.files, &needed)?;
+    let engine = engine_for(&cfg, &target, &monitors)?;
+    let frf_path = dir.join("frf.json");
+    let frf_file: FrfFile = read_json(&frf_path)?;
+    frf_file.check(&frf_path)?;
+    let frf = frf_file.to_frf()?;
+    let played = played_drive(dir, &pending, &state.files)?;
+    Ok(predicted_correlation(&engine, &frf, &played, &resp)?)
+}
+
+/// The drive of `pending` as the rig played it: the file read back (SI), in engine names.
+pub(super) fn played_drive(
+    dir: &Path,
+    pending: &PendingDrive,
+    files: &FilesConfig,
+) -> Result<Signals, IterError> {
+    let s = read_sig(&dir.join(&pending.file))?;
+    let rev: BTreeMap<&String, &String> =
+        files.drive_channels.iter().map(|(a, b)| (b, a)).collect();
+    let names: Vec<String> = s
+        .names()
+        .iter()
+        .map(|n| rev.get(n).map_or(n.clone(), |e| (*e).clone()))
+        .collect();
+    Ok(s.renamed(names)?)
+}
+
+/// The engine state that proposed update `number` (as `session::resume_session` reads it).
+pub(super) fn load_state(dir: &Path, number: usize) -> Result<State, IterError> {
+    let d = update_dir(dir, number);
+    let progress: Progress = read_json(&d.join("state.json"))?;
+    crate::session::check_progress(&d.join("state.json"), number, &progress)?;
+    let drive = read_sig(&d.join("drive_dofs.csv"))?.into_data();
+    let best_drive = match progress.best {
+        Some(b) => Some(read_sig(&update_dir(dir, b).join("drive_dofs.csv"))?.into_data()),
+        None => None,
+    };
+    Ok(State {
+        progress,
+        drive,
+        best_drive,
+    })
+}
