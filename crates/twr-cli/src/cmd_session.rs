@@ -218,6 +218,21 @@ pub fn next(a: &NextArgs, quiet: bool) -> Result<()> {
             errs.join(", ")
         );
     }
+    if !out.correlations.is_empty() {
+        let list: Vec<String> = out
+            .correlations
+            .iter()
+            .map(|c| {
+                let judged = if c.judged { "" } else { " (not judged: small)" };
+                format!("{} {:.4}{judged}", c.channel, c.correlation)
+            })
+            .collect();
+        println!(
+            "correlation with the FRF's prediction (at least {}): {}",
+            offline::MIN_PREDICTED_CORRELATION,
+            list.join(", ")
+        );
+    }
     for w in &out.si_warnings {
         println!("SI warning: {w}");
     }

@@ -1083,10 +1083,15 @@ fn responses_the_frf_does_not_predict_are_refused_naming_the_channel() {
     let o = twr(&["-q", "session", "next", s(&dir), "--response", s(&f)]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("correlates 0.6"), "{err}");
-    // The genuine response is accepted.
+    // The genuine response is accepted, and the values it reached are shown.
     let f = tmp.path().join("good.csv");
     twr_formats::write_signals(&f, &good).unwrap();
-    let o = twr(&["-q", "session", "next", s(&dir), "--response", s(&f)]);
+    let o = twr(&["session", "next", s(&dir), "--response", s(&f)]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("correlation with the FRF's prediction (at least 0.85): a1 0.99"),
+        "{out}"
+    );
     assert!(dir.join("update_002/drive.csv").is_file());
 }

@@ -38,6 +38,9 @@ pub struct NextOutcome {
     pub stop: Option<StopReason>,
     /// Warnings of the identification report (after an SI step).
     pub si_warnings: Vec<String>,
+    /// Per channel, the response's correlation with the FRF's prediction for its drive
+    /// (after an update; see [`MIN_PREDICTED_CORRELATION`]).
+    pub correlations: Vec<ChannelCorrelation>,
 }
 
 /// Takes the measured `response` to the drive awaiting one, checks it, runs one engine
@@ -175,6 +178,7 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
         next: None,
         stop: None,
         si_warnings: Vec::new(),
+        correlations: Vec::new(),
     };
     let stored_stem = match pending.play {
         Play::Si { pass: 0 } => "si/recorded".to_string(),
@@ -239,6 +243,7 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
             let played = played_drive(dir, &pending, &files)?;
             let rho = predicted_correlation(&engine, &frf, &played, &resp)?;
             plausible::refuse_implausible(response, &pending.file, &rho)?;
+            outcome.correlations = rho;
             let st = load_state(dir, number)?;
             let ud = format!("update_{number:03}");
             out.add(format!("{ud}/response.csv"), csv_bytes(&resp));
