@@ -778,6 +778,20 @@ fn edited_session_state_is_refused_with_the_file_named() {
     refused(&dir, &next, 3, &["COMMIT", "delete the folder", ".step"]);
     std::fs::remove_dir_all(dir.join(".step")).unwrap();
 
+    // offline.json edited into other valid JSON: its seal no longer matches.
+    let st = dir.join("offline.json");
+    let state = std::fs::read_to_string(&st).unwrap();
+    assert!(state.contains("\"strategy\": \"modal\""), "{state}");
+    std::fs::write(
+        &st,
+        state.replace("\"strategy\": \"modal\"", "\"strategy\": \"two-stage\""),
+    )
+    .unwrap();
+    let want = ["offline.json", changed, "restore the file"];
+    refused(&dir, &next, 3, &want);
+    refused(&dir, &status, 3, &want);
+    std::fs::write(&st, &state).unwrap();
+
     // offline.json that is not JSON; no offline.json at all.
     let st = dir.join("offline.json");
     let state = std::fs::read(&st).unwrap();

@@ -43,6 +43,7 @@ pub(super) fn commit(
     // step as they will be once it is applied.
     let mut state = state.clone();
     index::record(&mut state.index, files.0.iter().map(|(r, b)| (r, b)));
+    index::seal(&mut state)?;
     let state = &state;
     let mut list = Vec::new();
     for (rel, bytes) in &files.0 {

@@ -7,13 +7,15 @@
 //! moment leaves a folder whose index holds (the interrupted step is completed or
 //! discarded first). [`verify`] refuses a file edited, truncated or removed since, with
 //! its name and what to do. `config.toml` is held by the configuration check instead
-//! (which names the changed key and can accept the change).
+//! (which names the changed key and can accept the change). `offline.json` itself
+//! carries a seal, the checksum of its own content ([`verify_seal`]), so that the index
+//! cannot be edited along with a file it lists.
 
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use super::{OfflineState, STATE_FILE};
+use super::{json_bytes, OfflineState, STATE_FILE};
 use crate::IterError;
 
 /// The index's checksum of `bytes`: `sha256:` and 64 hex digits.
@@ -38,6 +40,37 @@ pub(super) fn record<'a>(
             index.insert(rel.clone(), checksum(bytes));
         }
     }
+}
+
+/// The checksum of `state` serialised with its seal empty.
+fn seal_of(state: &OfflineState) -> Result<String, IterError> {
+    let mut s = state.clone();
+    s.seal = None;
+    Ok(checksum(&json_bytes(&s, STATE_FILE)?))
+}
+
+/// Seals `state` (sets [`OfflineState::seal`]) before it is written.
+pub(super) fn seal(state: &mut OfflineState) -> Result<(), IterError> {
+    state.seal = Some(seal_of(state)?);
+    Ok(())
+}
+
+/// Refuses a state (read from `path`) whose seal does not match it: `offline.json`
+/// edited by hand (the index with it). A state without a seal (an older twr) passes.
+pub fn verify_seal(path: &Path, state: &OfflineState) -> Result<(), IterError> {
+    let Some(want) = &state.seal else {
+        return Ok(());
+    };
+    let got = seal_of(state)?;
+    if got == *want {
+        return Ok(());
+    }
+    Err(IterError::Refused(format!(
+        "{}: was changed since twr wrote it (its seal {} does not match its content, {}): it is the session's state and index, so nothing in the folder can be trusted to it; restore the file twr wrote (from a backup), or start a new session with `twr session init`",
+        path.display(),
+        short(want),
+        short(&got)
+    )))
 }
 
 /// The file of `dir` a session's configuration check holds instead of the index.

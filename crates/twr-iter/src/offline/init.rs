@@ -62,8 +62,10 @@ pub fn init(
         accepted: Vec::new(),
         record: ConfigRecord::new(&text),
         index: BTreeMap::new(),
+        seal: None,
     };
     index::record(&mut state.index, out.0.iter().map(|(r, b)| (r, b)));
+    index::seal(&mut state)?;
     out.add(STATE_FILE, json_bytes(&state, STATE_FILE)?);
     // Build beside the destination, then rename into place.
     let parent = match dir.parent() {

@@ -75,7 +75,7 @@
 //!   (the changed key is named; [`NextOptions::accept_config_change`] accepts it);
 //! - a file of the session differs from the index in `offline.json` (edited,
 //!   truncated, replaced or removed: `next` and `status` name it and say to restore
-//!   it), an update's `state.json` or `frf.json` is not one twr wrote (sessions of an
+//!   it), or `offline.json` from its own seal, an update's `state.json` or `frf.json` is not one twr wrote (sessions of an
 //!   older twr, without an index), or a `.step/COMMIT` is unreadable (the message says
 //!   what to delete);
 //! - the session has stopped.

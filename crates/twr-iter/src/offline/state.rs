@@ -95,6 +95,10 @@ pub struct OfflineState {
     /// file that differs (empty in sessions of an older twr: not checked).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub index: BTreeMap<String, String>,
+    /// The checksum of this state itself (serialised with `seal` empty), so that the
+    /// index is not edited with the files it lists; see [`index::seal`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seal: Option<String>,
 }
 
 impl OfflineState {
@@ -199,6 +203,7 @@ pub(super) fn load(dir: &Path, verify: bool) -> Result<Loaded, IterError> {
         ));
     }
     if verify {
+        index::verify_seal(&sp, &state)?;
         index::verify(dir, &state)?;
     }
     let cp = dir.join("config.toml");
