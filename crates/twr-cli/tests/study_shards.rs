@@ -75,7 +75,8 @@ fn cluster_tasks_merged_equal_the_whole_study_file() {
         } else {
             cluster_task(out, ("HQ_ENTRY", id))
         };
-        assert!(ok(&o).contains("written to"), "{id}");
+        // The task script runs `twr --quiet`: a case that succeeds prints nothing.
+        assert_eq!(ok(&o), "", "{id}");
     }
     let files: Vec<PathBuf> = ids
         .iter()
@@ -87,9 +88,20 @@ fn cluster_tasks_merged_equal_the_whole_study_file() {
 
     // A requeued task finds its case done and leaves the file as it is.
     let before = std::fs::read(&files[1]).unwrap();
+    let modified = std::fs::metadata(&files[1]).unwrap().modified().unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(20));
     let again = ok(&cluster_task(out, ("SLURM_ARRAY_TASK_ID", "2")));
-    assert!(again.contains("nothing to do"), "{again}");
+    assert_eq!(again, "");
     assert_eq!(std::fs::read(&files[1]).unwrap(), before);
+    // not rewritten with the same bytes either: the task did nothing
+    let after = std::fs::metadata(&files[1]).unwrap().modified().unwrap();
+    assert_eq!(after, modified);
+    // without --quiet, the same requeue says so
+    let mut case = vec!["study", "paper"];
+    case.extend(study_args());
+    case.extend(["--case", ids[1], "--json", files[1].to_str().unwrap()]);
+    let said = ok(&twr(&case));
+    assert!(said.contains("nothing to do"), "{said}");
 
     // merge == whole run, byte for byte
     let merged = out.join("merged.json");
