@@ -86,30 +86,6 @@ fn pct(x: f64) -> String {
     }
 }
 
-/// Why an iteration stopped, as a sentence fragment.
-pub fn stop_text(r: &twr_iter::StopReason) -> String {
-    use twr_iter::StopReason as S;
-    match r {
-        S::Complete => "the schedule is complete".into(),
-        S::Goal { update, error } => {
-            format!("update {update} reached the error goal ({} %)", pct(*error))
-        }
-        S::Diverged { update, dofs } => {
-            format!("diverged at update {update} ({})", dofs.join(", "))
-        }
-        S::Limit { update, violations } => format!(
-            "update {update} would exceed a drive limit ({})",
-            violations
-                .iter()
-                .map(ToString::to_string)
-                .collect::<Vec<_>>()
-                .join("; ")
-        ),
-        S::MaxUpdates => "the cap on updates (iteration.max_updates) was reached".into(),
-        S::Interrupted => "interrupted (resumable with --resume)".into(),
-    }
-}
-
 /// Recorder channel names for engine channels (through `[files].response_channels`).
 fn recorder_names(files: &FilesConfig, engine: &[String]) -> Vec<String> {
     engine
@@ -244,7 +220,7 @@ pub fn next(a: &NextArgs, quiet: bool) -> Result<()> {
         (Some(p), _) => print_play(&a.dir, &state.files, p),
         (None, Some(r)) => println!(
             "the iteration stopped: {}; see twr session status {}",
-            stop_text(r),
+            r,
             a.dir.display()
         ),
         (None, None) => {}
@@ -278,7 +254,10 @@ fn render_status(dir: &Path, s: &StatusReport) -> String {
             );
         }
         None => {
-            let stop = s.stop.as_ref().map_or("none".to_string(), stop_text);
+            let stop = s
+                .stop
+                .as_ref()
+                .map_or("none".to_string(), ToString::to_string);
             let _ = writeln!(o, "stopped: {stop}");
         }
     }

@@ -158,7 +158,7 @@ pub fn print_history(s: &Summary) {
     let stop = s
         .stop
         .as_ref()
-        .map_or("none".to_string(), crate::cmd_session::stop_text);
+        .map_or("none".to_string(), ToString::to_string);
     let best = s.best.map_or("none".to_string(), |b| b.to_string());
     println!("status: {}  stop: {stop}  best update: {best}", s.status);
     for w in &s.si.warnings {

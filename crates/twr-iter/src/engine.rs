@@ -192,6 +192,36 @@ pub enum StopReason {
     Interrupted,
 }
 
+/// Why an iteration stopped, as a sentence fragment (the CLI's and the report's words).
+impl std::fmt::Display for StopReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StopReason::Complete => write!(f, "the schedule is complete"),
+            StopReason::Goal { update, error } => write!(
+                f,
+                "update {update} reached the error goal ({:.3} %)",
+                100.0 * error
+            ),
+            StopReason::Diverged { update, dofs } => {
+                write!(f, "diverged at update {update} ({})", dofs.join(", "))
+            }
+            StopReason::Limit { update, violations } => write!(
+                f,
+                "update {update} would exceed a drive limit ({})",
+                violations
+                    .iter()
+                    .map(ToString::to_string)
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            ),
+            StopReason::MaxUpdates => {
+                write!(f, "the cap on updates (iteration.max_updates) was reached")
+            }
+            StopReason::Interrupted => write!(f, "interrupted (resumable with --resume)"),
+        }
+    }
+}
+
 /// The record of one played update.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct UpdateRecord {

@@ -3,6 +3,7 @@
 //! and where it left lines alone because their error was noise, and the back-off.
 
 use serde_json::Value;
+use twr_iter::engine::UpdateRecord;
 use twr_iter::robust::LineTrust;
 
 use crate::model::{
@@ -20,20 +21,16 @@ pub struct UpdateTrust {
 
 /// The trust records of a summary's history, in update order (empty for the paper's
 /// plain algorithms, which record none).
-pub fn history_trust(summary: &Value) -> Vec<UpdateTrust> {
-    summary
-        .get("history")
-        .and_then(Value::as_array)
-        .map(|h| {
-            h.iter()
-                .filter_map(|r| {
-                    let number = r.get("number")?.as_u64()? as usize;
-                    let trust = serde_json::from_value(r.get("trust")?.clone()).ok()?;
-                    Some(UpdateTrust { number, trust })
-                })
-                .collect()
+pub fn history_trust(history: &[UpdateRecord]) -> Vec<UpdateTrust> {
+    history
+        .iter()
+        .filter_map(|r| {
+            Some(UpdateTrust {
+                number: r.number,
+                trust: r.trust.clone()?,
+            })
         })
-        .unwrap_or_default()
+        .collect()
 }
 
 /// The back-off state (gain scale, retreats) of a session's last `state.json`
@@ -233,16 +230,25 @@ mod tests {
         }
     }
 
+    fn record(number: usize, trust: Option<LineTrust>) -> UpdateRecord {
+        UpdateRecord {
+            number,
+            stage: "z".into(),
+            updated: vec!["Z".into()],
+            errors: Default::default(),
+            levels: Default::default(),
+            error: 0.01,
+            monitors: Default::default(),
+            drive_scale: 1.0,
+            trust,
+            damage: None,
+        }
+    }
+
     #[test]
     fn the_table_counts_held_lines_in_band() {
         let t = trust(vec![1.0, 0.2, 0.9, 0.0]);
-        let summary = serde_json::json!({
-            "history": [
-                {"number": 1, "trust": serde_json::to_value(&t).unwrap()},
-                {"number": 2}
-            ]
-        });
-        let recs = history_trust(&summary);
+        let recs = history_trust(&[record(1, Some(t)), record(2, None)]);
         assert_eq!(recs.len(), 1);
         assert_eq!(recs[0].number, 1);
         let sec = trust_section(&recs, (1.0, 3.0), Some((0.5, vec![4]))).unwrap();
@@ -256,7 +262,6 @@ mod tests {
 
     #[test]
     fn plain_sessions_have_no_trust_section() {
-        let summary = serde_json::json!({"history": [{"number": 1}]});
-        assert!(trust_section(&history_trust(&summary), (1.0, 50.0), None).is_none());
+        assert!(trust_section(&history_trust(&[record(1, None)]), (1.0, 50.0), None).is_none());
     }
 }

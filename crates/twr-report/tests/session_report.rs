@@ -306,6 +306,25 @@ fn files_the_current_types_cannot_read_are_named_not_a_panic() {
         .unwrap_or_else(|| panic!("{:?}", rep.warnings));
     assert!(w.contains("not an FRF file") && w.contains("freq"), "{w}");
     assert!(rep.figures().all(|f| f.kind != FigureKind::Frf));
+    // A summary of another schema (a hand-written one, no SI report): a warning naming
+    // it, and no header facts or stop reason taken from it.
+    std::fs::write(
+        dir.path().join("summary.json"),
+        r#"{"strategy": "modal-z", "best_update": 4, "stop": {"reason": "diverged"}}"#,
+    )
+    .unwrap();
+    let rep = load_session(dir.path(), &SessionOptions::default()).unwrap();
+    let w = rep
+        .warnings
+        .iter()
+        .find(|w| w.contains("summary.json"))
+        .unwrap_or_else(|| panic!("{:?}", rep.warnings));
+    assert!(w.contains("not a session summary"), "{w}");
+    assert!(rep.facts.iter().all(|(k, _)| k != "best_update"));
+    assert!(!rep
+        .warnings
+        .iter()
+        .any(|w| w.contains("the iteration stopped")));
     // A control space of an older schema (no drives, no drive map): the responses in
     // rig channels cannot be mapped, and the error says why.
     std::fs::write(

@@ -34,10 +34,11 @@ mod results;
 mod spectra;
 mod traces;
 
-use serde_json::Value;
 use std::path::Path;
 use twr_core::rms;
 use twr_core::spectra::WelchConfig;
+use twr_iter::session::Summary;
+use twr_iter::StopReason;
 
 use crate::model::ReportData;
 use crate::ReportError;
@@ -85,27 +86,24 @@ pub fn load_session(dir: &Path, opts: &SessionOptions) -> Result<ReportData, Rep
     facts.extend(cv.facts.iter().cloned());
 
     // Summary and state.
-    let summary = match dir.join("summary.json") {
-        p if p.is_file() => Some(read_json(&p)?),
-        _ => {
-            warnings
-                .push("no summary.json: versions, timings and the stop reason are unknown".into());
-            None
-        }
-    };
+    let summary_path = dir.join("summary.json");
+    if !summary_path.is_file() {
+        warnings.push("no summary.json: versions, timings and the stop reason are unknown".into());
+    }
+    let summary: Option<Summary> = read_typed(&summary_path, "a session summary", &mut warnings)?;
     let state = match dir.join("state.json") {
         p if p.is_file() => read_json(&p).ok(),
         _ => None,
     };
-    if let Some(s) = &summary {
-        for (k, v) in flatten_facts(s) {
+    if let Some(s) = summary.as_ref().and_then(|s| serde_json::to_value(s).ok()) {
+        for (k, v) in flatten_facts(&s) {
             if !facts.iter().any(|(a, _)| a.eq_ignore_ascii_case(&k)) {
                 facts.push((k, v));
             }
         }
         appendix.push((
             "Summary (summary.json)".to_string(),
-            serde_json::to_string_pretty(&strip_arrays(s)).unwrap_or_default(),
+            serde_json::to_string_pretty(&strip_arrays(&s)).unwrap_or_default(),
         ));
     }
     // Versions and timings of the command that wrote the session (twr's run.json).
@@ -122,25 +120,11 @@ pub fn load_session(dir: &Path, opts: &SessionOptions) -> Result<ReportData, Rep
         }
     }
     let space = read_space(dir, &mut warnings)?;
-    if let Some(w) = summary
-        .as_ref()
-        .and_then(|s| s.pointer("/si/warnings"))
-        .and_then(Value::as_array)
-    {
-        warnings.extend(
-            w.iter()
-                .filter_map(Value::as_str)
-                .map(|w| format!("identification: {w}")),
-        );
-    }
-    if let Some(stop) = summary.as_ref().and_then(|s| s.get("stop")) {
-        if let Some(r) = stop.get("reason").and_then(Value::as_str) {
-            if r != "complete" && r != "goal" {
-                warnings.push(format!(
-                    "the iteration stopped: {}",
-                    serde_json::to_string(stop).unwrap_or_default()
-                ));
-            }
+    if let Some(s) = &summary {
+        warnings.extend(s.si.warnings.iter().map(|w| format!("identification: {w}")));
+        match &s.stop {
+            None | Some(StopReason::Complete | StopReason::Goal { .. }) => {}
+            Some(stop) => warnings.push(format!("the iteration stopped: {stop}")),
         }
     }
 
@@ -297,9 +281,11 @@ pub fn load_session(dir: &Path, opts: &SessionOptions) -> Result<ReportData, Rep
         let backoff = last_update_state(dir)
             .or_else(|| state.clone())
             .and_then(|s| crate::trust::backoff_of(&s));
-        if let Some(sec) =
-            crate::trust::trust_section(&crate::trust::history_trust(sum), ctx.band, backoff)
-        {
+        if let Some(sec) = crate::trust::trust_section(
+            &crate::trust::history_trust(&sum.history),
+            ctx.band,
+            backoff,
+        ) {
             sections.push(sec);
         }
     }

@@ -167,11 +167,34 @@ pub fn write_session(dir: &Path) -> Written {
         errors.push((ez, ep));
         responses_z.push(rz);
     }
-    let summary = json!({"twr_version": "0.1.0", "strategy": "modal-z", "seed": 7, "updates": UPDATES,
-        "best_update": UPDATES, "elapsed_s": 1.25, "stop": {"reason": "complete"}});
+    // The files as twr writes them: the engine's summary (its own type) and the
+    // command's run.json (versions and timing).
+    let summary = twr_iter::session::Summary {
+        strategy: "modal-z".into(),
+        status: "stopped".into(),
+        stop: Some(twr_iter::StopReason::Complete),
+        updates: UPDATES,
+        best: Some(UPDATES),
+        diverged_at: None,
+        si: twr_iter::ident::SiReport {
+            coherence: Vec::new(),
+            condition_max: None,
+            condition_median: None,
+            averages: 20,
+            warnings: Vec::new(),
+            noise: None,
+        },
+        history: Vec::new(),
+    };
     std::fs::write(
         dir.join("summary.json"),
         serde_json::to_string_pretty(&summary).unwrap(),
+    )
+    .unwrap();
+    let run = json!({"twr_version": "0.1.0", "elapsed_s": 1.25});
+    std::fs::write(
+        dir.join("run.json"),
+        serde_json::to_string_pretty(&run).unwrap(),
     )
     .unwrap();
     Written {
