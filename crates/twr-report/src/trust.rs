@@ -2,7 +2,6 @@
 //! `summary.json`, type [`LineTrust`] of twr-iter): where the update believed the error
 //! and where it left lines alone because their error was noise, and the back-off.
 
-use serde_json::Value;
 use twr_iter::engine::UpdateRecord;
 use twr_iter::robust::LineTrust;
 
@@ -31,22 +30,6 @@ pub fn history_trust(history: &[UpdateRecord]) -> Vec<UpdateTrust> {
             })
         })
         .collect()
-}
-
-/// The back-off state (gain scale, retreats) of a session's last `state.json`
-/// (`progress.robust`, or `robust` at the top of an update's state), if recorded.
-pub fn backoff_of(state: &Value) -> Option<(f64, Vec<usize>)> {
-    let r = state
-        .pointer("/progress/robust")
-        .or_else(|| state.get("robust"))?;
-    let scale = r.get("gain_scale")?.as_f64()?;
-    let retreats = r
-        .get("retreats")?
-        .as_array()?
-        .iter()
-        .filter_map(|v| v.as_u64().map(|u| u as usize))
-        .collect();
-    Some((scale, retreats))
 }
 
 /// Mean of `v` over the lines of `freq` inside `band` (Hz).

@@ -5,6 +5,7 @@ use serde::de::DeserializeOwned;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use twr_core::Signals;
+use twr_iter::engine::Progress;
 use twr_iter::ident::FrfFile;
 use twr_iter::{ControlSpace, UpdateRecord};
 
@@ -39,8 +40,9 @@ pub(super) fn read_ts(path: &Path) -> Result<Signals, ReportError> {
     twr_formats::read_signals(path, None).map_err(|e| io(path, e))
 }
 
-/// The `state.json` of the session's last `update_NNN` folder, if readable.
-pub(super) fn last_update_state(dir: &Path) -> Option<Value> {
+/// The engine's progress after the session's last update (`update_NNN/state.json`, the
+/// engine's [`Progress`]), if there is one and it is readable.
+pub(super) fn last_update_state(dir: &Path) -> Option<Progress> {
     let mut ups: Vec<std::path::PathBuf> = std::fs::read_dir(dir)
         .ok()?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -52,7 +54,7 @@ pub(super) fn last_update_state(dir: &Path) -> Option<Value> {
         })
         .collect();
     ups.sort();
-    read_json(&ups.pop()?.join("state.json")).ok()
+    serde_json::from_str(&read_text(&ups.pop()?.join("state.json")).ok()?).ok()
 }
 
 /// The first existing `dir/stem.EXT` for the time-history extensions.

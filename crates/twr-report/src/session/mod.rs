@@ -91,10 +91,6 @@ pub fn load_session(dir: &Path, opts: &SessionOptions) -> Result<ReportData, Rep
         warnings.push("no summary.json: versions, timings and the stop reason are unknown".into());
     }
     let summary: Option<Summary> = read_typed(&summary_path, "a session summary", &mut warnings)?;
-    let state = match dir.join("state.json") {
-        p if p.is_file() => read_json(&p).ok(),
-        _ => None,
-    };
     if let Some(s) = summary.as_ref().and_then(|s| serde_json::to_value(s).ok()) {
         for (k, v) in flatten_facts(&s) {
             if !facts.iter().any(|(a, _)| a.eq_ignore_ascii_case(&k)) {
@@ -278,9 +274,10 @@ pub fn load_session(dir: &Path, opts: &SessionOptions) -> Result<ReportData, Rep
         sections.push(frf_section(f, &ctx, space.as_ref()));
     }
     if let Some(sum) = &summary {
+        // `run` and `session` both keep the engine's progress per update.
         let backoff = last_update_state(dir)
-            .or_else(|| state.clone())
-            .and_then(|s| crate::trust::backoff_of(&s));
+            .and_then(|p| p.robust)
+            .map(|r| (r.gain_scale, r.retreats));
         if let Some(sec) = crate::trust::trust_section(
             &crate::trust::history_trust(&sum.history),
             ctx.band,
