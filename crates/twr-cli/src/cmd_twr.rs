@@ -272,7 +272,7 @@ pub fn demo(args: DemoArgs) -> Result<()> {
     let model = rig_model(&cfg.rig, Path::new("."))?;
     let description = model.describe();
     let mut player = virtual_player(&model, cfg.seed)?;
-    println!(
+    crate::say!(
         "twr demo: strategy {}, rig {} ({} drives, physics {}), road target (ISO 8608 class A, 1.6 mm rms, 60 s)",
         cfg.strategy,
         model.name(),
@@ -290,8 +290,10 @@ pub fn demo(args: DemoArgs) -> Result<()> {
         &mut progress,
     )?;
     progress.finish();
-    print_history(&s);
-    println!("session written to {}", args.out.display());
+    if !crate::common::quiet() {
+        print_history(&s);
+    }
+    say(&format!("session written to {}", args.out.display()));
     write_run_info(&args.out, "twr demo", started);
     write_report(&args.out);
     Ok(())

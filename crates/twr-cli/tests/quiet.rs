@@ -66,3 +66,15 @@ fn a_quiet_convert_prints_nothing() {
     assert_eq!(String::from_utf8_lossy(&o.stdout), "");
     assert!(rsp.is_file());
 }
+
+#[test]
+fn a_quiet_demo_prints_nothing_and_writes_its_session() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("demo");
+    let o = twr(&["-q", "demo", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(String::from_utf8_lossy(&o.stdout), "");
+    assert_eq!(String::from_utf8_lossy(&o.stderr), "");
+    assert!(out.join("summary.json").is_file());
+    assert!(out.join("report.html").is_file());
+}
