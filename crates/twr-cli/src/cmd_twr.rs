@@ -324,16 +324,12 @@ fn check_session_dir(dir: &Path, force: bool) -> Result<()> {
 /// Records which twr wrote the session and how long the command took (`run.json`, kept
 /// apart from `summary.json`, which must not depend on the wall clock).
 fn write_run_info(dir: &Path, command: &str, started: std::time::Instant) {
-    let finished = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
-    let info = serde_json::json!({
-        "twr_version": env!("CARGO_PKG_VERSION"),
-        "command": command,
-        "elapsed_s": (started.elapsed().as_secs_f64() * 1000.0).round() / 1000.0,
-        "finished_unix_s": finished,
-    });
+    let info = twr_iter::session::RunInfo::new(
+        env!("CARGO_PKG_VERSION"),
+        command,
+        started.elapsed().as_secs_f64(),
+        std::time::SystemTime::now(),
+    );
     if let Err(e) = crate::common::write_json(&dir.join("run.json"), &info) {
         eprintln!("warning: {e:#}");
     }

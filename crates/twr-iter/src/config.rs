@@ -95,6 +95,24 @@ impl RigSpec {
     }
 }
 
+/// The rig as a reader would say it: `preset F, lab physics, noise on`.
+impl std::fmt::Display for RigSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match (&self.preset, &self.file) {
+            (Some(p), _) => write!(f, "preset {p}")?,
+            (None, Some(file)) => write!(f, "file {}", file.display())?,
+            (None, None) => f.write_str("the default virtual rig")?,
+        }
+        if let Some(p) = &self.physics {
+            write!(f, ", {p} physics")?;
+        }
+        if let Some(n) = self.noise {
+            write!(f, ", noise {}", if n { "on" } else { "off" })?;
+        }
+        Ok(())
+    }
+}
+
 /// Which target to reproduce.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -118,6 +136,18 @@ impl Default for TargetSpec {
             file: None,
             channels: BTreeMap::new(),
             seed: 7,
+        }
+    }
+}
+
+/// The target as a reader would say it: `built-in road (seed 7)`, `file road.rsp`.
+impl std::fmt::Display for TargetSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match (&self.builtin, &self.file) {
+            (_, Some(file)) => write!(f, "file {}", file.display()),
+            (Some(b), None) if b == "sine" => f.write_str("built-in sine"),
+            (Some(b), None) => write!(f, "built-in {b} (seed {})", self.seed),
+            (None, None) => write!(f, "built-in road (seed {})", self.seed),
         }
     }
 }

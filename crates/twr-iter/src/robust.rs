@@ -173,6 +173,23 @@ impl RobustConfig {
             .unwrap_or("custom")
     }
 
+    /// The variant's name with the mechanisms that are on, for people:
+    /// `robust (level-true SI, per-line gains, back-off)`, `plain (the paper's algorithm)`.
+    pub fn describe(&self) -> String {
+        if self.is_plain() {
+            return "plain (the paper's algorithm)".into();
+        }
+        let on: Vec<&str> = [
+            (self.si.is_some(), "level-true SI"),
+            (self.line_gain.is_some(), "per-line gains"),
+            (self.backoff.is_some(), "back-off"),
+        ]
+        .into_iter()
+        .filter_map(|(b, n)| b.then_some(n))
+        .collect();
+        format!("{} ({})", self.name(), on.join(", "))
+    }
+
     /// Whether no mechanism is on.
     pub fn is_plain(&self) -> bool {
         *self == Self::plain()

@@ -16,6 +16,8 @@
 //! summary.json         status, stop reason, best update, every update's errors
 //! session.json         the configuration as the session started, and the changes
 //!                      accepted on resume since (crate::recorded::ConfigRecord)
+//! run.json             the command and twr version that wrote it, its elapsed time and
+//!                      finish date (RunInfo; the only file that depends on the clock)
 //! ```
 //!
 //! One writer at a time: [`SessionLock`] (an OS lock on `.NAME.twr-lock` beside the
@@ -41,6 +43,7 @@
 use serde::{Deserialize, Serialize};
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
 use twr_core::frf::Frf;
 use twr_core::Signals;
 use twr_formats::{read_signals, write_signals};
@@ -92,6 +95,56 @@ impl Summary {
             history: p.history.clone(),
         }
     }
+}
+
+/// `run.json`: which command and version of twr wrote a session, and how long it took.
+/// Kept apart from `summary.json`, which must not depend on the wall clock (a resumed
+/// session's summary equals an uninterrupted one's byte for byte).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
+    /// twr's version.
+    pub twr_version: String,
+    /// The command (`twr run`, `twr run --resume`, `twr demo`).
+    pub command: String,
+    /// Wall-clock time of the command, s.
+    pub elapsed_s: f64,
+    /// When it finished, s since the Unix epoch (for machines).
+    pub finished_unix_s: u64,
+    /// The same instant as an RFC 3339 UTC date (for people; absent in older files).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub finished_utc: Option<String>,
+}
+
+impl RunInfo {
+    /// The record of `command` (twr `version`) that took `elapsed_s` and finished at
+    /// `finished`.
+    pub fn new(version: &str, command: &str, elapsed_s: f64, finished: SystemTime) -> Self {
+        let unix = finished
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        Self {
+            twr_version: version.into(),
+            command: command.into(),
+            // To the millisecond: the file is read by people.
+            elapsed_s: (elapsed_s * 1000.0).round() / 1000.0,
+            finished_unix_s: unix,
+            finished_utc: Some(utc(unix)),
+        }
+    }
+
+    /// The finish time as `YYYY-MM-DD HH:MM:SS UTC`.
+    pub fn finished(&self) -> String {
+        utc(self.finished_unix_s)
+    }
+}
+
+/// `unix` (s since the epoch) as `YYYY-MM-DD HH:MM:SS UTC`.
+fn utc(unix: u64) -> String {
+    let t = UNIX_EPOCH + std::time::Duration::from_secs(unix);
+    humantime::format_rfc3339_seconds(t)
+        .to_string()
+        .replacen('T', " ", 1)
+        .replace('Z', " UTC")
 }
 
 /// Options of a session run.

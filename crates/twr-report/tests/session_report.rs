@@ -195,8 +195,24 @@ fn numbers_agree_with_the_session_json() {
     };
     assert_eq!(fact("Seed").as_deref(), Some("7"));
     assert_eq!(fact("Strategy").as_deref(), Some("modal-z"));
-    assert_eq!(fact("elapsed_s").as_deref(), Some("1.25"));
-    assert_eq!(fact("stop.reason").as_deref(), Some("complete"));
+    assert_eq!(fact("Rig").as_deref(), Some("preset F"));
+    assert_eq!(
+        fact("Robust iteration").as_deref(),
+        Some("robust (level-true SI, per-line gains, back-off)")
+    );
+    assert_eq!(fact("Written by").as_deref(), Some("twr run (twr 0.1.0)"));
+    assert_eq!(fact("Elapsed").as_deref(), Some("1.25 s"));
+    // The unix time 1797421696 as a date (date -u -d @1797421696).
+    assert_eq!(fact("Finished").as_deref(), Some("2026-12-16 11:48:16 UTC"));
+    assert_eq!(
+        fact("Status").as_deref(),
+        Some("stopped: the schedule is complete")
+    );
+    assert!(
+        rep.warnings.iter().all(|w| !w.contains("config.toml")),
+        "{:?}",
+        rep.warnings
+    );
     assert_eq!(fact("Updates played").as_deref(), Some("4"));
 }
 
@@ -325,6 +341,34 @@ fn files_the_current_types_cannot_read_are_named_not_a_panic() {
         .warnings
         .iter()
         .any(|w| w.contains("the iteration stopped")));
+    // A hand-edited config.toml (an unknown key, a rig given as a string) and a run.json
+    // of another schema: warnings naming them, the engine's defaults, no facts made up.
+    std::fs::write(
+        dir.path().join("config.toml"),
+        "seed = 7\nrig = \"F\"\nwobble = 3\n",
+    )
+    .unwrap();
+    std::fs::write(dir.path().join("run.json"), r#"{"elapsed": "long"}"#).unwrap();
+    let rep = load_session(dir.path(), &SessionOptions::default()).unwrap();
+    let w = rep
+        .warnings
+        .iter()
+        .find(|w| w.contains("config.toml"))
+        .unwrap_or_else(|| panic!("{:?}", rep.warnings));
+    assert!(w.contains("not a configuration"), "{w}");
+    assert!(rep
+        .warnings
+        .iter()
+        .any(|w| w.contains("run.json") && w.contains("not a run record")));
+    assert!(rep
+        .facts
+        .iter()
+        .all(|(k, _)| !matches!(k.as_str(), "Seed" | "Rig" | "Elapsed")));
+    // The configuration is still shown as it is, in the appendix.
+    assert!(rep
+        .appendix
+        .iter()
+        .any(|(t, text)| t.contains("config.toml") && text.contains("wobble")));
     // A control space of an older schema (no drives, no drive map): the responses in
     // rig channels cannot be mapped, and the error says why.
     std::fs::write(

@@ -1,17 +1,8 @@
-//! The settings the report takes from the session's `config.toml`.
+//! The settings the report takes from the session's `config.toml`, read as the engine's
+//! own [`RunConfig`] (run and offline sessions write the same type).
 
-/// `v[path[0]][path[1]]...`.
-pub(super) fn get<'a>(v: &'a toml::Value, path: &[&str]) -> Option<&'a toml::Value> {
-    let mut cur = v;
-    for k in path {
-        cur = cur.get(k)?;
-    }
-    Some(cur)
-}
-
-pub(super) fn toml_f64(v: &toml::Value) -> Option<f64> {
-    v.as_float().or_else(|| v.as_integer().map(|i| i as f64))
-}
+use std::path::Path;
+use twr_iter::session::RunConfig;
 
 /// Settings the report takes from the configuration.
 pub(super) struct CfgView {
@@ -23,80 +14,62 @@ pub(super) struct CfgView {
     pub(super) facts: Vec<(String, String)>,
 }
 
-pub(super) fn config_view(cfg: Option<&toml::Value>, warnings: &mut Vec<String>) -> CfgView {
-    let mut facts = Vec::new();
-    let mut band = (0.5, 100.0);
-    let mut block = 2048;
-    // The engine's default drive limits (twr-iter `DriveLimits::default`).
-    let mut limits = vec![
-        ("displacement", Some(12.7e-3)),
-        ("velocity", None),
-        ("acceleration", None),
-    ];
-    let Some(cfg) = cfg else {
-        warnings.push(format!(
-            "no config.toml: the band {}-{} Hz and the default 12.7 mm drive limit are assumed",
-            band.0, band.1
-        ));
-        return CfgView {
-            band,
-            block,
-            pad_s: None,
-            limits,
-            facts,
-        };
+/// `text` (the file at `path`) as a [`RunConfig`]; a file that is not one (edited, or
+/// written by another version) is a warning naming it, and the report goes on with the
+/// engine's defaults.
+pub(super) fn parse_config(
+    path: &Path,
+    text: &str,
+    warnings: &mut Vec<String>,
+) -> Option<RunConfig> {
+    match toml::from_str::<RunConfig>(text) {
+        Ok(c) => Some(c),
+        Err(e) => {
+            let msg = e.message().trim().to_string();
+            warnings.push(format!(
+                "{}: not a configuration this version of twr reads ({msg}); the engine's \
+                 defaults are assumed for the band, the block and the drive limits",
+                path.display()
+            ));
+            None
+        }
+    }
+}
+
+/// What the report shows and uses of the configuration (`None`: the engine's defaults,
+/// with a warning that they are assumed).
+pub(super) fn config_view(cfg: Option<&RunConfig>, warnings: &mut Vec<String>) -> CfgView {
+    let facts_of = |c: &RunConfig| {
+        vec![
+            ("Seed".to_string(), c.seed.to_string()),
+            ("Strategy".to_string(), c.strategy.to_string()),
+            ("Robust iteration".to_string(), c.robust.describe()),
+            ("Rig".to_string(), c.rig.to_string()),
+            ("Target".to_string(), c.target.to_string()),
+        ]
     };
-    let prefixes: [&[&str]; 3] = [&[], &["engine"], &["twr"]];
-    let find = |keys: &[&str]| -> Option<&toml::Value> {
-        prefixes.iter().find_map(|p| {
-            let full: Vec<&str> = p.iter().chain(keys.iter()).copied().collect();
-            get(cfg, &full)
-        })
+    let (c, facts) = match cfg {
+        Some(c) => (c.clone(), facts_of(c)),
+        None => {
+            let d = RunConfig::default();
+            warnings.push(format!(
+                "no usable config.toml: the band {}-{} Hz and the default drive limits are assumed",
+                d.si.band.0, d.si.band.1
+            ));
+            (d, Vec::new())
+        }
     };
-    if let Some(b) = find(&["si", "band"]).and_then(|v| v.as_array()) {
-        if let (Some(lo), Some(hi)) = (b.first().and_then(toml_f64), b.get(1).and_then(toml_f64)) {
-            band = (lo, hi);
-        }
-    }
-    if let Some(b) = find(&["si", "block"]).and_then(|v| v.as_integer()) {
-        block = b.max(16) as usize;
-    }
-    for (q, lim) in limits.iter_mut() {
-        if let Some(v) = find(&["limits", q]) {
-            *lim = toml_f64(v);
-        }
-    }
-    for (label, keys) in [
-        ("Seed", &["seed"][..]),
-        ("Strategy", &["strategy"][..]),
-        ("Rig", &["rig"][..]),
-        ("Condition", &["condition"][..]),
-        ("Target", &["target"][..]),
-    ] {
-        if let Some(v) = find(keys) {
-            let s = match v {
-                toml::Value::String(s) => s.clone(),
-                toml::Value::Table(t) => t
-                    .iter()
-                    .filter(|(_, v)| !v.is_table() && !v.is_array())
-                    .map(|(k, v)| format!("{k} = {v}"))
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                other => other.to_string(),
-            };
-            if !s.is_empty() {
-                facts.push((label.to_string(), s));
-            }
-        }
-    }
-    let pad_s = find(&["iteration", "pad_s"])
-        .and_then(|v| v.as_array())
-        .and_then(|a| Some((a.first().and_then(toml_f64)?, a.get(1).and_then(toml_f64)?)));
     CfgView {
-        band,
-        block,
-        pad_s,
-        limits,
+        band: c.si.band,
+        block: c.si.block.max(16),
+        // Without a configuration the lead-in is unknown: responses are compared from
+        // their first sample (with a warning where they are longer than the target).
+        pad_s: cfg.map(|c| c.iteration.pad_s),
+        limits: vec![
+            ("displacement", c.limits.displacement),
+            ("velocity", c.limits.velocity),
+            ("acceleration", c.limits.acceleration),
+        ],
         facts,
     }
 }

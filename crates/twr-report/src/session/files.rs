@@ -32,10 +32,6 @@ pub(super) fn read_text(path: &Path) -> Result<String, ReportError> {
     std::fs::read_to_string(path).map_err(|e| io(path, e))
 }
 
-pub(super) fn read_json(path: &Path) -> Result<Value, ReportError> {
-    serde_json::from_str(&read_text(path)?).map_err(|e| io(path, format!("invalid JSON: {e}")))
-}
-
 pub(super) fn read_ts(path: &Path) -> Result<Signals, ReportError> {
     twr_formats::read_signals(path, None).map_err(|e| io(path, e))
 }
@@ -255,42 +251,6 @@ pub(super) fn last_with_prefix(dir: &Path, prefix: &str) -> Option<PathBuf> {
         .collect();
     v.sort();
     v.pop()
-}
-
-/// Scalar fields of a JSON object (one level of nesting flattened as `a.b`), for the
-/// header.
-pub(super) fn flatten_facts(v: &Value) -> Vec<(String, String)> {
-    let mut out = Vec::new();
-    let Some(obj) = v.as_object() else { return out };
-    for (k, x) in obj {
-        match x {
-            Value::Object(inner) => {
-                for (k2, y) in inner {
-                    if let Some(s) = scalar(y) {
-                        out.push((format!("{k}.{k2}"), s));
-                    }
-                }
-            }
-            other => {
-                if let Some(s) = scalar(other) {
-                    out.push((k.clone(), s));
-                }
-            }
-        }
-    }
-    out
-}
-
-pub(super) fn scalar(v: &Value) -> Option<String> {
-    match v {
-        Value::String(s) => Some(s.clone()),
-        Value::Number(n) => Some(match n.as_f64() {
-            Some(f) if n.is_f64() => crate::plot::format_number(f),
-            _ => n.to_string(),
-        }),
-        Value::Bool(b) => Some(b.to_string()),
-        _ => None,
-    }
 }
 
 /// The JSON with long arrays shortened (for the appendix).

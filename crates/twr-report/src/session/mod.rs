@@ -2,8 +2,10 @@
 //!
 //! The layout read (every file but the target and one update is optional, and what is
 //! missing is named in the report's warnings):
-//! - `config.toml`: the configuration used (shown verbatim; `seed`, `si.band`,
-//!   `si.block` and `limits.*` are read from it);
+//! - `config.toml`: the configuration used, read as the engine's
+//!   [`twr_iter::session::RunConfig`] (its seed, strategy, robust variant, rig and
+//!   target in the header; `si.band`, `si.block`, `iteration.pad_s` and `limits.*`
+//!   used) and shown verbatim in the appendix;
 //! - `target.csv` (or `.rsp`/`.tim`): the target, in DOF channels or in the observed
 //!   channels of the control space;
 //! - `space.json`: the control space, read as the engine writes it
@@ -15,8 +17,10 @@
 //!   pass in name order is shown);
 //! - `update_NNN/`: `drive.csv`, `response.csv`, `metrics.json` (the engine's update
 //!   record, [`twr_iter::UpdateRecord`]);
-//! - `summary.json`: shown in the header (scalars: stop reason, best update...);
-//!   `run.json` (twr version, command, elapsed time) likewise.
+//! - `summary.json` ([`twr_iter::session::Summary`]): status and stop reason, best
+//!   update, identification in the header; `run.json`
+//!   ([`twr_iter::session::RunInfo`]): the command, twr version, elapsed time and the
+//!   finish date.
 //!
 //! The JSON files are read with the types twr-iter writes them with: a file those types
 //! cannot read (another twr version, an edit) is named in a warning and left out.
@@ -37,7 +41,7 @@ mod traces;
 use std::path::Path;
 use twr_core::rms;
 use twr_core::spectra::WelchConfig;
-use twr_iter::session::Summary;
+use twr_iter::session::{RunInfo, Summary};
 use twr_iter::StopReason;
 
 use crate::model::ReportData;
@@ -75,10 +79,9 @@ pub fn load_session(dir: &Path, opts: &SessionOptions) -> Result<ReportData, Rep
     let cfg_path = dir.join("config.toml");
     let cfg = if cfg_path.is_file() {
         let text = read_text(&cfg_path)?;
-        let v: toml::Value =
-            toml::from_str(&text).map_err(|e| io(&cfg_path, format!("invalid TOML: {e}")))?;
+        let cfg = config::parse_config(&cfg_path, &text, &mut warnings);
         appendix.push(("Configuration (config.toml)".to_string(), text));
-        Some(v)
+        cfg
     } else {
         None
     };
@@ -91,29 +94,23 @@ pub fn load_session(dir: &Path, opts: &SessionOptions) -> Result<ReportData, Rep
         warnings.push("no summary.json: versions, timings and the stop reason are unknown".into());
     }
     let summary: Option<Summary> = read_typed(&summary_path, "a session summary", &mut warnings)?;
-    if let Some(s) = summary.as_ref().and_then(|s| serde_json::to_value(s).ok()) {
-        for (k, v) in flatten_facts(&s) {
-            if !facts.iter().any(|(a, _)| a.eq_ignore_ascii_case(&k)) {
-                facts.push((k, v));
-            }
-        }
+    if let Some(s) = &summary {
+        facts.extend(summary_facts(s));
+        let v = serde_json::to_value(s).unwrap_or_default();
         appendix.push((
             "Summary (summary.json)".to_string(),
-            serde_json::to_string_pretty(&strip_arrays(&s)).unwrap_or_default(),
+            serde_json::to_string_pretty(&strip_arrays(&v)).unwrap_or_default(),
         ));
     }
-    // Versions and timings of the command that wrote the session (twr's run.json).
-    if let Some(run) = dir
-        .join("run.json")
-        .is_file()
-        .then(|| read_json(&dir.join("run.json")))
-        .transpose()?
-    {
-        for (k, v) in flatten_facts(&run) {
-            if !facts.iter().any(|(a, _)| a.eq_ignore_ascii_case(&k)) {
-                facts.push((k, v));
-            }
-        }
+    // Versions and timings of the command that wrote the session.
+    let run: Option<RunInfo> = read_typed(&dir.join("run.json"), "a run record", &mut warnings)?;
+    if let Some(r) = &run {
+        facts.push((
+            "Written by".into(),
+            format!("{} (twr {})", r.command, r.twr_version),
+        ));
+        facts.push(("Elapsed".into(), format!("{:.2} s", r.elapsed_s)));
+        facts.push(("Finished".into(), r.finished()));
     }
     let space = read_space(dir, &mut warnings)?;
     if let Some(s) = &summary {
@@ -307,4 +304,35 @@ pub fn load_session(dir: &Path, opts: &SessionOptions) -> Result<ReportData, Rep
         sections,
         appendix,
     })
+}
+
+/// The header's facts from `summary.json`: where the iteration stands and why.
+fn summary_facts(s: &Summary) -> Vec<(String, String)> {
+    let mut out = vec![(
+        "Status".to_string(),
+        match (&s.stop, s.status.as_str()) {
+            (Some(stop), "stopped") => format!("stopped: {stop}"),
+            (_, "running") => "running (resumable with --resume)".to_string(),
+            (_, other) => other.to_string(),
+        },
+    )];
+    if let Some(b) = s.best {
+        out.push(("Best update".into(), b.to_string()));
+    }
+    if let Some(d) = s.diverged_at {
+        out.push(("Divergence detected at update".into(), d.to_string()));
+    }
+    let cond = match (s.si.condition_median, s.si.condition_max) {
+        (Some(m), Some(x)) => format!(
+            "; FRF condition number median {}, max {}",
+            fmt_sig(m, 3),
+            fmt_sig(x, 3)
+        ),
+        _ => String::new(),
+    };
+    out.push((
+        "Identification".into(),
+        format!("{} averages{cond}", s.si.averages),
+    ));
+    out
 }

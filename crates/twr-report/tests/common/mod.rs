@@ -45,7 +45,7 @@ pub fn write_session(dir: &Path) -> Written {
     std::fs::create_dir_all(dir.join("si")).unwrap();
     std::fs::write(
         dir.join("config.toml"),
-        "seed = 7\nstrategy = \"modal-z\"\nrig = \"F\"\n\n[si]\nband = [0.5, 50.0]\nblock = 512\n\n[limits]\ndisplacement = 0.0127\n",
+        "seed = 7\nstrategy = \"modal-z\"\n\n[rig]\npreset = \"F\"\n\n[si]\nband = [0.5, 50.0]\nblock = 512\n\n[limits]\ndisplacement = 0.0127\n",
     )
     .unwrap();
     let z = noise(LEN, FS, &spec(Shape::Pink, 0.5, 40.0, 1.6e-3), 7, 0);
@@ -191,7 +191,12 @@ pub fn write_session(dir: &Path) -> Written {
         serde_json::to_string_pretty(&summary).unwrap(),
     )
     .unwrap();
-    let run = json!({"twr_version": "0.1.0", "elapsed_s": 1.25});
+    let run = twr_iter::session::RunInfo::new(
+        "0.1.0",
+        "twr run",
+        1.25,
+        std::time::UNIX_EPOCH + std::time::Duration::from_secs(1_797_421_696),
+    );
     std::fs::write(
         dir.join("run.json"),
         serde_json::to_string_pretty(&run).unwrap(),
