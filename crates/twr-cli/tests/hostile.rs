@@ -373,9 +373,9 @@ fn refused_configurations_leave_nothing_behind() {
 fn refused_targets_leave_nothing_behind() {
     // (unit, samples, amplitude, words)
     let cases: &[(&str, usize, f64, &[&str])] = &[
-        ("N", 10240, 1.0, &["'N'", "'m'"]),
-        ("furlong", 10240, 1.0, &["'furlong'"]),
-        ("m/s^2", 10240, 1.0, &["'m/s^2'"]),
+        ("N", 10240, 1.0, &["t.csv", "'N'", "'m'"]),
+        ("furlong", 10240, 1.0, &["t.csv", "'furlong'"]),
+        ("m/s^2", 10240, 1.0, &["t.csv", "'m/s^2'"]),
         ("mm", 2, 1.0, &["2 samples", "si.block = 2048"]),
         (
             "mm",

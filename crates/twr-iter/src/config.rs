@@ -610,6 +610,16 @@ impl RunConfig {
         })
     }
 
+    /// A target error with the target file named (a built-in target has no file).
+    fn in_target_file(&self, e: IterError) -> IterError {
+        match (e, &self.target.file) {
+            (IterError::Config(m), Some(f)) => {
+                cfg_err(format!("[target] file = \"{}\": {m}", f.display()))
+            }
+            (e, _) => e,
+        }
+    }
+
     /// Everything a session needs from this configuration: the space, the target in its
     /// DOFs and the engine, for the raw target (as [`RunConfig::load_target`] gives it)
     /// on the rig `rig` describes (or on the space `[space]` names alone).
@@ -619,7 +629,8 @@ impl RunConfig {
         rig: Option<&RigDescription>,
     ) -> Result<Prepared, IterError> {
         let resolved = self.resolve_space(rig)?;
-        let target = target_in_space(raw_target, &resolved.space, &self.target.channels)?;
+        let target = target_in_space(raw_target, &resolved.space, &self.target.channels)
+            .map_err(|e| self.in_target_file(e))?;
         let engine = self.strategy.engine(
             self.engine_config(),
             &resolved.space,
