@@ -254,3 +254,19 @@ fn twr_study_cube_lists_its_cases_and_runs_one_into_a_case_file() {
     assert!(asd < 0.5, "spindle Z max ASD error {asd} dB");
     assert!(r["dofs"]["Roll"]["max_asd_db"].is_null());
 }
+
+/// Every cube6 preset is described (`twr rig info` once never returned on
+/// `cube6-450`: nalgebra's QR iteration without a bound) and is stable, with its six
+/// oil-column modes.
+#[test]
+fn rig_info_describes_every_cube6_preset() {
+    let tmp = tempfile::tempdir().unwrap();
+    for name in twr_rig::cube6::PRESETS {
+        let v: serde_json::Value =
+            serde_json::from_str(&ok(&["rig", "info", name, "--json"], tmp.path())).unwrap();
+        assert_eq!(v["stable"], true, "{name}");
+        let r = v["spectral_radius"].as_f64().unwrap();
+        assert!(r > 0.9 && r < 1.0, "{name}: {r}");
+        assert_eq!(v["oil_column_modes"].as_array().unwrap().len(), 6, "{name}");
+    }
+}

@@ -195,6 +195,41 @@ pub fn expm(a: &DMatrix<f64>) -> DMatrix<f64> {
     a.exp()
 }
 
+/// Eigenvalues of a real square matrix, or `None` when the QR iteration does not
+/// converge. nalgebra's own `complex_eigenvalues` iterates without a bound and never
+/// returns on some structured matrices (measured: the 6-DOF table with a rigid payload,
+/// whose symmetric modes repeat); here the Schur decomposition of the balanced matrix
+/// gets `100 n` iterations, and on failure is retried on orthogonal similarity
+/// transforms of it (same eigenvalues, structure broken up; seeded, so reproducible).
+pub fn eigenvalues(a: &DMatrix<f64>) -> Option<Vec<C64>> {
+    let n = a.nrows();
+    if n != a.ncols() || a.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    if n == 0 {
+        return Some(Vec::new());
+    }
+    let mut b = a.clone();
+    nalgebra::linalg::balancing::balance_parlett_reinsch(&mut b);
+    let schur = |m: DMatrix<f64>| nalgebra::linalg::Schur::try_new(m, f64::EPSILON, 100 * n);
+    if let Some(s) = schur(b.clone()) {
+        return Some(s.complex_eigenvalues().iter().copied().collect());
+    }
+    (0..4u64).find_map(|seed| {
+        let q = random_orthogonal(n, seed);
+        schur(q.transpose() * &b * &q).map(|s| s.complex_eigenvalues().iter().copied().collect())
+    })
+}
+
+/// An `n x n` orthogonal matrix: the Q of the QR decomposition of a seeded Gaussian one.
+fn random_orthogonal(n: usize, seed: u64) -> DMatrix<f64> {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x5eed_0e16 ^ seed);
+    let g = DMatrix::<f64>::from_fn(n, n, |_, _| StandardNormal.sample(&mut rng));
+    g.qr().q()
+}
+
 /// Largest absolute entry of `a - b` (for tests and diagnostics); `inf` on a shape
 /// mismatch.
 pub fn max_abs_diff(a: DMatrixView<'_, C64>, b: DMatrixView<'_, C64>) -> f64 {
@@ -217,6 +252,42 @@ mod tests {
         DMatrix::from_fn(m, n, |_, _| {
             C64::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0))
         })
+    }
+
+    #[test]
+    fn eigenvalues_of_a_similarity_transform_of_known_ones() {
+        // blocks with eigenvalues 0.9 +/- 0.3i, 0.5, -0.2 (a repeated pair twice), mixed
+        // by a seeded orthogonal similarity: the same eigenvalues come back.
+        let mut d = DMatrix::<f64>::zeros(6, 6);
+        for k in [0, 2] {
+            d[(k, k)] = 0.9;
+            d[(k + 1, k + 1)] = 0.9;
+            d[(k, k + 1)] = 0.3;
+            d[(k + 1, k)] = -0.3;
+        }
+        d[(4, 4)] = 0.5;
+        d[(5, 5)] = -0.2;
+        let q = random_orthogonal(6, 3);
+        let a = q.transpose() * &d * &q;
+        let mut got = eigenvalues(&a).unwrap();
+        let key = |x: &C64| ((x.re * 1e6).round(), x.im);
+        got.sort_by(|x, y| key(x).partial_cmp(&key(y)).unwrap());
+        let want = [
+            C64::new(-0.2, 0.0),
+            C64::new(0.5, 0.0),
+            C64::new(0.9, -0.3),
+            C64::new(0.9, -0.3),
+            C64::new(0.9, 0.3),
+            C64::new(0.9, 0.3),
+        ];
+        for (g, w) in got.iter().zip(&want) {
+            assert!((g - w).norm() < 1e-7, "{g} vs {w}");
+        }
+        assert!(eigenvalues(&DMatrix::<f64>::zeros(2, 3)).is_none());
+        let mut bad = DMatrix::<f64>::identity(2, 2);
+        bad[(0, 1)] = f64::NAN;
+        assert!(eigenvalues(&bad).is_none());
+        assert_eq!(eigenvalues(&DMatrix::<f64>::zeros(0, 0)), Some(Vec::new()));
     }
 
     #[test]

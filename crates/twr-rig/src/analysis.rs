@@ -132,7 +132,7 @@ pub fn rig_info(p: &RigParams) -> RigInfo {
         spool_stop_m: p.spool_saturation.then(|| p.spool_stop_m()),
     };
     let poles = closed_loop_poles(p);
-    let spectral_radius = poles.iter().map(|q| q.z_abs).fold(0.0, f64::max);
+    let spectral_radius = spectral_radius(poles.iter().map(|q| q.z_abs));
     RigInfo {
         physics: p.physics,
         nonlinear: p.is_nonlinear(),
@@ -157,7 +157,7 @@ pub fn rig_info(p: &RigParams) -> RigInfo {
 pub fn oil_column_modes(p: &RigParams) -> Vec<Mode> {
     let (a, _) = model::continuous_physical(p);
     let raw = a.view((0, 0), (6, 6)).into_owned();
-    let eig = balance(raw.clone()).complex_eigenvalues();
+    let eig = eigenvalues(&balance(raw.clone()));
     let half_d = p.actuator_spacing_m / 2.0;
     let mut modes: Vec<Mode> = eig
         .iter()
@@ -247,12 +247,34 @@ fn eigenvector(a: &DMatrix<f64>, l: Complex64) -> Vec<Complex64> {
     }
 }
 
+/// Why a rig's poles are unknown.
+pub(crate) const NO_POLES: &str =
+    "the eigenvalues of its closed loop could not be computed (the QR iteration did not \
+     converge); its stability is unknown, so it is treated as unstable";
+
+/// Eigenvalues of a real square matrix by twr-core's bounded QR iteration; when that
+/// does not converge, a single NaN, so that every stability check downstream refuses
+/// (a spectral radius of NaN is not below 1) instead of passing on no poles.
+pub(crate) fn eigenvalues(m: &DMatrix<f64>) -> Vec<Complex64> {
+    twr_core::linalg::eigenvalues(m).unwrap_or_else(|| vec![Complex64::new(f64::NAN, f64::NAN)])
+}
+
+/// The largest of `abs` (|z| of poles), NaN when any is NaN (`f64::max` would drop it).
+pub(crate) fn spectral_radius(abs: impl Iterator<Item = f64>) -> f64 {
+    abs.fold(0.0, |a, b| {
+        if a.is_nan() || b.is_nan() {
+            f64::NAN
+        } else {
+            a.max(b)
+        }
+    })
+}
+
 /// Poles of the discrete linear closed loop, sorted by |z| descending.
 pub fn closed_loop_poles(p: &RigParams) -> Vec<Pole> {
     let m = balance(model::closed_loop_matrix(p));
     let tc = p.controller_dt();
-    let mut poles: Vec<Pole> = m
-        .complex_eigenvalues()
+    let mut poles: Vec<Pole> = eigenvalues(&m)
         .iter()
         .map(|&z| {
             let s = if z.norm() > 0.0 {
@@ -282,8 +304,8 @@ pub fn closed_loop_poles(p: &RigParams) -> Vec<Pole> {
         .collect();
     poles.sort_by(|a, b| b.z_abs.total_cmp(&a.z_abs));
     // drop the exact zeros that the derivative-filter states give when K_d = 0 (|z| = 0
-    // maps to s = -inf, which JSON cannot carry)
-    poles.retain(|q| q.z_abs > 0.0);
+    // maps to s = -inf, which JSON cannot carry); a NaN (no convergence) stays
+    poles.retain(|q| q.z_abs != 0.0);
     poles
 }
 
@@ -293,7 +315,15 @@ pub fn closed_loop_poles(p: &RigParams) -> Vec<Pole> {
 /// most.
 pub(crate) fn check_closed_loop(p: &RigParams) -> Result<(), RigParamError> {
     let m = model::closed_loop_matrix(p);
-    let eig = balance(m.clone()).complex_eigenvalues();
+    let eig = eigenvalues(&balance(m.clone()));
+    if eig.iter().any(|z| z.norm().is_nan()) {
+        return Err(RigParamError::Invalid {
+            source_name: "rig parameters".into(),
+            key: "pid_z, pid_pitch".into(),
+            value: "(the closed loop)".into(),
+            reason: NO_POLES.into(),
+        });
+    }
     let Some(&z) = eig.iter().max_by(|a, b| a.norm().total_cmp(&b.norm())) else {
         return Ok(());
     };

@@ -226,11 +226,17 @@ impl StateSpaceRig {
                 (phi, gamma)
             }
         };
-        let spectral_radius = eigenvalues(&phi)
-            .iter()
-            .map(|z| z.norm())
-            .fold(0.0, f64::max);
-        if spectral_radius.is_nan() || spectral_radius >= 1.0 && !spec.allow_unstable {
+        let spectral_radius =
+            crate::analysis::spectral_radius(eigenvalues(&phi).iter().map(|z| z.norm()));
+        if spectral_radius.is_nan() {
+            return Err(err(
+                "a",
+                "gives a discrete model whose eigenvalues could not be computed (the QR \
+                 iteration did not converge): its stability is unknown"
+                    .to_string(),
+            ));
+        }
+        if spectral_radius >= 1.0 && !spec.allow_unstable {
             return Err(err(
                 "a",
                 format!(
@@ -324,7 +330,7 @@ pub(crate) fn pole_of(z: Complex64, fs: f64) -> crate::analysis::Pole {
 
 /// Eigenvalues of a real square matrix.
 pub(crate) fn eigenvalues(m: &DMatrix<f64>) -> Vec<Complex64> {
-    m.complex_eigenvalues().iter().copied().collect()
+    crate::analysis::eigenvalues(m)
 }
 
 fn check_names<E>(key: &str, names: &[String], err: &E) -> Result<(), StateSpaceError>

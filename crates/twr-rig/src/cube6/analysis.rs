@@ -131,7 +131,7 @@ pub fn info(p: &Cube6Params) -> Result<Cube6Info, Cube6Error> {
     };
     let (oil, specimen) = modes(p);
     let poles = closed_loop_poles(p);
-    let spectral_radius = poles.iter().map(|q| q.z_abs).fold(0.0, f64::max);
+    let spectral_radius = crate::analysis::spectral_radius(poles.iter().map(|q| q.z_abs));
     Ok(Cube6Info {
         params: p.clone(),
         derived,
@@ -154,9 +154,8 @@ pub fn info(p: &Cube6Params) -> Result<Cube6Info, Cube6Error> {
 /// Eigenvalues of a real matrix after Parlett-Reinsch balancing (these matrices mix
 /// forces of 1e3 N with positions of 1e-3 m).
 pub(crate) fn balanced_eigenvalues(m: &DMatrix<f64>) -> Vec<Complex64> {
-    let mut b = m.clone();
-    nalgebra::linalg::balancing::balance_parlett_reinsch(&mut b);
-    b.complex_eigenvalues().iter().copied().collect()
+    // twr-core balances before its QR iteration.
+    crate::analysis::eigenvalues(m)
 }
 
 /// An eigenvector of `a` for the eigenvalue `l`, by one step of inverse iteration.
@@ -248,7 +247,8 @@ pub fn closed_loop_poles(p: &Cube6Params) -> Vec<Pole> {
     let m = model::closed_loop_matrix(p, &d);
     let mut poles: Vec<Pole> = balanced_eigenvalues(&m)
         .into_iter()
-        .filter(|z| z.norm() > 0.0)
+        // exact zeros (derivative-filter states) dropped; a NaN (no convergence) kept
+        .filter(|z| z.norm() != 0.0)
         .map(|z| pole_of(z, p.controller_rate_hz))
         .collect();
     poles.sort_by(|a, b| b.z_abs.total_cmp(&a.z_abs));
@@ -380,5 +380,44 @@ fn step_metrics(
         oscillates,
         cross_talk_rel: cross,
         meets_5pct_rule: overshoot <= 5.0 && !oscillates,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The 450 kg rigid payload's closed loop made nalgebra's unbounded QR iteration
+    /// spin forever (`twr rig info cube6-450` never returned): its eigenvalues now come
+    /// back, and they are eigenvalues: they sum to the trace, and `A - lambda I` is
+    /// singular for each (smallest singular value at round-off of |A|).
+    #[test]
+    fn the_rigid_payload_closed_loop_has_its_eigenvalues() {
+        let p = Cube6Params::preset("cube6-450").unwrap();
+        let d = model::discretise(&p);
+        let a = model::closed_loop_matrix(&p, &d);
+        let n = a.nrows();
+        let eig = twr_core::linalg::eigenvalues(&a).expect("converges");
+        assert_eq!(eig.len(), n);
+        let trace: f64 = (0..n).map(|i| a[(i, i)]).sum();
+        let sum: Complex64 = eig.iter().sum();
+        assert!((sum.re - trace).abs() < 1e-9 * n as f64, "{sum} vs {trace}");
+        assert!(sum.im.abs() < 1e-9);
+        let mut b = a.clone();
+        nalgebra::linalg::balancing::balance_parlett_reinsch(&mut b);
+        let scale = b.norm();
+        for &l in &eig {
+            let m = DMatrix::<Complex64>::from_fn(n, n, |i, j| {
+                Complex64::new(b[(i, j)], 0.0) - if i == j { l } else { Complex64::new(0.0, 0.0) }
+            });
+            let s = m.singular_values();
+            let smin = s.iter().copied().fold(f64::INFINITY, f64::min);
+            assert!(
+                smin < 1e-8 * scale,
+                "lambda {l}: smallest singular value {smin}"
+            );
+        }
+        let info = info(&p).unwrap();
+        assert!(info.stable && info.spectral_radius < 1.0 && info.spectral_radius > 0.9);
     }
 }
