@@ -157,7 +157,7 @@ pub fn rig_info(p: &RigParams) -> RigInfo {
 pub fn oil_column_modes(p: &RigParams) -> Vec<Mode> {
     let (a, _) = model::continuous_physical(p);
     let raw = a.view((0, 0), (6, 6)).into_owned();
-    let eig = eigenvalues(&balance(raw.clone()));
+    let eig = eigenvalues(&raw);
     let half_d = p.actuator_spacing_m / 2.0;
     let mut modes: Vec<Mode> = eig
         .iter()
@@ -178,54 +178,6 @@ pub fn oil_column_modes(p: &RigParams) -> Vec<Mode> {
         .collect();
     modes.sort_by(|a, b| a.freq_hz.total_cmp(&b.freq_hz));
     modes
-}
-
-/// Diagonal similarity scaling by powers of two that equalises row and column norms
-/// (Parlett-Reinsch balancing): the eigenvalues are unchanged, their accuracy improves
-/// for these badly scaled matrices (forces ~1e3 N next to positions ~1e-3 m).
-/// Eigenvectors of the balanced matrix are scaled state by state, so mode shapes are
-/// taken from the original matrix.
-fn balance(mut a: DMatrix<f64>) -> DMatrix<f64> {
-    let n = a.nrows();
-    loop {
-        let mut done = true;
-        for i in 0..n {
-            let mut c = 0.0;
-            let mut r = 0.0;
-            for j in 0..n {
-                if j != i {
-                    c += a[(j, i)].abs();
-                    r += a[(i, j)].abs();
-                }
-            }
-            if c == 0.0 || r == 0.0 {
-                continue;
-            }
-            let s = c + r;
-            let mut f = 1.0;
-            let (mut c2, mut r2) = (c, r);
-            while c2 < r2 / 2.0 {
-                c2 *= 2.0;
-                r2 /= 2.0;
-                f *= 2.0;
-            }
-            while c2 >= r2 * 2.0 {
-                c2 /= 2.0;
-                r2 *= 2.0;
-                f /= 2.0;
-            }
-            if (c2 + r2) < 0.95 * s {
-                done = false;
-                for j in 0..n {
-                    a[(i, j)] /= f;
-                    a[(j, i)] *= f;
-                }
-            }
-        }
-        if done {
-            return a;
-        }
-    }
 }
 
 /// Eigenvector for eigenvalue `l` by one step of inverse iteration.
@@ -252,7 +204,8 @@ pub(crate) const NO_POLES: &str =
     "the eigenvalues of its closed loop could not be computed (the QR iteration did not \
      converge); its stability is unknown, so it is treated as unstable";
 
-/// Eigenvalues of a real square matrix by twr-core's bounded QR iteration; when that
+/// Eigenvalues of a real square matrix by twr-core's bounded QR iteration (which
+/// balances first: these matrices mix forces of 1e3 N with positions of 1e-3 m); when that
 /// does not converge, a single NaN, so that every stability check downstream refuses
 /// (a spectral radius of NaN is not below 1) instead of passing on no poles.
 pub(crate) fn eigenvalues(m: &DMatrix<f64>) -> Vec<Complex64> {
@@ -272,7 +225,7 @@ pub(crate) fn spectral_radius(abs: impl Iterator<Item = f64>) -> f64 {
 
 /// Poles of the discrete linear closed loop, sorted by |z| descending.
 pub fn closed_loop_poles(p: &RigParams) -> Vec<Pole> {
-    let m = balance(model::closed_loop_matrix(p));
+    let m = model::closed_loop_matrix(p);
     let tc = p.controller_dt();
     let mut poles: Vec<Pole> = eigenvalues(&m)
         .iter()
@@ -315,7 +268,7 @@ pub fn closed_loop_poles(p: &RigParams) -> Vec<Pole> {
 /// most.
 pub(crate) fn check_closed_loop(p: &RigParams) -> Result<(), RigParamError> {
     let m = model::closed_loop_matrix(p);
-    let eig = eigenvalues(&balance(m.clone()));
+    let eig = eigenvalues(&m);
     if eig.iter().any(|z| z.norm().is_nan()) {
         return Err(RigParamError::Invalid {
             source_name: "rig parameters".into(),

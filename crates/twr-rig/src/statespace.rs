@@ -226,8 +226,9 @@ impl StateSpaceRig {
                 (phi, gamma)
             }
         };
-        let spectral_radius =
-            crate::analysis::spectral_radius(eigenvalues(&phi).iter().map(|z| z.norm()));
+        let spectral_radius = crate::analysis::spectral_radius(
+            crate::analysis::eigenvalues(&phi).iter().map(|z| z.norm()),
+        );
         if spectral_radius.is_nan() {
             return Err(err(
                 "a",
@@ -274,7 +275,7 @@ impl StateSpaceRig {
     /// Poles, stability and static gains.
     pub fn info(&self) -> StateSpaceInfo {
         let fs = self.spec.fs;
-        let mut poles: Vec<crate::analysis::Pole> = eigenvalues(&self.phi)
+        let mut poles: Vec<crate::analysis::Pole> = crate::analysis::eigenvalues(&self.phi)
             .into_iter()
             .map(|z| pole_of(z, fs))
             .collect();
@@ -326,11 +327,6 @@ pub(crate) fn pole_of(z: Complex64, fs: f64) -> crate::analysis::Pole {
             1.0
         },
     }
-}
-
-/// Eigenvalues of a real square matrix.
-pub(crate) fn eigenvalues(m: &DMatrix<f64>) -> Vec<Complex64> {
-    crate::analysis::eigenvalues(m)
 }
 
 fn check_names<E>(key: &str, names: &[String], err: &E) -> Result<(), StateSpaceError>

@@ -778,6 +778,20 @@ pub fn report_html(out: &CubeOutput) -> String {
 mod tests {
     use super::*;
 
+    /// The case file `id` writes holds `c`, the case as a whole run computes it (NaN
+    /// fields: compared as JSON, as the merge does).
+    fn assert_case_file_holds(st: &CubeStudy, id: &CaseId, c: &CubeCase) {
+        let tmp = tempfile::tempdir().unwrap();
+        let f = tmp.path().join("case.json");
+        crate::run_case_file(st, id.as_str(), &f, false).unwrap();
+        let text = std::fs::read_to_string(&f).unwrap();
+        let again: crate::CaseFile<CubeSettings, CubeCase> = serde_json::from_str(&text).unwrap();
+        assert_eq!(
+            serde_json::to_string(&again.result).unwrap(),
+            serde_json::to_string(c).unwrap()
+        );
+    }
+
     #[test]
     fn the_sdof_target_has_the_table_1_level_and_band() {
         let st = CubeStudy::new(CubeSettings::default()).unwrap();
@@ -837,15 +851,7 @@ mod tests {
             let e = &c.dofs[d];
             assert!(e.rms_error < 0.02 && e.max_asd_db.is_nan(), "{d} {e:?}");
         }
-        let tmp = tempfile::tempdir().unwrap();
-        let f = tmp.path().join("case.json");
-        crate::run_case_file(&st, id.as_str(), &f, false).unwrap();
-        let text = std::fs::read_to_string(&f).unwrap();
-        let again: crate::CaseFile<CubeSettings, CubeCase> = serde_json::from_str(&text).unwrap();
-        assert_eq!(
-            serde_json::to_string(&again.result).unwrap(),
-            serde_json::to_string(&c).unwrap()
-        );
+        assert_case_file_holds(&st, &id, &c);
     }
 
     /// Issue 12's acceptance: MDOF TWR converges on the translations; staged control
@@ -907,16 +913,7 @@ mod tests {
             assert!(c.dofs[d].rms_error < 0.01, "{d} {:?}", c.dofs[d]);
         }
         // A case run alone is the case of a whole run, to the bit.
-        let tmp = tempfile::tempdir().unwrap();
-        let f = tmp.path().join("case.json");
-        crate::run_case_file(&st, id.as_str(), &f, false).unwrap();
-        let text = std::fs::read_to_string(&f).unwrap();
-        let again: crate::CaseFile<CubeSettings, CubeCase> = serde_json::from_str(&text).unwrap();
-        // (NaN fields: compare the JSON, as the merge does.)
-        assert_eq!(
-            serde_json::to_string(&again.result).unwrap(),
-            serde_json::to_string(&c).unwrap()
-        );
+        assert_case_file_holds(&st, &id, &c);
     }
 
     #[test]

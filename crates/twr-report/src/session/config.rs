@@ -39,24 +39,25 @@ pub(super) fn parse_config(
 /// What the report shows and uses of the configuration (`None`: the engine's defaults,
 /// with a warning that they are assumed).
 pub(super) fn config_view(cfg: Option<&RunConfig>, warnings: &mut Vec<String>) -> CfgView {
-    let facts_of = |c: &RunConfig| {
-        vec![
-            ("Seed".to_string(), c.seed.to_string()),
-            ("Strategy".to_string(), c.strategy.to_string()),
-            ("Robust iteration".to_string(), c.robust.describe()),
-            ("Rig".to_string(), c.rig.to_string()),
-            ("Target".to_string(), c.target.to_string()),
-        ]
-    };
+    let default;
     let (c, facts) = match cfg {
-        Some(c) => (c.clone(), facts_of(c)),
+        Some(c) => (
+            c,
+            vec![
+                ("Seed".to_string(), c.seed.to_string()),
+                ("Strategy".to_string(), c.strategy.to_string()),
+                ("Robust iteration".to_string(), c.robust.describe()),
+                ("Rig".to_string(), c.rig.to_string()),
+                ("Target".to_string(), c.target.to_string()),
+            ],
+        ),
         None => {
-            let d = RunConfig::default();
+            default = RunConfig::default();
             warnings.push(format!(
                 "no usable config.toml: the band {}-{} Hz and the default drive limits are assumed",
-                d.si.band.0, d.si.band.1
+                default.si.band.0, default.si.band.1
             ));
-            (d, Vec::new())
+            (&default, Vec::new())
         }
     };
     CfgView {

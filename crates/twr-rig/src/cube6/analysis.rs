@@ -151,13 +151,6 @@ pub fn info(p: &Cube6Params) -> Result<Cube6Info, Cube6Error> {
     })
 }
 
-/// Eigenvalues of a real matrix after Parlett-Reinsch balancing (these matrices mix
-/// forces of 1e3 N with positions of 1e-3 m).
-pub(crate) fn balanced_eigenvalues(m: &DMatrix<f64>) -> Vec<Complex64> {
-    // twr-core balances before its QR iteration.
-    crate::analysis::eigenvalues(m)
-}
-
 /// An eigenvector of `a` for the eigenvalue `l`, by one step of inverse iteration.
 fn eigenvector(a: &DMatrix<f64>, l: Complex64) -> Vec<Complex64> {
     let n = a.nrows();
@@ -186,7 +179,7 @@ pub fn modes(p: &Cube6Params) -> (Vec<Mode>, Vec<Mode>) {
     let amm = a.view((0, 0), (nm, nm)).into_owned();
     let half_d = p.actuator_spacing_m / 2.0;
     let oscillatory = |m: &DMatrix<f64>| -> Vec<Complex64> {
-        balanced_eigenvalues(m)
+        crate::analysis::eigenvalues(m)
             .into_iter()
             .filter(|l| l.im > 1e-9 * l.norm().max(1.0))
             .collect()
@@ -245,7 +238,7 @@ fn mode(l: Complex64, dof: &str) -> Mode {
 pub fn closed_loop_poles(p: &Cube6Params) -> Vec<Pole> {
     let d = model::discretise(p);
     let m = model::closed_loop_matrix(p, &d);
-    let mut poles: Vec<Pole> = balanced_eigenvalues(&m)
+    let mut poles: Vec<Pole> = crate::analysis::eigenvalues(&m)
         .into_iter()
         // exact zeros (derivative-filter states) dropped; a NaN (no convergence) kept
         .filter(|z| z.norm() != 0.0)
