@@ -320,6 +320,11 @@ impl TwrInverse {
     }
 }
 
+/// The second, level-true SI pass is played only when it raises the remote drive DOFs
+/// by more than this factor (6 dB): closer, the first pass already identified near
+/// the level of the drive.
+const MIN_SECOND_PASS_GAIN: f64 = 2.0;
+
 /// One configured TWR job: control space, target, strategy-dependent schedule.
 #[derive(Debug, Clone)]
 pub struct Engine {
@@ -703,6 +708,58 @@ impl Engine {
             &self.ctrl_in,
             self.cfg.seed,
         )
+    }
+
+    /// The drive of a second identification pass from the first pass's model `inv`, if
+    /// the configuration asks for one: the paper's refinement ([`SiConfig::refine`]),
+    /// or with the level-true SI a pass at the first drive's level when a
+    /// controlled drive DOF has no response DOF of its name
+    /// ([`crate::robust::LevelTrueSi::first_drive_pass`]); scaled into the drive limits.
+    pub fn second_si_drive(&self, inv: &TwrInverse) -> Result<Option<Signals>, IterError> {
+        if self.cfg.si.refine {
+            return self.refine_drive(inv).map(Some);
+        }
+        match &self.cfg.robust.si {
+            Some(lt) if lt.first_drive_pass => {}
+            _ => return Ok(None),
+        }
+        let remote = self.remote_drive_dofs();
+        let first = inv.kernel.apply(&self.out_rows(&self.target_u));
+        let mut dof = self.si_dof_drive()?;
+        let k = match robust::first_drive_scale(&first, &dof, &self.ctrl_in, &remote) {
+            Some(k) if k > MIN_SECOND_PASS_GAIN => k,
+            _ => return Ok(None),
+        };
+        let tr: Vec<f64> = self.target_u.data().iter().map(|c| rms(c)).collect();
+        let max = tr.iter().cloned().fold(0.0, f64::max);
+        for &d in &self.ctrl_in {
+            let own_target = self
+                .space
+                .dof_index(&self.space.drive_dofs[d])
+                .is_some_and(|o| tr[o] > 1e-9 * max);
+            if !own_target {
+                dof[d].iter_mut().for_each(|x| *x *= k);
+            }
+        }
+        let fs = self.fs();
+        let mut drive = self.space.to_drive(fs, &dof)?;
+        let v = self.cfg.limits.check(&drive);
+        if !v.is_empty() {
+            let scale = DriveLimits::scale_factor(&v);
+            dof.iter_mut().flatten().for_each(|x| *x *= scale);
+            drive = self.space.to_drive(fs, &dof)?;
+        }
+        Ok(Some(drive))
+    }
+
+    /// The controlled drive DOFs with no response DOF of their name (their SI level
+    /// and shape cannot be taken from a target).
+    fn remote_drive_dofs(&self) -> Vec<usize> {
+        self.ctrl_in
+            .iter()
+            .copied()
+            .filter(|&d| self.space.dof_index(&self.space.drive_dofs[d]).is_none())
+            .collect()
     }
 
     /// The refinement drive (see [`SiConfig::refine`]) from a first model.

@@ -54,6 +54,21 @@ pub struct LevelTrueSi {
     /// where the target has nothing are still excited this much, so the inverse is not
     /// built from noise there.
     pub floor_db: f64,
+    /// A second SI pass when a controlled drive DOF has no response DOF of its name
+    /// (remote parameters: a table position driven for a spindle acceleration). The
+    /// first pass cannot know such a DOF's level, so its noise may sit far below the
+    /// drive the iteration plays (the noisy `mdof` cube case: the first pass moved the
+    /// spindle at 1/60 of the target's rms, the rig's noise left a coherence of 0.15
+    /// and the second update ran into the stroke limit). The second pass plays the
+    /// first pass's drive again with its remote DOFs and the DOFs without a target of
+    /// their own raised by one factor, the one that brings the remote DOFs' rms (taken
+    /// together) to the first model's drive `H^-1 target`; no pass below a factor of 2.
+    /// One factor keeps the first pass's balance between the inputs: on the noise-free
+    /// quarter car, noise shaped per DOF like the first drive left the small rotation
+    /// inputs 10-100 times under the translations, whose damper distortion then
+    /// swamped the FRF's rotation columns (the first drive's spindle z error 81-93 %
+    /// instead of 20 %). The iteration uses the second pass's FRF and noise floor.
+    pub first_drive_pass: bool,
 }
 
 impl Default for LevelTrueSi {
@@ -61,6 +76,7 @@ impl Default for LevelTrueSi {
         Self {
             zero_target_level: 0.1,
             floor_db: -30.0,
+            first_drive_pass: true,
         }
     }
 }
@@ -444,6 +460,30 @@ pub fn si_dof_drive(
         .collect()
 }
 
+/// The factor by which the second SI pass raises the first pass's drive (see
+/// [`LevelTrueSi::first_drive_pass`]): over the remote drive DOFs `remote` taken
+/// together, the rms of the first model's drive `H^-1 target` (`first`, per
+/// controlled DOF in `controlled` order) over the rms of the first pass's drive
+/// (`pass0`, per drive DOF), each a root sum of squares over the DOFs. Together, so
+/// that a remote DOF with little to do (a zero target's compensation) does not hold
+/// back the others; `None` without a remote DOF or when the ratio is not finite.
+pub fn first_drive_scale(
+    first: &[Vec<f64>],
+    pass0: &[Vec<f64>],
+    controlled: &[usize],
+    remote: &[usize],
+) -> Option<f64> {
+    let (mut num, mut den) = (0.0, 0.0);
+    for (&d, x) in controlled.iter().zip(first) {
+        if remote.contains(&d) {
+            num += twr_core::rms(x).powi(2);
+            den += twr_core::rms(&pass0[d]).powi(2);
+        }
+    }
+    let k = (num / den).sqrt();
+    (k.is_finite() && k > 0.0).then_some(k)
+}
+
 /// The noise floor per controlled DOF on the FRF lines from the response `y`
 /// (`[dof][sample]`) to an SI drive made by [`si_dof_drive`] with repeated halves: the
 /// Welch PSD of the difference of the two halves (away from the fades and a settling
@@ -675,6 +715,24 @@ mod tests {
             avg(&g_big[0]) > 0.95,
             "gain on a large error {}",
             avg(&g_big[0])
+        );
+    }
+
+    #[test]
+    fn first_drive_scale_takes_the_remote_dofs_together() {
+        let c = |v: f64, n: usize| vec![v; n];
+        // Drive DOFs 0..3, controlled 0, 1, 2; remote 0 and 2. First drives 3 and 4
+        // (rss 5) against first-pass drives 0.6 and 0.8 (rss 1): factor 5; DOF 1's
+        // first drive (100) is not remote and does not count.
+        let first = [c(3.0, 8), c(100.0, 8), c(-4.0, 8)];
+        let pass0 = [c(0.6, 8), c(1.0, 8), c(0.8, 8), c(9.0, 8)];
+        let k = first_drive_scale(&first, &pass0, &[0, 1, 2], &[0, 2]).unwrap();
+        assert!((k - 5.0).abs() < 1e-12, "{k}");
+        assert_eq!(first_drive_scale(&first, &pass0, &[0, 1, 2], &[]), None);
+        let silent = [c(0.0, 8), c(0.0, 8), c(0.0, 8), c(0.0, 8)];
+        assert_eq!(
+            first_drive_scale(&first, &silent, &[0, 1, 2], &[0, 2]),
+            None
         );
     }
 

@@ -169,14 +169,14 @@ impl Stepper {
         match id {
             PlayId::Si { pass } => {
                 let (frf, rep) = e.identify(drive, response)?;
-                if pass == 0 && e.config().si.refine {
-                    let inv = e.inverse_for(&frf, &rep)?;
-                    let d = e.refine_drive(&inv)?;
-                    check_si_limits(e, &d)?;
-                    self.pending = Some((PlayId::Si { pass: 1 }, d));
-                    return Ok(Event::Refining);
-                }
                 let inv = e.inverse_for(&frf, &rep)?;
+                if pass == 0 {
+                    if let Some(d) = e.second_si_drive(&inv)? {
+                        check_si_limits(e, &d)?;
+                        self.pending = Some((PlayId::Si { pass: 1 }, d));
+                        return Ok(Event::Refining);
+                    }
+                }
                 let (state, action) = e.start(&inv)?;
                 self.frf = Some(frf);
                 self.report = Some(rep);

@@ -491,6 +491,52 @@ fn init_refuses_a_used_folder_and_bad_file_settings() {
     assert!(!tmp.path().join("t").exists());
 }
 
+/// The pair as a `matrix` space whose drive DOFs `dz`, `dp` have no response DOF of
+/// their name (the response DOFs are the modal `Z`, `P` of the sine target).
+const REMOTE_SPACE: &str = r#"[space]
+kind = "matrix"
+drives = ["a1", "a2"]
+responses = ["a1", "a2"]
+dofs = ["Z", "P"]
+drive_dofs = ["dz", "dp"]
+t = [[0.5, 0.5], [0.5, -0.5]]
+drive_map = [[1.0, 1.0], [1.0, -1.0]]
+"#;
+
+/// The second SI pass of a session (`dir`) and of its run (`run`): the same files,
+/// and the first pass's drive raised by one factor on every channel: the two remote
+/// DOFs' rms together, 1.41e-5 in the first pass, brought to the first drive's, about
+/// the sine's 0.71 mm rms on `dz` (factor 49.3).
+fn assert_second_pass_raises_the_first(dir: &Path, run: &Path) {
+    let read = |p: PathBuf| twr_formats::read_signals(&p, None).unwrap();
+    for f in [
+        "si/drive_refine1.csv",
+        "si/response_refine1.csv",
+        "frf.json",
+    ] {
+        assert_eq!(
+            std::fs::read(dir.join(f)).unwrap(),
+            std::fs::read(run.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    let (d0, d1) = (
+        read(dir.join("si/drive.csv")),
+        read(dir.join("si/drive_refine1.csv")),
+    );
+    let rms = |x: &[f64]| (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt();
+    let k: Vec<f64> = d0
+        .data()
+        .iter()
+        .zip(d1.data())
+        .map(|(a, b)| rms(b) / rms(a))
+        .collect();
+    assert!(
+        k[0] > 40.0 && k[0] < 60.0 && (k[0] - k[1]).abs() < 1e-6 * k[0],
+        "{k:?}"
+    );
+}
+
 #[test]
 fn a_refinement_pass_and_a_limit_stop_are_steps_like_in_a_run() {
     let tmp = tempfile::tempdir().unwrap();
@@ -502,10 +548,18 @@ fn a_refinement_pass_and_a_limit_stop_are_steps_like_in_a_run() {
             "[limits]\ndisplacement = 5e-4\n",
             1,
         ),
+        // Remote drive DOFs (no response DOF of their name) with an SI level far below
+        // the drive: the level-true SI's second pass (steps counted below).
+        ("remote", "level = 1e-5\n", REMOTE_SPACE, 0),
     ] {
+        let config = if name == "remote" {
+            CONFIG.replace("strategy = \"two-stage\"", "strategy = \"modal\"")
+        } else {
+            CONFIG.to_string()
+        };
         let text = format!(
             "{}{extra}[files]\ndrive_format = \"csv\"\n",
-            CONFIG.replace("averages = 12\n", &format!("averages = 12\n{si}"))
+            config.replace("averages = 12\n", &format!("averages = 12\n{si}"))
         );
         let (cfg, files) = offline::config_from_str(&text, name).unwrap();
         let reference = run_reference(&cfg, &tmp.path().join(format!("{name}-run")));
@@ -518,13 +572,22 @@ fn a_refinement_pass_and_a_limit_stop_are_steps_like_in_a_run() {
             Some(&common::pair_description()),
         )
         .unwrap();
-        assert_eq!(drive_all(&dir, tmp.path(), "csv"), steps, "{name}");
+        let steps = match steps {
+            0 => drive_all(&dir, tmp.path(), "csv"),
+            n => {
+                assert_eq!(drive_all(&dir, tmp.path(), "csv"), n, "{name}");
+                n
+            }
+        };
         let s = summary(&dir);
         assert_eq!(s.history, reference.history, "{name}");
         assert_eq!(s.stop, reference.stop, "{name}");
         let st = offline::status(&dir).unwrap();
         assert_eq!(st.phase, "stopped");
-        if name == "refine" {
+        if name == "remote" {
+            assert_second_pass_raises_the_first(&dir, &tmp.path().join("remote-run"));
+            assert_eq!(steps, 2 + s.history.len());
+        } else if name == "refine" {
             assert!(dir.join("si/drive_refine1.csv").is_file());
             assert!(dir.join("si/response_refine1.csv").is_file());
             assert_eq!(

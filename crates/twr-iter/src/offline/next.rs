@@ -208,8 +208,12 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
             let played = played_drive(dir, &pending, &files)?;
             let (frf, rep) = engine.identify(&played, &resp)?;
             let inv = engine.inverse_for(&frf, &rep)?;
-            if pass == 0 && cfg.si.refine {
-                let d = engine.refine_drive(&inv)?;
+            let second = if pass == 0 {
+                engine.second_si_drive(&inv)?
+            } else {
+                None
+            };
+            if let Some(d) = second {
                 check_si_limits(&engine, &d)?;
                 let p = stage_drive(
                     &mut out,
