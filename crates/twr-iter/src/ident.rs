@@ -377,6 +377,11 @@ pub struct FrfFile {
     pub h_im: Vec<Vec<Vec<f64>>>,
     /// Multiple coherence `[out][line]`.
     pub coherence: Vec<Vec<f64>>,
+    /// Ordinary coherence `|S_xy|^2 / (S_xx S_yy)` per pair, `[out][inp][line]`: with
+    /// the SI's uncorrelated drives, the share of an output's power each drive explains
+    /// (absent from files written before it was stored, and where it is not finite).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ordinary_coherence: Option<Vec<Vec<Vec<f64>>>>,
     /// Condition number of `S_xx` per line (`null` for infinite).
     pub condition: Vec<Option<f64>>,
     /// Welch averages.
@@ -421,6 +426,13 @@ impl FrfFile {
             h_re: h(|c| c.re),
             h_im: h(|c| c.im),
             coherence: f.coherence.clone(),
+            ordinary_coherence: f
+                .ordinary_coherence
+                .iter()
+                .flatten()
+                .flatten()
+                .all(|v| v.is_finite())
+                .then(|| f.ordinary_coherence.clone()),
             condition: f
                 .condition
                 .iter()
@@ -430,7 +442,7 @@ impl FrfFile {
         }
     }
 
-    /// Back to an FRF (ordinary coherences are not stored: set to NaN).
+    /// Back to an FRF (ordinary coherences NaN where the file has none).
     pub fn to_frf(&self) -> Result<Frf, IterError> {
         let (no, ni, nl) = (self.outputs.len(), self.inputs.len(), self.freq.len());
         let ok = self.h_re.len() == no
@@ -441,7 +453,12 @@ impl FrfFile {
                 .chain(&self.h_im)
                 .all(|r| r.len() == ni && r.iter().all(|v| v.len() == nl))
             && self.coherence.len() == no
-            && self.condition.len() == nl;
+            && self.condition.len() == nl
+            && self.ordinary_coherence.as_ref().is_none_or(|c| {
+                c.len() == no
+                    && c.iter()
+                        .all(|r| r.len() == ni && r.iter().all(|v| v.len() == nl))
+            });
         if !ok {
             return Err(IterError::Config(format!(
                 "frf.json: arrays do not match {no} outputs x {ni} inputs x {nl} lines"
@@ -461,7 +478,10 @@ impl FrfFile {
             blocks,
         );
         f.coherence = self.coherence.clone();
-        f.ordinary_coherence = vec![vec![vec![f64::NAN; nl]; ni]; no];
+        f.ordinary_coherence = self
+            .ordinary_coherence
+            .clone()
+            .unwrap_or_else(|| vec![vec![vec![f64::NAN; nl]; ni]; no]);
         f.condition = self
             .condition
             .iter()
@@ -469,5 +489,64 @@ impl FrfFile {
             .collect();
         f.averages = self.averages;
         Ok(f)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 2 x 2 FRF on 3 lines with distinct ordinary coherences.
+    fn frf() -> Frf {
+        let blocks = (0..3)
+            .map(|l| {
+                DMatrix::from_fn(2, 2, |o, i| {
+                    Complex64::new((1 + o + 2 * i + l) as f64, -(l as f64))
+                })
+            })
+            .collect();
+        let mut f = Frf::from_parts(
+            vec![0.0, 1.0, 2.0],
+            vec!["u".into(), "v".into()],
+            vec!["a".into(), "b".into()],
+            blocks,
+        );
+        f.ordinary_coherence = vec![
+            vec![vec![0.9, 0.8, 0.7], vec![0.05, 0.1, 0.2]],
+            vec![vec![0.3, 0.2, 0.1], vec![0.6, 0.7, 0.8]],
+        ];
+        f
+    }
+
+    #[test]
+    fn the_frf_file_keeps_the_pair_coherence_and_reads_files_without_it() {
+        let f = frf();
+        let json = serde_json::to_string(&FrfFile::from_frf(&f)).unwrap();
+        let back: FrfFile = serde_json::from_str(&json).unwrap();
+        let g = back.to_frf().unwrap();
+        assert_eq!(g.ordinary_coherence, f.ordinary_coherence);
+        assert_eq!(g.coherence, f.coherence);
+        // A file from before the field: NaN per pair, everything else as written.
+        let mut v: serde_json::Value = serde_json::from_str(&json).unwrap();
+        v.as_object_mut().unwrap().remove("ordinary_coherence");
+        let old: FrfFile = serde_json::from_value(v).unwrap();
+        let g = old.to_frf().unwrap();
+        assert!(g
+            .ordinary_coherence
+            .iter()
+            .flatten()
+            .flatten()
+            .all(|x| x.is_nan()));
+        assert_eq!(g.h_of(1, 0), f.h_of(1, 0));
+        // An FRF read from such a file writes no field (JSON has no NaN to write).
+        assert!(FrfFile::from_frf(&g).ordinary_coherence.is_none());
+        // A pair array of the wrong shape is refused.
+        let mut bad = back.clone();
+        bad.ordinary_coherence.as_mut().unwrap()[1].pop();
+        let e = bad.to_frf().unwrap_err().to_string();
+        assert!(
+            e.contains("arrays do not match 2 outputs x 2 inputs x 3 lines"),
+            "{e}"
+        );
     }
 }

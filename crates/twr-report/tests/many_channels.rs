@@ -218,6 +218,30 @@ fn a_6_by_12_session_reports_its_frf_matrix_as_a_grid_and_folds_the_channels() {
     assert!(coh.grid.is_some());
     assert_eq!(coh.panels.len(), M);
 
+    // Per pair: y1 takes d1 directly and d2 by 0.3 (equal, uncorrelated SI drives: a
+    // power share of 1/1.09 and 0.09/1.09) and nothing from d3. The estimate of a
+    // coherence g from n Welch averages is biased up to about g + (1 - g) / n.
+    let pairs = rep
+        .tables()
+        .find(|t| t.caption.starts_with("Median ordinary coherence"))
+        .expect("a per-pair coherence table");
+    assert_eq!(pairs.header[1..], drives[..]);
+    assert_eq!(pairs.rows.len(), M);
+    let frf_file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(sdir.join("frf.json")).unwrap()).unwrap();
+    let n = frf_file["averages"].as_f64().unwrap();
+    let y1: Vec<f64> = pairs.rows[0][1..4]
+        .iter()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    for (got, g) in y1.iter().zip([1.0 / 1.09, 0.09 / 1.09, 0.0]) {
+        let want = g + (1.0 - g) / n;
+        assert!(
+            (got - want).abs() < 0.02,
+            "{y1:?}: {got} vs {want} ({n} averages)"
+        );
+    }
+
     // Every response is corrected (the identity space's outputs), so "controlled".
     let fin = rep
         .tables()

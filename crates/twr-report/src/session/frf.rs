@@ -156,7 +156,49 @@ pub(super) fn frf_section(f: &FrfFile, ctx: &Ctx, space: Option<&ControlSpace>) 
         ));
     }
     sec.tables.push(t);
+    if let Some(pairs) = pair_coherence_table(f, &inb) {
+        sec.tables.push(pairs);
+    }
     sec
+}
+
+/// The median ordinary coherence in the band (lines `inb`) per output (rows) and drive
+/// (columns): which drive explains how much of each output. `None` for a single drive
+/// (it equals the multiple coherence) or a file without per-pair coherence.
+fn pair_coherence_table(f: &FrfFile, inb: &[usize]) -> Option<Table> {
+    let pairs = f.ordinary_coherence.as_ref()?;
+    if f.inputs.len() < 2 {
+        return None;
+    }
+    let median = |c: &[f64]| {
+        let mut v: Vec<f64> = inb.iter().filter_map(|&l| c.get(l).copied()).collect();
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied()
+    };
+    let mut header = vec!["output".to_string()];
+    header.extend(f.inputs.iter().cloned());
+    let rows = f
+        .outputs
+        .iter()
+        .zip(pairs)
+        .map(|(o, row)| {
+            let mut r = vec![o.clone()];
+            r.extend(
+                row.iter()
+                    .map(|c| median(c).map_or("-".into(), |m| format!("{m:.3}"))),
+            );
+            r
+        })
+        .collect();
+    Some(Table {
+        caption: "Median ordinary coherence in the band per output (rows) and drive \
+                  (columns): the share of the output's power each drive explains (the SI's \
+                  drives are uncorrelated, so a row sums to about the multiple coherence; \
+                  from n averages, a drive that explains nothing still reads about 1/n)"
+            .into(),
+        header,
+        rows,
+    })
 }
 
 /// Up to this many outputs share one coherence panel; more get one panel each.
