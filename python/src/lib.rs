@@ -577,7 +577,7 @@ impl PyEngine {
     }
 
     /// The drive to play next as `(data, fs, names, units)` and the play's number
-    /// (0 the identification, 1 its refinement, 100 + n update n: what `twr run` seeds
+    /// (0 the identification, 1 its second pass, 100 + n update n: what `twr run` seeds
     /// the virtual rig's noise of the play with), or `None` when the iteration has
     /// stopped.
     fn next_drive<'py>(&self, py: Python<'py>) -> Option<(SignalsParts<'py>, u64)> {

@@ -44,8 +44,8 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "linear|lab")]
     pub physics: Option<twr_rig::Physics>,
     /// Which play of the seed's noise sequence this is (each play of a rig draws
-    /// fresh noise). `twr run` numbers its plays 0 for the identification, 1 for a
-    /// refinement and 100 + n for update n: pass the same to reproduce a noisy run.
+    /// fresh noise). `twr run` numbers its plays 0 for the identification, 1 for its
+    /// second pass and 100 + n for update n: pass the same to reproduce a noisy run.
     #[arg(long, default_value_t = 0)]
     pub play: u64,
     /// Overwrite the output if it exists.

@@ -15,7 +15,8 @@ use crate::IterError;
 /// so a resumed session meets the same noise as an uninterrupted one).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum PlayId {
-    /// Identification run `pass` (0; 1 for the refinement).
+    /// Identification run `pass` (0; 1 for a second pass: the paper's refinement or the
+    /// level-true SI's pass at the first drive's level).
     Si {
         /// Pass number.
         pass: usize,

@@ -7,7 +7,8 @@ use super::*;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case")]
 pub enum Play {
-    /// Identification pass (0; 1 for the refinement).
+    /// Identification pass (0; 1 for a second pass: the paper's refinement, or the
+    /// level-true SI's pass at the first drive's level).
     Si {
         /// Pass.
         pass: usize,
@@ -23,7 +24,7 @@ impl std::fmt::Display for Play {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Play::Si { pass: 0 } => f.write_str("identification"),
-            Play::Si { pass } => write!(f, "identification refinement {pass}"),
+            Play::Si { pass } => write!(f, "identification pass {}", pass + 1),
             Play::Update { number } => write!(f, "update {number}"),
         }
     }
