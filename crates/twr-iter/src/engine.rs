@@ -711,10 +711,13 @@ impl Engine {
     }
 
     /// The drive of a second identification pass from the first pass's model `inv`, if
-    /// the configuration asks for one: the paper's refinement ([`SiConfig::refine`]),
-    /// or with the level-true SI a pass at the first drive's level when a
-    /// controlled drive DOF has no response DOF of its name
-    /// ([`crate::robust::LevelTrueSi::first_drive_pass`]); scaled into the drive limits.
+    /// the configuration asks for one: the paper's refinement ([`SiConfig::refine`],
+    /// which takes the place of the level-true pass), or with the level-true SI, when a
+    /// controlled drive DOF has no response DOF of its name, the first pass raised
+    /// toward the level of the first model's `H^-1 target`
+    /// ([`crate::robust::LevelTrueSi::first_drive_pass`]). A raised pass over a drive
+    /// limit is raised less (an SI drive is never played over a limit, whatever
+    /// `limits.action`); when that leaves a factor of 2 or less, there is no pass.
     pub fn second_si_drive(&self, inv: &TwrInverse) -> Result<Option<Signals>, IterError> {
         if self.cfg.si.refine {
             return self.refine_drive(inv).map(Some);
@@ -725,31 +728,47 @@ impl Engine {
         }
         let remote = self.remote_drive_dofs();
         let first = inv.kernel.apply(&self.out_rows(&self.target_u));
-        let mut dof = self.si_dof_drive()?;
-        let k = match robust::first_drive_scale(&first, &dof, &self.ctrl_in, &remote) {
-            Some(k) if k > MIN_SECOND_PASS_GAIN => k,
-            _ => return Ok(None),
+        let pass0 = self.si_dof_drive()?;
+        let Some(mut k) = robust::first_drive_scale(&first, &pass0, &self.ctrl_in, &remote) else {
+            return Ok(None);
         };
-        let tr: Vec<f64> = self.target_u.data().iter().map(|c| rms(c)).collect();
-        let max = tr.iter().cloned().fold(0.0, f64::max);
-        for &d in &self.ctrl_in {
-            let own_target = self
-                .space
-                .dof_index(&self.space.drive_dofs[d])
-                .is_some_and(|o| tr[o] > 1e-9 * max);
-            if !own_target {
+        let raised = self.dofs_without_own_target();
+        let fs = self.fs();
+        // The pass with the raised DOFs at `k` times their first-pass drive; over a
+        // limit, `k` shrinks by the limits' factor (the first pass, k = 1, is within).
+        for _ in 0..8 {
+            if k <= MIN_SECOND_PASS_GAIN {
+                return Ok(None);
+            }
+            let mut dof = pass0.clone();
+            for &d in &raised {
                 dof[d].iter_mut().for_each(|x| *x *= k);
             }
+            let drive = self.space.to_drive(fs, &dof)?;
+            let v = self.cfg.limits.check(&drive);
+            if v.is_empty() {
+                return Ok(Some(drive));
+            }
+            k *= DriveLimits::scale_factor(&v);
         }
-        let fs = self.fs();
-        let mut drive = self.space.to_drive(fs, &dof)?;
-        let v = self.cfg.limits.check(&drive);
-        if !v.is_empty() {
-            let scale = DriveLimits::scale_factor(&v);
-            dof.iter_mut().flatten().for_each(|x| *x *= scale);
-            drive = self.space.to_drive(fs, &dof)?;
-        }
-        Ok(Some(drive))
+        Ok(None)
+    }
+
+    /// The controlled drive DOFs without a target of their own (no response DOF of
+    /// their name, or one whose target is zero): those the second SI pass raises.
+    fn dofs_without_own_target(&self) -> Vec<usize> {
+        let tr: Vec<f64> = self.target_u.data().iter().map(|c| rms(c)).collect();
+        let max = tr.iter().cloned().fold(0.0, f64::max);
+        self.ctrl_in
+            .iter()
+            .copied()
+            .filter(|&d| {
+                !self
+                    .space
+                    .dof_index(&self.space.drive_dofs[d])
+                    .is_some_and(|o| tr[o] > 1e-9 * max)
+            })
+            .collect()
     }
 
     /// The controlled drive DOFs with no response DOF of their name (their SI level

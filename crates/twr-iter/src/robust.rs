@@ -68,6 +68,7 @@ pub struct LevelTrueSi {
     /// inputs 10-100 times under the translations, whose damper distortion then
     /// swamped the FRF's rotation columns (the first drive's spindle z error 81-93 %
     /// instead of 20 %). The iteration uses the second pass's FRF and noise floor.
+    /// With `si.refine` the paper's refinement is the second pass instead.
     pub first_drive_pass: bool,
 }
 

@@ -1,6 +1,6 @@
 //! The whole TWR procedure as a state machine driven from outside: ask for the drive to
 //! play, play it on any rig (in process, through files, from Python), submit the
-//! response, until done. Identification (and its refinement pass), the first drive and
+//! response, until done. Identification (and its second pass), the first drive and
 //! every update follow the same [`Engine`] calls as [`crate::run::run`], which is this
 //! machine driven by a [`crate::run::Player`].
 
@@ -15,7 +15,8 @@ use crate::IterError;
 /// What a submitted response led to.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {
-    /// An identification pass was taken; the refinement pass is next.
+    /// An identification pass was taken; a second pass (the paper's refinement or the
+    /// level-true SI's) is next.
     Refining,
     /// The identification is complete: the FRF and its report are known (the first drive
     /// is pending, unless the schedule is empty).

@@ -604,3 +604,48 @@ fn a_refinement_pass_and_a_limit_stop_are_steps_like_in_a_run() {
         }
     }
 }
+
+/// The level-true second pass on the remote space: raised less where the drive limits
+/// ask (and never over them), and not played when switched off.
+#[test]
+fn the_second_si_pass_keeps_to_the_limits_and_can_be_switched_off() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = |extra: &str| {
+        let text = format!(
+            "{}{REMOTE_SPACE}{extra}",
+            CONFIG
+                .replace("strategy = \"two-stage\"", "strategy = \"modal\"")
+                .replace("averages = 12\n", "averages = 12\nlevel = 1e-5\n")
+        );
+        RunConfig::from_toml_str(&text, "remote.toml").unwrap()
+    };
+    let peak = |p: PathBuf| {
+        let s = twr_formats::read_signals(&p, None).unwrap();
+        s.data()
+            .iter()
+            .flatten()
+            .fold(0.0f64, |m, v| m.max(v.abs()))
+    };
+    // Unlimited, the pass is 49.3x the first (see above) and peaks at 2.7 mm; a
+    // 1.5 mm stroke takes it down to the limit (less 1 %).
+    let dir = tmp.path().join("tight");
+    run_reference(&config("[limits]\ndisplacement = 1.5e-3\n"), &dir);
+    let (p0, p1) = (
+        peak(dir.join("si/drive.csv")),
+        peak(dir.join("si/drive_refine1.csv")),
+    );
+    assert!(p1 <= 1.5e-3 && p1 > 0.98 * 1.5e-3, "{p1}");
+    assert!(p1 / p0 > 10.0 && p1 / p0 < 49.0, "{}", p1 / p0);
+    let free = tmp.path().join("free");
+    run_reference(&config(""), &free);
+    let pf = peak(free.join("si/drive_refine1.csv"));
+    assert!((pf / p0 - 49.26).abs() < 0.05 && pf > 2.6e-3, "{pf} {p0}");
+    // Switched off: one pass, the robust mechanisms otherwise as the default.
+    let off = tmp.path().join("off");
+    let s = run_reference(
+        &config("[robust]\nsi = { first_drive_pass = false }\nline_gain = {}\nbackoff = {}\n"),
+        &off,
+    );
+    assert!(!off.join("si/drive_refine1.csv").exists());
+    assert!(off.join("si/drive.csv").is_file() && !s.history.is_empty());
+}

@@ -103,7 +103,8 @@ pub struct OfflineState {
 }
 
 impl OfflineState {
-    /// `identification`, `refinement`, `iteration` or `stopped`.
+    /// `identification`, `refinement` (a second identification pass, the paper's or
+    /// the level-true SI's), `iteration` or `stopped`.
     pub fn phase(&self) -> &'static str {
         match self.awaiting.as_ref().map(|p| p.play) {
             None => "stopped",

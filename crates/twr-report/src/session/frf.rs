@@ -192,9 +192,9 @@ fn pair_coherence_table(f: &FrfFile, inb: &[usize]) -> Option<Table> {
         .collect();
     Some(Table {
         caption: "Median ordinary coherence in the band per output (rows) and drive \
-                  (columns): the share of the output's power each drive explains (the SI's \
-                  drives are uncorrelated, so a row sums to about the multiple coherence; \
-                  from n averages, a drive that explains nothing still reads about 1/n)"
+                  (columns): with uncorrelated SI drives (all but si.refine's), the share of \
+                  the output's power each drive explains; each share reads high by about \
+                  (1 - share)/n for n averages, so a drive that explains nothing reads about 1/n"
             .into(),
         header,
         rows,
