@@ -876,16 +876,59 @@ fn edited_run_state_is_refused_on_resume() {
     let out = tmp.path().join("out");
     let o = twr(&["-q", "run", s(&cfg), "--out", s(&out), "--stop-after", "1"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Every file the run wrote once is in its sealed index: an edited state, a
+    // response with one byte changed, a drive removed, the index edited to match.
     let sp = out.join("update_001/state.json");
     let orig = std::fs::read_to_string(&sp).unwrap();
+    let before = tree(&out);
     std::fs::write(&sp, orig.replacen("\"update\": 1", "\"update\": 5", 1)).unwrap();
     refused(
         tmp.path(),
         &["-q", "run", "--resume", s(&out)],
         3,
-        &["update_001/state.json", "\"update\": 5"],
+        &["update_001/state.json", "was changed since twr wrote it"],
     );
     std::fs::write(&sp, &orig).unwrap();
+    let rp = out.join("update_001/response.csv");
+    let resp = std::fs::read(&rp).unwrap();
+    let mut one = resp.clone();
+    let k = one.len() - 3;
+    one[k] = if one[k] == b'1' { b'2' } else { b'1' };
+    std::fs::write(&rp, &one).unwrap();
+    refused(
+        tmp.path(),
+        &["-q", "run", "--resume", s(&out)],
+        3,
+        &[
+            "update_001/response.csv",
+            "was changed since twr wrote it",
+            "restore",
+        ],
+    );
+    let ip = out.join("index.json");
+    let index = std::fs::read_to_string(&ip).unwrap();
+    let sum = |b: &[u8]| twr_iter::offline::checksum(b);
+    std::fs::write(&ip, index.replace(&sum(&resp), &sum(&one))).unwrap();
+    refused(
+        tmp.path(),
+        &["-q", "run", "--resume", s(&out)],
+        3,
+        &["index.json", "its seal"],
+    );
+    std::fs::write(&ip, &index).unwrap();
+    std::fs::write(&rp, &resp).unwrap();
+    let dp = out.join("si/drive.csv");
+    let drive = std::fs::read(&dp).unwrap();
+    std::fs::remove_file(&dp).unwrap();
+    refused(
+        tmp.path(),
+        &["-q", "run", "--resume", s(&out)],
+        3,
+        &["si/drive.csv", "missing"],
+    );
+    std::fs::write(&dp, &drive).unwrap();
+    // Refused, nothing changed; restored, the folder is as the run left it.
+    assert_eq!(tree(&out), before);
     // config.toml edited since the run started: refused naming the key (as offline
     // sessions do); accepted on request, but still held to the ranges.
     let cp = out.join("config.toml");

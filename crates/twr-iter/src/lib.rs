@@ -26,6 +26,7 @@ pub mod offline;
 pub mod recorded;
 pub mod robust;
 pub mod run;
+pub mod run_index;
 pub mod schedule;
 pub mod session;
 pub mod stepper;

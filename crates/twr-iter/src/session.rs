@@ -18,6 +18,7 @@
 //!                      accepted on resume since (crate::recorded::ConfigRecord)
 //! run.json             the command and twr version that wrote it, its elapsed time and
 //!                      finish date (RunInfo; the only file that depends on the clock)
+//! index.json           the SHA-256 of every file above written once (crate::run_index)
 //! ```
 //!
 //! One writer at a time: [`SessionLock`] (an OS lock on `.NAME.twr-lock` beside the
@@ -35,7 +36,9 @@
 //!
 //! Every file is written atomically (temporary file in the same folder, then rename);
 //! `resume` removes the temporaries (`.twr-*.tmp`) an interrupted write left, and refuses
-//! a `state.json` or `frf.json` that no run writes (edited), naming the file.
+//! a file changed since the run wrote it (its SHA-256 in `index.json`, sealed), naming
+//! the file; in a folder of an older twr (no index), a `state.json` or `frf.json` that
+//! no run writes.
 //! An update is complete once its `response.csv` exists; `resume` continues from the
 //! last complete update by the engine's pure step and gives the same result as an
 //! uninterrupted run (the virtual rig seeds its noise per play).
@@ -53,6 +56,7 @@ use crate::engine::{Action, Engine, Progress, State, StopReason, UpdateRecord};
 use crate::ident::{FrfFile, SiReport};
 use crate::recorded::{self, ConfigRecord, RUN_RECORD};
 use crate::run::{self, Observer, Player};
+use crate::run_index::RunIndex;
 use crate::IterError;
 use twr_core::RigDescription;
 
@@ -319,7 +323,12 @@ pub fn check_progress(path: &Path, number: usize, p: &Progress) -> Result<(), It
 
 /// Folder of update `n`.
 pub fn update_dir(dir: &Path, n: usize) -> PathBuf {
-    dir.join(format!("update_{n:03}"))
+    dir.join(update_name(n))
+}
+
+/// Name of the folder of update `n` (`update_NNN`).
+fn update_name(n: usize) -> String {
+    format!("update_{n:03}")
 }
 
 /// Writes the session files as the run proceeds.
@@ -329,9 +338,30 @@ struct Writer<'a> {
     strategy: String,
     report: Option<SiReport>,
     stop_after: Option<usize>,
+    /// The folder's index (`None`: a folder of an older twr, resumed without one).
+    index: Option<RunIndex>,
 }
 
 impl Writer<'_> {
+    /// Writes `s` to `rel` (relative to the folder) and records it in the index.
+    fn put_sig(&mut self, rel: &str, s: &Signals) -> Result<(), IterError> {
+        write_sig(&self.dir.join(rel), s)?;
+        self.recorded(rel)
+    }
+
+    /// Writes `v` as JSON to `rel` and records it in the index.
+    fn put_json<T: Serialize>(&mut self, rel: &str, v: &T) -> Result<(), IterError> {
+        write_json(&self.dir.join(rel), v)?;
+        self.recorded(rel)
+    }
+
+    fn recorded(&mut self, rel: &str) -> Result<(), IterError> {
+        match &mut self.index {
+            Some(ix) => ix.record(self.dir, rel),
+            None => Ok(()),
+        }
+    }
+
     fn dof_signals(&self, dof: &[Vec<f64>]) -> Result<Signals, IterError> {
         let sp = self.engine.space();
         let units = (0..sp.n_drive_dofs())
@@ -365,32 +395,37 @@ impl Observer for Writer<'_> {
         } else {
             format!("_refine{pass}")
         };
-        write_sig(&d.join(format!("drive{sfx}.csv")), drive)?;
-        write_sig(&d.join(format!("response{sfx}.csv")), response)
+        self.put_sig(&format!("si/drive{sfx}.csv"), drive)?;
+        self.put_sig(&format!("si/response{sfx}.csv"), response)
     }
 
     fn identified(&mut self, frf: &Frf, report: &SiReport) -> Result<(), IterError> {
-        write_json(&self.dir.join("si").join("report.json"), report)?;
-        write_json(&self.dir.join("frf.json"), &FrfFile::from_frf(frf))?;
+        self.put_json("si/report.json", report)?;
+        self.put_json("frf.json", &FrfFile::from_frf(frf))?;
         self.report = Some(report.clone());
         Ok(())
     }
 
     fn proposed(&mut self, state: &State, drive: &Signals) -> Result<(), IterError> {
-        let d = update_dir(self.dir, state.progress.update);
+        let n = state.progress.update;
+        let d = update_dir(self.dir, n);
         mkdir(&d)?;
         // A leftover response of an interrupted earlier attempt is stale.
+        let rel = |f: &str| format!("{}/{f}", update_name(n));
+        if let Some(ix) = &mut self.index {
+            let stale = rel("response.csv");
+            ix.forget(self.dir, |k| k == stale)?;
+        }
         let _ = std::fs::remove_file(d.join("response.csv"));
-        write_sig(&d.join("drive.csv"), drive)?;
-        write_sig(&d.join("drive_dofs.csv"), &self.dof_signals(&state.drive)?)?;
-        write_json(&d.join("state.json"), &state.progress)
+        self.put_sig(&rel("drive.csv"), drive)?;
+        let dofs = self.dof_signals(&state.drive)?;
+        self.put_sig(&rel("drive_dofs.csv"), &dofs)?;
+        self.put_json(&rel("state.json"), &state.progress)
     }
 
     fn played(&mut self, state: &State, response: &Signals) -> Result<(), IterError> {
-        write_sig(
-            &update_dir(self.dir, state.progress.update).join("response.csv"),
-            response,
-        )
+        let rel = format!("{}/response.csv", update_name(state.progress.update));
+        self.put_sig(&rel, response)
     }
 
     fn stepped(&mut self, state: &State) -> Result<ControlFlow<()>, IterError> {
@@ -399,7 +434,8 @@ impl Observer for Writer<'_> {
             .history
             .last()
             .expect("a step records its update");
-        write_json(&update_dir(self.dir, rec.number).join("metrics.json"), rec)?;
+        let rel = format!("{}/metrics.json", update_name(rec.number));
+        self.put_json(&rel, rec)?;
         self.summary(state)?;
         Ok(match self.stop_after {
             Some(k) if rec.number >= k => ControlFlow::Break(()),
@@ -502,12 +538,16 @@ fn new_session(
     // The control space, as offline sessions write it: the report maps the rig's
     // channels to the DOFs with it (any rig, not only the pair).
     write_json(&dir.join("space.json"), engine.space())?;
+    let mut index = RunIndex::default();
+    index.record(dir, "target.csv")?;
+    index.record(dir, "space.json")?;
     let mut w = Writer {
         dir,
         engine: &engine,
         strategy: cfg.strategy.name(),
         report: None,
         stop_after: opts.stop_after,
+        index: Some(index),
     };
     let out = run::run(&engine, player, &mut run::Tee(&mut w, extra))?;
     finish(&w, out)
@@ -675,19 +715,25 @@ pub fn resume_session_observed(
     }
     let _lock = SessionLock::acquire(dir)?;
     remove_stale_temporaries(dir);
+    let mut index = RunIndex::load_verified(dir)?;
     accept_config(dir, opts.accept_config_change)?;
     let cfg = RunConfig::load(&cfg_path)?;
     let target = read_sig(&dir.join("target.csv"))?;
     let engine = cfg.engine(&target, None)?;
     let frf_path = dir.join("frf.json");
     if !frf_path.exists() {
-        // Interrupted before the identification finished: start again.
+        // Interrupted before the identification finished: start again (the SI records
+        // are written anew, so the index forgets them first).
+        if let Some(ix) = &mut index {
+            ix.forget(dir, |k| k.starts_with("si/") || k.starts_with("update_"))?;
+        }
         let mut w = Writer {
             dir,
             engine: &engine,
             strategy: cfg.strategy.name(),
             report: None,
             stop_after: opts.stop_after,
+            index,
         };
         let out = run::run(&engine, player, &mut run::Tee(&mut w, &mut *extra))?;
         return finish(&w, out);
@@ -703,6 +749,7 @@ pub fn resume_session_observed(
         strategy: cfg.strategy.name(),
         report: Some(report.clone()),
         stop_after: opts.stop_after,
+        index,
     };
     // The last update folder with a proposal.
     let mut last = 0;

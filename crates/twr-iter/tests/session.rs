@@ -4,7 +4,7 @@ mod common;
 
 use common::{pair_description, LinearRig};
 use twr_core::{Rig, Signals};
-use twr_iter::run::FnPlayer;
+use twr_iter::run::{FnPlayer, Player};
 use twr_iter::session::{self, RunConfig, SessionOptions};
 use twr_iter::{IterError, PlayId, Strategy};
 
@@ -211,18 +211,21 @@ fn resume_replays_a_proposed_drive_whose_response_was_lost() {
         },
     )
     .unwrap();
-    // Simulate a crash after update 3 was proposed and written but before its response.
-    let (_, _) = session::resume_session(
-        b.path(),
-        &mut player(),
-        &SessionOptions {
-            stop_after: Some(3),
-            ..Default::default()
-        },
-    )
-    .unwrap();
-    std::fs::remove_file(session::update_dir(b.path(), 3).join("response.csv")).unwrap();
-    std::fs::remove_file(session::update_dir(b.path(), 3).join("metrics.json")).unwrap();
+    // A crash after update 3 was proposed and written but before its response: the
+    // rig fails on that play. (Deleting the files instead would now be refused: the
+    // run's index lists them.)
+    let mut inner = player();
+    let mut crashing = FnPlayer(|id: PlayId, d: &Signals| {
+        if id == PlayId::Update(3) {
+            return Err(IterError::Config("the rig stopped".into()));
+        }
+        inner.play(id, d)
+    });
+    let e =
+        session::resume_session(b.path(), &mut crashing, &SessionOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("the rig stopped"), "{e}");
+    let u3 = session::update_dir(b.path(), 3);
+    assert!(u3.join("drive.csv").is_file() && !u3.join("response.csv").exists());
     let (_, resumed) =
         session::resume_session(b.path(), &mut player(), &SessionOptions::default()).unwrap();
     assert_eq!(resumed.history, full.history);
