@@ -857,9 +857,10 @@ mod tests {
     /// With the rig's noise on, the spindle case identifies at the drive's level (the
     /// level-true SI's second pass: the first pass's table motion, set from the
     /// target's accelerations, moved the spindle at 1/60 of the target rms) and ends
-    /// near the noise floor. Zero-drive floors over 5-150 Hz, relative to the target
-    /// rms: spindle x 5.7 %, y 3.0 %, z 0.29 %. Without the pass the case stopped on the
-    /// stroke limit at update 2 with a spindle x error of 1290 %.
+    /// near the noise floor. Zero-drive floors, broadband like the study's errors and
+    /// relative to the target rms: spindle x 5.8 %, y 4.4 %, z 0.34 %. Without the
+    /// pass the case stopped on the stroke limit at update 2 with a spindle x error of
+    /// 1290 %.
     #[test]
     fn the_noisy_spindle_case_converges_near_its_noise_floor() {
         let st = CubeStudy::new(CubeSettings {
@@ -874,7 +875,7 @@ mod tests {
             !c.diverged && c.stop == "complete" && c.iterations == 8,
             "{c:?}"
         );
-        for (d, floor) in [("X", 0.057), ("Y", 0.030), ("Z", 0.0029)] {
+        for (d, floor) in [("X", 0.058), ("Y", 0.044), ("Z", 0.0034)] {
             let e = c.dofs[d].rms_error;
             assert!(e < 2.0 * floor, "{d}: {:.2} %", 100.0 * e);
         }
