@@ -177,6 +177,12 @@ pub struct CubeCase {
     pub iterations: usize,
     /// Per DOF, after the last update.
     pub dofs: BTreeMap<String, DofErrors>,
+    /// With the rig's noise on: per DOF, the relative rms error that the noise alone
+    /// leaves, in the metric of `dofs`' `rms_error` (the response to a zero drive over
+    /// the target, play 100, against the same reference): the floor no drive goes
+    /// below.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub floor: Option<BTreeMap<String, f64>>,
 }
 
 /// The study's fields of the study file.
@@ -230,6 +236,32 @@ fn accel(x: &[f64], fs: f64) -> Vec<f64> {
         a[i] = (x[i + 1] - 2.0 * x[i] + x[i - 1]) * fs * fs;
     }
     a
+}
+
+/// `a + b` on the channels `names` (both keyed by name, same length), in `a`'s units.
+fn plus(a: &Signals, b: &Signals, names: &[&str]) -> Result<Signals, String> {
+    let data = names
+        .iter()
+        .map(|n| {
+            let (x, y) = (a.by_name(n)?, b.by_name(n)?);
+            Ok(x.iter().zip(y).map(|(u, v)| u + v).collect())
+        })
+        .collect::<Result<Vec<Vec<f64>>, twr_core::SignalError>>()
+        .map_err(|e| e.to_string())?;
+    let units = names
+        .iter()
+        .map(|n| {
+            let i = a.names().iter().position(|m| m == n).unwrap_or(0);
+            a.units()[i].clone()
+        })
+        .collect();
+    Signals::new(
+        a.fs(),
+        names.iter().map(|n| n.to_string()).collect(),
+        units,
+        data,
+    )
+    .map_err(|e| e.to_string())
 }
 
 /// The integral of a PSD over `band` (trapezoid on its lines).
@@ -574,18 +606,22 @@ impl CubeStudy {
         let (a, b) = prepared.engine.span();
         let t = prepared.engine.target_unpadded();
         let fs = t.fs();
-        let dofs = if name == "mdof" {
-            // The accelerometers, as TWR observed them.
-            let y = space.to_dofs(resp).map_err(|e| e.to_string())?.slice(a, b);
-            let by_channel = errors(t, &y, &SPINDLE_DOFS, &SPINDLE_DOFS[..3])?;
-            SPINDLE_DOFS
+        let acc = |x: &Signals| -> Result<Signals, String> {
+            let data = DOFS
                 .iter()
-                .zip(SPINDLE_KEYS)
-                .filter_map(|(d, k)| by_channel.get(*d).map(|e| (k.to_string(), e.clone())))
-                .collect()
-        } else {
-            // The table's true motion (the rig's `true` view): differentiated LVDT noise
-            // would swamp the accelerations, which the lab measures with accelerometers.
+                .map(|d| x.by_name(d).map(|c| accel(c, fs)))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(|e| e.to_string())?;
+            signals(fs, &DOFS, "m/s^2", data)
+        };
+        // The DOFs the errors are of, from a response: the accelerometers as TWR
+        // observed them (`mdof`), or the table's true motion (the rig's `true` view:
+        // differentiated LVDT noise would swamp the accelerations, which the lab
+        // measures with accelerometers), as accelerations.
+        let observed_dofs = |resp: &Signals| -> Result<Signals, String> {
+            if name == "mdof" {
+                return Ok(space.to_dofs(resp).map_err(|e| e.to_string())?.slice(a, b));
+            }
             let observed = match prepared.resolved.monitors.iter().find(|(n, _)| n == "true") {
                 Some((_, ch)) => {
                     let names: Vec<&str> = ch.iter().map(String::as_str).collect();
@@ -599,15 +635,46 @@ impl CubeStudy {
                 .to_dofs(&observed)
                 .map_err(|e| e.to_string())?
                 .slice(a, b);
-            let acc = |x: &Signals| -> Result<Signals, String> {
-                let data = DOFS
-                    .iter()
-                    .map(|d| x.by_name(d).map(|c| accel(c, fs)))
-                    .collect::<Result<Vec<_>, _>>()
-                    .map_err(|e| e.to_string())?;
-                signals(fs, &DOFS, "m/s^2", data)
-            };
-            errors(&acc(t)?, &acc(&y)?, &DOFS, &DOFS[..3])?
+            acc(&y)
+        };
+        let reference = if name == "mdof" { t.clone() } else { acc(t)? };
+        let keyed = |by_dof: BTreeMap<String, DofErrors>| -> BTreeMap<String, DofErrors> {
+            if name != "mdof" {
+                return by_dof;
+            }
+            SPINDLE_DOFS
+                .iter()
+                .zip(SPINDLE_KEYS)
+                .filter_map(|(d, k)| by_dof.get(*d).map(|e| (k.to_string(), e.clone())))
+                .collect()
+        };
+        let evaluated: &[&str] = if name == "mdof" { &SPINDLE_DOFS } else { &DOFS };
+        let dofs = keyed(errors(
+            &reference,
+            &observed_dofs(resp)?,
+            evaluated,
+            &evaluated[..3],
+        )?);
+        // The noise floor: the target plus the response to a zero drive, whose error is
+        // that response alone.
+        let floor = if s.noise {
+            let zeros = Signals::zeros(
+                fs,
+                description.drives.iter().map(|c| c.name.clone()).collect(),
+                description.drives.iter().map(|c| c.unit.clone()).collect(),
+                prepared.engine.target().len(),
+            )
+            .map_err(|e| e.to_string())?;
+            let noise = observed_dofs(
+                &player
+                    .play(PlayId::Update(0), &zeros)
+                    .map_err(|e| e.to_string())?,
+            )?;
+            let noisy = plus(&reference, &noise, evaluated)?;
+            let e = keyed(errors(&reference, &noisy, evaluated, &evaluated[..3])?);
+            Some(e.into_iter().map(|(k, v)| (k, v.rms_error)).collect())
+        } else {
+            None
         };
         Ok(CubeCase {
             name: name.into(),
@@ -617,6 +684,7 @@ impl CubeStudy {
             stop: crate::twr::stop_name(p.stop.as_ref()),
             iterations: p.history.len(),
             dofs,
+            floor,
         })
     }
 }
@@ -839,6 +907,7 @@ mod tests {
             !c.diverged && c.stop == "complete" && c.iterations == 4,
             "{c:?}"
         );
+        assert!(c.floor.is_none(), "no noise, no floor");
         let keys: Vec<&str> = c.dofs.keys().map(String::as_str).collect();
         let mut want = SPINDLE_KEYS.to_vec();
         want.sort();
@@ -857,10 +926,9 @@ mod tests {
     /// With the rig's noise on, the spindle case identifies at the drive's level (the
     /// level-true SI's second pass: the first pass's table motion, set from the
     /// target's accelerations, moved the spindle at 1/60 of the target rms) and ends
-    /// near the noise floor. Zero-drive floors, broadband like the study's errors and
-    /// relative to the target rms: spindle x 5.8 %, y 4.4 %, z 0.34 %. Without the
-    /// pass the case stopped on the stroke limit at update 2 with a spindle x error of
-    /// 1290 %.
+    /// near the noise floor the case records (a zero drive's error: spindle x 5.8 %,
+    /// y 4.4 %, z 0.36 %, measured on its own). Without the pass the case stopped on
+    /// the stroke limit at update 2 with a spindle x error of 1290 %.
     #[test]
     fn the_noisy_spindle_case_converges_near_its_noise_floor() {
         let st = CubeStudy::new(CubeSettings {
@@ -875,9 +943,16 @@ mod tests {
             !c.diverged && c.stop == "complete" && c.iterations == 8,
             "{c:?}"
         );
-        for (d, floor) in [("X", 0.058), ("Y", 0.044), ("Z", 0.0034)] {
-            let e = c.dofs[d].rms_error;
-            assert!(e < 2.0 * floor, "{d}: {:.2} %", 100.0 * e);
+        let floor = c.floor.as_ref().expect("a noise floor with the noise on");
+        for (d, lo, hi) in [("X", 0.04, 0.08), ("Y", 0.03, 0.06), ("Z", 0.0025, 0.005)] {
+            let (e, f) = (c.dofs[d].rms_error, floor[d]);
+            assert!(f > lo && f < hi, "{d}: floor {:.3} %", 100.0 * f);
+            assert!(
+                e > 0.95 * f && e < 1.5 * f,
+                "{d}: {:.3} % against {:.3} %",
+                100.0 * e,
+                100.0 * f
+            );
         }
     }
 
