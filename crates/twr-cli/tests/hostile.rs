@@ -876,6 +876,7 @@ fn edited_run_state_is_refused_on_resume() {
     let out = tmp.path().join("out");
     let o = twr(&["-q", "run", s(&cfg), "--out", s(&out), "--stop-after", "1"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let resume = ["-q", "run", "--resume", s(&out)];
     // Every file the run wrote once is in its sealed index: an edited state, a
     // response with one byte changed, a drive removed, the index edited to match.
     let sp = out.join("update_001/state.json");
@@ -884,7 +885,7 @@ fn edited_run_state_is_refused_on_resume() {
     std::fs::write(&sp, orig.replacen("\"update\": 1", "\"update\": 5", 1)).unwrap();
     refused(
         tmp.path(),
-        &["-q", "run", "--resume", s(&out)],
+        &resume,
         3,
         &["update_001/state.json", "was changed since twr wrote it"],
     );
@@ -897,7 +898,7 @@ fn edited_run_state_is_refused_on_resume() {
     std::fs::write(&rp, &one).unwrap();
     refused(
         tmp.path(),
-        &["-q", "run", "--resume", s(&out)],
+        &resume,
         3,
         &[
             "update_001/response.csv",
@@ -909,23 +910,13 @@ fn edited_run_state_is_refused_on_resume() {
     let index = std::fs::read_to_string(&ip).unwrap();
     let sum = |b: &[u8]| twr_iter::offline::checksum(b);
     std::fs::write(&ip, index.replace(&sum(&resp), &sum(&one))).unwrap();
-    refused(
-        tmp.path(),
-        &["-q", "run", "--resume", s(&out)],
-        3,
-        &["index.json", "its seal"],
-    );
+    refused(tmp.path(), &resume, 3, &["index.json", "its seal"]);
     std::fs::write(&ip, &index).unwrap();
     std::fs::write(&rp, &resp).unwrap();
     let dp = out.join("si/drive.csv");
     let drive = std::fs::read(&dp).unwrap();
     std::fs::remove_file(&dp).unwrap();
-    refused(
-        tmp.path(),
-        &["-q", "run", "--resume", s(&out)],
-        3,
-        &["si/drive.csv", "missing"],
-    );
+    refused(tmp.path(), &resume, 3, &["si/drive.csv", "missing"]);
     std::fs::write(&dp, &drive).unwrap();
     // Refused, nothing changed; restored, the folder is as the run left it.
     assert_eq!(tree(&out), before);
@@ -933,7 +924,6 @@ fn edited_run_state_is_refused_on_resume() {
     // sessions do); accepted on request, but still held to the ranges.
     let cp = out.join("config.toml");
     let text = std::fs::read_to_string(&cp).unwrap();
-    let resume = ["-q", "run", "--resume", s(&out)];
     let accept = ["-q", "run", "--resume", s(&out), "--accept-config-change"];
     std::fs::write(&cp, text.replace("c2 = 0.8", "c2 = 2.5")).unwrap();
     refused(

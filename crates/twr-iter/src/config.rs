@@ -54,7 +54,7 @@ use crate::inverse::InverseConfig;
 use crate::limits::DriveLimits;
 use crate::robust::RobustConfig;
 use crate::strategy::StrategySpec;
-use crate::{targets, IterError};
+use crate::{io_err, targets, IterError};
 
 /// Which rig to use. The engine never reads this: the command line (or any caller)
 /// builds the rig from it and hands the engine a player.
@@ -318,13 +318,6 @@ impl Default for RunConfig {
             limits: DriveLimits::default(),
             robust: RobustConfig::robust(),
         }
-    }
-}
-
-fn io_err(path: &Path, e: impl std::fmt::Display) -> IterError {
-    IterError::Io {
-        path: path.display().to_string(),
-        message: e.to_string(),
     }
 }
 

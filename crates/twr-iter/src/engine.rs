@@ -628,8 +628,7 @@ impl Engine {
     /// rms among the response DOFs of its unit.
     pub fn si_levels(&self) -> Result<Vec<f64>, IterError> {
         let si = &self.cfg.si;
-        let tr: Vec<f64> = self.target_u.data().iter().map(|c| rms(c)).collect();
-        let max = tr.iter().cloned().fold(0.0, f64::max);
+        let (tr, max) = self.target_rms();
         (0..self.space.n_drive_dofs())
             .map(|d| {
                 let name = &self.space.drive_dofs[d];
@@ -754,11 +753,18 @@ impl Engine {
         Ok(None)
     }
 
+    /// The target rms per response DOF and the largest of them (the reference of
+    /// zero-target DOFs and their SI levels).
+    fn target_rms(&self) -> (Vec<f64>, f64) {
+        let tr: Vec<f64> = self.target_u.data().iter().map(|c| rms(c)).collect();
+        let max = tr.iter().cloned().fold(0.0, f64::max);
+        (tr, max)
+    }
+
     /// The controlled drive DOFs without a target of their own (no response DOF of
     /// their name, or one whose target is zero): those the second SI pass raises.
     fn dofs_without_own_target(&self) -> Vec<usize> {
-        let tr: Vec<f64> = self.target_u.data().iter().map(|c| rms(c)).collect();
-        let max = tr.iter().cloned().fold(0.0, f64::max);
+        let (tr, max) = self.target_rms();
         self.ctrl_in
             .iter()
             .copied()
@@ -787,8 +793,7 @@ impl Engine {
         let fs = self.fs();
         let len = si.record_len(fs);
         let levels = self.si_levels()?;
-        let tr: Vec<f64> = self.target_u.data().iter().map(|c| rms(c)).collect();
-        let max = tr.iter().cloned().fold(0.0, f64::max);
+        let (tr, max) = self.target_rms();
         let mut resp_like = Vec::new();
         for (k, &o) in self.ctrl_out.iter().enumerate() {
             let seed = self.cfg.seed.wrapping_add(0x5eed);

@@ -379,7 +379,8 @@ pub struct FrfFile {
     pub coherence: Vec<Vec<f64>>,
     /// Ordinary coherence `|S_xy|^2 / (S_xx S_yy)` per pair, `[out][inp][line]`: with
     /// the SI's uncorrelated drives, the share of an output's power each drive explains
-    /// (absent from files written before it was stored, and where it is not finite).
+    /// (absent from files written before it was stored, and when any value is not
+    /// finite: JSON has no NaN).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ordinary_coherence: Option<Vec<Vec<Vec<f64>>>>,
     /// Condition number of `S_xx` per line (`null` for infinite).

@@ -79,6 +79,14 @@ pub enum IterError {
     },
 }
 
+/// A session file that could not be read or written: [`IterError::Io`] naming `path`.
+pub(crate) fn io_err(path: &std::path::Path, e: impl std::fmt::Display) -> IterError {
+    IterError::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
 impl IterError {
     /// True for an input refused on purpose with nothing changed (exit code 3).
     pub fn is_refusal(&self) -> bool {

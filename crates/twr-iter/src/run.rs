@@ -16,7 +16,7 @@ use crate::IterError;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum PlayId {
     /// Identification run `pass` (0; 1 for a second pass: the paper's refinement or the
-    /// level-true SI's pass at the first drive's level).
+    /// level-true SI's pass raised toward the first model's drive).
     Si {
         /// Pass number.
         pass: usize,

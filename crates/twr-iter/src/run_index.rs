@@ -3,9 +3,10 @@
 //! update's drives, state, response and metrics), with a seal over the index itself,
 //! as offline sessions keep theirs ([`crate::offline::checksum`]).
 //!
-//! A file is recorded right after it was written (atomically), so an interrupted write
-//! leaves a file that is either absent from the index or matches it: a kill at any
-//! moment never makes a folder's own files look edited. Files rewritten on purpose are
+//! A file is recorded from the bytes just written (atomically) and the index is saved
+//! after each step's files, so an interrupted step leaves files that are either absent
+//! from the index or match it: a kill at any moment never makes a folder's own files
+//! look edited (a file about to be removed is forgotten, and the index saved, first). Files rewritten on purpose are
 //! not indexed: `summary.json` (every update), `run.json` (the clock), and
 //! `config.toml` with `session.json`, which the configuration record holds (it names
 //! the key that changed and can accept the change). A folder of an older twr has no
@@ -16,7 +17,9 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use crate::offline::checksum;
-use crate::IterError;
+use crate::offline::index::{short, verify_listed, Listing};
+use crate::offline::json_bytes;
+use crate::{io_err, IterError};
 
 /// File name of the index in a run folder.
 pub const INDEX_FILE: &str = "index.json";
@@ -30,23 +33,10 @@ pub struct RunIndex {
     pub seal: String,
 }
 
-fn io_err(path: &Path, e: impl std::fmt::Display) -> IterError {
-    IterError::Io {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    }
-}
-
 /// The seal of `files`.
 fn seal_of(files: &BTreeMap<String, String>) -> Result<String, IterError> {
     let text = serde_json::to_string(files).map_err(|e| IterError::Numerics(e.to_string()))?;
     Ok(checksum(text.as_bytes()))
-}
-
-/// The first 12 hex digits of a checksum, enough to tell two apart in a message.
-fn short(c: &str) -> &str {
-    let end = "sha256:".len() + 12;
-    &c[..c.len().min(end)]
 }
 
 impl RunIndex {
@@ -75,44 +65,22 @@ impl RunIndex {
                 short(&got)
             )));
         }
-        index.verify(dir)?;
+        verify_listed(
+            dir,
+            &index.files,
+            &Listing {
+                file: INDEX_FILE,
+                missing_from: "a backup",
+                or_else: "start a new run",
+            },
+        )?;
         Ok(Some(index))
     }
 
-    /// Refuses the first listed file of `dir` that is missing or whose bytes have
-    /// another checksum.
-    fn verify(&self, dir: &Path) -> Result<(), IterError> {
-        for (rel, want) in &self.files {
-            let path = dir.join(rel);
-            let bytes = match std::fs::read(&path) {
-                Ok(b) => b,
-                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                    return Err(IterError::Refused(format!(
-                        "{}: missing: the run wrote it and {INDEX_FILE} lists it, so it cannot be resumed without it; restore the file (from a backup), or start a new run",
-                        path.display()
-                    )))
-                }
-                Err(e) => return Err(io_err(&path, e)),
-            };
-            let got = checksum(&bytes);
-            if got != *want {
-                return Err(IterError::Refused(format!(
-                    "{}: was changed since twr wrote it ({} in {INDEX_FILE}, the file has {}): edited, truncated or replaced; restore the file twr wrote (from a backup), or start a new run",
-                    path.display(),
-                    short(want),
-                    short(&got)
-                )));
-            }
-        }
-        Ok(())
-    }
-
-    /// Records the file `rel` of `dir` as it is now and writes the index.
-    pub fn record(&mut self, dir: &Path, rel: &str) -> Result<(), IterError> {
-        let path = dir.join(rel);
-        let bytes = std::fs::read(&path).map_err(|e| io_err(&path, e))?;
-        self.files.insert(rel.to_string(), checksum(&bytes));
-        self.save(dir)
+    /// Records `bytes` as the content of the file `rel` (written just now); the index
+    /// is written by [`RunIndex::save`].
+    pub fn record(&mut self, rel: &str, bytes: &[u8]) {
+        self.files.insert(rel.to_string(), checksum(bytes));
     }
 
     /// Forgets the files for which `drop` holds (they are about to be written again)
@@ -126,12 +94,12 @@ impl RunIndex {
         self.save(dir)
     }
 
-    fn save(&mut self, dir: &Path) -> Result<(), IterError> {
+    /// Seals the index and writes it into `dir`.
+    pub fn save(&mut self, dir: &Path) -> Result<(), IterError> {
         self.seal = seal_of(&self.files)?;
         let path = dir.join(INDEX_FILE);
-        let text = serde_json::to_string_pretty(self).map_err(|e| io_err(&path, e))?;
-        twr_formats::atomic::write_bytes_atomic(&path, text.as_bytes())
-            .map_err(|e| io_err(&path, e))
+        let bytes = json_bytes(self, INDEX_FILE)?;
+        twr_formats::atomic::write_bytes_atomic(&path, &bytes).map_err(|e| io_err(&path, e))
     }
 }
 
@@ -147,8 +115,9 @@ mod tests {
         std::fs::write(d.join("a.csv"), b"1,2\n").unwrap();
         std::fs::write(d.join("u/b.json"), b"{}").unwrap();
         let mut ix = RunIndex::default();
-        ix.record(d, "a.csv").unwrap();
-        ix.record(d, "u/b.json").unwrap();
+        ix.record("a.csv", b"1,2\n");
+        ix.record("u/b.json", b"{}");
+        ix.save(d).unwrap();
         assert_eq!(RunIndex::load_verified(d).unwrap(), Some(ix.clone()));
         // One byte changed.
         std::fs::write(d.join("a.csv"), b"1,3\n").unwrap();

@@ -57,7 +57,7 @@ use crate::ident::{FrfFile, SiReport};
 use crate::recorded::{self, ConfigRecord, RUN_RECORD};
 use crate::run::{self, Observer, Player};
 use crate::run_index::RunIndex;
-use crate::IterError;
+use crate::{io_err, IterError};
 use twr_core::RigDescription;
 
 /// Session state on disk, summarised.
@@ -160,13 +160,6 @@ pub struct SessionOptions {
     /// Resume with a `config.toml` edited since the session started (the change is
     /// recorded in `session.json`); without it such a file is refused, naming the key.
     pub accept_config_change: bool,
-}
-
-fn io_err(path: &Path, e: impl std::fmt::Display) -> IterError {
-    IterError::Io {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    }
 }
 
 fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<(), IterError> {
@@ -343,21 +336,29 @@ struct Writer<'a> {
 }
 
 impl Writer<'_> {
-    /// Writes `s` to `rel` (relative to the folder) and records it in the index.
+    /// Writes `s` as CSV to `rel` (relative to the folder) and records it in the index.
     fn put_sig(&mut self, rel: &str, s: &Signals) -> Result<(), IterError> {
-        write_sig(&self.dir.join(rel), s)?;
-        self.recorded(rel)
+        self.put(rel, &crate::offline::csv_bytes(s))
     }
 
     /// Writes `v` as JSON to `rel` and records it in the index.
     fn put_json<T: Serialize>(&mut self, rel: &str, v: &T) -> Result<(), IterError> {
-        write_json(&self.dir.join(rel), v)?;
-        self.recorded(rel)
+        self.put(rel, &crate::offline::json_bytes(v, rel)?)
     }
 
-    fn recorded(&mut self, rel: &str) -> Result<(), IterError> {
+    fn put(&mut self, rel: &str, bytes: &[u8]) -> Result<(), IterError> {
+        let path = self.dir.join(rel);
+        twr_formats::atomic::write_bytes_atomic(&path, bytes).map_err(|e| io_err(&path, e))?;
+        if let Some(ix) = &mut self.index {
+            ix.record(rel, bytes);
+        }
+        Ok(())
+    }
+
+    /// Writes the index with the files put since it was last written.
+    fn save_index(&mut self) -> Result<(), IterError> {
         match &mut self.index {
-            Some(ix) => ix.record(self.dir, rel),
+            Some(ix) => ix.save(self.dir),
             None => Ok(()),
         }
     }
@@ -396,14 +397,15 @@ impl Observer for Writer<'_> {
             format!("_refine{pass}")
         };
         self.put_sig(&format!("si/drive{sfx}.csv"), drive)?;
-        self.put_sig(&format!("si/response{sfx}.csv"), response)
+        self.put_sig(&format!("si/response{sfx}.csv"), response)?;
+        self.save_index()
     }
 
     fn identified(&mut self, frf: &Frf, report: &SiReport) -> Result<(), IterError> {
         self.put_json("si/report.json", report)?;
         self.put_json("frf.json", &FrfFile::from_frf(frf))?;
         self.report = Some(report.clone());
-        Ok(())
+        self.save_index()
     }
 
     fn proposed(&mut self, state: &State, drive: &Signals) -> Result<(), IterError> {
@@ -420,12 +422,14 @@ impl Observer for Writer<'_> {
         self.put_sig(&rel("drive.csv"), drive)?;
         let dofs = self.dof_signals(&state.drive)?;
         self.put_sig(&rel("drive_dofs.csv"), &dofs)?;
-        self.put_json(&rel("state.json"), &state.progress)
+        self.put_json(&rel("state.json"), &state.progress)?;
+        self.save_index()
     }
 
     fn played(&mut self, state: &State, response: &Signals) -> Result<(), IterError> {
         let rel = format!("{}/response.csv", update_name(state.progress.update));
-        self.put_sig(&rel, response)
+        self.put_sig(&rel, response)?;
+        self.save_index()
     }
 
     fn stepped(&mut self, state: &State) -> Result<ControlFlow<()>, IterError> {
@@ -436,6 +440,7 @@ impl Observer for Writer<'_> {
             .expect("a step records its update");
         let rel = format!("{}/metrics.json", update_name(rec.number));
         self.put_json(&rel, rec)?;
+        self.save_index()?;
         self.summary(state)?;
         Ok(match self.stop_after {
             Some(k) if rec.number >= k => ControlFlow::Break(()),
@@ -537,10 +542,17 @@ fn new_session(
     let engine = prepared.engine;
     // The control space, as offline sessions write it: the report maps the rig's
     // channels to the DOFs with it (any rig, not only the pair).
-    write_json(&dir.join("space.json"), engine.space())?;
+    let space = crate::offline::json_bytes(engine.space(), "space.json")?;
+    let space_path = dir.join("space.json");
+    twr_formats::atomic::write_bytes_atomic(&space_path, &space)
+        .map_err(|e| io_err(&space_path, e))?;
+    // The target was written with the folder (create_session_dir): read back once.
+    let target_path = dir.join("target.csv");
+    let target = std::fs::read(&target_path).map_err(|e| io_err(&target_path, e))?;
     let mut index = RunIndex::default();
-    index.record(dir, "target.csv")?;
-    index.record(dir, "space.json")?;
+    index.record("space.json", &space);
+    index.record("target.csv", &target);
+    index.save(dir)?;
     let mut w = Writer {
         dir,
         engine: &engine,

@@ -240,28 +240,17 @@ fn accel(x: &[f64], fs: f64) -> Vec<f64> {
 
 /// `a + b` on the channels `names` (both keyed by name, same length), in `a`'s units.
 fn plus(a: &Signals, b: &Signals, names: &[&str]) -> Result<Signals, String> {
-    let data = names
+    let (a, b) = (
+        a.select(names).map_err(|e| e.to_string())?,
+        b.select(names).map_err(|e| e.to_string())?,
+    );
+    let data = a
+        .data()
         .iter()
-        .map(|n| {
-            let (x, y) = (a.by_name(n)?, b.by_name(n)?);
-            Ok(x.iter().zip(y).map(|(u, v)| u + v).collect())
-        })
-        .collect::<Result<Vec<Vec<f64>>, twr_core::SignalError>>()
-        .map_err(|e| e.to_string())?;
-    let units = names
-        .iter()
-        .map(|n| {
-            let i = a.names().iter().position(|m| m == n).unwrap_or(0);
-            a.units()[i].clone()
-        })
+        .zip(b.data())
+        .map(|(x, y)| x.iter().zip(y).map(|(u, v)| u + v).collect())
         .collect();
-    Signals::new(
-        a.fs(),
-        names.iter().map(|n| n.to_string()).collect(),
-        units,
-        data,
-    )
-    .map_err(|e| e.to_string())
+    Signals::new(a.fs(), a.names().to_vec(), a.units().to_vec(), data).map_err(|e| e.to_string())
 }
 
 /// The integral of a PSD over `band` (trapezoid on its lines).

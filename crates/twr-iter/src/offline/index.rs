@@ -16,7 +16,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use super::{json_bytes, OfflineState, STATE_FILE};
-use crate::IterError;
+use crate::{io_err, IterError};
 
 /// The index's checksum of `bytes`: `sha256:` and 64 hex digits.
 pub fn checksum(bytes: &[u8]) -> String {
@@ -80,30 +80,56 @@ const CONFIG: &str = "config.toml";
 /// order) that is missing or whose bytes have another checksum, named with the way
 /// out. A session of an older twr (no index) is not checked.
 pub fn verify(dir: &Path, state: &OfflineState) -> Result<(), IterError> {
-    for (rel, want) in &state.index {
-        if rel == CONFIG {
-            continue;
-        }
+    verify_listed(
+        dir,
+        state.index.iter().filter(|(rel, _)| rel.as_str() != CONFIG),
+        &Listing {
+            file: STATE_FILE,
+            missing_from: "a backup or the recorder",
+            or_else: "start a new session with `twr session init`",
+        },
+    )
+}
+
+/// Where a list of checksums is kept and what a refusal offers instead.
+pub(crate) struct Listing<'a> {
+    /// The file that lists the checksums.
+    pub file: &'a str,
+    /// Where a missing file may be restored from.
+    pub missing_from: &'a str,
+    /// The way out other than restoring.
+    pub or_else: &'a str,
+}
+
+/// Refuses the first of `files` (relative path, checksum) in `dir` that is missing or
+/// whose bytes have another checksum, naming it and the way out (`listing`). Shared by
+/// offline sessions and `twr run` folders ([`crate::run_index`]).
+pub(crate) fn verify_listed<'a>(
+    dir: &Path,
+    files: impl IntoIterator<Item = (&'a String, &'a String)>,
+    listing: &Listing,
+) -> Result<(), IterError> {
+    let Listing {
+        file,
+        missing_from,
+        or_else,
+    } = listing;
+    for (rel, want) in files {
         let path = dir.join(rel);
         let bytes = match std::fs::read(&path) {
             Ok(b) => b,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
                 return Err(IterError::Refused(format!(
-                    "{}: missing: twr wrote it and {STATE_FILE} lists it, so the session cannot go on without it; restore the file (from a backup or the recorder), or start a new session with `twr session init`",
+                    "{}: missing: twr wrote it and {file} lists it, so the session cannot go on without it; restore the file (from {missing_from}), or {or_else}",
                     path.display()
                 )))
             }
-            Err(e) => {
-                return Err(IterError::Io {
-                    path: path.display().to_string(),
-                    message: e.to_string(),
-                })
-            }
+            Err(e) => return Err(io_err(&path, e)),
         };
         let got = checksum(&bytes);
         if got != *want {
             return Err(IterError::Refused(format!(
-                "{}: was changed since twr wrote it ({} in {STATE_FILE}, the file has {}): edited, truncated or replaced; restore the file twr wrote (from a backup), or start a new session with `twr session init`",
+                "{}: was changed since twr wrote it ({} in {file}, the file has {}): edited, truncated or replaced; restore the file twr wrote (from a backup), or {or_else}",
                 path.display(),
                 short(want),
                 short(&got)
@@ -114,7 +140,7 @@ pub fn verify(dir: &Path, state: &OfflineState) -> Result<(), IterError> {
 }
 
 /// The first 12 hex digits of a checksum, enough to tell two apart in a message.
-fn short(c: &str) -> &str {
+pub(crate) fn short(c: &str) -> &str {
     let end = "sha256:".len() + 12;
     &c[..c.len().min(end)]
 }

@@ -111,13 +111,13 @@ use crate::ident::{FrfFile, SiReport};
 use crate::recorded::{self, ConfigRecord};
 use crate::run::check_si_limits;
 use crate::session::{update_dir, RunConfig, SessionLock, Summary};
-use crate::IterError;
+use crate::{io_err, IterError};
 
 // One file per responsibility; the public items are this module's.
 mod checks;
 mod commit;
 mod files;
-mod index;
+pub(crate) mod index;
 mod init;
 mod next;
 mod plausible;
@@ -161,13 +161,6 @@ pub enum OfflineError {
 
 // Small helpers shared by the submodules.
 
-fn io_err(path: &Path, e: impl std::fmt::Display) -> IterError {
-    IterError::Io {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    }
-}
-
 /// FNV-1a 64 of bytes, hex (a fingerprint against accidents, not an adversary).
 pub fn fingerprint(bytes: &[u8]) -> String {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -191,7 +184,8 @@ fn data_fingerprint(s: &Signals, channels: &[String]) -> String {
     fingerprint(&bytes)
 }
 
-fn json_bytes<T: Serialize>(v: &T, what: &str) -> Result<Vec<u8>, IterError> {
+/// `v` as the pretty JSON every session file holds (`what`: the file, for the error).
+pub(crate) fn json_bytes<T: Serialize>(v: &T, what: &str) -> Result<Vec<u8>, IterError> {
     serde_json::to_vec_pretty(v).map_err(|e| IterError::Io {
         path: what.into(),
         message: e.to_string(),
@@ -203,7 +197,8 @@ fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, IterError> 
     serde_json::from_str(&text).map_err(|e| io_err(path, e))
 }
 
-fn csv_bytes(s: &Signals) -> Vec<u8> {
+/// `s` as the CSV text [`twr_formats::csv::write_csv`] writes.
+pub(crate) fn csv_bytes(s: &Signals) -> Vec<u8> {
     let mut v = Vec::new();
     twr_formats::csv::write_csv_to(&mut v, s).expect("writing to memory");
     v

@@ -8,7 +8,7 @@ use super::*;
 #[serde(tag = "kind", rename_all = "kebab-case")]
 pub enum Play {
     /// Identification pass (0; 1 for a second pass: the paper's refinement, or the
-    /// level-true SI's pass at the first drive's level).
+    /// level-true SI's pass raised toward the first model's drive).
     Si {
         /// Pass.
         pass: usize,
