@@ -101,7 +101,22 @@ fn init_logging(quiet: bool, verbose: u8) {
         .try_init();
 }
 
+/// Restores the default action of SIGPIPE, which the Rust runtime ignores: a reader
+/// that closes the pipe early (`twr study cube --list | head -1`) then ends twr as it
+/// ends any Unix filter, instead of the next print panicking on the broken pipe. Files
+/// are never left half-written by it: every output is written to a temporary file and
+/// renamed.
+fn default_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: called once at the start of main, before any thread exists; SIG_DFL is a
+    // valid disposition for SIGPIPE.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 fn main() -> ExitCode {
+    default_sigpipe();
     let cli = Cli::parse();
     init_logging(cli.quiet, cli.verbose);
     progress::set_quiet(cli.quiet);

@@ -156,6 +156,10 @@ pub struct DofErrors {
     /// Relative rms error in 55-85 Hz (fraction).
     #[serde(deserialize_with = "f64_or_nan")]
     pub rms_error_55_85: f64,
+    /// Relative rms error in the targets' band, 5-150 Hz (fraction): `rms_error` less
+    /// what lies outside the band (noise above 150 Hz, drift below 5 Hz).
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub rms_error_5_150: f64,
 }
 
 /// One case's result.
@@ -177,12 +181,11 @@ pub struct CubeCase {
     pub iterations: usize,
     /// Per DOF, after the last update.
     pub dofs: BTreeMap<String, DofErrors>,
-    /// With the rig's noise on: per DOF, the relative rms error that the noise alone
-    /// leaves, in the metric of `dofs`' `rms_error` (the response to a zero drive over
-    /// the target, play 100, against the same reference): the floor no drive goes
-    /// below.
+    /// With the rig's noise on: per DOF, the errors that the noise alone leaves, in
+    /// the metrics of `dofs` (the target plus the response to a zero drive, play 100,
+    /// against the target): the floor no drive goes below.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub floor: Option<BTreeMap<String, f64>>,
+    pub floor: Option<BTreeMap<String, DofErrors>>,
 }
 
 /// The study's fields of the study file.
@@ -303,15 +306,17 @@ fn errors(
     let welch = WelchConfig::with_block(2048);
     let spectra = |x: &[f64]| psd(x, fs, &welch).map_err(|e| e.to_string());
     let chan = |s: &Signals, d: &str| s.by_name(d).map(<[f64]>::to_vec).map_err(|e| e.to_string());
-    // Largest translation target: rms and 55-85 Hz rms.
+    // Largest translation target: rms, 55-85 Hz and 5-150 Hz rms.
     let mut ref_rms: f64 = 0.0;
     let mut ref_band: f64 = 0.0;
+    let mut ref_target_band: f64 = 0.0;
     for d in translations {
         let a = chan(target, d)?;
         let (f, pa) = spectra(&a)?;
         if twr_core::rms(&a) > ref_rms {
             ref_rms = twr_core::rms(&a);
             ref_band = band_power(&f, &pa, BAND_55_85).sqrt();
+            ref_target_band = band_power(&f, &pa, BAND).sqrt();
         }
     }
     let mut out = BTreeMap::new();
@@ -324,10 +329,14 @@ fn errors(
         let (f, pt) = spectra(&at)?;
         let (_, py) = spectra(&ay)?;
         let (_, pe) = spectra(&e)?;
-        let (norm, norm_band) = if zero {
-            (ref_rms, ref_band)
+        let (norm, norm_band, norm_target_band) = if zero {
+            (ref_rms, ref_band, ref_target_band)
         } else {
-            (trms, band_power(&f, &pt, BAND_55_85).sqrt())
+            (
+                trms,
+                band_power(&f, &pt, BAND_55_85).sqrt(),
+                band_power(&f, &pt, BAND).sqrt(),
+            )
         };
         let max_asd_db = if zero {
             f64::NAN
@@ -344,6 +353,7 @@ fn errors(
                 rms_error: twr_core::rms(&e) / norm,
                 max_asd_db,
                 rms_error_55_85: band_power(&f, &pe, BAND_55_85).sqrt() / norm_band,
+                rms_error_5_150: band_power(&f, &pe, BAND).sqrt() / norm_target_band,
             },
         );
     }
@@ -660,8 +670,12 @@ impl CubeStudy {
                     .map_err(|e| e.to_string())?,
             )?;
             let noisy = plus(&reference, &noise, evaluated)?;
-            let e = keyed(errors(&reference, &noisy, evaluated, &evaluated[..3])?);
-            Some(e.into_iter().map(|(k, v)| (k, v.rms_error)).collect())
+            Some(keyed(errors(
+                &reference,
+                &noisy,
+                evaluated,
+                &evaluated[..3],
+            )?))
         } else {
             None
         };
@@ -755,10 +769,12 @@ fn db(x: f64) -> String {
     }
 }
 
-/// The study as a plain-text table: one line per case and DOF.
+/// The study as a plain-text table: one line per case and DOF (with the noise on,
+/// each DOF's floor beside its errors).
 pub fn table(out: &CubeOutput) -> String {
+    let floors = out.cases.iter().any(|c| c.floor.is_some());
     let mut t = format!(
-        "{:<10} {:<13} {:<10} {:<8} {:>5} {:<10} {:>9} {:>9} {:>12}\n",
+        "{:<10} {:<13} {:<10} {:<8} {:>5} {:<10} {:>9} {:>10} {:>10} {:>10}",
         "row",
         "strategy",
         "condition",
@@ -766,14 +782,19 @@ pub fn table(out: &CubeOutput) -> String {
         "iter",
         "DOF",
         "rms err %",
+        "5-150 Hz %",
         "max ASD dB",
         "55-85 Hz %"
     );
+    if floors {
+        t.push_str(&format!(" {:>9} {:>12}", "floor %", "floor 5-150"));
+    }
+    t.push('\n');
     for c in &out.cases {
         for d in row_dofs(&c.name) {
             let Some(e) = c.dofs.get(*d) else { continue };
             t.push_str(&format!(
-                "{:<10} {:<13} {:<10} {:<8} {:>5} {:<10} {:>9} {:>9} {:>12}\n",
+                "{:<10} {:<13} {:<10} {:<8} {:>5} {:<10} {:>9} {:>10} {:>10} {:>10}",
                 c.name,
                 c.strategy,
                 c.condition,
@@ -782,9 +803,19 @@ pub fn table(out: &CubeOutput) -> String {
                 c.iterations,
                 d,
                 pct(e.rms_error),
+                pct(e.rms_error_5_150),
                 db(e.max_asd_db),
                 pct(e.rms_error_55_85)
             ));
+            if floors {
+                let f = c.floor.as_ref().and_then(|f| f.get(*d));
+                t.push_str(&format!(
+                    " {:>9} {:>12}",
+                    f.map_or(String::new(), |f| pct(f.rms_error)),
+                    f.map_or(String::new(), |f| pct(f.rms_error_5_150))
+                ));
+            }
+            t.push('\n');
         }
     }
     t
@@ -792,19 +823,35 @@ pub fn table(out: &CubeOutput) -> String {
 
 /// A self-contained HTML page with the study's table beside the paper's table 1.
 pub fn report_html(out: &CubeOutput) -> String {
+    let floors = out.cases.iter().any(|c| c.floor.is_some());
     let mut h = String::from(
         "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>twr study cube</title>\
          <style>body{font-family:sans-serif}td,th{padding:2px 8px;text-align:right}\
          th{background:#eee}</style></head><body><h1>twr study cube: the paper's table 1 \
-         on the virtual 6-DOF CUBE</h1><p>Accelerations, 5-150 Hz; zero-target DOFs \
+         on the virtual 6-DOF CUBE</h1><p>Accelerations; the targets lie in 5-150 Hz. \
+         The rms error is over the whole record's band, the 5-150 Hz and 55-85 Hz \
+         errors over theirs, the max ASD error over 5-150 Hz; zero-target DOFs \
          relative to the largest translation target. Row mdof: remote parameter \
          control on the quarter car's spindle (table rotations as angular \
          accelerations, rad/s<sup>2</sup>). Paper (CUBE with LMS TWR): SDOF 2 % \
-         rms, 2 dB max ASD error; MDOF 3.5 % rms, 5.2 dB.</p><table><tr><th>row</th>\
-         <th>strategy</th><th>condition</th><th>stop</th><th>updates</th><th>DOF</th>\
-         <th>rms error %</th><th>max ASD error dB</th><th>rms error 55-85 Hz %</th>\
-         <th>paper rms %</th><th>paper ASD dB</th></tr>",
+         rms, 2 dB max ASD error; MDOF 3.5 % rms, 5.2 dB.</p>",
     );
+    if floors {
+        h.push_str(
+            "<p>With the rig's noise on, the floor columns give the errors that the noise \
+             alone leaves (the target plus the response to a zero drive): no drive goes \
+             below them.</p>",
+        );
+    }
+    h.push_str(
+        "<table><tr><th>row</th><th>strategy</th><th>condition</th><th>stop</th>\
+         <th>updates</th><th>DOF</th><th>rms error %</th><th>rms error 5-150 Hz %</th>\
+         <th>max ASD error dB</th><th>rms error 55-85 Hz %</th>",
+    );
+    if floors {
+        h.push_str("<th>floor rms %</th><th>floor 5-150 Hz %</th>");
+    }
+    h.push_str("<th>paper rms %</th><th>paper ASD dB</th></tr>");
     for c in &out.cases {
         let paper = PAPER.iter().find(|p| p.0 == c.name);
         for &d in row_dofs(&c.name) {
@@ -815,16 +862,26 @@ pub fn report_html(out: &CubeOutput) -> String {
             };
             h.push_str(&format!(
                 "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{d}</td>\
-                 <td>{}</td><td>{}</td><td>{}</td><td>{pr}</td><td>{pa}</td></tr>",
+                 <td>{}</td><td>{}</td><td>{}</td><td>{}</td>",
                 c.name,
                 c.strategy,
                 c.condition,
                 c.stop,
                 c.iterations,
                 pct(e.rms_error),
+                pct(e.rms_error_5_150),
                 db(e.max_asd_db),
                 pct(e.rms_error_55_85)
             ));
+            if floors {
+                let f = c.floor.as_ref().and_then(|f| f.get(d));
+                h.push_str(&format!(
+                    "<td>{}</td><td>{}</td>",
+                    f.map_or(String::new(), |f| pct(f.rms_error)),
+                    f.map_or(String::new(), |f| pct(f.rms_error_5_150))
+                ));
+            }
+            h.push_str(&format!("<td>{pr}</td><td>{pa}</td></tr>"));
         }
     }
     h.push_str("</table></body></html>\n");
@@ -934,7 +991,7 @@ mod tests {
         );
         let floor = c.floor.as_ref().expect("a noise floor with the noise on");
         for (d, lo, hi) in [("X", 0.04, 0.08), ("Y", 0.03, 0.06), ("Z", 0.0025, 0.005)] {
-            let (e, f) = (c.dofs[d].rms_error, floor[d]);
+            let (e, f) = (c.dofs[d].rms_error, floor[d].rms_error);
             assert!(f > lo && f < hi, "{d}: floor {:.3} %", 100.0 * f);
             assert!(
                 e > 0.95 * f && e < 1.5 * f,
@@ -1016,5 +1073,50 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("target_s = 2"), "{e}");
+    }
+
+    /// The text table and the HTML page show the 5-150 Hz error beside the broadband
+    /// one, and with the noise on each DOF's floor (columns absent without it).
+    #[test]
+    fn tables_show_the_band_error_and_the_floor_where_recorded() {
+        let e = |rms: f64, band: f64| DofErrors {
+            rms_error: rms,
+            max_asd_db: 1.5,
+            rms_error_55_85: 0.02,
+            rms_error_5_150: band,
+        };
+        let case = |floor: Option<BTreeMap<String, DofErrors>>| CubeCase {
+            name: "sdof".into(),
+            strategy: "modal".into(),
+            condition: "cube6-450".into(),
+            diverged: false,
+            stop: "complete".into(),
+            iterations: 8,
+            dofs: [("Z".to_string(), e(0.1482, 0.1426))].into(),
+            floor,
+        };
+        let quiet = CubeOutput {
+            cases: vec![case(None)],
+        };
+        for text in [table(&quiet), report_html(&quiet)] {
+            assert!(text.contains("14.82") && text.contains("14.26"), "{text}");
+            assert!(!text.contains("floor"), "{text}");
+        }
+        let noisy = CubeOutput {
+            cases: vec![case(Some([("Z".to_string(), e(0.1177, 0.1110))].into()))],
+        };
+        let t = table(&noisy);
+        let z = t.lines().find(|l| l.contains(" Z ")).unwrap();
+        let cols: Vec<&str> = z.split_whitespace().collect();
+        assert_eq!(
+            cols[6..],
+            ["14.82", "14.26", "1.50", "2.00", "11.77", "11.10"]
+        );
+        let h = report_html(&noisy);
+        assert!(
+            h.contains("<td>14.26</td><td>1.50</td><td>2.00</td><td>11.77</td><td>11.10</td>"),
+            "{h}"
+        );
+        assert!(h.contains("floor 5-150 Hz %"));
     }
 }

@@ -53,8 +53,9 @@ impl Default for RobustSettings {
     }
 }
 
-/// One case's result: the paper study's case fields plus `variant`, `seed` and the
-/// errors of the best update (the drive a session hands over).
+/// One case's result: the paper study's case fields plus `variant`, `seed`, the
+/// errors of the best update (the drive a session hands over) and of the last update's
+/// drive played once more.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RobustResult {
     /// The paper study's fields (errors after the last update, per-update errors,
@@ -71,6 +72,14 @@ pub struct RobustResult {
     /// P error of the best update (by the Z target rms, fraction).
     #[serde(deserialize_with = "crate::json::f64_or_nan")]
     pub p_error_best: f64,
+    /// Z error of the last update's drive played again, on the next update's noise
+    /// (fraction): `|z_error - z_error_repeat|` is how far one fixed drive's Z error
+    /// moves from play to play, the scale below which two cases' errors do not differ.
+    #[serde(deserialize_with = "crate::json::f64_or_nan")]
+    pub z_error_repeat: f64,
+    /// P error (by the Z target rms) of that repeated play.
+    #[serde(deserialize_with = "crate::json::f64_or_nan")]
+    pub p_error_repeat: f64,
 }
 
 /// The study's fields of the study file.
@@ -182,7 +191,7 @@ impl Study for RobustStudy {
             params: &params,
             pitch_trace: false,
         };
-        let mut r = twr::run_twr_with(&case, &tw, robust, player.as_mut())
+        let (mut r, repeat) = twr::run_twr_repeat(&case, &tw, robust, player.as_mut(), true)
             .map_err(|e| StudyError::case(id, e))?;
         r.physics = Some(s.physics.to_string());
         let best = r
@@ -196,6 +205,8 @@ impl Study for RobustStudy {
             seed: p.seed,
             z_error_best,
             p_error_best,
+            z_error_repeat: repeat.map_or(f64::NAN, |r| r.z_error),
+            p_error_repeat: repeat.map_or(f64::NAN, |r| r.p_error),
         })
     }
 

@@ -341,13 +341,86 @@ pub fn run_twr_with(
     robust: RobustConfig,
     player: &mut dyn Player,
 ) -> Result<TwrResult, IterError> {
+    Ok(run_twr_repeat(case, settings, robust, player, false)?.0)
+}
+
+/// Z and P errors (fractions, as TWR observes) of the last update's drive played once
+/// more: what a fixed drive's errors scatter by from play to play.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Repeat {
+    /// Z relative rms error.
+    pub z_error: f64,
+    /// P relative rms error by the Z target rms.
+    pub p_error: f64,
+}
+
+/// [`run_twr_with`], and with `repeat` the last played drive played once more (as the
+/// update after the last, so on that update's noise) and its errors.
+pub fn run_twr_repeat(
+    case: &TwrCase<'_>,
+    settings: &TwrSettings,
+    robust: RobustConfig,
+    player: &mut dyn Player,
+    repeat: bool,
+) -> Result<(TwrResult, Option<Repeat>), IterError> {
     let engine = engine_with(case.strategy, settings, robust, case.params, case.target)?;
-    let out = run::run(&engine, player, &mut Quiet)?;
-    let observed = case.params.twr_observes.channels();
-    let seen = match case.params.twr_observes {
+    let mut rec = LastUpdate {
+        inner: player,
+        last: None,
+    };
+    let out = run::run(&engine, &mut rec, &mut Quiet)?;
+    let seen = seen_space(case.params);
+    // Only a drive whose response the history records is repeated (a drive refused
+    // by the limits is never played).
+    let recorded = out.state.progress.history.last().map(|r| r.number);
+    let again = match (repeat, rec.last) {
+        (true, Some((n, drive))) if Some(n) == recorded => {
+            let resp = rec.inner.play(PlayId::Update(n + 1), &drive)?;
+            let (_, _, _, monitors) = engine.evaluate(&resp)?;
+            let err = |dof: &str| {
+                monitors
+                    .get(seen)
+                    .and_then(|m| m.get(dof))
+                    .copied()
+                    .unwrap_or(f64::NAN)
+            };
+            Some(Repeat {
+                z_error: err("Z"),
+                p_error: err("P"),
+            })
+        }
+        _ => None,
+    };
+    Ok((result_of(case, &out), again))
+}
+
+/// The monitor space of what TWR observes on `params`' rig.
+fn seen_space(params: &RigParams) -> &'static str {
+    match params.twr_observes {
         Observes::Sensed => "sensed",
         Observes::True => "true",
-    };
+    }
+}
+
+/// A player that remembers the last update it played (number and drive).
+struct LastUpdate<'a> {
+    inner: &'a mut dyn Player,
+    last: Option<(usize, Signals)>,
+}
+
+impl Player for LastUpdate<'_> {
+    fn play(&mut self, id: PlayId, drive: &Signals) -> Result<Signals, IterError> {
+        if let PlayId::Update(n) = id {
+            self.last = Some((n, drive.clone()));
+        }
+        self.inner.play(id, drive)
+    }
+}
+
+/// The case JSON of a run's outcome.
+fn result_of(case: &TwrCase<'_>, out: &run::Outcome) -> TwrResult {
+    let observed = case.params.twr_observes.channels();
+    let seen = seen_space(case.params);
     let h = &out.state.progress.history;
     let monitor = |r: &twr_iter::UpdateRecord, space: &str, dof: &str| -> f64 {
         r.monitors
@@ -366,7 +439,7 @@ pub fn run_twr_with(
         })
         .collect();
     let last = |space: &str, dof: &str| h.last().map_or(f64::NAN, |r| monitor(r, space, dof));
-    Ok(TwrResult {
+    TwrResult {
         target: case.target_name.into(),
         condition: case.condition.into(),
         strategy: case.strategy.name().into(),
@@ -386,5 +459,5 @@ pub fn run_twr_with(
         },
         physics: None,
         best_update: out.state.progress.best,
-    })
+    }
 }

@@ -87,3 +87,39 @@ fn on_lab_physics_the_robust_two_stage_converges_where_the_plain_one_diverges() 
         assert!(v.get(k).is_some(), "{k}");
     }
 }
+
+#[test]
+fn the_last_drive_played_again_moves_only_with_the_noise() {
+    let settings = |physics: Physics| RobustSettings {
+        twr: TwrSettings {
+            sine_s: 5.0,
+            ..TwrSettings::default()
+        },
+        physics,
+        targets: vec!["sine".into()],
+        conditions: vec!["B".into()],
+        strategies: vec![Strategy::ModalZ],
+        variants: vec!["robust".into()],
+        seeds: vec![1],
+        ..RobustSettings::default()
+    };
+    let run = |physics| {
+        let s = RobustStudy::new(settings(physics)).unwrap();
+        let id = find_case(&s, "sine/B/modal-z/robust/1").unwrap();
+        s.run_case(&id).unwrap()
+    };
+    // Noise-free linear table: the same drive gives the same errors, to the bit.
+    let lin = run(Physics::Linear);
+    assert_eq!(lin.z_error_repeat, lin.case.z_error);
+    assert_eq!(lin.p_error_repeat, lin.case.p_error);
+    // Lab physics: the next update's noise moves the pitch (all noise on B) by a few
+    // per cent of itself, and Z by a little.
+    let lab = run(Physics::Lab);
+    let moved = |a: f64, b: f64| (a - b).abs() / b;
+    let p = moved(lab.p_error_repeat, lab.case.p_error);
+    assert!(p > 1e-4 && p < 0.1, "P moved by {p}");
+    let z = moved(lab.z_error_repeat, lab.case.z_error);
+    assert!(z > 1e-4 && z < 0.2, "Z moved by {z}");
+    let v = serde_json::to_value(&lab).unwrap();
+    assert!(v.get("p_error_repeat").is_some() && v.get("z_error_repeat").is_some());
+}
