@@ -340,6 +340,11 @@ const CONFIG_CASES: &[Case] = &[
         ],
         &["space.bands.Z", "exactly two numbers"],
     ),
+    (
+        // 8 hours of lead-in: it would write gigabytes into every drive and response.
+        &[("iteration", "pad_s = [30000.0, 2.0]")],
+        &["iteration.pad_s = [30000, 2]", "at most 60 s"],
+    ),
 ];
 
 #[test]

@@ -320,6 +320,11 @@ impl TwrInverse {
     }
 }
 
+/// The longest lead-in or lead-out `iteration.pad_s` takes when the target is shorter,
+/// s: many times the few seconds the inverse's non-causal corrections need, and far
+/// short of the hours a mistyped pad would write into every drive and response.
+pub const MAX_PAD_S: f64 = 60.0;
+
 /// The second, level-true SI pass is played only when it raises the remote drive DOFs
 /// by more than this factor (6 dB): closer, the first pass already identified near
 /// the level of the drive.
@@ -449,6 +454,16 @@ impl Engine {
             )));
         }
         let fs = target_u.fs();
+        let duration = target_u.len() as f64 / fs;
+        let most = MAX_PAD_S.max(duration);
+        if p0 > most || p1 > most {
+            return Err(IterError::Config(format!(
+                "iteration.pad_s = [{p0}, {p1}]: each pad is at most {most} s ({MAX_PAD_S} s \
+                 or the target's {duration} s, whichever is longer); a pad is the quiet \
+                 lead-in and lead-out that the inverse's corrections before and after the \
+                 target need, a few seconds"
+            )));
+        }
         let (lead, tail) = ((p0 * fs).round() as usize, (p1 * fs).round() as usize);
         let n = target_u.len();
         let padded: Vec<Vec<f64>> = target_u
