@@ -16,10 +16,11 @@ use crate::progress::SessionProgress;
 #[derive(Debug, Args)]
 pub struct RunArgs {
     /// The run configuration (TOML; see the twr-iter `session` documentation). Not
-    /// needed with --resume.
+    /// with --resume, which continues with the session's own config.toml.
+    #[arg(conflicts_with = "resume")]
     pub config: Option<PathBuf>,
     /// Session folder to write (default: `<config name>-session` beside the config).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     pub out: Option<PathBuf>,
     /// Continue the session in this folder from its last complete update.
     #[arg(long, value_name = "DIR")]
@@ -28,7 +29,7 @@ pub struct RunArgs {
     #[arg(long, value_name = "N")]
     pub stop_after: Option<usize>,
     /// Write into the session folder even if it already holds files.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     pub force: bool,
     /// With --resume: continue with a config.toml edited since the session started
     /// (the change is recorded in session.json); without it an edited configuration

@@ -23,6 +23,11 @@ use std::process::ExitCode;
 /// iterate, and measure how well it matches. Time histories are CSV (header of
 /// names, optionally `name [unit]`, optional first column `time`) or MTS RPC III
 /// (.rsp, .drv, .tim). Units are converted to SI on reading (mm -> m, deg -> rad, ...).
+/// The most worker threads `--threads` takes: far above any core count twr's
+/// computations scale to, and far below the tens of thousands of OS threads that
+/// exhaust a machine's memory before a single one works.
+const MAX_THREADS: i64 = 1024;
+
 #[derive(Debug, Parser)]
 #[command(name = "twr", version, propagate_version = true)]
 struct Cli {
@@ -32,10 +37,11 @@ struct Cli {
     /// More log output (-v info, -vv debug); RUST_LOG overrides.
     #[arg(short, long, global = true, action = clap::ArgAction::Count)]
     verbose: u8,
-    /// Worker threads for the parallel computations (default: all cores). Results are
-    /// bit-identical for any number.
-    #[arg(long, global = true, value_name = "N")]
-    threads: Option<std::num::NonZeroUsize>,
+    /// Worker threads for the parallel computations (default: all cores; 1 to 1024).
+    /// Results are bit-identical for any number.
+    #[arg(long, global = true, value_name = "N",
+          value_parser = clap::value_parser!(u16).range(1..=MAX_THREADS))]
+    threads: Option<u16>,
     #[command(subcommand)]
     command: Command,
 }
@@ -122,7 +128,7 @@ fn main() -> ExitCode {
     progress::set_quiet(cli.quiet);
     common::set_quiet(cli.quiet);
     // The one global pool, built once; 0 asks rayon for its default (all cores).
-    let threads = cli.threads.map_or(0, std::num::NonZeroUsize::get);
+    let threads = cli.threads.map_or(0, usize::from);
     if let Err(e) = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build_global()

@@ -414,6 +414,35 @@ fn refused_targets_leave_nothing_behind() {
             want,
         );
     }
+    // A target whose identification drive would leave the stroke (a 200 mm sine):
+    // refused as a drive over its limits, before any folder exists, by run and init.
+    let tmp = tempfile::tempdir().unwrap();
+    sine_target(&tmp.path().join("t.csv"), "mm", 10240, 200.0);
+    let cfg = tmp.path().join("c.toml");
+    std::fs::write(
+        &cfg,
+        config(&[("target", "file = \"t.csv\"")]).replace("builtin = \"sine\"\n", ""),
+    )
+    .unwrap();
+    let want = [
+        "the SI drive was not played",
+        "displacement",
+        "exceeds its limit",
+    ];
+    let out = tmp.path().join("out");
+    refused(
+        tmp.path(),
+        &["-q", "run", s(&cfg), "--out", s(&out)],
+        3,
+        &want,
+    );
+    let dir = tmp.path().join("sess");
+    refused(
+        tmp.path(),
+        &["-q", "session", "init", s(&cfg), s(&dir)],
+        3,
+        &want,
+    );
     // A target with a non-number.
     let tmp = tempfile::tempdir().unwrap();
     std::fs::write(tmp.path().join("t.csv"), "time,Z [mm]\n0,1\n0.001,abc\n").unwrap();
@@ -444,6 +473,13 @@ fn usage_errors_exit_2_and_quiet_success_prints_nothing() {
     );
     refused(tmp.path(), &["session", "next"], 2, &["--response"]);
     refused(tmp.path(), &["run"], 1, &["configuration file"]);
+    // More threads than any machine runs (the OS would give out first).
+    refused(
+        tmp.path(),
+        &["--threads", "20000", "run"],
+        2,
+        &["20000", "1..=1024"],
+    );
     let cfg = tmp.path().join("c.toml");
     std::fs::write(&cfg, config(&[])).unwrap();
     let out = tmp.path().join("out");
@@ -461,6 +497,12 @@ fn usage_errors_exit_2_and_quiet_success_prints_nothing() {
         3,
         &["already holds files", "--force"],
     );
+    // A configuration (or --out, --force) beside --resume would be ignored: refused.
+    for extra in [&[s(&cfg)][..], &["--out", s(&out)], &["--force"]] {
+        let mut args = vec!["-q", "run", "--resume", s(&out)];
+        args.extend_from_slice(extra);
+        refused(tmp.path(), &args, 2, &["cannot be used with"]);
+    }
     // Resuming a folder that is not a session.
     let empty = tmp.path().join("empty");
     std::fs::create_dir(&empty).unwrap();
@@ -1127,6 +1169,29 @@ fn responses_the_frf_does_not_predict_are_refused_naming_the_channel() {
             "update_001/drive.csv",
             "record the response to",
         ];
+        failures.extend(try_refused(&dir, &args, 3, &want).err());
+    }
+    // The right shape at the wrong scale: a response in mm under its `[m]` header, or
+    // one channel divided by g. Both correlate 1.0 with the prediction.
+    let scaled: Vec<(&str, Signals, &str)> = vec![
+        (
+            "mm-as-m",
+            edited(&good, |d, _| {
+                d.iter_mut().flatten().for_each(|v| *v *= 1000.0)
+            }),
+            "is 998.",
+        ),
+        (
+            "a2-in-g",
+            edited(&good, |d, _| d[a2].iter_mut().for_each(|v| *v /= 9.81)),
+            "channel 'a2' is 0.10",
+        ),
+    ];
+    for (name, sig, says) in &scaled {
+        let f = tmp.path().join(format!("{name}.csv"));
+        twr_formats::write_signals(&f, sig).unwrap();
+        let args = ["-q", "session", "next", s(&dir), "--response", s(&f)];
+        let want = [*says, "the identified FRF predicts", "0.333-3x", "unit"];
         failures.extend(try_refused(&dir, &args, 3, &want).err());
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));

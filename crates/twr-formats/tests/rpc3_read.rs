@@ -664,6 +664,23 @@ fn zero_or_non_numeric_scale() {
 }
 
 #[test]
+fn a_scale_whose_counts_overflow_is_refused() {
+    // Finite, but 32768 counts times it is infinite: the values would read as inf.
+    let m = err(&build(&with("SCALE.CHAN_1", "1e308"), &base_data(true)));
+    assert_has(
+        &m,
+        &[
+            "SCALE.CHAN_1 = '1e308'",
+            "byte offset 1536",
+            "overflow to infinity",
+        ],
+    );
+    // The largest scale that still holds 32768 counts reads.
+    let ok = &with("SCALE.CHAN_1", "1e303");
+    assert!(parse_rpc3(&build(ok, &base_data(true)), "t.rsp").is_ok());
+}
+
+#[test]
 fn non_numeric_limit() {
     let mut r = base();
     r.push(("UPPER_LIMIT.CHAN_1", "high".into()));

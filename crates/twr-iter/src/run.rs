@@ -140,15 +140,16 @@ impl Outcome {
     }
 }
 
-/// SI drives are checked against the drive limits too: one over a limit is not played
-/// (lower `si.level`). Shared by in-process runs and offline sessions.
+/// SI drives are checked against the drive limits too: one over a limit is refused,
+/// not played (lower `si.level`; a refusal, as any drive over its limits). Shared by
+/// in-process runs and offline sessions.
 pub fn check_si_limits(engine: &Engine, drive: &Signals) -> Result<(), IterError> {
     let v = engine.config().limits.check(drive);
     if v.is_empty() {
         return Ok(());
     }
     let list: Vec<String> = v.iter().map(|v| v.to_string()).collect();
-    Err(IterError::Config(format!(
+    Err(IterError::Refused(format!(
         "the SI drive was not played: {} (lower si.level or raise the limits)",
         list.join("; ")
     )))

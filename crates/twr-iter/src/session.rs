@@ -532,6 +532,9 @@ fn new_session(
     if user {
         cfg.validate_prepared(&prepared)?;
     }
+    // The identification drive over a drive limit is refused before the folder exists
+    // (the run would refuse it on its first play, leaving a folder behind).
+    run::check_si_limits(&prepared.engine, &prepared.engine.si_drive()?)?;
     let explicit = cfg.explicit(rig)?;
     let text = toml::to_string(&explicit).map_err(|e| io_err(&dir.join("config.toml"), e))?;
     let _lock = SessionLock::acquire(dir)?;

@@ -44,6 +44,16 @@ fn with_data(s: &Signals, f: impl Fn(&mut Vec<Vec<f64>>)) -> Signals {
     Signals::new(s.fs(), s.names().to_vec(), s.units().to_vec(), d).unwrap()
 }
 
+/// The judged channel's gain (prediction onto response) furthest from 1.
+fn worst_gain(dir: &Path, f: &Path) -> f64 {
+    let v = offline::response_correlation(dir, f).unwrap();
+    v.iter()
+        .filter(|c| c.judged)
+        .map(|c| c.gain)
+        .max_by(|a, b| a.ln().abs().total_cmp(&b.ln().abs()))
+        .unwrap()
+}
+
 fn min_rho(dir: &Path, f: &Path) -> (String, f64) {
     let v = offline::response_correlation(dir, f).unwrap();
     let w = v
@@ -97,8 +107,12 @@ fn measure(preset: &str, lab: bool) -> (f64, f64) {
         if let Play::Update { number } = p.play {
             let f = write(&tmp.path().join(format!("g{k}.csv")), &resp);
             let (c, r) = min_rho(&dir, &f);
-            println!("{preset} lab={lab} update {number}: genuine {c} {r:.4}");
+            let g = worst_gain(&dir, &f);
+            println!("{preset} lab={lab} update {number}: genuine {c} {r:.4}, gain {g:.4}");
             genuine = genuine.min(r);
+            // The amplitude check's margin (offline::MAX_GAIN_FACTOR = 3): genuine
+            // responses are at the prediction's scale within a few per cent.
+            assert!((g - 1.0).abs() < 0.02, "{preset} lab={lab}: gain {g}");
             let shift = (0.25 * resp.fs()) as usize;
             let mut cases: Vec<(String, Signals)> = vec![
                 (

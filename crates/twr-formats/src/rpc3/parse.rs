@@ -420,6 +420,14 @@ impl<R: Read> Rpc3Reader<R> {
                     if s == 0.0 {
                         return Err(h.bad(r, "a scale of zero would make every value 0"));
                     }
+                    // Counts reach 32768 in magnitude: a scale whose product overflows
+                    // would read them as infinities (only SHORT_INTEGER data use it).
+                    if data_type == DataType::ShortInteger && !(32768.0 * s).is_finite() {
+                        return Err(h.bad(
+                            r,
+                            "its largest counts (32768) times it overflow to infinity",
+                        ));
+                    }
                     s
                 }
                 (None, DataType::ShortInteger) => {

@@ -70,7 +70,9 @@
 //! - it is not the rig's answer to its drive (an update's): on a channel, its
 //!   correlation in the SI band with the response the identified FRF predicts for the
 //!   drive is below [`MIN_PREDICTED_CORRELATION`] (another drive's response, shifted
-//!   or reversed in time, channels swapped; see [`predicted_correlation`]);
+//!   or reversed in time, channels swapped; see [`predicted_correlation`]), or its
+//!   amplitude there is off the prediction's by more than [`MAX_GAIN_FACTOR`] (a unit
+//!   slip: mm recorded as m, g as m/s^2);
 //! - the session's `config.toml` was edited since it was recorded in `offline.json`
 //!   (the changed key is named; [`NextOptions::accept_config_change`] accepts it);
 //! - a file of the session differs from the index in `offline.json` (edited,
@@ -131,7 +133,8 @@ pub use index::checksum;
 pub use init::*;
 pub use next::*;
 pub use plausible::{
-    predicted_correlation, ChannelCorrelation, MIN_JUDGED_LEVEL, MIN_PREDICTED_CORRELATION,
+    predicted_correlation, ChannelCorrelation, MAX_GAIN_FACTOR, MIN_JUDGED_LEVEL,
+    MIN_PREDICTED_CORRELATION,
 };
 pub use state::*;
 pub use status::*;

@@ -81,8 +81,8 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
         let why = state
             .stop
             .as_ref()
-            .map(|s| serde_json::to_string(s).unwrap_or_default())
-            .unwrap_or_else(|| "unknown".into());
+            .map(ToString::to_string)
+            .unwrap_or_else(|| "for a reason it did not record".into());
         return Err(refuse(
             response,
             format!("the session has stopped ({why}); no drive awaits a response"),

@@ -62,6 +62,11 @@ pub struct ChannelCorrelation {
     pub dof: bool,
     /// Band-limited correlation coefficient, in [-1, 1].
     pub correlation: f64,
+    /// The response's in-band amplitude relative to the prediction's: the least-squares
+    /// gain of the prediction onto the response (`Re sum S_yhat_y / sum S_yhat_yhat`,
+    /// blind to noise that does not correlate with the prediction). About 1 for a
+    /// genuine response; a unit slip makes it 1000 (mm recorded as m), 25.4 or 9.81.
+    pub gain: f64,
     /// Predicted in-band rms relative to the largest of the compared channels of the
     /// same unit (1 for that one).
     pub level: f64,
@@ -206,6 +211,7 @@ pub fn predicted_correlation(
                 } else {
                     0.0
                 },
+                gain: if p_hat > 0.0 { cross / p_hat } else { 0.0 },
                 level,
                 judged: level >= MIN_JUDGED_LEVEL,
             }
@@ -213,9 +219,22 @@ pub fn predicted_correlation(
         .collect())
 }
 
+/// The largest factor a judged channel's [`ChannelCorrelation::gain`] may be off 1, in
+/// either direction, for the response to be taken as the rig's answer to its drive.
+///
+/// Measured (`tests/plausible.rs`): genuine responses give 0.999-1.001 on presets B
+/// and F and 1.001-1.002 with `lab` physics; identified by the paper's plain SI at the
+/// target's rms (which overdrives the lab hydraulics on a road target) 1.00-1.05. A unit
+/// slip is a factor of 9.81 (g and m/s^2) or more (10 cm/mm, 25.4 in/mm, 57.3 deg/rad,
+/// 1000 mm/m or N/kN). Three keeps a margin of about 3 on both sides; and a rig whose
+/// real gain is 3x the identified one could not be iterated anyway (the update's loop
+/// gain `C2 H/H_est` must stay under 2).
+pub const MAX_GAIN_FACTOR: f64 = 3.0;
+
 /// Refuses `response` (at `path`, the answer to the drive file `drive_file`) when a
 /// channel's correlation with the predicted response is below
-/// [`MIN_PREDICTED_CORRELATION`], naming the channel and the value.
+/// [`MIN_PREDICTED_CORRELATION`], or its amplitude is off the prediction's by more
+/// than [`MAX_GAIN_FACTOR`], naming the channel and the value.
 pub(super) fn refuse_implausible(
     path: &std::path::Path,
     drive_file: &str,
@@ -235,6 +254,36 @@ pub(super) fn refuse_implausible(
                 w.correlation
             ),
         )),
+        _ => refuse_off_scale(path, drive_file, correlations),
+    }
+}
+
+/// The amplitude half of [`refuse_implausible`]: the judged channel whose gain is
+/// furthest from 1, refused beyond [`MAX_GAIN_FACTOR`].
+fn refuse_off_scale(
+    path: &std::path::Path,
+    drive_file: &str,
+    correlations: &[ChannelCorrelation],
+) -> Result<(), super::OfflineError> {
+    let off = |c: &ChannelCorrelation| c.gain.abs().ln().abs();
+    let worst = correlations
+        .iter()
+        .filter(|c| c.judged)
+        .max_by(|a, b| off(a).total_cmp(&off(b)));
+    match worst {
+        Some(w) if !(w.gain >= 1.0 / MAX_GAIN_FACTOR && w.gain <= MAX_GAIN_FACTOR) => {
+            Err(super::refuse(
+                path,
+                format!(
+                    "{} '{}' is {:.4}x the response the identified FRF predicts for the drive {drive_file} (a genuine response is within {:.3}-{MAX_GAIN_FACTOR}x; it correlates {:.3}, so it has the right shape at the wrong scale): check the channel's unit in the file's header (mm recorded as m, g as m/s^2?) and its calibration",
+                    if w.dof { "DOF" } else { "channel" },
+                    w.channel,
+                    w.gain,
+                    1.0 / MAX_GAIN_FACTOR,
+                    w.correlation
+                ),
+            ))
+        }
         _ => Ok(()),
     }
 }
