@@ -93,6 +93,30 @@ pub enum CsvError {
 /// for time stamps printed with few digits, far too little to hide a missing sample.
 const TIME_JITTER: f64 = 0.01;
 
+/// The sample rate of the time stamps `t`, given `fitted` (Hz, the grid through the first
+/// and last stamp): the nearest whole number of Hz when its grid explains the stamps as
+/// well as the fitted one (the fitted rate is then only the stamps' rounding: a 1024 Hz
+/// column printed with 6 decimals fits 1024.000056 Hz, which another file's exact
+/// 1024 Hz would not match), else `fitted`.
+fn snapped_rate(t: &[f64], fitted: f64) -> f64 {
+    let whole = fitted.round();
+    if whole < 1.0 || whole == fitted {
+        return fitted;
+    }
+    let off_grid = |fs: f64| {
+        t.iter()
+            .enumerate()
+            .map(|(i, ti)| (ti - t[0] - i as f64 / fs).abs())
+            .fold(0.0, f64::max)
+    };
+    let span = (t[t.len() - 1] - t[0]).abs();
+    if off_grid(whole) <= 1.5 * off_grid(fitted) + 1e-12 * span {
+        whole
+    } else {
+        fitted
+    }
+}
+
 /// Splits `name [unit]` into its parts.
 fn parse_header_cell(cell: &str) -> Option<(String, String)> {
     let cell = cell.trim();
@@ -365,7 +389,7 @@ impl<R: std::io::Read> CsvReader<R> {
         }
         self.last_t = t[t.len() - 1];
         let dt = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
-        Ok(1.0 / dt)
+        Ok(snapped_rate(&t, 1.0 / dt))
     }
 
     /// Checks the step from a row at `prev` s to the next at `time` s (line `line`).
@@ -551,6 +575,30 @@ mod tests {
         assert_eq!(s.names(), &["z", "p"]);
         assert_eq!(s.units(), &["mm", ""]);
         assert_eq!(s.channel(1), &[2.0, 4.0, 6.0]);
+    }
+
+    /// Time stamps rounded to microseconds fit 1024.000056 Hz; the 1024 Hz grid explains
+    /// them as well, so the rate is 1024 exactly. A rate that is not a whole number of Hz
+    /// (stamps exact) stays as the stamps give it.
+    #[test]
+    fn a_rounded_time_column_gives_the_whole_rate_it_was_printed_from() {
+        let csv = |fs: f64, digits: usize| {
+            let mut s = String::from("time,a\n");
+            for i in 0..9000 {
+                s.push_str(&format!("{:.*},{}\n", digits, i as f64 / fs, i % 5));
+            }
+            s
+        };
+        let rounded = read(&csv(1024.0, 6), None).unwrap();
+        assert_eq!(rounded.fs(), 1024.0);
+        let exact = read(&csv(1024.0, 17), None).unwrap();
+        assert_eq!(exact.fs(), 1024.0);
+        let odd = read(&csv(1000.5, 17), None).unwrap();
+        assert!((odd.fs() / 1000.5 - 1.0).abs() < 1e-12, "{}", odd.fs());
+        // 1000.5 Hz printed with 6 decimals: 1000 and 1001 Hz grids miss the stamps
+        // by whole samples, so nothing snaps.
+        let odd_rounded = read(&csv(1000.5, 6), None).unwrap();
+        assert!((odd_rounded.fs() / 1000.5 - 1.0).abs() < 1e-6);
     }
 
     #[test]
