@@ -130,6 +130,10 @@ pub fn init(a: &InitArgs, quiet: bool) -> Result<()> {
         files.drive_units = u.clone();
     }
     let base = a.config.parent().map(Path::to_path_buf).unwrap_or_default();
+    // The ranges first, so that a refused value names the file it is in.
+    let raw = cfg.load_target(&base)?;
+    cfg.validate_ranges(raw.fs())
+        .with_context(|| format!("{}", a.config.display()))?;
     // Without a [space], the channels are those of the virtual rig the configuration
     // names ([rig] preset or file, e.g. cube6's x1..z2; else the 2-DOF table's a1, a2),
     // as `twr run` would use.

@@ -221,6 +221,10 @@ pub fn run(args: RunArgs) -> Result<()> {
                 .canonicalize()
                 .with_context(|| format!("{}: no such file", p.display()))?;
         }
+        // The ranges first, so that a refused value names the file it is in.
+        let raw = cfg.load_target(&base)?;
+        cfg.validate_ranges(raw.fs())
+            .with_context(|| format!("{}", path.display()))?;
         let out = args.out.clone().unwrap_or_else(|| {
             let stem = path
                 .file_stem()

@@ -357,6 +357,10 @@ fn refused_configurations_leave_nothing_behind() {
         let out = tmp.path().join("out");
         let run = ["-q", "run", s(&cfg), "--out", s(&out)];
         failures.extend(try_refused(tmp.path(), &run, 1, want).err());
+        // A value the ranges refuse is named with its file.
+        if over.iter().any(|(_, l)| l.contains(" = nan")) {
+            failures.extend(try_refused(tmp.path(), &run, 1, &["c.toml: configuration"]).err());
+        }
         // The same configuration is refused by `session init` too (the numeric
         // checks are the same function; `session init` does not build the rig).
         if k % 5 == 0 && !over.iter().any(|(sec, _)| *sec == "rig") {
