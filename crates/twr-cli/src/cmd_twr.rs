@@ -211,6 +211,12 @@ pub fn run(args: RunArgs) -> Result<()> {
         };
         let mut cfg = RunConfig::load(path)?;
         let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        // Which rig and target, before their paths are resolved: both given is the
+        // error to name, not a missing file of one of them.
+        cfg.rig.source(&base, twr_rig::DEFAULT_PRESET)?;
+        if cfg.target.builtin.is_some() && cfg.target.file.is_some() {
+            cfg.load_target(&base)?;
+        }
         // Store absolute paths in the session's config.toml, so --resume finds them.
         for f in [&mut cfg.rig.file, &mut cfg.target.file]
             .into_iter()

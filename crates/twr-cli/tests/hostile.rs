@@ -321,10 +321,10 @@ const CONFIG_CASES: &[Case] = &[
     ),
     (&[("rig", "file = \"nope.toml\"")], &["nope.toml"]),
     (&[("target", "builtin = \"square\"")], &["square"]),
-    (&[("target", "file = \"missing.csv\"")], &["missing.csv"]),
+    // Beside the base's builtin target: the conflict is named, not the missing file.
     (
         &[("target", "file = \"t.csv\"")],
-        &["t.csv", "no such file"],
+        &["give either `builtin` or `file`, not both"],
     ),
     (
         &[
@@ -344,6 +344,10 @@ const CONFIG_CASES: &[Case] = &[
         // 8 hours of lead-in: it would write gigabytes into every drive and response.
         &[("iteration", "pad_s = [30000.0, 2.0]")],
         &["iteration.pad_s = [30000, 2]", "at most 60 s"],
+    ),
+    (
+        &[("rig", "preset = \"F\""), ("rig", "file = \"x.toml\"")],
+        &["[rig]: give either `preset` or `file`, not both"],
     ),
 ];
 
@@ -445,6 +449,22 @@ fn refused_targets_leave_nothing_behind() {
         tmp.path(),
         &["-q", "session", "init", s(&cfg), s(&dir)],
         3,
+        &want,
+    );
+    // A target file that does not exist.
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("c.toml");
+    std::fs::write(
+        &cfg,
+        config(&[("target", "file = \"missing.csv\"")]).replace("builtin = \"sine\"\n", ""),
+    )
+    .unwrap();
+    let out = tmp.path().join("out");
+    let want = ["missing.csv", "no such file"];
+    refused(
+        tmp.path(),
+        &["-q", "run", s(&cfg), "--out", s(&out)],
+        1,
         &want,
     );
     // A target with a non-number.
