@@ -123,6 +123,11 @@ fn print_play(dir: &Path, files: &FilesConfig, p: &PendingDrive) {
 /// `twr session init CONFIG.toml DIR`.
 pub fn init(a: &InitArgs, quiet: bool) -> Result<()> {
     let (cfg, mut files) = offline::load_config(&a.config)?;
+    // Keys the strategy does not use (as `twr run` warns; this module stands alone).
+    let text = std::fs::read_to_string(&a.config).unwrap_or_default();
+    for w in cfg.unused_keys(&text) {
+        tracing::warn!("{}: {w}", a.config.display());
+    }
     if let Some(f) = &a.format {
         files.drive_format = f.trim_start_matches('.').to_ascii_lowercase();
     }

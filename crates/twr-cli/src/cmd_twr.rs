@@ -167,7 +167,16 @@ pub fn print_history(s: &Summary) {
     }
 }
 
-/// `twr run CONFIG.toml [--out DIR] [--resume DIR]`.
+/// Warns of keys of the configuration file at `path` that `cfg`'s strategy does not
+/// use (see [`RunConfig::unused_keys`]).
+fn warn_unused_keys(cfg: &RunConfig, path: &Path) {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    for w in cfg.unused_keys(&text) {
+        tracing::warn!("{}: {w}", path.display());
+    }
+}
+
+/// `twr run CONFIG.toml [--out DIR]`, `twr run --resume DIR`.
 pub fn run(args: RunArgs) -> Result<()> {
     let started = std::time::Instant::now();
     let opts = SessionOptions {
@@ -210,6 +219,7 @@ pub fn run(args: RunArgs) -> Result<()> {
             bail!("give a configuration file, or --resume DIR");
         };
         let mut cfg = RunConfig::load(path)?;
+        warn_unused_keys(&cfg, path);
         let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
         // Which rig and target, before their paths are resolved: both given is the
         // error to name, not a missing file of one of them.

@@ -347,6 +347,41 @@ impl RunConfig {
             .map_err(|e| IterError::Config(format!("{source}: {e}")))
     }
 
+    /// Keys set in the configuration text `text` that its strategy does not use, with
+    /// what it uses instead (a user who sets them expects an effect): `iteration.updates`
+    /// under a staged strategy (which counts `iteration.two_stage.z_updates` and
+    /// `p_updates`, or its own `updates`), `iteration.two_stage` under a single-stage one.
+    pub fn unused_keys(&self, text: &str) -> Vec<String> {
+        let Ok(table) = toml::from_str::<toml::Table>(text) else {
+            return Vec::new();
+        };
+        let iteration = table.get("iteration").and_then(toml::Value::as_table);
+        let has = |key: &str| iteration.is_some_and(|t| t.contains_key(key));
+        let staged = matches!(
+            &self.strategy,
+            StrategySpec::General {
+                kind: crate::strategy::StrategyKind::Staged { .. },
+                ..
+            }
+        );
+        let mut out = Vec::new();
+        if staged && has("updates") {
+            out.push(
+                "iteration.updates is not used by a staged strategy such as two-stage: it \
+                 counts iteration.two_stage.z_updates and p_updates (default 8 and 5)"
+                    .to_string(),
+            );
+        }
+        if !staged && has("two_stage") {
+            out.push(format!(
+                "iteration.two_stage is used only by a staged strategy such as two-stage, \
+                 not by {}: it counts iteration.updates",
+                self.strategy
+            ));
+        }
+        out
+    }
+
     /// Reads a configuration file.
     pub fn load(path: &Path) -> Result<Self, IterError> {
         let text = std::fs::read_to_string(path).map_err(|e| io_err(path, e))?;
@@ -1214,5 +1249,23 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("'N'") && e.contains("'m'"), "{e}");
+    }
+
+    /// `iteration.updates` under two-stage (the default strategy) and `two_stage` under
+    /// a single-stage strategy are named as unused; a key the strategy uses is not.
+    #[test]
+    fn keys_the_strategy_does_not_use_are_named() {
+        let unused = |text: &str| {
+            RunConfig::from_toml_str(text, "t.toml")
+                .unwrap()
+                .unused_keys(text)
+        };
+        let u = unused("[iteration]\nupdates = 20\n");
+        assert_eq!(u.len(), 1);
+        assert!(u[0].starts_with("iteration.updates is not used"), "{u:?}");
+        let u = unused("strategy = \"modal\"\n[iteration.two_stage]\nz_updates = 3\n");
+        assert!(u.len() == 1 && u[0].contains("not by modal"), "{u:?}");
+        assert!(unused("strategy = \"modal\"\n[iteration]\nupdates = 20\n").is_empty());
+        assert!(unused("[iteration.two_stage]\nz_updates = 3\n").is_empty());
     }
 }
