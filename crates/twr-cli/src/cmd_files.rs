@@ -10,12 +10,13 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use serde::Serialize;
+use twr_core::stats::Stats;
 use twr_formats::atomic::{self, AtomicError};
 use twr_formats::csv::CsvWriter;
 use twr_formats::rpc3::{
     self, DataType, OverflowPolicy, Rpc3Data, Rpc3Header, Rpc3WriteOptions, Rpc3Writer,
 };
-use twr_formats::stream::{Block, Stats, TimeHistoryReader, Units};
+use twr_formats::stream::{Block, TimeHistoryReader, Units};
 use twr_formats::{kind_of, Kind};
 
 use crate::cmd_spectra::CHUNK;

@@ -10,7 +10,8 @@ use serde::Serialize;
 use std::path::PathBuf;
 use twr_core::frf::{frf_from_spectra, Estimator};
 use twr_core::spectra::{CrossSpectraStream, PsdStream, SpectraError};
-use twr_formats::stream::{Block, Stats, StreamHeader, TimeHistoryReader, Units};
+use twr_core::stats::Stats;
+use twr_formats::stream::{Block, StreamHeader, TimeHistoryReader, Units};
 
 /// Samples per channel read at a time (64 s at 1024 Hz: 24 channels take 12.6 MB).
 pub const CHUNK: usize = 1 << 16;

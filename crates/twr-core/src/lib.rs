@@ -16,6 +16,7 @@ pub mod noise;
 pub mod rig;
 pub mod signals;
 pub mod spectra;
+pub mod stats;
 pub mod window;
 
 pub use rig::{Channel, Kinematics, Rig, RigDescription, RigError};
