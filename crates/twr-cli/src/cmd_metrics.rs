@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use twr_core::durability::{channel_damage, ChannelDamage, DEFAULT_SLOPES};
 use twr_core::fftfilt::band_pass;
-use twr_core::metrics::{compare, MetricOptions};
+use twr_core::metrics::{compare, ChannelMetrics, MetricOptions};
 use twr_core::Signals;
 
 /// Error metrics of a response against its target, per channel.
@@ -47,23 +47,20 @@ pub struct MetricsArgs {
 }
 
 pub fn metrics(args: &MetricsArgs) -> Result<()> {
+    // Every option is checked before a file is read, and every number is computed
+    // before the first line is printed: a refusal leaves no partial table behind.
     if let Some(p) = &args.json {
         check_output(p, args.force)?;
     }
-    let target = read(&args.target, args.fs)?;
-    let response = read(&args.response, args.fs)?;
-    let mut normalise_by = Vec::new();
-    for n in &args.normalise {
-        let Some((c, r)) = n.split_once('=') else {
-            bail!("--normalise '{n}' must be CHANNEL=REFERENCE, e.g. P=Z");
-        };
-        normalise_by.push((c.trim().to_string(), r.trim().to_string()));
-    }
+    let slopes = slopes(&args.slopes)?;
+    let normalise_by = parse_normalise(&args.normalise)?;
     let opts = MetricOptions {
         band: args.band.as_deref().map(parse_band).transpose()?,
         welch: twr_core::spectra::WelchConfig::with_block(args.block),
         normalise_by,
     };
+    let target = read(&args.target, args.fs)?;
+    let response = read(&args.response, args.fs)?;
     let m = compare(&target, &response, &opts).with_context(|| {
         format!(
             "metrics of {} against {}",
@@ -71,6 +68,59 @@ pub fn metrics(args: &MetricsArgs) -> Result<()> {
             args.target.display()
         )
     })?;
+    let damage = if args.damage {
+        Some(damage_per_channel(&target, &response, &slopes, opts.band)?)
+    } else {
+        None
+    };
+    print_metrics(&m);
+    if let Some(d) = &damage {
+        print_damage(d);
+    }
+    if let Some(p) = &args.json {
+        let mut channels = serde_json::to_value(&m)?;
+        if let (Some(d), Some(list)) = (&damage, channels.as_array_mut()) {
+            for (c, d) in list.iter_mut().zip(d) {
+                c["damage"] = serde_json::to_value(&d.slopes)?;
+            }
+        }
+        write_json(
+            p,
+            &serde_json::json!({ "channels": channels, "band_hz": opts.band }),
+        )?;
+        crate::say!("wrote {}", p.display());
+    }
+    Ok(())
+}
+
+/// The Basquin slopes asked for (the defaults when none), each refused unless finite
+/// and positive, the rule of `twr_core::durability`, checked here so that a bad slope
+/// stops the command before anything is read or printed.
+fn slopes(given: &[f64]) -> Result<Vec<f64>> {
+    if given.is_empty() {
+        return Ok(DEFAULT_SLOPES.to_vec());
+    }
+    if let Some(m) = given.iter().find(|m| !(m.is_finite() && **m > 0.0)) {
+        bail!("--slope {m}: a Basquin slope must be finite and positive (typically 3 to 8)");
+    }
+    Ok(given.to_vec())
+}
+
+/// `--normalise CHANNEL=REFERENCE` pairs.
+fn parse_normalise(given: &[String]) -> Result<Vec<(String, String)>> {
+    given
+        .iter()
+        .map(|n| {
+            let Some((c, r)) = n.split_once('=') else {
+                bail!("--normalise '{n}' must be CHANNEL=REFERENCE, e.g. P=Z");
+            };
+            Ok((c.trim().to_string(), r.trim().to_string()))
+        })
+        .collect()
+}
+
+/// The metrics table, one row per channel (rms in SI units, errors in % and dB).
+fn print_metrics(m: &[ChannelMetrics]) {
     crate::say!(
         "{:<12} {:>12} {:>12} {:>10} {:>10} {:>10} {:>10}",
         "channel",
@@ -81,7 +131,7 @@ pub fn metrics(args: &MetricsArgs) -> Result<()> {
         "peak %",
         "ASD dB"
     );
-    for c in &m {
+    for c in m {
         let norm = if c.normalised_by != c.channel {
             format!(" (of {})", c.normalised_by)
         } else {
@@ -99,32 +149,6 @@ pub fn metrics(args: &MetricsArgs) -> Result<()> {
                 .map_or("-".to_string(), |d| format!("{d:.2}")),
         );
     }
-    let damage = if args.damage {
-        let slopes = if args.slopes.is_empty() {
-            DEFAULT_SLOPES.to_vec()
-        } else {
-            args.slopes.clone()
-        };
-        let d = damage_per_channel(&target, &response, &slopes, opts.band)?;
-        print_damage(&d);
-        Some(d)
-    } else {
-        None
-    };
-    if let Some(p) = &args.json {
-        let mut channels = serde_json::to_value(&m)?;
-        if let (Some(d), Some(list)) = (&damage, channels.as_array_mut()) {
-            for (c, d) in list.iter_mut().zip(d) {
-                c["damage"] = serde_json::to_value(&d.slopes)?;
-            }
-        }
-        write_json(
-            p,
-            &serde_json::json!({ "channels": channels, "band_hz": opts.band }),
-        )?;
-        crate::say!("wrote {}", p.display());
-    }
-    Ok(())
 }
 
 /// Damage of every target channel against the response channel of the same name, on

@@ -2,7 +2,7 @@
 //! cannot make sense, as hostile testing found them: each refusal exits 1, names the
 //! file, channel or value, prints nothing on stdout and writes or changes no file.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn twr(args: &[&str]) -> Output {
@@ -14,6 +14,160 @@ fn twr(args: &[&str]) -> Output {
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
+}
+
+/// Writes a CSV with a time column at `fs` Hz, the header `time,<header>`, and one
+/// column per entry of `cols` (all of one length).
+fn csv(path: &Path, header: &str, fs: f64, cols: &[Vec<f64>]) {
+    let mut t = format!("time,{header}\n");
+    for i in 0..cols[0].len() {
+        t.push_str(&format!("{}", i as f64 / fs));
+        for c in cols {
+            t.push_str(&format!(",{:?}", c[i]));
+        }
+        t.push('\n');
+    }
+    std::fs::write(path, t).unwrap();
+}
+
+/// `a sin(2 pi f t + phase)`, `n` samples at 1024 Hz.
+fn sine(n: usize, f: f64, a: f64, phase: f64) -> Vec<f64> {
+    (0..n)
+        .map(|i| a * (2.0 * std::f64::consts::PI * f * i as f64 / 1024.0 + phase).sin())
+        .collect()
+}
+
+/// Asserts a refusal: exit 1, nothing on stdout, every word in `words` on stderr.
+fn assert_refused(o: &Output, words: &[&str]) -> String {
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
+    assert!(
+        o.stdout.is_empty(),
+        "printed before refusing: {}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    for w in words {
+        assert!(err.contains(w), "'{w}' not in: {err}");
+    }
+    err
+}
+
+/// Target `a.csv` (a 1 mm-unit 5 Hz sine, 8192 samples at 1024 Hz: lines 0.125 Hz apart
+/// over the record, 0.5 Hz over the default 2048-sample block) and response `b.csv`
+/// (10 % larger, phase 0.1 rad).
+fn sine_pair(dir: &Path) -> (PathBuf, PathBuf) {
+    let (a, b) = (dir.join("a.csv"), dir.join("b.csv"));
+    csv(&a, "Z [mm]", 1024.0, &[sine(8192, 5.0, 1.0, 0.0)]);
+    csv(&b, "Z [mm]", 1024.0, &[sine(8192, 5.0, 1.1, 0.1)]);
+    (a, b)
+}
+
+#[test]
+fn metrics_refuses_channels_in_different_units() {
+    let dir = tempfile::tempdir().unwrap();
+    let (t, _) = sine_pair(dir.path());
+    let x = sine(8192, 5.0, 1.0, 0.0);
+    let r_n = dir.path().join("rN.csv");
+    csv(&r_n, "Z [N]", 1024.0, std::slice::from_ref(&x));
+    let j = dir.path().join("m.json");
+    let o = twr(&[
+        "metrics",
+        "--target",
+        s(&t),
+        "--response",
+        s(&r_n),
+        "--json",
+        s(&j),
+    ]);
+    assert_refused(
+        &o,
+        &[
+            "rN.csv",
+            "channel 'Z'",
+            "'N' in the response",
+            "'m' in the target",
+        ],
+    );
+    assert!(!j.exists());
+    // mm against m is one quantity: the same values in metres compare with 0 error.
+    let r_m = dir.path().join("rm.csv");
+    let metres: Vec<f64> = x.iter().map(|v| v * 1e-3).collect();
+    csv(&r_m, "Z [m]", 1024.0, &[metres]);
+    let o = twr(&[
+        "metrics",
+        "--target",
+        s(&t),
+        "--response",
+        s(&r_m),
+        "--json",
+        s(&j),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&j).unwrap()).unwrap();
+    let e = v["channels"][0]["relative_rms_error"].as_f64().unwrap();
+    assert!(e < 1e-12, "{e}");
+}
+
+#[test]
+fn metrics_refuses_bands_and_blocks_without_meaning() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = sine_pair(dir.path());
+    let run = |extra: &[&str]| {
+        let mut args = vec!["metrics", "--target", s(&a), "--response", s(&b)];
+        args.extend_from_slice(extra);
+        twr(&args)
+    };
+    // No line above DC in 0-0.0001 Hz: the 328 % error of rounding noise is refused.
+    assert_refused(
+        &run(&["--band", "0:0.0001"]),
+        &["band 0-0.0001 Hz", "no frequency line", "0.5 Hz apart"],
+    );
+    // Between two Welch lines (0.5 Hz apart) though it holds record lines (0.125 Hz).
+    assert_refused(
+        &run(&["--band", "0.6:0.9"]),
+        &["0.6-0.9 Hz", "0.5 Hz apart"],
+    );
+    assert_refused(
+        &run(&["--band", "0:1e9"]),
+        &["band 0-1000000000 Hz", "Nyquist frequency 512 Hz"],
+    );
+    assert_refused(
+        &run(&["--block", "100000"]),
+        &["block of 100000 samples", "record of 8192 samples"],
+    );
+    // A bad block is said once, not twice.
+    let err = assert_refused(&run(&["--block", "0"]), &["at least 2 samples, got 0"]);
+    assert_eq!(err.matches("at least 2 samples").count(), 1, "{err}");
+    // The widest legal band and a band on one line still work.
+    for band in ["0:512", "4.9:5.1"] {
+        let o = run(&["--band", band]);
+        assert!(
+            o.status.success(),
+            "{band}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+}
+
+#[test]
+fn metrics_checks_the_slope_before_printing() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = sine_pair(dir.path());
+    let j = dir.path().join("m.json");
+    let o = twr(&[
+        "metrics",
+        "--target",
+        s(&a),
+        "--response",
+        s(&b),
+        "--damage",
+        "--slope",
+        "0",
+        "--json",
+        s(&j),
+    ]);
+    assert_refused(&o, &["--slope 0", "finite and positive"]);
+    assert!(!j.exists());
 }
 
 #[test]

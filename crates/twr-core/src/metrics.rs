@@ -26,10 +26,34 @@ pub enum MetricsError {
     MissingChannel(String, String),
     #[error("normalisation reference channel '{0}' is not a target channel")]
     MissingReference(String),
-    #[error("band {lo}-{hi} Hz is empty or beyond the Nyquist frequency {nyquist} Hz")]
+    #[error("channel '{channel}' is in '{response}' in the response but '{target}' in the target (units compared after conversion to SI)")]
+    Unit {
+        channel: String,
+        target: String,
+        response: String,
+    },
+    #[error("band {lo}-{hi} Hz is empty or reaches above the Nyquist frequency {nyquist} Hz (fs/2); give 0 <= LO < HI <= {nyquist}")]
     Band { lo: f64, hi: f64, nyquist: f64 },
+    #[error("band {lo}-{hi} Hz holds no frequency line above 0 Hz: the lines are {spacing} Hz apart ({what}); widen the band to at least {spacing} Hz")]
+    BandWithoutLine {
+        lo: f64,
+        hi: f64,
+        /// Line spacing that leaves the band empty, Hz.
+        spacing: f64,
+        /// Which resolution: the Welch block's or the whole record's.
+        what: String,
+    },
+    #[error("Welch block of {block} samples is longer than the record of {len} samples; give a block of 2 to {len} samples")]
+    BlockLongerThanRecord { block: usize, len: usize },
+    // Not `#[from]`: a source would make anyhow print the spectral message twice.
     #[error("spectral estimate failed: {0}")]
-    Spectra(#[from] SpectraError),
+    Spectra(SpectraError),
+}
+
+impl From<SpectraError> for MetricsError {
+    fn from(e: SpectraError) -> Self {
+        MetricsError::Spectra(e)
+    }
 }
 
 /// rms(target - response) / rms(target). Infinite if the target is zero and the
@@ -163,18 +187,13 @@ pub struct ChannelMetrics {
     pub signal_rms_error: f64,
     /// Peak error (fraction).
     pub peak_error: f64,
-    /// Largest |ASD error| over the band, dB; `None` if the record is shorter than a
-    /// Welch block or the target has no energy.
+    /// Largest |ASD error| over the band, dB; `None` if the target has no energy in
+    /// the band (a record shorter than a Welch block is refused by [`compare`]).
     pub max_asd_error_db: Option<f64>,
 }
 
-/// Computes [`ChannelMetrics`] for every target channel against the response channel
-/// of the same name (the response may carry more channels).
-pub fn compare(
-    target: &Signals,
-    response: &Signals,
-    opts: &MetricOptions,
-) -> Result<Vec<ChannelMetrics>, MetricsError> {
+/// Refuses a pair of records whose sample rates or lengths differ.
+fn check_records(target: &Signals, response: &Signals) -> Result<(), MetricsError> {
     if target.fs() != response.fs() {
         return Err(MetricsError::SampleRate {
             target: target.fs(),
@@ -187,12 +206,107 @@ pub fn compare(
             response: response.len(),
         });
     }
+    Ok(())
+}
+
+/// Index in `response` of every target channel (matched by name), refusing a missing
+/// channel and a unit that differs. Units are compared as read, i.e. after the readers'
+/// conversion to SI (mm against m is the same quantity); an empty unit says nothing
+/// and matches any, as in the session's response check.
+fn match_channels(target: &Signals, response: &Signals) -> Result<Vec<usize>, MetricsError> {
+    target
+        .names()
+        .iter()
+        .enumerate()
+        .map(|(i, name)| {
+            let r = response.index_of(name).ok_or_else(|| {
+                MetricsError::MissingChannel(name.clone(), response.names().join(", "))
+            })?;
+            let (tu, ru) = (&target.units()[i], &response.units()[r]);
+            if !tu.is_empty() && !ru.is_empty() && tu != ru {
+                return Err(MetricsError::Unit {
+                    channel: name.clone(),
+                    target: tu.clone(),
+                    response: ru.clone(),
+                });
+            }
+            Ok(r)
+        })
+        .collect()
+}
+
+/// True when some line `k * spacing` with `k >= 1` lies in `[lo, hi]` (the lines'
+/// frequencies computed as the FFT and `band_pass` compute them, `k * (fs / n)`).
+fn has_line_above_dc(lo: f64, hi: f64, spacing: f64) -> bool {
+    let k = (lo / spacing).ceil().max(1.0);
+    // The line just below the rounded-up index may still be >= lo by rounding.
+    [k - 1.0, k]
+        .iter()
+        .any(|&k| k >= 1.0 && k * spacing >= lo && k * spacing <= hi)
+}
+
+/// Refuses a band above fs/2, and a band with no line above DC at the resolution of
+/// the Welch block (the ASD error) or of the whole record (the brick-wall band-pass of
+/// the time-domain metrics): such a band leaves only DC or nothing, and the metrics of
+/// it would be rounding noise.
+fn check_band(lo: f64, hi: f64, fs: f64, len: usize, block: usize) -> Result<(), MetricsError> {
+    let nyquist = fs / 2.0;
+    if !(lo >= 0.0 && lo < hi && hi <= nyquist) {
+        return Err(MetricsError::Band { lo, hi, nyquist });
+    }
+    for (n, what) in [
+        (block, format!("fs {fs} Hz / Welch block {block} samples")),
+        (len, format!("fs {fs} Hz / record {len} samples")),
+    ] {
+        let spacing = fs / n as f64;
+        if !has_line_above_dc(lo, hi, spacing) {
+            return Err(MetricsError::BandWithoutLine {
+                lo,
+                hi,
+                spacing,
+                what,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Computes [`ChannelMetrics`] for every target channel against the response channel
+/// of the same name (the response may carry more channels). Everything is checked
+/// before anything is computed: equal rates and lengths, every channel present in the
+/// same unit, a Welch block of 2 samples up to the record's length, and a band (if
+/// any) below fs/2 holding at least one line above DC.
+pub fn compare(
+    target: &Signals,
+    response: &Signals,
+    opts: &MetricOptions,
+) -> Result<Vec<ChannelMetrics>, MetricsError> {
+    check_records(target, response)?;
+    let r_idx = match_channels(target, response)?;
+    opts.welch.validate()?;
+    if opts.welch.block > target.len() {
+        return Err(MetricsError::BlockLongerThanRecord {
+            block: opts.welch.block,
+            len: target.len(),
+        });
+    }
     let fs = target.fs();
     let nyquist = fs / 2.0;
     if let Some((lo, hi)) = opts.band {
-        if !(lo < hi && lo < nyquist && hi > 0.0) {
-            return Err(MetricsError::Band { lo, hi, nyquist });
-        }
+        check_band(lo, hi, fs, target.len(), opts.welch.block)?;
+    }
+    let mut ref_idx = Vec::with_capacity(target.n_channels());
+    for name in target.names() {
+        let reference = opts
+            .normalise_by
+            .iter()
+            .find(|(c, _)| c == name)
+            .map(|(_, r)| r.clone())
+            .unwrap_or_else(|| name.clone());
+        let i = target
+            .index_of(&reference)
+            .ok_or_else(|| MetricsError::MissingReference(reference.clone()))?;
+        ref_idx.push((reference, i));
     }
     let limit = |x: &[f64]| -> Vec<f64> {
         match opts.band {
@@ -201,34 +315,19 @@ pub fn compare(
         }
     };
     let targets: Vec<Vec<f64>> = target.data().iter().map(|c| limit(c)).collect();
+    let (lo, hi) = opts.band.unwrap_or((0.0, nyquist));
     let mut out = Vec::with_capacity(target.n_channels());
     for (i, name) in target.names().iter().enumerate() {
-        let r_idx = response.index_of(name).ok_or_else(|| {
-            MetricsError::MissingChannel(name.clone(), response.names().join(", "))
-        })?;
         let t = &targets[i];
-        let r = limit(response.channel(r_idx));
-        let reference = opts
-            .normalise_by
-            .iter()
-            .find(|(c, _)| c == name)
-            .map(|(_, r)| r.clone())
-            .unwrap_or_else(|| name.clone());
-        let ref_idx = target
-            .index_of(&reference)
-            .ok_or_else(|| MetricsError::MissingReference(reference.clone()))?;
-        let asd = if t.len() >= opts.welch.block {
-            let (lo, hi) = opts.band.unwrap_or((0.0, nyquist));
-            asd_error_db(t, &r, fs, &opts.welch)?.max_abs_db(lo, hi)
-        } else {
-            None
-        };
+        let r = limit(response.channel(r_idx[i]));
+        let (reference, ref_i) = &ref_idx[i];
+        let asd = asd_error_db(t, &r, fs, &opts.welch)?.max_abs_db(lo, hi);
         out.push(ChannelMetrics {
             channel: name.clone(),
             target_rms: rms(t),
             response_rms: rms(&r),
-            relative_rms_error: relative_rms_error_ref(t, &r, rms(&targets[ref_idx])),
-            normalised_by: reference,
+            relative_rms_error: relative_rms_error_ref(t, &r, rms(&targets[*ref_i])),
+            normalised_by: reference.clone(),
             signal_rms_error: signal_rms_error(t, &r),
             peak_error: peak_error(t, &r),
             max_asd_error_db: asd,
@@ -343,6 +442,76 @@ mod tests {
         assert_eq!(
             e.to_string(),
             "target channel 'Z' is missing from the response (response channels: X)"
+        );
+    }
+
+    fn with_unit(name: &str, unit: &str, x: Vec<f64>) -> Signals {
+        Signals::new(1024.0, vec![name.into()], vec![unit.into()], vec![x]).unwrap()
+    }
+
+    #[test]
+    fn compare_refuses_a_unit_mismatch_naming_channel_and_units() {
+        let x = sine(4096, 1024.0, 5.0, 1.0, 0.0);
+        let t = with_unit("Z", "m", x.clone());
+        let opts = MetricOptions::default();
+        let e = compare(&t, &with_unit("Z", "N", x.clone()), &opts).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "channel 'Z' is in 'N' in the response but 'm' in the target \
+             (units compared after conversion to SI)"
+        );
+        // The same unit, or a file that names none, compares.
+        assert!(compare(&t, &with_unit("Z", "m", x.clone()), &opts).is_ok());
+        assert!(compare(&t, &with_unit("Z", "", x), &opts).is_ok());
+    }
+
+    #[test]
+    fn compare_refuses_bands_and_blocks_that_cannot_make_sense() {
+        // 8192 samples at 1024 Hz: record lines 0.125 Hz apart, Welch lines 0.5 Hz.
+        let x = sine(8192, 1024.0, 5.0, 1.0, 0.0);
+        let t = with_unit("Z", "m", x.clone());
+        let band = |lo, hi| MetricOptions {
+            band: Some((lo, hi)),
+            ..MetricOptions::default()
+        };
+        let e = compare(&t, &t, &band(0.0, 0.0001)).unwrap_err();
+        assert!(
+            matches!(e, MetricsError::BandWithoutLine { spacing, .. } if spacing == 0.5),
+            "{e}"
+        );
+        // 0.2-0.4 Hz holds no Welch line (0.5 Hz apart) though it holds record lines.
+        assert!(compare(&t, &t, &band(0.2, 0.4)).is_err());
+        // 0.5 Hz itself is a line: the band [0.5, 0.6] is fine.
+        assert!(compare(&t, &t, &band(0.5, 0.6)).is_ok());
+        let e = compare(&t, &t, &band(0.0, 1e9)).unwrap_err();
+        assert_eq!(
+            e,
+            MetricsError::Band {
+                lo: 0.0,
+                hi: 1e9,
+                nyquist: 512.0
+            }
+        );
+        assert!(compare(&t, &t, &band(0.0, 512.0)).is_ok());
+        let long = MetricOptions {
+            welch: WelchConfig::with_block(100_000),
+            ..MetricOptions::default()
+        };
+        assert_eq!(
+            compare(&t, &t, &long).unwrap_err().to_string(),
+            "Welch block of 100000 samples is longer than the record of 8192 samples; \
+             give a block of 2 to 8192 samples"
+        );
+        // A bad block is said once (no repeated source text).
+        let zero = MetricOptions {
+            welch: WelchConfig::with_block(0),
+            ..MetricOptions::default()
+        };
+        let e = compare(&t, &t, &zero).unwrap_err();
+        assert!(std::error::Error::source(&e).is_none());
+        assert_eq!(
+            e.to_string(),
+            "spectral estimate failed: block length must be at least 2 samples, got 0"
         );
     }
 }
