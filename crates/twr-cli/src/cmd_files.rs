@@ -130,9 +130,39 @@ pub struct FileInfo {
     pub channels: Vec<ChannelInfo>,
 }
 
+/// Refuses an output path a file cannot be written to, before any work is done: an
+/// existing file without `force` ([`check_output`]), a directory, or a path whose
+/// parent folder does not exist. Otherwise these surface only at the final rename,
+/// after the command has computed and printed its results.
+pub fn check_output_file(path: &Path, force: bool) -> Result<()> {
+    if path.is_dir() {
+        bail!(
+            "{} is a directory, not a file; give the path of the file to write",
+            path.display()
+        );
+    }
+    check_output(path, force)?;
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !parent.is_dir() {
+        bail!(
+            "cannot write {}: the folder {} does not exist",
+            path.display(),
+            parent.display()
+        );
+    }
+    Ok(())
+}
+
 /// Opens a file for streaming in its own units (or SI with `si`); an RPC III file's
 /// rate is checked against `fs` when given.
 fn open_input(path: &Path, fs: Option<f64>, si: bool) -> Result<TimeHistoryReader> {
+    // Reading a directory fails deep in the CSV reader as "line 0: Is a directory".
+    if path.is_dir() {
+        bail!("{} is a directory, not a time-history file", path.display());
+    }
     let units = if si { Units::Si } else { Units::AsWritten };
     match kind_of(path)? {
         Kind::Csv => Ok(TimeHistoryReader::open(path, fs, units)?),
@@ -175,7 +205,7 @@ fn write_output(
 pub fn convert(args: &ConvertArgs) -> Result<()> {
     let out_kind = kind_of(&args.output)?;
     kind_of(&args.input)?;
-    check_output(&args.output, args.force)?;
+    check_output_file(&args.output, args.force)?;
     match out_kind {
         Kind::Csv => {
             let mut r = open_input(&args.input, args.fs, args.si)?;

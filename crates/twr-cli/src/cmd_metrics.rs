@@ -1,7 +1,8 @@
 //! `twr metrics`: error metrics of a response against its target, per channel, and
 //! with `--damage` the pseudo-damage ratio per channel and Basquin slope.
 
-use crate::common::{check_output, parse_band, read_file as read, write_json};
+use crate::cmd_files::check_output_file;
+use crate::common::{parse_band, read_file as read, write_json};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use twr_core::durability::{channel_damage, ChannelDamage, DEFAULT_SLOPES};
@@ -50,7 +51,7 @@ pub fn metrics(args: &MetricsArgs) -> Result<()> {
     // Every option is checked before a file is read, and every number is computed
     // before the first line is printed: a refusal leaves no partial table behind.
     if let Some(p) = &args.json {
-        check_output(p, args.force)?;
+        check_output_file(p, args.force)?;
     }
     let slopes = slopes(&args.slopes)?;
     let normalise_by = parse_normalise(&args.normalise)?;

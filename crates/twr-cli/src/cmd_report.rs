@@ -1,7 +1,8 @@
 //! `twr report`: the HTML report (and PNG figures) of a session folder or of a study.
 
+use crate::cmd_files::check_output_file;
 use anyhow::{bail, Context, Result};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use twr_report::{load_session, load_study, study_report, write_html, write_pngs, SessionOptions};
 
 /// Write the report of a session (or of a study) as one self-contained HTML file.
@@ -54,45 +55,68 @@ fn parse_window(s: &str) -> Result<(f64, f64)> {
     Ok((a, b))
 }
 
-/// Runs `twr report`.
-pub fn report(args: &ReportArgs) -> Result<()> {
-    if let Some(out) = &args.out {
-        if out.exists() && !args.force {
-            bail!(
-                "{} already exists; pass --force to overwrite it",
-                out.display()
-            );
-        }
+/// Refuses a `--png` folder that cannot be one: an existing path that is not a
+/// folder, or a parent that is a file. `write_pngs` would find this only after the
+/// HTML report had been rewritten.
+fn check_png_dir(dir: &Path) -> Result<()> {
+    if dir.exists() && !dir.is_dir() {
+        bail!(
+            "--png {}: this is a file, not a folder; give a folder for the PNG figures (created if missing)",
+            dir.display()
+        );
     }
+    if let Some(file) = dir.ancestors().skip(1).find(|a| a.is_file()) {
+        bail!(
+            "--png {}: {} is a file, so the folder cannot be created",
+            dir.display(),
+            file.display()
+        );
+    }
+    Ok(())
+}
+
+/// Runs `twr report`. The output file and the `--png` folder are checked before the
+/// session is read: a refusal leaves the existing report untouched.
+pub fn report(args: &ReportArgs) -> Result<()> {
     let window = args.window.as_deref().map(parse_window).transpose()?;
-    let (report, default_out) = if args.dir.is_file() {
-        if window.is_some() {
-            bail!(
-                "--window applies to a session folder, not to the study file {}",
-                args.dir.display()
-            );
-        }
-        let (study, raw) = load_study(&args.dir)?;
-        (
-            study_report(&study, &raw, args.title.as_deref()),
-            args.dir.with_extension("html"),
-        )
-    } else if args.dir.is_dir() {
-        let opts = SessionOptions {
-            window,
-            title: args.title.clone(),
-        };
-        (
-            load_session(&args.dir, &opts)?,
-            args.dir.join("report.html"),
-        )
-    } else {
+    let study = args.dir.is_file();
+    if !study && !args.dir.is_dir() {
         bail!(
             "{}: no such session folder or study file",
             args.dir.display()
         );
+    }
+    if study && window.is_some() {
+        bail!(
+            "--window applies to a session folder, not to the study file {}",
+            args.dir.display()
+        );
+    }
+    let out = match &args.out {
+        Some(out) => {
+            check_output_file(out, args.force)?;
+            out.clone()
+        }
+        // The default report is the folder's own and is always rewritten.
+        None if study => args.dir.with_extension("html"),
+        None => args.dir.join("report.html"),
     };
-    let out = args.out.clone().unwrap_or(default_out);
+    if out.is_dir() {
+        bail!("{} is a directory, not a file", out.display());
+    }
+    if let Some(dir) = &args.png {
+        check_png_dir(dir)?;
+    }
+    let report = if study {
+        let (study, raw) = load_study(&args.dir)?;
+        study_report(&study, &raw, args.title.as_deref())
+    } else {
+        let opts = SessionOptions {
+            window,
+            title: args.title.clone(),
+        };
+        load_session(&args.dir, &opts)?
+    };
     write_html(&report, &out)?;
     for w in &report.warnings {
         tracing::warn!("{w}");

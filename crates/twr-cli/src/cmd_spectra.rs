@@ -4,7 +4,8 @@
 //! accumulators of `twr_core::spectra`, so memory does not grow with the record, and the
 //! results are bit for bit those of the whole record in memory.
 
-use crate::common::{check_output, split_names, write_json, WelchArgs};
+use crate::cmd_files::check_output_file;
+use crate::common::{split_names, write_json, WelchArgs};
 use anyhow::{Context, Result};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -78,7 +79,7 @@ struct FrfJson<'a> {
 }
 
 pub fn frf(args: &FrfArgs) -> Result<()> {
-    check_output(&args.out, args.force)?;
+    check_output_file(&args.out, args.force)?;
     let cfg = args.welch.config()?;
     let est: Estimator = args
         .estimator
@@ -228,7 +229,7 @@ fn count_rest(r: &mut TimeHistoryReader) -> Result<usize> {
 
 pub fn psd(args: &PsdArgs) -> Result<()> {
     if let Some(out) = &args.out {
-        check_output(out, args.force)?;
+        check_output_file(out, args.force)?;
     }
     let cfg = args.welch.config()?;
     let mut r = TimeHistoryReader::open(&args.file, args.fs, Units::Si)?;

@@ -171,6 +171,38 @@ fn metrics_checks_the_slope_before_printing() {
 }
 
 #[test]
+fn metrics_checks_the_json_path_before_computing() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = sine_pair(dir.path());
+    let o = twr(&[
+        "metrics",
+        "--target",
+        s(&a),
+        "--response",
+        s(&b),
+        "--json",
+        s(dir.path()),
+        "--force",
+    ]);
+    assert_refused(&o, &["is a directory"]);
+}
+
+#[test]
+fn psd_checks_its_output_path_before_computing() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = sine_pair(dir.path());
+    let adir = dir.path().join("adir");
+    std::fs::create_dir(&adir).unwrap();
+    let o = twr(&["psd", s(&a), "--out", s(&adir), "--force"]);
+    assert_refused(&o, &["adir is a directory"]);
+    assert_eq!(std::fs::read_dir(&adir).unwrap().count(), 0);
+    let missing = dir.path().join("nodir").join("p.json");
+    let o = twr(&["psd", s(&a), "--out", s(&missing)]);
+    assert_refused(&o, &["p.json", "nodir does not exist"]);
+    assert!(!dir.path().join("nodir").exists());
+}
+
+#[test]
 fn info_gives_a_finite_rms_and_std_of_huge_values() {
     let dir = tempfile::tempdir().unwrap();
     let e300 = dir.path().join("e300.csv");
@@ -186,4 +218,51 @@ fn info_gives_a_finite_rms_and_std_of_huge_values() {
         assert!(((got - want) / want).abs() < 1e-12, "{key} = {got}");
     }
     assert!((c["mean"].as_f64().unwrap() - 1.0).abs() < 1e-12);
+}
+
+#[test]
+fn info_says_a_directory_is_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().join("dir.csv");
+    std::fs::create_dir(&d).unwrap();
+    let o = twr(&["info", s(&d)]);
+    let err = assert_refused(&o, &["dir.csv is a directory, not a time-history file"]);
+    assert!(!err.contains("line 0"), "{err}");
+}
+
+#[test]
+fn report_checks_the_png_folder_before_rewriting_the_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("s.toml");
+    std::fs::write(
+        &cfg,
+        "strategy = \"modal-z\"\n[target]\nbuiltin = \"sine\"\n[iteration]\nupdates = 1\n",
+    )
+    .unwrap();
+    let session = dir.path().join("s");
+    let o = twr(&["run", s(&cfg), "--out", s(&session), "-q"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let html = session.join("report.html");
+    let before = std::fs::read(&html).unwrap();
+    let modified = std::fs::metadata(&html).unwrap().modified().unwrap();
+    // A file given as the PNG folder, and a folder inside a file.
+    let file = session.join("config.toml");
+    assert_refused(
+        &twr(&["report", s(&session), "--png", s(&file)]),
+        &["config.toml: this is a file, not a folder"],
+    );
+    assert_refused(
+        &twr(&["report", s(&session), "--png", s(&file.join("png"))]),
+        &["config.toml is a file"],
+    );
+    // An --out that is a directory.
+    assert_refused(
+        &twr(&["report", s(&session), "--out", s(dir.path()), "--force"]),
+        &["is a directory"],
+    );
+    assert_eq!(std::fs::read(&html).unwrap(), before);
+    assert_eq!(
+        std::fs::metadata(&html).unwrap().modified().unwrap(),
+        modified
+    );
 }
