@@ -6,7 +6,7 @@
 
 use crate::cmd_files::check_output_file;
 use crate::common::{split_names, write_json, WelchArgs};
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use std::path::PathBuf;
 use twr_core::frf::{frf_from_spectra, Estimator};
@@ -18,9 +18,19 @@ use twr_formats::stream::{Block, StreamHeader, TimeHistoryReader, Units};
 pub const CHUNK: usize = 1 << 16;
 
 /// Indices of the channels named in the comma-separated `names` (all when `None`);
-/// `what` names the option in errors.
+/// `what` names the option in errors. A name given twice is refused: the FRF of two
+/// copies of one input splits H between them.
 fn pick(h: &StreamHeader, names: &Option<String>, what: &str) -> Result<Vec<usize>> {
     let list = names.as_deref().map(split_names);
+    if let Some(l) = &list {
+        if let Some((i, n)) = l.iter().enumerate().find(|(i, n)| l[..*i].contains(n)) {
+            bail!(
+                "--{what}: channel '{n}' is given twice (items {} and {} of the list); give each channel once",
+                l.iter().position(|m| m == n).expect("found") + 1,
+                i + 1
+            );
+        }
+    }
     let refs: Option<Vec<&str>> = list
         .as_ref()
         .map(|l| l.iter().map(String::as_str).collect());
@@ -119,6 +129,9 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
     let mut acc = CrossSpectraStream::new(di.len(), ri.len(), dh.fs, &cfg, est.syy_mode())
         .with_context(what)?;
     let (mut bd, mut br) = (Block::new(), Block::new());
+    // Which selected drive channels carry a non-zero sample: an all-zero drive gives
+    // H = 0 and a singular input matrix, a result that only looks like one.
+    let mut live = vec![false; di.len()];
     loop {
         let a = drive.read_block(CHUNK, &mut bd)?;
         let b = response.read_block(CHUNK, &mut br)?;
@@ -131,8 +144,18 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
         if a == 0 {
             break;
         }
-        acc.push(&bd.select(&di), &br.select(&ri))
-            .with_context(what)?;
+        let d = bd.select(&di);
+        for (l, x) in live.iter_mut().zip(&d) {
+            *l = *l || x.iter().any(|v| *v != 0.0);
+        }
+        acc.push(&d, &br.select(&ri)).with_context(what)?;
+    }
+    if let Some(k) = live.iter().position(|l| !l) {
+        bail!(
+            "{}: drive channel '{}' is zero in every sample; an FRF needs every input to be excited (leave it out with --inputs)",
+            args.drive.display(),
+            dh.names[di[k]]
+        );
     }
     let cs = acc.finish().with_context(what)?;
     let names = |h: &StreamHeader, idx: &[usize]| -> Vec<String> {
@@ -148,6 +171,8 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
             })
             .collect()
     };
+    refuse_singular_inputs(&frf.freq, &frf.condition, &frf.inputs)
+        .with_context(|| format!("{}", args.drive.display()))?;
     let json = FrfJson {
         freq_hz: &frf.freq,
         inputs: &frf.inputs,
@@ -178,6 +203,29 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
         worst
     );
     crate::say!("wrote {}", args.out.display());
+    Ok(())
+}
+
+/// Refuses an FRF whose input cross-spectral matrix is singular at some line
+/// (condition number not finite): H there is a minimum-norm guess (it splits the
+/// response between collinear inputs, or is 0 where no input has energy), not a
+/// measurement.
+fn refuse_singular_inputs(freq: &[f64], condition: &[f64], inputs: &[String]) -> Result<()> {
+    let bad: Vec<usize> = (0..condition.len())
+        .filter(|&l| !condition[l].is_finite())
+        .collect();
+    if let Some(&first) = bad.first() {
+        bail!(
+            "the inputs {} cannot be told apart: their cross-spectral matrix is singular \
+             (condition number {}) at {} of {} lines, the first at {} Hz; the drive channels are \
+             collinear or carry no energy there (drive each input with its own broadband signal)",
+            inputs.join(", "),
+            condition[first],
+            bad.len(),
+            condition.len(),
+            freq[first]
+        );
+    }
     Ok(())
 }
 

@@ -37,6 +37,19 @@ fn sine(n: usize, f: f64, a: f64, phase: f64) -> Vec<f64> {
         .collect()
 }
 
+/// A deterministic broadband sequence in [-0.5, 0.5) (no two seeds alike).
+fn hash_noise(n: usize, seed: u64) -> Vec<f64> {
+    let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    (0..n)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        })
+        .collect()
+}
+
 /// Asserts a refusal: exit 1, nothing on stdout, every word in `words` on stderr.
 fn assert_refused(o: &Output, words: &[&str]) -> String {
     let err = String::from_utf8_lossy(&o.stderr).to_string();
@@ -200,6 +213,59 @@ fn psd_checks_its_output_path_before_computing() {
     let o = twr(&["psd", s(&a), "--out", s(&missing)]);
     assert_refused(&o, &["p.json", "nodir does not exist"]);
     assert!(!dir.path().join("nodir").exists());
+}
+
+#[test]
+fn frf_refuses_a_dead_drive_duplicated_and_collinear_inputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let n = 4096;
+    let (r1, r2) = (hash_noise(n, 1), hash_noise(n, 2));
+    let res = dir.path().join("res.csv");
+    csv(&res, "r1 [mm],r2 [mm]", 1024.0, &[r1.clone(), r2.clone()]);
+    let out = dir.path().join("f.json");
+    let frf = |drive: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "frf",
+            "--drive",
+            s(drive),
+            "--response",
+            s(&res),
+            "--out",
+            s(&out),
+        ];
+        args.extend_from_slice(extra);
+        twr(&args)
+    };
+    // One live drive channel and one all zero.
+    let drv0 = dir.path().join("drv0.csv");
+    csv(&drv0, "d1 [V],d2 [V]", 1024.0, &[r1.clone(), vec![0.0; n]]);
+    assert_refused(
+        &frf(&drv0, &[]),
+        &["drv0.csv", "drive channel 'd2'", "zero in every sample"],
+    );
+    assert!(!out.exists());
+    // The same channel named twice.
+    assert_refused(
+        &frf(&res, &["--inputs", "r1,r1"]),
+        &["--inputs", "channel 'r1' is given twice"],
+    );
+    assert_refused(
+        &frf(&res, &["--outputs", "r2, r1,r2"]),
+        &["--outputs", "channel 'r2' is given twice"],
+    );
+    assert!(!out.exists());
+    // Two drive channels with the same samples: S_xx is singular on every line.
+    let same = dir.path().join("same.csv");
+    csv(&same, "d1 [V],d2 [V]", 1024.0, &[r1.clone(), r1.clone()]);
+    assert_refused(
+        &frf(&same, &[]),
+        &["same.csv", "d1, d2", "singular", "1025 of 1025 lines"],
+    );
+    assert!(!out.exists());
+    // Two independent drives still give an FRF.
+    let o = frf(&res, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.exists());
 }
 
 #[test]
