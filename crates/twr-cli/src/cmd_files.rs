@@ -156,13 +156,19 @@ pub fn check_output_file(path: &Path, force: bool) -> Result<()> {
     Ok(())
 }
 
-/// Opens a file for streaming in its own units (or SI with `si`); an RPC III file's
-/// rate is checked against `fs` when given.
-fn open_input(path: &Path, fs: Option<f64>, si: bool) -> Result<TimeHistoryReader> {
-    // Reading a directory fails deep in the CSV reader as "line 0: Is a directory".
+/// Refuses a directory given as an input time history: read as one, it fails deep in
+/// the CSV reader as "line 0: Is a directory".
+pub fn refuse_directory_input(path: &Path) -> Result<()> {
     if path.is_dir() {
         bail!("{} is a directory, not a time-history file", path.display());
     }
+    Ok(())
+}
+
+/// Opens a file for streaming in its own units (or SI with `si`); an RPC III file's
+/// rate is checked against `fs` when given.
+fn open_input(path: &Path, fs: Option<f64>, si: bool) -> Result<TimeHistoryReader> {
+    refuse_directory_input(path)?;
     let units = if si { Units::Si } else { Units::AsWritten };
     match kind_of(path)? {
         Kind::Csv => Ok(TimeHistoryReader::open(path, fs, units)?),

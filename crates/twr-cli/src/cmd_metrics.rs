@@ -1,7 +1,7 @@
 //! `twr metrics`: error metrics of a response against its target, per channel, and
 //! with `--damage` the pseudo-damage ratio per channel and Basquin slope.
 
-use crate::cmd_files::check_output_file;
+use crate::cmd_files::{check_output_file, refuse_directory_input};
 use crate::common::{parse_band, read_file as read, write_json};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
@@ -60,6 +60,8 @@ pub fn metrics(args: &MetricsArgs) -> Result<()> {
         welch: twr_core::spectra::WelchConfig::with_block(args.block),
         normalise_by,
     };
+    refuse_directory_input(&args.target)?;
+    refuse_directory_input(&args.response)?;
     let target = read(&args.target, args.fs)?;
     let response = read(&args.response, args.fs)?;
     let m = compare(&target, &response, &opts).with_context(|| {

@@ -287,13 +287,34 @@ fn info_gives_a_finite_rms_and_std_of_huge_values() {
 }
 
 #[test]
-fn info_says_a_directory_is_one() {
+fn a_directory_given_as_input_is_said_to_be_one() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path().join("dir.csv");
     std::fs::create_dir(&d).unwrap();
-    let o = twr(&["info", s(&d)]);
-    let err = assert_refused(&o, &["dir.csv is a directory, not a time-history file"]);
-    assert!(!err.contains("line 0"), "{err}");
+    let (a, _) = sine_pair(dir.path());
+    let out = dir.path().join("o.json");
+    for args in [
+        vec!["info", s(&d)],
+        vec!["psd", s(&d)],
+        vec!["metrics", "--target", s(&d), "--response", s(&a)],
+        vec!["metrics", "--target", s(&a), "--response", s(&d)],
+        vec![
+            "frf",
+            "--drive",
+            s(&a),
+            "--response",
+            s(&d),
+            "--out",
+            s(&out),
+        ],
+    ] {
+        let err = assert_refused(
+            &twr(&args),
+            &["dir.csv is a directory, not a time-history file"],
+        );
+        assert!(!err.contains("line 0"), "{args:?}: {err}");
+    }
+    assert!(!out.exists());
 }
 
 #[test]
