@@ -433,6 +433,18 @@ fn num(x: f64) -> String {
     }
 }
 
+/// Every digit of `x` (the sample rate and duration are shown as read, so a rate of
+/// 1024.0000560068397 Hz shows its rounding), in exponent notation outside 1e-3..1e9
+/// where the fixed form runs to hundreds of digits (`--fs 1e-300`).
+fn exact(x: f64) -> String {
+    let a = x.abs();
+    if a == 0.0 || (1e-3..1e9).contains(&a) {
+        format!("{x}")
+    } else {
+        format!("{x:e}")
+    }
+}
+
 /// The text form of `twr info`.
 pub fn info_table(i: &FileInfo) -> String {
     let mut out = format!(
@@ -442,8 +454,8 @@ pub fn info_table(i: &FileInfo) -> String {
         i.data_type.map(|d| format!(" {d}")).unwrap_or_default(),
         i.channels.len(),
         i.samples,
-        i.fs_hz,
-        i.duration_s
+        exact(i.fs_hz),
+        exact(i.duration_s)
     );
     let w = i
         .channels
@@ -493,6 +505,14 @@ pub fn info_table(i: &FileInfo) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rates_and_durations_keep_every_digit_without_running_to_hundreds() {
+        assert_eq!(exact(1024.0000560068397), "1024.0000560068397");
+        assert_eq!(exact(0.125), "0.125");
+        assert_eq!(exact(1e-300), "1e-300");
+        assert_eq!(exact(2e300), "2e300");
+    }
 
     fn ncode() -> PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../twr-formats/tests/data/ncode_5ch.rsp")

@@ -353,3 +353,28 @@ fn report_checks_the_png_folder_before_rewriting_the_report() {
         modified
     );
 }
+
+#[test]
+fn info_shows_an_extreme_rate_in_exponent_form() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("nf.csv");
+    std::fs::write(&f, "a\n1\n2\n").unwrap();
+    let o = twr(&["info", s(&f), "--fs", "1e-300"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout);
+    let first = out.lines().next().unwrap();
+    assert!(
+        first.ends_with("2 samples at 1e-300 Hz, 1.9999999999999998e300 s"),
+        "{first}"
+    );
+    // The ordinary case keeps its plain form.
+    let o = twr(&["info", s(&f), "--fs", "1024"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.lines()
+            .next()
+            .unwrap()
+            .ends_with("2 samples at 1024 Hz, 0.001953125 s"),
+        "{out}"
+    );
+}
