@@ -10,12 +10,13 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use serde::Serialize;
+use twr_core::stats::Stats;
 use twr_formats::atomic::{self, AtomicError};
 use twr_formats::csv::CsvWriter;
 use twr_formats::rpc3::{
     self, DataType, OverflowPolicy, Rpc3Data, Rpc3Header, Rpc3WriteOptions, Rpc3Writer,
 };
-use twr_formats::stream::{Block, Stats, TimeHistoryReader, Units};
+use twr_formats::stream::{Block, TimeHistoryReader, Units};
 use twr_formats::{kind_of, Kind};
 
 use crate::cmd_spectra::CHUNK;
@@ -129,9 +130,45 @@ pub struct FileInfo {
     pub channels: Vec<ChannelInfo>,
 }
 
+/// Refuses an output path a file cannot be written to, before any work is done: an
+/// existing file without `force` ([`check_output`]), a directory, or a path whose
+/// parent folder does not exist. Otherwise these surface only at the final rename,
+/// after the command has computed and printed its results.
+pub fn check_output_file(path: &Path, force: bool) -> Result<()> {
+    if path.is_dir() {
+        bail!(
+            "{} is a directory, not a file; give the path of the file to write",
+            path.display()
+        );
+    }
+    check_output(path, force)?;
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !parent.is_dir() {
+        bail!(
+            "cannot write {}: the folder {} does not exist",
+            path.display(),
+            parent.display()
+        );
+    }
+    Ok(())
+}
+
+/// Refuses a directory given as an input time history: read as one, it fails deep in
+/// the CSV reader as "line 0: Is a directory".
+pub fn refuse_directory_input(path: &Path) -> Result<()> {
+    if path.is_dir() {
+        bail!("{} is a directory, not a time-history file", path.display());
+    }
+    Ok(())
+}
+
 /// Opens a file for streaming in its own units (or SI with `si`); an RPC III file's
 /// rate is checked against `fs` when given.
 fn open_input(path: &Path, fs: Option<f64>, si: bool) -> Result<TimeHistoryReader> {
+    refuse_directory_input(path)?;
     let units = if si { Units::Si } else { Units::AsWritten };
     match kind_of(path)? {
         Kind::Csv => Ok(TimeHistoryReader::open(path, fs, units)?),
@@ -174,7 +211,7 @@ fn write_output(
 pub fn convert(args: &ConvertArgs) -> Result<()> {
     let out_kind = kind_of(&args.output)?;
     kind_of(&args.input)?;
-    check_output(&args.output, args.force)?;
+    check_output_file(&args.output, args.force)?;
     match out_kind {
         Kind::Csv => {
             let mut r = open_input(&args.input, args.fs, args.si)?;
@@ -396,6 +433,18 @@ fn num(x: f64) -> String {
     }
 }
 
+/// Every digit of `x` (the sample rate and duration are shown as read, so a rate of
+/// 1024.0000560068397 Hz shows its rounding), in exponent notation outside 1e-3..1e9
+/// where the fixed form runs to hundreds of digits (`--fs 1e-300`).
+fn exact(x: f64) -> String {
+    let a = x.abs();
+    if a == 0.0 || (1e-3..1e9).contains(&a) {
+        format!("{x}")
+    } else {
+        format!("{x:e}")
+    }
+}
+
 /// The text form of `twr info`.
 pub fn info_table(i: &FileInfo) -> String {
     let mut out = format!(
@@ -405,8 +454,8 @@ pub fn info_table(i: &FileInfo) -> String {
         i.data_type.map(|d| format!(" {d}")).unwrap_or_default(),
         i.channels.len(),
         i.samples,
-        i.fs_hz,
-        i.duration_s
+        exact(i.fs_hz),
+        exact(i.duration_s)
     );
     let w = i
         .channels
@@ -456,6 +505,14 @@ pub fn info_table(i: &FileInfo) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rates_and_durations_keep_every_digit_without_running_to_hundreds() {
+        assert_eq!(exact(1024.0000560068397), "1024.0000560068397");
+        assert_eq!(exact(0.125), "0.125");
+        assert_eq!(exact(1e-300), "1e-300");
+        assert_eq!(exact(2e300), "2e300");
+    }
 
     fn ncode() -> PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../twr-formats/tests/data/ncode_5ch.rsp")
