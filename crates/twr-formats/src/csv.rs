@@ -16,10 +16,12 @@ use twr_core::Signals;
 /// errors name the line (1-based, the header is line 1) and column (1-based).
 #[derive(Debug, Error)]
 pub enum CsvError {
-    #[error("{path}: cannot open: {source}")]
+    // `cause`, not `source`: the message holds it already, and as the error's source
+    // it would be printed a second time by a chain printer.
+    #[error("{path}: cannot open: {cause}")]
     Open {
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("{path}: line {line}: {message}")]
     Syntax {
@@ -82,10 +84,10 @@ pub enum CsvError {
     TimeUnit { path: PathBuf, unit: String },
     #[error("{path}: {message}")]
     Invalid { path: PathBuf, message: String },
-    #[error("{path}: cannot write: {source}")]
+    #[error("{path}: cannot write: {cause}")]
     Write {
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
 }
 
@@ -153,9 +155,9 @@ pub fn open_csv(
     path: &Path,
     fs: Option<f64>,
 ) -> Result<CsvReader<std::io::BufReader<std::fs::File>>, CsvError> {
-    let file = std::fs::File::open(path).map_err(|source| CsvError::Open {
+    let file = std::fs::File::open(path).map_err(|cause| CsvError::Open {
         path: path.to_path_buf(),
-        source,
+        cause,
     })?;
     CsvReader::new(std::io::BufReader::with_capacity(1 << 20, file), path, fs)
 }
@@ -479,12 +481,12 @@ fn header_cell(name: &str, unit: &str) -> String {
 /// the same folder, renamed into place).
 pub fn write_csv(path: &Path, s: &Signals) -> Result<(), crate::FormatError> {
     write_atomic(path, |w| write_csv_to(w, s)).map_err(|e| {
-        let source = match e {
+        let cause = match e {
             AtomicError::Fill(e) | AtomicError::Io(e) => e,
         };
         crate::FormatError::Csv(CsvError::Write {
             path: path.to_path_buf(),
-            source,
+            cause,
         })
     })
 }

@@ -27,10 +27,10 @@ pub enum FormatError {
     Csv(#[from] csv::CsvError),
     #[error(transparent)]
     Rpc3(#[from] rpc3::Rpc3Error),
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("{path}: unknown time-history extension '{ext}' (use .csv, .rsp, .drv or .tim)")]
     Extension { path: PathBuf, ext: String },
