@@ -135,8 +135,8 @@ fn welch(block: usize, overlap: f64, window: &str, detrend: &str) -> Out<WelchCo
 
 fn file_failure(e: twr_formats::FormatError) -> Failure {
     let kind = match &e {
-        twr_formats::FormatError::Io { source, .. }
-            if source.kind() == std::io::ErrorKind::NotFound =>
+        twr_formats::FormatError::Io { cause, .. }
+            if cause.kind() == std::io::ErrorKind::NotFound =>
         {
             Kind::NotFound
         }
