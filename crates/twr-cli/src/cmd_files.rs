@@ -20,7 +20,7 @@ use twr_formats::stream::{Block, TimeHistoryReader, Units};
 use twr_formats::{kind_of, Kind};
 
 use crate::cmd_spectra::CHUNK;
-use crate::common::check_output;
+use crate::common::{check_output, refuse_directory_input};
 
 /// RPC III sample storage.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -130,41 +130,6 @@ pub struct FileInfo {
     pub channels: Vec<ChannelInfo>,
 }
 
-/// Refuses an output path a file cannot be written to, before any work is done: an
-/// existing file without `force` ([`check_output`]), a directory, or a path whose
-/// parent folder does not exist. Otherwise these surface only at the final rename,
-/// after the command has computed and printed its results.
-pub fn check_output_file(path: &Path, force: bool) -> Result<()> {
-    if path.is_dir() {
-        bail!(
-            "{} is a directory, not a file; give the path of the file to write",
-            path.display()
-        );
-    }
-    check_output(path, force)?;
-    let parent = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    if !parent.is_dir() {
-        bail!(
-            "cannot write {}: the folder {} does not exist",
-            path.display(),
-            parent.display()
-        );
-    }
-    Ok(())
-}
-
-/// Refuses a directory given as an input time history: read as one, it fails deep in
-/// the CSV reader as "line 0: Is a directory".
-pub fn refuse_directory_input(path: &Path) -> Result<()> {
-    if path.is_dir() {
-        bail!("{} is a directory, not a time-history file", path.display());
-    }
-    Ok(())
-}
-
 /// Opens a file for streaming in its own units (or SI with `si`); an RPC III file's
 /// rate is checked against `fs` when given.
 fn open_input(path: &Path, fs: Option<f64>, si: bool) -> Result<TimeHistoryReader> {
@@ -211,7 +176,7 @@ fn write_output(
 pub fn convert(args: &ConvertArgs) -> Result<()> {
     let out_kind = kind_of(&args.output)?;
     kind_of(&args.input)?;
-    check_output_file(&args.output, args.force)?;
+    check_output(&args.output, args.force)?;
     match out_kind {
         Kind::Csv => {
             let mut r = open_input(&args.input, args.fs, args.si)?;

@@ -1,11 +1,10 @@
 //! `twr metrics`: error metrics of a response against its target, per channel, and
 //! with `--damage` the pseudo-damage ratio per channel and Basquin slope.
 
-use crate::cmd_files::{check_output_file, refuse_directory_input};
-use crate::common::{parse_band, read_file as read, write_json};
+use crate::common::{check_output, parse_band, read_file as read, write_json};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
-use twr_core::durability::{channel_damage, ChannelDamage, DEFAULT_SLOPES};
+use twr_core::durability::{channel_damage, check_slope, ChannelDamage, DEFAULT_SLOPES};
 use twr_core::fftfilt::band_pass;
 use twr_core::metrics::{compare, ChannelMetrics, MetricOptions};
 use twr_core::Signals;
@@ -51,7 +50,7 @@ pub fn metrics(args: &MetricsArgs) -> Result<()> {
     // Every option is checked before a file is read, and every number is computed
     // before the first line is printed: a refusal leaves no partial table behind.
     if let Some(p) = &args.json {
-        check_output_file(p, args.force)?;
+        check_output(p, args.force)?;
     }
     let slopes = slopes(&args.slopes)?;
     let normalise_by = parse_normalise(&args.normalise)?;
@@ -60,8 +59,6 @@ pub fn metrics(args: &MetricsArgs) -> Result<()> {
         welch: twr_core::spectra::WelchConfig::with_block(args.block),
         normalise_by,
     };
-    refuse_directory_input(&args.target)?;
-    refuse_directory_input(&args.response)?;
     let target = read(&args.target, args.fs)?;
     let response = read(&args.response, args.fs)?;
     let m = compare(&target, &response, &opts).with_context(|| {
@@ -96,15 +93,15 @@ pub fn metrics(args: &MetricsArgs) -> Result<()> {
     Ok(())
 }
 
-/// The Basquin slopes asked for (the defaults when none), each refused unless finite
-/// and positive, the rule of `twr_core::durability`, checked here so that a bad slope
-/// stops the command before anything is read or printed.
+/// The Basquin slopes asked for (the defaults when none), each held to
+/// `twr_core::durability`'s rule here, so that a bad slope stops the command before
+/// anything is read or printed.
 fn slopes(given: &[f64]) -> Result<Vec<f64>> {
     if given.is_empty() {
         return Ok(DEFAULT_SLOPES.to_vec());
     }
-    if let Some(m) = given.iter().find(|m| !(m.is_finite() && **m > 0.0)) {
-        bail!("--slope {m}: a Basquin slope must be finite and positive (typically 3 to 8)");
+    for m in given {
+        check_slope(*m).with_context(|| format!("--slope {m}"))?;
     }
     Ok(given.to_vec())
 }

@@ -1,6 +1,6 @@
 //! `twr report`: the HTML report (and PNG figures) of a session folder or of a study.
 
-use crate::cmd_files::check_output_file;
+use crate::common::check_output;
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use twr_report::{load_session, load_study, study_report, write_html, write_pngs, SessionOptions};
@@ -94,7 +94,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     }
     let out = match &args.out {
         Some(out) => {
-            check_output_file(out, args.force)?;
+            check_output(out, args.force)?;
             out.clone()
         }
         // The default report is the folder's own and is always rewritten.

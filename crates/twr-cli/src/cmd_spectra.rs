@@ -4,8 +4,7 @@
 //! accumulators of `twr_core::spectra`, so memory does not grow with the record, and the
 //! results are bit for bit those of the whole record in memory.
 
-use crate::cmd_files::{check_output_file, refuse_directory_input};
-use crate::common::{split_names, write_json, WelchArgs};
+use crate::common::{check_output, refuse_directory_input, split_names, write_json, WelchArgs};
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -89,7 +88,7 @@ struct FrfJson<'a> {
 }
 
 pub fn frf(args: &FrfArgs) -> Result<()> {
-    check_output_file(&args.out, args.force)?;
+    check_output(&args.out, args.force)?;
     let cfg = args.welch.config()?;
     let est: Estimator = args
         .estimator
@@ -279,7 +278,7 @@ fn count_rest(r: &mut TimeHistoryReader) -> Result<usize> {
 
 pub fn psd(args: &PsdArgs) -> Result<()> {
     if let Some(out) = &args.out {
-        check_output_file(out, args.force)?;
+        check_output(out, args.force)?;
     }
     let cfg = args.welch.config()?;
     refuse_directory_input(&args.file)?;

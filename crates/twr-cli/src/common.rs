@@ -28,14 +28,42 @@ macro_rules! say {
     };
 }
 
-/// Refuses to overwrite an existing file unless `force`: nothing the user had is
-/// replaced without being asked.
+/// Refuses an output path a file cannot be written to, before any work is done: a
+/// directory, an existing file unless `force` (nothing the user had is replaced without
+/// being asked), or a path whose folder does not exist. Otherwise the last two surface
+/// only at the final rename, after the command has computed and printed its results.
 pub fn check_output(path: &Path, force: bool) -> Result<()> {
+    if path.is_dir() {
+        bail!(
+            "{} is a directory, not a file; give the path of the file to write",
+            path.display()
+        );
+    }
     if path.exists() && !force {
         bail!(
             "{} already exists; pass --force to overwrite it",
             path.display()
         );
+    }
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !parent.is_dir() {
+        bail!(
+            "cannot write {}: the folder {} does not exist",
+            path.display(),
+            parent.display()
+        );
+    }
+    Ok(())
+}
+
+/// Refuses a directory given as an input time history: read as one, it fails deep in
+/// the CSV reader as "line 0: Is a directory".
+pub fn refuse_directory_input(path: &Path) -> Result<()> {
+    if path.is_dir() {
+        bail!("{} is a directory, not a time-history file", path.display());
     }
     Ok(())
 }
@@ -114,8 +142,9 @@ pub fn split_names(s: &str) -> Vec<String> {
 }
 
 /// Reads a time-history file (CSV or RPC III by extension); `fs` for CSV files without
-/// a time column.
+/// a time column. A directory is refused as one.
 pub fn read_file(path: &Path, fs: Option<f64>) -> Result<twr_core::Signals> {
+    refuse_directory_input(path)?;
     Ok(twr_formats::read_signals(path, fs)?)
 }
 

@@ -298,6 +298,7 @@ fn a_directory_given_as_input_is_said_to_be_one() {
         vec!["psd", s(&d)],
         vec!["metrics", "--target", s(&d), "--response", s(&a)],
         vec!["metrics", "--target", s(&a), "--response", s(&d)],
+        vec!["rainflow", s(&d)],
         vec![
             "frf",
             "--drive",
@@ -315,6 +316,20 @@ fn a_directory_given_as_input_is_said_to_be_one() {
         assert!(!err.contains("line 0"), "{args:?}: {err}");
     }
     assert!(!out.exists());
+    // The output check is the one every command shares: simulate too refuses a
+    // missing folder before it plays anything.
+    let missing = dir.path().join("nodir").join("r.csv");
+    let o = twr(&[
+        "simulate",
+        "--rig",
+        "F",
+        "--drive",
+        s(&a),
+        "--out",
+        s(&missing),
+    ]);
+    assert_refused(&o, &["r.csv", "nodir does not exist"]);
+    assert!(!dir.path().join("nodir").exists());
 }
 
 #[test]

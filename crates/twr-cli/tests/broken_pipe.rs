@@ -28,15 +28,8 @@ fn a_closed_pipe_ends_twr_quietly_by_sigpipe() {
     let out = child.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!stderr.contains("panicked"), "{stderr}");
-    assert_eq!(
-        out.status.signal(),
-        Some(libc_sigpipe()),
-        "{:?}",
-        out.status
-    );
+    assert_eq!(out.status.signal(), Some(SIGPIPE), "{:?}", out.status);
 }
 
 /// SIGPIPE's number on Linux and the BSDs.
-fn libc_sigpipe() -> i32 {
-    13
-}
+const SIGPIPE: i32 = 13;

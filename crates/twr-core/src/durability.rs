@@ -72,7 +72,8 @@ fn check_finite(x: &[f64]) -> Result<(), DurabilityError> {
     }
 }
 
-fn check_slope(m: f64) -> Result<(), DurabilityError> {
+/// Refuses a Basquin slope that is not finite and positive.
+pub fn check_slope(m: f64) -> Result<(), DurabilityError> {
     if m.is_finite() && m > 0.0 {
         Ok(())
     } else {

@@ -57,6 +57,7 @@ use crate::ident::{FrfFile, SiReport};
 use crate::recorded::{self, ConfigRecord, RUN_RECORD};
 use crate::run::{self, Observer, Player};
 use crate::run_index::RunIndex;
+use crate::stepper::Stepper;
 use crate::{io_err, IterError};
 use twr_core::RigDescription;
 
@@ -532,9 +533,10 @@ fn new_session(
     if user {
         cfg.validate_prepared(&prepared)?;
     }
-    // The identification drive over a drive limit is refused before the folder exists
-    // (the run would refuse it on its first play, leaving a folder behind).
-    run::check_si_limits(&prepared.engine, &prepared.engine.si_drive()?)?;
+    // The procedure, and with it the identification drive, before the folder exists:
+    // a drive over a limit is refused here (on its first play the run would leave a
+    // folder behind).
+    let stepper = Stepper::new(prepared.engine.clone())?;
     let explicit = cfg.explicit(rig)?;
     let text = toml::to_string(&explicit).map_err(|e| io_err(&dir.join("config.toml"), e))?;
     let _lock = SessionLock::acquire(dir)?;
@@ -564,7 +566,7 @@ fn new_session(
         stop_after: opts.stop_after,
         index: Some(index),
     };
-    let out = run::run(&engine, player, &mut run::Tee(&mut w, extra))?;
+    let out = run::drive(stepper, player, &mut run::Tee(&mut w, extra))?;
     finish(&w, out)
 }
 

@@ -3,6 +3,7 @@
 //! virtual rig and the per-case result ([`TwrResult`], the paper study's case JSON).
 
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use twr_core::{Rig, Signals};
 use twr_iter::engine::StopReason;
 use twr_iter::limits::DriveLimits;
@@ -366,6 +367,7 @@ pub fn run_twr_repeat(
     let engine = engine_with(case.strategy, settings, robust, case.params, case.target)?;
     let mut rec = LastUpdate {
         inner: player,
+        keep: repeat,
         last: None,
     };
     let out = run::run(&engine, &mut rec, &mut Quiet)?;
@@ -373,25 +375,31 @@ pub fn run_twr_repeat(
     // Only a drive whose response the history records is repeated (a drive refused
     // by the limits is never played).
     let recorded = out.state.progress.history.last().map(|r| r.number);
-    let again = match (repeat, rec.last) {
-        (true, Some((n, drive))) if Some(n) == recorded => {
+    let again = match rec.last {
+        Some((n, drive)) if Some(n) == recorded => {
             let resp = rec.inner.play(PlayId::Update(n + 1), &drive)?;
             let (_, _, _, monitors) = engine.evaluate(&resp)?;
-            let err = |dof: &str| {
-                monitors
-                    .get(seen)
-                    .and_then(|m| m.get(dof))
-                    .copied()
-                    .unwrap_or(f64::NAN)
-            };
             Some(Repeat {
-                z_error: err("Z"),
-                p_error: err("P"),
+                z_error: monitor_error(&monitors, seen, "Z"),
+                p_error: monitor_error(&monitors, seen, "P"),
             })
         }
         _ => None,
     };
     Ok((result_of(case, &out), again))
+}
+
+/// The error of `dof` in the monitor space `space` (NaN when not monitored).
+fn monitor_error(
+    monitors: &BTreeMap<String, BTreeMap<String, f64>>,
+    space: &str,
+    dof: &str,
+) -> f64 {
+    monitors
+        .get(space)
+        .and_then(|m| m.get(dof))
+        .copied()
+        .unwrap_or(f64::NAN)
 }
 
 /// The monitor space of what TWR observes on `params`' rig.
@@ -402,15 +410,16 @@ fn seen_space(params: &RigParams) -> &'static str {
     }
 }
 
-/// A player that remembers the last update it played (number and drive).
+/// A player that remembers the last update it played (number and drive) when `keep`.
 struct LastUpdate<'a> {
     inner: &'a mut dyn Player,
+    keep: bool,
     last: Option<(usize, Signals)>,
 }
 
 impl Player for LastUpdate<'_> {
     fn play(&mut self, id: PlayId, drive: &Signals) -> Result<Signals, IterError> {
-        if let PlayId::Update(n) = id {
+        if let (true, PlayId::Update(n)) = (self.keep, id) {
             self.last = Some((n, drive.clone()));
         }
         self.inner.play(id, drive)
@@ -423,11 +432,7 @@ fn result_of(case: &TwrCase<'_>, out: &run::Outcome) -> TwrResult {
     let seen = seen_space(case.params);
     let h = &out.state.progress.history;
     let monitor = |r: &twr_iter::UpdateRecord, space: &str, dof: &str| -> f64 {
-        r.monitors
-            .get(space)
-            .and_then(|m| m.get(dof))
-            .copied()
-            .unwrap_or(f64::NAN)
+        monitor_error(&r.monitors, space, dof)
     };
     let iterations: Vec<Iteration> = h
         .iter()
