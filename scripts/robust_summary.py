@@ -6,7 +6,8 @@ update (the study's case fields) or with --best both at their best update (the d
 session keeps); and every divergence.
 
 The robust variants are the ones twr offers, `si` and `robust` (the default); the
-single-mechanism ablations `gain` and `backoff` count too with --all-variants.
+ablations `gain` and `backoff` (one mechanism alone) and `untracked` (`robust` without
+its residual tracking) count too with --all-variants.
 
 Next to the P comparison it prints the pitch's play-to-play scatter: each case's last
 drive is played once more (`p_error_repeat`), so sigma = rms(p_error - p_error_repeat)

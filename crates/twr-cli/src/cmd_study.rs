@@ -235,7 +235,7 @@ pub struct RobustArgs {
     /// Only these strategies, comma-separated (of nonmodal, modal, modal-z, two-stage).
     #[arg(long, value_name = "LIST")]
     pub strategies: Option<String>,
-    /// Only these variants, comma-separated (of plain, si, gain, backoff, robust).
+    /// Only these variants, comma-separated (of plain, si, gain, backoff, untracked, robust).
     #[arg(long, value_name = "LIST")]
     pub variants: Option<String>,
     /// Seeds of the SI and rig noise, comma-separated (default 1,2,3).

@@ -14,6 +14,8 @@
 //! Update numbering: update 1 is the first drive; "8 updates" are 8 drives played after
 //! the identification, the errors of update `k` being those of the response to drive `k`.
 
+use nalgebra::DMatrix;
+use num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use twr_core::frf::Frf;
@@ -24,7 +26,7 @@ use crate::control::ControlSpace;
 use crate::ident::{self, SiConfig, SiReport};
 use crate::inverse::{inverse_lines, Block, InverseConfig};
 use crate::limits::{DriveLimits, LimitAction, Violation};
-use crate::robust::{self, LineTrust, NoiseFloor, RobustConfig, RobustProgress};
+use crate::robust::{self, LineTrust, NoiseFloor, RobustConfig, RobustProgress, Tracked};
 use crate::schedule::{Cursor, Levels, Schedule};
 use crate::IterError;
 
@@ -289,6 +291,32 @@ pub struct State {
     pub drive: Vec<Vec<f64>>,
     /// DOF drives of the best update so far (if known in memory).
     pub best_drive: Option<Vec<Vec<f64>>>,
+    /// The residual predicted for this drive, controlled output DOFs (with
+    /// `robust.line_gain.track`, from the second update on; its variance is in
+    /// `progress.robust`).
+    pub tracked: Option<Vec<Vec<f64>>>,
+}
+
+impl State {
+    /// The tracked prediction for the drive, record and variance, when there is one.
+    fn tracked(&self) -> Option<Tracked> {
+        let var = self.progress.robust.as_ref()?.tracked_var.clone()?;
+        Some(Tracked {
+            residual: self.tracked.clone()?,
+            var,
+        })
+    }
+
+    fn set_tracked(&mut self, t: Option<Tracked>) {
+        let (residual, var) = t.map(|t| (t.residual, t.var)).unzip();
+        self.tracked = residual;
+        if var.is_some() || self.progress.robust.is_some() {
+            self.progress
+                .robust
+                .get_or_insert_with(RobustProgress::default)
+                .tracked_var = var;
+        }
+    }
 }
 
 /// What to do next.
@@ -311,6 +339,9 @@ pub struct TwrInverse {
     kernel: MimoKernel,
     /// Noise floor of the identification (with `robust.line_gain`).
     noise: Option<NoiseFloor>,
+    /// The FRF as a kernel (controlled output DOFs from controlled drive DOFs), to
+    /// predict an update's effect (with `robust.line_gain.track`).
+    forward: Option<MimoKernel>,
 }
 
 impl TwrInverse {
@@ -626,6 +657,40 @@ impl Engine {
     /// Names of the controlled drive DOFs (the FRF's inputs).
     pub fn input_names(&self) -> Vec<String> {
         names_of(&self.space.drive_dofs, &self.ctrl_in)
+    }
+
+    /// DOF drives (`[dof][sample]`, all drive DOFs) as signals in the DOFs' units: a
+    /// session's `drive_dofs.csv`.
+    pub fn drive_dof_signals(&self, dof: &[Vec<f64>]) -> Result<Signals, IterError> {
+        let sp = &self.space;
+        let units = (0..sp.n_drive_dofs())
+            .map(|k| sp.drive_dof_unit(k).to_string())
+            .collect();
+        Ok(Signals::new(
+            self.fs(),
+            sp.drive_dofs.clone(),
+            units,
+            dof.to_vec(),
+        )?)
+    }
+
+    /// The residual `state` predicts for its drive (`robust.line_gain.track`), as
+    /// signals of the corrected response DOFs: a session's `tracked.csv`.
+    pub fn tracked_signals(&self, state: &State) -> Result<Option<Signals>, IterError> {
+        let Some(t) = &state.tracked else {
+            return Ok(None);
+        };
+        let units = self
+            .ctrl_out
+            .iter()
+            .map(|&d| self.target.units()[d].clone())
+            .collect();
+        Ok(Some(Signals::new(
+            self.fs(),
+            self.output_names(),
+            units,
+            t.clone(),
+        )?))
     }
 
     /// Names of the corrected response DOFs (the FRF's outputs).
@@ -981,10 +1046,36 @@ impl Engine {
             &self.cfg.inverse,
             bands.as_deref(),
         );
+        let forward = self
+            .cfg
+            .robust
+            .line_gain
+            .is_some_and(|g| g.track)
+            .then(|| self.forward_kernel(frf, &h));
         Ok(TwrInverse {
             kernel: MimoKernel::from_lines(&fine, self.cfg.inverse.kernel_taper),
             noise: None,
+            forward,
         })
+    }
+
+    /// The FRF as a kernel, zero outside the SI band: outside it nothing was
+    /// identified (the estimate there is noise over a drive with no energy), and no
+    /// update's drive has any.
+    fn forward_kernel(&self, frf: &Frf, h: &[DMatrix<Complex64>]) -> MimoKernel {
+        let (lo, hi) = self.cfg.si.band;
+        let lines: Vec<DMatrix<Complex64>> = h
+            .iter()
+            .zip(&frf.freq)
+            .map(|(m, &f)| {
+                if f >= lo && f <= hi {
+                    m.clone()
+                } else {
+                    m.map(|_| Complex64::new(0.0, 0.0))
+                }
+            })
+            .collect();
+        MimoKernel::from_lines(&lines, self.cfg.inverse.kernel_taper)
     }
 
     /// [`Engine::inverse`] with what the identification learned besides the FRF (the
@@ -1098,6 +1189,7 @@ impl Engine {
             },
             drive: vec![vec![0.0; self.target.len()]; self.space.n_drive_dofs()],
             best_drive: None,
+            tracked: None,
         };
         let Some((stage, group)) = self.schedule.next(&mut cursor, None) else {
             let mut state = state;
@@ -1307,10 +1399,41 @@ impl Engine {
             return Ok((st, Action::Stop(StopReason::Complete)));
         };
         p.cursor = cursor;
+        // The error of this play, and with tracking the estimate of its repeatable part.
+        let resp = self.space.to_dofs(response)?;
+        let err: Vec<Vec<f64>> = self
+            .ctrl_out
+            .iter()
+            .map(|&d| {
+                self.target
+                    .channel(d)
+                    .iter()
+                    .zip(resp.channel(d))
+                    .map(|(t, r)| t - r)
+                    .collect()
+            })
+            .collect();
+        let welch = self.cfg.si.welch();
+        let lg = self.cfg.robust.line_gain.zip(inv.noise.as_ref());
+        let tracked = match lg {
+            Some((g, noise)) if g.track => Some(robust::track_estimate(
+                &err,
+                st.tracked().as_ref(),
+                noise,
+                &g,
+                self.fs(),
+                &welch,
+            )?),
+            _ => None,
+        };
+        let old_drive = st.drive.clone();
         if let Some(b) = self.cfg.robust.backoff {
             // Not accepting a worse update: retry a fraction of the failed step from
             // the best drive, and go on with a smaller gain.
-            let rp = p.robust.get_or_insert_with(RobustProgress::default);
+            let rp = st
+                .progress
+                .robust
+                .get_or_insert_with(RobustProgress::default);
             if failed {
                 rp.gain_scale = (rp.gain_scale * b.factor).max(b.min_scale);
                 rp.retreats.push(k + 1);
@@ -1327,33 +1450,27 @@ impl Engine {
                             .collect()
                     })
                     .collect();
-                return self.propose(st, new_drive, k + 1, stage, group);
+                let next = self.propose(st, new_drive, k + 1, stage, group)?;
+                return self.with_prediction(inv, &old_drive, tracked, next);
             }
-            if p.best == Some(k) {
+            if st.progress.best == Some(k) {
                 rp.gain_scale = (rp.gain_scale / b.factor.sqrt()).min(1.0);
             }
         }
         // drive += C2 H^-1 (target - response) on the group.
-        let resp = self.space.to_dofs(response)?;
-        let mut err: Vec<Vec<f64>> = self
-            .ctrl_out
-            .iter()
-            .map(|&d| {
-                self.target
-                    .channel(d)
-                    .iter()
-                    .zip(resp.channel(d))
-                    .map(|(t, r)| t - r)
-                    .collect()
-            })
-            .collect();
-        if let (Some(lg), Some(noise)) = (&self.cfg.robust.line_gain, &inv.noise) {
-            let welch = self.cfg.si.welch();
-            let (gains, epsd) = robust::line_gains(&err, self.fs(), noise, lg, &welch)?;
+        let mut err = err;
+        if let Some((g, noise)) = lg {
+            let (est, floor) = match &tracked {
+                Some(t) => (t.residual.clone(), t.var.clone()),
+                None => (err, noise.psd.clone()),
+            };
+            let (gains, epsd) = robust::line_gains(&est, self.fs(), &floor, &g, &welch)?;
+            err = est;
             robust::apply_line_gains(&mut err, self.fs(), &noise.freq, &gains);
             let rec = robust::trust_record(
                 self.output_names(),
                 noise,
+                tracked.as_ref().map(|t| t.var.as_slice()),
                 &epsd,
                 &gains,
                 self.cfg.inverse.band,
@@ -1370,6 +1487,45 @@ impl Engine {
                 *x += c2 * dx;
             }
         }
-        self.propose(st, new_drive, k + 1, stage, group)
+        let next = self.propose(st, new_drive, k + 1, stage, group)?;
+        self.with_prediction(inv, &old_drive, tracked, next)
+    }
+
+    /// With tracking, the residual predicted for the drive `next` proposes: the
+    /// estimate `tracked` of the play of `old_drive` less the model's response to the
+    /// drive's change (limits and retreats included).
+    fn with_prediction(
+        &self,
+        inv: &TwrInverse,
+        old_drive: &[Vec<f64>],
+        tracked: Option<Tracked>,
+        next: (State, Action),
+    ) -> Result<(State, Action), IterError> {
+        let (mut st, action) = next;
+        st.set_tracked(None);
+        let (Some(est), Some(fwd), Some(g), Action::Play { .. }) = (
+            tracked,
+            inv.forward.as_ref(),
+            self.cfg.robust.line_gain,
+            &action,
+        ) else {
+            return Ok((st, action));
+        };
+        let du: Vec<Vec<f64>> = self
+            .ctrl_in
+            .iter()
+            .map(|&d| {
+                st.drive[d]
+                    .iter()
+                    .zip(&old_drive[d])
+                    .map(|(a, b)| a - b)
+                    .collect()
+            })
+            .collect();
+        let dy = fwd.apply(&du);
+        let welch = self.cfg.si.welch();
+        let t = robust::track_predict(est, &dy, &g, self.fs(), &welch)?;
+        st.set_tracked(Some(t));
+        Ok((st, action))
     }
 }

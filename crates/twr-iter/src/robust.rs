@@ -23,14 +23,23 @@
 //!   expected error after the update (`(1 - g)^2 R + g^2 N` with `R = E - N`), so lines
 //!   whose error is only noise are left alone instead of being filled with last play's
 //!   noise.
+//!   With [`LineGain::track`] (the default) the error a gain acts on is not the last
+//!   play's alone but a per-line Kalman estimate of the repeatable residual: the
+//!   previous estimate, less the model's prediction of what the update changed, is
+//!   combined with the new measurement in proportion to their variances. On a line the
+//!   update left alone (gain 0) successive plays are repeated measurements of one
+//!   residual, so the estimate's variance falls as `N / n` and a residual below the
+//!   noise is corrected once it is significant, where the plain gain would freeze it
+//!   forever (up to `kappa N`, 1.41 times the floor in rms with `kappa = 2`).
 //! - [`Backoff`]: an update whose combined error is worse than the best one's is not
 //!   accepted: the next drive goes back to the best drive plus `factor` times the step
 //!   that failed, and later updates use the gain scaled by `factor` (recovering by
 //!   `1/sqrt(factor)` per improving update).
 //!
 //! Everything the engine learns is persisted: the noise floor in the SI report
-//! (`si/report.json`), the gain scale and the retreats in the engine's progress
-//! (`state.json`), the per-line trust in each update's record. A resumed session therefore equals
+//! (`si/report.json`), the gain scale, the retreats and the tracked residual's
+//! variance in the engine's progress (`state.json`), the tracked residual itself beside
+//! it (`tracked.csv`), the per-line trust in each update's record. A resumed session therefore equals
 //! an uninterrupted one bit for bit.
 
 use serde::{Deserialize, Serialize};
@@ -92,11 +101,33 @@ pub struct LineGain {
     /// some noise where `E` is near `N` (measured on B: pitch 0.224 % with 1, 0.215 %
     /// with 2, the PID alone 0.215 %).
     pub kappa: f64,
+    /// Track each line's repeatable residual across updates (a per-line Kalman filter)
+    /// instead of taking each play's error as it comes. On a line the update leaves
+    /// alone, successive errors are repeated measurements of one residual plus
+    /// independent noise, so their running combination separates a residual smaller
+    /// than the noise from it, and the line is corrected once that is significant.
+    pub track: bool,
+    /// Relative uncertainty of the model's prediction of an update's effect
+    /// (dimensionless, `[0, 1]`): the tracked residual's variance grows by its square
+    /// times the predicted change's PSD, so a line the update moves is re-measured
+    /// rather than averaged. The default 1 lets the model be wrong by its own size: on
+    /// the 2-DOF lab study 0.25 gave the same sine errors and 0.1-0.8 % higher road Z
+    /// errors; the cube study was the same with either.
+    pub model_error: f64,
+    /// A line whose measured error departs from the prediction by more than this
+    /// factor on the expected innovation power is re-measured from scratch
+    /// (dimensionless, `> 1`): the rig did not do what the model predicted there.
+    pub reset: f64,
 }
 
 impl Default for LineGain {
     fn default() -> Self {
-        Self { kappa: 2.0 }
+        Self {
+            kappa: 2.0,
+            track: true,
+            model_error: 1.0,
+            reset: 4.0,
+        }
     }
 }
 
@@ -137,7 +168,7 @@ pub struct RobustConfig {
 }
 
 /// The named robust variants, in the order the study runs them.
-pub const VARIANTS: [&str; 5] = ["plain", "si", "gain", "backoff", "robust"];
+pub const VARIANTS: [&str; 6] = ["plain", "si", "gain", "backoff", "untracked", "robust"];
 
 impl RobustConfig {
     /// The paper's algorithm: no robust mechanism.
@@ -155,7 +186,9 @@ impl RobustConfig {
     }
 
     /// A named variant: `plain`, `si` (level-true SI only), `gain` (per-line gains
-    /// only), `backoff` (back-off only) or `robust` (all three).
+    /// only, tracked), `backoff` (back-off only), `untracked` (all three, the per-line
+    /// gains on each play's error as it comes: the ablation of [`LineGain::track`]) or
+    /// `robust` (all three).
     pub fn variant(name: &str) -> Result<Self, IterError> {
         let all = Self::robust();
         Ok(match name {
@@ -173,6 +206,10 @@ impl RobustConfig {
                 ..Self::plain()
             },
             "robust" => all,
+            "untracked" => Self {
+                line_gain: all.line_gain.map(|g| LineGain { track: false, ..g }),
+                ..all
+            },
             other => {
                 return Err(IterError::Config(format!(
                     "unknown robust variant '{other}' (allowed: {})",
@@ -191,14 +228,18 @@ impl RobustConfig {
     }
 
     /// The variant's name with the mechanisms that are on, for people:
-    /// `robust (level-true SI, per-line gains, back-off)`, `plain (the paper's algorithm)`.
+    /// `robust (level-true SI, per-line gains (tracked), back-off)`, `plain (the paper's algorithm)`.
     pub fn describe(&self) -> String {
         if self.is_plain() {
             return "plain (the paper's algorithm)".into();
         }
         let on: Vec<&str> = [
             (self.si.is_some(), "level-true SI"),
-            (self.line_gain.is_some(), "per-line gains"),
+            (
+                self.line_gain.is_some_and(|g| g.track),
+                "per-line gains (tracked)",
+            ),
+            (self.line_gain.is_some_and(|g| !g.track), "per-line gains"),
             (self.backoff.is_some(), "back-off"),
         ]
         .into_iter()
@@ -231,6 +272,16 @@ impl RobustConfig {
         if let Some(g) = &self.line_gain {
             if !(g.kappa > 0.0 && g.kappa.is_finite()) {
                 return bad("line_gain.kappa", g.kappa, "a positive number");
+            }
+            if !(0.0..=1.0).contains(&g.model_error) {
+                return bad(
+                    "line_gain.model_error",
+                    g.model_error,
+                    "0 <= model_error <= 1",
+                );
+            }
+            if !(g.reset > 1.0 && g.reset.is_finite()) {
+                return bad("line_gain.reset", g.reset, "a finite factor > 1");
             }
             if si.refine {
                 return Err(IterError::Config(
@@ -281,6 +332,11 @@ pub struct RobustProgress {
     pub gain_scale: f64,
     /// Updates that were retreats towards the best drive (their number).
     pub retreats: Vec<usize>,
+    /// With [`LineGain::track`], the variance per controlled output DOF and FRF line of
+    /// the residual predicted for the proposed drive ([`Tracked::var`]), unit^2/Hz; the
+    /// record itself is the state's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tracked_var: Option<Vec<Vec<f64>>>,
 }
 
 impl Default for RobustProgress {
@@ -288,6 +344,7 @@ impl Default for RobustProgress {
         Self {
             gain_scale: 1.0,
             retreats: Vec::new(),
+            tracked_var: None,
         }
     }
 }
@@ -302,10 +359,17 @@ pub struct LineTrust {
     pub freq: Vec<f64>,
     /// Multiple coherence of the identification per DOF and line (0-1).
     pub coherence: Vec<Vec<f64>>,
-    /// Noise floor (non-coherent SI output power) per DOF and line, unit^2/Hz.
+    /// Noise floor (what does not repeat in the SI response) per DOF and line,
+    /// unit^2/Hz.
     pub noise_psd: Vec<Vec<f64>>,
-    /// PSD of the error the update corrected, per DOF and line, unit^2/Hz.
+    /// PSD of the error the update corrected, per DOF and line, unit^2/Hz: the play's
+    /// error or, with [`LineGain::track`], the tracked estimate of its repeatable part.
     pub error_psd: Vec<Vec<f64>>,
+    /// With [`LineGain::track`], the variance of the tracked estimate per DOF and line
+    /// (unit^2/Hz), the `N` of its gains: the noise floor on a line just re-measured,
+    /// falling as `1/n` over `n` plays on a line the updates leave alone.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimate_var: Option<Vec<Vec<f64>>>,
     /// Gain applied to that error per DOF and line (0-1), before `C2` and the back-off
     /// scale.
     pub gain: Vec<Vec<f64>>,
@@ -525,23 +589,23 @@ pub fn repeat_noise_floor(
 pub type GainsAndPsds = (Vec<Vec<f64>>, Vec<Vec<f64>>);
 
 /// Wiener gains per DOF and line for the errors `err` (controlled DOFs, `[dof][sample]`):
-/// `clip(1 - kappa N / E, 0, 1)` with `E` the error's Welch PSD on the FRF lines.
+/// `clip(1 - kappa N / E, 0, 1)` with `E` the error's Welch PSD on the FRF lines and `N`
+/// the `floor` per DOF and line (the noise floor, or a tracked estimate's variance).
 /// Returns the gains and the error PSDs.
 pub fn line_gains(
     err: &[Vec<f64>],
     fs: f64,
-    noise: &NoiseFloor,
+    floor: &[Vec<f64>],
     cfg: &LineGain,
     welch: &WelchConfig,
 ) -> Result<GainsAndPsds, IterError> {
     let mut gains = Vec::with_capacity(err.len());
     let mut psds = Vec::with_capacity(err.len());
     for (o, e) in err.iter().enumerate() {
-        let (_, p) =
-            psd(e, fs, welch).map_err(|x| IterError::Numerics(format!("error PSD: {x}")))?;
+        let p = welch_psd(e, fs, welch)?;
         let g: Vec<f64> = p
             .iter()
-            .zip(&noise.psd[o])
+            .zip(&floor[o])
             .map(|(&ep, &np)| {
                 if ep <= 0.0 || !np.is_finite() {
                     0.0
@@ -554,6 +618,115 @@ pub fn line_gains(
         psds.push(p);
     }
     Ok((gains, psds))
+}
+
+fn welch_psd(x: &[f64], fs: f64, welch: &WelchConfig) -> Result<Vec<f64>, IterError> {
+    psd(x, fs, welch)
+        .map(|(_, p)| p)
+        .map_err(|e| IterError::Numerics(format!("error PSD: {e}")))
+}
+
+/// A tracked repeatable residual per controlled output DOF and how uncertain it is per
+/// line (with [`LineGain::track`]): the estimate for a play just measured, or the
+/// prediction for the drive about to be played. A prediction is kept between updates:
+/// the record in the engine's [`State`](crate::engine::State), the variance in its
+/// [`RobustProgress`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tracked {
+    /// The error `target - response` without noise, `[dof][sample]` (the DOF's unit).
+    pub residual: Vec<Vec<f64>>,
+    /// Its variance per DOF and FRF line, unit^2/Hz.
+    pub var: Vec<Vec<f64>>,
+}
+
+/// The tracked estimate of the repeatable error of the play just measured (`err`,
+/// controlled output DOFs) and its variance per DOF and line: the Kalman update of the
+/// prediction `tracked` by the measurement, line by line. Without a prediction (the
+/// first update) the measurement itself, with the noise floor as its variance. A line
+/// whose innovation power exceeds [`LineGain::reset`] times the expected one is taken
+/// from the measurement alone.
+pub fn track_estimate(
+    err: &[Vec<f64>],
+    tracked: Option<&Tracked>,
+    noise: &NoiseFloor,
+    cfg: &LineGain,
+    fs: f64,
+    welch: &WelchConfig,
+) -> Result<Tracked, IterError> {
+    let Some(t) = tracked else {
+        return Ok(Tracked {
+            residual: err.to_vec(),
+            var: noise.psd.clone(),
+        });
+    };
+    let len = err.first().map_or(0, Vec::len);
+    let lines = noise.freq.len();
+    if t.residual.len() != err.len()
+        || t.var.len() != err.len()
+        || t.residual.iter().any(|r| r.len() != len)
+        || t.var.iter().any(|v| v.len() != lines)
+    {
+        return Err(IterError::Config(format!(
+            "the tracked residual ({} DOFs, {} samples; variance of {} DOFs) does not fit \
+             the error ({} DOFs, {len} samples) and the noise floor ({lines} lines)",
+            t.residual.len(),
+            t.residual.first().map_or(0, Vec::len),
+            t.var.len(),
+            err.len()
+        )));
+    }
+    let mut est = Vec::with_capacity(err.len());
+    let mut var = Vec::with_capacity(err.len());
+    for (o, e) in err.iter().enumerate() {
+        let pred = &t.residual[o];
+        let mut innov: Vec<f64> = e.iter().zip(pred).map(|(a, b)| a - b).collect();
+        let ip = welch_psd(&innov, fs, welch)?;
+        let (k, v): (Vec<f64>, Vec<f64>) = ip
+            .iter()
+            .zip(&t.var[o])
+            .zip(&noise.psd[o])
+            .map(|((&i, &vp), &n)| {
+                if !(n.is_finite() && vp.is_finite()) || i > cfg.reset * (vp + n) {
+                    (1.0, n)
+                } else if vp + n <= 0.0 {
+                    (0.0, 0.0)
+                } else {
+                    let k = vp / (vp + n);
+                    (k, k * n)
+                }
+            })
+            .unzip();
+        apply_line_gains(std::slice::from_mut(&mut innov), fs, &noise.freq, &[k]);
+        est.push(pred.iter().zip(&innov).map(|(p, i)| p + i).collect());
+        var.push(v);
+    }
+    Ok(Tracked { residual: est, var })
+}
+
+/// The prediction for the next play: the estimate `est` less the change `dy` the model
+/// predicts from the drive's change, with the variance grown by
+/// [`LineGain::model_error`]^2 times the change's PSD.
+pub fn track_predict(
+    est: Tracked,
+    dy: &[Vec<f64>],
+    cfg: &LineGain,
+    fs: f64,
+    welch: &WelchConfig,
+) -> Result<Tracked, IterError> {
+    let Tracked {
+        mut residual,
+        mut var,
+    } = est;
+    for ((r, v), d) in residual.iter_mut().zip(&mut var).zip(dy) {
+        let dp = welch_psd(d, fs, welch)?;
+        for (x, p) in v.iter_mut().zip(&dp) {
+            *x += cfg.model_error.powi(2) * p;
+        }
+        for (x, y) in r.iter_mut().zip(d) {
+            *x -= y;
+        }
+    }
+    Ok(Tracked { residual, var })
 }
 
 /// Multiplies each error record by its per-line gains (zero-phase, over the whole
@@ -577,10 +750,23 @@ pub fn apply_line_gains(err: &mut [Vec<f64>], fs: f64, freq: &[f64], gains: &[Ve
     }
 }
 
+/// `v` with every non-finite value (a line without a noise estimate) as `f64::MAX`, so
+/// that it serialises.
+fn finite(v: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
+    v.into_iter()
+        .map(|r| {
+            r.into_iter()
+                .map(|x| if x.is_finite() { x } else { f64::MAX })
+                .collect()
+        })
+        .collect()
+}
+
 /// The per-line trust record of one update, restricted to `band` (Hz).
 pub fn trust_record(
     dofs: Vec<String>,
     noise: &NoiseFloor,
+    estimate_var: Option<&[Vec<f64>]>,
     error_psd: &[Vec<f64>],
     gains: &[Vec<f64>],
     band: (f64, f64),
@@ -597,14 +783,8 @@ pub fn trust_record(
         dofs,
         freq: idx.iter().map(|&k| noise.freq[k]).collect(),
         coherence: pick(&noise.coherence),
-        noise_psd: pick(&noise.psd)
-            .into_iter()
-            .map(|r| {
-                r.into_iter()
-                    .map(|v| if v.is_finite() { v } else { f64::MAX })
-                    .collect()
-            })
-            .collect(),
+        noise_psd: finite(pick(&noise.psd)),
+        estimate_var: estimate_var.map(|v| finite(pick(v))),
         error_psd: pick(error_psd),
         gain: pick(gains),
     }
@@ -622,7 +802,7 @@ mod tests {
         assert!(RobustConfig::plain().is_plain());
         let e = RobustConfig::variant("fast").unwrap_err().to_string();
         assert!(
-            e.contains("'fast'") && e.contains("plain, si, gain, backoff, robust"),
+            e.contains("'fast'") && e.contains("plain, si, gain, backoff, untracked, robust"),
             "{e}"
         );
     }
@@ -703,9 +883,9 @@ mod tests {
         );
         let welch = si.welch();
         let (g_noise, _) =
-            line_gains(&[white(0.1, 2)], fs, &nf, &LineGain::default(), &welch).unwrap();
+            line_gains(&[white(0.1, 2)], fs, &nf.psd, &LineGain::default(), &welch).unwrap();
         let (g_big, _) =
-            line_gains(&[white(1.0, 3)], fs, &nf, &LineGain::default(), &welch).unwrap();
+            line_gains(&[white(1.0, 3)], fs, &nf.psd, &LineGain::default(), &welch).unwrap();
         let avg = |g: &Vec<f64>| lines.iter().map(|&k| g[k]).sum::<f64>() / lines.len() as f64;
         assert!(
             avg(&g_noise[0]) < 0.25,
@@ -735,6 +915,139 @@ mod tests {
             first_drive_scale(&first, &silent, &[0, 1, 2], &[0, 2]),
             None
         );
+    }
+
+    /// A residual of a third of the noise's power, repeated play after play on a line
+    /// the update leaves alone: the plain gain never corrects it; the tracked estimate
+    /// converges on it with the variance `N / n`, and its gain opens.
+    #[test]
+    fn tracking_separates_a_residual_below_the_noise() {
+        let fs = 256.0;
+        let n = 256 * 120;
+        let welch = WelchConfig {
+            block: 256,
+            ..WelchConfig::default()
+        };
+        let white = |rms: f64, stream: u64| {
+            let spec = twr_core::noise::NoiseSpec {
+                shape: twr_core::noise::Shape::White,
+                f_lo: 0.0,
+                f_hi: fs / 2.0,
+                rms,
+                taper_s: 0.0,
+            };
+            twr_core::noise::noise(n, fs, &spec, 11, stream)
+        };
+        // Noise of variance 1 (PSD 2/fs); the residual a band of white noise of a third
+        // of the noise's power per line there, the same every play.
+        let lines = welch.block / 2 + 1;
+        let np = 2.0 / fs;
+        let noise = NoiseFloor {
+            freq: (0..lines)
+                .map(|k| k as f64 * fs / welch.block as f64)
+                .collect(),
+            coherence: vec![vec![1.0; lines]],
+            psd: vec![vec![np; lines]],
+        };
+        let band = twr_core::noise::NoiseSpec {
+            shape: twr_core::noise::Shape::White,
+            f_lo: 20.0,
+            f_hi: 40.0,
+            rms: (20.0 * np / 3.0).sqrt(),
+            taper_s: 0.0,
+        };
+        let r = twr_core::noise::noise(n, fs, &band, 11, 99);
+        let cfg = LineGain::default();
+        let in_band: Vec<usize> = (0..lines)
+            .filter(|&k| noise.freq[k] > 22.0 && noise.freq[k] < 38.0)
+            .collect();
+        let mean = |v: &[f64]| in_band.iter().map(|&k| v[k]).sum::<f64>() / in_band.len() as f64;
+        let plays = 12;
+        let mut tracked = None;
+        let mut last = None;
+        for play in 0..plays {
+            let v = white(1.0, play);
+            let e: Vec<Vec<f64>> = vec![r.iter().zip(&v).map(|(a, b)| a + b).collect()];
+            if play == 0 {
+                let (g, _) = line_gains(&e, fs, &noise.psd, &cfg, &welch).unwrap();
+                assert!(mean(&g[0]) < 0.02, "plain gain {}", mean(&g[0]));
+            }
+            let est = track_estimate(&e, tracked.as_ref(), &noise, &cfg, fs, &welch).unwrap();
+            let zero = vec![vec![0.0; n]];
+            tracked = Some(track_predict(est.clone(), &zero, &cfg, fs, &welch).unwrap());
+            last = Some(est);
+        }
+        let Tracked { residual: est, var } = last.unwrap();
+        let v_mean = mean(&var[0]);
+        assert!(
+            (v_mean / (np / plays as f64) - 1.0).abs() < 0.01,
+            "variance {v_mean} vs N/n {}",
+            np / plays as f64
+        );
+        // The estimate's error is the noise averaged over the plays: its power over the
+        // band is N / n (within the scatter of 120 Welch blocks).
+        let d: Vec<f64> = est[0].iter().zip(&r).map(|(a, b)| a - b).collect();
+        let dp = welch_psd(&d, fs, &welch).unwrap();
+        let ratio = mean(&dp) / (np / plays as f64);
+        assert!(
+            (0.8..1.25).contains(&ratio),
+            "estimate error power {ratio} x N/n"
+        );
+        let (g, _) = line_gains(&est, fs, &var, &cfg, &welch).unwrap();
+        assert!(mean(&g[0]) > 0.6, "tracked gain {}", mean(&g[0]));
+    }
+
+    /// Where the rig did not do what the prediction says (the residual jumped), the
+    /// estimate is the new measurement, not a blend with the stale prediction.
+    #[test]
+    fn tracking_resets_a_line_the_prediction_missed() {
+        let fs = 256.0;
+        let n = 256 * 60;
+        let welch = WelchConfig {
+            block: 256,
+            ..WelchConfig::default()
+        };
+        let lines = welch.block / 2 + 1;
+        let np = 2.0 / fs * 1e-4;
+        let noise = NoiseFloor {
+            freq: (0..lines)
+                .map(|k| k as f64 * fs / welch.block as f64)
+                .collect(),
+            coherence: vec![vec![1.0; lines]],
+            psd: vec![vec![np; lines]],
+        };
+        let t = |i: usize| i as f64 / fs;
+        let e: Vec<Vec<f64>> = vec![(0..n)
+            .map(|i| (2.0 * std::f64::consts::PI * 30.0 * t(i)).sin())
+            .collect()];
+        let stale = Tracked {
+            residual: vec![vec![0.0; n]],
+            var: vec![vec![np / 10.0; lines]],
+        };
+        let cfg = LineGain::default();
+        let Tracked { residual: est, var } =
+            track_estimate(&e, Some(&stale), &noise, &cfg, fs, &welch).unwrap();
+        let k30 = 30;
+        assert_eq!(
+            var[0][k30], np,
+            "a reset line is as certain as one measurement"
+        );
+        assert!(
+            var[0][60] < np / 5.0,
+            "a line the prediction matched keeps averaging"
+        );
+        let mid = n / 2..n / 2 + 256;
+        let worst = mid.map(|i| (est[0][i] - e[0][i]).abs()).fold(0.0, f64::max);
+        assert!(worst < 0.02, "estimate off the measurement by {worst}");
+        // A prediction that does not fit the error is refused, not cut to size.
+        let short = Tracked {
+            residual: vec![vec![0.0; n - 1]],
+            var: vec![vec![np; lines]],
+        };
+        let msg = track_estimate(&e, Some(&short), &noise, &cfg, fs, &welch)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("does not fit"), "{msg}");
     }
 
     #[test]

@@ -12,7 +12,9 @@
 //! si/drive.csv         SI drive (rig drive channels); si/response.csv; si/report.json
 //! frf.json             the FRF of the controlled DOFs (ident::FrfFile)
 //! update_NNN/          drive.csv (rig drive), drive_dofs.csv (DOF drives), state.json
-//!                      (engine progress that proposed it), response.csv, metrics.json
+//!                      (engine progress that proposed it), tracked.csv (the residual
+//!                      predicted for the drive, with robust.line_gain.track, from the
+//!                      second update), response.csv, metrics.json
 //! summary.json         status, stop reason, best update, every update's errors
 //! session.json         the configuration as the session started, and the changes
 //!                      accepted on resume since (crate::recorded::ConfigRecord)
@@ -315,6 +317,52 @@ pub fn check_progress(path: &Path, number: usize, p: &Progress) -> Result<(), It
     )))
 }
 
+/// The engine state that proposed update `number`, from its folder: `state.json`,
+/// `drive_dofs.csv`, the best update's `drive_dofs.csv` and, when the state tracks
+/// the residual (`robust.line_gain.track`), `tracked.csv`.
+pub(crate) fn load_update_state(dir: &Path, number: usize) -> Result<State, IterError> {
+    let d = update_dir(dir, number);
+    let progress: Progress = read_json(&d.join("state.json"))?;
+    check_progress(&d.join("state.json"), number, &progress)?;
+    let drive = read_sig(&d.join("drive_dofs.csv"))?.into_data();
+    let best_drive = match progress.best {
+        Some(b) => Some(read_sig(&update_dir(dir, b).join("drive_dofs.csv"))?.into_data()),
+        None => None,
+    };
+    let var = progress
+        .robust
+        .as_ref()
+        .and_then(|r| r.tracked_var.as_ref());
+    let tracked = match var {
+        Some(var) => {
+            let path = d.join(TRACKED_FILE);
+            let t = read_sig(&path)?.into_data();
+            let len = drive.first().map_or(0, Vec::len);
+            if t.len() != var.len() || t.iter().any(|c| c.len() != len) {
+                return Err(IterError::Refused(format!(
+                    "{}: {} channels of {} samples, the state tracks {} DOFs over {len} samples (edited or moved); restore the file twr wrote",
+                    path.display(),
+                    t.len(),
+                    t.first().map_or(0, Vec::len),
+                    var.len()
+                )));
+            }
+            Some(t)
+        }
+        None => None,
+    };
+    Ok(State {
+        progress,
+        drive,
+        best_drive,
+        tracked,
+    })
+}
+
+/// The file of an update folder holding the residual predicted for its drive (with
+/// `robust.line_gain.track`).
+pub(crate) const TRACKED_FILE: &str = "tracked.csv";
+
 /// Folder of update `n`.
 pub fn update_dir(dir: &Path, n: usize) -> PathBuf {
     dir.join(update_name(n))
@@ -364,19 +412,6 @@ impl Writer<'_> {
         }
     }
 
-    fn dof_signals(&self, dof: &[Vec<f64>]) -> Result<Signals, IterError> {
-        let sp = self.engine.space();
-        let units = (0..sp.n_drive_dofs())
-            .map(|k| sp.drive_dof_unit(k).to_string())
-            .collect();
-        Ok(Signals::new(
-            self.engine.fs(),
-            sp.drive_dofs.clone(),
-            units,
-            dof.to_vec(),
-        )?)
-    }
-
     fn summary(&self, state: &State) -> Result<Summary, IterError> {
         let report = self
             .report
@@ -421,8 +456,11 @@ impl Observer for Writer<'_> {
         }
         let _ = std::fs::remove_file(d.join("response.csv"));
         self.put_sig(&rel("drive.csv"), drive)?;
-        let dofs = self.dof_signals(&state.drive)?;
+        let dofs = self.engine.drive_dof_signals(&state.drive)?;
         self.put_sig(&rel("drive_dofs.csv"), &dofs)?;
+        if let Some(t) = self.engine.tracked_signals(state)? {
+            self.put_sig(&rel(TRACKED_FILE), &t)?;
+        }
         self.put_json(&rel("state.json"), &state.progress)?;
         self.save_index()
     }
@@ -789,18 +827,7 @@ pub fn resume_session_observed(
         return finish(&w, out);
     }
     let d = update_dir(dir, last);
-    let progress: Progress = read_json(&d.join("state.json"))?;
-    check_progress(&d.join("state.json"), last, &progress)?;
-    let drive = read_sig(&d.join("drive_dofs.csv"))?.into_data();
-    let best_drive = match progress.best {
-        Some(b) => Some(read_sig(&update_dir(dir, b).join("drive_dofs.csv"))?.into_data()),
-        None => None,
-    };
-    let state = State {
-        progress,
-        drive,
-        best_drive,
-    };
+    let state = load_update_state(dir, last)?;
     let resp_path = d.join("response.csv");
     let (state, action, last_response) = if resp_path.exists() {
         let resp = read_sig(&resp_path)?;

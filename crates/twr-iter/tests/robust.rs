@@ -119,6 +119,67 @@ fn line_gains_do_not_feed_noise_back() {
     assert!(mean < 0.1, "mean gain above 20 Hz {mean}");
 }
 
+/// The untracked gain freezes a line once its residual is under twice the noise, for
+/// good; tracking keeps measuring the frozen lines, averages their plays and corrects
+/// them once the average shows a residual. The last drive, played on the rig without
+/// its noise, shows the repeatable error that is left.
+#[test]
+fn tracking_corrects_what_the_untracked_gain_freezes() {
+    let noise = 3e-5;
+    let gain = RobustConfig::variant("gain").unwrap();
+    assert!(
+        gain.line_gain.unwrap().track,
+        "the gains are tracked by default"
+    );
+    let mut untracked = gain;
+    untracked.line_gain.as_mut().unwrap().track = false;
+    let true_z = |robust: RobustConfig| {
+        let target = targets::sine(FS, 8.0);
+        let e = Strategy::ModalZ
+            .engine(
+                engine_config(robust, 0.8, 16),
+                ["a1", "a2"],
+                ["a1", "a2"],
+                &target,
+                &[],
+            )
+            .unwrap();
+        let out = run::run(&e, &mut player(noise), &mut Quiet).unwrap();
+        let drive = e.space().to_drive(FS, &out.state.drive).unwrap();
+        let mut quiet = LinearRig::coupled();
+        quiet.noise_rms = 0.0;
+        quiet.eps = [0.01, -0.01];
+        let resp = e.space().to_dofs(&quiet.play(&drive).unwrap()).unwrap();
+        let t = e.target().channel(0);
+        let err: Vec<f64> = t.iter().zip(resp.channel(0)).map(|(a, b)| a - b).collect();
+        (twr_core::rms(&err) / twr_core::rms(t), out)
+    };
+    let (a, out) = true_z(gain);
+    let (b, _) = true_z(untracked);
+    // Measured: 0.25 % against 0.38 % (the noise alone is 4.6 %); the untracked drive
+    // also gathers the noise its open lines let through, and drifts up with more updates.
+    assert!(
+        a < 0.8 * b,
+        "repeatable Z error: tracked {a}, untracked {b}"
+    );
+    // The trust record shows the estimate's variance falling below the noise floor.
+    let h = &out.state.progress.history;
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (t0, t12) = (h[0].trust.as_ref().unwrap(), h[12].trust.as_ref().unwrap());
+    let v = |t: &twr_iter::robust::LineTrust| mean(&t.estimate_var.as_ref().unwrap()[0]);
+    assert_eq!(
+        v(t0),
+        mean(&t0.noise_psd[0]),
+        "first update: one measurement"
+    );
+    assert!(
+        v(t12) < 0.5 * v(t0),
+        "variance of the estimate {} then {}",
+        v(t0),
+        v(t12)
+    );
+}
+
 /// With C2 = 2.3 every plain update overshoots (the error after an update is 1.3 times
 /// the one before, sign flipped): the plain iteration diverges. The back-off rejects
 /// the update that grew the error and goes on with a smaller gain, and converges.

@@ -89,9 +89,13 @@ fn a_session_writes_its_folder() {
         "update_001/response.csv",
         "update_001/metrics.json",
         "update_005/metrics.json",
+        // The residual tracked for the drive (robust default), from the second update.
+        "update_002/tracked.csv",
+        "update_005/tracked.csv",
     ] {
         assert!(f.contains(&want.to_string()), "{want} missing from {f:?}");
     }
+    assert!(!f.contains(&"update_001/tracked.csv".to_string()), "{f:?}");
     assert!(!f.iter().any(|n| n.contains(".tmp")), "{f:?}");
     // The configuration as used parses back to the same configuration, its defaulted
     // choices written out (here the control space the rig described).

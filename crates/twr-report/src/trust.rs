@@ -80,6 +80,17 @@ pub fn trust_section(
         records.len(),
         last.number
     ));
+    if t.estimate_var.is_some() {
+        sec.text.push(
+            "The residuals were tracked: E is the PSD of a per-line estimate of the \
+             repeatable error (the previous estimate less what the FRF predicts the update \
+             changed, combined with the new play in proportion to their variances), and N \
+             the variance of that estimate. It is the noise floor on a line just \
+             re-measured and falls as plays average on a line the updates leave alone, so \
+             a residual under the noise is corrected once it stands out."
+                .into(),
+        );
+    }
     if let Some((scale, retreats)) = backoff {
         sec.text.push(if retreats.is_empty() {
             format!("Back-off: no update was worse than the best; gain scale {scale:.3}.")
@@ -95,28 +106,49 @@ pub fn trust_section(
             )
         });
     }
+    let tracked = records.iter().any(|u| u.trust.estimate_var.is_some());
     let mut rows = Vec::new();
     for u in records {
         for (d, dof) in u.trust.dofs.iter().enumerate() {
             let f = &u.trust.freq;
-            rows.push(vec![
+            let mut row = vec![
                 u.number.to_string(),
                 dof.clone(),
                 format!("{:.3}", band_mean(f, &u.trust.coherence[d], band)),
                 format!("{:.3}", band_mean(f, &u.trust.gain[d], band)),
                 format!("{:.1} %", 100.0 * held_fraction(f, &u.trust.gain[d], band)),
-            ]);
+            ];
+            if tracked {
+                row.push(match &u.trust.estimate_var {
+                    Some(v) => format!(
+                        "{:.3}",
+                        band_mean(f, &v[d], band) / band_mean(f, &u.trust.noise_psd[d], band)
+                    ),
+                    None => "-".into(),
+                });
+            }
+            rows.push(row);
         }
+    }
+    let mut header = ["update", "DOF", "coherence", "mean gain", "held back"]
+        .map(String::from)
+        .to_vec();
+    if tracked {
+        header.push("estimate variance / noise floor".into());
     }
     sec.tables.push(Table {
         caption: format!(
             "Trust per update and DOF in the band {}-{} Hz: mean SI coherence, mean gain, \
-             share of lines held back (gain < 0.5)",
-            band.0, band.1
+             share of lines held back (gain < 0.5){}",
+            band.0,
+            band.1,
+            if tracked {
+                ", and the tracked estimate's mean variance over the mean noise floor"
+            } else {
+                ""
+            }
         ),
-        header: ["update", "DOF", "coherence", "mean gain", "held back"]
-            .map(String::from)
-            .to_vec(),
+        header,
         rows,
     });
     let mut panels = Vec::new();
@@ -159,7 +191,17 @@ pub fn trust_section(
                     t.noise_psd[d].clone(),
                     palette::ERROR,
                 ),
-            ],
+            ]
+            .into_iter()
+            .chain(t.estimate_var.as_ref().map(|v| {
+                Series::line(
+                    "tracked estimate's variance",
+                    t.freq.clone(),
+                    v[d].clone(),
+                    palette::SI,
+                )
+            }))
+            .collect(),
         )));
     }
     let fig = Figure::new(
@@ -167,7 +209,9 @@ pub fn trust_section(
         FigureKind::Other,
         format!("Per-line trust of update {}", last.number),
         "Left: the SI coherence and the gain the update applied per line. Right: the \
-         error's PSD against the noise floor; where they meet, the gain falls to zero.",
+         error's PSD against the noise floor (and, with tracking, the variance of the \
+         tracked estimate, which takes its place in the gain); where they meet, the gain \
+         falls to zero.",
         panels,
         2,
     );
@@ -210,6 +254,7 @@ mod tests {
             noise_psd: vec![vec![1e-12; n]],
             error_psd: vec![vec![1e-10; n]],
             gain: vec![gain],
+            estimate_var: None,
         }
     }
 
@@ -241,6 +286,38 @@ mod tests {
         assert_eq!(row[4], "33.3 %");
         assert!(sec.text[1].contains("updates 4"), "{}", sec.text[1]);
         assert_eq!(sec.figures[0].panels.len(), 2);
+    }
+
+    #[test]
+    fn tracked_residuals_show_their_variance_against_the_floor() {
+        let mut t = trust(vec![1.0, 0.2, 0.9, 0.0]);
+        t.estimate_var = Some(vec![vec![0.25e-12; 4]]);
+        let recs = history_trust(&[record(1, Some(trust(vec![1.0; 4]))), record(2, Some(t))]);
+        let sec = trust_section(&recs, (1.0, 3.0), None).unwrap();
+        let table = &sec.tables[0];
+        assert_eq!(
+            table.header.last().unwrap(),
+            "estimate variance / noise floor"
+        );
+        assert_eq!(
+            table.rows[0].last().unwrap(),
+            "-",
+            "update 1 was not tracked"
+        );
+        assert_eq!(table.rows[1].last().unwrap(), "0.250");
+        assert!(
+            sec.text.iter().any(|x| x.contains("were tracked")),
+            "{:?}",
+            sec.text
+        );
+        let Panel::Line(p) = &sec.figures[0].panels[1] else {
+            panic!("the second panel is the PSDs");
+        };
+        assert_eq!(
+            p.series.len(),
+            3,
+            "error, noise floor and the estimate's variance"
+        );
     }
 
     #[test]

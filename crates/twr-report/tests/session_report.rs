@@ -198,7 +198,7 @@ fn numbers_agree_with_the_session_json() {
     assert_eq!(fact("Rig").as_deref(), Some("preset F"));
     assert_eq!(
         fact("Robust iteration").as_deref(),
-        Some("robust (level-true SI, per-line gains, back-off)")
+        Some("robust (level-true SI, per-line gains (tracked), back-off)")
     );
     assert_eq!(fact("Written by").as_deref(), Some("twr run (twr 0.1.0)"));
     assert_eq!(fact("Elapsed").as_deref(), Some("1.25 s"));

@@ -31,8 +31,8 @@
 //!                              (`si/drive_play.csv` for CSV with other units or names)
 //! si/recorded.<ext>            the response file as accepted (bytes as given)
 //! si/response.csv              the response as the engine used it (SI, engine names)
-//! update_NNN/drive.csv, drive_dofs.csv, state.json, response.csv, metrics.json
-//!                              as for `twr run`; plus drive.<ext> and recorded.<ext>
+//! update_NNN/drive.csv, drive_dofs.csv, state.json, tracked.csv, response.csv,
+//!                              metrics.json as for `twr run`; plus drive.<ext> and recorded.<ext>
 //! offline.json                 the state of the cycle: which drive awaits a response
 //!                              (its file and hash), every accepted response (its
 //!                              hash, data hash and the drive it answered), the stop,
@@ -108,7 +108,7 @@ use thiserror::Error;
 use twr_core::Signals;
 use twr_formats::rpc3::{self, DataType, Rpc3Data, Rpc3WriteOptions};
 
-use crate::engine::{Action, Engine, Progress, State, StopReason, TwrInverse, UpdateRecord};
+use crate::engine::{Action, Engine, Progress, StopReason, TwrInverse, UpdateRecord};
 use crate::ident::{FrfFile, SiReport};
 use crate::recorded::{self, ConfigRecord};
 use crate::run::check_si_limits;

@@ -248,7 +248,7 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
             let rho = predicted_correlation(&engine, &frf, &played, &resp)?;
             plausible::refuse_implausible(response, &pending.file, &rho)?;
             outcome.correlations = rho;
-            let st = load_state(dir, number)?;
+            let st = crate::session::load_update_state(dir, number)?;
             let ud = format!("update_{number:03}");
             out.add(format!("{ud}/response.csv"), csv_bytes(&resp));
             let (s, a) = engine.step(&inv, &st, &resp)?;
@@ -277,18 +277,14 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
                 &drive,
                 needed,
             )?;
-            let sp = engine.space();
-            let units = (0..sp.n_drive_dofs())
-                .map(|k| sp.drive_dof_unit(k).to_string())
-                .collect();
-            let dofs = Signals::new(
-                engine.fs(),
-                sp.drive_dofs.clone(),
-                units,
-                state_out.drive.clone(),
-            )
-            .map_err(IterError::from)?;
+            let dofs = engine.drive_dof_signals(&state_out.drive)?;
             out.add(format!("{ud}/drive_dofs.csv"), csv_bytes(&dofs));
+            if let Some(t) = engine.tracked_signals(&state_out)? {
+                out.add(
+                    format!("{ud}/{}", crate::session::TRACKED_FILE),
+                    csv_bytes(&t),
+                );
+            }
             out.add(
                 format!("{ud}/state.json"),
                 json_bytes(&state_out.progress, "state.json")?,
@@ -361,21 +357,4 @@ pub(super) fn played_drive(
         .map(|n| rev.get(n).map_or(n.clone(), |e| (*e).clone()))
         .collect();
     Ok(s.renamed(names)?)
-}
-
-/// The engine state that proposed update `number` (as `session::resume_session` reads it).
-pub(super) fn load_state(dir: &Path, number: usize) -> Result<State, IterError> {
-    let d = update_dir(dir, number);
-    let progress: Progress = read_json(&d.join("state.json"))?;
-    crate::session::check_progress(&d.join("state.json"), number, &progress)?;
-    let drive = read_sig(&d.join("drive_dofs.csv"))?.into_data();
-    let best_drive = match progress.best {
-        Some(b) => Some(read_sig(&update_dir(dir, b).join("drive_dofs.csv"))?.into_data()),
-        None => None,
-    };
-    Ok(State {
-        progress,
-        drive,
-        best_drive,
-    })
 }
