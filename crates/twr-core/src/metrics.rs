@@ -86,13 +86,11 @@ pub fn peak(x: &[f64]) -> f64 {
     x.iter().fold(0.0, |m, v| m.max(v.abs()))
 }
 
-/// rms of the sample-wise difference.
+/// rms of the sample-wise difference (over the shorter length; exact over the range
+/// of `f64`, as [`crate::rms`]).
 pub fn rms_of_difference(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
-    if n == 0 {
-        return 0.0;
-    }
-    (a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>() / n as f64).sqrt()
+    crate::signals::rms_of(n, || a.iter().zip(b).map(|(x, y)| x - y))
 }
 
 fn ratio(num: f64, den: f64) -> f64 {

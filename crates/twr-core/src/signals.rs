@@ -249,12 +249,36 @@ fn check_names(names: &[String]) -> Result<(), SignalError> {
     Ok(())
 }
 
-/// Root-mean-square of a slice (0 for an empty one).
+/// Root-mean-square of a slice (0 for an empty one). Exact over the whole range of
+/// `f64`: where the squares overflow (values above about 1e154) or underflow (below
+/// about 1e-154), the values are scaled by the largest before squaring.
 pub fn rms(x: &[f64]) -> f64 {
-    if x.is_empty() {
+    rms_of(x.len(), || x.iter().copied())
+}
+
+/// The rms of the `n` values `values()` yields: the plain sum of squares, and only when
+/// that overflowed or underflowed the sum of squares scaled by the largest magnitude.
+pub(crate) fn rms_of<I: Iterator<Item = f64>>(n: usize, values: impl Fn() -> I) -> f64 {
+    if n == 0 {
         return 0.0;
     }
-    (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt()
+    let sum: f64 = values().map(|v| v * v).sum();
+    // Below this the squares of values near 1e-154 have lost precision (subnormal).
+    const TINY: f64 = 1e-290;
+    if sum.is_finite() && sum > TINY {
+        return (sum / n as f64).sqrt();
+    }
+    let m = values().fold(0.0f64, |m, v| m.max(v.abs()));
+    if !m.is_finite() || m == 0.0 {
+        // inf or NaN in the data (NaN is dropped by max, so look for it), or all zeros.
+        return if values().any(f64::is_nan) {
+            f64::NAN
+        } else {
+            m
+        };
+    }
+    let scaled: f64 = values().map(|v| (v / m) * (v / m)).sum();
+    m * (scaled / n as f64).sqrt()
 }
 
 #[cfg(test)]
@@ -263,6 +287,25 @@ mod tests {
 
     fn names(n: &[&str]) -> Vec<String> {
         n.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn rms_is_exact_where_squares_overflow_or_underflow() {
+        assert_eq!(rms(&[]), 0.0);
+        assert_eq!(rms(&[3.0, -3.0, 3.0, -3.0]), 3.0);
+        for scale in [1e200, 1e-200, 1e300, 1e-300] {
+            let x = [3.0 * scale, -4.0 * scale];
+            let want = 12.5f64.sqrt() * scale;
+            let got = rms(&x);
+            assert!(
+                (got / want - 1.0).abs() < 1e-15,
+                "scale {scale}: {got} vs {want}"
+            );
+        }
+        assert_eq!(rms(&[0.0, 0.0]), 0.0);
+        assert_eq!(rms(&[1.0, f64::INFINITY]), f64::INFINITY);
+        assert!(rms(&[1e200, f64::NAN]).is_nan());
+        assert!(rms(&[1.0, f64::NAN]).is_nan());
     }
 
     #[test]
