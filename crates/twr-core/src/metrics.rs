@@ -86,8 +86,8 @@ pub fn peak(x: &[f64]) -> f64 {
     x.iter().fold(0.0, |m, v| m.max(v.abs()))
 }
 
-/// rms of the sample-wise difference (over the shorter length; exact over the range
-/// of `f64`, as [`crate::rms`]).
+/// rms of the sample-wise difference (over the shorter length; accurate to rounding
+/// over the range of `f64`, as [`crate::rms`]).
 pub fn rms_of_difference(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     crate::signals::rms_of(n, || a.iter().zip(b).map(|(x, y)| x - y))

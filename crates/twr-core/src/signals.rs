@@ -249,9 +249,10 @@ fn check_names(names: &[String]) -> Result<(), SignalError> {
     Ok(())
 }
 
-/// Root-mean-square of a slice (0 for an empty one). Exact over the whole range of
-/// `f64`: where the squares overflow (values above about 1e154) or underflow (below
-/// about 1e-154), the values are scaled by the largest before squaring.
+/// Root-mean-square of a slice (0 for an empty one), accurate to rounding over the whole
+/// range of `f64`: where the sum of squares overflows (values above about 1e154) or
+/// underflows (a sum below 1e-290), the values are scaled by the largest before
+/// squaring.
 pub fn rms(x: &[f64]) -> f64 {
     rms_of(x.len(), || x.iter().copied())
 }

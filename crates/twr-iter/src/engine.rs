@@ -280,6 +280,11 @@ pub struct Progress {
     /// State of the robust back-off (absent without `robust.backoff`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub robust: Option<RobustProgress>,
+    /// With `robust.line_gain.track`, the variance per controlled output DOF and FRF
+    /// line of the residual predicted for this drive ([`Tracked::var`], unit^2/Hz); the
+    /// record itself is the state's [`State::tracked`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tracked_var: Option<Vec<Vec<f64>>>,
 }
 
 /// The engine state: progress plus the drives (DOF space, all DOFs).
@@ -292,30 +297,22 @@ pub struct State {
     /// DOF drives of the best update so far (if known in memory).
     pub best_drive: Option<Vec<Vec<f64>>>,
     /// The residual predicted for this drive, controlled output DOFs (with
-    /// `robust.line_gain.track`, from the second update on; its variance is in
-    /// `progress.robust`).
+    /// `robust.line_gain.track`, from the second update on; its variance is
+    /// `progress.tracked_var`).
     pub tracked: Option<Vec<Vec<f64>>>,
 }
 
 impl State {
     /// The tracked prediction for the drive, record and variance, when there is one.
     fn tracked(&self) -> Option<Tracked> {
-        let var = self.progress.robust.as_ref()?.tracked_var.clone()?;
         Some(Tracked {
             residual: self.tracked.clone()?,
-            var,
+            var: self.progress.tracked_var.clone()?,
         })
     }
 
     fn set_tracked(&mut self, t: Option<Tracked>) {
-        let (residual, var) = t.map(|t| (t.residual, t.var)).unzip();
-        self.tracked = residual;
-        if var.is_some() || self.progress.robust.is_some() {
-            self.progress
-                .robust
-                .get_or_insert_with(RobustProgress::default)
-                .tracked_var = var;
-        }
+        (self.tracked, self.progress.tracked_var) = t.map(|t| (t.residual, t.var)).unzip();
     }
 }
 
@@ -1046,30 +1043,30 @@ impl Engine {
             &self.cfg.inverse,
             bands.as_deref(),
         );
-        let forward = self
-            .cfg
-            .robust
-            .line_gain
-            .is_some_and(|g| g.track)
-            .then(|| self.forward_kernel(frf, &h));
         Ok(TwrInverse {
             kernel: MimoKernel::from_lines(&fine, self.cfg.inverse.kernel_taper),
             noise: None,
-            forward,
+            forward: None,
         })
     }
 
-    /// The FRF as a kernel, zero outside the SI band: outside it nothing was
-    /// identified (the estimate there is noise over a drive with no energy), and no
-    /// update's drive has any.
-    fn forward_kernel(&self, frf: &Frf, h: &[DMatrix<Complex64>]) -> MimoKernel {
-        let (lo, hi) = self.cfg.si.band;
-        let lines: Vec<DMatrix<Complex64>> = h
+    /// The FRF as a kernel, zero outside the SI band and the inverse band: outside both
+    /// nothing was identified (the estimate there is noise over a drive with no
+    /// energy, which predicted responses 100x the drive's at the record's ends) and no
+    /// update's drive has any. Inside the inverse band but outside the SI band (a
+    /// configuration the inverse's documentation advises against) the estimate is as
+    /// poor as the inverse built from it, and its large predictions only make the
+    /// tracking measure those lines afresh.
+    fn forward_kernel(&self, frf: &Frf) -> MimoKernel {
+        let inside = |f: f64, (lo, hi): (f64, f64)| f >= lo && f <= hi;
+        let lines: Vec<DMatrix<Complex64>> = frf
+            .freq
             .iter()
-            .zip(&frf.freq)
-            .map(|(m, &f)| {
-                if f >= lo && f <= hi {
-                    m.clone()
+            .enumerate()
+            .map(|(l, &f)| {
+                let m = frf.block(l).into_owned();
+                if inside(f, self.cfg.si.band) || inside(f, self.cfg.inverse.band) {
+                    m
                 } else {
                     m.map(|_| Complex64::new(0.0, 0.0))
                 }
@@ -1082,6 +1079,9 @@ impl Engine {
     /// noise floor of `robust.line_gain`, from the SI report).
     pub fn inverse_for(&self, frf: &Frf, report: &SiReport) -> Result<TwrInverse, IterError> {
         let mut inv = self.inverse(frf)?;
+        if self.cfg.robust.line_gain.is_some_and(|g| g.track) {
+            inv.forward = Some(self.forward_kernel(frf));
+        }
         if self.cfg.robust.line_gain.is_some() {
             inv.noise = Some(report.noise.clone().ok_or_else(|| {
                 IterError::Config(

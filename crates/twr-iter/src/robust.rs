@@ -28,9 +28,13 @@
 //!   previous estimate, less the model's prediction of what the update changed, is
 //!   combined with the new measurement in proportion to their variances. On a line the
 //!   update left alone (gain 0) successive plays are repeated measurements of one
-//!   residual, so the estimate's variance falls as `N / n` and a residual below the
-//!   noise is corrected once it is significant, where the plain gain would freeze it
-//!   forever (up to `kappa N`, 1.41 times the floor in rms with `kappa = 2`).
+//!   residual, so the estimate's variance falls towards `N / n` (less where the
+//!   changes of neighbouring lines leak in) and a residual below the noise is corrected
+//!   once it is significant, where the plain gain would freeze it for good (with
+//!   `kappa = 2`, a residual of up to the noise's power: an error of up to 1.41 times
+//!   the floor in rms).
+//!   There is no process noise: a residual that drifts between plays by less than
+//!   [`LineGain::reset`] times the expected innovation on a line is averaged in.
 //! - [`Backoff`]: an update whose combined error is worse than the best one's is not
 //!   accepted: the next drive goes back to the best drive plus `factor` times the step
 //!   that failed, and later updates use the gain scaled by `factor` (recovering by
@@ -332,11 +336,6 @@ pub struct RobustProgress {
     pub gain_scale: f64,
     /// Updates that were retreats towards the best drive (their number).
     pub retreats: Vec<usize>,
-    /// With [`LineGain::track`], the variance per controlled output DOF and FRF line of
-    /// the residual predicted for the proposed drive ([`Tracked::var`]), unit^2/Hz; the
-    /// record itself is the state's.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub tracked_var: Option<Vec<Vec<f64>>>,
 }
 
 impl Default for RobustProgress {
@@ -344,7 +343,6 @@ impl Default for RobustProgress {
         Self {
             gain_scale: 1.0,
             retreats: Vec::new(),
-            tracked_var: None,
         }
     }
 }
@@ -367,7 +365,7 @@ pub struct LineTrust {
     pub error_psd: Vec<Vec<f64>>,
     /// With [`LineGain::track`], the variance of the tracked estimate per DOF and line
     /// (unit^2/Hz), the `N` of its gains: the noise floor on a line just re-measured,
-    /// falling as `1/n` over `n` plays on a line the updates leave alone.
+    /// falling towards `N/n` over `n` plays on a line the updates leave alone.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub estimate_var: Option<Vec<Vec<f64>>>,
     /// Gain applied to that error per DOF and line (0-1), before `C2` and the back-off
@@ -630,7 +628,7 @@ fn welch_psd(x: &[f64], fs: f64, welch: &WelchConfig) -> Result<Vec<f64>, IterEr
 /// line (with [`LineGain::track`]): the estimate for a play just measured, or the
 /// prediction for the drive about to be played. A prediction is kept between updates:
 /// the record in the engine's [`State`](crate::engine::State), the variance in its
-/// [`RobustProgress`].
+/// progress (`state.json`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Tracked {
     /// The error `target - response` without noise, `[dof][sample]` (the DOF's unit).
@@ -656,7 +654,7 @@ pub fn track_estimate(
     let Some(t) = tracked else {
         return Ok(Tracked {
             residual: err.to_vec(),
-            var: noise.psd.clone(),
+            var: noise.psd.iter().map(|v| storable(v.clone())).collect(),
         });
     };
     let len = err.first().map_or(0, Vec::len);
@@ -687,7 +685,7 @@ pub fn track_estimate(
             .zip(&noise.psd[o])
             .map(|((&i, &vp), &n)| {
                 if !(n.is_finite() && vp.is_finite()) || i > cfg.reset * (vp + n) {
-                    (1.0, n)
+                    (1.0, if n.is_finite() { n } else { f64::MAX })
                 } else if vp + n <= 0.0 {
                     (0.0, 0.0)
                 } else {
@@ -722,6 +720,7 @@ pub fn track_predict(
         for (x, p) in v.iter_mut().zip(&dp) {
             *x += cfg.model_error.powi(2) * p;
         }
+        *v = storable(std::mem::take(v));
         for (x, y) in r.iter_mut().zip(d) {
             *x -= y;
         }
@@ -751,14 +750,14 @@ pub fn apply_line_gains(err: &mut [Vec<f64>], fs: f64, freq: &[f64], gains: &[Ve
 }
 
 /// `v` with every non-finite value (a line without a noise estimate) as `f64::MAX`, so
-/// that it serialises.
+/// that it serialises (JSON has no infinity) and still reads as "no trust" (gain 0).
 fn finite(v: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
+    v.into_iter().map(storable).collect()
+}
+
+fn storable(v: Vec<f64>) -> Vec<f64> {
     v.into_iter()
-        .map(|r| {
-            r.into_iter()
-                .map(|x| if x.is_finite() { x } else { f64::MAX })
-                .collect()
-        })
+        .map(|x| if x.is_finite() { x } else { f64::MAX })
         .collect()
 }
 
@@ -1048,6 +1047,39 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(msg.contains("does not fit"), "{msg}");
+    }
+
+    /// A line without a noise estimate (non-finite floor) is measured afresh, and its
+    /// variance is stored as `f64::MAX` (no trust), which JSON can hold.
+    #[test]
+    fn a_line_without_a_noise_floor_keeps_a_storable_variance() {
+        let fs = 64.0;
+        let n = 640;
+        let welch = WelchConfig {
+            block: 64,
+            ..WelchConfig::default()
+        };
+        let lines = 33;
+        let mut psd = vec![1e-6; lines];
+        psd[5] = f64::INFINITY;
+        let noise = NoiseFloor {
+            freq: (0..lines).map(|k| k as f64).collect(),
+            coherence: vec![vec![1.0; lines]],
+            psd: vec![psd],
+        };
+        let cfg = LineGain::default();
+        let e = vec![(0..n).map(|i| (i as f64 * 0.3).sin()).collect::<Vec<f64>>()];
+        let first = track_estimate(&e, None, &noise, &cfg, fs, &welch).unwrap();
+        assert_eq!(first.var[0][5], f64::MAX);
+        let pred = track_predict(first, &[vec![1.0; n]], &cfg, fs, &welch).unwrap();
+        let again = track_estimate(&e, Some(&pred), &noise, &cfg, fs, &welch).unwrap();
+        for t in [&pred, &again] {
+            assert!(t.var[0].iter().all(|v| v.is_finite()), "{:?}", t.var[0]);
+            let json = serde_json::to_string(&t.var).unwrap();
+            let back: Vec<Vec<f64>> = serde_json::from_str(&json).unwrap();
+            assert_eq!(back, t.var);
+        }
+        assert_eq!(again.var[0][5], f64::MAX);
     }
 
     #[test]

@@ -329,13 +329,16 @@ pub(crate) fn load_update_state(dir: &Path, number: usize) -> Result<State, Iter
         Some(b) => Some(read_sig(&update_dir(dir, b).join("drive_dofs.csv"))?.into_data()),
         None => None,
     };
-    let var = progress
-        .robust
-        .as_ref()
-        .and_then(|r| r.tracked_var.as_ref());
-    let tracked = match var {
+    let tracked = match &progress.tracked_var {
         Some(var) => {
             let path = d.join(TRACKED_FILE);
+            if !path.exists() {
+                return Err(IterError::Refused(format!(
+                    "{}: missing, and {} tracks a residual for this drive (robust.line_gain.track); restore the file twr wrote",
+                    path.display(),
+                    d.join("state.json").display()
+                )));
+            }
             let t = read_sig(&path)?.into_data();
             let len = drive.first().map_or(0, Vec::len);
             if t.len() != var.len() || t.iter().any(|c| c.len() != len) {

@@ -119,8 +119,8 @@ fn line_gains_do_not_feed_noise_back() {
     assert!(mean < 0.1, "mean gain above 20 Hz {mean}");
 }
 
-/// The untracked gain freezes a line once its residual is under twice the noise, for
-/// good; tracking keeps measuring the frozen lines, averages their plays and corrects
+/// The untracked gain (kappa = 2) freezes a line once its error is under twice the
+/// noise (a residual under the noise's power), for good; tracking keeps measuring the frozen lines, averages their plays and corrects
 /// them once the average shows a residual. The last drive, played on the rig without
 /// its noise, shows the repeatable error that is left.
 #[test]
@@ -162,6 +162,12 @@ fn tracking_corrects_what_the_untracked_gain_freezes() {
         a < 0.8 * b,
         "repeatable Z error: tracked {a}, untracked {b}"
     );
+    // The variance is the progress's own; without back-off there is no back-off state
+    // (the report reads its presence as back-off being on).
+    let p = &out.state.progress;
+    assert!(p.robust.is_none(), "{:?}", p.robust);
+    // (the state still holds the prediction for the last drive played)
+    assert!(p.tracked_var.is_some() && out.state.tracked.is_some());
     // The trust record shows the estimate's variance falling below the noise floor.
     let h = &out.state.progress.history;
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;

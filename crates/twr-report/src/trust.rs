@@ -80,7 +80,8 @@ pub fn trust_section(
         records.len(),
         last.number
     ));
-    if t.estimate_var.is_some() {
+    let tracked = records.iter().any(|u| u.trust.estimate_var.is_some());
+    if tracked {
         sec.text.push(
             "The residuals were tracked: E is the PSD of a per-line estimate of the \
              repeatable error (the previous estimate less what the FRF predicts the update \
@@ -106,7 +107,6 @@ pub fn trust_section(
             )
         });
     }
-    let tracked = records.iter().any(|u| u.trust.estimate_var.is_some());
     let mut rows = Vec::new();
     for u in records {
         for (d, dof) in u.trust.dofs.iter().enumerate() {
