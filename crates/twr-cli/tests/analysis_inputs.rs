@@ -370,18 +370,19 @@ fn report_checks_the_png_folder_before_rewriting_the_report() {
 }
 
 #[test]
-fn info_shows_an_extreme_rate_in_exponent_form() {
+fn info_refuses_a_rate_that_cannot_make_sense() {
     let dir = tempfile::tempdir().unwrap();
     let f = dir.path().join("nf.csv");
     std::fs::write(&f, "a\n1\n2\n").unwrap();
+    // (it was shown as "2 samples at 1e-300 Hz, 1.9999999999999998e300 s")
     let o = twr(&["info", s(&f), "--fs", "1e-300"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let out = String::from_utf8_lossy(&o.stdout);
-    let first = out.lines().next().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
     assert!(
-        first.ends_with("2 samples at 1e-300 Hz, 1.9999999999999998e300 s"),
-        "{first}"
+        err.contains("nf.csv") && err.contains("--fs gives a sample rate of 1e-300 Hz"),
+        "{err}"
     );
+    assert!(o.stdout.is_empty());
     // The ordinary case keeps its plain form.
     let o = twr(&["info", s(&f), "--fs", "1024"]);
     let out = String::from_utf8_lossy(&o.stdout);

@@ -149,6 +149,31 @@ pub struct TimeHistoryReader {
     index: usize,
 }
 
+/// The sample rates a time history may have, Hz: far around any servo-hydraulic
+/// acquisition (hundreds of Hz to tens of kHz), so that only a rate that cannot make
+/// sense is refused (`--fs 1e-300`, a time column in the wrong unit by 1e6 or more).
+pub const PLAUSIBLE_FS: (f64, f64) = (1e-3, 1e7);
+
+/// Refuses a sample rate outside [`PLAUSIBLE_FS`], naming where it came from: `--fs`
+/// for a CSV without a time column, the file's own otherwise.
+fn check_plausible_rate(path: &Path, fs: f64, given: Option<f64>) -> Result<(), FormatError> {
+    let (lo, hi) = PLAUSIBLE_FS;
+    if fs >= lo && fs <= hi {
+        return Ok(());
+    }
+    let from = match given {
+        Some(g) if g == fs => "--fs gives",
+        _ => "the file's time base gives",
+    };
+    Err(FormatError::Invalid {
+        path: path.to_path_buf(),
+        message: format!(
+            "{from} a sample rate of {fs:e} Hz, outside the {lo}-{hi:e} Hz a time history \
+             can have (a time column in ms or us read as s? a mistyped --fs?)"
+        ),
+    })
+}
+
 impl TimeHistoryReader {
     /// Opens `path` and reads its header. `fs` (Hz) is needed for a CSV without a `time`
     /// column and must agree with the file's own rate where it has one (1 ppm).
@@ -190,6 +215,7 @@ impl TimeHistoryReader {
                 )
             }
         };
+        check_plausible_rate(path, fs_file, fs)?;
         let factors: Vec<Option<f64>> = match units {
             Units::AsWritten => vec![None; names.len()],
             Units::Si => raw_units

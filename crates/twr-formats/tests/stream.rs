@@ -334,3 +334,27 @@ fn stats_of_a_stream_equal_the_in_memory_values() {
         assert_eq!(cs.max, x.iter().copied().reduce(f64::max));
     }
 }
+
+/// A sample rate that cannot make sense is refused with the file, the value and where
+/// it came from; rates across the plausible range read.
+#[test]
+fn implausible_sample_rates_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let bare = dir.path().join("bare.csv");
+    std::fs::write(&bare, "a [m]\n1\n2\n3\n").unwrap();
+    for fs in [1e-300, 1e-4, 2e7, 1e300] {
+        let e = read_signals(&bare, Some(fs)).unwrap_err().to_string();
+        assert!(
+            e.contains("bare.csv") && e.contains("--fs gives") && e.contains(&format!("{fs:e}")),
+            "{e}"
+        );
+    }
+    for fs in [1e-3, 1.0, 1024.0, 1e7] {
+        assert_eq!(read_signals(&bare, Some(fs)).unwrap().fs(), fs);
+    }
+    // A time column in microseconds read as seconds: 1 MHz is fine; in 1e-9 s steps not.
+    let fast = dir.path().join("fast.csv");
+    std::fs::write(&fast, "time,a [m]\n0,1\n1e-9,2\n2e-9,3\n3e-9,4\n").unwrap();
+    let e = read_signals(&fast, None).unwrap_err().to_string();
+    assert!(e.contains("fast.csv") && e.contains("time base"), "{e}");
+}
