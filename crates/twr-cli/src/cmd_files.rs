@@ -20,7 +20,7 @@ use twr_formats::stream::{Block, TimeHistoryReader, Units};
 use twr_formats::{kind_of, Kind};
 
 use crate::cmd_spectra::CHUNK;
-use crate::common::{check_output, refuse_directory_input};
+use crate::common::check_output;
 
 /// RPC III sample storage.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -133,7 +133,6 @@ pub struct FileInfo {
 /// Opens a file for streaming in its own units (or SI with `si`); an RPC III file's
 /// rate is checked against `fs` when given.
 fn open_input(path: &Path, fs: Option<f64>, si: bool) -> Result<TimeHistoryReader> {
-    refuse_directory_input(path)?;
     let units = if si { Units::Si } else { Units::AsWritten };
     match kind_of(path)? {
         Kind::Csv => Ok(TimeHistoryReader::open(path, fs, units)?),
@@ -399,8 +398,9 @@ fn num(x: f64) -> String {
 }
 
 /// Every digit of `x` (the sample rate and duration are shown as read, so a rate of
-/// 1024.0000560068397 Hz shows its rounding), in exponent notation outside 1e-3..1e9
-/// where the fixed form runs to hundreds of digits (`--fs 1e-300`).
+/// 1024.0000560068397 Hz shows its rounding), in exponent notation outside 1e-3..1e9,
+/// where the fixed form runs to many digits (a few samples at MHz rates last under a
+/// millisecond; rates themselves lie in `twr_formats::stream::PLAUSIBLE_FS`).
 fn exact(x: f64) -> String {
     let a = x.abs();
     if a == 0.0 || (1e-3..1e9).contains(&a) {

@@ -123,10 +123,8 @@ fn print_play(dir: &Path, files: &FilesConfig, p: &PendingDrive) {
 /// `twr session init CONFIG.toml DIR`.
 pub fn init(a: &InitArgs, quiet: bool) -> Result<()> {
     let (cfg, mut files) = offline::load_config(&a.config)?;
-    // Keys the strategy does not use (as `twr run` warns; this module stands alone).
-    let text = std::fs::read_to_string(&a.config).unwrap_or_default();
-    for w in cfg.unused_keys(&text) {
-        tracing::warn!("{}: {w}", a.config.display());
+    for w in cfg.unused_keys_of_file(&a.config) {
+        tracing::warn!("{w}");
     }
     if let Some(f) = &a.format {
         files.drive_format = f.trim_start_matches('.').to_ascii_lowercase();
@@ -135,9 +133,9 @@ pub fn init(a: &InitArgs, quiet: bool) -> Result<()> {
         files.drive_units = u.clone();
     }
     let base = a.config.parent().map(Path::to_path_buf).unwrap_or_default();
-    // The ranges first, so that a refused value names the file it is in.
-    let raw = cfg.load_target(&base)?;
-    cfg.validate_ranges(raw.fs())
+    // The ranges first, so that a refused value names the file it is in (init checks
+    // them again, without the file's name).
+    cfg.validate_ranges(cfg.target_fs(&base)?)
         .with_context(|| format!("{}", a.config.display()))?;
     // Without a [space], the channels are those of the virtual rig the configuration
     // names ([rig] preset or file, e.g. cube6's x1..z2; else the 2-DOF table's a1, a2),

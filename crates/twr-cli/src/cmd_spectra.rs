@@ -4,7 +4,7 @@
 //! accumulators of `twr_core::spectra`, so memory does not grow with the record, and the
 //! results are bit for bit those of the whole record in memory.
 
-use crate::common::{check_output, refuse_directory_input, split_names, write_json, WelchArgs};
+use crate::common::{check_output, split_names, write_json, WelchArgs};
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -94,8 +94,6 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
         .estimator
         .parse()
         .map_err(|e| anyhow::anyhow!("--estimator: {e}"))?;
-    refuse_directory_input(&args.drive)?;
-    refuse_directory_input(&args.response)?;
     let mut drive = TimeHistoryReader::open(&args.drive, args.fs, Units::Si)?;
     let mut response = TimeHistoryReader::open(&args.response, args.fs, Units::Si)?;
     let (dh, rh) = (drive.header().clone(), response.header().clone());
@@ -281,7 +279,6 @@ pub fn psd(args: &PsdArgs) -> Result<()> {
         check_output(out, args.force)?;
     }
     let cfg = args.welch.config()?;
-    refuse_directory_input(&args.file)?;
     let mut r = TimeHistoryReader::open(&args.file, args.fs, Units::Si)?;
     let h = r.header().clone();
     let what = || format!("PSD of {}", args.file.display());

@@ -167,15 +167,6 @@ pub fn print_history(s: &Summary) {
     }
 }
 
-/// Warns of keys of the configuration file at `path` that `cfg`'s strategy does not
-/// use (see [`RunConfig::unused_keys`]).
-fn warn_unused_keys(cfg: &RunConfig, path: &Path) {
-    let text = std::fs::read_to_string(path).unwrap_or_default();
-    for w in cfg.unused_keys(&text) {
-        tracing::warn!("{}: {w}", path.display());
-    }
-}
-
 /// `twr run CONFIG.toml [--out DIR]`, `twr run --resume DIR`.
 pub fn run(args: RunArgs) -> Result<()> {
     let started = std::time::Instant::now();
@@ -200,9 +191,9 @@ pub fn run(args: RunArgs) -> Result<()> {
         )?;
         let cfg = RunConfig::load(&dir.join("config.toml"))?;
         // A hand-edited config.toml is held to the ranges a new run's is.
-        let target = twr_formats::read_signals(&dir.join("target.csv"), None)
+        let fs = twr_formats::sample_rate(&dir.join("target.csv"), None)
             .with_context(|| format!("{}: the session's target", dir.display()))?;
-        cfg.validate_ranges(target.fs())
+        cfg.validate_ranges(fs)
             .with_context(|| format!("{}", dir.join("config.toml").display()))?;
         // `twr run` stored absolute paths in the session's config.toml.
         let model = rig_model(&cfg.rig, dir)?;
@@ -219,14 +210,14 @@ pub fn run(args: RunArgs) -> Result<()> {
             bail!("give a configuration file, or --resume DIR");
         };
         let mut cfg = RunConfig::load(path)?;
-        warn_unused_keys(&cfg, path);
+        for w in cfg.unused_keys_of_file(path) {
+            tracing::warn!("{w}");
+        }
         let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
         // Which rig and target, before their paths are resolved: both given is the
         // error to name, not a missing file of one of them.
         cfg.rig.source(&base, twr_rig::DEFAULT_PRESET)?;
-        if cfg.target.builtin.is_some() && cfg.target.file.is_some() {
-            cfg.load_target(&base)?;
-        }
+        cfg.target_file(&base)?;
         // Store absolute paths in the session's config.toml, so --resume finds them.
         for f in [&mut cfg.rig.file, &mut cfg.target.file]
             .into_iter()
@@ -237,9 +228,9 @@ pub fn run(args: RunArgs) -> Result<()> {
                 .canonicalize()
                 .with_context(|| format!("{}: no such file", p.display()))?;
         }
-        // The ranges first, so that a refused value names the file it is in.
-        let raw = cfg.load_target(&base)?;
-        cfg.validate_ranges(raw.fs())
+        // The ranges first, so that a refused value names the file it is in (the
+        // session checks them again, without the file's name).
+        cfg.validate_ranges(cfg.target_fs(&base)?)
             .with_context(|| format!("{}", path.display()))?;
         let out = args.out.clone().unwrap_or_else(|| {
             let stem = path

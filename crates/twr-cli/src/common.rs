@@ -59,15 +59,6 @@ pub fn check_output(path: &Path, force: bool) -> Result<()> {
     Ok(())
 }
 
-/// Refuses a directory given as an input time history: read as one, it fails deep in
-/// the CSV reader as "line 0: Is a directory".
-pub fn refuse_directory_input(path: &Path) -> Result<()> {
-    if path.is_dir() {
-        bail!("{} is a directory, not a time-history file", path.display());
-    }
-    Ok(())
-}
-
 /// Writes `value` as pretty JSON to `path`, atomically.
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     let text = serde_json::to_vec_pretty(value).context("cannot encode JSON")?;
@@ -142,9 +133,8 @@ pub fn split_names(s: &str) -> Vec<String> {
 }
 
 /// Reads a time-history file (CSV or RPC III by extension); `fs` for CSV files without
-/// a time column. A directory is refused as one.
+/// a time column. A directory is refused as one (by the reader).
 pub fn read_file(path: &Path, fs: Option<f64>) -> Result<twr_core::Signals> {
-    refuse_directory_input(path)?;
     Ok(twr_formats::read_signals(path, fs)?)
 }
 

@@ -17,17 +17,17 @@ mod progress;
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+/// The most worker threads `--threads` takes: far above any core count twr's
+/// computations scale to, and far below the tens of thousands of OS threads that
+/// exhaust a machine's memory before a single one works.
+const MAX_THREADS: i64 = 1024;
+
 /// Time Waveform Replication (drive-file iteration) for servo-hydraulic test rigs.
 ///
 /// Identify a rig from noise runs, compute drives that make it reproduce a target,
 /// iterate, and measure how well it matches. Time histories are CSV (header of
 /// names, optionally `name [unit]`, optional first column `time`) or MTS RPC III
 /// (.rsp, .drv, .tim). Units are converted to SI on reading (mm -> m, deg -> rad, ...).
-/// The most worker threads `--threads` takes: far above any core count twr's
-/// computations scale to, and far below the tens of thousands of OS threads that
-/// exhaust a machine's memory before a single one works.
-const MAX_THREADS: i64 = 1024;
-
 #[derive(Debug, Parser)]
 #[command(name = "twr", version, propagate_version = true)]
 struct Cli {

@@ -401,87 +401,59 @@ fn refused_targets_leave_nothing_behind() {
     for (unit, n, amp, want) in cases {
         let tmp = tempfile::tempdir().unwrap();
         sine_target(&tmp.path().join("t.csv"), unit, *n, *amp);
-        let cfg = tmp.path().join("c.toml");
-        std::fs::write(
-            &cfg,
-            config(&[("target", "file = \"t.csv\"")]).replace("builtin = \"sine\"\n", ""),
-        )
-        .unwrap();
-        let out = tmp.path().join("out");
-        refused(
-            tmp.path(),
-            &["-q", "run", s(&cfg), "--out", s(&out)],
-            1,
-            want,
-        );
-        let dir = tmp.path().join("sess");
-        refused(
-            tmp.path(),
-            &["-q", "session", "init", s(&cfg), s(&dir)],
-            1,
-            want,
-        );
+        refused_by_run_and_init(tmp.path(), "t.csv", 1, want);
     }
     // A target whose identification drive would leave the stroke (a 200 mm sine):
     // refused as a drive over its limits, before any folder exists, by run and init.
     let tmp = tempfile::tempdir().unwrap();
     sine_target(&tmp.path().join("t.csv"), "mm", 10240, 200.0);
-    let cfg = tmp.path().join("c.toml");
-    std::fs::write(
-        &cfg,
-        config(&[("target", "file = \"t.csv\"")]).replace("builtin = \"sine\"\n", ""),
-    )
-    .unwrap();
     let want = [
         "the SI drive was not played",
         "displacement",
         "exceeds its limit",
     ];
-    let out = tmp.path().join("out");
-    refused(
-        tmp.path(),
-        &["-q", "run", s(&cfg), "--out", s(&out)],
-        3,
-        &want,
-    );
-    let dir = tmp.path().join("sess");
-    refused(
-        tmp.path(),
-        &["-q", "session", "init", s(&cfg), s(&dir)],
-        3,
-        &want,
-    );
+    refused_by_run_and_init(tmp.path(), "t.csv", 3, &want);
     // A target file that does not exist.
     let tmp = tempfile::tempdir().unwrap();
-    let cfg = tmp.path().join("c.toml");
-    std::fs::write(
-        &cfg,
-        config(&[("target", "file = \"missing.csv\"")]).replace("builtin = \"sine\"\n", ""),
-    )
-    .unwrap();
-    let out = tmp.path().join("out");
-    let want = ["missing.csv", "no such file"];
-    refused(
-        tmp.path(),
-        &["-q", "run", s(&cfg), "--out", s(&out)],
-        1,
-        &want,
-    );
+    let cfg = target_file_config(tmp.path(), "missing.csv");
+    refused_by_run(tmp.path(), &cfg, 1, &["missing.csv", "no such file"]);
     // A target with a non-number.
     let tmp = tempfile::tempdir().unwrap();
     std::fs::write(tmp.path().join("t.csv"), "time,Z [mm]\n0,1\n0.001,abc\n").unwrap();
-    let cfg = tmp.path().join("c.toml");
+    let cfg = target_file_config(tmp.path(), "t.csv");
+    refused_by_run(tmp.path(), &cfg, 1, &["t.csv", "abc"]);
+}
+
+/// `dir/c.toml`: the test configuration with the target file `file` instead of the
+/// built-in sine.
+fn target_file_config(dir: &Path, file: &str) -> PathBuf {
+    let cfg = dir.join("c.toml");
+    let target = format!("file = \"{file}\"");
     std::fs::write(
         &cfg,
-        config(&[("target", "file = \"t.csv\"")]).replace("builtin = \"sine\"\n", ""),
+        config(&[("target", target.as_str())]).replace("builtin = \"sine\"\n", ""),
     )
     .unwrap();
-    let out = tmp.path().join("out");
+    cfg
+}
+
+/// `twr run CFG --out dir/out` is refused with exit `code`, naming `want`, and leaves
+/// `dir` as it was.
+fn refused_by_run(dir: &Path, cfg: &Path, code: i32, want: &[&str]) {
+    let out = dir.join("out");
+    refused(dir, &["-q", "run", s(cfg), "--out", s(&out)], code, want);
+}
+
+/// [`refused_by_run`] and `twr session init` alike, for the target file `file` in `dir`.
+fn refused_by_run_and_init(dir: &Path, file: &str, code: i32, want: &[&str]) {
+    let cfg = target_file_config(dir, file);
+    refused_by_run(dir, &cfg, code, want);
+    let sess = dir.join("sess");
     refused(
-        tmp.path(),
-        &["-q", "run", s(&cfg), "--out", s(&out)],
-        1,
-        &["t.csv", "abc"],
+        dir,
+        &["-q", "session", "init", s(&cfg), s(&sess)],
+        code,
+        want,
     );
 }
 
@@ -1235,4 +1207,17 @@ fn responses_the_frf_does_not_predict_are_refused_naming_the_channel() {
         "{out}"
     );
     assert!(dir.join("update_002/drive.csv").is_file());
+}
+
+/// `twr --help` opens with what twr is (the doc comment of the command line; a constant
+/// placed between the two once took it over and the help lost its description).
+#[test]
+fn help_says_what_twr_is() {
+    let o = twr(&["--help"]);
+    assert!(o.status.success());
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.starts_with("Time Waveform Replication (drive-file iteration)"),
+        "{out}"
+    );
 }

@@ -36,6 +36,10 @@ pub enum FormatError {
     Extension { path: PathBuf, ext: String },
     #[error("{path}: {message}")]
     Invalid { path: PathBuf, message: String },
+    /// A folder given where a time history was expected (read as a file, it fails deep
+    /// in the CSV reader as "line 0: Is a directory").
+    #[error("{path} is a directory, not a time-history file")]
+    Directory { path: PathBuf },
 }
 
 /// The file kinds twr reads and writes.
@@ -67,6 +71,16 @@ pub fn kind_of(path: &Path) -> Result<Kind, FormatError> {
 /// file's own rate where it has one.
 pub fn read_signals(path: &Path, fs: Option<f64>) -> Result<Signals, FormatError> {
     stream::TimeHistoryReader::open(path, fs, stream::Units::Si)?.read_all()
+}
+
+/// The sample rate (Hz) of a time history, from its header alone (a CSV's first rows):
+/// what [`read_signals`] would give, without reading the record.
+pub fn sample_rate(path: &Path, fs: Option<f64>) -> Result<f64, FormatError> {
+    Ok(
+        stream::TimeHistoryReader::open(path, fs, stream::Units::Si)?
+            .header()
+            .fs,
+    )
 }
 
 /// Writes a time history (kind by extension) atomically. Values are written in the SI

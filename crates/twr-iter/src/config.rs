@@ -382,6 +382,17 @@ impl RunConfig {
         out
     }
 
+    /// [`RunConfig::unused_keys`] of the configuration file at `path`, each prefixed
+    /// with the file (none when it cannot be read: loading it says why): what `twr run`
+    /// and `twr session init` warn of.
+    pub fn unused_keys_of_file(&self, path: &Path) -> Vec<String> {
+        let text = std::fs::read_to_string(path).unwrap_or_default();
+        self.unused_keys(&text)
+            .into_iter()
+            .map(|w| format!("{}: {w}", path.display()))
+            .collect()
+    }
+
     /// Reads a configuration file.
     pub fn load(path: &Path) -> Result<Self, IterError> {
         let text = std::fs::read_to_string(path).map_err(|e| io_err(path, e))?;
@@ -417,15 +428,35 @@ impl RunConfig {
     /// The target as given (a built-in target, or the file's channels in SI); file paths
     /// relative to `base`. [`RunConfig::engine`] maps it onto the space's DOFs.
     pub fn load_target(&self, base: &Path) -> Result<Signals, IterError> {
+        match self.target_file(base)? {
+            Some(path) => read_signals(&path, None).map_err(|e| io_err(&path, e)),
+            None => self.builtin_target(),
+        }
+    }
+
+    /// The target's sample rate, Hz, reading only a file's header: what the ranges of
+    /// [`RunConfig::validate_ranges`] need, before the target is loaded.
+    pub fn target_fs(&self, base: &Path) -> Result<f64, IterError> {
+        match self.target_file(base)? {
+            Some(path) => twr_formats::sample_rate(&path, None).map_err(|e| io_err(&path, e)),
+            None => Ok(self.builtin_target()?.fs()),
+        }
+    }
+
+    /// Which target: the file's path (relative to `base`, not checked), or `None` for a
+    /// built-in one; both keys set is refused, naming the conflict.
+    pub fn target_file(&self, base: &Path) -> Result<Option<PathBuf>, IterError> {
         match (&self.target.builtin, &self.target.file) {
             (Some(_), Some(_)) => Err(cfg_err("target: give either `builtin` or `file`, not both")),
-            (Some(name), None) => targets::builtin(name, self.target.seed),
-            (None, Some(file)) => {
-                let path = base.join(file);
-                read_signals(&path, None).map_err(|e| io_err(&path, e))
-            }
-            (None, None) => targets::builtin("road", self.target.seed),
+            (None, Some(file)) => Ok(Some(base.join(file))),
+            _ => Ok(None),
         }
+    }
+
+    /// The built-in target (`builtin`, the road when neither key is given).
+    fn builtin_target(&self) -> Result<Signals, IterError> {
+        let name = self.target.builtin.as_deref().unwrap_or("road");
+        targets::builtin(name, self.target.seed)
     }
 
     /// The control space and monitors, from `[space]` and, for what it leaves out, the

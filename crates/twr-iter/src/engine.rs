@@ -1426,7 +1426,8 @@ impl Engine {
             )?),
             _ => None,
         };
-        let old_drive = st.drive.clone();
+        // The drive just played, kept only to predict what the next one changes.
+        let old_drive = tracked.as_ref().map(|_| st.drive.clone());
         if let Some(b) = self.cfg.robust.backoff {
             // Not accepting a worse update: retry a fraction of the failed step from
             // the best drive, and go on with a smaller gain.
@@ -1451,7 +1452,7 @@ impl Engine {
                     })
                     .collect();
                 let next = self.propose(st, new_drive, k + 1, stage, group)?;
-                return self.with_prediction(inv, &old_drive, tracked, next);
+                return self.with_prediction(inv, old_drive, tracked, next);
             }
             if st.progress.best == Some(k) {
                 rp.gain_scale = (rp.gain_scale / b.factor.sqrt()).min(1.0);
@@ -1460,12 +1461,13 @@ impl Engine {
         // drive += C2 H^-1 (target - response) on the group.
         let mut err = err;
         if let Some((g, noise)) = lg {
-            let (est, floor) = match &tracked {
-                Some(t) => (t.residual.clone(), t.var.clone()),
-                None => (err, noise.psd.clone()),
-            };
-            let (gains, epsd) = robust::line_gains(&est, self.fs(), &floor, &g, &welch)?;
-            err = est;
+            // The gains act on the tracked estimate (with its variance as the floor), or
+            // on this play's error (with the noise floor).
+            if let Some(t) = &tracked {
+                err.clone_from(&t.residual);
+            }
+            let floor = tracked.as_ref().map_or(&noise.psd, |t| &t.var);
+            let (gains, epsd) = robust::line_gains(&err, self.fs(), floor, &g, &welch)?;
             robust::apply_line_gains(&mut err, self.fs(), &noise.freq, &gains);
             let rec = robust::trust_record(
                 self.output_names(),
@@ -1488,7 +1490,7 @@ impl Engine {
             }
         }
         let next = self.propose(st, new_drive, k + 1, stage, group)?;
-        self.with_prediction(inv, &old_drive, tracked, next)
+        self.with_prediction(inv, old_drive, tracked, next)
     }
 
     /// With tracking, the residual predicted for the drive `next` proposes: the
@@ -1497,14 +1499,15 @@ impl Engine {
     fn with_prediction(
         &self,
         inv: &TwrInverse,
-        old_drive: &[Vec<f64>],
+        old_drive: Option<Vec<Vec<f64>>>,
         tracked: Option<Tracked>,
         next: (State, Action),
     ) -> Result<(State, Action), IterError> {
         let (mut st, action) = next;
         st.set_tracked(None);
-        let (Some(est), Some(fwd), Some(g), Action::Play { .. }) = (
+        let (Some(est), Some(old_drive), Some(fwd), Some(g), Action::Play { .. }) = (
             tracked,
+            old_drive,
             inv.forward.as_ref(),
             self.cfg.robust.line_gain,
             &action,

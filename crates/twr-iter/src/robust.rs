@@ -916,6 +916,22 @@ mod tests {
         );
     }
 
+    /// A Welch configuration of `block` samples and a flat noise floor `np` (unit^2/Hz)
+    /// of one DOF on its lines.
+    fn flat_floor(fs: f64, block: usize, np: f64) -> (WelchConfig, NoiseFloor) {
+        let lines = block / 2 + 1;
+        let noise = NoiseFloor {
+            freq: (0..lines).map(|k| k as f64 * fs / block as f64).collect(),
+            coherence: vec![vec![1.0; lines]],
+            psd: vec![vec![np; lines]],
+        };
+        let welch = WelchConfig {
+            block,
+            ..WelchConfig::default()
+        };
+        (welch, noise)
+    }
+
     /// A residual of a third of the noise's power, repeated play after play on a line
     /// the update leaves alone: the plain gain never corrects it; the tracked estimate
     /// converges on it with the variance `N / n`, and its gain opens.
@@ -923,10 +939,11 @@ mod tests {
     fn tracking_separates_a_residual_below_the_noise() {
         let fs = 256.0;
         let n = 256 * 120;
-        let welch = WelchConfig {
-            block: 256,
-            ..WelchConfig::default()
-        };
+        // Noise of variance 1 (PSD 2/fs); the residual a band of white noise of a third
+        // of the noise's power per line there, the same every play.
+        let np = 2.0 / fs;
+        let (welch, noise) = flat_floor(fs, 256, np);
+        let lines = noise.freq.len();
         let white = |rms: f64, stream: u64| {
             let spec = twr_core::noise::NoiseSpec {
                 shape: twr_core::noise::Shape::White,
@@ -936,17 +953,6 @@ mod tests {
                 taper_s: 0.0,
             };
             twr_core::noise::noise(n, fs, &spec, 11, stream)
-        };
-        // Noise of variance 1 (PSD 2/fs); the residual a band of white noise of a third
-        // of the noise's power per line there, the same every play.
-        let lines = welch.block / 2 + 1;
-        let np = 2.0 / fs;
-        let noise = NoiseFloor {
-            freq: (0..lines)
-                .map(|k| k as f64 * fs / welch.block as f64)
-                .collect(),
-            coherence: vec![vec![1.0; lines]],
-            psd: vec![vec![np; lines]],
         };
         let band = twr_core::noise::NoiseSpec {
             shape: twr_core::noise::Shape::White,
@@ -1002,19 +1008,9 @@ mod tests {
     fn tracking_resets_a_line_the_prediction_missed() {
         let fs = 256.0;
         let n = 256 * 60;
-        let welch = WelchConfig {
-            block: 256,
-            ..WelchConfig::default()
-        };
-        let lines = welch.block / 2 + 1;
         let np = 2.0 / fs * 1e-4;
-        let noise = NoiseFloor {
-            freq: (0..lines)
-                .map(|k| k as f64 * fs / welch.block as f64)
-                .collect(),
-            coherence: vec![vec![1.0; lines]],
-            psd: vec![vec![np; lines]],
-        };
+        let (welch, noise) = flat_floor(fs, 256, np);
+        let lines = noise.freq.len();
         let t = |i: usize| i as f64 / fs;
         let e: Vec<Vec<f64>> = vec![(0..n)
             .map(|i| (2.0 * std::f64::consts::PI * 30.0 * t(i)).sin())
@@ -1055,18 +1051,8 @@ mod tests {
     fn a_line_without_a_noise_floor_keeps_a_storable_variance() {
         let fs = 64.0;
         let n = 640;
-        let welch = WelchConfig {
-            block: 64,
-            ..WelchConfig::default()
-        };
-        let lines = 33;
-        let mut psd = vec![1e-6; lines];
-        psd[5] = f64::INFINITY;
-        let noise = NoiseFloor {
-            freq: (0..lines).map(|k| k as f64).collect(),
-            coherence: vec![vec![1.0; lines]],
-            psd: vec![psd],
-        };
+        let (welch, mut noise) = flat_floor(fs, 64, 1e-6);
+        noise.psd[0][5] = f64::INFINITY;
         let cfg = LineGain::default();
         let e = vec![(0..n).map(|i| (i as f64 * 0.3).sin()).collect::<Vec<f64>>()];
         let first = track_estimate(&e, None, &noise, &cfg, fs, &welch).unwrap();
