@@ -280,7 +280,8 @@ pub fn demo(args: DemoArgs) -> Result<()> {
     } else {
         cfg.rig.preset = Some(args.rig.clone());
     }
-    check_session_dir(&args.out, args.force)?;
+    // Before the first line is printed (the session checks again under its lock).
+    session::check_run_folder(&args.out, args.force)?;
     let model = rig_model(&cfg.rig, Path::new("."))?;
     let description = model.describe();
     let mut player = virtual_player(&model, cfg.seed)?;
@@ -292,7 +293,7 @@ pub fn demo(args: DemoArgs) -> Result<()> {
         cfg.rig.physics.as_deref().unwrap_or("linear")
     );
     let mut progress = SessionProgress::new();
-    let (_, s) = session::run_session_observed(
+    let (_, s) = session::run_user_session(
         &cfg,
         Path::new("."),
         &args.out,
@@ -300,6 +301,7 @@ pub fn demo(args: DemoArgs) -> Result<()> {
         player.as_mut(),
         &SessionOptions::default(),
         &mut progress,
+        args.force,
     )?;
     progress.finish();
     if !crate::common::quiet() {
@@ -316,21 +318,6 @@ fn say(line: &str) {
     if !crate::common::quiet() {
         println!("{line}");
     }
-}
-
-/// Refuses to write a session into a folder that already holds files, unless
-/// `--force`: an earlier session is never overwritten without being asked.
-fn check_session_dir(dir: &Path, force: bool) -> Result<()> {
-    let occupied = std::fs::read_dir(dir)
-        .map(|mut d| d.next().is_some())
-        .unwrap_or(false);
-    if occupied && !force {
-        bail!(
-            "{} already holds files; choose another --out, or pass --force to write into it",
-            dir.display()
-        );
-    }
-    Ok(())
 }
 
 /// Records which twr wrote the session and how long the command took (`run.json`, kept

@@ -83,6 +83,11 @@ impl RunIndex {
         self.files.insert(rel.to_string(), checksum(bytes));
     }
 
+    /// Whether the index lists the file `rel` (relative path, with `/`).
+    pub fn lists(&self, rel: &str) -> bool {
+        self.files.contains_key(rel)
+    }
+
     /// Forgets the files for which `drop` holds (they are about to be written again)
     /// and writes the index.
     pub fn forget(&mut self, dir: &Path, drop: impl Fn(&str) -> bool) -> Result<(), IterError> {

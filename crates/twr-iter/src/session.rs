@@ -581,8 +581,8 @@ fn new_session(
     let explicit = cfg.explicit(rig)?;
     let text = toml::to_string(&explicit).map_err(|e| io_err(&dir.join("config.toml"), e))?;
     let _lock = SessionLock::acquire(dir)?;
-    if let Checks::User { force: false } = checks {
-        refuse_occupied(dir)?;
+    if let Checks::User { force } = checks {
+        check_new_folder(dir, force, OCCUPIED_RUN)?;
     }
     create_session_dir(dir, text.as_bytes(), &prepared.target)?;
     let engine = prepared.engine;
@@ -611,17 +611,81 @@ fn new_session(
     finish(&w, out)
 }
 
-/// Refuses a folder that already holds files (an earlier session is never overwritten
-/// without being asked).
-fn refuse_occupied(dir: &Path) -> Result<(), IterError> {
+/// Refuses `dir` as the folder of a new session: a path that exists and is not a
+/// folder, or (unless `force`) a folder that already holds files, so that an earlier
+/// session is never overwritten without being asked. `instead`: what the user can do,
+/// for the message.
+pub(crate) fn check_new_folder(dir: &Path, force: bool, instead: &str) -> Result<(), IterError> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(IterError::Refused(format!(
+            "{}: this is a file, not a folder; give a folder for the session (created if missing)",
+            dir.display()
+        )));
+    }
     let occupied = std::fs::read_dir(dir)
         .map(|mut d| d.next().is_some())
         .unwrap_or(false);
-    if occupied {
+    if occupied && !force {
         return Err(IterError::Refused(format!(
-            "{} already holds files; choose another --out, or pass --force to write into it",
+            "{} already holds files; {instead}",
             dir.display()
         )));
+    }
+    Ok(())
+}
+
+/// What `twr run` and `twr demo` tell a user whose `--out` already holds files.
+const OCCUPIED_RUN: &str = "choose another --out, or pass --force to write into it";
+
+/// Refuses `dir` as the `--out` of a new run ([`run_user_session`] checks again under
+/// the session's lock): a file, or a folder that holds files unless `force`.
+pub fn check_run_folder(dir: &Path, force: bool) -> Result<(), IterError> {
+    check_new_folder(dir, force, OCCUPIED_RUN)
+}
+
+/// Top-level files a run or an offline session writes into its folder (besides the
+/// `update_NNN` folders).
+const SESSION_ENTRIES: [&str; 10] = [
+    RUN_RECORD,
+    "target.csv",
+    "space.json",
+    "si",
+    "frf.json",
+    "summary.json",
+    crate::run_index::INDEX_FILE,
+    "run.json",
+    "report.html",
+    crate::offline::STATE_FILE,
+];
+
+/// Whether `name` is an update folder's (`update_` and digits).
+fn is_update_name(name: &str) -> bool {
+    name.strip_prefix("update_")
+        .is_some_and(|d| !d.is_empty() && d.bytes().all(|b| b.is_ascii_digit()))
+}
+
+/// Removes an earlier session's files from `dir` (written into with `--force`), so
+/// that none of its updates is taken for the new session's: `config.toml` first (a
+/// kill after it leaves a folder that is no session, not a mixed one), then what a
+/// session writes. Files that are not a session's stay.
+fn clear_earlier_session(dir: &Path) -> Result<(), IterError> {
+    let config = dir.join("config.toml");
+    if config.exists() {
+        std::fs::remove_file(&config).map_err(|e| io_err(&config, e))?;
+    }
+    let entries = std::fs::read_dir(dir).map_err(|e| io_err(dir, e))?;
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if !(SESSION_ENTRIES.contains(&name.as_str()) || is_update_name(&name)) {
+            continue;
+        }
+        let path = e.path();
+        let gone = if path.is_dir() {
+            std::fs::remove_dir_all(&path)
+        } else {
+            std::fs::remove_file(&path)
+        };
+        gone.map_err(|e| io_err(&path, e))?;
     }
     Ok(())
 }
@@ -633,9 +697,10 @@ const BUILD_PREFIX: &str = ".twr-new-";
 /// `target.csv`): built under a temporary name beside it and renamed into place, so
 /// that a kill at any moment leaves either no session or one `resume` can finish.
 /// `session.json` records the configuration ([`ConfigRecord`]), so that `resume` sees
-/// an edit. Into an existing folder (`--force`, or an empty one), the target and the
-/// record are moved in before the configuration (a folder with `config.toml` always
-/// has them). Build
+/// an edit. Into an existing folder (`--force`, or an empty one), an earlier
+/// session's files are removed first ([`clear_earlier_session`]), and the target and
+/// the record are moved in before the configuration (a folder with `config.toml`
+/// always has them). Build
 /// folders left by killed runs are removed first (the caller holds the lock).
 fn create_session_dir(dir: &Path, config: &[u8], target: &Signals) -> Result<(), IterError> {
     let parent = parent_of(dir);
@@ -655,6 +720,7 @@ fn create_session_dir(dir: &Path, config: &[u8], target: &Signals) -> Result<(),
     twr_formats::atomic::write_bytes_atomic(&tmp.path().join("config.toml"), config)
         .map_err(|e| io_err(&dir.join("config.toml"), e))?;
     if dir.exists() {
+        clear_earlier_session(dir)?;
         for f in ["target.csv", RUN_RECORD, "config.toml"] {
             std::fs::rename(tmp.path().join(f), dir.join(f))
                 .map_err(|e| io_err(&dir.join(f), e))?;
@@ -809,9 +875,18 @@ pub fn resume_session_observed(
         stop_after: opts.stop_after,
         index,
     };
-    // The last update folder with a proposal.
+    // The last update folder with a proposal. With an index, only a proposal it lists
+    // counts: an unlisted one was cut off before the index was saved (and is proposed
+    // again), or is not this session's.
+    let proposed = |n: usize| {
+        let listed = w
+            .index
+            .as_ref()
+            .is_none_or(|ix| ix.lists(&format!("{}/state.json", update_name(n))));
+        listed && update_dir(dir, n).join("state.json").exists()
+    };
     let mut last = 0;
-    while update_dir(dir, last + 1).join("state.json").exists() {
+    while proposed(last + 1) {
         last += 1;
     }
     if last == 0 {

@@ -462,7 +462,7 @@ fn init_refuses_a_used_folder_and_bad_file_settings() {
         Some(&common::pair_description()),
     )
     .unwrap_err();
-    assert!(e.to_string().contains("is not empty"), "{e}");
+    assert!(e.to_string().contains("already holds files"), "{e}");
     let (tight, _) = config("[limits]\ndisplacement = 1e-4\n");
     let e = offline::init(
         &tight,

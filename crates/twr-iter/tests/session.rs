@@ -234,3 +234,100 @@ fn resume_replays_a_proposed_drive_whose_response_was_lost() {
         session::resume_session(b.path(), &mut player(), &SessionOptions::default()).unwrap();
     assert_eq!(resumed.history, full.history);
 }
+
+/// Copies folder `from` into `to` (created), recursively.
+fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        let dest = to.join(p.file_name().unwrap());
+        if p.is_dir() {
+            copy_dir(&p, &dest);
+        } else {
+            std::fs::copy(&p, &dest).unwrap();
+        }
+    }
+}
+
+/// A user's session of `updates` updates of `strategy` into `dir`, with `force`.
+fn user_run(
+    dir: &std::path::Path,
+    strategy: Strategy,
+    updates: usize,
+    force: bool,
+) -> Result<session::Summary, IterError> {
+    let mut cfg = config(strategy);
+    cfg.iteration.updates = updates;
+    session::run_user_session(
+        &cfg,
+        dir,
+        dir,
+        Some(&pair_description()),
+        &mut player(),
+        &SessionOptions::default(),
+        &mut twr_iter::run::Quiet,
+        force,
+    )
+    .map(|(_, s)| s)
+}
+
+#[test]
+fn force_replaces_an_earlier_session_and_keeps_other_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("s");
+    user_run(&dir, Strategy::Nonmodal, 5, false).unwrap();
+    std::fs::write(dir.join("notes.txt"), "mine").unwrap();
+    std::fs::create_dir(dir.join("update_plots")).unwrap();
+    // Without --force the folder is refused, and nothing in it changes.
+    let before = files(&dir);
+    let e = user_run(&dir, Strategy::ModalZ, 2, false).unwrap_err();
+    assert!(e.to_string().contains("already holds files"), "{e}");
+    assert_eq!(files(&dir), before);
+    // With it, the earlier session's updates 3-5 go: a resume must not take them for
+    // the new session's (it used to continue from update 5 of the nonmodal run).
+    let new = user_run(&dir, Strategy::ModalZ, 2, true).unwrap();
+    assert_eq!(new.updates, 2);
+    assert!(!session::update_dir(&dir, 3).exists());
+    assert_eq!(
+        std::fs::read_to_string(dir.join("notes.txt")).unwrap(),
+        "mine"
+    );
+    assert!(dir.join("update_plots").is_dir());
+    let (_, resumed) =
+        session::resume_session(&dir, &mut player(), &SessionOptions::default()).unwrap();
+    assert_eq!(resumed.history, new.history);
+    assert_eq!(resumed.strategy, "modal-z");
+}
+
+#[test]
+fn a_file_is_refused_as_a_session_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("s");
+    std::fs::write(&file, "mine").unwrap();
+    for force in [false, true] {
+        let e = user_run(&file, Strategy::ModalZ, 2, force).unwrap_err();
+        assert!(matches!(e, IterError::Refused(_)), "{e:?}");
+        assert!(e.to_string().contains("is a file, not a folder"), "{e}");
+    }
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "mine");
+}
+
+#[test]
+fn resume_takes_only_the_updates_the_index_lists() {
+    let tmp = tempfile::tempdir().unwrap();
+    let long = tmp.path().join("long");
+    let short = tmp.path().join("short");
+    user_run(&long, Strategy::Nonmodal, 5, false).unwrap();
+    let done = user_run(&short, Strategy::Nonmodal, 2, false).unwrap();
+    // Another session's update folders copied in by hand are not this session's.
+    for n in 3..=5 {
+        copy_dir(
+            &session::update_dir(&long, n),
+            &session::update_dir(&short, n),
+        );
+    }
+    let (_, resumed) =
+        session::resume_session(&short, &mut player(), &SessionOptions::default()).unwrap();
+    assert_eq!(resumed.history, done.history);
+    assert_eq!(resumed.updates, 2);
+}

@@ -23,18 +23,7 @@ pub fn init(
     let drive = engine.si_drive()?;
     check_si_limits(&engine, &drive)?;
     let _lock = SessionLock::acquire(dir)?;
-    if dir.exists() {
-        let empty = std::fs::read_dir(dir)
-            .map_err(|e| io_err(dir, e))?
-            .next()
-            .is_none();
-        if !empty {
-            return Err(IterError::Refused(format!(
-                "{}: exists and is not empty; give a new folder for the session",
-                dir.display()
-            )));
-        }
-    }
+    crate::session::check_new_folder(dir, false, "give a new folder for the session")?;
     let mut out = StepFiles::default();
     let text = toml::to_string(cfg).map_err(|e| io_err(&dir.join("config.toml"), e))?;
     out.add("config.toml", text.clone().into_bytes());
