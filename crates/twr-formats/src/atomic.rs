@@ -29,7 +29,7 @@ pub fn write_atomic_file<E>(
         .prefix(".twr-")
         .suffix(".tmp")
         .tempfile_in(dir)
-        .map_err(AtomicError::Io)?;
+        .map_err(|e| AtomicError::Io(without_path(e)))?;
     let (file, tmp_path) = tmp.into_parts();
     // Dropping `tmp_path` on an error below removes the temporary file.
     let mut w = BufWriter::with_capacity(1 << 20, file);
@@ -50,8 +50,23 @@ pub fn write_atomic_file<E>(
     drop(file);
     tmp_path
         .persist(path)
-        .map_err(|e| AtomicError::Io(e.error))?;
+        .map_err(|e| AtomicError::Io(without_path(e.error)))?;
     Ok(())
+}
+
+/// `e` without the temporary file's path that `tempfile` appends (`... at path "..."`):
+/// the caller names the file the user asked for, and a `.twr-XXXX.tmp` name in a
+/// message only puzzles (the temporary file is gone by the time it is read). The OS
+/// error's own text and kind stay.
+pub fn without_path(e: std::io::Error) -> std::io::Error {
+    if e.raw_os_error().is_some() {
+        return e;
+    }
+    let text = e.to_string();
+    match text.rfind(" at path \"") {
+        Some(i) => std::io::Error::new(e.kind(), text[..i].to_string()),
+        None => e,
+    }
 }
 
 /// Error of [`write_atomic`]: the caller's own error, or an I/O error.
@@ -71,6 +86,26 @@ pub fn write_bytes_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_error_names_no_temporary_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("missing").join("a.txt");
+        let e = write_bytes_atomic(&p, b"x").unwrap_err();
+        assert_eq!(e.kind(), std::io::ErrorKind::NotFound);
+        let text = e.to_string();
+        assert!(text.contains("No such file or directory"), "{text}");
+        assert!(
+            !text.contains(".twr-") && !text.contains("missing"),
+            "{text}"
+        );
+        // Renaming onto a folder fails in the rename, after the temporary file exists.
+        let folder = dir.path().join("folder");
+        std::fs::create_dir_all(folder.join("inside")).unwrap();
+        let text = write_bytes_atomic(&folder, b"x").unwrap_err().to_string();
+        assert!(!text.contains(".twr-"), "{text}");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
 
     #[test]
     fn failed_fill_leaves_the_old_file_and_no_temporary() {

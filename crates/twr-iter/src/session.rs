@@ -713,7 +713,7 @@ fn create_session_dir(dir: &Path, config: &[u8], target: &Signals) -> Result<(),
     let tmp = tempfile::Builder::new()
         .prefix(&prefix)
         .tempdir_in(&parent)
-        .map_err(|e| io_err(&parent, e))?;
+        .map_err(|e| io_err(&parent, twr_formats::atomic::without_path(e)))?;
     write_sig(&tmp.path().join("target.csv"), target)?;
     let text = String::from_utf8_lossy(config);
     write_json(&tmp.path().join(RUN_RECORD), &ConfigRecord::new(&text))?;

@@ -69,7 +69,7 @@ pub fn init(
     let tmp = tempfile::Builder::new()
         .prefix(&format!(".{name}.init-"))
         .tempdir_in(&parent)
-        .map_err(|e| io_err(&parent, e))?;
+        .map_err(|e| io_err(&parent, twr_formats::atomic::without_path(e)))?;
     for (rel, bytes) in &out.0 {
         write_file(&tmp.path().join(rel), bytes)?;
     }
