@@ -837,6 +837,16 @@ pub fn resume_session_observed(
             "not a session folder (no config.toml); start a session with `twr run CONFIG`",
         ));
     }
+    let offline = dir.join(crate::offline::STATE_FILE);
+    if offline.exists() {
+        // Its drives are for a real rig, played by its controller: a resume would play
+        // them on the virtual rig and write a run's files among the offline ones.
+        return Err(IterError::Refused(format!(
+            "{}: an offline session ({} is there): continue it with `twr session next`, see where it is with `twr session status`",
+            dir.display(),
+            offline.display()
+        )));
+    }
     let _lock = SessionLock::acquire(dir)?;
     remove_stale_temporaries(dir);
     let mut index = RunIndex::load_verified(dir)?;

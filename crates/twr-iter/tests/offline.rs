@@ -491,6 +491,31 @@ fn init_refuses_a_used_folder_and_bad_file_settings() {
     assert!(!tmp.path().join("t").exists());
 }
 
+#[test]
+fn a_run_resume_refuses_an_offline_session() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (cfg, files) = config("");
+    let dir = tmp.path().join("s");
+    offline::init(
+        &cfg,
+        &files,
+        tmp.path(),
+        &dir,
+        Some(&common::pair_description()),
+    )
+    .unwrap();
+    let before = std::fs::read_dir(&dir).unwrap().count();
+    // It used to play the real rig's session on the given (virtual) player and write a
+    // run's files beside the offline ones.
+    let mut never = FnPlayer(|_: PlayId, _: &Signals| -> Result<Signals, IterError> {
+        panic!("an offline session's drive was played")
+    });
+    let e = session::resume_session(&dir, &mut never, &SessionOptions::default()).unwrap_err();
+    assert!(matches!(e, IterError::Refused(_)), "{e:?}");
+    assert!(e.to_string().contains("twr session next"), "{e}");
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), before);
+}
+
 /// The pair as a `matrix` space whose drive DOFs `dz`, `dp` have no response DOF of
 /// their name (the response DOFs are the modal `Z`, `P` of the sine target).
 const REMOTE_SPACE: &str = r#"[space]
