@@ -350,7 +350,8 @@ impl RunConfig {
     /// Keys set in the configuration text `text` that its strategy does not use, with
     /// what it uses instead (a user who sets them expects an effect): `iteration.updates`
     /// under a staged strategy (which counts `iteration.two_stage.z_updates` and
-    /// `p_updates`, or its own `updates`), `iteration.two_stage` under a single-stage one.
+    /// `p_updates`, or its own `updates`), `iteration.two_stage` under a single-stage one,
+    /// `iteration.damage_slopes` without `iteration.damage_band`.
     pub fn unused_keys(&self, text: &str) -> Vec<String> {
         let Ok(table) = toml::from_str::<toml::Table>(text) else {
             return Vec::new();
@@ -378,6 +379,13 @@ impl RunConfig {
                  not by {}: it counts iteration.updates",
                 self.strategy
             ));
+        }
+        if has("damage_slopes") && !has("damage_band") {
+            out.push(
+                "iteration.damage_slopes is used only with iteration.damage_band (the \
+                 pseudo-damage ratios and their stop rule)"
+                    .to_string(),
+            );
         }
         out
     }
@@ -817,6 +825,9 @@ impl RunConfig {
     /// target sampled at `fs` Hz: what can be checked before the engine is built.
     pub fn validate_ranges(&self, fs: f64) -> Result<(), IterError> {
         self.validate_iteration()?;
+        // Also checked by the engine; here so that the error names the file.
+        crate::engine::check_damage_rule(&self.iteration)?;
+        self.robust.validate(&self.si)?;
         self.validate_inverse(fs)?;
         self.validate_si(fs)?;
         self.validate_limits()?;
@@ -1298,5 +1309,13 @@ mod tests {
         assert!(u.len() == 1 && u[0].contains("not by modal"), "{u:?}");
         assert!(unused("strategy = \"modal\"\n[iteration]\nupdates = 20\n").is_empty());
         assert!(unused("[iteration.two_stage]\nz_updates = 3\n").is_empty());
+        let u = unused("[iteration]\ndamage_slopes = [4.0]\n");
+        assert!(
+            u.len() == 1 && u[0].contains("only with iteration.damage_band"),
+            "{u:?}"
+        );
+        assert!(
+            unused("[iteration]\ndamage_band = [0.8, 1.25]\ndamage_slopes = [4.0]\n").is_empty()
+        );
     }
 }

@@ -119,8 +119,9 @@ impl Default for IterConfig {
 }
 
 /// Refuses a damage band that cannot make sense (`0 < lo <= 1 <= hi`, finite) and
-/// slopes that are not positive.
-fn check_damage_rule(it: &IterConfig) -> Result<(), IterError> {
+/// slopes that are not positive (even without a band, which alone uses them: a value
+/// that cannot make sense is refused, not left lying in the file).
+pub(crate) fn check_damage_rule(it: &IterConfig) -> Result<(), IterError> {
     if let Some([lo, hi]) = it.damage_band {
         if !(lo > 0.0 && lo <= 1.0 && hi >= 1.0 && hi.is_finite()) {
             return Err(IterError::Config(format!(
@@ -128,17 +129,14 @@ fn check_damage_rule(it: &IterConfig) -> Result<(), IterError> {
                  (e.g. [0.8, 1.25])"
             )));
         }
-        if it.damage_slopes.is_empty()
-            || it
-                .damage_slopes
-                .iter()
-                .any(|m| !(*m > 0.0 && m.is_finite()))
-        {
-            return Err(IterError::Config(format!(
-                "iteration.damage_slopes = {:?}: give one or more positive Basquin slopes",
-                it.damage_slopes
-            )));
-        }
+    }
+    let bad_slope = |m: &f64| !(*m > 0.0 && m.is_finite());
+    if it.damage_slopes.is_empty() || it.damage_slopes.iter().any(bad_slope) {
+        return Err(IterError::Config(format!(
+            "iteration.damage_slopes = {:?}: give one or more positive Basquin slopes \
+             (e.g. [3.0, 5.0, 8.0])",
+            it.damage_slopes
+        )));
     }
     Ok(())
 }

@@ -423,8 +423,19 @@ fn the_damage_band_stops_the_iteration_once_every_ratio_is_inside() {
     // A band that cannot make sense is refused with its key.
     cfg.iteration.damage_band = Some([1.2, 1.5]);
     let err = Strategy::Modal
-        .engine(cfg, ["a1", "a2"], ["a1", "a2"], &sine, &[])
+        .engine(cfg.clone(), ["a1", "a2"], ["a1", "a2"], &sine, &[])
         .unwrap_err()
         .to_string();
     assert!(err.contains("iteration.damage_band"), "{err}");
+    // A slope that cannot make sense is refused without a band too (it used to be
+    // accepted then: slope 0 counts cycles, not damage).
+    cfg.iteration.damage_band = None;
+    for slopes in [vec![0.0], vec![3.0, f64::NAN], vec![]] {
+        cfg.iteration.damage_slopes = slopes;
+        let err = Strategy::Modal
+            .engine(cfg.clone(), ["a1", "a2"], ["a1", "a2"], &sine, &[])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("iteration.damage_slopes"), "{err}");
+    }
 }
