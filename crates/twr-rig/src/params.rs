@@ -265,6 +265,15 @@ impl std::str::FromStr for Physics {
     }
 }
 
+/// Largest calibration error a sensor may have (`lvdt_eps`, fraction, exclusive).
+pub const MAX_LVDT_EPS: f64 = 0.5;
+
+/// Largest dither amplitude (`dither_fraction`, fraction of `rated_command_v`).
+pub const MAX_DITHER_FRACTION: f64 = 0.5;
+
+/// Loop rates a digital servo controller may have (`controller_rate_hz`), Hz.
+pub const CONTROLLER_RATE_HZ: std::ops::RangeInclusive<f64> = 100.0..=1.0e6;
+
 /// Every parameter of the virtual 2-DOF (Z, pitch) table. Defaults are MODEL.md's
 /// nominal values with the perfect pair of preset B; SI units.
 ///
@@ -820,12 +829,14 @@ impl RigParams {
                 &format!("valve_loop_gain_a_per_v[{i}]"),
                 self.valve_loop_gain_a_per_v[i],
             )?;
+            // A sensor's calibration error is a few per cent (paper 3.2: 2.5 %); half
+            // its reading or more is a wrong unit or a broken sensor, not a calibration.
             let e = self.lvdt_eps[i];
-            if !(e.is_finite() && e > -1.0) {
+            if !(e.is_finite() && e.abs() < MAX_LVDT_EPS) {
                 return Err(bad(
                     &format!("lvdt_eps[{i}]"),
                     e.to_string(),
-                    "must be finite and greater than -1",
+                    &format!("must lie strictly between -{MAX_LVDT_EPS} and {MAX_LVDT_EPS} (a fraction: 0.025 is 2.5 %)"),
                 ));
             }
         }
@@ -887,13 +898,35 @@ impl RigParams {
         }
         positive("rated_command_v", self.rated_command_v)?;
         positive("dither_freq_hz", self.dither_freq_hz)?;
-        non_negative("dither_fraction", self.dither_fraction)?;
+        if !(self.dither_fraction.is_finite()
+            && (0.0..=MAX_DITHER_FRACTION).contains(&self.dither_fraction))
+        {
+            return Err(bad(
+                "dither_fraction",
+                self.dither_fraction.to_string(),
+                &format!("must lie between 0 and {MAX_DITHER_FRACTION} (a fraction of rated_command_v; the default 0.02)"),
+            ));
+        }
         non_negative("lvdt_noise_rms_m", self.lvdt_noise_rms_m)?;
         non_negative(
             "hydraulic_noise_flow_rms_m3_per_s",
             self.hydraulic_noise_flow_rms_m3_per_s,
         )?;
-        positive("controller_rate_hz", self.controller_rate_hz)?;
+        if !(self.controller_rate_hz.is_finite()
+            && CONTROLLER_RATE_HZ.contains(&self.controller_rate_hz))
+        {
+            // Far around any digital servo controller (the default 10 kHz); 1e9 made the
+            // simulation allocate tens of GB and abort.
+            return Err(bad(
+                "controller_rate_hz",
+                self.controller_rate_hz.to_string(),
+                &format!(
+                    "must lie between {} and {} Hz",
+                    CONTROLLER_RATE_HZ.start(),
+                    CONTROLLER_RATE_HZ.end()
+                ),
+            ));
+        }
         let nyq = self.controller_rate_hz / 2.0;
         let [lo, hi] = self.hydraulic_noise_band_hz;
         if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo < hi && hi < nyq) {
@@ -1149,5 +1182,57 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("t.toml") && e.contains("payload_kg"), "{e}");
+    }
+
+    /// Values past what any rig can have are refused by key (a controller rate of 1 GHz
+    /// used to abort the simulation on a 40 GB allocation); the edges of the ranges pass.
+    #[test]
+    fn values_no_rig_has_are_refused() {
+        let refused = |text: &str, key: &str| {
+            let e = RigParams::from_toml_str(text, "r.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(key), "{text}: {e}");
+        };
+        refused(
+            "controller_rate_hz = 1e9
+",
+            "controller_rate_hz",
+        );
+        refused(
+            "controller_rate_hz = 50.0
+",
+            "controller_rate_hz",
+        );
+        refused(
+            "lvdt_eps = [5.0, 0.0]
+",
+            "lvdt_eps[0]",
+        );
+        refused(
+            "lvdt_eps = [0.0, -0.5]
+",
+            "lvdt_eps[1]",
+        );
+        refused(
+            "dither_fraction = 2.0
+",
+            "dither_fraction",
+        );
+        refused(
+            "dither_fraction = -0.01
+",
+            "dither_fraction",
+        );
+        for ok in [
+            "lvdt_eps = [0.49, -0.49]
+",
+            "dither_fraction = 0.5
+",
+            "controller_rate_hz = 1e6
+",
+        ] {
+            RigParams::from_toml_str(ok, "r.toml").unwrap_or_else(|e| panic!("{ok}: {e}"));
+        }
     }
 }
