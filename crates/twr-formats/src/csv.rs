@@ -70,6 +70,14 @@ pub enum CsvError {
     },
     #[error("{path}: the time column must increase; its step is {dt} s")]
     TimeNotIncreasing { path: PathBuf, dt: f64 },
+    #[error("{path}: line {line}: the time column is printed to {res} s around {time} s, too coarse for the step of {dt} s (a missing sample could not be told from rounding); write the time with more digits, or leave the time column out and give the sample rate (--fs)")]
+    TimeTooCoarse {
+        path: PathBuf,
+        line: u64,
+        time: f64,
+        res: f64,
+        dt: f64,
+    },
     #[error("{path}: the time column says {file_fs} Hz but --fs says {given} Hz")]
     RateDisagrees {
         path: PathBuf,
@@ -91,9 +99,43 @@ pub enum CsvError {
     },
 }
 
-/// A time step may deviate from the uniform grid by this fraction of a step: enough
-/// for time stamps printed with few digits, far too little to hide a missing sample.
+/// A time step may deviate from the uniform grid by this fraction of a step, on top of
+/// the rounding of its printed stamps ([`printed_resolution`]): far too little to hide
+/// a missing sample.
 const TIME_JITTER: f64 = 0.01;
+
+/// The coarsest printed time resolution accepted, as a fraction of the step: stamps
+/// any coarser could not tell a missing sample from rounding (unless the step is a
+/// whole number of the resolution: `0, 0.01, 0.02` at 100 Hz are exact).
+const MAX_TIME_RESOLUTION: f64 = 0.25;
+
+/// Whether stamps printed to `res` s are too coarse for a step of `dt` s.
+fn too_coarse_for(res: f64, dt: f64) -> bool {
+    let m = dt / res;
+    res > MAX_TIME_RESOLUTION * dt && (m - m.round()).abs() > 1e-6
+}
+
+/// The resolution of a number as printed: one unit of its last digit (`1.00195` ->
+/// 1e-5 s, `2.5e-3` -> 1e-4). A stamp printed with six significant digits (`%g`,
+/// MATLAB's `csvwrite` gives five) is off the grid by up to half of it, so a step between
+/// two such stamps by up to one: the step check allows that, or such a file at 1024 Hz
+/// would be refused a second in (steps 0.00098 and 0.00097 for 0.0009765625).
+fn printed_resolution(cell: &str) -> f64 {
+    let (mantissa, exp) = match cell.find(['e', 'E']) {
+        Some(i) => (&cell[..i], cell[i + 1..].parse::<i32>().unwrap_or(0)),
+        None => (cell, 0),
+    };
+    let decimals = mantissa
+        .split_once('.')
+        .map_or(0, |(_, f)| f.bytes().filter(u8::is_ascii_digit).count());
+    10f64.powi(exp - decimals as i32)
+}
+
+/// Rows over which the time column is judged too coarse: one cell alone overstates its
+/// resolution (`%g` drops trailing zeros: `1.5` may stand for `1.50000`, `0` for
+/// `0.00000`), the finest of the rows around it does not. (A step's tolerance uses the
+/// cells' own resolutions: overstated, it is only more lenient.)
+const RESOLUTION_ROWS: usize = 16;
 
 /// The sample rate of the time stamps `t`, given `fitted` (Hz, the grid through the first
 /// and last stamp): the nearest whole number of Hz when its grid explains the stamps as
@@ -192,10 +234,18 @@ pub struct CsvReader<R: std::io::Read> {
     units: Vec<String>,
     has_time: bool,
     fs: f64,
-    /// The median time step of the first rows, s, against which every step is checked.
+    /// The mean time step of the first rows (their median if they hold a jump), s,
+    /// against which every step is checked.
     dt: f64,
     /// Time of the last row read, s.
     last_t: f64,
+    /// Printed resolutions of the last [`RESOLUTION_ROWS`] time stamps, s
+    /// ([`printed_resolution`]).
+    recent_res: std::collections::VecDeque<f64>,
+    /// Resolution of the time stamp of the row just parsed, s.
+    row_res: f64,
+    /// Resolution of the last row's time stamp, s.
+    last_res: f64,
     /// Rows read ahead and not yet handed out (values without the time).
     ahead: std::collections::VecDeque<Vec<f64>>,
     /// The row just parsed, time first when there is one.
@@ -266,6 +316,9 @@ impl<R: std::io::Read> CsvReader<R> {
             fs: f64::NAN,
             dt: f64::NAN,
             last_t: f64::NAN,
+            recent_res: std::collections::VecDeque::new(),
+            row_res: 0.0,
+            last_res: 0.0,
             ahead: std::collections::VecDeque::new(),
             row: Vec::new(),
             done: false,
@@ -340,6 +393,9 @@ impl<R: std::io::Read> CsvReader<R> {
                 });
             }
             self.row.clear();
+            if self.has_time {
+                self.row_res = rec.get(0).map_or(0.0, printed_resolution);
+            }
             for (c, cell) in rec.iter().enumerate() {
                 let v: f64 = cell
                     .parse()
@@ -363,10 +419,12 @@ impl<R: std::io::Read> CsvReader<R> {
     /// stamp is reported at the line where it happens.
     fn rate_from_first_rows(&mut self) -> Result<f64, CsvError> {
         let mut t = Vec::new();
+        let mut res = Vec::new();
         let mut lines = Vec::new();
         while t.len() < RATE_ROWS {
             let Some(line) = self.next_row()? else { break };
             t.push(self.row[0]);
+            res.push(self.row_res);
             lines.push(line);
             self.ahead.push_back(self.row[1..].to_vec());
         }
@@ -374,6 +432,20 @@ impl<R: std::io::Read> CsvReader<R> {
             return Err(CsvError::TooShortForRate {
                 path: self.path.clone(),
             });
+        }
+        // The resolution around each row (see RESOLUTION_ROWS).
+        let half = RESOLUTION_ROWS / 2;
+        let finest: Vec<f64> = (0..res.len())
+            .map(|i| {
+                let w = &res[i.saturating_sub(half)..(i + half).min(res.len())];
+                w.iter().copied().fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        let span_dt = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
+        if span_dt > 0.0 {
+            if let Some(i) = finest.iter().position(|&r| too_coarse_for(r, span_dt)) {
+                return Err(self.too_coarse(lines[i], t[i], finest[i], span_dt));
+            }
         }
         let steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
         let mut sorted = steps.clone();
@@ -385,18 +457,59 @@ impl<R: std::io::Read> CsvReader<R> {
                 dt: median,
             });
         }
-        self.dt = median;
+        // The mean step over the rows is exact to the rounding of two stamps over
+        // thousands of steps; the median step is off by a stamp's rounding, which for
+        // coarse stamps is several per cent. The mean is the reference when it agrees
+        // with the median within that rounding; a gap among few rows (a step over their
+        // number) or a time jump leaves the median, and the step checks below refuse the
+        // gap at its line either way.
+        let mut typical = finest.clone();
+        typical.sort_by(f64::total_cmp);
+        let typical_res = typical[typical.len() / 2];
+        self.dt = if (span_dt - median).abs() <= TIME_JITTER * median + 2.0 * typical_res {
+            span_dt
+        } else {
+            median
+        };
         for (i, &step) in steps.iter().enumerate() {
-            self.check_step(t[i], step, t[i + 1], lines[i + 1])?;
+            let r = res[i].max(res[i + 1]);
+            self.check_step(t[i], step, t[i + 1], r, lines[i + 1])?;
         }
         self.last_t = t[t.len() - 1];
+        self.last_res = res[res.len() - 1];
+        let tail = res.len().saturating_sub(RESOLUTION_ROWS);
+        self.recent_res = res[tail..].iter().copied().collect();
         let dt = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
         Ok(snapped_rate(&t, 1.0 / dt))
     }
 
-    /// Checks the step from a row at `prev` s to the next at `time` s (line `line`).
-    fn check_step(&self, prev: f64, step: f64, time: f64, line: u64) -> Result<(), CsvError> {
-        if (step - self.dt).abs() > TIME_JITTER * self.dt {
+    /// The error of time stamps printed to `res` s around line `line` (time `time`),
+    /// for a step of `dt` s.
+    fn too_coarse(&self, line: u64, time: f64, res: f64, dt: f64) -> CsvError {
+        CsvError::TimeTooCoarse {
+            path: self.path.clone(),
+            line,
+            time,
+            res,
+            dt,
+        }
+    }
+
+    /// Checks the step from a row at `prev` s to the next at `time` s (line `line`),
+    /// the coarser of the two stamps printed to `res` s. The median step itself is a
+    /// difference of such stamps, hence twice the rounding; never more than half a step,
+    /// so a missing or repeated sample always is refused (stamps printed coarser than
+    /// [`MAX_TIME_RESOLUTION`] of a step are refused as such).
+    fn check_step(
+        &self,
+        prev: f64,
+        step: f64,
+        time: f64,
+        res: f64,
+        line: u64,
+    ) -> Result<(), CsvError> {
+        let tol = (TIME_JITTER * self.dt + 2.0 * res).min(0.5 * self.dt);
+        if (step - self.dt).abs() > tol {
             return Err(CsvError::NonUniformTime {
                 path: self.path.clone(),
                 line,
@@ -430,8 +543,22 @@ impl<R: std::io::Read> CsvReader<R> {
             };
             if self.has_time {
                 let t = self.row[0];
-                self.check_step(self.last_t, t - self.last_t, t, line)?;
+                if self.recent_res.len() == RESOLUTION_ROWS {
+                    self.recent_res.pop_front();
+                }
+                self.recent_res.push_back(self.row_res);
+                let finest = self
+                    .recent_res
+                    .iter()
+                    .copied()
+                    .fold(f64::INFINITY, f64::min);
+                if too_coarse_for(finest, self.dt) {
+                    return Err(self.too_coarse(line, t, finest, self.dt));
+                }
+                let r = self.last_res.max(self.row_res);
+                self.check_step(self.last_t, t - self.last_t, t, r, line)?;
                 self.last_t = t;
+                self.last_res = self.row_res;
             }
             let skip = usize::from(self.has_time);
             for (o, v) in out.iter_mut().zip(&self.row[skip..]) {
@@ -601,6 +728,57 @@ mod tests {
         // by whole samples, so nothing snaps.
         let odd_rounded = read(&csv(1000.5, 6), None).unwrap();
         assert!((odd_rounded.fs() / 1000.5 - 1.0).abs() < 1e-6);
+    }
+
+    /// `t` with `sig` significant digits and no trailing zeros, as C's `%g` prints
+    /// (MATLAB's `csvwrite` prints five).
+    fn printf_g(t: f64, sig: i32) -> String {
+        if t == 0.0 {
+            return "0".into();
+        }
+        let decimals = (sig - 1 - t.abs().log10().floor() as i32).max(0) as usize;
+        let s = format!("{t:.decimals$}");
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    }
+
+    /// A time column printed with `%g` (six significant digits) at 1024 Hz is read over
+    /// its whole length: its steps alternate 0.00097 and 0.00098 s from 1 s on and
+    /// 0.0009 and 0.0010 s from 10 s on, and used to be refused a second in. A missing
+    /// row is still refused at its line, and stamps as coarse as the step (five digits
+    /// past 10 s, three from the start) are refused as such.
+    #[test]
+    fn a_time_column_printed_with_few_digits_is_read_and_checked() {
+        assert_eq!(printf_g(0.0009765625, 6), "0.000976562");
+        assert_eq!(printf_g(10.0029296875, 6), "10.0029");
+        assert_eq!(printed_resolution("1.00195"), 1e-5);
+        assert_eq!(printed_resolution("2.5e-3"), 1e-4);
+        assert_eq!(printed_resolution("12"), 1.0);
+        let csv = |sig: i32, skip: Option<usize>| {
+            let mut s = String::from("time,a\n");
+            for i in (0..1024 * 20).filter(|i| Some(*i) != skip) {
+                s.push_str(&format!("{},{}\n", printf_g(i as f64 / 1024.0, sig), i % 7));
+            }
+            s
+        };
+        let g = read(&csv(6, None), None).unwrap();
+        assert_eq!((g.fs(), g.len()), (1024.0, 20480));
+        assert_eq!(g.channel(0)[20479], (20479 % 7) as f64);
+        let e = read(&csv(6, Some(15000)), None).unwrap_err().to_string();
+        assert!(
+            e.contains("line 15002:") && e.contains("breaks the uniform step"),
+            "{e}"
+        );
+        let e = read(&csv(5, None), None).unwrap_err().to_string();
+        assert!(
+            e.contains("printed to 0.001 s around 10.0") && e.contains("--fs"),
+            "{e}"
+        );
+        let e = read(&csv(3, None), None).unwrap_err().to_string();
+        assert!(e.contains("too coarse for the step"), "{e}");
     }
 
     #[test]
