@@ -422,6 +422,10 @@ fn refused_targets_leave_nothing_behind() {
     std::fs::write(tmp.path().join("t.csv"), "time,Z [mm]\n0,1\n0.001,abc\n").unwrap();
     let cfg = target_file_config(tmp.path(), "t.csv");
     refused_by_run(tmp.path(), &cfg, 1, &["t.csv", "abc"]);
+    // ... naming the file once (it used to read "t.csv: t.csv: line 3, ...").
+    let o = twr(&["-q", "run", s(&cfg), "--out", s(&tmp.path().join("out"))]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.matches("t.csv").count(), 1, "{err}");
 }
 
 /// `dir/c.toml`: the test configuration with the target file `file` instead of the

@@ -437,7 +437,7 @@ impl RunConfig {
     /// relative to `base`. [`RunConfig::engine`] maps it onto the space's DOFs.
     pub fn load_target(&self, base: &Path) -> Result<Signals, IterError> {
         match self.target_file(base)? {
-            Some(path) => read_signals(&path, None).map_err(|e| io_err(&path, e)),
+            Some(path) => read_signals(&path, None).map_err(IterError::from),
             None => self.builtin_target(),
         }
     }
@@ -446,7 +446,7 @@ impl RunConfig {
     /// [`RunConfig::validate_ranges`] need, before the target is loaded.
     pub fn target_fs(&self, base: &Path) -> Result<f64, IterError> {
         match self.target_file(base)? {
-            Some(path) => twr_formats::sample_rate(&path, None).map_err(|e| io_err(&path, e)),
+            Some(path) => twr_formats::sample_rate(&path, None).map_err(IterError::from),
             None => Ok(self.builtin_target()?.fs()),
         }
     }

@@ -69,6 +69,10 @@ pub enum IterError {
         /// The holder as its lock file names it (pid and command line).
         holder: String,
     },
+    /// A time history could not be read (the message names the file, and the line or
+    /// byte offset).
+    #[error(transparent)]
+    Format(#[from] twr_formats::FormatError),
     /// A session file could not be read or written.
     #[error("{path}: {message}")]
     Io {

@@ -180,7 +180,7 @@ fn write_sig(path: &Path, s: &Signals) -> Result<(), IterError> {
 }
 
 fn read_sig(path: &Path) -> Result<Signals, IterError> {
-    read_signals(path, None).map_err(|e| io_err(path, e))
+    read_signals(path, None).map_err(IterError::from)
 }
 
 fn mkdir(path: &Path) -> Result<(), IterError> {

@@ -208,7 +208,7 @@ pub(crate) fn csv_bytes(s: &Signals) -> Vec<u8> {
 }
 
 fn read_sig(path: &Path) -> Result<Signals, IterError> {
-    twr_formats::read_signals(path, None).map_err(|e| io_err(path, e))
+    twr_formats::read_signals(path, None).map_err(IterError::from)
 }
 
 #[cfg(test)]
