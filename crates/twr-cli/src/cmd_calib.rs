@@ -110,6 +110,7 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<()> {
     if args.noise {
         params.noise = true;
     }
+    crate::common::check_output_folder(&args.out, "--out", "the calibration's files")?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output directory {}", args.out.display()))?;
     let json_path = args

@@ -59,20 +59,7 @@ fn parse_window(s: &str) -> Result<(f64, f64)> {
 /// folder, or a parent that is a file. `write_pngs` would find this only after the
 /// HTML report had been rewritten.
 fn check_png_dir(dir: &Path) -> Result<()> {
-    if dir.exists() && !dir.is_dir() {
-        bail!(
-            "--png {}: this is a file, not a folder; give a folder for the PNG figures (created if missing)",
-            dir.display()
-        );
-    }
-    if let Some(file) = dir.ancestors().skip(1).find(|a| a.is_file()) {
-        bail!(
-            "--png {}: {} is a file, so the folder cannot be created",
-            dir.display(),
-            file.display()
-        );
-    }
-    Ok(())
+    crate::common::check_output_folder(dir, "--png", "the PNG figures")
 }
 
 /// Runs `twr report`. The output file and the `--png` folder are checked before the

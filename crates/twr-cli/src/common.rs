@@ -59,6 +59,26 @@ pub fn check_output(path: &Path, force: bool) -> Result<()> {
     Ok(())
 }
 
+/// Refuses `dir` as a folder to write `what` into (`option` names it in the message):
+/// an existing path that is not a folder, or one below a file (it could not be
+/// created). A missing folder is fine: the caller creates it.
+pub fn check_output_folder(dir: &Path, option: &str, what: &str) -> Result<()> {
+    if dir.exists() && !dir.is_dir() {
+        bail!(
+            "{option} {}: this is a file, not a folder; give a folder for {what} (created if missing)",
+            dir.display()
+        );
+    }
+    if let Some(file) = dir.ancestors().skip(1).find(|a| a.is_file()) {
+        bail!(
+            "{option} {}: {} is a file, so the folder cannot be created",
+            dir.display(),
+            file.display()
+        );
+    }
+    Ok(())
+}
+
 /// Writes `value` as pretty JSON to `path`, atomically.
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     let text = serde_json::to_vec_pretty(value).context("cannot encode JSON")?;

@@ -38,3 +38,29 @@ fn lvdt_calibration_writes_findings_rig_file_and_plots() {
     assert!(!again.status.success());
     assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
 }
+
+/// An `--out` that is a file, or lies below one, is refused by name before any work.
+#[test]
+fn a_file_as_the_output_folder_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("notes.txt");
+    std::fs::write(&file, "mine").unwrap();
+    for (out, want) in [
+        (file.clone(), "this is a file, not a folder"),
+        (
+            file.join("cal"),
+            "is a file, so the folder cannot be created",
+        ),
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_twr"))
+            .args(["calibrate", "span", "--rig", "C", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{err}");
+        assert!(err.contains(want) && err.contains("--out"), "{err}");
+    }
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "mine");
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+}
