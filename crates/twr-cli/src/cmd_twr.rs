@@ -174,7 +174,8 @@ pub fn run(args: RunArgs) -> Result<()> {
         stop_after: args.stop_after,
         accept_config_change: args.accept_config_change,
     };
-    let summary = if let Some(dir) = &args.resume {
+    crate::interrupt::catch();
+    let (summary, dir) = if let Some(dir) = &args.resume {
         if !dir.join("config.toml").is_file() {
             bail!(
                 "{}: not a session folder (no config.toml); start a session with `twr run CONFIG`",
@@ -204,7 +205,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         say(&format!("resumed session {}", dir.display()));
         write_run_info(dir, "twr run --resume", started);
         write_report(dir);
-        s
+        (s, dir.clone())
     } else {
         let Some(path) = &args.config else {
             bail!("give a configuration file, or --resume DIR");
@@ -257,12 +258,26 @@ pub fn run(args: RunArgs) -> Result<()> {
         say(&format!("session written to {}", out.display()));
         write_run_info(&out, "twr run", started);
         write_report(&out);
-        s
+        (s, out)
     };
     if !crate::common::quiet() {
         print_history(&summary);
     }
+    say_if_interrupted(&summary, &dir);
     Ok(())
+}
+
+/// After a session that Ctrl-C stopped early: says how to go on (on stderr, even with
+/// `-q`: the run did not do what was asked) and has `main` exit with 130.
+fn say_if_interrupted(s: &Summary, dir: &Path) {
+    if crate::interrupt::interrupted() && s.status == "running" {
+        crate::interrupt::mark_stopped_early();
+        eprintln!(
+            "interrupted (Ctrl-C) after update {}: the session is complete to there; continue with `twr run --resume {}`",
+            s.updates,
+            dir.display()
+        );
+    }
 }
 
 /// `twr demo`: `two-stage` on preset F with the built-in road target.
@@ -293,6 +308,7 @@ pub fn demo(args: DemoArgs) -> Result<()> {
         cfg.rig.physics.as_deref().unwrap_or("linear")
     );
     let mut progress = SessionProgress::new();
+    crate::interrupt::catch();
     let (_, s) = session::run_user_session(
         &cfg,
         Path::new("."),
@@ -310,6 +326,7 @@ pub fn demo(args: DemoArgs) -> Result<()> {
     say(&format!("session written to {}", args.out.display()));
     write_run_info(&args.out, "twr demo", started);
     write_report(&args.out);
+    say_if_interrupted(&s, &args.out);
     Ok(())
 }
 

@@ -12,6 +12,7 @@ mod cmd_spectra;
 mod cmd_study;
 mod cmd_twr;
 mod common;
+mod interrupt;
 mod progress;
 
 use clap::{Parser, Subcommand};
@@ -153,6 +154,7 @@ fn main() -> ExitCode {
         Command::Rainflow(a) => cmd_durability::rainflow_cmd(&a),
     };
     match result {
+        Ok(()) if interrupt::stopped_early() => ExitCode::from(interrupt::EXIT_INTERRUPTED),
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             // One sentence: the context chain joined, most general first.

@@ -111,6 +111,9 @@ impl Observer for SessionProgress {
             self.pb
                 .set_message(format!("update {}: {}", r.number, errs.join(", ")));
         }
+        if crate::interrupt::interrupted() {
+            return Ok(ControlFlow::Break(()));
+        }
         Ok(ControlFlow::Continue(()))
     }
 }

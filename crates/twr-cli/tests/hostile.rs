@@ -1225,3 +1225,53 @@ fn help_says_what_twr_is() {
         "{out}"
     );
 }
+
+/// Ctrl-C during `twr run` stops after the update being played: exit 130, a message
+/// naming the way on, a resumable folder that `--resume` continues.
+#[cfg(unix)]
+#[test]
+fn ctrl_c_stops_a_run_resumably_after_the_current_update() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("c.toml");
+    std::fs::write(&cfg, config(&[("iteration", "updates = 60")])).unwrap();
+    let out = tmp.path().join("out");
+    let child = Command::new(env!("CARGO_BIN_EXE_twr"))
+        .args(["-q", "run", s(&cfg), "--out", s(&out)])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Once update 2 is on disk, the run is iterating.
+    let started = std::time::Instant::now();
+    while !out.join("update_002").join("metrics.json").exists() {
+        assert!(
+            started.elapsed().as_secs() < 120,
+            "the run never reached update 2"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(
+        err.contains("interrupted (Ctrl-C) after update") && err.contains("--resume"),
+        "{err}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "running");
+    let stopped_at = summary["updates"].as_u64().unwrap();
+    assert!((2..60).contains(&stopped_at), "{stopped_at}");
+    // The resume goes on from there (one more update, to keep the test short).
+    let next = (stopped_at + 1).to_string();
+    let o = twr(&["-q", "run", "--resume", s(&out), "--stop-after", &next]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["updates"].as_u64().unwrap(), stopped_at + 1);
+}
