@@ -316,6 +316,19 @@ fn a_directory_given_as_input_is_said_to_be_one() {
         assert!(!err.contains("line 0"), "{args:?}: {err}");
     }
     assert!(!out.exists());
+    // A folder without an extension (as ../shared/data/rpc3) is one too, not a file of
+    // an unknown kind (it was: unknown time-history extension '').
+    let plain = dir.path().join("rpc3");
+    std::fs::create_dir(&plain).unwrap();
+    for args in [
+        vec!["info", s(&plain)],
+        vec!["convert", s(&plain), s(&dir.path().join("o.csv"))],
+    ] {
+        assert_refused(
+            &twr(&args),
+            &["rpc3 is a directory, not a time-history file"],
+        );
+    }
     // The output check is the one every command shares: simulate too refuses a
     // missing folder before it plays anything.
     let missing = dir.path().join("nodir").join("r.csv");

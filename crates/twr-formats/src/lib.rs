@@ -49,8 +49,14 @@ pub enum Kind {
     Rpc3,
 }
 
-/// The kind of a time-history file, from its extension.
+/// The kind of a time-history file, from its extension (a folder is refused as one,
+/// whatever its name).
 pub fn kind_of(path: &Path) -> Result<Kind, FormatError> {
+    if path.is_dir() {
+        return Err(FormatError::Directory {
+            path: path.to_path_buf(),
+        });
+    }
     let ext = path
         .extension()
         .and_then(|e| e.to_str())

@@ -178,11 +178,6 @@ impl TimeHistoryReader {
     /// Opens `path` and reads its header. `fs` (Hz) is needed for a CSV without a `time`
     /// column and must agree with the file's own rate where it has one (1 ppm).
     pub fn open(path: &Path, fs: Option<f64>, units: Units) -> Result<Self, FormatError> {
-        if path.is_dir() {
-            return Err(FormatError::Directory {
-                path: path.to_path_buf(),
-            });
-        }
         let (source, fs_file, names, raw_units, len) = match kind_of(path)? {
             Kind::Csv => {
                 let r = crate::csv::open_csv(path, fs)?;
