@@ -73,6 +73,8 @@ def test_unknown_window_estimator_and_bad_welch(x):
         twr.psd(x)
     with pytest.raises(ValueError, match=r"^slope: must be finite and positive"):
         twr.damage(x[0], -3)
+    with pytest.raises(ValueError, match=r"^slope: must be at most 30"):
+        twr.damage(x[0], 1e6)
     with pytest.raises(ValueError, match=r"^x: must hold real numbers"):
         twr.rainflow(np.array([1j, 2j]))
 

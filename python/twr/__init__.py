@@ -56,6 +56,7 @@ __all__ = [
     "Engine",
     "run",
     "DEFAULT_SLOPES",
+    "MAX_SLOPE",
     "TwrError",
     "TwrValueError",
     "TwrFileError",
@@ -157,11 +158,21 @@ def _detrend(d: Any) -> str:
     raise TwrValueError(f"detrend: must be 'none', 'mean' (or 'constant') or False, got {d!r}")
 
 
+#: The largest Basquin slope accepted (as twr's Rust core: ``durability::MAX_SLOPE``).
+MAX_SLOPE = 30.0
+
+
 def _slopes(slope: Any) -> List[float]:
     vals = [slope] if isinstance(slope, numbers.Real) else list(slope)
     if not vals:
         raise TwrValueError("slope: at least one Basquin slope is needed")
-    return [_positive(m, "slope") for m in vals]
+    ms = [_positive(m, "slope") for m in vals]
+    for m in ms:
+        if m > MAX_SLOPE:
+            raise TwrValueError(
+                f"slope: must be at most {MAX_SLOPE:g} (S-N curves have slopes of about 3 to 15), got {m}"
+            )
+    return ms
 
 
 def _same_length(a: np.ndarray, b: np.ndarray, an: str, bn: str) -> None:

@@ -35,7 +35,7 @@ pub const DEFAULT_LEVELS: usize = 32;
 pub enum DurabilityError {
     #[error("sample {index} is not finite ({value}); rainflow counting needs finite samples")]
     NonFinite { index: usize, value: f64 },
-    #[error("Basquin slope must be finite and positive, got {0}")]
+    #[error("Basquin slope must lie in (0, 30], got {0} (S-N curves have slopes of about 3 to 15; a larger one overflows the damage sum)")]
     BadSlope(f64),
     #[error("no Basquin slope was given")]
     NoSlopes,
@@ -72,9 +72,13 @@ fn check_finite(x: &[f64]) -> Result<(), DurabilityError> {
     }
 }
 
-/// Refuses a Basquin slope that is not finite and positive.
+/// The largest Basquin slope accepted: beyond any S-N curve (about 3 to 15), and a
+/// slope of 1e6 made `sum n S^m` infinite.
+pub const MAX_SLOPE: f64 = 30.0;
+
+/// Refuses a Basquin slope outside (0, [`MAX_SLOPE`]].
 pub fn check_slope(m: f64) -> Result<(), DurabilityError> {
-    if m.is_finite() && m > 0.0 {
+    if m > 0.0 && m <= MAX_SLOPE {
         Ok(())
     } else {
         Err(DurabilityError::BadSlope(m))
@@ -474,6 +478,10 @@ mod tests {
             damage_ratio(&t, &r, &[-1.0]),
             Err(DurabilityError::BadSlope(-1.0))
         );
+        for m in [f64::NAN, 0.0, 30.5, 1e6] {
+            assert!(check_slope(m).is_err(), "{m}");
+        }
+        check_slope(MAX_SLOPE).unwrap();
         assert!(matches!(
             rainflow(&[0.0, f64::NAN]),
             Err(DurabilityError::NonFinite { index: 1, value }) if value.is_nan()

@@ -130,12 +130,13 @@ pub(crate) fn check_damage_rule(it: &IterConfig) -> Result<(), IterError> {
             )));
         }
     }
-    let bad_slope = |m: &f64| !(*m > 0.0 && m.is_finite());
+    let bad_slope = |m: &f64| twr_core::durability::check_slope(*m).is_err();
     if it.damage_slopes.is_empty() || it.damage_slopes.iter().any(bad_slope) {
         return Err(IterError::Config(format!(
-            "iteration.damage_slopes = {:?}: give one or more positive Basquin slopes \
+            "iteration.damage_slopes = {:?}: give one or more Basquin slopes in (0, {}] \
              (e.g. [3.0, 5.0, 8.0])",
-            it.damage_slopes
+            it.damage_slopes,
+            twr_core::durability::MAX_SLOPE
         )));
     }
     Ok(())
