@@ -179,7 +179,7 @@ fn metrics_checks_the_slope_before_printing() {
         "--json",
         s(&j),
     ]);
-    assert_refused(&o, &["--slope 0", "finite and positive"]);
+    assert_refused(&o, &["--slope 0", "must lie in (0, 30]"]);
     assert!(!j.exists());
 }
 
