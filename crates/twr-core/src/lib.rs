@@ -17,6 +17,7 @@ pub mod rig;
 pub mod signals;
 pub mod spectra;
 pub mod stats;
+pub mod suggest;
 pub mod window;
 
 pub use rig::{Channel, Kinematics, Rig, RigDescription, RigError};

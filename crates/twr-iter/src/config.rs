@@ -342,9 +342,12 @@ impl RunConfig {
         let table: toml::Table =
             toml::from_str(text).map_err(|e| IterError::Config(format!("{source}: {e}")))?;
         check_pairs(&table, source)?;
-        toml::Value::Table(table)
-            .try_into()
-            .map_err(|e| IterError::Config(format!("{source}: {e}")))
+        toml::Value::Table(table).try_into().map_err(|e| {
+            IterError::Config(format!(
+                "{source}: {}",
+                twr_core::suggest::unknown_key_hint(&e.to_string())
+            ))
+        })
     }
 
     /// Keys set in the configuration text `text` that its strategy does not use, with

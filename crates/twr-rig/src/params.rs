@@ -1008,9 +1008,11 @@ impl RigParams {
             source_name: source_name.to_string(),
             message,
         };
-        let mut table: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| toml_err(e.to_string().trim_end().to_string()))?;
+        let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+            toml_err(twr_core::suggest::unknown_key_hint(
+                e.to_string().trim_end(),
+            ))
+        })?;
         let mut base = match table.remove("preset") {
             None => RigParams::default(),
             Some(toml::Value::String(name)) => {
@@ -1041,8 +1043,11 @@ impl RigParams {
             }
         }
         // Schema check of the user's keys alone (unknown keys, wrong types).
-        RigParams::deserialize(toml::Value::Table(table.clone()))
-            .map_err(|e| toml_err(e.to_string().trim_end().to_string()))?;
+        RigParams::deserialize(toml::Value::Table(table.clone())).map_err(|e| {
+            toml_err(twr_core::suggest::unknown_key_hint(
+                e.to_string().trim_end(),
+            ))
+        })?;
         // Overlay the user's keys on the base parameters.
         let mut merged = match toml::Value::try_from(&base) {
             Ok(toml::Value::Table(t)) => t,
@@ -1053,8 +1058,11 @@ impl RigParams {
             }
         };
         merge(&mut merged, table);
-        let params = RigParams::deserialize(toml::Value::Table(merged))
-            .map_err(|e| toml_err(e.to_string().trim_end().to_string()))?;
+        let params = RigParams::deserialize(toml::Value::Table(merged)).map_err(|e| {
+            toml_err(twr_core::suggest::unknown_key_hint(
+                e.to_string().trim_end(),
+            ))
+        })?;
         params
             .validate()
             .map_err(|e| e.with_source(&format!("rig file '{source_name}'")))?;

@@ -129,14 +129,20 @@ pub fn config_from_str(text: &str, source: &str) -> Result<(RunConfig, FilesConf
         toml::from_str(text).map_err(|e| IterError::Config(format!("{source}: {e}")))?;
     crate::config::check_pairs(&table, source)?;
     let files = match table.remove("files") {
-        Some(v) => v
-            .try_into::<FilesConfig>()
-            .map_err(|e| IterError::Config(format!("{source}: [files]: {e}")))?,
+        Some(v) => v.try_into::<FilesConfig>().map_err(|e| {
+            IterError::Config(format!(
+                "{source}: [files]: {}",
+                twr_core::suggest::unknown_key_hint(&e.to_string())
+            ))
+        })?,
         None => FilesConfig::default(),
     };
-    let cfg: RunConfig = toml::Value::Table(table)
-        .try_into()
-        .map_err(|e| IterError::Config(format!("{source}: {e}")))?;
+    let cfg: RunConfig = toml::Value::Table(table).try_into().map_err(|e| {
+        IterError::Config(format!(
+            "{source}: {}",
+            twr_core::suggest::unknown_key_hint(&e.to_string())
+        ))
+    })?;
     Ok((cfg, files))
 }
 
