@@ -1275,3 +1275,31 @@ fn ctrl_c_stops_a_run_resumably_after_the_current_update() {
         serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["updates"].as_u64().unwrap(), stopped_at + 1);
 }
+
+/// A rig file edited between `twr run --stop-after` and `--resume` is a configuration
+/// change: refused (exit 3, naming the file and the key), or accepted and recorded.
+#[test]
+fn an_edited_rig_file_is_refused_on_resume_unless_accepted() {
+    let tmp = tempfile::tempdir().unwrap();
+    let rig = tmp.path().join("rig.toml");
+    std::fs::write(&rig, "preset = \"C\"\n").unwrap();
+    let cfg = tmp.path().join("c.toml");
+    std::fs::write(&cfg, config(&[("rig", "file = \"rig.toml\"")])).unwrap();
+    let out = tmp.path().join("out");
+    let o = twr(&["-q", "run", s(&cfg), "--out", s(&out), "--stop-after", "1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::write(&rig, "preset = \"D\"\n").unwrap();
+    refused(
+        &out,
+        &["-q", "run", "--resume", s(&out)],
+        3,
+        &[
+            "rig.toml, changed: preset = \"D\" (was \"C\")",
+            "--accept-config-change",
+        ],
+    );
+    let o = twr(&["-q", "run", "--resume", s(&out), "--accept-config-change"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let record = std::fs::read_to_string(out.join("session.json")).unwrap();
+    assert!(record.contains("the rig file it names"), "{record}");
+}

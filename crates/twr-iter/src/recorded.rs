@@ -1,10 +1,12 @@
 //! A session's configuration as recorded when it started: one home for `twr run`
 //! sessions (`session.json`) and offline sessions (`offline.json`). A `config.toml`
 //! edited since is refused, naming the first key that changed, unless the change is
-//! accepted (`--accept-config-change`), which records it in the session.
+//! accepted (`--accept-config-change`), which records it in the session. The rig file
+//! the configuration names (`[rig] file`) is part of it: a virtual rig edited between
+//! two commands of a session would otherwise change under its FRF and drives unseen.
 
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use crate::IterError;
 
@@ -21,31 +23,70 @@ pub struct ConfigRecord {
     /// Configuration changes accepted during the session, each as `WHEN: KEY ...`.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub config_changes: Vec<String>,
+    /// The text of the rig file the configuration names, as it was when the session
+    /// started (or a change was last accepted); absent without one (or in a session of
+    /// an older twr).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rig_file: Option<String>,
+}
+
+/// The path and text of the rig file the configuration `config_text` names (`[rig]
+/// file`, a relative path taken from `base`), when it names one that can be read.
+pub fn rig_file_text(config_text: &str, base: &Path) -> Option<(PathBuf, String)> {
+    let table: toml::Table = toml::from_str(config_text).ok()?;
+    let file = table.get("rig")?.get("file")?.as_str()?;
+    let path = base.join(file);
+    let text = std::fs::read_to_string(&path).ok()?;
+    Some((path, text))
 }
 
 impl ConfigRecord {
-    /// A record of `text`, with no change.
-    pub fn new(text: &str) -> Self {
+    /// A record of `text`, with no change, and of the rig file it names (a relative
+    /// path taken from `base`, the session folder).
+    pub fn new(text: &str, base: &Path) -> Self {
         Self {
             config: Some(text.to_string()),
             config_changes: Vec::new(),
+            rig_file: rig_file_text(text, base).map(|(_, t)| t),
         }
     }
 
     /// How `text` (the current `config.toml`, at `path`) differs from the recorded
-    /// text, as `KEY = NEW (was OLD)`; `None` when it does not (or nothing was
+    /// text, as `KEY = NEW (was OLD)`, or else how the rig file it names does (a
+    /// relative path taken from `base`); `None` when neither does (or nothing was
     /// recorded: a session of an older twr).
-    pub fn change(&self, path: &Path, text: &str) -> Result<Option<String>, IterError> {
-        match &self.config {
-            Some(orig) if orig != text => Ok(Some(config_change(path, orig, text)?)),
-            _ => Ok(None),
+    pub fn change(
+        &self,
+        path: &Path,
+        text: &str,
+        base: &Path,
+    ) -> Result<Option<String>, IterError> {
+        if let Some(orig) = &self.config {
+            if orig != text {
+                return Ok(Some(config_change(path, orig, text)?));
+            }
         }
+        let (Some(orig), Some((rig, now))) = (&self.rig_file, rig_file_text(text, base)) else {
+            return Ok(None);
+        };
+        if *orig == now {
+            return Ok(None);
+        }
+        Ok(Some(format!(
+            "the rig file it names, {}, changed: {}",
+            rig.display(),
+            config_change(&rig, orig, &now)?
+        )))
     }
 
-    /// Accepts `text` as the configuration from now on, recording `change` as `when`.
-    pub fn accept(&mut self, text: &str, when: &str, change: &str) {
+    /// Accepts `text` as the configuration from now on (and the rig file it names as
+    /// it is now), recording `change` as `when`.
+    pub fn accept(&mut self, text: &str, when: &str, change: &str, base: &Path) {
         self.config_changes.push(format!("{when}: {change}"));
         self.config = Some(text.to_string());
+        if let Some((_, now)) = rig_file_text(text, base) {
+            self.rig_file = Some(now);
+        }
     }
 }
 
@@ -113,16 +154,43 @@ mod tests {
     fn the_first_changed_key_is_named_with_both_values() {
         let p = Path::new("config.toml");
         let a = "seed = 1\n[iteration]\nc2 = 0.8\n";
-        let r = ConfigRecord::new(a);
-        assert_eq!(r.change(p, a).unwrap(), None);
-        let c = r.change(p, &a.replace("0.8", "0.5")).unwrap().unwrap();
+        let here = Path::new(".");
+        let r = ConfigRecord::new(a, here);
+        assert_eq!(r.change(p, a, here).unwrap(), None);
+        let c = r
+            .change(p, &a.replace("0.8", "0.5"), here)
+            .unwrap()
+            .unwrap();
         assert_eq!(c, "iteration.c2 = 0.5 (was 0.8)");
-        let c = r.change(p, "seed = 1\n").unwrap().unwrap();
+        let c = r.change(p, "seed = 1\n", here).unwrap().unwrap();
         assert!(c.starts_with("iteration removed"), "{c}");
         let e = refuse_unless_accepted(p, Some(&c), false, RUN_RECORD).unwrap_err();
         assert!(e.to_string().contains("--accept-config-change"), "{e}");
         assert!(refuse_unless_accepted(p, Some(&c), true, RUN_RECORD).is_ok());
         // An older session recorded nothing: nothing to compare.
-        assert_eq!(ConfigRecord::default().change(p, a).unwrap(), None);
+        assert_eq!(ConfigRecord::default().change(p, a, here).unwrap(), None);
+    }
+
+    /// The rig file a configuration names is recorded with it: an edit of it is a
+    /// change of the configuration, named by the rig file's key; accepted, the new text
+    /// is the reference.
+    #[test]
+    fn an_edited_rig_file_is_a_change() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("rig.toml"), "preset = \"C\"\n").unwrap();
+        let text = "seed = 1\n[rig]\nfile = \"rig.toml\"\n";
+        let p = dir.path().join("config.toml");
+        let mut r = ConfigRecord::new(text, dir.path());
+        assert_eq!(r.rig_file.as_deref(), Some("preset = \"C\"\n"));
+        assert_eq!(r.change(&p, text, dir.path()).unwrap(), None);
+        std::fs::write(dir.path().join("rig.toml"), "preset = \"D\"\n").unwrap();
+        let c = r.change(&p, text, dir.path()).unwrap().unwrap();
+        assert!(
+            c.contains("rig.toml, changed: preset = \"D\" (was \"C\")"),
+            "{c}"
+        );
+        r.accept(text, "now", &c, dir.path());
+        assert_eq!(r.change(&p, text, dir.path()).unwrap(), None);
+        assert_eq!(r.config_changes.len(), 1);
     }
 }

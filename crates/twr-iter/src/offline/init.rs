@@ -49,7 +49,7 @@ pub fn init(
         stop: None,
         monitors: None,
         accepted: Vec::new(),
-        record: ConfigRecord::new(&text),
+        record: ConfigRecord::new(&text, dir),
         index: BTreeMap::new(),
         seal: None,
     };
