@@ -15,6 +15,11 @@ drive is played once more (`p_error_repeat`), so sigma = rms(p_error - p_error_r
 a fixed drive, and sigma / sqrt(seeds) that of a mean over the seeds; `P margin` is the
 robust mean less the best plain mean in units of the latter.
 
+The cases are paired: update n of every case of a seed is that seed's play 100 + n, so
+the robust and the plain case meet the same noise, and their difference per seed is
+what the drive changed. `paired P diff` is the mean over the seeds of robust P less
+plain P, `paired sigma` its standard error (sd of the differences / sqrt(seeds)).
+
 Usage: robust_summary.py FILE [--markdown] [--best] [--all-variants]."""
 import json
 import math
@@ -31,6 +36,15 @@ def play_sigma(cases):
     """Standard deviation of one play's P at a fixed drive, from each case's repeat."""
     d = [c["p_error"] - c["p_error_repeat"] for c in cases]
     return math.sqrt(sum(x * x for x in d) / (2 * len(d)))
+
+
+def paired(a, b, key):
+    """Mean and standard error over the seeds of a[key] - b[key], paired by seed."""
+    bs = {c["seed"]: c[key] for c in b}
+    d = [c[key] - bs[c["seed"]] for c in a if c["seed"] in bs]
+    m = mean(d)
+    se = math.sqrt(sum((x - m) ** 2 for x in d) / (len(d) - 1) / len(d)) if len(d) > 1 else float("nan")
+    return m, se
 
 
 def main():
@@ -67,12 +81,13 @@ def main():
             compared = plain[bp_s] + robust[best]
             sigma_mean = play_sigma(compared) / math.sqrt(len(plain[bp_s]))
             margin = (rp[best] - pp[bp_s]) / sigma_mean
-            rows.append((t, cond, bz_s, pz[bz_s], bp_s, pp[bp_s], best, rz[best], rp[best], pz[bz_s] / rz[best], ok, sigma_mean, margin))
+            diff, diff_se = paired(robust[best], plain[bp_s], pk)
+            rows.append((t, cond, bz_s, pz[bz_s], bp_s, pp[bp_s], best, rz[best], rp[best], pz[bz_s] / rz[best], ok, sigma_mean, margin, diff, diff_se))
     if md:
-        print("| target | cond | best plain Z (strategy) | best plain P (strategy) | best robust (strategy/variant) | robust Z | robust P | plain Z / robust Z | P sigma of the mean | P margin | meets |")
-        print("|---|---|---|---|---|---|---|---|---|---|---|")
+        print("| target | cond | best plain Z (strategy) | best plain P (strategy) | best robust (strategy/variant) | robust Z | robust P | plain Z / robust Z | P sigma of the mean | P margin | paired P diff | paired sigma | meets |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
         for r in rows:
-            print(f"| {r[0]} | {r[1]} | {100*r[3]:.3f} ({r[2]}) | {100*r[5]:.4f} ({r[4]}) | {r[6][0]}/{r[6][1]} | {100*r[7]:.3f} | {100*r[8]:.4f} | {r[9]:.2f} | {100*r[11]:.4f} | {r[12]:+.2f} | {'yes' if r[10] else 'no'} |")
+            print(f"| {r[0]} | {r[1]} | {100*r[3]:.3f} ({r[2]}) | {100*r[5]:.4f} ({r[4]}) | {r[6][0]}/{r[6][1]} | {100*r[7]:.3f} | {100*r[8]:.4f} | {r[9]:.2f} | {100*r[11]:.4f} | {r[12]:+.2f} | {100*r[13]:+.5f} | {100*r[14]:.5f} | {'yes' if r[10] else 'no'} |")
     else:
         for r in rows:
             print(r)
