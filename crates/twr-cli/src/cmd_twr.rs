@@ -240,6 +240,15 @@ pub fn run(args: RunArgs) -> Result<()> {
                 .unwrap_or_else(|| "twr".into());
             base.join(format!("{stem}-session"))
         });
+        let inputs: Vec<&Path> = [
+            Some(path.as_path()),
+            cfg.target.file.as_deref(),
+            cfg.rig.file.as_deref(),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        refuse_inputs_in(&out, &inputs)?;
         let model = rig_model(&cfg.rig, &base)?;
         let description = model.describe();
         let mut player = virtual_player(&model, cfg.seed)?;
@@ -264,6 +273,28 @@ pub fn run(args: RunArgs) -> Result<()> {
         print_history(&summary);
     }
     say_if_interrupted(&summary, &dir);
+    Ok(())
+}
+
+/// Refuses an `--out` whose `config.toml` or `target.csv` is one of the run's own
+/// `inputs`: the session writes its own files of these names there, and `--force`
+/// would replace the user's configuration or target with them.
+fn refuse_inputs_in(out: &Path, inputs: &[&Path]) -> Result<()> {
+    let same = |a: &Path, b: &Path| match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
+    };
+    for name in ["config.toml", "target.csv"] {
+        let written = out.join(name);
+        if let Some(input) = inputs.iter().find(|i| same(&written, i)) {
+            return Err(IterError::Refused(format!(
+                "--out {}: the session would write its own {name} over this run's input {}; choose another --out",
+                out.display(),
+                input.display()
+            ))
+            .into());
+        }
+    }
     Ok(())
 }
 

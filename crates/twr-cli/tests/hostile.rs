@@ -1303,3 +1303,28 @@ fn an_edited_rig_file_is_refused_on_resume_unless_accepted() {
     let record = std::fs::read_to_string(out.join("session.json")).unwrap();
     assert!(record.contains("the rig file it names"), "{record}");
 }
+
+/// `--out` the folder of the run's own config.toml (or target.csv), even with
+/// `--force`: refused, the user's files untouched (the session would write its own
+/// files of these names there).
+#[test]
+fn a_session_never_overwrites_its_own_inputs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("config.toml");
+    std::fs::write(&cfg, config(&[])).unwrap();
+    refused(
+        tmp.path(),
+        &["-q", "run", s(&cfg), "--out", s(tmp.path()), "--force"],
+        3,
+        &["would write its own config.toml over this run's input"],
+    );
+    let other = tempfile::tempdir().unwrap();
+    sine_target(&other.path().join("target.csv"), "mm", 10240, 1.0);
+    let cfg = target_file_config(other.path(), "target.csv");
+    refused(
+        other.path(),
+        &["-q", "run", s(&cfg), "--out", s(other.path()), "--force"],
+        3,
+        &["would write its own target.csv over this run's input"],
+    );
+}
