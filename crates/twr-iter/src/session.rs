@@ -658,10 +658,16 @@ const SESSION_ENTRIES: [&str; 10] = [
     crate::offline::STATE_FILE,
 ];
 
-/// Whether `name` is an update folder's (`update_` and digits).
-fn is_update_name(name: &str) -> bool {
-    name.strip_prefix("update_")
-        .is_some_and(|d| !d.is_empty() && d.bytes().all(|b| b.is_ascii_digit()))
+/// Whether `path` (named `name`) is a session's update folder: `update_` and digits,
+/// holding a file an update writes (a user's own `update_2024` notes folder is not).
+fn is_update_folder(path: &Path, name: &str) -> bool {
+    let numbered = name
+        .strip_prefix("update_")
+        .is_some_and(|d| !d.is_empty() && d.bytes().all(|b| b.is_ascii_digit()));
+    numbered
+        && ["state.json", "drive.csv", "metrics.json", "response.csv"]
+            .iter()
+            .any(|f| path.join(f).is_file())
 }
 
 /// Removes an earlier session's files from `dir` (written into with `--force`), so
@@ -676,10 +682,10 @@ fn clear_earlier_session(dir: &Path) -> Result<(), IterError> {
     let entries = std::fs::read_dir(dir).map_err(|e| io_err(dir, e))?;
     for e in entries.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
-        if !(SESSION_ENTRIES.contains(&name.as_str()) || is_update_name(&name)) {
+        let path = e.path();
+        if !(SESSION_ENTRIES.contains(&name.as_str()) || is_update_folder(&path, &name)) {
             continue;
         }
-        let path = e.path();
         let gone = if path.is_dir() {
             std::fs::remove_dir_all(&path)
         } else {

@@ -278,6 +278,8 @@ fn force_replaces_an_earlier_session_and_keeps_other_files() {
     user_run(&dir, Strategy::Nonmodal, 5, false).unwrap();
     std::fs::write(dir.join("notes.txt"), "mine").unwrap();
     std::fs::create_dir(dir.join("update_plots")).unwrap();
+    std::fs::create_dir(dir.join("update_2024")).unwrap();
+    std::fs::write(dir.join("update_2024").join("notes.txt"), "mine").unwrap();
     // Without --force the folder is refused, and nothing in it changes.
     let before = files(&dir);
     let e = user_run(&dir, Strategy::ModalZ, 2, false).unwrap_err();
@@ -293,6 +295,7 @@ fn force_replaces_an_earlier_session_and_keeps_other_files() {
         "mine"
     );
     assert!(dir.join("update_plots").is_dir());
+    assert!(dir.join("update_2024").join("notes.txt").is_file());
     let (_, resumed) =
         session::resume_session(&dir, &mut player(), &SessionOptions::default()).unwrap();
     assert_eq!(resumed.history, new.history);
