@@ -54,6 +54,10 @@ def test_mismatched_lengths_and_rates(x):
         twr.metrics(a, b)
     with pytest.raises(ValueError, match=r"^response: sampled at 20.0 Hz"):
         twr.frf(a, b)
+    # An input that is never excited, as `twr frf` refuses it.
+    dead = np.vstack([x[0], np.zeros_like(x[0])])
+    with pytest.raises(ValueError, match=r"^drive: channel row 1 is zero in every sample"):
+        twr.frf(dead, x, 10.0, block=16)
 
 
 def test_unknown_window_estimator_and_bad_welch(x):
@@ -69,6 +73,11 @@ def test_unknown_window_estimator_and_bad_welch(x):
         twr.psd(x[:, :100], 10.0, block=256)
     with pytest.raises(ValueError, match=r"^fs: must be finite and positive, got -1"):
         twr.psd(x, -1)
+    # A rate no time history has, as the CLI's readers refuse it.
+    with pytest.raises(ValueError, match=r"^fs: a sample rate of 1e-300 Hz is outside"):
+        twr.Signals(x, 1e-300, ["a", "b"], ["m", "m"])
+    with pytest.raises(ValueError, match=r"^fs: a sample rate of 1e\+09 Hz is outside"):
+        twr.psd(x, 1e9)
     with pytest.raises(ValueError, match=r"^fs: the sample rate is needed"):
         twr.psd(x)
     with pytest.raises(ValueError, match=r"^slope: must be finite and positive"):

@@ -57,6 +57,7 @@ __all__ = [
     "run",
     "DEFAULT_SLOPES",
     "MAX_SLOPE",
+    "PLAUSIBLE_FS",
     "TwrError",
     "TwrValueError",
     "TwrFileError",
@@ -162,6 +163,23 @@ def _detrend(d: Any) -> str:
 MAX_SLOPE = 30.0
 
 
+#: The sample rates a time history can have, Hz (as twr's readers:
+#: ``twr_formats::PLAUSIBLE_FS``): far around any servo-hydraulic acquisition.
+PLAUSIBLE_FS = (1e-3, 1e7)
+
+
+def _sample_rate(v: Any, name: str = "fs") -> float:
+    """A sample rate, Hz: finite, positive and within :data:`PLAUSIBLE_FS`."""
+    fs = _positive(v, name)
+    lo, hi = PLAUSIBLE_FS
+    if not lo <= fs <= hi:
+        raise TwrValueError(
+            f"{name}: a sample rate of {fs:g} Hz is outside the {lo:g}-{hi:g} Hz a time "
+            "history can have (a time base in ms or us read as s? a mistyped rate?)"
+        )
+    return fs
+
+
 def _slopes(slope: Any) -> List[float]:
     vals = [slope] if isinstance(slope, numbers.Real) else list(slope)
     if not vals:
@@ -186,7 +204,7 @@ def _fs_of(x: Any, fs: Any, name: str) -> float:
         if isinstance(x, Signals):
             return x.fs
         raise TwrValueError(f"fs: the sample rate is needed when {name} is not a twr.Signals")
-    fs = _positive(fs, "fs")
+    fs = _sample_rate(fs)
     if isinstance(x, Signals) and fs != x.fs:
         raise TwrValueError(f"fs: {fs} Hz given but {name} is sampled at {x.fs} Hz")
     return fs
@@ -228,7 +246,7 @@ class Signals:
         units: Optional[Sequence[str]] = None,
     ) -> None:
         a = np.array(_as_2d(data, "data"), dtype=np.float64, order="C", copy=True)
-        fs = _positive(fs, "fs")
+        fs = _sample_rate(fs)
         n = a.shape[0]
         names = [f"ch{i}" for i in range(n)] if names is None else list(names)
         units = [""] * n if units is None else list(units)
@@ -349,7 +367,7 @@ def read(path: Union[str, "os.PathLike[str]"], fs: Optional[float] = None) -> Si
     ``fs`` (Hz) is needed for a CSV file without a ``time`` column.
     Raises :class:`TwrFileNotFoundError` / :class:`TwrFileError` (``OSError``).
     """
-    fs = None if fs is None else _positive(fs, "fs")
+    fs = None if fs is None else _sample_rate(fs)
     return Signals._from_parts(_twr.read(os.fspath(path), fs))
 
 
@@ -490,6 +508,15 @@ def frf(
         )
     d, r = _as_2d(drive, "drive"), _as_2d(response, "response")
     _same_length(d, r, "drive", "response")
+    dead = np.flatnonzero(~np.any(d != 0.0, axis=1))
+    if dead.size:
+        # As `twr frf` refuses it: an input that is never excited has no FRF column.
+        k = int(dead[0])
+        label = drive.names[k] if isinstance(drive, Signals) else f"row {k}"
+        raise TwrValueError(
+            f"drive: channel {label} is zero in every sample; an FRF needs every input "
+            "to be excited (leave it out)"
+        )
     if not isinstance(estimator, str):
         raise TwrValueError(f"estimator: must be 'H1', 'H2' or 'Hv', got {estimator!r}")
     parts = _twr.frf(
