@@ -27,6 +27,11 @@ def test_play_shapes_and_a_tracking_table():
     assert abs(ratio - 1.0) < 0.05, ratio
     # Noise off: plays are repeatable; a callable like a Python rig.
     assert rig(d) == r
+    # A play number whose noise streams would wrap onto another play's is refused.
+    rig.plays = 2**60
+    with pytest.raises(ValueError, match=r"^plays: must be at most 2\*\*60"):
+        rig.plays = 2**60 + 1
+    assert rig.plays == 2**60
 
 
 def test_rig_from_file(tmp_path):

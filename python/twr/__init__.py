@@ -707,7 +707,11 @@ class VirtualRig:
 
     @plays.setter
     def plays(self, n: int) -> None:
-        self._rig.plays = _count(n, "plays", 0)
+        n = _count(n, "plays", 0)
+        if n > 2**60:
+            # twr_rig::MAX_PLAY: play k draws noise streams 5 k + j, which must not wrap.
+            raise TwrValueError(f"plays: must be at most 2**60, got {n}")
+        self._rig.plays = n
 
     def play(self, drive: Signals) -> Signals:
         """Plays ``drive`` (channels exactly :attr:`drive_channels`, in metres) and

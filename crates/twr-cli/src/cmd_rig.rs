@@ -45,8 +45,10 @@ pub struct SimulateArgs {
     pub physics: Option<twr_rig::Physics>,
     /// Which play of the seed's noise sequence this is (each play of a rig draws
     /// fresh noise). `twr run` numbers its plays 0 for the identification, 1 for its
-    /// second pass and 100 + n for update n: pass the same to reproduce a noisy run.
-    #[arg(long, default_value_t = 0)]
+    /// second pass and 100 + n for update n: pass the same to reproduce a noisy run
+    /// (0 to 2^60).
+    #[arg(long, default_value_t = 0,
+          value_parser = clap::value_parser!(u64).range(0..=twr_rig::MAX_PLAY))]
     pub play: u64,
     /// Overwrite the output if it exists.
     #[arg(long)]

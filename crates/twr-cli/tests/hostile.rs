@@ -473,6 +473,21 @@ fn usage_errors_exit_2_and_quiet_success_prints_nothing() {
     );
     refused(tmp.path(), &["session", "next"], 2, &["--response"]);
     refused(tmp.path(), &["run"], 1, &["configuration file"]);
+    // A play number whose noise streams would wrap around onto another play's.
+    refused(
+        tmp.path(),
+        &[
+            "simulate",
+            "--drive",
+            "d.csv",
+            "--out",
+            "r.csv",
+            "--play",
+            "18446744073709551615",
+        ],
+        2,
+        &["--play", "0..=1152921504606846976"],
+    );
     // More threads than any machine runs (the OS would give out first).
     refused(
         tmp.path(),

@@ -42,6 +42,11 @@ pub use sim::{
     VirtualRig, DRIVE_CHANNELS, NOBS, N_OBSERVED, OBSERVED_CHANNELS, OBSERVED_UNITS,
     STREAMS_PER_PLAY,
 };
+/// The largest play number a virtual rig takes (`twr simulate --play`, `set_plays`):
+/// play k draws the noise streams `STREAMS_PER_PLAY k + j`, which must not wrap around
+/// (a wrapped play would draw another play's noise). Far beyond any session's count.
+pub const MAX_PLAY: u64 = 1 << 60;
+
 /// The virtual rig a configuration without `[rig] preset` or `file` plays on: the
 /// paper's condition F (the CLI's and the Python package's default).
 pub const DEFAULT_PRESET: &str = "F";

@@ -431,8 +431,10 @@ impl VirtualRig {
         self.plays
     }
 
-    /// Sets the number of the next play (to resume a session's noise sequence).
+    /// Sets the number of the next play (to resume a session's noise sequence); at most
+    /// [`crate::MAX_PLAY`].
     pub fn set_plays(&mut self, plays: u64) {
+        debug_assert!(plays <= crate::MAX_PLAY, "play {plays} beyond MAX_PLAY");
         self.plays = plays;
     }
 
