@@ -1241,6 +1241,11 @@ fn help_says_what_twr_is() {
     );
 }
 
+/// The `summary.json` of session folder `dir`.
+fn summary_json(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap()
+}
+
 /// Ctrl-C during `twr run` stops after the update being played: exit 130, a message
 /// naming the way on, a resumable folder that `--resume` continues.
 #[cfg(unix)]
@@ -1277,8 +1282,7 @@ fn ctrl_c_stops_a_run_resumably_after_the_current_update() {
         err.contains("interrupted (Ctrl-C) after update") && err.contains("--resume"),
         "{err}"
     );
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let summary = summary_json(&out);
     assert_eq!(summary["status"], "running");
     let stopped_at = summary["updates"].as_u64().unwrap();
     assert!((2..60).contains(&stopped_at), "{stopped_at}");
@@ -1286,8 +1290,7 @@ fn ctrl_c_stops_a_run_resumably_after_the_current_update() {
     let next = (stopped_at + 1).to_string();
     let o = twr(&["-q", "run", "--resume", s(&out), "--stop-after", &next]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let summary = summary_json(&out);
     assert_eq!(summary["updates"].as_u64().unwrap(), stopped_at + 1);
 }
 

@@ -35,7 +35,7 @@ pub const DEFAULT_LEVELS: usize = 32;
 pub enum DurabilityError {
     #[error("sample {index} is not finite ({value}); rainflow counting needs finite samples")]
     NonFinite { index: usize, value: f64 },
-    #[error("Basquin slope must lie in (0, 30], got {0} (S-N curves have slopes of about 3 to 15; a larger one overflows the damage sum)")]
+    #[error("Basquin slope must lie in (0, {max}], got {0} (S-N curves have slopes of about 3 to 15; a larger one overflows the damage sum)", max = MAX_SLOPE)]
     BadSlope(f64),
     #[error("no Basquin slope was given")]
     NoSlopes,

@@ -244,8 +244,6 @@ pub struct CsvReader<R: std::io::Read> {
     recent_res: std::collections::VecDeque<f64>,
     /// Resolution of the time stamp of the row just parsed, s.
     row_res: f64,
-    /// Resolution of the last row's time stamp, s.
-    last_res: f64,
     /// Rows read ahead and not yet handed out (values without the time).
     ahead: std::collections::VecDeque<Vec<f64>>,
     /// The row just parsed, time first when there is one.
@@ -318,7 +316,6 @@ impl<R: std::io::Read> CsvReader<R> {
             last_t: f64::NAN,
             recent_res: std::collections::VecDeque::new(),
             row_res: 0.0,
-            last_res: 0.0,
             ahead: std::collections::VecDeque::new(),
             row: Vec::new(),
             done: false,
@@ -476,7 +473,6 @@ impl<R: std::io::Read> CsvReader<R> {
             self.check_step(t[i], step, t[i + 1], r, lines[i + 1])?;
         }
         self.last_t = t[t.len() - 1];
-        self.last_res = res[res.len() - 1];
         let tail = res.len().saturating_sub(RESOLUTION_ROWS);
         self.recent_res = res[tail..].iter().copied().collect();
         let dt = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
@@ -496,8 +492,9 @@ impl<R: std::io::Read> CsvReader<R> {
     }
 
     /// Checks the step from a row at `prev` s to the next at `time` s (line `line`),
-    /// the coarser of the two stamps printed to `res` s. The median step itself is a
-    /// difference of such stamps, hence twice the rounding; never more than half a step,
+    /// the coarser of the two stamps printed to `res` s. The reference step (the mean or
+    /// the median of the first rows) may itself be off by a stamp's rounding, hence
+    /// twice the rounding; never more than half a step,
     /// so a missing or repeated sample always is refused (stamps printed coarser than
     /// [`MAX_TIME_RESOLUTION`] of a step are refused as such).
     fn check_step(
@@ -543,6 +540,8 @@ impl<R: std::io::Read> CsvReader<R> {
             };
             if self.has_time {
                 let t = self.row[0];
+                // The last row's resolution, before this row's joins the window.
+                let last_res = self.recent_res.back().copied().unwrap_or(0.0);
                 if self.recent_res.len() == RESOLUTION_ROWS {
                     self.recent_res.pop_front();
                 }
@@ -555,10 +554,9 @@ impl<R: std::io::Read> CsvReader<R> {
                 if too_coarse_for(finest, self.dt) {
                     return Err(self.too_coarse(line, t, finest, self.dt));
                 }
-                let r = self.last_res.max(self.row_res);
+                let r = last_res.max(self.row_res);
                 self.check_step(self.last_t, t - self.last_t, t, r, line)?;
                 self.last_t = t;
-                self.last_res = self.row_res;
             }
             let skip = usize::from(self.has_time);
             for (o, v) in out.iter_mut().zip(&self.row[skip..]) {

@@ -336,18 +336,24 @@ pub struct ResolvedSpace {
     pub spec: SpaceSpec,
 }
 
+/// A configuration that does not fit its schema (unknown key, wrong type), named by
+/// `source` (the file, and a section), with the closest known key for a mistyped one.
+pub(crate) fn schema_error(source: &str, e: &impl std::fmt::Display) -> IterError {
+    IterError::Config(format!(
+        "{source}: {}",
+        twr_core::suggest::unknown_key_hint(&e.to_string())
+    ))
+}
+
 impl RunConfig {
     /// Parses a configuration; `source` names the file in errors.
     pub fn from_toml_str(text: &str, source: &str) -> Result<Self, IterError> {
         let table: toml::Table =
             toml::from_str(text).map_err(|e| IterError::Config(format!("{source}: {e}")))?;
         check_pairs(&table, source)?;
-        toml::Value::Table(table).try_into().map_err(|e| {
-            IterError::Config(format!(
-                "{source}: {}",
-                twr_core::suggest::unknown_key_hint(&e.to_string())
-            ))
-        })
+        toml::Value::Table(table)
+            .try_into()
+            .map_err(|e| schema_error(source, &e))
     }
 
     /// Keys set in the configuration text `text` that its strategy does not use, with

@@ -107,14 +107,7 @@ fn a_csv_offline_session_gives_exactly_the_result_of_a_run() {
     assert_eq!(reference.updates, 5);
 
     let dir = tmp.path().join("offline");
-    let p = offline::init(
-        &cfg,
-        &files,
-        tmp.path(),
-        &dir,
-        Some(&common::pair_description()),
-    )
-    .unwrap();
+    let p = init_pair(&cfg, &files, tmp.path(), &dir).unwrap();
     assert_eq!(p.file, "si/drive.csv");
     assert_eq!(p.play, Play::Si { pass: 0 });
     let steps = drive_all(&dir, tmp.path(), "csv");
@@ -164,14 +157,7 @@ fn an_rpc_session_in_millimetres_converges_like_the_run() {
     let (cfg, files) = config("[files]\ndrive_format = \"drv\"\ndrive_units = \"mm\"\n");
     let reference = run_reference(&cfg, &tmp.path().join("run"));
     let dir = tmp.path().join("offline");
-    let p = offline::init(
-        &cfg,
-        &files,
-        tmp.path(),
-        &dir,
-        Some(&common::pair_description()),
-    )
-    .unwrap();
+    let p = init_pair(&cfg, &files, tmp.path(), &dir).unwrap();
     assert_eq!(p.file, "si/drive.drv");
     let f = rpc3::read_rpc3(&dir.join("si/drive.drv")).unwrap();
     assert_eq!(f.channels[0].units, "mm");
@@ -239,7 +225,7 @@ fn wrong_stale_duplicated_or_clipped_responses_are_refused_and_change_nothing() 
     let w = tmp.path();
     let (cfg, files) = config("[files]\ndrive_format = \"csv\"\nfull_scale = { a2 = 0.05 }\n");
     let dir = w.join("s");
-    offline::init(&cfg, &files, w, &dir, Some(&common::pair_description())).unwrap();
+    init_pair(&cfg, &files, w, &dir).unwrap();
     let good = respond(&dir, w, "csv");
     let r = twr_formats::read_signals(&good, None).unwrap();
 
@@ -390,14 +376,14 @@ fn a_step_interrupted_anywhere_leaves_the_folder_before_or_after_it() {
     let w = tmp.path();
     let (cfg, files) = config("[files]\ndrive_format = \"csv\"\n");
     let clean = w.join("clean");
-    offline::init(&cfg, &files, w, &clean, Some(&common::pair_description())).unwrap();
+    init_pair(&cfg, &files, w, &clean).unwrap();
     drive_all(&clean, &w.join("."), "csv");
     let reference = summary(&clean);
 
     let dir = w.join("s");
     let work = w.join("work");
     std::fs::create_dir(&work).unwrap();
-    offline::init(&cfg, &files, w, &dir, Some(&common::pair_description())).unwrap();
+    init_pair(&cfg, &files, w, &dir).unwrap();
     let mut k = 0;
     while offline::read_state(&dir).unwrap().awaiting.is_some() {
         let r = respond(&dir, &work, "csv");
@@ -440,38 +426,27 @@ fn a_step_interrupted_anywhere_leaves_the_folder_before_or_after_it() {
     assert_eq!(summary(&dir).history, reference.history);
 }
 
+/// `offline::init` on the 2-DOF pair.
+fn init_pair(
+    cfg: &RunConfig,
+    files: &FilesConfig,
+    base: &Path,
+    dir: &Path,
+) -> Result<offline::PendingDrive, IterError> {
+    offline::init(cfg, files, base, dir, Some(&common::pair_description()))
+}
+
 #[test]
 fn init_refuses_a_used_folder_and_bad_file_settings() {
     let tmp = tempfile::tempdir().unwrap();
     let (cfg, files) = config("");
     assert_eq!(files.drive_format, "drv");
     let dir = tmp.path().join("s");
-    offline::init(
-        &cfg,
-        &files,
-        tmp.path(),
-        &dir,
-        Some(&common::pair_description()),
-    )
-    .unwrap();
-    let e = offline::init(
-        &cfg,
-        &files,
-        tmp.path(),
-        &dir,
-        Some(&common::pair_description()),
-    )
-    .unwrap_err();
+    init_pair(&cfg, &files, tmp.path(), &dir).unwrap();
+    let e = init_pair(&cfg, &files, tmp.path(), &dir).unwrap_err();
     assert!(e.to_string().contains("already holds files"), "{e}");
     let (tight, _) = config("[limits]\ndisplacement = 1e-4\n");
-    let e = offline::init(
-        &tight,
-        &files,
-        tmp.path(),
-        &tmp.path().join("u"),
-        Some(&common::pair_description()),
-    )
-    .unwrap_err();
+    let e = init_pair(&tight, &files, tmp.path(), &tmp.path().join("u")).unwrap_err();
     assert!(
         e.to_string()
             .contains("the SI drive was not played: drive channel 'a1' displacement"),
@@ -479,14 +454,7 @@ fn init_refuses_a_used_folder_and_bad_file_settings() {
     );
     assert!(!tmp.path().join("u").exists());
     let (_, bad) = config("[files]\ndrive_units = \"V\"\n");
-    let e = offline::init(
-        &cfg,
-        &bad,
-        tmp.path(),
-        &tmp.path().join("t"),
-        Some(&common::pair_description()),
-    )
-    .unwrap_err();
+    let e = init_pair(&cfg, &bad, tmp.path(), &tmp.path().join("t")).unwrap_err();
     assert!(e.to_string().contains("files.drive_units = 'V'"), "{e}");
     assert!(!tmp.path().join("t").exists());
 }
@@ -496,14 +464,7 @@ fn a_run_resume_refuses_an_offline_session() {
     let tmp = tempfile::tempdir().unwrap();
     let (cfg, files) = config("");
     let dir = tmp.path().join("s");
-    offline::init(
-        &cfg,
-        &files,
-        tmp.path(),
-        &dir,
-        Some(&common::pair_description()),
-    )
-    .unwrap();
+    init_pair(&cfg, &files, tmp.path(), &dir).unwrap();
     let before = std::fs::read_dir(&dir).unwrap().count();
     // It used to play the real rig's session on the given (virtual) player and write a
     // run's files beside the offline ones.
@@ -589,14 +550,7 @@ fn a_refinement_pass_and_a_limit_stop_are_steps_like_in_a_run() {
         let (cfg, files) = offline::config_from_str(&text, name).unwrap();
         let reference = run_reference(&cfg, &tmp.path().join(format!("{name}-run")));
         let dir = tmp.path().join(name);
-        offline::init(
-            &cfg,
-            &files,
-            tmp.path(),
-            &dir,
-            Some(&common::pair_description()),
-        )
-        .unwrap();
+        init_pair(&cfg, &files, tmp.path(), &dir).unwrap();
         let steps = match steps {
             0 => drive_all(&dir, tmp.path(), "csv"),
             n => {

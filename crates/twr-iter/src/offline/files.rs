@@ -129,20 +129,14 @@ pub fn config_from_str(text: &str, source: &str) -> Result<(RunConfig, FilesConf
         toml::from_str(text).map_err(|e| IterError::Config(format!("{source}: {e}")))?;
     crate::config::check_pairs(&table, source)?;
     let files = match table.remove("files") {
-        Some(v) => v.try_into::<FilesConfig>().map_err(|e| {
-            IterError::Config(format!(
-                "{source}: [files]: {}",
-                twr_core::suggest::unknown_key_hint(&e.to_string())
-            ))
-        })?,
+        Some(v) => v
+            .try_into::<FilesConfig>()
+            .map_err(|e| crate::config::schema_error(&format!("{source}: [files]"), &e))?,
         None => FilesConfig::default(),
     };
-    let cfg: RunConfig = toml::Value::Table(table).try_into().map_err(|e| {
-        IterError::Config(format!(
-            "{source}: {}",
-            twr_core::suggest::unknown_key_hint(&e.to_string())
-        ))
-    })?;
+    let cfg: RunConfig = toml::Value::Table(table)
+        .try_into()
+        .map_err(|e| crate::config::schema_error(source, &e))?;
     Ok((cfg, files))
 }
 
