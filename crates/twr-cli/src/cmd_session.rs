@@ -22,6 +22,10 @@ pub enum SessionCommand {
     Next(NextArgs),
     /// Show the phase, the error per update and the drive's margin to its limits.
     Status(StatusArgs),
+    /// Take back the last accepted response (a response that should not have been
+    /// given): the session returns to exactly before the step that accepted it, and
+    /// the drive it answered awaits a response again. Repeat to go further back.
+    Undo(UndoArgs),
 }
 
 /// Arguments of `twr session init`.
@@ -69,12 +73,20 @@ pub struct StatusArgs {
     pub json: bool,
 }
 
+/// Arguments of `twr session undo`.
+#[derive(Debug, Args)]
+pub struct UndoArgs {
+    /// The session folder.
+    pub dir: PathBuf,
+}
+
 /// Runs a `twr session` subcommand; `quiet`: print nothing on success (`-q`).
 pub fn run(cmd: SessionCommand, quiet: bool) -> Result<()> {
     match cmd {
         SessionCommand::Init(a) => init(&a, quiet),
         SessionCommand::Next(a) => next(&a, quiet),
         SessionCommand::Status(a) => status(&a),
+        SessionCommand::Undo(a) => undo(&a, quiet),
     }
 }
 
@@ -243,6 +255,40 @@ pub fn next(a: &NextArgs, quiet: bool) -> Result<()> {
     Ok(())
 }
 
+/// `twr session undo DIR`.
+pub fn undo(a: &UndoArgs, quiet: bool) -> Result<()> {
+    let out = offline::undo(&a.dir, &offline::UndoOptions::default())?;
+    // The report follows the session; its failure does not undo the undo.
+    let report =
+        twr_report::write_session_report(&a.dir, &twr_report::SessionOptions::default(), None);
+    if quiet {
+        if let Err(e) = report {
+            eprintln!(
+                "warning: the report of {} could not be written: {e}",
+                a.dir.display()
+            );
+        }
+        return Ok(());
+    }
+    println!(
+        "took back the response accepted for {} ({}, stored as {}); {} response(s) remain accepted",
+        out.undone.play, out.undone.source, out.undone.stored, out.accepted
+    );
+    let state = offline::read_state(&a.dir)?;
+    match &out.awaiting {
+        Some(p) => print_play(&a.dir, &state.files, p),
+        None => println!("no drive awaits a response"),
+    }
+    match report {
+        Ok(p) => println!("report written to {}", p.display()),
+        Err(e) => eprintln!(
+            "warning: the report of {} could not be written: {e}",
+            a.dir.display()
+        ),
+    }
+    Ok(())
+}
+
 fn render_status(dir: &Path, s: &StatusReport) -> String {
     use std::fmt::Write;
     let mut o = String::new();
@@ -267,6 +313,13 @@ fn render_status(dir: &Path, s: &StatusReport) -> String {
                 .map_or("none".to_string(), ToString::to_string);
             let _ = writeln!(o, "stopped: {stop}");
         }
+    }
+    if let Some(p) = &s.undoable {
+        let _ = writeln!(
+            o,
+            "the response to {p} can be taken back: twr session undo {}",
+            dir.display()
+        );
     }
     if let Some(si) = &s.si {
         for c in &si.coherence {

@@ -261,3 +261,64 @@ fn an_rpc_session_plays_drv_files_in_millimetres() {
         .collect();
     assert!(z[1] < z[0], "{z:?}");
 }
+
+#[test]
+fn session_undo_takes_back_the_last_response() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    write_target(&w.join("target.csv"));
+    let cfg = w.join("twr.toml");
+    std::fs::write(&cfg, CONFIG).unwrap();
+    let dir = w.join("offline");
+    ok(&["-q", "session", "init", s(&cfg), s(&dir), "--format", "csv"]);
+    let o = twr(&["session", "undo", s(&dir)]);
+    assert_eq!(o.status.code(), Some(3));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("nothing to take back"), "{err}");
+
+    let play = |k: usize| {
+        let resp = w.join(format!("resp_{k}.csv"));
+        let file = awaiting(&dir).unwrap();
+        ok(&[
+            "simulate",
+            "--rig",
+            "F",
+            "--drive",
+            s(&dir.join(&file)),
+            "--out",
+            s(&resp),
+            "--force",
+        ]);
+        resp
+    };
+    let si = play(0);
+    ok(&["-q", "session", "next", s(&dir), "--response", s(&si)]);
+    let u1 = play(1);
+    let before = snapshot(&dir);
+    ok(&["-q", "session", "next", s(&dir), "--response", s(&u1)]);
+    let st = ok(&["session", "status", s(&dir)]);
+    assert!(
+        st.contains("the response to update 1 can be taken back: twr session undo"),
+        "{st}"
+    );
+    let out = ok(&["session", "undo", s(&dir)]);
+    assert!(
+        out.contains("took back the response accepted for update 1")
+            && out.contains("1 response(s) remain accepted")
+            && out.contains("update_001/drive.csv"),
+        "{out}"
+    );
+    // The folder is as before the step, its report rewritten from it.
+    let mut now = snapshot(&dir);
+    let mut was = before;
+    now.remove(&dir.join("report.html"));
+    was.remove(&dir.join("report.html"));
+    assert!(now == was, "undo left another folder");
+    let js: serde_json::Value =
+        serde_json::from_str(&ok(&["session", "status", s(&dir), "--json"])).unwrap();
+    assert_eq!(js["phase"], "iteration");
+    assert_eq!(js["undoable"]["kind"], "si");
+    // The same response is taken again (it is no longer a duplicate).
+    let o = ok(&["session", "next", s(&dir), "--response", s(&u1)]);
+    assert!(o.contains("update 1"), "{o}");
+}

@@ -628,3 +628,140 @@ fn the_second_si_pass_keeps_to_the_limits_and_can_be_switched_off() {
     assert!(!off.join("si/drive_refine1.csv").exists());
     assert!(off.join("si/drive.csv").is_file() && !s.history.is_empty());
 }
+
+/// `offline::undo` without a fail point.
+fn undo(dir: &Path) -> Result<offline::UndoOutcome, OfflineError> {
+    offline::undo(dir, &offline::UndoOptions::default())
+}
+
+#[test]
+fn undo_takes_each_step_back_to_the_folder_before_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let (cfg, files) = config("[files]\ndrive_format = \"csv\"\n");
+    let clean = w.join("clean");
+    init_pair(&cfg, &files, w, &clean).unwrap();
+    drive_all(&clean, w, "csv");
+    let reference = summary(&clean);
+
+    let dir = w.join("s");
+    let work = w.join("work");
+    std::fs::create_dir(&work).unwrap();
+    init_pair(&cfg, &files, w, &dir).unwrap();
+    let e = undo(&dir).unwrap_err();
+    assert!(e.to_string().contains("nothing to take back"), "{e}");
+    let mut steps = 0;
+    while let Some(p) = offline::read_state(&dir).unwrap().awaiting {
+        let r = respond(&dir, &work, "csv");
+        let before = snapshot(&dir);
+        offline::next(&dir, &r, &NextOptions::default()).unwrap();
+        assert_eq!(
+            offline::status(&dir).unwrap().undoable,
+            Some(p.play),
+            "after {}",
+            p.play
+        );
+        let out = undo(&dir).unwrap();
+        assert_eq!(out.undone.play, p.play);
+        assert_eq!(out.awaiting.as_ref(), Some(&p));
+        assert_eq!(out.accepted, steps);
+        assert!(
+            snapshot(&dir) == before,
+            "undo of {} left another folder",
+            p.play
+        );
+        // The response taken back is no longer a duplicate: it is taken again.
+        offline::next(&dir, &r, &NextOptions::default()).unwrap();
+        steps += 1;
+        assert!(steps < 50, "the session does not stop");
+    }
+    assert_eq!(steps, 6);
+    assert_eq!(summary(&dir).history, reference.history);
+    assert_eq!(summary(&dir).stop, reference.stop);
+
+    // From the stop, back to the identification drive, one step at a time.
+    let stopped = snapshot(&dir);
+    for k in (0..steps).rev() {
+        let out = undo(&dir).unwrap();
+        assert_eq!(out.accepted, k);
+        assert_eq!(
+            offline::status(&dir).unwrap().history.len(),
+            k.saturating_sub(1)
+        );
+    }
+    let st = offline::status(&dir).unwrap();
+    assert_eq!((st.phase.as_str(), st.undoable), ("identification", None));
+    assert!(!dir.join(offline::UNDO_DIR).exists());
+    assert!(!dir.join("update_001").exists() && !dir.join("summary.json").exists());
+    // And forward again with the same responses: the same session.
+    drive_all(&dir, &work, "csv");
+    assert_eq!(summary(&dir).history, reference.history);
+    let again = snapshot(&dir);
+    let differs: Vec<&String> = stopped
+        .keys()
+        .filter(|k| !k.ends_with("offline.json") && !k.contains("state.json"))
+        .filter(|k| again.get(*k) != stopped.get(*k))
+        .collect();
+    assert!(
+        differs.is_empty(),
+        "differ after undo and redo: {differs:?}"
+    );
+}
+
+#[test]
+fn an_interrupted_undo_leaves_the_folder_before_or_after_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let (cfg, files) = config("[files]\ndrive_format = \"csv\"\n");
+    let dir = w.join("s");
+    init_pair(&cfg, &files, w, &dir).unwrap();
+    let si = respond(&dir, w, "csv");
+    offline::next(&dir, &si, &NextOptions::default()).unwrap();
+    // Update 1's response, and the folders before and after the step that takes it.
+    let r = respond(&dir, w, "csv");
+    let before_step = snapshot(&dir);
+    offline::next(&dir, &r, &NextOptions::default()).unwrap();
+    let after_step = snapshot(&dir);
+    for fail in [
+        FailPoint::BeforeCommit,
+        FailPoint::AfterMoves(0),
+        FailPoint::BeforeState,
+    ] {
+        let e = offline::undo(&dir, &offline::UndoOptions { fail: Some(fail) }).unwrap_err();
+        assert!(e.to_string().contains("simulated failure"), "{fail:?}: {e}");
+        let st = offline::status(&dir).unwrap();
+        if fail == FailPoint::BeforeCommit {
+            assert!(st.recovered.unwrap().contains("discarded"));
+            assert!(snapshot(&dir) == after_step, "{fail:?}");
+        } else {
+            assert!(st.recovered.unwrap().contains("completed"), "{fail:?}");
+            assert!(snapshot(&dir) == before_step, "{fail:?}");
+            offline::next(&dir, &r, &NextOptions::default()).unwrap();
+            assert!(snapshot(&dir) == after_step, "{fail:?}");
+        }
+    }
+}
+
+#[test]
+fn an_edited_undo_record_is_refused_and_changes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let (cfg, files) = config("[files]\ndrive_format = \"csv\"\n");
+    let dir = w.join("s");
+    init_pair(&cfg, &files, w, &dir).unwrap();
+    for _ in 0..2 {
+        let r = respond(&dir, w, "csv");
+        offline::next(&dir, &r, &NextOptions::default()).unwrap();
+    }
+    let rec = dir.join("undo/step_002/restore/summary.json");
+    let mut text = std::fs::read_to_string(&rec).unwrap();
+    text.push(' ');
+    std::fs::write(&rec, text).unwrap();
+    let before = snapshot(&dir);
+    let e = undo(&dir).unwrap_err().to_string();
+    assert!(
+        e.contains("undo/step_002/restore/summary.json") && e.contains("was changed"),
+        "{e}"
+    );
+    assert!(snapshot(&dir) == before);
+}

@@ -24,11 +24,73 @@ pub(super) fn write_file(path: &Path, bytes: &[u8]) -> Result<(), IterError> {
     f.sync_all().map_err(|e| io_err(path, e))
 }
 
-/// Stages `files` and the new state, commits, moves them into place (state last).
+/// Where a step keeps what it replaced, so that [`super::undo`] can take it back:
+/// `undo/step_KKK/` for the step that accepted response `KKK` (1 = the SI response).
+pub const UNDO_DIR: &str = "undo";
+/// In an undo record: `offline.json` as it was before the step.
+pub(super) const UNDO_STATE: &str = "state.json";
+/// In an undo record: the files the step added (JSON list of relative paths).
+pub(super) const UNDO_ADDED: &str = "added.json";
+/// In an undo record: the folder of the files the step replaced, as they were.
+pub(super) const UNDO_RESTORE: &str = "restore";
+/// In the staging folder: the files a committed step removes (JSON list).
+const REMOVE: &str = "REMOVE";
+
+/// The undo record of the step that accepts response `k` (relative folder).
+pub(super) fn undo_record(k: usize) -> String {
+    format!("{UNDO_DIR}/step_{k:03}")
+}
+
+/// Stages `files` and the new state with the step's undo record, commits, moves them
+/// into place (state last).
 pub(super) fn commit(
     dir: &Path,
     files: StepFiles,
     state: &OfflineState,
+    fail: Option<FailPoint>,
+) -> Result<(), IterError> {
+    let files = with_undo_record(dir, files, state.accepted.len())?;
+    // The index is part of the state this step commits: it names the files of the
+    // step as they will be once it is applied.
+    let mut state = state.clone();
+    index::record(&mut state.index, files.0.iter().map(|(r, b)| (r, b)));
+    index::seal(&mut state)?;
+    let bytes = json_bytes(&state, STATE_FILE)?;
+    stage_and_apply(dir, &files, &[], &bytes, fail)
+}
+
+/// `files` plus the record of what they replace: the current `offline.json`, the
+/// current bytes of every file they overwrite, and the list of those they add.
+fn with_undo_record(dir: &Path, files: StepFiles, k: usize) -> Result<StepFiles, IterError> {
+    let rec = undo_record(k);
+    let sp = dir.join(STATE_FILE);
+    let before = std::fs::read(&sp).map_err(|e| io_err(&sp, e))?;
+    let mut out = StepFiles::default();
+    let mut added = Vec::new();
+    for (rel, bytes) in files.0 {
+        let path = dir.join(&rel);
+        match std::fs::read(&path) {
+            Ok(old) => out.add(format!("{rec}/{UNDO_RESTORE}/{rel}"), old),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => added.push(rel.clone()),
+            Err(e) => return Err(io_err(&path, e)),
+        }
+        out.add(rel, bytes);
+    }
+    out.add(
+        format!("{rec}/{UNDO_ADDED}"),
+        json_bytes(&added, UNDO_ADDED)?,
+    );
+    out.add(format!("{rec}/{UNDO_STATE}"), before);
+    Ok(out)
+}
+
+/// Stages `files`, the list of files to `remove` and the state's bytes, writes the
+/// commit list, then applies the step.
+pub(super) fn stage_and_apply(
+    dir: &Path,
+    files: &StepFiles,
+    remove: &[String],
+    state_bytes: &[u8],
     fail: Option<FailPoint>,
 ) -> Result<(), IterError> {
     let st = dir.join(STAGING);
@@ -39,18 +101,15 @@ pub(super) fn commit(
         ));
     }
     std::fs::create_dir(&st).map_err(|e| io_err(&st, e))?;
-    // The index is part of the state this step commits: it names the files of the
-    // step as they will be once it is applied.
-    let mut state = state.clone();
-    index::record(&mut state.index, files.0.iter().map(|(r, b)| (r, b)));
-    index::seal(&mut state)?;
-    let state = &state;
     let mut list = Vec::new();
     for (rel, bytes) in &files.0 {
         write_file(&st.join(rel), bytes)?;
         list.push(rel.clone());
     }
-    write_file(&st.join(STATE_FILE), &json_bytes(state, STATE_FILE)?)?;
+    if !remove.is_empty() {
+        write_file(&st.join(REMOVE), &json_bytes(&remove, REMOVE)?)?;
+    }
+    write_file(&st.join(STATE_FILE), state_bytes)?;
     if fail == Some(FailPoint::BeforeCommit) {
         return Err(io_err(&st, "simulated failure before the commit"));
     }
@@ -60,7 +119,8 @@ pub(super) fn commit(
     apply(dir, fail)
 }
 
-/// Moves a committed staging folder into place.
+/// Moves a committed staging folder into place, removes what it lists for removal,
+/// then moves the state.
 pub(super) fn apply(dir: &Path, fail: Option<FailPoint>) -> Result<(), IterError> {
     let st = dir.join(STAGING);
     let list: Vec<String> = read_json(&st.join(COMMIT))?;
@@ -78,11 +138,43 @@ pub(super) fn apply(dir: &Path, fail: Option<FailPoint>) -> Result<(), IterError
         }
         std::fs::rename(&src, &dst).map_err(|e| io_err(&dst, e))?;
     }
+    if st.join(REMOVE).exists() {
+        let remove: Vec<String> = read_json(&st.join(REMOVE))?;
+        for rel in &remove {
+            remove_file_and_empty_parents(dir, rel)?;
+        }
+    }
+    if fail == Some(FailPoint::BeforeState) {
+        return Err(io_err(&st, "simulated failure before the state"));
+    }
     let src = st.join(STATE_FILE);
     if src.exists() {
         std::fs::rename(&src, dir.join(STATE_FILE)).map_err(|e| io_err(dir, e))?;
     }
     std::fs::remove_dir_all(&st).map_err(|e| io_err(&st, e))
+}
+
+/// Removes `dir/rel` (already gone: removed before an interruption) and then each of
+/// its parent folders inside `dir` that it left empty.
+fn remove_file_and_empty_parents(dir: &Path, rel: &str) -> Result<(), IterError> {
+    let path = dir.join(rel);
+    match std::fs::remove_file(&path) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(io_err(&path, e)),
+    }
+    let mut p = path.parent();
+    while let Some(d) = p {
+        if d == dir || !d.starts_with(dir) {
+            break;
+        }
+        // Fails (and stops) on a folder that still holds a file, the user's included.
+        if std::fs::remove_dir(d).is_err() {
+            break;
+        }
+        p = d.parent();
+    }
+    Ok(())
 }
 
 /// Completes or discards a step an interrupted command left; says which.

@@ -13,6 +13,9 @@
 //!    drive and the updated metrics. Repeat 2-3 until the engine stops.
 //! 4. [`status`] shows the phase, the error per update and the drive's margin to its
 //!    limits.
+//! 5. [`undo`] takes back the last accepted response (one that passed the checks but
+//!    should not have been given): the folder returns to the bytes it had before that
+//!    step, and the drive awaits a response again.
 //!
 //! With the same configuration and a deterministic rig (noise off), a session driven
 //! this way with CSV drive files gives exactly the result of `twr run` (CSV carries the
@@ -38,6 +41,10 @@
 //!                              hash, data hash and the drive it answered), the stop,
 //!                              the configuration as recorded, and the index: every
 //!                              file above with its SHA-256 (see [`checksum`])
+//! undo/step_KKK/               what the step that accepted response KKK replaced, for
+//!                              [`undo`]: state.json (offline.json before it),
+//!                              added.json (the files it added), restore/ (the files it
+//!                              overwrote, as they were)
 //! ```
 //!
 //! # Files written for the rig
@@ -89,16 +96,18 @@
 //!
 //! [`init`] builds the folder beside its destination and renames it into place. Each
 //! [`next`] writes every file of the step into `DIR/.step/`, then a `COMMIT` list, then
-//! moves the files into place, `offline.json` (with the index of the step's files)
-//! last, and removes `.step`. Every command first completes a committed step left by
-//! an interrupted one (or discards an uncommitted one), so the folder is always either
-//! before or after a whole step.
+//! moves the files into place, removes those a `REMOVE` list names (an undo's),
+//! moves `offline.json` (with the index of the step's files) last, and removes
+//! `.step`. Every command first completes a committed step left by an interrupted one
+//! (or discards an uncommitted one), so the folder is always either before or after a
+//! whole step.
 //!
 //! # Code
 //!
 //! `files` (the `[files]` section, drive files for the rig), `state` (`offline.json`,
 //! loading a folder), `commit` (the step protocol and recovery), `index` (checksums),
-//! `checks` and `plausible` (what a response must pass), `init`, `next`, `status`.
+//! `checks` and `plausible` (what a response must pass), `init`, `next`, `status`,
+//! `undo`.
 
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -125,8 +134,10 @@ mod next;
 mod plausible;
 mod state;
 mod status;
+mod undo;
 
 use checks::*;
+pub use commit::UNDO_DIR;
 use commit::*;
 pub use files::*;
 pub use index::checksum;
@@ -138,6 +149,7 @@ pub use plausible::{
 };
 pub use state::*;
 pub use status::*;
+pub use undo::*;
 
 /// The cycle's state file in a session folder.
 pub const STATE_FILE: &str = "offline.json";

@@ -23,6 +23,8 @@ pub enum FailPoint {
     BeforeCommit,
     /// After this many files were moved into place.
     AfterMoves(usize),
+    /// After every move and removal, before `offline.json` is moved into place.
+    BeforeState,
 }
 
 /// What [`next`] did.

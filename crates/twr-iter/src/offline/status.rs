@@ -40,6 +40,8 @@ pub struct StatusReport {
     pub margins_of: Option<String>,
     /// Steps completed on opening (an interrupted step finished, or discarded).
     pub recovered: Option<String>,
+    /// The play whose accepted response [`undo`] would take back.
+    pub undoable: Option<Play>,
 }
 
 pub(super) fn peak(x: impl Iterator<Item = f64>) -> f64 {
@@ -139,5 +141,6 @@ pub fn status(dir: &Path) -> Result<StatusReport, IterError> {
         margins,
         margins_of,
         recovered,
+        undoable: undoable(&state),
     })
 }
