@@ -647,5 +647,9 @@ fn _twr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyVirtualRig>()?;
     m.add_class::<PyEngine>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    // The limits the Python layer checks before it calls in, from their one home.
+    m.add("MAX_SLOPE", twr_core::durability::MAX_SLOPE)?;
+    m.add("PLAUSIBLE_FS", twr_formats::stream::PLAUSIBLE_FS)?;
+    m.add("MAX_PLAY", twr_rig::MAX_PLAY)?;
     Ok(())
 }

@@ -84,6 +84,9 @@ def test_unknown_window_estimator_and_bad_welch(x):
         twr.damage(x[0], -3)
     with pytest.raises(ValueError, match=r"^slope: must be at most 30"):
         twr.damage(x[0], 1e6)
+    # The limits are the Rust core's own (exported by the extension, not repeated).
+    assert twr.MAX_SLOPE == 30.0 and twr.MAX_PLAY == 2**60
+    assert twr.PLAUSIBLE_FS == (1e-3, 1e7)
     with pytest.raises(ValueError, match=r"^x: must hold real numbers"):
         twr.rainflow(np.array([1j, 2j]))
 

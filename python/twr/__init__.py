@@ -56,6 +56,7 @@ __all__ = [
     "Engine",
     "run",
     "DEFAULT_SLOPES",
+    "MAX_PLAY",
     "MAX_SLOPE",
     "PLAUSIBLE_FS",
     "TwrError",
@@ -159,13 +160,17 @@ def _detrend(d: Any) -> str:
     raise TwrValueError(f"detrend: must be 'none', 'mean' (or 'constant') or False, got {d!r}")
 
 
-#: The largest Basquin slope accepted (as twr's Rust core: ``durability::MAX_SLOPE``).
-MAX_SLOPE = 30.0
+#: The largest Basquin slope accepted (twr's Rust core: ``durability::MAX_SLOPE``).
+MAX_SLOPE: float = _twr.MAX_SLOPE
 
 
-#: The sample rates a time history can have, Hz (as twr's readers:
+#: The sample rates a time history can have, Hz (twr's readers:
 #: ``twr_formats::PLAUSIBLE_FS``): far around any servo-hydraulic acquisition.
-PLAUSIBLE_FS = (1e-3, 1e7)
+PLAUSIBLE_FS: Tuple[float, float] = tuple(_twr.PLAUSIBLE_FS)
+
+#: The largest play number of a :class:`VirtualRig` (``twr_rig::MAX_PLAY``): play k
+#: draws noise streams 5 k + j, which must not wrap onto another play's.
+MAX_PLAY: int = _twr.MAX_PLAY
 
 
 def _sample_rate(v: Any, name: str = "fs") -> float:
@@ -708,9 +713,8 @@ class VirtualRig:
     @plays.setter
     def plays(self, n: int) -> None:
         n = _count(n, "plays", 0)
-        if n > 2**60:
-            # twr_rig::MAX_PLAY: play k draws noise streams 5 k + j, which must not wrap.
-            raise TwrValueError(f"plays: must be at most 2**60, got {n}")
+        if n > MAX_PLAY:
+            raise TwrValueError(f"plays: must be at most 2**60 (MAX_PLAY), got {n}")
         self._rig.plays = n
 
     def play(self, drive: Signals) -> Signals:

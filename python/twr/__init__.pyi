@@ -17,6 +17,9 @@ from ._errors import (
 
 __version__: str
 DEFAULT_SLOPES: Tuple[float, ...]
+MAX_SLOPE: float
+PLAUSIBLE_FS: Tuple[float, float]
+MAX_PLAY: int
 
 _Path = Union[str, "os.PathLike[str]"]
 _Array = Union[npt.ArrayLike, "Signals"]
