@@ -31,8 +31,10 @@ pub struct ConfigRecord {
 }
 
 /// The path and text of the rig file the configuration `config_text` names (`[rig]
-/// file`, a relative path taken from `base`), when it names one that can be read.
-pub fn rig_file_text(config_text: &str, base: &Path) -> Option<(PathBuf, String)> {
+/// file`, a relative path taken from `base`), when it names one that can be read;
+/// never without a `base` (a session that holds no rig file).
+pub fn rig_file_text(config_text: &str, base: Option<&Path>) -> Option<(PathBuf, String)> {
+    let base = base?;
     let table: toml::Table = toml::from_str(config_text).ok()?;
     let file = table.get("rig")?.get("file")?.as_str()?;
     let path = base.join(file);
@@ -42,8 +44,10 @@ pub fn rig_file_text(config_text: &str, base: &Path) -> Option<(PathBuf, String)
 
 impl ConfigRecord {
     /// A record of `text`, with no change, and of the rig file it names (a relative
-    /// path taken from `base`, the session folder).
-    pub fn new(text: &str, base: &Path) -> Self {
+    /// path taken from `base`, the session folder). `base` is `None` for a session
+    /// that reads no rig file after it started (an offline one: the rig is real, the
+    /// file only named its channels), so that an edit of it is no change.
+    pub fn new(text: &str, base: Option<&Path>) -> Self {
         Self {
             config: Some(text.to_string()),
             config_changes: Vec::new(),
@@ -53,13 +57,13 @@ impl ConfigRecord {
 
     /// How `text` (the current `config.toml`, at `path`) differs from the recorded
     /// text, as `KEY = NEW (was OLD)`, or else how the rig file it names does (a
-    /// relative path taken from `base`); `None` when neither does (or nothing was
-    /// recorded: a session of an older twr).
+    /// relative path taken from `base`; none without one); `None` when neither does
+    /// (or nothing was recorded: a session of an older twr).
     pub fn change(
         &self,
         path: &Path,
         text: &str,
-        base: &Path,
+        base: Option<&Path>,
     ) -> Result<Option<String>, IterError> {
         if let Some(orig) = &self.config {
             if orig != text {
@@ -80,8 +84,8 @@ impl ConfigRecord {
     }
 
     /// Accepts `text` as the configuration from now on (and the rig file it names as
-    /// it is now), recording `change` as `when`.
-    pub fn accept(&mut self, text: &str, when: &str, change: &str, base: &Path) {
+    /// it is now, with a `base`), recording `change` as `when`.
+    pub fn accept(&mut self, text: &str, when: &str, change: &str, base: Option<&Path>) {
         self.config_changes.push(format!("{when}: {change}"));
         self.config = Some(text.to_string());
         if let Some((_, now)) = rig_file_text(text, base) {
@@ -154,7 +158,7 @@ mod tests {
     fn the_first_changed_key_is_named_with_both_values() {
         let p = Path::new("config.toml");
         let a = "seed = 1\n[iteration]\nc2 = 0.8\n";
-        let here = Path::new(".");
+        let here = Some(Path::new("."));
         let r = ConfigRecord::new(a, here);
         assert_eq!(r.change(p, a, here).unwrap(), None);
         let c = r
@@ -180,17 +184,24 @@ mod tests {
         std::fs::write(dir.path().join("rig.toml"), "preset = \"C\"\n").unwrap();
         let text = "seed = 1\n[rig]\nfile = \"rig.toml\"\n";
         let p = dir.path().join("config.toml");
-        let mut r = ConfigRecord::new(text, dir.path());
+        let base = Some(dir.path());
+        let mut r = ConfigRecord::new(text, base);
         assert_eq!(r.rig_file.as_deref(), Some("preset = \"C\"\n"));
-        assert_eq!(r.change(&p, text, dir.path()).unwrap(), None);
+        assert_eq!(r.change(&p, text, base).unwrap(), None);
+        // A session that holds no rig file (offline) records none.
+        let offline = ConfigRecord::new(text, None);
+        assert_eq!(offline.rig_file, None);
         std::fs::write(dir.path().join("rig.toml"), "preset = \"D\"\n").unwrap();
-        let c = r.change(&p, text, dir.path()).unwrap().unwrap();
+        assert_eq!(offline.change(&p, text, None).unwrap(), None);
+        // Nor is a rig file recorded by an older twr's offline session a change.
+        assert_eq!(r.change(&p, text, None).unwrap(), None);
+        let c = r.change(&p, text, base).unwrap().unwrap();
         assert!(
             c.contains("rig.toml, changed: preset = \"D\" (was \"C\")"),
             "{c}"
         );
-        r.accept(text, "now", &c, dir.path());
-        assert_eq!(r.change(&p, text, dir.path()).unwrap(), None);
+        r.accept(text, "now", &c, base);
+        assert_eq!(r.change(&p, text, base).unwrap(), None);
         assert_eq!(r.config_changes.len(), 1);
     }
 }

@@ -722,7 +722,10 @@ fn create_session_dir(dir: &Path, config: &[u8], target: &Signals) -> Result<(),
         .map_err(|e| io_err(&parent, twr_formats::atomic::without_path(e)))?;
     write_sig(&tmp.path().join("target.csv"), target)?;
     let text = String::from_utf8_lossy(config);
-    write_json(&tmp.path().join(RUN_RECORD), &ConfigRecord::new(&text, dir))?;
+    write_json(
+        &tmp.path().join(RUN_RECORD),
+        &ConfigRecord::new(&text, Some(dir)),
+    )?;
     twr_formats::atomic::write_bytes_atomic(&tmp.path().join("config.toml"), config)
         .map_err(|e| io_err(&dir.join("config.toml"), e))?;
     if dir.exists() {
@@ -784,7 +787,7 @@ fn finish(w: &Writer<'_>, out: run::Outcome) -> Result<(run::Outcome, Summary), 
 /// session has no record: one of an older twr).
 pub fn config_change(dir: &Path) -> Result<Option<String>, IterError> {
     let (record, path, text) = config_record(dir)?;
-    record.map_or(Ok(None), |r| r.change(&path, &text, dir))
+    record.map_or(Ok(None), |r| r.change(&path, &text, Some(dir)))
 }
 
 /// The session's record (if any), the path of its `config.toml` and its text.
@@ -808,7 +811,7 @@ pub fn accept_config(dir: &Path, accept: bool) -> Result<(), IterError> {
     let Some(mut record) = record else {
         return Ok(());
     };
-    let Some(change) = record.change(&path, &text, dir)? else {
+    let Some(change) = record.change(&path, &text, Some(dir))? else {
         return Ok(());
     };
     recorded::refuse_unless_accepted(&path, Some(&change), accept, RUN_RECORD)?;
@@ -820,7 +823,7 @@ pub fn accept_config(dir: &Path, accept: bool) -> Result<(), IterError> {
         &text,
         &format!("on resume after update {done}"),
         &change,
-        dir,
+        Some(dir),
     );
     write_json(&dir.join(RUN_RECORD), &record)
 }

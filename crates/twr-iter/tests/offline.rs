@@ -765,3 +765,25 @@ fn an_edited_undo_record_is_refused_and_changes_nothing() {
     );
     assert!(snapshot(&dir) == before);
 }
+
+#[test]
+fn an_offline_session_does_not_hold_the_rig_file_it_read_at_init() {
+    // The rig file only named the channels: the rig is real, so an edit of the file
+    // after `init` (here at an absolute path, which resolves from any folder) is no
+    // change of the session.
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let rig = w.join("rig.toml");
+    std::fs::write(&rig, "preset = \"B\"\n").unwrap();
+    let (cfg, files) = config(&format!(
+        "[rig]\nfile = \"{}\"\n[files]\ndrive_format = \"csv\"\n",
+        rig.display()
+    ));
+    let dir = w.join("s");
+    init_pair(&cfg, &files, w, &dir).unwrap();
+    assert_eq!(offline::read_state(&dir).unwrap().record.rig_file, None);
+    std::fs::write(&rig, "preset = \"D\"\n").unwrap();
+    let r = respond(&dir, w, "csv");
+    offline::next(&dir, &r, &NextOptions::default()).unwrap();
+    assert_eq!(offline::status(&dir).unwrap().recovered, None);
+}

@@ -49,7 +49,7 @@ pub fn init(
         stop: None,
         monitors: None,
         accepted: Vec::new(),
-        record: ConfigRecord::new(&text, dir),
+        record: ConfigRecord::new(&text, None),
         index: BTreeMap::new(),
         seal: None,
     };

@@ -73,7 +73,7 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
                 .as_ref()
                 .map_or("the end".to_string(), |p| p.play.to_string())
         );
-        state.record.accept(&config_text, &when, &c, dir);
+        state.record.accept(&config_text, &when, &c, None);
         state
             .index
             .insert("config.toml".into(), checksum(config_text.as_bytes()));

@@ -212,7 +212,7 @@ pub(super) fn load(dir: &Path, verify: bool) -> Result<Loaded, IterError> {
     let config_text = std::fs::read_to_string(&cp).map_err(|e| io_err(&cp, e))?;
     let cfg = RunConfig::from_toml_str(&config_text, &cp.display().to_string())?;
     let target = read_sig(&dir.join("target.csv"))?;
-    let change = state.record.change(&cp, &config_text, dir)?;
+    let change = state.record.change(&cp, &config_text, None)?;
     Ok(Loaded {
         cfg,
         target,
