@@ -61,6 +61,11 @@ pub struct NextArgs {
     /// recorded in offline.json); without it an edited configuration is refused.
     #[arg(long)]
     pub accept_config_change: bool,
+    /// Accept an identification response whose DOFs do not follow their drives at the
+    /// low end of the SI band (gain off 1 by more than 10x: refused by default as a
+    /// unit slip).
+    #[arg(long)]
+    pub accept_si_scale: bool,
 }
 
 /// Arguments of `twr session status`.
@@ -182,6 +187,7 @@ pub fn next(a: &NextArgs, quiet: bool) -> Result<()> {
     let opts = NextOptions {
         ignore_time: a.ignore_time,
         accept_config_change: a.accept_config_change,
+        accept_si_scale: a.accept_si_scale,
         ..Default::default()
     };
     let out = offline::next(&a.dir, &a.response, &opts)?;
@@ -228,6 +234,19 @@ pub fn next(a: &NextArgs, quiet: bool) -> Result<()> {
         println!(
             "correlation with the FRF's prediction (at least {}): {}",
             offline::MIN_PREDICTED_CORRELATION,
+            list.join(", ")
+        );
+    }
+    if let Some(s) = out.si_scales.first() {
+        let list: Vec<String> = out
+            .si_scales
+            .iter()
+            .map(|s| format!("{} {:.3}", s.dof, s.gain))
+            .collect();
+        println!(
+            "SI gain of each DOF onto its drive at {:.2}-{:.2} Hz (about 1 on a position-controlled rig): {}",
+            s.from_hz,
+            s.to_hz,
             list.join(", ")
         );
     }

@@ -156,12 +156,26 @@ fn measure(preset: &str, lab: bool) -> (f64, f64) {
             }
             previous = Some(resp.clone());
         }
-        let f = write(&tmp.path().join(format!("r{k}.csv")), &resp);
         let opts = NextOptions {
             ignore_time: true,
             ..Default::default()
         };
-        offline::next(&dir, &f, &opts).unwrap();
+        if p.play == (Play::Si { pass: 0 }) {
+            refuses_a_unit_slip_at_si(&dir, tmp.path(), &resp, &opts);
+        }
+        let f = write(&tmp.path().join(format!("r{k}.csv")), &resp);
+        let out = offline::next(&dir, &f, &opts).unwrap();
+        for s in &out.si_scales {
+            println!(
+                "{preset} lab={lab}: SI scale {} {:.4} at {}-{} Hz",
+                s.dof, s.gain, s.from_hz, s.to_hz
+            );
+            // A position-controlled table tracks its drive at the band's low end.
+            assert!((s.gain - 1.0).abs() < 0.1, "{preset} lab={lab}: {s:?}");
+        }
+        if p.play == (Play::Si { pass: 0 }) {
+            assert_eq!(out.si_scales.len(), 2, "{preset}: Z and P are judged");
+        }
     }
     println!("{preset} lab={lab}: genuine >= {genuine:.3}, wrong <= {wrong:.3}");
     (genuine, wrong)
@@ -182,5 +196,67 @@ fn genuine_responses_pass_with_margin_and_wrong_files_do_not() {
             wrong < MIN_PREDICTED_CORRELATION - 0.2,
             "{preset} lab={lab}: wrong {wrong}"
         );
+    }
+}
+
+/// The identification response in the wrong units (mm or inch values under an `[m]`
+/// header, or m values under `[mm]`) is refused as mis-scaled and changes nothing; a
+/// calibration error of 20 % is not a slip; `accept_si_scale` takes even the slip.
+fn refuses_a_unit_slip_at_si(dir: &Path, work: &Path, resp: &Signals, opts: &NextOptions) {
+    for (factor, name) in [(1000.0, "mm as m"), (1e-3, "m as mm"), (39.37, "inch as m")] {
+        let f = write(
+            &work.join("slip.csv"),
+            &with_data(resp, |d| d.iter_mut().flatten().for_each(|v| *v *= factor)),
+        );
+        let before = std::fs::read(dir.join("offline.json")).unwrap();
+        let e = offline::next(dir, &f, opts).unwrap_err().to_string();
+        assert!(
+            e.contains("refused") && e.contains("other units than its header says"),
+            "{name}: {e}"
+        );
+        assert_eq!(std::fs::read(dir.join("offline.json")).unwrap(), before);
+    }
+    // Taken with the override (in a copy: the real response goes to the session).
+    let copy = copy_of(dir, work);
+    let f = write(
+        &work.join("slip.csv"),
+        &with_data(resp, |d| d.iter_mut().flatten().for_each(|v| *v *= 1000.0)),
+    );
+    let accept = NextOptions {
+        accept_si_scale: true,
+        ..opts.clone()
+    };
+    let out = offline::next(&copy, &f, &accept).unwrap();
+    assert!(
+        out.si_scales.iter().all(|s| s.gain > 900.0),
+        "{:?}",
+        out.si_scales
+    );
+    std::fs::remove_dir_all(&copy).unwrap();
+    let cal = copy_of(dir, work);
+    let f = write(
+        &work.join("cal.csv"),
+        &with_data(resp, |d| d.iter_mut().flatten().for_each(|v| *v *= 1.2)),
+    );
+    offline::next(&cal, &f, opts).unwrap();
+    std::fs::remove_dir_all(&cal).unwrap();
+}
+
+fn copy_of(dir: &Path, work: &Path) -> std::path::PathBuf {
+    let c = work.join("copy");
+    copy_dir(dir, &c);
+    c
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        let dst = to.join(p.file_name().unwrap());
+        if p.is_dir() {
+            copy_dir(&p, &dst);
+        } else {
+            std::fs::copy(&p, &dst).unwrap();
+        }
     }
 }

@@ -80,6 +80,11 @@
 //!   or reversed in time, channels swapped; see [`predicted_correlation`]), or its
 //!   amplitude there is off the prediction's by more than [`MAX_GAIN_FACTOR`] (a unit
 //!   slip: mm recorded as m, g as m/s^2);
+//! - it is an identification response from which a DOF driven and observed in the
+//!   same unit follows its drive, at the lowest lines of the SI band, by more than
+//!   [`MAX_SI_SCALE_FACTOR`] or less than its inverse (a position-controlled rig gives
+//!   about 1; a unit slip the ratio of the units), unless
+//!   [`NextOptions::accept_si_scale`];
 //! - the session's `config.toml` was edited since it was recorded in `offline.json`
 //!   (the changed key is named; [`NextOptions::accept_config_change`] accepts it);
 //! - a file of the session differs from the index in `offline.json` (edited,
@@ -144,8 +149,8 @@ pub use index::checksum;
 pub use init::*;
 pub use next::*;
 pub use plausible::{
-    predicted_correlation, ChannelCorrelation, MAX_GAIN_FACTOR, MIN_JUDGED_LEVEL,
-    MIN_PREDICTED_CORRELATION,
+    low_frequency_scales, predicted_correlation, ChannelCorrelation, DofScale, MAX_GAIN_FACTOR,
+    MAX_SI_SCALE_FACTOR, MIN_JUDGED_LEVEL, MIN_PREDICTED_CORRELATION,
 };
 pub use state::*;
 pub use status::*;

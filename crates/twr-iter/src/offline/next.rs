@@ -10,6 +10,10 @@ pub struct NextOptions {
     /// Continue with a `config.toml` edited since the session started (the change is
     /// recorded in `offline.json`); without it such a file is refused.
     pub accept_config_change: bool,
+    /// Accept an identification response whose DOFs do not follow their drives at the
+    /// low end of the SI band (see [`MAX_SI_SCALE_FACTOR`]); without it such a response
+    /// is refused as mis-scaled.
+    pub accept_si_scale: bool,
     /// Test hook: fail the step at this point (the folder must stay consistent).
     #[doc(hidden)]
     pub fail: Option<FailPoint>,
@@ -40,6 +44,9 @@ pub struct NextOutcome {
     pub stop: Option<StopReason>,
     /// Warnings of the identification report (after an SI step).
     pub si_warnings: Vec<String>,
+    /// Each DOF's identified gain onto itself at the low end of the SI band (after an
+    /// SI step; about 1 on a position-controlled rig, see [`MAX_SI_SCALE_FACTOR`]).
+    pub si_scales: Vec<DofScale>,
     /// Per channel, the response's correlation with the FRF's prediction for its drive
     /// (after an update; see [`MIN_PREDICTED_CORRELATION`]).
     pub correlations: Vec<ChannelCorrelation>,
@@ -180,6 +187,7 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
         next: None,
         stop: None,
         si_warnings: Vec::new(),
+        si_scales: Vec::new(),
         correlations: Vec::new(),
     };
     let stored_stem = match pending.play {
@@ -209,6 +217,11 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
             // The drive as played (what the file holds), in engine names and SI.
             let played = played_drive(dir, &pending, &files)?;
             let (frf, rep) = engine.identify(&played, &resp)?;
+            let scales = plausible::low_frequency_scales(&engine, &frf);
+            if !opts.accept_si_scale {
+                plausible::refuse_si_scale(response, &scales)?;
+            }
+            outcome.si_scales = scales;
             let inv = engine.inverse_for(&frf, &rep)?;
             let second = if pass == 0 {
                 engine.second_si_drive(&inv)?

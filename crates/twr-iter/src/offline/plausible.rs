@@ -287,3 +287,94 @@ fn refuse_off_scale(
         _ => Ok(()),
     }
 }
+
+/// The largest factor by which a DOF's identified gain onto itself (drive DOF and
+/// response DOF of the same name and unit) may differ from 1 at the lowest lines of
+/// the SI band before the identification response is refused as mis-scaled.
+///
+/// A position-controlled table tracks its drive below its resonances: at 0.5-2.5 Hz
+/// (the default band's lowest five lines) the virtual rigs give 1.02-1.04 (presets
+/// B-F, linear and `lab` physics with noise; every cube6 preset, each of its six DOFs;
+/// `tests/plausible.rs` asserts B and F within 0.1 of 1), and an LVDT calibration error
+/// moves it by that error (20 %: 1.2, accepted). A response written in other units than its header says
+/// gives the ratio of the units: mm as m 1000, cm 100, inch 39.4 (and their inverses).
+/// The SI response sets the scale every later check compares with, so a slip there is
+/// invisible afterwards: the iteration would converge on the mis-scaled channel and
+/// the table would move the target divided by the slip.
+pub const MAX_SI_SCALE_FACTOR: f64 = 10.0;
+
+/// How many of the SI band's lowest lines the scale is taken over (their median).
+const SCALE_LINES: usize = 5;
+
+/// A DOF's identified gain onto itself at the low end of the SI band.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DofScale {
+    /// The DOF (a drive DOF and a response DOF of this name and unit).
+    pub dof: String,
+    /// Median `|H_dd|` over the lowest lines of the band.
+    pub gain: f64,
+    /// The lines it is taken over, Hz.
+    pub from_hz: f64,
+    /// The highest of them, Hz.
+    pub to_hz: f64,
+}
+
+/// Per DOF driven and observed in the same unit, the median `|H_dd|` of `frf` over the
+/// lowest [`SCALE_LINES`] lines of the SI band (above 0 Hz).
+pub fn low_frequency_scales(engine: &Engine, frf: &Frf) -> Vec<DofScale> {
+    let space = engine.space();
+    let band = engine.config().si.band;
+    let lines: Vec<usize> = (0..frf.freq.len())
+        .filter(|&k| frf.freq[k] > 0.0 && frf.freq[k] >= band.0 && frf.freq[k] <= band.1)
+        .take(SCALE_LINES)
+        .collect();
+    let (Some(&first), Some(&last)) = (lines.first(), lines.last()) else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    for (o, dof) in frf.outputs.iter().enumerate() {
+        let Some(i) = frf.inputs.iter().position(|x| x == dof) else {
+            continue;
+        };
+        let (Some(rd), Some(dd)) = (space.dof_index(dof), space.drive_dof_index(dof)) else {
+            continue;
+        };
+        if space.units[rd] != space.drive_dof_unit(dd) {
+            continue; // e.g. acceleration observed, displacement driven
+        }
+        let mut g: Vec<f64> = lines.iter().map(|&k| frf.h(o, i, k).norm()).collect();
+        g.sort_by(f64::total_cmp);
+        out.push(DofScale {
+            dof: dof.clone(),
+            gain: g[g.len() / 2],
+            from_hz: frf.freq[first],
+            to_hz: frf.freq[last],
+        });
+    }
+    out
+}
+
+/// Refuses an identification response whose DOF gains onto themselves at the low end
+/// of the band are off 1 by more than [`MAX_SI_SCALE_FACTOR`] (the furthest named).
+pub(super) fn refuse_si_scale(
+    path: &std::path::Path,
+    scales: &[DofScale],
+) -> Result<(), super::OfflineError> {
+    let off = |s: &DofScale| s.gain.ln().abs();
+    let worst = scales
+        .iter()
+        .filter(|s| s.gain.is_finite())
+        .max_by(|a, b| off(a).total_cmp(&off(b)));
+    match worst {
+        Some(w) if !(w.gain * MAX_SI_SCALE_FACTOR >= 1.0 && w.gain <= MAX_SI_SCALE_FACTOR) => {
+            Err(super::refuse(
+                path,
+                format!(
+                    "the FRF identified from it moves DOF {} {:.4}x its drive at {:.2}-{:.2} Hz, where a position-controlled rig tracks its drive (about 1; refused beyond {MAX_SI_SCALE_FACTOR}x either way): a response written in other units than its header says (mm as m gives 1000, cm 100, inch 39.4)? Check the units of the recorder's channels; if this rig's {} does not follow its drive there, pass --accept-si-scale",
+                    w.dof, w.gain, w.from_hz, w.to_hz, w.dof
+                ),
+            ))
+        }
+        _ => Ok(()),
+    }
+}
