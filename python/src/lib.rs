@@ -269,6 +269,7 @@ fn frf<'py>(
     window: &str,
     detrend: &str,
     estimator: &str,
+    inputs: Vec<String>,
 ) -> PyResult<FrfParts<'py>> {
     let (d, r) = (drive.as_array(), response.as_array());
     let out = guard(py, || {
@@ -278,9 +279,19 @@ fn frf<'py>(
         let names = |p: &str, n: usize| (0..n).map(|k| format!("{p}{k}")).collect::<Vec<_>>();
         let units = |n: usize| vec![String::new(); n];
         let (ni, no) = (d.nrows(), r.nrows());
-        let ds = signals("drive", d, fs, names("u", ni), units(ni))?;
+        if inputs.len() != ni {
+            return Err(value_err(format!(
+                "inputs: {} names for {ni} drive channels",
+                inputs.len()
+            )));
+        }
+        let ds = signals("drive", d, fs, inputs, units(ni))?;
         let rs = signals("response", r, fs, names("y", no), units(no))?;
-        let h = estimate_frf(&ds, &rs, &cfg, est).map_err(value_err)?;
+        let h = estimate_frf(&ds, &rs, &cfg, est).map_err(|e| match e {
+            // The message names the argument, as every other refusal of the layer.
+            twr_core::spectra::SpectraError::DeadInput { .. } => value_err(format!("drive: {e}")),
+            e => value_err(e),
+        })?;
         let lines = h.n_lines();
         let mut hm = Array3::<Complex64>::zeros((lines, no, ni));
         let mut oc = Array3::<f64>::zeros((lines, no, ni));

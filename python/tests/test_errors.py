@@ -54,10 +54,14 @@ def test_mismatched_lengths_and_rates(x):
         twr.metrics(a, b)
     with pytest.raises(ValueError, match=r"^response: sampled at 20.0 Hz"):
         twr.frf(a, b)
-    # An input that is never excited, as `twr frf` refuses it.
+    # An input that is never excited, refused by the core as `twr frf` refuses it,
+    # named as the Frf would name it.
     dead = np.vstack([x[0], np.zeros_like(x[0])])
-    with pytest.raises(ValueError, match=r"^drive: channel row 1 is zero in every sample"):
+    with pytest.raises(ValueError, match=r"^drive: input 'u1' is never excited"):
         twr.frf(dead, x, 10.0, block=16)
+    named = twr.Signals(dead, 10.0, ["a1", "a2"])
+    with pytest.raises(ValueError, match=r"^drive: input 'a2' is never excited"):
+        twr.frf(named, x, block=16)
 
 
 def test_unknown_window_estimator_and_bad_welch(x):

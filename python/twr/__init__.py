@@ -513,24 +513,17 @@ def frf(
         )
     d, r = _as_2d(drive, "drive"), _as_2d(response, "response")
     _same_length(d, r, "drive", "response")
-    dead = np.flatnonzero(~np.any(d != 0.0, axis=1))
-    if dead.size:
-        # As `twr frf` refuses it: an input that is never excited has no FRF column.
-        k = int(dead[0])
-        label = drive.names[k] if isinstance(drive, Signals) else f"row {k}"
-        raise TwrValueError(
-            f"drive: channel {label} is zero in every sample; an FRF needs every input "
-            "to be excited (leave it out)"
-        )
     if not isinstance(estimator, str):
         raise TwrValueError(f"estimator: must be 'H1', 'H2' or 'Hv', got {estimator!r}")
+    names = lambda s, p, n: s.names if isinstance(s, Signals) else [f"{p}{k}" for k in range(n)]  # noqa: E731
+    inputs = names(drive, "u", d.shape[0])
+    # The core refuses an input that is never excited, by the name the Frf would give.
     parts = _twr.frf(
         d, r, fs, _count(block, "block", 2), _fraction(overlap, "overlap"),
-        _window(window), _detrend(detrend), estimator,
+        _window(window), _detrend(detrend), estimator, inputs,
     )
-    names = lambda s, p, n: s.names if isinstance(s, Signals) else [f"{p}{k}" for k in range(n)]  # noqa: E731
     est = {"h1": "H1", "h2": "H2", "hv": "Hv"}[estimator.strip().lower()]
-    return Frf(parts, est, names(drive, "u", d.shape[0]), names(response, "y", r.shape[0]))
+    return Frf(parts, est, inputs, names(response, "y", r.shape[0]))
 
 
 # ------------------------------------------------------------------ metrics, durability

@@ -128,9 +128,6 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
     let mut acc = CrossSpectraStream::new(di.len(), ri.len(), dh.fs, &cfg, est.syy_mode())
         .with_context(what)?;
     let (mut bd, mut br) = (Block::new(), Block::new());
-    // Which selected drive channels carry a non-zero sample: an all-zero drive gives
-    // H = 0 and a singular input matrix, a result that only looks like one.
-    let mut live = vec![false; di.len()];
     loop {
         let a = drive.read_block(CHUNK, &mut bd)?;
         let b = response.read_block(CHUNK, &mut br)?;
@@ -143,18 +140,8 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
         if a == 0 {
             break;
         }
-        let d = bd.select(&di);
-        for (l, x) in live.iter_mut().zip(&d) {
-            *l = *l || x.iter().any(|v| *v != 0.0);
-        }
-        acc.push(&d, &br.select(&ri)).with_context(what)?;
-    }
-    if let Some(k) = live.iter().position(|l| !l) {
-        bail!(
-            "{}: drive channel '{}' is zero in every sample; an FRF needs every input to be excited (leave it out with --inputs)",
-            args.drive.display(),
-            dh.names[di[k]]
-        );
+        acc.push(&bd.select(&di), &br.select(&ri))
+            .with_context(what)?;
     }
     let cs = acc.finish().with_context(what)?;
     let names = |h: &StreamHeader, idx: &[usize]| -> Vec<String> {

@@ -241,7 +241,7 @@ fn frf_refuses_a_dead_drive_duplicated_and_collinear_inputs() {
     csv(&drv0, "d1 [V],d2 [V]", 1024.0, &[r1.clone(), vec![0.0; n]]);
     assert_refused(
         &frf(&drv0, &[]),
-        &["drv0.csv", "drive channel 'd2'", "zero in every sample"],
+        &["drv0.csv", "input 'd2' is never excited", "leave it out"],
     );
     assert!(!out.exists());
     // The same channel named twice.

@@ -265,6 +265,11 @@ pub fn frf_from_spectra(
             n_out: no,
         });
     }
+    if let Some(i) = (0..ni).find(|&i| (0..cs.n_lines()).all(|l| cs.sxx_at(i, i, l).re == 0.0)) {
+        return Err(SpectraError::DeadInput {
+            name: inputs[i].clone(),
+        });
+    }
     let lines: Vec<LineFrf> = (0..cs.n_lines())
         .into_par_iter()
         .map(|l| line_frf(cs, l, est))
@@ -887,6 +892,27 @@ mod tests {
         let r3 = Signals::from_channels(100.0, &["y", "z"], vec![vec![0.0; 64]; 2]).unwrap();
         let e = estimate_frf(&d, &r3, &WelchConfig::with_block(16), Estimator::H2).unwrap_err();
         assert!(matches!(e, SpectraError::NotSquare { n_in: 1, n_out: 2 }));
+    }
+
+    #[test]
+    fn an_input_zero_in_every_sample_is_refused_by_name() {
+        let x: Vec<f64> = (0..256).map(|i| ((i * 7919) % 101) as f64 - 50.0).collect();
+        let d =
+            Signals::from_channels(100.0, &["u", "dead"], vec![x.clone(), vec![0.0; 256]]).unwrap();
+        let r = Signals::from_channels(100.0, &["y"], vec![x.clone()]).unwrap();
+        let cfg = WelchConfig::with_block(32);
+        let e = estimate_frf(&d, &r, &cfg, Estimator::H1).unwrap_err();
+        assert!(
+            matches!(&e, SpectraError::DeadInput { name } if name == "dead"),
+            "{e}"
+        );
+        assert!(
+            e.to_string().starts_with("input 'dead' is never excited"),
+            "{e}"
+        );
+        // A constant input is excited at 0 Hz (no detrending): not refused.
+        let c = Signals::from_channels(100.0, &["u", "c"], vec![x, vec![1.0; 256]]).unwrap();
+        assert!(estimate_frf(&c, &r, &cfg, Estimator::H1).is_ok());
     }
 }
 

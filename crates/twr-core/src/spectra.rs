@@ -195,6 +195,10 @@ pub enum SpectraError {
         given: usize,
         expected: usize,
     },
+    /// An FRF input whose auto spectrum is zero at every line (a channel zero in every
+    /// sample): the FRF would have a zero column from a singular input matrix.
+    #[error("input '{name}' is never excited (its auto spectrum is zero at every line, as for a channel zero in every sample): an FRF needs every input excited; leave it out")]
+    DeadInput { name: String },
 }
 
 /// How much of the output auto-spectral matrix [`cross_spectra_with`] computes.
