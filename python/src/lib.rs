@@ -20,9 +20,9 @@ use pyo3::prelude::*;
 use pyo3::types::PyType;
 
 use twr_core::durability;
-use twr_core::frf::{estimate_frf, Estimator};
+use twr_core::frf::{frf_from_spectra, refuse_dead_inputs, Estimator};
 use twr_core::metrics::{compare, MetricOptions};
-use twr_core::spectra::{cross_spectra, psd_matrix, Detrend, WelchConfig};
+use twr_core::spectra::{cross_spectra, cross_spectra_with, psd_matrix, Detrend, WelchConfig};
 use twr_core::window::Window;
 use twr_core::{Rig, Signals};
 use twr_rig::{RigParams, VirtualRig};
@@ -287,11 +287,14 @@ fn frf<'py>(
         }
         let ds = signals("drive", d, fs, inputs, units(ni))?;
         let rs = signals("response", r, fs, names("y", no), units(no))?;
-        let h = estimate_frf(&ds, &rs, &cfg, est).map_err(|e| match e {
-            // The message names the argument, as every other refusal of the layer.
-            twr_core::spectra::SpectraError::DeadInput { .. } => value_err(format!("drive: {e}")),
-            e => value_err(e),
-        })?;
+        // `estimate_frf` in two steps, so that the spectra are held to the inputs
+        // being excited (the message names the argument, as every refusal here).
+        let xs: Vec<&[f64]> = ds.data().iter().map(Vec::as_slice).collect();
+        let ys: Vec<&[f64]> = rs.data().iter().map(Vec::as_slice).collect();
+        let cs = cross_spectra_with(&xs, &ys, fs, &cfg, est.syy_mode()).map_err(value_err)?;
+        refuse_dead_inputs(&cs, ds.names()).map_err(|e| value_err(format!("drive: {e}")))?;
+        let h = frf_from_spectra(&cs, est, ds.names().to_vec(), rs.names().to_vec())
+            .map_err(value_err)?;
         let lines = h.n_lines();
         let mut hm = Array3::<Complex64>::zeros((lines, no, ni));
         let mut oc = Array3::<f64>::zeros((lines, no, ni));

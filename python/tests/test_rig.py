@@ -29,7 +29,7 @@ def test_play_shapes_and_a_tracking_table():
     assert rig(d) == r
     # A play number whose noise streams would wrap onto another play's is refused.
     rig.plays = 2**60
-    with pytest.raises(ValueError, match=r"^plays: must be at most 2\*\*60"):
+    with pytest.raises(ValueError, match=r"^plays: must be at most MAX_PLAY = 2\*\*60, got"):
         rig.plays = 2**60 + 1
     assert rig.plays == 2**60
 

@@ -707,7 +707,9 @@ class VirtualRig:
     def plays(self, n: int) -> None:
         n = _count(n, "plays", 0)
         if n > MAX_PLAY:
-            raise TwrValueError(f"plays: must be at most 2**60 (MAX_PLAY), got {n}")
+            raise TwrValueError(
+                f"plays: must be at most MAX_PLAY = 2**{MAX_PLAY.bit_length() - 1}, got {n}"
+            )
         self._rig.plays = n
 
     def play(self, drive: Signals) -> Signals:

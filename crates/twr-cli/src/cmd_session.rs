@@ -237,16 +237,19 @@ pub fn next(a: &NextArgs, quiet: bool) -> Result<()> {
             list.join(", ")
         );
     }
-    if let Some(s) = out.si_scales.first() {
+    if !out.si_scales.is_empty() {
         let list: Vec<String> = out
             .si_scales
             .iter()
-            .map(|s| format!("{} {:.3}", s.dof, s.gain))
+            .map(|s| {
+                format!(
+                    "{} {:.3} at {:.2}-{:.2} Hz",
+                    s.dof, s.gain, s.from_hz, s.to_hz
+                )
+            })
             .collect();
         println!(
-            "SI gain of each DOF onto its drive at {:.2}-{:.2} Hz (about 1 on a position-controlled rig): {}",
-            s.from_hz,
-            s.to_hz,
+            "SI gain of each DOF onto its drive at the band's lowest coherent lines (about 1 on a position-controlled rig): {}",
             list.join(", ")
         );
     }
@@ -289,10 +292,31 @@ pub fn undo(a: &UndoArgs, quiet: bool) -> Result<()> {
         }
         return Ok(());
     }
-    println!(
-        "took back the response accepted for {} ({}, stored as {}); {} response(s) remain accepted",
-        out.undone.play, out.undone.source, out.undone.stored, out.accepted
+    let what = out.undone.as_ref().map_or_else(
+        || "a response".to_string(),
+        |u| {
+            format!(
+                "the response accepted for {} ({}, stored as {})",
+                u.play, u.source, u.stored
+            )
+        },
     );
+    if out.completed_interrupted {
+        println!(
+            "completed the undo an interrupted command had begun: took back {what}; nothing more was taken back (run `twr session undo` again to go further); {} response(s) remain accepted",
+            out.accepted
+        );
+    } else {
+        println!(
+            "took back {what}; {} response(s) remain accepted",
+            out.accepted
+        );
+    }
+    for c in &out.config_changes {
+        println!(
+            "also taken back, accepted with that step: the configuration change {c} (`session next` asks for --accept-config-change again)"
+        );
+    }
     let state = offline::read_state(&a.dir)?;
     match &out.awaiting {
         Some(p) => print_play(&a.dir, &state.files, p),

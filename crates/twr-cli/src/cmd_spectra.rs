@@ -147,6 +147,8 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
     let names = |h: &StreamHeader, idx: &[usize]| -> Vec<String> {
         idx.iter().map(|&i| h.names[i].clone()).collect()
     };
+    twr_core::frf::refuse_dead_inputs(&cs, &names(&dh, &di))
+        .with_context(|| format!("{} (leave the channel out with --inputs)", what()))?;
     let frf = frf_from_spectra(&cs, est, names(&dh, &di), names(&rh, &ri)).with_context(what)?;
     let per = |part: fn(&num_complex::Complex64) -> f64| -> Vec<Vec<Vec<f64>>> {
         (0..frf.n_out())

@@ -228,6 +228,36 @@ pub fn estimate_frf(
     frf_from_spectra(&cs, est, drive.names().to_vec(), response.names().to_vec())
 }
 
+/// Below this fraction of the most excited input's power (summed over the lines), an
+/// input counts as never excited: rounding residue, such as a constant channel after
+/// mean removal (about 1e-32 of its square), lies far below; a live input in other
+/// units than the rest (mm against V) far above.
+pub const DEAD_INPUT_FRACTION: f64 = 1e-20;
+
+/// Refuses cross spectra with an input that is never excited: power (summed over the
+/// lines) zero, or below [`DEAD_INPUT_FRACTION`] of the most excited input's. Such an
+/// input gives an FRF column of zeros from a singular input matrix, a result that only
+/// looks like one; every FRF of measured files is held to this (`twr frf`, Python).
+/// The engine's identification is not: its SI drives are built to excite every
+/// controlled DOF, and where a configuration starves one on purpose (the paper's
+/// near-singular S_xx, `si.refine_zero_target_level = 0`) its report warns of the
+/// conditioning instead.
+pub fn refuse_dead_inputs(cs: &CrossSpectra, inputs: &[String]) -> Result<(), SpectraError> {
+    let power: Vec<f64> = (0..cs.n_x)
+        .map(|i| (0..cs.n_lines()).map(|l| cs.sxx_at(i, i, l).re).sum())
+        .collect();
+    let max = power.iter().fold(0.0f64, |m, &p| m.max(p));
+    match power
+        .iter()
+        .position(|&p| p == 0.0 || p <= DEAD_INPUT_FRACTION * max)
+    {
+        Some(i) => Err(SpectraError::DeadInput {
+            name: inputs.get(i).cloned().unwrap_or_else(|| format!("{i}")),
+        }),
+        None => Ok(()),
+    }
+}
+
 /// Per-line results before assembly.
 struct LineFrf {
     h: DMatrix<Complex64>,
@@ -263,11 +293,6 @@ pub fn frf_from_spectra(
         return Err(SpectraError::NotSquare {
             n_in: ni,
             n_out: no,
-        });
-    }
-    if let Some(i) = (0..ni).find(|&i| (0..cs.n_lines()).all(|l| cs.sxx_at(i, i, l).re == 0.0)) {
-        return Err(SpectraError::DeadInput {
-            name: inputs[i].clone(),
         });
     }
     let lines: Vec<LineFrf> = (0..cs.n_lines())
@@ -895,13 +920,18 @@ mod tests {
     }
 
     #[test]
-    fn an_input_zero_in_every_sample_is_refused_by_name() {
+    fn an_input_never_excited_is_refused_by_name() {
         let x: Vec<f64> = (0..256).map(|i| ((i * 7919) % 101) as f64 - 50.0).collect();
         let d =
             Signals::from_channels(100.0, &["u", "dead"], vec![x.clone(), vec![0.0; 256]]).unwrap();
         let r = Signals::from_channels(100.0, &["y"], vec![x.clone()]).unwrap();
         let cfg = WelchConfig::with_block(32);
-        let e = estimate_frf(&d, &r, &cfg, Estimator::H1).unwrap_err();
+        let spectra = |d: &Signals, cfg: &WelchConfig| {
+            let xs: Vec<&[f64]> = d.data().iter().map(Vec::as_slice).collect();
+            let ys: Vec<&[f64]> = r.data().iter().map(Vec::as_slice).collect();
+            cross_spectra_with(&xs, &ys, 100.0, cfg, SyyMode::Full).unwrap()
+        };
+        let e = refuse_dead_inputs(&spectra(&d, &cfg), d.names()).unwrap_err();
         assert!(
             matches!(&e, SpectraError::DeadInput { name } if name == "dead"),
             "{e}"
@@ -910,9 +940,24 @@ mod tests {
             e.to_string().starts_with("input 'dead' is never excited"),
             "{e}"
         );
-        // A constant input is excited at 0 Hz (no detrending): not refused.
-        let c = Signals::from_channels(100.0, &["u", "c"], vec![x, vec![1.0; 256]]).unwrap();
-        assert!(estimate_frf(&c, &r, &cfg, Estimator::H1).is_ok());
+        // The estimate itself takes it (the engine's SI may leave a DOF unexcited on
+        // purpose): a zero column.
+        let h = estimate_frf(&d, &r, &cfg, Estimator::H1).unwrap();
+        assert!((0..h.n_lines()).all(|l| h.h(0, 1, l).norm() == 0.0));
+        // A constant input is excited at 0 Hz without detrending, and never with the
+        // mean removed, whether the mean is exact in binary (1.0) or not (0.1).
+        let mut mean = cfg;
+        mean.detrend = Detrend::Mean;
+        for c0 in [1.0, 0.1] {
+            let c =
+                Signals::from_channels(100.0, &["u", "c"], vec![x.clone(), vec![c0; 256]]).unwrap();
+            assert!(refuse_dead_inputs(&spectra(&c, &cfg), c.names()).is_ok());
+            let e = refuse_dead_inputs(&spectra(&c, &mean), c.names()).unwrap_err();
+            assert!(
+                matches!(&e, SpectraError::DeadInput { name } if name == "c"),
+                "{c0}: {e}"
+            );
+        }
     }
 }
 

@@ -195,9 +195,10 @@ pub enum SpectraError {
         given: usize,
         expected: usize,
     },
-    /// An FRF input whose auto spectrum is zero at every line (a channel zero in every
-    /// sample): the FRF would have a zero column from a singular input matrix.
-    #[error("input '{name}' is never excited (its auto spectrum is zero at every line, as for a channel zero in every sample): an FRF needs every input excited; leave it out")]
+    /// An FRF input whose auto spectrum is zero at every line (a channel zero, or
+    /// constant and detrended, in every sample): the FRF would have a zero column from
+    /// a singular input matrix ([`crate::frf::refuse_dead_inputs`]).
+    #[error("input '{name}' is never excited (its auto spectrum is zero at every line: a channel zero, or constant with the mean removed, in every sample): an FRF needs every input excited; leave it out")]
     DeadInput { name: String },
 }
 

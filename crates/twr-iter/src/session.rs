@@ -645,7 +645,7 @@ pub fn check_run_folder(dir: &Path, force: bool) -> Result<(), IterError> {
 
 /// Top-level files a run or an offline session writes into its folder (besides the
 /// `update_NNN` folders).
-const SESSION_ENTRIES: [&str; 10] = [
+const SESSION_ENTRIES: [&str; 11] = [
     RUN_RECORD,
     "target.csv",
     "space.json",
@@ -656,6 +656,7 @@ const SESSION_ENTRIES: [&str; 10] = [
     "run.json",
     "report.html",
     crate::offline::STATE_FILE,
+    crate::offline::UNDO_DIR,
 ];
 
 /// Whether `path` (named `name`) is a session's update folder: `update_` and digits,

@@ -662,7 +662,7 @@ fn undo_takes_each_step_back_to_the_folder_before_it() {
             p.play
         );
         let out = undo(&dir).unwrap();
-        assert_eq!(out.undone.play, p.play);
+        assert_eq!(out.undone.as_ref().unwrap().play, p.play);
         assert_eq!(out.awaiting.as_ref(), Some(&p));
         assert_eq!(out.accepted, steps);
         assert!(
@@ -786,4 +786,98 @@ fn an_offline_session_does_not_hold_the_rig_file_it_read_at_init() {
     let r = respond(&dir, w, "csv");
     offline::next(&dir, &r, &NextOptions::default()).unwrap();
     assert_eq!(offline::status(&dir).unwrap().recovered, None);
+}
+
+#[test]
+fn undo_run_again_after_an_interrupted_one_takes_back_one_step_only() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let (cfg, files) = config("[files]\ndrive_format = \"csv\"\n");
+    let dir = w.join("s");
+    init_pair(&cfg, &files, w, &dir).unwrap();
+    for _ in 0..2 {
+        let r = respond(&dir, w, "csv");
+        offline::next(&dir, &r, &NextOptions::default()).unwrap();
+    }
+    let r = respond(&dir, w, "csv");
+    let before_step = snapshot(&dir);
+    offline::next(&dir, &r, &NextOptions::default()).unwrap();
+    // Killed after the commit (before and after the state moved): the user, who saw
+    // no output, runs undo again; it completes the one undo and goes no further.
+    for fail in [FailPoint::AfterMoves(0), FailPoint::BeforeState] {
+        offline::undo(&dir, &offline::UndoOptions { fail: Some(fail) }).unwrap_err();
+        let out = undo(&dir).unwrap();
+        assert!(out.completed_interrupted, "{fail:?}");
+        assert_eq!(out.accepted, 2, "{fail:?}");
+        assert_eq!(
+            out.undone.unwrap().play,
+            Play::Update { number: 2 },
+            "{fail:?}"
+        );
+        assert!(snapshot(&dir) == before_step, "{fail:?}");
+        offline::next(&dir, &r, &NextOptions::default()).unwrap();
+    }
+}
+
+#[test]
+fn deleted_undo_records_leave_the_session_usable_and_undo_says_so() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let (cfg, files) = config("[files]\ndrive_format = \"csv\"\n");
+    let dir = w.join("s");
+    init_pair(&cfg, &files, w, &dir).unwrap();
+    for _ in 0..2 {
+        let r = respond(&dir, w, "csv");
+        offline::next(&dir, &r, &NextOptions::default()).unwrap();
+    }
+    std::fs::remove_dir_all(dir.join(offline::UNDO_DIR)).unwrap();
+    let st = offline::status(&dir).unwrap();
+    assert_eq!(st.undoable, None);
+    let before = snapshot(&dir);
+    let e = undo(&dir).unwrap_err().to_string();
+    assert!(
+        e.contains("undo/step_002/") && e.contains("missing") && e.contains("without taking"),
+        "{e}"
+    );
+    assert!(snapshot(&dir) == before);
+    // The session goes on, and the new step can be taken back.
+    let r = respond(&dir, w, "csv");
+    offline::next(&dir, &r, &NextOptions::default()).unwrap();
+    assert_eq!(
+        offline::status(&dir).unwrap().undoable,
+        Some(Play::Update { number: 2 })
+    );
+    assert_eq!(undo(&dir).unwrap().accepted, 2);
+}
+
+#[test]
+fn undo_takes_back_a_configuration_change_accepted_with_its_step() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let (cfg, files) = config("[files]\ndrive_format = \"csv\"\n");
+    let dir = w.join("s");
+    init_pair(&cfg, &files, w, &dir).unwrap();
+    let r = respond(&dir, w, "csv");
+    offline::next(&dir, &r, &NextOptions::default()).unwrap();
+    let cp = dir.join("config.toml");
+    let text = std::fs::read_to_string(&cp).unwrap();
+    let edited = text.replacen("seed = 3", "seed = 4", 1);
+    assert_ne!(edited, text);
+    std::fs::write(&cp, edited).unwrap();
+    let r = respond(&dir, w, "csv");
+    let accept = NextOptions {
+        accept_config_change: true,
+        ..Default::default()
+    };
+    offline::next(&dir, &r, &accept).unwrap();
+    let out = undo(&dir).unwrap();
+    assert_eq!(out.config_changes.len(), 1, "{:?}", out.config_changes);
+    assert!(
+        out.config_changes[0].contains("seed"),
+        "{:?}",
+        out.config_changes
+    );
+    let e = offline::next(&dir, &r, &NextOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("seed"), "{e}");
+    offline::next(&dir, &r, &accept).unwrap();
 }

@@ -334,3 +334,63 @@ fn resume_takes_only_the_updates_the_index_lists() {
     assert_eq!(resumed.history, done.history);
     assert_eq!(resumed.updates, 2);
 }
+
+/// The paper's refinement with the zero-target DOF left without noise of its own
+/// (`refine_zero_target_level = 0`: its near-singular S_xx, condition about 4000 here)
+/// is a configuration twr reproduces on purpose: it runs, and the SI report warns of
+/// the conditioning.
+#[test]
+fn the_papers_unexcited_refinement_runs_and_warns_of_the_conditioning() {
+    let text = r#"
+strategy = "modal"
+robust = "plain"
+seed = 3
+[target]
+builtin = "sine"
+[si]
+averages = 12
+refine = true
+refine_zero_target_level = 0.0
+[iteration]
+updates = 2
+"#;
+    let cfg = RunConfig::from_toml_str(text, "test.toml").unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("s");
+    let (_, summary) = session::run_session(
+        &cfg,
+        &dir,
+        tmp.path(),
+        Some(&pair_description()),
+        &mut player(),
+        &SessionOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(summary.updates, 2);
+    assert!(
+        summary.si.warnings.iter().any(|w| w.contains("condition")),
+        "{:?}",
+        summary.si.warnings
+    );
+}
+
+#[test]
+fn force_over_an_offline_session_removes_its_undo_records() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("s");
+    let (cfg, files) = twr_iter::offline::config_from_str(
+        "seed = 3\n[target]\nbuiltin = \"sine\"\n[si]\naverages = 12\n[files]\ndrive_format = \"csv\"\n",
+        "t.toml",
+    )
+    .unwrap();
+    twr_iter::offline::init(&cfg, &files, tmp.path(), &dir, Some(&pair_description())).unwrap();
+    let st = twr_iter::offline::read_state(&dir).unwrap();
+    let drive = twr_formats::read_signals(&dir.join(st.awaiting.unwrap().file), None).unwrap();
+    let resp = tmp.path().join("r.csv");
+    twr_formats::write_signals(&resp, &LinearRig::coupled().play(&drive).unwrap()).unwrap();
+    twr_iter::offline::next(&dir, &resp, &Default::default()).unwrap();
+    assert!(dir.join(twr_iter::offline::UNDO_DIR).is_dir());
+    user_run(&dir, Strategy::Modal, 2, true).unwrap();
+    assert!(!dir.join(twr_iter::offline::UNDO_DIR).exists());
+    assert!(!dir.join(twr_iter::offline::STATE_FILE).exists());
+}

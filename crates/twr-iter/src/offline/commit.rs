@@ -33,8 +33,42 @@ pub(super) const UNDO_STATE: &str = "state.json";
 pub(super) const UNDO_ADDED: &str = "added.json";
 /// In an undo record: the folder of the files the step replaced, as they were.
 pub(super) const UNDO_RESTORE: &str = "restore";
-/// In the staging folder: the files a committed step removes (JSON list).
-const REMOVE: &str = "REMOVE";
+/// The commit list of a step (`.step/COMMIT`): the files to move into place, and for
+/// an undo the files to remove. An undo's list is an object, which a twr older than
+/// undo cannot read as its plain list: it refuses to complete the step (and says to
+/// delete the staging folder, which returns the session to before the undo) instead
+/// of moving the files and leaving those the undo removes.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(untagged)]
+enum CommitList {
+    /// A step of `next`: moves only.
+    Moves(Vec<String>),
+    /// An undo: moves, then removals.
+    WithRemovals {
+        /// Files to move into place.
+        moves: Vec<String>,
+        /// Files to remove (already gone: removed before an interruption).
+        remove: Vec<String>,
+    },
+}
+
+impl CommitList {
+    fn parts(&self) -> (&[String], &[String]) {
+        match self {
+            CommitList::Moves(m) => (m, &[]),
+            CommitList::WithRemovals { moves, remove } => (moves, remove),
+        }
+    }
+}
+
+/// Whether `dir` holds a committed undo that an interrupted command left (the next
+/// command completes it first).
+pub(super) fn committed_undo(dir: &Path) -> bool {
+    matches!(
+        read_json::<CommitList>(&dir.join(STAGING).join(COMMIT)),
+        Ok(CommitList::WithRemovals { .. })
+    )
+}
 
 /// The undo record of the step that accepts response `k` (relative folder).
 pub(super) fn undo_record(k: usize) -> String {
@@ -84,8 +118,8 @@ fn with_undo_record(dir: &Path, files: StepFiles, k: usize) -> Result<StepFiles,
     Ok(out)
 }
 
-/// Stages `files`, the list of files to `remove` and the state's bytes, writes the
-/// commit list, then applies the step.
+/// Stages `files` and the state's bytes, writes the commit list (with the files to
+/// `remove`), then applies the step.
 pub(super) fn stage_and_apply(
     dir: &Path,
     files: &StepFiles,
@@ -106,25 +140,31 @@ pub(super) fn stage_and_apply(
         write_file(&st.join(rel), bytes)?;
         list.push(rel.clone());
     }
-    if !remove.is_empty() {
-        write_file(&st.join(REMOVE), &json_bytes(&remove, REMOVE)?)?;
-    }
     write_file(&st.join(STATE_FILE), state_bytes)?;
     if fail == Some(FailPoint::BeforeCommit) {
         return Err(io_err(&st, "simulated failure before the commit"));
     }
+    let list = if remove.is_empty() {
+        CommitList::Moves(list)
+    } else {
+        CommitList::WithRemovals {
+            moves: list,
+            remove: remove.to_vec(),
+        }
+    };
     let tmp = st.join(format!("{COMMIT}.tmp"));
     write_file(&tmp, &json_bytes(&list, COMMIT)?)?;
     std::fs::rename(&tmp, st.join(COMMIT)).map_err(|e| io_err(&st, e))?;
     apply(dir, fail)
 }
 
-/// Moves a committed staging folder into place, removes what it lists for removal,
-/// then moves the state.
+/// Moves a committed staging folder into place, removes what its list names for
+/// removal, then moves the state.
 pub(super) fn apply(dir: &Path, fail: Option<FailPoint>) -> Result<(), IterError> {
     let st = dir.join(STAGING);
-    let list: Vec<String> = read_json(&st.join(COMMIT))?;
-    for (i, rel) in list.iter().enumerate() {
+    let list: CommitList = read_json(&st.join(COMMIT))?;
+    let (moves, remove) = list.parts();
+    for (i, rel) in moves.iter().enumerate() {
         if fail == Some(FailPoint::AfterMoves(i)) {
             return Err(io_err(&st, format!("simulated failure after {i} moves")));
         }
@@ -138,11 +178,8 @@ pub(super) fn apply(dir: &Path, fail: Option<FailPoint>) -> Result<(), IterError
         }
         std::fs::rename(&src, &dst).map_err(|e| io_err(&dst, e))?;
     }
-    if st.join(REMOVE).exists() {
-        let remove: Vec<String> = read_json(&st.join(REMOVE))?;
-        for rel in &remove {
-            remove_file_and_empty_parents(dir, rel)?;
-        }
+    for rel in remove {
+        remove_file_and_empty_parents(dir, rel)?;
     }
     if fail == Some(FailPoint::BeforeState) {
         return Err(io_err(&st, "simulated failure before the state"));
@@ -184,7 +221,7 @@ pub fn recover(dir: &Path) -> Result<Option<String>, IterError> {
         return Ok(None);
     }
     if st.join(COMMIT).exists() {
-        if let Err(e) = read_json::<Vec<String>>(&st.join(COMMIT)) {
+        if let Err(e) = read_json::<CommitList>(&st.join(COMMIT)) {
             return Err(IterError::Refused(format!(
                 "{e}: the list of an interrupted step is unreadable, so the step cannot be completed; delete the folder {} to discard it (the session returns to before that step)",
                 st.display()

@@ -82,11 +82,43 @@ const CONFIG: &str = "config.toml";
 pub fn verify(dir: &Path, state: &OfflineState) -> Result<(), IterError> {
     verify_listed(
         dir,
-        state.index.iter().filter(|(rel, _)| rel.as_str() != CONFIG),
+        state
+            .index
+            .iter()
+            .filter(|(rel, _)| rel.as_str() != CONFIG && !is_undo_record(rel)),
         &Listing {
             file: STATE_FILE,
             missing_from: "a backup or the recorder",
             or_else: "start a new session with `twr session init`",
+        },
+    )
+}
+
+/// Whether `rel` lies in the undo records (`undo/`): history the session does not need
+/// to go on, so it may be deleted to save space; `undo` holds the one record it uses
+/// to the index ([`verify_undo_record`]).
+pub(super) fn is_undo_record(rel: &str) -> bool {
+    rel.starts_with(&format!("{}/", super::UNDO_DIR))
+}
+
+/// Refuses the undo record `rec` (relative folder) when a file of it that the index
+/// lists is missing or differs.
+pub(super) fn verify_undo_record(
+    dir: &Path,
+    state: &OfflineState,
+    rec: &str,
+) -> Result<(), IterError> {
+    let prefix = format!("{rec}/");
+    verify_listed(
+        dir,
+        state
+            .index
+            .iter()
+            .filter(|(rel, _)| rel.starts_with(&prefix)),
+        &Listing {
+            file: STATE_FILE,
+            missing_from: "a backup",
+            or_else: "go on without taking this response back",
         },
     )
 }

@@ -101,7 +101,7 @@
 //!
 //! [`init`] builds the folder beside its destination and renames it into place. Each
 //! [`next`] writes every file of the step into `DIR/.step/`, then a `COMMIT` list, then
-//! moves the files into place, removes those a `REMOVE` list names (an undo's),
+//! moves the files into place, removes those the list names for removal (an undo's),
 //! moves `offline.json` (with the index of the step's files) last, and removes
 //! `.step`. Every command first completes a committed step left by an interrupted one
 //! (or discards an uncommitted one), so the folder is always either before or after a

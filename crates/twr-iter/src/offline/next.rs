@@ -218,7 +218,7 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
             let played = played_drive(dir, &pending, &files)?;
             let (frf, rep) = engine.identify(&played, &resp)?;
             let scales = plausible::low_frequency_scales(&engine, &frf);
-            if !opts.accept_si_scale {
+            if pass == 0 && !opts.accept_si_scale {
                 plausible::refuse_si_scale(response, &scales)?;
             }
             outcome.si_scales = scales;

@@ -293,10 +293,13 @@ fn refuse_off_scale(
 /// the SI band before the identification response is refused as mis-scaled.
 ///
 /// A position-controlled table tracks its drive below its resonances: at 0.5-2.5 Hz
-/// (the default band's lowest five lines) the virtual rigs give 1.02-1.04 (presets
-/// B-F, linear and `lab` physics with noise; every cube6 preset, each of its six DOFs;
-/// `tests/plausible.rs` asserts B and F within 0.1 of 1), and an LVDT calibration error
-/// moves it by that error (20 %: 1.2, accepted). A response written in other units than its header says
+/// (the default band's lowest five lines) the virtual rigs give 1.02-1.04 (measured
+/// with `twr session` on presets B-F, linear and `lab` physics with noise, and on every
+/// cube6 preset, each of its six DOFs; `tests/plausible.rs` asserts B, F and F `lab`
+/// within 0.1 of 1), and an LVDT calibration error moves it by that error (20 %: 1.2,
+/// accepted). Only the first identification pass is judged: a second pass (the
+/// paper's refinement, shaped like the targets) may leave the band's low end without
+/// a coherent response. A response written in other units than its header says
 /// gives the ratio of the units: mm as m 1000, cm 100, inch 39.4 (and their inverses).
 /// The SI response sets the scale every later check compares with, so a slip there is
 /// invisible afterwards: the iteration would converge on the mis-scaled channel and
@@ -311,26 +314,22 @@ const SCALE_LINES: usize = 5;
 pub struct DofScale {
     /// The DOF (a drive DOF and a response DOF of this name and unit).
     pub dof: String,
-    /// Median `|H_dd|` over the lowest lines of the band.
+    /// Median `|H_dd|` over the lowest coherent lines of the band.
     pub gain: f64,
-    /// The lines it is taken over, Hz.
+    /// The lowest of those lines, Hz.
     pub from_hz: f64,
     /// The highest of them, Hz.
     pub to_hz: f64,
 }
 
 /// Per DOF driven and observed in the same unit, the median `|H_dd|` of `frf` over the
-/// lowest [`SCALE_LINES`] lines of the SI band (above 0 Hz).
+/// lowest [`SCALE_LINES`] lines of the SI band (above 0 Hz) where the DOF's multiple
+/// coherence reaches `si.coherence_warn`: lines the SI drive left without a coherent
+/// response (a shaped drive's floor on a noisy rig) say nothing of the scale. A DOF
+/// without such a line is not judged.
 pub fn low_frequency_scales(engine: &Engine, frf: &Frf) -> Vec<DofScale> {
     let space = engine.space();
-    let band = engine.config().si.band;
-    let lines: Vec<usize> = (0..frf.freq.len())
-        .filter(|&k| frf.freq[k] > 0.0 && frf.freq[k] >= band.0 && frf.freq[k] <= band.1)
-        .take(SCALE_LINES)
-        .collect();
-    let (Some(&first), Some(&last)) = (lines.first(), lines.last()) else {
-        return Vec::new();
-    };
+    let si = &engine.config().si;
     let mut out = Vec::new();
     for (o, dof) in frf.outputs.iter().enumerate() {
         let Some(i) = frf.inputs.iter().position(|x| x == dof) else {
@@ -342,6 +341,19 @@ pub fn low_frequency_scales(engine: &Engine, frf: &Frf) -> Vec<DofScale> {
         if space.units[rd] != space.drive_dof_unit(dd) {
             continue; // e.g. acceleration observed, displacement driven
         }
+        let lines: Vec<usize> = (0..frf.freq.len())
+            .filter(|&k| {
+                let f = frf.freq[k];
+                f > 0.0
+                    && f >= si.band.0
+                    && f <= si.band.1
+                    && frf.coherence[o][k] >= si.coherence_warn
+            })
+            .take(SCALE_LINES)
+            .collect();
+        let (Some(&first), Some(&last)) = (lines.first(), lines.last()) else {
+            continue;
+        };
         let mut g: Vec<f64> = lines.iter().map(|&k| frf.h(o, i, k).norm()).collect();
         g.sort_by(f64::total_cmp);
         out.push(DofScale {
@@ -360,17 +372,22 @@ pub(super) fn refuse_si_scale(
     path: &std::path::Path,
     scales: &[DofScale],
 ) -> Result<(), super::OfflineError> {
-    let off = |s: &DofScale| s.gain.ln().abs();
-    let worst = scales
-        .iter()
-        .filter(|s| s.gain.is_finite())
-        .max_by(|a, b| off(a).total_cmp(&off(b)));
+    // A non-finite gain is as far off as any (NaN last in total order: made +inf).
+    let off = |s: &DofScale| {
+        let x = s.gain.ln().abs();
+        if x.is_nan() {
+            f64::INFINITY
+        } else {
+            x
+        }
+    };
+    let worst = scales.iter().max_by(|a, b| off(a).total_cmp(&off(b)));
     match worst {
         Some(w) if !(w.gain * MAX_SI_SCALE_FACTOR >= 1.0 && w.gain <= MAX_SI_SCALE_FACTOR) => {
             Err(super::refuse(
                 path,
                 format!(
-                    "the FRF identified from it moves DOF {} {:.4}x its drive at {:.2}-{:.2} Hz, where a position-controlled rig tracks its drive (about 1; refused beyond {MAX_SI_SCALE_FACTOR}x either way): a response written in other units than its header says (mm as m gives 1000, cm 100, inch 39.4)? Check the units of the recorder's channels; if this rig's {} does not follow its drive there, pass --accept-si-scale",
+                    "the FRF identified from it moves DOF {} {:.4}x its drive at {:.2}-{:.2} Hz (its lowest coherent lines), where a position-controlled rig tracks its drive (about 1; refused beyond {MAX_SI_SCALE_FACTOR}x either way): a response written in other units than its header says (mm as m gives 1000, cm 100, inch 39.4)? Check the units of the recorder's channels; if this rig's {} does not follow its drive there, pass --accept-si-scale",
                     w.dof, w.gain, w.from_hz, w.to_hz, w.dof
                 ),
             ))

@@ -141,6 +141,6 @@ pub fn status(dir: &Path) -> Result<StatusReport, IterError> {
         margins,
         margins_of,
         recovered,
-        undoable: undoable(&state),
+        undoable: undoable(dir, &state),
     })
 }

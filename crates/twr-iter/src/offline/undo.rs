@@ -16,12 +16,19 @@ pub struct UndoOptions {
 /// What [`undo`] did.
 #[derive(Debug, Clone)]
 pub struct UndoOutcome {
-    /// The response taken back (as it was accepted).
-    pub undone: Accepted,
+    /// The response taken back (as it was accepted); `None` when the command only
+    /// completed an undo an interrupted one had committed and its record is gone.
+    pub undone: Option<Accepted>,
     /// The drive awaiting a response again (the one that response answered).
     pub awaiting: Option<PendingDrive>,
     /// Responses still accepted.
     pub accepted: usize,
+    /// The command completed an undo that an interrupted command had committed, and
+    /// took nothing more back (run it again to go further).
+    pub completed_interrupted: bool,
+    /// Configuration changes accepted with the step taken back, so taken back too:
+    /// `session next` refuses the edited `config.toml` again until it is accepted.
+    pub config_changes: Vec<String>,
 }
 
 /// Takes back the last accepted response: removes every file its step added, restores
@@ -30,50 +37,57 @@ pub struct UndoOutcome {
 /// it walks the session back to the identification drive. Nothing is taken back from
 /// the drive files the rig played: the drive that response answered awaits a
 /// response again, and the response taken back may be given again (it is no longer a
-/// duplicate).
+/// duplicate). When an interrupted undo is found committed, it is completed and
+/// nothing more is taken back, so that a repeated command does not go two steps back.
 pub fn undo(dir: &Path, opts: &UndoOptions) -> Result<UndoOutcome, OfflineError> {
     if !dir.join(STATE_FILE).is_file() {
         load(dir, false)?; // names what is missing
     }
     let _lock = SessionLock::acquire(dir)?;
+    if committed_undo(dir) {
+        return complete_interrupted(dir);
+    }
     recover(dir)?;
     // The configuration is not checked: undo runs no engine step, and the state it
     // restores carries its own record of config.toml (`next` holds the file to it).
     let state = load(dir, true)?.state;
     let Some(last) = state.accepted.last().cloned() else {
-        return Err(nothing_to_undo(dir));
+        return Err(refused(
+            dir,
+            "nothing to take back: no response has been accepted since `twr session init`",
+        ));
     };
     let k = state.accepted.len();
     let rec = undo_record(k);
     let state_rel = format!("{rec}/{UNDO_STATE}");
     if !state.index.contains_key(&state_rel) {
-        return Err(IterError::Refused(format!(
-            "{}: the response accepted for {} ({}) cannot be taken back: its step was taken by an older twr, which kept no undo record ({} is missing); start a new session with `twr session init` if it must go",
-            dir.display(),
-            last.play,
-            last.source,
-            state_rel
-        ))
-        .into());
+        return Err(refused(
+            dir,
+            format!(
+                "the response accepted for {} ({}) cannot be taken back: its step was taken by an older twr, which kept no undo record",
+                last.play, last.source
+            ),
+        ));
     }
-    let before_bytes =
-        std::fs::read(dir.join(&state_rel)).map_err(|e| io_err(&dir.join(&state_rel), e))?;
+    index::verify_undo_record(dir, &state, &rec)?;
+    let before_path = dir.join(&state_rel);
+    let before_bytes = std::fs::read(&before_path).map_err(|e| io_err(&before_path, e))?;
     let before: OfflineState =
-        serde_json::from_slice(&before_bytes).map_err(|e| io_err(&dir.join(&state_rel), e))?;
-    index::verify_seal(&dir.join(&state_rel), &before)?;
+        serde_json::from_slice(&before_bytes).map_err(|e| io_err(&before_path, e))?;
+    index::verify_seal(&before_path, &before)?;
     if before.accepted[..] != state.accepted[..k - 1] {
-        return Err(IterError::Refused(format!(
-            "{}: the undo record does not belong to this session (its accepted responses are not the session's first {})",
-            dir.join(&state_rel).display(),
-            k - 1
-        ))
-        .into());
+        return Err(refused(
+            dir,
+            format!(
+                "{state_rel}: the undo record does not belong to this session (its accepted responses are not the session's first {})",
+                k - 1
+            ),
+        ));
     }
     let added_path = dir.join(format!("{rec}/{UNDO_ADDED}"));
-    let added: Vec<String> = read_json(&added_path)?;
+    let mut remove: Vec<String> = read_json(&added_path)?;
     let restore_prefix = format!("{rec}/{UNDO_RESTORE}/");
     let mut restore = StepFiles::default();
-    let mut remove: Vec<String> = added;
     for rel in state
         .index
         .keys()
@@ -87,28 +101,53 @@ pub fn undo(dir: &Path, opts: &UndoOptions) -> Result<UndoOutcome, OfflineError>
         remove.push(rel.clone());
     }
     stage_and_apply(dir, &restore, &remove, &before_bytes, opts.fail)?;
+    let config_changes = state
+        .record
+        .config_changes
+        .get(before.record.config_changes.len()..)
+        .unwrap_or_default()
+        .to_vec();
     Ok(UndoOutcome {
-        undone: last,
+        undone: Some(last),
         awaiting: before.awaiting,
         accepted: before.accepted.len(),
+        completed_interrupted: false,
+        config_changes,
     })
 }
 
-fn nothing_to_undo(dir: &Path) -> OfflineError {
-    IterError::Refused(format!(
-        "{}: nothing to take back: no response has been accepted since `twr session init`",
-        dir.display()
-    ))
-    .into()
+/// Completes a committed undo an interrupted command left, and reports it.
+fn complete_interrupted(dir: &Path) -> Result<UndoOutcome, OfflineError> {
+    // Until the state is moved, offline.json is the one before the undo: its last
+    // response is the one taken back.
+    let staged_state = dir.join(STAGING).join(STATE_FILE).is_file();
+    let undone = if staged_state {
+        read_state(dir)
+            .ok()
+            .and_then(|s| s.accepted.last().cloned())
+    } else {
+        None
+    };
+    recover(dir)?;
+    let state = load(dir, true)?.state;
+    Ok(UndoOutcome {
+        undone,
+        awaiting: state.awaiting,
+        accepted: state.accepted.len(),
+        completed_interrupted: true,
+        config_changes: Vec::new(),
+    })
 }
 
-/// The play whose response [`undo`] would take back, if any (a step of an older twr
-/// kept no undo record: `None`).
-pub fn undoable(state: &OfflineState) -> Option<Play> {
+fn refused(dir: &Path, why: impl std::fmt::Display) -> OfflineError {
+    IterError::Refused(format!("{}: {why}", dir.display())).into()
+}
+
+/// The play whose response [`undo`] would take back, if any: the last accepted one,
+/// when its step's undo record is there (a step of an older twr kept none; the record
+/// may have been deleted).
+pub fn undoable(dir: &Path, state: &OfflineState) -> Option<Play> {
     let last = state.accepted.last()?;
-    let rec = undo_record(state.accepted.len());
-    state
-        .index
-        .contains_key(&format!("{rec}/{UNDO_STATE}"))
-        .then_some(last.play)
+    let rec = format!("{}/{UNDO_STATE}", undo_record(state.accepted.len()));
+    (state.index.contains_key(&rec) && dir.join(&rec).is_file()).then_some(last.play)
 }
