@@ -1,6 +1,7 @@
-//! `twr session next` SIGKILLed at moments spread over its step: the folder is always
-//! before or after the whole step. `session status` completes or discards what the
-//! kill left, and stepping again gives exactly the files of an undisturbed step.
+//! `twr session next` and `twr session undo` SIGKILLed at moments spread over their
+//! step: the folder is always before or after the whole step. `session status`
+//! completes or discards what the kill left, and stepping again gives exactly the files
+//! of an undisturbed step.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -125,4 +126,86 @@ fn a_kill_during_session_next_leaves_the_step_whole_or_undone() {
     }
     assert!(before >= 1, "no kill came before the step was committed");
     assert!(before + after == moments.len());
+}
+
+/// Every file under `dir` (relative path -> bytes), the report aside (each command
+/// rewrites it).
+fn snapshot(dir: &Path) -> std::collections::BTreeMap<PathBuf, Vec<u8>> {
+    fn walk(base: &Path, d: &Path, out: &mut std::collections::BTreeMap<PathBuf, Vec<u8>>) {
+        for e in std::fs::read_dir(d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(base, &p, out);
+            } else if p.file_name().unwrap() != "report.html" {
+                out.insert(
+                    p.strip_prefix(base).unwrap().to_path_buf(),
+                    std::fs::read(&p).unwrap(),
+                );
+            }
+        }
+    }
+    let mut out = std::collections::BTreeMap::new();
+    walk(dir, dir, &mut out);
+    out
+}
+
+#[test]
+fn a_kill_during_session_undo_leaves_the_folder_before_or_after_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    // A session and the folder before and after its identification step.
+    let stepped = |name: &str| {
+        let (dir, resp) = fresh(tmp.path(), name);
+        let before = snapshot(&dir);
+        ok(&["-q", "session", "next", s(&dir), "--response", s(&resp)]);
+        let after = snapshot(&dir);
+        (dir, before, after)
+    };
+    let (whole, before, _) = stepped("whole");
+    let t0 = Instant::now();
+    ok(&["-q", "session", "undo", s(&whole)]);
+    let span = t0.elapsed().as_secs_f64();
+    assert!(snapshot(&whole) == before, "an undisturbed undo");
+    let mut moments = vec![0.0, 0.0005, 0.001, 0.002, 0.004];
+    let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+    for _ in 0..7 {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        moments.push(span * (x % 1000) as f64 / 1000.0);
+    }
+    let (mut undone, mut not) = (0, 0);
+    for (k, at) in moments.iter().enumerate() {
+        let (dir, before, after) = stepped(&format!("u{k}"));
+        let mut child = Command::new(env!("CARGO_BIN_EXE_twr"))
+            .args(["-q", "session", "undo", s(&dir)])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let t = Instant::now();
+        while t.elapsed() < Duration::from_secs_f64(*at) && child.try_wait().unwrap().is_none() {
+            std::thread::sleep(Duration::from_micros(100));
+        }
+        let _ = child.kill();
+        child.wait().unwrap();
+        // Status completes a committed undo or discards an uncommitted one.
+        ok(&["session", "status", s(&dir)]);
+        assert!(!dir.join(".step").exists(), "trial {k}: staging left");
+        let now = snapshot(&dir);
+        if now == before {
+            undone += 1;
+        } else {
+            assert!(
+                now == after,
+                "trial {k} (killed at {at:.4} s): neither before nor after the undo"
+            );
+            not += 1;
+        }
+    }
+    assert!(undone + not == moments.len());
+    assert!(not >= 1, "no kill came before the undo was committed");
+    println!(
+        "undo killed: {undone} completed, {not} before it (of {})",
+        moments.len()
+    );
 }
