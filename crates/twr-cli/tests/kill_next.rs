@@ -72,6 +72,40 @@ fn fresh(tmp: &Path, name: &str) -> (PathBuf, PathBuf) {
     (dir, resp)
 }
 
+/// Runs twr with `args` and SIGKILLs it `at` seconds after its start (or lets it end
+/// first), then lets `session status` complete or discard what the kill left.
+fn kill_after(args: &[&str], at: f64, dir: &Path) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_twr"))
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    while t.elapsed() < Duration::from_secs_f64(at) && child.try_wait().unwrap().is_none() {
+        std::thread::sleep(Duration::from_micros(100));
+    }
+    let _ = child.kill();
+    child.wait().unwrap();
+    ok(&["session", "status", s(dir)]);
+    assert!(
+        !dir.join(".step").exists(),
+        "killed at {at:.4} s: staging left"
+    );
+}
+
+/// The moments to kill at: `fixed` ones, then `n` spread over `span` seconds (seeded).
+fn moments(fixed: &[f64], n: usize, span: f64, mut x: u64) -> Vec<f64> {
+    let mut v = fixed.to_vec();
+    for _ in 0..n {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        v.push(span * (x % 1000) as f64 / 1000.0);
+    }
+    v
+}
+
 #[test]
 fn a_kill_during_session_next_leaves_the_step_whole_or_undone() {
     let tmp = tempfile::tempdir().unwrap();
@@ -79,32 +113,20 @@ fn a_kill_during_session_next_leaves_the_step_whole_or_undone() {
     let t0 = Instant::now();
     ok(&["-q", "session", "next", s(&whole), "--response", s(&resp)]);
     let span = t0.elapsed().as_secs_f64();
-    let mut moments = vec![0.0, 0.001, 0.003, 0.006, 0.01];
-    let mut x: u64 = 0x2545_f491_4f6c_dd1d;
-    for _ in 0..9 {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        moments.push(span * (x % 1000) as f64 / 1000.0);
-    }
+    let moments = moments(
+        &[0.0, 0.001, 0.003, 0.006, 0.01],
+        9,
+        span,
+        0x2545_f491_4f6c_dd1d,
+    );
     let (mut before, mut after) = (0, 0);
     for (k, at) in moments.iter().enumerate() {
         let (dir, resp) = fresh(tmp.path(), &format!("k{k}"));
-        let mut child = Command::new(env!("CARGO_BIN_EXE_twr"))
-            .args(["-q", "session", "next", s(&dir), "--response", s(&resp)])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let t = Instant::now();
-        while t.elapsed() < Duration::from_secs_f64(*at) && child.try_wait().unwrap().is_none() {
-            std::thread::sleep(Duration::from_micros(200));
-        }
-        let _ = child.kill();
-        child.wait().unwrap();
-        // Status completes a committed step or discards an uncommitted one.
-        ok(&["session", "status", s(&dir)]);
-        assert!(!dir.join(".step").exists(), "trial {k}: staging left");
+        kill_after(
+            &["-q", "session", "next", s(&dir), "--response", s(&resp)],
+            *at,
+            &dir,
+        );
         let state: serde_json::Value =
             serde_json::from_slice(&std::fs::read(dir.join("offline.json")).unwrap()).unwrap();
         match state["accepted"].as_array().unwrap().len() {
@@ -165,32 +187,16 @@ fn a_kill_during_session_undo_leaves_the_folder_before_or_after_it() {
     ok(&["-q", "session", "undo", s(&whole)]);
     let span = t0.elapsed().as_secs_f64();
     assert!(snapshot(&whole) == before, "an undisturbed undo");
-    let mut moments = vec![0.0, 0.0005, 0.001, 0.002, 0.004];
-    let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
-    for _ in 0..7 {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        moments.push(span * (x % 1000) as f64 / 1000.0);
-    }
+    let moments = moments(
+        &[0.0, 0.0005, 0.001, 0.002, 0.004],
+        7,
+        span,
+        0x9e37_79b9_7f4a_7c15,
+    );
     let (mut undone, mut not) = (0, 0);
     for (k, at) in moments.iter().enumerate() {
         let (dir, before, after) = stepped(&format!("u{k}"));
-        let mut child = Command::new(env!("CARGO_BIN_EXE_twr"))
-            .args(["-q", "session", "undo", s(&dir)])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let t = Instant::now();
-        while t.elapsed() < Duration::from_secs_f64(*at) && child.try_wait().unwrap().is_none() {
-            std::thread::sleep(Duration::from_micros(100));
-        }
-        let _ = child.kill();
-        child.wait().unwrap();
-        // Status completes a committed undo or discards an uncommitted one.
-        ok(&["session", "status", s(&dir)]);
-        assert!(!dir.join(".step").exists(), "trial {k}: staging left");
+        kill_after(&["-q", "session", "undo", s(&dir)], *at, &dir);
         let now = snapshot(&dir);
         if now == before {
             undone += 1;

@@ -629,6 +629,18 @@ fn the_second_si_pass_keeps_to_the_limits_and_can_be_switched_off() {
     assert!(off.join("si/drive.csv").is_file() && !s.history.is_empty());
 }
 
+/// A CSV session in `w/s` on the 2-DOF pair, with its first `steps` responses taken.
+fn csv_session(w: &Path, steps: usize) -> PathBuf {
+    let (cfg, files) = config("[files]\ndrive_format = \"csv\"\n");
+    let dir = w.join("s");
+    init_pair(&cfg, &files, w, &dir).unwrap();
+    for _ in 0..steps {
+        let r = respond(&dir, w, "csv");
+        offline::next(&dir, &r, &NextOptions::default()).unwrap();
+    }
+    dir
+}
+
 /// `offline::undo` without a fail point.
 fn undo(dir: &Path) -> Result<offline::UndoOutcome, OfflineError> {
     offline::undo(dir, &offline::UndoOptions::default())
@@ -712,11 +724,7 @@ fn undo_takes_each_step_back_to_the_folder_before_it() {
 fn an_interrupted_undo_leaves_the_folder_before_or_after_it() {
     let tmp = tempfile::tempdir().unwrap();
     let w = tmp.path();
-    let (cfg, files) = config("[files]\ndrive_format = \"csv\"\n");
-    let dir = w.join("s");
-    init_pair(&cfg, &files, w, &dir).unwrap();
-    let si = respond(&dir, w, "csv");
-    offline::next(&dir, &si, &NextOptions::default()).unwrap();
+    let dir = csv_session(w, 1);
     // Update 1's response, and the folders before and after the step that takes it.
     let r = respond(&dir, w, "csv");
     let before_step = snapshot(&dir);
@@ -746,13 +754,7 @@ fn an_interrupted_undo_leaves_the_folder_before_or_after_it() {
 fn an_edited_undo_record_is_refused_and_changes_nothing() {
     let tmp = tempfile::tempdir().unwrap();
     let w = tmp.path();
-    let (cfg, files) = config("[files]\ndrive_format = \"csv\"\n");
-    let dir = w.join("s");
-    init_pair(&cfg, &files, w, &dir).unwrap();
-    for _ in 0..2 {
-        let r = respond(&dir, w, "csv");
-        offline::next(&dir, &r, &NextOptions::default()).unwrap();
-    }
+    let dir = csv_session(w, 2);
     let rec = dir.join("undo/step_002/restore/summary.json");
     let mut text = std::fs::read_to_string(&rec).unwrap();
     text.push(' ');
@@ -792,13 +794,7 @@ fn an_offline_session_does_not_hold_the_rig_file_it_read_at_init() {
 fn undo_run_again_after_an_interrupted_one_takes_back_one_step_only() {
     let tmp = tempfile::tempdir().unwrap();
     let w = tmp.path();
-    let (cfg, files) = config("[files]\ndrive_format = \"csv\"\n");
-    let dir = w.join("s");
-    init_pair(&cfg, &files, w, &dir).unwrap();
-    for _ in 0..2 {
-        let r = respond(&dir, w, "csv");
-        offline::next(&dir, &r, &NextOptions::default()).unwrap();
-    }
+    let dir = csv_session(w, 2);
     let r = respond(&dir, w, "csv");
     let before_step = snapshot(&dir);
     offline::next(&dir, &r, &NextOptions::default()).unwrap();
@@ -823,13 +819,7 @@ fn undo_run_again_after_an_interrupted_one_takes_back_one_step_only() {
 fn deleted_undo_records_leave_the_session_usable_and_undo_says_so() {
     let tmp = tempfile::tempdir().unwrap();
     let w = tmp.path();
-    let (cfg, files) = config("[files]\ndrive_format = \"csv\"\n");
-    let dir = w.join("s");
-    init_pair(&cfg, &files, w, &dir).unwrap();
-    for _ in 0..2 {
-        let r = respond(&dir, w, "csv");
-        offline::next(&dir, &r, &NextOptions::default()).unwrap();
-    }
+    let dir = csv_session(w, 2);
     std::fs::remove_dir_all(dir.join(offline::UNDO_DIR)).unwrap();
     let st = offline::status(&dir).unwrap();
     assert_eq!(st.undoable, None);
@@ -854,11 +844,7 @@ fn deleted_undo_records_leave_the_session_usable_and_undo_says_so() {
 fn undo_takes_back_a_configuration_change_accepted_with_its_step() {
     let tmp = tempfile::tempdir().unwrap();
     let w = tmp.path();
-    let (cfg, files) = config("[files]\ndrive_format = \"csv\"\n");
-    let dir = w.join("s");
-    init_pair(&cfg, &files, w, &dir).unwrap();
-    let r = respond(&dir, w, "csv");
-    offline::next(&dir, &r, &NextOptions::default()).unwrap();
+    let dir = csv_session(w, 1);
     let cp = dir.join("config.toml");
     let text = std::fs::read_to_string(&cp).unwrap();
     let edited = text.replacen("seed = 3", "seed = 4", 1);

@@ -4,6 +4,9 @@
 //! channels, a response of another play, shifted or reversed in time) do not. Run with
 //! `--nocapture` to see the values the threshold's comment quotes.
 
+mod common;
+
+use common::copy_dir;
 use std::path::Path;
 use twr_core::Signals;
 use twr_iter::offline::{self, NextOptions, Play, MIN_PREDICTED_CORRELATION};
@@ -246,17 +249,4 @@ fn copy_of(dir: &Path, work: &Path) -> std::path::PathBuf {
     let c = work.join("copy");
     copy_dir(dir, &c);
     c
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let p = e.unwrap().path();
-        let dst = to.join(p.file_name().unwrap());
-        if p.is_dir() {
-            copy_dir(&p, &dst);
-        } else {
-            std::fs::copy(&p, &dst).unwrap();
-        }
-    }
 }

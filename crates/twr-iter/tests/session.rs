@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::{pair_description, LinearRig};
+use common::{copy_dir, pair_description, LinearRig};
 use twr_core::{Rig, Signals};
 use twr_iter::run::{FnPlayer, Player};
 use twr_iter::session::{self, RunConfig, SessionOptions};
@@ -236,19 +236,6 @@ fn resume_replays_a_proposed_drive_whose_response_was_lost() {
 }
 
 /// Copies folder `from` into `to` (created), recursively.
-fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let p = e.unwrap().path();
-        let dest = to.join(p.file_name().unwrap());
-        if p.is_dir() {
-            copy_dir(&p, &dest);
-        } else {
-            std::fs::copy(&p, &dest).unwrap();
-        }
-    }
-}
-
 /// A user's session of `updates` updates of `strategy` into `dir`, with `force`.
 fn user_run(
     dir: &std::path::Path,
