@@ -59,7 +59,7 @@ enum Command {
     /// corrected rig file.
     Calibrate(cmd_calib::CalibrateArgs),
     /// Offline iteration through files: a real rig whose controller plays the drive
-    /// files twr writes (init, then next with each measured response; status).
+    /// files twr writes (init, then next with each measured response; status; undo).
     #[command(subcommand)]
     Session(cmd_session::SessionCommand),
     /// Parameter studies.
