@@ -10,7 +10,7 @@
 //! `twr.TwrInternalError` instead of unwinding across the FFI boundary.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
 use num_complex::Complex64;
@@ -636,9 +636,103 @@ impl PyEngine {
     }
 }
 
+/// An offline-session error as the Python exception of its kind: a refused response
+/// or folder is bad input (`TwrValueError`, the message says why and that nothing
+/// changed); files that cannot be read or written are `TwrFileError`.
+fn offline_failure(e: twr_iter::offline::OfflineError) -> Failure {
+    use twr_iter::offline::OfflineError;
+    use twr_iter::IterError;
+    match e {
+        OfflineError::Refused { .. } => value_err(e),
+        OfflineError::Iter(IterError::Format(f)) => file_failure(f),
+        OfflineError::Iter(e @ IterError::Io { .. }) => Failure(Kind::File, e.to_string()),
+        OfflineError::Iter(e @ IterError::Rig(_)) => Failure(Kind::Rig, e.to_string()),
+        OfflineError::Iter(e) => value_err(e),
+    }
+}
+
+fn json_out(v: Result<serde_json::Value, serde_json::Error>) -> Out<String> {
+    v.map(|v| v.to_string())
+        .map_err(|e| Failure(Kind::Internal, e.to_string()))
+}
+
+/// `twr session init CONFIG DIR`: `(JSON {strategy, drive_format, awaiting}, warnings)`.
+#[pyfunction]
+#[pyo3(signature = (config, folder, format=None, drive_units=None))]
+fn offline_init(
+    py: Python<'_>,
+    config: PathBuf,
+    folder: PathBuf,
+    format: Option<String>,
+    drive_units: Option<String>,
+) -> PyResult<(String, Vec<String>)> {
+    guard(py, || {
+        let mut warnings = Vec::new();
+        let started = twr_iter::offline::init_from_file(
+            &config,
+            &folder,
+            format.as_deref(),
+            drive_units.as_deref(),
+            |cfg, base| rig_description(cfg, base).map_err(|f| twr_iter::IterError::Config(f.1)),
+            |w| warnings.push(w.to_string()),
+        )
+        .map_err(|e| offline_failure(e.into()))?;
+        let out = serde_json::json!({
+            "strategy": started.config.strategy.name(),
+            "drive_format": started.files.drive_format,
+            "awaiting": started.pending,
+        });
+        Ok((json_out(Ok(out))?, warnings))
+    })
+}
+
+/// `twr session next DIR --response FILE`: JSON of the outcome.
+#[pyfunction]
+#[pyo3(signature = (folder, response, ignore_time=false, accept_config_change=false, accept_si_scale=false))]
+fn offline_next(
+    py: Python<'_>,
+    folder: PathBuf,
+    response: PathBuf,
+    ignore_time: bool,
+    accept_config_change: bool,
+    accept_si_scale: bool,
+) -> PyResult<String> {
+    guard(py, || {
+        let opts = twr_iter::offline::NextOptions {
+            ignore_time,
+            accept_config_change,
+            accept_si_scale,
+            ..Default::default()
+        };
+        let out = twr_iter::offline::next(&folder, &response, &opts).map_err(offline_failure)?;
+        json_out(serde_json::to_value(&out))
+    })
+}
+
+/// `twr session undo DIR`: JSON of the outcome.
+#[pyfunction]
+fn offline_undo(py: Python<'_>, folder: PathBuf) -> PyResult<String> {
+    guard(py, || {
+        let out = twr_iter::offline::undo(&folder, &Default::default()).map_err(offline_failure)?;
+        json_out(serde_json::to_value(&out))
+    })
+}
+
+/// `twr session status DIR --json`.
+#[pyfunction]
+fn offline_status(py: Python<'_>, folder: PathBuf) -> PyResult<String> {
+    guard(py, || {
+        let out = twr_iter::offline::status(&folder).map_err(|e| offline_failure(e.into()))?;
+        json_out(serde_json::to_value(&out))
+    })
+}
+
 /// The channels of the configuration's virtual rig (`[rig]` preset or file).
 fn rig_description(cfg: &twr_iter::RunConfig, base: &Path) -> Out<twr_core::RigDescription> {
-    let what = cfg.rig.source(base, twr_rig::DEFAULT_PRESET).map_err(value_err)?;
+    let what = cfg
+        .rig
+        .source(base, twr_rig::DEFAULT_PRESET)
+        .map_err(value_err)?;
     let model =
         twr_rig::RigModel::load(&what, &twr_rig::Overrides::default()).map_err(value_err)?;
     Ok(model.describe())
@@ -658,6 +752,10 @@ fn _twr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(damage_ratio_json, m)?)?;
     m.add_function(wrap_pyfunction!(level_crossings, m)?)?;
     m.add_function(wrap_pyfunction!(level_grid, m)?)?;
+    m.add_function(wrap_pyfunction!(offline_init, m)?)?;
+    m.add_function(wrap_pyfunction!(offline_next, m)?)?;
+    m.add_function(wrap_pyfunction!(offline_undo, m)?)?;
+    m.add_function(wrap_pyfunction!(offline_status, m)?)?;
     m.add_class::<PyVirtualRig>()?;
     m.add_class::<PyEngine>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

@@ -55,6 +55,7 @@ __all__ = [
     "VirtualRig",
     "Engine",
     "run",
+    "OfflineSession",
     "DEFAULT_SLOPES",
     "MAX_PLAY",
     "MAX_SLOPE",
@@ -852,3 +853,122 @@ def _takes_two_args(f: Any) -> bool:
     except (TypeError, ValueError):
         return False
     return len(params) >= 2
+
+
+# ------------------------------------------------------------------ offline sessions
+
+
+def _path(v: Any, name: str) -> "os.PathLike[str]":
+    import pathlib
+
+    if isinstance(v, (str, os.PathLike)):
+        return pathlib.Path(os.fspath(v))
+    raise TwrValueError(f"{name}: must be a path (str or os.PathLike), got {v!r}")
+
+
+def _str(v: Any, name: str) -> str:
+    if isinstance(v, str):
+        return v
+    raise TwrValueError(f"{name}: must be a string, got {v!r}")
+
+
+def _bool(v: Any, name: str) -> bool:
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    raise TwrValueError(f"{name}: must be True or False, got {v!r}")
+
+
+class OfflineSession:
+    """An offline session: a real rig driven through drive and response files, as
+    ``twr session init | next | status | undo`` (the same library, the same folder, so
+    the command line and Python can take turns on one session).
+
+    >>> s = twr.OfflineSession.init("lab.toml", "lab/", format="csv")
+    >>> while s.awaiting is not None:
+    ...     play_on_the_rig(s.folder / s.awaiting["file"], "resp.csv")  # your controller
+    ...     out = s.next("resp.csv")
+    >>> s.status()["history"][-1]["errors"]
+
+    Each step checks the response against the drive it answers (channels, units, rate,
+    length, clipping, duplicates, staleness, the FRF's prediction) and is committed
+    crash-safe; a refused response raises :class:`TwrValueError` and changes nothing.
+    Results are plain dicts, the JSON of ``twr session status --json``.
+    """
+
+    __slots__ = ("_folder",)
+
+    def __init__(self, folder: Union[str, "os.PathLike[str]"]) -> None:
+        """Opens the existing session in ``folder`` (see :meth:`init` for a new one)."""
+        self._folder = _path(folder, "folder")
+        self.status()  # refuses a folder that is not an offline session
+
+    @classmethod
+    def init(
+        cls,
+        config: Union[str, "os.PathLike[str]"],
+        folder: Union[str, "os.PathLike[str]"],
+        format: Optional[str] = None,
+        drive_units: Optional[str] = None,
+    ) -> "OfflineSession":
+        """Starts a session in ``folder`` (new or empty) from the configuration file
+        ``config`` (a ``twr run`` configuration with an optional ``[files]`` section);
+        ``format`` (``drv``, ``rsp``, ``tim``, ``csv``) and ``drive_units`` override
+        ``[files]``. Keys the strategy does not use are warned of (``UserWarning``)."""
+        import warnings
+
+        text, unused = _twr.offline_init(
+            os.fspath(_path(config, "config")),
+            os.fspath(_path(folder, "folder")),
+            None if format is None else _str(format, "format"),
+            None if drive_units is None else _str(drive_units, "drive_units"),
+        )
+        for w in unused:
+            warnings.warn(w, UserWarning, stacklevel=2)
+        s = cls.__new__(cls)
+        s._folder = _path(folder, "folder")
+        return s
+
+    @property
+    def folder(self) -> "os.PathLike[str]":
+        """The session folder (a :class:`pathlib.Path`)."""
+        return self._folder
+
+    @property
+    def awaiting(self) -> Optional[Dict[str, Any]]:
+        """The drive awaiting a response (``file`` relative to :attr:`folder`,
+        ``play``, ``channels``, ``record``, ``fs``, ``samples``), or None once stopped."""
+        return self.status()["awaiting"]
+
+    def next(
+        self,
+        response: Union[str, "os.PathLike[str]"],
+        ignore_time: bool = False,
+        accept_config_change: bool = False,
+        accept_si_scale: bool = False,
+    ) -> Dict[str, Any]:
+        """Takes the measured ``response`` to the drive awaiting one, checks it, runs one
+        engine step and writes the next drive; returns what it did (``accepted``,
+        ``record``, ``next``, ``stop``, ``correlations``, ``si_scales``,
+        ``si_warnings``). The flags are those of ``twr session next``."""
+        return json.loads(
+            _twr.offline_next(
+                os.fspath(self._folder),
+                os.fspath(_path(response, "response")),
+                _bool(ignore_time, "ignore_time"),
+                _bool(accept_config_change, "accept_config_change"),
+                _bool(accept_si_scale, "accept_si_scale"),
+            )
+        )
+
+    def undo(self) -> Dict[str, Any]:
+        """Takes back the last accepted response (``twr session undo``); returns what it
+        took back (``undone``, ``awaiting``, ``accepted``, ``config_changes``)."""
+        return json.loads(_twr.offline_undo(os.fspath(self._folder)))
+
+    def status(self) -> Dict[str, Any]:
+        """The phase, the drive awaiting a response, the error per update, the drive
+        margins and what :meth:`undo` would take back (``twr session status --json``)."""
+        return json.loads(_twr.offline_status(os.fspath(self._folder)))
+
+    def __repr__(self) -> str:
+        return f"OfflineSession({os.fspath(self._folder)!r})"

@@ -139,46 +139,32 @@ fn print_play(dir: &Path, files: &FilesConfig, p: &PendingDrive) {
 
 /// `twr session init CONFIG.toml DIR`.
 pub fn init(a: &InitArgs, quiet: bool) -> Result<()> {
-    let (cfg, mut files) = offline::load_config(&a.config)?;
-    for w in cfg.unused_keys_of_file(&a.config) {
-        tracing::warn!("{w}");
-    }
-    if let Some(f) = &a.format {
-        files.drive_format = f.trim_start_matches('.').to_ascii_lowercase();
-    }
-    if let Some(u) = &a.drive_units {
-        files.drive_units = u.clone();
-    }
-    let base = a.config.parent().map(Path::to_path_buf).unwrap_or_default();
-    // The ranges first, so that a refused value names the file it is in (init checks
-    // them again, without the file's name).
-    cfg.validate_ranges(cfg.target_fs(&base)?)
-        .with_context(|| format!("{}", a.config.display()))?;
-    // Without a [space], the channels are those of the virtual rig the configuration
-    // names ([rig] preset or file, e.g. cube6's x1..z2; else the 2-DOF table's a1, a2),
-    // as `twr run` would use.
-    let rig = match &cfg.space {
-        Some(_) => None,
-        None => Some(
-            twr_rig::RigModel::load(
-                &cfg.rig.source(&base, twr_rig::DEFAULT_PRESET)?,
-                &twr_rig::Overrides::default(),
-            )?
-            .describe(),
-        ),
-    };
-    let p = offline::init(&cfg, &files, &base, &a.dir, rig.as_ref())
-        .with_context(|| format!("cannot start the session in {}", a.dir.display()))?;
+    let started = offline::init_from_file(
+        &a.config,
+        &a.dir,
+        a.format.as_deref(),
+        a.drive_units.as_deref(),
+        |cfg, base| {
+            let source = cfg.rig.source(base, twr_rig::DEFAULT_PRESET)?;
+            Ok(
+                twr_rig::RigModel::load(&source, &twr_rig::Overrides::default())
+                    .map_err(|e| twr_iter::IterError::Config(e.to_string()))?
+                    .describe(),
+            )
+        },
+        |w| tracing::warn!("{w}"),
+    )
+    .with_context(|| format!("cannot start the session in {}", a.dir.display()))?;
     if quiet {
         return Ok(());
     }
     println!(
         "session started in {} (strategy {}, drive files .{})",
         a.dir.display(),
-        cfg.strategy,
-        files.drive_format
+        started.config.strategy,
+        started.files.drive_format
     );
-    print_play(&a.dir, &files, &p);
+    print_play(&a.dir, &started.files, &started.pending);
     Ok(())
 }
 

@@ -83,3 +83,69 @@ pub fn init(
     })?;
     Ok(pending)
 }
+
+/// What [`init_from_file`] started.
+#[derive(Debug, Clone)]
+pub struct Started {
+    /// The configuration as read (before the rig's channels were made explicit).
+    pub config: RunConfig,
+    /// The file settings, with the overrides applied.
+    pub files: FilesConfig,
+    /// The identification drive to play.
+    pub pending: PendingDrive,
+}
+
+/// [`init`] from a configuration file (a `twr run` configuration with an optional
+/// `[files]` section), as `twr session init` and Python start a session: `format` and
+/// `drive_units` override `[files]`; the numeric ranges are checked naming the file;
+/// `describe` gives the channels of the virtual rig the configuration names when it has
+/// no `[space]` (the caller's rig loader: this crate sees no rig model); `warn` hears,
+/// before any work, of each key the strategy does not use (naming the file).
+pub fn init_from_file(
+    config: &Path,
+    dir: &Path,
+    format: Option<&str>,
+    drive_units: Option<&str>,
+    describe: impl FnOnce(&RunConfig, &Path) -> Result<twr_core::RigDescription, IterError>,
+    mut warn: impl FnMut(&str),
+) -> Result<Started, IterError> {
+    let (cfg, mut files) = load_config(config)?;
+    for w in cfg.unused_keys_of_file(config) {
+        warn(&w);
+    }
+    if let Some(f) = format {
+        files.drive_format = f.trim_start_matches('.').to_ascii_lowercase();
+    }
+    if let Some(u) = drive_units {
+        files.drive_units = u.to_string();
+    }
+    let base = config.parent().map(Path::to_path_buf).unwrap_or_default();
+    // The ranges first, so that a refused value names the file it is in (init checks
+    // them again, without the file's name).
+    cfg.validate_ranges(cfg.target_fs(&base)?)
+        .map_err(|e| named(config, e))?;
+    // Without a [space], the channels are those of the virtual rig the configuration
+    // names ([rig] preset or file, e.g. cube6's x1..z2; else the 2-DOF table's a1, a2),
+    // as `twr run` would use.
+    let rig = match &cfg.space {
+        Some(_) => None,
+        None => Some(describe(&cfg, &base)?),
+    };
+    let pending = init(&cfg, &files, &base, dir, rig.as_ref())?;
+    Ok(Started {
+        config: cfg,
+        files,
+        pending,
+    })
+}
+
+/// `e` with the configuration file named in front, of the same kind (so that a refusal
+/// keeps its exit code).
+fn named(path: &Path, e: IterError) -> IterError {
+    let p = path.display();
+    match e {
+        IterError::Config(m) => IterError::Config(format!("{p}: {m}")),
+        IterError::Refused(m) => IterError::Refused(format!("{p}: {m}")),
+        other => IterError::Config(format!("{p}: {other}")),
+    }
+}

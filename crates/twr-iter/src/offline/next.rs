@@ -31,8 +31,8 @@ pub enum FailPoint {
     BeforeState,
 }
 
-/// What [`next`] did.
-#[derive(Debug, Clone)]
+/// What [`next`] did (serialised for the Python layer).
+#[derive(Debug, Clone, Serialize)]
 pub struct NextOutcome {
     /// The play the response answered.
     pub accepted: Play,

@@ -13,8 +13,8 @@ pub struct UndoOptions {
     pub fail: Option<FailPoint>,
 }
 
-/// What [`undo`] did.
-#[derive(Debug, Clone)]
+/// What [`undo`] did (serialised for the Python layer).
+#[derive(Debug, Clone, Serialize)]
 pub struct UndoOutcome {
     /// The response taken back (as it was accepted); `None` when the command only
     /// completed an undo an interrupted one had committed and its record is gone.
