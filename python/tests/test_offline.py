@@ -48,7 +48,8 @@ def test_a_python_session_equals_the_command_lines(tmp_path, twr_bin):
             assert all(abs(d["gain"] - 1.0) < 0.1 for d in out["si_scales"])
         else:
             assert out["record"]["number"] == k
-            assert all(c["correlation"] > 0.99 for c in out["correlations"] if c["judged"])
+            judged = [c["correlation"] for c in out["correlations"] if c["judged"]]
+            assert judged and min(judged) > 0.99, out["correlations"]
         k += 1
         assert k < 10
     assert k == 1 + 3

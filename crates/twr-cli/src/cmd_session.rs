@@ -178,15 +178,7 @@ pub fn next(a: &NextArgs, quiet: bool) -> Result<()> {
     };
     let out = offline::next(&a.dir, &a.response, &opts)?;
     if quiet {
-        // The report follows every step; its failure does not undo the step.
-        if let Err(e) =
-            twr_report::write_session_report(&a.dir, &twr_report::SessionOptions::default(), None)
-        {
-            eprintln!(
-                "warning: the report of {} could not be written: {e}",
-                a.dir.display()
-            );
-        }
+        refresh_report(&a.dir);
         return Ok(());
     }
     println!(
@@ -252,13 +244,8 @@ pub fn next(a: &NextArgs, quiet: bool) -> Result<()> {
         ),
         (None, None) => {}
     }
-    // The report follows every step; a failure to draw it does not undo the step.
-    match twr_report::write_session_report(&a.dir, &twr_report::SessionOptions::default(), None) {
-        Ok(p) => println!("report written to {}", p.display()),
-        Err(e) => eprintln!(
-            "warning: the report of {} could not be written: {e}",
-            a.dir.display()
-        ),
+    if let Some(p) = refresh_report(&a.dir) {
+        println!("report written to {}", p.display());
     }
     Ok(())
 }
@@ -266,16 +253,8 @@ pub fn next(a: &NextArgs, quiet: bool) -> Result<()> {
 /// `twr session undo DIR`.
 pub fn undo(a: &UndoArgs, quiet: bool) -> Result<()> {
     let out = offline::undo(&a.dir, &offline::UndoOptions::default())?;
-    // The report follows the session; its failure does not undo the undo.
-    let report =
-        twr_report::write_session_report(&a.dir, &twr_report::SessionOptions::default(), None);
     if quiet {
-        if let Err(e) = report {
-            eprintln!(
-                "warning: the report of {} could not be written: {e}",
-                a.dir.display()
-            );
-        }
+        refresh_report(&a.dir);
         return Ok(());
     }
     let what = out.undone.as_ref().map_or_else(
@@ -308,14 +287,25 @@ pub fn undo(a: &UndoArgs, quiet: bool) -> Result<()> {
         Some(p) => print_play(&a.dir, &state.files, p),
         None => println!("no drive awaits a response"),
     }
-    match report {
-        Ok(p) => println!("report written to {}", p.display()),
-        Err(e) => eprintln!(
-            "warning: the report of {} could not be written: {e}",
-            a.dir.display()
-        ),
+    if let Some(p) = refresh_report(&a.dir) {
+        println!("report written to {}", p.display());
     }
     Ok(())
+}
+
+/// Rewrites the session's report after a step or an undo; a failure to draw it is a
+/// warning (it does not undo what the command did). The report's path on success.
+fn refresh_report(dir: &Path) -> Option<PathBuf> {
+    match twr_report::write_session_report(dir, &twr_report::SessionOptions::default(), None) {
+        Ok(p) => Some(p),
+        Err(e) => {
+            eprintln!(
+                "warning: the report of {} could not be written: {e}",
+                dir.display()
+            );
+            None
+        }
+    }
 }
 
 fn render_status(dir: &Path, s: &StatusReport) -> String {

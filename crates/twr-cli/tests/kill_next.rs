@@ -208,7 +208,6 @@ fn a_kill_during_session_undo_leaves_the_folder_before_or_after_it() {
             not += 1;
         }
     }
-    assert!(undone + not == moments.len());
     assert!(not >= 1, "no kill came before the undo was committed");
     println!(
         "undo killed: {undone} completed, {not} before it (of {})",

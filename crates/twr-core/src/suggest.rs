@@ -20,6 +20,13 @@ pub fn unknown_key_hint(message: &str) -> String {
     }
 }
 
+/// A schema error (serde's, toml's) as one message: its text without the trailing
+/// newline toml ends with, with the closest expected key put first
+/// ([`unknown_key_hint`]).
+pub fn schema_message(e: &impl std::fmt::Display) -> String {
+    unknown_key_hint(e.to_string().trim_end())
+}
+
 /// The unknown field and the expected ones of a serde message.
 fn parse_unknown_field(message: &str) -> Option<(String, Vec<String>)> {
     let rest = &message[message.find("unknown field `")? + "unknown field `".len()..];

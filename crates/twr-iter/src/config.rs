@@ -341,7 +341,7 @@ pub struct ResolvedSpace {
 pub(crate) fn schema_error(source: &str, e: &impl std::fmt::Display) -> IterError {
     IterError::Config(format!(
         "{source}: {}",
-        twr_core::suggest::unknown_key_hint(&e.to_string())
+        twr_core::suggest::schema_message(e)
     ))
 }
 

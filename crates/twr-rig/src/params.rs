@@ -1008,11 +1008,8 @@ impl RigParams {
             source_name: source_name.to_string(),
             message,
         };
-        let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-            toml_err(twr_core::suggest::unknown_key_hint(
-                e.to_string().trim_end(),
-            ))
-        })?;
+        let schema_err = |e: toml::de::Error| toml_err(twr_core::suggest::schema_message(&e));
+        let mut table: toml::Table = text.parse().map_err(schema_err)?;
         let mut base = match table.remove("preset") {
             None => RigParams::default(),
             Some(toml::Value::String(name)) => {
@@ -1043,11 +1040,7 @@ impl RigParams {
             }
         }
         // Schema check of the user's keys alone (unknown keys, wrong types).
-        RigParams::deserialize(toml::Value::Table(table.clone())).map_err(|e| {
-            toml_err(twr_core::suggest::unknown_key_hint(
-                e.to_string().trim_end(),
-            ))
-        })?;
+        RigParams::deserialize(toml::Value::Table(table.clone())).map_err(schema_err)?;
         // Overlay the user's keys on the base parameters.
         let mut merged = match toml::Value::try_from(&base) {
             Ok(toml::Value::Table(t)) => t,
@@ -1058,11 +1051,7 @@ impl RigParams {
             }
         };
         merge(&mut merged, table);
-        let params = RigParams::deserialize(toml::Value::Table(merged)).map_err(|e| {
-            toml_err(twr_core::suggest::unknown_key_hint(
-                e.to_string().trim_end(),
-            ))
-        })?;
+        let params = RigParams::deserialize(toml::Value::Table(merged)).map_err(schema_err)?;
         params
             .validate()
             .map_err(|e| e.with_source(&format!("rig file '{source_name}'")))?;

@@ -75,6 +75,12 @@ pub(super) fn undo_record(k: usize) -> String {
     format!("{UNDO_DIR}/step_{k:03}")
 }
 
+/// The state file of the undo record of response `k` (relative path): its presence in
+/// the index says the step kept a record.
+pub(super) fn undo_state_file(k: usize) -> String {
+    format!("{}/{UNDO_STATE}", undo_record(k))
+}
+
 /// Stages `files` and the new state with the step's undo record, commits, moves them
 /// into place (state last).
 pub(super) fn commit(

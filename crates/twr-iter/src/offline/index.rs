@@ -98,7 +98,8 @@ pub fn verify(dir: &Path, state: &OfflineState) -> Result<(), IterError> {
 /// to go on, so it may be deleted to save space; `undo` holds the one record it uses
 /// to the index ([`verify_undo_record`]).
 pub(super) fn is_undo_record(rel: &str) -> bool {
-    rel.starts_with(&format!("{}/", super::UNDO_DIR))
+    rel.strip_prefix(super::UNDO_DIR)
+        .is_some_and(|r| r.starts_with('/'))
 }
 
 /// Refuses the undo record `rec` (relative folder) when a file of it that the index

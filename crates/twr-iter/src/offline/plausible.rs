@@ -292,12 +292,13 @@ fn refuse_off_scale(
 /// response DOF of the same name and unit) may differ from 1 at the lowest lines of
 /// the SI band before the identification response is refused as mis-scaled.
 ///
-/// A position-controlled table tracks its drive below its resonances: at 0.5-2.5 Hz
-/// (the default band's lowest five lines) the virtual rigs give 1.02-1.04 (measured
-/// with `twr session` on presets B-F, linear and `lab` physics with noise, and on every
-/// cube6 preset, each of its six DOFs; `tests/plausible.rs` asserts B, F and F `lab`
-/// within 0.1 of 1), and an LVDT calibration error moves it by that error (20 %: 1.2,
-/// accepted). Only the first identification pass is judged: a second pass (the
+/// A position-controlled table tracks its drive below its resonances. Measured with
+/// `twr session` on the virtual rigs: 1.02-1.03 at 0.5-2.5 Hz (the default band's
+/// lowest five lines) on presets B-F and on every cube6 preset, each of its six DOFs;
+/// on presets B-F with `lab` physics, noise and the road target, Z 1.03 and P 1.07 at
+/// 1-3 Hz (the 0.5 Hz line's coherence is below `si.coherence_warn`).
+/// `tests/plausible.rs` asserts B, F and F `lab` within 0.1 of 1. An LVDT calibration
+/// error moves the gain by that error (20 %: 1.2, accepted). Only the first identification pass is judged: a second pass (the
 /// paper's refinement, shaped like the targets) may leave the band's low end without
 /// a coherent response. A response written in other units than its header says
 /// gives the ratio of the units: mm as m 1000, cm 100, inch 39.4 (and their inverses).

@@ -59,7 +59,7 @@ pub fn undo(dir: &Path, opts: &UndoOptions) -> Result<UndoOutcome, OfflineError>
     };
     let k = state.accepted.len();
     let rec = undo_record(k);
-    let state_rel = format!("{rec}/{UNDO_STATE}");
+    let state_rel = undo_state_file(k);
     if !state.index.contains_key(&state_rel) {
         return Err(refused(
             dir,
@@ -87,12 +87,9 @@ pub fn undo(dir: &Path, opts: &UndoOptions) -> Result<UndoOutcome, OfflineError>
     let added_path = dir.join(format!("{rec}/{UNDO_ADDED}"));
     let mut remove: Vec<String> = read_json(&added_path)?;
     let restore_prefix = format!("{rec}/{UNDO_RESTORE}/");
+    let rec_prefix = format!("{rec}/");
     let mut restore = StepFiles::default();
-    for rel in state
-        .index
-        .keys()
-        .filter(|r| r.starts_with(&format!("{rec}/")))
-    {
+    for rel in state.index.keys().filter(|r| r.starts_with(&rec_prefix)) {
         if let Some(target) = rel.strip_prefix(&restore_prefix) {
             let p = dir.join(rel);
             restore.add(target, std::fs::read(&p).map_err(|e| io_err(&p, e))?);
@@ -148,6 +145,6 @@ fn refused(dir: &Path, why: impl std::fmt::Display) -> OfflineError {
 /// may have been deleted).
 pub fn undoable(dir: &Path, state: &OfflineState) -> Option<Play> {
     let last = state.accepted.last()?;
-    let rec = format!("{}/{UNDO_STATE}", undo_record(state.accepted.len()));
+    let rec = undo_state_file(state.accepted.len());
     (state.index.contains_key(&rec) && dir.join(&rec).is_file()).then_some(last.play)
 }

@@ -809,11 +809,7 @@ impl Cube6Params {
                 )))
             }
         };
-        let clean = |e: toml::de::Error| {
-            toml_err(twr_core::suggest::unknown_key_hint(
-                e.to_string().trim_end(),
-            ))
-        };
+        let clean = |e: toml::de::Error| toml_err(twr_core::suggest::schema_message(&e));
         // schema check of the user's keys alone (unknown keys, wrong types)
         Cube6Params::deserialize(toml::Value::Table(table.clone())).map_err(clean)?;
         if let Some(p) = table.remove("payload") {
