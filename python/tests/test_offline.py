@@ -126,3 +126,34 @@ def test_bad_arguments_and_folders_are_refused(tmp_path):
         s.undo()
     with pytest.raises(twr.TwrValueError, match="already holds files"):
         twr.OfflineSession.init(cfg, tmp_path / "s")
+
+
+def test_a_recording_longer_than_its_drive_is_cut_at_its_copy_of_the_command(tmp_path):
+    cfg = tmp_path / "lab.toml"
+    cfg.write_text(CONFIG + 'align = { channel = "CMD", drive = "a1" }\n')
+    rig = twr.VirtualRig.preset("F")
+    s = twr.OfflineSession.init(cfg, tmp_path / "s")
+    drive = twr.read(s.folder / s.awaiting["file"])
+    r = rig.play(drive)
+    lead, tail = 777, 123
+    rec = np.concatenate(
+        [
+            np.pad(r.data, ((0, 0), (lead, tail)), mode="edge"),
+            np.pad(drive.data[:1] * 1e3, ((0, 0), (lead, tail)), mode="edge"),
+        ]
+    )
+    long = tmp_path / "long.csv"
+    twr.write(long, twr.Signals(rec, r.fs, r.names + ["CMD"], r.units + ["mm"]))
+    out = s.next(long)
+    assert out["aligned"]["offset"] == lead
+    assert out["aligned"]["recorded_samples"] == lead + drive.data.shape[1] + tail
+    assert out["aligned"]["correlation"] > 0.999999
+    # Inverted wiring is refused by name and changes nothing.
+    s2 = twr.OfflineSession.init(cfg, tmp_path / "s2")
+    rec[-1] = -rec[-1]
+    bad = tmp_path / "inverted.csv"
+    twr.write(bad, twr.Signals(rec, r.fs, r.names + ["CMD"], r.units + ["mm"]))
+    before = (tmp_path / "s2/offline.json").read_bytes()
+    with pytest.raises(twr.TwrValueError, match="it holds the drive inverted"):
+        s2.next(bad)
+    assert (tmp_path / "s2/offline.json").read_bytes() == before

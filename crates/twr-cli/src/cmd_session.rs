@@ -186,6 +186,12 @@ pub fn next(a: &NextArgs, quiet: bool) -> Result<()> {
         a.response.display(),
         out.accepted
     );
+    if let Some(al) = &out.aligned {
+        println!(
+            "cut at sample {} ({:.3} s) of its {} samples, where its copy of the command correlates {:.6} with the drive",
+            al.offset, al.offset_s, al.recorded_samples, al.correlation
+        );
+    }
     if let Some(r) = &out.record {
         let errs: Vec<String> = r
             .errors

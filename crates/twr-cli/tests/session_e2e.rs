@@ -322,3 +322,67 @@ fn session_undo_takes_back_the_last_response() {
     let o = ok(&["session", "next", s(&dir), "--response", s(&u1)]);
     assert!(o.contains("update 1"), "{o}");
 }
+
+/// `resp` as a recorder of its own writes it: `lead` samples before the drive and 200
+/// after, each channel at its first and last value, plus the drive's `a1` as `CMD` in mm.
+fn recorded_longer(resp: &Path, drive: &Path, lead: usize, out: &Path) {
+    let r = twr_formats::read_signals(resp, None).unwrap();
+    let d = twr_formats::read_signals(drive, None).unwrap();
+    let pad = |x: &[f64]| {
+        let mut v = vec![x[0]; lead];
+        v.extend_from_slice(x);
+        v.extend(std::iter::repeat_n(x[x.len() - 1], 200));
+        v
+    };
+    let mut data: Vec<Vec<f64>> = r.data().iter().map(|c| pad(c)).collect();
+    let cmd: Vec<f64> = d.by_name("a1").unwrap().iter().map(|v| v * 1e3).collect();
+    data.push(pad(&cmd));
+    let mut names = r.names().to_vec();
+    names.push("CMD".into());
+    let mut units = r.units().to_vec();
+    units.push("mm".into());
+    let s = Signals::new(r.fs(), names, units, data).unwrap();
+    twr_formats::write_signals(out, &s).unwrap();
+}
+
+#[test]
+fn session_next_cuts_a_longer_recording_at_its_copy_of_the_command() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    write_target(&w.join("target.csv"));
+    let cfg = w.join("twr.toml");
+    std::fs::write(
+        &cfg,
+        format!("{CONFIG}[files]\nalign = {{ channel = \"CMD\", drive = \"a1\" }}\n"),
+    )
+    .unwrap();
+    let dir = w.join("offline");
+    ok(&["-q", "session", "init", s(&cfg), s(&dir), "--format", "csv"]);
+    let file = dir.join(awaiting(&dir).unwrap());
+    let resp = w.join("resp.csv");
+    ok(&[
+        "simulate",
+        "--rig",
+        "F",
+        "--drive",
+        s(&file),
+        "--out",
+        s(&resp),
+    ]);
+    // The response of the drive's own length lacks the copy.
+    refused(&dir, &resp, "no channel 'CMD', the copy of drive 'a1'");
+    let long = w.join("long.csv");
+    recorded_longer(&resp, &file, 1500, &long);
+    let out = ok(&["session", "next", s(&dir), "--response", s(&long)]);
+    let n = twr_formats::read_signals(&file, None).unwrap().len();
+    assert!(
+        out.contains(&format!(
+            "cut at sample 1500 (1.465 s) of its {} samples, where its copy of the command correlates 1.000000",
+            n + 1700
+        )),
+        "{out}"
+    );
+    let st = json(&dir.join("offline.json"));
+    assert_eq!(st["accepted"][0]["aligned"]["offset"], 1500);
+    assert!(awaiting(&dir).unwrap().starts_with("update_001"));
+}

@@ -4,6 +4,7 @@
 //! Pure numerics: nothing here reads or writes files or talks to a terminal.
 //! Units are SI throughout (s, Hz, m, rad, N, Pa, V).
 
+pub mod align;
 pub mod durability;
 pub mod fftfilt;
 pub mod fftplan;

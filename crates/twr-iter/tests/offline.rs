@@ -867,3 +867,208 @@ fn undo_takes_back_a_configuration_change_accepted_with_its_step() {
     assert!(e.to_string().contains("seed"), "{e}");
     offline::next(&dir, &r, &accept).unwrap();
 }
+
+/// Channel `c` of `s` with `lead` samples of recorder hum before it and `tail` after.
+fn hummed(s: &[f64], lead: usize, tail: usize, c: usize) -> Vec<f64> {
+    let hum = |k: usize| 1e-7 * ((k * 7 + c * 13) % 11) as f64;
+    let mut v: Vec<f64> = (0..lead).map(hum).collect();
+    v.extend_from_slice(s);
+    v.extend((0..tail).map(|k| hum(lead + k)));
+    v
+}
+
+/// A recording of the response to the awaiting drive (the data of `respond`) by a
+/// recorder of its own: started `lead` samples before the drive, stopped `tail` after,
+/// with `cmd(drive a1)` as channel `CMD1` in volts.
+fn record_long(
+    dir: &Path,
+    work: &Path,
+    lead: usize,
+    tail: usize,
+    cmd: impl Fn(&[f64]) -> Vec<f64>,
+) -> PathBuf {
+    let r = twr_formats::read_signals(&respond(dir, work, "csv"), None).unwrap();
+    let st = offline::read_state(dir).unwrap();
+    let p = st.awaiting.unwrap();
+    let d = twr_formats::read_signals(&dir.join(&p.file), None).unwrap();
+    let mut data: Vec<Vec<f64>> = (0..r.n_channels())
+        .map(|c| hummed(r.channel(c), lead, tail, c))
+        .collect();
+    data.push(hummed(&cmd(d.by_name("a1").unwrap()), lead, tail, 9));
+    let mut names = r.names().to_vec();
+    names.push("CMD1".into());
+    let mut units = r.units().to_vec();
+    units.push("V".into());
+    let s = Signals::new(r.fs(), names, units, data).unwrap();
+    let out = work.join(format!("long_{lead}_{tail}.csv"));
+    write(&out, &s)
+}
+
+/// 10 V per 12.7 mm with a 20 mV offset: a controller's command output.
+fn volts(a1: &[f64]) -> Vec<f64> {
+    a1.iter().map(|v| v * 10.0 / 12.7e-3 + 0.02).collect()
+}
+
+const ALIGN: &str =
+    "[files]\ndrive_format = \"csv\"\nalign = { channel = \"CMD1\", drive = \"a1\" }\n";
+
+#[test]
+fn recordings_longer_than_their_drive_are_cut_at_the_command_copy_and_give_the_run_result() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let (cfg, files) = config(ALIGN);
+    let reference = run_reference(&cfg, &w.join("run"));
+    let dir = w.join("s");
+    init_pair(&cfg, &files, w, &dir).unwrap();
+    // A different lead each play; the first recording is exactly the drive.
+    let leads = [0usize, 1, 517, 2048, 33, 4099];
+    let mut k = 0;
+    while offline::read_state(&dir).unwrap().awaiting.is_some() {
+        let (lead, tail) = (leads[k], if k == 0 { 0 } else { 300 + 7 * k });
+        let samples = offline::read_state(&dir).unwrap().awaiting.unwrap().samples;
+        let rec = record_long(&dir, w, lead, tail, volts);
+        let out = offline::next(&dir, &rec, &NextOptions::default()).unwrap();
+        let a = out.aligned.expect("cut");
+        assert_eq!(a.offset, lead, "play {k}");
+        assert!(a.correlation > 1.0 - 1e-9, "{a:?}");
+        assert_eq!(a.recorded_samples, lead + samples + tail);
+        k += 1;
+    }
+    assert_eq!(k, 6);
+    let s = summary(&dir);
+    assert_eq!(s.history, reference.history);
+    assert_eq!(s.best, reference.best);
+    // The recordings are kept as given, the cut recorded.
+    let st = offline::read_state(&dir).unwrap();
+    let offsets: Vec<usize> = st
+        .accepted
+        .iter()
+        .map(|a| a.aligned.unwrap().offset)
+        .collect();
+    assert_eq!(offsets, leads);
+    let kept = std::fs::read(dir.join("update_005/recorded.csv")).unwrap();
+    assert_eq!(kept, std::fs::read(w.join("long_4099_335.csv")).unwrap());
+    // The responses as the engine used them: the run's, and the cut copy of the command.
+    for n in 1..=5 {
+        let f = format!("update_{n:03}/response.csv");
+        let a = twr_formats::read_signals(&w.join("run").join(&f), None).unwrap();
+        let b = twr_formats::read_signals(&dir.join(&f), None).unwrap();
+        let names: Vec<&str> = a.names().iter().map(String::as_str).collect();
+        assert_eq!(b.names().last().map(String::as_str), Some("CMD1"));
+        assert!(a == b.select(&names).unwrap(), "{f} differs");
+    }
+}
+
+#[test]
+fn recordings_without_a_clean_copy_of_the_drive_are_refused_and_change_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let (cfg, files) = config(ALIGN);
+    let dir = w.join("s");
+    init_pair(&cfg, &files, w, &dir).unwrap();
+    let good = record_long(&dir, w, 100, 100, volts);
+    let r = twr_formats::read_signals(&good, None).unwrap();
+    let n = r.len() - 200;
+    assert_eq!(
+        n,
+        offline::read_state(&dir).unwrap().awaiting.unwrap().samples
+    );
+
+    // Stopped before the drive ended.
+    let short = write(&w.join("short.csv"), &r.slice(100, 100 + n - 10));
+    refused(&dir, &short, &format!("{} samples (", n - 10));
+    refused(
+        &dir,
+        &short,
+        "the recorder must start before the drive and stop after it",
+    );
+    // No copy of the command.
+    let names: Vec<&str> = ["a1", "a2", "a1_true", "a2_true"].to_vec();
+    let without = write(&w.join("without.csv"), &r.select(&names).unwrap());
+    refused(
+        &dir,
+        &without,
+        "no channel 'CMD1', the copy of drive 'a1' that [files].align cuts the recording at (the file has: a1, a2, a1_true, a2_true)",
+    );
+    // Inverted wiring.
+    let inv = with_channel(&r, 4, |c| c.iter_mut().for_each(|v| *v = -*v));
+    let inv = write(&w.join("inverted.csv"), &inv);
+    refused(
+        &dir,
+        &inv,
+        "it holds the drive inverted (correlation -1.000000 at sample 100 (",
+    );
+    // Another drive's command: a time-reversed copy.
+    let other = with_channel(&r, 4, |c| c.reverse());
+    let other = write(&w.join("other.csv"), &other);
+    refused(&dir, &other, "channel 'CMD1' is no copy of drive 'a1' ([files].align): its best correlation with it is 0.");
+    // A channel that is the response, not the command.
+    let resp = with_channel(&r, 4, |c| *c = r.channel(1).to_vec());
+    let resp = write(&w.join("resp_as_cmd.csv"), &resp);
+    refused(&dir, &resp, "is no copy of drive 'a1'");
+    // The drive played twice in one recording.
+    let twice = {
+        let d: Vec<Vec<f64>> = r
+            .data()
+            .iter()
+            .map(|c| {
+                let mut v = c[100..100 + n].to_vec();
+                v.extend_from_slice(&c[..50]);
+                v.extend_from_slice(&c[100..100 + n]);
+                v
+            })
+            .collect();
+        Signals::new(r.fs(), r.names().to_vec(), r.units().to_vec(), d).unwrap()
+    };
+    let twice = write(&w.join("twice.csv"), &twice);
+    refused(
+        &dir,
+        &twice,
+        "ambiguous cut: drive 'a1' fits channel 'CMD1' at sample ",
+    );
+    refused(&dir, &twice, "the recording holds the drive twice");
+    // The good recording is taken.
+    let out = offline::next(&dir, &good, &NextOptions::default()).unwrap();
+    assert_eq!(out.aligned.unwrap().offset, 100);
+}
+
+#[test]
+fn a_recording_longer_than_its_drive_without_align_is_refused_naming_align() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let (cfg, files) = config("[files]\ndrive_format = \"csv\"\n");
+    let dir = w.join("s");
+    init_pair(&cfg, &files, w, &dir).unwrap();
+    let long = record_long(&dir, w, 10, 10, volts);
+    refused(&dir, &long, "is cut to the drive with [files].align");
+}
+
+#[test]
+fn init_refuses_an_align_naming_no_drive_channel_or_a_response_channel() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let (cfg, _) = config("");
+    for (files, want) in [
+        (
+            "[files]\nalign = { channel = \"CMD\", drive = \"a3\" }\n",
+            "files.align.drive = 'a3': not a drive channel of the session (they are: a1, a2)",
+        ),
+        (
+            "[files]\nalign = { channel = \"a2_true\", drive = \"a1\" }\n",
+            "files.align.channel = 'a2_true': a channel the session reads as a response",
+        ),
+        (
+            "[files]\nalign = { channel = \" \", drive = \"a1\" }\n",
+            "files.align.channel = ' '",
+        ),
+    ] {
+        let (_, f) = config(files);
+        let d = w.join("s");
+        let e = init_pair(&cfg, &f, w, &d).unwrap_err();
+        assert!(e.to_string().contains(want), "{e}");
+        assert!(!d.exists());
+    }
+    let e =
+        offline::config_from_str("[files]\nalign = { channel = \"C\" }\n", "t.toml").unwrap_err();
+    assert!(e.to_string().contains("drive"), "{e}");
+}

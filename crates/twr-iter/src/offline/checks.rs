@@ -103,14 +103,148 @@ pub(super) fn refuse_drive_as_response(
     Ok(())
 }
 
-/// Reads and checks a response against the pending drive; returns it in engine channel
-/// names (SI) and its bytes.
+/// A recording's copy of its drive channel must correlate with the drive at least this
+/// well where it is cut ([`FilesConfig::align`]). A recorder clocked with the
+/// controller reproduces the command to its resolution (16 bits: 1 - 1e-8); one on a
+/// clock of its own samples up to half a sample off, which costs about 0.016 for white
+/// noise to 100 Hz at 1 kHz. Another drive's command, or a response, correlates far
+/// less.
+pub const MIN_ALIGN_CORRELATION: f64 = 0.95;
+
+/// The best other place in the recording where the drive channel fits must fit at least
+/// this many times worse (in `1 - correlation`) than the chosen one, or the cut is
+/// ambiguous: a drive played twice in one recording, or a drive that repeats itself
+/// within what the recorder's lead allows.
+pub const MIN_ALIGN_CONTRAST: f64 = 10.0;
+
+/// A copy whose `1 - correlation` is below this counts as exact in
+/// [`MIN_ALIGN_CONTRAST`] (a 16-bit recorder gives about 1e-8), so that a second exact
+/// copy is ambiguous too.
+const ALIGN_RESOLUTION: f64 = 1e-6;
+
+/// Where a recording longer than its drive was cut ([`FilesConfig::align`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Alignment {
+    /// Sample of the recording at which the drive starts.
+    pub offset: usize,
+    /// The same in seconds.
+    pub offset_s: f64,
+    /// Samples in the recording (the drive has fewer, or as many).
+    pub recorded_samples: usize,
+    /// Correlation of the recorded copy with the drive channel there.
+    pub correlation: f64,
+}
+
+/// Cuts `sig` (a recording, channels renamed) to the drive it answers, at the sample
+/// where its copy of the drive channel of `align` matches `played` (the drive as the
+/// rig played it) best; refuses a recording without such a copy, shorter than the
+/// drive, or with the copy fitting in two places.
+fn align_recording(
+    path: &Path,
+    sig: &Signals,
+    align: &AlignConfig,
+    played: &Signals,
+    pending: &PendingDrive,
+) -> Result<Alignment, OfflineError> {
+    let Some(ci) = sig.index_of(&align.channel) else {
+        return Err(refuse(
+            path,
+            format!(
+                "no channel '{}', the copy of drive '{}' that [files].align cuts the recording at (the file has: {})",
+                align.channel,
+                align.drive,
+                sig.names().join(", ")
+            ),
+        ));
+    };
+    let x = sig.channel(ci);
+    if let Some(k) = x.iter().position(|v| !v.is_finite()) {
+        return Err(refuse(
+            path,
+            format!("channel '{}' sample {k} is {}", align.channel, x[k]),
+        ));
+    }
+    let n = pending.samples;
+    if x.len() < n {
+        return Err(refuse(
+            path,
+            format!(
+                "{} samples ({:.3} s), fewer than the drive {} it should answer ({n}, {:.3} s): with [files].align the recorder must start before the drive and stop after it",
+                x.len(),
+                x.len() as f64 / sig.fs(),
+                pending.file,
+                n as f64 / pending.fs
+            ),
+        ));
+    }
+    let d = played
+        .by_name(&align.drive)
+        .map_err(|e| refuse(path, format!("[files].align: {e}")))?;
+    let Some(m) = twr_core::align::locate(x, d) else {
+        return Err(refuse(
+            path,
+            format!(
+                "channel '{}' holds no variation, so it is no copy of drive '{}' ([files].align)",
+                align.channel, align.drive
+            ),
+        ));
+    };
+    let at = |l: usize| format!("sample {l} ({:.3} s)", l as f64 / sig.fs());
+    if m.correlation < MIN_ALIGN_CORRELATION {
+        let inverted = twr_core::align::locate(&x.iter().map(|v| -v).collect::<Vec<_>>(), d)
+            .filter(|i| i.correlation >= MIN_ALIGN_CORRELATION)
+            .map(|i| {
+                format!(
+                    "; it holds the drive inverted (correlation {:.6} at {}): check the sign of the recorder channel",
+                    -i.correlation,
+                    at(i.offset)
+                )
+            })
+            .unwrap_or_default();
+        return Err(refuse(
+            path,
+            format!(
+                "channel '{}' is no copy of drive '{}' ([files].align): its best correlation with it is {:.4} at {}, a recorded copy gives {MIN_ALIGN_CORRELATION} or more{inverted}",
+                align.channel,
+                align.drive,
+                m.correlation,
+                at(m.offset)
+            ),
+        ));
+    }
+    if let Some((l2, c2)) = m.runner_up {
+        if 1.0 - c2 < MIN_ALIGN_CONTRAST * (1.0 - m.correlation).max(ALIGN_RESOLUTION) {
+            return Err(refuse(
+                path,
+                format!(
+                    "ambiguous cut: drive '{}' fits channel '{}' at {} (correlation {:.6}) and almost as well at {} ({c2:.6}): the recording holds the drive twice, or the drive repeats itself; record one play per file",
+                    align.drive,
+                    align.channel,
+                    at(m.offset),
+                    m.correlation,
+                    at(l2)
+                ),
+            ));
+        }
+    }
+    Ok(Alignment {
+        offset: m.offset,
+        offset_s: m.offset as f64 / sig.fs(),
+        recorded_samples: x.len(),
+        correlation: m.correlation,
+    })
+}
+
+/// Reads and checks a response against the pending drive (`played`: the drive as the
+/// rig played it, engine names, SI); returns it in engine channel names (SI), cut to
+/// the drive when `[files].align` is set, with its bytes and the cut.
 pub(super) fn check_response(
     path: &Path,
     pending: &PendingDrive,
+    played: &Signals,
     files: &FilesConfig,
     needed: &[(String, String)],
-) -> Result<(Signals, Vec<u8>), OfflineError> {
+) -> Result<(Signals, Vec<u8>, Option<Alignment>), OfflineError> {
     let bytes = std::fs::read(path).map_err(|e| refuse(path, format!("cannot read it: {e}")))?;
     let kind = twr_formats::kind_of(path).map_err(|e| refuse(path, e.to_string()))?;
     // Raw values for clipping: RPC III counts, or the values.
@@ -173,11 +307,25 @@ pub(super) fn check_response(
             ),
         ));
     }
+    let aligned = match &files.align {
+        Some(a) => Some(align_recording(path, &sig, a, played, pending)?),
+        None => None,
+    };
+    let start = aligned.map_or(0, |a| a.offset);
+    let sig = match aligned {
+        Some(_) => sig.slice(start, start + pending.samples),
+        None => sig,
+    };
     if sig.len() != pending.samples {
+        let hint = if sig.len() > pending.samples {
+            "; a recorder started before the drive and stopped after it is cut to the drive with [files].align, from its copy of a drive channel"
+        } else {
+            ""
+        };
         return Err(refuse(
             path,
             format!(
-                "{} samples ({:.3} s), but the drive {} it should answer has {} ({:.3} s)",
+                "{} samples ({:.3} s), but the drive {} it should answer has {} ({:.3} s){hint}",
                 sig.len(),
                 sig.len() as f64 / sig.fs(),
                 pending.file,
@@ -219,7 +367,12 @@ pub(super) fn check_response(
         }
         let fi = names.iter().position(|n| n == c).expect("checked");
         let counted: Option<Vec<f64>> = match &raw {
-            Some(Rpc3Data::Short(d)) => Some(d[fi].iter().map(|&q| f64::from(q)).collect()),
+            Some(Rpc3Data::Short(d)) => Some(
+                d[fi][start..(start + pending.samples).min(d[fi].len())]
+                    .iter()
+                    .map(|&q| f64::from(q))
+                    .collect(),
+            ),
             _ => None,
         };
         if let Some(q) = &counted {
@@ -249,7 +402,7 @@ pub(super) fn check_response(
             ));
         }
     }
-    Ok((sig, bytes))
+    Ok((sig, bytes, aligned))
 }
 
 #[cfg(test)]

@@ -25,6 +25,7 @@ pub enum RpcData {
 /// response_channels = { LVDT_F = "a1", LVDT_R = "a2" }       # recorder -> engine
 /// full_scale = { a1 = 0.0127, a2 = 0.0127 }                  # recorder full scale, m
 /// clip_run = 5
+/// align = { channel = "CMD_FRONT", drive = "a1" }             # see AlignConfig
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -45,6 +46,25 @@ pub struct FilesConfig {
     /// This many consecutive samples exactly at a channel's largest |value| are a
     /// clipped (flat) top.
     pub clip_run: usize,
+    /// Responses recorded by a recorder of its own, started before the drive and
+    /// stopped after it: where the drive starts in each recording is found from a
+    /// recorded copy of one drive channel, and the recording cut to the drive's length.
+    /// Without it a response must have exactly the drive's length.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub align: Option<AlignConfig>,
+}
+
+/// `[files].align`: a recorder channel that holds a copy of one drive channel (the
+/// command as the controller played it, in any unit and with any offset), from which
+/// the start of the drive in a longer recording is found (see
+/// [`MIN_ALIGN_CORRELATION`]).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AlignConfig {
+    /// The recorder channel holding the copy (its name after `response_channels`).
+    pub channel: String,
+    /// The drive channel it copies (engine name, e.g. `a1`).
+    pub drive: String,
 }
 
 impl Default for FilesConfig {
@@ -57,6 +77,7 @@ impl Default for FilesConfig {
             response_channels: BTreeMap::new(),
             full_scale: BTreeMap::new(),
             clip_run: 5,
+            align: None,
         }
     }
 }
@@ -89,6 +110,42 @@ impl FilesConfig {
                     "files.full_scale.{c} = {v}: must be a positive number (SI units)"
                 )));
             }
+        }
+        if let Some(a) = &self.align {
+            for (key, v) in [("channel", &a.channel), ("drive", &a.drive)] {
+                if v.trim().is_empty() {
+                    return Err(IterError::Config(format!(
+                        "files.align.{key} = '{v}': name a channel"
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks `[files].align` against the session's channels: `drive` must be one of
+    /// the drive channels, and `channel` none of the channels the engine reads (a copy
+    /// of the command is not a response).
+    pub(super) fn validate_align(
+        &self,
+        drive_channels: &[String],
+        needed: &[String],
+    ) -> Result<(), IterError> {
+        let Some(a) = &self.align else {
+            return Ok(());
+        };
+        if !drive_channels.contains(&a.drive) {
+            return Err(IterError::Config(format!(
+                "files.align.drive = '{}': not a drive channel of the session (they are: {})",
+                a.drive,
+                drive_channels.join(", ")
+            )));
+        }
+        if needed.contains(&a.channel) {
+            return Err(IterError::Config(format!(
+                "files.align.channel = '{}': a channel the session reads as a response; name the recorder channel that holds the copy of drive '{}'",
+                a.channel, a.drive
+            )));
         }
         Ok(())
     }

@@ -62,7 +62,16 @@
 //! - it lacks a channel the engine needs (observed, and monitored once the SI response
 //!   had them), after `[files].response_channels` renames recorder channels;
 //! - a needed channel is not in metres (after conversion of known units to SI);
-//! - its sample rate or its length differ from the drive's;
+//! - its sample rate or its length differ from the drive's. A recorder started before
+//!   the drive and stopped after it writes a longer record: with `[files].align` (a
+//!   recorder channel holding a copy of one drive channel, the command as played, in
+//!   any unit and offset; [`AlignConfig`]) the record is cut where that copy matches
+//!   the drive best ([`twr_core::align`]), and refused when the copy is missing, no
+//!   copy (correlation below [`MIN_ALIGN_CORRELATION`]; an inverted one is named), fits
+//!   in two places ([`MIN_ALIGN_CONTRAST`]: the drive twice in one recording, or a drive
+//!   that repeats itself), or the record is shorter than the drive. The recording is
+//!   kept as given, the cut is in `offline.json` (`aligned`), and the engine's
+//!   `response.csv` holds the cut record;
 //! - a needed channel holds a non-finite value, or is clipped: a sample at or beyond
 //!   `[files].full_scale` (SI) of that channel, an RPC III count at the 16-bit limit
 //!   (|count| >= 32767), or a flat top of `[files].clip_run` (default 5) or more
@@ -142,6 +151,7 @@ mod status;
 mod undo;
 
 use checks::*;
+pub use checks::{Alignment, MIN_ALIGN_CONTRAST, MIN_ALIGN_CORRELATION};
 pub use commit::UNDO_DIR;
 use commit::*;
 pub use files::*;

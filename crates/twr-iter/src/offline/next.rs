@@ -50,6 +50,8 @@ pub struct NextOutcome {
     /// Per channel, the response's correlation with the FRF's prediction for its drive
     /// (after an update; see [`MIN_PREDICTED_CORRELATION`]).
     pub correlations: Vec<ChannelCorrelation>,
+    /// Where the recording was cut to the drive (with `[files].align`).
+    pub aligned: Option<Alignment>,
 }
 
 /// Takes the measured `response` to the drive awaiting one, checks it, runs one engine
@@ -113,7 +115,9 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
     }
     let monitors_known = state.monitors.clone();
     let needed = needed_channels(&cfg, monitors_known.as_deref().unwrap_or(&[]))?;
-    let (resp, rbytes) = check_response(response, &pending, &files, &needed)?;
+    // The drive as played (what the file holds), in engine names and SI.
+    let played = played_drive(dir, &pending, &files)?;
+    let (resp, rbytes, aligned) = check_response(response, &pending, &played, &files, &needed)?;
     let engine_drive = read_sig(&dir.join(&pending.engine_file))?;
     refuse_drive_as_response(response, &resp, &engine_drive)?;
     // Duplicate and stale.
@@ -189,6 +193,7 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
         si_warnings: Vec::new(),
         si_scales: Vec::new(),
         correlations: Vec::new(),
+        aligned,
     };
     let stored_stem = match pending.play {
         Play::Si { pass: 0 } => "si/recorded".to_string(),
@@ -204,6 +209,7 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
         hash: rhash,
         data_hash: dhash,
         drive_hash: pending.hash.clone(),
+        aligned,
     });
     let strategy = cfg.strategy.name();
     let (state_out, action, report) = match pending.play {
@@ -214,8 +220,6 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
                 format!("si/response_refine{pass}.csv")
             };
             out.add(resp_name, csv_bytes(&resp));
-            // The drive as played (what the file holds), in engine names and SI.
-            let played = played_drive(dir, &pending, &files)?;
             let (frf, rep) = engine.identify(&played, &resp)?;
             let scales = plausible::low_frequency_scales(&engine, &frf);
             if pass == 0 && !opts.accept_si_scale {
@@ -259,7 +263,6 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
             let frf = frf_file.to_frf()?;
             let rep: SiReport = read_json(&dir.join("si").join("report.json"))?;
             let inv: TwrInverse = engine.inverse_for(&frf, &rep)?;
-            let played = played_drive(dir, &pending, &files)?;
             let rho = predicted_correlation(&engine, &frf, &played, &resp)?;
             plausible::refuse_implausible(response, &pending.file, &rho)?;
             outcome.correlations = rho;
@@ -347,13 +350,13 @@ pub fn response_correlation(
     };
     let monitors = state.monitors.clone().unwrap_or_default();
     let needed = needed_channels(&cfg, &monitors)?;
-    let (resp, _) = check_response(response, &pending, &state.files, &needed)?;
+    let played = played_drive(dir, &pending, &state.files)?;
+    let (resp, _, _) = check_response(response, &pending, &played, &state.files, &needed)?;
     let engine = engine_for(&cfg, &target, &monitors)?;
     let frf_path = dir.join("frf.json");
     let frf_file: FrfFile = read_json(&frf_path)?;
     frf_file.check(&frf_path)?;
     let frf = frf_file.to_frf()?;
-    let played = played_drive(dir, &pending, &state.files)?;
     Ok(predicted_correlation(&engine, &frf, &played, &resp)?)
 }
 

@@ -66,6 +66,9 @@ pub struct Accepted {
     pub data_hash: String,
     /// Hash of the drive file it answered.
     pub drive_hash: String,
+    /// Where the recording was cut to the drive (`[files].align`; none: taken whole).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub aligned: Option<Alignment>,
 }
 
 /// `offline.json`: the state of the cycle (written last by every step).

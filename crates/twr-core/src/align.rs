@@ -1,0 +1,232 @@
+//! Locating a known signal in a longer recording: where a drive starts in the record of
+//! a recorder that was started before the controller played it.
+//!
+//! The measure is the correlation coefficient of the template with each window of the
+//! recording of the template's length (the normalised cross-correlation),
+//!
+//! ```text
+//! c(L) = sum_i (x[L+i] - mx(L)) (t[i] - mt) / sqrt(sum_i (x[L+i] - mx(L))^2  sum_i (t[i] - mt)^2)
+//! ```
+//!
+//! with `mx(L)` the window's mean and `mt` the template's. `c` is 1 for a window that is
+//! the template scaled by a positive factor plus any offset, whatever the units and the
+//! DC offset of the recorder, and -1 for an inverted copy. The sums over every lag come
+//! from one FFT cross-correlation and running sums: `O((n + m) log(n + m))`.
+
+use num_complex::Complex64;
+
+/// Where a template matches a recording best.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Match {
+    /// Sample of the recording at which the template starts.
+    pub offset: usize,
+    /// Normalised correlation there (in [-1, 1]).
+    pub correlation: f64,
+    /// The best other local maximum of the correlation (offset, correlation), if the
+    /// recording allows more than one lag: a second place where the template fits
+    /// almost as well (a drive played twice, a periodic drive) makes the match
+    /// ambiguous.
+    pub runner_up: Option<(usize, f64)>,
+}
+
+/// The normalised correlation of `template` with every window of `recording` (lags
+/// `0..=recording.len() - template.len()`); `None` when the recording is shorter than
+/// the template or either has no variation. Windows without variation have correlation
+/// 0.
+pub fn correlation_by_lag(recording: &[f64], template: &[f64]) -> Option<Vec<f64>> {
+    let (m, n) = (recording.len(), template.len());
+    if n == 0 || m < n {
+        return None;
+    }
+    // Centred on the record's mean only for conditioning; each window's own mean is
+    // removed through its running sum.
+    let mx = recording.iter().sum::<f64>() / m as f64;
+    let mt = template.iter().sum::<f64>() / n as f64;
+    let x: Vec<f64> = recording.iter().map(|v| v - mx).collect();
+    let t: Vec<f64> = template.iter().map(|v| v - mt).collect();
+    let et = t.iter().map(|v| v * v).sum::<f64>();
+    if et <= 0.0 || x.iter().all(|v| *v == x[0]) {
+        return None;
+    }
+    // With the template centred, sum (x - mx(L)) t = sum x t.
+    let dots = sliding_dots(&x, &t);
+    // Running sums over each window, restarted from scratch every `REFRESH` lags so
+    // that rounding does not accumulate over a long record.
+    const REFRESH: usize = 4096;
+    let lags = m - n + 1;
+    let mut out = Vec::with_capacity(lags);
+    let (mut s1, mut s2) = (0.0, 0.0);
+    for l in 0..lags {
+        if l % REFRESH == 0 {
+            s1 = x[l..l + n].iter().sum();
+            s2 = x[l..l + n].iter().map(|v| v * v).sum();
+        } else {
+            let (a, b) = (x[l + n - 1], x[l - 1]);
+            s1 += a - b;
+            s2 += a * a - b * b;
+        }
+        let var = (s2 - s1 * s1 / n as f64).max(0.0);
+        let denom = (var * et).sqrt();
+        // A window without variation (to rounding) matches nothing.
+        out.push(if denom > 1e-12 * (s2 * et).sqrt() {
+            (dots[l] / denom).clamp(-1.0, 1.0)
+        } else {
+            0.0
+        });
+    }
+    Some(out)
+}
+
+/// `sum_i x[l + i] t[i]` for every lag `l` in `0..=x.len() - t.len()`, by FFT.
+fn sliding_dots(x: &[f64], t: &[f64]) -> Vec<f64> {
+    let (m, n) = (x.len(), t.len());
+    let size = (m + n).next_power_of_two();
+    let fwd = crate::fftplan::forward(size);
+    let inv = crate::fftplan::inverse(size);
+    let mut xa = vec![0.0; size];
+    xa[..m].copy_from_slice(x);
+    // The template reversed: the convolution of x with it is the correlation.
+    let mut ta = vec![0.0; size];
+    for (i, v) in t.iter().enumerate() {
+        ta[n - 1 - i] = *v;
+    }
+    let mut xs: Vec<Complex64> = fwd.make_output_vec();
+    let mut ts: Vec<Complex64> = fwd.make_output_vec();
+    fwd.process(&mut xa, &mut xs)
+        .expect("buffer sizes come from the plan");
+    fwd.process(&mut ta, &mut ts)
+        .expect("buffer sizes come from the plan");
+    let scale = 1.0 / size as f64;
+    for (a, b) in xs.iter_mut().zip(&ts) {
+        *a *= b * scale;
+    }
+    xs[0].im = 0.0;
+    if let Some(last) = xs.last_mut() {
+        last.im = 0.0; // size is even
+    }
+    let mut full = vec![0.0; size];
+    inv.process(&mut xs, &mut full)
+        .expect("buffer sizes come from the plan");
+    // (x * reversed t)[l + n - 1] = sum_i x[l + i] t[i].
+    full[n - 1..n - 1 + (m - n + 1)].to_vec()
+}
+
+/// The lag of the largest correlation of `template` in `recording`, and the best other
+/// local maximum (see [`Match`]); `None` as for [`correlation_by_lag`].
+pub fn locate(recording: &[f64], template: &[f64]) -> Option<Match> {
+    let c = correlation_by_lag(recording, template)?;
+    let best = (0..c.len()).fold(0, |b, l| if c[l] > c[b] { l } else { b });
+    let is_peak = |l: usize| (l == 0 || c[l] >= c[l - 1]) && (l + 1 == c.len() || c[l] >= c[l + 1]);
+    let runner_up = (0..c.len())
+        .filter(|&l| l != best && is_peak(l))
+        // The main lobe's own shoulders are not peaks; a plateau next to the best is.
+        .filter(|&l| l.abs_diff(best) > 1)
+        .map(|l| (l, c[l]))
+        .fold(None, |r: Option<(usize, f64)>, (l, v)| match r {
+            Some((_, rv)) if rv >= v => r,
+            _ => Some((l, v)),
+        });
+    Some(Match {
+        offset: best,
+        correlation: c[best],
+        runner_up,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic noise-like sequence.
+    fn noise(n: usize, seed: u64) -> Vec<f64> {
+        let mut s = seed;
+        (0..n)
+            .map(|_| {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+            })
+            .collect()
+    }
+
+    /// The definition, summed directly for every lag.
+    fn direct(x: &[f64], t: &[f64]) -> Vec<f64> {
+        let mt = t.iter().sum::<f64>() / t.len() as f64;
+        let et: f64 = t.iter().map(|v| (v - mt).powi(2)).sum();
+        (0..=x.len() - t.len())
+            .map(|l| {
+                let w = &x[l..l + t.len()];
+                let mx = w.iter().sum::<f64>() / w.len() as f64;
+                let dot: f64 = w.iter().zip(t).map(|(a, b)| (a - mx) * (b - mt)).sum();
+                let ex: f64 = w.iter().map(|a| (a - mx).powi(2)).sum();
+                dot / (ex * et).sqrt()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_fft_correlation_is_the_direct_sum_at_every_lag() {
+        // An offset record, so that the windows' means matter.
+        let x: Vec<f64> = noise(5000, 1)
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + 3.0 + 1e-4 * i as f64)
+            .collect();
+        let t = noise(700, 2);
+        let fast = correlation_by_lag(&x, &t).unwrap();
+        let slow = direct(&x, &t);
+        assert_eq!(fast.len(), 4301);
+        let worst = fast
+            .iter()
+            .zip(&slow)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-12, "{worst}");
+    }
+
+    #[test]
+    fn a_scaled_offset_copy_is_found_at_its_sample_with_correlation_one() {
+        let t = noise(3000, 7);
+        let lead = 1234;
+        // The recorder writes mm with a 5 mm offset; noise before and after.
+        let mut x: Vec<f64> = noise(lead, 8).iter().map(|v| 5.0 + 1e-3 * v).collect();
+        x.extend(t.iter().map(|v| 5.0 + 1000.0 * v));
+        x.extend(noise(800, 9).iter().map(|v| 5.0 + 1e-3 * v));
+        let m = locate(&x, &t).unwrap();
+        assert_eq!(m.offset, lead);
+        assert!(m.correlation > 0.999_999, "{m:?}");
+        let (_, r) = m.runner_up.unwrap();
+        assert!(r < 0.2, "{m:?}");
+        // Inverted, the best positive correlation is poor.
+        let inv: Vec<f64> = x.iter().map(|v| -v).collect();
+        assert!(locate(&inv, &t).unwrap().correlation < 0.2);
+    }
+
+    #[test]
+    fn a_template_recorded_twice_has_a_runner_up_as_good_as_the_best() {
+        let t = noise(1000, 3);
+        let mut x = vec![0.0; 300];
+        x.extend(&t);
+        x.extend(vec![0.0; 500]);
+        x.extend(&t);
+        x.extend(vec![0.0; 200]);
+        let m = locate(&x, &t).unwrap();
+        let (l2, c2) = m.runner_up.unwrap();
+        let mut at = [m.offset, l2];
+        at.sort_unstable();
+        assert_eq!(at, [300, 1800]);
+        assert!(c2 > 0.999_999 && m.correlation > 0.999_999, "{m:?}");
+    }
+
+    #[test]
+    fn shorter_or_flat_inputs_have_no_match() {
+        assert!(locate(&[1.0, 2.0], &[1.0, 2.0, 3.0]).is_none());
+        assert!(locate(&[1.0, 2.0, 3.0], &[2.0, 2.0]).is_none());
+        assert!(locate(&[4.0; 10], &[1.0, 2.0]).is_none());
+        // Same length: one lag, no runner-up.
+        let m = locate(&[1.0, 3.0, 2.0], &[1.0, 3.0, 2.0]).unwrap();
+        assert_eq!((m.offset, m.runner_up), (0, None));
+        assert!((m.correlation - 1.0).abs() < 1e-12);
+    }
+}
