@@ -62,7 +62,7 @@ pub struct NextArgs {
     #[arg(long)]
     pub accept_config_change: bool,
     /// Accept an identification response whose DOFs do not follow their drives at the
-    /// low end of the SI band (gain off 1 by more than 10x: refused by default as a
+    /// low end of the SI band (gain off 1 by more than 5x: refused by default as a
     /// unit slip).
     #[arg(long)]
     pub accept_si_scale: bool,
@@ -227,8 +227,12 @@ pub fn next(a: &NextArgs, quiet: bool) -> Result<()> {
             .iter()
             .map(|s| {
                 format!(
-                    "{} {:.3} at {:.2}-{:.2} Hz",
-                    s.dof, s.gain, s.from_hz, s.to_hz
+                    "{} {:.3}{} at {:.2}-{:.2} Hz",
+                    s.dof,
+                    s.gain,
+                    offline::derivative_note(s.derivative),
+                    s.from_hz,
+                    s.to_hz
                 )
             })
             .collect();

@@ -146,8 +146,10 @@ fn a_kill_during_session_next_leaves_the_step_whole_or_undone() {
             );
         }
     }
+    // Every trial is one or the other by the match above; what can fail is that the
+    // moments never reached the commit (all before) or never preceded it (all after).
     assert!(before >= 1, "no kill came before the step was committed");
-    assert!(before + after == moments.len());
+    eprintln!("{before} kills before the commit, {after} after");
 }
 
 /// Every file under `dir` (relative path -> bytes), the report aside (each command

@@ -90,7 +90,8 @@
 //!   amplitude there is off the prediction's by more than [`MAX_GAIN_FACTOR`] (a unit
 //!   slip: mm recorded as m, g as m/s^2);
 //! - it is an identification response from which a DOF driven and observed in the
-//!   same unit follows its drive, at the lowest lines of the SI band, by more than
+//!   same unit (or observed as its velocity or acceleration, the gain then divided by
+//!   `2 pi f` or `(2 pi f)^2`) follows its drive, at the lowest lines of the SI band, by more than
 //!   [`MAX_SI_SCALE_FACTOR`] or less than its inverse (a position-controlled rig gives
 //!   about 1; a unit slip the ratio of the units), unless
 //!   [`NextOptions::accept_si_scale`];
@@ -159,8 +160,8 @@ pub use index::checksum;
 pub use init::*;
 pub use next::*;
 pub use plausible::{
-    low_frequency_scales, predicted_correlation, ChannelCorrelation, DofScale, MAX_GAIN_FACTOR,
-    MAX_SI_SCALE_FACTOR, MIN_JUDGED_LEVEL, MIN_PREDICTED_CORRELATION,
+    derivative_note, low_frequency_scales, predicted_correlation, ChannelCorrelation, DofScale,
+    MAX_GAIN_FACTOR, MAX_SI_SCALE_FACTOR, MIN_JUDGED_LEVEL, MIN_PREDICTED_CORRELATION,
 };
 pub use state::*;
 pub use status::*;

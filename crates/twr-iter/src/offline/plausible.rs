@@ -30,7 +30,9 @@ use twr_core::frf::Frf;
 use twr_core::spectra::{cross_spectra_with, SyyMode};
 use twr_core::Signals;
 
+use crate::control::ControlSpace;
 use crate::engine::Engine;
+use crate::ident::SiConfig;
 use crate::IterError;
 
 /// The smallest correlation (in band, between the response and the FRF's prediction
@@ -289,8 +291,13 @@ fn refuse_off_scale(
 }
 
 /// The largest factor by which a DOF's identified gain onto itself (drive DOF and
-/// response DOF of the same name and unit) may differ from 1 at the lowest lines of
+/// response DOF of the same name, the response in the drive's unit or its velocity or
+/// acceleration, see [`low_frequency_scales`]) may differ from 1 at the lowest lines of
 /// the SI band before the identification response is refused as mis-scaled.
+///
+/// 5 lies between the largest genuine gain measured (1.07; an LVDT 20 % off gives 1.2)
+/// and the smallest common unit slip it must catch, an accelerometer in g read as
+/// m/s^2 (9.81); cm and inch (2.54) lie below it and are left to the calibration.
 ///
 /// A position-controlled table tracks its drive below its resonances. Measured with
 /// `twr session` on the virtual rigs: 1.02-1.03 at 0.5-2.5 Hz (the default band's
@@ -305,7 +312,7 @@ fn refuse_off_scale(
 /// The SI response sets the scale every later check compares with, so a slip there is
 /// invisible afterwards: the iteration would converge on the mis-scaled channel and
 /// the table would move the target divided by the slip.
-pub const MAX_SI_SCALE_FACTOR: f64 = 10.0;
+pub const MAX_SI_SCALE_FACTOR: f64 = 5.0;
 
 /// How many of the SI band's lowest lines the scale is taken over (their median).
 const SCALE_LINES: usize = 5;
@@ -313,24 +320,46 @@ const SCALE_LINES: usize = 5;
 /// A DOF's identified gain onto itself at the low end of the SI band.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DofScale {
-    /// The DOF (a drive DOF and a response DOF of this name and unit).
+    /// The DOF (a drive DOF and a response DOF of this name).
     pub dof: String,
-    /// Median `|H_dd|` over the lowest coherent lines of the band.
+    /// Median over the lowest coherent lines of the band of `|H_dd| / (2 pi f)^derivative`.
     pub gain: f64,
+    /// How many times the response DOF is differentiated from its drive: 0 for the same
+    /// unit, 1 for a velocity (`m/s` of a drive in `m`), 2 for an acceleration
+    /// (`m/s^2`), whose gain onto a tracked drive is `(2 pi f)^2`.
+    pub derivative: u32,
     /// The lowest of those lines, Hz.
     pub from_hz: f64,
     /// The highest of them, Hz.
     pub to_hz: f64,
 }
 
-/// Per DOF driven and observed in the same unit, the median `|H_dd|` of `frf` over the
-/// lowest [`SCALE_LINES`] lines of the SI band (above 0 Hz) where the DOF's multiple
-/// coherence reaches `si.coherence_warn`: lines the SI drive left without a coherent
-/// response (a shaped drive's floor on a noisy rig) say nothing of the scale. A DOF
-/// without such a line is not judged.
+/// Per DOF driven and observed under one name, in the same unit or in its first or
+/// second time derivative (a displacement drive observed by accelerometers), the median
+/// of `|H_dd| / (2 pi f)^derivative` of `frf` over the lowest [`SCALE_LINES`] lines of
+/// the SI band (above 0 Hz) where the DOF's multiple coherence reaches
+/// `si.coherence_warn`: lines the SI drive left without a coherent response (a shaped
+/// drive's floor on a noisy rig) say nothing of the scale. A DOF without such a line,
+/// or observed in another unit, is not judged.
 pub fn low_frequency_scales(engine: &Engine, frf: &Frf) -> Vec<DofScale> {
-    let space = engine.space();
-    let si = &engine.config().si;
+    scales_of(engine.space(), &engine.config().si, frf)
+}
+
+/// How many times `observed` differentiates `driven` in time (`m` -> `m/s^2`: 2).
+fn derivative_order(observed: &str, driven: &str) -> Option<u32> {
+    if observed == driven {
+        Some(0)
+    } else if observed == format!("{driven}/s") {
+        Some(1)
+    } else if observed == format!("{driven}/s^2") {
+        Some(2)
+    } else {
+        None
+    }
+}
+
+/// [`low_frequency_scales`] of a control space and SI settings.
+fn scales_of(space: &ControlSpace, si: &SiConfig, frf: &Frf) -> Vec<DofScale> {
     let mut out = Vec::new();
     for (o, dof) in frf.outputs.iter().enumerate() {
         let Some(i) = frf.inputs.iter().position(|x| x == dof) else {
@@ -339,9 +368,9 @@ pub fn low_frequency_scales(engine: &Engine, frf: &Frf) -> Vec<DofScale> {
         let (Some(rd), Some(dd)) = (space.dof_index(dof), space.drive_dof_index(dof)) else {
             continue;
         };
-        if space.units[rd] != space.drive_dof_unit(dd) {
-            continue; // e.g. acceleration observed, displacement driven
-        }
+        let Some(derivative) = derivative_order(&space.units[rd], space.drive_dof_unit(dd)) else {
+            continue; // e.g. a force observed, a displacement driven
+        };
         let lines: Vec<usize> = (0..frf.freq.len())
             .filter(|&k| {
                 let f = frf.freq[k];
@@ -355,11 +384,18 @@ pub fn low_frequency_scales(engine: &Engine, frf: &Frf) -> Vec<DofScale> {
         let (Some(&first), Some(&last)) = (lines.first(), lines.last()) else {
             continue;
         };
-        let mut g: Vec<f64> = lines.iter().map(|&k| frf.h(o, i, k).norm()).collect();
+        let mut g: Vec<f64> = lines
+            .iter()
+            .map(|&k| {
+                let w = 2.0 * std::f64::consts::PI * frf.freq[k];
+                frf.h(o, i, k).norm() / w.powi(derivative as i32)
+            })
+            .collect();
         g.sort_by(f64::total_cmp);
         out.push(DofScale {
             dof: dof.clone(),
             gain: g[g.len() / 2],
+            derivative,
             from_hz: frf.freq[first],
             to_hz: frf.freq[last],
         });
@@ -388,11 +424,74 @@ pub(super) fn refuse_si_scale(
             Err(super::refuse(
                 path,
                 format!(
-                    "the FRF identified from it moves DOF {} {:.4}x its drive at {:.2}-{:.2} Hz (its lowest coherent lines), where a position-controlled rig tracks its drive (about 1; refused beyond {MAX_SI_SCALE_FACTOR}x either way): a response written in other units than its header says (mm as m gives 1000, cm 100, inch 39.4)? Check the units of the recorder's channels; if this rig's {} does not follow its drive there, pass --accept-si-scale",
-                    w.dof, w.gain, w.from_hz, w.to_hz, w.dof
+                    "the FRF identified from it moves DOF {} {:.4}x its drive{} at {:.2}-{:.2} Hz (its lowest coherent lines), where a position-controlled rig tracks its drive (about 1; refused beyond {MAX_SI_SCALE_FACTOR}x either way): a response written in other units than its header says (mm as m gives 1000, cm 100, inch 39.4, g as m/s^2 0.102)? Check the units of the recorder's channels; if this rig's {} does not follow its drive there, pass --accept-si-scale",
+                    w.dof, w.gain, derivative_note(w.derivative), w.from_hz, w.to_hz, w.dof
                 ),
             ))
         }
         _ => Ok(()),
+    }
+}
+
+/// How a [`DofScale`]'s gain was normalised, for messages ("" for the same unit).
+pub fn derivative_note(derivative: u32) -> &'static str {
+    match derivative {
+        0 => "",
+        1 => " (its velocity divided by 2 pi f)",
+        _ => " (its acceleration divided by (2 pi f)^2)",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A one-DOF FRF `h(f)` over 0..=20 Hz in 0.5 Hz lines, coherence 1.
+    fn frf(h: impl Fn(f64) -> Complex64) -> Frf {
+        let freq: Vec<f64> = (0..=40).map(|k| 0.5 * k as f64).collect();
+        let blocks = freq
+            .iter()
+            .map(|&f| DMatrix::from_element(1, 1, h(f)))
+            .collect();
+        Frf::from_parts(freq, vec!["Z".into()], vec!["Z".into()], blocks)
+    }
+
+    fn scales(unit: &str, h: impl Fn(f64) -> Complex64) -> Vec<DofScale> {
+        let space = ControlSpace::identity_mn(&["Z"], &["m"], &["Z"], &[unit]);
+        scales_of(&space, &SiConfig::default(), &frf(h))
+    }
+
+    #[test]
+    fn an_acceleration_of_a_tracked_drive_is_judged_divided_by_omega_squared() {
+        let w = |f: f64| 2.0 * std::f64::consts::PI * f;
+        // Displacement: H = 1; acceleration of the same motion: H = -(2 pi f)^2.
+        let d = scales("m", |_| Complex64::new(1.0, 0.0));
+        let a = scales("m/s^2", |f| Complex64::new(-w(f) * w(f), 0.0));
+        let v = scales("m/s", |f| Complex64::new(0.0, w(f)));
+        for (s, k) in [(&d, 0), (&a, 2), (&v, 1)] {
+            assert_eq!(s.len(), 1);
+            assert_eq!(s[0].derivative, k);
+            assert!((s[0].gain - 1.0).abs() < 1e-12, "{s:?}");
+            assert_eq!((s[0].from_hz, s[0].to_hz), (0.5, 2.5));
+        }
+        // Accelerometers in g read as m/s^2 (1/9.81) and in mm/s^2 (1000x) are refused;
+        // one 20 % off its calibration is not.
+        let g = scales("m/s^2", |f| Complex64::new(-w(f) * w(f) / 9.80665, 0.0));
+        let e = refuse_si_scale(std::path::Path::new("r.csv"), &g)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("moves DOF Z 0.1020x its drive"), "{e}");
+        let cal = scales("m/s^2", |f| Complex64::new(-w(f) * w(f) * 1.2, 0.0));
+        assert!(refuse_si_scale(std::path::Path::new("r.csv"), &cal).is_ok());
+        let mm = scales("m/s^2", |f| Complex64::new(-w(f) * w(f) * 1e3, 0.0));
+        let e = refuse_si_scale(std::path::Path::new("r.csv"), &mm)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("moves DOF Z 1000.0000x its drive (its acceleration divided by (2 pi f)^2) at 0.50-2.50 Hz"),
+            "{e}"
+        );
+        // A force observed for a displacement drive is not judged.
+        assert!(scales("N", |_| Complex64::new(1.0, 0.0)).is_empty());
     }
 }
