@@ -887,6 +887,18 @@ fn record_long(
     tail: usize,
     cmd: impl Fn(&[f64]) -> Vec<f64>,
 ) -> PathBuf {
+    record_long_as(dir, work, lead, tail, cmd, "csv")
+}
+
+/// [`record_long`] written as `ext` (`rsp`: RPC III, 16-bit counts).
+fn record_long_as(
+    dir: &Path,
+    work: &Path,
+    lead: usize,
+    tail: usize,
+    cmd: impl Fn(&[f64]) -> Vec<f64>,
+    ext: &str,
+) -> PathBuf {
     let r = twr_formats::read_signals(&respond(dir, work, "csv"), None).unwrap();
     let st = offline::read_state(dir).unwrap();
     let p = st.awaiting.unwrap();
@@ -900,8 +912,35 @@ fn record_long(
     let mut units = r.units().to_vec();
     units.push("V".into());
     let s = Signals::new(r.fs(), names, units, data).unwrap();
-    let out = work.join(format!("long_{lead}_{tail}.csv"));
+    let out = work.join(format!("long_{lead}_{tail}.{ext}"));
     write(&out, &s)
+}
+
+#[test]
+fn rpc_recordings_longer_than_their_drive_give_the_session_of_recordings_of_its_length() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let plain = "[files]\ndrive_format = \"drv\"\ndrive_units = \"mm\"\n";
+    let (cfg, files) = config(plain);
+    let exact = w.join("exact");
+    init_pair(&cfg, &files, w, &exact).unwrap();
+    drive_all(&exact, w, "rsp");
+    let (cfg, files) = config(&format!(
+        "{plain}align = {{ channel = \"CMD1\", drive = \"a1\" }}\n"
+    ));
+    let dir = w.join("long");
+    init_pair(&cfg, &files, w, &dir).unwrap();
+    let mut k = 0;
+    while offline::read_state(&dir).unwrap().awaiting.is_some() {
+        let rec = record_long_as(&dir, w, 100 + 611 * k, 50, volts, "rsp");
+        let out = offline::next(&dir, &rec, &NextOptions::default()).unwrap();
+        assert_eq!(out.aligned.unwrap().offset, 100 + 611 * k);
+        k += 1;
+    }
+    // The hum before and after is far below each channel's peak, so the 16-bit scale
+    // and the counts of the cut are those of a recording of the drive's length.
+    assert_eq!(summary(&dir).history, summary(&exact).history);
+    assert_eq!(summary(&dir).history.len(), 5);
 }
 
 /// 10 V per 12.7 mm with a 20 mV offset: a controller's command output.
