@@ -968,7 +968,9 @@ class OfflineSession:
 
     def status(self) -> Dict[str, Any]:
         """The phase, the drive awaiting a response, the error per update, the drive
-        margins and what :meth:`undo` would take back (``twr session status --json``)."""
+        margins, what :meth:`undo` would take back and the responses accepted, with
+        where each recording was cut under ``[files].align`` (``twr session status
+        --json``)."""
         return json.loads(_twr.offline_status(os.fspath(self._folder)))
 
     def __repr__(self) -> str:

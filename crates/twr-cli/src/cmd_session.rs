@@ -350,6 +350,17 @@ fn render_status(dir: &Path, s: &StatusReport) -> String {
             dir.display()
         );
     }
+    let cuts: Vec<String> = s
+        .accepted
+        .iter()
+        .filter_map(|a| {
+            a.aligned
+                .map(|c| format!("{} at sample {} ({:.3} s)", a.play, c.offset, c.offset_s))
+        })
+        .collect();
+    if !cuts.is_empty() {
+        let _ = writeln!(o, "recordings cut to their drives: {}", cuts.join(", "));
+    }
     if let Some(si) = &s.si {
         for c in &si.coherence {
             let _ = writeln!(

@@ -384,5 +384,10 @@ fn session_next_cuts_a_longer_recording_at_its_copy_of_the_command() {
     );
     let st = json(&dir.join("offline.json"));
     assert_eq!(st["accepted"][0]["aligned"]["offset"], 1500);
+    let status = ok(&["session", "status", s(&dir)]);
+    assert!(
+        status.contains("recordings cut to their drives: identification at sample 1500 (1.465 s)"),
+        "{status}"
+    );
     assert!(awaiting(&dir).unwrap().starts_with("update_001"));
 }

@@ -42,6 +42,9 @@ pub struct StatusReport {
     pub recovered: Option<String>,
     /// The play whose accepted response [`undo`] would take back.
     pub undoable: Option<Play>,
+    /// Every response accepted, in order (with where each recording was cut, under
+    /// `[files].align`).
+    pub accepted: Vec<Accepted>,
 }
 
 pub(super) fn peak(x: impl Iterator<Item = f64>) -> f64 {
@@ -142,5 +145,6 @@ pub fn status(dir: &Path) -> Result<StatusReport, IterError> {
         margins_of,
         recovered,
         undoable: undoable(dir, &state),
+        accepted: state.accepted.clone(),
     })
 }
