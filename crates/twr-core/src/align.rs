@@ -77,38 +77,51 @@ pub fn correlation_by_lag(recording: &[f64], template: &[f64]) -> Option<Vec<f64
     Some(out)
 }
 
-/// `sum_i x[l + i] t[i]` for every lag `l` in `0..=x.len() - t.len()`, by FFT.
+/// `sum_i x[l + i] t[i]` for every lag `l` in `0..=x.len() - t.len()`, by FFT in
+/// blocks (overlap-save), so that memory stays proportional to the template however
+/// long the recording: a recorder left running for an hour is 18 M samples at 5 kHz.
 fn sliding_dots(x: &[f64], t: &[f64]) -> Vec<f64> {
     let (m, n) = (x.len(), t.len());
-    let size = (m + n).next_power_of_two();
+    let size = (2 * n).next_power_of_two().max(64);
+    let hop = size - n + 1; // lags per block
     let fwd = crate::fftplan::forward(size);
     let inv = crate::fftplan::inverse(size);
-    let mut xa = vec![0.0; size];
-    xa[..m].copy_from_slice(x);
-    // The template reversed: the convolution of x with it is the correlation.
     let mut ta = vec![0.0; size];
-    for (i, v) in t.iter().enumerate() {
-        ta[n - 1 - i] = *v;
-    }
-    let mut xs: Vec<Complex64> = fwd.make_output_vec();
+    ta[..n].copy_from_slice(t);
     let mut ts: Vec<Complex64> = fwd.make_output_vec();
-    fwd.process(&mut xa, &mut xs)
-        .expect("buffer sizes come from the plan");
     fwd.process(&mut ta, &mut ts)
         .expect("buffer sizes come from the plan");
     let scale = 1.0 / size as f64;
-    for (a, b) in xs.iter_mut().zip(&ts) {
-        *a *= b * scale;
+    for c in &mut ts {
+        *c = c.conj() * scale; // correlation: X conj(T)
     }
-    xs[0].im = 0.0;
-    if let Some(last) = xs.last_mut() {
-        last.im = 0.0; // size is even
+    let lags = m - n + 1;
+    let mut out = Vec::with_capacity(lags);
+    let mut block = vec![0.0; size];
+    let mut spec: Vec<Complex64> = fwd.make_output_vec();
+    let mut back = vec![0.0; size];
+    let mut start = 0;
+    while start < lags {
+        let end = (start + size).min(m);
+        block.fill(0.0);
+        block[..end - start].copy_from_slice(&x[start..end]);
+        fwd.process(&mut block, &mut spec)
+            .expect("buffer sizes come from the plan");
+        for (a, b) in spec.iter_mut().zip(&ts) {
+            *a *= b;
+        }
+        spec[0].im = 0.0;
+        if let Some(last) = spec.last_mut() {
+            last.im = 0.0; // size is even
+        }
+        inv.process(&mut spec, &mut back)
+            .expect("buffer sizes come from the plan");
+        // Circular correlation: lag l < hop reads block[l..l + n] without wrapping.
+        let take = hop.min(lags - start);
+        out.extend_from_slice(&back[..take]);
+        start += take;
     }
-    let mut full = vec![0.0; size];
-    inv.process(&mut xs, &mut full)
-        .expect("buffer sizes come from the plan");
-    // (x * reversed t)[l + n - 1] = sum_i x[l + i] t[i].
-    full[n - 1..n - 1 + (m - n + 1)].to_vec()
+    out
 }
 
 /// The lag of the largest correlation of `template` in `recording`, and the best other
