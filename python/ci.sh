@@ -30,7 +30,7 @@ t1=$(date +%s)
 echo "   built and installed in $((t1 - t0)) s"
 
 echo "== test requirements"
-"$venv_py" -m pip install --quiet pytest scipy rainflow
+"$venv_py" -m pip install --quiet pytest scipy rainflow pyuff==2.5.8
 
 if [ -z "${TWR_BIN:-}" ]; then
   # tests/conftest.py takes the newest of target/{release,debug}/twr; build one if

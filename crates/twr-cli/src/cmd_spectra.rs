@@ -60,12 +60,21 @@ pub struct FrfArgs {
     pub estimator: String,
     #[command(flatten)]
     pub welch: WelchArgs,
-    /// Output JSON file.
+    /// Output file: JSON, or with the extension .uff or .unv Universal File Format
+    /// dataset 58 (ASCII; per output and input the FRF and the ordinary coherence) for
+    /// modal and test software.
     #[arg(long)]
     pub out: PathBuf,
     /// Overwrite the output if it exists.
     #[arg(long)]
     pub force: bool,
+}
+
+/// True when `path` names a Universal File (`.uff`, `.unv`).
+fn is_uff(path: &std::path::Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("uff") || e.eq_ignore_ascii_case("unv"))
 }
 
 /// The JSON of `twr frf`: `h_re`/`h_im` are indexed [output][input][frequency].
@@ -161,6 +170,26 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
     };
     refuse_singular_inputs(&frf.freq, &frf.condition, &frf.inputs)
         .with_context(|| format!("{}", args.drive.display()))?;
+    if is_uff(&args.out) {
+        let units = |h: &StreamHeader, idx: &[usize]| -> Vec<String> {
+            idx.iter().map(|&i| h.units[i].clone()).collect()
+        };
+        let note = format!(
+            "twr {} {} FRF, {} averages, {} block {}",
+            env!("CARGO_PKG_VERSION"),
+            est,
+            frf.averages,
+            cfg.window.name(),
+            cfg.block
+        );
+        let text = twr_formats::uff::from_frf(&frf, &units(&dh, &di), &units(&rh, &ri), &note)
+            .and_then(|f| twr_formats::uff::encode(&f))
+            .with_context(|| format!("cannot write {}", args.out.display()))?;
+        twr_formats::atomic::write_bytes_atomic(&args.out, text.as_bytes())
+            .with_context(|| format!("cannot write {}", args.out.display()))?;
+        report_frf(&frf, &args.out);
+        return Ok(());
+    }
     let json = FrfJson {
         freq_hz: &frf.freq,
         inputs: &frf.inputs,
@@ -180,6 +209,12 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
             .collect(),
     };
     write_json(&args.out, &json)?;
+    report_frf(&frf, &args.out);
+    Ok(())
+}
+
+/// What `twr frf` says of the FRF it wrote to `out`.
+fn report_frf(frf: &twr_core::frf::Frf, out: &std::path::Path) {
     let worst = frf.condition.iter().cloned().fold(0.0, f64::max);
     crate::say!(
         "FRF {} outputs x {} inputs, {} lines of {:.4} Hz, {} averages; worst input condition number {:.3e}",
@@ -190,8 +225,7 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
         frf.averages,
         worst
     );
-    crate::say!("wrote {}", args.out.display());
-    Ok(())
+    crate::say!("wrote {}", out.display());
 }
 
 /// Refuses an FRF whose input cross-spectral matrix is singular at some line

@@ -158,3 +158,80 @@ fn metrics_and_psd_report_hand_checkable_values() {
     // rms of a 1 mm sine is 0.7071 mm, and the PSD integrates to the same.
     assert!(zline.contains("7.071068e-4"), "{zline}");
 }
+
+#[test]
+fn frf_to_a_universal_file_holds_the_json_frf_and_coherence_per_pair() {
+    let dir = tempfile::tempdir().unwrap();
+    let fs = 1024.0;
+    let n = 16 * 1024;
+    let x1 = noise(n, fs, &NoiseSpec::white(0.0, 512.0, 1.0), 5, 0);
+    let x2 = noise(n, fs, &NoiseSpec::white(0.0, 512.0, 1.0), 6, 0);
+    let y: Vec<f64> = fir(&x1).iter().zip(&x2).map(|(a, b)| a - 2.0 * b).collect();
+    let drive = Signals::new(
+        fs,
+        vec!["u1".into(), "a_long_input_name".into()],
+        vec!["m".into(), "m".into()],
+        vec![x1, x2],
+    )
+    .unwrap();
+    let resp = Signals::new(fs, vec!["y".into()], vec!["m/s^2".into()], vec![y]).unwrap();
+    let (d, r) = (dir.path().join("d.csv"), dir.path().join("r.csv"));
+    write(&d, &drive);
+    write(&r, &resp);
+    let run = |out: &Path| {
+        let o = twr(&[
+            "frf",
+            "--drive",
+            d.to_str().unwrap(),
+            "--response",
+            r.to_str().unwrap(),
+            "--block",
+            "1024",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    let (json, unv) = (dir.path().join("h.json"), dir.path().join("h.unv"));
+    run(&json);
+    run(&unv);
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let f = twr_formats::uff::parse(&std::fs::read_to_string(&unv).unwrap()).unwrap();
+    // Per pair, output-major: the FRF, then its coherence.
+    assert_eq!(f.len(), 4);
+    let h2 = &f[2];
+    assert_eq!(h2.function_type, twr_formats::uff::FRF);
+    assert_eq!(h2.id[0], "H y/a_long_input_name");
+    assert_eq!(h2.reference.entity, "a_long_inp");
+    assert_eq!((h2.response.node, h2.reference.node), (1, 2));
+    assert_eq!(h2.axes[1].units, "m/s^2");
+    assert_eq!(h2.axes[2].units, "m");
+    let twr_formats::uff::Ordinate::Complex(h) = &h2.data else {
+        panic!("complex")
+    };
+    assert_eq!(h.len(), 513);
+    for k in 0..513 {
+        let (re, im) = (
+            j["h_re"][0][1][k].as_f64().unwrap(),
+            j["h_im"][0][1][k].as_f64().unwrap(),
+        );
+        assert!(
+            (h[k].re - re).abs() < 1e-11 && (h[k].im - im).abs() < 1e-11,
+            "line {k}"
+        );
+    }
+    // H of the second input is -2 at every line.
+    assert!(
+        (h[100].re + 2.0).abs() < 0.05 && h[100].im.abs() < 0.05,
+        "{}",
+        h[100]
+    );
+    assert_eq!(f[3].function_type, twr_formats::uff::COHERENCE);
+    assert_eq!(
+        f[0].abscissa,
+        twr_formats::uff::Abscissa::Even {
+            min: 0.0,
+            increment: 1.0
+        }
+    );
+}

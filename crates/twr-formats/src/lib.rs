@@ -6,6 +6,9 @@
 //! file in the target's folder and are renamed into place, so a failed write never
 //! leaves a partial file.
 //!
+//! FRFs and other functions of frequency go to and from Universal File Format dataset 58
+//! ([`uff`]), the exchange format of modal and test software.
+//!
 //! Records of any length are read block by block with [`stream::TimeHistoryReader`]
 //! (and written with [`csv::CsvWriter`] and [`rpc3::Rpc3Writer`]); the in-memory
 //! [`read_signals`] is its user, so each format has one parser.
@@ -14,6 +17,7 @@ pub mod atomic;
 pub mod csv;
 pub mod rpc3;
 pub mod stream;
+pub mod uff;
 pub mod units;
 
 use std::path::{Path, PathBuf};

@@ -1,0 +1,695 @@
+//! Universal File Format dataset 58 ("function at nodal DOF"), ASCII: the file in which
+//! modal and test software (Simcenter Test.Lab, ME'scope, pyuff, ...) exchange FRFs,
+//! coherences, spectra and time responses.
+//!
+//! The layout follows the dataset's definition (University of Cincinnati SDRL): a
+//! dataset is framed by lines holding `-1` in columns 5-6, starts with its number, then
+//! five ID lines, record 6 (function type; response and reference entity, node and
+//! direction), record 7 (data form: ordinate type, count, spacing, abscissa minimum and
+//! increment), records 8-11 (abscissa, ordinate numerator, denominator and z-axis data
+//! characteristics) and the values. Records 6-11 are fixed-column FORTRAN records and
+//! are written and read by their columns; the values are written `4E20.12` (double
+//! precision) and read as whitespace-separated numbers.
+//!
+//! The abscissa minimum and increment are `E13.5` by the format: six significant
+//! digits. A time increment `1/fs` read back gives `fs` to about 5e-6 relative; an
+//! FRF's line spacing `fs/block` is exact when it has six digits or fewer (0.5 Hz).
+//!
+//! Binary dataset 58b is not read (its number line says `58b`): it is refused by name.
+
+use num_complex::Complex64;
+use std::fmt::Write as _;
+use thiserror::Error;
+
+/// Why a UFF text could not be read or written.
+#[derive(Debug, Error, PartialEq)]
+pub enum UffError {
+    /// A malformed dataset (`dataset`: its position in the file, from 1).
+    #[error("dataset {dataset} (line {line}): {message}")]
+    Invalid {
+        dataset: usize,
+        line: usize,
+        message: String,
+    },
+    /// A value that the format cannot hold.
+    #[error("{0}")]
+    Unwritable(String),
+}
+
+/// Response or reference point of a function (record 6).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Dof {
+    /// Entity name (10 characters at most; `NONE` if unused).
+    pub entity: String,
+    /// Node number.
+    pub node: i64,
+    /// Direction: 0 scalar, +-1..3 translations X..Z, +-4..6 rotations.
+    pub direction: i64,
+}
+
+/// Data characteristics of an axis (records 8-11; the unit exponents are written 0, as
+/// the format asks for every specific data type but "general").
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Axis {
+    /// Specific data type (0 unknown, 8 displacement, 12 acceleration, 17 time, 18
+    /// frequency, ...).
+    pub data_type: i64,
+    /// Axis label (20 characters at most; `NONE` if unused).
+    pub label: String,
+    /// Axis units label (20 characters at most; `NONE` if unused).
+    pub units: String,
+}
+
+impl Axis {
+    /// An axis of `data_type` with its label and units.
+    pub fn new(data_type: i64, label: &str, units: &str) -> Self {
+        Self {
+            data_type,
+            label: label.into(),
+            units: units.into(),
+        }
+    }
+
+    /// An unused axis (type 0, `NONE`).
+    pub fn none() -> Self {
+        Self::new(0, "NONE", "NONE")
+    }
+}
+
+/// The abscissa of a function.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Abscissa {
+    /// Evenly spaced: `min + k increment`.
+    Even { min: f64, increment: f64 },
+    /// One value per ordinate.
+    Uneven(Vec<f64>),
+}
+
+/// The ordinate values of a function.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Ordinate {
+    Real(Vec<f64>),
+    Complex(Vec<Complex64>),
+}
+
+impl Ordinate {
+    /// Number of values.
+    pub fn len(&self) -> usize {
+        match self {
+            Ordinate::Real(v) => v.len(),
+            Ordinate::Complex(v) => v.len(),
+        }
+    }
+
+    /// True when there are no values.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// Function type of record 6: time response.
+pub const TIME_RESPONSE: i64 = 1;
+/// Function type of record 6: frequency response function.
+pub const FRF: i64 = 4;
+/// Function type of record 6: (ordinary) coherence.
+pub const COHERENCE: i64 = 6;
+
+/// One dataset 58.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Function58 {
+    /// ID lines 1-5 (80 characters at most; `NONE` if unused). Line 1 is the
+    /// function's description.
+    pub id: [String; 5],
+    /// Function type (record 6 field 1): [`TIME_RESPONSE`], [`FRF`], [`COHERENCE`], ...
+    pub function_type: i64,
+    /// Response point.
+    pub response: Dof,
+    /// Reference (excitation) point.
+    pub reference: Dof,
+    /// The abscissa.
+    pub abscissa: Abscissa,
+    /// Abscissa, ordinate numerator, ordinate denominator and z-axis characteristics.
+    pub axes: [Axis; 4],
+    /// The values (written in double precision).
+    pub data: Ordinate,
+}
+
+/// Fortran `Ew.d` of `x`: mantissa with `d` decimals, a signed exponent of at least two
+/// digits, right-aligned in `w` columns.
+fn fortran_e(x: f64, w: usize, d: usize) -> String {
+    let s = format!("{x:.d$e}");
+    let (m, e) = s.split_once('e').expect("`e` formatting has an exponent");
+    let e: i32 = e.parse().expect("an integer exponent");
+    let sign = if e < 0 { '-' } else { '+' };
+    format!("{:>w$}", format!("{m}E{sign}{:02}", e.abs()))
+}
+
+/// `s` checked to fit `width` columns of a fixed record (`NONE` for an empty string).
+fn field(s: &str, width: usize, what: &str) -> Result<String, UffError> {
+    let s = if s.trim().is_empty() { "NONE" } else { s };
+    if s.chars().count() > width || !s.is_ascii() || s.contains(['\n', '\r']) {
+        return Err(UffError::Unwritable(format!(
+            "{what} '{s}': at most {width} ASCII characters on one line"
+        )));
+    }
+    Ok(s.to_string())
+}
+
+fn finite(v: f64, what: &str) -> Result<f64, UffError> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(UffError::Unwritable(format!("{what} is {v}")))
+    }
+}
+
+/// The ASCII text of `functions`, each as one dataset 58 in double precision.
+pub fn encode(functions: &[Function58]) -> Result<String, UffError> {
+    let mut o = String::new();
+    for f in functions {
+        encode_one(&mut o, f)?;
+    }
+    Ok(o)
+}
+
+fn encode_one(o: &mut String, f: &Function58) -> Result<(), UffError> {
+    let n = f.data.len();
+    if let Abscissa::Uneven(x) = &f.abscissa {
+        if x.len() != n {
+            return Err(UffError::Unwritable(format!(
+                "{} abscissa values for {n} ordinates",
+                x.len()
+            )));
+        }
+    }
+    let _ = writeln!(o, "{:>6}\n{:>6}", -1, 58);
+    for (k, line) in f.id.iter().enumerate() {
+        let _ = writeln!(o, "{:<80}", field(line, 80, &format!("ID line {}", k + 1))?);
+    }
+    let dof = |d: &Dof, what: &str| -> Result<String, UffError> {
+        Ok(format!(
+            " {:>10}{:>10}{:>4}",
+            field(&d.entity, 10, what)?,
+            d.node,
+            d.direction
+        ))
+    };
+    let _ = writeln!(
+        o,
+        "{:>5}{:>10}{:>5}{:>10}{}{}",
+        f.function_type,
+        0,
+        0,
+        0,
+        dof(&f.response, "response entity name")?,
+        dof(&f.reference, "reference entity name")?
+    );
+    let (even, min, inc) = match &f.abscissa {
+        Abscissa::Even { min, increment } => (
+            1,
+            finite(*min, "abscissa minimum")?,
+            finite(*increment, "abscissa increment")?,
+        ),
+        Abscissa::Uneven(_) => (0, 0.0, 0.0),
+    };
+    let kind = match f.data {
+        Ordinate::Real(_) => 4,
+        Ordinate::Complex(_) => 6,
+    };
+    let _ = writeln!(
+        o,
+        "{:>10}{:>10}{:>10}{}{}{}",
+        kind,
+        n,
+        even,
+        fortran_e(min, 13, 5),
+        fortran_e(inc, 13, 5),
+        fortran_e(0.0, 13, 5)
+    );
+    for (a, what) in f
+        .axes
+        .iter()
+        .zip(["abscissa", "ordinate", "denominator", "z-axis"])
+    {
+        let _ = writeln!(
+            o,
+            "{:>10}{:>5}{:>5}{:>5} {:<20} {:<20}",
+            a.data_type,
+            0,
+            0,
+            0,
+            field(&a.label, 20, &format!("{what} label"))?,
+            field(&a.units, 20, &format!("{what} units label"))?
+        );
+    }
+    let mut values: Vec<f64> = Vec::new();
+    let x = |k: usize| match &f.abscissa {
+        Abscissa::Uneven(x) => Some(x[k]),
+        Abscissa::Even { .. } => None,
+    };
+    for k in 0..n {
+        if let Some(a) = x(k) {
+            values.push(finite(a, "an abscissa value")?);
+        }
+        match &f.data {
+            Ordinate::Real(v) => values.push(finite(v[k], "an ordinate value")?),
+            Ordinate::Complex(v) => {
+                values.push(finite(v[k].re, "an ordinate value")?);
+                values.push(finite(v[k].im, "an ordinate value")?);
+            }
+        }
+    }
+    for chunk in values.chunks(4) {
+        for v in chunk {
+            o.push_str(&fortran_e(*v, 20, 12));
+        }
+        o.push('\n');
+    }
+    let _ = writeln!(o, "{:>6}", -1);
+    Ok(())
+}
+
+/// The columns `[from, from + width)` of `line` (shorter lines are padded), trimmed.
+fn cols(line: &str, from: usize, width: usize) -> &str {
+    let end = (from + width).min(line.len());
+    if from >= end {
+        ""
+    } else {
+        line.get(from..end).unwrap_or("").trim()
+    }
+}
+
+/// Reads every dataset 58 of an ASCII UFF text, in order; other datasets (nodes,
+/// units, ...) are skipped. A binary 58b, a malformed record or a count of values that
+/// does not match record 7 is refused naming the dataset and line.
+pub fn parse(text: &str) -> Result<Vec<Function58>, UffError> {
+    let lines: Vec<&str> = text.lines().collect();
+    let mut out = Vec::new();
+    let mut k = 0;
+    let mut dataset = 0;
+    while k < lines.len() {
+        if lines[k].trim() != "-1" {
+            k += 1;
+            continue;
+        }
+        // A dataset: from the number line to the next `-1`.
+        let start = k + 1;
+        let Some(len) = lines[start..].iter().position(|l| l.trim() == "-1") else {
+            return Err(UffError::Invalid {
+                dataset: dataset + 1,
+                line: start + 1,
+                message: "no closing -1 line".into(),
+            });
+        };
+        dataset += 1;
+        let block = &lines[start..start + len];
+        k = start + len + 1;
+        let number = block.first().map_or("", |l| l.trim());
+        let number = number.split_whitespace().next().unwrap_or("");
+        if number.eq_ignore_ascii_case("58b") {
+            return Err(UffError::Invalid {
+                dataset,
+                line: start + 1,
+                message: "binary dataset 58b is not read; export the file as ASCII UFF 58".into(),
+            });
+        }
+        if number != "58" {
+            continue;
+        }
+        out.push(parse_58(block, dataset, start + 1)?);
+    }
+    Ok(out)
+}
+
+fn parse_58(block: &[&str], dataset: usize, first_line: usize) -> Result<Function58, UffError> {
+    let bad = |rec: usize, message: String| UffError::Invalid {
+        dataset,
+        line: first_line + rec,
+        message,
+    };
+    if block.len() < 12 {
+        return Err(bad(
+            block.len(),
+            format!("{} lines, a dataset 58 has at least 12", block.len()),
+        ));
+    }
+    let int = |rec: usize, from: usize, width: usize, what: &str| -> Result<i64, UffError> {
+        let s = cols(block[rec], from, width);
+        if s.is_empty() {
+            return Ok(0);
+        }
+        s.parse().map_err(|_| {
+            bad(
+                rec,
+                format!("record {}: {what} '{s}' is not an integer", rec + 1),
+            )
+        })
+    };
+    let real = |rec: usize, from: usize, width: usize, what: &str| -> Result<f64, UffError> {
+        let s = cols(block[rec], from, width).replace(['D', 'd'], "E");
+        s.parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| {
+                bad(
+                    rec,
+                    format!("record {}: {what} '{s}' is not a number", rec + 1),
+                )
+            })
+    };
+    let id: [String; 5] = std::array::from_fn(|i| block[1 + i].trim_end().to_string());
+    // Record 6: 2(I5,I10),2(1X,10A1,I10,I4).
+    let r6 = 6;
+    let function_type = int(r6, 0, 5, "function type")?;
+    let dof = |at: usize, what: &str| -> Result<Dof, UffError> {
+        Ok(Dof {
+            entity: cols(block[r6], at, 11).to_string(),
+            node: int(r6, at + 11, 10, &format!("{what} node"))?,
+            direction: int(r6, at + 21, 4, &format!("{what} direction"))?,
+        })
+    };
+    let response = dof(30, "response")?;
+    let reference = dof(55, "reference")?;
+    // Record 7: 3I10,3E13.5.
+    let r7 = 7;
+    let kind = int(r7, 0, 10, "ordinate data type")?;
+    let n = int(r7, 10, 10, "number of values")?;
+    let even = int(r7, 20, 10, "abscissa spacing")?;
+    let n = usize::try_from(n).map_err(|_| bad(r7, format!("record 7: {n} values")))?;
+    let complex = match kind {
+        2 | 4 => false,
+        5 | 6 => true,
+        k => {
+            return Err(bad(
+                r7,
+                format!("record 7: ordinate data type {k}; 2, 4 (real) or 5, 6 (complex)"),
+            ))
+        }
+    };
+    let abscissa_even = match even {
+        1 => true,
+        0 => false,
+        e => return Err(bad(r7, format!("record 7: abscissa spacing {e}; 0 or 1"))),
+    };
+    let (min, inc) = if abscissa_even {
+        (
+            real(r7, 30, 13, "abscissa minimum")?,
+            real(r7, 43, 13, "abscissa increment")?,
+        )
+    } else {
+        (0.0, 0.0)
+    };
+    // Records 8-11: I10,3I5,2(1X,20A1).
+    let axis = |rec: usize| -> Result<Axis, UffError> {
+        Ok(Axis {
+            data_type: int(rec, 0, 10, "specific data type")?,
+            label: cols(block[rec], 26, 20).to_string(),
+            units: cols(block[rec], 47, 20).to_string(),
+        })
+    };
+    let axes = [axis(8)?, axis(9)?, axis(10)?, axis(11)?];
+    let mut values = Vec::new();
+    for (j, l) in block[12..].iter().enumerate() {
+        for tok in l.split_whitespace() {
+            let v = tok
+                .replace(['D', 'd'], "E")
+                .parse::<f64>()
+                .map_err(|_| bad(12 + j, format!("value '{tok}' is not a number")))?;
+            values.push(v);
+        }
+    }
+    let per = usize::from(!abscissa_even) + if complex { 2 } else { 1 };
+    if values.len() != n * per {
+        return Err(bad(
+            12,
+            format!(
+                "{} numbers, record 7 announces {n} values ({} numbers)",
+                values.len(),
+                n * per
+            ),
+        ));
+    }
+    let mut xs = Vec::new();
+    let mut re = Vec::with_capacity(n);
+    let mut cx = Vec::with_capacity(n);
+    for c in values.chunks(per) {
+        let mut c = c.iter().copied();
+        if !abscissa_even {
+            xs.push(c.next().expect("chunk of per"));
+        }
+        let a = c.next().expect("chunk of per");
+        if complex {
+            cx.push(Complex64::new(a, c.next().expect("chunk of per")));
+        } else {
+            re.push(a);
+        }
+    }
+    Ok(Function58 {
+        id,
+        function_type,
+        response,
+        reference,
+        abscissa: if abscissa_even {
+            Abscissa::Even {
+                min,
+                increment: inc,
+            }
+        } else {
+            Abscissa::Uneven(xs)
+        },
+        axes,
+        data: if complex {
+            Ordinate::Complex(cx)
+        } else {
+            Ordinate::Real(re)
+        },
+    })
+}
+
+/// The first `width` characters of `s` (an entity name or label the format limits).
+fn clipped(s: &str, width: usize) -> String {
+    let s: String = s.chars().filter(char::is_ascii).take(width).collect();
+    if s.trim().is_empty() {
+        "NONE".into()
+    } else {
+        s
+    }
+}
+
+/// An FRF matrix as datasets 58: per output and input, the FRF (type 4, complex) and
+/// the ordinary coherence (type 6, real), output-major. Channels are scalar points:
+/// response node = output index + 1, reference node = input index + 1, direction 0,
+/// entity and axis labels the channel names (cut to 10 and 20 characters; ID line 1
+/// holds them whole: `H out/in`, `coherence out/in`); axis units the channels' units.
+/// `note` is ID line 2 (the estimator, the averages).
+pub fn from_frf(
+    frf: &twr_core::frf::Frf,
+    input_units: &[String],
+    output_units: &[String],
+    note: &str,
+) -> Result<Vec<Function58>, UffError> {
+    let increment = match frf.freq.as_slice() {
+        [a, b, ..] => b - a,
+        _ => {
+            return Err(UffError::Unwritable(format!(
+                "{} frequency lines: at least 2 are needed",
+                frf.freq.len()
+            )))
+        }
+    };
+    if let Some(k) = (1..frf.freq.len())
+        .find(|&k| ((frf.freq[k] - frf.freq[k - 1]) - increment).abs() > 1e-9 * increment.abs())
+    {
+        return Err(UffError::Unwritable(format!(
+            "the lines are not evenly spaced at line {k} ({} Hz)",
+            frf.freq[k]
+        )));
+    }
+    let abscissa = Abscissa::Even {
+        min: frf.freq[0],
+        increment,
+    };
+    let unit = |u: &[String], k: usize| u.get(k).map_or("NONE", |s| s.as_str()).to_string();
+    let mut out = Vec::with_capacity(2 * frf.n_out() * frf.n_in());
+    for (o, on) in frf.outputs.iter().enumerate() {
+        for (i, inn) in frf.inputs.iter().enumerate() {
+            let point = |name: &str, k: usize| Dof {
+                entity: clipped(name, 10),
+                node: k as i64 + 1,
+                direction: 0,
+            };
+            let ids = |what: &str| {
+                [
+                    clipped(&format!("{what} {on}/{inn}"), 80),
+                    clipped(note, 80),
+                    "NONE".to_string(),
+                    "NONE".to_string(),
+                    "NONE".to_string(),
+                ]
+            };
+            let freq_axis = Axis::new(18, "Frequency", "Hz");
+            out.push(Function58 {
+                id: ids("H"),
+                function_type: FRF,
+                response: point(on, o),
+                reference: point(inn, i),
+                abscissa: abscissa.clone(),
+                axes: [
+                    freq_axis.clone(),
+                    Axis::new(0, &clipped(on, 20), &clipped(&unit(output_units, o), 20)),
+                    Axis::new(0, &clipped(inn, 20), &clipped(&unit(input_units, i), 20)),
+                    Axis::none(),
+                ],
+                data: Ordinate::Complex(frf.h_of(o, i)),
+            });
+            out.push(Function58 {
+                id: ids("coherence"),
+                function_type: COHERENCE,
+                response: point(on, o),
+                reference: point(inn, i),
+                abscissa: abscissa.clone(),
+                axes: [
+                    freq_axis,
+                    Axis::new(0, "coherence", "NONE"),
+                    Axis::none(),
+                    Axis::none(),
+                ],
+                data: Ordinate::Real(frf.ordinary_coherence[o][i].clone()),
+            });
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frf() -> Function58 {
+        Function58 {
+            id: [
+                "H Z/a1".into(),
+                "twr".into(),
+                String::new(),
+                String::new(),
+                String::new(),
+            ],
+            function_type: FRF,
+            response: Dof {
+                entity: "Z".into(),
+                node: 1,
+                direction: 0,
+            },
+            reference: Dof {
+                entity: "a1".into(),
+                node: 1,
+                direction: 0,
+            },
+            abscissa: Abscissa::Even {
+                min: 0.0,
+                increment: 0.5,
+            },
+            axes: [
+                Axis::new(18, "Frequency", "Hz"),
+                Axis::new(0, "Z", "m"),
+                Axis::new(0, "a1", "m"),
+                Axis::none(),
+            ],
+            data: Ordinate::Complex(
+                (0..7)
+                    .map(|k| Complex64::new(1.0 / (1.0 + k as f64), -1e-7 * k as f64))
+                    .collect(),
+            ),
+        }
+    }
+
+    #[test]
+    fn fortran_e_has_a_signed_two_digit_exponent() {
+        assert_eq!(fortran_e(0.5, 13, 5), "  5.00000E-01");
+        assert_eq!(fortran_e(-1234.5, 20, 12), " -1.234500000000E+03");
+        assert_eq!(fortran_e(0.0, 13, 5), "  0.00000E+00");
+        assert_eq!(fortran_e(1e-300, 13, 5), " 1.00000E-300");
+    }
+
+    #[test]
+    fn a_dataset_round_trips_with_its_records_in_their_columns() {
+        let f = frf();
+        let text = encode(std::slice::from_ref(&f)).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!((lines[0], lines[1]), ("    -1", "    58"));
+        assert_eq!(lines[2].len(), 80);
+        assert_eq!(lines[4].trim(), "NONE");
+        assert_eq!(
+            lines[7],
+            "    4         0    0         0          Z         1   0         a1         1   0"
+        );
+        assert_eq!(
+            lines[8],
+            "         6         7         1  0.00000E+00  5.00000E-01  0.00000E+00"
+        );
+        assert_eq!(&lines[9][..35], "        18    0    0    0 Frequency");
+        assert_eq!(lines.last(), Some(&"    -1"));
+        let back = parse(&text).unwrap();
+        let mut want = f;
+        want.id[2] = "NONE".into();
+        want.id[3] = "NONE".into();
+        want.id[4] = "NONE".into();
+        want.id[0] = format!("{:<80}", "H Z/a1").trim_end().into();
+        // 13 significant digits: 1/3 comes back within 5e-13.
+        let (Ordinate::Complex(a), Ordinate::Complex(b)) = (&back[0].data, &want.data) else {
+            panic!("complex")
+        };
+        for (x, y) in a.iter().zip(b) {
+            assert!((x - y).norm() < 5e-13 * y.norm().max(1e-6), "{x} {y}");
+        }
+        let mut b0 = back[0].clone();
+        b0.data = want.data.clone();
+        assert_eq!(b0, want);
+    }
+
+    #[test]
+    fn uneven_real_data_and_other_datasets_are_read() {
+        let mut f = frf();
+        f.function_type = TIME_RESPONSE;
+        f.abscissa = Abscissa::Uneven(vec![0.0, 0.1, 0.3]);
+        f.data = Ordinate::Real(vec![1.0, -2.0, 3.5]);
+        let text = format!(
+            "    -1\n   164\n         1SI\n    -1\n{}",
+            encode(&[f.clone()]).unwrap()
+        );
+        let back = parse(&text).unwrap();
+        assert_eq!(back.len(), 1);
+        assert_eq!(back[0].abscissa, f.abscissa);
+        assert_eq!(back[0].data, f.data);
+    }
+
+    #[test]
+    fn malformed_datasets_are_refused_naming_dataset_and_line() {
+        let text = encode(&[frf()]).unwrap();
+        let cut: String = text.lines().take(14).map(|l| format!("{l}\n")).collect();
+        let e = parse(&format!("{cut}    -1\n")).unwrap_err().to_string();
+        assert!(
+            e.contains("dataset 1 (line 14): 4 numbers, record 7 announces 7 values (14 numbers)"),
+            "{e}"
+        );
+        let e = parse(&cut).unwrap_err().to_string();
+        assert!(e.contains("no closing -1 line"), "{e}");
+        let e = parse("    -1\n    58b     1     2\n    -1\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("binary dataset 58b is not read"), "{e}");
+        let bad = text.replacen("         6         7", "         9         7", 1);
+        let e = parse(&bad).unwrap_err().to_string();
+        assert!(e.contains("record 7: ordinate data type 9"), "{e}");
+        let mut f = frf();
+        f.response.entity = "a_long_channel".into();
+        let e = encode(&[f]).unwrap_err().to_string();
+        assert!(
+            e.contains("response entity name 'a_long_channel': at most 10"),
+            "{e}"
+        );
+        let mut f = frf();
+        f.data = Ordinate::Real(vec![f64::NAN]);
+        assert!(encode(&[f]).unwrap_err().to_string().contains("NaN"));
+    }
+}

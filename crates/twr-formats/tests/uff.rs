@@ -1,0 +1,100 @@
+//! UFF dataset 58 against an independent writer: `tests/data/pyuff_58.uff` was written
+//! by pyuff 2.5.8 (`scripts/make_uff_fixture.py`) from formulas, which twr's reader
+//! must give back; and twr's own file read back.
+
+use num_complex::Complex64;
+use twr_formats::uff::{self, Abscissa, Ordinate};
+
+fn fixture() -> String {
+    std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/pyuff_58.uff"
+    ))
+    .unwrap()
+}
+
+#[test]
+fn a_pyuff_file_reads_as_the_formulas_it_was_written_from() {
+    let f = uff::parse(&fixture()).unwrap();
+    assert_eq!(f.len(), 2, "the nodes dataset is skipped");
+    let h = &f[0];
+    assert_eq!(h.function_type, uff::FRF);
+    assert_eq!(h.id[0], "H Z/a1 from pyuff");
+    assert_eq!(
+        (
+            h.response.entity.as_str(),
+            h.response.node,
+            h.response.direction
+        ),
+        ("Z", 2, 3)
+    );
+    assert_eq!(
+        (
+            h.reference.entity.as_str(),
+            h.reference.node,
+            h.reference.direction
+        ),
+        ("a1", 1, 3)
+    );
+    assert_eq!(
+        h.abscissa,
+        Abscissa::Even {
+            min: 0.0,
+            increment: 0.5
+        }
+    );
+    assert_eq!((h.axes[0].data_type, h.axes[0].units.as_str()), (18, "Hz"));
+    assert_eq!((h.axes[2].data_type, h.axes[2].units.as_str()), (8, "m"));
+    let Ordinate::Complex(v) = &h.data else {
+        panic!("complex")
+    };
+    assert_eq!(v.len(), 21);
+    for (k, z) in v.iter().enumerate() {
+        let f = 0.5 * k as f64;
+        let want = Complex64::new(1.0, 0.0) / Complex64::new(1.0, f / 10.0);
+        // pyuff writes 12 significant digits.
+        assert!((z - want).norm() < 1e-11, "line {k}: {z} vs {want}");
+    }
+    let x = &f[1];
+    assert_eq!(x.function_type, uff::TIME_RESPONSE);
+    let Abscissa::Even { min, increment } = x.abscissa else {
+        panic!("even")
+    };
+    assert_eq!(min, 0.0);
+    // 1/256 in E13.5 (the format's six digits).
+    assert!(
+        (increment - 1.0 / 256.0).abs() < 5e-6 / 256.0,
+        "{increment}"
+    );
+    let Ordinate::Real(v) = &x.data else {
+        panic!("real")
+    };
+    assert_eq!(v.len(), 64);
+    for (k, y) in v.iter().enumerate() {
+        let want = (2.0 * std::f64::consts::PI * 3.0 * k as f64 / 256.0).sin();
+        assert!((y - want).abs() < 1e-11, "sample {k}");
+    }
+}
+
+#[test]
+fn twr_rewrites_the_pyuff_functions_to_the_same_values() {
+    let f = uff::parse(&fixture()).unwrap();
+    let text = uff::encode(&f).unwrap();
+    let back = uff::parse(&text).unwrap();
+    assert_eq!(back.len(), 2);
+    for (a, b) in back.iter().zip(&f) {
+        assert_eq!(a.function_type, b.function_type);
+        assert_eq!(a.response, b.response);
+        assert_eq!(a.axes, b.axes);
+        assert_eq!(a.abscissa, b.abscissa);
+        match (&a.data, &b.data) {
+            (Ordinate::Complex(x), Ordinate::Complex(y)) => {
+                assert!(x.iter().zip(y).all(|(p, q)| (p - q).norm() < 1e-12))
+            }
+            (Ordinate::Real(x), Ordinate::Real(y)) => {
+                assert!(x.iter().zip(y).all(|(p, q)| (p - q).abs() < 1e-12))
+            }
+            _ => panic!("kinds differ"),
+        }
+    }
+}

@@ -1,0 +1,43 @@
+"""`twr frf --out FILE.uff` read by pyuff, an independent UFF reader: the FRFs and
+coherences are those of the JSON `twr frf` writes, on the same lines."""
+
+import json
+import subprocess
+
+import numpy as np
+import pyuff
+
+import twr
+
+
+def test_pyuff_reads_the_frf_and_coherence_twr_writes(tmp_path, twr_bin):
+    rng = np.random.default_rng(4)
+    fs, n = 512.0, 16 * 512
+    x = rng.standard_normal((2, n))
+    y = np.vstack([0.5 * x[0] + 0.25 * np.r_[0.0, x[0][:-1]] - x[1], 2.0 * x[1]])
+    twr.write(tmp_path / "d.csv", twr.Signals(x, fs, ["a1", "a2"], ["m", "m"]))
+    twr.write(tmp_path / "r.csv", twr.Signals(y, fs, ["Z", "P"], ["m", "rad"]))
+    for out in ("h.json", "h.uff"):
+        subprocess.run(
+            [twr_bin, "-q", "frf", "--drive", tmp_path / "d.csv", "--response",
+             tmp_path / "r.csv", "--block", "512", "--out", tmp_path / out],
+            check=True,
+        )
+    j = json.loads((tmp_path / "h.json").read_text())
+    sets = pyuff.UFF(str(tmp_path / "h.uff")).read_sets()
+    assert len(sets) == 2 * 2 * 2
+    freq = np.array(j["freq_hz"])
+    for o, out_name in enumerate(j["outputs"]):
+        for i, in_name in enumerate(j["inputs"]):
+            h, c = sets[2 * (2 * o + i)], sets[2 * (2 * o + i) + 1]
+            assert (h["func_type"], c["func_type"]) == (4, 6)
+            assert (h["rsp_ent_name"], h["ref_ent_name"]) == (out_name, in_name)
+            assert h["id1"].strip() == f"H {out_name}/{in_name}"
+            assert h["ordinate_axis_units_lab"].strip() == ["m", "rad"][o]
+            np.testing.assert_allclose(h["x"], freq, rtol=0, atol=1e-9)
+            want = np.array(j["h_re"][o][i]) + 1j * np.array(j["h_im"][o][i])
+            np.testing.assert_allclose(h["data"], want, rtol=1e-11, atol=1e-13)
+            assert np.all((c["data"] >= 0) & (c["data"] <= 1 + 1e-12))
+    # The known systems: H_Z,a2 = -1, H_P,a2 = 2 (within the estimate's scatter).
+    assert abs(np.mean(sets[2]["data"][5:-5]) + 1.0) < 0.05
+    assert abs(np.mean(sets[6]["data"][5:-5]) - 2.0) < 1e-9
