@@ -1,5 +1,6 @@
-"""`twr frf --out FILE.uff` read by pyuff, an independent UFF reader: the FRFs and
-coherences are those of the JSON `twr frf` writes, on the same lines."""
+"""`twr frf --out FILE.uff` read by pyuff, an independent UFF reader: the FRFs are
+those of the JSON `twr frf` writes, on the same lines, and the ordinary coherences those
+of the known systems."""
 
 import json
 import subprocess
@@ -38,6 +39,10 @@ def test_pyuff_reads_the_frf_and_coherence_twr_writes(tmp_path, twr_bin):
             want = np.array(j["h_re"][o][i]) + 1j * np.array(j["h_im"][o][i])
             np.testing.assert_allclose(h["data"], want, rtol=1e-11, atol=1e-13)
             assert np.all((c["data"] >= 0) & (c["data"] <= 1 + 1e-12))
+    # P is 2 a2 alone: its coherence with a2 is 1, with a1 0 up to the estimate's bias
+    # (about 1 / averages: 31 blocks here).
+    assert np.all(sets[7]["data"][1:] > 1 - 1e-9)
+    assert np.mean(sets[5]["data"][1:]) < 0.08
     # The known systems: H_Z,a2 = -1, H_P,a2 = 2 (within the estimate's scatter).
     assert abs(np.mean(sets[2]["data"][5:-5]) + 1.0) < 0.05
     assert abs(np.mean(sets[6]["data"][5:-5]) - 2.0) < 1e-9

@@ -163,7 +163,7 @@ fn metrics_and_psd_report_hand_checkable_values() {
 fn frf_to_a_universal_file_holds_the_json_frf_and_coherence_per_pair() {
     let dir = tempfile::tempdir().unwrap();
     let fs = 1024.0;
-    let n = 16 * 1024;
+    let n = 64 * 1024;
     let x1 = noise(n, fs, &NoiseSpec::white(0.0, 512.0, 1.0), 5, 0);
     let x2 = noise(n, fs, &NoiseSpec::white(0.0, 512.0, 1.0), 6, 0);
     let y: Vec<f64> = fir(&x1).iter().zip(&x2).map(|(a, b)| a - 2.0 * b).collect();
@@ -227,6 +227,29 @@ fn frf_to_a_universal_file_holds_the_json_frf_and_coherence_per_pair() {
         h[100]
     );
     assert_eq!(f[3].function_type, twr_formats::uff::COHERENCE);
+    // Ordinary coherence per pair: at line f the response's power from u1 is
+    // |0.5 + 0.25 e^{-jw}|^2 = 0.3125 + 0.25 cos w (w = 2 pi f / fs), from the second
+    // input 4, so the coherences are their shares.
+    let twr_formats::uff::Ordinate::Real(c1) = &f[1].data else {
+        panic!("real")
+    };
+    let twr_formats::uff::Ordinate::Real(c2) = &f[3].data else {
+        panic!("real")
+    };
+    // Band means of 40 lines (127 averages each: the estimate's scatter and its bias
+    // (1 - coherence) / averages are below 0.01 there).
+    for b in (20..460).step_by(40) {
+        let band = b..b + 40;
+        let share = |k: usize| {
+            let p1 = 0.3125 + 0.25 * (2.0 * std::f64::consts::PI * k as f64 / fs).cos();
+            p1 / (p1 + 4.0)
+        };
+        let want: f64 = band.clone().map(share).sum::<f64>() / 40.0;
+        let got1: f64 = c1[band.clone()].iter().sum::<f64>() / 40.0;
+        let got2: f64 = c2[band].iter().sum::<f64>() / 40.0;
+        assert!((got1 - want).abs() < 0.02, "lines {b}+: {got1} vs {want}");
+        assert!((got2 - (1.0 - want)).abs() < 0.02, "lines {b}+: {got2}");
+    }
     assert_eq!(
         f[0].abscissa,
         twr_formats::uff::Abscissa::Even {

@@ -146,8 +146,9 @@ fn a_kill_during_session_next_leaves_the_step_whole_or_undone() {
             );
         }
     }
-    // Every trial is one or the other by the match above; what can fail is that the
-    // moments never reached the commit (all before) or never preceded it (all after).
+    // Every trial is one or the other by the match above. What can fail is that no
+    // kill came before the commit (the moments would then test nothing of the
+    // staging); all before is possible on a slow machine and still tests each moment.
     assert!(before >= 1, "no kill came before the step was committed");
     eprintln!("{before} kills before the commit, {after} after");
 }

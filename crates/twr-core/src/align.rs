@@ -11,7 +11,10 @@
 //! with `mx(L)` the window's mean and `mt` the template's. `c` is 1 for a window that is
 //! the template scaled by a positive factor plus any offset, whatever the units and the
 //! DC offset of the recorder, and -1 for an inverted copy. The sums over every lag come
-//! from one FFT cross-correlation and running sums: `O((n + m) log(n + m))`.
+//! from an FFT cross-correlation in blocks of about twice the template (overlap-save)
+//! and running sums: `O(m log n)` for a recording of `m` samples and a template of `n`.
+//! The FFT work needs memory in proportion to the template; the correlation at every
+//! lag is kept (8 bytes per recorded sample).
 
 use num_complex::Complex64;
 
@@ -27,6 +30,8 @@ pub struct Match {
     /// almost as well (a drive played twice, a periodic drive) makes the match
     /// ambiguous.
     pub runner_up: Option<(usize, f64)>,
+    /// The lowest correlation (offset, correlation): near -1, an inverted copy.
+    pub lowest: (usize, f64),
 }
 
 /// The normalised correlation of `template` with every window of `recording` (lags
@@ -50,14 +55,15 @@ pub fn correlation_by_lag(recording: &[f64], template: &[f64]) -> Option<Vec<f64
     }
     // With the template centred, sum (x - mx(L)) t = sum x t.
     let dots = sliding_dots(&x, &t);
-    // Running sums over each window, restarted from scratch every `REFRESH` lags so
-    // that rounding does not accumulate over a long record.
-    const REFRESH: usize = 4096;
+    // Running sums over each window, restarted from scratch every `refresh` lags so
+    // that rounding does not accumulate over a long record (every `n` at least, so that
+    // the restarts cost O(m) in all).
+    let refresh = n.max(4096);
     let lags = m - n + 1;
     let mut out = Vec::with_capacity(lags);
     let (mut s1, mut s2) = (0.0, 0.0);
     for l in 0..lags {
-        if l % REFRESH == 0 {
+        if l % refresh == 0 {
             s1 = x[l..l + n].iter().sum();
             s2 = x[l..l + n].iter().map(|v| v * v).sum();
         } else {
@@ -139,10 +145,12 @@ pub fn locate(recording: &[f64], template: &[f64]) -> Option<Match> {
             Some((_, rv)) if rv >= v => r,
             _ => Some((l, v)),
         });
+    let low = (0..c.len()).fold(0, |b, l| if c[l] < c[b] { l } else { b });
     Some(Match {
         offset: best,
         correlation: c[best],
         runner_up,
+        lowest: (low, c[low]),
     })
 }
 
@@ -211,9 +219,12 @@ mod tests {
         assert!(m.correlation > 0.999_999, "{m:?}");
         let (_, r) = m.runner_up.unwrap();
         assert!(r < 0.2, "{m:?}");
-        // Inverted, the best positive correlation is poor.
+        // Inverted, the best positive correlation is poor and the lowest is -1 there.
         let inv: Vec<f64> = x.iter().map(|v| -v).collect();
-        assert!(locate(&inv, &t).unwrap().correlation < 0.2);
+        let m = locate(&inv, &t).unwrap();
+        assert!(m.correlation < 0.2);
+        assert_eq!(m.lowest.0, lead);
+        assert!(m.lowest.1 < -0.999_999, "{m:?}");
     }
 
     #[test]
@@ -239,7 +250,7 @@ mod tests {
         assert!(locate(&[4.0; 10], &[1.0, 2.0]).is_none());
         // Same length: one lag, no runner-up.
         let m = locate(&[1.0, 3.0, 2.0], &[1.0, 3.0, 2.0]).unwrap();
-        assert_eq!((m.offset, m.runner_up), (0, None));
+        assert_eq!((m.offset, m.runner_up, m.lowest.0), (0, None, 0));
         assert!((m.correlation - 1.0).abs() < 1e-12);
     }
 }

@@ -135,13 +135,22 @@ pub struct Function58 {
 }
 
 /// Fortran `Ew.d` of `x`: mantissa with `d` decimals, a signed exponent of at least two
-/// digits, right-aligned in `w` columns.
+/// digits, right-aligned in `w` columns, always with a blank in front: where a negative
+/// value with a three-digit exponent would fill all `w` columns, one decimal fewer, so
+/// that readers that split on blanks read it too.
 fn fortran_e(x: f64, w: usize, d: usize) -> String {
-    let s = format!("{x:.d$e}");
-    let (m, e) = s.split_once('e').expect("`e` formatting has an exponent");
-    let e: i32 = e.parse().expect("an integer exponent");
-    let sign = if e < 0 { '-' } else { '+' };
-    format!("{:>w$}", format!("{m}E{sign}{:02}", e.abs()))
+    let text = |d: usize| {
+        let s = format!("{x:.d$e}");
+        let (m, e) = s.split_once('e').expect("`e` formatting has an exponent");
+        let e: i32 = e.parse().expect("an integer exponent");
+        let sign = if e < 0 { '-' } else { '+' };
+        format!("{m}E{sign}{:02}", e.abs())
+    };
+    let mut t = text(d);
+    if t.len() >= w && d > 0 {
+        t = text(d - 1);
+    }
+    format!("{t:>w$}")
 }
 
 /// `s` checked to fit `width` columns of a fixed record (`NONE` for an empty string).
@@ -242,26 +251,29 @@ fn encode_one(o: &mut String, f: &Function58) -> Result<(), UffError> {
             field(&a.units, 20, &format!("{what} units label"))?
         );
     }
-    let mut values: Vec<f64> = Vec::new();
-    let x = |k: usize| match &f.abscissa {
-        Abscissa::Uneven(x) => Some(x[k]),
-        Abscissa::Even { .. } => None,
-    };
+    // (value, is an abscissa) in file order; the abscissa is E13.5, the ordinates
+    // E20.12 (Addendum B, cases 5-8).
+    let mut values: Vec<(f64, bool)> = Vec::new();
     for k in 0..n {
-        if let Some(a) = x(k) {
-            values.push(finite(a, "an abscissa value")?);
+        if let Abscissa::Uneven(x) = &f.abscissa {
+            values.push((finite(x[k], "an abscissa value")?, true));
         }
         match &f.data {
-            Ordinate::Real(v) => values.push(finite(v[k], "an ordinate value")?),
+            Ordinate::Real(v) => values.push((finite(v[k], "an ordinate value")?, false)),
             Ordinate::Complex(v) => {
-                values.push(finite(v[k].re, "an ordinate value")?);
-                values.push(finite(v[k].im, "an ordinate value")?);
+                values.push((finite(v[k].re, "an ordinate value")?, false));
+                values.push((finite(v[k].im, "an ordinate value")?, false));
             }
         }
     }
-    for chunk in values.chunks(4) {
-        for v in chunk {
-            o.push_str(&fortran_e(*v, 20, 12));
+    let per_line = layout(&f.abscissa, &f.data).len();
+    for chunk in values.chunks(per_line) {
+        for &(v, abscissa) in chunk {
+            o.push_str(&if abscissa {
+                fortran_e(v, 13, 5)
+            } else {
+                fortran_e(v, 20, 12)
+            });
         }
         o.push('\n');
     }
@@ -269,28 +281,85 @@ fn encode_one(o: &mut String, f: &Function58) -> Result<(), UffError> {
     Ok(())
 }
 
-/// The columns `[from, from + width)` of `line` (shorter lines are padded), trimmed.
-fn cols(line: &str, from: usize, width: usize) -> &str {
-    let end = (from + width).min(line.len());
-    if from >= end {
-        ""
-    } else {
-        line.get(from..end).unwrap_or("").trim()
+/// The field widths of one line of values in double precision (Addendum B): even
+/// spacing `4E20.12`; uneven real `2(E13.5,E20.12)`; uneven complex `E13.5,2E20.12`.
+fn layout(abscissa: &Abscissa, data: &Ordinate) -> &'static [usize] {
+    match (abscissa, data) {
+        (Abscissa::Even { .. }, _) => &[20, 20, 20, 20],
+        (Abscissa::Uneven(_), Ordinate::Real(_)) => &[13, 20, 13, 20],
+        (Abscissa::Uneven(_), Ordinate::Complex(_)) => &[13, 20, 20],
     }
+}
+
+/// The field widths of a line of values of ordinate data type `kind` (2, 5 single; 4, 6
+/// double) and spacing.
+fn read_layout(kind: i64, even: bool) -> &'static [usize] {
+    match (kind, even) {
+        (2 | 5, _) => &[13, 13, 13, 13, 13, 13],
+        (4 | 6, true) => &[20, 20, 20, 20],
+        (4, false) => &[13, 20, 13, 20],
+        _ => &[13, 20, 20],
+    }
+}
+
+/// The numbers of a line of values: by the format's columns `widths` (so that values
+/// that touch, a negative one filling its field, are read), or, for a file written
+/// with other widths, split on blanks.
+fn line_values(line: &str, widths: &[usize]) -> Option<Vec<f64>> {
+    let num = |t: &str| t.trim().replace(['D', 'd'], "E").parse::<f64>().ok();
+    let chars: Vec<char> = line.trim_end().chars().collect();
+    let mut by_cols = Vec::new();
+    let mut at = 0;
+    for &w in widths {
+        if at >= chars.len() {
+            break;
+        }
+        let end = (at + w).min(chars.len());
+        let field: String = chars[at..end].iter().collect();
+        at = end;
+        if field.trim().is_empty() {
+            continue;
+        }
+        by_cols.push(num(&field));
+    }
+    if at >= chars.len() && by_cols.iter().all(Option::is_some) {
+        return Some(by_cols.into_iter().flatten().collect());
+    }
+    line.split_whitespace().map(num).collect()
+}
+
+/// The columns `[from, from + width)` of `line` (shorter lines are padded), trimmed.
+fn cols(line: &str, from: usize, width: usize) -> String {
+    // Columns are characters (a non-ASCII name takes one column, as in the writer's
+    // count), not bytes.
+    let field: String = line.chars().skip(from).take(width).collect();
+    field.trim().to_string()
 }
 
 /// Reads every dataset 58 of an ASCII UFF text, in order; other datasets (nodes,
 /// units, ...) are skipped. A binary 58b, a malformed record or a count of values that
 /// does not match record 7 is refused naming the dataset and line.
 pub fn parse(text: &str) -> Result<Vec<Function58>, UffError> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let lines: Vec<&str> = text.lines().collect();
     let mut out = Vec::new();
     let mut k = 0;
     let mut dataset = 0;
     while k < lines.len() {
-        if lines[k].trim() != "-1" {
+        let l = lines[k].trim();
+        if l.is_empty() {
             k += 1;
             continue;
+        }
+        if l != "-1" {
+            let shown: String = l.chars().take(40).collect();
+            return Err(UffError::Invalid {
+                dataset: dataset + 1,
+                line: k + 1,
+                message: format!(
+                    "'{shown}' outside any dataset: a universal file holds datasets, each between two lines of -1"
+                ),
+            });
         }
         // A dataset: from the number line to the next `-1`.
         let start = k + 1;
@@ -301,6 +370,11 @@ pub fn parse(text: &str) -> Result<Vec<Function58>, UffError> {
                 message: "no closing -1 line".into(),
             });
         };
+        if len == 0 {
+            // A -1 line too many: the second one opens the next dataset.
+            k = start;
+            continue;
+        }
         dataset += 1;
         let block = &lines[start..start + len];
         k = start + len + 1;
@@ -335,6 +409,7 @@ fn parse_58(block: &[&str], dataset: usize, first_line: usize) -> Result<Functio
     }
     let int = |rec: usize, from: usize, width: usize, what: &str| -> Result<i64, UffError> {
         let s = cols(block[rec], from, width);
+        let s = s.as_str();
         if s.is_empty() {
             return Ok(0);
         }
@@ -363,7 +438,7 @@ fn parse_58(block: &[&str], dataset: usize, first_line: usize) -> Result<Functio
     let function_type = int(r6, 0, 5, "function type")?;
     let dof = |at: usize, what: &str| -> Result<Dof, UffError> {
         Ok(Dof {
-            entity: cols(block[r6], at, 11).to_string(),
+            entity: cols(block[r6], at, 11),
             node: int(r6, at + 11, 10, &format!("{what} node"))?,
             direction: int(r6, at + 21, 4, &format!("{what} direction"))?,
         })
@@ -403,20 +478,22 @@ fn parse_58(block: &[&str], dataset: usize, first_line: usize) -> Result<Functio
     let axis = |rec: usize| -> Result<Axis, UffError> {
         Ok(Axis {
             data_type: int(rec, 0, 10, "specific data type")?,
-            label: cols(block[rec], 26, 20).to_string(),
-            units: cols(block[rec], 47, 20).to_string(),
+            label: cols(block[rec], 26, 20),
+            units: cols(block[rec], 47, 20),
         })
     };
     let axes = [axis(8)?, axis(9)?, axis(10)?, axis(11)?];
+    let widths = read_layout(kind, abscissa_even);
     let mut values = Vec::new();
     for (j, l) in block[12..].iter().enumerate() {
-        for tok in l.split_whitespace() {
-            let v = tok
-                .replace(['D', 'd'], "E")
-                .parse::<f64>()
-                .map_err(|_| bad(12 + j, format!("value '{tok}' is not a number")))?;
-            values.push(v);
+        let v = line_values(l, widths).ok_or_else(|| {
+            let shown: String = l.trim().chars().take(60).collect();
+            bad(12 + j, format!("'{shown}' is not a line of numbers"))
+        })?;
+        if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+            return Err(bad(12 + j, format!("value {x} is not a finite number")));
         }
+        values.extend(v);
     }
     let per = usize::from(!abscissa_even) + if complex { 2 } else { 1 };
     if values.len() != n * per {
@@ -479,8 +556,9 @@ fn clipped(s: &str, width: usize) -> String {
 /// An FRF matrix as datasets 58: per output and input, the FRF (type 4, complex) and
 /// the ordinary coherence (type 6, real), output-major. Channels are scalar points:
 /// response node = output index + 1, reference node = input index + 1, direction 0,
-/// entity and axis labels the channel names (cut to 10 and 20 characters; ID line 1
-/// holds them whole: `H out/in`, `coherence out/in`); axis units the channels' units.
+/// entity and axis labels the channel names (their ASCII characters, cut to 10 and 20;
+/// ID line 1 holds up to 80: `H out/in`, `coherence out/in`); axis units the channels'
+/// units.
 /// `note` is ID line 2 (the estimator, the averages).
 pub fn from_frf(
     frf: &twr_core::frf::Frf,
@@ -661,6 +739,65 @@ mod tests {
         assert_eq!(back.len(), 1);
         assert_eq!(back[0].abscissa, f.abscissa);
         assert_eq!(back[0].data, f.data);
+    }
+
+    #[test]
+    fn values_that_touch_uneven_layouts_and_other_writers_columns_are_read() {
+        // A negative value with a three-digit exponent keeps a blank in front.
+        assert_eq!(fortran_e(-1e-100, 20, 12), " -1.00000000000E-100");
+        assert_eq!(fortran_e(-1e-100, 13, 5), " -1.0000E-100");
+        let mut f = frf();
+        f.data = Ordinate::Real(vec![1.0, -1e-100, -2.5e200, 3.0, -4.0]);
+        let text = encode(std::slice::from_ref(&f)).unwrap();
+        assert_eq!(parse(&text).unwrap()[0].data, f.data);
+        // Uneven: 2(E13.5,E20.12) and E13.5,2E20.12.
+        f.abscissa = Abscissa::Uneven(vec![0.0, 0.25, 1.0, 2.0, 4.5]);
+        let text = encode(std::slice::from_ref(&f)).unwrap();
+        let first = text.lines().nth(13).unwrap();
+        assert_eq!(
+            first,
+            "  0.00000E+00  1.000000000000E+00  2.50000E-01 -1.00000000000E-100"
+        );
+        let back = parse(&text).unwrap();
+        assert_eq!((&back[0].abscissa, &back[0].data), (&f.abscissa, &f.data));
+        f.data = Ordinate::Complex((0..5).map(|k| Complex64::new(k as f64, -1.0)).collect());
+        let text = encode(std::slice::from_ref(&f)).unwrap();
+        assert_eq!(
+            text.lines().nth(14).unwrap(),
+            "  2.50000E-01  1.000000000000E+00 -1.000000000000E+00"
+        );
+        assert_eq!(parse(&text).unwrap()[0].data, f.data);
+        // Values that touch in their columns (a fixed-column writer), read by columns.
+        let touching = text.replace(
+            "  2.50000E-01  1.000000000000E+00 -1.000000000000E+00",
+            "  2.50000E-01 1.0000000000000E+00-1.0000000000000E+00",
+        );
+        assert_eq!(parse(&touching).unwrap()[0].data, f.data);
+        // A non-ASCII entity name of another writer takes one column.
+        let text = encode(&[frf()]).unwrap().replacen(
+            "          Z         1   0",
+            "     Kraftä        12   3",
+            1,
+        );
+        let r = &parse(&text).unwrap()[0].response;
+        assert_eq!((r.entity.as_str(), r.node, r.direction), ("Kraftä", 12, 3));
+    }
+
+    #[test]
+    fn a_byte_order_mark_and_a_stray_minus_one_line_lose_no_dataset() {
+        let one = encode(&[frf()]).unwrap();
+        let text = format!("\u{feff}{one}    -1\n{one}\n{one}");
+        assert_eq!(parse(&text).unwrap().len(), 3);
+        let e = parse(&format!("{one}garbage\n{one}"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("dataset 2 (line 19): 'garbage' outside any dataset"),
+            "{e}"
+        );
+        let nan = one.replacen("1.000000000000E+00", "               NaN", 1);
+        let e = parse(&nan).unwrap_err().to_string();
+        assert!(e.contains("value NaN is not a finite number"), "{e}");
     }
 
     #[test]

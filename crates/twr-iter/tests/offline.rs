@@ -932,7 +932,21 @@ fn rpc_recordings_longer_than_their_drive_give_the_session_of_recordings_of_its_
     init_pair(&cfg, &files, w, &dir).unwrap();
     let mut k = 0;
     while offline::read_state(&dir).unwrap().awaiting.is_some() {
-        let rec = record_long_as(&dir, w, 100 + 611 * k, 50, volts, "rsp");
+        let rec = if k == 0 {
+            // A flat top at the response's own peak in the lead, before the drive:
+            // 10 samples at the peak count, which the check must not see (the counts
+            // are cut with the values).
+            let csv = record_long(&dir, w, 100, 50, volts);
+            let r = twr_formats::read_signals(&csv, None).unwrap();
+            let peak = r.channel(0)[100..r.len() - 50]
+                .iter()
+                .copied()
+                .fold(0.0f64, |m, v| if v.abs() > m.abs() { v } else { m });
+            let topped = with_channel(&r, 0, |c| c[20..30].fill(peak));
+            write(&w.join("topped.rsp"), &topped)
+        } else {
+            record_long_as(&dir, w, 100 + 611 * k, 50, volts, "rsp")
+        };
         let out = offline::next(&dir, &rec, &NextOptions::default()).unwrap();
         assert_eq!(out.aligned.unwrap().offset, 100 + 611 * k);
         k += 1;
@@ -1066,9 +1080,40 @@ fn recordings_without_a_clean_copy_of_the_drive_are_refused_and_change_nothing()
         "ambiguous cut: drive 'a1' fits channel 'CMD1' at sample ",
     );
     refused(&dir, &twice, "the recording holds the drive twice");
-    // The good recording is taken.
-    let out = offline::next(&dir, &good, &NextOptions::default()).unwrap();
+    // A recorder started 3 samples after the noise drive: no fit reaches a copy's,
+    // and the message says where the best one was.
+    let late = write(&w.join("late.csv"), &r.slice(103, r.len()));
+    refused(
+        &dir,
+        &late,
+        "at the recording's first sample: did the recorder start after the drive?",
+    );
+    // Clipping before the drive started is not the response's: a flat top at the
+    // record's peak in the lead is taken, the same inside the cut is refused, named by
+    // its sample in the file given (the cut starts at 100).
+    let peak = r.channel(0).iter().fold(0.0f64, |m, v| m.max(v.abs())) * 1.5;
+    let lead_top = with_channel(&r, 0, |c| c[20..30].fill(peak));
+    let in_top = with_channel(&r, 0, |c| c[500..510].fill(peak));
+    let in_top = write(&w.join("in_top.csv"), &in_top);
+    refused(
+        &dir,
+        &in_top,
+        "for 10 consecutive samples from sample 500 (0.488 s)",
+    );
+    let lead_top = write(&w.join("lead_top.csv"), &lead_top);
+    let out = offline::next(&dir, &lead_top, &NextOptions::default()).unwrap();
     assert_eq!(out.aligned.unwrap().offset, 100);
+    // An update's drive (the sine target's) fits a recording that started 3 samples
+    // late almost as well as a copy, at its first sample: refused.
+    let u1 = twr_formats::read_signals(&record_long(&dir, w, 100, 100, volts), None).unwrap();
+    let late = write(&w.join("late_u1.csv"), &u1.slice(103, u1.len()));
+    refused(&dir, &late, "best at the recording's first sample: the recorder probably started after the drive (correlation 0.99");
+    let early = write(&w.join("early_u1.csv"), &u1.slice(0, u1.len() - 103));
+    refused(
+        &dir,
+        &early,
+        "the recorder probably stopped before the drive's end",
+    );
 }
 
 #[test]

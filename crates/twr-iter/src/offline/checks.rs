@@ -107,8 +107,11 @@ pub(super) fn refuse_drive_as_response(
 /// well where it is cut ([`FilesConfig::align`]). A recorder clocked with the
 /// controller reproduces the command to its resolution (16 bits: 1 - 1e-8); one on a
 /// clock of its own samples up to half a sample off, which costs about 0.016 for white
-/// noise to 100 Hz at 1 kHz. Another drive's command, or a response, correlates far
-/// less.
+/// noise to 100 Hz at 1 kHz (and drifts: 50 ppm is 3 samples over 60 s at 1 kHz, which
+/// can fall below this). A response, or the identification drive's copy given for an
+/// update's, correlates far less; but the copy of another update's drive of the same
+/// session, once the iteration has converged, can correlate above it: the cut finds
+/// where the drive is, not which drive was played (the FRF check judges the response).
 pub const MIN_ALIGN_CORRELATION: f64 = 0.95;
 
 /// The best other place in the recording where the drive channel fits must fit at least
@@ -180,6 +183,15 @@ fn align_recording(
     let d = played
         .by_name(&align.drive)
         .map_err(|e| refuse(path, format!("[files].align: {e}")))?;
+    if d.iter().all(|v| *v == d[0]) {
+        return Err(refuse(
+            path,
+            format!(
+                "drive channel '{}' of {} holds no variation, so no recording can be cut at it; align on another drive channel ([files].align)",
+                align.drive, pending.file
+            ),
+        ));
+    }
     let Some(m) = twr_core::align::locate(x, d) else {
         return Err(refuse(
             path,
@@ -191,20 +203,28 @@ fn align_recording(
     };
     let at = |l: usize| format!("sample {l} ({:.3} s)", l as f64 / sig.fs());
     if m.correlation < MIN_ALIGN_CORRELATION {
-        let inverted = twr_core::align::locate(&x.iter().map(|v| -v).collect::<Vec<_>>(), d)
-            .filter(|i| i.correlation >= MIN_ALIGN_CORRELATION)
-            .map(|i| {
-                format!(
-                    "; it holds the drive inverted (correlation {:.6} at {}): check the sign of the recorder channel",
-                    -i.correlation,
-                    at(i.offset)
-                )
-            })
-            .unwrap_or_default();
+        let (lo_at, lo) = m.lowest;
+        let inverted = if -lo >= MIN_ALIGN_CORRELATION {
+            format!(
+                "; it holds the drive inverted (correlation {lo:.6} at {}): check the sign of the recorder channel",
+                at(lo_at)
+            )
+        } else if x.len() > n && (m.offset == 0 || m.offset == x.len() - n) {
+            format!(
+                "; the best fit is at the recording's {}",
+                if m.offset == 0 {
+                    "first sample: did the recorder start after the drive?"
+                } else {
+                    "last possible sample: did the recorder stop before the drive's end?"
+                }
+            )
+        } else {
+            String::new()
+        };
         return Err(refuse(
             path,
             format!(
-                "channel '{}' is no copy of drive '{}' ([files].align): its best correlation with it is {:.4} at {}, a recorded copy gives {MIN_ALIGN_CORRELATION} or more{inverted}",
+                "channel '{}' is no copy of drive '{}' ([files].align): its best correlation with it is {:.4} at {}, a recorded copy gives {MIN_ALIGN_CORRELATION} or more (a recorder on a clock of its own that drifts against the controller's gives less){inverted}",
                 align.channel,
                 align.drive,
                 m.correlation,
@@ -226,6 +246,25 @@ fn align_recording(
                 ),
             ));
         }
+    }
+    // The best fit at the first or last possible sample, short of a copy's
+    // exactness: the recorder most likely started after the drive (or stopped before
+    // its end), and the fit is the drive shifted by the samples it missed.
+    let lags = x.len() - n + 1;
+    if lags > 1 && (m.offset == 0 || m.offset == lags - 1) && 1.0 - m.correlation > ALIGN_RESOLUTION
+    {
+        let which = if m.offset == 0 {
+            "first sample: the recorder probably started after the drive"
+        } else {
+            "last possible sample: the recorder probably stopped before the drive's end"
+        };
+        return Err(refuse(
+            path,
+            format!(
+                "drive '{}' fits channel '{}' best at the recording's {which} (correlation {:.6}, short of a copy's); record from before the drive starts until after it ends",
+                align.drive, align.channel, m.correlation
+            ),
+        ));
     }
     Ok(Alignment {
         offset: m.offset,
@@ -346,11 +385,16 @@ pub(super) fn check_response(
             ));
         }
         let x = sig.channel(i);
+        // Samples are named as in the file given (the cut's offset added).
+        let at = |k: usize| {
+            format!(
+                "sample {} ({:.3} s)",
+                k + start,
+                (k + start) as f64 / sig.fs()
+            )
+        };
         if let Some(k) = x.iter().position(|v| !v.is_finite()) {
-            return Err(refuse(
-                path,
-                format!("channel '{c}' sample {k} is {}", x[k]),
-            ));
+            return Err(refuse(path, format!("channel '{c}' {} is {}", at(k), x[k])));
         }
         refuse_dead_channel(path, c, want, x)?;
         if let Some(&fs) = files.full_scale.get(c) {
@@ -358,8 +402,8 @@ pub(super) fn check_response(
                 return Err(refuse(
                     path,
                     format!(
-                        "clipped: channel '{c}' sample {k} ({:.3} s) = {:e} {want} reaches the recorder's full scale {fs:e} {want}",
-                        k as f64 / sig.fs(),
+                        "clipped: channel '{c}' {} = {:e} {want} reaches the recorder's full scale {fs:e} {want}",
+                        at(k),
                         x[k]
                     ),
                 ));
@@ -380,23 +424,23 @@ pub(super) fn check_response(
                 return Err(refuse(
                     path,
                     format!(
-                        "clipped: channel '{}' sample {k} ({:.3} s) is at the 16-bit limit ({} counts)",
+                        "clipped: channel '{}' {} is at the 16-bit limit ({} counts)",
                         file_names[fi],
-                        k as f64 / sig.fs(),
+                        at(k),
                         q[k]
                     ),
                 ));
             }
         }
-        let (run, at, _) = flat_top(counted.as_deref().unwrap_or(x));
+        let (run, from, _) = flat_top(counted.as_deref().unwrap_or(x));
         if run >= files.clip_run {
             return Err(refuse(
                 path,
                 format!(
-                    "clipped: channel '{}' stays at its largest |value| ({:e} {want}) for {run} consecutive samples from sample {at} ({:.3} s) (a flat top of {} or more is clipping; [files].clip_run)",
+                    "clipped: channel '{}' stays at its largest |value| ({:e} {want}) for {run} consecutive samples from {} (a flat top of {} or more is clipping; [files].clip_run)",
                     file_names[fi],
-                    x[at].abs(),
-                    at as f64 / sig.fs(),
+                    x[from].abs(),
+                    at(from),
                     files.clip_run
                 ),
             ));

@@ -33,12 +33,7 @@ pub fn init(
         .into_iter()
         .map(|(c, _)| c)
         .collect();
-    let monitor_names: Vec<String> = all_monitors(cfg)?.into_iter().map(|(n, _)| n).collect();
-    let monitored: Vec<String> = needed_channels(cfg, &monitor_names)?
-        .into_iter()
-        .map(|(c, _)| c)
-        .collect();
-    files.validate_align(drive.names(), &monitored)?;
+    check_align(files, cfg, drive.names())?;
     let pending = stage_drive(
         &mut out,
         files,

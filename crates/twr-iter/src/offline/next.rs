@@ -74,6 +74,7 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
         config_text,
         change,
     } = loaded;
+    let changed = change.is_some();
     if let Some(c) = change {
         let when = format!(
             "before {}",
@@ -117,6 +118,9 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
     let needed = needed_channels(&cfg, monitors_known.as_deref().unwrap_or(&[]))?;
     // The drive as played (what the file holds), in engine names and SI.
     let played = played_drive(dir, &pending, &files)?;
+    if changed {
+        check_align(&files, &cfg, played.names())?;
+    }
     let (resp, rbytes, aligned) = check_response(response, &pending, &played, &files, &needed)?;
     let engine_drive = read_sig(&dir.join(&pending.engine_file))?;
     refuse_drive_as_response(response, &resp, &engine_drive)?;

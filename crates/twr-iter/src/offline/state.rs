@@ -167,6 +167,22 @@ pub(super) fn all_monitors(cfg: &RunConfig) -> Result<Vec<(String, Vec<String>)>
     Ok(cfg.resolve_space(None)?.monitors)
 }
 
+/// [`FilesConfig::validate_align`] against the configuration's drive channels
+/// (`drives`) and every channel it may read (observed and monitored): at `init`, and
+/// again when a changed configuration is accepted.
+pub(super) fn check_align(
+    files: &FilesConfig,
+    cfg: &RunConfig,
+    drives: &[String],
+) -> Result<(), IterError> {
+    let monitors: Vec<String> = all_monitors(cfg)?.into_iter().map(|(n, _)| n).collect();
+    let read: Vec<String> = needed_channels(cfg, &monitors)?
+        .into_iter()
+        .map(|(c, _)| c)
+        .collect();
+    files.validate_align(drives, &read)
+}
+
 pub(super) struct Loaded {
     pub(super) cfg: RunConfig,
     pub(super) target: Signals,
