@@ -1156,3 +1156,36 @@ fn init_refuses_an_align_naming_no_drive_channel_or_a_response_channel() {
         offline::config_from_str("[files]\nalign = { channel = \"C\" }\n", "t.toml").unwrap_err();
     assert!(e.to_string().contains("drive"), "{e}");
 }
+
+#[test]
+fn a_changed_configuration_that_reads_the_command_copy_as_a_response_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let (cfg, files) = config(ALIGN);
+    let dir = w.join("s");
+    init_pair(&cfg, &files, w, &dir).unwrap();
+    // A monitor on the copy's channel, accepted as a configuration change.
+    let path = dir.join("config.toml");
+    let mut t: toml::Table = toml::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let space = t
+        .get_mut("space")
+        .and_then(|v| v.as_table_mut())
+        .expect("[space]");
+    space.insert(
+        "monitors".into(),
+        toml::Value::Table(toml::toml! { cmd = ["CMD1", "a2_true"] }),
+    );
+    std::fs::write(&path, toml::to_string(&t).unwrap()).unwrap();
+    let rec = record_long(&dir, w, 100, 100, volts);
+    let before = snapshot(&dir);
+    let opts = NextOptions {
+        accept_config_change: true,
+        ..NextOptions::default()
+    };
+    let e = offline::next(&dir, &rec, &opts).unwrap_err().to_string();
+    assert!(
+        e.contains("files.align.channel = 'CMD1': a channel the session reads as a response"),
+        "{e}"
+    );
+    assert!(snapshot(&dir) == before);
+}
