@@ -158,17 +158,10 @@ pub fn locate(recording: &[f64], template: &[f64]) -> Option<Match> {
 mod tests {
     use super::*;
 
-    /// A deterministic noise-like sequence.
+    /// Seeded white noise (the crate's own generator).
     fn noise(n: usize, seed: u64) -> Vec<f64> {
-        let mut s = seed;
-        (0..n)
-            .map(|_| {
-                s = s
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-            })
-            .collect()
+        let spec = crate::noise::NoiseSpec::white(0.0, 512.0, 1.0);
+        crate::noise::noise(n, 1024.0, &spec, seed, 0)
     }
 
     /// The definition, summed directly for every lag.
