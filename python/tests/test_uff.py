@@ -46,3 +46,30 @@ def test_pyuff_reads_the_frf_and_coherence_twr_writes(tmp_path, twr_bin):
     # The known systems: H_Z,a2 = -1, H_P,a2 = 2 (within the estimate's scatter).
     assert abs(np.mean(sets[2]["data"][5:-5]) + 1.0) < 0.05
     assert abs(np.mean(sets[6]["data"][5:-5]) - 2.0) < 1e-9
+
+
+def test_pyuff_reads_the_time_responses_twr_writes_and_twr_reads_pyuffs(tmp_path):
+    rng = np.random.default_rng(7)
+    fs = 1000.0
+    x = rng.standard_normal((2, 500)) * 1e-3
+    twr.write(tmp_path / "rec.uff", twr.Signals(x, fs, ["front", "rear_lvdt"], ["m", "m"]))
+    sets = pyuff.UFF(str(tmp_path / "rec.uff")).read_sets()
+    assert [s["func_type"] for s in sets] == [1, 1]
+    assert [s["id1"].strip() for s in sets] == ["front", "rear_lvdt"]
+    for s, want in zip(sets, x):
+        np.testing.assert_allclose(s["data"], want, rtol=1e-11, atol=0)
+        np.testing.assert_allclose(s["x"], np.arange(500) / fs, rtol=0, atol=1e-12)
+    # A record pyuff writes, read by twr (named by ID line 1, rate from the increment).
+    out = tmp_path / "py.uff"
+    u = pyuff.UFF(str(out))
+    for name, v in (("left", x[0]), ("right", x[1])):
+        u.write_sets(
+            {"type": 58, "func_type": 1, "rsp_node": 1, "rsp_dir": 3, "ref_node": 0,
+             "ref_dir": 0, "id1": name, "x": np.arange(500) / fs, "data": v,
+             "abscissa_spacing": 1, "abscissa_spec_data_type": 17,
+             "ordinate_axis_units_lab": "mm", "orddenom_spec_data_type": 0},
+            mode="add",
+        )
+    r = twr.read(out)
+    assert r.names == ["left", "right"] and r.fs == 1000.0
+    np.testing.assert_allclose(r.data, x * 1e-3, rtol=1e-11)

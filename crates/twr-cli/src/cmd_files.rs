@@ -40,7 +40,8 @@ impl From<StorageArg> for DataType {
     }
 }
 
-/// Convert a time history between CSV and RPC III (.rsp, .drv, .tim), by extension.
+/// Convert a time history between CSV, RPC III (.rsp, .drv, .tim) and universal files
+/// (.uff, .unv: dataset 58 time responses), by extension.
 ///
 /// Channel names, units and values are kept as written (a CSV in mm gives an RPC III
 /// file in mm); `--si` converts known units to SI on the way. RPC III output stores
@@ -49,10 +50,10 @@ impl From<StorageArg> for DataType {
 /// An RPC III input written to RPC III keeps its header entries.
 #[derive(Debug, Args)]
 pub struct ConvertArgs {
-    /// Input file (.csv, .rsp, .drv, .tim).
+    /// Input file (.csv, .rsp, .drv, .tim, .uff, .unv).
     #[arg(value_name = "IN")]
     pub input: PathBuf,
-    /// Output file (.csv, .rsp, .drv, .tim); refused if it exists, unless --force.
+    /// Output file (.csv, .rsp, .drv, .tim, .uff, .unv); refused if it exists, unless --force.
     #[arg(value_name = "OUT")]
     pub output: PathBuf,
     /// Sample rate, Hz, of a CSV input without a `time` column.
@@ -77,7 +78,7 @@ pub struct ConvertArgs {
 /// min/max/mean/rms/std per channel in the file's units (one pass over the file).
 #[derive(Debug, Args)]
 pub struct InfoArgs {
-    /// Time-history file (.csv, .rsp, .drv, .tim).
+    /// Time-history file (.csv, .rsp, .drv, .tim, .uff, .unv).
     #[arg(value_name = "FILE")]
     pub file: PathBuf,
     /// Print JSON instead of a table.
@@ -135,7 +136,7 @@ pub struct FileInfo {
 fn open_input(path: &Path, fs: Option<f64>, si: bool) -> Result<TimeHistoryReader> {
     let units = if si { Units::Si } else { Units::AsWritten };
     match kind_of(path)? {
-        Kind::Csv => Ok(TimeHistoryReader::open(path, fs, units)?),
+        Kind::Csv | Kind::Uff => Ok(TimeHistoryReader::open(path, fs, units)?),
         Kind::Rpc3 => {
             let r = TimeHistoryReader::open(path, None, units)?;
             if let (Some(given), Some(h)) = (fs, r.rpc3_header()) {
@@ -195,6 +196,18 @@ pub fn convert(args: &ConvertArgs) -> Result<()> {
                 h.n_channels(),
                 r.position(),
                 h.fs
+            );
+        }
+        Kind::Uff => {
+            // A universal file holds each channel as one dataset: written whole.
+            let s = open_input(&args.input, args.fs, args.si)?.read_all()?;
+            twr_formats::write_signals(&args.output, &s)?;
+            crate::say!(
+                "wrote {}: {} channels, {} samples at {} Hz (UFF 58 time responses)",
+                args.output.display(),
+                s.n_channels(),
+                s.len(),
+                s.fs()
             );
         }
         Kind::Rpc3 => {

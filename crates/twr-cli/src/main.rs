@@ -27,8 +27,9 @@ const MAX_THREADS: i64 = 1024;
 ///
 /// Identify a rig from noise runs, compute drives that make it reproduce a target,
 /// iterate, and measure how well it matches. Time histories are CSV (header of
-/// names, optionally `name [unit]`, optional first column `time`) or MTS RPC III
-/// (.rsp, .drv, .tim). Units are converted to SI on reading (mm -> m, deg -> rad, ...).
+/// names, optionally `name [unit]`, optional first column `time`), MTS RPC III
+/// (.rsp, .drv, .tim) or universal files (.uff, .unv: dataset 58 time responses).
+/// Units are converted to SI on reading (mm -> m, deg -> rad, ...).
 #[derive(Debug, Parser)]
 #[command(name = "twr", version, propagate_version = true)]
 struct Cli {

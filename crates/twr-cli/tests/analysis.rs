@@ -258,3 +258,43 @@ fn frf_to_a_universal_file_holds_the_json_frf_and_coherence_per_pair() {
         }
     );
 }
+
+#[test]
+fn convert_writes_and_reads_universal_files_of_time_responses() {
+    let dir = tempfile::tempdir().unwrap();
+    let fs = 2048.0;
+    let x = noise(4096, fs, &NoiseSpec::white(0.0, 500.0, 1e-3), 9, 0);
+    let y: Vec<f64> = x.iter().map(|v| -3.0 * v).collect();
+    let s = Signals::new(
+        fs,
+        vec!["front_lvdt".into(), "rear".into()],
+        vec!["mm".into(), "mm".into()],
+        vec![x, y],
+    )
+    .unwrap();
+    let (csv, unv, back) = (
+        dir.path().join("in.csv"),
+        dir.path().join("rec.unv"),
+        dir.path().join("back.csv"),
+    );
+    write(&csv, &s);
+    for (a, b) in [(&csv, &unv), (&unv, &back)] {
+        let o = twr(&["convert", a.to_str().unwrap(), b.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let o = twr(&["info", unv.to_str().unwrap()]);
+    let info = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && info.contains("front_lvdt") && info.contains("2048"),
+        "{info}"
+    );
+    let a = twr_formats::read_signals(&csv, None).unwrap();
+    let b = twr_formats::read_signals(&back, None).unwrap();
+    assert_eq!((b.fs(), b.names()), (a.fs(), a.names()));
+    assert_eq!(b.units(), ["m", "m"]);
+    for c in 0..2 {
+        for (p, q) in a.channel(c).iter().zip(b.channel(c)) {
+            assert!((p - q).abs() <= 1e-12 * p.abs().max(1e-12), "{p} {q}");
+        }
+    }
+}

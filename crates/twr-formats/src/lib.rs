@@ -1,13 +1,14 @@
-//! Time-history file formats of twr, chosen by extension: CSV (`.csv`) and MTS RPC III
-//! (`.rsp`, `.drv`, `.tim`).
+//! Time-history file formats of twr, chosen by extension: CSV (`.csv`), MTS RPC III
+//! (`.rsp`, `.drv`, `.tim`) and universal files (`.uff`, `.unv`).
 //!
 //! This is the edge of the program: files may carry engineering units (mm, deg, g,
 //! kN, bar), which are converted to SI on reading ([`units`]); writes go to a temporary
 //! file in the target's folder and are renamed into place, so a failed write never
 //! leaves a partial file.
 //!
-//! FRFs and other functions of frequency go to and from Universal File Format dataset 58
-//! ([`uff`]), the exchange format of modal and test software.
+//! FRFs and time responses go to and from Universal File Format dataset 58 ([`uff`]), the
+//! exchange format of modal and test software (`.uff`, `.unv`: time histories read and
+//! written whole, in memory).
 //!
 //! Records of any length are read block by block with [`stream::TimeHistoryReader`]
 //! (and written with [`csv::CsvWriter`] and [`rpc3::Rpc3Writer`]); the in-memory
@@ -36,7 +37,9 @@ pub enum FormatError {
         path: PathBuf,
         cause: std::io::Error,
     },
-    #[error("{path}: unknown time-history extension '{ext}' (use .csv, .rsp, .drv or .tim)")]
+    #[error(
+        "{path}: unknown time-history extension '{ext}' (use .csv, .rsp, .drv, .tim, .uff or .unv)"
+    )]
     Extension { path: PathBuf, ext: String },
     #[error("{path}: {message}")]
     Invalid { path: PathBuf, message: String },
@@ -51,6 +54,9 @@ pub enum FormatError {
 pub enum Kind {
     Csv,
     Rpc3,
+    /// Universal File Format dataset 58 time responses (`.uff`, `.unv`; read and written
+    /// whole, in memory).
+    Uff,
 }
 
 /// The kind of a time-history file, from its extension (a folder is refused as one,
@@ -69,6 +75,7 @@ pub fn kind_of(path: &Path) -> Result<Kind, FormatError> {
     match ext.as_str() {
         "csv" => Ok(Kind::Csv),
         "rsp" | "drv" | "tim" => Ok(Kind::Rpc3),
+        "uff" | "unv" => Ok(Kind::Uff),
         _ => Err(FormatError::Extension {
             path: path.to_path_buf(),
             ext,
@@ -103,7 +110,38 @@ pub fn write_signals(path: &Path, s: &Signals) -> Result<(), FormatError> {
             rpc3::write_rpc3(path, &file)?;
             Ok(())
         }
+        Kind::Uff => {
+            let invalid = |e: uff::UffError| FormatError::Invalid {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            };
+            let text = uff::encode(&uff::from_signals(s).map_err(invalid)?).map_err(invalid)?;
+            atomic::write_bytes_atomic(path, text.as_bytes()).map_err(|cause| FormatError::Io {
+                path: path.to_path_buf(),
+                cause,
+            })
+        }
     }
+}
+
+/// Reads the time responses of a universal file (`.uff`, `.unv`) whole.
+pub(crate) fn read_uff(path: &Path) -> Result<uff::TimeRecord, FormatError> {
+    let invalid = |message: String| FormatError::Invalid {
+        path: path.to_path_buf(),
+        message,
+    };
+    let bytes = std::fs::read(path).map_err(|cause| FormatError::Io {
+        path: path.to_path_buf(),
+        cause,
+    })?;
+    let text = String::from_utf8(bytes).map_err(|e| {
+        invalid(format!(
+            "not text at byte {}: binary UFF is not read",
+            e.utf8_error().valid_up_to()
+        ))
+    })?;
+    let functions = uff::parse(&text).map_err(|e| invalid(e.to_string()))?;
+    uff::time_record(&functions).map_err(invalid)
 }
 
 fn check_rate(path: &Path, file_fs: f64, given: f64) -> Result<(), FormatError> {

@@ -126,6 +126,8 @@ enum Source {
         group: Rpc3Data,
         used: usize,
     },
+    /// A record read whole (a universal file), handed out from memory.
+    Memory(Vec<Vec<f64>>),
 }
 
 /// Reads a time-history file (CSV or RPC III, by extension) block by block.
@@ -214,6 +216,24 @@ impl TimeHistoryReader {
                     len,
                 )
             }
+            Kind::Uff => {
+                let r = crate::read_uff(path)?;
+                if let Some(fs) = fs {
+                    check_rate(path, r.fs, fs)?;
+                }
+                Signals::new(
+                    r.fs,
+                    r.names.clone(),
+                    r.units.clone(),
+                    vec![Vec::new(); r.names.len()],
+                )
+                .map_err(|e| FormatError::Invalid {
+                    path: path.to_path_buf(),
+                    message: e.to_string(),
+                })?;
+                let len = r.data.first().map(Vec::len);
+                (Source::Memory(r.data), r.fs, r.names, r.units, len)
+            }
         };
         check_plausible_rate(path, fs_file, fs)?;
         let factors: Vec<Option<f64>> = match units {
@@ -259,7 +279,7 @@ impl TimeHistoryReader {
     pub fn rpc3_header(&self) -> Option<&Rpc3Header> {
         match &self.source {
             Source::Rpc3 { reader, .. } => Some(reader.header()),
-            Source::Csv(_) => None,
+            Source::Csv(_) | Source::Memory(_) => None,
         }
     }
 
@@ -276,6 +296,16 @@ impl TimeHistoryReader {
         block.reset(n, self.index);
         let got = match &mut self.source {
             Source::Csv(r) => r.read_block(max, &mut block.data)?,
+            Source::Memory(data) => {
+                let from = self.index;
+                let take = data
+                    .first()
+                    .map_or(0, |c| c.len().saturating_sub(from).min(max));
+                for (out, c) in block.data.iter_mut().zip(data.iter()) {
+                    out.extend_from_slice(&c[from..from + take]);
+                }
+                take
+            }
             Source::Rpc3 {
                 reader,
                 group,

@@ -639,6 +639,196 @@ pub fn from_frf(
     Ok(out)
 }
 
+/// A record as datasets 58, one time response (type 1, real, double precision) per
+/// channel: ID line 1 the channel's name (up to 80 ASCII characters), response entity
+/// the name cut to 10, node = channel index + 1, direction 0 (scalar); abscissa time
+/// from 0 s in steps of `1/fs` (written `E13.5`: six digits, see the module
+/// documentation); ordinate units the channel's unit.
+pub fn from_signals(s: &twr_core::Signals) -> Result<Vec<Function58>, UffError> {
+    let names = s.names();
+    for n in names {
+        if n.chars().count() > 80 || !n.is_ascii() {
+            return Err(UffError::Unwritable(format!(
+                "channel '{n}': a universal file names it in at most 80 ASCII characters"
+            )));
+        }
+    }
+    Ok(names
+        .iter()
+        .enumerate()
+        .map(|(c, n)| Function58 {
+            id: [
+                n.clone(),
+                "twr time history".into(),
+                "NONE".into(),
+                "NONE".into(),
+                "NONE".into(),
+            ],
+            function_type: TIME_RESPONSE,
+            response: Dof {
+                entity: clipped(n, 10),
+                node: c as i64 + 1,
+                direction: 0,
+            },
+            reference: Dof {
+                entity: "NONE".into(),
+                node: 0,
+                direction: 0,
+            },
+            abscissa: Abscissa::Even {
+                min: 0.0,
+                increment: 1.0 / s.fs(),
+            },
+            axes: [
+                Axis::new(17, "Time", "s"),
+                Axis::new(0, &clipped(n, 20), &clipped(&s.units()[c], 20)),
+                Axis::none(),
+                Axis::none(),
+            ],
+            data: Ordinate::Real(s.channel(c).to_vec()),
+        })
+        .collect())
+}
+
+/// A direction code of record 6 as a label (`+Z`, `-RX`; empty for a scalar).
+fn direction_label(d: i64) -> String {
+    let axis = ["X", "Y", "Z", "RX", "RY", "RZ"];
+    match d.unsigned_abs() {
+        k @ 1..=6 => format!("{}{}", if d < 0 { '-' } else { '+' }, axis[k as usize - 1]),
+        _ => String::new(),
+    }
+}
+
+/// A record read from a universal file: its rate (Hz), channel names and units (as
+/// written) and samples.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TimeRecord {
+    pub fs: f64,
+    pub names: Vec<String>,
+    pub units: Vec<String>,
+    pub data: Vec<Vec<f64>>,
+}
+
+/// The time responses (type 1) of `functions` as one record, a channel each: they must
+/// be real, evenly spaced, of one increment, start and length. Channels are named by
+/// ID line 1 when those are distinct and given, else by the response entity names,
+/// else by node and direction (`2+Z`). The rate is `1 / increment`, taken as the
+/// nearest whole Hz when within 1e-5 of it (the increment has six digits).
+pub fn time_record(functions: &[Function58]) -> Result<TimeRecord, String> {
+    let t: Vec<(usize, &Function58)> = functions
+        .iter()
+        .enumerate()
+        .filter(|(_, f)| f.function_type == TIME_RESPONSE)
+        .collect();
+    let Some(&(_, first)) = t.first() else {
+        let types: Vec<String> = functions
+            .iter()
+            .map(|f| f.function_type.to_string())
+            .collect();
+        return Err(format!(
+            "no time response (function type 1) among its {} datasets 58 (types {})",
+            functions.len(),
+            if types.is_empty() {
+                "none".into()
+            } else {
+                types.join(", ")
+            }
+        ));
+    };
+    let even = |f: &Function58| match f.abscissa {
+        Abscissa::Even { min, increment } => Some((min, increment)),
+        Abscissa::Uneven(_) => None,
+    };
+    let Some((min0, inc0)) = even(first) else {
+        return Err(
+            "a time response with uneven abscissa: twr reads evenly sampled records".into(),
+        );
+    };
+    if inc0.is_nan() || inc0 <= 0.0 {
+        return Err(format!("time increment {inc0:e} s: must be positive"));
+    }
+    let n0 = first.data.len();
+    let mut data = Vec::with_capacity(t.len());
+    for &(k, f) in &t {
+        let which = format!("dataset 58 number {} (ID '{}')", k + 1, f.id[0].trim());
+        let Some((min, inc)) = even(f) else {
+            return Err(format!("{which}: uneven abscissa"));
+        };
+        if ((inc - inc0) / inc0).abs() > 1e-9 || (min - min0).abs() > 1e-9 * inc0.max(min0.abs()) {
+            return Err(format!(
+                "{which}: starts at {min:e} s in steps of {inc:e} s, the first time response at {min0:e} s in steps of {inc0:e} s"
+            ));
+        }
+        if f.data.len() != n0 {
+            return Err(format!(
+                "{which}: {} samples, the first time response {n0}",
+                f.data.len()
+            ));
+        }
+        match &f.data {
+            Ordinate::Real(v) => data.push(v.clone()),
+            Ordinate::Complex(_) => return Err(format!("{which}: complex samples")),
+        }
+    }
+    let given = |v: &str| !v.trim().is_empty() && !v.trim().eq_ignore_ascii_case("NONE");
+    let distinct = |names: &[String]| {
+        let mut s = names.to_vec();
+        s.sort();
+        s.dedup();
+        s.len() == names.len() && names.iter().all(|n| given(n))
+    };
+    let ids: Vec<String> = t.iter().map(|(_, f)| f.id[0].trim().to_string()).collect();
+    let entities: Vec<String> = t
+        .iter()
+        .map(|(_, f)| f.response.entity.trim().to_string())
+        .collect();
+    let points: Vec<String> = t
+        .iter()
+        .map(|(_, f)| {
+            format!(
+                "{}{}",
+                f.response.node,
+                direction_label(f.response.direction)
+            )
+        })
+        .collect();
+    let names = [ids, entities, points.clone()]
+        .into_iter()
+        .find(|n| distinct(n))
+        .ok_or_else(|| {
+            let dup = points
+                .iter()
+                .find(|p| points.iter().filter(|q| q == p).count() > 1)
+                .cloned()
+                .unwrap_or_default();
+            format!("two time responses share the response point {dup} and name nothing else that tells them apart")
+        })?;
+    let units = t
+        .iter()
+        .map(|(_, f)| {
+            let u = f.axes[1].units.trim();
+            if given(u) {
+                u.to_string()
+            } else {
+                String::new()
+            }
+        })
+        .collect();
+    let raw = 1.0 / inc0;
+    let whole = raw.round();
+    let fs = if whole > 0.0 && (raw - whole).abs() <= 1e-5 * whole {
+        whole
+    } else {
+        raw
+    };
+    Ok(TimeRecord {
+        fs,
+        names,
+        units,
+        data,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

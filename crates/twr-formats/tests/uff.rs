@@ -98,3 +98,74 @@ fn twr_rewrites_the_pyuff_functions_to_the_same_values() {
         }
     }
 }
+
+#[test]
+fn the_pyuff_time_response_reads_as_a_record_named_by_its_id_line() {
+    let path = std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/pyuff_58.uff"
+    ));
+    let s = twr_formats::read_signals(path, None).unwrap();
+    // The FRF dataset is not a time response; the 1/256 s increment (six digits) is
+    // 256 Hz.
+    assert_eq!(s.names(), ["x from pyuff"]);
+    assert_eq!(s.fs(), 256.0);
+    assert_eq!(s.units(), ["m"]);
+    assert_eq!(s.len(), 64);
+    assert!(
+        (s.channel(0)[5] - (2.0 * std::f64::consts::PI * 3.0 * 5.0 / 256.0).sin()).abs() < 1e-11
+    );
+}
+
+#[test]
+fn a_record_written_as_a_universal_file_reads_back_with_its_names_rate_and_units() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("rec.unv");
+    let n = 3000;
+    let a: Vec<f64> = (0..n).map(|k| (k as f64 * 0.01).sin() * 1e-3).collect();
+    let b: Vec<f64> = (0..n).map(|k| -(k as f64) * 1e-7).collect();
+    let s = twr_core::Signals::new(
+        1024.0,
+        vec!["table_heave_lvdt".into(), "P".into()],
+        vec!["m".into(), "rad".into()],
+        vec![a, b],
+    )
+    .unwrap();
+    twr_formats::write_signals(&p, &s).unwrap();
+    let back = twr_formats::read_signals(&p, None).unwrap();
+    assert_eq!(
+        back.fs(),
+        1024.0,
+        "1/1024 s has more than six digits: the rate is snapped"
+    );
+    assert_eq!(back.names(), s.names());
+    assert_eq!(back.units(), s.units());
+    for c in 0..2 {
+        for (x, y) in back.channel(c).iter().zip(s.channel(c)) {
+            assert!((x - y).abs() <= 1e-12 * y.abs().max(1e-300), "{x} {y}");
+        }
+    }
+    // A file without time responses, or with two of different lengths, is refused.
+    let frf_only = dir.path().join("frf.uff");
+    let mut f = uff::parse(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    f[0].function_type = uff::FRF;
+    f[1].function_type = uff::FRF;
+    std::fs::write(&frf_only, uff::encode(&f).unwrap()).unwrap();
+    let e = twr_formats::read_signals(&frf_only, None)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("no time response (function type 1) among its 2 datasets 58 (types 4, 4)"),
+        "{e}"
+    );
+    let mut f = uff::parse(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    f[1].data = Ordinate::Real(vec![0.0; 10]);
+    std::fs::write(&frf_only, uff::encode(&f).unwrap()).unwrap();
+    let e = twr_formats::read_signals(&frf_only, None)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("dataset 58 number 2 (ID 'P'): 10 samples, the first time response 3000"),
+        "{e}"
+    );
+}

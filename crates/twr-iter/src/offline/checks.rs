@@ -296,6 +296,10 @@ pub(super) fn check_response(
             let s = twr_formats::units::to_si(s).map_err(|e| refuse(path, e))?;
             (s, Some(f.data))
         }
+        twr_formats::Kind::Uff => (
+            twr_formats::read_signals(path, None).map_err(|e| refuse(path, e.to_string()))?,
+            None,
+        ),
         twr_formats::Kind::Csv => {
             let s = match twr_formats::read_signals(path, None) {
                 Ok(s) => s,
