@@ -366,8 +366,8 @@ class Signals:
 
 
 def read(path: Union[str, "os.PathLike[str]"], fs: Optional[float] = None) -> Signals:
-    """Reads a time history: CSV or MTS RPC III (``.rsp``, ``.drv``, ``.tim``) by
-    extension. Known engineering units are converted to SI (mm -> m, deg -> rad,
+    """Reads a time history: CSV, MTS RPC III (``.rsp``, ``.drv``, ``.tim``) or a
+    universal file (``.uff``, ``.unv``: dataset 58 time responses) by extension. Known engineering units are converted to SI (mm -> m, deg -> rad,
     g -> m/s^2, kN -> N, bar -> Pa, ...).
 
     ``fs`` (Hz) is needed for a CSV file without a ``time`` column.
@@ -378,7 +378,7 @@ def read(path: Union[str, "os.PathLike[str]"], fs: Optional[float] = None) -> Si
 
 
 def write(path: Union[str, "os.PathLike[str]"], signals: Signals) -> None:
-    """Writes ``signals`` to ``path`` (CSV or RPC III by extension) atomically: a
+    """Writes ``signals`` to ``path`` (CSV, RPC III or UFF 58 by extension) atomically: a
     temporary file renamed into place, so a failure leaves no partial file.
     Values are written in the SI units the Signals carry."""
     if not isinstance(signals, Signals):

@@ -1,9 +1,10 @@
-//! `twr convert` and `twr info`: time-history files between CSV and MTS RPC III (chosen by
-//! extension), and what is in them.
+//! `twr convert` and `twr info`: time-history files between CSV, MTS RPC III and
+//! universal files (chosen by extension), and what is in them.
 //!
 //! Both work in the file's own units: `convert` keeps names, units and values as written
-//! (unless `--si`), and `info` reports values in the units the file names. Both stream
-//! the file block by block, so memory does not grow with the record.
+//! (unless `--si`; a universal file writes micro as `u`), and `info` reports values in
+//! the units the file names. Both stream CSV and RPC III block by block, so memory does
+//! not grow with the record; a universal file is read and written whole.
 
 use std::path::{Path, PathBuf};
 
@@ -172,7 +173,8 @@ fn write_output(
     })
 }
 
-/// `twr convert IN OUT`, block by block: memory does not grow with the record.
+/// `twr convert IN OUT`, block by block for CSV and RPC III (memory does not grow with
+/// the record); a universal file is read or written whole.
 pub fn convert(args: &ConvertArgs) -> Result<()> {
     let out_kind = kind_of(&args.output)?;
     kind_of(&args.input)?;
@@ -199,6 +201,12 @@ pub fn convert(args: &ConvertArgs) -> Result<()> {
             );
         }
         Kind::Uff => {
+            if args.data_type.is_some() || args.clip {
+                bail!(
+                    "{}: --data-type and --clip are for RPC III outputs; a universal file holds the values in double precision",
+                    args.output.display()
+                );
+            }
             // A universal file holds each channel as one dataset: written whole.
             let s = open_input(&args.input, args.fs, args.si)?.read_all()?;
             twr_formats::write_signals(&args.output, &s)?;
@@ -377,7 +385,11 @@ pub fn file_info(path: &Path, fs: Option<f64>) -> Result<FileInfo> {
     let samples = r.position();
     Ok(FileInfo {
         file: path.display().to_string(),
-        format: if rpc.is_some() { "rpc3" } else { "csv" },
+        format: match kind_of(path)? {
+            Kind::Rpc3 => "rpc3",
+            Kind::Uff => "uff",
+            Kind::Csv => "csv",
+        },
         data_type: rpc.map(|f| f.data_type.keyword()),
         fs_hz: h.fs,
         samples,
@@ -428,7 +440,11 @@ pub fn info_table(i: &FileInfo) -> String {
     let mut out = format!(
         "{}: {}{}, {} channels, {} samples at {} Hz, {} s\n",
         i.file,
-        if i.format == "rpc3" { "RPC III" } else { "CSV" },
+        match i.format {
+            "rpc3" => "RPC III",
+            "uff" => "UFF 58",
+            _ => "CSV",
+        },
         i.data_type.map(|d| format!(" {d}")).unwrap_or_default(),
         i.channels.len(),
         i.samples,

@@ -23,7 +23,7 @@ pub struct SimulateArgs {
     /// rig file (`kind = "table"`, `"cube6"` or `"statespace"`).
     #[arg(long, default_value = "B")]
     pub rig: String,
-    /// Drive time history (.csv, .rsp, .drv, .tim) with the rig's drive channels.
+    /// Drive time history (.csv, .rsp, .drv, .tim, .uff, .unv) with the rig's drive channels.
     #[arg(long)]
     pub drive: PathBuf,
     /// Sample rate (Hz) for a CSV drive without a time column.

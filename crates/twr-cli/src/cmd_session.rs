@@ -51,7 +51,8 @@ pub struct InitArgs {
 pub struct NextArgs {
     /// The session folder.
     pub dir: PathBuf,
-    /// The response recorded while the awaited drive was played (.rsp, .tim, .drv, .csv).
+    /// The response recorded while the awaited drive was played (.rsp, .tim, .drv, .csv,
+    /// .uff, .unv).
     #[arg(long, value_name = "FILE")]
     pub response: PathBuf,
     /// Accept a response file last modified before its drive was written.

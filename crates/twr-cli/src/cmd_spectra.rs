@@ -40,7 +40,7 @@ fn pick(h: &StreamHeader, names: &Option<String>, what: &str) -> Result<Vec<usiz
 /// Estimate the FRF matrix and coherences from a drive and its response.
 #[derive(Debug, clap::Args)]
 pub struct FrfArgs {
-    /// Drive (input) time history (.csv, .rsp, .drv, .tim).
+    /// Drive (input) time history (.csv, .rsp, .drv, .tim, .uff, .unv).
     #[arg(long)]
     pub drive: PathBuf,
     /// Response (output) time history, same rate and length as the drive.
@@ -254,7 +254,7 @@ fn refuse_singular_inputs(freq: &[f64], condition: &[f64], inputs: &[String]) ->
 /// Power (or amplitude) spectral densities of every channel of a file.
 #[derive(Debug, clap::Args)]
 pub struct PsdArgs {
-    /// Time history (.csv, .rsp, .drv, .tim).
+    /// Time history (.csv, .rsp, .drv, .tim, .uff, .unv).
     pub file: PathBuf,
     /// Sample rate (Hz) for CSV files without a time column.
     #[arg(long)]

@@ -285,7 +285,9 @@ fn convert_writes_and_reads_universal_files_of_time_responses() {
     let o = twr(&["info", unv.to_str().unwrap()]);
     let info = String::from_utf8_lossy(&o.stdout);
     assert!(
-        o.status.success() && info.contains("front_lvdt") && info.contains("2048"),
+        o.status.success()
+            && info.contains("front_lvdt")
+            && info.contains(": UFF 58, 2 channels, 4096 samples at 2048 Hz"),
         "{info}"
     );
     let a = twr_formats::read_signals(&csv, None).unwrap();

@@ -134,12 +134,15 @@ pub(crate) fn read_uff(path: &Path) -> Result<uff::TimeRecord, FormatError> {
         path: path.to_path_buf(),
         cause,
     })?;
-    let text = String::from_utf8(bytes).map_err(|e| {
-        invalid(format!(
-            "not text at byte {}: binary UFF is not read",
-            e.utf8_error().valid_up_to()
-        ))
-    })?;
+    if let Some(k) = bytes.iter().position(|&b| b == 0) {
+        return Err(invalid(format!(
+            "a NUL byte at byte {k}: binary UFF is not read; export the file as ASCII UFF 58"
+        )));
+    }
+    // ASCII by the format; a label in another encoding (Latin-1 from older Windows
+    // tools) is read as Latin-1 rather than refusing the file.
+    let text = String::from_utf8(bytes)
+        .unwrap_or_else(|e| e.into_bytes().iter().map(|&b| char::from(b)).collect());
     let functions = uff::parse(&text).map_err(|e| invalid(e.to_string()))?;
     uff::time_record(&functions).map_err(invalid)
 }

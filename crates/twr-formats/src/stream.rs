@@ -1,7 +1,8 @@
 //! Time histories of any length, block by block: one reader for every kind of file,
 //! with the header (names, units, sample rate, and the length when the file says it)
 //! known before the first sample, and the samples in channel-major blocks of a chosen
-//! length. Memory does not grow with the record.
+//! length. Memory does not grow with the record, except for a universal file (`.uff`),
+//! which is parsed whole and handed out from memory.
 //!
 //! [`crate::read_signals`] is this reader's in-memory user: the values a stream yields
 //! are bit for bit those of the whole record read at once, SI conversion included.
@@ -130,7 +131,8 @@ enum Source {
     Memory(Vec<Vec<f64>>),
 }
 
-/// Reads a time-history file (CSV or RPC III, by extension) block by block.
+/// Reads a time-history file (CSV, RPC III or a universal file, by extension) block by
+/// block.
 ///
 /// ```no_run
 /// use twr_formats::stream::{Block, TimeHistoryReader, Units};

@@ -646,12 +646,31 @@ pub fn from_frf(
 /// documentation); ordinate units the channel's unit.
 pub fn from_signals(s: &twr_core::Signals) -> Result<Vec<Function58>, UffError> {
     let names = s.names();
+    if names.is_empty() {
+        return Err(UffError::Unwritable("the record has no channels".into()));
+    }
     for n in names {
-        if n.chars().count() > 80 || !n.is_ascii() {
+        if n.chars().count() > 80
+            || !n.is_ascii()
+            || n.trim() != n
+            || n.eq_ignore_ascii_case("NONE")
+        {
             return Err(UffError::Unwritable(format!(
-                "channel '{n}': a universal file names it in at most 80 ASCII characters"
+                "channel '{n}': a universal file names it in at most 80 ASCII characters, without blanks around it, and not NONE"
             )));
         }
+    }
+    // Units as written: micro as u (the unit table knows um), else ASCII within the
+    // label's 20 columns, never cut (a cut unit would scale the values on reading).
+    let mut units = Vec::with_capacity(names.len());
+    for (n, u) in names.iter().zip(s.units()) {
+        let u = u.replace(['\u{b5}', '\u{3bc}'], "u");
+        if u.chars().count() > 20 || !u.is_ascii() {
+            return Err(UffError::Unwritable(format!(
+                "channel '{n}': unit '{u}' does not fit a universal file's 20 ASCII columns; convert with --si"
+            )));
+        }
+        units.push(u);
     }
     Ok(names
         .iter()
@@ -681,13 +700,31 @@ pub fn from_signals(s: &twr_core::Signals) -> Result<Vec<Function58>, UffError> 
             },
             axes: [
                 Axis::new(17, "Time", "s"),
-                Axis::new(0, &clipped(n, 20), &clipped(&s.units()[c], 20)),
+                Axis::new(0, &clipped(n, 20), &clipped(&units[c], 20)),
                 Axis::none(),
                 Axis::none(),
             ],
             data: Ordinate::Real(s.channel(c).to_vec()),
         })
         .collect())
+}
+
+/// The sample rate whose step the six-digit increment `inc` was written from: the
+/// simplest rate (1 to 7 significant digits) whose `1 / fs` writes as the same `E13.5`,
+/// else (or for an increment of more digits) `1 / inc`.
+fn rate_of_step(inc: f64) -> f64 {
+    let raw = 1.0 / inc;
+    let text = fortran_e(inc, 13, 5);
+    if text.trim().parse::<f64>().ok() != Some(inc) {
+        return raw; // written with more digits than E13.5: exact as it is
+    }
+    (1..=7)
+        .map(|d| {
+            let scale = 10f64.powi(d - 1 - raw.log10().floor() as i32);
+            (raw * scale).round() / scale
+        })
+        .find(|&f| f > 0.0 && fortran_e(1.0 / f, 13, 5) == text)
+        .unwrap_or(raw)
 }
 
 /// A direction code of record 6 as a label (`+Z`, `-RX`; empty for a scalar).
@@ -712,8 +749,10 @@ pub struct TimeRecord {
 /// The time responses (type 1) of `functions` as one record, a channel each: they must
 /// be real, evenly spaced, of one increment, start and length. Channels are named by
 /// ID line 1 when those are distinct and given, else by the response entity names,
-/// else by node and direction (`2+Z`). The rate is `1 / increment`, taken as the
-/// nearest whole Hz when within 1e-5 of it (the increment has six digits).
+/// else by node and direction (`2+Z`). The rate is the simplest one (fewest
+/// significant digits, up to 7) whose step `1 / fs` writes as the same six-digit
+/// `E13.5` as the file's increment (1/1024 s gives 1024 Hz, 2.44141E-03 s 409.6 Hz),
+/// else `1 / increment`.
 pub fn time_record(functions: &[Function58]) -> Result<TimeRecord, String> {
     let t: Vec<(usize, &Function58)> = functions
         .iter()
@@ -814,13 +853,7 @@ pub fn time_record(functions: &[Function58]) -> Result<TimeRecord, String> {
             }
         })
         .collect();
-    let raw = 1.0 / inc0;
-    let whole = raw.round();
-    let fs = if whole > 0.0 && (raw - whole).abs() <= 1e-5 * whole {
-        whole
-    } else {
-        raw
-    };
+    let fs = rate_of_step(inc0);
     Ok(TimeRecord {
         fs,
         names,
@@ -971,6 +1004,20 @@ mod tests {
         );
         let r = &parse(&text).unwrap()[0].response;
         assert_eq!((r.entity.as_str(), r.node, r.direction), ("Kraftä", 12, 3));
+    }
+
+    #[test]
+    fn the_rate_is_the_simplest_whose_step_writes_as_the_files() {
+        for fs in [1024.0, 409.6, 819.2, 2560.0, 48000.0, 10000.05, 1000.0] {
+            let written: f64 = fortran_e(1.0 / fs, 13, 5).trim().parse().unwrap();
+            assert_eq!(rate_of_step(written), fs, "{fs} Hz written as {written:e}");
+        }
+        // 51200.25 Hz and 51200.1 Hz write the same step: the format cannot tell them
+        // apart, and the simpler is read.
+        let written: f64 = fortran_e(1.0 / 51200.25, 13, 5).trim().parse().unwrap();
+        assert_eq!(rate_of_step(written), 51200.1);
+        // A step of more digits than E13.5 is kept as it is.
+        assert_eq!(rate_of_step(1.0 / 1234.56789), 1234.56789);
     }
 
     #[test]

@@ -169,3 +169,41 @@ fn a_record_written_as_a_universal_file_reads_back_with_its_names_rate_and_units
         "{e}"
     );
 }
+
+#[test]
+fn rates_of_fractional_hz_micro_units_and_bad_names_are_handled_on_writing() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("r.uff");
+    let s = twr_core::Signals::new(
+        409.6,
+        vec!["x".into()],
+        vec!["\u{b5}m".into()],
+        vec![vec![5.0, -2.0, 1.0]],
+    )
+    .unwrap();
+    twr_formats::write_signals(&p, &s).unwrap();
+    let back = twr_formats::read_signals(&p, None).unwrap();
+    // 2.44141E-03 s is 409.6 Hz; µm is written um and read as 1e-6 m.
+    assert_eq!(back.fs(), 409.6);
+    assert_eq!(back.units(), ["m"]);
+    assert!((back.channel(0)[0] - 5e-6).abs() < 1e-18);
+    for (names, want) in [
+        (vec![" x".to_string()], "without blanks around it"),
+        (vec!["none".to_string()], "and not NONE"),
+    ] {
+        let s = twr_core::Signals::new(1000.0, names, vec!["m".into()], vec![vec![1.0]]).unwrap();
+        let e = twr_formats::write_signals(&p, &s).unwrap_err().to_string();
+        assert!(e.contains(want), "{e}");
+    }
+    let s = twr_core::Signals::new(
+        1000.0,
+        vec!["x".into()],
+        vec!["m/s\u{b2}".into()],
+        vec![vec![1.0]],
+    )
+    .unwrap();
+    let e = twr_formats::write_signals(&p, &s).unwrap_err().to_string();
+    assert!(e.contains("unit 'm/s\u{b2}' does not fit"), "{e}");
+    // The file as it was is untouched by the refused writes.
+    assert_eq!(twr_formats::read_signals(&p, None).unwrap().fs(), 409.6);
+}

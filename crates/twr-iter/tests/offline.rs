@@ -1189,3 +1189,25 @@ fn a_changed_configuration_that_reads_the_command_copy_as_a_response_is_refused(
     );
     assert!(snapshot(&dir) == before);
 }
+
+#[test]
+fn a_session_answered_with_universal_files_converges_like_the_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (cfg, files) = config("[files]\ndrive_format = \"csv\"\n");
+    let reference = run_reference(&cfg, &tmp.path().join("run"));
+    let dir = tmp.path().join("offline");
+    init_pair(&cfg, &files, tmp.path(), &dir).unwrap();
+    assert_eq!(drive_all(&dir, tmp.path(), "uff"), 6);
+    assert!(dir.join("update_005/recorded.uff").is_file());
+    let s = summary(&dir);
+    assert_eq!(s.history.len(), reference.history.len());
+    // 13 significant digits in the file: the errors agree to far below their size.
+    for (a, b) in s.history.iter().zip(&reference.history) {
+        assert!(
+            (a.error - b.error).abs() < 1e-9 * b.error,
+            "{} vs {}",
+            a.error,
+            b.error
+        );
+    }
+}
