@@ -70,13 +70,6 @@ pub struct FrfArgs {
     pub force: bool,
 }
 
-/// True when `path` names a Universal File (`.uff`, `.unv`).
-fn is_uff(path: &std::path::Path) -> bool {
-    path.extension()
-        .and_then(|e| e.to_str())
-        .is_some_and(|e| e.eq_ignore_ascii_case("uff") || e.eq_ignore_ascii_case("unv"))
-}
-
 /// The JSON of `twr frf`: `h_re`/`h_im` are indexed [output][input][frequency].
 #[derive(Serialize)]
 struct FrfJson<'a> {
@@ -170,7 +163,9 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
     };
     refuse_singular_inputs(&frf.freq, &frf.condition, &frf.inputs)
         .with_context(|| format!("{}", args.drive.display()))?;
-    if is_uff(&args.out) {
+    // A universal file by its extension (the kind time histories are chosen by);
+    // anything else is JSON.
+    if matches!(twr_formats::kind_of(&args.out), Ok(twr_formats::Kind::Uff)) {
         let units = |h: &StreamHeader, idx: &[usize]| -> Vec<String> {
             idx.iter().map(|&i| h.units[i].clone()).collect()
         };

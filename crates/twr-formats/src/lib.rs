@@ -144,7 +144,7 @@ pub(crate) fn read_uff(path: &Path) -> Result<uff::TimeRecord, FormatError> {
     let text = String::from_utf8(bytes)
         .unwrap_or_else(|e| e.into_bytes().iter().map(|&b| char::from(b)).collect());
     let functions = uff::parse(&text).map_err(|e| invalid(e.to_string()))?;
-    uff::time_record(&functions).map_err(invalid)
+    uff::time_record(functions).map_err(invalid)
 }
 
 fn check_rate(path: &Path, file_fs: f64, given: f64) -> Result<(), FormatError> {

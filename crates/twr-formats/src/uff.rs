@@ -251,29 +251,25 @@ fn encode_one(o: &mut String, f: &Function58) -> Result<(), UffError> {
             field(&a.units, 20, &format!("{what} units label"))?
         );
     }
-    // (value, is an abscissa) in file order; the abscissa is E13.5, the ordinates
-    // E20.12 (Addendum B, cases 5-8).
-    let mut values: Vec<(f64, bool)> = Vec::new();
+    // The values in file order, each in its field of the line's layout: the abscissa
+    // E13.5, the ordinates E20.12 (Addendum B, cases 5-8).
+    let mut values: Vec<f64> = Vec::new();
     for k in 0..n {
         if let Abscissa::Uneven(x) = &f.abscissa {
-            values.push((finite(x[k], "an abscissa value")?, true));
+            values.push(finite(x[k], "an abscissa value")?);
         }
         match &f.data {
-            Ordinate::Real(v) => values.push((finite(v[k], "an ordinate value")?, false)),
+            Ordinate::Real(v) => values.push(finite(v[k], "an ordinate value")?),
             Ordinate::Complex(v) => {
-                values.push((finite(v[k].re, "an ordinate value")?, false));
-                values.push((finite(v[k].im, "an ordinate value")?, false));
+                values.push(finite(v[k].re, "an ordinate value")?);
+                values.push(finite(v[k].im, "an ordinate value")?);
             }
         }
     }
-    let per_line = layout(&f.abscissa, &f.data).len();
-    for chunk in values.chunks(per_line) {
-        for &(v, abscissa) in chunk {
-            o.push_str(&if abscissa {
-                fortran_e(v, 13, 5)
-            } else {
-                fortran_e(v, 20, 12)
-            });
+    let widths = layout(kind, even == 1);
+    for chunk in values.chunks(widths.len()) {
+        for (&v, &w) in chunk.iter().zip(widths) {
+            o.push_str(&fortran_e(v, w, if w == 13 { 5 } else { 12 }));
         }
         o.push('\n');
     }
@@ -281,19 +277,10 @@ fn encode_one(o: &mut String, f: &Function58) -> Result<(), UffError> {
     Ok(())
 }
 
-/// The field widths of one line of values in double precision (Addendum B): even
-/// spacing `4E20.12`; uneven real `2(E13.5,E20.12)`; uneven complex `E13.5,2E20.12`.
-fn layout(abscissa: &Abscissa, data: &Ordinate) -> &'static [usize] {
-    match (abscissa, data) {
-        (Abscissa::Even { .. }, _) => &[20, 20, 20, 20],
-        (Abscissa::Uneven(_), Ordinate::Real(_)) => &[13, 20, 13, 20],
-        (Abscissa::Uneven(_), Ordinate::Complex(_)) => &[13, 20, 20],
-    }
-}
-
-/// The field widths of a line of values of ordinate data type `kind` (2, 5 single; 4, 6
-/// double) and spacing.
-fn read_layout(kind: i64, even: bool) -> &'static [usize] {
+/// The field widths of a line of values (Addendum B) of ordinate data type `kind` (2, 5
+/// single: `6E13.5`; 4, 6 double) and spacing: double even `4E20.12`, uneven real
+/// `2(E13.5,E20.12)`, uneven complex `E13.5,2E20.12`.
+fn layout(kind: i64, even: bool) -> &'static [usize] {
     match (kind, even) {
         (2 | 5, _) => &[13, 13, 13, 13, 13, 13],
         (4 | 6, true) => &[20, 20, 20, 20],
@@ -302,11 +289,16 @@ fn read_layout(kind: i64, even: bool) -> &'static [usize] {
     }
 }
 
+/// A FORTRAN real (`E` or `D` exponent), trimmed.
+fn fortran_number(t: &str) -> Option<f64> {
+    t.trim().replace(['D', 'd'], "E").parse::<f64>().ok()
+}
+
 /// The numbers of a line of values: by the format's columns `widths` (so that values
 /// that touch, a negative one filling its field, are read), or, for a file written
 /// with other widths, split on blanks.
 fn line_values(line: &str, widths: &[usize]) -> Option<Vec<f64>> {
-    let num = |t: &str| t.trim().replace(['D', 'd'], "E").parse::<f64>().ok();
+    let num = fortran_number;
     let chars: Vec<char> = line.trim_end().chars().collect();
     let mut by_cols = Vec::new();
     let mut at = 0;
@@ -421,16 +413,13 @@ fn parse_58(block: &[&str], dataset: usize, first_line: usize) -> Result<Functio
         })
     };
     let real = |rec: usize, from: usize, width: usize, what: &str| -> Result<f64, UffError> {
-        let s = cols(block[rec], from, width).replace(['D', 'd'], "E");
-        s.parse::<f64>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| {
-                bad(
-                    rec,
-                    format!("record {}: {what} '{s}' is not a number", rec + 1),
-                )
-            })
+        let s = cols(block[rec], from, width);
+        fortran_number(&s).filter(|v| v.is_finite()).ok_or_else(|| {
+            bad(
+                rec,
+                format!("record {}: {what} '{s}' is not a number", rec + 1),
+            )
+        })
     };
     let id: [String; 5] = std::array::from_fn(|i| block[1 + i].trim_end().to_string());
     // Record 6: 2(I5,I10),2(1X,10A1,I10,I4).
@@ -483,7 +472,7 @@ fn parse_58(block: &[&str], dataset: usize, first_line: usize) -> Result<Functio
         })
     };
     let axes = [axis(8)?, axis(9)?, axis(10)?, axis(11)?];
-    let widths = read_layout(kind, abscissa_even);
+    let widths = layout(kind, abscissa_even);
     let mut values = Vec::new();
     for (j, l) in block[12..].iter().enumerate() {
         let v = line_values(l, widths).ok_or_else(|| {
@@ -543,6 +532,11 @@ fn parse_58(block: &[&str], dataset: usize, first_line: usize) -> Result<Functio
     })
 }
 
+/// ID lines 1 and 2 as given, 3-5 unused.
+fn id_lines(first: String, second: String) -> [String; 5] {
+    [first, second, "NONE".into(), "NONE".into(), "NONE".into()]
+}
+
 /// The first `width` characters of `s` (an entity name or label the format limits).
 fn clipped(s: &str, width: usize) -> String {
     let s: String = s.chars().filter(char::is_ascii).take(width).collect();
@@ -597,13 +591,10 @@ pub fn from_frf(
                 direction: 0,
             };
             let ids = |what: &str| {
-                [
+                id_lines(
                     clipped(&format!("{what} {on}/{inn}"), 80),
                     clipped(note, 80),
-                    "NONE".to_string(),
-                    "NONE".to_string(),
-                    "NONE".to_string(),
-                ]
+                )
             };
             let freq_axis = Axis::new(18, "Frequency", "Hz");
             out.push(Function58 {
@@ -676,13 +667,7 @@ pub fn from_signals(s: &twr_core::Signals) -> Result<Vec<Function58>, UffError> 
         .iter()
         .enumerate()
         .map(|(c, n)| Function58 {
-            id: [
-                n.clone(),
-                "twr time history".into(),
-                "NONE".into(),
-                "NONE".into(),
-                "NONE".into(),
-            ],
+            id: id_lines(n.clone(), "twr time history".into()),
             function_type: TIME_RESPONSE,
             response: Dof {
                 entity: clipped(n, 10),
@@ -753,20 +738,21 @@ pub struct TimeRecord {
 /// significant digits, up to 7) whose step `1 / fs` writes as the same six-digit
 /// `E13.5` as the file's increment (1/1024 s gives 1024 Hz, 2.44141E-03 s 409.6 Hz),
 /// else `1 / increment`.
-pub fn time_record(functions: &[Function58]) -> Result<TimeRecord, String> {
-    let t: Vec<(usize, &Function58)> = functions
+pub fn time_record(functions: Vec<Function58>) -> Result<TimeRecord, String> {
+    let count = functions.len();
+    let types: Vec<String> = functions
         .iter()
+        .map(|f| f.function_type.to_string())
+        .collect();
+    // Taken by value: the samples move into the record rather than being copied.
+    let t: Vec<(usize, Function58)> = functions
+        .into_iter()
         .enumerate()
         .filter(|(_, f)| f.function_type == TIME_RESPONSE)
         .collect();
-    let Some(&(_, first)) = t.first() else {
-        let types: Vec<String> = functions
-            .iter()
-            .map(|f| f.function_type.to_string())
-            .collect();
+    let Some((_, first)) = t.first() else {
         return Err(format!(
-            "no time response (function type 1) among its {} datasets 58 (types {})",
-            functions.len(),
+            "no time response (function type 1) among its {count} datasets 58 (types {})",
             if types.is_empty() {
                 "none".into()
             } else {
@@ -787,8 +773,7 @@ pub fn time_record(functions: &[Function58]) -> Result<TimeRecord, String> {
         return Err(format!("time increment {inc0:e} s: must be positive"));
     }
     let n0 = first.data.len();
-    let mut data = Vec::with_capacity(t.len());
-    for &(k, f) in &t {
+    for (k, f) in &t {
         let which = format!("dataset 58 number {} (ID '{}')", k + 1, f.id[0].trim());
         let Some((min, inc)) = even(f) else {
             return Err(format!("{which}: uneven abscissa"));
@@ -804,9 +789,8 @@ pub fn time_record(functions: &[Function58]) -> Result<TimeRecord, String> {
                 f.data.len()
             ));
         }
-        match &f.data {
-            Ordinate::Real(v) => data.push(v.clone()),
-            Ordinate::Complex(_) => return Err(format!("{which}: complex samples")),
+        if let Ordinate::Complex(_) = f.data {
+            return Err(format!("{which}: complex samples"));
         }
     }
     let given = |v: &str| !v.trim().is_empty() && !v.trim().eq_ignore_ascii_case("NONE");
@@ -854,6 +838,13 @@ pub fn time_record(functions: &[Function58]) -> Result<TimeRecord, String> {
         })
         .collect();
     let fs = rate_of_step(inc0);
+    let data = t
+        .into_iter()
+        .map(|(_, f)| match f.data {
+            Ordinate::Real(v) => v,
+            Ordinate::Complex(_) => unreachable!("refused above"),
+        })
+        .collect();
     Ok(TimeRecord {
         fs,
         names,
@@ -935,7 +926,6 @@ mod tests {
         want.id[2] = "NONE".into();
         want.id[3] = "NONE".into();
         want.id[4] = "NONE".into();
-        want.id[0] = format!("{:<80}", "H Z/a1").trim_end().into();
         // 13 significant digits: 1/3 comes back within 5e-13.
         let (Ordinate::Complex(a), Ordinate::Complex(b)) = (&back[0].data, &want.data) else {
             panic!("complex")

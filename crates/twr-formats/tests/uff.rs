@@ -106,8 +106,8 @@ fn the_pyuff_time_response_reads_as_a_record_named_by_its_id_line() {
         "/tests/data/pyuff_58.uff"
     ));
     let s = twr_formats::read_signals(path, None).unwrap();
-    // The FRF dataset is not a time response; the 1/256 s increment (six digits) is
-    // 256 Hz.
+    // The FRF dataset is not a time response; the 1/256 s increment is exact in six
+    // digits (the rate rule's own test is in the module).
     assert_eq!(s.names(), ["x from pyuff"]);
     assert_eq!(s.fs(), 256.0);
     assert_eq!(s.units(), ["m"]);

@@ -125,6 +125,11 @@ pub const MIN_ALIGN_CONTRAST: f64 = 10.0;
 /// copy is ambiguous too.
 const ALIGN_RESOLUTION: f64 = 1e-6;
 
+/// "sample K (T s)" of a record at `fs` Hz, as refusals name a place in a file.
+fn sample_at(k: usize, fs: f64) -> String {
+    format!("sample {k} ({:.3} s)", k as f64 / fs)
+}
+
 /// Where a recording longer than its drive was cut ([`FilesConfig::align`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Alignment {
@@ -201,7 +206,16 @@ fn align_recording(
             ),
         ));
     };
-    let at = |l: usize| format!("sample {l} ({:.3} s)", l as f64 / sig.fs());
+    let at = |l: usize| sample_at(l, sig.fs());
+    // Which end of the recording the best fit sits at, when there is more than one lag:
+    // the recorder may have started after the drive (first) or stopped before its end.
+    let lags = x.len() - n + 1;
+    let first = match m.offset {
+        _ if lags == 1 => None,
+        0 => Some(true),
+        l if l == lags - 1 => Some(false),
+        _ => None,
+    };
     if m.correlation < MIN_ALIGN_CORRELATION {
         let (lo_at, lo) = m.lowest;
         let inverted = if -lo >= MIN_ALIGN_CORRELATION {
@@ -209,10 +223,10 @@ fn align_recording(
                 "; it holds the drive inverted (correlation {lo:.6} at {}): check the sign of the recorder channel",
                 at(lo_at)
             )
-        } else if x.len() > n && (m.offset == 0 || m.offset == x.len() - n) {
+        } else if let Some(f) = first {
             format!(
                 "; the best fit is at the recording's {}",
-                if m.offset == 0 {
+                if f {
                     "first sample: did the recorder start after the drive?"
                 } else {
                     "last possible sample: did the recorder stop before the drive's end?"
@@ -247,13 +261,10 @@ fn align_recording(
             ));
         }
     }
-    // The best fit at the first or last possible sample, short of a copy's
-    // exactness: the recorder most likely started after the drive (or stopped before
-    // its end), and the fit is the drive shifted by the samples it missed.
-    let lags = x.len() - n + 1;
-    if lags > 1 && (m.offset == 0 || m.offset == lags - 1) && 1.0 - m.correlation > ALIGN_RESOLUTION
-    {
-        let which = if m.offset == 0 {
+    // The best fit at an end, short of a copy's exactness: the fit is the drive shifted
+    // by the samples the recorder missed.
+    if let Some(f) = first.filter(|_| 1.0 - m.correlation > ALIGN_RESOLUTION) {
+        let which = if f {
             "first sample: the recorder probably started after the drive"
         } else {
             "last possible sample: the recorder probably stopped before the drive's end"
@@ -390,13 +401,7 @@ pub(super) fn check_response(
         }
         let x = sig.channel(i);
         // Samples are named as in the file given (the cut's offset added).
-        let at = |k: usize| {
-            format!(
-                "sample {} ({:.3} s)",
-                k + start,
-                (k + start) as f64 / sig.fs()
-            )
-        };
+        let at = |k: usize| sample_at(k + start, sig.fs());
         if let Some(k) = x.iter().position(|v| !v.is_finite()) {
             return Err(refuse(path, format!("channel '{c}' {} is {}", at(k), x[k])));
         }

@@ -69,7 +69,9 @@
 //!   the drive best ([`twr_core::align`]), and refused when the copy is missing, no
 //!   copy (correlation below [`MIN_ALIGN_CORRELATION`]; an inverted one is named), fits
 //!   in two places ([`MIN_ALIGN_CONTRAST`]: the drive twice in one recording, or a drive
-//!   that repeats itself), or the record is shorter than the drive. The recording is
+//!   that repeats itself), fits best at the record's first or last possible sample short
+//!   of a copy's exactness (a recorder started late or stopped early), or the record is
+//!   shorter than the drive. The recording is
 //!   kept as given, the cut is in `offline.json` (`aligned`), and the engine's
 //!   `response.csv` holds the cut record;
 //! - a needed channel holds a non-finite value, or is clipped: a sample at or beyond
