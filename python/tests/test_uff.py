@@ -73,3 +73,52 @@ def test_pyuff_reads_the_time_responses_twr_writes_and_twr_reads_pyuffs(tmp_path
     r = twr.read(out)
     assert r.names == ["left", "right"] and r.fs == 1000.0
     np.testing.assert_allclose(r.data, x * 1e-3, rtol=1e-11)
+
+
+def test_binary_58b_both_ways_with_pyuff(tmp_path, twr_bin):
+    """Binary dataset 58b: pyuff reads what `twr convert --binary` and
+    `twr frf --binary` write, bit for bit; twr reads pyuff's binary records."""
+    rng = np.random.default_rng(11)
+    fs = 1000.0
+    x = rng.standard_normal((2, 600)) * 1e-3
+    twr.write(tmp_path / "rec.csv", twr.Signals(x, fs, ["front", "rear"], ["m", "m"]))
+    subprocess.run(
+        [twr_bin, "-q", "convert", tmp_path / "rec.csv", tmp_path / "rec.uff", "--binary"],
+        check=True,
+    )
+    sets = pyuff.UFF(str(tmp_path / "rec.uff")).read_sets()
+    assert [(s["binary"], s["byte_ordering"], s["fp_format"]) for s in sets] == [(1, 1, 2)] * 2
+    assert [s["id1"].strip() for s in sets] == ["front", "rear"]
+    written = twr.read(tmp_path / "rec.csv").data
+    for s, want in zip(sets, written):
+        np.testing.assert_array_equal(s["data"], want)
+    # The FRF file as 58b: the JSON's values, bit for bit.
+    y = np.vstack([0.5 * x[0] - x[1], 2.0 * x[1]])
+    twr.write(tmp_path / "r.csv", twr.Signals(y, fs, ["Z", "P"], ["m", "rad"]))
+    for out, extra in (("h.json", []), ("h.uff", ["--binary"])):
+        subprocess.run(
+            [twr_bin, "-q", "frf", "--drive", tmp_path / "rec.csv", "--response",
+             tmp_path / "r.csv", "--block", "200", "--out", tmp_path / out, *extra],
+            check=True,
+        )
+    j = json.loads((tmp_path / "h.json").read_text())
+    frfs = pyuff.UFF(str(tmp_path / "h.uff")).read_sets()
+    assert len(frfs) == 8 and all(s["binary"] == 1 for s in frfs)
+    h = frfs[2 * (2 * 1 + 1)]  # P / rear
+    assert h["func_type"] == 4
+    np.testing.assert_array_equal(h["data"].real, j["h_re"][1][1])
+    np.testing.assert_array_equal(h["data"].imag, j["h_im"][1][1])
+    # pyuff's binary time responses, read by twr (pyuff writes little-endian doubles).
+    out = tmp_path / "py_b.uff"
+    u = pyuff.UFF(str(out))
+    for name, v in (("left", x[0]), ("right", x[1])):
+        u.write_sets(
+            {"type": 58, "binary": 1, "func_type": 1, "rsp_node": 1, "rsp_dir": 3,
+             "ref_node": 0, "ref_dir": 0, "id1": name, "x": np.arange(600) / fs,
+             "data": v, "abscissa_spacing": 1, "abscissa_spec_data_type": 17,
+             "ordinate_axis_units_lab": "mm", "orddenom_spec_data_type": 0},
+            mode="add",
+        )
+    r = twr.read(out)
+    assert r.names == ["left", "right"] and r.fs == 1000.0
+    np.testing.assert_allclose(r.data, x * 1e-3, rtol=1e-15)

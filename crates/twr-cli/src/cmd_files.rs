@@ -73,6 +73,11 @@ pub struct ConvertArgs {
     /// Convert known units to SI (mm -> m, kN -> N, deg -> rad, g -> m/s^2, ...).
     #[arg(long)]
     pub si: bool,
+    /// Write a universal file (.uff, .unv) as binary dataset 58b (little-endian
+    /// doubles: every bit of each value, 8 bytes a value against the text's 20.25) instead of
+    /// ASCII.
+    #[arg(long)]
+    pub binary: bool,
 }
 
 /// Show what a time-history file holds: channels, units, sample rate, duration, and
@@ -118,9 +123,10 @@ pub struct ChannelInfo {
 #[derive(Debug, Serialize)]
 pub struct FileInfo {
     pub file: String,
-    /// `csv` or `rpc3`.
+    /// `csv`, `rpc3` or `uff`.
     pub format: &'static str,
-    /// RPC III storage (`SHORT_INTEGER` or `FLOATING_POINT`).
+    /// RPC III storage (`SHORT_INTEGER` or `FLOATING_POINT`); `binary` for a universal
+    /// file of 58b time responses.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub data_type: Option<&'static str>,
     /// Sample rate, Hz.
@@ -179,6 +185,12 @@ pub fn convert(args: &ConvertArgs) -> Result<()> {
     let out_kind = kind_of(&args.output)?;
     kind_of(&args.input)?;
     check_output(&args.output, args.force)?;
+    if args.binary && out_kind != Kind::Uff {
+        bail!(
+            "{}: --binary is for a universal file (.uff, .unv) output",
+            args.output.display()
+        );
+    }
     match out_kind {
         Kind::Csv => {
             let mut r = open_input(&args.input, args.fs, args.si)?;
@@ -209,13 +221,19 @@ pub fn convert(args: &ConvertArgs) -> Result<()> {
             }
             // A universal file holds each channel as one dataset: written whole.
             let s = open_input(&args.input, args.fs, args.si)?.read_all()?;
-            twr_formats::write_signals(&args.output, &s)?;
+            let encoding = if args.binary {
+                twr_formats::uff::Encoding::Binary
+            } else {
+                twr_formats::uff::Encoding::Ascii
+            };
+            twr_formats::write_uff(&args.output, &s, encoding)?;
             crate::say!(
-                "wrote {}: {} channels, {} samples at {} Hz (UFF 58 time responses)",
+                "wrote {}: {} channels, {} samples at {} Hz (UFF {} time responses)",
                 args.output.display(),
                 s.n_channels(),
                 s.len(),
-                s.fs()
+                s.fs(),
+                if args.binary { "58b" } else { "58" }
             );
         }
         Kind::Rpc3 => {
@@ -390,7 +408,10 @@ pub fn file_info(path: &Path, fs: Option<f64>) -> Result<FileInfo> {
             Kind::Uff => "uff",
             Kind::Csv => "csv",
         },
-        data_type: rpc.map(|f| f.data_type.keyword()),
+        // An RPC III file's storage; a binary universal file (58b).
+        data_type: rpc
+            .map(|f| f.data_type.keyword())
+            .or_else(|| r.uff_binary().filter(|&b| b).map(|_| "binary")),
         fs_hz: h.fs,
         samples,
         duration_s: samples as f64 / h.fs,
@@ -521,6 +542,7 @@ mod tests {
             force: false,
             data_type: None,
             si: false,
+            binary: false,
         }
     }
 

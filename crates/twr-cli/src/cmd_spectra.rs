@@ -61,10 +61,14 @@ pub struct FrfArgs {
     #[command(flatten)]
     pub welch: WelchArgs,
     /// Output file: JSON, or with the extension .uff or .unv Universal File Format
-    /// dataset 58 (ASCII; per output and input the FRF and the ordinary coherence) for
-    /// modal and test software.
+    /// dataset 58 (per output and input the FRF and the ordinary coherence) for modal
+    /// and test software.
     #[arg(long)]
     pub out: PathBuf,
+    /// Write the universal file as binary dataset 58b (little-endian doubles) instead
+    /// of ASCII.
+    #[arg(long)]
+    pub binary: bool,
     /// Overwrite the output if it exists.
     #[arg(long)]
     pub force: bool,
@@ -91,6 +95,13 @@ struct FrfJson<'a> {
 
 pub fn frf(args: &FrfArgs) -> Result<()> {
     check_output(&args.out, args.force)?;
+    let uff_out = matches!(twr_formats::kind_of(&args.out), Ok(twr_formats::Kind::Uff));
+    if args.binary && !uff_out {
+        anyhow::bail!(
+            "{}: --binary is for a universal file (.uff, .unv) output; this one is written as JSON",
+            args.out.display()
+        );
+    }
     let cfg = args.welch.config()?;
     let est: Estimator = args
         .estimator
@@ -165,7 +176,7 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
         .with_context(|| format!("{}", args.drive.display()))?;
     // A universal file by its extension (the kind time histories are chosen by);
     // anything else is JSON.
-    if matches!(twr_formats::kind_of(&args.out), Ok(twr_formats::Kind::Uff)) {
+    if uff_out {
         let units = |h: &StreamHeader, idx: &[usize]| -> Vec<String> {
             idx.iter().map(|&i| h.units[i].clone()).collect()
         };
@@ -177,10 +188,16 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
             cfg.window.name(),
             cfg.block
         );
-        let text = twr_formats::uff::from_frf(&frf, &units(&dh, &di), &units(&rh, &ri), &note)
-            .and_then(|f| twr_formats::uff::encode(&f))
+        let bytes = twr_formats::uff::from_frf(&frf, &units(&dh, &di), &units(&rh, &ri), &note)
+            .and_then(|f| {
+                if args.binary {
+                    twr_formats::uff::encode_binary(&f)
+                } else {
+                    twr_formats::uff::encode(&f).map(String::into_bytes)
+                }
+            })
             .with_context(|| format!("cannot write {}", args.out.display()))?;
-        twr_formats::atomic::write_bytes_atomic(&args.out, text.as_bytes())
+        twr_formats::atomic::write_bytes_atomic(&args.out, &bytes)
             .with_context(|| format!("cannot write {}", args.out.display()))?;
         report_frf(&frf, &args.out);
         return Ok(());

@@ -178,8 +178,8 @@ fn frf_to_a_universal_file_holds_the_json_frf_and_coherence_per_pair() {
     let (d, r) = (dir.path().join("d.csv"), dir.path().join("r.csv"));
     write(&d, &drive);
     write(&r, &resp);
-    let run = |out: &Path| {
-        let o = twr(&[
+    let frf = |out: &Path, extra: &[&str]| {
+        let mut args = vec![
             "frf",
             "--drive",
             d.to_str().unwrap(),
@@ -189,12 +189,17 @@ fn frf_to_a_universal_file_holds_the_json_frf_and_coherence_per_pair() {
             "1024",
             "--out",
             out.to_str().unwrap(),
-        ]);
+        ];
+        args.extend_from_slice(extra);
+        twr(&args)
+    };
+    let run = |out: &Path, extra: &[&str]| {
+        let o = frf(out, extra);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
     let (json, unv) = (dir.path().join("h.json"), dir.path().join("h.unv"));
-    run(&json);
-    run(&unv);
+    run(&json, &[]);
+    run(&unv, &[]);
     let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     let f = twr_formats::uff::parse(&std::fs::read_to_string(&unv).unwrap()).unwrap();
     // Per pair, output-major: the FRF, then its coherence.
@@ -257,6 +262,35 @@ fn frf_to_a_universal_file_holds_the_json_frf_and_coherence_per_pair() {
             increment: 1.0
         }
     );
+    // --binary: the same datasets as 58b, the FRF exactly the JSON's (both hold every
+    // bit of a double); --binary for a JSON output is refused and writes nothing.
+    let bin = dir.path().join("h_b.uff");
+    run(&bin, &["--binary"]);
+    let b = twr_formats::uff::parse_bytes(&std::fs::read(&bin).unwrap()).unwrap();
+    assert_eq!(b.len(), 4);
+    assert!(b
+        .iter()
+        .all(|(_, e)| *e == twr_formats::uff::Encoding::Binary));
+    assert_eq!((&b[2].0.id, &b[2].0.axes), (&h2.id, &h2.axes));
+    let twr_formats::uff::Ordinate::Complex(hb) = &b[2].0.data else {
+        panic!("complex")
+    };
+    for (k, z) in hb.iter().enumerate() {
+        let (re, im) = (
+            j["h_re"][0][1][k].as_f64().unwrap(),
+            j["h_im"][0][1][k].as_f64().unwrap(),
+        );
+        assert_eq!((z.re, z.im), (re, im), "line {k}");
+    }
+    let refused = dir.path().join("h_b.json");
+    let o = frf(&refused, &["--binary"]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.code() == Some(1) && e.contains("--binary is for a universal file"),
+        "{:?} {e}",
+        o.status
+    );
+    assert!(!refused.exists());
 }
 
 #[test]
@@ -299,4 +333,52 @@ fn convert_writes_and_reads_universal_files_of_time_responses() {
             assert!((p - q).abs() <= 1e-12 * p.abs().max(1e-12), "{p} {q}");
         }
     }
+    // Binary 58b: every value as read from the CSV, named so by twr info, 8 bytes a
+    // value against the text's 20.25; --binary for another kind is refused (exit 1, an
+    // error of the command line DESIGN.md counts as clap's only) and writes nothing.
+    let bin = dir.path().join("rec_b.uff");
+    let o = twr(&[
+        "convert",
+        csv.to_str().unwrap(),
+        bin.to_str().unwrap(),
+        "--binary",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let said = [o.stdout.as_slice(), &o.stderr].concat();
+    assert!(String::from_utf8_lossy(&said).contains("(UFF 58b time responses)"));
+    let c = twr_formats::read_signals(&bin, None).unwrap();
+    assert_eq!(
+        (c.fs(), c.names(), c.units()),
+        (a.fs(), a.names(), a.units())
+    );
+    for ch in 0..2 {
+        assert_eq!(c.channel(ch), a.channel(ch), "channel {ch}: bit for bit");
+    }
+    let (text_len, bin_len) = (
+        std::fs::metadata(&unv).unwrap().len(),
+        std::fs::metadata(&bin).unwrap().len(),
+    );
+    // 8 bytes against 81 per 4 values (`4E20.12` and a line feed), plus the records.
+    assert!(100 * bin_len < 42 * text_len, "{bin_len} vs {text_len}");
+    let o = twr(&["info", bin.to_str().unwrap()]);
+    let info = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        info.contains(": UFF 58 binary, 2 channels, 4096 samples at 2048 Hz"),
+        "{info}"
+    );
+    let not_uff = dir.path().join("b.csv");
+    let o = twr(&[
+        "convert",
+        bin.to_str().unwrap(),
+        not_uff.to_str().unwrap(),
+        "--binary",
+    ]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.code() == Some(1)
+            && e.contains("--binary is for a universal file (.uff, .unv) output"),
+        "{:?} {e}",
+        o.status
+    );
+    assert!(!not_uff.exists());
 }

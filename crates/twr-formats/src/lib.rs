@@ -110,18 +110,27 @@ pub fn write_signals(path: &Path, s: &Signals) -> Result<(), FormatError> {
             rpc3::write_rpc3(path, &file)?;
             Ok(())
         }
-        Kind::Uff => {
-            let invalid = |e: uff::UffError| FormatError::Invalid {
-                path: path.to_path_buf(),
-                message: e.to_string(),
-            };
-            let text = uff::encode(&uff::from_signals(s).map_err(invalid)?).map_err(invalid)?;
-            atomic::write_bytes_atomic(path, text.as_bytes()).map_err(|cause| FormatError::Io {
-                path: path.to_path_buf(),
-                cause,
-            })
-        }
+        Kind::Uff => write_uff(path, s, uff::Encoding::Ascii),
     }
+}
+
+/// Writes a time history as a universal file atomically, one dataset 58 time response
+/// per channel, as text or binary (58b: little-endian doubles, 8 bytes a value against
+/// the text's 20.25, and every bit of each value).
+pub fn write_uff(path: &Path, s: &Signals, encoding: uff::Encoding) -> Result<(), FormatError> {
+    let invalid = |e: uff::UffError| FormatError::Invalid {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
+    let functions = uff::from_signals(s).map_err(invalid)?;
+    let bytes = match encoding {
+        uff::Encoding::Ascii => uff::encode(&functions).map_err(invalid)?.into_bytes(),
+        uff::Encoding::Binary => uff::encode_binary(&functions).map_err(invalid)?,
+    };
+    atomic::write_bytes_atomic(path, &bytes).map_err(|cause| FormatError::Io {
+        path: path.to_path_buf(),
+        cause,
+    })
 }
 
 /// Reads the time responses of a universal file (`.uff`, `.unv`) whole.
@@ -134,17 +143,15 @@ pub(crate) fn read_uff(path: &Path) -> Result<uff::TimeRecord, FormatError> {
         path: path.to_path_buf(),
         cause,
     })?;
-    if let Some(k) = bytes.iter().position(|&b| b == 0) {
-        return Err(invalid(format!(
-            "a NUL byte at byte {k}: binary UFF is not read; export the file as ASCII UFF 58"
-        )));
-    }
-    // ASCII by the format; a label in another encoding (Latin-1 from older Windows
-    // tools) is read as Latin-1 rather than refusing the file.
-    let text = String::from_utf8(bytes)
-        .unwrap_or_else(|e| e.into_bytes().iter().map(|&b| char::from(b)).collect());
-    let functions = uff::parse(&text).map_err(|e| invalid(e.to_string()))?;
-    uff::time_record(functions).map_err(invalid)
+    let parsed = uff::parse_bytes(&bytes).map_err(|e| invalid(e.to_string()))?;
+    drop(bytes);
+    let binary = parsed
+        .iter()
+        .any(|(f, e)| f.function_type == uff::TIME_RESPONSE && *e == uff::Encoding::Binary);
+    let mut record =
+        uff::time_record(parsed.into_iter().map(|(f, _)| f).collect()).map_err(invalid)?;
+    record.binary = binary;
+    Ok(record)
 }
 
 fn check_rate(path: &Path, file_fs: f64, given: f64) -> Result<(), FormatError> {

@@ -127,8 +127,12 @@ enum Source {
         group: Rpc3Data,
         used: usize,
     },
-    /// A record read whole (a universal file), handed out from memory.
-    Memory(Vec<Vec<f64>>),
+    /// A record read whole (a universal file), handed out from memory; `binary` when a
+    /// time response of it was a dataset 58b.
+    Memory {
+        data: Vec<Vec<f64>>,
+        binary: bool,
+    },
 }
 
 /// Reads a time-history file (CSV, RPC III or a universal file, by extension) block by
@@ -234,7 +238,16 @@ impl TimeHistoryReader {
                     message: e.to_string(),
                 })?;
                 let len = r.data.first().map(Vec::len);
-                (Source::Memory(r.data), r.fs, r.names, r.units, len)
+                (
+                    Source::Memory {
+                        data: r.data,
+                        binary: r.binary,
+                    },
+                    r.fs,
+                    r.names,
+                    r.units,
+                    len,
+                )
             }
         };
         check_plausible_rate(path, fs_file, fs)?;
@@ -281,7 +294,16 @@ impl TimeHistoryReader {
     pub fn rpc3_header(&self) -> Option<&Rpc3Header> {
         match &self.source {
             Source::Rpc3 { reader, .. } => Some(reader.header()),
-            Source::Csv(_) | Source::Memory(_) => None,
+            Source::Csv(_) | Source::Memory { .. } => None,
+        }
+    }
+
+    /// For a universal file, whether its time responses were binary (58b); `None` for
+    /// other kinds.
+    pub fn uff_binary(&self) -> Option<bool> {
+        match &self.source {
+            Source::Memory { binary, .. } => Some(*binary),
+            Source::Csv(_) | Source::Rpc3 { .. } => None,
         }
     }
 
@@ -298,7 +320,7 @@ impl TimeHistoryReader {
         block.reset(n, self.index);
         let got = match &mut self.source {
             Source::Csv(r) => r.read_block(max, &mut block.data)?,
-            Source::Memory(data) => {
+            Source::Memory { data, .. } => {
                 let from = self.index;
                 let take = data
                     .first()

@@ -9,15 +9,21 @@
 //! increment), records 8-11 (abscissa, ordinate numerator, denominator and z-axis data
 //! characteristics) and the values. Records 6-11 are fixed-column FORTRAN records and
 //! are written and read by their columns; the values are written `4E20.12` (double
-//! precision) and read as whitespace-separated numbers.
+//! precision) and read by their columns, or as whitespace-separated numbers where those
+//! do not fit.
 //!
 //! The abscissa minimum and increment are `E13.5` by the format: six significant
 //! digits. A time increment `1/fs` read back gives `fs` to about 5e-6 relative; an
 //! FRF's line spacing `fs/block` is exact when it has six digits or fewer (0.5 Hz).
 //!
-//! Binary dataset 58b is not read (its number line says `58b`): it is refused by name.
+//! Binary dataset 58b (the number line `58b` with its byte ordering, floating-point
+//! format and byte count; the same ASCII records; the values as IEEE 754 numbers) is
+//! read in either byte order and precision, and written little-endian in double
+//! precision ([`encode_binary`]); its closing `-1` is found by the byte count, whether
+//! it follows the data at once (the definition) or on a line of its own.
 
 use num_complex::Complex64;
+use std::borrow::Cow;
 use std::fmt::Write as _;
 use thiserror::Error;
 
@@ -176,12 +182,49 @@ fn finite(v: f64, what: &str) -> Result<f64, UffError> {
 pub fn encode(functions: &[Function58]) -> Result<String, UffError> {
     let mut o = String::new();
     for f in functions {
-        encode_one(&mut o, f)?;
+        let (records, values, widths) = records_and_values(f, None)?;
+        o.push_str(&records);
+        for chunk in values.chunks(widths.len()) {
+            for (&v, &w) in chunk.iter().zip(widths) {
+                o.push_str(&fortran_e(v, w, if w == 13 { 5 } else { 12 }));
+            }
+            o.push('\n');
+        }
+        let _ = writeln!(o, "{:>6}", -1);
     }
     Ok(o)
 }
 
-fn encode_one(o: &mut String, f: &Function58) -> Result<(), UffError> {
+/// The bytes of `functions`, each as one binary dataset 58b: the ASCII records, then
+/// the values as little-endian IEEE 754 doubles, the closing `-1` right after them (as
+/// the definition asks: no line feed among or after the data).
+pub fn encode_binary(functions: &[Function58]) -> Result<Vec<u8>, UffError> {
+    let mut o = Vec::new();
+    for f in functions {
+        let per = usize::from(matches!(f.abscissa, Abscissa::Uneven(_)))
+            + if matches!(f.data, Ordinate::Complex(_)) {
+                2
+            } else {
+                1
+            };
+        let (records, values, _) = records_and_values(f, Some(f.data.len() * per * 8))?;
+        o.extend_from_slice(records.as_bytes());
+        for v in values {
+            o.extend_from_slice(&v.to_le_bytes());
+        }
+        o.extend_from_slice(format!("{:>6}\n", -1).as_bytes());
+    }
+    Ok(o)
+}
+
+/// The opening `-1`, the number line (58, or 58b announcing `binary_bytes`), ID lines
+/// 1-5 and records 6-11 of `f` as text; its values in file order, checked finite; and
+/// the field widths of a line of them.
+fn records_and_values(
+    f: &Function58,
+    binary_bytes: Option<usize>,
+) -> Result<(String, Vec<f64>, &'static [usize]), UffError> {
+    let mut o = String::new();
     let n = f.data.len();
     if let Abscissa::Uneven(x) = &f.abscissa {
         if x.len() != n {
@@ -191,7 +234,20 @@ fn encode_one(o: &mut String, f: &Function58) -> Result<(), UffError> {
             )));
         }
     }
-    let _ = writeln!(o, "{:>6}\n{:>6}", -1, 58);
+    match binary_bytes {
+        // Format (I6,1A1,I6,I6,I12,I12,I6,I6,I12,I12): little-endian, IEEE 754, 11
+        // ASCII lines, the bytes, four unused fields.
+        Some(bytes) => {
+            let _ = writeln!(
+                o,
+                "{:>6}\n{:>6}b{:>6}{:>6}{:>12}{:>12}{:>6}{:>6}{:>12}{:>12}",
+                -1, 58, 1, 2, 11, bytes, 0, 0, 0, 0
+            );
+        }
+        None => {
+            let _ = writeln!(o, "{:>6}\n{:>6}", -1, 58);
+        }
+    }
     for (k, line) in f.id.iter().enumerate() {
         let _ = writeln!(o, "{:<80}", field(line, 80, &format!("ID line {}", k + 1))?);
     }
@@ -251,8 +307,8 @@ fn encode_one(o: &mut String, f: &Function58) -> Result<(), UffError> {
             field(&a.units, 20, &format!("{what} units label"))?
         );
     }
-    // The values in file order, each in its field of the line's layout: the abscissa
-    // E13.5, the ordinates E20.12 (Addendum B, cases 5-8).
+    // The values in file order: per point the abscissa (uneven), then the ordinate's
+    // real and imaginary parts (Addendum B, cases 5-8).
     let mut values: Vec<f64> = Vec::new();
     for k in 0..n {
         if let Abscissa::Uneven(x) = &f.abscissa {
@@ -266,15 +322,7 @@ fn encode_one(o: &mut String, f: &Function58) -> Result<(), UffError> {
             }
         }
     }
-    let widths = layout(kind, even == 1);
-    for chunk in values.chunks(widths.len()) {
-        for (&v, &w) in chunk.iter().zip(widths) {
-            o.push_str(&fortran_e(v, w, if w == 13 { 5 } else { 12 }));
-        }
-        o.push('\n');
-    }
-    let _ = writeln!(o, "{:>6}", -1);
-    Ok(())
+    Ok((o, values, layout(kind, even == 1)))
 }
 
 /// The field widths of a line of values (Addendum B) of ordinate data type `kind` (2, 5
@@ -328,66 +376,354 @@ fn cols(line: &str, from: usize, width: usize) -> String {
     field.trim().to_string()
 }
 
-/// Reads every dataset 58 of an ASCII UFF text, in order; other datasets (nodes,
-/// units, ...) are skipped. A binary 58b, a malformed record or a count of values that
-/// does not match record 7 is refused naming the dataset and line.
-pub fn parse(text: &str) -> Result<Vec<Function58>, UffError> {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let lines: Vec<&str> = text.lines().collect();
-    let mut out = Vec::new();
-    let mut k = 0;
-    let mut dataset = 0;
-    while k < lines.len() {
-        let l = lines[k].trim();
-        if l.is_empty() {
-            k += 1;
-            continue;
-        }
-        if l != "-1" {
-            let shown: String = l.chars().take(40).collect();
-            return Err(UffError::Invalid {
-                dataset: dataset + 1,
-                line: k + 1,
-                message: format!(
-                    "'{shown}' outside any dataset: a universal file holds datasets, each between two lines of -1"
-                ),
-            });
-        }
-        // A dataset: from the number line to the next `-1`.
-        let start = k + 1;
-        let Some(len) = lines[start..].iter().position(|l| l.trim() == "-1") else {
-            return Err(UffError::Invalid {
-                dataset: dataset + 1,
-                line: start + 1,
-                message: "no closing -1 line".into(),
-            });
+/// How a dataset's values are stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Encoding {
+    /// Dataset 58: the values as text in the format's FORTRAN fields.
+    Ascii,
+    /// Dataset 58b: the same ASCII records, then the values as IEEE 754 numbers
+    /// (single or double precision by the ordinate data type, in the byte order the
+    /// number line names). twr writes little-endian doubles.
+    Binary,
+}
+
+/// The lines of a universal file's bytes, numbered from 1; a binary dataset's values
+/// are taken by their byte count (and the line feeds among them counted, so that line
+/// numbers after them are an editor's).
+struct Lines<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+    line: usize,
+}
+
+impl<'a> Lines<'a> {
+    /// The next line without its `\n` or `\r\n`, and its number.
+    fn next(&mut self) -> Option<(&'a [u8], usize)> {
+        let rest = self.bytes.get(self.pos..).filter(|r| !r.is_empty())?;
+        let (line, used) = match rest.iter().position(|&b| b == b'\n') {
+            Some(k) => (&rest[..k], k + 1),
+            None => (rest, rest.len()),
         };
-        if len == 0 {
+        self.pos += used;
+        self.line += 1;
+        Some((line.strip_suffix(b"\r").unwrap_or(line), self.line))
+    }
+
+    /// The next `n` bytes, or how many are left.
+    fn take(&mut self, n: usize) -> Result<&'a [u8], usize> {
+        let left = self.bytes.len() - self.pos;
+        if n > left {
+            return Err(left);
+        }
+        let data = &self.bytes[self.pos..self.pos + n];
+        self.pos += n;
+        self.line += data.iter().filter(|&&b| b == b'\n').count();
+        Ok(data)
+    }
+}
+
+/// A text line: UTF-8, or Latin-1 (older Windows tools write labels so) rather than
+/// refusing the file; a NUL byte means binary data where text belongs.
+fn text_line(line: &[u8], number: usize, dataset: usize) -> Result<Cow<'_, str>, UffError> {
+    if let Some(k) = line.iter().position(|&b| b == 0) {
+        return Err(UffError::Invalid {
+            dataset,
+            line: number,
+            message: format!(
+                "a NUL byte at column {}: binary data where a text line belongs (a binary dataset's number line ends in 'b', as in 58b)",
+                k + 1
+            ),
+        });
+    }
+    Ok(match std::str::from_utf8(line) {
+        Ok(s) => Cow::Borrowed(s),
+        Err(_) => Cow::Owned(line.iter().map(|&b| char::from(b)).collect()),
+    })
+}
+
+/// The number line of a binary dataset (`    58b     1     2          11        4096
+/// ...`, format I6,1A1,I6,I6,I12,I12,...): byte ordering, floating-point format, the
+/// number of ASCII lines and of binary bytes that follow.
+fn binary_fields(line: &str) -> Option<[i64; 4]> {
+    let mut t = line
+        .split_whitespace()
+        .skip(1)
+        .map(|s| s.parse::<i64>().ok());
+    let mut next = || t.next().flatten();
+    Some([next()?, next()?, next()?, next()?])
+}
+
+/// Reads every dataset 58 of an ASCII UFF text, in order (see [`parse_bytes`]).
+pub fn parse(text: &str) -> Result<Vec<Function58>, UffError> {
+    Ok(parse_bytes(text.as_bytes())?
+        .into_iter()
+        .map(|(f, _)| f)
+        .collect())
+}
+
+/// Reads every dataset 58, ASCII or binary (58b), of a universal file's bytes, in
+/// order, with the encoding each was stored in; other datasets (nodes, units, ...) are
+/// skipped, binary ones by their byte count. A malformed record, a count of values
+/// that does not match record 7 or binary data of another length than announced is
+/// refused naming the dataset and line.
+pub fn parse_bytes(bytes: &[u8]) -> Result<Vec<(Function58, Encoding)>, UffError> {
+    let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
+    let mut lines = Lines {
+        bytes,
+        pos: 0,
+        line: 0,
+    };
+    let mut out = Vec::new();
+    let mut dataset = 0;
+    // A `-1` read where a number line belonged: it opens the next dataset.
+    let mut opened = false;
+    loop {
+        if !opened {
+            let Some((l, n)) = lines.next() else { break };
+            let l = text_line(l, n, dataset + 1)?;
+            let t = l.trim();
+            if t.is_empty() {
+                continue;
+            }
+            if t != "-1" {
+                let shown: String = t.chars().take(40).collect();
+                return Err(UffError::Invalid {
+                    dataset: dataset + 1,
+                    line: n,
+                    message: format!(
+                        "'{shown}' outside any dataset: a universal file holds datasets, each between two lines of -1"
+                    ),
+                });
+            }
+        }
+        opened = false;
+        let unclosed = |line: usize, dataset: usize| UffError::Invalid {
+            dataset,
+            line,
+            message: "no closing -1 line".into(),
+        };
+        let Some((l, first)) = lines.next() else {
+            return Err(unclosed(lines.line + 1, dataset + 1));
+        };
+        let number_line = text_line(l, first, dataset + 1)?;
+        if number_line.trim() == "-1" {
             // A -1 line too many: the second one opens the next dataset.
-            k = start;
+            opened = true;
             continue;
         }
         dataset += 1;
-        let block = &lines[start..start + len];
-        k = start + len + 1;
-        let number = block.first().map_or("", |l| l.trim());
-        let number = number.split_whitespace().next().unwrap_or("");
-        if number.eq_ignore_ascii_case("58b") {
-            return Err(UffError::Invalid {
-                dataset,
-                line: start + 1,
-                message: "binary dataset 58b is not read; export the file as ASCII UFF 58".into(),
-            });
-        }
-        if number != "58" {
+        let number = number_line
+            .split_whitespace()
+            .next()
+            .unwrap_or("")
+            .to_string();
+        if let Some(base) = number.strip_suffix(['b', 'B']) {
+            let f = binary_dataset(&mut lines, number_line, base == "58", dataset, first)?;
+            out.extend(f.map(|f| (f, Encoding::Binary)));
             continue;
         }
-        out.push(parse_58(block, dataset, start + 1)?);
+        let is_58 = number == "58";
+        let mut block = vec![number_line];
+        loop {
+            let Some((l, n)) = lines.next() else {
+                return Err(unclosed(first, dataset));
+            };
+            let l = text_line(l, n, dataset)?;
+            if l.trim() == "-1" {
+                break;
+            }
+            if is_58 {
+                block.push(l);
+            }
+        }
+        if is_58 {
+            let block: Vec<&str> = block.iter().map(|l| l.as_ref()).collect();
+            out.push((parse_58(&block, None, dataset, first)?, Encoding::Ascii));
+        }
     }
     Ok(out)
 }
 
-fn parse_58(block: &[&str], dataset: usize, first_line: usize) -> Result<Function58, UffError> {
+/// A binary dataset whose number line (`number_line`, at line `first`) has been read:
+/// its ASCII lines, its binary bytes and the closing `-1`; a 58b is read (`is_58`),
+/// any other is skipped.
+fn binary_dataset(
+    lines: &mut Lines<'_>,
+    number_line: Cow<'_, str>,
+    is_58: bool,
+    dataset: usize,
+    first: usize,
+) -> Result<Option<Function58>, UffError> {
+    let bad = |line: usize, message: String| UffError::Invalid {
+        dataset,
+        line,
+        message,
+    };
+    let Some([order, format, n_ascii, n_bytes]) = binary_fields(&number_line) else {
+        let shown: String = number_line.trim().chars().take(60).collect();
+        return Err(bad(
+            first,
+            format!("binary number line '{shown}': byte ordering, floating-point format, ASCII lines and bytes are not four integers"),
+        ));
+    };
+    let (Ok(n_ascii), Ok(n_bytes)) = (usize::try_from(n_ascii), usize::try_from(n_bytes)) else {
+        return Err(bad(
+            first,
+            format!("binary number line: {n_ascii} ASCII lines and {n_bytes} bytes"),
+        ));
+    };
+    if is_58 && n_ascii != 11 {
+        return Err(bad(
+            first,
+            format!("binary number line: {n_ascii} ASCII lines, a dataset 58b has 11"),
+        ));
+    }
+    let mut block = vec![number_line];
+    for _ in 0..n_ascii {
+        let Some((l, n)) = lines.next() else {
+            return Err(bad(
+                lines.line,
+                format!("the file ends within the {n_ascii} ASCII lines the number line announces"),
+            ));
+        };
+        block.push(text_line(l, n, dataset)?);
+    }
+    // pyuff (2.5) announces 8 bytes per point also for complex and uneven doubles (16
+    // and 16 or 24): where the announced count is not followed by the closing -1 and
+    // record 7's count is, the values are record 7's.
+    let implied = is_58.then(|| record7_bytes(&block)).flatten();
+    let n_bytes = match implied {
+        Some(b) if b != n_bytes && !closing_at(lines, n_bytes) && closing_at(lines, b) => b,
+        _ => n_bytes,
+    };
+    let data_line = lines.line + 1;
+    let data = lines.take(n_bytes).map_err(|left| {
+        bad(
+            data_line,
+            format!("the number line announces {n_bytes} bytes of binary data, the file ends after {left}"),
+        )
+    })?;
+    // The closing -1 follows the data at once (the definition), or on a line of its own
+    // after a line feed (as some commercial writers do).
+    loop {
+        let Some((l, n)) = lines.next() else {
+            return Err(bad(
+                lines.line,
+                format!("no closing -1 line after the {n_bytes} bytes of binary data"),
+            ));
+        };
+        // Not text_line: more binary data here is the count's fault, not a NUL's.
+        let l = String::from_utf8_lossy(l);
+        match l.trim() {
+            "" => continue,
+            "-1" => break,
+            other => {
+                let shown: String = other.chars().take(24).collect();
+                return Err(bad(
+                    n,
+                    format!("{shown:?} where the closing -1 belongs after the {n_bytes} bytes of binary data: is the byte count of the number line right?"),
+                ));
+            }
+        }
+    }
+    if !is_58 {
+        return Ok(None);
+    }
+    let little_endian = match order {
+        1 => true,
+        2 => false,
+        o => {
+            return Err(bad(
+                first,
+                format!("byte ordering {o}: 1 (little-endian) or 2 (big-endian)"),
+            ))
+        }
+    };
+    if format != 2 {
+        return Err(bad(
+            first,
+            format!("floating-point format {format}: twr reads 2 (IEEE 754); 1 (DEC VMS) and 3 (IBM 370) are not read"),
+        ));
+    }
+    let block: Vec<&str> = block.iter().map(|l| l.as_ref()).collect();
+    let binary = Binary {
+        data,
+        little_endian,
+        line: data_line,
+    };
+    parse_58(&block, Some(binary), dataset, first).map(Some)
+}
+
+/// Whether the closing `-1` line follows `n` bytes on from the reading position (after
+/// blanks and line feeds).
+fn closing_at(lines: &Lines<'_>, n: usize) -> bool {
+    let Some(rest) = lines
+        .pos
+        .checked_add(n)
+        .and_then(|at| lines.bytes.get(at..))
+    else {
+        return false;
+    };
+    let rest = rest.trim_ascii_start();
+    rest.starts_with(b"-1") && rest.get(2).is_none_or(|b| b.is_ascii_whitespace())
+}
+
+/// The bytes of a dataset 58b's values by record 7 (`block[7]`): its count of values
+/// times the numbers per value times 4 (single) or 8 (double precision).
+fn record7_bytes(block: &[Cow<'_, str>]) -> Option<usize> {
+    let r7 = block.get(7)?;
+    let int = |from: usize| cols(r7, from, 10).parse::<usize>().ok();
+    let (kind, n, even) = (int(0)?, int(10)?, int(20)?);
+    let numbers = usize::from(even == 0) + if matches!(kind, 5 | 6) { 2 } else { 1 };
+    let size = match kind {
+        2 | 5 => 4,
+        4 | 6 => 8,
+        _ => return None,
+    };
+    n.checked_mul(numbers * size)
+}
+
+/// The binary values of a dataset 58b.
+struct Binary<'a> {
+    data: &'a [u8],
+    little_endian: bool,
+    /// The line the data start on.
+    line: usize,
+}
+
+impl Binary<'_> {
+    /// `count` numbers of ordinate data type `kind` (2, 5: 4 bytes; 4, 6: 8 bytes).
+    fn values(&self, kind: i64, count: usize) -> Result<Vec<f64>, String> {
+        let size = if matches!(kind, 2 | 5) { 4 } else { 8 };
+        if self.data.len() != count * size {
+            return Err(format!(
+                "{} bytes of binary data, record 7 announces {count} numbers of {size} bytes ({} bytes)",
+                self.data.len(),
+                count * size
+            ));
+        }
+        let le = self.little_endian;
+        Ok(self
+            .data
+            .chunks_exact(size)
+            .map(|c| match (size, le) {
+                (4, true) => f64::from(f32::from_le_bytes(c.try_into().expect("4 bytes"))),
+                (4, false) => f64::from(f32::from_be_bytes(c.try_into().expect("4 bytes"))),
+                (_, true) => f64::from_le_bytes(c.try_into().expect("8 bytes")),
+                (_, false) => f64::from_be_bytes(c.try_into().expect("8 bytes")),
+            })
+            .collect())
+    }
+}
+
+/// A dataset 58: `block` holds its number line and records 1-11, then (ASCII) the
+/// lines of values, or the values are `binary`.
+fn parse_58(
+    block: &[&str],
+    binary: Option<Binary<'_>>,
+    dataset: usize,
+    first_line: usize,
+) -> Result<Function58, UffError> {
     let bad = |rec: usize, message: String| UffError::Invalid {
         dataset,
         line: first_line + rec,
@@ -472,19 +808,26 @@ fn parse_58(block: &[&str], dataset: usize, first_line: usize) -> Result<Functio
         })
     };
     let axes = [axis(8)?, axis(9)?, axis(10)?, axis(11)?];
-    let widths = layout(kind, abscissa_even);
-    let mut values = Vec::new();
-    for (j, l) in block[12..].iter().enumerate() {
-        let v = line_values(l, widths).ok_or_else(|| {
-            let shown: String = l.trim().chars().take(60).collect();
-            bad(12 + j, format!("'{shown}' is not a line of numbers"))
-        })?;
-        if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-            return Err(bad(12 + j, format!("value {x} is not a finite number")));
-        }
-        values.extend(v);
-    }
     let per = usize::from(!abscissa_even) + if complex { 2 } else { 1 };
+    let values = match binary {
+        Some(b) => {
+            let at = |message: String| UffError::Invalid {
+                dataset,
+                line: b.line,
+                message,
+            };
+            let v = b.values(kind, n * per).map_err(at)?;
+            if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+                return Err(at(format!(
+                    "binary value {} (number {}) is not a finite number",
+                    v[k],
+                    k + 1
+                )));
+            }
+            v
+        }
+        None => text_values(block, layout(kind, abscissa_even), &bad)?,
+    };
     if values.len() != n * per {
         return Err(bad(
             12,
@@ -530,6 +873,27 @@ fn parse_58(block: &[&str], dataset: usize, first_line: usize) -> Result<Functio
             Ordinate::Real(re)
         },
     })
+}
+
+/// The numbers of the lines of values of an ASCII dataset 58 (`block[12..]`), each
+/// line by the format's columns `widths`.
+fn text_values(
+    block: &[&str],
+    widths: &[usize],
+    bad: &dyn Fn(usize, String) -> UffError,
+) -> Result<Vec<f64>, UffError> {
+    let mut values = Vec::new();
+    for (j, l) in block[12..].iter().enumerate() {
+        let v = line_values(l, widths).ok_or_else(|| {
+            let shown: String = l.trim().chars().take(60).collect();
+            bad(12 + j, format!("'{shown}' is not a line of numbers"))
+        })?;
+        if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+            return Err(bad(12 + j, format!("value {x} is not a finite number")));
+        }
+        values.extend(v);
+    }
+    Ok(values)
 }
 
 /// ID lines 1 and 2 as given, 3-5 unused.
@@ -729,6 +1093,8 @@ pub struct TimeRecord {
     pub names: Vec<String>,
     pub units: Vec<String>,
     pub data: Vec<Vec<f64>>,
+    /// Whether a time response of it was binary (58b); set by the file's reader.
+    pub binary: bool,
 }
 
 /// The time responses (type 1) of `functions` as one record, a channel each: they must
@@ -850,6 +1216,7 @@ pub fn time_record(functions: Vec<Function58>) -> Result<TimeRecord, String> {
         names,
         units,
         data,
+        binary: false,
     })
 }
 
@@ -1041,7 +1408,10 @@ mod tests {
         let e = parse("    -1\n    58b     1     2\n    -1\n")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("binary dataset 58b is not read"), "{e}");
+        assert!(
+            e.contains("dataset 1 (line 2): binary number line '58b     1     2': byte ordering, floating-point format, ASCII lines and bytes are not four integers"),
+            "{e}"
+        );
         let bad = text.replacen("         6         7", "         9         7", 1);
         let e = parse(&bad).unwrap_err().to_string();
         assert!(e.contains("record 7: ordinate data type 9"), "{e}");

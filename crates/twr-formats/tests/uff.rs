@@ -207,3 +207,180 @@ fn rates_of_fractional_hz_micro_units_and_bad_names_are_handled_on_writing() {
     // The file as it was is untouched by the refused writes.
     assert_eq!(twr_formats::read_signals(&p, None).unwrap().fs(), 409.6);
 }
+
+fn data(name: &str) -> Vec<u8> {
+    std::fs::read(format!("{}/tests/data/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap()
+}
+
+#[test]
+fn pyuffs_binary_58b_reads_as_its_ascii_58_and_as_the_formulas() {
+    // The same datasets written by pyuff as ASCII and as binary (little-endian doubles;
+    // pyuff announces 168 bytes for the FRF's 336, and record 7's count is taken).
+    let ascii = uff::parse_bytes(&data("pyuff_58.uff")).unwrap();
+    let binary = uff::parse_bytes(&data("pyuff_58b.uff")).unwrap();
+    assert_eq!(binary.len(), 2, "the nodes dataset is skipped");
+    for ((a, ea), (b, eb)) in ascii.iter().zip(&binary) {
+        assert_eq!((*ea, *eb), (uff::Encoding::Ascii, uff::Encoding::Binary));
+        assert_eq!(
+            (&a.id, a.function_type, &a.response, &a.reference),
+            (&b.id, b.function_type, &b.response, &b.reference)
+        );
+        assert_eq!((&a.abscissa, &a.axes), (&b.abscissa, &b.axes));
+    }
+    let Ordinate::Complex(h) = &binary[0].0.data else {
+        panic!("complex")
+    };
+    assert_eq!(h.len(), 21);
+    for (k, z) in h.iter().enumerate() {
+        let want = Complex64::new(1.0, 0.0) / Complex64::new(1.0, 0.05 * k as f64);
+        // Binary doubles: every bit numpy computed.
+        assert!((z - want).norm() < 1e-15, "line {k}: {z} vs {want}");
+    }
+    let Ordinate::Real(x) = &binary[1].0.data else {
+        panic!("real")
+    };
+    for (k, y) in x.iter().enumerate() {
+        let want = (2.0 * std::f64::consts::PI * 3.0 * k as f64 / 256.0).sin();
+        assert!((y - want).abs() < 1e-15, "sample {k}");
+    }
+    let path = format!("{}/tests/data/pyuff_58b.uff", env!("CARGO_MANIFEST_DIR"));
+    let s = twr_formats::read_signals(std::path::Path::new(&path), None).unwrap();
+    assert_eq!(
+        (s.names(), s.fs(), s.len()),
+        (&["x from pyuff".to_string()][..], 256.0, 64)
+    );
+}
+
+#[test]
+fn big_endian_single_precision_with_the_closing_line_apart_is_read() {
+    // Built from the 58b definition by scripts/make_uff_fixture.py and read back there
+    // by pyuff: two channels in N, 128 Hz, "\n    -1" after each block of data.
+    let path = format!(
+        "{}/tests/data/be_single_58b.uff",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let s = twr_formats::read_signals(std::path::Path::new(&path), None).unwrap();
+    assert_eq!(s.names(), ["F1 big-endian", "F2 big-endian"]);
+    assert_eq!((s.fs(), s.len()), (128.0, 32));
+    assert_eq!(s.units(), ["N", "N"]);
+    for k in 0..32 {
+        let t = k as f64 / 128.0;
+        let (f1, f2) = ((2.0 * std::f64::consts::PI * 5.0 * t).cos(), -2.0 * t);
+        // Single precision: half an ulp of a float near 1.
+        assert!((s.channel(0)[k] - f1).abs() < 6e-8, "F1 {k}");
+        assert!(
+            (s.channel(1)[k] - f2).abs() < 6e-8 * f2.abs().max(1.0),
+            "F2 {k}"
+        );
+        assert_eq!(s.channel(0)[k], f64::from(f1 as f32), "F1 {k} is the float");
+    }
+}
+
+#[test]
+fn twrs_binary_58b_round_trips_every_bit_and_mixes_with_ascii_datasets() {
+    let f: Vec<uff::Function58> = uff::parse(&fixture()).unwrap();
+    let bytes = uff::encode_binary(&f).unwrap();
+    let back = uff::parse_bytes(&bytes).unwrap();
+    assert_eq!(back.len(), 2);
+    for ((b, e), a) in back.iter().zip(&f) {
+        assert_eq!(*e, uff::Encoding::Binary);
+        assert_eq!(b, a, "binary keeps every bit of the values read");
+    }
+    // The number line by the definition's columns, and the -1 right after the data.
+    let text = String::from_utf8_lossy(&bytes);
+    let number_line = text.lines().nth(1).unwrap();
+    assert_eq!(
+        number_line,
+        "    58b     1     2          11         336     0     0           0           0"
+    );
+    assert!(bytes.ends_with(b"    -1\n"));
+    // ASCII and binary datasets in one file, in order.
+    let mixed = [
+        uff::encode(&f[..1]).unwrap().into_bytes(),
+        uff::encode_binary(&f[1..]).unwrap(),
+        uff::encode(&f[..1]).unwrap().into_bytes(),
+    ]
+    .concat();
+    let m = uff::parse_bytes(&mixed).unwrap();
+    let encodings: Vec<_> = m.iter().map(|(_, e)| *e).collect();
+    use uff::Encoding::{Ascii, Binary};
+    assert_eq!(encodings, [Ascii, Binary, Ascii]);
+    assert_eq!(m[1].0, f[1]);
+}
+
+#[test]
+fn malformed_binary_datasets_are_refused_naming_dataset_line_and_count() {
+    let f = uff::parse(&fixture()).unwrap();
+    let one = uff::encode_binary(&f[1..]).unwrap();
+    let err = |b: &[u8]| uff::parse_bytes(b).unwrap_err().to_string();
+    let replace = |from: &str, to: &str| -> Vec<u8> {
+        let s = String::from_utf8_lossy(&one).into_owned();
+        assert!(s.contains(from), "{from}");
+        let k = one
+            .windows(from.len())
+            .position(|w| w == from.as_bytes())
+            .unwrap();
+        [&one[..k], to.as_bytes(), &one[k + from.len()..]].concat()
+    };
+    // Byte ordering, floating-point format, the ASCII line count.
+    let e = err(&replace("58b     1     2", "58b     3     2"));
+    assert!(
+        e.contains("dataset 1 (line 2): byte ordering 3: 1 (little-endian) or 2"),
+        "{e}"
+    );
+    let e = err(&replace("58b     1     2", "58b     1     3"));
+    assert!(
+        e.contains("floating-point format 3: twr reads 2 (IEEE 754)"),
+        "{e}"
+    );
+    let e = err(&replace("     2          11", "     2          12"));
+    assert!(e.contains("12 ASCII lines, a dataset 58b has 11"), "{e}");
+    // Data cut short: the count is larger than what is left.
+    let cut = &one[..one.len() - 100];
+    let e = err(cut);
+    assert!(
+        e.contains("announces 512 bytes of binary data, the file ends after"),
+        "{e}"
+    );
+    // A wrong count (pyuff's for complex data) where record 7's count is followed by
+    // the closing -1: record 7's is taken.
+    let wrong = uff::parse_bytes(&replace("         512", "         504")).unwrap();
+    assert_eq!(wrong[0].0, f[1]);
+    // Data longer than both counts say.
+    let long = [&one[..one.len() - 7], &[0u8; 8][..], b"    -1\n"].concat();
+    let e = err(&long);
+    assert!(
+        e.contains("where the closing -1 belongs after the 512 bytes of binary data: is the byte count of the number line right?"),
+        "{e}"
+    );
+    // Record 7 announcing other values than the data hold: 63 values of 8 bytes.
+    let e = err(&replace("        64         1", "        63         1"));
+    assert!(
+        e.contains(
+            "512 bytes of binary data, record 7 announces 63 numbers of 8 bytes (504 bytes)"
+        ),
+        "{e}"
+    );
+    // A NaN among the values.
+    let mut nan = one.clone();
+    let at = nan.len() - 7 - 8;
+    nan[at..at + 8].copy_from_slice(&f64::NAN.to_le_bytes());
+    let e = err(&nan);
+    assert!(
+        e.contains("binary value NaN (number 64) is not a finite number"),
+        "{e}"
+    );
+    // Binary bytes in an ASCII dataset (a number line without its b).
+    let e = err(&replace("    58b", "    58 "));
+    assert!(
+        e.contains("NUL byte") || e.contains("is not a line of numbers"),
+        "{e}"
+    );
+    // Another binary dataset is skipped by its byte count (a "-1" line among its bytes).
+    let other = [
+        b"    -1\n  2414b     1     2           1           6     0     0           0           0\nhead\n\x00\x01-1\n\x02\n    -1\n".as_slice(),
+        &one,
+    ]
+    .concat();
+    assert_eq!(uff::parse_bytes(&other).unwrap().len(), 1);
+}
