@@ -809,6 +809,13 @@ fn parse_58(
     };
     let axes = [axis(8)?, axis(9)?, axis(10)?, axis(11)?];
     let per = usize::from(!abscissa_even) + if complex { 2 } else { 1 };
+    // A hand-edited count must not overflow (nor allocate what it says).
+    let numbers = n.checked_mul(per * 8).map(|_| n * per).ok_or_else(|| {
+        bad(
+            r7,
+            format!("record 7: {n} values, more than a file can hold"),
+        )
+    })?;
     let values = match binary {
         Some(b) => {
             let at = |message: String| UffError::Invalid {
@@ -816,7 +823,7 @@ fn parse_58(
                 line: b.line,
                 message,
             };
-            let v = b.values(kind, n * per).map_err(at)?;
+            let v = b.values(kind, numbers).map_err(at)?;
             if let Some(k) = v.iter().position(|x| !x.is_finite()) {
                 return Err(at(format!(
                     "binary value {} (number {}) is not a finite number",
@@ -828,13 +835,12 @@ fn parse_58(
         }
         None => text_values(block, layout(kind, abscissa_even), &bad)?,
     };
-    if values.len() != n * per {
+    if values.len() != numbers {
         return Err(bad(
             12,
             format!(
-                "{} numbers, record 7 announces {n} values ({} numbers)",
+                "{} numbers, record 7 announces {n} values ({numbers} numbers)",
                 values.len(),
-                n * per
             ),
         ));
     }

@@ -384,3 +384,79 @@ fn malformed_binary_datasets_are_refused_naming_dataset_line_and_count() {
     .concat();
     assert_eq!(uff::parse_bytes(&other).unwrap().len(), 1);
 }
+
+#[test]
+fn no_truncation_or_changed_byte_of_a_file_makes_the_reader_panic() {
+    // As a hostile user or a broken transfer would leave them: every prefix, and every
+    // byte replaced by a digit, a sign, a line feed, a NUL, 0xFF or a blank. Each is
+    // read or refused; none may panic, overflow or allocate what a count claims.
+    // What is read and can be written again as 58b reads back with the same values,
+    // and as written (an empty name is written NONE, the format's "unused").
+    let mut rewritten = 0;
+    let write_read = |f: &uff::Function58| {
+        uff::encode_binary(std::slice::from_ref(f)).ok().map(|b| {
+            uff::parse_bytes(&b).expect("a file twr wrote reads")[0]
+                .0
+                .clone()
+        })
+    };
+    let mut again = |read: Result<Vec<(uff::Function58, uff::Encoding)>, uff::UffError>| {
+        for (f, _) in read.into_iter().flatten() {
+            if let Some(once) = write_read(&f) {
+                assert_eq!(once.data, f.data);
+                // Record 7's minimum and increment are E13.5: six digits.
+                let six = |a: f64, b: f64| (a - b).abs() <= 5e-6 * a.abs().max(b.abs());
+                match (&once.abscissa, &f.abscissa) {
+                    (
+                        Abscissa::Even { min, increment },
+                        Abscissa::Even {
+                            min: m,
+                            increment: i,
+                        },
+                    ) => assert!(six(*min, *m) && six(*increment, *i)),
+                    (a, b) => assert_eq!(a, b),
+                }
+                assert_eq!(write_read(&once).as_ref(), Some(&once));
+                rewritten += 1;
+            }
+        }
+    };
+    for name in ["pyuff_58.uff", "pyuff_58b.uff", "be_single_58b.uff"] {
+        let good = data(name);
+        for k in 0..good.len() {
+            again(uff::parse_bytes(&good[..k]));
+            for b in [b'9', b'-', b'\n', 0, 0xFF, b' '] {
+                let mut bad = good.clone();
+                bad[k] = b;
+                again(uff::parse_bytes(&bad));
+            }
+        }
+    }
+    assert!(rewritten > 10_000, "{rewritten}");
+    // A count of ten digits (the most record 7's I10 holds) is refused against the
+    // values there are, in either encoding, without allocating for it.
+    let f = &uff::parse(&fixture()).unwrap()[1..];
+    let text = uff::encode(f).unwrap();
+    let huge = text.replacen("         4        64", "         49999999999", 1);
+    let e = uff::parse(&huge).unwrap_err().to_string();
+    assert!(
+        e.contains("64 numbers, record 7 announces 9999999999 values (9999999999 numbers)"),
+        "{e}"
+    );
+    let bin = uff::encode_binary(f).unwrap();
+    let at = bin
+        .windows(20)
+        .position(|w| w == b"         4        64")
+        .unwrap();
+    let huge = [
+        &bin[..at],
+        b"         49999999999".as_slice(),
+        &bin[at + 20..],
+    ]
+    .concat();
+    let e = uff::parse_bytes(&huge).unwrap_err().to_string();
+    assert!(
+        e.contains("record 7 announces 9999999999 numbers of 8 bytes"),
+        "{e}"
+    );
+}
