@@ -173,6 +173,7 @@ fn read<'py>(py: Python<'py>, path: &str, fs: Option<f64>) -> PyResult<SignalsPa
 
 /// Writes a time history atomically (kind by extension).
 #[pyfunction]
+#[pyo3(signature = (path, data, fs, names, units, binary = false))]
 fn write(
     py: Python<'_>,
     path: &str,
@@ -180,11 +181,24 @@ fn write(
     fs: f64,
     names: Vec<String>,
     units: Vec<String>,
+    binary: bool,
 ) -> PyResult<()> {
     let data = data.as_array();
     guard(py, || {
+        let path = Path::new(path);
+        let kind = twr_formats::kind_of(path).map_err(file_failure)?;
         let s = signals("signals", data, fs, names, units)?;
-        twr_formats::write_signals(Path::new(path), &s).map_err(file_failure)
+        if binary {
+            if kind != twr_formats::Kind::Uff {
+                return Err(value_err(format!(
+                    "{}: binary is for a universal file (.uff, .unv); nothing was written",
+                    path.display()
+                )));
+            }
+            return twr_formats::write_uff(path, &s, twr_formats::uff::Encoding::Binary)
+                .map_err(file_failure);
+        }
+        twr_formats::write_signals(path, &s).map_err(file_failure)
     })
 }
 

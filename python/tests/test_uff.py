@@ -6,6 +6,7 @@ import json
 import subprocess
 
 import numpy as np
+import pytest
 import pyuff
 
 import twr
@@ -122,3 +123,13 @@ def test_binary_58b_both_ways_with_pyuff(tmp_path, twr_bin):
     r = twr.read(out)
     assert r.names == ["left", "right"] and r.fs == 1000.0
     np.testing.assert_allclose(r.data, x * 1e-3, rtol=1e-15)
+    # twr.write(binary=True): pyuff reads it bit for bit; for a CSV it is refused.
+    s = twr.Signals(x, fs, ["front", "rear"], ["m", "m"])
+    twr.write(tmp_path / "w.unv", s, binary=True)
+    back = pyuff.UFF(str(tmp_path / "w.unv")).read_sets()
+    assert all(b["binary"] == 1 for b in back)
+    np.testing.assert_array_equal(np.vstack([b["data"] for b in back]), x)
+    np.testing.assert_array_equal(twr.read(tmp_path / "w.unv").data, x)
+    with pytest.raises(twr.TwrValueError, match="binary is for a universal file"):
+        twr.write(tmp_path / "w.csv", s, binary=True)
+    assert not (tmp_path / "w.csv").exists()

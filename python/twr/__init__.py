@@ -367,7 +367,8 @@ class Signals:
 
 def read(path: Union[str, "os.PathLike[str]"], fs: Optional[float] = None) -> Signals:
     """Reads a time history: CSV, MTS RPC III (``.rsp``, ``.drv``, ``.tim``) or a
-    universal file (``.uff``, ``.unv``: dataset 58 time responses) by extension. Known engineering units are converted to SI (mm -> m, deg -> rad,
+    universal file (``.uff``, ``.unv``: dataset 58 time responses, ASCII or binary 58b) by
+    extension. Known engineering units are converted to SI (mm -> m, deg -> rad,
     g -> m/s^2, kN -> N, bar -> Pa, ...).
 
     ``fs`` (Hz) is needed for a CSV file without a ``time`` column.
@@ -377,13 +378,17 @@ def read(path: Union[str, "os.PathLike[str]"], fs: Optional[float] = None) -> Si
     return Signals._from_parts(_twr.read(os.fspath(path), fs))
 
 
-def write(path: Union[str, "os.PathLike[str]"], signals: Signals) -> None:
+def write(path: Union[str, "os.PathLike[str]"], signals: Signals, binary: bool = False) -> None:
     """Writes ``signals`` to ``path`` (CSV, RPC III or UFF 58 by extension) atomically: a
     temporary file renamed into place, so a failure leaves no partial file.
-    Values are written in the SI units the Signals carry."""
+    Values are written in the SI units the Signals carry. ``binary=True`` writes a
+    universal file as binary dataset 58b (little-endian doubles: every bit of each
+    value); for another kind it raises :class:`TwrValueError` and writes nothing."""
     if not isinstance(signals, Signals):
         raise TwrValueError(f"signals: must be a twr.Signals, got {type(signals).__name__}")
-    _twr.write(os.fspath(path), *signals._parts())
+    if not isinstance(binary, bool):
+        raise TwrValueError(f"binary: must be True or False, got {binary!r}")
+    _twr.write(os.fspath(path), *signals._parts(), binary)
 
 
 # ------------------------------------------------------------------ spectra and FRF
