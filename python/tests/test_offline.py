@@ -148,6 +148,7 @@ def test_a_recording_longer_than_its_drive_is_cut_at_its_copy_of_the_command(tmp
     assert out["aligned"]["offset"] == lead
     assert out["aligned"]["recorded_samples"] == lead + drive.data.shape[1] + tail
     assert out["aligned"]["correlation"] > 0.999999
+    assert abs(out["aligned"]["fraction"]) < 1e-6 and out["timing_warning"] is None
     # Inverted wiring is refused by name and changes nothing.
     s2 = twr.OfflineSession.init(cfg, tmp_path / "s2")
     rec[-1] = -rec[-1]

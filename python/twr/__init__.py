@@ -954,8 +954,11 @@ class OfflineSession:
         """Takes the measured ``response`` to the drive awaiting one, checks it, runs one
         engine step and writes the next drive; returns what it did (``accepted``,
         ``record``, ``next``, ``stop``, ``correlations``, ``si_scales``,
-        ``si_warnings``, and ``aligned``: where a recording longer than its drive was
-        cut, with ``[files].align``). The flags are those of ``twr session next``."""
+        ``si_warnings``, ``aligned``: where a recording longer than its drive was
+        cut, with ``[files].align``, and how far its copy of the command lags beyond
+        the cut, ``fraction`` in samples; and ``timing_warning``: set when that lag
+        moved since the first cut response, as a recorder on a clock of its own
+        does). The flags are those of ``twr session next``."""
         return json.loads(
             _twr.offline_next(
                 os.fspath(self._folder),

@@ -188,10 +188,22 @@ pub fn next(a: &NextArgs, quiet: bool) -> Result<()> {
         out.accepted
     );
     if let Some(al) = &out.aligned {
+        let lag = al
+            .fraction
+            .map(|f| {
+                format!(
+                    " (and lags it by {} samples beyond the cut)",
+                    offline::lag_text(f)
+                )
+            })
+            .unwrap_or_default();
         println!(
-            "cut at sample {} ({:.3} s) of its {} samples, where its copy of the command correlates {:.6} with the drive",
+            "cut at sample {} ({:.3} s) of its {} samples, where its copy of the command correlates {:.6} with the drive{lag}",
             al.offset, al.offset_s, al.recorded_samples, al.correlation
         );
+    }
+    if let Some(w) = &out.timing_warning {
+        println!("warning: {w}");
     }
     if let Some(r) = &out.record {
         let errs: Vec<String> = r
@@ -355,8 +367,16 @@ fn render_status(dir: &Path, s: &StatusReport) -> String {
         .accepted
         .iter()
         .filter_map(|a| {
-            a.aligned
-                .map(|c| format!("{} at sample {} ({:.3} s)", a.play, c.offset, c.offset_s))
+            a.aligned.map(|c| {
+                let lag = c
+                    .fraction
+                    .map(|f| format!(" {}", offline::lag_text(f)))
+                    .unwrap_or_default();
+                format!(
+                    "{} at sample {}{lag} ({:.3} s)",
+                    a.play, c.offset, c.offset_s
+                )
+            })
         })
         .collect();
     if !cuts.is_empty() {

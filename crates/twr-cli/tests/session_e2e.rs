@@ -377,16 +377,20 @@ fn session_next_cuts_a_longer_recording_at_its_copy_of_the_command() {
     let n = twr_formats::read_signals(&file, None).unwrap().len();
     assert!(
         out.contains(&format!(
-            "cut at sample 1500 (1.465 s) of its {} samples, where its copy of the command correlates 1.000000",
+            "cut at sample 1500 (1.465 s) of its {} samples, where its copy of the command correlates 1.000000 with the drive (and lags it by +0.000 samples beyond the cut)",
             n + 1700
         )),
         "{out}"
     );
     let st = json(&dir.join("offline.json"));
     assert_eq!(st["accepted"][0]["aligned"]["offset"], 1500);
+    let fraction = st["accepted"][0]["aligned"]["fraction"].as_f64().unwrap();
+    assert!(fraction.abs() < 1e-6, "an exact copy: {fraction}");
     let status = ok(&["session", "status", s(&dir)]);
     assert!(
-        status.contains("recordings cut to their drives: identification at sample 1500 (1.465 s)"),
+        status.contains(
+            "recordings cut to their drives: identification at sample 1500 +0.000 (1.465 s)"
+        ),
         "{status}"
     );
     assert!(awaiting(&dir).unwrap().starts_with("update_001"));

@@ -154,6 +154,55 @@ pub fn locate(recording: &[f64], template: &[f64]) -> Option<Match> {
     })
 }
 
+/// The sub-sample delay of `copy` behind `template` (samples; negative: ahead), for a
+/// copy already cut at the whole sample where it fits best (`|delay| <= 0.5` then): the
+/// slope of the cross-spectrum's phase, `arg(C conj(T)) = -2 pi k delay / n` at line
+/// `k`, fitted by least squares over the lines that carry the template (cross-spectrum
+/// magnitude above 1e-3 of its peak), each weighted by that magnitude. Both are
+/// Hann-windowed with their means removed, so gain and offset do not matter. `None`
+/// for copies of other lengths, shorter than 16 samples, or without variation.
+///
+/// A recorder sampling on the controller's clock sees the same delay at every play; one
+/// on a clock of its own starts at a random point between two of the controller's
+/// samples, and the delay moves from play to play (at most half a sample either way).
+pub fn subsample_delay(template: &[f64], copy: &[f64]) -> Option<f64> {
+    let n = template.len();
+    if copy.len() != n || n < 16 {
+        return None;
+    }
+    let w: Vec<f64> = (0..n)
+        .map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / n as f64).cos())
+        .collect();
+    let spectrum = |x: &[f64]| -> Vec<Complex64> {
+        let m = x.iter().sum::<f64>() / n as f64;
+        let mut buf: Vec<f64> = x.iter().zip(&w).map(|(v, w)| (v - m) * w).collect();
+        let fwd = crate::fftplan::forward(n);
+        let mut out = fwd.make_output_vec();
+        fwd.process(&mut buf, &mut out)
+            .expect("buffer sizes come from the plan");
+        out
+    };
+    let (t, c) = (spectrum(template), spectrum(copy));
+    // Lines 1 .. below Nyquist (the Nyquist line's phase is 0 or pi whatever the delay).
+    let lines = n.div_ceil(2);
+    let cross: Vec<Complex64> = (1..lines).map(|k| c[k] * t[k].conj()).collect();
+    let peak = cross.iter().map(|z| z.norm()).fold(0.0, f64::max);
+    if peak.is_nan() || peak <= 0.0 {
+        return None;
+    }
+    let (mut num, mut den) = (0.0, 0.0);
+    for (i, z) in cross.iter().enumerate() {
+        let weight = z.norm();
+        if weight < 1e-3 * peak {
+            continue;
+        }
+        let omega = 2.0 * std::f64::consts::PI * (i + 1) as f64 / n as f64;
+        num += weight * omega * z.arg();
+        den += weight * omega * omega;
+    }
+    (den > 0.0).then(|| -num / den)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -177,6 +226,53 @@ mod tests {
                 dot / (ex * et).sqrt()
             })
             .collect()
+    }
+
+    /// 40 sines of 1-100 Hz at 1024 Hz (seeded amplitudes, frequencies and phases) at
+    /// times `(k - delay) / fs`: a band-limited record and an exact delayed copy.
+    fn sines(n: usize, delay: f64) -> Vec<f64> {
+        let r = noise(120, 77);
+        (0..n)
+            .map(|k| {
+                let t = (k as f64 - delay) / 1024.0;
+                (0..40)
+                    .map(|i| {
+                        let (a, f, p) = (
+                            r[3 * i],
+                            1.0 + 99.0 * r[3 * i + 1].abs().fract(),
+                            r[3 * i + 2],
+                        );
+                        a * (2.0 * std::f64::consts::PI * f * t + p).sin()
+                    })
+                    .sum::<f64>()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_subsample_delay_of_an_exact_delayed_copy_is_found() {
+        let template = sines(4096, 0.0);
+        for delay in [-0.5, -0.31, 0.0, 0.1, 0.37, 0.5] {
+            // In other units, with an offset.
+            let copy: Vec<f64> = sines(4096, delay)
+                .iter()
+                .map(|v| 787.4 * v + 0.02)
+                .collect();
+            let got = subsample_delay(&template, &copy).unwrap();
+            assert!((got - delay).abs() < 1e-4, "{delay}: {got}");
+        }
+        // 16-bit quantisation of the copy (a recorder's resolution) moves it by less.
+        let copy = sines(4096, 0.25);
+        let q = copy.iter().map(|v| v.abs()).fold(0.0, f64::max) / 32767.0;
+        let quantised: Vec<f64> = copy.iter().map(|v| (v / q).round() * q).collect();
+        let got = subsample_delay(&template, &quantised).unwrap();
+        assert!((got - 0.25).abs() < 1e-3, "{got}");
+        // White noise to Nyquist, delayed by whole samples: 0 at a cut to the sample,
+        // and refusals.
+        let x = noise(3000, 5);
+        assert!(subsample_delay(&x[100..2100], &x[100..2100]).unwrap().abs() < 1e-12);
+        assert_eq!(subsample_delay(&x[..100], &x[..99]), None);
+        assert_eq!(subsample_delay(&x[..100], &[1.0; 100]), None);
     }
 
     #[test]

@@ -1012,6 +1012,90 @@ fn recordings_longer_than_their_drive_are_cut_at_the_command_copy_and_give_the_r
     }
 }
 
+/// `x` delayed by `delay` samples, `y[k] = x(k - delay)`, by a Kaiser-windowed sinc of
+/// 129 taps (zero beyond the record): a recorder that samples between the controller's
+/// samples.
+fn delayed(x: &[f64], delay: f64) -> Vec<f64> {
+    let half = 64i64;
+    let bessel_i0 = |v: f64| {
+        let (mut sum, mut term) = (1.0, 1.0);
+        for k in 1..50 {
+            term *= (v / (2.0 * k as f64)).powi(2);
+            sum += term;
+        }
+        sum
+    };
+    let beta = 8.0;
+    (0..x.len() as i64)
+        .map(|k| {
+            (-half..=half)
+                .filter_map(|j| {
+                    let m = k - j;
+                    let v = *x.get(usize::try_from(m).ok()?)?;
+                    let t = j as f64 - delay;
+                    let sinc = if t == 0.0 {
+                        1.0
+                    } else {
+                        (std::f64::consts::PI * t).sin() / (std::f64::consts::PI * t)
+                    };
+                    let r = (t / (half as f64 + 1.0)).clamp(-1.0, 1.0);
+                    let w = bessel_i0(beta * (1.0 - r * r).sqrt()) / bessel_i0(beta);
+                    Some(v * sinc * w)
+                })
+                .sum()
+        })
+        .collect()
+}
+
+#[test]
+fn a_recorder_whose_sub_sample_timing_moves_is_warned_of_and_accepted() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let (cfg, files) = config(ALIGN);
+    let dir = w.join("s");
+    init_pair(&cfg, &files, w, &dir).unwrap();
+    let fs = offline::read_state(&dir).unwrap().awaiting.unwrap().fs;
+    // SI: a copy on the controller's clock, exact.
+    let rec = record_long(&dir, w, 200, 200, volts);
+    let out = offline::next(&dir, &rec, &NextOptions::default()).unwrap();
+    let f0 = out.aligned.unwrap().fraction.unwrap();
+    assert!(f0.abs() < 1e-6, "{f0}");
+    assert_eq!(out.timing_warning, None);
+    // Update 1: the copy 0.02 samples later, within MAX_SUBSAMPLE_SHIFT: no warning.
+    let rec = record_long(&dir, w, 300, 200, |d| volts(&delayed(d, 0.02)));
+    let out = offline::next(&dir, &rec, &NextOptions::default()).unwrap();
+    let f1 = out.aligned.unwrap().fraction.unwrap();
+    assert!((f1 - 0.02).abs() < 2e-3, "{f1}");
+    assert_eq!(out.timing_warning, None);
+    // Update 2: 0.3 samples later, as a recorder on a clock of its own would: accepted,
+    // with the shift and what it costs in phase at the top of the SI band.
+    let rec = record_long(&dir, w, 250, 200, |d| volts(&delayed(d, 0.3)));
+    let out = offline::next(&dir, &rec, &NextOptions::default()).unwrap();
+    let f2 = out.aligned.unwrap().fraction.unwrap();
+    assert!((f2 - 0.3).abs() < 2e-3, "{f2}");
+    let warning = out.timing_warning.expect("warned");
+    let degrees = 360.0 * f2 * cfg.si.band.1 / fs;
+    assert!(
+        warning.contains(&format!(
+            "a shift of {} samples, {degrees:.1} degrees of phase at {} Hz",
+            offline::lag_text(f2 - f0),
+            cfg.si.band.1
+        )) && warning.contains("record on the controller's sample clock")
+            && warning.contains("+0.000 at identification"),
+        "{warning}"
+    );
+    assert_eq!(out.accepted.to_string(), "update 2");
+    const { assert!(offline::MAX_SUBSAMPLE_SHIFT > 0.02 && offline::MAX_SUBSAMPLE_SHIFT < 0.3) };
+    // The delays are in offline.json.
+    let st = offline::read_state(&dir).unwrap();
+    let kept: Vec<f64> = st
+        .accepted
+        .iter()
+        .map(|a| a.aligned.unwrap().fraction.unwrap())
+        .collect();
+    assert_eq!(kept, [f0, f1, f2]);
+}
+
 #[test]
 fn recordings_without_a_clean_copy_of_the_drive_are_refused_and_change_nothing() {
     let tmp = tempfile::tempdir().unwrap();

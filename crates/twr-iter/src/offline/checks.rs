@@ -125,6 +125,37 @@ pub const MIN_ALIGN_CONTRAST: f64 = 10.0;
 /// copy is ambiguous too.
 const ALIGN_RESOLUTION: f64 = 1e-6;
 
+/// The most the recorded copy's sub-sample delay ([`Alignment::fraction`]) may move from
+/// the first cut response's before `next` warns, samples: a recorder on the
+/// controller's clock keeps it to its quantisation (below 1e-3); one on a clock of its
+/// own moves it by up to a sample from play to play.
+pub const MAX_SUBSAMPLE_SHIFT: f64 = 0.05;
+
+/// The warning of a recorder whose sub-sample timing moved by more than
+/// [`MAX_SUBSAMPLE_SHIFT`] since the first cut response (`first`: its play and delay),
+/// with the phase that costs at `f_hi` Hz (the top of the SI band) at `fs` Hz.
+pub(super) fn timing_warning(first: (&str, f64), now: f64, f_hi: f64, fs: f64) -> Option<String> {
+    let shift = now - first.1;
+    if shift.abs() <= MAX_SUBSAMPLE_SHIFT {
+        return None;
+    }
+    Some(format!(
+        "the recorder's copy of the command lags the drive by {} samples beyond the cut, {} at {}: a shift of {} samples, {:.1} degrees of phase at {f_hi} Hz (the top of the SI band), which the iteration takes for the rig's response; a recorder on a clock of its own starts between two of the controller's samples at every play: record on the controller's sample clock",
+        lag_text(now),
+        lag_text(first.1),
+        first.0,
+        lag_text(shift),
+        360.0 * shift.abs() * f_hi / fs
+    ))
+}
+
+/// A sub-sample lag, samples, signed to three decimals (`+0.000` for an exact copy,
+/// never `-0.000`).
+pub fn lag_text(samples: f64) -> String {
+    let f = if samples.abs() < 5e-4 { 0.0 } else { samples };
+    format!("{f:+.3}")
+}
+
 /// "sample K (T s)" of a record at `fs` Hz, as refusals name a place in a file.
 fn sample_at(k: usize, fs: f64) -> String {
     format!("sample {k} ({:.3} s)", k as f64 / fs)
@@ -141,6 +172,11 @@ pub struct Alignment {
     pub recorded_samples: usize,
     /// Correlation of the recorded copy with the drive channel there.
     pub correlation: f64,
+    /// How far the recorded copy lags the drive beyond the whole-sample cut, samples
+    /// (`twr_core::align::subsample_delay`); constant from play to play for a recorder
+    /// on the controller's clock (none in files of earlier versions).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fraction: Option<f64>,
 }
 
 /// Cuts `sig` (a recording, channels renamed) to the drive it answers, at the sample
@@ -282,6 +318,7 @@ fn align_recording(
         offset_s: m.offset as f64 / sig.fs(),
         recorded_samples: x.len(),
         correlation: m.correlation,
+        fraction: twr_core::align::subsample_delay(d, &x[m.offset..m.offset + n]),
     })
 }
 

@@ -154,7 +154,9 @@ mod status;
 mod undo;
 
 use checks::*;
-pub use checks::{Alignment, MIN_ALIGN_CONTRAST, MIN_ALIGN_CORRELATION};
+pub use checks::{
+    lag_text, Alignment, MAX_SUBSAMPLE_SHIFT, MIN_ALIGN_CONTRAST, MIN_ALIGN_CORRELATION,
+};
 pub use commit::UNDO_DIR;
 use commit::*;
 pub use files::*;

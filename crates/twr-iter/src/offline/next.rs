@@ -52,6 +52,10 @@ pub struct NextOutcome {
     pub correlations: Vec<ChannelCorrelation>,
     /// Where the recording was cut to the drive (with `[files].align`).
     pub aligned: Option<Alignment>,
+    /// Set when the recorded copy's sub-sample delay moved by more than
+    /// [`MAX_SUBSAMPLE_SHIFT`] samples since the first response cut (a recorder on a
+    /// clock of its own): what it costs and the remedy. The response is accepted.
+    pub timing_warning: Option<String>,
 }
 
 /// Takes the measured `response` to the drive awaiting one, checks it, runs one engine
@@ -122,6 +126,14 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
         check_align(&files, &cfg, played.names())?;
     }
     let (resp, rbytes, aligned) = check_response(response, &pending, &played, &files, &needed)?;
+    let first_fraction = state
+        .accepted
+        .iter()
+        .find_map(|a| Some((a.play.to_string(), a.aligned?.fraction?)));
+    let timing_warning = match (first_fraction, aligned.and_then(|a| a.fraction)) {
+        (Some((play, f0)), Some(f)) => timing_warning((&play, f0), f, cfg.si.band.1, pending.fs),
+        _ => None,
+    };
     let engine_drive = read_sig(&dir.join(&pending.engine_file))?;
     refuse_drive_as_response(response, &resp, &engine_drive)?;
     // Duplicate and stale.
@@ -198,6 +210,7 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
         si_scales: Vec::new(),
         correlations: Vec::new(),
         aligned,
+        timing_warning,
     };
     let stored_stem = match pending.play {
         Play::Si { pass: 0 } => "si/recorded".to_string(),
