@@ -9,6 +9,9 @@ doubles; pyuff announces 8 bytes per point for the complex FRF, which has 16).
 not write it: two time responses F1 = cos(2 pi 5 t) and F2 = -2 t in N at 128 Hz for
 0.25 s, big-endian single precision, the closing -1 on a line of its own after the
 data (as some commercial writers do); pyuff reads it back here to the formulas.
+`pyuff_58b_uneven.uff` (pyuff, binary, uneven abscissae, real and complex) and
+`le_complex_single_58b.uff` (built here: a complex single-precision FRF, little-endian,
+read back by pyuff) cover the other layouts.
 `tests/uff.rs` compares what twr reads with these formulas.
 
 Usage: pip install pyuff==2.5.8 numpy; python3 scripts/make_uff_fixture.py"""
@@ -87,6 +90,50 @@ def write_be_single(out):
     print("wrote", out, "(read back by pyuff)")
 
 
+def write_uneven(out):
+    """pyuff's binary 58b of uneven abscissae: x^2 at x = 0, 0.1, 0.3, 0.7, 1.5 (real)
+    and H(f) = 1 / (1 + j f / 10) at f = 1, 2, 4, 8 Hz (complex). pyuff announces 8
+    bytes per point, where 16 and 24 are written."""
+    if os.path.exists(out):
+        os.remove(out)
+    uff = pyuff.UFF(out)
+    x = np.array([0.0, 0.1, 0.3, 0.7, 1.5])
+    f = np.array([1.0, 2.0, 4.0, 8.0])
+    for dset in (
+        {"func_type": 1, "id1": "x squared", "x": x, "data": x ** 2},
+        {"func_type": 4, "id1": "H uneven", "x": f, "data": 1.0 / (1.0 + 1j * f / 10.0)},
+    ):
+        dset.update({"type": 58, "binary": 1, "rsp_node": 1, "rsp_dir": 3, "ref_node": 0,
+                     "ref_dir": 0, "abscissa_spacing": 0, "orddenom_spec_data_type": 0})
+        uff.write_sets(dset, mode="add")
+    print("wrote", out)
+
+
+def write_le_complex_single(out):
+    """A complex single-precision FRF, little-endian, built from the definition:
+    H(f) = 1 / (1 + j f / 10) on 0-10 Hz in 0.5 Hz lines; pyuff reads it back."""
+    f = np.arange(0, 10.5, 0.5)
+    h = 1.0 / (1.0 + 1j * f / 10.0)
+    data = struct.pack("<%df" % (2 * len(f)), *np.column_stack([h.real, h.imag]).ravel())
+    lines = [f"{'H single':<80}"] + [f"{'NONE':<80}"] * 4
+    lines.append("%5i%10i%5i%10i %10s%10i%4i %10s%10i%4i" % (4, 0, 0, 0, "Z", 2, 3, "a1", 1, 3))
+    lines.append("%10i%10i%10i%13.5e%13.5e%13.5e" % (5, len(f), 1, 0.0, 0.5, 0.0))
+    for dtype, units in [(18, "Hz"), (0, "m"), (8, "m"), (0, "NONE")]:
+        lines.append("%10i%5i%5i%5i %-20s %-20s" % (dtype, 0, 0, 0, "NONE", units))
+    with open(out, "wb") as fh:
+        fh.write(b"    -1\n")
+        fh.write(b"%6ib%6i%6i%12i%12i%6i%6i%12i%12i\n" % (58, 1, 2, 11, len(data), 0, 0, 0, 0))
+        fh.write("".join(l + "\n" for l in lines).encode("ascii"))
+        fh.write(data)
+        fh.write(b"    -1\n")
+    s = pyuff.UFF(out).read_sets()
+    assert s["binary"] == 1 and s["ord_data_type"] == 5
+    assert np.allclose(s["data"], h, rtol=0, atol=1e-7), s["data"]
+    print("wrote", out, "(read back by pyuff)")
+
+
 write_pyuff(os.path.join(data_dir, "pyuff_58.uff"), 0)
 write_pyuff(os.path.join(data_dir, "pyuff_58b.uff"), 1)
 write_be_single(os.path.join(data_dir, "be_single_58b.uff"))
+write_uneven(os.path.join(data_dir, "pyuff_58b_uneven.uff"))
+write_le_complex_single(os.path.join(data_dir, "le_complex_single_58b.uff"))

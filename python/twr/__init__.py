@@ -386,9 +386,7 @@ def write(path: Union[str, "os.PathLike[str]"], signals: Signals, binary: bool =
     value); for another kind it raises :class:`TwrValueError` and writes nothing."""
     if not isinstance(signals, Signals):
         raise TwrValueError(f"signals: must be a twr.Signals, got {type(signals).__name__}")
-    if not isinstance(binary, bool):
-        raise TwrValueError(f"binary: must be True or False, got {binary!r}")
-    _twr.write(os.fspath(path), *signals._parts(), binary)
+    _twr.write(os.fspath(path), *signals._parts(), _bool(binary, "binary"))
 
 
 # ------------------------------------------------------------------ spectra and FRF

@@ -73,9 +73,9 @@ pub struct ConvertArgs {
     /// Convert known units to SI (mm -> m, kN -> N, deg -> rad, g -> m/s^2, ...).
     #[arg(long)]
     pub si: bool,
-    /// Write a universal file (.uff, .unv) as binary dataset 58b (little-endian
-    /// doubles: every bit of each value, 8 bytes a value against the text's 20.25) instead of
-    /// ASCII.
+    /// Write a universal file (.uff, .unv) as binary dataset 58b instead of ASCII
+    /// (little-endian doubles: every bit of each value, 8 bytes a value against the
+    /// text's 20.25).
     #[arg(long)]
     pub binary: bool,
 }

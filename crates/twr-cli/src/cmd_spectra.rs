@@ -190,11 +190,12 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
         );
         let bytes = twr_formats::uff::from_frf(&frf, &units(&dh, &di), &units(&rh, &ri), &note)
             .and_then(|f| {
-                if args.binary {
-                    twr_formats::uff::encode_binary(&f)
+                let encoding = if args.binary {
+                    twr_formats::uff::Encoding::Binary
                 } else {
-                    twr_formats::uff::encode(&f).map(String::into_bytes)
-                }
+                    twr_formats::uff::Encoding::Ascii
+                };
+                twr_formats::uff::encode_as(&f, encoding)
             })
             .with_context(|| format!("cannot write {}", args.out.display()))?;
         twr_formats::atomic::write_bytes_atomic(&args.out, &bytes)

@@ -123,10 +123,7 @@ pub fn write_uff(path: &Path, s: &Signals, encoding: uff::Encoding) -> Result<()
         message: e.to_string(),
     };
     let functions = uff::from_signals(s).map_err(invalid)?;
-    let bytes = match encoding {
-        uff::Encoding::Ascii => uff::encode(&functions).map_err(invalid)?.into_bytes(),
-        uff::Encoding::Binary => uff::encode_binary(&functions).map_err(invalid)?,
-    };
+    let bytes = uff::encode_as(&functions, encoding).map_err(invalid)?;
     atomic::write_bytes_atomic(path, &bytes).map_err(|cause| FormatError::Io {
         path: path.to_path_buf(),
         cause,

@@ -1,6 +1,6 @@
-//! Universal File Format dataset 58 ("function at nodal DOF"), ASCII: the file in which
-//! modal and test software (Simcenter Test.Lab, ME'scope, pyuff, ...) exchange FRFs,
-//! coherences, spectra and time responses.
+//! Universal File Format dataset 58 ("function at nodal DOF"), ASCII and binary (58b):
+//! the file in which modal and test software (Simcenter Test.Lab, ME'scope, pyuff, ...)
+//! exchange FRFs, coherences, spectra and time responses.
 //!
 //! The layout follows the dataset's definition (University of Cincinnati SDRL): a
 //! dataset is framed by lines holding `-1` in columns 5-6, starts with its number, then
@@ -195,18 +195,25 @@ pub fn encode(functions: &[Function58]) -> Result<String, UffError> {
     Ok(o)
 }
 
+/// The bytes of `functions` in `encoding` ([`encode`] or [`encode_binary`]).
+pub fn encode_as(functions: &[Function58], encoding: Encoding) -> Result<Vec<u8>, UffError> {
+    match encoding {
+        Encoding::Ascii => encode(functions).map(String::into_bytes),
+        Encoding::Binary => encode_binary(functions),
+    }
+}
+
 /// The bytes of `functions`, each as one binary dataset 58b: the ASCII records, then
 /// the values as little-endian IEEE 754 doubles, the closing `-1` right after them (as
 /// the definition asks: no line feed among or after the data).
 pub fn encode_binary(functions: &[Function58]) -> Result<Vec<u8>, UffError> {
     let mut o = Vec::new();
     for f in functions {
-        let per = usize::from(matches!(f.abscissa, Abscissa::Uneven(_)))
-            + if matches!(f.data, Ordinate::Complex(_)) {
-                2
-            } else {
-                1
-            };
+        let per = numbers_per_value(
+            matches!(f.data, Ordinate::Complex(_)),
+            matches!(f.abscissa, Abscissa::Even { .. }),
+        );
+        // The byte count goes into the number line, before the values are made.
         let (records, values, _) = records_and_values(f, Some(f.data.len() * per * 8))?;
         o.extend_from_slice(records.as_bytes());
         for v in values {
@@ -517,7 +524,10 @@ pub fn parse_bytes(bytes: &[u8]) -> Result<Vec<(Function58, Encoding)>, UffError
             .next()
             .unwrap_or("")
             .to_string();
-        if let Some(base) = number.strip_suffix(['b', 'B']) {
+        let binary = number
+            .strip_suffix(['b', 'B'])
+            .filter(|n| !n.is_empty() && n.bytes().all(|c| c.is_ascii_digit()));
+        if let Some(base) = binary {
             let f = binary_dataset(&mut lines, number_line, base == "58", dataset, first)?;
             out.extend(f.map(|f| (f, Encoding::Binary)));
             continue;
@@ -578,6 +588,25 @@ fn binary_dataset(
             format!("binary number line: {n_ascii} ASCII lines, a dataset 58b has 11"),
         ));
     }
+    // The number formats are judged first: a DEC or IBM file is named as such, whatever
+    // its byte count.
+    let little_endian = match order {
+        1 => true,
+        2 => false,
+        o if is_58 => {
+            return Err(bad(
+                first,
+                format!("byte ordering {o}: 1 (little-endian) or 2 (big-endian)"),
+            ))
+        }
+        _ => true,
+    };
+    if is_58 && format != 2 {
+        return Err(bad(
+            first,
+            format!("floating-point format {format}: twr reads 2 (IEEE 754); 1 (DEC VMS) and 3 (IBM 370) are not read"),
+        ));
+    }
     let mut block = vec![number_line];
     for _ in 0..n_ascii {
         let Some((l, n)) = lines.next() else {
@@ -629,22 +658,6 @@ fn binary_dataset(
     if !is_58 {
         return Ok(None);
     }
-    let little_endian = match order {
-        1 => true,
-        2 => false,
-        o => {
-            return Err(bad(
-                first,
-                format!("byte ordering {o}: 1 (little-endian) or 2 (big-endian)"),
-            ))
-        }
-    };
-    if format != 2 {
-        return Err(bad(
-            first,
-            format!("floating-point format {format}: twr reads 2 (IEEE 754); 1 (DEC VMS) and 3 (IBM 370) are not read"),
-        ));
-    }
     let block: Vec<&str> = block.iter().map(|l| l.as_ref()).collect();
     let binary = Binary {
         data,
@@ -655,7 +668,7 @@ fn binary_dataset(
 }
 
 /// Whether the closing `-1` line follows `n` bytes on from the reading position (after
-/// blanks and line feeds).
+/// blank lines), as the closing loop of [`binary_dataset`] reads it.
 fn closing_at(lines: &Lines<'_>, n: usize) -> bool {
     let Some(rest) = lines
         .pos
@@ -664,23 +677,38 @@ fn closing_at(lines: &Lines<'_>, n: usize) -> bool {
     else {
         return false;
     };
-    let rest = rest.trim_ascii_start();
-    rest.starts_with(b"-1") && rest.get(2).is_none_or(|b| b.is_ascii_whitespace())
+    // As the closing loop reads: blank lines, then a line that is -1.
+    rest.split(|&b| b == b'\n')
+        .map(<[u8]>::trim_ascii)
+        .find(|l| !l.is_empty())
+        == Some(b"-1".as_slice())
 }
 
-/// The bytes of a dataset 58b's values by record 7 (`block[7]`): its count of values
-/// times the numbers per value times 4 (single) or 8 (double precision).
+/// The numbers stored per value: the abscissa where it is uneven, then one (real) or
+/// two (complex) ordinate parts.
+fn numbers_per_value(complex: bool, even: bool) -> usize {
+    usize::from(!even) + if complex { 2 } else { 1 }
+}
+
+/// The bytes of one binary number of ordinate data type `kind`: 4 (2, 5: single
+/// precision) or 8 (4, 6: double); `None` for another type.
+fn bytes_per_number(kind: i64) -> Option<usize> {
+    match kind {
+        2 | 5 => Some(4),
+        4 | 6 => Some(8),
+        _ => None,
+    }
+}
+
+/// The bytes of a dataset 58b's values by record 7 (`block[7]`).
 fn record7_bytes(block: &[Cow<'_, str>]) -> Option<usize> {
     let r7 = block.get(7)?;
-    let int = |from: usize| cols(r7, from, 10).parse::<usize>().ok();
+    let int = |from: usize| cols(r7, from, 10).parse::<i64>().ok();
     let (kind, n, even) = (int(0)?, int(10)?, int(20)?);
-    let numbers = usize::from(even == 0) + if matches!(kind, 5 | 6) { 2 } else { 1 };
-    let size = match kind {
-        2 | 5 => 4,
-        4 | 6 => 8,
-        _ => return None,
-    };
-    n.checked_mul(numbers * size)
+    let per = numbers_per_value(matches!(kind, 5 | 6), even == 1);
+    usize::try_from(n)
+        .ok()?
+        .checked_mul(per * bytes_per_number(kind)?)
 }
 
 /// The binary values of a dataset 58b.
@@ -694,7 +722,7 @@ struct Binary<'a> {
 impl Binary<'_> {
     /// `count` numbers of ordinate data type `kind` (2, 5: 4 bytes; 4, 6: 8 bytes).
     fn values(&self, kind: i64, count: usize) -> Result<Vec<f64>, String> {
-        let size = if matches!(kind, 2 | 5) { 4 } else { 8 };
+        let size = bytes_per_number(kind).expect("record 7's type was checked");
         if self.data.len() != count * size {
             return Err(format!(
                 "{} bytes of binary data, record 7 announces {count} numbers of {size} bytes ({} bytes)",
@@ -808,7 +836,7 @@ fn parse_58(
         })
     };
     let axes = [axis(8)?, axis(9)?, axis(10)?, axis(11)?];
-    let per = usize::from(!abscissa_even) + if complex { 2 } else { 1 };
+    let per = numbers_per_value(complex, abscissa_even);
     // A hand-edited count must not overflow (nor allocate what it says).
     let numbers = n.checked_mul(per * 8).map(|_| n * per).ok_or_else(|| {
         bad(

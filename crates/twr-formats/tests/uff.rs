@@ -218,7 +218,11 @@ fn pyuffs_binary_58b_reads_as_its_ascii_58_and_as_the_formulas() {
     // pyuff announces 168 bytes for the FRF's 336, and record 7's count is taken).
     let ascii = uff::parse_bytes(&data("pyuff_58.uff")).unwrap();
     let binary = uff::parse_bytes(&data("pyuff_58b.uff")).unwrap();
-    assert_eq!(binary.len(), 2, "the nodes dataset is skipped");
+    assert_eq!(
+        (ascii.len(), binary.len()),
+        (2, 2),
+        "the nodes dataset is skipped"
+    );
     for ((a, ea), (b, eb)) in ascii.iter().zip(&binary) {
         assert_eq!((*ea, *eb), (uff::Encoding::Ascii, uff::Encoding::Binary));
         assert_eq!(
@@ -226,6 +230,25 @@ fn pyuffs_binary_58b_reads_as_its_ascii_58_and_as_the_formulas() {
             (&b.id, b.function_type, &b.response, &b.reference)
         );
         assert_eq!((&a.abscissa, &a.axes), (&b.abscissa, &b.axes));
+        // The ASCII holds 12 significant digits of the binary's values.
+        let pairs: Vec<(f64, f64)> = match (&a.data, &b.data) {
+            (Ordinate::Complex(x), Ordinate::Complex(y)) => x
+                .iter()
+                .zip(y)
+                .flat_map(|(p, q)| [(p.re, q.re), (p.im, q.im)])
+                .collect(),
+            (Ordinate::Real(x), Ordinate::Real(y)) => {
+                x.iter().copied().zip(y.iter().copied()).collect()
+            }
+            _ => panic!("kinds differ"),
+        };
+        assert_eq!(
+            pairs.len(),
+            a.data.len() * if a.function_type == 4 { 2 } else { 1 }
+        );
+        for (p, q) in pairs {
+            assert!((p - q).abs() <= 1e-11 * q.abs().max(1e-3), "{p} vs {q}");
+        }
     }
     let Ordinate::Complex(h) = &binary[0].0.data else {
         panic!("complex")
@@ -233,7 +256,7 @@ fn pyuffs_binary_58b_reads_as_its_ascii_58_and_as_the_formulas() {
     assert_eq!(h.len(), 21);
     for (k, z) in h.iter().enumerate() {
         let want = Complex64::new(1.0, 0.0) / Complex64::new(1.0, 0.05 * k as f64);
-        // Binary doubles: every bit numpy computed.
+        // Binary doubles: numpy's values, to the rounding of the formula.
         assert!((z - want).norm() < 1e-15, "line {k}: {z} vs {want}");
     }
     let Ordinate::Real(x) = &binary[1].0.data else {
@@ -273,6 +296,43 @@ fn big_endian_single_precision_with_the_closing_line_apart_is_read() {
             "F2 {k}"
         );
         assert_eq!(s.channel(0)[k], f64::from(f1 as f32), "F1 {k} is the float");
+    }
+}
+
+#[test]
+fn uneven_and_complex_single_binary_layouts_read_as_their_formulas() {
+    // pyuff's uneven 58b (it announces 40 and 32 bytes for 80 and 96): x^2, and H.
+    let u = uff::parse_bytes(&data("pyuff_58b_uneven.uff")).unwrap();
+    assert_eq!(u.len(), 2);
+    let xs = [0.0, 0.1, 0.3, 0.7, 1.5];
+    assert_eq!(u[0].0.abscissa, Abscissa::Uneven(xs.to_vec()));
+    assert_eq!(
+        u[0].0.data,
+        Ordinate::Real(xs.iter().map(|x| x * x).collect())
+    );
+    let fs = [1.0, 2.0, 4.0, 8.0];
+    assert_eq!(u[1].0.abscissa, Abscissa::Uneven(fs.to_vec()));
+    let Ordinate::Complex(h) = &u[1].0.data else {
+        panic!("complex")
+    };
+    for (z, f) in h.iter().zip(fs) {
+        let want = Complex64::new(1.0, 0.0) / Complex64::new(1.0, f / 10.0);
+        assert!((z - want).norm() < 1e-15, "{f} Hz: {z}");
+    }
+    // twr's own uneven complex 58b reads back bit for bit.
+    let back = uff::parse_bytes(&uff::encode_binary(&[u[1].0.clone()]).unwrap()).unwrap();
+    assert_eq!(back[0].0, u[1].0);
+    // Complex single precision, little-endian (built from the definition, read back by
+    // pyuff): H to the float.
+    let c = uff::parse_bytes(&data("le_complex_single_58b.uff")).unwrap();
+    let Ordinate::Complex(h) = &c[0].0.data else {
+        panic!("complex")
+    };
+    assert_eq!(h.len(), 21);
+    for (k, z) in h.iter().enumerate() {
+        let want = Complex64::new(1.0, 0.0) / Complex64::new(1.0, 0.05 * k as f64);
+        assert!((z - want).norm() < 1e-7, "line {k}: {z}");
+        assert_eq!(z.re, f64::from(want.re as f32), "line {k}: the float");
     }
 }
 
@@ -376,13 +436,27 @@ fn malformed_binary_datasets_are_refused_naming_dataset_line_and_count() {
         e.contains("NUL byte") || e.contains("is not a line of numbers"),
         "{e}"
     );
-    // Another binary dataset is skipped by its byte count (a "-1" line among its bytes).
+    // Another binary dataset is skipped by its byte count, a "    -1" line among its
+    // bytes (which a reader that looked for -1 lines would take for the dataset's end).
     let other = [
-        b"    -1\n  2414b     1     2           1           6     0     0           0           0\nhead\n\x00\x01-1\n\x02\n    -1\n".as_slice(),
+        b"    -1\n  2414b     1     2           1          11     0     0           0           0\nhead\n\x00\n    -1\n\x02\n    -1\n".as_slice(),
         &one,
     ]
     .concat();
     assert_eq!(uff::parse_bytes(&other).unwrap().len(), 1);
+    // An ASCII dataset whose number ends in b but is no number is skipped as ASCII.
+    let named = [b"    -1\n   Bob\n  text\n    -1\n".as_slice(), &one].concat();
+    assert_eq!(uff::parse_bytes(&named).unwrap().len(), 1);
+    // A DEC file with a wrong byte count is named by its format.
+    let dec = replace(
+        "58b     1     2          11         512",
+        "58b     1     1          11         500",
+    );
+    let e = err(&dec);
+    assert!(
+        e.contains("floating-point format 1: twr reads 2 (IEEE 754)"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -421,7 +495,13 @@ fn no_truncation_or_changed_byte_of_a_file_makes_the_reader_panic() {
             }
         }
     };
-    for name in ["pyuff_58.uff", "pyuff_58b.uff", "be_single_58b.uff"] {
+    for name in [
+        "pyuff_58.uff",
+        "pyuff_58b.uff",
+        "be_single_58b.uff",
+        "pyuff_58b_uneven.uff",
+        "le_complex_single_58b.uff",
+    ] {
         let good = data(name);
         for k in 0..good.len() {
             again(uff::parse_bytes(&good[..k]));
