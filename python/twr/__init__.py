@@ -954,9 +954,10 @@ class OfflineSession:
         ``record``, ``next``, ``stop``, ``correlations``, ``si_scales``,
         ``si_warnings``, ``aligned``: where a recording longer than its drive was
         cut, with ``[files].align``, and how far its copy of the command lags beyond
-        the cut, ``fraction`` in samples; and ``timing_warning``: set when that lag
-        moved since the first cut response, as a recorder on a clock of its own
-        does). The flags are those of ``twr session next``."""
+        the cut, ``fraction`` in samples, and ``shifted``: how much later it was read
+        with ``[files].align.resample``; and ``timing_warning``: set when that lag
+        moved since the first cut response without ``resample``, as a recorder on a
+        clock of its own does). The flags are those of ``twr session next``."""
         return json.loads(
             _twr.offline_next(
                 os.fspath(self._folder),

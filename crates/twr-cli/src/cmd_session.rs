@@ -191,8 +191,17 @@ pub fn next(a: &NextArgs, quiet: bool) -> Result<()> {
         let lag = al
             .fraction
             .map(|f| {
+                let retimed = al
+                    .shifted
+                    .map(|sh| {
+                        format!(
+                            "; read {} samples later, to the first response's timing ([files].align.resample)",
+                            offline::lag_text(sh)
+                        )
+                    })
+                    .unwrap_or_default();
                 format!(
-                    " (and lags it by {} samples beyond the cut)",
+                    " (and lags it by {} samples beyond the cut{retimed})",
                     offline::lag_text(f)
                 )
             })

@@ -1,10 +1,11 @@
 //! Benchmark of locating a drive in a longer recording (`twr session next` with
 //! `[files].align`): a 60 s drive at 2048 Hz in a 10 min recording (the copy starts
-//! at 4 min).
+//! at 4 min); then its sub-sample lag, and reading one channel of the cut 0.3 samples
+//! later (`align.resample`, per recorded channel).
 //!
 //! `cargo bench -p twr-core --bench align`.
 
-use twr_core::align::locate;
+use twr_core::align::{fractional_shift, locate, subsample_delay};
 
 fn main() {
     divan::main();
@@ -35,4 +36,17 @@ fn locate_60s_in_10min_2048hz(bencher: divan::Bencher) {
         assert_eq!(m.offset, 240 * FS);
         m
     });
+}
+
+#[divan::bench(sample_count = 10)]
+fn subsample_delay_of_60s_2048hz(bencher: divan::Bencher) {
+    let (x, t) = signals();
+    let cut = &x[240 * FS..300 * FS];
+    bencher.bench_local(|| subsample_delay(&t, cut).unwrap());
+}
+
+#[divan::bench(sample_count = 10)]
+fn fractional_shift_of_60s_2048hz(bencher: divan::Bencher) {
+    let (x, _) = signals();
+    bencher.bench_local(|| fractional_shift(&x, 240 * FS, 60 * FS, 0.3));
 }

@@ -203,6 +203,60 @@ pub fn subsample_delay(template: &[f64], copy: &[f64]) -> Option<f64> {
     (den > 0.0).then(|| -num / den)
 }
 
+/// Half the taps of the interpolator of [`fractional_shift`].
+const SHIFT_HALF_TAPS: i64 = 64;
+
+/// `n` samples of `x` read `shift` samples later than sample `start`,
+/// `y[k] = x(start + k + shift)`, between samples by a Kaiser-windowed sinc (128 taps,
+/// beta 10), samples beyond `x` taken as 0 (so a record cut from a longer one is
+/// interpolated from the samples around the cut). A record whose timing lags by
+/// `shift` samples is so brought back; for content below a tenth of the sample rate
+/// the error is below 2e-6 of its amplitude (it grows towards the Nyquist frequency,
+/// where the window cuts).
+pub fn fractional_shift(x: &[f64], start: usize, n: usize, shift: f64) -> Vec<f64> {
+    let whole = shift.floor();
+    let frac = shift - whole;
+    // y[k] = sum_j x[base + k + j] h[j], h[j] = sinc(j - frac) w(j - frac).
+    let taps: Vec<(i64, f64)> = (1 - SHIFT_HALF_TAPS..=SHIFT_HALF_TAPS)
+        .map(|j| (j, kaiser_sinc(j as f64 - frac)))
+        .collect();
+    let base = start as i64 + whole as i64;
+    (0..n as i64)
+        .map(|k| {
+            taps.iter()
+                .filter_map(|&(j, h)| {
+                    let m = usize::try_from(base + k + j).ok()?;
+                    Some(x.get(m)? * h)
+                })
+                .sum()
+        })
+        .collect()
+}
+
+/// The interpolator's weight at `t` samples from the point read: sinc times a Kaiser
+/// window (beta 10) over the taps.
+fn kaiser_sinc(t: f64) -> f64 {
+    let pi_t = std::f64::consts::PI * t;
+    let sinc = if t == 0.0 { 1.0 } else { pi_t.sin() / pi_t };
+    let r = (t / SHIFT_HALF_TAPS as f64).clamp(-1.0, 1.0);
+    let beta = 10.0;
+    sinc * bessel_i0(beta * (1.0 - r * r).sqrt()) / bessel_i0(beta)
+}
+
+/// The modified Bessel function of the first kind of order 0 (its power series, to
+/// the double's precision for the arguments of a Kaiser window).
+fn bessel_i0(v: f64) -> f64 {
+    let (mut sum, mut term) = (1.0, 1.0);
+    for k in 1..60 {
+        term *= (v / (2.0 * k as f64)).powi(2);
+        sum += term;
+        if term < 1e-17 * sum {
+            break;
+        }
+    }
+    sum
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -273,6 +327,33 @@ mod tests {
         assert!(subsample_delay(&x[100..2100], &x[100..2100]).unwrap().abs() < 1e-12);
         assert_eq!(subsample_delay(&x[..100], &x[..99]), None);
         assert_eq!(subsample_delay(&x[..100], &[1.0; 100]), None);
+    }
+
+    #[test]
+    fn a_record_lagging_by_a_fraction_of_a_sample_is_read_back_on_time() {
+        let on_time = sines(3000, 0.0);
+        for lag in [-0.9, -0.5, -0.13, 0.0, 0.3, 0.5, 1.7] {
+            let late = sines(3000, lag);
+            // Cut 500 samples in, 2000 long: the taps reach into the samples around.
+            let y = fractional_shift(&late, 500, 2000, lag);
+            let peak = on_time.iter().map(|v| v.abs()).fold(0.0, f64::max);
+            let worst = y
+                .iter()
+                .zip(&on_time[500..2500])
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(worst < 2e-6 * peak, "lag {lag}: {worst} of {peak}");
+        }
+        // A whole shift is the samples themselves.
+        let x = noise(300, 3);
+        let y = fractional_shift(&x, 10, 100, 2.0);
+        assert!(y
+            .iter()
+            .zip(&x[12..112])
+            .all(|(a, b)| (a - b).abs() < 1e-12));
+        // I0 against its values (Abramowitz and Stegun table 9.8).
+        assert!((bessel_i0(1.0) - 1.266_065_877_752).abs() < 1e-11);
+        assert!((bessel_i0(8.0) - 427.564_115_6).abs() < 1e-6);
     }
 
     #[test]

@@ -1014,7 +1014,7 @@ fn recordings_longer_than_their_drive_are_cut_at_the_command_copy_and_give_the_r
 
 /// `x` delayed by `delay` samples, `y[k] = x(k - delay)`, by a Kaiser-windowed sinc of
 /// 129 taps (zero beyond the record): a recorder that samples between the controller's
-/// samples.
+/// samples. (The test's own interpolator, not the one twr corrects with.)
 fn delayed(x: &[f64], delay: f64) -> Vec<f64> {
     let half = 64i64;
     let bessel_i0 = |v: f64| {
@@ -1026,22 +1026,26 @@ fn delayed(x: &[f64], delay: f64) -> Vec<f64> {
         sum
     };
     let beta = 8.0;
+    // y[k] = sum_j x[k - j] h(j - delay), the same taps at every sample.
+    let taps: Vec<(i64, f64)> = (-half..=half)
+        .map(|j| {
+            let t = j as f64 - delay;
+            let sinc = if t == 0.0 {
+                1.0
+            } else {
+                (std::f64::consts::PI * t).sin() / (std::f64::consts::PI * t)
+            };
+            let r = (t / (half as f64 + 1.0)).clamp(-1.0, 1.0);
+            (
+                j,
+                sinc * bessel_i0(beta * (1.0 - r * r).sqrt()) / bessel_i0(beta),
+            )
+        })
+        .collect();
     (0..x.len() as i64)
         .map(|k| {
-            (-half..=half)
-                .filter_map(|j| {
-                    let m = k - j;
-                    let v = *x.get(usize::try_from(m).ok()?)?;
-                    let t = j as f64 - delay;
-                    let sinc = if t == 0.0 {
-                        1.0
-                    } else {
-                        (std::f64::consts::PI * t).sin() / (std::f64::consts::PI * t)
-                    };
-                    let r = (t / (half as f64 + 1.0)).clamp(-1.0, 1.0);
-                    let w = bessel_i0(beta * (1.0 - r * r).sqrt()) / bessel_i0(beta);
-                    Some(v * sinc * w)
-                })
+            taps.iter()
+                .filter_map(|&(j, h)| Some(*x.get(usize::try_from(k - j).ok()?)? * h))
                 .sum()
         })
         .collect()
@@ -1094,6 +1098,87 @@ fn a_recorder_whose_sub_sample_timing_moves_is_warned_of_and_accepted() {
         .map(|a| a.aligned.unwrap().fraction.unwrap())
         .collect();
     assert_eq!(kept, [f0, f1, f2]);
+}
+
+/// A recording by a recorder on a clock of its own: every channel of the response to
+/// the awaiting drive and the copy of the command sampled `lag` samples late, with 200
+/// samples of hum before and after.
+fn record_async(dir: &Path, work: &Path, lag: f64, k: usize) -> PathBuf {
+    let r = twr_formats::read_signals(&respond(dir, work, "csv"), None).unwrap();
+    let st = offline::read_state(dir).unwrap();
+    let d = twr_formats::read_signals(&dir.join(&st.awaiting.unwrap().file), None).unwrap();
+    let mut data: Vec<Vec<f64>> = (0..r.n_channels())
+        .map(|c| delayed(&hummed(r.channel(c), 200, 200, c), lag))
+        .collect();
+    data.push(delayed(
+        &hummed(&volts(d.by_name("a1").unwrap()), 200, 200, 9),
+        lag,
+    ));
+    let mut names = r.names().to_vec();
+    names.push("CMD1".into());
+    let mut units = r.units().to_vec();
+    units.push("V".into());
+    let s = Signals::new(r.fs(), names, units, data).unwrap();
+    write(&work.join(format!("async_{k}.csv")), &s)
+}
+
+#[test]
+fn an_asynchronous_recorder_is_brought_to_the_identifications_timing_with_resample() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    // The same plays recorded on the controller's clock, and late by another fraction
+    // of a sample each, taken as recorded and resampled.
+    let lags = [0.2, -0.35, 0.45, -0.1, 0.3, -0.45];
+    let mut last = Vec::new();
+    for (name, align, async_lags) in [
+        ("sync", ALIGN.to_string(), [0.0; 6]),
+        ("as_recorded", ALIGN.to_string(), lags),
+        (
+            "resampled",
+            ALIGN.replace("drive = \"a1\" }", "drive = \"a1\", resample = true }"),
+            lags,
+        ),
+    ] {
+        let (cfg, files) = config(&align);
+        assert_eq!(files.align.as_ref().unwrap().resample, name == "resampled");
+        let dir = w.join(name);
+        init_pair(&cfg, &files, w, &dir).unwrap();
+        let mut k = 0;
+        let mut shifted = Vec::new();
+        while offline::read_state(&dir).unwrap().awaiting.is_some() {
+            let rec = record_async(&dir, w, async_lags[k], k);
+            let out = offline::next(&dir, &rec, &NextOptions::default()).unwrap();
+            let a = out.aligned.unwrap();
+            assert!(
+                (a.fraction.unwrap() - async_lags[k]).abs() < 2e-3,
+                "{name} {k}: {a:?}"
+            );
+            shifted.push(a.shifted);
+            // Warned of where taken as recorded, not where resampled.
+            assert_eq!(
+                out.timing_warning.is_some(),
+                name == "as_recorded" && k > 0,
+                "{name} {k}"
+            );
+            k += 1;
+        }
+        if name == "resampled" {
+            assert_eq!(shifted[0], None, "the identification is the reference");
+            for (s, lag) in shifted[1..].iter().zip(&lags[1..]) {
+                assert!((s.unwrap() - (lag - lags[0])).abs() < 3e-3, "{s:?} {lag}");
+            }
+        }
+        let h = summary(&dir).history;
+        assert_eq!(h.len(), 5);
+        last.push(h.last().unwrap().errors.clone());
+    }
+    // After 5 updates (measured: Z 0.754 % on the controller's clock, 1.556 % as
+    // recorded, 0.754 % resampled; P 0.417, 0.418, 0.418 %).
+    let (sync, as_recorded, resampled) = (&last[0], &last[1], &last[2]);
+    let near = |a: f64, b: f64, rel: f64| (a - b).abs() <= rel * b;
+    assert!(as_recorded["Z"] > 1.5 * sync["Z"], "{last:?}");
+    assert!(near(resampled["Z"], sync["Z"], 0.01), "{last:?}");
+    assert!(near(resampled["P"], sync["P"], 0.01), "{last:?}");
 }
 
 #[test]

@@ -177,6 +177,10 @@ pub struct Alignment {
     /// on the controller's clock (none in files of earlier versions).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fraction: Option<f64>,
+    /// With `[files].align.resample`: the samples the response was read later by, to
+    /// the first cut response's timing (`fraction` less that one's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shifted: Option<f64>,
 }
 
 /// Cuts `sig` (a recording, channels renamed) to the drive it answers, at the sample
@@ -319,18 +323,23 @@ fn align_recording(
         recorded_samples: x.len(),
         correlation: m.correlation,
         fraction: twr_core::align::subsample_delay(d, &x[m.offset..m.offset + n]),
+        shifted: None,
     })
 }
 
 /// Reads and checks a response against the pending drive (`played`: the drive as the
 /// rig played it, engine names, SI); returns it in engine channel names (SI), cut to
-/// the drive when `[files].align` is set, with its bytes and the cut.
+/// the drive when `[files].align` is set, with its bytes and the cut. With
+/// `align.resample`, a response whose copy lags by another fraction of a sample than
+/// `reference_lag` (the first cut response's) is brought to that timing; the checks
+/// judge the samples as recorded.
 pub(super) fn check_response(
     path: &Path,
     pending: &PendingDrive,
     played: &Signals,
     files: &FilesConfig,
     needed: &[(String, String)],
+    reference_lag: Option<f64>,
 ) -> Result<(Signals, Vec<u8>, Option<Alignment>), OfflineError> {
     let bytes = std::fs::read(path).map_err(|e| refuse(path, format!("cannot read it: {e}")))?;
     let kind = twr_formats::kind_of(path).map_err(|e| refuse(path, e.to_string()))?;
@@ -398,14 +407,20 @@ pub(super) fn check_response(
             ),
         ));
     }
-    let aligned = match &files.align {
+    let mut aligned = match &files.align {
         Some(a) => Some(align_recording(path, &sig, a, played, pending)?),
         None => None,
     };
     let start = aligned.map_or(0, |a| a.offset);
-    let sig = match aligned {
-        Some(_) => sig.slice(start, start + pending.samples),
-        None => sig,
+    let resample = files.align.as_ref().is_some_and(|a| a.resample);
+    let (sig, retimed) = match &mut aligned {
+        Some(a) => {
+            let shift = a.fraction.zip(reference_lag).map(|(f, r)| f - r);
+            a.shifted = shift.filter(|_| resample);
+            let retimed = a.shifted.map(|sh| retime(&sig, start, pending.samples, sh));
+            (sig.slice(start, start + pending.samples), retimed)
+        }
+        None => (sig, None),
     };
     if sig.len() != pending.samples {
         let hint = if sig.len() > pending.samples {
@@ -492,7 +507,17 @@ pub(super) fn check_response(
             ));
         }
     }
-    Ok((sig, bytes, aligned))
+    Ok((retimed.unwrap_or(sig), bytes, aligned))
+}
+
+/// The `n` samples of every channel of `sig` from `start`, read `shift` samples later
+/// (`twr_core::align::fractional_shift`, from the samples around the cut).
+fn retime(sig: &Signals, start: usize, n: usize, shift: f64) -> Signals {
+    let data = (0..sig.n_channels())
+        .map(|c| twr_core::align::fractional_shift(sig.channel(c), start, n, shift))
+        .collect();
+    Signals::new(sig.fs(), sig.names().to_vec(), sig.units().to_vec(), data)
+        .expect("the channels of a valid record, each n long")
 }
 
 #[cfg(test)]

@@ -25,7 +25,7 @@ pub enum RpcData {
 /// response_channels = { LVDT_F = "a1", LVDT_R = "a2" }       # recorder -> engine
 /// full_scale = { a1 = 0.0127, a2 = 0.0127 }                  # recorder full scale, m
 /// clip_run = 5
-/// align = { channel = "CMD_FRONT", drive = "a1" }             # see AlignConfig
+/// align = { channel = "CMD_FRONT", drive = "a1" }             # see AlignConfig (resample)
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -65,6 +65,12 @@ pub struct AlignConfig {
     pub channel: String,
     /// The drive channel it copies (engine name, e.g. `a1`).
     pub drive: String,
+    /// Bring each response to the sub-sample timing of the first one cut (identified
+    /// with it): for a recorder on a clock of its own, whose copy lags the drive by
+    /// another fraction of a sample at every play. Off: the responses are taken as
+    /// recorded and a moved timing is warned of.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub resample: bool,
 }
 
 impl Default for FilesConfig {

@@ -125,13 +125,23 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
     if changed {
         check_align(&files, &cfg, played.names())?;
     }
-    let (resp, rbytes, aligned) = check_response(response, &pending, &played, &files, &needed)?;
-    let first_fraction = state
-        .accepted
-        .iter()
-        .find_map(|a| Some((a.play.to_string(), a.aligned?.fraction?)));
-    let timing_warning = match (first_fraction, aligned.and_then(|a| a.fraction)) {
-        (Some((play, f0)), Some(f)) => timing_warning((&play, f0), f, cfg.si.band.1, pending.fs),
+    let first_fraction = first_cut_lag(&state);
+    let (resp, rbytes, aligned) = check_response(
+        response,
+        &pending,
+        &played,
+        &files,
+        &needed,
+        first_fraction.as_ref().map(|f| f.1),
+    )?;
+    // A response brought to the first one's timing (align.resample) is not warned of.
+    let timing_warning = match (first_fraction, aligned.filter(|a| a.shifted.is_none())) {
+        (
+            Some((play, f0)),
+            Some(Alignment {
+                fraction: Some(f), ..
+            }),
+        ) => timing_warning((&play, f0), f, cfg.si.band.1, pending.fs),
         _ => None,
     };
     let engine_drive = read_sig(&dir.join(&pending.engine_file))?;
@@ -368,13 +378,23 @@ pub fn response_correlation(
     let monitors = state.monitors.clone().unwrap_or_default();
     let needed = needed_channels(&cfg, &monitors)?;
     let played = played_drive(dir, &pending, &state.files)?;
-    let (resp, _, _) = check_response(response, &pending, &played, &state.files, &needed)?;
+    let lag = first_cut_lag(&state).map(|f| f.1);
+    let (resp, _, _) = check_response(response, &pending, &played, &state.files, &needed, lag)?;
     let engine = engine_for(&cfg, &target, &monitors)?;
     let frf_path = dir.join("frf.json");
     let frf_file: FrfFile = read_json(&frf_path)?;
     frf_file.check(&frf_path)?;
     let frf = frf_file.to_frf()?;
     Ok(predicted_correlation(&engine, &frf, &played, &resp)?)
+}
+
+/// The play and sub-sample lag of the first response cut with a measured lag (the
+/// timing the FRF was identified with).
+fn first_cut_lag(state: &OfflineState) -> Option<(String, f64)> {
+    state
+        .accepted
+        .iter()
+        .find_map(|a| Some((a.play.to_string(), a.aligned?.fraction?)))
 }
 
 /// The drive of `pending` as the rig played it: the file read back (SI), in engine names.
