@@ -203,6 +203,25 @@ pub fn subsample_delay(template: &[f64], copy: &[f64]) -> Option<f64> {
     (den > 0.0).then(|| -num / den)
 }
 
+/// How much more the second half of `copy` lags the template than the first half,
+/// samples ([`subsample_delay`] of each half): the lag a recorder whose clock runs at
+/// another rate than the controller's gains over half the record (0 on one clock;
+/// 50 ppm over 60 s at 1024 Hz is 1.5 samples a half). Each half's lag is the lag at
+/// its centre of energy, so a record that fades in and out gives a little less. `None` as for
+/// [`subsample_delay`] of a half, or when either half's lag reaches a whole sample
+/// from the cut (where the phase at the Nyquist frequency wraps: a drift larger than
+/// this measure can follow; the copy's correlation then falls too).
+pub fn lag_drift(template: &[f64], copy: &[f64]) -> Option<f64> {
+    let n = template.len();
+    if copy.len() != n {
+        return None;
+    }
+    let h = n / 2;
+    let first = subsample_delay(&template[..h], &copy[..h])?;
+    let second = subsample_delay(&template[h..2 * h], &copy[h..2 * h])?;
+    (first.abs() < 1.0 && second.abs() < 1.0).then_some(second - first)
+}
+
 /// Half the taps of the interpolator of [`fractional_shift`].
 const SHIFT_HALF_TAPS: i64 = 64;
 
@@ -327,6 +346,32 @@ mod tests {
         assert!(subsample_delay(&x[100..2100], &x[100..2100]).unwrap().abs() < 1e-12);
         assert_eq!(subsample_delay(&x[..100], &x[..99]), None);
         assert_eq!(subsample_delay(&x[..100], &[1.0; 100]), None);
+    }
+
+    #[test]
+    fn a_copy_on_a_clock_of_another_rate_drifts_by_the_rate_times_half_the_record() {
+        // 40 ppm over 4096 samples: the copy at times (k - 0.1 - 4e-5 k) / fs.
+        let r = noise(120, 77);
+        let at = |k: usize, rate: f64| -> f64 {
+            let t = (k as f64 - 0.1 - rate * k as f64) / 1024.0;
+            (0..40)
+                .map(|i| {
+                    let (a, f, p) = (
+                        r[3 * i],
+                        1.0 + 99.0 * r[3 * i + 1].abs().fract(),
+                        r[3 * i + 2],
+                    );
+                    a * (2.0 * std::f64::consts::PI * f * t + p).sin()
+                })
+                .sum()
+        };
+        let template = sines(4096, 0.0);
+        for rate in [0.0, 4e-5, -1e-4] {
+            let copy: Vec<f64> = (0..4096).map(|k| at(k, rate)).collect();
+            let got = lag_drift(&template, &copy).unwrap();
+            let want = rate * 2048.0;
+            assert!((got - want).abs() < 2e-3, "{rate}: {got} vs {want}");
+        }
     }
 
     #[test]

@@ -1016,6 +1016,19 @@ fn recordings_longer_than_their_drive_are_cut_at_the_command_copy_and_give_the_r
 /// 129 taps (zero beyond the record): a recorder that samples between the controller's
 /// samples. (The test's own interpolator, not the one twr corrects with.)
 fn delayed(x: &[f64], delay: f64) -> Vec<f64> {
+    // y[k] = sum_j x[k - j] h(j - delay), the same taps at every sample.
+    let taps = delayed_taps(delay);
+    (0..x.len() as i64)
+        .map(|k| {
+            taps.iter()
+                .filter_map(|&(j, h)| Some(*x.get(usize::try_from(k - j).ok()?)? * h))
+                .sum()
+        })
+        .collect()
+}
+
+/// The taps `(j, h(j - delay))` of [`delayed`]: 129, Kaiser (beta 8) windowed sinc.
+fn delayed_taps(delay: f64) -> Vec<(i64, f64)> {
     let half = 64i64;
     let bessel_i0 = |v: f64| {
         let (mut sum, mut term) = (1.0, 1.0);
@@ -1026,8 +1039,7 @@ fn delayed(x: &[f64], delay: f64) -> Vec<f64> {
         sum
     };
     let beta = 8.0;
-    // y[k] = sum_j x[k - j] h(j - delay), the same taps at every sample.
-    let taps: Vec<(i64, f64)> = (-half..=half)
+    (-half..=half)
         .map(|j| {
             let t = j as f64 - delay;
             let sinc = if t == 0.0 {
@@ -1040,13 +1052,6 @@ fn delayed(x: &[f64], delay: f64) -> Vec<f64> {
                 j,
                 sinc * bessel_i0(beta * (1.0 - r * r).sqrt()) / bessel_i0(beta),
             )
-        })
-        .collect();
-    (0..x.len() as i64)
-        .map(|k| {
-            taps.iter()
-                .filter_map(|&(j, h)| Some(*x.get(usize::try_from(k - j).ok()?)? * h))
-                .sum()
         })
         .collect()
 }
@@ -1064,6 +1069,7 @@ fn a_recorder_whose_sub_sample_timing_moves_is_warned_of_and_accepted() {
     let out = offline::next(&dir, &rec, &NextOptions::default()).unwrap();
     let f0 = out.aligned.unwrap().fraction.unwrap();
     assert!(f0.abs() < 1e-6, "{f0}");
+    assert!(out.aligned.unwrap().drift.unwrap().abs() < 1e-6);
     assert_eq!(out.timing_warning, None);
     // Update 1: the copy 0.02 samples later, within MAX_SUBSAMPLE_SHIFT: no warning.
     let rec = record_long(&dir, w, 300, 200, |d| volts(&delayed(d, 0.02)));
@@ -1098,6 +1104,40 @@ fn a_recorder_whose_sub_sample_timing_moves_is_warned_of_and_accepted() {
         .map(|a| a.aligned.unwrap().fraction.unwrap())
         .collect();
     assert_eq!(kept, [f0, f1, f2]);
+    // Update 3: a recorder clock 20 ppm slow, the copy 0.1 samples late at the start
+    // and later by 2e-5 of a sample per sample (0.24 samples a half over this drive of
+    // 23552): warned of as a drift, with its rate.
+    let n = st.awaiting.as_ref().unwrap().samples;
+    let rec = record_long(&dir, w, 250, 200, |d| volts(&drifted(d, 0.1, 2e-5)));
+    let out = offline::next(&dir, &rec, &NextOptions::default()).unwrap();
+    let drift = out.aligned.unwrap().drift.unwrap();
+    // Each half's lag is that at its centre of energy; the drive's fade in and out pull
+    // those towards the middle (measured: 0.2329 for 0.2355).
+    let want = 2e-5 * (n / 2) as f64;
+    assert!((drift - want).abs() < 0.03 * want, "{drift} vs {want}");
+    let warning = out.timing_warning.expect("warned");
+    assert!(
+        warning.contains("samples more in the second half of the drive than in the first: its clock runs 20 ppm slower than the controller's"),
+        "{warning}"
+    );
+}
+
+/// `x` read at `k - d0 - rate k`: a recorder whose clock runs `rate` slower than the
+/// controller's (the test's own Kaiser-windowed sinc, its taps per sample).
+fn drifted(x: &[f64], d0: f64, rate: f64) -> Vec<f64> {
+    (0..x.len())
+        .map(|k| {
+            let lag = d0 + rate * k as f64;
+            let whole = lag.floor();
+            let tap = delayed_taps(lag - whole);
+            tap.iter()
+                .filter_map(|&(j, h)| {
+                    let m = usize::try_from(k as i64 - whole as i64 - j).ok()?;
+                    Some(*x.get(m)? * h)
+                })
+                .sum()
+        })
+        .collect()
 }
 
 /// A recording by a recorder on a clock of its own: every channel of the response to

@@ -149,6 +149,23 @@ pub(super) fn timing_warning(first: (&str, f64), now: f64, f_hi: f64, fs: f64) -
     ))
 }
 
+/// The warning of a recorder whose copy lags the drive by more than
+/// [`MAX_SUBSAMPLE_SHIFT`] samples more in the second half of a drive of `n` samples
+/// than in the first (`drift`): its clock runs at another rate than the controller's.
+pub(super) fn drift_warning(drift: f64, n: usize, f_hi: f64, fs: f64) -> Option<String> {
+    if drift.abs() <= MAX_SUBSAMPLE_SHIFT {
+        return None;
+    }
+    let ppm = drift / (n / 2) as f64 * 1e6;
+    Some(format!(
+        "the recorder's copy of the command lags the drive by {} samples more in the second half of the drive than in the first: its clock runs {:.0} ppm {} than the controller's, {:.1} degrees of phase at {f_hi} Hz (the top of the SI band) over the drive, which neither the cut nor [files].align.resample corrects: record on the controller's sample clock",
+        lag_text(drift),
+        ppm.abs(),
+        if ppm > 0.0 { "slower" } else { "faster" },
+        360.0 * 2.0 * drift.abs() * f_hi / fs
+    ))
+}
+
 /// A sub-sample lag, samples, signed to three decimals (`+0.000` for an exact copy,
 /// never `-0.000`).
 pub fn lag_text(samples: f64) -> String {
@@ -181,6 +198,11 @@ pub struct Alignment {
     /// the first cut response's timing (`fraction` less that one's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shifted: Option<f64>,
+    /// How much more the copy lags in the second half of the drive than in the first
+    /// (`twr_core::align::lag_drift`), samples: a recorder clock of another rate than
+    /// the controller's. Not corrected by `resample`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drift: Option<f64>,
 }
 
 /// Cuts `sig` (a recording, channels renamed) to the drive it answers, at the sample
@@ -324,6 +346,7 @@ fn align_recording(
         correlation: m.correlation,
         fraction: twr_core::align::subsample_delay(d, &x[m.offset..m.offset + n]),
         shifted: None,
+        drift: twr_core::align::lag_drift(d, &x[m.offset..m.offset + n]),
     })
 }
 

@@ -54,7 +54,9 @@ pub struct NextOutcome {
     pub aligned: Option<Alignment>,
     /// Set when the recorded copy's sub-sample delay moved by more than
     /// [`MAX_SUBSAMPLE_SHIFT`] samples since the first response cut (a recorder on a
-    /// clock of its own): what it costs and the remedy. The response is accepted.
+    /// clock of its own; not with `align.resample`), or drifts by more than that
+    /// within the play (a clock of another rate): what it costs and the remedy. The
+    /// response is accepted.
     pub timing_warning: Option<String>,
 }
 
@@ -134,15 +136,24 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
         &needed,
         first_fraction.as_ref().map(|f| f.1),
     )?;
-    // A response brought to the first one's timing (align.resample) is not warned of.
-    let timing_warning = match (first_fraction, aligned.filter(|a| a.shifted.is_none())) {
+    // A response brought to the first one's timing (align.resample) is not warned of
+    // its shift; a drift within the play is warned of either way.
+    let f_hi = cfg.si.band.1;
+    let shift_warning = match (first_fraction, aligned.filter(|a| a.shifted.is_none())) {
         (
             Some((play, f0)),
             Some(Alignment {
                 fraction: Some(f), ..
             }),
-        ) => timing_warning((&play, f0), f, cfg.si.band.1, pending.fs),
+        ) => timing_warning((&play, f0), f, f_hi, pending.fs),
         _ => None,
+    };
+    let drift = aligned
+        .and_then(|a| a.drift)
+        .and_then(|d| drift_warning(d, pending.samples, f_hi, pending.fs));
+    let timing_warning = match (drift, shift_warning) {
+        (Some(d), Some(s)) => Some(format!("{d}; {s}")),
+        (d, s) => d.or(s),
     };
     let engine_drive = read_sig(&dir.join(&pending.engine_file))?;
     refuse_drive_as_response(response, &resp, &engine_drive)?;
