@@ -954,10 +954,12 @@ class OfflineSession:
         ``record``, ``next``, ``stop``, ``correlations``, ``si_scales``,
         ``si_warnings``, ``aligned``: where a recording longer than its drive was
         cut, with ``[files].align``, and how far its copy of the command lags beyond
-        the cut, ``fraction`` in samples, and ``shifted``: how much later it was read
-        with ``[files].align.resample``; and ``timing_warning``: set when that lag
-        moved since the first cut response without ``resample``, as a recorder on a
-        clock of its own does). The flags are those of ``twr session next``."""
+        the cut, ``fraction`` in samples, ``drift`` and ``rate`` of that lag within
+        the play, and ``shifted`` / ``corrected_rate``: how it was read with
+        ``[files].align.resample``; and ``timing_warning``: set when that lag moved
+        since the first cut response, or drifts within the play, and ``resample`` did
+        not correct it, as a recorder on a clock of its own does). The flags are those
+        of ``twr session next``."""
         return json.loads(
             _twr.offline_next(
                 os.fspath(self._folder),

@@ -222,6 +222,80 @@ pub fn lag_drift(template: &[f64], copy: &[f64]) -> Option<f64> {
     (first.abs() < 1.0 && second.abs() < 1.0).then_some(second - first)
 }
 
+/// The sample at the centre of `template`'s energy as [`subsample_delay`] weighs it
+/// (its squared values under the Hann window, means removed): the sample whose lag that
+/// measure gives when the lag changes through the record.
+pub fn energy_centre(template: &[f64]) -> f64 {
+    let n = template.len();
+    let m = template.iter().sum::<f64>() / n.max(1) as f64;
+    let (mut num, mut den) = (0.0, 0.0);
+    for (i, v) in template.iter().enumerate() {
+        let w = 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / n as f64).cos();
+        let e = (w * (v - m)).powi(2);
+        num += e * i as f64;
+        den += e;
+    }
+    if den > 0.0 {
+        num / den
+    } else {
+        n as f64 / 2.0
+    }
+}
+
+/// The rate at which `copy`'s lag behind `template` grows, samples per sample (a
+/// recorder clock faster than the controller's by that fraction: its samples come
+/// closer together): [`lag_drift`] over
+/// the distance between the halves' [`energy_centre`]s, to a few percent of the rate.
+/// `None` as for [`lag_drift`].
+pub fn lag_rate(template: &[f64], copy: &[f64]) -> Option<f64> {
+    let drift = lag_drift(template, copy)?;
+    let h = template.len() / 2;
+    let apart = h as f64 + energy_centre(&template[h..2 * h]) - energy_centre(&template[..h]);
+    (apart > 0.0).then(|| drift / apart)
+}
+
+/// [`fractional_shift`] by a shift that grows through the record: `y[k] = x(start + k +
+/// shift + rate k)`, the taps made for each sample (the window from a table). Brings a
+/// record sampled by a clock `rate` faster than the controller's back to its timing.
+pub fn drifting_shift(x: &[f64], start: usize, n: usize, shift: f64, rate: f64) -> Vec<f64> {
+    // The Kaiser window over [-64, 64] in steps of 1/64, interpolated linearly (it is
+    // smooth: the interpolation moves the result by less than 1e-6 of its amplitude).
+    const STEPS: usize = 64;
+    let half = SHIFT_HALF_TAPS as f64;
+    let table: Vec<f64> = (0..=2 * SHIFT_HALF_TAPS as usize * STEPS)
+        .map(|i| kaiser_window(i as f64 / STEPS as f64 - half))
+        .collect();
+    let window = |t: f64| {
+        let u = ((t + half) * STEPS as f64).clamp(0.0, (table.len() - 1) as f64);
+        let i = (u.floor() as usize).min(table.len() - 2);
+        let a = u - i as f64;
+        table[i] * (1.0 - a) + table[i + 1] * a
+    };
+    (0..n)
+        .map(|k| {
+            let p = start as f64 + k as f64 + shift + rate * k as f64;
+            let whole = p.floor();
+            let frac = p - whole;
+            let base = whole as i64;
+            // sinc(j - frac) = -(-1)^j sin(pi frac) / (pi (j - frac)): one sine per sample.
+            let s = (std::f64::consts::PI * frac).sin();
+            (1 - SHIFT_HALF_TAPS..=SHIFT_HALF_TAPS)
+                .filter_map(|j| {
+                    let v = *x.get(usize::try_from(base + j).ok()?)?;
+                    let t = j as f64 - frac;
+                    let sinc = if t == 0.0 {
+                        1.0
+                    } else {
+                        let sign = if j % 2 == 0 { -1.0 } else { 1.0 };
+                        sign * s / (std::f64::consts::PI * t)
+                    };
+                    Some(v * sinc * window(t))
+                })
+                .sum()
+        })
+        .collect()
+}
+
 /// Half the taps of the interpolator of [`fractional_shift`].
 const SHIFT_HALF_TAPS: i64 = 64;
 
@@ -257,9 +331,14 @@ pub fn fractional_shift(x: &[f64], start: usize, n: usize, shift: f64) -> Vec<f6
 fn kaiser_sinc(t: f64) -> f64 {
     let pi_t = std::f64::consts::PI * t;
     let sinc = if t == 0.0 { 1.0 } else { pi_t.sin() / pi_t };
+    sinc * kaiser_window(t)
+}
+
+/// The Kaiser window (beta 10) of the interpolator at `t` samples from its centre.
+fn kaiser_window(t: f64) -> f64 {
     let r = (t / SHIFT_HALF_TAPS as f64).clamp(-1.0, 1.0);
     let beta = 10.0;
-    sinc * bessel_i0(beta * (1.0 - r * r).sqrt()) / bessel_i0(beta)
+    bessel_i0(beta * (1.0 - r * r).sqrt()) / bessel_i0(beta)
 }
 
 /// The modified Bessel function of the first kind of order 0 (its power series, to
@@ -372,6 +451,64 @@ mod tests {
             let want = rate * 2048.0;
             assert!((got - want).abs() < 2e-3, "{rate}: {got} vs {want}");
         }
+    }
+
+    #[test]
+    fn a_record_on_a_fast_clock_is_read_back_on_time_and_its_rate_found() {
+        // The 40 sines sampled at (k - 0.2 - rate k) / fs: a clock `rate` fast (its
+        // samples come closer than the controller's, so the lag grows).
+        let r = noise(120, 77);
+        let late = |k: f64, rate: f64| -> f64 {
+            let t = (k - 0.2 - rate * k) / 1024.0;
+            (0..40)
+                .map(|i| {
+                    let (a, f, p) = (
+                        r[3 * i],
+                        1.0 + 99.0 * r[3 * i + 1].abs().fract(),
+                        r[3 * i + 2],
+                    );
+                    a * (2.0 * std::f64::consts::PI * f * t + p).sin()
+                })
+                .sum()
+        };
+        let on_time = sines(3000, 0.0);
+        let peak = on_time.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        for rate in [0.0, 5e-5, -2e-4] {
+            let rec: Vec<f64> = (0..3000).map(|k| late(k as f64, rate)).collect();
+            // Recorded sample m holds x((m - 0.2 - rate m) / fs): on-time sample k is
+            // at m = (k + 0.2) / (1 - rate).
+            let y = drifting_shift(
+                &rec,
+                500,
+                2000,
+                0.2 / (1.0 - rate) + 500.0 * rate / (1.0 - rate),
+                rate / (1.0 - rate),
+            );
+            let worst = y
+                .iter()
+                .zip(&on_time[500..2500])
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(worst < 2e-6 * peak, "rate {rate}: {worst} of {peak}");
+            // The rate from the copy's halves, to a few percent (measured: 1.7 % at
+            // -2e-4, where the lag moves by 0.3 samples within each half); what is left
+            // after a correction is that share of the drift.
+            let got = lag_rate(&on_time, &rec).unwrap();
+            assert!(
+                (got - rate).abs() < 1e-7 + 0.03 * rate.abs(),
+                "{rate}: {got}"
+            );
+        }
+        // With no rate it is fractional_shift.
+        let rec = sines(3000, 0.37);
+        let a = drifting_shift(&rec, 400, 1000, 0.37, 0.0);
+        let b = fractional_shift(&rec, 400, 1000, 0.37);
+        let worst = a
+            .iter()
+            .zip(&b)
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-6 * peak, "{worst}");
     }
 
     #[test]

@@ -1104,7 +1104,7 @@ fn a_recorder_whose_sub_sample_timing_moves_is_warned_of_and_accepted() {
         .map(|a| a.aligned.unwrap().fraction.unwrap())
         .collect();
     assert_eq!(kept, [f0, f1, f2]);
-    // Update 3: a recorder clock 20 ppm slow, the copy 0.1 samples late at the start
+    // Update 3: a recorder clock 20 ppm fast, the copy 0.1 samples late at the start
     // and later by 2e-5 of a sample per sample (0.24 samples a half over this drive of
     // 23552): warned of as a drift, with its rate.
     let n = st.awaiting.as_ref().unwrap().samples;
@@ -1117,19 +1117,24 @@ fn a_recorder_whose_sub_sample_timing_moves_is_warned_of_and_accepted() {
     assert!((drift - want).abs() < 0.03 * want, "{drift} vs {want}");
     let warning = out.timing_warning.expect("warned");
     assert!(
-        warning.contains("samples more in the second half of the drive than in the first: its clock runs 20 ppm slower than the controller's"),
+        warning.contains("samples more in the second half of the drive than in the first: its clock runs 20 ppm faster than the controller's"),
         "{warning}"
     );
 }
 
-/// `x` read at `k - d0 - rate k`: a recorder whose clock runs `rate` slower than the
-/// controller's (the test's own Kaiser-windowed sinc, its taps per sample).
+/// `x` read at `k - d0 - rate k`: a recorder whose clock runs `rate` faster than the
+/// controller's (its samples closer together, so its lag grows; the test's own
+/// Kaiser-windowed sinc, its taps per fraction of a sample in steps of 1/4096).
 fn drifted(x: &[f64], d0: f64, rate: f64) -> Vec<f64> {
+    let mut taps: BTreeMap<i64, Vec<(i64, f64)>> = BTreeMap::new();
     (0..x.len())
         .map(|k| {
             let lag = d0 + rate * k as f64;
             let whole = lag.floor();
-            let tap = delayed_taps(lag - whole);
+            let step = ((lag - whole) * 4096.0).round() as i64;
+            let tap = taps
+                .entry(step)
+                .or_insert_with(|| delayed_taps(step as f64 / 4096.0));
             tap.iter()
                 .filter_map(|&(j, h)| {
                     let m = usize::try_from(k as i64 - whole as i64 - j).ok()?;
@@ -1141,19 +1146,22 @@ fn drifted(x: &[f64], d0: f64, rate: f64) -> Vec<f64> {
 }
 
 /// A recording by a recorder on a clock of its own: every channel of the response to
-/// the awaiting drive and the copy of the command sampled `lag` samples late, with 200
-/// samples of hum before and after.
-fn record_async(dir: &Path, work: &Path, lag: f64, k: usize) -> PathBuf {
+/// the awaiting drive and the copy of the command sampled `lag` samples late at the
+/// drive's start and `rate` more per sample (a clock that much fast), with 200 samples
+/// of hum before and after.
+fn record_async(dir: &Path, work: &Path, lag: f64, rate: f64, k: usize) -> PathBuf {
     let r = twr_formats::read_signals(&respond(dir, work, "csv"), None).unwrap();
     let st = offline::read_state(dir).unwrap();
     let d = twr_formats::read_signals(&dir.join(&st.awaiting.unwrap().file), None).unwrap();
+    // The lag at the drive's first sample, 200 samples into the recording.
+    let late = |x: &[f64]| match rate {
+        0.0 => delayed(x, lag),
+        r => drifted(x, lag - 200.0 * r, r),
+    };
     let mut data: Vec<Vec<f64>> = (0..r.n_channels())
-        .map(|c| delayed(&hummed(r.channel(c), 200, 200, c), lag))
+        .map(|c| late(&hummed(r.channel(c), 200, 200, c)))
         .collect();
-    data.push(delayed(
-        &hummed(&volts(d.by_name("a1").unwrap()), 200, 200, 9),
-        lag,
-    ));
+    data.push(late(&hummed(&volts(d.by_name("a1").unwrap()), 200, 200, 9)));
     let mut names = r.names().to_vec();
     names.push("CMD1".into());
     let mut units = r.units().to_vec();
@@ -1186,7 +1194,7 @@ fn an_asynchronous_recorder_is_brought_to_the_identifications_timing_with_resamp
         let mut k = 0;
         let mut shifted = Vec::new();
         while offline::read_state(&dir).unwrap().awaiting.is_some() {
-            let rec = record_async(&dir, w, async_lags[k], k);
+            let rec = record_async(&dir, w, async_lags[k], 0.0, k);
             let out = offline::next(&dir, &rec, &NextOptions::default()).unwrap();
             let a = out.aligned.unwrap();
             assert!(
@@ -1219,6 +1227,112 @@ fn an_asynchronous_recorder_is_brought_to_the_identifications_timing_with_resamp
     assert!(as_recorded["Z"] > 1.5 * sync["Z"], "{last:?}");
     assert!(near(resampled["Z"], sync["Z"], 0.01), "{last:?}");
     assert!(near(resampled["P"], sync["P"], 0.01), "{last:?}");
+}
+
+#[test]
+fn a_recorder_clock_of_another_rate_is_read_to_the_controllers_rate_with_resample() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    // Six plays by a recorder clock 50 ppm fast (the lag grows by 1.2 samples over a
+    // drive), each started at another point between two samples.
+    let lags = [0.2, -0.35, 0.45, -0.1, 0.3, -0.45];
+    let rate = 5e-5;
+    let mut last = Vec::new();
+    for (name, align, r) in [
+        ("sync", ALIGN.to_string(), 0.0),
+        ("as_recorded", ALIGN.to_string(), rate),
+        (
+            "resampled",
+            ALIGN.replace("drive = \"a1\" }", "drive = \"a1\", resample = true }"),
+            rate,
+        ),
+    ] {
+        let (cfg, files) = config(&align);
+        let dir = w.join(name);
+        init_pair(&cfg, &files, w, &dir).unwrap();
+        let mut k = 0;
+        while offline::read_state(&dir).unwrap().awaiting.is_some() {
+            let lag = if r == 0.0 { 0.0 } else { lags[k] };
+            let rec = record_async(&dir, w, lag, r, k);
+            let out = offline::next(&dir, &rec, &NextOptions::default()).unwrap();
+            let a = out.aligned.unwrap();
+            if r != 0.0 {
+                let got = a.rate.unwrap();
+                assert!((got - r).abs() < 0.03 * r, "{name} {k}: rate {got}");
+                // Warned of the drift where taken as recorded; corrected where resampled.
+                assert_eq!(
+                    a.corrected_rate.is_some(),
+                    name == "resampled",
+                    "{name} {k}"
+                );
+                let warned = out.timing_warning.unwrap_or_default();
+                assert_eq!(
+                    warned.contains("ppm faster"),
+                    name == "as_recorded",
+                    "{warned}"
+                );
+            }
+            k += 1;
+        }
+        last.push(summary(&dir).history.last().unwrap().errors.clone());
+    }
+    // After 5 updates (measured: Z 0.754 % on the controller's clock, 1.035 % as
+    // recorded, 0.755 % resampled; P 0.417, 0.415, 0.415 %).
+    let (sync, as_recorded, resampled) = (&last[0], &last[1], &last[2]);
+    let near = |a: f64, b: f64, rel: f64| (a - b).abs() <= rel * b;
+    assert!(as_recorded["Z"] > 1.3 * sync["Z"], "{last:?}");
+    assert!(near(resampled["Z"], sync["Z"], 0.01), "{last:?}");
+    assert!(near(resampled["P"], sync["P"], 0.02), "{last:?}");
+}
+
+#[test]
+fn resample_refuses_short_margins_wraps_lags_and_judges_duplicates_as_recorded() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let align = ALIGN.replace("drive = \"a1\" }", "drive = \"a1\", resample = true }");
+    let (cfg, files) = config(&align);
+    let dir = w.join("s");
+    init_pair(&cfg, &files, w, &dir).unwrap();
+    // SI late by 0.49 samples.
+    let si = record_async(&dir, w, 0.49, 0.0, 0);
+    let out = offline::next(&dir, &si, &NextOptions::default()).unwrap();
+    assert!((out.aligned.unwrap().fraction.unwrap() - 0.49).abs() < 2e-3);
+    assert_eq!(
+        out.aligned.unwrap().shifted,
+        None,
+        "the reference is read as recorded"
+    );
+    // Update 1, 0.3 samples late: with fewer than 64 samples before the drive it cannot
+    // be read to another timing from recorded samples.
+    let good = record_async(&dir, w, 0.3, 0.0, 1);
+    let r = twr_formats::read_signals(&good, None).unwrap();
+    let short = write(&w.join("short.csv"), &r.slice(170, r.len()));
+    refused(
+        &dir,
+        &short,
+        "has 30 before the drive and 200 after it: start the recorder earlier",
+    );
+    // 0.51 samples late: cut at the next sample, -0.49 beyond it; the same timing as
+    // the identification's modulo a sample, so not warned of.
+    let late = record_async(&dir, w, 0.51, 0.0, 2);
+    let out = offline::next(&dir, &late, &NextOptions::default()).unwrap();
+    let a = out.aligned.unwrap();
+    assert!((a.fraction.unwrap() + 0.49).abs() < 2e-3, "{a:?}");
+    assert_eq!(out.timing_warning, None);
+    // That recording again with another lead, for update 2: read to another timing
+    // for the engine, but judged as recorded, and refused as the duplicate it is.
+    let s1 = twr_formats::read_signals(&late, None).unwrap();
+    let lead: Vec<Vec<f64>> = s1
+        .data()
+        .iter()
+        .map(|c| [vec![c[0]; 7], c.clone()].concat())
+        .collect();
+    let again = Signals::new(s1.fs(), s1.names().to_vec(), s1.units().to_vec(), lead).unwrap();
+    refused(
+        &dir,
+        &write(&w.join("again.csv"), &again),
+        "duplicate: the same data as the response accepted for update 1",
+    );
 }
 
 #[test]

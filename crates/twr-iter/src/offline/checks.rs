@@ -135,7 +135,10 @@ pub const MAX_SUBSAMPLE_SHIFT: f64 = 0.05;
 /// [`MAX_SUBSAMPLE_SHIFT`] since the first cut response (`first`: its play and delay),
 /// with the phase that costs at `f_hi` Hz (the top of the SI band) at `fs` Hz.
 pub(super) fn timing_warning(first: (&str, f64), now: f64, f_hi: f64, fs: f64) -> Option<String> {
+    // A lag near half a sample may be cut at either neighbouring sample: the shift is
+    // judged modulo a sample.
     let shift = now - first.1;
+    let shift = shift - shift.round();
     if shift.abs() <= MAX_SUBSAMPLE_SHIFT {
         return None;
     }
@@ -158,12 +161,21 @@ pub(super) fn drift_warning(drift: f64, n: usize, f_hi: f64, fs: f64) -> Option<
     }
     let ppm = drift / (n / 2) as f64 * 1e6;
     Some(format!(
-        "the recorder's copy of the command lags the drive by {} samples more in the second half of the drive than in the first: its clock runs {:.0} ppm {} than the controller's, {:.1} degrees of phase at {f_hi} Hz (the top of the SI band) over the drive, which neither the cut nor [files].align.resample corrects: record on the controller's sample clock",
+        "the recorder's copy of the command lags the drive by {} samples more in the second half of the drive than in the first: its clock runs {:.0} ppm {} than the controller's, {:.1} degrees of phase at {f_hi} Hz (the top of the SI band) over the drive, which the iteration takes for the rig's response: record on the controller's sample clock, or set [files].align.resample to read each response to the controller's rate",
         lag_text(drift),
         ppm.abs(),
-        if ppm > 0.0 { "slower" } else { "faster" },
+        if ppm > 0.0 { "faster" } else { "slower" },
         360.0 * 2.0 * drift.abs() * f_hi / fs
     ))
+}
+
+/// The warning of a copy whose lag moves by a sample or more between the halves of the
+/// drive (`twr_core::align::lag_drift` cannot follow it), for a drive of `n` samples.
+pub(super) fn large_drift_warning(n: usize) -> String {
+    format!(
+        "the recorder's copy of the command lags the drive by a sample or more more in one half of the drive than in the other ({n} samples): its clock runs at another rate than the controller's by {:.0} ppm or more, which neither the cut nor [files].align.resample corrects: record on the controller's sample clock",
+        1e6 / (n / 2) as f64
+    )
 }
 
 /// A sub-sample lag, samples, signed to three decimals (`+0.000` for an exact copy,
@@ -195,14 +207,24 @@ pub struct Alignment {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fraction: Option<f64>,
     /// With `[files].align.resample`: the samples the response was read later by, to
-    /// the first cut response's timing (`fraction` less that one's).
+    /// the first cut response's timing (`fraction` less that one's; at the drive's
+    /// centre of energy where a drift is corrected too).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shifted: Option<f64>,
     /// How much more the copy lags in the second half of the drive than in the first
     /// (`twr_core::align::lag_drift`), samples: a recorder clock of another rate than
-    /// the controller's. Not corrected by `resample`.
+    /// the controller's (corrected by `resample`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub drift: Option<f64>,
+    /// The rate the copy's lag grows at, samples per sample
+    /// (`twr_core::align::lag_rate`; 2e-5: a recorder clock 20 ppm fast, its lag
+    /// growing).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate: Option<f64>,
+    /// With `[files].align.resample`: the rate corrected (where the drift is
+    /// measurable, 1e-3 samples a half or more).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub corrected_rate: Option<f64>,
 }
 
 /// Cuts `sig` (a recording, channels renamed) to the drive it answers, at the sample
@@ -347,6 +369,8 @@ fn align_recording(
         fraction: twr_core::align::subsample_delay(d, &x[m.offset..m.offset + n]),
         shifted: None,
         drift: twr_core::align::lag_drift(d, &x[m.offset..m.offset + n]),
+        rate: twr_core::align::lag_rate(d, &x[m.offset..m.offset + n]),
+        corrected_rate: None,
     })
 }
 
@@ -363,7 +387,7 @@ pub(super) fn check_response(
     files: &FilesConfig,
     needed: &[(String, String)],
     reference_lag: Option<f64>,
-) -> Result<(Signals, Vec<u8>, Option<Alignment>), OfflineError> {
+) -> Result<Checked, OfflineError> {
     let bytes = std::fs::read(path).map_err(|e| refuse(path, format!("cannot read it: {e}")))?;
     let kind = twr_formats::kind_of(path).map_err(|e| refuse(path, e.to_string()))?;
     // Raw values for clipping: RPC III counts, or the values.
@@ -435,15 +459,25 @@ pub(super) fn check_response(
         None => None,
     };
     let start = aligned.map_or(0, |a| a.offset);
-    let resample = files.align.as_ref().is_some_and(|a| a.resample);
-    let (sig, retimed) = match &mut aligned {
-        Some(a) => {
-            let shift = a.fraction.zip(reference_lag).map(|(f, r)| f - r);
-            a.shifted = shift.filter(|_| resample);
-            let retimed = a.shifted.map(|sh| retime(&sig, start, pending.samples, sh));
+    let resample = files.align.as_ref().filter(|a| a.resample);
+    let (sig, retimed) = match (&mut aligned, resample) {
+        (Some(a), Some(cfg)) => {
+            let centre = played
+                .by_name(&cfg.drive)
+                .map(twr_core::align::energy_centre)
+                .unwrap_or(pending.samples as f64 / 2.0);
+            let (shift, rate) = retiming(a, reference_lag, centre);
+            let retimed = match shift {
+                Some(sh) => {
+                    refuse_short_margins(path, &sig, start, pending.samples)?;
+                    Some(retime(&sig, start, pending.samples, sh, rate))
+                }
+                None => None,
+            };
             (sig.slice(start, start + pending.samples), retimed)
         }
-        None => (sig, None),
+        (Some(_), None) => (sig.slice(start, start + pending.samples), None),
+        (None, _) => (sig, None),
     };
     if sig.len() != pending.samples {
         let hint = if sig.len() > pending.samples {
@@ -530,14 +564,99 @@ pub(super) fn check_response(
             ));
         }
     }
-    Ok((retimed.unwrap_or(sig), bytes, aligned))
+    Ok(match retimed {
+        Some(r) => Checked {
+            sig: r,
+            recorded: Some(sig),
+            bytes,
+            aligned,
+        },
+        None => Checked {
+            sig,
+            recorded: None,
+            bytes,
+            aligned,
+        },
+    })
+}
+
+/// A response that passed [`check_response`].
+pub(super) struct Checked {
+    /// In engine names and SI, cut to the drive (and read to the first response's
+    /// timing with `align.resample`): what the engine takes.
+    pub sig: Signals,
+    /// The cut as recorded, where `sig` was read to another timing: what duplicates
+    /// and a drive given back as its response are judged by.
+    pub recorded: Option<Signals>,
+    /// The file's bytes.
+    pub bytes: Vec<u8>,
+    /// Where the recording was cut.
+    pub aligned: Option<Alignment>,
+}
+
+/// The recorded samples `align.resample` interpolates from around the cut, each side.
+const RESAMPLE_MARGIN: usize = 64;
+
+/// Refuses a recording that `align.resample` cannot read to another timing from recorded
+/// samples alone: fewer than [`RESAMPLE_MARGIN`] samples before or after the drive.
+/// (Every sample is finite: a `Signals` holds no other.)
+fn refuse_short_margins(
+    path: &Path,
+    sig: &Signals,
+    start: usize,
+    n: usize,
+) -> Result<(), OfflineError> {
+    let m = RESAMPLE_MARGIN;
+    let (before, after) = (start, sig.len() - (start + n));
+    if before < m || after < m {
+        return Err(refuse(
+            path,
+            format!(
+                "[files].align.resample reads each response from the {m} recorded samples around the drive, and this recording has {before} before the drive and {after} after it: start the recorder earlier and stop it later"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The drift below which `align.resample` reads a response by one shift, samples per
+/// half drive (a clock within 1e-3 / 30000 = 0.03 ppm of the controller's over a drive
+/// of 60000 samples).
+const MIN_CORRECTED_DRIFT: f64 = 1e-3;
+
+/// How `align.resample` reads the cut response `a` (its lag `fraction`, and its `rate`
+/// measured at the drive's energy `centre`): `shift` samples later at its first sample,
+/// `rate` more per sample, so that it lags by `reference` (the first response's lag;
+/// the first response itself keeps its own) with no drift. Records the mean shift and
+/// the rate corrected in `a`.
+fn retiming(a: &mut Alignment, reference: Option<f64>, centre: f64) -> (Option<f64>, f64) {
+    let Some(lag) = a.fraction else {
+        return (None, 0.0);
+    };
+    let reference = reference.unwrap_or(lag);
+    let rate = a
+        .rate
+        .filter(|_| a.drift.is_some_and(|d| d.abs() >= MIN_CORRECTED_DRIFT))
+        .unwrap_or(0.0);
+    // The same timing: the samples as recorded (interpolating would change their bits).
+    if (lag - reference).abs() < 1e-9 && rate == 0.0 {
+        return (None, 0.0);
+    }
+    a.shifted = Some(lag - reference);
+    a.corrected_rate = (rate != 0.0).then_some(rate);
+    (Some(lag - reference - rate * centre), rate)
 }
 
 /// The `n` samples of every channel of `sig` from `start`, read `shift` samples later
-/// (`twr_core::align::fractional_shift`, from the samples around the cut).
-fn retime(sig: &Signals, start: usize, n: usize, shift: f64) -> Signals {
+/// and `rate` more per sample (`twr_core::align::fractional_shift` or
+/// `drifting_shift`, from the samples around the cut).
+fn retime(sig: &Signals, start: usize, n: usize, shift: f64, rate: f64) -> Signals {
+    use twr_core::align::{drifting_shift, fractional_shift};
     let data = (0..sig.n_channels())
-        .map(|c| twr_core::align::fractional_shift(sig.channel(c), start, n, shift))
+        .map(|c| match rate {
+            0.0 => fractional_shift(sig.channel(c), start, n, shift),
+            r => drifting_shift(sig.channel(c), start, n, shift, r),
+        })
         .collect();
     Signals::new(sig.fs(), sig.names().to_vec(), sig.units().to_vec(), data)
         .expect("the channels of a valid record, each n long")

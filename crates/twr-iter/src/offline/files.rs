@@ -66,9 +66,10 @@ pub struct AlignConfig {
     /// The drive channel it copies (engine name, e.g. `a1`).
     pub drive: String,
     /// Bring each response to the sub-sample timing of the first one cut (identified
-    /// with it): for a recorder on a clock of its own, whose copy lags the drive by
-    /// another fraction of a sample at every play. Off: the responses are taken as
-    /// recorded and a moved timing is warned of.
+    /// with it) and to the controller's rate: for a recorder on a clock of its own,
+    /// whose copy lags the drive by another fraction of a sample at every play and
+    /// drifts within it. Needs 64 recorded samples before and after the drive. Off:
+    /// the responses are taken as recorded and a moved or drifting timing is warned of.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub resample: bool,
 }

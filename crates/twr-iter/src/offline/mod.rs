@@ -75,8 +75,9 @@
 //!   kept as given, the cut is in `offline.json` (`aligned`), and the engine's
 //!   `response.csv` holds the cut record. The copy's lag beyond the whole-sample cut
 //!   is measured at every cut; one that moves by more than [`MAX_SUBSAMPLE_SHIFT`] from
-//!   the first response's (a recorder on a clock of its own) is warned of, or with
-//!   `align.resample` the response is read to the first one's timing;
+//!   the first response's (a recorder on a clock of its own), or that drifts within
+//!   the play (a clock of another rate), is warned of, or with `align.resample` the
+//!   response is read to the first one's timing and the controller's rate;
 //! - a needed channel holds a non-finite value, or is clipped: a sample at or beyond
 //!   `[files].full_scale` (SI) of that channel, an RPC III count at the 16-bit limit
 //!   (|count| >= 32767), or a flat top of `[files].clip_run` (default 5) or more

@@ -128,7 +128,12 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
         check_align(&files, &cfg, played.names())?;
     }
     let first_fraction = first_cut_lag(&state);
-    let (resp, rbytes, aligned) = check_response(
+    let Checked {
+        sig: resp,
+        recorded,
+        bytes: rbytes,
+        aligned,
+    } = check_response(
         response,
         &pending,
         &played,
@@ -136,8 +141,10 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
         &needed,
         first_fraction.as_ref().map(|f| f.1),
     )?;
+    // Duplicates and a drive given back are judged by the samples as recorded.
+    let as_recorded = recorded.as_ref().unwrap_or(&resp);
     // A response brought to the first one's timing (align.resample) is not warned of
-    // its shift; a drift within the play is warned of either way.
+    // its shift, nor of a drift it corrected.
     let f_hi = cfg.si.band.1;
     let shift_warning = match (first_fraction, aligned.filter(|a| a.shifted.is_none())) {
         (
@@ -149,18 +156,23 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
         _ => None,
     };
     let drift = aligned
-        .and_then(|a| a.drift)
-        .and_then(|d| drift_warning(d, pending.samples, f_hi, pending.fs));
+        .filter(|a| a.corrected_rate.is_none())
+        .and_then(|a| match (a.fraction, a.drift) {
+            (_, Some(d)) => drift_warning(d, pending.samples, f_hi, pending.fs),
+            // Measured as a whole but not by halves: more than a sample between them.
+            (Some(_), None) if pending.samples >= 64 => Some(large_drift_warning(pending.samples)),
+            _ => None,
+        });
     let timing_warning = match (drift, shift_warning) {
         (Some(d), Some(s)) => Some(format!("{d}; {s}")),
         (d, s) => d.or(s),
     };
     let engine_drive = read_sig(&dir.join(&pending.engine_file))?;
-    refuse_drive_as_response(response, &resp, &engine_drive)?;
+    refuse_drive_as_response(response, as_recorded, &engine_drive)?;
     // Duplicate and stale.
     let rhash = fingerprint(&rbytes);
     let needed_names: Vec<String> = needed.iter().map(|(c, _)| c.clone()).collect();
-    let dhash = data_fingerprint(&resp, &needed_names);
+    let dhash = data_fingerprint(as_recorded, &needed_names);
     if let Some(a) = state
         .accepted
         .iter()
@@ -390,7 +402,7 @@ pub fn response_correlation(
     let needed = needed_channels(&cfg, &monitors)?;
     let played = played_drive(dir, &pending, &state.files)?;
     let lag = first_cut_lag(&state).map(|f| f.1);
-    let (resp, _, _) = check_response(response, &pending, &played, &state.files, &needed, lag)?;
+    let resp = check_response(response, &pending, &played, &state.files, &needed, lag)?.sig;
     let engine = engine_for(&cfg, &target, &monitors)?;
     let frf_path = dir.join("frf.json");
     let frf_file: FrfFile = read_json(&frf_path)?;
@@ -399,13 +411,12 @@ pub fn response_correlation(
     Ok(predicted_correlation(&engine, &frf, &played, &resp)?)
 }
 
-/// The play and sub-sample lag of the first response cut with a measured lag (the
-/// timing the FRF was identified with).
+/// The play and sub-sample lag of the first response cut (the timing the FRF was
+/// identified with); none where that one's lag was not measured (a session begun by an
+/// earlier twr).
 fn first_cut_lag(state: &OfflineState) -> Option<(String, f64)> {
-    state
-        .accepted
-        .iter()
-        .find_map(|a| Some((a.play.to_string(), a.aligned?.fraction?)))
+    let first = state.accepted.iter().find(|a| a.aligned.is_some())?;
+    Some((first.play.to_string(), first.aligned?.fraction?))
 }
 
 /// The drive of `pending` as the rig played it: the file read back (SI), in engine names.
