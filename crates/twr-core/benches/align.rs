@@ -1,11 +1,11 @@
 //! Benchmark of locating a drive in a longer recording (`twr session next` with
 //! `[files].align`): a 60 s drive at 2048 Hz in a 10 min recording (the copy starts
 //! at 4 min); then its sub-sample lag, and reading one channel of the cut 0.3 samples
-//! later (`align.resample`, per recorded channel).
+//! later, without and with a drift of 50 ppm (`align.resample`, per recorded channel).
 //!
 //! `cargo bench -p twr-core --bench align`.
 
-use twr_core::align::{fractional_shift, locate, subsample_delay};
+use twr_core::align::{drifting_shift, fractional_shift, locate, subsample_delay};
 
 fn main() {
     divan::main();
@@ -49,4 +49,10 @@ fn subsample_delay_of_60s_2048hz(bencher: divan::Bencher) {
 fn fractional_shift_of_60s_2048hz(bencher: divan::Bencher) {
     let (x, _) = signals();
     bencher.bench_local(|| fractional_shift(&x, 240 * FS, 60 * FS, 0.3));
+}
+
+#[divan::bench(sample_count = 10)]
+fn drifting_shift_of_60s_2048hz(bencher: divan::Bencher) {
+    let (x, _) = signals();
+    bencher.bench_local(|| drifting_shift(&x, 240 * FS, 60 * FS, 0.3, 5e-5));
 }
