@@ -212,27 +212,44 @@ pub fn subsample_delay(template: &[f64], copy: &[f64]) -> Option<f64> {
 /// from the cut (where the phase at the Nyquist frequency wraps: a drift larger than
 /// this measure can follow; the copy's correlation then falls too).
 pub fn lag_drift(template: &[f64], copy: &[f64]) -> Option<f64> {
+    let (first, second) = half_lags(template, copy)?;
+    (first.abs() < 1.0 && second.abs() < 1.0).then_some(second - first)
+}
+
+/// The [`subsample_delay`] of each half of `copy` behind the same half of `template`
+/// (beyond a whole sample from the cut they wrap, and [`lag_drift`] refuses them);
+/// `None` where a half cannot be measured (no variation, too short).
+pub fn half_lags(template: &[f64], copy: &[f64]) -> Option<(f64, f64)> {
     let n = template.len();
     if copy.len() != n {
         return None;
     }
     let h = n / 2;
-    let first = subsample_delay(&template[..h], &copy[..h])?;
-    let second = subsample_delay(&template[h..2 * h], &copy[h..2 * h])?;
-    (first.abs() < 1.0 && second.abs() < 1.0).then_some(second - first)
+    Some((
+        subsample_delay(&template[..h], &copy[..h])?,
+        subsample_delay(&template[h..2 * h], &copy[h..2 * h])?,
+    ))
 }
 
-/// The sample at the centre of `template`'s energy as [`subsample_delay`] weighs it
-/// (its squared values under the Hann window, means removed): the sample whose lag that
-/// measure gives when the lag changes through the record.
+/// The sample whose lag [`subsample_delay`] gives when the lag changes through the
+/// record: the phase slope weighs each line by `|T|^2 w^2`, so each time by the squared
+/// rate of change of the Hann-windowed template (Parseval), not by its squared values.
+/// A drive whose low frequencies come first and high ones later has its centre late.
 pub fn energy_centre(template: &[f64]) -> f64 {
     let n = template.len();
     let m = template.iter().sum::<f64>() / n.max(1) as f64;
+    let windowed: Vec<f64> = template
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let w = 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / n as f64).cos();
+            w * (v - m)
+        })
+        .collect();
     let (mut num, mut den) = (0.0, 0.0);
-    for (i, v) in template.iter().enumerate() {
-        let w = 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / n as f64).cos();
-        let e = (w * (v - m)).powi(2);
-        num += e * i as f64;
+    for (i, pair) in windowed.windows(2).enumerate() {
+        let e = (pair[1] - pair[0]).powi(2);
+        num += e * (i as f64 + 0.5);
         den += e;
     }
     if den > 0.0 {
@@ -509,6 +526,34 @@ mod tests {
             .map(|(p, q)| (p - q).abs())
             .fold(0.0, f64::max);
         assert!(worst < 1e-6 * peak, "{worst}");
+    }
+
+    #[test]
+    fn the_lag_of_a_drifting_copy_is_that_at_the_centre_its_measure_weighs() {
+        // 2 Hz in the first half, 80 Hz in the second (a drive whose spectrum changes):
+        // the lag of the whole is the lag where the rate of change is, late.
+        let n = 8192;
+        let x = |t: f64| {
+            let split = 0.5 * n as f64 / 1024.0;
+            if t < split {
+                (2.0 * std::f64::consts::PI * 2.0 * t).sin()
+            } else {
+                0.3 * (2.0 * std::f64::consts::PI * 80.0 * t).sin()
+            }
+        };
+        let (l0, rate) = (0.1, 5e-5);
+        let template: Vec<f64> = (0..n).map(|k| x(k as f64 / 1024.0)).collect();
+        let copy: Vec<f64> = (0..n)
+            .map(|k| x((k as f64 - l0 - rate * k as f64) / 1024.0))
+            .collect();
+        let whole = subsample_delay(&template, &copy).unwrap();
+        let centre = energy_centre(&template);
+        assert!(centre > 0.6 * n as f64, "{centre}");
+        assert!(
+            (l0 + rate * centre - whole).abs() < 5e-3,
+            "{whole} vs {}",
+            l0 + rate * centre
+        );
     }
 
     #[test]

@@ -1286,7 +1286,7 @@ fn a_recorder_clock_of_another_rate_is_read_to_the_controllers_rate_with_resampl
 }
 
 #[test]
-fn resample_refuses_short_margins_wraps_lags_and_judges_duplicates_as_recorded() {
+fn resample_refuses_short_margins_reads_across_a_cut_sample_and_judges_duplicates_as_recorded() {
     let tmp = tempfile::tempdir().unwrap();
     let w = tmp.path();
     let align = ALIGN.replace("drive = \"a1\" }", "drive = \"a1\", resample = true }");
@@ -1312,12 +1312,13 @@ fn resample_refuses_short_margins_wraps_lags_and_judges_duplicates_as_recorded()
         &short,
         "has 30 before the drive and 200 after it: start the recorder earlier",
     );
-    // 0.51 samples late: cut at the next sample, -0.49 beyond it; the same timing as
-    // the identification's modulo a sample, so not warned of.
+    // 0.51 samples late: cut at the next sample, -0.49 beyond it, and read 0.98
+    // samples earlier to the identification's timing (not warned of: resampled).
     let late = record_async(&dir, w, 0.51, 0.0, 2);
     let out = offline::next(&dir, &late, &NextOptions::default()).unwrap();
     let a = out.aligned.unwrap();
     assert!((a.fraction.unwrap() + 0.49).abs() < 2e-3, "{a:?}");
+    assert!((a.shifted.unwrap() + 0.98).abs() < 4e-3, "{a:?}");
     assert_eq!(out.timing_warning, None);
     // That recording again with another lead, for update 2: read to another timing
     // for the engine, but judged as recorded, and refused as the duplicate it is.
@@ -1333,6 +1334,23 @@ fn resample_refuses_short_margins_wraps_lags_and_judges_duplicates_as_recorded()
         &write(&w.join("again.csv"), &again),
         "duplicate: the same data as the response accepted for update 1",
     );
+}
+
+#[test]
+fn taken_as_recorded_a_lag_cut_at_the_other_neighbour_is_warned_of_as_a_sample_apart() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    let (cfg, files) = config(ALIGN);
+    let dir = w.join("s");
+    init_pair(&cfg, &files, w, &dir).unwrap();
+    let si = record_async(&dir, w, 0.49, 0.0, 0);
+    offline::next(&dir, &si, &NextOptions::default()).unwrap();
+    // 0.51 late: cut a sample later, -0.49 beyond it; the engine sees a response 0.98
+    // samples earlier than the identification's.
+    let late = record_async(&dir, w, 0.51, 0.0, 1);
+    let out = offline::next(&dir, &late, &NextOptions::default()).unwrap();
+    let warning = out.timing_warning.expect("warned");
+    assert!(warning.contains("a shift of -0.98"), "{warning}");
 }
 
 #[test]

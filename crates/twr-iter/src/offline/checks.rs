@@ -135,10 +135,9 @@ pub const MAX_SUBSAMPLE_SHIFT: f64 = 0.05;
 /// [`MAX_SUBSAMPLE_SHIFT`] since the first cut response (`first`: its play and delay),
 /// with the phase that costs at `f_hi` Hz (the top of the SI band) at `fs` Hz.
 pub(super) fn timing_warning(first: (&str, f64), now: f64, f_hi: f64, fs: f64) -> Option<String> {
-    // A lag near half a sample may be cut at either neighbouring sample: the shift is
-    // judged modulo a sample.
+    // Not modulo a sample: a lag near half a sample cut at the other neighbour gives
+    // the engine a response a whole sample apart in timing, which is what it sees.
     let shift = now - first.1;
-    let shift = shift - shift.round();
     if shift.abs() <= MAX_SUBSAMPLE_SHIFT {
         return None;
     }
@@ -225,6 +224,10 @@ pub struct Alignment {
     /// measurable, 1e-3 samples a half or more).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub corrected_rate: Option<f64>,
+    /// A half of the drive lags a whole sample or more from the cut: a drift larger
+    /// than `drift` can measure.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub drift_beyond: bool,
 }
 
 /// Cuts `sig` (a recording, channels renamed) to the drive it answers, at the sample
@@ -371,6 +374,8 @@ fn align_recording(
         drift: twr_core::align::lag_drift(d, &x[m.offset..m.offset + n]),
         rate: twr_core::align::lag_rate(d, &x[m.offset..m.offset + n]),
         corrected_rate: None,
+        drift_beyond: twr_core::align::half_lags(d, &x[m.offset..m.offset + n])
+            .is_some_and(|(a, b)| a.abs() >= 1.0 || b.abs() >= 1.0),
     })
 }
 
@@ -665,6 +670,54 @@ fn retime(sig: &Signals, start: usize, n: usize, shift: f64, rate: f64) -> Signa
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn retiming_reads_a_drifting_response_to_the_reference_lag_throughout() {
+        use twr_core::align::{
+            drifting_shift, energy_centre, lag_drift, lag_rate, subsample_delay,
+        };
+        // A drive of 2 Hz first and 80 Hz later (its lag is measured late in it),
+        // recorded 0.3 samples late at its start by a clock 50 ppm fast, 200 samples
+        // of margin each side; the identification lagged 0.1.
+        let (n, margin, fs) = (8192usize, 200usize, 1024.0);
+        let x = |t: f64| {
+            if t < 4.0 {
+                (2.0 * std::f64::consts::PI * 2.0 * t).sin()
+            } else {
+                0.3 * (2.0 * std::f64::consts::PI * 80.0 * t).sin()
+            }
+        };
+        let (l0, rate, reference) = (0.3, 5e-5, 0.1);
+        let drive: Vec<f64> = (0..n).map(|k| x(k as f64 / fs)).collect();
+        let recording: Vec<f64> = (0..n + 2 * margin)
+            .map(|m| {
+                let k = m as f64 - margin as f64;
+                x((k - l0 - rate * k) / fs)
+            })
+            .collect();
+        let cut = &recording[margin..margin + n];
+        let mut a = Alignment {
+            offset: margin,
+            offset_s: margin as f64 / fs,
+            recorded_samples: recording.len(),
+            correlation: 1.0,
+            fraction: subsample_delay(&drive, cut),
+            shifted: None,
+            drift: lag_drift(&drive, cut),
+            rate: lag_rate(&drive, cut),
+            corrected_rate: None,
+            drift_beyond: false,
+        };
+        let (shift, r) = retiming(&mut a, Some(reference), energy_centre(&drive));
+        let out = drifting_shift(&recording, margin, n, shift.unwrap(), r);
+        // What the identification's timing gives: the drive 0.1 samples late, evenly.
+        let want: Vec<f64> = (0..n).map(|k| x((k as f64 - reference) / fs)).collect();
+        let left = subsample_delay(&want, &out).unwrap();
+        let drift = lag_drift(&want, &out).unwrap();
+        assert!(left.abs() < 5e-3, "left {left}");
+        assert!(drift.abs() < 5e-3, "drift {drift}");
+        assert!((a.corrected_rate.unwrap() - rate).abs() < 0.03 * rate);
+    }
 
     #[test]
     fn flat_tops_are_found_only_at_the_peak() {
