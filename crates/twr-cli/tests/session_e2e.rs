@@ -395,3 +395,69 @@ fn session_next_cuts_a_longer_recording_at_its_copy_of_the_command() {
     );
     assert!(awaiting(&dir).unwrap().starts_with("update_001"));
 }
+
+#[test]
+fn session_next_says_how_it_read_a_late_recording_or_warns_of_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path();
+    write_target(&w.join("target.csv"));
+    // The same session taken as recorded and with resample: the same drives, so the
+    // same recordings answer both.
+    let mut dirs = Vec::new();
+    for (name, extra) in [("as_recorded", ""), ("resampled", ", resample = true")] {
+        let cfg = w.join(format!("{name}.toml"));
+        std::fs::write(
+            &cfg,
+            format!("{CONFIG}[files]\nalign = {{ channel = \"CMD\", drive = \"a1\"{extra} }}\n"),
+        )
+        .unwrap();
+        let dir = w.join(name);
+        ok(&["-q", "session", "init", s(&cfg), s(&dir), "--format", "csv"]);
+        dirs.push(dir);
+    }
+    let respond = |k: usize, late: f64| -> PathBuf {
+        let file = dirs[0].join(awaiting(&dirs[0]).unwrap());
+        let resp = w.join(format!("resp{k}.csv"));
+        ok(&[
+            "simulate",
+            "--rig",
+            "F",
+            "--drive",
+            s(&file),
+            "--out",
+            s(&resp),
+        ]);
+        let long = w.join(format!("long{k}.csv"));
+        recorded_longer(&resp, &file, 300, &long);
+        // Every channel sampled `late` samples late (a recorder on a clock of its own).
+        let r = twr_formats::read_signals(&long, None).unwrap();
+        let data: Vec<Vec<f64>> = r
+            .data()
+            .iter()
+            .map(|c| twr_core::align::fractional_shift(c, 0, c.len(), -late))
+            .collect();
+        let s = Signals::new(r.fs(), r.names().to_vec(), r.units().to_vec(), data).unwrap();
+        twr_formats::write_signals(&long, &s).unwrap();
+        long
+    };
+    let si = respond(0, 0.0);
+    for dir in &dirs {
+        ok(&["-q", "session", "next", s(dir), "--response", s(&si)]);
+    }
+    let update = respond(1, 0.3);
+    let out = ok(&["session", "next", s(&dirs[0]), "--response", s(&update)]);
+    assert!(
+        out.contains("(and lags it by +0.300 samples beyond the cut)")
+            && out.contains("warning: the recorder's copy of the command lags the drive by +0.300 samples beyond the cut, +0.000 at identification: a shift of +0.300 samples"),
+        "{out}"
+    );
+    let out = ok(&["session", "next", s(&dirs[1]), "--response", s(&update)]);
+    assert!(
+        out.contains("(and lags it by +0.300 samples beyond the cut; read +0.300 samples later, to the first response's timing ([files].align.resample))")
+            && !out.contains("warning"),
+        "{out}"
+    );
+    let st = json(&dirs[1].join("offline.json"));
+    let shifted = st["accepted"][1]["aligned"]["shifted"].as_f64().unwrap();
+    assert!((shifted - 0.3).abs() < 2e-3, "{shifted}");
+}
