@@ -212,8 +212,32 @@ pub fn subsample_delay(template: &[f64], copy: &[f64]) -> Option<f64> {
 /// from the cut (where the phase at the Nyquist frequency wraps: a drift larger than
 /// this measure can follow; the copy's correlation then falls too).
 pub fn lag_drift(template: &[f64], copy: &[f64]) -> Option<f64> {
+    lag_trend(template, copy)?.drift
+}
+
+/// How `copy`'s lag behind `template` moves through the record, from its halves: what
+/// [`half_lags`], [`lag_drift`] and [`lag_rate`] give, each half measured once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LagTrend {
+    /// The lag of each half (samples).
+    pub halves: (f64, f64),
+    /// [`lag_drift`]: `None` where a half lags a whole sample or more from the cut.
+    pub drift: Option<f64>,
+    /// [`lag_rate`], samples per sample.
+    pub rate: Option<f64>,
+}
+
+/// The [`LagTrend`] of `copy`; `None` as for [`half_lags`].
+pub fn lag_trend(template: &[f64], copy: &[f64]) -> Option<LagTrend> {
     let (first, second) = half_lags(template, copy)?;
-    (first.abs() < 1.0 && second.abs() < 1.0).then_some(second - first)
+    let drift = (first.abs() < 1.0 && second.abs() < 1.0).then_some(second - first);
+    let h = template.len() / 2;
+    let apart = h as f64 + energy_centre(&template[h..2 * h]) - energy_centre(&template[..h]);
+    Some(LagTrend {
+        halves: (first, second),
+        drift,
+        rate: drift.filter(|_| apart > 0.0).map(|d| d / apart),
+    })
 }
 
 /// The [`subsample_delay`] of each half of `copy` behind the same half of `template`
@@ -265,10 +289,7 @@ pub fn energy_centre(template: &[f64]) -> f64 {
 /// the distance between the halves' [`energy_centre`]s, to a few percent of the rate.
 /// `None` as for [`lag_drift`].
 pub fn lag_rate(template: &[f64], copy: &[f64]) -> Option<f64> {
-    let drift = lag_drift(template, copy)?;
-    let h = template.len() / 2;
-    let apart = h as f64 + energy_centre(&template[h..2 * h]) - energy_centre(&template[..h]);
-    (apart > 0.0).then(|| drift / apart)
+    lag_trend(template, copy)?.rate
 }
 
 /// [`fractional_shift`] by a shift that grows through the record: `y[k] = x(start + k +
@@ -276,12 +297,16 @@ pub fn lag_rate(template: &[f64], copy: &[f64]) -> Option<f64> {
 /// record sampled by a clock `rate` faster than the controller's back to its timing.
 pub fn drifting_shift(x: &[f64], start: usize, n: usize, shift: f64, rate: f64) -> Vec<f64> {
     // The Kaiser window over [-64, 64] in steps of 1/64, interpolated linearly (it is
-    // smooth: the interpolation moves the result by less than 1e-6 of its amplitude).
+    // smooth: the interpolation moves the result by less than 1e-6 of its amplitude);
+    // made once, for every channel and call.
     const STEPS: usize = 64;
+    static TABLE: std::sync::OnceLock<Vec<f64>> = std::sync::OnceLock::new();
     let half = SHIFT_HALF_TAPS as f64;
-    let table: Vec<f64> = (0..=2 * SHIFT_HALF_TAPS as usize * STEPS)
-        .map(|i| kaiser_window(i as f64 / STEPS as f64 - half))
-        .collect();
+    let table = TABLE.get_or_init(|| {
+        (0..=2 * SHIFT_HALF_TAPS as usize * STEPS)
+            .map(|i| kaiser_window(i as f64 / STEPS as f64 - half))
+            .collect()
+    });
     let window = |t: f64| {
         let u = ((t + half) * STEPS as f64).clamp(0.0, (table.len() - 1) as f64);
         let i = (u.floor() as usize).min(table.len() - 2);
@@ -400,10 +425,16 @@ mod tests {
     /// 40 sines of 1-100 Hz at 1024 Hz (seeded amplitudes, frequencies and phases) at
     /// times `(k - delay) / fs`: a band-limited record and an exact delayed copy.
     fn sines(n: usize, delay: f64) -> Vec<f64> {
+        sampled(n, |_| delay)
+    }
+
+    /// The same 40 sines, sample `k` taken `lag(k)` samples late: a copy whose lag
+    /// changes through the record (a recorder clock of another rate).
+    fn sampled(n: usize, lag: impl Fn(f64) -> f64) -> Vec<f64> {
         let r = noise(120, 77);
         (0..n)
             .map(|k| {
-                let t = (k as f64 - delay) / 1024.0;
+                let t = (k as f64 - lag(k as f64)) / 1024.0;
                 (0..40)
                     .map(|i| {
                         let (a, f, p) = (
@@ -447,23 +478,20 @@ mod tests {
     #[test]
     fn a_copy_on_a_clock_of_another_rate_drifts_by_the_rate_times_half_the_record() {
         // 40 ppm over 4096 samples: the copy at times (k - 0.1 - 4e-5 k) / fs.
-        let r = noise(120, 77);
-        let at = |k: usize, rate: f64| -> f64 {
-            let t = (k as f64 - 0.1 - rate * k as f64) / 1024.0;
-            (0..40)
-                .map(|i| {
-                    let (a, f, p) = (
-                        r[3 * i],
-                        1.0 + 99.0 * r[3 * i + 1].abs().fract(),
-                        r[3 * i + 2],
-                    );
-                    a * (2.0 * std::f64::consts::PI * f * t + p).sin()
-                })
-                .sum()
-        };
+        // A half without variation cannot be measured: no trend (not a drift beyond
+        // the measure), while a drift of more than a sample per half has halves but
+        // no drift.
+        let mut flat = sines(4096, 0.0);
+        flat[2048..].fill(1.0);
+        assert_eq!(lag_trend(&flat, &flat), None);
+        let far = lag_trend(&sines(4096, 0.0), &sampled(4096, |k| 5e-4 * k)).unwrap();
+        assert!(
+            far.halves.1 >= 1.0 && far.drift.is_none() && far.rate.is_none(),
+            "{far:?}"
+        );
         let template = sines(4096, 0.0);
         for rate in [0.0, 4e-5, -1e-4] {
-            let copy: Vec<f64> = (0..4096).map(|k| at(k, rate)).collect();
+            let copy = sampled(4096, |k| 0.1 + rate * k);
             let got = lag_drift(&template, &copy).unwrap();
             let want = rate * 2048.0;
             assert!((got - want).abs() < 2e-3, "{rate}: {got} vs {want}");
@@ -474,24 +502,10 @@ mod tests {
     fn a_record_on_a_fast_clock_is_read_back_on_time_and_its_rate_found() {
         // The 40 sines sampled at (k - 0.2 - rate k) / fs: a clock `rate` fast (its
         // samples come closer than the controller's, so the lag grows).
-        let r = noise(120, 77);
-        let late = |k: f64, rate: f64| -> f64 {
-            let t = (k - 0.2 - rate * k) / 1024.0;
-            (0..40)
-                .map(|i| {
-                    let (a, f, p) = (
-                        r[3 * i],
-                        1.0 + 99.0 * r[3 * i + 1].abs().fract(),
-                        r[3 * i + 2],
-                    );
-                    a * (2.0 * std::f64::consts::PI * f * t + p).sin()
-                })
-                .sum()
-        };
         let on_time = sines(3000, 0.0);
         let peak = on_time.iter().map(|v| v.abs()).fold(0.0, f64::max);
         for rate in [0.0, 5e-5, -2e-4] {
-            let rec: Vec<f64> = (0..3000).map(|k| late(k as f64, rate)).collect();
+            let rec = sampled(3000, |k| 0.2 + rate * k);
             // Recorded sample m holds x((m - 0.2 - rate m) / fs): on-time sample k is
             // at m = (k + 0.2) / (1 - rate).
             let y = drifting_shift(

@@ -1170,59 +1170,82 @@ fn record_async(dir: &Path, work: &Path, lag: f64, rate: f64, k: usize) -> PathB
     write(&work.join(format!("async_{k}.csv")), &s)
 }
 
-#[test]
-fn an_asynchronous_recorder_is_brought_to_the_identifications_timing_with_resample() {
-    let tmp = tempfile::tempdir().unwrap();
-    let w = tmp.path();
-    // The same plays recorded on the controller's clock, and late by another fraction
-    // of a sample each, taken as recorded and resampled.
-    let lags = [0.2, -0.35, 0.45, -0.1, 0.3, -0.45];
-    let mut last = Vec::new();
-    for (name, align, async_lags) in [
-        ("sync", ALIGN.to_string(), [0.0; 6]),
-        ("as_recorded", ALIGN.to_string(), lags),
-        (
-            "resampled",
-            ALIGN.replace("drive = \"a1\" }", "drive = \"a1\", resample = true }"),
-            lags,
-        ),
-    ] {
+/// [`ALIGN`] with `resample = true`.
+fn resample_align() -> String {
+    ALIGN.replace("drive = \"a1\" }", "drive = \"a1\", resample = true }")
+}
+
+/// The same session recorded three ways: on the controller's clock (`sync`), and by a
+/// recorder starting `lags[k]` samples late at play `k` with a clock `rate` fast, taken
+/// as recorded (`as_recorded`) and with `align.resample` (`resampled`). `check` sees
+/// every step's outcome; returns each session's errors after its last update.
+fn recorded_three_ways(
+    w: &Path,
+    lags: [f64; 6],
+    rate: f64,
+    check: impl Fn(&str, usize, &offline::NextOutcome),
+) -> [BTreeMap<String, f64>; 3] {
+    ["sync", "as_recorded", "resampled"].map(|name| {
+        let align = if name == "resampled" {
+            resample_align()
+        } else {
+            ALIGN.to_string()
+        };
         let (cfg, files) = config(&align);
         assert_eq!(files.align.as_ref().unwrap().resample, name == "resampled");
         let dir = w.join(name);
         init_pair(&cfg, &files, w, &dir).unwrap();
         let mut k = 0;
-        let mut shifted = Vec::new();
         while offline::read_state(&dir).unwrap().awaiting.is_some() {
-            let rec = record_async(&dir, w, async_lags[k], 0.0, k);
+            let (lag, r) = if name == "sync" {
+                (0.0, 0.0)
+            } else {
+                (lags[k], rate)
+            };
+            let rec = record_async(&dir, w, lag, r, k);
             let out = offline::next(&dir, &rec, &NextOptions::default()).unwrap();
-            let a = out.aligned.unwrap();
-            assert!(
-                (a.fraction.unwrap() - async_lags[k]).abs() < 2e-3,
-                "{name} {k}: {a:?}"
-            );
-            shifted.push(a.shifted);
-            // Warned of where taken as recorded, not where resampled.
-            assert_eq!(
-                out.timing_warning.is_some(),
-                name == "as_recorded" && k > 0,
-                "{name} {k}"
-            );
+            check(name, k, &out);
             k += 1;
-        }
-        if name == "resampled" {
-            assert_eq!(shifted[0], None, "the identification is the reference");
-            for (s, lag) in shifted[1..].iter().zip(&lags[1..]) {
-                assert!((s.unwrap() - (lag - lags[0])).abs() < 3e-3, "{s:?} {lag}");
-            }
         }
         let h = summary(&dir).history;
         assert_eq!(h.len(), 5);
-        last.push(h.last().unwrap().errors.clone());
-    }
+        h.last().unwrap().errors.clone()
+    })
+}
+
+#[test]
+fn an_asynchronous_recorder_is_brought_to_the_identifications_timing_with_resample() {
+    let tmp = tempfile::tempdir().unwrap();
+    // The same plays recorded on the controller's clock, and late by another fraction
+    // of a sample each, taken as recorded and resampled.
+    let lags = [0.2, -0.35, 0.45, -0.1, 0.3, -0.45];
+    let last = recorded_three_ways(tmp.path(), lags, 0.0, |name, k, out| {
+        let a = out.aligned.unwrap();
+        let lag = if name == "sync" { 0.0 } else { lags[k] };
+        assert!(
+            (a.fraction.unwrap() - lag).abs() < 2e-3,
+            "{name} {k}: {a:?}"
+        );
+        // Warned of where taken as recorded, not where resampled.
+        assert_eq!(
+            out.timing_warning.is_some(),
+            name == "as_recorded" && k > 0,
+            "{name} {k}"
+        );
+        if name == "resampled" {
+            match k {
+                0 => assert_eq!(a.shifted, None, "the identification is the reference"),
+                _ => assert!(
+                    (a.shifted.unwrap() - (lag - lags[0])).abs() < 3e-3,
+                    "{:?} {lag}",
+                    a.shifted
+                ),
+            }
+        }
+    });
     // After 5 updates (measured: Z 0.754 % on the controller's clock, 1.556 % as
     // recorded, 0.754 % resampled; P 0.417, 0.418, 0.418 %).
-    let (sync, as_recorded, resampled) = (&last[0], &last[1], &last[2]);
+    let [sync, as_recorded, resampled] = &last;
     let near = |a: f64, b: f64, rel: f64| (a - b).abs() <= rel * b;
     assert!(as_recorded["Z"] > 1.5 * sync["Z"], "{last:?}");
     assert!(near(resampled["Z"], sync["Z"], 0.01), "{last:?}");
@@ -1232,53 +1255,33 @@ fn an_asynchronous_recorder_is_brought_to_the_identifications_timing_with_resamp
 #[test]
 fn a_recorder_clock_of_another_rate_is_read_to_the_controllers_rate_with_resample() {
     let tmp = tempfile::tempdir().unwrap();
-    let w = tmp.path();
     // Six plays by a recorder clock 50 ppm fast (the lag grows by 1.2 samples over a
     // drive), each started at another point between two samples.
     let lags = [0.2, -0.35, 0.45, -0.1, 0.3, -0.45];
     let rate = 5e-5;
-    let mut last = Vec::new();
-    for (name, align, r) in [
-        ("sync", ALIGN.to_string(), 0.0),
-        ("as_recorded", ALIGN.to_string(), rate),
-        (
-            "resampled",
-            ALIGN.replace("drive = \"a1\" }", "drive = \"a1\", resample = true }"),
-            rate,
-        ),
-    ] {
-        let (cfg, files) = config(&align);
-        let dir = w.join(name);
-        init_pair(&cfg, &files, w, &dir).unwrap();
-        let mut k = 0;
-        while offline::read_state(&dir).unwrap().awaiting.is_some() {
-            let lag = if r == 0.0 { 0.0 } else { lags[k] };
-            let rec = record_async(&dir, w, lag, r, k);
-            let out = offline::next(&dir, &rec, &NextOptions::default()).unwrap();
-            let a = out.aligned.unwrap();
-            if r != 0.0 {
-                let got = a.rate.unwrap();
-                assert!((got - r).abs() < 0.03 * r, "{name} {k}: rate {got}");
-                // Warned of the drift where taken as recorded; corrected where resampled.
-                assert_eq!(
-                    a.corrected_rate.is_some(),
-                    name == "resampled",
-                    "{name} {k}"
-                );
-                let warned = out.timing_warning.unwrap_or_default();
-                assert_eq!(
-                    warned.contains("ppm faster"),
-                    name == "as_recorded",
-                    "{warned}"
-                );
-            }
-            k += 1;
+    let last = recorded_three_ways(tmp.path(), lags, rate, |name, k, out| {
+        if name == "sync" {
+            return;
         }
-        last.push(summary(&dir).history.last().unwrap().errors.clone());
-    }
+        let a = out.aligned.unwrap();
+        let got = a.rate.unwrap();
+        assert!((got - rate).abs() < 0.03 * rate, "{name} {k}: rate {got}");
+        // Warned of the drift where taken as recorded; corrected where resampled.
+        assert_eq!(
+            a.corrected_rate.is_some(),
+            name == "resampled",
+            "{name} {k}"
+        );
+        let warned = out.timing_warning.clone().unwrap_or_default();
+        assert_eq!(
+            warned.contains("ppm faster"),
+            name == "as_recorded",
+            "{warned}"
+        );
+    });
     // After 5 updates (measured: Z 0.754 % on the controller's clock, 1.035 % as
     // recorded, 0.755 % resampled; P 0.417, 0.415, 0.415 %).
-    let (sync, as_recorded, resampled) = (&last[0], &last[1], &last[2]);
+    let [sync, as_recorded, resampled] = &last;
     let near = |a: f64, b: f64, rel: f64| (a - b).abs() <= rel * b;
     assert!(as_recorded["Z"] > 1.3 * sync["Z"], "{last:?}");
     assert!(near(resampled["Z"], sync["Z"], 0.01), "{last:?}");
@@ -1289,8 +1292,7 @@ fn a_recorder_clock_of_another_rate_is_read_to_the_controllers_rate_with_resampl
 fn resample_refuses_short_margins_reads_across_a_cut_sample_and_judges_duplicates_as_recorded() {
     let tmp = tempfile::tempdir().unwrap();
     let w = tmp.path();
-    let align = ALIGN.replace("drive = \"a1\" }", "drive = \"a1\", resample = true }");
-    let (cfg, files) = config(&align);
+    let (cfg, files) = config(&resample_align());
     let dir = w.join("s");
     init_pair(&cfg, &files, w, &dir).unwrap();
     // SI late by 0.49 samples.

@@ -134,7 +134,7 @@ pub const MAX_SUBSAMPLE_SHIFT: f64 = 0.05;
 /// The warning of a recorder whose sub-sample timing moved by more than
 /// [`MAX_SUBSAMPLE_SHIFT`] since the first cut response (`first`: its play and delay),
 /// with the phase that costs at `f_hi` Hz (the top of the SI band) at `fs` Hz.
-pub(super) fn timing_warning(first: (&str, f64), now: f64, f_hi: f64, fs: f64) -> Option<String> {
+fn timing_warning(first: (&str, f64), now: f64, f_hi: f64, fs: f64) -> Option<String> {
     // Not modulo a sample: a lag near half a sample cut at the other neighbour gives
     // the engine a response a whole sample apart in timing, which is what it sees.
     let shift = now - first.1;
@@ -154,7 +154,7 @@ pub(super) fn timing_warning(first: (&str, f64), now: f64, f_hi: f64, fs: f64) -
 /// The warning of a recorder whose copy lags the drive by more than
 /// [`MAX_SUBSAMPLE_SHIFT`] samples more in the second half of a drive of `n` samples
 /// than in the first (`drift`): its clock runs at another rate than the controller's.
-pub(super) fn drift_warning(drift: f64, n: usize, f_hi: f64, fs: f64) -> Option<String> {
+fn drift_warning(drift: f64, n: usize, f_hi: f64, fs: f64) -> Option<String> {
     if drift.abs() <= MAX_SUBSAMPLE_SHIFT {
         return None;
     }
@@ -170,11 +170,37 @@ pub(super) fn drift_warning(drift: f64, n: usize, f_hi: f64, fs: f64) -> Option<
 
 /// The warning of a copy whose lag moves by a sample or more between the halves of the
 /// drive (`twr_core::align::lag_drift` cannot follow it), for a drive of `n` samples.
-pub(super) fn large_drift_warning(n: usize) -> String {
+fn large_drift_warning(n: usize) -> String {
     format!(
-        "the recorder's copy of the command lags the drive by a sample or more more in one half of the drive than in the other ({n} samples): its clock runs at another rate than the controller's by {:.0} ppm or more, which neither the cut nor [files].align.resample corrects: record on the controller's sample clock",
+        "the recorder's copy of the command lags the drive in one half of the drive by a sample or more beyond the other ({n} samples): its clock runs at another rate than the controller's by {:.0} ppm or more, which neither the cut nor [files].align.resample corrects: record on the controller's sample clock",
         1e6 / (n / 2) as f64
     )
+}
+
+/// What `next` warns of about the timing of the cut response `a` (none, one or both,
+/// joined): its lag moved since the first cut response (`first`: that one's play and
+/// lag), unless `align.resample` read it to that timing; and its drift within the play,
+/// unless `resample` corrected it. `f_hi`: the top of the SI band, Hz.
+pub(super) fn alignment_warning(
+    first: Option<(&str, f64)>,
+    a: &Alignment,
+    f_hi: f64,
+    pending: &PendingDrive,
+) -> Option<String> {
+    let shift = match (first, a.fraction) {
+        (Some(first), Some(f)) if a.shifted.is_none() => timing_warning(first, f, f_hi, pending.fs),
+        _ => None,
+    };
+    let drift = match a.drift {
+        _ if a.corrected_rate.is_some() => None,
+        Some(d) => drift_warning(d, pending.samples, f_hi, pending.fs),
+        None if a.drift_beyond => Some(large_drift_warning(pending.samples)),
+        None => None,
+    };
+    match (drift, shift) {
+        (Some(d), Some(s)) => Some(format!("{d}; {s}")),
+        (d, s) => d.or(s),
+    }
 }
 
 /// A sub-sample lag, samples, signed to three decimals (`+0.000` for an exact copy,
@@ -364,18 +390,20 @@ fn align_recording(
             ),
         ));
     }
+    let cut = &x[m.offset..m.offset + n];
+    let trend = twr_core::align::lag_trend(d, cut);
     Ok(Alignment {
         offset: m.offset,
         offset_s: m.offset as f64 / sig.fs(),
         recorded_samples: x.len(),
         correlation: m.correlation,
-        fraction: twr_core::align::subsample_delay(d, &x[m.offset..m.offset + n]),
+        fraction: twr_core::align::subsample_delay(d, cut),
         shifted: None,
-        drift: twr_core::align::lag_drift(d, &x[m.offset..m.offset + n]),
-        rate: twr_core::align::lag_rate(d, &x[m.offset..m.offset + n]),
+        drift: trend.and_then(|t| t.drift),
+        rate: trend.and_then(|t| t.rate),
         corrected_rate: None,
-        drift_beyond: twr_core::align::half_lags(d, &x[m.offset..m.offset + n])
-            .is_some_and(|(a, b)| a.abs() >= 1.0 || b.abs() >= 1.0),
+        // Both halves measured, but not their drift: a half a whole sample or more off.
+        drift_beyond: trend.is_some_and(|t| t.drift.is_none()),
     })
 }
 
@@ -569,19 +597,15 @@ pub(super) fn check_response(
             ));
         }
     }
-    Ok(match retimed {
-        Some(r) => Checked {
-            sig: r,
-            recorded: Some(sig),
-            bytes,
-            aligned,
-        },
-        None => Checked {
-            sig,
-            recorded: None,
-            bytes,
-            aligned,
-        },
+    let (sig, recorded) = match retimed {
+        Some(r) => (r, Some(sig)),
+        None => (sig, None),
+    };
+    Ok(Checked {
+        sig,
+        recorded,
+        bytes,
+        aligned,
     })
 }
 

@@ -143,30 +143,14 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
     )?;
     // Duplicates and a drive given back are judged by the samples as recorded.
     let as_recorded = recorded.as_ref().unwrap_or(&resp);
-    // A response brought to the first one's timing (align.resample) is not warned of
-    // its shift, nor of a drift it corrected.
-    let f_hi = cfg.si.band.1;
-    let shift_warning = match (first_fraction, aligned.filter(|a| a.shifted.is_none())) {
-        (
-            Some((play, f0)),
-            Some(Alignment {
-                fraction: Some(f), ..
-            }),
-        ) => timing_warning((&play, f0), f, f_hi, pending.fs),
-        _ => None,
-    };
-    let drift = aligned
-        .filter(|a| a.corrected_rate.is_none())
-        .and_then(|a| match (a.fraction, a.drift) {
-            (_, Some(d)) => drift_warning(d, pending.samples, f_hi, pending.fs),
-            // Measured as a whole but not by halves: more than a sample between them.
-            (Some(_), None) if pending.samples >= 64 => Some(large_drift_warning(pending.samples)),
-            _ => None,
-        });
-    let timing_warning = match (drift, shift_warning) {
-        (Some(d), Some(s)) => Some(format!("{d}; {s}")),
-        (d, s) => d.or(s),
-    };
+    let timing_warning = aligned.and_then(|a| {
+        alignment_warning(
+            first_fraction.as_ref().map(|(p, f)| (p.as_str(), *f)),
+            &a,
+            cfg.si.band.1,
+            &pending,
+        )
+    });
     let engine_drive = read_sig(&dir.join(&pending.engine_file))?;
     refuse_drive_as_response(response, as_recorded, &engine_drive)?;
     // Duplicate and stale.
