@@ -564,11 +564,11 @@ impl PyVirtualRig {
     }
 }
 
-/// The TWR engine step by step (`twr_iter::stepper::Stepper`): the drive it wants
+/// The TWR engine step by step (`twr_engine::stepper::Stepper`): the drive it wants
 /// played next, the response submitted back, until it stops.
 #[pyclass(name = "_Engine", module = "twr._twr", unsendable)]
 struct PyEngine {
-    stepper: twr_iter::stepper::Stepper,
+    stepper: twr_engine::stepper::Stepper,
 }
 
 #[pymethods]
@@ -588,7 +588,7 @@ impl PyEngine {
     ) -> PyResult<Self> {
         let target = target.map(|(d, fs, n, u)| (d.as_array().to_owned(), fs, n, u));
         guard(py, || {
-            let cfg = twr_iter::RunConfig::from_toml_str(text, source).map_err(value_err)?;
+            let cfg = twr_session::RunConfig::from_toml_str(text, source).map_err(value_err)?;
             let base = Path::new(base);
             let raw = match target {
                 Some((d, fs, n, u)) => signals("target", d.view(), fs, n, u)?,
@@ -599,7 +599,7 @@ impl PyEngine {
                 None => Some(rig_description(&cfg, base)?),
             };
             let engine = cfg.engine(&raw, description.as_ref()).map_err(value_err)?;
-            let stepper = twr_iter::stepper::Stepper::new(engine).map_err(value_err)?;
+            let stepper = twr_engine::stepper::Stepper::new(engine).map_err(value_err)?;
             Ok(Self { stepper })
         })
     }
@@ -653,15 +653,20 @@ impl PyEngine {
 /// An offline-session error as the Python exception of its kind: a refused response
 /// or folder is bad input (`TwrValueError`, the message says why and that nothing
 /// changed); files that cannot be read or written are `TwrFileError`.
-fn offline_failure(e: twr_iter::offline::OfflineError) -> Failure {
-    use twr_iter::offline::OfflineError;
-    use twr_iter::IterError;
+fn offline_failure(e: twr_session::SessionError) -> Failure {
+    use twr_engine::EngineError;
+    use twr_session::SessionError;
     match e {
-        OfflineError::Refused { .. } => value_err(e),
-        OfflineError::Iter(IterError::Format(f)) => file_failure(f),
-        OfflineError::Iter(e @ IterError::Io { .. }) => Failure(Kind::File, e.to_string()),
-        OfflineError::Iter(e @ IterError::Rig(_)) => Failure(Kind::Rig, e.to_string()),
-        OfflineError::Iter(e) => value_err(e),
+        SessionError::Format(f) => file_failure(f),
+        e @ (SessionError::Io { .. }
+        | SessionError::Json { .. }
+        | SessionError::Toml { .. }
+        | SessionError::NotASession { .. }
+        | SessionError::Simulated { .. }) => Failure(Kind::File, e.to_string()),
+        e @ SessionError::Engine(
+            EngineError::Rig(_) | EngineError::ResponseLength { .. } | EngineError::ResponseChannel(_),
+        ) => Failure(Kind::Rig, e.to_string()),
+        e => value_err(e),
     }
 }
 
@@ -682,15 +687,15 @@ fn offline_init(
 ) -> PyResult<(String, Vec<String>)> {
     guard(py, || {
         let mut warnings = Vec::new();
-        let started = twr_iter::offline::init_from_file(
+        let started = twr_session::offline::init_from_file(
             &config,
             &folder,
             format.as_deref(),
             drive_units.as_deref(),
-            |cfg, base| rig_description(cfg, base).map_err(|f| twr_iter::IterError::Config(f.1)),
+            |cfg, base| rig_description(cfg, base).map_err(|f| twr_session::error::config("rig", f.1)),
             |w| warnings.push(w.to_string()),
         )
-        .map_err(|e| offline_failure(e.into()))?;
+        .map_err(offline_failure)?;
         let out = serde_json::json!({
             "strategy": started.config.strategy.name(),
             "drive_format": started.files.drive_format,
@@ -712,13 +717,13 @@ fn offline_next(
     accept_si_scale: bool,
 ) -> PyResult<String> {
     guard(py, || {
-        let opts = twr_iter::offline::NextOptions {
+        let opts = twr_session::offline::NextOptions {
             ignore_time,
             accept_config_change,
             accept_si_scale,
             ..Default::default()
         };
-        let out = twr_iter::offline::next(&folder, &response, &opts).map_err(offline_failure)?;
+        let out = twr_session::offline::next(&folder, &response, &opts).map_err(offline_failure)?;
         json_out(serde_json::to_value(&out))
     })
 }
@@ -727,7 +732,7 @@ fn offline_next(
 #[pyfunction]
 fn offline_undo(py: Python<'_>, folder: PathBuf) -> PyResult<String> {
     guard(py, || {
-        let out = twr_iter::offline::undo(&folder, &Default::default()).map_err(offline_failure)?;
+        let out = twr_session::offline::undo(&folder, &Default::default()).map_err(offline_failure)?;
         json_out(serde_json::to_value(&out))
     })
 }
@@ -736,13 +741,13 @@ fn offline_undo(py: Python<'_>, folder: PathBuf) -> PyResult<String> {
 #[pyfunction]
 fn offline_status(py: Python<'_>, folder: PathBuf) -> PyResult<String> {
     guard(py, || {
-        let out = twr_iter::offline::status(&folder).map_err(|e| offline_failure(e.into()))?;
+        let out = twr_session::offline::status(&folder).map_err(offline_failure)?;
         json_out(serde_json::to_value(&out))
     })
 }
 
 /// The channels of the configuration's virtual rig (`[rig]` preset or file).
-fn rig_description(cfg: &twr_iter::RunConfig, base: &Path) -> Out<twr_core::RigDescription> {
+fn rig_description(cfg: &twr_session::RunConfig, base: &Path) -> Out<twr_core::RigDescription> {
     let what = cfg
         .rig
         .source(base, twr_rig::DEFAULT_PRESET)

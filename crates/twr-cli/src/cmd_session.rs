@@ -9,7 +9,9 @@
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
-use twr_iter::offline::{self, FilesConfig, NextOptions, PendingDrive, StatusReport};
+use twr_session::config::FilesConfig;
+use twr_session::offline::{self, NextOptions, StatusReport};
+use twr_session::schema::PendingDrive;
 
 /// The `twr session` subcommands.
 #[derive(Debug, Subcommand)]
@@ -149,7 +151,7 @@ pub fn init(a: &InitArgs, quiet: bool) -> Result<()> {
             let source = cfg.rig.source(base, twr_rig::DEFAULT_PRESET)?;
             Ok(
                 twr_rig::RigModel::load(&source, &twr_rig::Overrides::default())
-                    .map_err(|e| twr_iter::IterError::Config(e.to_string()))?
+                    .map_err(|e| twr_session::error::config("rig", e.to_string()))?
                     .describe(),
             )
         },

@@ -10,7 +10,7 @@
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
-use twr_iter::Strategy;
+use twr_engine::Strategy;
 use twr_rig::Physics;
 use twr_study::calibration::{CalibrationOutput, CalibrationSettings, CalibrationStudy};
 use twr_study::hydraulics::{HydraulicsOutput, HydraulicsSettings, HydraulicsStudy};

@@ -1,21 +1,25 @@
-//! `twr run` and `twr demo`: the TWR engine (twr-iter) on the virtual rig (twr-rig), with
-//! sessions in folders.
+//! `twr run` and `twr demo`: the TWR engine (twr-engine) on the virtual rig (twr-rig),
+//! with sessions in folders (twr-session).
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
 use twr_core::Signals;
-use twr_iter::run::{FnPlayer, Player};
-use twr_iter::session::{self, RigSpec, RunConfig, SessionOptions, Summary};
-use twr_iter::{IterError, PlayId};
+use twr_engine::run::{FnPlayer, Player};
+use twr_engine::{EngineError, PlayId};
 use twr_rig::{Overrides, Physics, RigModel, PHYSICS_NAMES};
+use twr_session::config::{refuse_unless_accepted, RigSpec};
+use twr_session::layout::RUN_RECORD;
+use twr_session::run::{self as session, SessionOptions};
+use twr_session::schema::{RunInfo, Summary};
+use twr_session::{Refusal, RunConfig};
 
 use crate::progress::SessionProgress;
 
 /// Arguments of `twr run`.
 #[derive(Debug, Args)]
 pub struct RunArgs {
-    /// The run configuration (TOML; see the twr-iter `session` documentation). Not
+    /// The run configuration (TOML; see the twr-session `config` documentation). Not
     /// with --resume, which continues with the session's own config.toml.
     #[arg(conflicts_with = "resume")]
     pub config: Option<PathBuf>,
@@ -64,10 +68,10 @@ pub struct DemoArgs {
 
 /// A player on a virtual rig: the rig's noise of play `id` is drawn from stream
 /// `id.index()`, so a resumed session meets the same noise as an uninterrupted one.
-pub fn virtual_player(model: &RigModel, seed: u64) -> Result<Box<dyn Player>> {
+pub fn virtual_player(model: &RigModel, seed: u64) -> Result<Box<dyn Player<Error = EngineError>>> {
     let mut rig = model.build(seed).context("building the virtual rig")?;
     Ok(Box::new(FnPlayer(
-        move |id: PlayId, d: &Signals| -> Result<Signals, IterError> {
+        move |id: PlayId, d: &Signals| -> Result<Signals, EngineError> {
             rig.set_play(id.index());
             Ok(rig.play(d)?)
         },
@@ -184,11 +188,11 @@ pub fn run(args: RunArgs) -> Result<()> {
         }
         // An edit since the session started is refused (exit 3, naming the key) before
         // its values are checked; the library checks again under the session's lock.
-        twr_iter::recorded::refuse_unless_accepted(
+        refuse_unless_accepted(
             &dir.join("config.toml"),
             session::config_change(dir)?.as_deref(),
             args.accept_config_change,
-            twr_iter::recorded::RUN_RECORD,
+            RUN_RECORD,
         )?;
         let cfg = RunConfig::load(&dir.join("config.toml"))?;
         // A hand-edited config.toml is held to the ranges a new run's is.
@@ -287,11 +291,14 @@ fn refuse_inputs_in(out: &Path, inputs: &[&Path]) -> Result<()> {
     for name in ["config.toml", "target.csv"] {
         let written = out.join(name);
         if let Some(input) = inputs.iter().find(|i| same(&written, i)) {
-            return Err(IterError::Refused(format!(
-                "--out {}: the session would write its own {name} over this run's input {}; choose another --out",
-                out.display(),
-                input.display()
-            ))
+            return Err(twr_session::error::refused(
+                Refusal::Occupied,
+                format!(
+                    "--out {}: the session would write its own {name} over this run's input {}; choose another --out",
+                    out.display(),
+                    input.display()
+                ),
+            )
             .into());
         }
     }
@@ -371,7 +378,7 @@ fn say(line: &str) {
 /// Records which twr wrote the session and how long the command took (`run.json`, kept
 /// apart from `summary.json`, which must not depend on the wall clock).
 fn write_run_info(dir: &Path, command: &str, started: std::time::Instant) {
-    let info = twr_iter::session::RunInfo::new(
+    let info = RunInfo::new(
         env!("CARGO_PKG_VERSION"),
         command,
         started.elapsed().as_secs_f64(),

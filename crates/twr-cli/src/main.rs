@@ -159,10 +159,28 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             // One sentence: the context chain joined, most general first.
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", message(&e));
             exit_code(&e)
         }
     }
+}
+
+/// The error as one sentence: the context chain joined, most general first. The
+/// libraries' errors tell their source in their own message (Python and the console
+/// show one message too), so a source whose words are already said is not said again.
+fn message(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for c in e.chain() {
+        let s = c.to_string();
+        if out.contains(&s) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&s);
+    }
+    out
 }
 
 /// Exit code of a failed command (DESIGN.md): 3 for an input refused on purpose with
@@ -170,15 +188,13 @@ fn main() -> ExitCode {
 /// another command holds, a folder that already holds a session), 1 for every other
 /// error. Clap's usage errors exit with 2 by themselves.
 fn exit_code(e: &anyhow::Error) -> ExitCode {
+    // By type: a session's refusal (twr_session::Refusal) or the engine's (a drive over
+    // its limits), wherever it is in the chain.
     let refused = e.chain().any(|c| {
-        if let Some(o) = c.downcast_ref::<twr_iter::offline::OfflineError>() {
-            return match o {
-                twr_iter::offline::OfflineError::Refused { .. } => true,
-                twr_iter::offline::OfflineError::Iter(i) => i.is_refusal(),
-            };
-        }
-        c.downcast_ref::<twr_iter::IterError>()
-            .is_some_and(twr_iter::IterError::is_refusal)
+        c.downcast_ref::<twr_session::SessionError>()
+            .is_some_and(twr_session::SessionError::is_refusal)
+            || c.downcast_ref::<twr_engine::EngineError>()
+                .is_some_and(twr_engine::EngineError::is_refusal)
     });
     if refused {
         ExitCode::from(3)

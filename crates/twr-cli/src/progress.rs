@@ -3,15 +3,16 @@
 //! `RUST_LOG=info`), so a run in a pipeline or CI leaves a readable trace.
 
 use indicatif::{ProgressBar, ProgressStyle};
+use std::convert::Infallible;
 use std::io::IsTerminal;
 use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 use twr_core::frf::Frf;
 use twr_core::Signals;
-use twr_iter::ident::SiReport;
-use twr_iter::run::Observer;
-use twr_iter::{IterError, State};
+use twr_engine::engine::State;
+use twr_engine::ident::SiReport;
+use twr_engine::run::Observer;
 
 static QUIET: AtomicBool = AtomicBool::new(false);
 
@@ -73,14 +74,16 @@ impl SessionProgress {
 }
 
 impl Observer for SessionProgress {
-    fn si(&mut self, pass: usize, _drive: &Signals, _response: &Signals) -> Result<(), IterError> {
+    type Error = Infallible;
+
+    fn si(&mut self, pass: usize, _drive: &Signals, _response: &Signals) -> Result<(), Infallible> {
         tracing::info!(pass, "identification drive played");
         self.pb
             .set_message(format!("identification: pass {} played", pass + 1));
         Ok(())
     }
 
-    fn identified(&mut self, frf: &Frf, report: &SiReport) -> Result<(), IterError> {
+    fn identified(&mut self, frf: &Frf, report: &SiReport) -> Result<(), Infallible> {
         tracing::info!(
             lines = frf.n_lines(),
             averages = frf.averages,
@@ -94,13 +97,13 @@ impl Observer for SessionProgress {
         Ok(())
     }
 
-    fn proposed(&mut self, state: &State, _drive: &Signals) -> Result<(), IterError> {
+    fn proposed(&mut self, state: &State, _drive: &Signals) -> Result<(), Infallible> {
         self.pb
             .set_message(format!("playing update {}", state.progress.update));
         Ok(())
     }
 
-    fn stepped(&mut self, state: &State) -> Result<ControlFlow<()>, IterError> {
+    fn stepped(&mut self, state: &State) -> Result<ControlFlow<()>, Infallible> {
         if let Some(r) = state.progress.history.last() {
             let errs: Vec<String> = r
                 .errors

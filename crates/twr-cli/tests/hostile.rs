@@ -970,7 +970,7 @@ fn edited_run_state_is_refused_on_resume() {
     );
     let ip = out.join("index.json");
     let index = std::fs::read_to_string(&ip).unwrap();
-    let sum = |b: &[u8]| twr_iter::offline::checksum(b);
+    let sum = |b: &[u8]| twr_session::integrity::checksum(b);
     std::fs::write(&ip, index.replace(&sum(&resp), &sum(&one))).unwrap();
     refused(tmp.path(), &resume, 3, &["index.json", "its seal"]);
     std::fs::write(&ip, &index).unwrap();
@@ -1092,8 +1092,8 @@ fn simulate_refuses_unknown_units_unstable_rigs_and_bad_rig_files() {
 /// A 20 s target with road profiles on Z and, half as large and independent, on P:
 /// the two actuators move differently, so swapped channels are not the same response.
 fn road_target(path: &Path, seed: u64) {
-    let z = twr_iter::targets::road(1024.0, 20.0, seed);
-    let p = twr_iter::targets::road(1024.0, 20.0, seed + 1);
+    let z = twr_engine::targets::road(1024.0, 20.0, seed);
+    let p = twr_engine::targets::road(1024.0, 20.0, seed + 1);
     let t = Signals::new(
         1024.0,
         vec!["Z".into(), "P".into()],

@@ -8,10 +8,12 @@
 
 use std::path::{Path, PathBuf};
 use twr_core::Signals;
-use twr_iter::run::{FnPlayer, PlayId};
-use twr_iter::session::{run_session, RunConfig, SessionOptions as RunOptions};
-use twr_iter::IterError;
+use twr_engine::run::FnPlayer;
+use twr_engine::PlayId;
 use twr_rig::{RigParams, VirtualRig};
+use twr_session::run::{run_session, SessionOptions as RunOptions};
+use twr_session::RunConfig;
+use twr_session::SessionError;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
@@ -23,7 +25,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     )?;
     let mut rig = VirtualRig::new(RigParams::preset("F")?, cfg.seed)?;
     let mut player = FnPlayer(
-        move |id: PlayId, d: &Signals| -> Result<Signals, IterError> {
+        move |id: PlayId, d: &Signals| -> Result<Signals, SessionError> {
             rig.set_plays(id.index());
             Ok(twr_core::Rig::play(&mut rig, d)?)
         },

@@ -2,8 +2,7 @@
 //! `summary.json`, type [`LineTrust`] of twr-iter): where the update believed the error
 //! and where it left lines alone because their error was noise, and the back-off.
 
-use twr_iter::engine::UpdateRecord;
-use twr_iter::robust::LineTrust;
+use twr_session::schema::{LineTrust, UpdateRecord};
 
 use crate::model::{
     palette, Axis, Figure, FigureKind, HLine, LinePanel, Panel, Rgb, Section, Series, Table,

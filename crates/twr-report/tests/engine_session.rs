@@ -3,11 +3,13 @@
 
 use std::path::Path;
 use twr_core::Signals;
-use twr_iter::run::{FnPlayer, PlayId};
-use twr_iter::session::{run_session, RunConfig, SessionOptions as RunOptions};
-use twr_iter::IterError;
+use twr_engine::run::FnPlayer;
+use twr_engine::PlayId;
 use twr_report::{load_session, FigureKind, Panel, SessionOptions};
 use twr_rig::{RigParams, VirtualRig};
+use twr_session::run::{run_session, SessionOptions as RunOptions};
+use twr_session::RunConfig;
+use twr_session::SessionError;
 
 const CONFIG: &str = r#"
 strategy = "two-stage"
@@ -34,7 +36,7 @@ fn report_of_an_engine_session_agrees_with_its_json() {
     let cfg = RunConfig::from_toml_str(CONFIG, "test config").unwrap();
     let mut rig = VirtualRig::new(RigParams::preset("F").unwrap(), cfg.seed).unwrap();
     let mut player = FnPlayer(
-        move |id: PlayId, d: &Signals| -> Result<Signals, IterError> {
+        move |id: PlayId, d: &Signals| -> Result<Signals, SessionError> {
             rig.set_plays(id.index());
             Ok(twr_core::Rig::play(&mut rig, d)?)
         },

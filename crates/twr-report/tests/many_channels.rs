@@ -6,11 +6,13 @@
 use std::path::Path;
 use twr_core::noise::{noise, NoiseSpec, Shape};
 use twr_core::Signals;
-use twr_iter::run::{FnPlayer, PlayId};
-use twr_iter::session::{run_session, RunConfig, SessionOptions as RunOptions};
-use twr_iter::IterError;
+use twr_engine::run::FnPlayer;
+use twr_engine::PlayId;
 use twr_report::{load_session, FigureKind, Panel, SessionOptions};
 use twr_rig::RigModel;
+use twr_session::run::{run_session, SessionOptions as RunOptions};
+use twr_session::RunConfig;
+use twr_session::SessionError;
 
 const N: usize = 6;
 const M: usize = 12;
@@ -107,8 +109,9 @@ fn make_session(w: &Path) -> std::path::PathBuf {
     assert_eq!(target.names().len(), M);
     twr_formats::write_signals(&w.join("target.csv"), &target).unwrap();
     let cfg = RunConfig::from_toml_str(CONFIG, "test config").unwrap();
-    let mut player =
-        FnPlayer(move |_: PlayId, d: &Signals| -> Result<Signals, IterError> { Ok(rig.play(d)?) });
+    let mut player = FnPlayer(
+        move |_: PlayId, d: &Signals| -> Result<Signals, SessionError> { Ok(rig.play(d)?) },
+    );
     let sdir = w.join("session");
     run_session(
         &cfg,

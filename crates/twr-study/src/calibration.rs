@@ -11,7 +11,7 @@
 use serde::{Deserialize, Serialize};
 use twr_calib::all::{calibrate_all, AllOptions};
 use twr_calib::VirtualTable;
-use twr_iter::Strategy;
+use twr_engine::Strategy;
 use twr_rig::{ControllerSettings, RigParams, VirtualRig};
 
 use crate::framework::{CaseId, Study};

@@ -5,7 +5,7 @@
 //! rotations left to the PID, as the lab ran it), `modal` (all six drive DOFs, the
 //! rotations controlled to zero) and `staged` (translations, then rotations: the
 //! paper's 2-stage rule in 6-DOF, each group's update from its rows of the whole
-//! inverse, [`twr_iter::strategy::StagedInverse::Whole`]).
+//! inverse, [`twr_engine::strategy::StagedInverse::Whole`]).
 //!
 //! Rows:
 //! - `sdof`: TWR on the table's six DOFs from the actuator LVDTs (the `cube6` control
@@ -45,13 +45,14 @@ use std::collections::BTreeMap;
 use twr_core::noise::{NoiseSpec, Shape};
 use twr_core::spectra::{psd, WelchConfig};
 use twr_core::{Kinematics, RigDescription, Signals};
-use twr_iter::config::{RunConfig, SpaceKind, SpaceSpec};
-use twr_iter::robust::RobustConfig;
-use twr_iter::run::{PlayId, Player};
-use twr_iter::strategy::{StagedInverse, StrategyKind};
-use twr_iter::{IterError, StrategySpec};
+use twr_engine::robust::RobustConfig;
+use twr_engine::run::Player;
+use twr_engine::strategy::{StagedInverse, StrategyKind};
+use twr_engine::PlayId;
+use twr_engine::{EngineError, StrategySpec};
 use twr_rig::cube6::{ACCELEROMETERS, QC_CHANNELS};
 use twr_rig::{Cube6Params, Overrides, RigModel, SimRig};
+use twr_session::config::{RunConfig, SpaceKind, SpaceSpec};
 
 use crate::framework::{CaseId, Study};
 use crate::json::f64_or_nan;
@@ -205,7 +206,8 @@ pub struct CubeStudy {
 struct SimPlayer(Box<dyn SimRig>);
 
 impl Player for SimPlayer {
-    fn play(&mut self, id: PlayId, drive: &Signals) -> Result<Signals, IterError> {
+    type Error = EngineError;
+    fn play(&mut self, id: PlayId, drive: &Signals) -> Result<Signals, EngineError> {
         self.0.set_play(id.index());
         Ok(self.0.play(drive)?)
     }
@@ -596,7 +598,7 @@ impl CubeStudy {
             .prepare(&target, Some(&description))
             .map_err(|e| e.to_string())?;
         let mut player = SimPlayer(model.build(s.seed).map_err(|e| e.to_string())?);
-        let out = twr_iter::run::run(&prepared.engine, &mut player, &mut twr_iter::run::Quiet)
+        let out = twr_engine::run::run(&prepared.engine, &mut player, &mut twr_engine::run::Quiet)
             .map_err(|e| e.to_string())?;
         let p = &out.state.progress;
         let resp = out.last_response.as_ref().ok_or("no update was played")?;

@@ -6,7 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 use twr_core::{Rig, Signals};
-use twr_iter::Strategy;
+use twr_engine::Strategy;
 use twr_rig::{RigParams, VirtualRig};
 
 use crate::calibration::Errors;

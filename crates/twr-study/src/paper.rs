@@ -4,7 +4,7 @@
 //! conditions, strategies of the settings.
 
 use serde::{Deserialize, Serialize};
-use twr_iter::Strategy;
+use twr_engine::Strategy;
 use twr_rig::Physics;
 
 use crate::framework::{CaseId, Study};

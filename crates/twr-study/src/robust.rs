@@ -7,8 +7,8 @@
 //! three independent labs' worth of noise on the same rig.
 
 use serde::{Deserialize, Serialize};
-use twr_iter::robust::{RobustConfig, VARIANTS};
-use twr_iter::Strategy;
+use twr_engine::robust::{RobustConfig, VARIANTS};
+use twr_engine::Strategy;
 use twr_rig::Physics;
 
 use crate::framework::{CaseId, Study};

@@ -5,11 +5,11 @@
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use twr_core::{Rig, Signals};
-use twr_iter::engine::StopReason;
-use twr_iter::limits::DriveLimits;
-use twr_iter::robust::RobustConfig;
-use twr_iter::run::{self, FnPlayer, Player, Quiet};
-use twr_iter::{targets, Engine, EngineConfig, IterError, PlayId, Strategy};
+use twr_engine::engine::StopReason;
+use twr_engine::limits::DriveLimits;
+use twr_engine::robust::RobustConfig;
+use twr_engine::run::{self, FnPlayer, Player, Quiet};
+use twr_engine::{targets, Engine, EngineConfig, EngineError, PlayId, Strategy};
 use twr_rig::{Observes, Physics, RigParamError, RigParams, VirtualRig};
 
 use crate::json::{f64_or_nan, vec_f64_or_nan};
@@ -159,7 +159,7 @@ pub fn engine(
     settings: &TwrSettings,
     params: &RigParams,
     target_zp: &Signals,
-) -> Result<Engine, IterError> {
+) -> Result<Engine, EngineError> {
     engine_with(strategy, settings, RobustConfig::plain(), params, target_zp)
 }
 
@@ -170,7 +170,7 @@ pub fn engine_with(
     robust: RobustConfig,
     params: &RigParams,
     target_zp: &Signals,
-) -> Result<Engine, IterError> {
+) -> Result<Engine, EngineError> {
     let mut cfg = settings.engine_config();
     cfg.robust = robust;
     strategy.engine(
@@ -184,11 +184,14 @@ pub fn engine_with(
 
 /// A player on the virtual rig of `params`: the noise of play `id` is drawn from
 /// stream `id.index()` (what `twr run` does, so a study case equals a session run).
-pub fn virtual_player(params: RigParams, seed: u64) -> Result<Box<dyn Player>, StudyError> {
+pub fn virtual_player(
+    params: RigParams,
+    seed: u64,
+) -> Result<Box<dyn Player<Error = EngineError>>, StudyError> {
     let mut rig = VirtualRig::new(params, seed)
         .map_err(|e| StudyError::Settings(format!("virtual rig: {e}")))?;
     Ok(Box::new(FnPlayer(
-        move |id: PlayId, d: &Signals| -> Result<Signals, IterError> {
+        move |id: PlayId, d: &Signals| -> Result<Signals, EngineError> {
             rig.set_plays(id.index());
             Ok(rig.play(d)?)
         },
@@ -197,10 +200,10 @@ pub fn virtual_player(params: RigParams, seed: u64) -> Result<Box<dyn Player>, S
 
 /// A player on `rig` whose noise streams follow the order of its plays (the
 /// calibration and hydraulics studies, which play other drives on the same seed first).
-pub fn sequential_player(rig: VirtualRig) -> Box<dyn Player> {
+pub fn sequential_player(rig: VirtualRig) -> Box<dyn Player<Error = EngineError>> {
     let mut rig = rig;
     Box::new(FnPlayer(
-        move |_: PlayId, d: &Signals| -> Result<Signals, IterError> { Ok(rig.play(d)?) },
+        move |_: PlayId, d: &Signals| -> Result<Signals, EngineError> { Ok(rig.play(d)?) },
     ))
 }
 
@@ -327,8 +330,8 @@ pub struct TwrCase<'a> {
 pub fn run_twr(
     case: &TwrCase<'_>,
     settings: &TwrSettings,
-    player: &mut dyn Player,
-) -> Result<TwrResult, IterError> {
+    player: &mut dyn Player<Error = EngineError>,
+) -> Result<TwrResult, EngineError> {
     // The paper's files record the last update only.
     let mut r = run_twr_with(case, settings, RobustConfig::plain(), player)?;
     r.best_update = None;
@@ -340,8 +343,8 @@ pub fn run_twr_with(
     case: &TwrCase<'_>,
     settings: &TwrSettings,
     robust: RobustConfig,
-    player: &mut dyn Player,
-) -> Result<TwrResult, IterError> {
+    player: &mut dyn Player<Error = EngineError>,
+) -> Result<TwrResult, EngineError> {
     Ok(run_twr_repeat(case, settings, robust, player, false)?.0)
 }
 
@@ -361,9 +364,9 @@ pub fn run_twr_repeat(
     case: &TwrCase<'_>,
     settings: &TwrSettings,
     robust: RobustConfig,
-    player: &mut dyn Player,
+    player: &mut dyn Player<Error = EngineError>,
     repeat: bool,
-) -> Result<(TwrResult, Option<Repeat>), IterError> {
+) -> Result<(TwrResult, Option<Repeat>), EngineError> {
     let engine = engine_with(case.strategy, settings, robust, case.params, case.target)?;
     let mut rec = LastUpdate {
         inner: player,
@@ -412,13 +415,14 @@ fn seen_space(params: &RigParams) -> &'static str {
 
 /// A player that remembers the last update it played (number and drive) when `keep`.
 struct LastUpdate<'a> {
-    inner: &'a mut dyn Player,
+    inner: &'a mut dyn Player<Error = EngineError>,
     keep: bool,
     last: Option<(usize, Signals)>,
 }
 
 impl Player for LastUpdate<'_> {
-    fn play(&mut self, id: PlayId, drive: &Signals) -> Result<Signals, IterError> {
+    type Error = EngineError;
+    fn play(&mut self, id: PlayId, drive: &Signals) -> Result<Signals, EngineError> {
         if let (true, PlayId::Update(n)) = (self.keep, id) {
             self.last = Some((n, drive.clone()));
         }
@@ -431,7 +435,7 @@ fn result_of(case: &TwrCase<'_>, out: &run::Outcome) -> TwrResult {
     let observed = case.params.twr_observes.channels();
     let seen = seen_space(case.params);
     let h = &out.state.progress.history;
-    let monitor = |r: &twr_iter::UpdateRecord, space: &str, dof: &str| -> f64 {
+    let monitor = |r: &twr_engine::UpdateRecord, space: &str, dof: &str| -> f64 {
         monitor_error(&r.monitors, space, dof)
     };
     let iterations: Vec<Iteration> = h

@@ -2,7 +2,7 @@
 //! calibration of their condition; merged case files equal the whole run.
 
 use serde_json::Value;
-use twr_iter::Strategy;
+use twr_engine::Strategy;
 use twr_study::calibration::{CalibrationSettings, CalibrationStudy};
 use twr_study::twr::TwrSettings;
 use twr_study::{merge_files, run_case_file, run_whole, CaseOutcome, Study};

@@ -6,7 +6,7 @@
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
-use twr_iter::Strategy;
+use twr_engine::Strategy;
 use twr_study::paper::{PaperSettings, PaperStudy};
 use twr_study::twr::TwrSettings;
 use twr_study::{merge_files, run_case_file, run_whole, CaseId, CaseOutcome, Study, StudyError};

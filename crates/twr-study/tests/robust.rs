@@ -3,7 +3,7 @@
 //! diverges on the nonlinear, noisy table, twr's robust variant of it does not and ends
 //! lower.
 
-use twr_iter::Strategy;
+use twr_engine::Strategy;
 use twr_rig::Physics;
 use twr_study::robust::{RobustSettings, RobustStudy};
 use twr_study::twr::TwrSettings;

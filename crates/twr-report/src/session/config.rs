@@ -2,7 +2,7 @@
 //! own [`RunConfig`] (run and offline sessions write the same type).
 
 use std::path::Path;
-use twr_iter::session::RunConfig;
+use twr_session::schema::RunConfig;
 
 /// Settings the report takes from the configuration.
 pub(super) struct CfgView {

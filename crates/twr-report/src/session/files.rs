@@ -5,9 +5,7 @@ use serde::de::DeserializeOwned;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use twr_core::Signals;
-use twr_iter::engine::Progress;
-use twr_iter::ident::FrfFile;
-use twr_iter::{ControlSpace, UpdateRecord};
+use twr_session::schema::{ControlSpace, FrfFile, Progress, UpdateRecord};
 
 use crate::ReportError;
 

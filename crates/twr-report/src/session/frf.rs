@@ -1,7 +1,6 @@
 //! The identification section: the FRF matrix, coherence and conditioning.
 
-use twr_iter::ident::FrfFile;
-use twr_iter::ControlSpace;
+use twr_session::schema::{ControlSpace, FrfFile};
 
 use super::metrics::{fmt_sig, shade_outside, Ctx};
 use crate::model::{

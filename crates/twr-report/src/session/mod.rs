@@ -3,23 +3,23 @@
 //! The layout read (every file but the target and one update is optional, and what is
 //! missing is named in the report's warnings):
 //! - `config.toml`: the configuration used, read as the engine's
-//!   [`twr_iter::session::RunConfig`] (its seed, strategy, robust variant, rig and
+//!   [`twr_session::schema::RunConfig`] (its seed, strategy, robust variant, rig and
 //!   target in the header; `si.band`, `si.block`, `iteration.pad_s` and `limits.*`
 //!   used) and shown verbatim in the appendix;
 //! - `target.csv` (or `.rsp`/`.tim`): the target, in DOF channels or in the observed
 //!   channels of the control space;
 //! - `space.json`: the control space, read as the engine writes it
-//!   ([`twr_iter::ControlSpace`]) and used through its own maps (`target_from`,
+//!   ([`twr_session::schema::ControlSpace`]) and used through its own maps (`target_from`,
 //!   `to_dofs`) to turn rig responses into DOFs;
-//! - `frf.json`: the identified FRF ([`twr_iter::ident::FrfFile`]), shown as a grid of
+//! - `frf.json`: the identified FRF ([`twr_session::schema::FrfFile`]), shown as a grid of
 //!   one panel per (response, drive) pair;
 //! - `si/`: identification drive and response (`drive*.csv`, `response*.csv`; the last
 //!   pass in name order is shown);
 //! - `update_NNN/`: `drive.csv`, `response.csv`, `metrics.json` (the engine's update
-//!   record, [`twr_iter::UpdateRecord`]);
-//! - `summary.json` ([`twr_iter::session::Summary`]): status and stop reason, best
+//!   record, [`twr_session::schema::UpdateRecord`]);
+//! - `summary.json` ([`twr_session::schema::Summary`]): status and stop reason, best
 //!   update, identification in the header; `run.json`
-//!   ([`twr_iter::session::RunInfo`]): the command, twr version, elapsed time and the
+//!   ([`twr_session::schema::RunInfo`]): the command, twr version, elapsed time and the
 //!   finish date.
 //!
 //! The JSON files are read with the types twr-iter writes them with: a file those types
@@ -41,8 +41,7 @@ mod traces;
 use std::path::Path;
 use twr_core::rms;
 use twr_core::spectra::WelchConfig;
-use twr_iter::session::{RunInfo, Summary};
-use twr_iter::StopReason;
+use twr_session::schema::{RunInfo, StopReason, Summary};
 
 use crate::model::ReportData;
 use crate::ReportError;

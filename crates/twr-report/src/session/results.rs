@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 use twr_core::rms;
-use twr_iter::UpdateRecord;
+use twr_session::schema::UpdateRecord;
 
 use super::files::Update;
 use super::metrics::{fmt_sig, pct, Ctx, DofMetrics, FEW_DOFS};

@@ -169,14 +169,14 @@ pub fn write_session(dir: &Path) -> Written {
     }
     // The files as twr writes them: the engine's summary (its own type) and the
     // command's run.json (versions and timing).
-    let summary = twr_iter::session::Summary {
+    let summary = twr_session::schema::Summary {
         strategy: "modal-z".into(),
         status: "stopped".into(),
-        stop: Some(twr_iter::StopReason::Complete),
+        stop: Some(twr_session::schema::StopReason::Complete),
         updates: UPDATES,
         best: Some(UPDATES),
         diverged_at: None,
-        si: twr_iter::ident::SiReport {
+        si: twr_session::schema::SiReport {
             coherence: Vec::new(),
             condition_max: None,
             condition_median: None,
@@ -191,7 +191,7 @@ pub fn write_session(dir: &Path) -> Written {
         serde_json::to_string_pretty(&summary).unwrap(),
     )
     .unwrap();
-    let run = twr_iter::session::RunInfo::new(
+    let run = twr_session::schema::RunInfo::new(
         "0.1.0",
         "twr run",
         1.25,
