@@ -6,28 +6,34 @@
 //! Written files always carry a `time [s]` column and full-precision values (Rust's
 //! shortest round-trip formatting), so a write-read round trip is exact.
 
-use crate::atomic::{write_atomic, AtomicError};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+
 use thiserror::Error;
-use twr_core::Signals;
+use twr_core::{SignalError, Signals};
+
+use crate::atomic::{write_atomic, AtomicError};
 
 /// Why a CSV file could not be read or written. Every variant names the file; cell
 /// errors name the line (1-based, the header is line 1) and column (1-based).
 #[derive(Debug, Error)]
 pub enum CsvError {
-    // `cause`, not `source`: the message holds it already, and as the error's source
-    // it would be printed a second time by a chain printer.
+    // The message says the cause too (so that `to_string` is whole); a chain printer
+    // skips a source whose text the message already ends with.
     #[error("{path}: cannot open: {cause}")]
     Open {
         path: PathBuf,
+        #[source]
         cause: std::io::Error,
     },
-    #[error("{path}: line {line}: {message}")]
+    /// The CSV reader refused the text (or reading it failed: `cause` then wraps the
+    /// I/O error).
+    #[error("{path}: line {line}: {cause}")]
     Syntax {
         path: PathBuf,
         line: u64,
-        message: String,
+        #[source]
+        cause: ::csv::Error,
     },
     #[error("{path}: the file is empty (no header row)")]
     Empty { path: PathBuf },
@@ -90,11 +96,17 @@ pub enum CsvError {
     TooShortForRate { path: PathBuf },
     #[error("{path}: the time column is in '{unit}', expected s")]
     TimeUnit { path: PathBuf, unit: String },
-    #[error("{path}: {message}")]
-    Invalid { path: PathBuf, message: String },
+    /// The columns do not make a sound record (a channel name the record refuses).
+    #[error("{path}: {cause}")]
+    Signals {
+        path: PathBuf,
+        #[source]
+        cause: SignalError,
+    },
     #[error("{path}: cannot write: {cause}")]
     Write {
         path: PathBuf,
+        #[source]
         cause: std::io::Error,
     },
 }
@@ -264,7 +276,7 @@ impl<R: std::io::Read> CsvReader<R> {
             .comment(Some(b'#'))
             .from_reader(reader);
         let mut header = ::csv::StringRecord::new();
-        if !rdr.read_record(&mut header).map_err(|e| syntax(path, &e))? {
+        if !rdr.read_record(&mut header).map_err(|e| syntax(path, e))? {
             return Err(CsvError::Empty { path: p() });
         }
         let mut names = Vec::with_capacity(header.len());
@@ -342,10 +354,7 @@ impl<R: std::io::Read> CsvReader<R> {
             r.units.clone(),
             vec![Vec::new(); r.names.len()],
         )
-        .map_err(|e| CsvError::Invalid {
-            path: p(),
-            message: e.to_string(),
-        })?;
+        .map_err(|cause| CsvError::Signals { path: p(), cause })?;
         Ok(r)
     }
 
@@ -371,7 +380,7 @@ impl<R: std::io::Read> CsvReader<R> {
             if !self
                 .rdr
                 .read_record(&mut self.record)
-                .map_err(|e| syntax(&self.path, &e))?
+                .map_err(|e| syntax(&self.path, e))?
             {
                 return Ok(None);
             }
@@ -578,19 +587,19 @@ impl<R: std::io::Read> CsvReader<R> {
             while self.read_block(usize::MAX, &mut columns)? > 0 {}
         }
         let (fs, names, units) = (self.fs, self.names, self.units);
-        Signals::new(fs, names, units, columns).map_err(|e| CsvError::Invalid {
+        Signals::new(fs, names, units, columns).map_err(|cause| CsvError::Signals {
             path: self.path,
-            message: e.to_string(),
+            cause,
         })
     }
 }
 
-fn syntax(path: &Path, e: &::csv::Error) -> CsvError {
-    let line = e.position().map_or(0, |p| p.line());
+fn syntax(path: &Path, cause: ::csv::Error) -> CsvError {
+    let line = cause.position().map_or(0, |p| p.line());
     CsvError::Syntax {
         path: path.to_path_buf(),
         line,
-        message: e.to_string(),
+        cause,
     }
 }
 
@@ -604,15 +613,15 @@ fn header_cell(name: &str, unit: &str) -> String {
 
 /// Writes `s` as CSV with a leading `time [s]` column, atomically (a temporary file in
 /// the same folder, renamed into place).
-pub fn write_csv(path: &Path, s: &Signals) -> Result<(), crate::FormatError> {
+pub fn write_csv(path: &Path, s: &Signals) -> Result<(), CsvError> {
     write_atomic(path, |w| write_csv_to(w, s)).map_err(|e| {
         let cause = match e {
             AtomicError::Fill(e) | AtomicError::Io(e) => e,
         };
-        crate::FormatError::Csv(CsvError::Write {
+        CsvError::Write {
             path: path.to_path_buf(),
             cause,
-        })
+        }
     })
 }
 

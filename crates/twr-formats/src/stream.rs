@@ -13,9 +13,12 @@ use std::path::{Path, PathBuf};
 
 use twr_core::{SignalError, Signals};
 
-use crate::csv::CsvReader;
-use crate::rpc3::{Rpc3Data, Rpc3Error, Rpc3Header, Rpc3Reader};
-use crate::{check_rate, kind_of, units, FormatError, Kind};
+use crate::csv::{open_csv, CsvReader};
+use crate::error::FormatError;
+use crate::kind::{kind_of, Kind};
+use crate::rpc3::{open_rpc3, Rpc3Data, Rpc3Error, Rpc3Header, Rpc3Reader};
+use crate::uff::{self, TimeRecord};
+use crate::units;
 
 /// The units a stream yields values in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -182,83 +185,133 @@ fn check_plausible_rate(path: &Path, fs: f64, given: Option<f64>) -> Result<(), 
     })
 }
 
+/// Refuses a file whose own sample rate `file_fs` (Hz) is not `given` (`--fs`) to 1 ppm.
+fn check_rate(path: &Path, file_fs: f64, given: f64) -> Result<(), FormatError> {
+    if ((file_fs - given) / given).abs() > 1e-6 {
+        return Err(FormatError::Invalid {
+            path: path.to_path_buf(),
+            message: format!("the file's sample rate is {file_fs} Hz but --fs says {given} Hz"),
+        });
+    }
+    Ok(())
+}
+
+/// Reads the time responses of a universal file (`.uff`, `.unv`) whole.
+fn read_uff(path: &Path) -> Result<TimeRecord, FormatError> {
+    let malformed = |cause| FormatError::Uff {
+        path: path.to_path_buf(),
+        cause,
+    };
+    let bytes = std::fs::read(path).map_err(|cause| FormatError::Io {
+        path: path.to_path_buf(),
+        cause,
+    })?;
+    let parsed = uff::parse_bytes(&bytes).map_err(malformed)?;
+    drop(bytes);
+    let binary = parsed
+        .iter()
+        .any(|(f, e)| f.function_type == uff::TIME_RESPONSE && *e == uff::Encoding::Binary);
+    let mut record =
+        uff::time_record(parsed.into_iter().map(|(f, _)| f).collect()).map_err(malformed)?;
+    record.binary = binary;
+    Ok(record)
+}
+
+/// A CSV file's reader and its header (units as written).
+fn open_csv_source(path: &Path, fs: Option<f64>) -> Result<(Source, StreamHeader), FormatError> {
+    let r = open_csv(path, fs)?;
+    let header = StreamHeader {
+        fs: r.fs(),
+        names: r.names().to_vec(),
+        units: r.units().to_vec(),
+        len: None,
+    };
+    Ok((Source::Csv(r), header))
+}
+
+/// An RPC III file's reader and its header (units as written), its rate checked
+/// against `fs` and its channels against what a record needs.
+fn open_rpc3_source(path: &Path, fs: Option<f64>) -> Result<(Source, StreamHeader), FormatError> {
+    let reader = open_rpc3(path)?;
+    let h = reader.header();
+    let f = h.sample_rate();
+    if let Some(fs) = fs {
+        check_rate(path, f, fs)?;
+    }
+    let names: Vec<String> = h.channels.iter().map(|c| c.name.clone()).collect();
+    let u: Vec<String> = h.channels.iter().map(|c| c.units.clone()).collect();
+    // The checks a record must pass (unique, non-empty names), made once.
+    Signals::new(f, names.clone(), u.clone(), vec![Vec::new(); names.len()]).map_err(|cause| {
+        Rpc3Error::Signals {
+            file: h.source.clone(),
+            cause,
+        }
+    })?;
+    let header = StreamHeader {
+        fs: f,
+        names,
+        units: u,
+        len: Some(h.len),
+    };
+    let group = Rpc3Data::empty(h.data_type, h.channels.len(), h.pts_per_group);
+    let source = Source::Rpc3 {
+        reader,
+        group,
+        used: 0,
+    };
+    Ok((source, header))
+}
+
+/// A universal file read whole and its header (units as written), its rate checked
+/// against `fs` and its channels against what a record needs.
+fn open_uff_source(path: &Path, fs: Option<f64>) -> Result<(Source, StreamHeader), FormatError> {
+    let r = read_uff(path)?;
+    if let Some(fs) = fs {
+        check_rate(path, r.fs, fs)?;
+    }
+    Signals::new(
+        r.fs,
+        r.names.clone(),
+        r.units.clone(),
+        vec![Vec::new(); r.names.len()],
+    )
+    .map_err(|cause| FormatError::Signals {
+        path: path.to_path_buf(),
+        cause,
+    })?;
+    let header = StreamHeader {
+        fs: r.fs,
+        len: r.data.first().map(Vec::len),
+        names: r.names,
+        units: r.units,
+    };
+    let source = Source::Memory {
+        data: r.data,
+        binary: r.binary,
+    };
+    Ok((source, header))
+}
+
 impl TimeHistoryReader {
     /// Opens `path` and reads its header. `fs` (Hz) is needed for a CSV without a `time`
     /// column and must agree with the file's own rate where it has one (1 ppm).
     pub fn open(path: &Path, fs: Option<f64>, units: Units) -> Result<Self, FormatError> {
-        let (source, fs_file, names, raw_units, len) = match kind_of(path)? {
-            Kind::Csv => {
-                let r = crate::csv::open_csv(path, fs)?;
-                let (f, n, u) = (r.fs(), r.names().to_vec(), r.units().to_vec());
-                (Source::Csv(r), f, n, u, None)
-            }
-            Kind::Rpc3 => {
-                let reader = crate::rpc3::open_rpc3(path)?;
-                let h = reader.header();
-                let f = h.sample_rate();
-                if let Some(fs) = fs {
-                    check_rate(path, f, fs)?;
-                }
-                let names: Vec<String> = h.channels.iter().map(|c| c.name.clone()).collect();
-                let u: Vec<String> = h.channels.iter().map(|c| c.units.clone()).collect();
-                // The checks a record must pass (unique, non-empty names), made once.
-                Signals::new(f, names.clone(), u.clone(), vec![Vec::new(); names.len()]).map_err(
-                    |cause| Rpc3Error::Signals {
-                        file: h.source.clone(),
-                        cause,
-                    },
-                )?;
-                let len = Some(h.len);
-                let group = empty_like(h);
-                (
-                    Source::Rpc3 {
-                        reader,
-                        group,
-                        used: 0,
-                    },
-                    f,
-                    names,
-                    u,
-                    len,
-                )
-            }
-            Kind::Uff => {
-                let r = crate::read_uff(path)?;
-                if let Some(fs) = fs {
-                    check_rate(path, r.fs, fs)?;
-                }
-                Signals::new(
-                    r.fs,
-                    r.names.clone(),
-                    r.units.clone(),
-                    vec![Vec::new(); r.names.len()],
-                )
-                .map_err(|e| FormatError::Invalid {
-                    path: path.to_path_buf(),
-                    message: e.to_string(),
-                })?;
-                let len = r.data.first().map(Vec::len);
-                (
-                    Source::Memory {
-                        data: r.data,
-                        binary: r.binary,
-                    },
-                    r.fs,
-                    r.names,
-                    r.units,
-                    len,
-                )
-            }
+        let (source, written) = match kind_of(path)? {
+            Kind::Csv => open_csv_source(path, fs)?,
+            Kind::Rpc3 => open_rpc3_source(path, fs)?,
+            Kind::Uff => open_uff_source(path, fs)?,
         };
-        check_plausible_rate(path, fs_file, fs)?;
+        check_plausible_rate(path, written.fs, fs)?;
         let factors: Vec<Option<f64>> = match units {
-            Units::AsWritten => vec![None; names.len()],
-            Units::Si => raw_units
+            Units::AsWritten => vec![None; written.names.len()],
+            Units::Si => written
+                .units
                 .iter()
                 .map(|u| units::si_factor(u).map(|(f, _)| f))
                 .collect(),
         };
-        let si_units = raw_units
+        let si_units = written
+            .units
             .iter()
             .zip(&factors)
             .map(|(u, f)| match f {
@@ -270,10 +323,8 @@ impl TimeHistoryReader {
             path: path.to_path_buf(),
             source,
             header: StreamHeader {
-                fs: fs_file,
-                names,
                 units: si_units,
-                len,
+                ..written
             },
             factors,
             index: 0,
@@ -334,39 +385,7 @@ impl TimeHistoryReader {
                 reader,
                 group,
                 used,
-            } => {
-                let mut got = 0;
-                while got < max {
-                    let have = group.channel_len(0).unwrap_or(0);
-                    if *used == have {
-                        clear(group);
-                        *used = 0;
-                        if !reader.append_group(group)? {
-                            break;
-                        }
-                        continue;
-                    }
-                    let take = (have - *used).min(max - got);
-                    let h = reader.header();
-                    let span = *used..*used + take;
-                    match group {
-                        Rpc3Data::Short(d) => {
-                            for ((out, q), ch) in block.data.iter_mut().zip(d).zip(&h.channels) {
-                                let s = ch.scale;
-                                out.extend(q[span.clone()].iter().map(|&q| f64::from(q) * s));
-                            }
-                        }
-                        Rpc3Data::Float(d) => {
-                            for (out, q) in block.data.iter_mut().zip(d) {
-                                out.extend(q[span.clone()].iter().map(|&v| f64::from(v)));
-                            }
-                        }
-                    }
-                    *used += take;
-                    got += take;
-                }
-                got
-            }
+            } => read_rpc3_values(reader, group, used, max, block)?,
         };
         self.to_si(block)?;
         self.index += got;
@@ -385,9 +404,9 @@ impl TimeHistoryReader {
                     index: block.start + i,
                     value: ch[i],
                 };
-                return Err(FormatError::Invalid {
+                return Err(FormatError::Signals {
                     path: self.path.clone(),
-                    message: e.to_string(),
+                    cause: e,
                 });
             }
         }
@@ -406,32 +425,54 @@ impl TimeHistoryReader {
             }
         }
         let h = self.header;
-        Signals::new(h.fs, h.names, h.units, data).map_err(|e| FormatError::Invalid {
+        Signals::new(h.fs, h.names, h.units, data).map_err(|cause| FormatError::Signals {
             path: self.path,
-            message: e.to_string(),
+            cause,
         })
     }
 }
 
-/// Empty per-channel buffers of an RPC III file's storage type.
-fn empty_like(h: &Rpc3Header) -> Rpc3Data {
-    let n = h.channels.len();
-    let cap = h.pts_per_group;
-    match h.data_type {
-        crate::rpc3::DataType::ShortInteger => {
-            Rpc3Data::Short((0..n).map(|_| Vec::with_capacity(cap)).collect())
+/// Appends up to `max` values (count x scale, or the stored float) of every channel to
+/// `block`, from the RPC III group read last (`used` of it handed out already) and the
+/// groups after it; returns how many, fewer only at the end of the file.
+fn read_rpc3_values(
+    reader: &mut Rpc3Reader<BufReader<File>>,
+    group: &mut Rpc3Data,
+    used: &mut usize,
+    max: usize,
+    block: &mut Block,
+) -> Result<usize, Rpc3Error> {
+    let mut got = 0;
+    while got < max {
+        let have = group.channel_len(0).unwrap_or(0);
+        if *used == have {
+            group.clear();
+            *used = 0;
+            if !reader.append_group(group)? {
+                break;
+            }
+            continue;
         }
-        crate::rpc3::DataType::FloatingPoint => {
-            Rpc3Data::Float((0..n).map(|_| Vec::with_capacity(cap)).collect())
+        let take = (have - *used).min(max - got);
+        let h = reader.header();
+        let span = *used..*used + take;
+        match group {
+            Rpc3Data::Short(d) => {
+                for ((out, q), ch) in block.data.iter_mut().zip(d.iter()).zip(&h.channels) {
+                    let s = ch.scale;
+                    out.extend(q[span.clone()].iter().map(|&q| f64::from(q) * s));
+                }
+            }
+            Rpc3Data::Float(d) => {
+                for (out, q) in block.data.iter_mut().zip(d.iter()) {
+                    out.extend(q[span.clone()].iter().map(|&v| f64::from(v)));
+                }
+            }
         }
+        *used += take;
+        got += take;
     }
-}
-
-fn clear(d: &mut Rpc3Data) {
-    match d {
-        Rpc3Data::Short(d) => d.iter_mut().for_each(Vec::clear),
-        Rpc3Data::Float(d) => d.iter_mut().for_each(Vec::clear),
-    }
+    Ok(got)
 }
 
 /// Streaming statistics (min, max, mean, rms, std per channel, without overflow): one

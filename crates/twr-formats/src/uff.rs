@@ -40,6 +40,11 @@ pub enum UffError {
     /// A value that the format cannot hold.
     #[error("{0}")]
     Unwritable(String),
+    /// Datasets that do not make one time record ([`time_record`]): no time response,
+    /// or time responses of different spacings, starts or lengths, complex, or not told
+    /// apart by name.
+    #[error("{0}")]
+    NotARecord(String),
 }
 
 /// Response or reference point of a function (record 6).
@@ -720,18 +725,24 @@ struct Binary<'a> {
 }
 
 impl Binary<'_> {
-    /// `count` numbers of ordinate data type `kind` (2, 5: 4 bytes; 4, 6: 8 bytes).
-    fn values(&self, kind: i64, count: usize) -> Result<Vec<f64>, String> {
+    /// `count` numbers of ordinate data type `kind` (2, 5: 4 bytes; 4, 6: 8 bytes), each
+    /// finite; an error names dataset `dataset` and the line the data start on.
+    fn values(&self, kind: i64, count: usize, dataset: usize) -> Result<Vec<f64>, UffError> {
+        let bad = |message: String| UffError::Invalid {
+            dataset,
+            line: self.line,
+            message,
+        };
         let size = bytes_per_number(kind).expect("record 7's type was checked");
         if self.data.len() != count * size {
-            return Err(format!(
+            return Err(bad(format!(
                 "{} bytes of binary data, record 7 announces {count} numbers of {size} bytes ({} bytes)",
                 self.data.len(),
                 count * size
-            ));
+            )));
         }
         let le = self.little_endian;
-        Ok(self
+        let v: Vec<f64> = self
             .data
             .chunks_exact(size)
             .map(|c| match (size, le) {
@@ -740,7 +751,187 @@ impl Binary<'_> {
                 (_, true) => f64::from_le_bytes(c.try_into().expect("8 bytes")),
                 (_, false) => f64::from_be_bytes(c.try_into().expect("8 bytes")),
             })
-            .collect())
+            .collect();
+        if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+            return Err(bad(format!(
+                "binary value {} (number {}) is not a finite number",
+                v[k],
+                k + 1
+            )));
+        }
+        Ok(v)
+    }
+}
+
+/// The lines of one dataset 58 (its number line, ID lines 1-5, records 6-11, then any
+/// lines of values), read field by field by their columns; errors name the dataset
+/// and the line of the record.
+struct Records58<'b, 'l> {
+    block: &'b [&'l str],
+    dataset: usize,
+    first_line: usize,
+}
+
+/// Record 7, the data form: ordinate type and count, abscissa spacing, minimum and
+/// increment.
+struct DataForm {
+    /// Ordinate data type (2, 4 real; 5, 6 complex).
+    kind: i64,
+    /// Number of values.
+    n: usize,
+    complex: bool,
+    /// Evenly spaced abscissa, from `min` in steps of `increment`.
+    even: bool,
+    min: f64,
+    increment: f64,
+}
+
+impl DataForm {
+    /// The numbers stored per value.
+    fn per_value(&self) -> usize {
+        numbers_per_value(self.complex, self.even)
+    }
+
+    /// The abscissa and ordinate of `values`, the numbers in file order (per value the
+    /// abscissa where it is uneven, then the real and imaginary parts).
+    fn split(&self, values: &[f64]) -> (Abscissa, Ordinate) {
+        let mut xs = Vec::new();
+        let mut re = Vec::with_capacity(self.n);
+        let mut cx = Vec::with_capacity(self.n);
+        for c in values.chunks(self.per_value()) {
+            let mut c = c.iter().copied();
+            if !self.even {
+                xs.push(c.next().expect("chunk of per"));
+            }
+            let a = c.next().expect("chunk of per");
+            if self.complex {
+                cx.push(Complex64::new(a, c.next().expect("chunk of per")));
+            } else {
+                re.push(a);
+            }
+        }
+        let abscissa = if self.even {
+            Abscissa::Even {
+                min: self.min,
+                increment: self.increment,
+            }
+        } else {
+            Abscissa::Uneven(xs)
+        };
+        let data = if self.complex {
+            Ordinate::Complex(cx)
+        } else {
+            Ordinate::Real(re)
+        };
+        (abscissa, data)
+    }
+}
+
+impl Records58<'_, '_> {
+    /// The error of record (line of the block) `rec`.
+    fn bad(&self, rec: usize, message: String) -> UffError {
+        UffError::Invalid {
+            dataset: self.dataset,
+            line: self.first_line + rec,
+            message,
+        }
+    }
+
+    /// An integer field (0 when blank).
+    fn int(&self, rec: usize, from: usize, width: usize, what: &str) -> Result<i64, UffError> {
+        let s = cols(self.block[rec], from, width);
+        let s = s.as_str();
+        if s.is_empty() {
+            return Ok(0);
+        }
+        s.parse().map_err(|_| {
+            self.bad(
+                rec,
+                format!("record {}: {what} '{s}' is not an integer", rec + 1),
+            )
+        })
+    }
+
+    /// A finite real field.
+    fn real(&self, rec: usize, from: usize, width: usize, what: &str) -> Result<f64, UffError> {
+        let s = cols(self.block[rec], from, width);
+        fortran_number(&s).filter(|v| v.is_finite()).ok_or_else(|| {
+            self.bad(
+                rec,
+                format!("record {}: {what} '{s}' is not a number", rec + 1),
+            )
+        })
+    }
+
+    /// A point of record 6 (format 2(I5,I10),2(1X,10A1,I10,I4)) from column `at`.
+    fn dof(&self, at: usize, what: &str) -> Result<Dof, UffError> {
+        let r6 = 6;
+        Ok(Dof {
+            entity: cols(self.block[r6], at, 11),
+            node: self.int(r6, at + 11, 10, &format!("{what} node"))?,
+            direction: self.int(r6, at + 21, 4, &format!("{what} direction"))?,
+        })
+    }
+
+    /// Record 7 (format 3I10,3E13.5).
+    fn data_form(&self) -> Result<DataForm, UffError> {
+        let r7 = 7;
+        let kind = self.int(r7, 0, 10, "ordinate data type")?;
+        let n = self.int(r7, 10, 10, "number of values")?;
+        let even = self.int(r7, 20, 10, "abscissa spacing")?;
+        let n = usize::try_from(n).map_err(|_| self.bad(r7, format!("record 7: {n} values")))?;
+        let complex = match kind {
+            2 | 4 => false,
+            5 | 6 => true,
+            k => {
+                return Err(self.bad(
+                    r7,
+                    format!("record 7: ordinate data type {k}; 2, 4 (real) or 5, 6 (complex)"),
+                ))
+            }
+        };
+        let even = match even {
+            1 => true,
+            0 => false,
+            e => return Err(self.bad(r7, format!("record 7: abscissa spacing {e}; 0 or 1"))),
+        };
+        let (min, increment) = if even {
+            (
+                self.real(r7, 30, 13, "abscissa minimum")?,
+                self.real(r7, 43, 13, "abscissa increment")?,
+            )
+        } else {
+            (0.0, 0.0)
+        };
+        Ok(DataForm {
+            kind,
+            n,
+            complex,
+            even,
+            min,
+            increment,
+        })
+    }
+
+    /// Records 8-11, an axis each (format I10,3I5,2(1X,20A1)).
+    fn axis(&self, rec: usize) -> Result<Axis, UffError> {
+        Ok(Axis {
+            data_type: self.int(rec, 0, 10, "specific data type")?,
+            label: cols(self.block[rec], 26, 20),
+            units: cols(self.block[rec], 47, 20),
+        })
+    }
+
+    /// The numbers the data form announces, checked not to overflow (a hand-edited
+    /// count must not allocate what it says either).
+    fn announced_numbers(&self, form: &DataForm) -> Result<usize, UffError> {
+        let (n, per) = (form.n, form.per_value());
+        n.checked_mul(per * 8).map(|_| n * per).ok_or_else(|| {
+            self.bad(
+                7,
+                format!("record 7: {n} values, more than a file can hold"),
+            )
+        })
     }
 }
 
@@ -752,160 +943,47 @@ fn parse_58(
     dataset: usize,
     first_line: usize,
 ) -> Result<Function58, UffError> {
-    let bad = |rec: usize, message: String| UffError::Invalid {
+    let r = Records58 {
+        block,
         dataset,
-        line: first_line + rec,
-        message,
+        first_line,
     };
     if block.len() < 12 {
-        return Err(bad(
+        return Err(r.bad(
             block.len(),
             format!("{} lines, a dataset 58 has at least 12", block.len()),
         ));
     }
-    let int = |rec: usize, from: usize, width: usize, what: &str| -> Result<i64, UffError> {
-        let s = cols(block[rec], from, width);
-        let s = s.as_str();
-        if s.is_empty() {
-            return Ok(0);
-        }
-        s.parse().map_err(|_| {
-            bad(
-                rec,
-                format!("record {}: {what} '{s}' is not an integer", rec + 1),
-            )
-        })
-    };
-    let real = |rec: usize, from: usize, width: usize, what: &str| -> Result<f64, UffError> {
-        let s = cols(block[rec], from, width);
-        fortran_number(&s).filter(|v| v.is_finite()).ok_or_else(|| {
-            bad(
-                rec,
-                format!("record {}: {what} '{s}' is not a number", rec + 1),
-            )
-        })
-    };
     let id: [String; 5] = std::array::from_fn(|i| block[1 + i].trim_end().to_string());
-    // Record 6: 2(I5,I10),2(1X,10A1,I10,I4).
-    let r6 = 6;
-    let function_type = int(r6, 0, 5, "function type")?;
-    let dof = |at: usize, what: &str| -> Result<Dof, UffError> {
-        Ok(Dof {
-            entity: cols(block[r6], at, 11),
-            node: int(r6, at + 11, 10, &format!("{what} node"))?,
-            direction: int(r6, at + 21, 4, &format!("{what} direction"))?,
-        })
-    };
-    let response = dof(30, "response")?;
-    let reference = dof(55, "reference")?;
-    // Record 7: 3I10,3E13.5.
-    let r7 = 7;
-    let kind = int(r7, 0, 10, "ordinate data type")?;
-    let n = int(r7, 10, 10, "number of values")?;
-    let even = int(r7, 20, 10, "abscissa spacing")?;
-    let n = usize::try_from(n).map_err(|_| bad(r7, format!("record 7: {n} values")))?;
-    let complex = match kind {
-        2 | 4 => false,
-        5 | 6 => true,
-        k => {
-            return Err(bad(
-                r7,
-                format!("record 7: ordinate data type {k}; 2, 4 (real) or 5, 6 (complex)"),
-            ))
-        }
-    };
-    let abscissa_even = match even {
-        1 => true,
-        0 => false,
-        e => return Err(bad(r7, format!("record 7: abscissa spacing {e}; 0 or 1"))),
-    };
-    let (min, inc) = if abscissa_even {
-        (
-            real(r7, 30, 13, "abscissa minimum")?,
-            real(r7, 43, 13, "abscissa increment")?,
-        )
-    } else {
-        (0.0, 0.0)
-    };
-    // Records 8-11: I10,3I5,2(1X,20A1).
-    let axis = |rec: usize| -> Result<Axis, UffError> {
-        Ok(Axis {
-            data_type: int(rec, 0, 10, "specific data type")?,
-            label: cols(block[rec], 26, 20),
-            units: cols(block[rec], 47, 20),
-        })
-    };
-    let axes = [axis(8)?, axis(9)?, axis(10)?, axis(11)?];
-    let per = numbers_per_value(complex, abscissa_even);
-    // A hand-edited count must not overflow (nor allocate what it says).
-    let numbers = n.checked_mul(per * 8).map(|_| n * per).ok_or_else(|| {
-        bad(
-            r7,
-            format!("record 7: {n} values, more than a file can hold"),
-        )
-    })?;
+    let function_type = r.int(6, 0, 5, "function type")?;
+    let response = r.dof(30, "response")?;
+    let reference = r.dof(55, "reference")?;
+    let form = r.data_form()?;
+    let axes = [r.axis(8)?, r.axis(9)?, r.axis(10)?, r.axis(11)?];
+    let numbers = r.announced_numbers(&form)?;
     let values = match binary {
-        Some(b) => {
-            let at = |message: String| UffError::Invalid {
-                dataset,
-                line: b.line,
-                message,
-            };
-            let v = b.values(kind, numbers).map_err(at)?;
-            if let Some(k) = v.iter().position(|x| !x.is_finite()) {
-                return Err(at(format!(
-                    "binary value {} (number {}) is not a finite number",
-                    v[k],
-                    k + 1
-                )));
-            }
-            v
-        }
-        None => text_values(block, layout(kind, abscissa_even), &bad)?,
+        Some(b) => b.values(form.kind, numbers, dataset)?,
+        None => text_values(block, layout(form.kind, form.even), &|rec, m| r.bad(rec, m))?,
     };
     if values.len() != numbers {
-        return Err(bad(
+        return Err(r.bad(
             12,
             format!(
-                "{} numbers, record 7 announces {n} values ({numbers} numbers)",
+                "{} numbers, record 7 announces {} values ({numbers} numbers)",
                 values.len(),
+                form.n,
             ),
         ));
     }
-    let mut xs = Vec::new();
-    let mut re = Vec::with_capacity(n);
-    let mut cx = Vec::with_capacity(n);
-    for c in values.chunks(per) {
-        let mut c = c.iter().copied();
-        if !abscissa_even {
-            xs.push(c.next().expect("chunk of per"));
-        }
-        let a = c.next().expect("chunk of per");
-        if complex {
-            cx.push(Complex64::new(a, c.next().expect("chunk of per")));
-        } else {
-            re.push(a);
-        }
-    }
+    let (abscissa, data) = form.split(&values);
     Ok(Function58 {
         id,
         function_type,
         response,
         reference,
-        abscissa: if abscissa_even {
-            Abscissa::Even {
-                min,
-                increment: inc,
-            }
-        } else {
-            Abscissa::Uneven(xs)
-        },
+        abscissa,
         axes,
-        data: if complex {
-            Ordinate::Complex(cx)
-        } else {
-            Ordinate::Real(re)
-        },
+        data,
     })
 }
 
@@ -1138,7 +1216,46 @@ pub struct TimeRecord {
 /// significant digits, up to 7) whose step `1 / fs` writes as the same six-digit
 /// `E13.5` as the file's increment (1/1024 s gives 1024 Hz, 2.44141E-03 s 409.6 Hz),
 /// else `1 / increment`.
-pub fn time_record(functions: Vec<Function58>) -> Result<TimeRecord, String> {
+pub fn time_record(functions: Vec<Function58>) -> Result<TimeRecord, UffError> {
+    let t = time_responses(functions)?;
+    let (_, inc0) = check_one_grid(&t)?;
+    let names = channel_names(&t)?;
+    let units = t
+        .iter()
+        .map(|(_, f)| {
+            let u = f.axes[1].units.trim();
+            if given(u) {
+                u.to_string()
+            } else {
+                String::new()
+            }
+        })
+        .collect();
+    let fs = rate_of_step(inc0);
+    let data = t
+        .into_iter()
+        .map(|(_, f)| match f.data {
+            Ordinate::Real(v) => v,
+            Ordinate::Complex(_) => unreachable!("refused by check_one_grid"),
+        })
+        .collect();
+    Ok(TimeRecord {
+        fs,
+        names,
+        units,
+        data,
+        binary: false,
+    })
+}
+
+/// Whether a label of the file says something (neither blank nor `NONE`).
+fn given(v: &str) -> bool {
+    !v.trim().is_empty() && !v.trim().eq_ignore_ascii_case("NONE")
+}
+
+/// The time responses (type 1) of `functions`, each with its position among them;
+/// an error when there is none.
+fn time_responses(functions: Vec<Function58>) -> Result<Vec<(usize, Function58)>, UffError> {
     let count = functions.len();
     let types: Vec<String> = functions
         .iter()
@@ -1150,50 +1267,63 @@ pub fn time_record(functions: Vec<Function58>) -> Result<TimeRecord, String> {
         .enumerate()
         .filter(|(_, f)| f.function_type == TIME_RESPONSE)
         .collect();
-    let Some((_, first)) = t.first() else {
-        return Err(format!(
+    if t.is_empty() {
+        return Err(UffError::NotARecord(format!(
             "no time response (function type 1) among its {count} datasets 58 (types {})",
             if types.is_empty() {
                 "none".into()
             } else {
                 types.join(", ")
             }
-        ));
-    };
+        )));
+    }
+    Ok(t)
+}
+
+/// The start and increment (s) that the time responses `t` (at least one) share:
+/// each real, evenly spaced, of the first one's start, increment and length.
+fn check_one_grid(t: &[(usize, Function58)]) -> Result<(f64, f64), UffError> {
+    let not = UffError::NotARecord;
+    let first = &t[0].1;
     let even = |f: &Function58| match f.abscissa {
         Abscissa::Even { min, increment } => Some((min, increment)),
         Abscissa::Uneven(_) => None,
     };
     let Some((min0, inc0)) = even(first) else {
-        return Err(
+        return Err(not(
             "a time response with uneven abscissa: twr reads evenly sampled records".into(),
-        );
+        ));
     };
     if inc0.is_nan() || inc0 <= 0.0 {
-        return Err(format!("time increment {inc0:e} s: must be positive"));
+        return Err(not(format!("time increment {inc0:e} s: must be positive")));
     }
     let n0 = first.data.len();
-    for (k, f) in &t {
+    for (k, f) in t {
         let which = format!("dataset 58 number {} (ID '{}')", k + 1, f.id[0].trim());
         let Some((min, inc)) = even(f) else {
-            return Err(format!("{which}: uneven abscissa"));
+            return Err(not(format!("{which}: uneven abscissa")));
         };
         if ((inc - inc0) / inc0).abs() > 1e-9 || (min - min0).abs() > 1e-9 * inc0.max(min0.abs()) {
-            return Err(format!(
+            return Err(not(format!(
                 "{which}: starts at {min:e} s in steps of {inc:e} s, the first time response at {min0:e} s in steps of {inc0:e} s"
-            ));
+            )));
         }
         if f.data.len() != n0 {
-            return Err(format!(
+            return Err(not(format!(
                 "{which}: {} samples, the first time response {n0}",
                 f.data.len()
-            ));
+            )));
         }
         if let Ordinate::Complex(_) = f.data {
-            return Err(format!("{which}: complex samples"));
+            return Err(not(format!("{which}: complex samples")));
         }
     }
-    let given = |v: &str| !v.trim().is_empty() && !v.trim().eq_ignore_ascii_case("NONE");
+    Ok((min0, inc0))
+}
+
+/// The channel names of the time responses `t`: their ID lines 1 when those are
+/// distinct and given, else their response entity names, else node and direction.
+fn channel_names(t: &[(usize, Function58)]) -> Result<Vec<String>, UffError> {
     let distinct = |names: &[String]| {
         let mut s = names.to_vec();
         s.sort();
@@ -1215,7 +1345,7 @@ pub fn time_record(functions: Vec<Function58>) -> Result<TimeRecord, String> {
             )
         })
         .collect();
-    let names = [ids, entities, points.clone()]
+    [ids, entities, points.clone()]
         .into_iter()
         .find(|n| distinct(n))
         .ok_or_else(|| {
@@ -1224,34 +1354,8 @@ pub fn time_record(functions: Vec<Function58>) -> Result<TimeRecord, String> {
                 .find(|p| points.iter().filter(|q| q == p).count() > 1)
                 .cloned()
                 .unwrap_or_default();
-            format!("two time responses share the response point {dup} and name nothing else that tells them apart")
-        })?;
-    let units = t
-        .iter()
-        .map(|(_, f)| {
-            let u = f.axes[1].units.trim();
-            if given(u) {
-                u.to_string()
-            } else {
-                String::new()
-            }
+            UffError::NotARecord(format!("two time responses share the response point {dup} and name nothing else that tells them apart"))
         })
-        .collect();
-    let fs = rate_of_step(inc0);
-    let data = t
-        .into_iter()
-        .map(|(_, f)| match f.data {
-            Ordinate::Real(v) => v,
-            Ordinate::Complex(_) => unreachable!("refused above"),
-        })
-        .collect();
-    Ok(TimeRecord {
-        fs,
-        names,
-        units,
-        data,
-        binary: false,
-    })
 }
 
 #[cfg(test)]

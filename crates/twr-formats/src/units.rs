@@ -2,7 +2,8 @@
 //! in SI. Known units are converted on reading and renamed to their SI unit; unknown
 //! units are kept as they are (twr cannot know what they mean).
 
-use twr_core::Signals;
+use thiserror::Error;
+use twr_core::{SignalError, Signals};
 
 /// Standard gravity, m/s^2 (for `g` units).
 pub const G0: f64 = 9.80665;
@@ -37,8 +38,21 @@ pub fn si_factor(unit: &str) -> Option<(f64, &'static str)> {
         .map(|(_, f, si)| (*f, *si))
 }
 
+/// Why a record could not be converted to SI: a value that overflows once scaled (the
+/// one check a sound record can fail after a change of unit).
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error(transparent)]
+pub struct ToSiError(#[from] pub SignalError);
+
+/// The message, for callers that carry reasons as text (twr-iter's refusals).
+impl From<ToSiError> for String {
+    fn from(e: ToSiError) -> String {
+        e.to_string()
+    }
+}
+
 /// Converts every channel with a known non-SI unit to SI.
-pub fn to_si(s: Signals) -> Result<Signals, String> {
+pub fn to_si(s: Signals) -> Result<Signals, ToSiError> {
     if s.units().iter().all(|u| si_factor(u).is_none()) {
         return Ok(s);
     }
@@ -52,12 +66,12 @@ pub fn to_si(s: Signals) -> Result<Signals, String> {
             *u = si.to_string();
         }
     }
-    Signals::new(fs, names, units, data).map_err(|e| e.to_string())
+    Ok(Signals::new(fs, names, units, data)?)
 }
 
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use super::{to_si, Signals, ToSiError};
 
     #[test]
     fn millimetres_become_metres_and_unknown_units_stay() {
@@ -73,5 +87,23 @@ mod tests {
         assert!((si.channel(0)[0] - 1.5e-3).abs() < 1e-18);
         assert_eq!(si.channel(1)[0], 2000.0);
         assert_eq!(si.channel(2)[0], 3.0);
+    }
+
+    #[test]
+    fn a_value_beyond_range_once_in_si_is_refused_with_its_channel() {
+        let s = Signals::new(
+            10.0,
+            vec!["p".into()],
+            vec!["MPa".into()],
+            vec![vec![1.0, 1e303]],
+        )
+        .unwrap();
+        let e: ToSiError = to_si(s).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "channel 'p' has a non-finite sample (inf) at index 1"
+        );
+        let text: String = e.into();
+        assert!(text.starts_with("channel 'p'"), "{text}");
     }
 }

@@ -5,12 +5,14 @@ use std::collections::HashSet;
 use std::io::{Cursor, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
-use super::parse::{channel_key_number, FILE_KEYS};
-use super::text::{encode_cp1252, format_real};
-use super::{
-    check_framing, quantize, DataType, OverflowPolicy, Rpc3Data, Rpc3Error, Rpc3File, Rpc3Header,
-    BLOCK_BYTES, KEY_BYTES, RECORDS_PER_BLOCK, RECORD_BYTES, VALUE_BYTES,
+use super::build::{check_framing, quantize, OverflowPolicy};
+use super::error::Rpc3Error;
+use super::file::{Rpc3Data, Rpc3File, Rpc3Header};
+use super::layout::{
+    channel_key_number, BLOCK_BYTES, FILE_KEYS, KEY_BYTES, RECORDS_PER_BLOCK, RECORD_BYTES,
+    VALUE_BYTES,
 };
+use super::text::{encode_cp1252, format_real};
 
 fn unwritable(reason: String) -> Rpc3Error {
     Rpc3Error::Unwritable(reason)
@@ -101,7 +103,7 @@ impl<W: Write + Seek> Rpc3Writer<W> {
             cause,
         })?;
         let n = header.channels.len();
-        let group = empty_data(header.data_type, n, header.pts_per_group);
+        let group = Rpc3Data::empty(header.data_type, n, header.pts_per_group);
         Ok(Rpc3Writer {
             w,
             dest,
@@ -211,7 +213,7 @@ impl<W: Write + Seek> Rpc3Writer<W> {
             )));
         }
         let len = x.first().map_or(0, |c| c.len());
-        let mut raw = empty_data(self.header.data_type, n, len);
+        let mut raw = Rpc3Data::empty(self.header.data_type, n, len);
         for (c, ch) in x.iter().enumerate() {
             quantize(
                 ch,
@@ -278,18 +280,6 @@ impl<W: Write + Seek> Rpc3Writer<W> {
             .and_then(|_| self.w.flush());
         r.map_err(|e| self.io(e))?;
         Ok(self.w)
-    }
-}
-
-/// Empty per-channel buffers of a storage type, with room for `cap` samples each.
-fn empty_data(data_type: DataType, n: usize, cap: usize) -> Rpc3Data {
-    match data_type {
-        DataType::ShortInteger => {
-            Rpc3Data::Short((0..n).map(|_| Vec::with_capacity(cap)).collect())
-        }
-        DataType::FloatingPoint => {
-            Rpc3Data::Float((0..n).map(|_| Vec::with_capacity(cap)).collect())
-        }
     }
 }
 

@@ -4,48 +4,13 @@
 use std::collections::HashMap;
 use std::io::Read;
 
-use super::text::{decode_cp1252, parse_int, parse_real};
-use super::{
-    DataType, Rpc3Channel, Rpc3Data, Rpc3Error, Rpc3File, Rpc3Header, BLOCK_BYTES, KEY_BYTES,
-    MAX_CHANNELS, RECORDS_PER_BLOCK, RECORD_BYTES,
+use super::error::Rpc3Error;
+use super::file::{DataType, Rpc3Channel, Rpc3Data, Rpc3File, Rpc3Header};
+use super::layout::{
+    channel_key_number, BLOCK_BYTES, FILE_KEYS, KEY_BYTES, MAX_CHANNELS, RECORDS_PER_BLOCK,
+    RECORD_BYTES,
 };
-
-/// Keys the reader interprets for the whole file; every other key (except the channel
-/// keys of existing channels) is kept verbatim in [`Rpc3File::extra`].
-pub(crate) const FILE_KEYS: [&str; 12] = [
-    "FORMAT",
-    "NUM_HEADER_BLOCKS",
-    "NUM_PARAMS",
-    "FILE_TYPE",
-    "DATA_TYPE",
-    "DELTA_T",
-    "CHANNELS",
-    "PTS_PER_FRAME",
-    "PTS_PER_GROUP",
-    "FRAMES",
-    "SAMPLES",
-    "INT_FULL_SCALE",
-];
-
-/// Per-channel keys the reader interprets (followed by the 1-based channel number).
-pub(crate) const CHANNEL_KEYS: [&str; 5] = [
-    "DESC.CHAN_",
-    "UNITS.CHAN_",
-    "SCALE.CHAN_",
-    "LOWER_LIMIT.CHAN_",
-    "UPPER_LIMIT.CHAN_",
-];
-
-/// The channel number `n` of a per-channel key such as `SCALE.CHAN_3`.
-pub(crate) fn channel_key_number(key: &str) -> Option<usize> {
-    CHANNEL_KEYS.iter().find_map(|p| {
-        let rest = key.strip_prefix(p)?;
-        if rest.is_empty() || !rest.bytes().all(|b| b.is_ascii_digit()) || rest.starts_with('0') {
-            return None;
-        }
-        rest.parse().ok()
-    })
-}
+use super::text::{decode_cp1252, parse_int, parse_real};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Endian {
@@ -59,11 +24,54 @@ struct Record {
     offset: u64,
 }
 
+/// The header records of a file, indexed by key, with what the errors about them name.
 struct Header<'a> {
     file: &'a str,
     records: Vec<Record>,
     index: HashMap<String, usize>,
+    /// `NUM_HEADER_BLOCKS`.
+    blocks: u64,
+    /// Byte offset of the end of the header (the start of the data).
     header_end: u64,
+}
+
+/// The error of a record whose value is not what its key needs.
+fn bad_value(file: &str, r: &Record, reason: impl Into<String>) -> Rpc3Error {
+    Rpc3Error::BadValue {
+        file: file.to_string(),
+        key: r.key.clone(),
+        value: r.value.clone(),
+        offset: r.offset,
+        reason: reason.into(),
+    }
+}
+
+/// The header's sizes and storage, as read and checked from its interpreted keys.
+struct Geometry {
+    data_type: DataType,
+    /// `CHANNELS`.
+    channels: usize,
+    /// `DELTA_T`, s.
+    delta_t: f64,
+    /// `PTS_PER_FRAME`.
+    ppf: u64,
+    /// `PTS_PER_GROUP`.
+    ppg: u64,
+    /// `FRAMES`, and the byte offset of its record.
+    frames: u64,
+    frames_offset: u64,
+    /// Points stored per channel, `FRAMES x PTS_PER_FRAME`.
+    stored: u64,
+    /// Valid points per channel (`SAMPLES`, else `stored`).
+    valid: u64,
+    int_full_scale: Option<i32>,
+}
+
+/// Where the samples lie: the number of groups, and whether the last one is whole
+/// (the standard) or cut after its last frame.
+struct DataExtent {
+    groups: u64,
+    whole_groups: bool,
 }
 
 impl Header<'_> {
@@ -72,13 +80,7 @@ impl Header<'_> {
     }
 
     fn bad(&self, r: &Record, reason: impl Into<String>) -> Rpc3Error {
-        Rpc3Error::BadValue {
-            file: self.file.to_string(),
-            key: r.key.clone(),
-            value: r.value.clone(),
-            offset: r.offset,
-            reason: reason.into(),
-        }
+        bad_value(self.file, r, reason)
     }
 
     fn missing(&self, key: &str, reason: &str) -> Rpc3Error {
@@ -110,6 +112,263 @@ impl Header<'_> {
 
     fn opt_real(&self, key: &str) -> Result<Option<f64>, Rpc3Error> {
         self.get(key).map(|r| self.real(r)).transpose()
+    }
+
+    /// Adds record `r` at `i`, refusing a key that is there already.
+    fn insert(&mut self, i: usize, r: Record) -> Result<(), Rpc3Error> {
+        if let Some(&j) = self.index.get(&r.key) {
+            let f = &self.records[j];
+            return Err(Rpc3Error::DuplicateKey {
+                file: self.file.to_string(),
+                key: r.key,
+                first: f.offset,
+                first_value: f.value.clone(),
+                second: r.offset,
+                second_value: r.value,
+            });
+        }
+        self.index.insert(r.key.clone(), i);
+        self.records.push(r);
+        Ok(())
+    }
+
+    /// `FILE_TYPE`, when given, must be `TIME_HISTORY`.
+    fn check_file_type(&self) -> Result<(), Rpc3Error> {
+        match self.get("FILE_TYPE") {
+            Some(r) if r.value != "TIME_HISTORY" => {
+                Err(self.bad(r, "only TIME_HISTORY files are read"))
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// `DATA_TYPE` (`SHORT_INTEGER` when absent).
+    fn data_type(&self) -> Result<DataType, Rpc3Error> {
+        match self.get("DATA_TYPE") {
+            None => Ok(DataType::ShortInteger),
+            Some(r) => match r.value.as_str() {
+                "SHORT_INTEGER" => Ok(DataType::ShortInteger),
+                "FLOATING_POINT" => Ok(DataType::FloatingPoint),
+                _ => Err(self.bad(
+                    r,
+                    "unknown DATA_TYPE (known: SHORT_INTEGER, FLOATING_POINT)",
+                )),
+            },
+        }
+    }
+
+    /// `CHANNELS`: 1 to [`MAX_CHANNELS`].
+    fn channel_count(&self) -> Result<usize, Rpc3Error> {
+        let r = self.required("CHANNELS", "the number of channels")?;
+        let channels = parse_int(&r.value).ok_or_else(|| self.bad(r, "not an integer"))?;
+        if channels < 1 {
+            return Err(self.bad(r, "a file needs at least one channel"));
+        }
+        if channels > MAX_CHANNELS as i64 {
+            return Err(self.bad(r, format!("more than {MAX_CHANNELS} channels")));
+        }
+        Ok(channels as usize)
+    }
+
+    /// `DELTA_T`, s: positive.
+    fn delta_t(&self) -> Result<f64, Rpc3Error> {
+        let r = self.required("DELTA_T", "the sample interval")?;
+        let delta_t = self.real(r)?;
+        if delta_t <= 0.0 {
+            return Err(self.bad(r, "the sample interval must be positive"));
+        }
+        Ok(delta_t)
+    }
+
+    /// `PTS_PER_FRAME` and `PTS_PER_GROUP`, a group being a whole number of frames.
+    fn framing(&self) -> Result<(u64, u64), Rpc3Error> {
+        let r = self.required("PTS_PER_FRAME", "the frame size")?;
+        let ppf = self.int_in(r, 1, i64::from(u32::MAX))? as u64;
+        let r = self.required("PTS_PER_GROUP", "the group size of the demultiplexed data")?;
+        let ppg = self.int_in(r, 1, i64::from(u32::MAX))? as u64;
+        if ppg < ppf || ppg.checked_rem(ppf) != Some(0) {
+            return Err(self.bad(
+                r,
+                format!("must be a whole number of frames of PTS_PER_FRAME = {ppf} points"),
+            ));
+        }
+        Ok((ppf, ppg))
+    }
+
+    /// `FRAMES`, the byte offset of its record and the points it stores per channel
+    /// (`FRAMES x PTS_PER_FRAME`, checked not to overflow).
+    fn frames(&self, ppf: u64) -> Result<(u64, u64, u64), Rpc3Error> {
+        let r = self.required("FRAMES", "the number of frames of data")?;
+        let frames = self.int_in(r, 0, i64::MAX)? as u64;
+        let stored = frames.checked_mul(ppf).ok_or_else(|| {
+            self.bad(
+                r,
+                format!("FRAMES x PTS_PER_FRAME ({ppf}) overflows 64 bits"),
+            )
+        })?;
+        Ok((frames, r.offset, stored))
+    }
+
+    /// The valid points per channel: `SAMPLES`, at most the `stored` ones, else all.
+    fn valid_samples(&self, frames: u64, ppf: u64, stored: u64) -> Result<u64, Rpc3Error> {
+        let Some(r) = self.get("SAMPLES") else {
+            return Ok(stored);
+        };
+        let v = parse_int(&r.value).ok_or_else(|| self.bad(r, "not an integer"))?;
+        if v < 0 || v as u64 > stored {
+            return Err(self.bad(
+                r,
+                format!(
+                    "must be between 0 and FRAMES x PTS_PER_FRAME = {frames} x {ppf} = {stored}"
+                ),
+            ));
+        }
+        Ok(v as u64)
+    }
+
+    /// The interpreted keys of the whole file, read and checked in this order.
+    fn geometry(&self) -> Result<Geometry, Rpc3Error> {
+        self.check_file_type()?;
+        let data_type = self.data_type()?;
+        let channels = self.channel_count()?;
+        let delta_t = self.delta_t()?;
+        let (ppf, ppg) = self.framing()?;
+        let (frames, frames_offset, stored) = self.frames(ppf)?;
+        let valid = self.valid_samples(frames, ppf, stored)?;
+        let int_full_scale = self
+            .get("INT_FULL_SCALE")
+            .map(|r| self.int_in(r, 1, 32767).map(|v| v as i32))
+            .transpose()?;
+        Ok(Geometry {
+            data_type,
+            channels,
+            delta_t,
+            ppf,
+            ppg,
+            frames,
+            frames_offset,
+            stored,
+            valid,
+            int_full_scale,
+        })
+    }
+
+    /// The entries of channel `n` (1-based).
+    fn channel(&self, n: usize, data_type: DataType) -> Result<Rpc3Channel, Rpc3Error> {
+        let name = self
+            .get(&format!("DESC.CHAN_{n}"))
+            .map(|r| r.value.clone())
+            .filter(|s| !s.is_empty())
+            .unwrap_or_else(|| format!("CHAN_{n}"));
+        let units = self
+            .get(&format!("UNITS.CHAN_{n}"))
+            .map(|r| r.value.clone())
+            .unwrap_or_default();
+        Ok(Rpc3Channel {
+            name,
+            units,
+            scale: self.scale(n, data_type)?,
+            lower_limit: self.opt_real(&format!("LOWER_LIMIT.CHAN_{n}"))?,
+            upper_limit: self.opt_real(&format!("UPPER_LIMIT.CHAN_{n}"))?,
+        })
+    }
+
+    /// `SCALE.CHAN_n`: needed for `SHORT_INTEGER` data, 1 when absent for floats.
+    fn scale(&self, n: usize, data_type: DataType) -> Result<f64, Rpc3Error> {
+        let scale_key = format!("SCALE.CHAN_{n}");
+        match (self.get(&scale_key), data_type) {
+            (Some(r), _) => {
+                let s = self.real(r)?;
+                if s == 0.0 {
+                    return Err(self.bad(r, "a scale of zero would make every value 0"));
+                }
+                // Counts reach 32768 in magnitude: a scale whose product overflows
+                // would read them as infinities (only SHORT_INTEGER data use it).
+                if data_type == DataType::ShortInteger && !(32768.0 * s).is_finite() {
+                    return Err(self.bad(
+                        r,
+                        "its largest counts (32768) times it overflow to infinity",
+                    ));
+                }
+                Ok(s)
+            }
+            (None, DataType::ShortInteger) => Err(self.missing(
+                &scale_key,
+                "SHORT_INTEGER data are counts that need a scale",
+            )),
+            (None, DataType::FloatingPoint) => Ok(1.0),
+        }
+    }
+
+    /// The groups of data that `g` implies in a file of `len` bytes: whole groups (the
+    /// standard), or the last group cut after its last frame; any other size is refused.
+    fn data_extent(&self, g: &Geometry, len: u64) -> Result<DataExtent, Rpc3Error> {
+        let (file, header_end, blocks) = (self.file, self.header_end, self.blocks);
+        let bpp = g.data_type.bytes() as u64;
+        let frames_per_group = g.ppg / g.ppf;
+        let groups = g.frames.div_ceil(frames_per_group);
+        let geometry = format!(
+            "CHANNELS = {}, FRAMES = {}, PTS_PER_FRAME = {}, PTS_PER_GROUP = {}, DATA_TYPE = {}",
+            g.channels,
+            g.frames,
+            g.ppf,
+            g.ppg,
+            g.data_type.keyword()
+        );
+        let over = || Rpc3Error::BadValue {
+            file: file.to_string(),
+            key: "FRAMES".into(),
+            value: g.frames.to_string(),
+            offset: g.frames_offset,
+            reason: format!("the data size it implies ({geometry}) overflows 64 bits"),
+        };
+        let full = groups
+            .checked_mul(g.ppg)
+            .and_then(|p| p.checked_mul(g.channels as u64))
+            .and_then(|p| p.checked_mul(bpp))
+            .ok_or_else(over)?;
+        let exact = g
+            .stored
+            .checked_mul(g.channels as u64)
+            .and_then(|p| p.checked_mul(bpp))
+            .ok_or_else(over)?;
+        let actual = len - header_end;
+        if actual == full || actual == exact {
+            return Ok(DataExtent {
+                groups,
+                whole_groups: actual == full,
+            });
+        }
+        let reason = if actual < full {
+            format!(
+                "file is truncated: the header ({geometry}) implies {full} bytes of data from byte offset {header_end} (end of the NUM_HEADER_BLOCKS = {blocks} header), but the file has {actual} bytes there (file size {len})"
+            )
+        } else {
+            format!(
+                "the header ({geometry}) implies {full} bytes of data from byte offset {header_end} (end of the NUM_HEADER_BLOCKS = {blocks} header){}, but the file has {actual} bytes there (file size {len})",
+                if exact != full { format!(", or {exact} if the last group stops after its last frame") } else { String::new() }
+            )
+        };
+        Err(Rpc3Error::SizeMismatch {
+            file: file.to_string(),
+            data_offset: header_end,
+            expected: full,
+            actual,
+            reason,
+        })
+    }
+
+    /// Every record the reader does not interpret, in file order (the channel keys of
+    /// channels beyond `channels` included).
+    fn extra(&self, channels: usize) -> Vec<(String, String)> {
+        self.records
+            .iter()
+            .filter(|r| {
+                !FILE_KEYS.contains(&r.key.as_str())
+                    && channel_key_number(&r.key).is_none_or(|n| n > channels)
+            })
+            .map(|r| (r.key.clone(), r.value.clone()))
+            .collect()
     }
 }
 
@@ -159,6 +418,142 @@ fn truncated(file: &str, what: String, needed: u64, len: u64) -> Rpc3Error {
     }
 }
 
+/// The names of the three records whose place is fixed, in order.
+const FIXED_KEYS: [&str; 3] = ["FORMAT", "NUM_HEADER_BLOCKS", "NUM_PARAMS"];
+
+/// Reads the three position-fixed records (`FORMAT`, `NUM_HEADER_BLOCKS`,
+/// `NUM_PARAMS`) of a file of `len` bytes into `bytes`, checking their keys.
+fn read_fixed_records<R: Read>(
+    reader: &mut R,
+    len: u64,
+    file: &str,
+    bytes: &mut Vec<u8>,
+) -> Result<Vec<Record>, Rpc3Error> {
+    let fixed = FIXED_KEYS.len() * RECORD_BYTES;
+    if len < fixed as u64 {
+        return Err(truncated(
+            file,
+            "the first three header records (FORMAT, NUM_HEADER_BLOCKS, NUM_PARAMS)".into(),
+            fixed as u64,
+            len,
+        ));
+    }
+    bytes.resize(fixed, 0);
+    reader.read_exact(bytes).map_err(|e| read_error(file, e))?;
+    let mut first = Vec::with_capacity(FIXED_KEYS.len());
+    for (i, expected) in FIXED_KEYS.iter().enumerate() {
+        let r = record(bytes, i, file)?;
+        if r.key != *expected {
+            return Err(Rpc3Error::WrongKey {
+                file: file.to_string(),
+                index: i,
+                offset: r.offset,
+                expected,
+                found: r.key,
+                value: r.value,
+            });
+        }
+        first.push(r);
+    }
+    Ok(first)
+}
+
+/// The byte order that `FORMAT` names.
+fn endian_of(format: &Record, file: &str) -> Result<Endian, Rpc3Error> {
+    match format.value.as_str() {
+        "BINARY" | "BINARY_IEEE_LITTLE_END" => Ok(Endian::Little),
+        "BINARY_IEEE_BIG_END" => Ok(Endian::Big),
+        _ => Err(bad_value(
+            file,
+            format,
+            "unsupported FORMAT (supported: BINARY, BINARY_IEEE_LITTLE_END, BINARY_IEEE_BIG_END)",
+        )),
+    }
+}
+
+/// `NUM_HEADER_BLOCKS` and the byte offset of the header's end, which must be within
+/// the file of `len` bytes.
+fn header_blocks(r: &Record, len: u64, file: &str) -> Result<(u64, u64), Rpc3Error> {
+    let blocks = parse_int(&r.value).ok_or_else(|| bad_value(file, r, "not an integer"))?;
+    if blocks < 1 {
+        return Err(bad_value(file, r, "must be at least 1"));
+    }
+    let header_end = (blocks as u64)
+        .checked_mul(BLOCK_BYTES as u64)
+        .filter(|&e| e <= len)
+        .ok_or_else(|| {
+            truncated(
+                file,
+                format!(
+                    "NUM_HEADER_BLOCKS = {blocks} (record at byte offset {}) gives a header of {blocks} x {BLOCK_BYTES} bytes",
+                    r.offset
+                ),
+                (blocks as u64).saturating_mul(BLOCK_BYTES as u64),
+                len,
+            )
+        })?;
+    Ok((blocks as u64, header_end))
+}
+
+/// `NUM_PARAMS`: the records in use, from 3 to what `blocks` header blocks hold.
+fn num_params(r: &Record, blocks: u64, file: &str) -> Result<usize, Rpc3Error> {
+    let max_params = blocks * RECORDS_PER_BLOCK as u64;
+    let num_params = parse_int(&r.value).ok_or_else(|| bad_value(file, r, "not an integer"))?;
+    if num_params < 3 || num_params as u64 > max_params {
+        return Err(bad_value(
+            file,
+            r,
+            format!(
+                "must be between 3 and {max_params}, the records that NUM_HEADER_BLOCKS = {blocks} holds ({RECORDS_PER_BLOCK} per block)"
+            ),
+        ));
+    }
+    Ok(num_params as usize)
+}
+
+/// Reads the whole header of a file of `len` bytes from `reader` (at its start): its
+/// records, indexed and checked for duplicates, and the byte order.
+fn read_header<'a, R: Read>(
+    reader: &mut R,
+    len: u64,
+    file: &'a str,
+) -> Result<(Header<'a>, Endian), Rpc3Error> {
+    let mut bytes = Vec::new();
+    let first = read_fixed_records(reader, len, file, &mut bytes)?;
+    let endian = endian_of(&first[0], file)?;
+    let (blocks, header_end) = header_blocks(&first[1], len, file)?;
+    let num_params = num_params(&first[2], blocks, file)?;
+    // The header is within the file (checked above): read the rest of it.
+    let fixed = bytes.len();
+    bytes.resize(header_end as usize, 0);
+    reader
+        .read_exact(&mut bytes[fixed..])
+        .map_err(|e| read_error(file, e))?;
+    let mut h = Header {
+        file,
+        records: Vec::with_capacity(num_params),
+        index: HashMap::with_capacity(num_params),
+        blocks,
+        header_end,
+    };
+    for (i, r) in first.into_iter().enumerate() {
+        h.insert(i, r)?;
+    }
+    for i in FIXED_KEYS.len()..num_params {
+        h.insert(i, record(&bytes, i, file)?)?;
+    }
+    Ok((h, endian))
+}
+
+/// The error of reading the file `file`.
+fn read_error(file: &str, cause: std::io::Error) -> Rpc3Error {
+    Rpc3Error::Io {
+        op: "reading",
+        path: file.into(),
+        cause,
+    }
+}
+
 /// Parses an RPC III time-history file held in memory; `source` names it in errors.
 pub fn parse_rpc3(bytes: &[u8], source: &str) -> Result<Rpc3File, Rpc3Error> {
     read_all(Rpc3Reader::new(bytes, bytes.len() as u64, source)?)
@@ -169,14 +564,7 @@ pub(crate) fn read_all<R: Read>(mut r: Rpc3Reader<R>) -> Result<Rpc3File, Rpc3Er
     let n = r.header.channels.len();
     // The size check bounds these allocations by the file's real size.
     let valid = r.header.len;
-    let mut data = match r.header.data_type {
-        DataType::ShortInteger => {
-            Rpc3Data::Short((0..n).map(|_| Vec::with_capacity(valid)).collect())
-        }
-        DataType::FloatingPoint => {
-            Rpc3Data::Float((0..n).map(|_| Vec::with_capacity(valid)).collect())
-        }
-    };
+    let mut data = Rpc3Data::empty(r.header.data_type, n, valid);
     while r.append_group(&mut data)? {}
     let h = r.header;
     Ok(Rpc3File {
@@ -216,316 +604,32 @@ impl<R: Read> Rpc3Reader<R> {
     /// `file_len` bytes (the sizes the header implies are checked against it before
     /// anything is allocated); `source` names the file in errors.
     pub fn new(mut reader: R, file_len: u64, source: &str) -> Result<Self, Rpc3Error> {
-        let file = source;
-        let len = file_len;
-        let io = |cause: std::io::Error| Rpc3Error::Io {
-            op: "reading",
-            path: source.into(),
-            cause,
-        };
-        let fixed = 3 * RECORD_BYTES;
-        if len < fixed as u64 {
-            return Err(truncated(
-                file,
-                "the first three header records (FORMAT, NUM_HEADER_BLOCKS, NUM_PARAMS)".into(),
-                fixed as u64,
-                len,
-            ));
-        }
-        let mut bytes = vec![0u8; fixed];
-        reader.read_exact(&mut bytes).map_err(io)?;
-        let mut first = Vec::with_capacity(3);
-        for (i, expected) in ["FORMAT", "NUM_HEADER_BLOCKS", "NUM_PARAMS"]
-            .iter()
-            .enumerate()
-        {
-            let r = record(&bytes, i, file)?;
-            if r.key != *expected {
-                return Err(Rpc3Error::WrongKey {
-                    file: file.to_string(),
-                    index: i,
-                    offset: r.offset,
-                    expected,
-                    found: r.key,
-                    value: r.value,
-                });
-            }
-            first.push(r);
-        }
-        let bad = |r: &Record, reason: String| Rpc3Error::BadValue {
-            file: file.to_string(),
-            key: r.key.clone(),
-            value: r.value.clone(),
-            offset: r.offset,
-            reason,
-        };
-        let endian = match first[0].value.as_str() {
-            "BINARY" | "BINARY_IEEE_LITTLE_END" => Endian::Little,
-            "BINARY_IEEE_BIG_END" => Endian::Big,
-            _ => return Err(bad(
-                &first[0],
-                "unsupported FORMAT (supported: BINARY, BINARY_IEEE_LITTLE_END, BINARY_IEEE_BIG_END)"
-                    .into(),
-            )),
-        };
-        let blocks =
-            parse_int(&first[1].value).ok_or_else(|| bad(&first[1], "not an integer".into()))?;
-        if blocks < 1 {
-            return Err(bad(&first[1], "must be at least 1".into()));
-        }
-        let header_end = (blocks as u64)
-            .checked_mul(BLOCK_BYTES as u64)
-            .filter(|&e| e <= len)
-            .ok_or_else(|| {
-                truncated(
-                    file,
-                    format!(
-                        "NUM_HEADER_BLOCKS = {blocks} (record at byte offset {}) gives a header of {blocks} x {BLOCK_BYTES} bytes",
-                        first[1].offset
-                    ),
-                    (blocks as u64).saturating_mul(BLOCK_BYTES as u64),
-                    len,
-                )
-            })?;
-        let max_params = blocks as u64 * RECORDS_PER_BLOCK as u64;
-        let num_params =
-            parse_int(&first[2].value).ok_or_else(|| bad(&first[2], "not an integer".into()))?;
-        if num_params < 3 || num_params as u64 > max_params {
-            return Err(bad(
-                &first[2],
-                format!(
-                    "must be between 3 and {max_params}, the records that NUM_HEADER_BLOCKS = {blocks} holds ({RECORDS_PER_BLOCK} per block)"
-                ),
-            ));
-        }
-        let num_params = num_params as usize;
-        // The header is within the file (checked above): read the rest of it.
-        bytes.resize(header_end as usize, 0);
-        reader.read_exact(&mut bytes[fixed..]).map_err(io)?;
-
-        let mut h = Header {
-            file,
-            records: Vec::with_capacity(num_params),
-            index: HashMap::with_capacity(num_params),
-            header_end,
-        };
-        for (i, r) in first.into_iter().enumerate() {
-            h.index.insert(r.key.clone(), i);
-            h.records.push(r);
-        }
-        for i in 3..num_params {
-            let r = record(&bytes, i, file)?;
-            if let Some(&j) = h.index.get(&r.key) {
-                let f = &h.records[j];
-                return Err(Rpc3Error::DuplicateKey {
-                    file: file.to_string(),
-                    key: r.key,
-                    first: f.offset,
-                    first_value: f.value.clone(),
-                    second: r.offset,
-                    second_value: r.value,
-                });
-            }
-            h.index.insert(r.key.clone(), i);
-            h.records.push(r);
-        }
-
-        if let Some(r) = h.get("FILE_TYPE") {
-            if r.value != "TIME_HISTORY" {
-                return Err(h.bad(r, "only TIME_HISTORY files are read"));
-            }
-        }
-        let data_type = match h.get("DATA_TYPE") {
-            None => DataType::ShortInteger,
-            Some(r) => match r.value.as_str() {
-                "SHORT_INTEGER" => DataType::ShortInteger,
-                "FLOATING_POINT" => DataType::FloatingPoint,
-                _ => {
-                    return Err(h.bad(
-                        r,
-                        "unknown DATA_TYPE (known: SHORT_INTEGER, FLOATING_POINT)",
-                    ))
-                }
-            },
-        };
-        let r = h.required("CHANNELS", "the number of channels")?;
-        let channels = parse_int(&r.value).ok_or_else(|| h.bad(r, "not an integer"))?;
-        if channels < 1 {
-            return Err(h.bad(r, "a file needs at least one channel"));
-        }
-        if channels > MAX_CHANNELS as i64 {
-            return Err(h.bad(r, format!("more than {MAX_CHANNELS} channels")));
-        }
-        let channels = channels as usize;
-        let r = h.required("DELTA_T", "the sample interval")?;
-        let delta_t = h.real(r)?;
-        if delta_t <= 0.0 {
-            return Err(h.bad(r, "the sample interval must be positive"));
-        }
-        let r = h.required("PTS_PER_FRAME", "the frame size")?;
-        let ppf = h.int_in(r, 1, i64::from(u32::MAX))? as u64;
-        let r = h.required("PTS_PER_GROUP", "the group size of the demultiplexed data")?;
-        let ppg = h.int_in(r, 1, i64::from(u32::MAX))? as u64;
-        if ppg < ppf || ppg.checked_rem(ppf) != Some(0) {
-            return Err(h.bad(
-                r,
-                format!("must be a whole number of frames of PTS_PER_FRAME = {ppf} points"),
-            ));
-        }
-        let r = h.required("FRAMES", "the number of frames of data")?;
-        let frames = h.int_in(r, 0, i64::MAX)? as u64;
-        let frames_rec_offset = r.offset;
-        let stored = frames.checked_mul(ppf).ok_or_else(|| {
-            h.bad(
-                r,
-                format!("FRAMES x PTS_PER_FRAME ({ppf}) overflows 64 bits"),
-            )
-        })?;
-        let valid = match h.get("SAMPLES") {
-            None => stored,
-            Some(r) => {
-                let v = parse_int(&r.value).ok_or_else(|| h.bad(r, "not an integer"))?;
-                if v < 0 || v as u64 > stored {
-                    return Err(h.bad(
-                        r,
-                        format!(
-                            "must be between 0 and FRAMES x PTS_PER_FRAME = {frames} x {ppf} = {stored}"
-                        ),
-                    ));
-                }
-                v as u64
-            }
-        };
-        let int_full_scale = h
-            .get("INT_FULL_SCALE")
-            .map(|r| h.int_in(r, 1, 32767).map(|v| v as i32))
-            .transpose()?;
-
-        // Channel entries.
-        let mut chans = Vec::with_capacity(channels);
-        for n in 1..=channels {
-            let name = h
-                .get(&format!("DESC.CHAN_{n}"))
-                .map(|r| r.value.clone())
-                .filter(|s| !s.is_empty())
-                .unwrap_or_else(|| format!("CHAN_{n}"));
-            let units = h
-                .get(&format!("UNITS.CHAN_{n}"))
-                .map(|r| r.value.clone())
-                .unwrap_or_default();
-            let scale_key = format!("SCALE.CHAN_{n}");
-            let scale = match (h.get(&scale_key), data_type) {
-                (Some(r), _) => {
-                    let s = h.real(r)?;
-                    if s == 0.0 {
-                        return Err(h.bad(r, "a scale of zero would make every value 0"));
-                    }
-                    // Counts reach 32768 in magnitude: a scale whose product overflows
-                    // would read them as infinities (only SHORT_INTEGER data use it).
-                    if data_type == DataType::ShortInteger && !(32768.0 * s).is_finite() {
-                        return Err(h.bad(
-                            r,
-                            "its largest counts (32768) times it overflow to infinity",
-                        ));
-                    }
-                    s
-                }
-                (None, DataType::ShortInteger) => {
-                    return Err(h.missing(
-                        &scale_key,
-                        "SHORT_INTEGER data are counts that need a scale",
-                    ))
-                }
-                (None, DataType::FloatingPoint) => 1.0,
-            };
-            chans.push(Rpc3Channel {
-                name,
-                units,
-                scale,
-                lower_limit: h.opt_real(&format!("LOWER_LIMIT.CHAN_{n}"))?,
-                upper_limit: h.opt_real(&format!("UPPER_LIMIT.CHAN_{n}"))?,
-            });
-        }
-
-        // Sizes: whole groups (the standard), or the last group cut after its last frame.
-        let bpp = data_type.bytes() as u64;
-        let frames_per_group = ppg / ppf;
-        let groups = frames.div_ceil(frames_per_group);
-        let geometry = format!(
-            "CHANNELS = {channels}, FRAMES = {frames}, PTS_PER_FRAME = {ppf}, PTS_PER_GROUP = {ppg}, DATA_TYPE = {}",
-            data_type.keyword()
-        );
-        let over = || Rpc3Error::BadValue {
-            file: file.to_string(),
-            key: "FRAMES".into(),
-            value: frames.to_string(),
-            offset: frames_rec_offset,
-            reason: format!("the data size it implies ({geometry}) overflows 64 bits"),
-        };
-        let full = groups
-            .checked_mul(ppg)
-            .and_then(|p| p.checked_mul(channels as u64))
-            .and_then(|p| p.checked_mul(bpp))
-            .ok_or_else(over)?;
-        let exact = stored
-            .checked_mul(channels as u64)
-            .and_then(|p| p.checked_mul(bpp))
-            .ok_or_else(over)?;
-        let actual = len - header_end;
-        let whole_groups = if actual == full {
-            true
-        } else if actual == exact {
-            false
-        } else {
-            let reason = if actual < full {
-                format!(
-                    "file is truncated: the header ({geometry}) implies {full} bytes of data from byte offset {header_end} (end of the NUM_HEADER_BLOCKS = {blocks} header), but the file has {actual} bytes there (file size {len})"
-                )
-            } else {
-                format!(
-                    "the header ({geometry}) implies {full} bytes of data from byte offset {header_end} (end of the NUM_HEADER_BLOCKS = {blocks} header){}, but the file has {actual} bytes there (file size {len})",
-                    if exact != full { format!(", or {exact} if the last group stops after its last frame") } else { String::new() }
-                )
-            };
-            return Err(Rpc3Error::SizeMismatch {
-                file: file.to_string(),
-                data_offset: header_end,
-                expected: full,
-                actual,
-                reason,
-            });
-        };
-
-        let extra = h
-            .records
-            .iter()
-            .filter(|r| {
-                !FILE_KEYS.contains(&r.key.as_str())
-                    && channel_key_number(&r.key).is_none_or(|n| n > channels)
-            })
-            .map(|r| (r.key.clone(), r.value.clone()))
-            .collect();
-
+        let (h, endian) = read_header(&mut reader, file_len, source)?;
+        let g = h.geometry()?;
+        let channels = (1..=g.channels)
+            .map(|n| h.channel(n, g.data_type))
+            .collect::<Result<Vec<_>, _>>()?;
+        let extent = h.data_extent(&g, file_len)?;
         // The size check bounds every count below by the file's real size.
         Ok(Rpc3Reader {
             header: Rpc3Header {
-                source: file.to_string(),
-                data_type,
-                delta_t,
-                pts_per_frame: ppf as usize,
-                pts_per_group: ppg as usize,
-                int_full_scale,
-                channels: chans,
-                extra,
-                len: valid as usize,
+                source: source.to_string(),
+                data_type: g.data_type,
+                delta_t: g.delta_t,
+                pts_per_frame: g.ppf as usize,
+                pts_per_group: g.ppg as usize,
+                int_full_scale: g.int_full_scale,
+                channels,
+                extra: h.extra(g.channels),
+                len: g.valid as usize,
             },
             reader,
             endian,
-            groups: groups as usize,
-            stored: stored as usize,
-            whole_groups,
+            groups: extent.groups as usize,
+            stored: g.stored as usize,
+            whole_groups: extent.whole_groups,
             group: 0,
-            offset: header_end,
+            offset: h.header_end,
             bytes: Vec::new(),
         })
     }
@@ -562,11 +666,7 @@ impl<R: Read> Rpc3Reader<R> {
         self.bytes.resize(n * pts * bpp, 0);
         self.reader
             .read_exact(&mut self.bytes)
-            .map_err(|cause| Rpc3Error::Io {
-                op: "reading",
-                path: h.source.clone().into(),
-                cause,
-            })?;
+            .map_err(|e| read_error(&h.source, e))?;
         let endian = self.endian;
         match out {
             Rpc3Data::Short(d) => {
