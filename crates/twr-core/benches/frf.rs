@@ -6,7 +6,7 @@
 
 #[path = "common/frf_case.rs"]
 mod frf_case;
-use frf_case::{data, FS};
+use frf_case::{data, slices, FS};
 use twr_core::frf::{estimate_frf, Estimator};
 use twr_core::spectra::{cross_spectra_with, SyyMode, WelchConfig};
 
@@ -31,8 +31,7 @@ fn frf_hv_6x12_300s(bencher: divan::Bencher) {
 #[divan::bench(sample_count = 10)]
 fn cross_spectra_6x12_300s(bencher: divan::Bencher) {
     let (d, r) = data();
-    let x: Vec<&[f64]> = d.data().iter().map(Vec::as_slice).collect();
-    let y: Vec<&[f64]> = r.data().iter().map(Vec::as_slice).collect();
+    let (x, y) = (slices(&d), slices(&r));
     let cfg = WelchConfig::default();
     bencher.bench_local(|| cross_spectra_with(&x, &y, FS, &cfg, SyyMode::Diagonal).unwrap());
 }

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 #[path = "../benches/common/frf_case.rs"]
 mod frf_case;
-use frf_case::*;
+use frf_case::{data, slices, FS};
 use twr_core::frf::{estimate_frf, Estimator};
 use twr_core::spectra::{cross_spectra_with, SyyMode, WelchConfig};
 
@@ -42,8 +42,7 @@ fn main() {
         .unwrap_or(15);
     let (drive, response) = data();
     let cfg = WelchConfig::default();
-    let x: Vec<&[f64]> = drive.data().iter().map(Vec::as_slice).collect();
-    let y: Vec<&[f64]> = response.data().iter().map(Vec::as_slice).collect();
+    let (x, y) = (slices(&drive), slices(&response));
     // Warm up (page in, thread pool).
     let frf = estimate_frf(&drive, &response, &cfg, Estimator::H1).unwrap();
     let mut t_frf = Vec::new();

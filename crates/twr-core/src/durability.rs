@@ -18,7 +18,8 @@
 //!   a full cycle, 0.5 for a half), summed in the order the cycles are extracted.
 //! - [`level_crossings`] counts up-crossings of a grid of levels ([`LevelGrid`]).
 
-use crate::signals::Signals;
+use crate::signals::{by_name_pairs, Signals};
+use crate::stats::ratio;
 use serde::Serialize;
 use std::collections::VecDeque;
 use thiserror::Error;
@@ -227,18 +228,6 @@ impl ChannelDamage {
     }
 }
 
-fn ratio(num: f64, den: f64) -> f64 {
-    if den == 0.0 {
-        if num == 0.0 {
-            0.0
-        } else {
-            f64::INFINITY
-        }
-    } else {
-        num / den
-    }
-}
-
 /// Damage of `response` against `target` for one channel's samples and each slope.
 pub fn channel_damage(
     channel: &str,
@@ -275,17 +264,10 @@ pub fn damage_ratio(
     response: &Signals,
     slopes: &[f64],
 ) -> Result<Vec<ChannelDamage>, DurabilityError> {
-    target
-        .names()
-        .iter()
-        .enumerate()
-        .map(|(i, name)| {
-            let r = response.index_of(name).ok_or_else(|| {
-                DurabilityError::MissingChannel(name.clone(), response.names().join(", "))
-            })?;
-            channel_damage(name, target.channel(i), response.channel(r), slopes)
-        })
-        .collect()
+    by_name_pairs(target, response, DurabilityError::MissingChannel, |i, r| {
+        let name = &target.names()[i];
+        channel_damage(name, target.channel(i), response.channel(r), slopes)
+    })
 }
 
 /// True when every ratio of every channel lies in `[lo, hi]` (a damage-band stop rule).

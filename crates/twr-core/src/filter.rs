@@ -102,39 +102,43 @@ fn butter_digital_poles(order: usize, fc: f64, fs: f64) -> Vec<Complex64> {
 /// Butterworth low-pass of `order` with cut-off `fc` Hz (-3 dB) at sample rate `fs` Hz,
 /// as second-order sections, each with unit gain at DC.
 pub fn butter_lowpass(order: usize, fc: f64, fs: f64) -> Result<Vec<Sos>, FilterError> {
-    check_design(order, fc, fs)?;
-    let poles = butter_digital_poles(order, fc, fs);
-    let n = poles.len();
-    Ok(poles
-        .iter()
-        .enumerate()
-        .map(|(i, zp)| {
-            if order % 2 == 1 && i == n - 1 {
-                let g = (1.0 - zp.re) / 2.0;
-                Sos {
-                    b: [g, g, 0.0],
-                    a: [-zp.re, 0.0],
-                }
-            } else {
-                let a1 = -2.0 * zp.re;
-                let a2 = zp.norm_sqr();
-                let g = (1.0 + a1 + a2) / 4.0;
-                Sos {
-                    b: [g, 2.0 * g, g],
-                    a: [a1, a2],
-                }
-            }
-        })
-        .collect())
+    butter_sections(order, fc, fs, Pass::Low)
 }
 
 /// Butterworth high-pass of `order` with cut-off `fc` Hz (-3 dB) at sample rate `fs` Hz,
 /// as second-order sections, each with unit gain at the Nyquist frequency.
 pub fn butter_highpass(order: usize, fc: f64, fs: f64) -> Result<Vec<Sos>, FilterError> {
-    check_design(order, fc, fs)?;
     // The high-pass prototype s -> wc/s maps the Butterworth poles onto themselves
     // (they lie on a circle), so the digital poles are those of the low-pass; the
     // zeros move from z = -1 to z = 1.
+    butter_sections(order, fc, fs, Pass::High)
+}
+
+/// The side of the cut-off a Butterworth design passes.
+#[derive(Debug, Clone, Copy)]
+enum Pass {
+    Low,
+    High,
+}
+
+impl Pass {
+    /// The point `z = sign` where each section has unit gain (1: DC, -1: Nyquist); the
+    /// zeros sit at `z = -sign`, so the numerator's odd powers carry its sign.
+    fn sign(self) -> f64 {
+        match self {
+            Pass::Low => 1.0,
+            Pass::High => -1.0,
+        }
+    }
+}
+
+/// The sections of a Butterworth design: the digital poles, zeros at `z = -sign` and
+/// unit gain at `z = sign` (see [`Pass::sign`]). Multiplying by the sign is exact, so
+/// the coefficients are those of the written-out low- and high-pass formulas bit for
+/// bit.
+fn butter_sections(order: usize, fc: f64, fs: f64, pass: Pass) -> Result<Vec<Sos>, FilterError> {
+    check_design(order, fc, fs)?;
+    let sign = pass.sign();
     let poles = butter_digital_poles(order, fc, fs);
     let n = poles.len();
     Ok(poles
@@ -142,17 +146,19 @@ pub fn butter_highpass(order: usize, fc: f64, fs: f64) -> Result<Vec<Sos>, Filte
         .enumerate()
         .map(|(i, zp)| {
             if order % 2 == 1 && i == n - 1 {
-                let g = (1.0 + zp.re) / 2.0;
+                // g (1 + sign z^-1) / (1 - p z^-1), unit gain at z = sign.
+                let g = (1.0 - sign * zp.re) / 2.0;
                 Sos {
-                    b: [g, -g, 0.0],
+                    b: [g, sign * g, 0.0],
                     a: [-zp.re, 0.0],
                 }
             } else {
+                // g (1 + sign z^-1)^2 / ((1 - p z^-1)(1 - conj(p) z^-1)).
                 let a1 = -2.0 * zp.re;
                 let a2 = zp.norm_sqr();
-                let g = (1.0 - a1 + a2) / 4.0;
+                let g = (1.0 + sign * a1 + a2) / 4.0;
                 Sos {
-                    b: [g, -2.0 * g, g],
+                    b: [g, sign * (2.0 * g), g],
                     a: [a1, a2],
                 }
             }

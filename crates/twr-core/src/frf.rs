@@ -444,16 +444,9 @@ fn normalised_condition(a: DMatrixView<'_, Complex64>) -> f64 {
 mod tests {
     use super::*;
     use crate::spectra::Detrend;
+    use crate::testing::normal_noise as noise;
     use crate::window::Window;
-    use rand::SeedableRng;
-    use rand_chacha::ChaCha8Rng;
-    use rand_distr::{Distribution, StandardNormal};
     use std::f64::consts::PI;
-
-    fn noise(n: usize, seed: u64) -> Vec<f64> {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        (0..n).map(|_| StandardNormal.sample(&mut rng)).collect()
-    }
 
     /// Linear (non-circular) FIR filtering from zero initial state.
     fn fir(b: &[f64], x: &[f64]) -> Vec<f64> {
@@ -486,6 +479,16 @@ mod tests {
 
     fn sig(fs: f64, names: &[&str], data: Vec<Vec<f64>>) -> Signals {
         Signals::from_channels(fs, names, data).unwrap()
+    }
+
+    /// The H1 estimate from unitless inputs `x` and outputs `y` at `fs` Hz.
+    fn h1(
+        fs: f64,
+        x: (&[&str], Vec<Vec<f64>>),
+        y: (&[&str], Vec<Vec<f64>>),
+        cfg: &WelchConfig,
+    ) -> Frf {
+        estimate_frf(&sig(fs, x.0, x.1), &sig(fs, y.0, y.1), cfg, Estimator::H1).unwrap()
     }
 
     /// Checks `|H_est - H| / |H|` against the random error, line by line, as a
@@ -534,13 +537,7 @@ mod tests {
         let e = noise(n, 12);
         let y: Vec<f64> = clean.iter().zip(&e).map(|(c, e)| c + 0.4 * e).collect();
         let cfg = WelchConfig::with_block(512);
-        let frf = estimate_frf(
-            &sig(fs, &["x"], vec![x]),
-            &sig(fs, &["y"], vec![y]),
-            &cfg,
-            Estimator::H1,
-        )
-        .unwrap();
+        let frf = h1(fs, (&["x"], vec![x]), (&["y"], vec![y]), &cfg);
         let nd = nd_hann_half(frf.averages);
         // Every line but DC and Nyquist (where the one-sided density has half the dof).
         check_within_random_error(&frf, 0, 0, |f| tf(&b, &[1.0], f, fs), nd, 1..256);
@@ -580,13 +577,7 @@ mod tests {
         let e = noise(n, 22);
         let y: Vec<f64> = clean.iter().zip(&e).map(|(c, e)| c + sn * e).collect();
         let cfg = WelchConfig::with_block(1024);
-        let frf = estimate_frf(
-            &sig(fs, &["x"], vec![x]),
-            &sig(fs, &["y"], vec![y]),
-            &cfg,
-            Estimator::H1,
-        )
-        .unwrap();
+        let frf = h1(fs, (&["x"], vec![x]), (&["y"], vec![y]), &cfg);
         let nd = nd_hann_half(frf.averages);
         // 20..300 Hz: where the output SNR is not so low that the relative error is
         // dominated by the tiny |H| of the stop band.
@@ -723,13 +714,12 @@ mod tests {
         let y1 = mk(&b11, &b12, &e1);
         let y2 = mk(&b21, &b22, &e2);
         let cfg = WelchConfig::with_block(512);
-        let frf = estimate_frf(
-            &sig(fs, &["x1", "x2"], vec![x1.clone(), x2.clone()]),
-            &sig(fs, &["y1", "y2"], vec![y1, y2]),
+        let frf = h1(
+            fs,
+            (&["x1", "x2"], vec![x1.clone(), x2.clone()]),
+            (&["y1", "y2"], vec![y1, y2]),
             &cfg,
-            Estimator::H1,
-        )
-        .unwrap();
+        );
         // With q inputs the error uses nd - q degrees of freedom (Bendat & Piersol 7.4)
         // and the multiple coherence; each path is checked against the same statistic.
         let nd = nd_hann_half(frf.averages) - 2.0;
@@ -768,13 +758,12 @@ mod tests {
         let x1 = noise(n, 71);
         let x2: Vec<f64> = noise(n, 72).iter().map(|v| 1e-3 * v).collect();
         let y: Vec<f64> = x1.iter().zip(&x2).map(|(a, b)| a + 100.0 * b).collect();
-        let frf = estimate_frf(
-            &sig(fs, &["a", "b"], vec![x1, x2]),
-            &sig(fs, &["y"], vec![y]),
+        let frf = h1(
+            fs,
+            (&["a", "b"], vec![x1, x2]),
+            (&["y"], vec![y]),
             &WelchConfig::with_block(256),
-            Estimator::H1,
-        )
-        .unwrap();
+        );
         let worst = frf.condition.iter().cloned().fold(0.0, f64::max);
         assert!(worst < 3.0, "condition {worst}");
         assert!((frf.h(0, 1, 10) - Complex64::new(100.0, 0.0)).norm() < 1e-6);
@@ -964,15 +953,8 @@ mod tests {
 #[cfg(test)]
 mod props {
     use super::*;
+    use crate::testing::normal_noise as noise;
     use proptest::prelude::*;
-    use rand::SeedableRng;
-    use rand_chacha::ChaCha8Rng;
-    use rand_distr::{Distribution, StandardNormal};
-
-    fn noise(n: usize, seed: u64) -> Vec<f64> {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        (0..n).map(|_| StandardNormal.sample(&mut rng)).collect()
-    }
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(24))]

@@ -19,6 +19,8 @@ pub mod signals;
 pub mod spectra;
 pub mod stats;
 pub mod suggest;
+#[cfg(test)]
+mod testing;
 pub mod window;
 
 pub use rig::{Channel, Kinematics, Rig, RigDescription, RigError};

@@ -10,8 +10,9 @@
 //! - peak error = (peak|response| - peak|target|) / peak|target|.
 
 use crate::fftfilt::band_pass;
-use crate::signals::{rms, Signals};
+use crate::signals::{by_name_pairs, rms, Signals};
 use crate::spectra::{psd, SpectraError, WelchConfig};
+use crate::stats::ratio;
 use serde::Serialize;
 use thiserror::Error;
 
@@ -91,18 +92,6 @@ pub fn peak(x: &[f64]) -> f64 {
 pub fn rms_of_difference(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     crate::signals::rms_of(n, || a.iter().zip(b).map(|(x, y)| x - y))
-}
-
-fn ratio(num: f64, den: f64) -> f64 {
-    if den == 0.0 {
-        if num == 0.0 {
-            0.0
-        } else {
-            f64::INFINITY
-        }
-    } else {
-        num / den
-    }
 }
 
 /// ASD error per frequency line (paper eq. 2).
@@ -212,25 +201,17 @@ fn check_records(target: &Signals, response: &Signals) -> Result<(), MetricsErro
 /// conversion to SI (mm against m is the same quantity); an empty unit says nothing
 /// and matches any, as in the session's response check.
 fn match_channels(target: &Signals, response: &Signals) -> Result<Vec<usize>, MetricsError> {
-    target
-        .names()
-        .iter()
-        .enumerate()
-        .map(|(i, name)| {
-            let r = response.index_of(name).ok_or_else(|| {
-                MetricsError::MissingChannel(name.clone(), response.names().join(", "))
-            })?;
-            let (tu, ru) = (&target.units()[i], &response.units()[r]);
-            if !tu.is_empty() && !ru.is_empty() && tu != ru {
-                return Err(MetricsError::Unit {
-                    channel: name.clone(),
-                    target: tu.clone(),
-                    response: ru.clone(),
-                });
-            }
-            Ok(r)
-        })
-        .collect()
+    by_name_pairs(target, response, MetricsError::MissingChannel, |i, r| {
+        let (tu, ru) = (&target.units()[i], &response.units()[r]);
+        if !tu.is_empty() && !ru.is_empty() && tu != ru {
+            return Err(MetricsError::Unit {
+                channel: target.names()[i].clone(),
+                target: tu.clone(),
+                response: ru.clone(),
+            });
+        }
+        Ok(r)
+    })
 }
 
 /// True when some line `k * spacing` with `k >= 1` lies in `[lo, hi]` (the lines'

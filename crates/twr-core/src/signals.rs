@@ -237,6 +237,27 @@ impl Signals {
     }
 }
 
+/// Each channel of `target` with the channel of the same name in `response` (which may
+/// hold more), in target order: `pair(i, r)` for target channel `i` and response
+/// channel `r`, stopping at the first error. A target channel that `response` lacks is
+/// `missing(its name, the response's names joined by ", ")`, met in its turn. The
+/// matching every target/response comparison does (metrics, damage ratios).
+pub fn by_name_pairs<T, E>(
+    target: &Signals,
+    response: &Signals,
+    missing: impl Fn(String, String) -> E,
+    mut pair: impl FnMut(usize, usize) -> Result<T, E>,
+) -> Result<Vec<T>, E> {
+    let mut out = Vec::with_capacity(target.n_channels());
+    for (i, name) in target.names().iter().enumerate() {
+        let Some(r) = response.index_of(name) else {
+            return Err(missing(name.clone(), response.names().join(", ")));
+        };
+        out.push(pair(i, r)?);
+    }
+    Ok(out)
+}
+
 fn check_names(names: &[String]) -> Result<(), SignalError> {
     for (i, n) in names.iter().enumerate() {
         if n.trim().is_empty() {
@@ -288,6 +309,22 @@ mod tests {
 
     fn names(n: &[&str]) -> Vec<String> {
         n.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn channels_pair_by_name_in_target_order_and_stop_at_the_first_error() {
+        let t = Signals::from_channels(1.0, &["a", "b"], vec![vec![1.0], vec![2.0]]).unwrap();
+        let r = Signals::from_channels(1.0, &["x", "b", "a"], vec![vec![0.0]; 3]).unwrap();
+        let missing = |n: String, have: String| format!("no {n} in {have}");
+        let pairs = by_name_pairs(&t, &r, missing, |i, j| Ok::<_, String>((i, j)));
+        assert_eq!(pairs, Ok(vec![(0, 2), (1, 1)]));
+        let short = Signals::from_channels(1.0, &["b"], vec![vec![0.0]]).unwrap();
+        let e = by_name_pairs(&t, &short, missing, |i, j| Ok((i, j)));
+        assert_eq!(e, Err("no a in b".to_string()));
+        // Channel a's own error comes before b is found missing.
+        let r2 = Signals::from_channels(1.0, &["a"], vec![vec![0.0]]).unwrap();
+        let e = by_name_pairs(&t, &r2, missing, |i, _| Err::<(), _>(format!("pair {i}")));
+        assert_eq!(e, Err("pair 0".to_string()));
     }
 
     #[test]

@@ -1114,14 +1114,7 @@ fn accumulate_generic<const FMA: bool>(
 #[allow(clippy::needless_range_loop)] // index loops mirror the formulas
 mod tests {
     use super::*;
-    use rand::SeedableRng;
-    use rand_chacha::ChaCha8Rng;
-    use rand_distr::{Distribution, StandardNormal};
-
-    fn noise(n: usize, seed: u64) -> Vec<f64> {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        (0..n).map(|_| StandardNormal.sample(&mut rng)).collect()
-    }
+    use crate::testing::normal_noise as noise;
 
     #[test]
     fn config_defaults_and_validation() {

@@ -8,6 +8,20 @@
 //! is exact, so for ordinary values the results are those of the unscaled sums to the
 //! last bit, and for values up to `f64::MAX` they are finite and accurate to rounding.
 
+/// `num / den` as the metrics and damage ratios report it: 0 when both are zero (a
+/// perfect match of nothing), infinite when only `den` is.
+pub(crate) fn ratio(num: f64, den: f64) -> f64 {
+    if den == 0.0 {
+        if num == 0.0 {
+            0.0
+        } else {
+            f64::INFINITY
+        }
+    } else {
+        num / den
+    }
+}
+
 /// Statistics of one channel over a record, in the channel's units.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ChannelStats {

@@ -11,25 +11,11 @@
 //! 1e-12 relative (both sum in cycle order; `powf` and Python's `**` may differ by an
 //! ulp per term).
 
+mod common;
+
+use common::{fixture, floats};
 use serde_json::Value;
 use twr_core::durability::{pseudo_damages, rainflow, Cycle};
-
-fn fixture() -> Value {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/fixtures/rainflow_reference.json"
-    );
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{path}: {e}"))
-}
-
-fn floats(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .expect("array")
-        .iter()
-        .map(|x| x.as_f64().expect("number"))
-        .collect()
-}
 
 fn assert_same_cycles(name: &str, got: &[Cycle], want: &Value) {
     let want = want.as_array().expect("cycles");
@@ -43,7 +29,7 @@ fn assert_same_cycles(name: &str, got: &[Cycle], want: &Value) {
 
 #[test]
 fn synthetic_cases_match_rainflow_extract_cycles() {
-    let fx = fixture();
+    let fx = fixture("rainflow_reference.json");
     let slopes = floats(&fx["slopes"]);
     let cases = fx["cases"].as_array().unwrap();
     assert_eq!(cases.len(), 3);
@@ -64,7 +50,7 @@ fn synthetic_cases_match_rainflow_extract_cycles() {
 fn the_cases_exercise_full_half_and_tied_cycles() {
     // A check of the fixture itself: it must hold full and half cycles and exactly
     // equal consecutive ranges, or the comparison above would prove less.
-    let fx = fixture();
+    let fx = fixture("rainflow_reference.json");
     for case in fx["cases"].as_array().unwrap() {
         let c: Vec<Vec<f64>> = case["cycles"]
             .as_array()

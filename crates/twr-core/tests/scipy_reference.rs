@@ -11,8 +11,11 @@
 //! auto spectra there are rounding noise (with the rectangular window exactly so) and
 //! their ratio is meaningless in either program.
 
+mod common;
+
 use std::str::FromStr;
 
+use common::{fixture, floats};
 use num_complex::Complex64;
 use serde_json::Value;
 use twr_core::spectra::{
@@ -21,23 +24,6 @@ use twr_core::spectra::{
 use twr_core::window::Window;
 
 const TOL: f64 = 1e-9;
-
-fn fixture() -> Value {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/fixtures/spectra_scipy.json"
-    );
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{path}: {e}"))
-}
-
-fn floats(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .expect("array")
-        .iter()
-        .map(|x| x.as_f64().expect("number"))
-        .collect()
-}
 
 fn norm_rel(got: &[Complex64], want: &[Complex64]) -> f64 {
     assert_eq!(got.len(), want.len(), "length");
@@ -50,9 +36,43 @@ fn real(v: &[f64]) -> Vec<Complex64> {
     v.iter().map(|&r| Complex64::new(r, 0.0)).collect()
 }
 
+/// The Welch configuration of a fixture case, and its overlap in samples as scipy's
+/// `noverlap`.
+fn welch_config(case: &Value) -> (WelchConfig, usize) {
+    let block = case["block"].as_u64().unwrap() as usize;
+    let noverlap = case["noverlap"].as_u64().unwrap() as usize;
+    let cfg = WelchConfig {
+        block,
+        overlap: noverlap as f64 / block as f64,
+        window: Window::from_str(case["window"].as_str().unwrap()).unwrap(),
+        detrend: match case["detrend"].as_str().unwrap() {
+            "mean" => Detrend::Mean,
+            _ => Detrend::None,
+        },
+    };
+    (cfg, noverlap)
+}
+
+/// The channel pair `(i, j)` of a fixture spectrum.
+fn pair(c: &Value) -> (usize, usize) {
+    (
+        c["i"].as_u64().unwrap() as usize,
+        c["j"].as_u64().unwrap() as usize,
+    )
+}
+
+/// scipy's cross spectrum of a fixture entry.
+fn csd(c: &Value) -> Vec<Complex64> {
+    floats(&c["re"])
+        .into_iter()
+        .zip(floats(&c["im"]))
+        .map(|(r, m)| Complex64::new(r, m))
+        .collect()
+}
+
 #[test]
 fn windows_match_scipy_get_window() {
-    let fx = fixture();
+    let fx = fixture("spectra_scipy.json");
     let mut worst: f64 = 0.0;
     for w in fx["windows"].as_array().unwrap() {
         let name = w["window"].as_str().unwrap();
@@ -71,7 +91,7 @@ fn windows_match_scipy_get_window() {
 
 #[test]
 fn welch_csd_and_coherence_match_scipy() {
-    let fx = fixture();
+    let fx = fixture("spectra_scipy.json");
     let fs = fx["fs"].as_f64().unwrap();
     let x: Vec<Vec<f64>> = fx["x"].as_array().unwrap().iter().map(floats).collect();
     let refs: Vec<&[f64]> = x.iter().map(Vec::as_slice).collect();
@@ -83,20 +103,9 @@ fn welch_csd_and_coherence_match_scipy() {
         }
     };
     for case in fx["cases"].as_array().unwrap() {
-        let window = Window::from_str(case["window"].as_str().unwrap()).unwrap();
-        let block = case["block"].as_u64().unwrap() as usize;
-        let noverlap = case["noverlap"].as_u64().unwrap() as usize;
-        let detrend = match case["detrend"].as_str().unwrap() {
-            "mean" => Detrend::Mean,
-            _ => Detrend::None,
-        };
-        let cfg = WelchConfig {
-            block,
-            overlap: noverlap as f64 / block as f64,
-            window,
-            detrend,
-        };
+        let (cfg, noverlap) = welch_config(case);
         assert_eq!(cfg.noverlap(), noverlap, "overlap fraction round trip");
+        let (window, block, detrend) = (cfg.window, cfg.block, cfg.detrend);
         let label = format!("{window} block {block} noverlap {noverlap} detrend {detrend:?}");
 
         // All three channels as inputs and as outputs: S_xx, S_xy and S_yy all checked.
@@ -107,15 +116,7 @@ fn welch_csd_and_coherence_match_scipy() {
             assert!((a - b).abs() <= 1e-12 * fs, "{label}: freq {a} vs {b}");
         }
         for c in case["csd"].as_array().unwrap() {
-            let (i, j) = (
-                c["i"].as_u64().unwrap() as usize,
-                c["j"].as_u64().unwrap() as usize,
-            );
-            let want: Vec<Complex64> = floats(&c["re"])
-                .into_iter()
-                .zip(floats(&c["im"]))
-                .map(|(r, m)| Complex64::new(r, m))
-                .collect();
+            let ((i, j), want) = (pair(c), csd(c));
             let n = cs.n_lines();
             let sxy: Vec<Complex64> = (0..n).map(|l| cs.sxy_at(i, j, l)).collect();
             let sxx: Vec<Complex64> = (0..n).map(|l| cs.sxx_at(i, j, l)).collect();
@@ -145,10 +146,7 @@ fn welch_csd_and_coherence_match_scipy() {
         }
         let skip = usize::from(detrend == Detrend::Mean);
         for c in case["coherence"].as_array().unwrap() {
-            let (i, j) = (
-                c["i"].as_u64().unwrap() as usize,
-                c["j"].as_u64().unwrap() as usize,
-            );
+            let (i, j) = pair(c);
             let want = floats(&c["c"]);
             let got = cs.coherence_xy(i, j);
             note(
@@ -168,24 +166,14 @@ fn welch_csd_and_coherence_match_scipy() {
 /// boundary): scipy's values to the same tolerance, and the in-memory result bit for bit.
 #[test]
 fn streamed_welch_matches_scipy_and_the_in_memory_result() {
-    let fx = fixture();
+    let fx = fixture("spectra_scipy.json");
     let fs = fx["fs"].as_f64().unwrap();
     let x: Vec<Vec<f64>> = fx["x"].as_array().unwrap().iter().map(floats).collect();
     let refs: Vec<&[f64]> = x.iter().map(Vec::as_slice).collect();
     let len = refs[0].len();
     let mut worst = 0.0f64;
     for case in fx["cases"].as_array().unwrap() {
-        let block = case["block"].as_u64().unwrap() as usize;
-        let noverlap = case["noverlap"].as_u64().unwrap() as usize;
-        let cfg = WelchConfig {
-            block,
-            overlap: noverlap as f64 / block as f64,
-            window: Window::from_str(case["window"].as_str().unwrap()).unwrap(),
-            detrend: match case["detrend"].as_str().unwrap() {
-                "mean" => Detrend::Mean,
-                _ => Detrend::None,
-            },
-        };
+        let (cfg, _) = welch_config(case);
         let mut st = CrossSpectraStream::new(3, 3, fs, &cfg, SyyMode::Full).unwrap();
         let mut ps = PsdStream::new(3, fs, &cfg).unwrap();
         for start in (0..len).step_by(37) {
@@ -204,15 +192,7 @@ fn streamed_welch_matches_scipy_and_the_in_memory_result() {
         let (_, pw) = psd_matrix(&refs, fs, &cfg).unwrap();
         assert!(p == pw, "{cfg:?}: PSD stream differs from memory");
         for c in case["csd"].as_array().unwrap() {
-            let (i, j) = (
-                c["i"].as_u64().unwrap() as usize,
-                c["j"].as_u64().unwrap() as usize,
-            );
-            let want: Vec<Complex64> = floats(&c["re"])
-                .into_iter()
-                .zip(floats(&c["im"]))
-                .map(|(r, m)| Complex64::new(r, m))
-                .collect();
+            let ((i, j), want) = (pair(c), csd(c));
             let got: Vec<Complex64> = (0..cs.n_lines()).map(|l| cs.sxy_at(i, j, l)).collect();
             let e = norm_rel(&got, &want);
             assert!(e < TOL, "{cfg:?} S_xy[{i}][{j}]: {e:e}");

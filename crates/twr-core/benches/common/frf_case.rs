@@ -39,3 +39,8 @@ pub fn data() -> (Signals, Signals) {
         Signals::new(FS, names("resp", N_OUT), vec![String::new(); N_OUT], y).unwrap(),
     )
 }
+
+/// The channels of a record as slices, as the cross-spectra calls take them.
+pub fn slices(s: &Signals) -> Vec<&[f64]> {
+    s.data().iter().map(Vec::as_slice).collect()
+}
