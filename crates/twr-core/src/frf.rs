@@ -26,7 +26,7 @@
 
 use nalgebra::{DMatrix, DMatrixView};
 use num_complex::Complex64;
-use rayon::prelude::*;
+use rayon::iter::{IntoParallelIterator, ParallelIterator};
 
 use crate::linalg;
 use crate::signals::Signals;

@@ -30,7 +30,8 @@
 
 use nalgebra::DMatrixView;
 use num_complex::Complex64;
-use rayon::prelude::*;
+use rayon::iter::{IndexedParallelIterator, ParallelIterator};
+use rayon::slice::ParallelSliceMut;
 use thiserror::Error;
 
 use crate::window::Window;
