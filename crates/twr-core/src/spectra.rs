@@ -30,7 +30,8 @@
 
 use nalgebra::DMatrixView;
 use num_complex::Complex64;
-use rayon::prelude::*;
+use rayon::iter::{IndexedParallelIterator, ParallelIterator};
+use rayon::slice::ParallelSliceMut;
 use thiserror::Error;
 
 use crate::window::Window;
@@ -1114,14 +1115,7 @@ fn accumulate_generic<const FMA: bool>(
 #[allow(clippy::needless_range_loop)] // index loops mirror the formulas
 mod tests {
     use super::*;
-    use rand::SeedableRng;
-    use rand_chacha::ChaCha8Rng;
-    use rand_distr::{Distribution, StandardNormal};
-
-    fn noise(n: usize, seed: u64) -> Vec<f64> {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        (0..n).map(|_| StandardNormal.sample(&mut rng)).collect()
-    }
+    use crate::testing::normal_noise as noise;
 
     #[test]
     fn config_defaults_and_validation() {
