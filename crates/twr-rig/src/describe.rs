@@ -5,8 +5,8 @@ use twr_core::kinematics::CUBE6_ACTUATORS;
 use twr_core::{Channel, Kinematics, RigDescription};
 
 use crate::cube6::{self, Cube6Params};
-use crate::params::Observes;
-use crate::sim::{DRIVE_CHANNELS, OBSERVED_CHANNELS, OBSERVED_UNITS};
+use crate::table::params::Observes;
+use crate::table::sim::{DRIVE_CHANNELS, OBSERVED_CHANNELS, OBSERVED_UNITS};
 
 /// The description of the 2-DOF table named `name`: drives `a1`, `a2` (m), every
 /// observed channel with its unit, and the pair kinematics with two views, `sensed`

@@ -18,27 +18,25 @@
 //! - [`spec`]: the one loader of every virtual rig (presets and rig files of every
 //!   kind), [`RigModel`].
 
-pub mod analysis;
 pub mod cube6;
 pub mod describe;
-pub mod model;
-pub mod params;
-pub mod sim;
 pub mod spec;
 pub mod statespace;
-pub mod valve_test;
+pub mod table;
 
-pub use analysis::{
+pub use cube6::{Cube6Params, Cube6Rig};
+pub use describe::{cube6_description, table_description, table_description_observing};
+/// The table's analysis, where `twr_rig::analysis::rig_info` has always been.
+pub use table::analysis;
+pub use table::analysis::{
     closed_loop_poles, oil_column_modes, rig_info, square_wave_test, Derived, LoopTuning,
     ModalLoop, Mode, Pole, RigInfo, SquareWaveOptions, SquareWaveReport,
 };
-pub use cube6::{Cube6Params, Cube6Rig};
-pub use describe::{cube6_description, table_description, table_description_observing};
-pub use params::{
+pub use table::params::{
     cleanliness_code6, ControllerSettings, Integrator, Observes, Physics, PidGains, RigParamError,
     RigParams, DEFAULT_HYDRAULIC_NOISE, LAB_PAYLOAD_KG, LAB_RATED_FLOW, PHYSICS_NAMES, PRESETS,
 };
-pub use sim::{
+pub use table::sim::{
     VirtualRig, DRIVE_CHANNELS, NOBS, N_OBSERVED, OBSERVED_CHANNELS, OBSERVED_UNITS,
     STREAMS_PER_PLAY,
 };
@@ -53,4 +51,4 @@ pub const DEFAULT_PRESET: &str = "F";
 
 pub use spec::{preset_names, Overrides, RigModel, RigReport, SimRig, SpecError};
 pub use statespace::{StateSpaceRig, StateSpaceSpec};
-pub use valve_test::{ValveTestRig, VALVE_DRIVE_CHANNELS, VALVE_OBSERVED_CHANNELS};
+pub use table::valve_test::{ValveTestRig, VALVE_DRIVE_CHANNELS, VALVE_OBSERVED_CHANNELS};

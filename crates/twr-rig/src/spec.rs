@@ -13,12 +13,14 @@
 //! Callers never match on preset names: [`preset_names`] lists them, [`RigModel::load`]
 //! resolves them.
 
-use crate::analysis::{rig_info, square_wave_test, RigInfo, SquareWaveOptions, SquareWaveReport};
 use crate::cube6::{self, Cube6Info, Cube6Params, Cube6Rig};
 use crate::describe::{cube6_description, table_description_observing};
-use crate::params::{Physics, RigParamError, RigParams, PRESETS};
-use crate::sim::VirtualRig;
 use crate::statespace::{StateSpaceError, StateSpaceInfo, StateSpaceRig};
+use crate::table::analysis::{
+    rig_info, square_wave_test, RigInfo, SquareWaveOptions, SquareWaveReport,
+};
+use crate::table::params::{Physics, RigParamError, RigParams, PRESETS};
+use crate::table::sim::VirtualRig;
 use serde::Serialize;
 use std::path::Path;
 use thiserror::Error;
@@ -350,7 +352,7 @@ impl RigModel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::OBSERVED_CHANNELS;
+    use crate::table::sim::OBSERVED_CHANNELS;
 
     fn write(dir: &Path, name: &str, text: &str) -> String {
         let f = dir.join(name);

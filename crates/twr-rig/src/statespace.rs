@@ -18,10 +18,10 @@
 //! Every play starts from rest (x = 0): `x[k+1] = A x[k] + B u[k]`,
 //! `y[k] = C x[k] + D u[k]` (scipy's `dlsim` convention). A continuous model
 //! `x' = A x + B u` is discretised exactly for inputs held over each sample
-//! ([`crate::model::zoh`], scipy's `cont2discrete(method="zoh")`). Everything is
+//! ([`crate::table::model::zoh`], scipy's `cont2discrete(method="zoh")`). Everything is
 //! validated when the file is read; the schema is in `STATESPACE.md`.
 
-use crate::model::zoh;
+use crate::table::model::zoh;
 use nalgebra::{DMatrix, DVector};
 use num_complex::Complex64;
 use serde::{Deserialize, Serialize};
@@ -120,7 +120,7 @@ pub struct StateSpaceInfo {
     pub states: usize,
     /// Poles of the discrete model (eigenvalues of the discrete A), with their
     /// continuous equivalents s = ln(z) fs, sorted by |z| descending.
-    pub poles: Vec<crate::analysis::Pole>,
+    pub poles: Vec<crate::table::analysis::Pole>,
     /// Largest |z|.
     pub spectral_radius: f64,
     /// True when every |z| < 1.
@@ -226,8 +226,10 @@ impl StateSpaceRig {
                 (phi, gamma)
             }
         };
-        let spectral_radius = crate::analysis::spectral_radius(
-            crate::analysis::eigenvalues(&phi).iter().map(|z| z.norm()),
+        let spectral_radius = crate::table::analysis::spectral_radius(
+            crate::table::analysis::eigenvalues(&phi)
+                .iter()
+                .map(|z| z.norm()),
         );
         if spectral_radius.is_nan() {
             return Err(err(
@@ -275,10 +277,11 @@ impl StateSpaceRig {
     /// Poles, stability and static gains.
     pub fn info(&self) -> StateSpaceInfo {
         let fs = self.spec.fs;
-        let mut poles: Vec<crate::analysis::Pole> = crate::analysis::eigenvalues(&self.phi)
-            .into_iter()
-            .map(|z| pole_of(z, fs))
-            .collect();
+        let mut poles: Vec<crate::table::analysis::Pole> =
+            crate::table::analysis::eigenvalues(&self.phi)
+                .into_iter()
+                .map(|z| pole_of(z, fs))
+                .collect();
         poles.sort_by(|a, b| b.z_abs.total_cmp(&a.z_abs));
         let n = self.phi.nrows();
         let dc_gain = (DMatrix::<f64>::identity(n, n) - &self.phi)
@@ -307,14 +310,14 @@ impl StateSpaceRig {
 }
 
 /// A discrete pole `z` at rate `fs` with its continuous equivalent.
-pub(crate) fn pole_of(z: Complex64, fs: f64) -> crate::analysis::Pole {
+pub(crate) fn pole_of(z: Complex64, fs: f64) -> crate::table::analysis::Pole {
     let s = if z.norm() > 0.0 {
         z.ln() * fs
     } else {
         Complex64::new(f64::NEG_INFINITY, 0.0)
     };
     let sn = s.norm();
-    crate::analysis::Pole {
+    crate::table::analysis::Pole {
         z_re: z.re,
         z_im: z.im,
         z_abs: z.norm(),

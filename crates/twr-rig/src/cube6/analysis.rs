@@ -5,8 +5,8 @@
 use super::model::{self, Dims, IQ};
 use super::params::{Cube6Error, Cube6Params};
 use super::sim::Cube6Rig;
-use crate::analysis::{Mode, Pole, SquareWaveOptions};
 use crate::statespace::pole_of;
+use crate::table::analysis::{Mode, Pole, SquareWaveOptions};
 use nalgebra::DMatrix;
 use num_complex::Complex64;
 use serde::{Deserialize, Serialize};
@@ -99,8 +99,8 @@ pub struct Cube6Info {
 pub fn info(p: &Cube6Params) -> Result<Cube6Info, Cube6Error> {
     p.validate()?;
     let mp = p.mass_properties();
-    let views: Vec<crate::params::RigParams> = (0..3).map(|i| p.pair_view(i)).collect();
-    let per6 = |f: &dyn Fn(&crate::params::RigParams) -> [f64; 2]| -> [f64; 6] {
+    let views: Vec<crate::table::params::RigParams> = (0..3).map(|i| p.pair_view(i)).collect();
+    let per6 = |f: &dyn Fn(&crate::table::params::RigParams) -> [f64; 2]| -> [f64; 6] {
         let mut o = [0.0; 6];
         for (i, v) in views.iter().enumerate() {
             let two = f(v);
@@ -131,7 +131,7 @@ pub fn info(p: &Cube6Params) -> Result<Cube6Info, Cube6Error> {
     };
     let (oil, specimen) = modes(p);
     let poles = closed_loop_poles(p);
-    let spectral_radius = crate::analysis::spectral_radius(poles.iter().map(|q| q.z_abs));
+    let spectral_radius = crate::table::analysis::spectral_radius(poles.iter().map(|q| q.z_abs));
     Ok(Cube6Info {
         params: p.clone(),
         derived,
@@ -179,7 +179,7 @@ pub fn modes(p: &Cube6Params) -> (Vec<Mode>, Vec<Mode>) {
     let amm = a.view((0, 0), (nm, nm)).into_owned();
     let half_d = p.actuator_spacing_m / 2.0;
     let oscillatory = |m: &DMatrix<f64>| -> Vec<Complex64> {
-        crate::analysis::eigenvalues(m)
+        crate::table::analysis::eigenvalues(m)
             .into_iter()
             .filter(|l| l.im > 1e-9 * l.norm().max(1.0))
             .collect()
@@ -238,7 +238,7 @@ fn mode(l: Complex64, dof: &str) -> Mode {
 pub fn closed_loop_poles(p: &Cube6Params) -> Vec<Pole> {
     let d = model::discretise(p);
     let m = model::closed_loop_matrix(p, &d);
-    let mut poles: Vec<Pole> = crate::analysis::eigenvalues(&m)
+    let mut poles: Vec<Pole> = crate::table::analysis::eigenvalues(&m)
         .into_iter()
         // exact zeros (derivative-filter states) dropped; a NaN (no convergence) kept
         .filter(|z| z.norm() != 0.0)

@@ -229,13 +229,13 @@ pub struct Discrete {
 }
 
 /// Exact discretisation of the plant (ZOH at the plant step through
-/// [`crate::model::zoh`], composed over `plant_steps_per_sample` steps).
+/// [`crate::table::model::zoh`], composed over `plant_steps_per_sample` steps).
 pub fn discretise(p: &Cube6Params) -> Discrete {
     let dims = Dims::of(p);
     let (a, b) = continuous(p);
     let ns = p.plant_steps_per_sample;
     let h = 1.0 / (p.controller_rate_hz * ns as f64);
-    let (phi_h, gam_h) = crate::model::zoh(&a, &b, h);
+    let (phi_h, gam_h) = crate::table::model::zoh(&a, &b, h);
     let mut phi = DMatrix::<f64>::identity(dims.n, dims.n);
     let mut gamma = DMatrix::<f64>::zeros(dims.n, dims.ni);
     for _ in 0..ns {

@@ -4,13 +4,13 @@
 //! for the paper's conditions applied per pair, validation and TOML loading
 //! (`kind = "cube6"`, schema in `CUBE6.md`). SI units; the unit is in each key's name.
 
-use crate::params::{PidGains, RigParamError, RigParams};
+use crate::table::params::{PidGains, RigParamError, RigParams};
 use nalgebra::{Matrix3, Matrix6, Vector3};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 use twr_core::kinematics::{CubeGeometry, CUBE6_ACTUATORS};
 
-pub use crate::params::Observes;
+pub use crate::table::params::Observes;
 
 /// Preset names of the 6-DOF table: the perfect empty table, the paper's conditions
 /// applied to every pair, the quarter car and the 450 kg rigid payload (both on the
@@ -72,7 +72,7 @@ impl Default for RigidPayload {
         Self {
             mass_kg: 450.0,
             cg_m: [0.0, 0.0, 0.15],
-            inertia_kg_m2: [crate::params::PAYLOAD_450_PITCH_INERTIA; 3],
+            inertia_kg_m2: [crate::table::params::PAYLOAD_450_PITCH_INERTIA; 3],
         }
     }
 }

@@ -1,7 +1,7 @@
 //! The time-domain simulation of the virtual table and its `Rig` interface.
 
-use crate::model::{self, ix, Mat, MatU, Vecx, NX};
-use crate::params::{RigParamError, RigParams};
+use crate::table::model::{self, ix, Mat, MatU, Vecx, NX};
+use crate::table::params::{RigParamError, RigParams};
 use nalgebra::SVector;
 use rand::Rng;
 use rand::SeedableRng;

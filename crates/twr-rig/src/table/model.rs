@@ -7,7 +7,7 @@
 //! rig's matrices exactly block-structured, so a pure Z drive on preset B gives a pitch
 //! that is exactly zero in floating point, not merely a few ulps.
 
-use crate::params::RigParams;
+use crate::table::params::RigParams;
 use nalgebra::{DMatrix, SMatrix, SVector};
 use std::f64::consts::PI;
 

@@ -757,7 +757,7 @@ impl RigParams {
     /// magnitude. Call it before playing a drive: an unstable loop diverges whatever
     /// the drive.
     pub fn check_closed_loop_stable(&self) -> Result<(), RigParamError> {
-        crate::analysis::check_closed_loop(self)
+        crate::table::analysis::check_closed_loop(self)
     }
 
     /// Dither amplitude, V.

@@ -2,8 +2,8 @@
 //! actuators held, the valve command applied directly to each valve's spool loop and
 //! the spool position read from its spool LVDT.
 
-use crate::model;
-use crate::params::{RigParamError, RigParams};
+use crate::table::model;
+use crate::table::params::{RigParamError, RigParams};
 use nalgebra::{DMatrix, SMatrix, SVector};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -113,7 +113,7 @@ impl Rig for ValveTestRig {
 
     fn play(&mut self, drive: &Signals) -> Result<Signals, RigError> {
         check_drive_channels(&self.drive_channels(), drive)?;
-        crate::sim::check_drive_units(drive, "V", "valve commands (a voltage)")?;
+        crate::table::sim::check_drive_units(drive, "V", "valve commands (a voltage)")?;
         let fs = drive.fs();
         let fp = 1.0 / self.params.plant_dt();
         if !(fs.is_finite() && fs > 0.0 && fs <= fp) {

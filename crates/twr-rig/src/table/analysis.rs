@@ -2,9 +2,9 @@
 //! poles and the square-wave tuning aid of paper section 3.6. Pure functions with
 //! serialisable results.
 
-use crate::model;
-use crate::params::{Physics, RigParamError, RigParams};
-use crate::sim::VirtualRig;
+use crate::table::model;
+use crate::table::params::{Physics, RigParamError, RigParams};
+use crate::table::sim::VirtualRig;
 use nalgebra::DMatrix;
 use num_complex::Complex64;
 use serde::{Deserialize, Serialize};
@@ -393,7 +393,7 @@ pub struct SquareWaveReport {
 pub fn square_wave_test(
     p: &RigParams,
     opts: &SquareWaveOptions,
-) -> Result<SquareWaveReport, crate::params::RigParamError> {
+) -> Result<SquareWaveReport, crate::table::params::RigParamError> {
     let mut q = p.clone();
     q.noise = false;
     let mut rig = VirtualRig::new(q, 0)?;
