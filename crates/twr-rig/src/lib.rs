@@ -20,6 +20,7 @@
 
 pub mod cube6;
 pub mod describe;
+mod shared;
 pub mod spec;
 pub mod statespace;
 pub mod table;

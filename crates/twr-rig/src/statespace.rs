@@ -18,14 +18,13 @@
 //! Every play starts from rest (x = 0): `x[k+1] = A x[k] + B u[k]`,
 //! `y[k] = C x[k] + D u[k]` (scipy's `dlsim` convention). A continuous model
 //! `x' = A x + B u` is discretised exactly for inputs held over each sample
-//! ([`crate::table::model::zoh`], scipy's `cont2discrete(method="zoh")`). Everything is
+//! (a zero-order hold through the matrix exponential, scipy's `cont2discrete(method="zoh")`). Everything is
 //! validated when the file is read; the schema is in `STATESPACE.md`.
 
-use crate::table::model::zoh;
+use crate::shared::lti::zoh;
+use crate::shared::modal::{eigenvalues, sort_by_magnitude, spectral_radius, Pole};
 use nalgebra::{DMatrix, DVector};
-use num_complex::Complex64;
 use serde::{Deserialize, Serialize};
-use std::f64::consts::PI;
 use thiserror::Error;
 use twr_core::rig::check_drive_channels;
 use twr_core::{Rig, RigError, Signals};
@@ -120,7 +119,7 @@ pub struct StateSpaceInfo {
     pub states: usize,
     /// Poles of the discrete model (eigenvalues of the discrete A), with their
     /// continuous equivalents s = ln(z) fs, sorted by |z| descending.
-    pub poles: Vec<crate::table::analysis::Pole>,
+    pub poles: Vec<Pole>,
     /// Largest |z|.
     pub spectral_radius: f64,
     /// True when every |z| < 1.
@@ -226,11 +225,7 @@ impl StateSpaceRig {
                 (phi, gamma)
             }
         };
-        let spectral_radius = crate::table::analysis::spectral_radius(
-            crate::table::analysis::eigenvalues(&phi)
-                .iter()
-                .map(|z| z.norm()),
-        );
+        let spectral_radius = spectral_radius(eigenvalues(&phi).iter().map(|z| z.norm()));
         if spectral_radius.is_nan() {
             return Err(err(
                 "a",
@@ -277,12 +272,11 @@ impl StateSpaceRig {
     /// Poles, stability and static gains.
     pub fn info(&self) -> StateSpaceInfo {
         let fs = self.spec.fs;
-        let mut poles: Vec<crate::table::analysis::Pole> =
-            crate::table::analysis::eigenvalues(&self.phi)
-                .into_iter()
-                .map(|z| pole_of(z, fs))
-                .collect();
-        poles.sort_by(|a, b| b.z_abs.total_cmp(&a.z_abs));
+        let mut poles: Vec<Pole> = eigenvalues(&self.phi)
+            .into_iter()
+            .map(|z| Pole::at_rate(z, fs))
+            .collect();
+        sort_by_magnitude(&mut poles);
         let n = self.phi.nrows();
         let dc_gain = (DMatrix::<f64>::identity(n, n) - &self.phi)
             .lu()
@@ -306,29 +300,6 @@ impl StateSpaceRig {
 
     fn units_out(&self) -> Vec<String> {
         self.spec.units_out.clone()
-    }
-}
-
-/// A discrete pole `z` at rate `fs` with its continuous equivalent.
-pub(crate) fn pole_of(z: Complex64, fs: f64) -> crate::table::analysis::Pole {
-    let s = if z.norm() > 0.0 {
-        z.ln() * fs
-    } else {
-        Complex64::new(f64::NEG_INFINITY, 0.0)
-    };
-    let sn = s.norm();
-    crate::table::analysis::Pole {
-        z_re: z.re,
-        z_im: z.im,
-        z_abs: z.norm(),
-        s_re: if s.re.is_finite() { s.re } else { f64::MIN },
-        s_im: s.im,
-        freq_hz: if sn.is_finite() { sn / (2.0 * PI) } else { 0.0 },
-        damping_ratio: if sn > 0.0 && sn.is_finite() {
-            -s.re / sn
-        } else {
-            1.0
-        },
     }
 }
 

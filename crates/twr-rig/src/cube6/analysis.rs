@@ -2,13 +2,16 @@
 //! the quarter car's own modes, the closed-loop poles and stability, and the
 //! square-wave test of every modal loop (paper section 3.6).
 
-use super::model::{self, Dims, IQ};
-use super::params::{Cube6Error, Cube6Params};
-use super::sim::Cube6Rig;
-use crate::statespace::pole_of;
-use crate::table::analysis::{Mode, Pole, SquareWaveOptions};
+use crate::cube6::model::{self, Dims, IQ};
+use crate::cube6::params::{Cube6Error, Cube6Params};
+use crate::cube6::sim::Cube6Rig;
+use crate::shared::modal::{
+    dominant, eigenvalues, eigenvector, is_stable, oscillatory_eigenvalues, sort_by_magnitude,
+    spectral_radius, Mode, Pole,
+};
+use crate::shared::square_wave::{SquareWave, SquareWaveOptions, StepMetrics};
+use crate::table::params::RigParams;
 use nalgebra::DMatrix;
-use num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 use twr_core::kinematics::DOF6;
@@ -98,9 +101,34 @@ pub struct Cube6Info {
 /// Derived quantities, modes, poles and the square-wave tests.
 pub fn info(p: &Cube6Params) -> Result<Cube6Info, Cube6Error> {
     p.validate()?;
+    let (oil, specimen) = modes(p);
+    let poles = closed_loop_poles(p);
+    let spectral_radius = spectral_radius(poles.iter().map(|q| q.z_abs));
+    Ok(Cube6Info {
+        params: p.clone(),
+        derived: derived(p),
+        oil_column_modes: oil,
+        specimen_modes: specimen,
+        closed_loop_pole_basis: format!(
+            "eigenvalues z of the discrete closed loop at the {} Hz controller rate (plant \
+             discretised exactly with a zero-order hold, one sample of computation delay, \
+             six modal PIDs in pair coordinates; dither, noise and the quarter car's \
+             damper asymmetry and bump stop left out), mapped to s = ln(z)/T",
+            p.controller_rate_hz
+        ),
+        closed_loop_poles: poles,
+        spectral_radius,
+        stable: is_stable(spectral_radius),
+        square_wave: square_wave_test(p, &SquareWaveOptions::default())?,
+    })
+}
+
+/// Quantities derived from the parameters (per actuator from its pair's 2-DOF view,
+/// their one home).
+fn derived(p: &Cube6Params) -> Cube6Derived {
     let mp = p.mass_properties();
-    let views: Vec<crate::table::params::RigParams> = (0..3).map(|i| p.pair_view(i)).collect();
-    let per6 = |f: &dyn Fn(&crate::table::params::RigParams) -> [f64; 2]| -> [f64; 6] {
+    let views: Vec<RigParams> = (0..3).map(|i| p.pair_view(i)).collect();
+    let per6 = |f: &dyn Fn(&RigParams) -> [f64; 2]| -> [f64; 6] {
         let mut o = [0.0; 6];
         for (i, v) in views.iter().enumerate() {
             let two = f(v);
@@ -110,7 +138,7 @@ pub fn info(p: &Cube6Params) -> Result<Cube6Info, Cube6Error> {
         o
     };
     let dims = Dims::of(p);
-    let derived = Cube6Derived {
+    Cube6Derived {
         rigid_mass_kg: mp.mass_kg,
         cg_m: mp.cg_m,
         mass_matrix: (0..6)
@@ -128,45 +156,6 @@ pub fn info(p: &Cube6Params) -> Result<Cube6Info, Cube6Error> {
         } else {
             "zoh".into()
         },
-    };
-    let (oil, specimen) = modes(p);
-    let poles = closed_loop_poles(p);
-    let spectral_radius = crate::table::analysis::spectral_radius(poles.iter().map(|q| q.z_abs));
-    Ok(Cube6Info {
-        params: p.clone(),
-        derived,
-        oil_column_modes: oil,
-        specimen_modes: specimen,
-        closed_loop_pole_basis: format!(
-            "eigenvalues z of the discrete closed loop at the {} Hz controller rate (plant \
-             discretised exactly with a zero-order hold, one sample of computation delay, \
-             six modal PIDs in pair coordinates; dither, noise and the quarter car's \
-             damper asymmetry and bump stop left out), mapped to s = ln(z)/T",
-            p.controller_rate_hz
-        ),
-        closed_loop_poles: poles,
-        spectral_radius,
-        stable: spectral_radius < 1.0 - 1e-12,
-        square_wave: square_wave_test(p, &SquareWaveOptions::default())?,
-    })
-}
-
-/// An eigenvector of `a` for the eigenvalue `l`, by one step of inverse iteration.
-fn eigenvector(a: &DMatrix<f64>, l: Complex64) -> Vec<Complex64> {
-    let n = a.nrows();
-    let shift = l * (1.0 + 1e-10);
-    let m = DMatrix::<Complex64>::from_fn(n, n, |i, j| {
-        let v = Complex64::new(a[(i, j)], 0.0);
-        if i == j {
-            v - shift
-        } else {
-            v
-        }
-    });
-    let b = nalgebra::DVector::<Complex64>::from_fn(n, |i, _| Complex64::new(1.0 + i as f64, 0.5));
-    match m.lu().solve(&b) {
-        Some(v) => v.iter().copied().collect(),
-        None => vec![Complex64::new(1.0, 0.0); n],
     }
 }
 
@@ -178,73 +167,56 @@ pub fn modes(p: &Cube6Params) -> (Vec<Mode>, Vec<Mode>) {
     let nm = dims.nm;
     let amm = a.view((0, 0), (nm, nm)).into_owned();
     let half_d = p.actuator_spacing_m / 2.0;
-    let oscillatory = |m: &DMatrix<f64>| -> Vec<Complex64> {
-        crate::table::analysis::eigenvalues(m)
-            .into_iter()
-            .filter(|l| l.im > 1e-9 * l.norm().max(1.0))
-            .collect()
-    };
     let mut oil = Vec::new();
-    for l in oscillatory(&amm) {
+    for l in oscillatory_eigenvalues(&amm) {
         let v = eigenvector(&amm, l);
         // table motion with rotations in metres at their pair, against the specimen's
-        let table: Vec<f64> = (0..6)
-            .map(|i| v[i].norm() * if i < 3 { 1.0 } else { half_d })
-            .collect();
+        let table = (0..6).map(|i| v[i].norm() * if i < 3 { 1.0 } else { half_d });
         let spec: f64 = if dims.qc {
             (IQ..IQ + 4).map(|i| v[i].norm()).fold(0.0, f64::max)
         } else {
             0.0
         };
-        let (imax, tmax) =
-            table.iter().enumerate().fold(
-                (0, 0.0),
-                |acc, (i, &t)| if t > acc.1 { (i, t) } else { acc },
-            );
+        let (imax, tmax) = dominant(table);
         if tmax >= spec {
-            oil.push(mode(l, DOF6[imax]));
+            oil.push(Mode::of(l, DOF6[imax]));
         }
     }
     oil.sort_by(|a, b| a.freq_hz.total_cmp(&b.freq_hz));
-    let mut specimen = Vec::new();
-    if dims.qc {
-        let aq = a.view((IQ, IQ), (8, 8)).into_owned();
-        for l in oscillatory(&aq) {
-            let v = eigenvector(&aq, l);
-            let names = ["spindle x", "spindle y", "wheel hop", "body"];
-            let (imax, _) = (0..4).fold((0, 0.0), |acc, i| {
-                if v[i].norm() > acc.1 {
-                    (i, v[i].norm())
-                } else {
-                    acc
-                }
-            });
-            specimen.push(mode(l, names[imax]));
-        }
-        specimen.sort_by(|a, b| a.freq_hz.total_cmp(&b.freq_hz));
-    }
+    let specimen = if dims.qc {
+        specimen_modes(&a.view((IQ, IQ), (8, 8)).into_owned())
+    } else {
+        Vec::new()
+    };
     (oil, specimen)
 }
 
-fn mode(l: Complex64, dof: &str) -> Mode {
-    Mode {
-        freq_hz: l.norm() / (2.0 * PI),
-        damping_ratio: -l.re / l.norm(),
-        dof: dof.into(),
-    }
+/// The quarter car's modes from its own state matrix `aq` (the table held still).
+fn specimen_modes(aq: &DMatrix<f64>) -> Vec<Mode> {
+    let names = ["spindle x", "spindle y", "wheel hop", "body"];
+    let mut specimen: Vec<Mode> = oscillatory_eigenvalues(aq)
+        .into_iter()
+        .map(|l| {
+            let v = eigenvector(aq, l);
+            let (imax, _) = dominant((0..4).map(|i| v[i].norm()));
+            Mode::of(l, names[imax])
+        })
+        .collect();
+    specimen.sort_by(|a, b| a.freq_hz.total_cmp(&b.freq_hz));
+    specimen
 }
 
 /// Poles of the discrete linear closed loop, sorted by |z| descending.
 pub fn closed_loop_poles(p: &Cube6Params) -> Vec<Pole> {
     let d = model::discretise(p);
     let m = model::closed_loop_matrix(p, &d);
-    let mut poles: Vec<Pole> = crate::table::analysis::eigenvalues(&m)
+    let mut poles: Vec<Pole> = eigenvalues(&m)
         .into_iter()
         // exact zeros (derivative-filter states) dropped; a NaN (no convergence) kept
         .filter(|z| z.norm() != 0.0)
-        .map(|z| pole_of(z, p.controller_rate_hz))
+        .map(|z| Pole::at_rate(z, p.controller_rate_hz))
         .collect();
-    poles.sort_by(|a, b| b.z_abs.total_cmp(&a.z_abs));
+    sort_by_magnitude(&mut poles);
     poles
 }
 
@@ -260,23 +232,13 @@ pub fn square_wave_test(
     let mut rig = Cube6Rig::new(q, 0)?;
     let (t, dmap) = model::transforms(p);
     let fc = p.controller_rate_hz;
-    let half = ((fc / (2.0 * o.freq_hz)).round() as usize).max(2);
-    let nhalf = 1 + 2 * o.periods.max(1);
-    let nt = half * nhalf;
-    let amp = o.amplitude_m;
-    let level = |k: usize| {
-        if (k / half).is_multiple_of(2) {
-            -amp
-        } else {
-            amp
-        }
-    };
+    let wave = SquareWave::new(o, fc);
     let mut dofs = Vec::new();
     for (dof, name) in DOF6.iter().enumerate() {
-        let refs: Vec<[f64; 6]> = (0..nt)
-            .map(|k| std::array::from_fn(|i| dmap[(i, dof)] * level(k)))
+        let refs: Vec<[f64; 6]> = (0..wave.len())
+            .map(|k| std::array::from_fn(|i| dmap[(i, dof)] * wave.level(k)))
             .collect();
-        let tuning = match rig.run_at_controller_rate(&refs) {
+        let (metrics, cross) = match rig.run_at_controller_rate(&refs) {
             Ok(obs) => {
                 let sensed: Vec<[f64; 6]> = obs
                     .iter()
@@ -290,95 +252,29 @@ pub fn square_wave_test(
                     .iter()
                     .flat_map(|s| (0..6).filter(|&d| d != dof).map(move |d| s[d].abs()))
                     .fold(0.0, f64::max)
-                    / amp;
-                step_metrics(name, &y, &level, half, nhalf, fc, amp, cross)
+                    / wave.amp;
+                (StepMetrics::of(&y, &wave, |n| n as f64 / fc), cross)
             }
-            Err(_) => DofTuning {
-                dof: name.to_string(),
-                overshoot_pct: f64::INFINITY,
-                rise_time_s: f64::INFINITY,
-                tracking_error_rms_m: f64::INFINITY,
-                oscillation_lobes: usize::MAX,
-                oscillates: true,
-                cross_talk_rel: f64::INFINITY,
-                meets_5pct_rule: false,
-            },
+            Err(_) => (StepMetrics::runaway(), f64::INFINITY),
         };
-        dofs.push(tuning);
+        dofs.push(DofTuning {
+            dof: name.to_string(),
+            overshoot_pct: metrics.overshoot_pct,
+            rise_time_s: metrics.rise_time_s,
+            tracking_error_rms_m: metrics.tracking_error_rms_m,
+            oscillation_lobes: metrics.oscillation_lobes,
+            oscillates: metrics.oscillates(),
+            cross_talk_rel: cross,
+            meets_5pct_rule: metrics.meets_5pct_rule(),
+        });
     }
     Ok(Cube6SquareWave { options: *o, dofs })
-}
-
-#[allow(clippy::too_many_arguments)]
-fn step_metrics(
-    name: &str,
-    y: &[f64],
-    level: &dyn Fn(usize) -> f64,
-    half: usize,
-    nhalf: usize,
-    fc: f64,
-    amp: f64,
-    cross: f64,
-) -> DofTuning {
-    let err: Vec<f64> = (0..y.len()).map(|k| level(k) - y[k]).collect();
-    let mut overshoot: f64 = 0.0;
-    let mut rise: f64 = 0.0;
-    let mut lobes_max = 0usize;
-    for h in 1..nhalf {
-        let s = h * half;
-        let e = (s + half).min(y.len());
-        let (l0, l1) = (level(s - 1), level(s));
-        let dl = l1 - l0;
-        let sg = dl.signum();
-        let w = &y[s..e];
-        let peak = w
-            .iter()
-            .map(|v| (v - l1) * sg)
-            .fold(f64::NEG_INFINITY, f64::max);
-        overshoot = overshoot.max(peak.max(0.0) / dl.abs() * 100.0);
-        let t10 = w.iter().position(|v| (v - l0) * sg >= 0.1 * dl.abs());
-        let t90 = w.iter().position(|v| (v - l0) * sg >= 0.9 * dl.abs());
-        match (t10, t90) {
-            (Some(a), Some(b)) => rise = rise.max((b - a) as f64 / fc),
-            _ => rise = f64::INFINITY,
-        }
-        if let Some(b) = t90 {
-            let band = 0.01 * dl.abs();
-            let (mut lobes, mut side) = (0usize, -1i32);
-            for v in &w[b..] {
-                let d = (v - l1) * sg;
-                let now = if d > band {
-                    1
-                } else if d < -band {
-                    -1
-                } else {
-                    0
-                };
-                if now != 0 && now != side {
-                    lobes += 1;
-                    side = now;
-                }
-            }
-            lobes_max = lobes_max.max(lobes);
-        }
-    }
-    let oscillates = lobes_max >= 2;
-    let _ = amp;
-    DofTuning {
-        dof: name.into(),
-        overshoot_pct: overshoot,
-        rise_time_s: rise,
-        tracking_error_rms_m: twr_core::rms(&err),
-        oscillation_lobes: lobes_max,
-        oscillates,
-        cross_talk_rel: cross,
-        meets_5pct_rule: overshoot <= 5.0 && !oscillates,
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use num_complex::Complex64;
 
     /// The 450 kg rigid payload's closed loop made nalgebra's unbounded QR iteration
     /// spin forever (`twr rig info cube6-450` never returned): its eigenvalues now come

@@ -17,9 +17,11 @@
 //! `A_vv` block diagonal (one 3 x 3 block per valve). The simulation keeps that
 //! structure after discretisation.
 
-use super::params::{Cube6Params, QuarterCar};
+use crate::cube6::params::{Cube6Params, QuarterCar};
+use crate::shared::controller::{DiscretePid, LoopStates};
+use crate::shared::hydraulics::{OilColumn, ValveStates, Valves};
+use crate::shared::lti::zoh;
 use nalgebra::{DMatrix, Matrix6, SMatrix};
-use std::f64::consts::PI;
 use twr_core::kinematics::{point_jacobian, CubeGeometry};
 
 /// Index of the first force state.
@@ -89,7 +91,7 @@ pub fn damping_matrix(p: &Cube6Params) -> Matrix6<f64> {
 /// The continuous plant `x' = A x + B w` (see the module documentation).
 pub fn continuous(p: &Cube6Params) -> (DMatrix<f64>, DMatrix<f64>) {
     let dm = Dims::of(p);
-    let (n, nm) = (dm.n, dm.nm);
+    let n = dm.n;
     let g = p.geometry();
     let j = jacobian6(&g);
     let mp = p.mass_properties();
@@ -98,15 +100,6 @@ pub fn continuous(p: &Cube6Params) -> (DMatrix<f64>, DMatrix<f64>) {
         .try_inverse()
         .unwrap_or_else(Matrix6::identity);
     let damp = damping_matrix(p);
-    let v = p.pair_view(0);
-    let kh = v.hydraulic_stiffness();
-    let lam = v.leakage_rate();
-    let area = p.piston_area_m2;
-    let kq = p.spool_flow_gain_m2_per_s;
-    let wp = 2.0 * PI * p.pilot_freq_hz;
-    let zp = p.pilot_damping;
-    let kvc = p.voice_coil_gain_m_per_a;
-    let kps = p.main_stage_gain_per_s;
     let mut a = DMatrix::<f64>::zeros(n, n);
     let mut b = DMatrix::<f64>::zeros(n, dm.ni);
     // generalised forces on the table: Jt F - D q' (+ the quarter car's reactions)
@@ -128,28 +121,50 @@ pub fn continuous(p: &Cube6Params) -> (DMatrix<f64>, DMatrix<f64>) {
             a[(6 + r, c)] = acc[(r, c)];
         }
     }
-    for i in 0..6 {
-        let f = IF + i;
-        // F' = K_h (K_q xs / A + q / A - a') - lam F, a' = J q'
-        a[(f, dm.valve(i, 2))] = kh * kq / area;
-        for c in 0..6 {
-            a[(f, 6 + c)] = -kh * j[(i, c)];
-        }
-        a[(f, f)] = -lam;
-        b[(f, NA + i)] = kh / area;
-        // pilot: xp'' + 2 zp wp xp' + wp^2 xp = wp^2 K_vc K_vl (u - span xs)
-        let (xp, vp, xs) = (dm.valve(i, 0), dm.valve(i, 1), dm.valve(i, 2));
-        let kvl = p.valve_loop_gain_a_per_v[i];
-        let span = p.valve_span_v_per_m[i];
-        a[(xp, vp)] = 1.0;
-        a[(vp, xp)] = -wp * wp;
-        a[(vp, vp)] = -2.0 * zp * wp;
-        a[(vp, xs)] = -wp * wp * kvc * kvl * span;
-        b[(vp, i)] = wp * wp * kvc * kvl;
-        a[(xs, xp)] = kps;
-    }
-    let _ = nm;
+    actuator_rows(p, &j, dm, &mut a, &mut b);
     (a, b)
+}
+
+/// Every actuator's oil column and valve: `F' = K_h (K_q xs / A + q / A - a') - lam F`
+/// with `a' = J q'`, and the valve's pilot and main stage.
+fn actuator_rows(
+    p: &Cube6Params,
+    j: &Matrix6<f64>,
+    dm: Dims,
+    a: &mut DMatrix<f64>,
+    b: &mut DMatrix<f64>,
+) {
+    // per-actuator derived quantities have their one home in the 2-DOF parameters
+    let v = p.pair_view(0);
+    let column = OilColumn {
+        kh: v.hydraulic_stiffness(),
+        kq: p.spool_flow_gain_m2_per_s,
+        area: p.piston_area_m2,
+        lam: v.leakage_rate(),
+    };
+    let valves = Valves::new(
+        p.pilot_freq_hz,
+        p.pilot_damping,
+        p.voice_coil_gain_m_per_a,
+        p.main_stage_gain_per_s,
+    );
+    for i in 0..6 {
+        let velocity: [(usize, f64); 6] = std::array::from_fn(|c| (6 + c, j[(i, c)]));
+        column.rows(a, b, IF + i, dm.valve(i, 2), NA + i, &velocity);
+        let at = ValveStates {
+            xp: dm.valve(i, 0),
+            vp: dm.valve(i, 1),
+            xs: dm.valve(i, 2),
+            command: i,
+        };
+        valves.rows(
+            a,
+            b,
+            at,
+            p.valve_loop_gain_a_per_v[i],
+            p.valve_span_v_per_m[i],
+        );
+    }
 }
 
 /// The quarter car's rows: its own accelerations in `a` (and the correction input in
@@ -228,14 +243,13 @@ pub struct Discrete {
     pub dither: Vec<nalgebra::DVector<f64>>,
 }
 
-/// Exact discretisation of the plant (ZOH at the plant step through
-/// [`crate::table::model::zoh`], composed over `plant_steps_per_sample` steps).
+/// Exact discretisation of the plant (ZOH at the plant step, composed over `plant_steps_per_sample` steps).
 pub fn discretise(p: &Cube6Params) -> Discrete {
     let dims = Dims::of(p);
     let (a, b) = continuous(p);
     let ns = p.plant_steps_per_sample;
     let h = 1.0 / (p.controller_rate_hz * ns as f64);
-    let (phi_h, gam_h) = crate::table::model::zoh(&a, &b, h);
+    let (phi_h, gam_h) = zoh(&a, &b, h);
     let mut phi = DMatrix::<f64>::identity(dims.n, dims.n);
     let mut gamma = DMatrix::<f64>::zeros(dims.n, dims.ni);
     for _ in 0..ns {
@@ -331,22 +345,25 @@ pub fn closed_loop_matrix(p: &Cube6Params, d: &Discrete) -> DMatrix<f64> {
     // modal command rows (before the drive map), as functions of the loop state
     let mut um = DMatrix::<f64>::zeros(6, nt);
     for (k, gk) in p.pids().iter().enumerate() {
-        let tau = gk.derivative_filter_s;
-        let dd = gk.kd / (tau + tc);
-        let dk = tau / (tau + tc);
+        let pid = DiscretePid::new(gk, tc);
+        let at = LoopStates {
+            integ: ii + k,
+            deriv: id + k,
+            e_prev: ie + k,
+        };
         // e = -sense . q
-        m[(ii + k, ii + k)] = 1.0;
-        for c in 0..6 {
-            m[(ii + k, c)] = -gk.ki * tc * sense[(k, c)];
-            m[(id + k, c)] = -dd * sense[(k, c)];
-            m[(ie + k, c)] = -sense[(k, c)];
-            um[(k, c)] = -gk.kp * sense[(k, c)] + m[(ii + k, c)] + m[(id + k, c)];
+        let sense_k: Vec<f64> = (0..6).map(|c| sense[(k, c)]).collect();
+        for (c, v) in pid
+            .closed_loop_rows(&mut m, at, &sense_k)
+            .into_iter()
+            .enumerate()
+        {
+            um[(k, c)] = v;
         }
-        m[(id + k, id + k)] = dk;
-        m[(id + k, ie + k)] = -dd;
-        um[(k, ii + k)] = 1.0;
-        um[(k, id + k)] = dk;
-        um[(k, ie + k)] = -dd;
+        let [on_integ, on_deriv, on_e_prev] = pid.own_terms();
+        um[(k, ii + k)] = on_integ;
+        um[(k, id + k)] = on_deriv;
+        um[(k, ie + k)] = on_e_prev;
     }
     // actuator commands: u = drive_map u_modal - kdp F
     for i in 0..6 {

@@ -4,7 +4,10 @@
 //! for the paper's conditions applied per pair, validation and TOML loading
 //! (`kind = "cube6"`, schema in `CUBE6.md`). SI units; the unit is in each key's name.
 
-use crate::table::params::{PidGains, RigParamError, RigParams};
+use crate::shared::check::{each, finite, finite3, non_negative, positive, refuse, Refusal};
+use crate::shared::controller::PidGains;
+use crate::shared::rigfile::{overlay, string_key, DO_NOT_SERIALISE};
+use crate::table::params::{RigParamError, RigParams, PAYLOAD_450_PITCH_INERTIA};
 use nalgebra::{Matrix3, Matrix6, Vector3};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -52,6 +55,19 @@ pub enum Cube6Error {
     },
 }
 
+impl Cube6Error {
+    /// The error of a value refused by a check, from `source` (a file, or "cube6
+    /// parameters").
+    fn refused(r: Refusal, source: &str) -> Cube6Error {
+        Cube6Error::Invalid {
+            source_name: source.into(),
+            key: r.key,
+            value: r.value,
+            reason: r.reason,
+        }
+    }
+}
+
 /// A rigid payload bolted to the table top.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -72,7 +88,7 @@ impl Default for RigidPayload {
         Self {
             mass_kg: 450.0,
             cg_m: [0.0, 0.0, 0.15],
-            inertia_kg_m2: [crate::table::params::PAYLOAD_450_PITCH_INERTIA; 3],
+            inertia_kg_m2: [PAYLOAD_450_PITCH_INERTIA; 3],
         }
     }
 }
@@ -132,6 +148,46 @@ impl Default for QuarterCar {
 }
 
 impl QuarterCar {
+    /// Refuses non-physical values (keys `payload.*`).
+    fn check(&self) -> Result<(), Refusal> {
+        finite3("payload.contact_m", &self.contact_m)?;
+        positive("payload.unsprung_mass_kg", self.unsprung_mass_kg)?;
+        positive("payload.body_mass_kg", self.body_mass_kg)?;
+        positive(
+            "payload.tyre_stiffness_n_per_m",
+            self.tyre_stiffness_n_per_m,
+        )?;
+        non_negative(
+            "payload.tyre_damping_n_s_per_m",
+            self.tyre_damping_n_s_per_m,
+        )?;
+        positive(
+            "payload.suspension_stiffness_n_per_m",
+            self.suspension_stiffness_n_per_m,
+        )?;
+        non_negative(
+            "payload.damper_rebound_n_s_per_m",
+            self.damper_rebound_n_s_per_m,
+        )?;
+        non_negative(
+            "payload.damper_compression_n_s_per_m",
+            self.damper_compression_n_s_per_m,
+        )?;
+        non_negative("payload.bump_stop_clearance_m", self.bump_stop_clearance_m)?;
+        non_negative(
+            "payload.bump_stop_stiffness_n_per_m",
+            self.bump_stop_stiffness_n_per_m,
+        )?;
+        positive(
+            "payload.bush_stiffness_n_per_m",
+            self.bush_stiffness_n_per_m,
+        )?;
+        non_negative(
+            "payload.bush_damping_n_s_per_m",
+            self.bush_damping_n_s_per_m,
+        )
+    }
+
     /// The linear part of the damper: the mean of rebound and compression, N s/m (the
     /// rest is applied as a correction force each controller sample).
     pub fn linear_damping(&self) -> f64 {
@@ -649,105 +705,22 @@ impl Cube6Params {
     }
 
     fn validate_from(&self, source: &str) -> Result<(), Cube6Error> {
-        let bad = |key: &str, value: String, reason: &str| Cube6Error::Invalid {
-            source_name: source.into(),
-            key: key.into(),
-            value,
-            reason: reason.into(),
-        };
-        let positive = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(bad(key, v.to_string(), "must be finite and positive"))
-            }
-        };
-        let non_negative = |key: &str, v: f64| {
-            if v.is_finite() && v >= 0.0 {
-                Ok(())
-            } else {
-                Err(bad(key, v.to_string(), "must be finite and not negative"))
-            }
-        };
-        let finite3 = |key: &str, v: &[f64; 3]| {
-            if v.iter().all(|x| x.is_finite()) {
-                Ok(())
-            } else {
-                Err(bad(key, format!("{v:?}"), "must be finite"))
-            }
-        };
         // the shared per-actuator rules live with the 2-DOF table: check each pair there
         for p in 0..3 {
             self.pair_view(p)
                 .validate()
                 .map_err(|e| remap_pair_error(e, p, source))?;
         }
-        positive("actuator_spacing_m", self.actuator_spacing_m)?;
-        for (k, v) in [
-            ("pitch_centre_height_m", self.pitch_centre_height_m),
-            ("z_actuator_depth_m", self.z_actuator_depth_m),
-            ("y_actuator_offset_m", self.y_actuator_offset_m),
-        ] {
-            if !v.is_finite() {
-                return Err(bad(k, v.to_string(), "must be finite"));
-            }
-        }
-        if self.geometry().modal_transform().is_none() {
-            return Err(bad(
-                "actuator_spacing_m",
-                self.actuator_spacing_m.to_string(),
-                "gives a singular actuator Jacobian: the six actuators cannot move every DOF",
-            ));
-        }
-        positive("table_mass_kg", self.table_mass_kg)?;
-        for i in 0..3 {
-            positive(
-                &format!("table_inertia_kg_m2[{i}]"),
-                self.table_inertia_kg_m2[i],
-            )?;
-        }
-        finite3("table_cg_m", &self.table_cg_m)?;
-        finite3("cg_offset_m", &self.cg_offset_m)?;
-        finite3("cg_offset_correction_m", &self.cg_offset_correction_m)?;
-        match &self.payload {
-            Payload::None => {}
-            Payload::Rigid(r) => {
-                non_negative("payload.mass_kg", r.mass_kg)?;
-                finite3("payload.cg_m", &r.cg_m)?;
-                for i in 0..3 {
-                    non_negative(&format!("payload.inertia_kg_m2[{i}]"), r.inertia_kg_m2[i])?;
-                }
-            }
-            Payload::QuarterCar(q) => {
-                finite3("payload.contact_m", &q.contact_m)?;
-                positive("payload.unsprung_mass_kg", q.unsprung_mass_kg)?;
-                positive("payload.body_mass_kg", q.body_mass_kg)?;
-                positive("payload.tyre_stiffness_n_per_m", q.tyre_stiffness_n_per_m)?;
-                non_negative("payload.tyre_damping_n_s_per_m", q.tyre_damping_n_s_per_m)?;
-                positive(
-                    "payload.suspension_stiffness_n_per_m",
-                    q.suspension_stiffness_n_per_m,
-                )?;
-                non_negative(
-                    "payload.damper_rebound_n_s_per_m",
-                    q.damper_rebound_n_s_per_m,
-                )?;
-                non_negative(
-                    "payload.damper_compression_n_s_per_m",
-                    q.damper_compression_n_s_per_m,
-                )?;
-                non_negative("payload.bump_stop_clearance_m", q.bump_stop_clearance_m)?;
-                non_negative(
-                    "payload.bump_stop_stiffness_n_per_m",
-                    q.bump_stop_stiffness_n_per_m,
-                )?;
-                positive("payload.bush_stiffness_n_per_m", q.bush_stiffness_n_per_m)?;
-                non_negative("payload.bush_damping_n_s_per_m", q.bush_damping_n_s_per_m)?;
-            }
-        }
-        let mp = self.mass_properties();
-        if mp.mass_matrix.cholesky().is_none() {
-            return Err(bad(
+        self.check().map_err(|r| Cube6Error::refused(r, source))
+    }
+
+    /// Every check of the CUBE's own keys, in the order they are reported.
+    fn check(&self) -> Result<(), Refusal> {
+        self.check_geometry()?;
+        self.check_table()?;
+        self.check_payload()?;
+        if self.mass_properties().mass_matrix.cholesky().is_none() {
+            return Err(refuse(
                 "table_inertia_kg_m2",
                 format!("{:?}", self.table_inertia_kg_m2),
                 "with the payload gives a mass matrix that is not positive definite",
@@ -761,28 +734,56 @@ impl Cube6Params {
             "accelerometer_noise_rms_m_per_s2",
             self.accelerometer_noise_rms_m_per_s2,
         )?;
-        for (name, g) in [
+        let names = [
             "pid_x",
             "pid_y",
             "pid_z",
             "pid_roll",
             "pid_pitch",
             "pid_yaw",
-        ]
-        .iter()
-        .zip(self.pids())
-        {
-            for (k, v) in [("kp", g.kp), ("ki", g.ki), ("kd", g.kd)] {
-                if !v.is_finite() {
-                    return Err(bad(&format!("{name}.{k}"), v.to_string(), "must be finite"));
-                }
-            }
-            non_negative(
-                &format!("{name}.derivative_filter_s"),
-                g.derivative_filter_s,
-            )?;
+        ];
+        names
+            .iter()
+            .zip(self.pids())
+            .try_for_each(|(name, g)| g.check(name))
+    }
+
+    /// The layout: finite, and an actuator Jacobian that moves every DOF.
+    fn check_geometry(&self) -> Result<(), Refusal> {
+        positive("actuator_spacing_m", self.actuator_spacing_m)?;
+        finite("pitch_centre_height_m", self.pitch_centre_height_m)?;
+        finite("z_actuator_depth_m", self.z_actuator_depth_m)?;
+        finite("y_actuator_offset_m", self.y_actuator_offset_m)?;
+        if self.geometry().modal_transform().is_none() {
+            return Err(refuse(
+                "actuator_spacing_m",
+                self.actuator_spacing_m,
+                "gives a singular actuator Jacobian: the six actuators cannot move every DOF",
+            ));
         }
         Ok(())
+    }
+
+    /// The empty table and where its CG sits.
+    fn check_table(&self) -> Result<(), Refusal> {
+        positive("table_mass_kg", self.table_mass_kg)?;
+        each("table_inertia_kg_m2", &self.table_inertia_kg_m2, positive)?;
+        finite3("table_cg_m", &self.table_cg_m)?;
+        finite3("cg_offset_m", &self.cg_offset_m)?;
+        finite3("cg_offset_correction_m", &self.cg_offset_correction_m)
+    }
+
+    /// The payload's own keys (`payload.*`).
+    fn check_payload(&self) -> Result<(), Refusal> {
+        match &self.payload {
+            Payload::None => Ok(()),
+            Payload::Rigid(r) => {
+                non_negative("payload.mass_kg", r.mass_kg)?;
+                finite3("payload.cg_m", &r.cg_m)?;
+                each("payload.inertia_kg_m2", &r.inertia_kg_m2, non_negative)
+            }
+            Payload::QuarterCar(q) => q.check(),
+        }
     }
 
     /// Reads a rig file's table (without `kind`): it may start from a preset
@@ -793,49 +794,25 @@ impl Cube6Params {
             source_name: source.into(),
             message,
         };
-        let mut base = match table.remove("preset") {
+        let mut base = match string_key(table.remove("preset"), "preset", &PRESETS, toml_err)? {
             None => Cube6Params {
                 name: "cube6-custom".into(),
                 ..Cube6Params::default()
             },
-            Some(toml::Value::String(name)) => Cube6Params::preset(&name).map_err(|e| match e {
+            Some(name) => Cube6Params::preset(&name).map_err(|e| match e {
                 Cube6Error::Toml { message, .. } => toml_err(format!("key `preset`: {message}")),
                 e => e,
             })?,
-            Some(v) => {
-                return Err(toml_err(format!(
-                    "key `preset` must be a string (one of {}), got {v}",
-                    PRESETS.join(", ")
-                )))
-            }
         };
         let clean = |e: toml::de::Error| toml_err(twr_core::suggest::schema_message(&e));
         // schema check of the user's keys alone (unknown keys, wrong types)
         Cube6Params::deserialize(toml::Value::Table(table.clone())).map_err(clean)?;
+        // a `[payload]` replaces the preset's whole: its keys are not merged
         if let Some(p) = table.remove("payload") {
             base.payload = Payload::deserialize(p)
                 .map_err(|e| toml_err(format!("[payload]: {}", e.to_string().trim_end())))?;
         }
-        let mut merged = match toml::Value::try_from(&base) {
-            Ok(toml::Value::Table(t)) => t,
-            _ => {
-                return Err(toml_err(
-                    "internal error: parameters do not serialise".into(),
-                ))
-            }
-        };
-        for (k, v) in table {
-            match (merged.get_mut(&k), v) {
-                (Some(toml::Value::Table(b)), toml::Value::Table(o)) => {
-                    for (k2, v2) in o {
-                        b.insert(k2, v2);
-                    }
-                }
-                (_, v) => {
-                    merged.insert(k, v);
-                }
-            }
-        }
+        let merged = overlay(&base, table).ok_or_else(|| toml_err(DO_NOT_SERIALISE.into()))?;
         let p = Cube6Params::deserialize(toml::Value::Table(merged)).map_err(clean)?;
         p.validate_from(&format!("rig file '{source}'"))?;
         Ok(p)

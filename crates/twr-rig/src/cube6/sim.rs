@@ -13,14 +13,19 @@
 //! correction force computed from the state at the start of each controller sample
 //! and held over it.
 
-use super::model::{self, Dims, Discrete, IF, IQ, NA};
-use super::params::{Cube6Error, Cube6Params};
+use crate::cube6::model::{self, Dims, Discrete, IF, IQ, NA};
+use crate::cube6::params::{Cube6Error, Cube6Params, QuarterCar};
+use crate::shared::acquisition::{
+    anti_alias, check_drive_rate, check_drive_stroke, empty_response, interpolate, lerp,
+    pad_with_last, response, Resampler, SosBank, Timing,
+};
+use crate::shared::controller::{DiscretePid, Dither, PidState};
+use crate::shared::hydraulics::flow_noise_band;
+use crate::shared::streams;
 use nalgebra::Matrix6;
-use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 use std::f64::consts::PI;
-use twr_core::filter::{butter_highpass, butter_lowpass, sosfilt, Sos};
+use twr_core::filter::{sosfilt, Sos};
 use twr_core::kinematics::{point_jacobian, CUBE6_ACTUATORS};
 use twr_core::rig::check_drive_channels;
 use twr_core::{Rig, RigError, Signals};
@@ -254,32 +259,43 @@ pub(crate) struct StrokeTrip {
 /// Per-tick quantities handed to the sink: the anti-alias inputs.
 pub(crate) type Obs = [f64; NF];
 
+/// One simulation's inputs: `ticks + 1` controller samples from rest as play number
+/// `stream`; `reference(k)` gives the actuator references at sample `k`,
+/// `sink(k, prev, obs)` receives the quantities of samples `k - 1` (zeros at `k = 0`)
+/// and `k`, through the anti-alias filter `aa` when one is given.
+struct Play<'a, R, S> {
+    ticks: usize,
+    stream: u64,
+    aa: Option<&'a [Sos]>,
+    reference: R,
+    sink: S,
+}
+
+/// Where a play's references come from: actuator references (m) at a controller
+/// sample.
+trait References: FnMut(usize) -> [f64; 6] {}
+impl<T: FnMut(usize) -> [f64; 6]> References for T {}
+
+/// Where a play's quantities go: `(k, quantities of k - 1, quantities of k)`.
+trait Sink: FnMut(usize, &Obs, &Obs) {}
+impl<T: FnMut(usize, &Obs, &Obs)> Sink for T {}
+
 impl Cube6Rig {
     /// Builds the rig (validating and discretising); `seed` seeds every noise source.
     pub fn new(params: Cube6Params, seed: u64) -> Result<Cube6Rig, Cube6Error> {
         params.validate()?;
         let fc = params.controller_rate_hz;
-        let [lo, hi] = params.hydraulic_noise_band_hz;
-        let bad = |e: twr_core::filter::FilterError| Cube6Error::Invalid {
-            source_name: "cube6 parameters".into(),
-            key: "hydraulic_noise_band_hz".into(),
-            value: format!("[{lo}, {hi}]"),
-            reason: e.to_string(),
-        };
         // the flow noise has the power spectrum of a Butterworth band-pass (HP 2 + LP 4),
         // as on the 2-DOF table
-        let mut sos = butter_highpass(2, lo, fc).map_err(bad)?;
-        sos.extend(butter_lowpass(4, hi, fc).map_err(bad)?);
-        // its noise gain: the energy of its impulse response (100 time constants of the
-        // high-pass edge are enough)
-        let len = ((100.0 * fc / (2.0 * PI * lo)) as usize).clamp(1024, 4_000_000);
-        let mut imp = vec![0.0; len];
-        imp[0] = 1.0;
-        let hyd_gain = sosfilt(&sos, &imp)
-            .iter()
-            .map(|h| h * h)
-            .sum::<f64>()
-            .sqrt();
+        let sos = flow_noise_band(params.hydraulic_noise_band_hz, fc).map_err(|r| {
+            Cube6Error::Invalid {
+                source_name: "cube6 parameters".into(),
+                key: r.key,
+                value: r.value,
+                reason: r.reason,
+            }
+        })?;
+        let hyd_gain = noise_gain(&sos, params.hydraulic_noise_band_hz[0], fc);
         Ok(Cube6Rig {
             plant: Plant::new(&params),
             observed: observed_channels(&params),
@@ -323,13 +339,13 @@ impl Cube6Rig {
         let stream = self.plays;
         self.plays += 1;
         let mut out = Vec::with_capacity(refs.len());
-        self.simulate(
-            refs.len() - 1,
+        self.simulate(Play {
+            ticks: refs.len() - 1,
             stream,
-            None,
-            |k| refs[k],
-            |_, _, o| out.push(*o),
-        )
+            aa: None,
+            reference: |k| refs[k],
+            sink: |_, _: &Obs, o: &Obs| out.push(*o),
+        })
         .map_err(|t| self.trip_error(t, 1.0))?;
         Ok(out)
     }
@@ -343,183 +359,60 @@ impl Cube6Rig {
         }
     }
 
-    /// Simulates `ticks + 1` controller samples from rest; `reference(k)` gives the
-    /// actuator references at sample `k`, `sink(k, prev, obs)` receives the quantities
-    /// of samples `k - 1` (zeros at `k = 0`) and `k`, through the anti-alias filter
-    /// `aa` when one is given.
-    fn simulate<R, S>(
-        &self,
-        ticks: usize,
-        stream: u64,
-        aa: Option<&[Sos]>,
-        reference: R,
-        sink: S,
-    ) -> Result<(), StrokeTrip>
-    where
-        R: FnMut(usize) -> [f64; 6],
-        S: FnMut(usize, &Obs, &Obs),
-    {
+    /// Runs a play, on the FMA path where the CPU has it.
+    fn simulate<R: References, S: Sink>(&self, play: Play<'_, R, S>) -> Result<(), StrokeTrip> {
         #[cfg(target_arch = "x86_64")]
         {
             if std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("fma") {
                 // SAFETY: the CPU supports AVX and FMA, checked just above.
-                return unsafe { self.simulate_fma(ticks, stream, aa, reference, sink) };
+                return unsafe { self.simulate_fma(play) };
             }
         }
-        self.dispatch(ticks, stream, aa, reference, sink)
+        self.dispatch(play)
     }
 
     /// # Safety
     /// The CPU must support AVX and FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx,fma")]
-    unsafe fn simulate_fma<R, S>(
+    unsafe fn simulate_fma<R: References, S: Sink>(
         &self,
-        ticks: usize,
-        stream: u64,
-        aa: Option<&[Sos]>,
-        reference: R,
-        sink: S,
-    ) -> Result<(), StrokeTrip>
-    where
-        R: FnMut(usize) -> [f64; 6],
-        S: FnMut(usize, &Obs, &Obs),
-    {
-        self.dispatch(ticks, stream, aa, reference, sink)
+        play: Play<'_, R, S>,
+    ) -> Result<(), StrokeTrip> {
+        self.dispatch(play)
     }
 
+    /// The play on the plant's kernel (its padding chosen by the number of states).
     #[inline(always)]
-    fn dispatch<R, S>(
-        &self,
-        ticks: usize,
-        stream: u64,
-        aa: Option<&[Sos]>,
-        reference: R,
-        sink: S,
-    ) -> Result<(), StrokeTrip>
-    where
-        R: FnMut(usize) -> [f64; 6],
-        S: FnMut(usize, &Obs, &Obs),
-    {
+    fn dispatch<R: References, S: Sink>(&self, play: Play<'_, R, S>) -> Result<(), StrokeTrip> {
         match (&self.plant.k24, &self.plant.k32) {
-            (Some(k), _) => self.simulate_impl(k, ticks, stream, aa, reference, sink),
-            (_, Some(k)) => self.simulate_impl(k, ticks, stream, aa, reference, sink),
+            (Some(k), _) => self.simulate_impl(k, play),
+            (_, Some(k)) => self.simulate_impl(k, play),
             _ => unreachable!("a plant always has one kernel"),
         }
     }
 
     #[inline(always)]
-    fn simulate_impl<const P: usize, R, S>(
+    fn simulate_impl<const P: usize, R: References, S: Sink>(
         &self,
         kern: &Kernel<P>,
-        ticks: usize,
-        stream: u64,
-        aa: Option<&[Sos]>,
-        mut reference: R,
-        mut sink: S,
-    ) -> Result<(), StrokeTrip>
-    where
-        R: FnMut(usize) -> [f64; 6],
-        S: FnMut(usize, &Obs, &Obs),
-    {
-        let p = &self.params;
-        let pl = &self.plant;
-        let dims = pl.dims;
-        let nm = dims.nm;
-        let n = dims.n;
-        let tc = 1.0 / p.controller_rate_hz;
-        let g: [f64; 6] = std::array::from_fn(|i| p.lvdt_gain[i] * (1.0 + p.lvdt_eps[i]));
-        let y0: [f64; 6] =
-            std::array::from_fn(|i| p.lvdt_gain[i] * p.lvdt_zero_m[i] + p.lvdt_offset_m[i]);
-        let inv_area = 1.0 / p.piston_area_m2;
-        let kdp = p.delta_p_feedback_v_per_pa;
-        let kff = p.velocity_ff_v_per_m_s / tc;
-        let pids = p.pids();
-        let dd = pids.map(|g| g.kd / (g.derivative_filter_s + tc));
-        let dk = pids.map(|g| g.derivative_filter_s / (g.derivative_filter_s + tc));
-        let kit = pids.map(|g| g.ki * tc);
-        let kp = pids.map(|g| g.kp);
-        let stroke = if p.stroke_limit {
-            p.stroke_m
-        } else {
-            f64::INFINITY
-        };
-        let qc = p.quarter_car().copied();
-
-        // noise: LVDT white at the controller rate, flow noise drawn over the record
-        let noise_on = p.noise;
-        let s0 = STREAMS_PER_PLAY * stream;
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
-        rng.set_stream(s0);
-        let lvdt_rms = p.lvdt_noise_rms_m;
-        // flow noise: white through the band-pass, the six valves as lanes
-        let mut flow_rng = ChaCha8Rng::seed_from_u64(self.seed);
-        flow_rng.set_stream(s0 + 1);
-        let factor = p
-            .pair_view(0)
-            .hydraulic_noise_factor(p.oil_temperature_c)
-            .unwrap_or(1.0);
-        let flow_sigma = p.hydraulic_noise_flow_rms_m3_per_s * factor / self.hyd_gain;
-        let mut flow = LaneFilter::new(&self.hyd_sos);
-
-        // dither phasor, advanced once per plant step
-        let nsub = p.plant_steps_per_sample;
-        let hstep = tc / nsub as f64;
-        let damp = p.dither_fraction * p.rated_command_v;
-        let (sd, cd) = (2.0 * PI * p.dither_freq_hz * hstep).sin_cos();
-        let (mut ds, mut dc) = (0.0f64, 1.0f64);
-
-        let mut m = [0.0f64; P];
-        let mut v: [Lanes; 3] = [[0.0; 8]; 3];
-        let mut u_del: Lanes = [0.0; 8];
-        let mut integ = [0.0f64; 6];
-        let mut dstate = [0.0f64; 6];
-        let mut e_prev = [0.0f64; 6];
-        let mut ref_prev: Option<Lanes> = None;
-        let mut coef = vec![0.0f64; n + dims.ni + nsub];
-        let mut dith = vec![0.0f64; nsub];
+        mut play: Play<'_, R, S>,
+    ) -> Result<(), StrokeTrip> {
+        let ctl = Controller::new(&self.params, &self.plant);
+        let mut noise = self.noise(play.stream);
+        let mut st = LoopState::<P>::new(&self.params, &self.plant);
         // two buffers, alternating: the sink sees the previous sample without a copy
         let mut bufs: [Obs; 2] = [[0.0; NF]; 2];
-        let mut bank = aa.map(AaBank::new);
-
-        for k in 0..=ticks {
-            let rf = reference(k);
-            let mref = mat6_vec(&pl.t, &rf);
-            let rp = ref_prev.unwrap_or(mref);
-            ref_prev = Some(mref);
+        let mut bank = play.aa.map(SosBank::<NF>::new);
+        for k in 0..=play.ticks {
+            let mref = mat6_vec(&ctl.pl.t, &(play.reference)(k));
+            let rp = st.ref_prev.unwrap_or(mref);
+            st.ref_prev = Some(mref);
             // true actuator positions and the stroke
-            let a = mat6_vec(&pl.jac, &m[..6]);
-            if let Some(i) = a.iter().position(|x| x.abs() > stroke) {
-                return Err(StrokeTrip {
-                    actuator: i,
-                    tick: k,
-                    value: a[i],
-                });
-            }
-            // sensed positions
-            let mut y = [0.0; 6];
-            for i in 0..6 {
-                let nz: f64 = if noise_on {
-                    {
-                        let w: f64 = StandardNormal.sample(&mut rng);
-                        lvdt_rms * w
-                    }
-                } else {
-                    0.0
-                };
-                y[i] = g[i] * a[i] + y0[i] + p.lvdt_gain[i] * nz;
-            }
+            let a = ctl.positions(&st.m, k)?;
+            let y = ctl.sense(a, &mut noise);
             // the quarter car's correction force from the state at the start of the sample
-            let fnl = match &qc {
-                Some(q) => q.nonlinear_force(m[IQ + 2] - m[IQ + 3], m[IQ + 6] - m[IQ + 7]),
-                None => 0.0,
-            };
-            // accelerations
-            let mut acc = [0.0f64; 16];
-            gemv_cols(&kern.acc_cols, &kern.acc_idx, &m, &mut acc);
-            for r in 0..4 {
-                acc[6 + r] = pl.acc_f[r].mul_add(fnl, acc[6 + r]);
-            }
+            let fnl = ctl.correction_force(&st.m);
             let (cur, old) = if k % 2 == 0 {
                 let (a, b) = bufs.split_at_mut(1);
                 (&mut a[0], &b[0])
@@ -527,97 +420,315 @@ impl Cube6Rig {
                 let (a, b) = bufs.split_at_mut(1);
                 (&mut b[0], &a[0])
             };
-            let obs = cur;
-            for i in 0..6 {
-                obs[F_Y + i] = y[i];
-                obs[F_A + i] = a[i];
-                obs[F_XS + i] = v[2][i];
-                obs[F_DP + i] = m[IF + i] * inv_area;
-                obs[F_U + i] = u_del[i];
-                obs[F_QDD + i] = acc[i];
-            }
-            obs[F_QC..F_QC + 4].copy_from_slice(&acc[6..10]);
+            ctl.observe(kern, &st, a, y, fnl, cur);
             if let Some(b) = bank.as_mut() {
-                b.process(obs);
+                b.process_fused(cur);
             }
-            sink(k, old, obs);
-
+            (play.sink)(k, old, cur);
             // controller: modal PID in pair coordinates, output from the next sample on
-            let ms = mat6_vec(&pl.t, &y);
-            let mut um = [0.0; 6];
-            for d in 0..6 {
-                let e = mref[d] - ms[d];
-                integ[d] += kit[d] * e;
-                dstate[d] = dk[d] * dstate[d] + dd[d] * (e - e_prev[d]);
-                e_prev[d] = e;
-                um[d] = kp[d] * e + integ[d] + dstate[d] + kff * (mref[d] - rp[d]);
-            }
-            let mut u_new = mat6_vec(&pl.dmap, &um);
-            for i in 0..6 {
-                u_new[i] -= kdp * m[IF + i] * inv_area;
-            }
-
-            // plant over one controller sample with u_del held
-            coef[..nm].copy_from_slice(&m[..nm]);
-            for i in 0..6 {
-                for (st, vs) in v.iter().enumerate() {
-                    coef[nm + 3 * i + st] = vs[i];
-                }
-                coef[n + i] = u_del[i];
-            }
-            if noise_on {
-                let mut w = [0.0; 8];
-                for wi in w.iter_mut().take(6) {
-                    let z: f64 = StandardNormal.sample(&mut flow_rng);
-                    *wi = flow_sigma * z;
-                }
-                flow.process(&mut w);
-                coef[n + NA..n + 2 * NA].copy_from_slice(&w[..6]);
-            }
-            if dims.qc {
-                coef[n + 2 * NA] = fnl;
-            }
-            for dj in dith.iter_mut() {
-                *dj = damp * ds;
-                let s2 = ds * cd + dc * sd;
-                dc = dc * cd - ds * sd;
-                ds = s2;
-            }
-            coef[n + dims.ni..].copy_from_slice(&dith);
-            let mut mn = [0.0f64; P];
-            for &c in &kern.unit {
-                mn[c] = m[c];
-            }
-            let ncols = if noise_on {
-                kern.cols.len()
-            } else {
-                kern.quiet_cols
-            };
-            gemv_cols(&kern.cols[..ncols], &kern.col_coef[..ncols], &coef, &mut mn);
-            let mut nv: [Lanes; 3] = [[0.0; 8]; 3];
-            for r in 0..3 {
-                let mut acc = [0.0; 8];
-                for l in 0..8 {
-                    acc[l] = pl.vgam[r][l] * u_del[l];
-                }
-                for (phi, vc) in pl.vphi[r].iter().zip(v.iter()) {
-                    for l in 0..8 {
-                        acc[l] = phi[l].mul_add(vc[l], acc[l]);
-                    }
-                }
-                for (vd, &dj) in pl.vdith.iter().zip(dith.iter()) {
-                    for l in 0..8 {
-                        acc[l] = vd[r][l].mul_add(dj, acc[l]);
-                    }
-                }
-                nv[r] = acc;
-            }
-            v = nv;
-            m = mn;
-            u_del = u_new;
+            let u_new = ctl.control(&mut st, mref, rp, &y);
+            let flow = noise.flow(ctl.noise_on);
+            st.step(kern, ctl.pl, &u_new, flow, fnl);
         }
         Ok(())
     }
+
+    /// The noise sources of play `stream`: LVDT noise white at the controller rate,
+    /// flow noise white through the band-pass with the six valves as lanes.
+    fn noise(&self, stream: u64) -> Noise {
+        let p = &self.params;
+        let s0 = STREAMS_PER_PLAY * stream;
+        let factor = p
+            .pair_view(0)
+            .hydraulic_noise_factor(p.oil_temperature_c)
+            .unwrap_or(1.0);
+        Noise {
+            lvdt: streams::stream(self.seed, s0),
+            flow: streams::stream(self.seed, s0 + 1),
+            lvdt_rms: p.lvdt_noise_rms_m,
+            flow_sigma: p.hydraulic_noise_flow_rms_m3_per_s * factor / self.hyd_gain,
+            band: SosBank::new(&self.hyd_sos),
+        }
+    }
+}
+
+/// The rms of the band-pass `sos`'s output for unit white input: the energy of its
+/// impulse response (100 time constants of the high-pass edge at `lo` Hz are enough).
+fn noise_gain(sos: &[Sos], lo: f64, fc: f64) -> f64 {
+    let len = ((100.0 * fc / (2.0 * PI * lo)) as usize).clamp(1024, 4_000_000);
+    let mut imp = vec![0.0; len];
+    imp[0] = 1.0;
+    sosfilt(sos, &imp).iter().map(|h| h * h).sum::<f64>().sqrt()
+}
+
+/// The noise of a play.
+struct Noise {
+    lvdt: ChaCha8Rng,
+    flow: ChaCha8Rng,
+    /// LVDT noise, m rms.
+    lvdt_rms: f64,
+    /// The white input of the flow-noise band-pass, m^3/s rms.
+    flow_sigma: f64,
+    /// The flow-noise band-pass on the six valves.
+    band: SosBank<8>,
+}
+
+impl Noise {
+    /// The six valves' flow noise of a controller sample (m^3/s), zeros when off.
+    #[inline(always)]
+    fn flow(&mut self, on: bool) -> Option<Lanes> {
+        if !on {
+            return None;
+        }
+        let mut w = [0.0; 8];
+        for wi in w.iter_mut().take(6) {
+            let z = streams::normal(&mut self.flow);
+            *wi = self.flow_sigma * z;
+        }
+        self.band.process_fused(&mut w);
+        Some(w)
+    }
+}
+
+/// The constants of a play's controller loop and sensors.
+struct Controller<'a> {
+    pl: &'a Plant,
+    /// LVDT gain x (1 + eps) per actuator.
+    sense_gain: [f64; 6],
+    /// LVDT reading at zero position, m.
+    sense_zero: [f64; 6],
+    lvdt_gain: [f64; 6],
+    inv_area: f64,
+    /// Delta-P feedback, V/Pa.
+    kdp: f64,
+    /// Velocity feed-forward per controller sample, V/m.
+    kff: f64,
+    pids: [DiscretePid; 6],
+    /// The stroke a true position must stay inside (infinite without the limit), m.
+    stroke: f64,
+    qc: Option<QuarterCar>,
+    noise_on: bool,
+}
+
+impl<'a> Controller<'a> {
+    #[inline(always)]
+    fn new(p: &Cube6Params, pl: &'a Plant) -> Controller<'a> {
+        let tc = 1.0 / p.controller_rate_hz;
+        Controller {
+            pl,
+            sense_gain: std::array::from_fn(|i| p.lvdt_gain[i] * (1.0 + p.lvdt_eps[i])),
+            sense_zero: std::array::from_fn(|i| {
+                p.lvdt_gain[i] * p.lvdt_zero_m[i] + p.lvdt_offset_m[i]
+            }),
+            lvdt_gain: p.lvdt_gain,
+            inv_area: 1.0 / p.piston_area_m2,
+            kdp: p.delta_p_feedback_v_per_pa,
+            kff: p.velocity_ff_v_per_m_s / tc,
+            pids: p.pids().map(|g| DiscretePid::new(&g, tc)),
+            stroke: if p.stroke_limit {
+                p.stroke_m
+            } else {
+                f64::INFINITY
+            },
+            qc: p.quarter_car().copied(),
+            noise_on: p.noise,
+        }
+    }
+
+    /// The true actuator positions (m), refused when one left the stroke.
+    #[inline(always)]
+    fn positions<const P: usize>(&self, m: &[f64; P], k: usize) -> Result<Lanes, StrokeTrip> {
+        let a = mat6_vec(&self.pl.jac, &m[..6]);
+        match a.iter().position(|x| x.abs() > self.stroke) {
+            Some(i) => Err(StrokeTrip {
+                actuator: i,
+                tick: k,
+                value: a[i],
+            }),
+            None => Ok(a),
+        }
+    }
+
+    /// The LVDT readings of the true positions `a` (m), with their noise when on.
+    #[inline(always)]
+    fn sense(&self, a: Lanes, noise: &mut Noise) -> [f64; 6] {
+        std::array::from_fn(|i| {
+            let nz: f64 = if self.noise_on {
+                noise.lvdt_rms * streams::normal(&mut noise.lvdt)
+            } else {
+                0.0
+            };
+            self.sense_gain[i] * a[i] + self.sense_zero[i] + self.lvdt_gain[i] * nz
+        })
+    }
+
+    /// The quarter car's nonlinear suspension force (N) of the state `m`, 0 without it.
+    #[inline(always)]
+    fn correction_force<const P: usize>(&self, m: &[f64; P]) -> f64 {
+        match &self.qc {
+            Some(q) => q.nonlinear_force(m[IQ + 2] - m[IQ + 3], m[IQ + 6] - m[IQ + 7]),
+            None => 0.0,
+        }
+    }
+
+    /// The quantities of the sample into `obs`: sensed `y` and true `a` positions,
+    /// spools, load pressures, commands, `q''` and the quarter car's accelerations
+    /// (with its correction force `fnl`).
+    #[inline(always)]
+    fn observe<const P: usize>(
+        &self,
+        kern: &Kernel<P>,
+        st: &LoopState<P>,
+        a: Lanes,
+        y: [f64; 6],
+        fnl: f64,
+        obs: &mut Obs,
+    ) {
+        let mut acc = [0.0f64; 16];
+        gemv_cols(&kern.acc_cols, &kern.acc_idx, &st.m, &mut acc);
+        for r in 0..4 {
+            acc[6 + r] = self.pl.acc_f[r].mul_add(fnl, acc[6 + r]);
+        }
+        for i in 0..6 {
+            obs[F_Y + i] = y[i];
+            obs[F_A + i] = a[i];
+            obs[F_XS + i] = st.v[2][i];
+            obs[F_DP + i] = st.m[IF + i] * self.inv_area;
+            obs[F_U + i] = st.u_del[i];
+            obs[F_QDD + i] = acc[i];
+        }
+        obs[F_QC..F_QC + 4].copy_from_slice(&acc[6..10]);
+    }
+
+    /// The modal PID on the sensed positions `y` for the modal references `mref` (the
+    /// previous ones `rp`), through the drive map: the valve commands of the next
+    /// sample, V.
+    #[inline(always)]
+    fn control<const P: usize>(
+        &self,
+        st: &mut LoopState<P>,
+        mref: Lanes,
+        rp: Lanes,
+        y: &[f64; 6],
+    ) -> Lanes {
+        let ms = mat6_vec(&self.pl.t, y);
+        let mut um = [0.0; 6];
+        for d in 0..6 {
+            let e = mref[d] - ms[d];
+            um[d] = self.pids[d].step(&mut st.pid[d], e) + self.kff * (mref[d] - rp[d]);
+        }
+        let mut u_new = mat6_vec(&self.pl.dmap, &um);
+        for (i, u) in u_new.iter_mut().take(6).enumerate() {
+            *u -= self.kdp * st.m[IF + i] * self.inv_area;
+        }
+        u_new
+    }
+}
+
+/// The state of a play: the mechanical and hydraulic states, the valves', the
+/// commands in the delay line, the PIDs, the previous references, the dither and the
+/// work vectors of the plant update.
+struct LoopState<const P: usize> {
+    m: [f64; P],
+    v: [Lanes; 3],
+    u_del: Lanes,
+    pid: [PidState; 6],
+    ref_prev: Option<Lanes>,
+    dither: Dither,
+    /// The coefficients of the plant update (see `kernel`).
+    coef: Vec<f64>,
+    /// The dither command of each plant step of the sample.
+    dith: Vec<f64>,
+}
+
+impl<const P: usize> LoopState<P> {
+    /// At rest.
+    #[inline(always)]
+    fn new(p: &Cube6Params, pl: &Plant) -> LoopState<P> {
+        let dims = pl.dims;
+        let nsub = p.plant_steps_per_sample;
+        let tc = 1.0 / p.controller_rate_hz;
+        LoopState {
+            m: [0.0; P],
+            v: [[0.0; 8]; 3],
+            u_del: [0.0; 8],
+            pid: [PidState::default(); 6],
+            ref_prev: None,
+            dither: Dither::new(
+                p.dither_fraction * p.rated_command_v,
+                p.dither_freq_hz,
+                tc / nsub as f64,
+            ),
+            coef: vec![0.0; dims.n + dims.ni + nsub],
+            dith: vec![0.0; nsub],
+        }
+    }
+
+    /// The plant over one controller sample with the commands in the delay line held,
+    /// the flow noise `flow` (none when off), the quarter car's force `fnl` and the
+    /// dither of each plant step; then the commands `u_new` enter the delay line.
+    #[inline(always)]
+    fn step(&mut self, kern: &Kernel<P>, pl: &Plant, u_new: &Lanes, flow: Option<Lanes>, fnl: f64) {
+        let dims = pl.dims;
+        let (nm, n) = (dims.nm, dims.n);
+        let coef = &mut self.coef;
+        coef[..nm].copy_from_slice(&self.m[..nm]);
+        for i in 0..6 {
+            for (st, vs) in self.v.iter().enumerate() {
+                coef[nm + 3 * i + st] = vs[i];
+            }
+            coef[n + i] = self.u_del[i];
+        }
+        if let Some(w) = flow {
+            coef[n + NA..n + 2 * NA].copy_from_slice(&w[..6]);
+        }
+        if dims.qc {
+            coef[n + 2 * NA] = fnl;
+        }
+        for dj in self.dith.iter_mut() {
+            *dj = self.dither.command();
+            self.dither.advance();
+        }
+        coef[n + dims.ni..].copy_from_slice(&self.dith);
+        let mut mn = [0.0f64; P];
+        for &c in &kern.unit {
+            mn[c] = self.m[c];
+        }
+        let ncols = if flow.is_some() {
+            kern.cols.len()
+        } else {
+            kern.quiet_cols
+        };
+        gemv_cols(&kern.cols[..ncols], &kern.col_coef[..ncols], coef, &mut mn);
+        self.v = step_valves(pl, &self.v, &self.u_del, &self.dith);
+        self.m = mn;
+        self.u_del = *u_new;
+    }
+}
+
+/// The six valves over one controller sample: `v <- Phi v + Gamma u + sum_j dither_j
+/// d_j`, one state of every valve per vector operation.
+#[inline(always)]
+fn step_valves(pl: &Plant, v: &[Lanes; 3], u_del: &Lanes, dith: &[f64]) -> [Lanes; 3] {
+    let mut nv: [Lanes; 3] = [[0.0; 8]; 3];
+    for r in 0..3 {
+        let mut acc = [0.0; 8];
+        for l in 0..8 {
+            acc[l] = pl.vgam[r][l] * u_del[l];
+        }
+        for (phi, vc) in pl.vphi[r].iter().zip(v.iter()) {
+            for l in 0..8 {
+                acc[l] = phi[l].mul_add(vc[l], acc[l]);
+            }
+        }
+        for (vd, &dj) in pl.vdith.iter().zip(dith.iter()) {
+            for l in 0..8 {
+                acc[l] = vd[r][l].mul_add(dj, acc[l]);
+            }
+        }
+        nv[r] = acc;
+    }
+    nv
 }
 
 /// `out += sum_j cols[j] coef[idx[j]]`, by blocks of 8 rows with four independent
@@ -663,76 +774,15 @@ fn mat6_vec(m: &Mat6, x: &[f64]) -> Lanes {
     y
 }
 
-/// A cascade of second-order sections run on eight lanes at once (transposed direct
-/// form II, as `twr_core::filter`).
-struct LaneFilter {
-    b: Vec<[f64; 3]>,
-    a: Vec<[f64; 2]>,
-    s0: Vec<Lanes>,
-    s1: Vec<Lanes>,
-}
-
-impl LaneFilter {
-    fn new(sos: &[Sos]) -> Self {
-        Self {
-            b: sos.iter().map(|s| s.b).collect(),
-            a: sos.iter().map(|s| s.a).collect(),
-            s0: vec![[0.0; 8]; sos.len()],
-            s1: vec![[0.0; 8]; sos.len()],
-        }
-    }
-
-    #[inline(always)]
-    fn process(&mut self, x: &mut Lanes) {
-        for sec in 0..self.b.len() {
-            let [b0, b1, b2] = self.b[sec];
-            let [a1, a2] = self.a[sec];
-            let s0 = &mut self.s0[sec];
-            let s1 = &mut self.s1[sec];
-            for c in 0..8 {
-                let v = x[c];
-                let y = b0.mul_add(v, s0[c]);
-                s0[c] = b1.mul_add(v, (-a1).mul_add(y, s1[c]));
-                s1[c] = b2.mul_add(v, -a2 * y);
-                x[c] = y;
-            }
-        }
-    }
-}
-
-/// The anti-alias cascade on every filtered quantity.
-struct AaBank {
-    b: Vec<[f64; 3]>,
-    a: Vec<[f64; 2]>,
-    s0: Vec<[f64; NF]>,
-    s1: Vec<[f64; NF]>,
-}
-
-impl AaBank {
-    fn new(sos: &[Sos]) -> Self {
-        Self {
-            b: sos.iter().map(|s| s.b).collect(),
-            a: sos.iter().map(|s| s.a).collect(),
-            s0: vec![[0.0; NF]; sos.len()],
-            s1: vec![[0.0; NF]; sos.len()],
-        }
-    }
-
-    #[inline(always)]
-    fn process(&mut self, x: &mut [f64; NF]) {
-        for sec in 0..self.b.len() {
-            let [b0, b1, b2] = self.b[sec];
-            let [a1, a2] = self.a[sec];
-            let s0 = &mut self.s0[sec];
-            let s1 = &mut self.s1[sec];
-            for c in 0..NF {
-                let v = x[c];
-                let y = b0.mul_add(v, s0[c]);
-                s0[c] = b1.mul_add(v, (-a1).mul_add(y, s1[c]));
-                s1[c] = b2.mul_add(v, -a2 * y);
-                x[c] = y;
-            }
-        }
+/// Refuses drive channels in another unit than m (an empty unit is SI by convention).
+fn check_drive_units(drive: &Signals) -> Result<(), RigError> {
+    match drive.units().iter().position(|u| !u.is_empty() && u != "m") {
+        Some(i) => Err(RigError::Other(format!(
+            "drive channel '{}' is in '{}': the actuator references are in m",
+            CUBE6_ACTUATORS[i],
+            drive.units()[i]
+        ))),
+        None => Ok(()),
     }
 }
 
@@ -749,82 +799,42 @@ impl Rig for Cube6Rig {
         check_drive_channels(&self.drive_channels(), drive)?;
         let fs = drive.fs();
         let fc = self.params.controller_rate_hz;
-        if !(fs.is_finite() && fs > 0.0 && fs <= fc / 2.0) {
-            return Err(RigError::SampleRate {
-                fs,
-                reason: format!(
-                    "the {fc} Hz controller plays drives sampled at up to {} Hz",
-                    fc / 2.0
-                ),
-            });
-        }
-        for (i, u) in drive.units().iter().enumerate() {
-            if !u.is_empty() && u != "m" {
-                return Err(RigError::Other(format!(
-                    "drive channel '{}' is in '{u}': the actuator references are in m",
-                    CUBE6_ACTUATORS[i]
-                )));
-            }
-        }
+        check_drive_rate(fs, fc)?;
+        check_drive_units(drive)?;
         let n = drive.len();
         let (names, units): (Vec<String>, Vec<String>) = self.observed.iter().cloned().unzip();
         if n == 0 {
-            return Signals::zeros(fs, names, units, 0).map_err(|e| RigError::Other(e.to_string()));
+            return empty_response(fs, names, units);
         }
         let ch: [&[f64]; 6] = std::array::from_fn(|i| drive.channel(i));
         if self.params.stroke_limit {
-            for (c, x) in ch.iter().enumerate() {
-                if let Some(i) = x.iter().position(|v| v.abs() > self.params.stroke_m) {
-                    return Err(RigError::Limit {
-                        channel: CUBE6_ACTUATORS[c].to_string(),
-                        index: i,
-                        value: x[i].abs(),
-                        limit: self.params.stroke_m,
-                    });
-                }
-            }
+            check_drive_stroke(&ch, &CUBE6_ACTUATORS, self.params.stroke_m)?;
         }
-        let ratio = fc / fs;
-        let last_tick = ((n - 1) as f64 * ratio).ceil() as usize;
-        let inv_ratio = fs / fc;
-        let aa_fc = self.params.anti_alias_hz.min(0.4 * fs);
-        let aa = butter_lowpass(self.params.anti_alias_order, aa_fc, fc)
-            .map_err(|e| RigError::Other(format!("anti-alias filter: {e}")))?;
+        let timing = Timing::new(n, fs, fc);
+        let p = &self.params;
+        let aa = anti_alias(p.anti_alias_order, p.anti_alias_hz, fs, fc)?;
         // filtered quantities at the drive's time stamps
         let mut res: Vec<Obs> = Vec::with_capacity(n);
+        let mut resampler = Resampler::new(n, timing.ratio);
         let stream = self.plays;
         self.plays += 1;
-        let reference = |k: usize| -> [f64; 6] {
-            let q = k as f64 * inv_ratio;
-            let j = q as usize;
-            if j + 1 >= n {
-                std::array::from_fn(|c| ch[c][n - 1])
-            } else {
-                let f = q - j as f64;
-                // plain arithmetic in closures (no mul_add): they may be compiled
-                // outside the FMA path
-                std::array::from_fn(|c| ch[c][j] + f * (ch[c][j + 1] - ch[c][j]))
-            }
-        };
-        let sink = |k: usize, prev: &Obs, y: &Obs| {
-            let kf = k as f64;
-            while res.len() < n {
-                let pi = res.len() as f64 * ratio;
-                if pi > kf {
-                    break;
-                }
-                let f = pi - (kf - 1.0);
-                res.push(std::array::from_fn(|c| prev[c] + f * (y[c] - prev[c])));
-            }
-        };
-        self.simulate(last_tick, stream, Some(&aa), reference, sink)
-            .map_err(|t| self.trip_error(t, ratio))?;
-        while res.len() < n {
-            let last = *res.last().unwrap_or(&[0.0; NF]);
-            res.push(last);
-        }
-        Signals::new(fs, names, units, self.assemble(&res, stream))
-            .map_err(|e| RigError::Other(e.to_string()))
+        self.simulate(Play {
+            ticks: timing.last_tick,
+            stream,
+            aa: Some(&aa),
+            reference: |k| {
+                let q = k as f64 * timing.inv_ratio;
+                std::array::from_fn(|c| interpolate(ch[c], q))
+            },
+            sink: |k, prev: &Obs, y: &Obs| {
+                resampler.take(k, |f| {
+                    res.push(std::array::from_fn(|c| lerp(prev[c], y[c], f)));
+                });
+            },
+        })
+        .map_err(|t| self.trip_error(t, timing.ratio))?;
+        pad_with_last(&mut res, n, [0.0; NF]);
+        response(fs, names, units, self.assemble(&res, stream))
     }
 }
 
@@ -841,8 +851,7 @@ impl Cube6Rig {
             p.accelerometer_corners_m[0],
             p.accelerometer_corners_m[1],
         ];
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
-        rng.set_stream(STREAMS_PER_PLAY * stream + 2);
+        let mut rng = streams::stream(self.seed, STREAMS_PER_PLAY * stream + 2);
         let acc_noise = if p.noise {
             p.accelerometer_noise_rms_m_per_s2
         } else {
@@ -851,7 +860,7 @@ impl Cube6Rig {
         let mut noisy = |mut x: Vec<f64>| {
             if acc_noise > 0.0 {
                 for v in x.iter_mut() {
-                    let w: f64 = StandardNormal.sample(&mut rng);
+                    let w = streams::normal(&mut rng);
                     *v += acc_noise * w;
                 }
             }

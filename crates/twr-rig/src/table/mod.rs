@@ -5,5 +5,7 @@
 pub mod analysis;
 pub mod model;
 pub mod params;
+mod plant;
 pub mod sim;
+pub mod stability;
 pub mod valve_test;

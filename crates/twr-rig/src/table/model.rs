@@ -7,9 +7,11 @@
 //! rig's matrices exactly block-structured, so a pure Z drive on preset B gives a pitch
 //! that is exactly zero in floating point, not merely a few ulps.
 
+use crate::shared::controller::{DiscretePid, LoopStates};
+use crate::shared::hydraulics::{OilColumn, ValveStates, Valves};
+use crate::shared::lti::{to_static, zoh};
 use crate::table::params::RigParams;
 use nalgebra::{DMatrix, SMatrix, SVector};
-use std::f64::consts::PI;
 
 /// Number of plant states.
 pub const NX: usize = 12;
@@ -48,14 +50,6 @@ pub fn continuous_physical(p: &RigParams) -> (DMatrix<f64>, DMatrix<f64>) {
     let j = p.total_pitch_inertia();
     let r = p.arms();
     let c = p.parasitic_damping_n_s_per_m;
-    let kh = p.hydraulic_stiffness();
-    let area = p.piston_area_m2;
-    let lam = p.leakage_rate();
-    let kq = p.spool_flow_gain_m2_per_s;
-    let wp = 2.0 * PI * p.pilot_freq_hz;
-    let zp = p.pilot_damping;
-    let kvc = p.voice_coil_gain_m_per_a;
-    let kps = p.main_stage_gain_per_s;
     let mut a = DMatrix::<f64>::zeros(NX, NX);
     let mut b = DMatrix::<f64>::zeros(NX, NU);
     // kinematics
@@ -71,29 +65,47 @@ pub fn continuous_physical(p: &RigParams) -> (DMatrix<f64>, DMatrix<f64>) {
     a[(3, 5)] = r[1] / j;
     a[(3, 2)] = -(r[0] * c[0] + r[1] * c[1]) / j;
     a[(3, 3)] = -(r[0] * r[0] * c[0] + r[1] * r[1] * c[1]) / j;
-    for i in 0..2 {
-        let f = 4 + i;
-        let xp = 6 + i;
-        let vp = 8 + i;
+    let column = oil_column(p);
+    let valves = valves(p);
+    for (i, &arm) in r.iter().enumerate() {
         let xs = 10 + i;
-        // F' = K_h (K_q xs / A + q / A - (z' + r th')) - lam F
-        a[(f, xs)] = kh * kq / area;
-        a[(f, 2)] = -kh;
-        a[(f, 3)] = -kh * r[i];
-        a[(f, f)] = -lam;
-        b[(f, 2 + i)] = kh / area;
-        // pilot: xp'' + 2 zp wp xp' + wp^2 xp = wp^2 K_vc K_vl (u - span xs)
-        let kvl = p.valve_loop_gain_a_per_v[i];
-        let span = p.valve_span_v_per_m[i];
-        a[(xp, vp)] = 1.0;
-        a[(vp, xp)] = -wp * wp;
-        a[(vp, vp)] = -2.0 * zp * wp;
-        a[(vp, xs)] = -wp * wp * kvc * kvl * span;
-        b[(vp, i)] = wp * wp * kvc * kvl;
-        // main stage: xs' = K_ps xp
-        a[(xs, xp)] = kps;
+        // the actuator's velocity a' = z' + r th'
+        column.rows(&mut a, &mut b, 4 + i, xs, 2 + i, &[(2, 1.0), (3, arm)]);
+        let at = ValveStates {
+            xp: 6 + i,
+            vp: 8 + i,
+            xs,
+            command: i,
+        };
+        valves.rows(
+            &mut a,
+            &mut b,
+            at,
+            p.valve_loop_gain_a_per_v[i],
+            p.valve_span_v_per_m[i],
+        );
     }
     (a, b)
+}
+
+/// The oil column of each actuator.
+pub(crate) fn oil_column(p: &RigParams) -> OilColumn {
+    OilColumn {
+        kh: p.hydraulic_stiffness(),
+        kq: p.spool_flow_gain_m2_per_s,
+        area: p.piston_area_m2,
+        lam: p.leakage_rate(),
+    }
+}
+
+/// The constants of the two valves.
+pub(crate) fn valves(p: &RigParams) -> Valves {
+    Valves::new(
+        p.pilot_freq_hz,
+        p.pilot_damping,
+        p.voice_coil_gain_m_per_a,
+        p.main_stage_gain_per_s,
+    )
 }
 
 /// Coordinate change physical -> pair-modal (x_modal = T x_phys) for states (`n = NX`)
@@ -125,22 +137,6 @@ pub fn continuous_modal(p: &RigParams) -> (DMatrix<f64>, DMatrix<f64>) {
     (&t * &a * &ti, &t * &b * &tui)
 }
 
-/// Exact zero-order-hold discretisation over `h` seconds: (Phi, Gamma) with
-/// x(t + h) = Phi x(t) + Gamma w for w held constant, from the matrix exponential of
-/// the augmented matrix [[A, B], [0, 0]] h.
-pub fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, h: f64) -> (DMatrix<f64>, DMatrix<f64>) {
-    let n = a.nrows();
-    let m = b.ncols();
-    let mut aug = DMatrix::<f64>::zeros(n + m, n + m);
-    aug.view_mut((0, 0), (n, n)).copy_from(&(a * h));
-    aug.view_mut((0, n), (n, m)).copy_from(&(b * h));
-    let e = aug.exp();
-    (
-        e.view((0, 0), (n, n)).into_owned(),
-        e.view((0, n), (n, m)).into_owned(),
-    )
-}
-
 /// The plant discretised at the controller rate.
 #[derive(Debug, Clone)]
 pub struct Discrete {
@@ -155,11 +151,6 @@ pub struct Discrete {
     pub phi_step: Mat,
     /// Input matrix over one plant step.
     pub gamma_step: MatU,
-}
-
-/// Copies a dynamic matrix into a fixed-size one (the sizes must agree).
-pub fn to_static<const R: usize, const C: usize>(m: &DMatrix<f64>) -> SMatrix<f64, R, C> {
-    SMatrix::<f64, R, C>::from_fn(|i, j| m[(i, j)])
 }
 
 /// Discretises the modal plant: exact ZOH at the plant step, composed over the
@@ -237,32 +228,25 @@ pub fn closed_loop_matrix_with(p: &RigParams, d: &Discrete) -> DMatrix<f64> {
         m[(r, iu + 1)] = d.gamma[(r, 1)];
     }
     for (k, (row, g)) in [(cz, &p.pid_z), (cp, &p.pid_pitch)].iter().enumerate() {
-        // e = -row . x  (references zero)
-        let tau = g.derivative_filter_s;
-        let dd = g.kd / (tau + tc);
-        let dk = tau / (tau + tc);
-        // I' = I + ki tc e
-        m[(ii + k, ii + k)] = 1.0;
-        for c in 0..NX {
-            m[(ii + k, c)] = -g.ki * tc * row[c];
-        }
-        // D' = dk D + dd (e - e_prev)
-        m[(id + k, id + k)] = dk;
-        m[(id + k, ie + k)] = -dd;
-        for c in 0..NX {
-            m[(id + k, c)] = -dd * row[c];
-        }
-        // e_prev' = e
-        for c in 0..NX {
-            m[(ie + k, c)] = -row[c];
-        }
+        let pid = DiscretePid::new(g, tc);
+        let at = LoopStates {
+            integ: ii + k,
+            deriv: id + k,
+            e_prev: ie + k,
+        };
         // u' = kp e + I' + D' - kdp F
-        for c in 0..NX {
-            m[(iu + k, c)] = -g.kp * row[c] + m[(ii + k, c)] + m[(id + k, c)];
+        for (c, v) in pid
+            .closed_loop_rows(&mut m, at, row)
+            .into_iter()
+            .enumerate()
+        {
+            m[(iu + k, c)] = v;
         }
-        m[(iu + k, ii + k)] += 1.0;
-        m[(iu + k, id + k)] += dk;
-        m[(iu + k, ie + k)] += -dd;
+        // added to the zeros there (not written: a zero gain stays +0.0, as it always has)
+        let [on_integ, on_deriv, on_e_prev] = pid.own_terms();
+        m[(iu + k, ii + k)] += on_integ;
+        m[(iu + k, id + k)] += on_deriv;
+        m[(iu + k, ie + k)] += on_e_prev;
         m[(iu + k, ix::FS + k)] += -kdp;
     }
     m

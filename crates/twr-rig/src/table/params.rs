@@ -2,6 +2,9 @@
 //! conditions, validation and TOML loading. SI units throughout; the unit of each field
 //! is part of its name or its doc comment.
 
+use crate::shared::check::{finite, non_negative, positive, refuse, Refusal};
+pub use crate::shared::controller::PidGains;
+use crate::shared::rigfile::{overlay, string_key, DO_NOT_SERIALISE};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 use thiserror::Error;
@@ -67,6 +70,17 @@ pub enum RigParamError {
 }
 
 impl RigParamError {
+    /// The error of a value refused by a check, from `source` (a file, or "rig
+    /// parameters").
+    pub(crate) fn refused(r: Refusal, source: &str) -> RigParamError {
+        RigParamError::Invalid {
+            source_name: source.to_string(),
+            key: r.key,
+            value: r.value,
+            reason: r.reason,
+        }
+    }
+
     fn with_source(self, source: &str) -> Self {
         match self {
             RigParamError::Invalid {
@@ -104,32 +118,6 @@ impl RigParamError {
                 gains,
             },
             e => e,
-        }
-    }
-}
-
-/// Gains of one modal PID loop (Z or pitch). The controller works in volts per metre
-/// of modal error.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct PidGains {
-    /// Proportional gain, V/m (MODEL.md: 1.0 V/mm = 1000 V/m).
-    pub kp: f64,
-    /// Integral gain, V/(m s) (MODEL.md: 3 V/(mm s) = 3000 V/(m s)).
-    pub ki: f64,
-    /// Derivative gain, V s/m (0 by default).
-    pub kd: f64,
-    /// Time constant of the derivative's first-order filter, s.
-    pub derivative_filter_s: f64,
-}
-
-impl Default for PidGains {
-    fn default() -> Self {
-        Self {
-            kp: 1000.0,
-            ki: 3000.0,
-            kd: 0.0,
-            derivative_filter_s: 1.0 / (2.0 * PI * 500.0),
         }
     }
 }
@@ -635,13 +623,21 @@ impl RigParams {
     /// proportional to the count of particles >= 6 um (ISO 4406 second number; one code
     /// step doubles the count), so the amplitude grows by sqrt(2) per step [est].
     pub fn cleanliness_noise_factor(&self) -> Result<f64, RigParamError> {
-        let code = cleanliness_code6(&self.oil_cleanliness).ok_or_else(|| RigParamError::Invalid {
-            source_name: "rig parameters".into(),
-            key: "oil_cleanliness".into(),
-            value: format!("\"{}\"", self.oil_cleanliness),
-            reason: "must be an ISO 4406 code like \"15/13/10\" or a NAS 1638 class like \"NAS 4\" (00-12)".into(),
-        })?;
+        let code = self
+            .cleanliness_code()
+            .map_err(|r| RigParamError::refused(r, "rig parameters"))?;
         Ok(2f64.powf((code - 13.0) / 2.0))
+    }
+
+    /// The ISO 4406 code of particles >= 6 um of `oil_cleanliness`.
+    fn cleanliness_code(&self) -> Result<f64, Refusal> {
+        cleanliness_code6(&self.oil_cleanliness).ok_or_else(|| {
+            refuse(
+                "oil_cleanliness",
+                format!("\"{}\"", self.oil_cleanliness),
+                "must be an ISO 4406 code like \"15/13/10\" or a NAS 1638 class like \"NAS 4\" (00-12)",
+            )
+        })
     }
 
     /// Bearing noise factor at `t_c` degC: 1 while the leakage is laminar, rising
@@ -752,14 +748,6 @@ impl RigParams {
         self.physics = physics;
     }
 
-    /// Refuses a rig whose linear closed loop (controller, one sample of delay, plant;
-    /// `twr rig info`'s poles) is unstable, naming the modal loop, the pole and its
-    /// magnitude. Call it before playing a drive: an unstable loop diverges whatever
-    /// the drive.
-    pub fn check_closed_loop_stable(&self) -> Result<(), RigParamError> {
-        crate::table::analysis::check_closed_loop(self)
-    }
-
     /// Dither amplitude, V.
     pub fn dither_amplitude_v(&self) -> f64 {
         self.dither_fraction * self.rated_command_v
@@ -767,33 +755,27 @@ impl RigParams {
 
     /// Refuses non-physical values, naming the key and the value.
     pub fn validate(&self) -> Result<(), RigParamError> {
-        let bad = |key: &str, value: String, reason: &str| RigParamError::Invalid {
-            source_name: "rig parameters".to_string(),
-            key: key.to_string(),
-            value,
-            reason: reason.to_string(),
-        };
-        let positive = |key: &str, v: f64| -> Result<(), RigParamError> {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(bad(key, v.to_string(), "must be finite and positive"))
-            }
-        };
-        let non_negative = |key: &str, v: f64| -> Result<(), RigParamError> {
-            if v.is_finite() && v >= 0.0 {
-                Ok(())
-            } else {
-                Err(bad(key, v.to_string(), "must be finite and not negative"))
-            }
-        };
-        let finite = |key: &str, v: f64| -> Result<(), RigParamError> {
-            if v.is_finite() {
-                Ok(())
-            } else {
-                Err(bad(key, v.to_string(), "must be finite"))
-            }
-        };
+        self.check()
+            .map_err(|r| RigParamError::refused(r, "rig parameters"))
+    }
+
+    /// Every check of [`RigParams::validate`], in the order the keys are reported (the
+    /// first refused key is the one named).
+    fn check(&self) -> Result<(), Refusal> {
+        self.check_table()?;
+        self.check_oil_columns()?;
+        self.check_actuators()?;
+        self.check_corrections()?;
+        self.check_environment()?;
+        self.check_valves()?;
+        self.check_noise()?;
+        self.check_controller()?;
+        self.check_limits()?;
+        self.check_acquisition()
+    }
+
+    /// The table, the payload and where the CG sits.
+    fn check_table(&self) -> Result<(), Refusal> {
         positive("table_mass_kg", self.table_mass_kg)?;
         positive("table_pitch_inertia_kg_m2", self.table_pitch_inertia_kg_m2)?;
         non_negative("payload_kg", self.payload_kg)?;
@@ -805,17 +787,26 @@ impl RigParams {
         finite("pitch_centre_height_m", self.pitch_centre_height_m)?;
         finite("cg_offset_m", self.cg_offset_m)?;
         if self.cg_offset_m.abs() >= self.actuator_spacing_m / 2.0 {
-            return Err(bad(
+            return Err(refuse(
                 "cg_offset_m",
-                self.cg_offset_m.to_string(),
+                self.cg_offset_m,
                 "the CG must lie between the two actuators (|e| < d/2)",
             ));
         }
+        Ok(())
+    }
+
+    /// The oil columns' supply, oil and chambers.
+    fn check_oil_columns(&self) -> Result<(), Refusal> {
         positive("supply_pressure_pa", self.supply_pressure_pa)?;
         positive("bulk_modulus_pa", self.bulk_modulus_pa)?;
         positive("piston_area_m2", self.piston_area_m2)?;
         positive("trapped_volume_m3", self.trapped_volume_m3)?;
-        non_negative("leakage_m3_per_s_pa", self.leakage_m3_per_s_pa)?;
+        non_negative("leakage_m3_per_s_pa", self.leakage_m3_per_s_pa)
+    }
+
+    /// Each actuator's damping, valve span and gain, and LVDT calibration error.
+    fn check_actuators(&self) -> Result<(), Refusal> {
         for i in 0..2 {
             non_negative(
                 &format!("parasitic_damping_n_s_per_m[{i}]"),
@@ -833,18 +824,23 @@ impl RigParams {
             // its reading or more is a wrong unit or a broken sensor, not a calibration.
             let e = self.lvdt_eps[i];
             if !(e.is_finite() && e.abs() < MAX_LVDT_EPS) {
-                return Err(bad(
+                return Err(refuse(
                     &format!("lvdt_eps[{i}]"),
-                    e.to_string(),
+                    e,
                     &format!("must lie strictly between -{MAX_LVDT_EPS} and {MAX_LVDT_EPS} (a fraction: 0.025 is 2.5 %)"),
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// The CG-offset correction and the LVDTs' zero errors and settings.
+    fn check_corrections(&self) -> Result<(), Refusal> {
         let e_eff = self.effective_cg_offset();
         if !(e_eff.is_finite() && e_eff.abs() < self.actuator_spacing_m / 2.0) {
-            return Err(bad(
+            return Err(refuse(
                 "cg_offset_correction_m",
-                self.cg_offset_correction_m.to_string(),
+                self.cg_offset_correction_m,
                 "the corrected CG must lie between the two actuators (|e + correction| < d/2)",
             ));
         }
@@ -853,15 +849,20 @@ impl RigParams {
             finite(&format!("lvdt_offset_m[{i}]"), self.lvdt_offset_m[i])?;
             positive(&format!("lvdt_gain[{i}]"), self.lvdt_gain[i])?;
         }
+        Ok(())
+    }
+
+    /// The external reference, the spool LVDTs and the hydraulic environment.
+    fn check_environment(&self) -> Result<(), Refusal> {
         positive("reference_rate_hz", self.reference_rate_hz)?;
         non_negative("reference_noise_rms_m", self.reference_noise_rms_m)?;
         non_negative("spool_noise_rms_m", self.spool_noise_rms_m)?;
         if !(self.oil_temperature_c.is_finite()
             && (-20.0..=120.0).contains(&self.oil_temperature_c))
         {
-            return Err(bad(
+            return Err(refuse(
                 "oil_temperature_c",
-                self.oil_temperature_c.to_string(),
+                self.oil_temperature_c,
                 "must lie between -20 and 120 degC",
             ));
         }
@@ -870,22 +871,42 @@ impl RigParams {
             "bearing_transition_pressure_40c_pa",
             self.bearing_transition_pressure_40c_pa,
         )?;
-        self.cleanliness_noise_factor()?;
+        self.cleanliness_code().map(|_| ())
+    }
+
+    /// The stroke, the valves and their dither.
+    fn check_valves(&self) -> Result<(), Refusal> {
         positive("stroke_m", self.stroke_m)?;
         positive("spool_flow_gain_m2_per_s", self.spool_flow_gain_m2_per_s)?;
         positive("voice_coil_gain_m_per_a", self.voice_coil_gain_m_per_a)?;
         positive("main_stage_gain_per_s", self.main_stage_gain_per_s)?;
         positive("pilot_freq_hz", self.pilot_freq_hz)?;
         positive("pilot_damping", self.pilot_damping)?;
-        // the spool loop x_s/u with the pilot: s^3 + 2 zp wp s^2 + wp^2 s + wp^2 w_v is
-        // stable (Routh) only for w_v < 2 zp wp
+        self.check_spool_loops()?;
+        positive("rated_command_v", self.rated_command_v)?;
+        positive("dither_freq_hz", self.dither_freq_hz)?;
+        if !(self.dither_fraction.is_finite()
+            && (0.0..=MAX_DITHER_FRACTION).contains(&self.dither_fraction))
+        {
+            return Err(refuse(
+                "dither_fraction",
+                self.dither_fraction,
+                &format!("must lie between 0 and {MAX_DITHER_FRACTION} (a fraction of rated_command_v; the default 0.02)"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Each valve's spool loop: with the pilot, `s^3 + 2 zp wp s^2 + wp^2 s + wp^2 w_v`
+    /// is stable (Routh) only for `w_v < 2 zp wp`.
+    fn check_spool_loops(&self) -> Result<(), Refusal> {
         let wp = 2.0 * PI * self.pilot_freq_hz;
         let limit = 2.0 * self.pilot_damping * wp;
         for (i, w) in self.valve_bandwidth().iter().enumerate() {
             if w.is_nan() || *w >= limit {
-                return Err(bad(
+                return Err(refuse(
                     &format!("valve_loop_gain_a_per_v[{i}]"),
-                    self.valve_loop_gain_a_per_v[i].to_string(),
+                    self.valve_loop_gain_a_per_v[i],
                     &format!(
                         "makes valve {}'s spool loop unstable: K_vl K_vc K_ps span = {:.0} rad/s \
                          reaches the pilot's limit 2 zeta_p w_p = {:.0} rad/s",
@@ -896,30 +917,28 @@ impl RigParams {
                 ));
             }
         }
-        positive("rated_command_v", self.rated_command_v)?;
-        positive("dither_freq_hz", self.dither_freq_hz)?;
-        if !(self.dither_fraction.is_finite()
-            && (0.0..=MAX_DITHER_FRACTION).contains(&self.dither_fraction))
-        {
-            return Err(bad(
-                "dither_fraction",
-                self.dither_fraction.to_string(),
-                &format!("must lie between 0 and {MAX_DITHER_FRACTION} (a fraction of rated_command_v; the default 0.02)"),
-            ));
-        }
+        Ok(())
+    }
+
+    /// The sensor and flow noise levels.
+    fn check_noise(&self) -> Result<(), Refusal> {
         non_negative("lvdt_noise_rms_m", self.lvdt_noise_rms_m)?;
         non_negative(
             "hydraulic_noise_flow_rms_m3_per_s",
             self.hydraulic_noise_flow_rms_m3_per_s,
-        )?;
+        )
+    }
+
+    /// The controller's rate, what must lie below its Nyquist frequency, and its gains.
+    fn check_controller(&self) -> Result<(), Refusal> {
         if !(self.controller_rate_hz.is_finite()
             && CONTROLLER_RATE_HZ.contains(&self.controller_rate_hz))
         {
             // Far around any digital servo controller (the default 10 kHz); 1e9 made the
             // simulation allocate tens of GB and abort.
-            return Err(bad(
+            return Err(refuse(
                 "controller_rate_hz",
-                self.controller_rate_hz.to_string(),
+                self.controller_rate_hz,
                 &format!(
                     "must lie between {} and {} Hz",
                     CONTROLLER_RATE_HZ.start(),
@@ -930,58 +949,61 @@ impl RigParams {
         let nyq = self.controller_rate_hz / 2.0;
         let [lo, hi] = self.hydraulic_noise_band_hz;
         if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo < hi && hi < nyq) {
-            return Err(bad(
+            return Err(refuse(
                 "hydraulic_noise_band_hz",
                 format!("[{lo}, {hi}]"),
                 &format!("must satisfy 0 < low < high < controller_rate_hz/2 = {nyq}"),
             ));
         }
         if self.dither_freq_hz >= nyq {
-            return Err(bad(
+            return Err(refuse(
                 "dither_freq_hz",
-                self.dither_freq_hz.to_string(),
+                self.dither_freq_hz,
                 &format!("must be below controller_rate_hz/2 = {nyq}"),
             ));
         }
         if self.plant_steps_per_sample == 0 || self.plant_steps_per_sample > 100 {
-            return Err(bad(
+            return Err(refuse(
                 "plant_steps_per_sample",
-                self.plant_steps_per_sample.to_string(),
+                self.plant_steps_per_sample,
                 "must be between 1 and 100",
             ));
         }
-        for (name, g) in [("pid_z", &self.pid_z), ("pid_pitch", &self.pid_pitch)] {
-            finite(&format!("{name}.kp"), g.kp)?;
-            finite(&format!("{name}.ki"), g.ki)?;
-            finite(&format!("{name}.kd"), g.kd)?;
-            non_negative(
-                &format!("{name}.derivative_filter_s"),
-                g.derivative_filter_s,
-            )?;
-        }
+        self.pid_z.check("pid_z")?;
+        self.pid_pitch.check("pid_pitch")?;
         finite("velocity_ff_v_per_m_s", self.velocity_ff_v_per_m_s)?;
-        finite("delta_p_feedback_v_per_pa", self.delta_p_feedback_v_per_pa)?;
+        finite("delta_p_feedback_v_per_pa", self.delta_p_feedback_v_per_pa)
+    }
+
+    /// The flow limit, the rated flow and the RK4 steps.
+    fn check_limits(&self) -> Result<(), Refusal> {
         non_negative("flow_limit_m3_per_s", self.flow_limit_m3_per_s)?;
         positive("rated_flow_m3_per_s", self.rated_flow_m3_per_s)?;
         if self.rk4_substeps == 0 || self.rk4_substeps > 10_000 {
-            return Err(bad(
+            return Err(refuse(
                 "rk4_substeps",
-                self.rk4_substeps.to_string(),
+                self.rk4_substeps,
                 "must be between 1 and 10000",
             ));
         }
+        Ok(())
+    }
+
+    /// The anti-alias filter.
+    fn check_acquisition(&self) -> Result<(), Refusal> {
+        let nyq = self.controller_rate_hz / 2.0;
         if !(self.anti_alias_hz.is_finite() && self.anti_alias_hz > 0.0 && self.anti_alias_hz < nyq)
         {
-            return Err(bad(
+            return Err(refuse(
                 "anti_alias_hz",
-                self.anti_alias_hz.to_string(),
+                self.anti_alias_hz,
                 &format!("must lie strictly between 0 and controller_rate_hz/2 = {nyq}"),
             ));
         }
         if self.anti_alias_order == 0 || self.anti_alias_order > 12 {
-            return Err(bad(
+            return Err(refuse(
                 "anti_alias_order",
-                self.anti_alias_order.to_string(),
+                self.anti_alias_order,
                 "must be between 1 and 12",
             ));
         }
@@ -1009,52 +1031,23 @@ impl RigParams {
             message,
         };
         let schema_err = |e: toml::de::Error| toml_err(twr_core::suggest::schema_message(&e));
+        let in_file = |e: RigParamError| e.with_source(&format!("rig file '{source_name}'"));
         let mut table: toml::Table = text.parse().map_err(schema_err)?;
-        let mut base = match table.remove("preset") {
+        let mut base = match string_key(table.remove("preset"), "preset", &PRESETS, toml_err)? {
             None => RigParams::default(),
-            Some(toml::Value::String(name)) => {
-                RigParams::preset(&name).map_err(|e| e.with_source(source_name))?
-            }
-            Some(v) => {
-                return Err(toml_err(format!(
-                    "key `preset` must be a string (one of {}), got {v}",
-                    PRESETS.join(", ")
-                )))
-            }
+            Some(name) => RigParams::preset(&name).map_err(|e| e.with_source(source_name))?,
         };
         // preset, then the physics bundle, then the keys the file writes
         let from_file = table.remove("physics");
-        match physics.map_or(from_file, |ph| Some(toml::Value::String(ph.to_string()))) {
-            None => {}
-            Some(toml::Value::String(name)) => {
-                let physics: Physics = name.parse().map_err(|e: RigParamError| {
-                    e.with_source(&format!("rig file '{source_name}'"))
-                })?;
-                base.apply_physics(physics);
-            }
-            Some(v) => {
-                return Err(toml_err(format!(
-                    "key `physics` must be a string (one of {}), got {v}",
-                    PHYSICS_NAMES.join(", ")
-                )))
-            }
+        let bundle = physics.map_or(from_file, |ph| Some(toml::Value::String(ph.to_string())));
+        if let Some(name) = string_key(bundle, "physics", &PHYSICS_NAMES, toml_err)? {
+            base.apply_physics(name.parse().map_err(in_file)?);
         }
         // Schema check of the user's keys alone (unknown keys, wrong types).
         RigParams::deserialize(toml::Value::Table(table.clone())).map_err(schema_err)?;
-        // Overlay the user's keys on the base parameters.
-        let mut merged = match toml::Value::try_from(&base) {
-            Ok(toml::Value::Table(t)) => t,
-            _ => {
-                return Err(toml_err(
-                    "internal error: parameters do not serialise".into(),
-                ))
-            }
-        };
-        merge(&mut merged, table);
+        let merged = overlay(&base, table).ok_or_else(|| toml_err(DO_NOT_SERIALISE.into()))?;
         let params = RigParams::deserialize(toml::Value::Table(merged)).map_err(schema_err)?;
-        params
-            .validate()
-            .map_err(|e| e.with_source(&format!("rig file '{source_name}'")))?;
+        params.validate().map_err(in_file)?;
         Ok(params)
     }
 
@@ -1062,17 +1055,6 @@ impl RigParams {
     /// [`RigParams::from_toml_str`].
     pub fn to_toml_string(&self) -> String {
         toml::to_string(self).unwrap_or_default()
-    }
-}
-
-fn merge(base: &mut toml::Table, over: toml::Table) {
-    for (k, v) in over {
-        match (base.get_mut(&k), v) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
-            (_, v) => {
-                base.insert(k, v);
-            }
-        }
     }
 }
 

@@ -2,12 +2,15 @@
 //! actuators held, the valve command applied directly to each valve's spool loop and
 //! the spool position read from its spool LVDT.
 
-use crate::table::model;
+use crate::shared::acquisition::{
+    check_drive_units, empty_response, interpolate, pad_with_last, response,
+};
+use crate::shared::hydraulics::{ValveStates, Valves};
+use crate::shared::lti::to_static;
+use crate::shared::streams;
+use crate::table::model::valves;
 use crate::table::params::{RigParamError, RigParams};
 use nalgebra::{DMatrix, SMatrix, SVector};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 use std::f64::consts::PI;
 use twr_core::rig::check_drive_channels;
 use twr_core::{Rig, RigError, Signals};
@@ -49,42 +52,22 @@ impl ValveTestRig {
     pub fn new(params: RigParams, seed: u64) -> Result<ValveTestRig, RigParamError> {
         params.validate()?;
         let h = params.plant_dt();
-        let wp = 2.0 * PI * params.pilot_freq_hz;
-        let zp = params.pilot_damping;
-        let kvc = params.voice_coil_gain_m_per_a;
-        let kps = params.main_stage_gain_per_s;
-        let mut phi = [M3::zeros(); 2];
-        let mut gam = [V3::zeros(); 2];
-        let mut gam1 = [V3::zeros(); 2];
-        for i in 0..2 {
-            let kvl = params.valve_loop_gain_a_per_v[i];
-            let span = params.valve_span_v_per_m[i];
-            let mut a = DMatrix::<f64>::zeros(3, 3);
-            let mut b = DMatrix::<f64>::zeros(3, 1);
-            a[(0, 1)] = 1.0;
-            a[(1, 0)] = -wp * wp;
-            a[(1, 1)] = -2.0 * zp * wp;
-            a[(1, 2)] = -wp * wp * kvc * kvl * span;
-            b[(1, 0)] = wp * wp * kvc * kvl;
-            a[(2, 0)] = kps;
-            // exact for a command linear over the step: exp([[A h, B h, 0], [0, 0, 1],
-            // [0, 0, 0]]) = [[Phi, Gamma0, Gamma1], ...]
-            let mut aug = DMatrix::<f64>::zeros(5, 5);
-            aug.view_mut((0, 0), (3, 3)).copy_from(&(&a * h));
-            aug.view_mut((0, 3), (3, 1)).copy_from(&(&b * h));
-            aug[(3, 4)] = 1.0;
-            let e = aug.exp();
-            phi[i] = model::to_static(&e.view((0, 0), (3, 3)).into_owned());
-            gam[i] = model::to_static(&e.view((0, 3), (3, 1)).into_owned());
-            gam1[i] = model::to_static(&e.view((0, 4), (3, 1)).into_owned());
-        }
+        let valves = valves(&params);
+        let loops: [(M3, V3, V3); 2] = std::array::from_fn(|i| {
+            spool_loop(
+                &valves,
+                params.valve_loop_gain_a_per_v[i],
+                params.valve_span_v_per_m[i],
+                h,
+            )
+        });
         Ok(ValveTestRig {
             params,
             seed,
             plays: 0,
-            phi,
-            gam,
-            gam1,
+            phi: loops.map(|l| l.0),
+            gam: loops.map(|l| l.1),
+            gam1: loops.map(|l| l.2),
         })
     }
 
@@ -97,6 +80,31 @@ impl ValveTestRig {
     pub fn set_plays(&mut self, plays: u64) {
         self.plays = plays;
     }
+}
+
+/// One valve's spool loop (pilot, main stage, span feedback and valve-loop gain `kvl`)
+/// over a plant step of `h` seconds, exact for a command linear over the step:
+/// `exp([[A h, B h, 0], [0, 0, 1], [0, 0, 0]]) = [[Phi, Gamma0, Gamma1], ...]`.
+fn spool_loop(valves: &Valves, kvl: f64, span: f64, h: f64) -> (M3, V3, V3) {
+    let mut a = DMatrix::<f64>::zeros(3, 3);
+    let mut b = DMatrix::<f64>::zeros(3, 1);
+    let at = ValveStates {
+        xp: 0,
+        vp: 1,
+        xs: 2,
+        command: 0,
+    };
+    valves.rows(&mut a, &mut b, at, kvl, span);
+    let mut aug = DMatrix::<f64>::zeros(5, 5);
+    aug.view_mut((0, 0), (3, 3)).copy_from(&(&a * h));
+    aug.view_mut((0, 3), (3, 1)).copy_from(&(&b * h));
+    aug[(3, 4)] = 1.0;
+    let e = aug.exp();
+    (
+        to_static(&e.view((0, 0), (3, 3)).into_owned()),
+        to_static(&e.view((0, 3), (3, 1)).into_owned()),
+        to_static(&e.view((0, 4), (3, 1)).into_owned()),
+    )
 }
 
 impl Rig for ValveTestRig {
@@ -113,7 +121,7 @@ impl Rig for ValveTestRig {
 
     fn play(&mut self, drive: &Signals) -> Result<Signals, RigError> {
         check_drive_channels(&self.drive_channels(), drive)?;
-        crate::table::sim::check_drive_units(drive, "V", "valve commands (a voltage)")?;
+        check_drive_units(drive, "V", "valve commands (a voltage)")?;
         let fs = drive.fs();
         let fp = 1.0 / self.params.plant_dt();
         if !(fs.is_finite() && fs > 0.0 && fs <= fp) {
@@ -126,11 +134,10 @@ impl Rig for ValveTestRig {
         let names = self.observed_channels();
         let units: Vec<String> = VALVE_OBSERVED_UNITS.iter().map(|s| s.to_string()).collect();
         if n == 0 {
-            return Signals::zeros(fs, names, units, 0).map_err(|e| RigError::Other(e.to_string()));
+            return empty_response(fs, names, units);
         }
         let p = &self.params;
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
-        rng.set_stream(self.plays);
+        let mut rng = streams::stream(self.seed, self.plays);
         self.plays += 1;
         let noise = if p.noise { p.spool_noise_rms_m } else { 0.0 };
         let d = [drive.channel(0), drive.channel(1)];
@@ -149,15 +156,7 @@ impl Rig for ValveTestRig {
         let mut next_i = 0usize;
         let cmd = |m: usize| -> [f64; 2] {
             let q = m as f64 / ratio;
-            let j = q as usize;
-            std::array::from_fn(|c| {
-                if j + 1 >= n {
-                    d[c][n - 1]
-                } else {
-                    let f = q - j as f64;
-                    d[c][j] + f * (d[c][j + 1] - d[c][j])
-                }
-            })
+            std::array::from_fn(|c| interpolate(d[c], q))
         };
         let mut u = cmd(0);
         for m in 0..=last {
@@ -165,7 +164,7 @@ impl Rig for ValveTestRig {
             while next_i < n && (next_i as f64 * ratio).round() as usize == m {
                 for c in 0..2 {
                     let w: f64 = if noise > 0.0 {
-                        StandardNormal.sample(&mut rng)
+                        streams::normal(&mut rng)
                     } else {
                         0.0
                     };
@@ -186,12 +185,9 @@ impl Rig for ValveTestRig {
             u = u_next;
         }
         for ch in out.iter_mut() {
-            while ch.len() < n {
-                let l = *ch.last().unwrap_or(&0.0);
-                ch.push(l);
-            }
+            pad_with_last(ch, n, 0.0);
         }
-        Signals::new(fs, names, units, out).map_err(|e| RigError::Other(e.to_string()))
+        response(fs, names, units, out)
     }
 }
 
