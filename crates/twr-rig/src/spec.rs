@@ -22,7 +22,7 @@ use crate::table::analysis::{
 use crate::table::params::{Physics, RigParamError, RigParams, PRESETS};
 use crate::table::sim::VirtualRig;
 use serde::Serialize;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use thiserror::Error;
 use twr_core::{Channel, Kinematics, Rig, RigDescription};
 
@@ -51,8 +51,9 @@ impl SimRig for Cube6Rig {
 }
 
 /// Why a rig could not be loaded. Every variant names the file (or preset), the key
-/// and the value, and what is allowed.
-#[derive(Debug, Clone, PartialEq, Error)]
+/// and the value, and what is allowed; a file that could not be read keeps the I/O
+/// error as its source.
+#[derive(Debug, Error)]
 pub enum SpecError {
     /// The 2-DOF table's parameters were refused.
     #[error(transparent)]
@@ -71,13 +72,23 @@ pub enum SpecError {
         /// The presets.
         allowed: String,
     },
-    /// The file could not be read or is not TOML.
-    #[error("rig file '{source_name}': {message}")]
-    File {
+    /// The file could not be read (the reason is the source, as a chain of errors
+    /// prints it: "rig file 'x': cannot read it: permission denied").
+    #[error("rig file '{}': cannot read it", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not TOML.
+    #[error("rig file '{source_name}': {}", error.to_string().trim_end())]
+    Syntax {
         /// The file.
         source_name: String,
-        /// Why.
-        message: String,
+        /// What the TOML parser said (with the line and column).
+        error: toml::de::Error,
     },
     /// An unknown or mistyped `kind`.
     #[error("rig file '{source_name}': `kind` = {value} is not a rig kind (allowed: \"table\", \"cube6\", \"statespace\")")]
@@ -201,12 +212,11 @@ impl RigModel {
     /// [`RigModel::from_file`] with a physics bundle from outside (a command line's
     /// `--physics`).
     pub fn from_file_with(path: &Path, physics: Option<Physics>) -> Result<RigModel, SpecError> {
-        let source = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| SpecError::File {
-            source_name: source.clone(),
-            message: format!("cannot read it: {e}"),
+        let text = std::fs::read_to_string(path).map_err(|source| SpecError::Read {
+            path: path.to_path_buf(),
+            source,
         })?;
-        Self::from_toml_str_with(&text, &source, physics)
+        Self::from_toml_str_with(&text, &path.display().to_string(), physics)
     }
 
     /// Parses a rig file's text; `source` names it in errors.
@@ -221,9 +231,9 @@ impl RigModel {
         physics: Option<Physics>,
     ) -> Result<RigModel, SpecError> {
         let mut table: toml::Table =
-            text.parse().map_err(|e: toml::de::Error| SpecError::File {
+            text.parse().map_err(|error: toml::de::Error| SpecError::Syntax {
                 source_name: source.into(),
-                message: e.to_string().trim_end().to_string(),
+                error,
             })?;
         let kind = match table.remove("kind") {
             None => "table".to_string(),
@@ -493,6 +503,22 @@ mod tests {
             panic!("not a table report")
         };
         assert_eq!(info.oil_column_modes.len(), 2);
+    }
+
+    /// A file that cannot be read names itself and keeps the I/O error (its kind and
+    /// message) as the source, for a chain of errors to print.
+    #[test]
+    fn an_unreadable_rig_file_keeps_its_io_error() {
+        let dir = tempfile_dir();
+        let e = RigModel::from_file(&dir).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            format!("rig file '{}': cannot read it", dir.display())
+        );
+        let io = std::error::Error::source(&e)
+            .and_then(|s| s.downcast_ref::<std::io::Error>())
+            .expect("the I/O error is the source");
+        assert_eq!(io.kind(), std::io::ErrorKind::IsADirectory);
     }
 
     fn tempfile_dir() -> std::path::PathBuf {
