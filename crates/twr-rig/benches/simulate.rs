@@ -6,29 +6,19 @@
 //!   i.e. under 200 ms), with the flow-corrected ZOH integrator and, for contrast, with
 //!   RK4 at the plant step (`integrator = "rk4"`).
 
-use std::f64::consts::PI;
-use twr_core::{Rig, Signals};
+// the drive of the golden test's "F 60 s bench drive" case
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use twr_core::Rig;
 use twr_rig::{Integrator, Physics, RigParams, VirtualRig};
 
 fn main() {
     divan::main();
 }
 
-fn road_like_drive() -> Signals {
-    let fs = 1024.0;
-    let n = 60 * 1024;
-    let a1: Vec<f64> = (0..n)
-        .map(|i| {
-            let t = i as f64 / fs;
-            1e-3 * (2.0 * PI * 5.0 * t).sin() + 3e-4 * (2.0 * PI * 23.7 * t).sin()
-        })
-        .collect();
-    let a2: Vec<f64> = a1.iter().map(|v| 0.9 * v).collect();
-    Signals::from_channels(fs, &["a1", "a2"], vec![a1, a2]).unwrap()
-}
-
 fn bench_rig(bencher: divan::Bencher, p: RigParams) {
-    let drive = road_like_drive();
+    let drive = common::bench_drive();
     let mut rig = VirtualRig::new(p, 1).unwrap();
     bencher.bench_local(|| rig.play(divan::black_box(&drive)).unwrap());
 }

@@ -231,10 +231,11 @@ impl RigModel {
         physics: Option<Physics>,
     ) -> Result<RigModel, SpecError> {
         let mut table: toml::Table =
-            text.parse().map_err(|error: toml::de::Error| SpecError::Syntax {
-                source_name: source.into(),
-                error,
-            })?;
+            text.parse()
+                .map_err(|error: toml::de::Error| SpecError::Syntax {
+                    source_name: source.into(),
+                    error,
+                })?;
         let kind = match table.remove("kind") {
             None => "table".to_string(),
             Some(toml::Value::String(s)) => s,

@@ -8,63 +8,12 @@
 //! refactoring.
 #![allow(clippy::field_reassign_with_default)]
 
+mod common;
+
+use common::{assert_golden, bench_drive, checksum, road_like};
 use std::f64::consts::PI;
 use twr_core::{Rig, Signals};
 use twr_rig::{RigParams, ValveTestRig, VirtualRig};
-
-/// FNV-1a over the bit patterns of every sample of every channel (and the rate and
-/// length), so a single flipped ulp anywhere changes the checksum.
-fn checksum(s: &Signals) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    let mut eat = |v: u64| {
-        for b in v.to_le_bytes() {
-            h ^= b as u64;
-            h = h.wrapping_mul(0x0100_0000_01b3);
-        }
-    };
-    eat(s.fs().to_bits());
-    eat(s.len() as u64);
-    for ch in s.data() {
-        for v in ch {
-            eat(v.to_bits());
-        }
-    }
-    h
-}
-
-/// A road-like drive: two sines and a swept component, a2 a scaled and shifted a1 so
-/// both modal loops work.
-fn road_like(fs: f64, seconds: f64) -> Signals {
-    let n = (seconds * fs) as usize;
-    let a1: Vec<f64> = (0..n)
-        .map(|i| {
-            let t = i as f64 / fs;
-            1e-3 * (2.0 * PI * 5.0 * t).sin()
-                + 3e-4 * (2.0 * PI * 23.7 * t).sin()
-                + 1e-4 * (2.0 * PI * (10.0 + 4.0 * t) * t).sin()
-        })
-        .collect();
-    let a2: Vec<f64> = a1
-        .iter()
-        .enumerate()
-        .map(|(i, v)| 0.9 * v + 2e-5 * (2.0 * PI * 61.0 * i as f64 / fs).cos())
-        .collect();
-    Signals::from_channels(fs, &["a1", "a2"], vec![a1, a2]).unwrap()
-}
-
-/// The bench's drive: 60 s at 1024 Hz through preset F.
-fn bench_drive() -> Signals {
-    let fs = 1024.0;
-    let n = 60 * 1024;
-    let a1: Vec<f64> = (0..n)
-        .map(|i| {
-            let t = i as f64 / fs;
-            1e-3 * (2.0 * PI * 5.0 * t).sin() + 3e-4 * (2.0 * PI * 23.7 * t).sin()
-        })
-        .collect();
-    let a2: Vec<f64> = a1.iter().map(|v| 0.9 * v).collect();
-    Signals::from_channels(fs, &["a1", "a2"], vec![a1, a2]).unwrap()
-}
 
 fn play(p: RigParams, seed: u64, play: u64, d: &Signals) -> u64 {
     let mut rig = VirtualRig::new(p, seed).unwrap();
@@ -167,16 +116,7 @@ const GOLDEN: &[(&str, u64)] = &[
 
 #[test]
 fn linear_plays_and_their_noise_are_bit_identical_to_main() {
-    let got = cases();
-    // printed in the form of GOLDEN, so the table can be regenerated from this file
-    for (name, c) in &got {
-        println!("    (\"{name}\", 0x{c:016x}),");
-    }
-    assert_eq!(got.len(), GOLDEN.len(), "one golden checksum per case");
-    for ((name, c), (gname, g)) in got.iter().zip(GOLDEN) {
-        assert_eq!(name, gname);
-        assert_eq!(c, g, "{name}: checksum 0x{c:016x}, main gives 0x{g:016x}");
-    }
+    assert_golden(&cases(), GOLDEN);
 }
 
 /// The three noise streams of a play are drawn in parallel: one worker thread or two,

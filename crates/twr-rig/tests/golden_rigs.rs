@@ -9,7 +9,7 @@
 
 mod common;
 
-use common::{checksum, cube6_road_like, fnv, text_checksum};
+use common::{assert_golden, checksum, cube6_road_like, fnv, text_checksum};
 use std::f64::consts::PI;
 use twr_core::{Rig, Signals};
 use twr_rig::cube6::{Payload, QuarterCar};
@@ -296,14 +296,5 @@ const GOLDEN: &[(&str, u64)] = &[
 
 #[test]
 fn cube6_statespace_and_reports_are_bit_identical_to_before_the_restructuring() {
-    let got = cases();
-    // printed in the form of GOLDEN, so the table can be regenerated from this file
-    for (name, c) in &got {
-        println!("    (\"{name}\", 0x{c:016x}),");
-    }
-    assert_eq!(got.len(), GOLDEN.len(), "one golden checksum per case");
-    for ((name, c), (gname, g)) in got.iter().zip(GOLDEN) {
-        assert_eq!(name, gname);
-        assert_eq!(c, g, "{name}: checksum 0x{c:016x}, before gives 0x{g:016x}");
-    }
+    assert_golden(&cases(), GOLDEN);
 }

@@ -17,9 +17,9 @@ use crate::cube6::model::{self, Dims, Discrete, IF, IQ, NA};
 use crate::cube6::params::{Cube6Error, Cube6Params, QuarterCar};
 use crate::shared::acquisition::{
     anti_alias, check_drive_rate, check_drive_stroke, empty_response, interpolate, lerp,
-    pad_with_last, response, Resampler, SosBank, Timing,
+    pad_with_last, response, stroke_bound, Resampler, SosBank, Timing,
 };
-use crate::shared::controller::{DiscretePid, Dither, PidState};
+use crate::shared::controller::{DiscretePid, Dither, Lvdts, PidState};
 use crate::shared::hydraulics::flow_noise_band;
 use crate::shared::streams;
 use nalgebra::Matrix6;
@@ -493,11 +493,7 @@ impl Noise {
 /// The constants of a play's controller loop and sensors.
 struct Controller<'a> {
     pl: &'a Plant,
-    /// LVDT gain x (1 + eps) per actuator.
-    sense_gain: [f64; 6],
-    /// LVDT reading at zero position, m.
-    sense_zero: [f64; 6],
-    lvdt_gain: [f64; 6],
+    lvdts: Lvdts<6>,
     inv_area: f64,
     /// Delta-P feedback, V/Pa.
     kdp: f64,
@@ -516,20 +512,12 @@ impl<'a> Controller<'a> {
         let tc = 1.0 / p.controller_rate_hz;
         Controller {
             pl,
-            sense_gain: std::array::from_fn(|i| p.lvdt_gain[i] * (1.0 + p.lvdt_eps[i])),
-            sense_zero: std::array::from_fn(|i| {
-                p.lvdt_gain[i] * p.lvdt_zero_m[i] + p.lvdt_offset_m[i]
-            }),
-            lvdt_gain: p.lvdt_gain,
+            lvdts: Lvdts::new(&p.lvdt_gain, &p.lvdt_eps, &p.lvdt_zero_m, &p.lvdt_offset_m),
             inv_area: 1.0 / p.piston_area_m2,
             kdp: p.delta_p_feedback_v_per_pa,
             kff: p.velocity_ff_v_per_m_s / tc,
             pids: p.pids().map(|g| DiscretePid::new(&g, tc)),
-            stroke: if p.stroke_limit {
-                p.stroke_m
-            } else {
-                f64::INFINITY
-            },
+            stroke: stroke_bound(p.stroke_limit, p.stroke_m),
             qc: p.quarter_car().copied(),
             noise_on: p.noise,
         }
@@ -558,7 +546,7 @@ impl<'a> Controller<'a> {
             } else {
                 0.0
             };
-            self.sense_gain[i] * a[i] + self.sense_zero[i] + self.lvdt_gain[i] * nz
+            self.lvdts.read(i, a[i], nz)
         })
     }
 

@@ -130,38 +130,55 @@ impl<const N: usize> SosBank<N> {
     /// table's rounding).
     #[inline(always)]
     pub fn process(&mut self, x: &mut [f64; N]) {
-        for sec in 0..self.b.len() {
-            let [b0, b1, b2] = self.b[sec];
-            let [a1, a2] = self.a[sec];
-            let s0 = &mut self.s0[sec];
-            let s1 = &mut self.s1[sec];
-            for c in 0..N {
-                let v = x[c];
-                let y = b0 * v + s0[c];
-                s0[c] = b1 * v - a1 * y + s1[c];
-                s1[c] = b2 * v - a2 * y;
-                x[c] = y;
-            }
-        }
+        self.run::<Plain>(x);
     }
 
     /// Filters one sample of every channel in place with fused multiply-adds (the
     /// CUBE's rounding: correctly rounded, so the same on the FMA and portable paths).
     #[inline(always)]
     pub fn process_fused(&mut self, x: &mut [f64; N]) {
+        self.run::<Fused>(x);
+    }
+
+    #[inline(always)]
+    fn run<R: Rounding>(&mut self, x: &mut [f64; N]) {
         for sec in 0..self.b.len() {
-            let [b0, b1, b2] = self.b[sec];
-            let [a1, a2] = self.a[sec];
+            let (b, a) = (&self.b[sec], &self.a[sec]);
             let s0 = &mut self.s0[sec];
             let s1 = &mut self.s1[sec];
             for c in 0..N {
-                let v = x[c];
-                let y = b0.mul_add(v, s0[c]);
-                s0[c] = b1.mul_add(v, (-a1).mul_add(y, s1[c]));
-                s1[c] = b2.mul_add(v, -a2 * y);
-                x[c] = y;
+                [x[c], s0[c], s1[c]] = R::section(b, a, x[c], s0[c], s1[c]);
             }
         }
+    }
+}
+
+/// How a second-order section rounds: `[y, s0, s1]` of input `v` from the states
+/// `s0`, `s1` (transposed direct form II, numerator `b`, denominator `1, a`).
+trait Rounding {
+    fn section(b: &[f64; 3], a: &[f64; 2], v: f64, s0: f64, s1: f64) -> [f64; 3];
+}
+
+/// Plain arithmetic.
+struct Plain;
+
+impl Rounding for Plain {
+    #[inline(always)]
+    fn section(b: &[f64; 3], a: &[f64; 2], v: f64, s0: f64, s1: f64) -> [f64; 3] {
+        let y = b[0] * v + s0;
+        [y, b[1] * v - a[0] * y + s1, b[2] * v - a[1] * y]
+    }
+}
+
+/// Fused multiply-adds.
+struct Fused;
+
+impl Rounding for Fused {
+    #[inline(always)]
+    fn section(b: &[f64; 3], a: &[f64; 2], v: f64, s0: f64, s1: f64) -> [f64; 3] {
+        let y = b[0].mul_add(v, s0);
+        let s0 = b[1].mul_add(v, (-a[0]).mul_add(y, s1));
+        [y, s0, b[2].mul_add(v, -a[1] * y)]
     }
 }
 
@@ -202,6 +219,31 @@ pub(crate) fn pad_with_last<T: Copy>(v: &mut Vec<T>, n: usize, zero: T) {
     if v.len() < n {
         let last = v.last().copied().unwrap_or(zero);
         v.resize(n, last);
+    }
+}
+
+/// The response of a play of `n` drive samples: every channel padded to `n` with its
+/// last value (the samples past the last controller sample).
+pub(crate) fn padded_response(
+    fs: f64,
+    names: Vec<String>,
+    units: Vec<String>,
+    mut data: Vec<Vec<f64>>,
+    n: usize,
+) -> Result<Signals, RigError> {
+    for ch in data.iter_mut() {
+        pad_with_last(ch, n, 0.0);
+    }
+    response(fs, names, units, data)
+}
+
+/// The bound a true position must stay inside: the stroke (m) when its limit is on,
+/// infinite when off.
+pub(crate) fn stroke_bound(limit_on: bool, stroke_m: f64) -> f64 {
+    if limit_on {
+        stroke_m
+    } else {
+        f64::INFINITY
     }
 }
 

@@ -140,6 +140,36 @@ pub(crate) struct LoopStates {
     pub e_prev: usize,
 }
 
+/// The LVDTs of `N` actuators as the controller reads them: the reading is
+/// `gain ((1 + eps) a + zero + noise) + offset`, with the calibration error `eps` and
+/// zero error of the sensor and the controller's gain and offset settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Lvdts<const N: usize> {
+    /// gain (1 + eps).
+    scale: [f64; N],
+    /// The reading at zero position, gain zero + offset, m.
+    zero: [f64; N],
+    /// gain (it scales the noise too).
+    gain: [f64; N],
+}
+
+impl<const N: usize> Lvdts<N> {
+    /// The LVDTs of these settings (`gain`, `offset` m) and errors (`eps`, `zero` m).
+    pub fn new(gain: &[f64; N], eps: &[f64; N], zero: &[f64; N], offset: &[f64; N]) -> Self {
+        Lvdts {
+            scale: std::array::from_fn(|i| gain[i] * (1.0 + eps[i])),
+            zero: std::array::from_fn(|i| gain[i] * zero[i] + offset[i]),
+            gain: *gain,
+        }
+    }
+
+    /// The reading of LVDT `i` at the true position `a` with the noise `noise` (m).
+    #[inline(always)]
+    pub fn read(&self, i: usize, a: f64, noise: f64) -> f64 {
+        self.scale[i] * a + self.zero[i] + self.gain[i] * noise
+    }
+}
+
 /// The valve dither, a sine advanced once per plant step by rotation (no `sin` per
 /// step): `amplitude * sin` is the command added to the valves during the step.
 #[derive(Debug, Clone, Copy, PartialEq)]

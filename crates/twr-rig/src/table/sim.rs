@@ -2,9 +2,9 @@
 
 use crate::shared::acquisition::{
     anti_alias, check_drive_rate, check_drive_stroke, check_drive_units, empty_response,
-    interpolate, lerp, pad_with_last, response, Resampler, SosBank, Timing,
+    interpolate, lerp, padded_response, stroke_bound, Resampler, SosBank, Timing,
 };
-use crate::shared::controller::{DiscretePid, Dither, PidState};
+use crate::shared::controller::{DiscretePid, Dither, Lvdts, PidState};
 use crate::shared::hydraulics::flow_noise_band;
 use crate::shared::streams;
 use crate::table::model::{ix, Vecx};
@@ -437,12 +437,7 @@ struct Run<'a> {
 struct Controller {
     /// Arms of the two actuators about the CG, m.
     arms: [f64; 2],
-    /// LVDT gain x (1 + eps) per actuator.
-    sense_gain: [f64; 2],
-    /// LVDT reading at zero position (gain x zero error + offset), m.
-    sense_zero: [f64; 2],
-    /// LVDT gain per actuator (it scales the LVDT noise too).
-    lvdt_gain: [f64; 2],
+    lvdts: Lvdts<2>,
     /// LVDT noise, m rms.
     lvdt_rms: f64,
     /// 1 / piston area, 1/m^2.
@@ -479,15 +474,7 @@ impl Controller {
         let tc = p.controller_dt();
         Controller {
             arms: p.arms(),
-            sense_gain: [
-                p.lvdt_gain[0] * (1.0 + p.lvdt_eps[0]),
-                p.lvdt_gain[1] * (1.0 + p.lvdt_eps[1]),
-            ],
-            sense_zero: [
-                p.lvdt_gain[0] * p.lvdt_zero_m[0] + p.lvdt_offset_m[0],
-                p.lvdt_gain[1] * p.lvdt_zero_m[1] + p.lvdt_offset_m[1],
-            ],
-            lvdt_gain: p.lvdt_gain,
+            lvdts: Lvdts::new(&p.lvdt_gain, &p.lvdt_eps, &p.lvdt_zero_m, &p.lvdt_offset_m),
             lvdt_rms: p.lvdt_noise_rms_m,
             inv_area: 1.0 / p.piston_area_m2,
             kdp: p.delta_p_feedback_v_per_pa,
@@ -496,11 +483,7 @@ impl Controller {
                 DiscretePid::new(&p.pid_z, tc),
                 DiscretePid::new(&p.pid_pitch, tc),
             ],
-            stroke: if p.stroke_limit {
-                p.stroke_m
-            } else {
-                f64::INFINITY
-            },
+            stroke: stroke_bound(p.stroke_limit, p.stroke_m),
             bound: divergence_bound,
         }
     }
@@ -539,8 +522,8 @@ impl Controller {
     fn observe(&self, st: &LoopState, a: [f64; 2], n: [f64; 2], obs: &mut [f64; NOBS]) {
         let x = &st.x;
         let (n1, n2) = (self.lvdt_rms * n[0], self.lvdt_rms * n[1]);
-        obs[0] = self.sense_gain[0] * a[0] + self.sense_zero[0] + self.lvdt_gain[0] * n1;
-        obs[1] = self.sense_gain[1] * a[1] + self.sense_zero[1] + self.lvdt_gain[1] * n2;
+        obs[0] = self.lvdts.read(0, a[0], n1);
+        obs[1] = self.lvdts.read(1, a[1], n2);
         obs[2] = a[0];
         obs[3] = a[1];
         obs[4] = x[ix::XSS] + x[ix::XSD];
@@ -777,11 +760,7 @@ impl Rig for VirtualRig {
         let bound = self.divergence_bound(peak);
         self.simulate(timing.last_tick, stream, bound, &mut refs, &mut acq)
             .map_err(|t| self.trip_error(t, fs, timing.ratio))?;
-        let mut out = acq.out;
-        for ch in out.iter_mut() {
-            pad_with_last(ch, n, 0.0);
-        }
-        response(fs, names, units, out)
+        padded_response(fs, names, units, acq.out, n)
     }
 }
 

@@ -2,9 +2,7 @@
 //! actuators held, the valve command applied directly to each valve's spool loop and
 //! the spool position read from its spool LVDT.
 
-use crate::shared::acquisition::{
-    check_drive_units, empty_response, interpolate, pad_with_last, response,
-};
+use crate::shared::acquisition::{check_drive_units, empty_response, interpolate, padded_response};
 use crate::shared::hydraulics::{ValveStates, Valves};
 use crate::shared::lti::to_static;
 use crate::shared::streams;
@@ -184,10 +182,7 @@ impl Rig for ValveTestRig {
             }
             u = u_next;
         }
-        for ch in out.iter_mut() {
-            pad_with_last(ch, n, 0.0);
-        }
-        response(fs, names, units, out)
+        padded_response(fs, names, units, out, n)
     }
 }
 

@@ -35,6 +35,59 @@ pub fn text_checksum(t: &str) -> u64 {
     }))
 }
 
+/// A road-like drive of the 2-DOF table, `seconds` long at `fs`: two sines and a swept
+/// component, a2 a scaled and shifted a1 so both modal loops work.
+pub fn road_like(fs: f64, seconds: f64) -> Signals {
+    let n = (seconds * fs) as usize;
+    let a1: Vec<f64> = (0..n)
+        .map(|i| {
+            let t = i as f64 / fs;
+            1e-3 * (2.0 * PI * 5.0 * t).sin()
+                + 3e-4 * (2.0 * PI * 23.7 * t).sin()
+                + 1e-4 * (2.0 * PI * (10.0 + 4.0 * t) * t).sin()
+        })
+        .collect();
+    let a2: Vec<f64> = a1
+        .iter()
+        .enumerate()
+        .map(|(i, v)| 0.9 * v + 2e-5 * (2.0 * PI * 61.0 * i as f64 / fs).cos())
+        .collect();
+    Signals::from_channels(fs, &["a1", "a2"], vec![a1, a2]).unwrap()
+}
+
+/// The 2-DOF benchmark's drive: 60 s at 1024 Hz, two sines (a2 = 0.9 a1).
+pub fn bench_drive() -> Signals {
+    let fs = 1024.0;
+    let n = 60 * 1024;
+    let a1: Vec<f64> = (0..n)
+        .map(|i| {
+            let t = i as f64 / fs;
+            1e-3 * (2.0 * PI * 5.0 * t).sin() + 3e-4 * (2.0 * PI * 23.7 * t).sin()
+        })
+        .collect();
+    let a2: Vec<f64> = a1.iter().map(|v| 0.9 * v).collect();
+    Signals::from_channels(fs, &["a1", "a2"], vec![a1, a2]).unwrap()
+}
+
+/// Asserts `got` (case, checksum) against the golden table `want`, case by case,
+/// after printing `got` in the form of a golden table (so it can be regenerated from
+/// the test's output).
+pub fn assert_golden<S: AsRef<str>>(got: &[(S, u64)], want: &[(&str, u64)]) {
+    for (name, c) in got {
+        println!("    (\"{}\", 0x{c:016x}),", name.as_ref());
+    }
+    assert_eq!(got.len(), want.len(), "one golden checksum per case");
+    for ((name, c), (gname, g)) in got.iter().zip(want) {
+        assert_eq!(name.as_ref(), *gname);
+        assert_eq!(
+            c,
+            g,
+            "{}: checksum 0x{c:016x}, the golden table has 0x{g:016x}",
+            name.as_ref()
+        );
+    }
+}
+
 /// A road-like drive on all six actuators of the CUBE (m), `seconds` long at `fs`: a
 /// few mm at 5 Hz and a smaller 23.7 Hz component, each pair moving a little apart (a
 /// rotation) as well as together. At 1024 Hz for 60 s it is the 6-DOF benchmark's drive.
