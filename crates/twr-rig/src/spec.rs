@@ -7,7 +7,7 @@
 //! - `"table"` (the default when `kind` is absent, so every 2-DOF rig file loads as
 //!   before): the 2-DOF table, [`RigParams`] (`RIG_FILE.md`);
 //! - `"cube6"`: the 6-DOF CUBE, [`Cube6Params`] (`CUBE6.md`);
-//! - `"statespace"`: a linear model of the user's own rig, [`StateSpaceSpec`]
+//! - `"statespace"`: a linear model of the user's own rig, [`StateSpaceSpec`](crate::StateSpaceSpec)
 //!   (`STATESPACE.md`).
 //!
 //! Callers never match on preset names: [`preset_names`] lists them, [`RigModel::load`]

@@ -6,7 +6,7 @@ use crate::shared::acquisition::{
 };
 use crate::shared::controller::{DiscretePid, Dither, Lvdts, PidState};
 use crate::shared::hydraulics::flow_noise_band;
-use crate::shared::streams;
+use crate::shared::streams::{self, MAX_PLAY};
 use crate::table::model::{ix, Vecx};
 use crate::table::params::{RigParamError, RigParams};
 use crate::table::plant::{Plant, Stepper, Stepping};
@@ -186,9 +186,9 @@ impl VirtualRig {
     }
 
     /// Sets the number of the next play (to resume a session's noise sequence); at most
-    /// [`crate::MAX_PLAY`].
+    /// [`MAX_PLAY`].
     pub fn set_plays(&mut self, plays: u64) {
-        debug_assert!(plays <= crate::MAX_PLAY, "play {plays} beyond MAX_PLAY");
+        debug_assert!(plays <= MAX_PLAY, "play {plays} beyond MAX_PLAY");
         self.plays = plays;
     }
 
