@@ -58,7 +58,7 @@ pub enum Cube6Error {
 impl Cube6Error {
     /// The error of a value refused by a check, from `source` (a file, or "cube6
     /// parameters").
-    fn refused(r: Refusal, source: &str) -> Cube6Error {
+    pub(crate) fn refused(r: Refusal, source: &str) -> Cube6Error {
         Cube6Error::Invalid {
             source_name: source.into(),
             key: r.key,

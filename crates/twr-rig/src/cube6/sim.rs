@@ -287,14 +287,8 @@ impl Cube6Rig {
         let fc = params.controller_rate_hz;
         // the flow noise has the power spectrum of a Butterworth band-pass (HP 2 + LP 4),
         // as on the 2-DOF table
-        let sos = flow_noise_band(params.hydraulic_noise_band_hz, fc).map_err(|r| {
-            Cube6Error::Invalid {
-                source_name: "cube6 parameters".into(),
-                key: r.key,
-                value: r.value,
-                reason: r.reason,
-            }
-        })?;
+        let sos = flow_noise_band(params.hydraulic_noise_band_hz, fc)
+            .map_err(|r| Cube6Error::refused(r, "cube6 parameters"))?;
         let hyd_gain = noise_gain(&sos, params.hydraulic_noise_band_hz[0], fc);
         Ok(Cube6Rig {
             plant: Plant::new(&params),

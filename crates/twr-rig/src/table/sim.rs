@@ -4,7 +4,7 @@ use crate::shared::acquisition::{
     anti_alias, check_drive_rate, check_drive_stroke, check_drive_units, empty_response,
     interpolate, lerp, padded_response, stroke_bound, Resampler, SosBank, Timing,
 };
-use crate::shared::controller::{DiscretePid, Dither, Lvdts, PidState};
+use crate::shared::controller::{DiscretePid, Dither, Lvdts, PidGains, PidState};
 use crate::shared::hydraulics::flow_noise_band;
 use crate::shared::streams::{self, MAX_PLAY};
 use crate::table::model::{ix, Vecx};
@@ -344,19 +344,15 @@ impl VirtualRig {
                     format!("became {value}")
                 };
                 let p = &self.params;
+                let gains = |g: &PidGains| format!("kp {} ki {} kd {}", g.kp, g.ki, g.kd);
                 RigError::Other(format!(
                     "the rig's closed loop diverged at t = {t_s:.4} s (sample {} at {fs} Hz): \
                      the true position {} {what}; the controller gains may be unstable \
-                     (pid_z kp {} ki {} kd {}, pid_pitch kp {} ki {} kd {}): `twr rig info` \
-                     shows the closed-loop poles",
+                     (pid_z {}, pid_pitch {}): `twr rig info` shows the closed-loop poles",
                     (tick as f64 / ratio).floor() as usize,
                     OBSERVED_CHANNELS[2 + actuator],
-                    p.pid_z.kp,
-                    p.pid_z.ki,
-                    p.pid_z.kd,
-                    p.pid_pitch.kp,
-                    p.pid_pitch.ki,
-                    p.pid_pitch.kd,
+                    gains(&p.pid_z),
+                    gains(&p.pid_pitch),
                 ))
             }
         }
@@ -767,6 +763,27 @@ impl Rig for VirtualRig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The divergence message names both loops' gains in the words it always had.
+    #[test]
+    fn a_diverged_play_names_the_gains_of_both_loops() {
+        let mut p = RigParams::default();
+        p.pid_z.kp = 3000.0;
+        p.pid_pitch.kd = 0.25;
+        let mut rig = VirtualRig::new(p, 0).unwrap();
+        let refs = vec![[1e-4, 1e-4]; 20_000];
+        let e = rig.run_at_controller_rate(&refs).unwrap_err().to_string();
+        assert!(
+            e.starts_with("the rig's closed loop diverged at t = ")
+                && e.contains(" Hz): the true position a1_true reached ")
+                && e.ends_with(
+                    "the controller gains may be unstable (pid_z kp 3000 ki 3000 kd 0, \
+                     pid_pitch kp 1000 ki 3000 kd 0.25): `twr rig info` shows the \
+                     closed-loop poles"
+                ),
+            "{e}"
+        );
+    }
 
     #[test]
     fn next_fast_len_is_the_smallest_5_smooth_length() {
