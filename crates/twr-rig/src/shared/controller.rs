@@ -2,7 +2,7 @@
 //! modal DOF (in the time loop and as rows of the linear closed loop) and the valve
 //! dither.
 
-use super::check::{finite, non_negative, Refusal};
+use crate::shared::check::{finite, non_negative, Refusal};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 

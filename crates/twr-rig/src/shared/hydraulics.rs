@@ -2,7 +2,7 @@
 //! actuator's oil column and of one two-stage valve in a continuous state-space model,
 //! and the band-pass whose power spectrum the valves' flow noise has.
 
-use super::check::{refuse, Refusal};
+use crate::shared::check::{refuse, Refusal};
 use nalgebra::DMatrix;
 use std::f64::consts::PI;
 use twr_core::filter::{butter_highpass, butter_lowpass, Sos};
