@@ -1,19 +1,18 @@
 //! The analysis commands (`frf`, `psd`, `metrics`) driven as a user would.
 
-use std::path::Path;
-use std::process::Command;
+mod common;
+
+use common::{assert_ok, frf, json, metrics, ok, s, stderr, twr};
+use std::path::{Path, PathBuf};
 use twr_core::noise::{noise, NoiseSpec};
 use twr_core::Signals;
+use twr_formats::uff::{self, Ordinate};
 
-fn twr(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_twr"))
-        .args(args)
-        .output()
-        .expect("twr runs")
-}
-
-fn write(path: &Path, s: &Signals) {
-    twr_formats::write_signals(path, s).unwrap();
+/// `s` written to `dir/name`.
+fn written(dir: &Path, name: &str, s: &Signals) -> PathBuf {
+    let path = dir.join(name);
+    twr_formats::write_signals(&path, s).unwrap();
+    path
 }
 
 /// y[n] = 0.5 x[n] + 0.25 x[n-1]: H(f) = 0.5 + 0.25 e^{-j 2 pi f / fs}.
@@ -32,26 +31,11 @@ fn frf_of_a_known_fir_system_from_files() {
     let y = fir(&x);
     let drive = Signals::from_channels(fs, &["u"], vec![x]).unwrap();
     let resp = Signals::from_channels(fs, &["y"], vec![y]).unwrap();
-    let (d, r, out) = (
-        dir.path().join("d.csv"),
-        dir.path().join("r.csv"),
-        dir.path().join("frf.json"),
-    );
-    write(&d, &drive);
-    write(&r, &resp);
-    let o = twr(&[
-        "frf",
-        "--drive",
-        d.to_str().unwrap(),
-        "--response",
-        r.to_str().unwrap(),
-        "--block",
-        "1024",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    let d = written(dir.path(), "d.csv", &drive);
+    let r = written(dir.path(), "r.csv", &resp);
+    let out = dir.path().join("frf.json");
+    assert_ok(&frf(&d, &r, &out, &["--block", "1024"]));
+    let j = json(&out);
     assert_eq!(j["inputs"][0], "u");
     assert_eq!(j["outputs"][0], "y");
     let freq = j["freq_hz"].as_array().unwrap();
@@ -68,17 +52,9 @@ fn frf_of_a_known_fir_system_from_files() {
         assert!(j["coherence"][0][k].as_f64().unwrap() > 0.99);
     }
     // Refuses to overwrite without --force.
-    let o = twr(&[
-        "frf",
-        "--drive",
-        d.to_str().unwrap(),
-        "--response",
-        r.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = frf(&d, &r, &out, &[]);
     assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--force"));
+    assert!(stderr(&o).contains("--force"));
 }
 
 #[test]
@@ -87,26 +63,18 @@ fn bad_input_is_one_clear_sentence_and_no_output() {
     let bad = dir.path().join("bad.csv");
     std::fs::write(&bad, "time,a,b\n0,1,2\n0.1,3\n").unwrap();
     let out = dir.path().join("o.json");
-    let o = twr(&[
-        "frf",
-        "--drive",
-        bad.to_str().unwrap(),
-        "--response",
-        bad.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = frf(&bad, &bad, &out, &[]);
     assert_eq!(o.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = stderr(&o);
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(
         err.contains("bad.csv: line 3: 2 cells, but the header has 3"),
         "{err}"
     );
     assert!(!out.exists());
-    let o = twr(&["psd", dir.path().join("missing.csv").to_str().unwrap()]);
+    let o = twr(&["psd", s(&dir.path().join("missing.csv"))]);
     assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("missing.csv: cannot open"));
+    assert!(stderr(&o).contains("missing.csv: cannot open"));
 }
 
 #[test]
@@ -114,9 +82,7 @@ fn metrics_and_psd_report_hand_checkable_values() {
     let dir = tempfile::tempdir().unwrap();
     let fs = 1024.0;
     let n = 8192;
-    let z: Vec<f64> = (0..n)
-        .map(|i| 1e-3 * (2.0 * std::f64::consts::PI * 5.0 * i as f64 / fs).sin())
-        .collect();
+    let z = common::fixtures::sine(n, fs, 5.0, 1e-3, 0.0);
     let target = Signals::from_channels(fs, &["Z", "P"], vec![z.clone(), vec![0.0; n]]).unwrap();
     let resp = Signals::from_channels(
         fs,
@@ -127,36 +93,61 @@ fn metrics_and_psd_report_hand_checkable_values() {
         ],
     )
     .unwrap();
-    let (t, r, j) = (
-        dir.path().join("t.csv"),
-        dir.path().join("r.csv"),
-        dir.path().join("m.json"),
-    );
-    write(&t, &target);
-    write(&r, &resp);
-    let o = twr(&[
-        "metrics",
-        "--target",
-        t.to_str().unwrap(),
-        "--response",
-        r.to_str().unwrap(),
-        "--normalise",
-        "P=Z",
-        "--json",
-        j.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&j).unwrap()).unwrap();
+    let t = written(dir.path(), "t.csv", &target);
+    let r = written(dir.path(), "r.csv", &resp);
+    let j = dir.path().join("m.json");
+    assert_ok(&metrics(&t, &r, &["--normalise", "P=Z", "--json", s(&j)]));
+    let v = json(&j);
     let z_err = v["channels"][0]["relative_rms_error"].as_f64().unwrap();
     let p_err = v["channels"][1]["relative_rms_error"].as_f64().unwrap();
     assert!((z_err - 0.02).abs() < 1e-9, "{z_err}");
     assert!((p_err - 0.01).abs() < 1e-9, "{p_err}");
-    let o = twr(&["psd", t.to_str().unwrap(), "--block", "1024"]);
-    assert!(o.status.success());
-    let text = String::from_utf8_lossy(&o.stdout);
+    let text = ok(&["psd", s(&t), "--block", "1024"]);
     let zline = text.lines().find(|l| l.starts_with("Z ")).unwrap();
     // rms of a 1 mm sine is 0.7071 mm, and the PSD integrates to the same.
     assert!(zline.contains("7.071068e-4"), "{zline}");
+}
+
+/// The FRF of output `o` to input `i` at line `k` of `twr frf`'s JSON, as (re, im).
+fn h_json(j: &serde_json::Value, o: usize, i: usize, k: usize) -> (f64, f64) {
+    let part = |key: &str| j[key][o][i][k].as_f64().unwrap();
+    (part("h_re"), part("h_im"))
+}
+
+/// The values of a universal file's dataset of complex ordinates.
+fn complex(data: &Ordinate) -> &[num_complex::Complex64] {
+    let Ordinate::Complex(h) = data else {
+        panic!("complex ordinates expected")
+    };
+    h
+}
+
+/// The values of a universal file's dataset of real ordinates.
+fn real(data: &Ordinate) -> &[f64] {
+    let Ordinate::Real(c) = data else {
+        panic!("real ordinates expected")
+    };
+    c
+}
+
+/// The ordinary coherences of the test's two inputs, `c1` of u1 and `c2` of the other.
+/// At line k the response's power from u1 is |0.5 + 0.25 e^{-jw}|^2 = 0.3125 + 0.25 cos
+/// w (w = 2 pi k / 1024, the lines 1 Hz apart), from the second input 4, so the
+/// coherences are their shares. Compared as band means of 40 lines (127 averages each:
+/// the estimate's scatter and its bias (1 - coherence) / averages are below 0.01 there).
+fn assert_coherence_shares(c1: &[f64], c2: &[f64], fs: f64) {
+    let share = |k: usize| {
+        let p1 = 0.3125 + 0.25 * (2.0 * std::f64::consts::PI * k as f64 / fs).cos();
+        p1 / (p1 + 4.0)
+    };
+    for b in (20..460).step_by(40) {
+        let band = b..b + 40;
+        let want: f64 = band.clone().map(share).sum::<f64>() / 40.0;
+        let got1: f64 = c1[band.clone()].iter().sum::<f64>() / 40.0;
+        let got2: f64 = c2[band].iter().sum::<f64>() / 40.0;
+        assert!((got1 - want).abs() < 0.02, "lines {b}+: {got1} vs {want}");
+        assert!((got2 - (1.0 - want)).abs() < 0.02, "lines {b}+: {got2}");
+    }
 }
 
 #[test]
@@ -175,53 +166,33 @@ fn frf_to_a_universal_file_holds_the_json_frf_and_coherence_per_pair() {
     )
     .unwrap();
     let resp = Signals::new(fs, vec!["y".into()], vec!["m/s^2".into()], vec![y]).unwrap();
-    let (d, r) = (dir.path().join("d.csv"), dir.path().join("r.csv"));
-    write(&d, &drive);
-    write(&r, &resp);
-    let frf = |out: &Path, extra: &[&str]| {
-        let mut args = vec![
-            "frf",
-            "--drive",
-            d.to_str().unwrap(),
-            "--response",
-            r.to_str().unwrap(),
-            "--block",
-            "1024",
-            "--out",
-            out.to_str().unwrap(),
-        ];
-        args.extend_from_slice(extra);
-        twr(&args)
-    };
+    let d = written(dir.path(), "d.csv", &drive);
+    let r = written(dir.path(), "r.csv", &resp);
     let run = |out: &Path, extra: &[&str]| {
-        let o = frf(out, extra);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let mut args = vec!["--block", "1024"];
+        args.extend_from_slice(extra);
+        frf(&d, &r, out, &args)
     };
-    let (json, unv) = (dir.path().join("h.json"), dir.path().join("h.unv"));
-    run(&json, &[]);
-    run(&unv, &[]);
-    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
-    let f = twr_formats::uff::parse(&std::fs::read_to_string(&unv).unwrap()).unwrap();
+    let (json_out, unv) = (dir.path().join("h.json"), dir.path().join("h.unv"));
+    assert_ok(&run(&json_out, &[]));
+    assert_ok(&run(&unv, &[]));
+    let j = json(&json_out);
+    let f = uff::parse(&std::fs::read_to_string(&unv).unwrap()).unwrap();
     // Per pair, output-major: the FRF, then its coherence.
     assert_eq!(f.len(), 4);
     let h2 = &f[2];
-    assert_eq!(h2.function_type, twr_formats::uff::FRF);
+    assert_eq!(h2.function_type, uff::FRF);
     assert_eq!(h2.id[0], "H y/a_long_input_name");
     assert_eq!(h2.reference.entity, "a_long_inp");
     assert_eq!((h2.response.node, h2.reference.node), (1, 2));
     assert_eq!(h2.axes[1].units, "m/s^2");
     assert_eq!(h2.axes[2].units, "m");
-    let twr_formats::uff::Ordinate::Complex(h) = &h2.data else {
-        panic!("complex")
-    };
+    let h = complex(&h2.data);
     assert_eq!(h.len(), 513);
-    for k in 0..513 {
-        let (re, im) = (
-            j["h_re"][0][1][k].as_f64().unwrap(),
-            j["h_im"][0][1][k].as_f64().unwrap(),
-        );
+    for (k, z) in h.iter().enumerate() {
+        let (re, im) = h_json(&j, 0, 1, k);
         assert!(
-            (h[k].re - re).abs() < 1e-11 && (h[k].im - im).abs() < 1e-11,
+            (z.re - re).abs() < 1e-11 && (z.im - im).abs() < 1e-11,
             "line {k}"
         );
     }
@@ -231,33 +202,11 @@ fn frf_to_a_universal_file_holds_the_json_frf_and_coherence_per_pair() {
         "{}",
         h[100]
     );
-    assert_eq!(f[3].function_type, twr_formats::uff::COHERENCE);
-    // Ordinary coherence per pair: at line f the response's power from u1 is
-    // |0.5 + 0.25 e^{-jw}|^2 = 0.3125 + 0.25 cos w (w = 2 pi f / fs), from the second
-    // input 4, so the coherences are their shares.
-    let twr_formats::uff::Ordinate::Real(c1) = &f[1].data else {
-        panic!("real")
-    };
-    let twr_formats::uff::Ordinate::Real(c2) = &f[3].data else {
-        panic!("real")
-    };
-    // Band means of 40 lines (127 averages each: the estimate's scatter and its bias
-    // (1 - coherence) / averages are below 0.01 there).
-    for b in (20..460).step_by(40) {
-        let band = b..b + 40;
-        let share = |k: usize| {
-            let p1 = 0.3125 + 0.25 * (2.0 * std::f64::consts::PI * k as f64 / fs).cos();
-            p1 / (p1 + 4.0)
-        };
-        let want: f64 = band.clone().map(share).sum::<f64>() / 40.0;
-        let got1: f64 = c1[band.clone()].iter().sum::<f64>() / 40.0;
-        let got2: f64 = c2[band].iter().sum::<f64>() / 40.0;
-        assert!((got1 - want).abs() < 0.02, "lines {b}+: {got1} vs {want}");
-        assert!((got2 - (1.0 - want)).abs() < 0.02, "lines {b}+: {got2}");
-    }
+    assert_eq!(f[3].function_type, uff::COHERENCE);
+    assert_coherence_shares(real(&f[1].data), real(&f[3].data), fs);
     assert_eq!(
         f[0].abscissa,
-        twr_formats::uff::Abscissa::Even {
+        uff::Abscissa::Even {
             min: 0.0,
             increment: 1.0
         }
@@ -265,26 +214,17 @@ fn frf_to_a_universal_file_holds_the_json_frf_and_coherence_per_pair() {
     // --binary: the same datasets as 58b, the FRF exactly the JSON's (both hold every
     // bit of a double); --binary for a JSON output is refused and writes nothing.
     let bin = dir.path().join("h_b.uff");
-    run(&bin, &["--binary"]);
-    let b = twr_formats::uff::parse_bytes(&std::fs::read(&bin).unwrap()).unwrap();
+    assert_ok(&run(&bin, &["--binary"]));
+    let b = uff::parse_bytes(&std::fs::read(&bin).unwrap()).unwrap();
     assert_eq!(b.len(), 4);
-    assert!(b
-        .iter()
-        .all(|(_, e)| *e == twr_formats::uff::Encoding::Binary));
+    assert!(b.iter().all(|(_, e)| *e == uff::Encoding::Binary));
     assert_eq!((&b[2].0.id, &b[2].0.axes), (&h2.id, &h2.axes));
-    let twr_formats::uff::Ordinate::Complex(hb) = &b[2].0.data else {
-        panic!("complex")
-    };
-    for (k, z) in hb.iter().enumerate() {
-        let (re, im) = (
-            j["h_re"][0][1][k].as_f64().unwrap(),
-            j["h_im"][0][1][k].as_f64().unwrap(),
-        );
-        assert_eq!((z.re, z.im), (re, im), "line {k}");
+    for (k, z) in complex(&b[2].0.data).iter().enumerate() {
+        assert_eq!((z.re, z.im), h_json(&j, 0, 1, k), "line {k}");
     }
     let refused = dir.path().join("h_b.json");
-    let o = frf(&refused, &["--binary"]);
-    let e = String::from_utf8_lossy(&o.stderr);
+    let o = run(&refused, &["--binary"]);
+    let e = stderr(&o);
     assert!(
         o.status.code() == Some(1) && e.contains("--binary is for a universal file"),
         "{:?} {e}",
@@ -299,28 +239,21 @@ fn convert_writes_and_reads_universal_files_of_time_responses() {
     let fs = 2048.0;
     let x = noise(4096, fs, &NoiseSpec::white(0.0, 500.0, 1e-3), 9, 0);
     let y: Vec<f64> = x.iter().map(|v| -3.0 * v).collect();
-    let s = Signals::new(
+    let rec = Signals::new(
         fs,
         vec!["front_lvdt".into(), "rear".into()],
         vec!["mm".into(), "mm".into()],
         vec![x, y],
     )
     .unwrap();
-    let (csv, unv, back) = (
-        dir.path().join("in.csv"),
-        dir.path().join("rec.unv"),
-        dir.path().join("back.csv"),
-    );
-    write(&csv, &s);
+    let csv = written(dir.path(), "in.csv", &rec);
+    let (unv, back) = (dir.path().join("rec.unv"), dir.path().join("back.csv"));
     for (a, b) in [(&csv, &unv), (&unv, &back)] {
-        let o = twr(&["convert", a.to_str().unwrap(), b.to_str().unwrap()]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        ok(&["convert", s(a), s(b)]);
     }
-    let o = twr(&["info", unv.to_str().unwrap()]);
-    let info = String::from_utf8_lossy(&o.stdout);
+    let info = ok(&["info", s(&unv)]);
     assert!(
-        o.status.success()
-            && info.contains("front_lvdt")
+        info.contains("front_lvdt")
             && info.contains(": UFF 58, 2 channels, 4096 samples at 2048 Hz"),
         "{info}"
     );
@@ -337,13 +270,8 @@ fn convert_writes_and_reads_universal_files_of_time_responses() {
     // value against the text's 20.25; --binary for another kind is refused (exit 1, an
     // error of the command line DESIGN.md counts as clap's only) and writes nothing.
     let bin = dir.path().join("rec_b.uff");
-    let o = twr(&[
-        "convert",
-        csv.to_str().unwrap(),
-        bin.to_str().unwrap(),
-        "--binary",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = twr(&["convert", s(&csv), s(&bin), "--binary"]);
+    assert_ok(&o);
     let said = [o.stdout.as_slice(), &o.stderr].concat();
     assert!(String::from_utf8_lossy(&said).contains("(UFF 58b time responses)"));
     let c = twr_formats::read_signals(&bin, None).unwrap();
@@ -360,20 +288,14 @@ fn convert_writes_and_reads_universal_files_of_time_responses() {
     );
     // 8 bytes against 81 per 4 values (`4E20.12` and a line feed), plus the records.
     assert!(100 * bin_len < 42 * text_len, "{bin_len} vs {text_len}");
-    let o = twr(&["info", bin.to_str().unwrap()]);
-    let info = String::from_utf8_lossy(&o.stdout);
+    let info = String::from_utf8_lossy(&twr(&["info", s(&bin)]).stdout).into_owned();
     assert!(
         info.contains(": UFF 58 binary, 2 channels, 4096 samples at 2048 Hz"),
         "{info}"
     );
     let not_uff = dir.path().join("b.csv");
-    let o = twr(&[
-        "convert",
-        bin.to_str().unwrap(),
-        not_uff.to_str().unwrap(),
-        "--binary",
-    ]);
-    let e = String::from_utf8_lossy(&o.stderr);
+    let o = twr(&["convert", s(&bin), s(&not_uff), "--binary"]);
+    let e = stderr(&o);
     assert!(
         o.status.code() == Some(1)
             && e.contains("--binary is for a universal file (.uff, .unv) output"),

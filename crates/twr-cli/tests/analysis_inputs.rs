@@ -2,66 +2,27 @@
 //! cannot make sense, as hostile testing found them: each refusal exits 1, names the
 //! file, channel or value, prints nothing on stdout and writes or changes no file.
 
+mod common;
+
+use common::fixtures::{hash_noise, write_csv as csv};
+use common::folders::assert_refusal;
+use common::{assert_ok, frf, json, metrics, ok, s, twr};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn twr(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_twr"))
-        .args(args)
-        .output()
-        .expect("twr runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-/// Writes a CSV with a time column at `fs` Hz, the header `time,<header>`, and one
-/// column per entry of `cols` (all of one length).
-fn csv(path: &Path, header: &str, fs: f64, cols: &[Vec<f64>]) {
-    let mut t = format!("time,{header}\n");
-    for i in 0..cols[0].len() {
-        t.push_str(&format!("{}", i as f64 / fs));
-        for c in cols {
-            t.push_str(&format!(",{:?}", c[i]));
-        }
-        t.push('\n');
-    }
-    std::fs::write(path, t).unwrap();
-}
+use std::process::Output;
 
 /// `a sin(2 pi f t + phase)`, `n` samples at 1024 Hz.
 fn sine(n: usize, f: f64, a: f64, phase: f64) -> Vec<f64> {
-    (0..n)
-        .map(|i| a * (2.0 * std::f64::consts::PI * f * i as f64 / 1024.0 + phase).sin())
-        .collect()
-}
-
-/// A deterministic broadband sequence in [-0.5, 0.5) (no two seeds alike).
-fn hash_noise(n: usize, seed: u64) -> Vec<f64> {
-    let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    (0..n)
-        .map(|_| {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        })
-        .collect()
+    common::fixtures::sine(n, 1024.0, f, a, phase)
 }
 
 /// Asserts a refusal: exit 1, nothing on stdout, every word in `words` on stderr.
 fn assert_refused(o: &Output, words: &[&str]) -> String {
-    let err = String::from_utf8_lossy(&o.stderr).to_string();
-    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
+    let err = assert_refusal(o, 1, words);
     assert!(
         o.stdout.is_empty(),
         "printed before refusing: {}",
         String::from_utf8_lossy(&o.stdout)
     );
-    for w in words {
-        assert!(err.contains(w), "'{w}' not in: {err}");
-    }
     err
 }
 
@@ -83,17 +44,8 @@ fn metrics_refuses_channels_in_different_units() {
     let r_n = dir.path().join("rN.csv");
     csv(&r_n, "Z [N]", 1024.0, std::slice::from_ref(&x));
     let j = dir.path().join("m.json");
-    let o = twr(&[
-        "metrics",
-        "--target",
-        s(&t),
-        "--response",
-        s(&r_n),
-        "--json",
-        s(&j),
-    ]);
     assert_refused(
-        &o,
+        &metrics(&t, &r_n, &["--json", s(&j)]),
         &[
             "rN.csv",
             "channel 'Z'",
@@ -106,18 +58,10 @@ fn metrics_refuses_channels_in_different_units() {
     let r_m = dir.path().join("rm.csv");
     let metres: Vec<f64> = x.iter().map(|v| v * 1e-3).collect();
     csv(&r_m, "Z [m]", 1024.0, &[metres]);
-    let o = twr(&[
-        "metrics",
-        "--target",
-        s(&t),
-        "--response",
-        s(&r_m),
-        "--json",
-        s(&j),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&j).unwrap()).unwrap();
-    let e = v["channels"][0]["relative_rms_error"].as_f64().unwrap();
+    assert_ok(&metrics(&t, &r_m, &["--json", s(&j)]));
+    let e = json(&j)["channels"][0]["relative_rms_error"]
+        .as_f64()
+        .unwrap();
     assert!(e < 1e-12, "{e}");
 }
 
@@ -125,11 +69,7 @@ fn metrics_refuses_channels_in_different_units() {
 fn metrics_refuses_bands_and_blocks_without_meaning() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = sine_pair(dir.path());
-    let run = |extra: &[&str]| {
-        let mut args = vec!["metrics", "--target", s(&a), "--response", s(&b)];
-        args.extend_from_slice(extra);
-        twr(&args)
-    };
+    let run = |extra: &[&str]| metrics(&a, &b, extra);
     // No line above DC in 0-0.0001 Hz: the 328 % error of rounding noise is refused.
     assert_refused(
         &run(&["--band", "0:0.0001"]),
@@ -167,18 +107,7 @@ fn metrics_checks_the_slope_before_printing() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = sine_pair(dir.path());
     let j = dir.path().join("m.json");
-    let o = twr(&[
-        "metrics",
-        "--target",
-        s(&a),
-        "--response",
-        s(&b),
-        "--damage",
-        "--slope",
-        "0",
-        "--json",
-        s(&j),
-    ]);
+    let o = metrics(&a, &b, &["--damage", "--slope", "0", "--json", s(&j)]);
     assert_refused(&o, &["--slope 0", "must lie in (0, 30]"]);
     assert!(!j.exists());
 }
@@ -187,16 +116,7 @@ fn metrics_checks_the_slope_before_printing() {
 fn metrics_checks_the_json_path_before_computing() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = sine_pair(dir.path());
-    let o = twr(&[
-        "metrics",
-        "--target",
-        s(&a),
-        "--response",
-        s(&b),
-        "--json",
-        s(dir.path()),
-        "--force",
-    ]);
+    let o = metrics(&a, &b, &["--json", s(dir.path()), "--force"]);
     assert_refused(&o, &["is a directory"]);
 }
 
@@ -223,34 +143,22 @@ fn frf_refuses_a_dead_drive_duplicated_and_collinear_inputs() {
     let res = dir.path().join("res.csv");
     csv(&res, "r1 [mm],r2 [mm]", 1024.0, &[r1.clone(), r2.clone()]);
     let out = dir.path().join("f.json");
-    let frf = |drive: &Path, extra: &[&str]| {
-        let mut args = vec![
-            "frf",
-            "--drive",
-            s(drive),
-            "--response",
-            s(&res),
-            "--out",
-            s(&out),
-        ];
-        args.extend_from_slice(extra);
-        twr(&args)
-    };
+    let with = |drive: &Path, extra: &[&str]| frf(drive, &res, &out, extra);
     // One live drive channel and one all zero.
     let drv0 = dir.path().join("drv0.csv");
     csv(&drv0, "d1 [V],d2 [V]", 1024.0, &[r1.clone(), vec![0.0; n]]);
     assert_refused(
-        &frf(&drv0, &[]),
+        &with(&drv0, &[]),
         &["drv0.csv", "input 'd2' is never excited", "leave it out"],
     );
     assert!(!out.exists());
     // The same channel named twice.
     assert_refused(
-        &frf(&res, &["--inputs", "r1,r1"]),
+        &with(&res, &["--inputs", "r1,r1"]),
         &["--inputs", "channel 'r1' is given twice"],
     );
     assert_refused(
-        &frf(&res, &["--outputs", "r2, r1,r2"]),
+        &with(&res, &["--outputs", "r2, r1,r2"]),
         &["--outputs", "channel 'r2' is given twice"],
     );
     assert!(!out.exists());
@@ -258,13 +166,12 @@ fn frf_refuses_a_dead_drive_duplicated_and_collinear_inputs() {
     let same = dir.path().join("same.csv");
     csv(&same, "d1 [V],d2 [V]", 1024.0, &[r1.clone(), r1.clone()]);
     assert_refused(
-        &frf(&same, &[]),
+        &with(&same, &[]),
         &["same.csv", "d1, d2", "singular", "1025 of 1025 lines"],
     );
     assert!(!out.exists());
     // Two independent drives still give an FRF.
-    let o = frf(&res, &[]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&with(&res, &[]));
     assert!(out.exists());
 }
 
@@ -273,9 +180,7 @@ fn info_gives_a_finite_rms_and_std_of_huge_values() {
     let dir = tempfile::tempdir().unwrap();
     let e300 = dir.path().join("e300.csv");
     std::fs::write(&e300, "time,a\n0,1e300\n1,-1e300\n2,3\n").unwrap();
-    let o = twr(&["info", s(&e300), "--json"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&ok(&["info", s(&e300), "--json"])).unwrap();
     let c = &v["channels"][0];
     // rms^2 = (2e600 + 9) / 3; std^2 = rms^2 - mean^2 with mean 1: both 1e300 sqrt(2/3).
     let want = 1e300 * (2.0f64 / 3.0).sqrt();
@@ -355,8 +260,7 @@ fn report_checks_the_png_folder_before_rewriting_the_report() {
     )
     .unwrap();
     let session = dir.path().join("s");
-    let o = twr(&["run", s(&cfg), "--out", s(&session), "-q"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ok(&["run", s(&cfg), "--out", s(&session), "-q"]);
     let html = session.join("report.html");
     let before = std::fs::read(&html).unwrap();
     let modified = std::fs::metadata(&html).unwrap().modified().unwrap();
@@ -388,14 +292,10 @@ fn info_refuses_a_rate_that_cannot_make_sense() {
     let f = dir.path().join("nf.csv");
     std::fs::write(&f, "a\n1\n2\n").unwrap();
     // (it was shown as "2 samples at 1e-300 Hz, 1.9999999999999998e300 s")
-    let o = twr(&["info", s(&f), "--fs", "1e-300"]);
-    assert_eq!(o.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        err.contains("nf.csv") && err.contains("--fs gives a sample rate of 1e-300 Hz"),
-        "{err}"
+    assert_refused(
+        &twr(&["info", s(&f), "--fs", "1e-300"]),
+        &["nf.csv", "--fs gives a sample rate of 1e-300 Hz"],
     );
-    assert!(o.stdout.is_empty());
     // The ordinary case keeps its plain form.
     let o = twr(&["info", s(&f), "--fs", "1024"]);
     let out = String::from_utf8_lossy(&o.stdout);

@@ -3,22 +3,18 @@
 
 #![cfg(unix)]
 
+mod common;
+
+use common::{s, spawn};
 use std::io::{BufRead, BufReader};
 use std::os::unix::process::ExitStatusExt;
-use std::process::{Command, Stdio};
 
 #[test]
 fn a_closed_pipe_ends_twr_quietly_by_sigpipe() {
     // The demo prints its header, then a line per update as the iteration goes, so its
     // later lines meet the closed pipe.
     let tmp = tempfile::tempdir().unwrap();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_twr"))
-        .args(["demo", "--out"])
-        .arg(tmp.path().join("demo"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = spawn(&["demo", "--out", s(&tmp.path().join("demo"))]);
     let mut first = String::new();
     BufReader::new(child.stdout.take().unwrap())
         .read_line(&mut first)

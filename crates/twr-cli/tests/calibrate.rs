@@ -1,19 +1,24 @@
 //! `twr calibrate` writes its findings, a corrected rig file and the procedure's plots.
 
-use std::process::Command;
+mod common;
+
+use common::folders::refuses;
+use common::{json, ok, s, twr};
 
 #[test]
 fn lvdt_calibration_writes_findings_rig_file_and_plots() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("cal");
-    let o = Command::new(env!("CARGO_BIN_EXE_twr"))
-        .args(["calibrate", "lvdt", "--rig", "E", "--noise", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let findings: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("lvdt.json")).unwrap()).unwrap();
+    ok(&[
+        "calibrate",
+        "lvdt",
+        "--rig",
+        "E",
+        "--noise",
+        "--out",
+        s(&out),
+    ]);
+    let findings = json(&out.join("lvdt.json"));
     // E injects +2.5 % and -2.5 %: the fit finds them to well under 0.1 point.
     let e = findings["report"]["calibration_error"].as_array().unwrap();
     assert!((e[0].as_f64().unwrap() - 0.025).abs() < 1e-3, "{e:?}");
@@ -30,11 +35,7 @@ fn lvdt_calibration_writes_findings_rig_file_and_plots() {
         "both panels carry data"
     );
     // A second run into the same folder is refused without --force.
-    let again = Command::new(env!("CARGO_BIN_EXE_twr"))
-        .args(["calibrate", "lvdt", "--rig", "E", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
+    let again = twr(&["calibrate", "lvdt", "--rig", "E", "--out", s(&out)]);
     assert!(!again.status.success());
     assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
 }
@@ -52,14 +53,11 @@ fn a_file_as_the_output_folder_is_refused() {
             "is a file, so the folder cannot be created",
         ),
     ] {
-        let o = Command::new(env!("CARGO_BIN_EXE_twr"))
-            .args(["calibrate", "span", "--rig", "C", "--out"])
-            .arg(&out)
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(1), "{err}");
-        assert!(err.contains(want) && err.contains("--out"), "{err}");
+        refuses(
+            &["calibrate", "span", "--rig", "C", "--out", s(&out)],
+            1,
+            &[want, "--out"],
+        );
     }
     assert_eq!(std::fs::read_to_string(&file).unwrap(), "mine");
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);

@@ -4,37 +4,14 @@
 //! came after the winner had finished, the folder holds a session / the response is a
 //! duplicate), and the session's files are whole.
 
-use std::path::Path;
-use std::process::{Child, Command, Output, Stdio};
+mod common;
+
+use common::fixtures::config;
+use common::folders::names_starting;
+use common::session::{init, next, simulate};
+use common::{json, ok, s, spawn};
+use std::process::Output;
 use std::time::Duration;
-
-fn twr() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_twr"))
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-fn spawn(args: &[&str]) -> Child {
-    twr()
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("twr starts")
-}
-
-fn ok(args: &[&str]) -> Output {
-    let o = twr().args(args).output().unwrap();
-    assert!(
-        o.status.success(),
-        "twr {}: {}",
-        args.join(" "),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    o
-}
 
 /// Runs `a` and, `delay` later, `b`; returns both outputs.
 fn race(a: &[&str], b: &[&str], delay: Duration) -> (Output, Output) {
@@ -71,22 +48,11 @@ fn one_winner(x: &Output, y: &Output, late_reason: &str) -> usize {
     }
 }
 
-const RUN: &str = r#"
-strategy = "modal"
-seed = 3
-[target]
-builtin = "sine"
-[si]
-averages = 12
-[iteration]
-updates = 2
-"#;
-
 #[test]
 fn two_runs_into_one_folder_one_wins() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = tmp.path().join("run.toml");
-    std::fs::write(&cfg, RUN).unwrap();
+    std::fs::write(&cfg, config(&[])).unwrap();
     let reference = tmp.path().join("reference");
     ok(&["-q", "run", s(&cfg), "--out", s(&reference)]);
     let want = std::fs::read(reference.join("summary.json")).unwrap();
@@ -101,11 +67,7 @@ fn two_runs_into_one_folder_one_wins() {
             want,
             "trial {k}: the winner's session differs from an undisturbed run"
         );
-        let leftovers: Vec<String> = std::fs::read_dir(tmp.path())
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .filter(|n| n.starts_with(".twr-new-"))
-            .collect();
+        let leftovers = names_starting(tmp.path(), ".twr-new-");
         assert!(leftovers.is_empty(), "build folders left: {leftovers:?}");
     }
     assert!(locked >= 5, "only {locked} of 10 trials met the lock");
@@ -115,28 +77,19 @@ fn two_runs_into_one_folder_one_wins() {
 fn two_session_next_on_one_folder_one_wins() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = tmp.path().join("off.toml");
-    std::fs::write(&cfg, format!("{RUN}\n[files]\ndrive_format = \"csv\"\n")).unwrap();
+    std::fs::write(&cfg, config(&[("files", "drive_format = \"csv\"")])).unwrap();
     let mut locked = 0;
     for (k, ms) in [0u64, 0, 1, 2, 4, 7, 12, 30].into_iter().enumerate() {
         let dir = tmp.path().join(format!("off{k}"));
-        ok(&["-q", "session", "init", s(&cfg), s(&dir)]);
+        init(&cfg, &dir);
         let resp = tmp.path().join(format!("resp{k}.csv"));
-        ok(&[
-            "simulate",
-            "--rig",
-            "F",
-            "--drive",
-            s(&dir.join("si/drive.csv")),
-            "--out",
-            s(&resp),
-        ]);
-        let args = ["-q", "session", "next", s(&dir), "--response", s(&resp)];
+        simulate("F", &dir.join("si/drive.csv"), &resp);
+        let args = next(&dir, &resp);
         let (x, y) = race(&args, &args, Duration::from_millis(ms));
         locked += one_winner(&x, &y, "duplicate");
         // Whole: the state lists one accepted response, stored where it says, and
         // status reads the folder without a note of an interrupted step.
-        let state: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(dir.join("offline.json")).unwrap()).unwrap();
+        let state = json(&dir.join("offline.json"));
         let accepted = state["accepted"].as_array().unwrap();
         assert_eq!(accepted.len(), 1, "trial {k}");
         assert!(dir.join(accepted[0]["stored"].as_str().unwrap()).is_file());
@@ -145,8 +98,7 @@ fn two_session_next_on_one_folder_one_wins() {
             !dir.join(".step").exists(),
             "trial {k}: a staging folder is left"
         );
-        let st = ok(&["session", "status", s(&dir)]);
-        let text = String::from_utf8_lossy(&st.stdout);
+        let text = ok(&["session", "status", s(&dir)]);
         assert!(
             text.contains("phase: iteration") && !text.contains("note:"),
             "{text}"

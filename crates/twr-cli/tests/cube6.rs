@@ -2,32 +2,12 @@
 //! session and report, and an offline session (drive and response files, CSV and RPC
 //! III) gives what `twr run` gives.
 
+mod common;
+
+use common::fixtures::{fade, write_record};
+use common::session::{awaiting, simulate};
+use common::{json, ok_in as ok};
 use std::path::Path;
-use std::process::{Command, Output};
-use twr_core::Signals;
-
-fn twr(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_twr"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("twr runs")
-}
-
-fn ok(args: &[&str], dir: &Path) -> String {
-    let o = twr(args, dir);
-    assert!(
-        o.status.success(),
-        "twr {} failed: {}",
-        args.join(" "),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-}
 
 const DOFS: [&str; 6] = ["X", "Y", "Z", "Roll", "Pitch", "Yaw"];
 
@@ -35,7 +15,7 @@ const DOFS: [&str; 6] = ["X", "Y", "Z", "Roll", "Pitch", "Yaw"];
 fn the_cube6_demo_converges_and_writes_its_session_and_report() {
     let tmp = tempfile::tempdir().unwrap();
     let w = tmp.path();
-    let out = ok(&["demo", "--rig", "cube6", "--out", "demo"], w);
+    let out = ok(w, &["demo", "--rig", "cube6", "--out", "demo"]);
     let s = json(&w.join("demo/summary.json"));
     assert_eq!(s["status"], "stopped", "{out}");
     assert_eq!(s["stop"]["reason"], "complete", "{}", s["stop"]);
@@ -77,23 +57,15 @@ fn the_cube6_demo_converges_and_writes_its_session_and_report() {
 fn write_target(path: &Path) {
     let fs = 1024.0;
     let n = 12 * 1024;
-    let fade = 1024;
     let pi = std::f64::consts::PI;
     let z: Vec<f64> = (0..n)
         .map(|i| {
-            let w = if i < fade {
-                0.5 - 0.5 * (pi * i as f64 / fade as f64).cos()
-            } else if i >= n - fade {
-                0.5 - 0.5 * (pi * (n - 1 - i) as f64 / fade as f64).cos()
-            } else {
-                1.0
-            };
             let t = i as f64 / fs;
-            w * (1e-3 * (2.0 * pi * 5.0 * t).sin() + 0.3e-3 * (2.0 * pi * 23.0 * t + 0.4).sin())
+            fade(i, n, 1024)
+                * (1e-3 * (2.0 * pi * 5.0 * t).sin() + 0.3e-3 * (2.0 * pi * 23.0 * t + 0.4).sin())
         })
         .collect();
-    let t = Signals::new(fs, vec!["Z".into()], vec!["m".into()], vec![z]).unwrap();
-    twr_formats::write_signals(path, &t).unwrap();
+    write_record(path, fs, &["Z"], &["m"], vec![z]);
 }
 
 const CONFIG: &str = r#"
@@ -109,28 +81,17 @@ averages = 20
 updates = 5
 "#;
 
-fn awaiting(dir: &Path) -> Option<String> {
-    let v = json(&dir.join("offline.json"));
-    v["awaiting"]["file"].as_str().map(str::to_string)
-}
-
 /// Runs `twr session init` with `config` in `w`, then plays every drive it asks for on
 /// the virtual cube6 (`twr simulate`) into responses with extension `ext`, until it
 /// stops; returns the number of responses given.
 fn offline(w: &Path, config: &str, dir: &str, ext: &str) -> usize {
-    ok(&["session", "init", config, dir], w);
+    ok(w, &["session", "init", config, dir]);
     let d = w.join(dir);
     let mut k = 0;
     while let Some(file) = awaiting(&d) {
         let resp = format!("{dir}_resp_{k}.{ext}");
-        let drive = format!("{dir}/{file}");
-        ok(
-            &[
-                "simulate", "--rig", "cube6", "--drive", &drive, "--out", &resp,
-            ],
-            w,
-        );
-        ok(&["session", "next", dir, "--response", &resp], w);
+        simulate("cube6", &d.join(file), &w.join(&resp));
+        ok(w, &["session", "next", dir, "--response", &resp]);
         k += 1;
         assert!(k < 20, "the session does not stop");
     }
@@ -143,7 +104,7 @@ fn an_offline_cube6_session_gives_what_twr_run_gives() {
     let w = tmp.path();
     write_target(&w.join("target.csv"));
     std::fs::write(w.join("twr.toml"), CONFIG).unwrap();
-    ok(&["run", "twr.toml", "--out", "run"], w);
+    ok(w, &["run", "twr.toml", "--out", "run"]);
     let run = json(&w.join("run/summary.json"));
     let n = run["history"].as_array().unwrap().len();
     assert_eq!(n, 5, "{}", run["stop"]);
@@ -207,7 +168,7 @@ fn an_offline_cube6_session_gives_what_twr_run_gives() {
 fn twr_study_cube_lists_its_cases_and_runs_one_into_a_case_file() {
     let tmp = tempfile::tempdir().unwrap();
     let w = tmp.path();
-    let list = ok(&["study", "cube", "--list"], w);
+    let list = ok(w, &["study", "cube", "--list"]);
     let ids: Vec<&str> = list.lines().collect();
     assert_eq!(
         ids,
@@ -224,6 +185,7 @@ fn twr_study_cube_lists_its_cases_and_runs_one_into_a_case_file() {
         ]
     );
     ok(
+        w,
         &[
             "study",
             "cube",
@@ -234,7 +196,6 @@ fn twr_study_cube_lists_its_cases_and_runs_one_into_a_case_file() {
             "--json",
             "c.json",
         ],
-        w,
     );
     let c = json(&w.join("c.json"));
     assert_eq!(c["study"], "cube");
@@ -263,7 +224,7 @@ fn rig_info_describes_every_cube6_preset() {
     let tmp = tempfile::tempdir().unwrap();
     for name in twr_rig::cube6::PRESETS {
         let v: serde_json::Value =
-            serde_json::from_str(&ok(&["rig", "info", name, "--json"], tmp.path())).unwrap();
+            serde_json::from_str(&ok(tmp.path(), &["rig", "info", name, "--json"])).unwrap();
         assert_eq!(v["stable"], true, "{name}");
         let r = v["spectral_radius"].as_f64().unwrap();
         assert!(r > 0.9 && r < 1.0, "{name}: {r}");

@@ -4,37 +4,20 @@
 //! `scripts/make_rainflow_fixture.py`): the real nCode RPC III file and the seeded
 //! synthetic cases written to CSV (shortest round-trip text, so the samples are exact).
 
+mod common;
+
+use common::folders::assert_refusal;
+use common::{assert_ok, floats, json, metrics, ok, s, twr};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use twr_core::Signals;
-
-fn twr(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_twr"))
-        .args(args)
-        .output()
-        .expect("twr runs")
-}
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-fn json(path: &Path) -> Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path:?}: {e}"));
-    serde_json::from_str(&text).unwrap()
-}
-
 fn fixture() -> Value {
     json(&root().join("crates/twr-core/tests/fixtures/rainflow_reference.json"))
-}
-
-fn floats(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
 }
 
 /// The cycles of `got` (twr's JSON objects) equal `want` (the fixture's
@@ -76,14 +59,7 @@ fn rainflow_of_the_ncode_file_matches_the_rainflow_package() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("rf.json");
     let file = root().join("crates/twr-formats/tests/data/ncode_5ch.rsp");
-    let o = twr(&[
-        "rainflow",
-        file.to_str().unwrap(),
-        "--json",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stdout = ok(&["rainflow", s(&file), "--json", s(&out)]);
     assert!(stdout.contains("D (m=8)"), "{stdout}");
     let got = json(&out);
     let fx = fixture();
@@ -109,13 +85,13 @@ fn rainflow_of_synthetic_csv_files_and_one_channel() {
         let x = floats(&case["x"]);
         let n = x.len();
         // A second channel, so --channel has something to leave out.
-        let s = Signals::from_channels(100.0, &["other", name], vec![vec![0.0; n], x]).unwrap();
+        let rec = Signals::from_channels(100.0, &["other", name], vec![vec![0.0; n], x]).unwrap();
         let csv = dir.path().join(format!("{name}.csv"));
-        twr_formats::write_signals(&csv, &s).unwrap();
+        twr_formats::write_signals(&csv, &rec).unwrap();
         let out = dir.path().join(format!("{name}.json"));
-        let o = twr(&[
+        ok(&[
             "rainflow",
-            csv.to_str().unwrap(),
+            s(&csv),
             "--channel",
             name,
             "--slope",
@@ -125,9 +101,8 @@ fn rainflow_of_synthetic_csv_files_and_one_channel() {
             "--slope",
             "8",
             "--json",
-            out.to_str().unwrap(),
+            s(&out),
         ]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let got = json(&out);
         let chans = got["channels"].as_array().unwrap();
         assert_eq!(chans.len(), 1);
@@ -136,10 +111,8 @@ fn rainflow_of_synthetic_csv_files_and_one_channel() {
     }
     // An unknown channel is refused with the names there are.
     let csv = dir.path().join("random.csv");
-    let o = twr(&["rainflow", csv.to_str().unwrap(), "--channel", "nope"]);
-    assert_eq!(o.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("nope") && err.contains("random"), "{err}");
+    let o = twr(&["rainflow", s(&csv), "--channel", "nope"]);
+    assert_refusal(&o, 1, &["nope", "random"]);
 }
 
 #[test]
@@ -162,20 +135,8 @@ fn metrics_damage_reports_ratios_per_channel_and_slope() {
     );
     twr_formats::write_signals(&tp, &t).unwrap();
     twr_formats::write_signals(&rp, &r).unwrap();
-    let o = twr(&[
-        "metrics",
-        "--target",
-        tp.to_str().unwrap(),
-        "--response",
-        rp.to_str().unwrap(),
-        "--block",
-        "512",
-        "--damage",
-        "--json",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let stdout = String::from_utf8_lossy(&o.stdout);
+    let o = metrics(&tp, &rp, &["--block", "512", "--damage", "--json", s(&out)]);
+    let stdout = assert_ok(&o);
     assert!(
         stdout.contains("D target") && stdout.contains("ratio"),
         "{stdout}"
@@ -198,27 +159,8 @@ fn metrics_damage_reports_ratios_per_channel_and_slope() {
         }
     }
     // --slope without --damage is a usage error.
-    let o = twr(&[
-        "metrics",
-        "--target",
-        tp.to_str().unwrap(),
-        "--response",
-        rp.to_str().unwrap(),
-        "--slope",
-        "4",
-    ]);
-    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(metrics(&tp, &rp, &["--slope", "4"]).status.code(), Some(2));
     // A nonsense slope is refused naming the option.
-    let o = twr(&[
-        "metrics",
-        "--target",
-        tp.to_str().unwrap(),
-        "--response",
-        rp.to_str().unwrap(),
-        "--damage",
-        "--slope=-1",
-    ]);
-    assert_eq!(o.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("--slope") && err.contains("-1"), "{err}");
+    let o = metrics(&tp, &rp, &["--damage", "--slope=-1"]);
+    assert_refusal(&o, 1, &["--slope", "-1"]);
 }

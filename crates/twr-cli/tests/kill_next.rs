@@ -3,43 +3,15 @@
 //! completes or discards what the kill left, and stepping again gives exactly the files
 //! of an undisturbed step.
 
+mod common;
+
+use common::fixtures::{config, moments};
+use common::folders::{files, Tree};
+use common::kill::killed_after;
+use common::session::{next, started};
+use common::{json, ok, s};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-const CONFIG: &str = r#"
-strategy = "modal"
-seed = 3
-[target]
-builtin = "sine"
-[si]
-averages = 12
-[iteration]
-updates = 2
-[files]
-drive_format = "csv"
-"#;
-
-fn twr(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_twr"))
-        .args(args)
-        .output()
-        .expect("twr runs")
-}
-
-fn ok(args: &[&str]) {
-    let o = twr(args);
-    assert!(
-        o.status.success(),
-        "twr {}: {}",
-        args.join(" "),
-        String::from_utf8_lossy(&o.stderr)
-    );
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 /// The files of the identification step whose bytes must not depend on a kill.
 const RESULTS: &[&str] = &[
@@ -56,37 +28,16 @@ const RESULTS: &[&str] = &[
 /// response (the virtual rig F's).
 fn fresh(tmp: &Path, name: &str) -> (PathBuf, PathBuf) {
     let cfg = tmp.join("off.toml");
-    std::fs::write(&cfg, CONFIG).unwrap();
+    std::fs::write(&cfg, config(&[("files", "drive_format = \"csv\"")])).unwrap();
     let dir = tmp.join(name);
-    ok(&["-q", "session", "init", s(&cfg), s(&dir)]);
-    let resp = tmp.join(format!("{name}-si.csv"));
-    ok(&[
-        "simulate",
-        "--rig",
-        "F",
-        "--drive",
-        s(&dir.join("si/drive.csv")),
-        "--out",
-        s(&resp),
-    ]);
+    let resp = started(&cfg, &dir);
     (dir, resp)
 }
 
 /// Runs twr with `args` and SIGKILLs it `at` seconds after its start (or lets it end
 /// first), then lets `session status` complete or discard what the kill left.
 fn kill_after(args: &[&str], at: f64, dir: &Path) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_twr"))
-        .args(args)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let t = Instant::now();
-    while t.elapsed() < Duration::from_secs_f64(at) && child.try_wait().unwrap().is_none() {
-        std::thread::sleep(Duration::from_micros(100));
-    }
-    let _ = child.kill();
-    child.wait().unwrap();
+    killed_after(args, Duration::from_secs_f64(at));
     ok(&["session", "status", s(dir)]);
     assert!(
         !dir.join(".step").exists(),
@@ -94,24 +45,12 @@ fn kill_after(args: &[&str], at: f64, dir: &Path) {
     );
 }
 
-/// The moments to kill at: `fixed` ones, then `n` spread over `span` seconds (seeded).
-fn moments(fixed: &[f64], n: usize, span: f64, mut x: u64) -> Vec<f64> {
-    let mut v = fixed.to_vec();
-    for _ in 0..n {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        v.push(span * (x % 1000) as f64 / 1000.0);
-    }
-    v
-}
-
 #[test]
 fn a_kill_during_session_next_leaves_the_step_whole_or_undone() {
     let tmp = tempfile::tempdir().unwrap();
     let (whole, resp) = fresh(tmp.path(), "whole");
     let t0 = Instant::now();
-    ok(&["-q", "session", "next", s(&whole), "--response", s(&resp)]);
+    ok(&next(&whole, &resp));
     let span = t0.elapsed().as_secs_f64();
     let moments = moments(
         &[0.0, 0.001, 0.003, 0.006, 0.01],
@@ -122,18 +61,13 @@ fn a_kill_during_session_next_leaves_the_step_whole_or_undone() {
     let (mut before, mut after) = (0, 0);
     for (k, at) in moments.iter().enumerate() {
         let (dir, resp) = fresh(tmp.path(), &format!("k{k}"));
-        kill_after(
-            &["-q", "session", "next", s(&dir), "--response", s(&resp)],
-            *at,
-            &dir,
-        );
-        let state: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(dir.join("offline.json")).unwrap()).unwrap();
+        kill_after(&next(&dir, &resp), *at, &dir);
+        let state = json(&dir.join("offline.json"));
         match state["accepted"].as_array().unwrap().len() {
             0 => {
                 before += 1;
                 assert!(!dir.join("frf.json").exists(), "trial {k}: half a step");
-                ok(&["-q", "session", "next", s(&dir), "--response", s(&resp)]);
+                ok(&next(&dir, &resp));
             }
             1 => after += 1,
             n => panic!("trial {k}: {n} accepted responses"),
@@ -155,22 +89,9 @@ fn a_kill_during_session_next_leaves_the_step_whole_or_undone() {
 
 /// Every file under `dir` (relative path -> bytes), the report aside (each command
 /// rewrites it).
-fn snapshot(dir: &Path) -> std::collections::BTreeMap<PathBuf, Vec<u8>> {
-    fn walk(base: &Path, d: &Path, out: &mut std::collections::BTreeMap<PathBuf, Vec<u8>>) {
-        for e in std::fs::read_dir(d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                walk(base, &p, out);
-            } else if p.file_name().unwrap() != "report.html" {
-                out.insert(
-                    p.strip_prefix(base).unwrap().to_path_buf(),
-                    std::fs::read(&p).unwrap(),
-                );
-            }
-        }
-    }
-    let mut out = std::collections::BTreeMap::new();
-    walk(dir, dir, &mut out);
+fn snapshot(dir: &Path) -> Tree {
+    let mut out = files(dir);
+    out.retain(|p, _| p.file_name().unwrap() != "report.html");
     out
 }
 
@@ -181,7 +102,7 @@ fn a_kill_during_session_undo_leaves_the_folder_before_or_after_it() {
     let stepped = |name: &str| {
         let (dir, resp) = fresh(tmp.path(), name);
         let before = snapshot(&dir);
-        ok(&["-q", "session", "next", s(&dir), "--response", s(&resp)]);
+        ok(&next(&dir, &resp));
         let after = snapshot(&dir);
         (dir, before, after)
     };

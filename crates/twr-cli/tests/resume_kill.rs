@@ -1,82 +1,30 @@
 //! `twr run --resume` after the process was killed mid-run gives the result of an
 //! uninterrupted run.
 
+mod common;
+
+use common::fixtures::config;
+use common::kill::{spawn_quiet, wait_for};
+use common::{json, ok, s};
 use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
-
-const CONFIG: &str = r#"
-strategy = "modal"
-seed = 3
-
-[rig]
-preset = "F"
-
-[target]
-builtin = "sine"
-
-[si]
-averages = 12
-
-[iteration]
-updates = 6
-"#;
-
-fn twr(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_twr"))
-        .args(args)
-        .output()
-        .expect("twr runs")
-}
 
 fn history(dir: &Path) -> serde_json::Value {
-    let s: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
-    s["history"].clone()
+    json(&dir.join("summary.json"))["history"].clone()
 }
 
 #[test]
 fn resume_after_a_kill_equals_an_uninterrupted_run() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = tmp.path().join("run.toml");
-    std::fs::write(&cfg, CONFIG).unwrap();
+    let text = config(&[("rig", "preset = \"F\""), ("iteration", "updates = 6")]);
+    std::fs::write(&cfg, text).unwrap();
     let whole = tmp.path().join("whole");
-    let o = twr(&[
-        "-q",
-        "run",
-        cfg.to_str().unwrap(),
-        "--out",
-        whole.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ok(&["-q", "run", s(&cfg), "--out", s(&whole)]);
 
     let killed = tmp.path().join("killed");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_twr"))
-        .args([
-            "-q",
-            "run",
-            cfg.to_str().unwrap(),
-            "--out",
-            killed.to_str().unwrap(),
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_quiet(&["-q", "run", s(&cfg), "--out", s(&killed)]);
     // Kill it as soon as update 2 is complete, long before update 6.
-    let mark = killed.join("update_002").join("response.csv");
-    let t0 = Instant::now();
-    while !mark.exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(120),
-            "the run never reached update 2"
-        );
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "the run ended before it was killed"
-        );
-        std::thread::sleep(Duration::from_millis(2));
-    }
+    wait_for(&killed.join("update_002").join("response.csv"), &mut child);
     child.kill().unwrap();
     child.wait().unwrap();
     assert!(
@@ -84,8 +32,7 @@ fn resume_after_a_kill_equals_an_uninterrupted_run() {
         "killed too late to test anything"
     );
 
-    let o = twr(&["-q", "run", "--resume", killed.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ok(&["-q", "run", "--resume", s(&killed)]);
     assert_eq!(history(&killed), history(&whole));
     assert_eq!(history(&whole).as_array().unwrap().len(), 6);
     for n in 1..=6 {

@@ -4,9 +4,13 @@
 //! off (the presets' default), so both are deterministic; with noise on, `twr run`
 //! seeds the rig's noise per play and `twr simulate` would need that play index.
 
-use std::collections::BTreeMap;
+mod common;
+
+use common::fixtures::{fade, sine, write_record};
+use common::folders::{assert_refusal, files, refused as refused_in};
+use common::session::{awaiting, simulate, simulate_with};
+use common::{json, ok, s, twr};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use twr_core::Signals;
 
 // The subcommand module compiles on its own (it uses only library crates): check its
@@ -30,47 +34,16 @@ fn session_arguments_are_well_formed() {
     );
 }
 
-fn twr(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_twr"))
-        .args(args)
-        .output()
-        .expect("twr runs")
-}
-
-fn ok(args: &[&str]) -> String {
-    let o = twr(args);
-    assert!(
-        o.status.success(),
-        "twr {} failed: {}",
-        args.join(" "),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
 /// A 10 s, 5 Hz, 1 mm sine on Z with 1 s raised-cosine fades, at 1024 Hz.
 fn write_target(path: &Path) {
-    let fs = 1024.0;
     let n = 10 * 1024;
-    let fade = 1024;
-    let z: Vec<f64> = (0..n)
-        .map(|i| {
-            let w = if i < fade {
-                0.5 - 0.5 * (std::f64::consts::PI * i as f64 / fade as f64).cos()
-            } else if i >= n - fade {
-                0.5 - 0.5 * (std::f64::consts::PI * (n - 1 - i) as f64 / fade as f64).cos()
-            } else {
-                1.0
-            };
-            w * 1.0 * (2.0 * std::f64::consts::PI * 5.0 * i as f64 / fs).sin()
-        })
+    let z = sine(n, 1024.0, 5.0, 1.0, 0.0);
+    let z = z
+        .iter()
+        .enumerate()
+        .map(|(i, v)| fade(i, n, 1024) * v)
         .collect();
-    let t = Signals::new(fs, vec!["Z".into()], vec!["mm".into()], vec![z]).unwrap();
-    twr_formats::write_signals(path, &t).unwrap();
+    write_record(path, 1024.0, &["Z"], &["mm"], vec![z]);
 }
 
 const CONFIG: &str = r#"
@@ -87,52 +60,47 @@ z_updates = 3
 p_updates = 2
 "#;
 
-fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
-    fn walk(d: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
-        for e in std::fs::read_dir(d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                walk(&p, out);
-            } else {
-                out.insert(p.clone(), std::fs::read(&p).unwrap());
-            }
-        }
-    }
-    let mut out = BTreeMap::new();
-    walk(dir, &mut out);
-    out
-}
-
-fn awaiting(dir: &Path) -> Option<String> {
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("offline.json")).unwrap()).unwrap();
-    v["awaiting"]["file"].as_str().map(str::to_string)
-}
-
+/// `twr session next DIR --response RESP` is refused (exit 3), saying so and `want`,
+/// and leaves the session folder as it was.
 fn refused(dir: &Path, resp: &Path, want: &str) {
-    let before = snapshot(dir);
-    let o = twr(&["session", "next", s(dir), "--response", s(resp)]);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success(), "accepted {}", resp.display());
-    assert!(
-        err.contains("refused") && err.contains(want),
-        "expected '{want}' in: {err}"
-    );
-    assert!(
-        snapshot(dir) == before,
-        "a refused response changed the folder: {err}"
-    );
+    let args = ["session", "next", s(dir), "--response", s(resp)];
+    refused_in(dir, &args, 3, &["refused", want]);
 }
 
-fn json(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+/// `twr simulate --rig F` of the drive the session `dir` awaits, into `out`; returns the
+/// drive's path.
+fn play(dir: &Path, out: &Path) -> PathBuf {
+    let drive = dir.join(awaiting(dir).unwrap());
+    simulate("F", &drive, out);
+    drive
+}
+
+/// A temporary workspace holding the target `target.csv`.
+fn workspace() -> tempfile::TempDir {
+    let tmp = tempfile::tempdir().unwrap();
+    write_target(&tmp.path().join("target.csv"));
+    tmp
+}
+
+/// [`CONFIG`] with `[files]` lines `files`.
+fn with_files(files: &str) -> String {
+    format!("{CONFIG}[files]\n{files}\n")
+}
+
+/// Writes `text` to `w/NAME.toml` and starts a session of it in `w/NAME` with CSV
+/// drive files (`twr -q session init ... --format csv`).
+fn csv_session(w: &Path, name: &str, text: &str) -> PathBuf {
+    let cfg = w.join(format!("{name}.toml"));
+    std::fs::write(&cfg, text).unwrap();
+    let dir = w.join(name);
+    ok(&["-q", "session", "init", s(&cfg), s(&dir), "--format", "csv"]);
+    dir
 }
 
 #[test]
 fn a_session_through_files_gives_the_result_of_twr_run() {
-    let tmp = tempfile::tempdir().unwrap();
+    let tmp = workspace();
     let w = tmp.path();
-    write_target(&w.join("target.csv"));
     let cfg = w.join("twr.toml");
     std::fs::write(&cfg, CONFIG).unwrap();
     let run_dir = w.join("run");
@@ -146,17 +114,9 @@ fn a_session_through_files_gives_the_result_of_twr_run() {
     );
 
     let mut k = 0;
-    while let Some(file) = awaiting(&dir) {
+    while awaiting(&dir).is_some() {
         let resp = w.join(format!("resp_{k}.csv"));
-        ok(&[
-            "simulate",
-            "--rig",
-            "F",
-            "--drive",
-            s(&dir.join(&file)),
-            "--out",
-            s(&resp),
-        ]);
+        play(&dir, &resp);
         if k == 0 {
             // A recorder that names its channels otherwise is refused.
             let r = twr_formats::read_signals(&resp, None).unwrap();
@@ -219,14 +179,13 @@ fn a_session_through_files_gives_the_result_of_twr_run() {
 
 #[test]
 fn an_rpc_session_plays_drv_files_in_millimetres() {
-    let tmp = tempfile::tempdir().unwrap();
+    let tmp = workspace();
     let w = tmp.path();
-    write_target(&w.join("target.csv"));
     let cfg = w.join("twr.toml");
-    let text = CONFIG.replace(
+    let text = with_files("drive_format = \"drv\"\ndrive_units = \"mm\"").replace(
         "z_updates = 3\np_updates = 2",
         "z_updates = 2\np_updates = 1",
-    ) + "[files]\ndrive_format = \"drv\"\ndrive_units = \"mm\"\n";
+    );
     std::fs::write(&cfg, text).unwrap();
     let dir = w.join("offline");
     let out = ok(&["session", "init", s(&cfg), s(&dir)]);
@@ -237,17 +196,9 @@ fn an_rpc_session_plays_drv_files_in_millimetres() {
     let st = ok(&["session", "status", s(&dir)]);
     assert!(st.contains("phase: identification"), "{st}");
     let mut k = 0;
-    while let Some(file) = awaiting(&dir) {
+    while awaiting(&dir).is_some() {
         let resp = w.join(format!("resp_{k}.rsp"));
-        ok(&[
-            "simulate",
-            "--rig",
-            "F",
-            "--drive",
-            s(&dir.join(&file)),
-            "--out",
-            s(&resp),
-        ]);
+        play(&dir, &resp);
         ok(&["session", "next", s(&dir), "--response", s(&resp)]);
         k += 1;
         assert!(k < 20);
@@ -264,37 +215,22 @@ fn an_rpc_session_plays_drv_files_in_millimetres() {
 
 #[test]
 fn session_undo_takes_back_the_last_response() {
-    let tmp = tempfile::tempdir().unwrap();
+    let tmp = workspace();
     let w = tmp.path();
-    write_target(&w.join("target.csv"));
-    let cfg = w.join("twr.toml");
-    std::fs::write(&cfg, CONFIG).unwrap();
-    let dir = w.join("offline");
-    ok(&["-q", "session", "init", s(&cfg), s(&dir), "--format", "csv"]);
+    let dir = csv_session(w, "offline", CONFIG);
     let o = twr(&["session", "undo", s(&dir)]);
-    assert_eq!(o.status.code(), Some(3));
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("nothing to take back"), "{err}");
+    assert_refusal(&o, 3, &["nothing to take back"]);
 
     let play = |k: usize| {
         let resp = w.join(format!("resp_{k}.csv"));
-        let file = awaiting(&dir).unwrap();
-        ok(&[
-            "simulate",
-            "--rig",
-            "F",
-            "--drive",
-            s(&dir.join(&file)),
-            "--out",
-            s(&resp),
-            "--force",
-        ]);
+        let drive = dir.join(awaiting(&dir).unwrap());
+        simulate_with("F", &drive, &resp, &["--force"]);
         resp
     };
     let si = play(0);
     ok(&["-q", "session", "next", s(&dir), "--response", s(&si)]);
     let u1 = play(1);
-    let before = snapshot(&dir);
+    let before = files(&dir);
     ok(&["-q", "session", "next", s(&dir), "--response", s(&u1)]);
     let st = ok(&["session", "status", s(&dir)]);
     assert!(
@@ -309,10 +245,10 @@ fn session_undo_takes_back_the_last_response() {
         "{out}"
     );
     // The folder is as before the step, its report rewritten from it.
-    let mut now = snapshot(&dir);
+    let mut now = files(&dir);
     let mut was = before;
-    now.remove(&dir.join("report.html"));
-    was.remove(&dir.join("report.html"));
+    now.remove(Path::new("report.html"));
+    was.remove(Path::new("report.html"));
     assert!(now == was, "undo left another folder");
     let js: serde_json::Value =
         serde_json::from_str(&ok(&["session", "status", s(&dir), "--json"])).unwrap();
@@ -341,34 +277,18 @@ fn recorded_longer(resp: &Path, drive: &Path, lead: usize, out: &Path) {
     names.push("CMD".into());
     let mut units = r.units().to_vec();
     units.push("mm".into());
-    let s = Signals::new(r.fs(), names, units, data).unwrap();
-    twr_formats::write_signals(out, &s).unwrap();
+    let longer = Signals::new(r.fs(), names, units, data).unwrap();
+    twr_formats::write_signals(out, &longer).unwrap();
 }
 
 #[test]
 fn session_next_cuts_a_longer_recording_at_its_copy_of_the_command() {
-    let tmp = tempfile::tempdir().unwrap();
+    let tmp = workspace();
     let w = tmp.path();
-    write_target(&w.join("target.csv"));
-    let cfg = w.join("twr.toml");
-    std::fs::write(
-        &cfg,
-        format!("{CONFIG}[files]\nalign = {{ channel = \"CMD\", drive = \"a1\" }}\n"),
-    )
-    .unwrap();
-    let dir = w.join("offline");
-    ok(&["-q", "session", "init", s(&cfg), s(&dir), "--format", "csv"]);
-    let file = dir.join(awaiting(&dir).unwrap());
+    let text = with_files("align = { channel = \"CMD\", drive = \"a1\" }");
+    let dir = csv_session(w, "offline", &text);
     let resp = w.join("resp.csv");
-    ok(&[
-        "simulate",
-        "--rig",
-        "F",
-        "--drive",
-        s(&file),
-        "--out",
-        s(&resp),
-    ]);
+    let file = play(&dir, &resp);
     // The response of the drive's own length lacks the copy.
     refused(&dir, &resp, "no channel 'CMD', the copy of drive 'a1'");
     let long = w.join("long.csv");
@@ -398,35 +318,20 @@ fn session_next_cuts_a_longer_recording_at_its_copy_of_the_command() {
 
 #[test]
 fn session_next_says_how_it_read_a_late_recording_or_warns_of_it() {
-    let tmp = tempfile::tempdir().unwrap();
+    let tmp = workspace();
     let w = tmp.path();
-    write_target(&w.join("target.csv"));
     // The same session taken as recorded and with resample: the same drives, so the
     // same recordings answer both.
-    let mut dirs = Vec::new();
-    for (name, extra) in [("as_recorded", ""), ("resampled", ", resample = true")] {
-        let cfg = w.join(format!("{name}.toml"));
-        std::fs::write(
-            &cfg,
-            format!("{CONFIG}[files]\nalign = {{ channel = \"CMD\", drive = \"a1\"{extra} }}\n"),
-        )
-        .unwrap();
-        let dir = w.join(name);
-        ok(&["-q", "session", "init", s(&cfg), s(&dir), "--format", "csv"]);
-        dirs.push(dir);
-    }
+    let dirs: Vec<PathBuf> = [("as_recorded", ""), ("resampled", ", resample = true")]
+        .iter()
+        .map(|(name, extra)| {
+            let align = format!("align = {{ channel = \"CMD\", drive = \"a1\"{extra} }}");
+            csv_session(w, name, &with_files(&align))
+        })
+        .collect();
     let respond = |k: usize, late: f64| -> PathBuf {
-        let file = dirs[0].join(awaiting(&dirs[0]).unwrap());
         let resp = w.join(format!("resp{k}.csv"));
-        ok(&[
-            "simulate",
-            "--rig",
-            "F",
-            "--drive",
-            s(&file),
-            "--out",
-            s(&resp),
-        ]);
+        let file = play(&dirs[0], &resp);
         let long = w.join(format!("long{k}.csv"));
         recorded_longer(&resp, &file, 300, &long);
         // Every channel sampled `late` samples late (a recorder on a clock of its own).
@@ -436,8 +341,8 @@ fn session_next_says_how_it_read_a_late_recording_or_warns_of_it() {
             .iter()
             .map(|c| twr_core::align::fractional_shift(c, 0, c.len(), -late))
             .collect();
-        let s = Signals::new(r.fs(), r.names().to_vec(), r.units().to_vec(), data).unwrap();
-        twr_formats::write_signals(&long, &s).unwrap();
+        let late = Signals::new(r.fs(), r.names().to_vec(), r.units().to_vec(), data).unwrap();
+        twr_formats::write_signals(&long, &late).unwrap();
         long
     };
     let si = respond(0, 0.0);

@@ -3,34 +3,13 @@
 //! inverse), iterated by `twr run` with `strategy = "nonmodal"` on the identity space,
 //! and configurations that are wrong refused with the key and the shape.
 
+mod common;
+
+use common::fixtures::{fade, Config, Lcg};
+use common::session::simulate;
+use common::{json, ok_in, s, twr_in};
 use std::path::Path;
-use std::process::{Command, Output};
 use twr_core::Signals;
-
-fn twr(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_twr"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("twr runs")
-}
-
-fn ok(args: &[&str], dir: &Path) -> String {
-    let o = twr(args, dir);
-    assert!(
-        o.status.success(),
-        "twr {} failed: {}",
-        args.join(" "),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn err(args: &[&str], dir: &Path) -> String {
-    let o = twr(args, dir);
-    assert!(!o.status.success(), "twr {} was accepted", args.join(" "));
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 /// Natural frequencies (Hz) and damping ratios of the rig's four modes.
 const MODES: [(f64, f64); 4] = [(18.0, 0.04), (33.0, 0.03), (51.0, 0.05), (74.0, 0.03)];
@@ -65,16 +44,7 @@ fn rig_toml() -> String {
     c[7][6] = 1.0;
     c[7][2] = 0.6;
     d[7][3] = 0.1;
-    let m = |x: &[Vec<f64>]| {
-        let rows: Vec<String> = x
-            .iter()
-            .map(|r| {
-                let v: Vec<String> = r.iter().map(|v| format!("{v:e}")).collect();
-                format!("[{}]", v.join(", "))
-            })
-            .collect();
-        format!("[{}]", rows.join(", "))
-    };
+    let m = toml_matrix;
     format!(
         "kind = \"statespace\"\nname = \"ss4x8\"\ntime = \"continuous\"\nfs = 1024.0\n\
          inputs = [\"d1\", \"d2\", \"d3\", \"d4\"]\n\
@@ -89,26 +59,29 @@ fn rig_toml() -> String {
     )
 }
 
+/// `x` as a TOML array of rows.
+fn toml_matrix(x: &[Vec<f64>]) -> String {
+    let list = |items: Vec<String>| format!("[{}]", items.join(", "));
+    list(
+        x.iter()
+            .map(|row| list(row.iter().map(|v| format!("{v:e}")).collect()))
+            .collect(),
+    )
+}
+
 /// The known drive: per channel a sum of 40 sines between 2 and 60 Hz with seeded
 /// phases (a 64-bit LCG), 1 mm rms, 16 s at 1024 Hz with 1 s raised-cosine fades.
 fn known_drive() -> Signals {
     let fs = 1024.0;
     let n = 16 * 1024;
-    let fade = 1024;
-    let mut state: u64 = 0x9e37_79b9_7f4a_7c15;
-    let mut next = || {
-        state = state
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut phases = Lcg(0x9e37_79b9_7f4a_7c15);
     let mut data = Vec::new();
     for _ in 0..4 {
         let comps: Vec<(f64, f64)> = (0..40)
             .map(|i| {
                 (
                     2.0 + 58.0 * i as f64 / 39.0,
-                    2.0 * std::f64::consts::PI * next(),
+                    2.0 * std::f64::consts::PI * phases.unit(),
                 )
             })
             .collect();
@@ -116,17 +89,11 @@ fn known_drive() -> Signals {
         let x: Vec<f64> = (0..n)
             .map(|i| {
                 let t = i as f64 / fs;
-                let w = if i < fade {
-                    0.5 - 0.5 * (std::f64::consts::PI * i as f64 / fade as f64).cos()
-                } else if i >= n - fade {
-                    0.5 - 0.5 * (std::f64::consts::PI * (n - 1 - i) as f64 / fade as f64).cos()
-                } else {
-                    1.0
-                };
-                w * comps
-                    .iter()
-                    .map(|(f, p)| amp * (2.0 * std::f64::consts::PI * f * t + p).sin())
-                    .sum::<f64>()
+                fade(i, n, 1024)
+                    * comps
+                        .iter()
+                        .map(|(f, p)| amp * (2.0 * std::f64::consts::PI * f * t + p).sin())
+                        .sum::<f64>()
             })
             .collect();
         data.push(x);
@@ -140,40 +107,28 @@ fn known_drive() -> Signals {
     .unwrap()
 }
 
-const CONFIG: &str = r#"
-strategy = "nonmodal"
-seed = 3
-[rig]
-file = "ss.toml"
-[space]
-kind = "identity"
-[target]
-file = "target.csv"
-# The drives d1..d4 have no response of their name to take a level from, and the
-# default (the largest response target rms) would be ~3x the known drive's 1 mm rms on
-# this resonant rig, beyond the 12.7 mm stroke at its peaks: the SI level is given.
-[si]
-level = 1.0e-3
-[iteration]
-updates = 8
-"#;
+/// The nonmodal run on the rig, from the usual small run.
+fn config() -> Config {
+    Config::base()
+        .set("", "strategy = \"nonmodal\"")
+        .set("rig", "file = \"ss.toml\"")
+        .set("space", "kind = \"identity\"")
+        .target_file("target.csv")
+        // The drives d1..d4 have no response of their name to take a level from, and
+        // the default (the largest response target rms) would be ~3x the known drive's
+        // 1 mm rms on this resonant rig, beyond the 12.7 mm stroke at its peaks: the SI
+        // level is given (and the averages are the default).
+        .unset("si", "averages")
+        .set("si", "level = 1.0e-3")
+        .set("iteration", "updates = 8")
+}
 
 /// The workspace: the rig file and the target made by playing the known drive on it.
 fn setup(w: &Path) {
     std::fs::write(w.join("ss.toml"), rig_toml()).unwrap();
     twr_formats::write_signals(&w.join("known.csv"), &known_drive()).unwrap();
-    ok(
-        &[
-            "simulate",
-            "--rig",
-            "ss.toml",
-            "--drive",
-            "known.csv",
-            "--out",
-            "target.csv",
-        ],
-        w,
-    );
+    let rig = w.join("ss.toml");
+    simulate(s(&rig), &w.join("known.csv"), &w.join("target.csv"));
 }
 
 #[test]
@@ -183,14 +138,16 @@ fn a_4_drive_8_response_statespace_rig_converges_nonmodal_in_8_updates() {
     setup(w);
     let target = twr_formats::read_signals(&w.join("target.csv"), None).unwrap();
     assert_eq!(target.names().len(), 8, "{:?}", target.names());
-    std::fs::write(w.join("run.toml"), CONFIG).unwrap();
-    ok(&["run", "run.toml", "--out", "out"], w);
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(w.join("out/summary.json")).unwrap())
-            .unwrap();
-    let h = s["history"].as_array().unwrap();
-    assert_eq!(h.len(), 8, "{}", s["stop"]);
-    assert!(s["diverged_at"].is_null(), "diverged: {}", s["diverged_at"]);
+    config().write(&w.join("run.toml"));
+    ok_in(w, &["run", "run.toml", "--out", "out"]);
+    let summary = json(&w.join("out/summary.json"));
+    let h = summary["history"].as_array().unwrap();
+    assert_eq!(h.len(), 8, "{}", summary["stop"]);
+    assert!(
+        summary["diverged_at"].is_null(),
+        "diverged: {}",
+        summary["diverged_at"]
+    );
     let first = &h[0]["errors"];
     let last = &h[7]["errors"];
     for k in 1..=8 {
@@ -207,8 +164,7 @@ fn a_4_drive_8_response_statespace_rig_converges_nonmodal_in_8_updates() {
         println!("{name}: {:.4} % -> {:.4} %", 100.0 * e1, 100.0 * e);
     }
     // The inverse is 4 x 8 (least squares): the FRF has every response as an output.
-    let frf: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(w.join("out/frf.json")).unwrap()).unwrap();
+    let frf = json(&w.join("out/frf.json"));
     assert_eq!(frf["inputs"].as_array().unwrap().len(), 4);
     assert_eq!(frf["outputs"].as_array().unwrap().len(), 8);
 }
@@ -234,9 +190,11 @@ fn wrong_configurations_are_refused_with_the_key_and_the_shape() {
     let check = |name: &str, text: String, want: &[&str]| {
         let f = format!("{name}.toml");
         std::fs::write(w.join(&f), text).unwrap();
-        let e = err(&["run", &f, "--out", &format!("{name}-out")], w);
-        for s in want {
-            assert!(e.contains(s), "{name}: expected '{s}' in: {e}");
+        let o = twr_in(w, &["run", &f, "--out", &format!("{name}-out")]);
+        assert!(!o.status.success(), "{name}: accepted");
+        let e = String::from_utf8_lossy(&o.stderr);
+        for word in want {
+            assert!(e.contains(word), "{name}: expected '{word}' in: {e}");
         }
         assert!(
             !w.join(format!("{name}-out/frf.json")).exists(),
@@ -286,10 +244,9 @@ fn wrong_configurations_are_refused_with_the_key_and_the_shape() {
     // A target channel the target file does not have.
     check(
         "missing",
-        CONFIG.replace(
-            "file = \"target.csv\"",
-            "file = \"target.csv\"\nchannels = { y3 = \"acc3\" }",
-        ),
+        config()
+            .set("target", "channels = { y3 = \"acc3\" }")
+            .text(),
         &["target.channels.y3", "acc3"],
     );
 }

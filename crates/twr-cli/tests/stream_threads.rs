@@ -1,38 +1,22 @@
 //! The streaming commands (`frf`, `psd`, `info`, `convert`) through the binary: the same
 //! results as the whole record in memory, and the same JSON bytes for any `--threads`.
 
-use std::path::Path;
-use std::process::Command;
+mod common;
 
+use common::fixtures::Lcg;
+use common::{floats, json, ok, s};
+use std::path::Path;
 use twr_core::frf::{estimate_frf, Estimator};
 use twr_core::spectra::{psd_matrix, WelchConfig};
 use twr_core::Signals;
 use twr_formats::rpc3::{self, DataType, Rpc3File, Rpc3WriteOptions};
 
-fn twr(args: &[&str]) -> std::process::Output {
-    let o = Command::new(env!("CARGO_BIN_EXE_twr"))
-        .args(args)
-        .output()
-        .expect("twr runs");
-    assert!(
-        o.status.success(),
-        "twr {args:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    o
-}
-
 /// Seeded drives (white, LCG) and responses that mix them with a delay; `len` samples
 /// at 512 Hz, longer than one read chunk of the commands (65536) so blocks and Welch
 /// segments straddle chunk boundaries.
 fn records(len: usize) -> (Signals, Signals) {
-    let mut state = 14u64;
-    let mut next = || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((state >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-    };
+    let mut lcg = Lcg(14);
+    let mut next = || lcg.unit() - 0.5;
     let x: Vec<Vec<f64>> = (0..2).map(|_| (0..len).map(|_| next()).collect()).collect();
     let y: Vec<Vec<f64>> = (0..3)
         .map(|o| {
@@ -73,14 +57,6 @@ fn write_float(path: &Path, s: &Signals) {
     rpc3::write_rpc3(path, &f).unwrap();
 }
 
-fn floats(v: &serde_json::Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
-
 #[test]
 fn frf_json_is_byte_identical_for_any_thread_count_and_equals_the_in_memory_frf() {
     let dir = tempfile::tempdir().unwrap();
@@ -91,20 +67,20 @@ fn frf_json_is_byte_identical_for_any_thread_count_and_equals_the_in_memory_frf(
     let mut outs = Vec::new();
     for threads in ["1", "2", "3"] {
         let out = dir.path().join(format!("frf{threads}.json"));
-        twr(&[
+        ok(&[
             "--threads",
             threads,
             "frf",
             "--drive",
-            dp.to_str().unwrap(),
+            s(&dp),
             "--response",
-            rp.to_str().unwrap(),
+            s(&rp),
             "--block",
             "1024",
             "--outputs",
             "a3,a1",
             "--out",
-            out.to_str().unwrap(),
+            s(&out),
         ]);
         outs.push(std::fs::read(&out).unwrap());
     }
@@ -156,17 +132,17 @@ fn psd_info_and_convert_stream_to_the_in_memory_results() {
     write_float(&rp, &r);
     // psd: the in-memory Welch of the SI record, exactly.
     let pj = dir.path().join("p.json");
-    twr(&[
+    ok(&[
         "--threads",
         "2",
         "psd",
-        rp.to_str().unwrap(),
+        s(&rp),
         "--block",
         "512",
         "--out",
-        pj.to_str().unwrap(),
+        s(&pj),
     ]);
-    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&pj).unwrap()).unwrap();
+    let j = json(&pj);
     let rm = twr_formats::read_signals(&rp, None).unwrap();
     let chans: Vec<&[f64]> = rm.data().iter().map(Vec::as_slice).collect();
     let (_, want) = psd_matrix(&chans, 512.0, &WelchConfig::with_block(512)).unwrap();
@@ -175,8 +151,7 @@ fn psd_info_and_convert_stream_to_the_in_memory_results() {
     }
     assert_eq!(j["units"][0], "m/s^2^2/Hz", "g converted to SI");
     // info: statistics in the file's units.
-    let o = twr(&["info", rp.to_str().unwrap(), "--json"]);
-    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let j: serde_json::Value = serde_json::from_str(&ok(&["info", s(&rp), "--json"])).unwrap();
     let raw = rpc3::read_rpc3(&rp).unwrap().to_signals().unwrap();
     assert_eq!(j["samples"], 70_001);
     for c in 0..3 {
@@ -194,12 +169,12 @@ fn psd_info_and_convert_stream_to_the_in_memory_results() {
     // convert: RPC III float -> CSV -> RPC III short, byte for byte what the in-memory
     // writers make of the in-memory records.
     let csv = dir.path().join("r.csv");
-    twr(&["convert", rp.to_str().unwrap(), csv.to_str().unwrap()]);
+    ok(&["convert", s(&rp), s(&csv)]);
     let mut want = Vec::new();
     twr_formats::csv::write_csv_to(&mut want, &raw).unwrap();
     assert!(std::fs::read(&csv).unwrap() == want, "CSV bytes");
     let short = dir.path().join("s.rsp");
-    twr(&["convert", csv.to_str().unwrap(), short.to_str().unwrap()]);
+    ok(&["convert", s(&csv), s(&short)]);
     let from_csv = twr_formats::csv::read_csv(&csv, None).unwrap();
     let f = Rpc3File::from_signals(&from_csv, &Rpc3WriteOptions::default()).unwrap();
     assert!(
@@ -208,18 +183,11 @@ fn psd_info_and_convert_stream_to_the_in_memory_results() {
     );
     // RPC III -> RPC III of the same storage copies the stored samples and header.
     let copy = dir.path().join("copy.drv");
-    twr(&["convert", short.to_str().unwrap(), copy.to_str().unwrap()]);
+    ok(&["convert", s(&short), s(&copy)]);
     assert!(std::fs::read(&copy).unwrap() == std::fs::read(&short).unwrap());
     // --si to float: the SI values of the stream, rounded to f32.
     let si = dir.path().join("si.rsp");
-    twr(&[
-        "convert",
-        rp.to_str().unwrap(),
-        si.to_str().unwrap(),
-        "--si",
-        "--data-type",
-        "float",
-    ]);
+    ok(&["convert", s(&rp), s(&si), "--si", "--data-type", "float"]);
     let back = rpc3::read_rpc3(&si).unwrap();
     assert_eq!(back.channels[0].units, "m/s^2");
     let v = back.values(0);

@@ -2,25 +2,12 @@
 //! case per task (through the example task script, as Slurm and as HyperQueue call it),
 //! an idempotent rerun, the merge equal to the whole run byte for byte, and refusals.
 
+mod common;
+
+use common::folders::assert_refusal;
+use common::{assert_ok, ok, s, twr};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-
-fn twr(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_twr"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn ok(o: &Output) -> String {
-    assert!(
-        o.status.success(),
-        "stdout: {}\nstderr: {}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8(o.stdout.clone()).unwrap()
-}
 
 /// A small paper study: the sine (3 s) on E and F, two strategies, noise on.
 const STUDY: &str =
@@ -54,7 +41,7 @@ fn cluster_tasks_merged_equal_the_whole_study_file() {
     let mut list = vec!["study", "paper"];
     list.extend(study_args());
     list.push("--list");
-    let ids = ok(&twr(&list));
+    let ids = ok(&list);
     std::fs::write(out.join("cases.txt"), &ids).unwrap();
     let ids: Vec<&str> = ids.lines().collect();
     assert_eq!(
@@ -76,7 +63,7 @@ fn cluster_tasks_merged_equal_the_whole_study_file() {
             cluster_task(out, ("HQ_ENTRY", id))
         };
         // The task script runs `twr --quiet`: a case that succeeds prints nothing.
-        assert_eq!(ok(&o), "", "{id}");
+        assert_eq!(assert_ok(&o), "", "{id}");
     }
     let files: Vec<PathBuf> = ids
         .iter()
@@ -90,7 +77,7 @@ fn cluster_tasks_merged_equal_the_whole_study_file() {
     let before = std::fs::read(&files[1]).unwrap();
     let modified = std::fs::metadata(&files[1]).unwrap().modified().unwrap();
     std::thread::sleep(std::time::Duration::from_millis(20));
-    let again = ok(&cluster_task(out, ("SLURM_ARRAY_TASK_ID", "2")));
+    let again = assert_ok(&cluster_task(out, ("SLURM_ARRAY_TASK_ID", "2")));
     assert_eq!(again, "");
     assert_eq!(std::fs::read(&files[1]).unwrap(), before);
     // not rewritten with the same bytes either: the task did nothing
@@ -99,31 +86,26 @@ fn cluster_tasks_merged_equal_the_whole_study_file() {
     // without --quiet, the same requeue says so
     let mut case = vec!["study", "paper"];
     case.extend(study_args());
-    case.extend(["--case", ids[1], "--json", files[1].to_str().unwrap()]);
-    let said = ok(&twr(&case));
+    case.extend(["--case", ids[1], "--json", s(&files[1])]);
+    let said = ok(&case);
     assert!(said.contains("nothing to do"), "{said}");
 
     // merge == whole run, byte for byte
     let merged = out.join("merged.json");
-    let m = ok(&twr(&[
+    let m = ok(&[
         "study",
         "merge",
-        out.join("cases").to_str().unwrap(),
+        s(&out.join("cases")),
         "--json",
-        merged.to_str().unwrap(),
-    ]));
+        s(&merged),
+    ]);
     assert!(m.contains("4 cases of study paper merged"), "{m}");
     let whole = out.join("whole.json");
     let report = out.join("whole.html");
     let mut run = vec!["study", "paper"];
     run.extend(study_args());
-    run.extend([
-        "--json",
-        whole.to_str().unwrap(),
-        "--report",
-        report.to_str().unwrap(),
-    ]);
-    let printed = ok(&twr(&run));
+    run.extend(["--json", s(&whole), "--report", s(&report)]);
+    let printed = ok(&run);
     assert!(printed.contains("Pitch relative rms error"), "{printed}");
     assert_eq!(
         std::fs::read(&merged).unwrap(),
@@ -140,11 +122,11 @@ fn cluster_tasks_merged_equal_the_whole_study_file() {
     let o = twr(&[
         "study",
         "merge",
-        files[0].to_str().unwrap(),
-        files[1].to_str().unwrap(),
-        files[3].to_str().unwrap(),
+        s(&files[0]),
+        s(&files[1]),
+        s(&files[3]),
         "--json",
-        partial.to_str().unwrap(),
+        s(&partial),
     ]);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
@@ -166,7 +148,7 @@ fn cluster_tasks_merged_equal_the_whole_study_file() {
         "sine/F/modal-z",
         "--json",
     ];
-    other.push(files[2].to_str().unwrap());
+    other.push(s(&files[2]));
     let kept = std::fs::read(&files[2]).unwrap();
     let o = twr(&other);
     assert!(!o.status.success());
@@ -180,19 +162,13 @@ fn cluster_tasks_merged_equal_the_whole_study_file() {
 
 #[test]
 fn every_study_lists_its_cases_and_case_needs_json() {
-    let paper = ok(&twr(&["study", "paper", "--list"]));
+    let paper = ok(&["study", "paper", "--list"]);
     assert_eq!(paper.lines().count(), 48);
     assert_eq!(paper.lines().last(), Some("road/F/two-stage"));
-    let cal = ok(&twr(&[
-        "study",
-        "calibration",
-        "--list",
-        "--target",
-        "road",
-    ]));
+    let cal = ok(&["study", "calibration", "--list", "--target", "road"]);
     assert_eq!(cal.lines().count(), 16);
     assert_eq!(cal.lines().next(), Some("C/road/nonmodal"));
-    let hyd = ok(&twr(&["study", "hydraulics", "--list"]));
+    let hyd = ok(&["study", "hydraulics", "--list"]);
     assert_eq!(hyd.lines().count(), 14);
     assert!(
         hyd.lines()
@@ -211,10 +187,5 @@ fn every_study_lists_its_cases_and_case_needs_json() {
         "--json",
         "/nonexistent/x.json",
     ]);
-    assert_eq!(o.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        err.contains("sine/G/modal") && err.contains("--list"),
-        "{err}"
-    );
+    assert_refusal(&o, 1, &["sine/G/modal", "--list"]);
 }
