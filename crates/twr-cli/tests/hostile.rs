@@ -4,127 +4,20 @@
 //! refused on purpose), that the message names the key or value at fault, and that no
 //! file was created or changed.
 
-use std::collections::BTreeMap;
+mod common;
+
+use common::fixtures::{config, sine, write_record, Config};
+use common::folders::{assert_none, refused, tree, try_refused};
+use common::kill::wait_for;
+use common::session::{next, simulate_f, started};
+use common::{json, ok, s, silent, spawn, twr};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use twr_core::Signals;
-
-fn twr(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_twr"))
-        .args(args)
-        .output()
-        .expect("twr runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-/// Every file under `dir` (hidden ones included) with its bytes.
-fn tree(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
-    fn walk(d: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
-        for e in std::fs::read_dir(d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                out.insert(p.clone(), Vec::new());
-                walk(&p, out);
-            } else {
-                out.insert(p.clone(), std::fs::read(&p).unwrap());
-            }
-        }
-    }
-    let mut out = BTreeMap::new();
-    walk(dir, &mut out);
-    out
-}
-
-/// Runs `args` in a state where `watch` holds `before`; asserts the exit code, that
-/// stderr names every one of `want`, and that `watch` is unchanged.
-fn refused(watch: &Path, args: &[&str], code: i32, want: &[&str]) {
-    if let Err(e) = try_refused(watch, args, code, want) {
-        panic!("{e}");
-    }
-}
-
-/// [`refused`], returning the failure instead of panicking (to report every case).
-fn try_refused(watch: &Path, args: &[&str], code: i32, want: &[&str]) -> Result<(), String> {
-    let before = tree(watch);
-    let o = twr(args);
-    let err = String::from_utf8_lossy(&o.stderr);
-    if o.status.code() != Some(code) {
-        return Err(format!(
-            "twr {}: expected exit {code}, got {:?}; stderr: {err}",
-            args.join(" "),
-            o.status.code()
-        ));
-    }
-    for w in want {
-        if !err.contains(w) {
-            return Err(format!("twr {}: expected '{w}' in: {err}", args.join(" ")));
-        }
-    }
-    let after = tree(watch);
-    let created: Vec<&PathBuf> = after.keys().filter(|k| !before.contains_key(*k)).collect();
-    let changed: Vec<&PathBuf> = before
-        .iter()
-        .filter(|(k, v)| after.get(*k) != Some(v))
-        .map(|(k, _)| k)
-        .collect();
-    if !(created.is_empty() && changed.is_empty()) {
-        return Err(format!(
-            "twr {}: created {created:?}, changed or removed {changed:?}",
-            args.join(" ")
-        ));
-    }
-    Ok(())
-}
-
-/// The base configuration's sections, with `overrides` (section, `key = value` line)
-/// replacing a line of the same key or added. Section "" is the top level.
-fn config(overrides: &[(&str, &str)]) -> String {
-    let mut sections: Vec<(String, Vec<String>)> = vec![
-        (
-            "".into(),
-            vec!["strategy = \"modal\"".into(), "seed = 3".into()],
-        ),
-        ("target".into(), vec!["builtin = \"sine\"".into()]),
-        ("si".into(), vec!["averages = 12".into()]),
-        ("iteration".into(), vec!["updates = 2".into()]),
-    ];
-    for (sec, line) in overrides {
-        let key = line.split('=').next().unwrap().trim().to_string();
-        let i = match sections.iter().position(|(n, _)| n == sec) {
-            Some(i) => i,
-            None => {
-                sections.push((sec.to_string(), Vec::new()));
-                sections.len() - 1
-            }
-        };
-        let lines = &mut sections[i].1;
-        lines.retain(|l| l.split('=').next().unwrap().trim() != key);
-        lines.push(line.to_string());
-    }
-    let mut text = String::new();
-    for (name, lines) in sections {
-        if !name.is_empty() {
-            text.push_str(&format!("[{name}]\n"));
-        }
-        for l in lines {
-            text.push_str(&l);
-            text.push('\n');
-        }
-    }
-    text
-}
 
 /// A 10 s, 5 Hz sine target on Z at 1024 Hz in `unit`, of `n` samples.
 fn sine_target(path: &Path, unit: &str, n: usize, amp: f64) {
-    let fs = 1024.0;
-    let z: Vec<f64> = (0..n)
-        .map(|i| amp * (2.0 * std::f64::consts::PI * 5.0 * i as f64 / fs).sin())
-        .collect();
-    let t = Signals::new(fs, vec!["Z".into()], vec![unit.into()], vec![z]).unwrap();
-    twr_formats::write_signals(path, &t).unwrap();
+    let z = sine(n, 1024.0, 5.0, amp, 0.0);
+    write_record(path, 1024.0, &["Z"], &[unit], vec![z]);
 }
 
 /// Configuration cases: (overrides, words the message must hold).
@@ -373,12 +266,7 @@ fn refused_configurations_leave_nothing_behind() {
             failures.extend(try_refused(tmp.path(), &init, 1, want).err());
         }
     }
-    assert!(
-        failures.is_empty(),
-        "{} failures:\n{}",
-        failures.len(),
-        failures.join("\n")
-    );
+    assert_none(&failures);
     assert!(CONFIG_CASES.len() >= 55);
 }
 
@@ -424,7 +312,7 @@ fn refused_targets_leave_nothing_behind() {
     refused_by_run(tmp.path(), &cfg, 1, &["t.csv", "abc"]);
     // ... naming the file once (it used to read "t.csv: t.csv: line 3, ...").
     let o = twr(&["-q", "run", s(&cfg), "--out", s(&tmp.path().join("out"))]);
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = common::stderr(&o);
     assert_eq!(err.matches("t.csv").count(), 1, "{err}");
 }
 
@@ -432,12 +320,7 @@ fn refused_targets_leave_nothing_behind() {
 /// built-in sine.
 fn target_file_config(dir: &Path, file: &str) -> PathBuf {
     let cfg = dir.join("c.toml");
-    let target = format!("file = \"{file}\"");
-    std::fs::write(
-        &cfg,
-        config(&[("target", target.as_str())]).replace("builtin = \"sine\"\n", ""),
-    )
-    .unwrap();
+    Config::base().target_file(file).write(&cfg);
     cfg
 }
 
@@ -498,13 +381,7 @@ fn usage_errors_exit_2_and_quiet_success_prints_nothing() {
     let cfg = tmp.path().join("c.toml");
     std::fs::write(&cfg, config(&[])).unwrap();
     let out = tmp.path().join("out");
-    let o = twr(&["-q", "run", s(&cfg), "--out", s(&out)]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(
-        o.stdout.is_empty() && o.stderr.is_empty(),
-        "-q printed: {}",
-        String::from_utf8_lossy(&o.stdout)
-    );
+    silent(&["-q", "run", s(&cfg), "--out", s(&out)]);
     // A second run into the same folder is refused (3) and changes nothing.
     refused(
         tmp.path(),
@@ -533,31 +410,10 @@ fn usage_errors_exit_2_and_quiet_success_prints_nothing() {
 /// and that response as the virtual rig F plays it.
 fn offline_session(tmp: &Path, format: &str) -> (PathBuf, Signals) {
     let cfg = tmp.join("off.toml");
-    std::fs::write(
-        &cfg,
-        format!("{}[files]\ndrive_format = \"{format}\"\n", config(&[])),
-    )
-    .unwrap();
+    let drive_format = format!("drive_format = \"{format}\"");
+    Config::base().set("files", &drive_format).write(&cfg);
     let dir = tmp.join("sess");
-    let o = twr(&["-q", "session", "init", s(&cfg), s(&dir)]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(o.stdout.is_empty(), "-q printed on success");
-    let resp = tmp.join("good.csv");
-    let drive = if format == "csv" {
-        "si/drive.csv"
-    } else {
-        "si/drive.drv"
-    };
-    let o = twr(&[
-        "simulate",
-        "--rig",
-        "F",
-        "--drive",
-        s(&dir.join(drive)),
-        "--out",
-        s(&resp),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let resp = started(&cfg, &dir);
     let good = twr_formats::read_signals(&resp, None).unwrap();
     std::fs::remove_file(&resp).unwrap();
     (dir, good)
@@ -571,98 +427,90 @@ fn edited(good: &Signals, edit: impl Fn(&mut Vec<Vec<f64>>, &mut Vec<String>)) -
     Signals::new(good.fs(), good.names().to_vec(), units, data).unwrap()
 }
 
-#[test]
-fn refused_responses_leave_the_session_unchanged() {
-    let tmp = tempfile::tempdir().unwrap();
-    let (dir, good) = offline_session(tmp.path(), "csv");
+/// The genuine response `good` made wrong in each way a recorder or a user can make it,
+/// by name, with the words its refusal must hold.
+fn wrong_responses(good: &Signals) -> Vec<(&'static str, Signals, Vec<String>)> {
     let n = good.len();
     let a2 = good.index_of("a2").unwrap();
-    let cases: Vec<(&str, Signals, Vec<&str>)> = vec![
+    let with = |fs: f64, data: Vec<Vec<f64>>| {
+        Signals::new(fs, good.names().to_vec(), good.units().to_vec(), data).unwrap()
+    };
+    let words = |w: &[&str]| w.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+    vec![
         (
             "zero",
-            edited(&good, |d, _| d.iter_mut().for_each(|c| c.fill(0.0))),
-            vec!["dead channel", "'a1'"],
+            edited(good, |d, _| d.iter_mut().for_each(|c| c.fill(0.0))),
+            words(&["dead channel", "'a1'"]),
         ),
         (
             "a2_zero",
-            edited(&good, |d, _| d[a2].fill(0.0)),
-            vec!["dead channel", "'a2'"],
+            edited(good, |d, _| d[a2].fill(0.0)),
+            words(&["dead channel", "'a2'"]),
         ),
         (
             "a2_const",
-            edited(&good, |d, _| d[a2].fill(0.003)),
-            vec!["dead channel", "'a2'", "3e-3"],
+            edited(good, |d, _| d[a2].fill(0.003)),
+            words(&["dead channel", "'a2'", "3e-3"]),
         ),
         (
             "furlong",
-            edited(&good, |_, u| u[a2] = "furlong".into()),
-            vec!["'a2'", "'furlong'"],
+            edited(good, |_, u| u[a2] = "furlong".into()),
+            words(&["'a2'", "'furlong'"]),
         ),
         (
             "newton",
-            edited(&good, |_, u| u[a2] = "N".into()),
-            vec!["'a2'", "'N'"],
+            edited(good, |_, u| u[a2] = "N".into()),
+            words(&["'a2'", "'N'"]),
         ),
         (
             "clipped",
-            edited(&good, |d, _| {
+            edited(good, |d, _| {
                 let peak = d[a2].iter().fold(0.0f64, |m, v| m.max(v.abs())) * 1.5;
                 d[a2][2000..2008].fill(peak);
             }),
-            vec!["clipped", "'a2'", "8 consecutive samples"],
+            words(&["clipped", "'a2'", "8 consecutive samples"]),
         ),
         (
             "short",
-            Signals::new(
+            with(
                 good.fs(),
-                good.names().to_vec(),
-                good.units().to_vec(),
                 good.data().iter().map(|c| c[..n - 10].to_vec()).collect(),
-            )
-            .unwrap(),
-            vec![
-                &*Box::leak(format!("{} samples", n - 10).into_boxed_str()),
-                "has",
-            ],
+            ),
+            vec![format!("{} samples", n - 10), "has".into()],
         ),
         (
             "rate",
-            Signals::new(
-                good.fs() / 2.0,
-                good.names().to_vec(),
-                good.units().to_vec(),
-                good.data().to_vec(),
-            )
-            .unwrap(),
-            vec!["sample rate 512 Hz", "1024 Hz"],
+            with(good.fs() / 2.0, good.data().to_vec()),
+            words(&["sample rate 512 Hz", "1024 Hz"]),
         ),
         (
             "no_a2",
             good.select(&["a1"]).unwrap(),
-            vec!["no channel 'a2'"],
+            words(&["no channel 'a2'"]),
         ),
-    ];
-    let mut failures = Vec::new();
-    for (name, sig, want) in &cases {
-        let f = tmp.path().join(format!("{name}.csv"));
-        twr_formats::write_signals(&f, sig).unwrap();
-        let args = ["-q", "session", "next", s(&dir), "--response", s(&f)];
-        failures.extend(try_refused(&dir, &args, 3, want).err());
-    }
+    ]
+}
+
+/// Files in `tmp` that are no response to the session `dir` (which awaits the response
+/// `good` to its CSV drive), with the words the refusal of each must hold.
+fn not_responses(
+    tmp: &Path,
+    dir: &Path,
+    good: &Signals,
+) -> Vec<(PathBuf, &'static [&'static str])> {
     // A non-finite sample (the CSV text "NaN" in channel a2 at sample 100).
-    let f = tmp.path().join("nan.csv");
-    twr_formats::write_signals(&f, &good).unwrap();
-    let text = std::fs::read_to_string(&f).unwrap();
+    let nan = tmp.join("nan.csv");
+    twr_formats::write_signals(&nan, good).unwrap();
+    let text = std::fs::read_to_string(&nan).unwrap();
     let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
     let row = &mut lines[101];
     let cut = row.rfind(',').unwrap();
     row.truncate(cut + 1);
     row.push_str("NaN");
-    std::fs::write(&f, lines.join("\n") + "\n").unwrap();
-    let args = ["-q", "session", "next", s(&dir), "--response", s(&f)];
-    failures.extend(try_refused(&dir, &args, 3, &["nan.csv", "NaN"]).err());
+    std::fs::write(&nan, lines.join("\n") + "\n").unwrap();
+    let mut cases: Vec<(PathBuf, &'static [&'static str])> = vec![(nan, &["nan.csv", "NaN"])];
     // Files that are not responses at all.
-    let raw: &[(&str, &[u8], &[&str])] = &[
+    let raw: &[(&str, &[u8], &'static [&'static str])] = &[
         ("empty.csv", b"", &["empty.csv", "refused"]),
         (
             "garbage.csv",
@@ -678,35 +526,41 @@ fn refused_responses_leave_the_session_unchanged() {
         ),
     ];
     for (name, bytes, want) in raw {
-        let f = tmp.path().join(name);
+        let f = tmp.join(name);
         std::fs::write(&f, bytes).unwrap();
-        let args = ["-q", "session", "next", s(&dir), "--response", s(&f)];
-        failures.extend(try_refused(&dir, &args, 3, want).err());
+        cases.push((f, want));
     }
     // A missing file, and the drive file given as its own response.
-    let missing = tmp.path().join("missing.csv");
-    let args = ["-q", "session", "next", s(&dir), "--response", s(&missing)];
-    failures.extend(try_refused(&dir, &args, 3, &["missing.csv", "cannot read"]).err());
-    let own = dir.join("si/drive.csv");
-    let copy = tmp.path().join("drive_copy.csv");
-    std::fs::copy(&own, &copy).unwrap();
-    let args = ["-q", "session", "next", s(&dir), "--response", s(&copy)];
-    failures.extend(try_refused(&dir, &args, 3, &["exactly the drive", "'a1'"]).err());
-    assert!(
-        failures.is_empty(),
-        "{} failures:\n{}",
-        failures.len(),
-        failures.join("\n")
-    );
+    cases.push((tmp.join("missing.csv"), &["missing.csv", "cannot read"]));
+    let copy = tmp.join("drive_copy.csv");
+    std::fs::copy(dir.join("si/drive.csv"), &copy).unwrap();
+    cases.push((copy, &["exactly the drive", "'a1'"]));
+    cases
+}
+
+#[test]
+fn refused_responses_leave_the_session_unchanged() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (dir, good) = offline_session(tmp.path(), "csv");
+    let mut failures = Vec::new();
+    for (name, sig, want) in wrong_responses(&good) {
+        let f = tmp.path().join(format!("{name}.csv"));
+        twr_formats::write_signals(&f, &sig).unwrap();
+        let want: Vec<&str> = want.iter().map(String::as_str).collect();
+        failures.extend(try_refused(&dir, &next(&dir, &f), 3, &want).err());
+    }
+    for (f, want) in not_responses(tmp.path(), &dir, &good) {
+        failures.extend(try_refused(&dir, &next(&dir, &f), 3, want).err());
+    }
+    assert_none(&failures);
     // The good response is accepted; given again it does not answer the next drive.
     let f = tmp.path().join("good.csv");
     twr_formats::write_signals(&f, &good).unwrap();
-    let o = twr(&["-q", "session", "next", s(&dir), "--response", s(&f)]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(o.stdout.is_empty(), "-q printed on success");
+    let out = ok(&next(&dir, &f));
+    assert!(out.is_empty(), "-q printed on success: {out}");
     refused(
         &dir,
-        &["-q", "session", "next", s(&dir), "--response", s(&f)],
+        &next(&dir, &f),
         3,
         &["refused", "update_001/drive.csv"],
     );
@@ -720,178 +574,227 @@ fn an_rpc_drive_given_as_its_response_is_refused() {
     std::fs::copy(dir.join("si/drive.drv"), &copy).unwrap();
     refused(
         &dir,
-        &["-q", "session", "next", s(&dir), "--response", s(&copy)],
+        &next(&dir, &copy),
         3,
         &["TIME_TYPE = DRIVE", "played.rsp"],
     );
     // A drive file edited after twr wrote it.
     let good = tmp.path().join("good.csv");
-    let o = twr(&[
-        "simulate",
-        "--rig",
-        "F",
-        "--drive",
-        s(&dir.join("si/drive.drv")),
-        "--out",
-        s(&good),
-    ]);
-    assert!(o.status.success());
+    simulate_f(&dir.join("si/drive.drv"), &good);
     let mut bytes = std::fs::read(dir.join("si/drive.drv")).unwrap();
     let last = bytes.len() - 1;
     bytes[last] ^= 0x55;
     std::fs::write(dir.join("si/drive.drv"), &bytes).unwrap();
     refused(
         &dir,
-        &["-q", "session", "next", s(&dir), "--response", s(&good)],
+        &next(&dir, &good),
         3,
         &["si/drive.drv", "was changed"],
     );
 }
 
-#[test]
-fn edited_session_state_is_refused_with_the_file_named() {
-    let tmp = tempfile::tempdir().unwrap();
-    let (dir, good) = offline_session(tmp.path(), "csv");
-    let f = tmp.path().join("si.csv");
-    twr_formats::write_signals(&f, &good).unwrap();
-    let o = twr(&["-q", "session", "next", s(&dir), "--response", s(&f)]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    // The response to update 1.
-    let r1 = tmp.path().join("r1.csv");
-    let o = twr(&[
-        "simulate",
-        "--rig",
-        "F",
-        "--drive",
-        s(&dir.join("update_001/drive.csv")),
-        "--out",
-        s(&r1),
-    ]);
-    assert!(o.status.success());
-    let next = ["-q", "session", "next", s(&dir), "--response", s(&r1)];
+/// What a refusal of a hand-edited session file says.
+const CHANGED: &str = "was changed since twr wrote it";
 
-    let status = ["session", "status", s(&dir)];
-    let changed = "was changed since twr wrote it";
+/// A hand edit of a file of a session: the file's new bytes from its old ones, or none
+/// (removed).
+type Edit = fn(&[u8]) -> Option<Vec<u8>>;
 
-    // update_001/state.json claiming to be update 5: the index names it, for `next`
-    // and for `status`.
-    let sp = dir.join("update_001/state.json");
-    let orig = std::fs::read_to_string(&sp).unwrap();
-    std::fs::write(&sp, orig.replacen("\"update\": 1", "\"update\": 5", 1)).unwrap();
-    let want = ["update_001/state.json", changed, "restore the file"];
-    refused(&dir, &next, 3, &want);
-    refused(&dir, &status, 3, &want);
-    std::fs::write(&sp, &orig).unwrap();
+/// `text` with `from` replaced by `to` once, asserting that it holds `from`.
+fn replaced(text: &[u8], from: &str, to: &str) -> Vec<u8> {
+    let text = String::from_utf8(text.to_vec()).unwrap();
+    assert!(text.contains(from), "'{from}' not in: {text}");
+    text.replacen(from, to, 1).into_bytes()
+}
 
-    // The drive awaiting its response, one byte changed; a file of the session removed.
-    let dp = dir.join("update_001/drive.csv");
-    let drive = std::fs::read(&dp).unwrap();
-    let written = std::fs::metadata(&dp).unwrap().modified().unwrap();
-    let mut edited = drive.clone();
-    let k = edited.len() - 2;
-    edited[k] = if edited[k] == b'1' { b'2' } else { b'1' };
-    std::fs::write(&dp, &edited).unwrap();
-    let want = ["update_001/drive.csv", changed, "restore the file"];
-    refused(&dir, &next, 3, &want);
-    refused(&dir, &status, 3, &want);
-    // Restored with its time too (else the response would be older than the drive).
-    std::fs::write(&dp, &drive).unwrap();
-    let f = std::fs::File::options().write(true).open(&dp).unwrap();
-    f.set_modified(written).unwrap();
-    for rel in ["update_001/drive_dofs.csv", "si/response.csv", "space.json"] {
-        let p = dir.join(rel);
-        let keep = std::fs::read(&p).unwrap();
-        std::fs::remove_file(&p).unwrap();
-        let want = [rel, "missing", "restore the file"];
-        refused(&dir, &next, 3, &want);
-        refused(&dir, &status, 3, &want);
-        std::fs::write(&p, &keep).unwrap();
-    }
-    // A file of the same length with other bytes (not only appended or cut).
-    let rp = dir.join("si/recorded.csv");
-    let keep = std::fs::read(&rp).unwrap();
-    std::fs::write(&rp, keep.iter().rev().copied().collect::<Vec<u8>>()).unwrap();
-    refused(&dir, &next, 3, &["si/recorded.csv", changed]);
-    std::fs::write(&rp, &keep).unwrap();
-
-    // frf.json with every H zero, and with a NaN.
-    let fp = dir.join("frf.json");
-    let frf = std::fs::read(&fp).unwrap();
-    let mut v: serde_json::Value = serde_json::from_slice(&frf).unwrap();
-    let zero = |x: &mut serde_json::Value| {
-        for o in x.as_array_mut().unwrap() {
+/// `frf.json` with every H zero.
+fn zero_frf(frf: &[u8]) -> Vec<u8> {
+    let mut v: serde_json::Value = serde_json::from_slice(frf).unwrap();
+    for part in ["h_re", "h_im"] {
+        for o in v[part].as_array_mut().unwrap() {
             for i in o.as_array_mut().unwrap() {
                 for h in i.as_array_mut().unwrap() {
                     *h = serde_json::json!(0.0);
                 }
             }
         }
-    };
-    zero(&mut v["h_re"]);
-    zero(&mut v["h_im"]);
-    std::fs::write(&fp, serde_json::to_vec(&v).unwrap()).unwrap();
-    refused(&dir, &next, 3, &["frf.json", changed, "restore the file"]);
-    refused(&dir, &status, 3, &["frf.json", changed]);
-    std::fs::write(&fp, &frf).unwrap();
+    }
+    serde_json::to_vec(&v).unwrap()
+}
 
+/// A hand edit of a session's file, and how `session next` refuses it: the file, the
+/// edit, the exit code and words of `session next`, and the words of `session status`
+/// where it refuses too (exit 3).
+type EditCase = (
+    &'static str,
+    Edit,
+    i32,
+    Vec<&'static str>,
+    Option<Vec<&'static str>>,
+);
+
+/// Hand edits of the files of an offline session awaiting the response to update 1.
+fn session_edits() -> Vec<EditCase> {
+    fn case(
+        file: &'static str,
+        edit: Edit,
+        code: i32,
+        next: Vec<&'static str>,
+        status: Option<Vec<&'static str>>,
+    ) -> EditCase {
+        (file, edit, code, next, status)
+    }
+    let restore = |file: &'static str, why: &'static str| vec![file, why, "restore the file"];
+    let mut cases = vec![
+        // update_001/state.json claiming to be update 5: the index names it, for
+        // `next` and for `status`.
+        case(
+            "update_001/state.json",
+            |b| Some(replaced(b, "\"update\": 1", "\"update\": 5")),
+            3,
+            restore("update_001/state.json", CHANGED),
+            Some(restore("update_001/state.json", CHANGED)),
+        ),
+        // The drive awaiting its response, one byte changed.
+        case(
+            "update_001/drive.csv",
+            |b| {
+                let mut e = b.to_vec();
+                let k = e.len() - 2;
+                e[k] = if e[k] == b'1' { b'2' } else { b'1' };
+                Some(e)
+            },
+            3,
+            restore("update_001/drive.csv", CHANGED),
+            Some(restore("update_001/drive.csv", CHANGED)),
+        ),
+    ];
+    // A file of the session removed.
+    for rel in ["update_001/drive_dofs.csv", "si/response.csv", "space.json"] {
+        let want = restore(rel, "missing");
+        cases.push(case(rel, |_| None, 3, want.clone(), Some(want)));
+    }
+    cases.extend([
+        // A file of the same length with other bytes (not only appended or cut).
+        case(
+            "si/recorded.csv",
+            |b| Some(b.iter().rev().copied().collect()),
+            3,
+            vec!["si/recorded.csv", CHANGED],
+            None,
+        ),
+        // frf.json with every H zero.
+        case(
+            "frf.json",
+            |b| Some(zero_frf(b)),
+            3,
+            restore("frf.json", CHANGED),
+            Some(vec!["frf.json", CHANGED]),
+        ),
+        // offline.json edited into other valid JSON: its seal no longer matches.
+        case(
+            "offline.json",
+            |b| {
+                let to = "\"strategy\": \"two-stage\"";
+                Some(replaced(b, "\"strategy\": \"modal\"", to))
+            },
+            3,
+            restore("offline.json", CHANGED),
+            Some(restore("offline.json", CHANGED)),
+        ),
+        // offline.json that is not JSON; no offline.json at all.
+        case(
+            "offline.json",
+            |_| Some(b"garbage".to_vec()),
+            1,
+            vec!["offline.json"],
+            None,
+        ),
+        case(
+            "offline.json",
+            |_| None,
+            1,
+            vec!["not an offline session folder", "twr session init"],
+            None,
+        ),
+        // target.csv removed.
+        case(
+            "target.csv",
+            |_| None,
+            3,
+            restore("target.csv", "missing"),
+            None,
+        ),
+    ]);
+    cases
+}
+
+/// Applies `edit` to `path`, runs `check`, then puts the file back as it was, with its
+/// modification time (a drive put back newer than its response would be refused).
+fn while_edited(path: &Path, edit: Edit, check: impl FnOnce()) {
+    let keep = std::fs::read(path).unwrap();
+    let written = std::fs::metadata(path).unwrap().modified().unwrap();
+    match edit(&keep) {
+        Some(bytes) => std::fs::write(path, bytes).unwrap(),
+        None => std::fs::remove_file(path).unwrap(),
+    }
+    check();
+    std::fs::write(path, &keep).unwrap();
+    let f = std::fs::File::options().write(true).open(path).unwrap();
+    f.set_modified(written).unwrap();
+}
+
+/// An offline session past its identification, and the response to its update 1 (the
+/// virtual rig F's).
+fn session_and_update_1(tmp: &Path) -> (PathBuf, PathBuf) {
+    let (dir, good) = offline_session(tmp, "csv");
+    let si = tmp.join("si.csv");
+    twr_formats::write_signals(&si, &good).unwrap();
+    ok(&next(&dir, &si));
+    let r1 = tmp.join("r1.csv");
+    simulate_f(&dir.join("update_001/drive.csv"), &r1);
+    (dir, r1)
+}
+
+#[test]
+fn edited_session_state_is_refused_with_the_file_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (dir, r1) = session_and_update_1(tmp.path());
+    let step = next(&dir, &r1);
+    let status = ["session", "status", s(&dir)];
+    let mut failures = Vec::new();
+    for (file, edit, code, want, status_want) in session_edits() {
+        while_edited(&dir.join(file), edit, || {
+            let on = |e: String| format!("{file} edited: {e}");
+            failures.extend(try_refused(&dir, &step, code, &want).map_err(on).err());
+            if let Some(want) = &status_want {
+                failures.extend(try_refused(&dir, &status, 3, want).map_err(on).err());
+            }
+        });
+    }
     // A junk commit list of an interrupted step.
     std::fs::create_dir(dir.join(".step")).unwrap();
     std::fs::write(dir.join(".step/COMMIT"), "{ not json").unwrap();
-    refused(&dir, &next, 3, &["COMMIT", "delete the folder", ".step"]);
+    let want = ["COMMIT", "delete the folder", ".step"];
+    failures.extend(try_refused(&dir, &step, 3, &want).err());
     std::fs::remove_dir_all(dir.join(".step")).unwrap();
-
-    // offline.json edited into other valid JSON: its seal no longer matches.
-    let st = dir.join("offline.json");
-    let state = std::fs::read_to_string(&st).unwrap();
-    assert!(state.contains("\"strategy\": \"modal\""), "{state}");
-    std::fs::write(
-        &st,
-        state.replace("\"strategy\": \"modal\"", "\"strategy\": \"two-stage\""),
-    )
-    .unwrap();
-    let want = ["offline.json", changed, "restore the file"];
-    refused(&dir, &next, 3, &want);
-    refused(&dir, &status, 3, &want);
-    std::fs::write(&st, &state).unwrap();
-
-    // offline.json that is not JSON; no offline.json at all.
-    let st = dir.join("offline.json");
-    let state = std::fs::read(&st).unwrap();
-    std::fs::write(&st, "garbage").unwrap();
-    refused(&dir, &next, 1, &["offline.json"]);
-    std::fs::remove_file(&st).unwrap();
-    refused(
-        &dir,
-        &next,
-        1,
-        &["not an offline session folder", "twr session init"],
-    );
-    std::fs::write(&st, &state).unwrap();
-
-    // target.csv removed.
-    let t = dir.join("target.csv");
-    let target = std::fs::read(&t).unwrap();
-    std::fs::remove_file(&t).unwrap();
-    refused(
-        &dir,
-        &next,
-        3,
-        &["target.csv", "missing", "restore the file"],
-    );
-    std::fs::write(&t, &target).unwrap();
+    assert_none(&failures);
     // Restored, the session is whole again.
-    let o = twr(&status);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ok(&status);
+    refuses_a_config_change_unless_accepted(tmp.path(), &dir, &step);
+}
 
-    // config.toml edited mid-session: refused with the key named; accepted on request
-    // (and recorded), but still held to the ranges.
+/// config.toml of the session `dir` (awaiting the response of `step`) edited
+/// mid-session: refused with the key named; accepted on request (and recorded), but
+/// still held to the ranges; the accepted text is the configuration from then on.
+fn refuses_a_config_change_unless_accepted(tmp: &Path, dir: &Path, step: &[&str]) {
     let cp = dir.join("config.toml");
     let text = std::fs::read_to_string(&cp).unwrap();
     assert!(text.contains("c2 = 0.8"), "{text}");
     std::fs::write(&cp, text.replace("c2 = 0.8", "c2 = 2.5")).unwrap();
     refused(
-        &dir,
-        &next,
+        dir,
+        step,
         3,
         &[
             "config.toml",
@@ -899,15 +802,14 @@ fn edited_session_state_is_refused_with_the_file_named() {
             "--accept-config-change",
         ],
     );
-    let mut accept = next.to_vec();
+    let mut accept = step.to_vec();
     accept.push("--accept-config-change");
-    refused(&dir, &accept, 1, &["iteration.c2 = 2.5", "(0, 2)"]);
+    refused(dir, &accept, 1, &["iteration.c2 = 2.5", "(0, 2)"]);
     std::fs::write(&cp, text.replace("c2 = 0.8", "c2 = 0.5")).unwrap();
-    refused(&dir, &next, 3, &["iteration.c2 = 0.5 (was 0.8)"]);
-    let st = twr(&["session", "status", s(&dir)]);
+    refused(dir, step, 3, &["iteration.c2 = 0.5 (was 0.8)"]);
+    let st = twr(&["session", "status", s(dir)]);
     assert!(String::from_utf8_lossy(&st.stdout).contains("config.toml was changed"));
-    let o = twr(&accept);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ok(&accept);
     assert!(dir.join("update_002/drive.csv").is_file());
     let state = std::fs::read_to_string(dir.join("offline.json")).unwrap();
     assert!(
@@ -915,19 +817,9 @@ fn edited_session_state_is_refused_with_the_file_named() {
         "{state}"
     );
     // The accepted text is the session's configuration from now on.
-    let r2 = tmp.path().join("r2.csv");
-    let o = twr(&[
-        "simulate",
-        "--rig",
-        "F",
-        "--drive",
-        s(&dir.join("update_002/drive.csv")),
-        "--out",
-        s(&r2),
-    ]);
-    assert!(o.status.success());
-    let o = twr(&["-q", "session", "next", s(&dir), "--response", s(&r2)]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r2 = tmp.join("r2.csv");
+    simulate_f(&dir.join("update_002/drive.csv"), &r2);
+    ok(&next(dir, &r2));
 }
 
 #[test]
@@ -936,22 +828,16 @@ fn edited_run_state_is_refused_on_resume() {
     let cfg = tmp.path().join("c.toml");
     std::fs::write(&cfg, config(&[])).unwrap();
     let out = tmp.path().join("out");
-    let o = twr(&["-q", "run", s(&cfg), "--out", s(&out), "--stop-after", "1"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ok(&["-q", "run", s(&cfg), "--out", s(&out), "--stop-after", "1"]);
     let resume = ["-q", "run", "--resume", s(&out)];
     // Every file the run wrote once is in its sealed index: an edited state, a
     // response with one byte changed, a drive removed, the index edited to match.
-    let sp = out.join("update_001/state.json");
-    let orig = std::fs::read_to_string(&sp).unwrap();
     let before = tree(&out);
-    std::fs::write(&sp, orig.replacen("\"update\": 1", "\"update\": 5", 1)).unwrap();
-    refused(
-        tmp.path(),
-        &resume,
-        3,
-        &["update_001/state.json", "was changed since twr wrote it"],
-    );
-    std::fs::write(&sp, &orig).unwrap();
+    let edit: Edit = |b| Some(replaced(b, "\"update\": 1", "\"update\": 5"));
+    while_edited(&out.join("update_001/state.json"), edit, || {
+        let want = ["update_001/state.json", CHANGED];
+        refused(tmp.path(), &resume, 3, &want);
+    });
     let rp = out.join("update_001/response.csv");
     let resp = std::fs::read(&rp).unwrap();
     let mut one = resp.clone();
@@ -962,11 +848,7 @@ fn edited_run_state_is_refused_on_resume() {
         tmp.path(),
         &resume,
         3,
-        &[
-            "update_001/response.csv",
-            "was changed since twr wrote it",
-            "restore",
-        ],
+        &["update_001/response.csv", CHANGED, "restore"],
     );
     let ip = out.join("index.json");
     let index = std::fs::read_to_string(&ip).unwrap();
@@ -975,11 +857,13 @@ fn edited_run_state_is_refused_on_resume() {
     refused(tmp.path(), &resume, 3, &["index.json", "its seal"]);
     std::fs::write(&ip, &index).unwrap();
     std::fs::write(&rp, &resp).unwrap();
-    let dp = out.join("si/drive.csv");
-    let drive = std::fs::read(&dp).unwrap();
-    std::fs::remove_file(&dp).unwrap();
-    refused(tmp.path(), &resume, 3, &["si/drive.csv", "missing"]);
-    std::fs::write(&dp, &drive).unwrap();
+    while_edited(
+        &out.join("si/drive.csv"),
+        |_| None,
+        || {
+            refused(tmp.path(), &resume, 3, &["si/drive.csv", "missing"]);
+        },
+    );
     // Refused, nothing changed; restored, the folder is as the run left it.
     assert_eq!(tree(&out), before);
     // config.toml edited since the run started: refused naming the key (as offline
@@ -1009,8 +893,7 @@ fn edited_run_state_is_refused_on_resume() {
     // Restored, the resume is accepted without a word.
     std::fs::write(&cp, &text).unwrap();
     let record = std::fs::read_to_string(out.join("session.json")).unwrap();
-    let o = twr(&["-q", "run", "--resume", s(&out), "--stop-after", "2"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ok(&["-q", "run", "--resume", s(&out), "--stop-after", "2"]);
     assert!(out.join("update_002/metrics.json").is_file());
     assert_eq!(
         std::fs::read_to_string(out.join("session.json")).unwrap(),
@@ -1018,34 +901,29 @@ fn edited_run_state_is_refused_on_resume() {
     );
     // A change accepted is recorded, and the configuration from then on.
     std::fs::write(&cp, text.replace("c2 = 0.8", "c2 = 0.5")).unwrap();
-    let o = twr(&accept);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ok(&accept);
     let record = std::fs::read_to_string(out.join("session.json")).unwrap();
     assert!(
         record.contains("on resume after update 2: iteration.c2 = 0.5 (was 0.8)"),
         "{record}"
     );
-    let o = twr(&resume);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ok(&resume);
 }
 
 #[test]
 fn simulate_refuses_unknown_units_unstable_rigs_and_bad_rig_files() {
     let tmp = tempfile::tempdir().unwrap();
     let fs = 1024.0;
-    let x: Vec<f64> = (0..2048)
-        .map(|i| 1e-3 * (2.0 * std::f64::consts::PI * 3.0 * i as f64 / fs).sin())
-        .collect();
+    let x = sine(2048, fs, 3.0, 1e-3, 0.0);
     let drive = |unit: &str, name: &str| {
         let p = tmp.path().join(name);
-        let d = Signals::new(
+        write_record(
+            &p,
             fs,
-            vec!["a1".into(), "a2".into()],
-            vec![unit.into(), unit.into()],
+            &["a1", "a2"],
+            &[unit, unit],
             vec![x.clone(), x.clone()],
-        )
-        .unwrap();
-        twr_formats::write_signals(&p, &d).unwrap();
+        );
         p
     };
     let furlong = drive("furlong", "furlong.csv");
@@ -1077,49 +955,19 @@ fn simulate_refuses_unknown_units_unstable_rigs_and_bad_rig_files() {
     call(&sim("Q", &metres), 1, &["'Q'", "preset"]);
     call(&sim("F", &tmp.path().join("none.csv")), 1, &["none.csv"]);
     // The unstable rig plays with the override, and the stable one without.
-    let o = twr(&[
-        "simulate",
-        "--rig",
-        "F",
-        "--drive",
-        s(&metres),
-        "--out",
-        s(&out),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    simulate_f(&metres, &out);
 }
 
 /// A 20 s target with road profiles on Z and, half as large and independent, on P:
 /// the two actuators move differently, so swapped channels are not the same response.
 fn road_target(path: &Path, seed: u64) {
-    let z = twr_iter::targets::road(1024.0, 20.0, seed);
-    let p = twr_iter::targets::road(1024.0, 20.0, seed + 1);
-    let t = Signals::new(
-        1024.0,
-        vec!["Z".into(), "P".into()],
-        vec!["m".into(), "m".into()],
-        vec![
-            z.channel(0).to_vec(),
-            p.channel(0).iter().map(|v| 0.5 * v).collect(),
-        ],
-    )
-    .unwrap();
-    twr_formats::write_signals(path, &t).unwrap();
-}
-
-/// `twr simulate --rig F` of the drive `drive` into `out`.
-fn simulate_f(drive: &Path, out: &Path) -> Signals {
-    let o = twr(&[
-        "simulate",
-        "--rig",
-        "F",
-        "--drive",
-        s(drive),
-        "--out",
-        s(out),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    twr_formats::read_signals(out, None).unwrap()
+    let road = |seed| {
+        twr_iter::targets::road(1024.0, 20.0, seed)
+            .channel(0)
+            .to_vec()
+    };
+    let p: Vec<f64> = road(seed + 1).iter().map(|v| 0.5 * v).collect();
+    write_record(path, 1024.0, &["Z", "P"], &["m", "m"], vec![road(seed), p]);
 }
 
 /// An offline CSV session on the road target of `seed` (in `tmp/NAME`), past its
@@ -1128,17 +976,13 @@ fn session_at_update_1(tmp: &Path, name: &str, seed: u64) -> PathBuf {
     let target = tmp.join(format!("{name}-target.csv"));
     road_target(&target, seed);
     let cfg = tmp.join(format!("{name}.toml"));
-    let text = config(&[("target", "file = \"TARGET\"")])
-        .replace("builtin = \"sine\"\n", "")
-        .replace("TARGET", s(&target));
-    std::fs::write(&cfg, format!("{text}[files]\ndrive_format = \"csv\"\n")).unwrap();
+    Config::base()
+        .target_file(s(&target))
+        .set("files", "drive_format = \"csv\"")
+        .write(&cfg);
     let dir = tmp.join(name);
-    let o = twr(&["-q", "session", "init", s(&cfg), s(&dir)]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let si = tmp.join(format!("{name}-si.csv"));
-    simulate_f(&dir.join("si/drive.csv"), &si);
-    let o = twr(&["-q", "session", "next", s(&dir), "--response", s(&si)]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let si = started(&cfg, &dir);
+    ok(&next(&dir, &si));
     dir
 }
 
@@ -1174,17 +1018,16 @@ fn responses_the_frf_does_not_predict_are_refused_naming_the_channel() {
         ("foreign", foreign),
     ];
     let mut failures = Vec::new();
+    let want = [
+        "channel 'a",
+        "correlates",
+        "update_001/drive.csv",
+        "record the response to",
+    ];
     for (name, sig) in &cases {
         let f = tmp.path().join(format!("{name}.csv"));
         twr_formats::write_signals(&f, sig).unwrap();
-        let args = ["-q", "session", "next", s(&dir), "--response", s(&f)];
-        let want = [
-            "channel 'a",
-            "correlates",
-            "update_001/drive.csv",
-            "record the response to",
-        ];
-        failures.extend(try_refused(&dir, &args, 3, &want).err());
+        failures.extend(try_refused(&dir, &next(&dir, &f), 3, &want).err());
     }
     // The right shape at the wrong scale: a response in mm under its `[m]` header, or
     // one channel divided by g. Both correlate 1.0 with the prediction.
@@ -1205,22 +1048,18 @@ fn responses_the_frf_does_not_predict_are_refused_naming_the_channel() {
     for (name, sig, says) in &scaled {
         let f = tmp.path().join(format!("{name}.csv"));
         twr_formats::write_signals(&f, sig).unwrap();
-        let args = ["-q", "session", "next", s(&dir), "--response", s(&f)];
         let want = [*says, "the identified FRF predicts", "0.333-3x", "unit"];
-        failures.extend(try_refused(&dir, &args, 3, &want).err());
+        failures.extend(try_refused(&dir, &next(&dir, &f), 3, &want).err());
     }
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    assert_none(&failures);
     // Swapping the channels is refused on a2, whose prediction a1 does not match.
     let f = tmp.path().join("swapped.csv");
-    let o = twr(&["-q", "session", "next", s(&dir), "--response", s(&f)]);
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = common::stderr(&twr(&next(&dir, &f)));
     assert!(err.contains("correlates 0.6"), "{err}");
     // The genuine response is accepted, and the values it reached are shown.
     let f = tmp.path().join("good.csv");
     twr_formats::write_signals(&f, &good).unwrap();
-    let o = twr(&["session", "next", s(&dir), "--response", s(&f)]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let out = String::from_utf8_lossy(&o.stdout);
+    let out = ok(&["session", "next", s(&dir), "--response", s(&f)]);
     assert!(
         out.contains("correlation with the FRF's prediction (at least 0.85): a1 0.99"),
         "{out}"
@@ -1241,11 +1080,6 @@ fn help_says_what_twr_is() {
     );
 }
 
-/// The `summary.json` of session folder `dir`.
-fn summary_json(dir: &Path) -> serde_json::Value {
-    serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap()
-}
-
 /// Ctrl-C during `twr run` stops after the update being played: exit 130, a message
 /// naming the way on, a resumable folder that `--resume` continues.
 #[cfg(unix)]
@@ -1255,22 +1089,10 @@ fn ctrl_c_stops_a_run_resumably_after_the_current_update() {
     let cfg = tmp.path().join("c.toml");
     std::fs::write(&cfg, config(&[("iteration", "updates = 60")])).unwrap();
     let out = tmp.path().join("out");
-    let child = Command::new(env!("CARGO_BIN_EXE_twr"))
-        .args(["-q", "run", s(&cfg), "--out", s(&out)])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = spawn(&["-q", "run", s(&cfg), "--out", s(&out)]);
     // Once update 2 is on disk, the run is iterating.
-    let started = std::time::Instant::now();
-    while !out.join("update_002").join("metrics.json").exists() {
-        assert!(
-            started.elapsed().as_secs() < 120,
-            "the run never reached update 2"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    let kill = Command::new("kill")
+    wait_for(&out.join("update_002").join("metrics.json"), &mut child);
+    let kill = std::process::Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()
         .unwrap();
@@ -1282,15 +1104,14 @@ fn ctrl_c_stops_a_run_resumably_after_the_current_update() {
         err.contains("interrupted (Ctrl-C) after update") && err.contains("--resume"),
         "{err}"
     );
-    let summary = summary_json(&out);
+    let summary = json(&out.join("summary.json"));
     assert_eq!(summary["status"], "running");
     let stopped_at = summary["updates"].as_u64().unwrap();
     assert!((2..60).contains(&stopped_at), "{stopped_at}");
     // The resume goes on from there (one more update, to keep the test short).
     let next = (stopped_at + 1).to_string();
-    let o = twr(&["-q", "run", "--resume", s(&out), "--stop-after", &next]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let summary = summary_json(&out);
+    ok(&["-q", "run", "--resume", s(&out), "--stop-after", &next]);
+    let summary = json(&out.join("summary.json"));
     assert_eq!(summary["updates"].as_u64().unwrap(), stopped_at + 1);
 }
 
@@ -1304,8 +1125,7 @@ fn an_edited_rig_file_is_refused_on_resume_unless_accepted() {
     let cfg = tmp.path().join("c.toml");
     std::fs::write(&cfg, config(&[("rig", "file = \"rig.toml\"")])).unwrap();
     let out = tmp.path().join("out");
-    let o = twr(&["-q", "run", s(&cfg), "--out", s(&out), "--stop-after", "1"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ok(&["-q", "run", s(&cfg), "--out", s(&out), "--stop-after", "1"]);
     std::fs::write(&rig, "preset = \"D\"\n").unwrap();
     refused(
         &out,
@@ -1316,8 +1136,7 @@ fn an_edited_rig_file_is_refused_on_resume_unless_accepted() {
             "--accept-config-change",
         ],
     );
-    let o = twr(&["-q", "run", "--resume", s(&out), "--accept-config-change"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ok(&["-q", "run", "--resume", s(&out), "--accept-config-change"]);
     let record = std::fs::read_to_string(out.join("session.json")).unwrap();
     assert!(record.contains("the rig file it names"), "{record}");
 }
