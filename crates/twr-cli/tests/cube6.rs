@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::fixtures::{fade, write_record};
+use common::fixtures::{fade, write_record, Config};
 use common::session::{awaiting, simulate};
 use common::{json, ok_in as ok};
 use std::path::Path;
@@ -68,18 +68,15 @@ fn write_target(path: &Path) {
     write_record(path, fs, &["Z"], &["m"], vec![z]);
 }
 
-const CONFIG: &str = r#"
-strategy = "modal"
-seed = 4
-[rig]
-preset = "cube6"
-[target]
-file = "target.csv"
-[si]
-averages = 20
-[iteration]
-updates = 5
-"#;
+/// The modal run on cube6 of the target file, from the usual small run.
+fn config() -> Config {
+    Config::base()
+        .set("", "seed = 4")
+        .set("rig", "preset = \"cube6\"")
+        .target_file("target.csv")
+        .set("si", "averages = 20")
+        .set("iteration", "updates = 5")
+}
 
 /// Runs `twr session init` with `config` in `w`, then plays every drive it asks for on
 /// the virtual cube6 (`twr simulate`) into responses with extension `ext`, until it
@@ -103,18 +100,16 @@ fn an_offline_cube6_session_gives_what_twr_run_gives() {
     let tmp = tempfile::tempdir().unwrap();
     let w = tmp.path();
     write_target(&w.join("target.csv"));
-    std::fs::write(w.join("twr.toml"), CONFIG).unwrap();
+    config().write(&w.join("twr.toml"));
     ok(w, &["run", "twr.toml", "--out", "run"]);
     let run = json(&w.join("run/summary.json"));
     let n = run["history"].as_array().unwrap().len();
     assert_eq!(n, 5, "{}", run["stop"]);
 
     // CSV files carry the full f64: bit for bit.
-    std::fs::write(
-        w.join("csv.toml"),
-        format!("{CONFIG}[files]\ndrive_format = \"csv\"\n"),
-    )
-    .unwrap();
+    config()
+        .set("files", "drive_format = \"csv\"")
+        .write(&w.join("csv.toml"));
     assert_eq!(offline(w, "csv.toml", "csv", "csv"), 1 + n);
     let csv = json(&w.join("csv/summary.json"));
     assert_eq!(run["history"], csv["history"]);
@@ -133,11 +128,10 @@ fn an_offline_cube6_session_gives_what_twr_run_gives() {
 
     // RPC III drive (.drv) and response (.rsp) files in mm: the rig plays the 16-bit
     // drive, so the errors agree to the quantisation, not bit for bit.
-    std::fs::write(
-        w.join("rpc.toml"),
-        format!("{CONFIG}[files]\ndrive_format = \"drv\"\ndrive_units = \"mm\"\n"),
-    )
-    .unwrap();
+    config()
+        .set("files", "drive_format = \"drv\"")
+        .set("files", "drive_units = \"mm\"")
+        .write(&w.join("rpc.toml"));
     assert_eq!(offline(w, "rpc.toml", "rpc", "rsp"), 1 + n);
     let rpc = json(&w.join("rpc/summary.json"));
     assert_eq!(run["best"], rpc["best"]);

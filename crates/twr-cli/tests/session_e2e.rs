@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::fixtures::{fade, sine, write_record};
+use common::fixtures::{fade, sine, write_record, Config};
 use common::folders::{assert_refusal, files, refused as refused_in};
 use common::session::{awaiting, simulate, simulate_with};
 use common::{json, ok, s, twr};
@@ -46,19 +46,19 @@ fn write_target(path: &Path) {
     write_record(path, 1024.0, &["Z"], &["mm"], vec![z]);
 }
 
-const CONFIG: &str = r#"
-strategy = "two-stage"
-seed = 5
-[rig]
-preset = "F"
-[target]
-file = "target.csv"
-[si]
-averages = 10
-[iteration.two_stage]
-z_updates = 3
-p_updates = 2
-"#;
+/// The two-stage run on rig F of the target file (3 updates on Z, 2 on P), from the
+/// usual small run.
+fn config() -> Config {
+    Config::base()
+        .set("", "strategy = \"two-stage\"")
+        .set("", "seed = 5")
+        .set("rig", "preset = \"F\"")
+        .target_file("target.csv")
+        .set("si", "averages = 10")
+        .unset("iteration", "updates")
+        .set("iteration.two_stage", "z_updates = 3")
+        .set("iteration.two_stage", "p_updates = 2")
+}
 
 /// `twr session next DIR --response RESP` is refused (exit 3), saying so and `want`,
 /// and leaves the session folder as it was.
@@ -82,9 +82,9 @@ fn workspace() -> tempfile::TempDir {
     tmp
 }
 
-/// [`CONFIG`] with `[files]` lines `files`.
-fn with_files(files: &str) -> String {
-    format!("{CONFIG}[files]\n{files}\n")
+/// [`config`] with the `[files]` line `line`.
+fn with_files(line: &str) -> String {
+    config().set("files", line).text()
 }
 
 /// Writes `text` to `w/NAME.toml` and starts a session of it in `w/NAME` with CSV
@@ -102,7 +102,7 @@ fn a_session_through_files_gives_the_result_of_twr_run() {
     let tmp = workspace();
     let w = tmp.path();
     let cfg = w.join("twr.toml");
-    std::fs::write(&cfg, CONFIG).unwrap();
+    config().write(&cfg);
     let run_dir = w.join("run");
     ok(&["run", s(&cfg), "--out", s(&run_dir)]);
 
@@ -182,10 +182,12 @@ fn an_rpc_session_plays_drv_files_in_millimetres() {
     let tmp = workspace();
     let w = tmp.path();
     let cfg = w.join("twr.toml");
-    let text = with_files("drive_format = \"drv\"\ndrive_units = \"mm\"").replace(
-        "z_updates = 3\np_updates = 2",
-        "z_updates = 2\np_updates = 1",
-    );
+    let text = config()
+        .set("iteration.two_stage", "z_updates = 2")
+        .set("iteration.two_stage", "p_updates = 1")
+        .set("files", "drive_format = \"drv\"")
+        .set("files", "drive_units = \"mm\"")
+        .text();
     std::fs::write(&cfg, text).unwrap();
     let dir = w.join("offline");
     let out = ok(&["session", "init", s(&cfg), s(&dir)]);
@@ -217,7 +219,7 @@ fn an_rpc_session_plays_drv_files_in_millimetres() {
 fn session_undo_takes_back_the_last_response() {
     let tmp = workspace();
     let w = tmp.path();
-    let dir = csv_session(w, "offline", CONFIG);
+    let dir = csv_session(w, "offline", &config().text());
     let o = twr(&["session", "undo", s(&dir)]);
     assert_refusal(&o, 3, &["nothing to take back"]);
 

@@ -13,8 +13,12 @@ use std::process::{Command, Output};
 const STUDY: &str =
     "--target sine --conditions E,F --strategies modal-z,two-stage --sine-s 3 --noise";
 
-fn study_args() -> Vec<&'static str> {
-    STUDY.split(' ').collect()
+/// `twr study paper` of [`STUDY`] with `extra` arguments.
+fn paper<'a>(extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec!["study", "paper"];
+    args.extend(STUDY.split(' '));
+    args.extend_from_slice(extra);
+    args
 }
 
 /// Runs `examples/cluster/paper_case.sh` as a scheduler would: `env` names the task.
@@ -38,10 +42,7 @@ fn cluster_tasks_merged_equal_the_whole_study_file() {
     let out = dir.path();
     std::fs::create_dir_all(out.join("cases")).unwrap();
 
-    let mut list = vec!["study", "paper"];
-    list.extend(study_args());
-    list.push("--list");
-    let ids = ok(&list);
+    let ids = ok(&paper(&["--list"]));
     std::fs::write(out.join("cases.txt"), &ids).unwrap();
     let ids: Vec<&str> = ids.lines().collect();
     assert_eq!(
@@ -84,10 +85,7 @@ fn cluster_tasks_merged_equal_the_whole_study_file() {
     let after = std::fs::metadata(&files[1]).unwrap().modified().unwrap();
     assert_eq!(after, modified);
     // without --quiet, the same requeue says so
-    let mut case = vec!["study", "paper"];
-    case.extend(study_args());
-    case.extend(["--case", ids[1], "--json", s(&files[1])]);
-    let said = ok(&case);
+    let said = ok(&paper(&["--case", ids[1], "--json", s(&files[1])]));
     assert!(said.contains("nothing to do"), "{said}");
 
     // merge == whole run, byte for byte
@@ -102,10 +100,7 @@ fn cluster_tasks_merged_equal_the_whole_study_file() {
     assert!(m.contains("4 cases of study paper merged"), "{m}");
     let whole = out.join("whole.json");
     let report = out.join("whole.html");
-    let mut run = vec!["study", "paper"];
-    run.extend(study_args());
-    run.extend(["--json", s(&whole), "--report", s(&report)]);
-    let printed = ok(&run);
+    let printed = ok(&paper(&["--json", s(&whole), "--report", s(&report)]));
     assert!(printed.contains("Pitch relative rms error"), "{printed}");
     assert_eq!(
         std::fs::read(&merged).unwrap(),
@@ -117,6 +112,12 @@ fn cluster_tasks_merged_equal_the_whole_study_file() {
         "the study report"
     );
 
+    refusals_keep_the_case_files(out, &files);
+}
+
+/// A merge with a case missing, and a case run with other settings into its file: both
+/// refused, writing nothing (the case files of `out`'s whole study are `files`).
+fn refusals_keep_the_case_files(out: &Path, files: &[PathBuf]) {
     // A merge with a case missing is refused, naming it; nothing is written.
     let partial = out.join("partial.json");
     let o = twr(&[

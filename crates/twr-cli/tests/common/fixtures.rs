@@ -61,10 +61,10 @@ impl Config {
             .set("target", &format!("file = \"{file}\""))
     }
 
-    /// The TOML text.
+    /// The TOML text (a section left without keys is left out).
     pub fn text(&self) -> String {
         let mut text = String::new();
-        for (name, lines) in &self.sections {
+        for (name, lines) in self.sections.iter().filter(|(_, l)| !l.is_empty()) {
             if !name.is_empty() {
                 text.push_str(&format!("[{name}]\n"));
             }
