@@ -107,7 +107,6 @@ impl Build {
             std::fs::remove_dir(dir).map_err(io_at(dir))?;
         }
         let built: PathBuf = self.tmp.keep();
-        sync_dir(&built)?;
         rename_durably(&built, dir).inspect_err(|_| {
             let _ = std::fs::remove_dir_all(&built);
         })

@@ -69,25 +69,11 @@ pub fn write_synced(path: &Path, bytes: &[u8]) -> Result<(), SessionError> {
 /// the one `from` left, when it is another) is synced, so that the rename survives a
 /// power cut ([`twr_formats::atomic`] states what is assumed of the file system).
 pub fn rename_durably(from: &Path, to: &Path) -> Result<(), SessionError> {
-    std::fs::rename(from, to).map_err(io_at(to))?;
-    let (a, b) = (crate::layout::parent_of(to), crate::layout::parent_of(from));
-    sync_dir(&a)?;
-    if a != b {
-        sync_dir(&b)?;
-    }
-    Ok(())
+    twr_formats::atomic::rename_durably(from, to).map_err(io_at(to))
 }
 
 /// Syncs the folder `dir`, making the entries created, renamed or removed in it
 /// durable.
 pub fn sync_dir(dir: &Path) -> Result<(), SessionError> {
-    // A folder opened read-only can be synced on Unix; elsewhere folders cannot be
-    // opened as files and their renames are durable by the file system's own rules.
-    #[cfg(unix)]
-    std::fs::File::open(dir)
-        .and_then(|f| f.sync_all())
-        .map_err(io_at(dir))?;
-    #[cfg(not(unix))]
-    let _ = dir;
-    Ok(())
+    twr_formats::atomic::sync_dir(dir).map_err(io_at(dir))
 }
