@@ -10,7 +10,7 @@ use twr_engine::{EngineError, PlayId};
 use twr_rig::{Overrides, Physics, RigModel, PHYSICS_NAMES};
 use twr_session::config::{refuse_unless_accepted, RigSpec};
 use twr_session::layout::RUN_RECORD;
-use twr_session::run::{self as session, SessionOptions};
+use twr_session::run::{self as session, Checks, NewSession, SessionOptions};
 use twr_session::schema::{RunInfo, Summary};
 use twr_session::{Refusal, RunConfig};
 
@@ -257,16 +257,15 @@ pub fn run(args: RunArgs) -> Result<()> {
         let description = model.describe();
         let mut player = virtual_player(&model, cfg.seed)?;
         let mut progress = SessionProgress::new();
-        let (_, s) = session::run_user_session(
-            &cfg,
-            &base,
-            &out,
-            Some(&description),
-            player.as_mut(),
-            &opts,
-            &mut progress,
-            args.force,
-        )?;
+        let job = NewSession {
+            cfg: &cfg,
+            base: &base,
+            dir: &out,
+            rig: Some(&description),
+            opts: &opts,
+            checks: Checks::User { force: args.force },
+        };
+        let (_, s) = job.run(player.as_mut(), &mut progress)?;
         progress.finish();
         say(&format!("session written to {}", out.display()));
         write_run_info(&out, "twr run", started);
@@ -347,16 +346,15 @@ pub fn demo(args: DemoArgs) -> Result<()> {
     );
     let mut progress = SessionProgress::new();
     crate::interrupt::catch();
-    let (_, s) = session::run_user_session(
-        &cfg,
-        Path::new("."),
-        &args.out,
-        Some(&description),
-        player.as_mut(),
-        &SessionOptions::default(),
-        &mut progress,
-        args.force,
-    )?;
+    let job = NewSession {
+        cfg: &cfg,
+        base: Path::new("."),
+        dir: &args.out,
+        rig: Some(&description),
+        opts: &SessionOptions::default(),
+        checks: Checks::User { force: args.force },
+    };
+    let (_, s) = job.run(player.as_mut(), &mut progress)?;
     progress.finish();
     if !crate::common::quiet() {
         print_history(&s);

@@ -241,10 +241,17 @@ impl ControlSpace {
 
     /// Checks shapes, names and values; every message names the key (`space.*`).
     pub fn validate(&self) -> Result<(), EngineError> {
-        let bad = |m: String| Err(config("space", m));
-        let nd = self.dofs.len();
-        if nd == 0 {
-            return bad("space: the control space has no DOFs".into());
+        self.check_names()?;
+        self.check_shapes()?;
+        self.check_ranks()?;
+        self.check_selection()?;
+        self.check_weights_and_bands()
+    }
+
+    /// DOFs given, and no name twice in a list.
+    fn check_names(&self) -> Result<(), EngineError> {
+        if self.dofs.is_empty() {
+            return space_err("space: the control space has no DOFs".into());
         }
         for (what, list) in [
             ("space.dofs", &self.dofs),
@@ -253,36 +260,42 @@ impl ControlSpace {
             ("space.drive_dofs", &self.drive_dofs),
         ] {
             if let Some(d) = first_duplicate(list) {
-                return bad(format!("{what}: '{d}' is named twice"));
+                return space_err(format!("{what}: '{d}' is named twice"));
             }
         }
+        Ok(())
+    }
+
+    /// The matrices' shapes against the names, then the units (units derived from a
+    /// misshapen t follow its shape), then finite entries.
+    fn check_shapes(&self) -> Result<(), EngineError> {
+        let nd = self.dofs.len();
         let (no, ndr, ndd) = (
             self.observed.len(),
             self.drives.len(),
             self.drive_dofs.len(),
         );
         if self.t.len() != nd || self.t.iter().any(|r| r.len() != no) {
-            return bad(format!(
+            return space_err(format!(
                 "space.t must be {nd} x {no} (DOFs x response channels), it is {}",
                 shape(&self.t)
             ));
         }
         if self.drive_map.len() != ndr || self.drive_map.iter().any(|r| r.len() != ndd) {
-            return bad(format!(
+            return space_err(format!(
                 "space.drive_map must be {ndr} x {ndd} (drive channels x drive DOFs), it is {}",
                 shape(&self.drive_map)
             ));
         }
-        // Units after the shapes: units derived from a misshapen t follow its shape.
         if self.units.len() != nd {
-            return bad(format!(
+            return space_err(format!(
                 "space.units: {} units for {} DOFs",
                 self.units.len(),
                 nd
             ));
         }
         if self.drive_units.len() != self.drives.len() {
-            return bad(format!(
+            return space_err(format!(
                 "space.drive_units: {} units for {} drive channels",
                 self.drive_units.len(),
                 self.drives.len()
@@ -295,47 +308,54 @@ impl ControlSpace {
             .flatten()
             .find(|v| !v.is_finite())
         {
-            return bad(format!("space: matrix entry {v} is not a finite number"));
+            return space_err(format!("space: matrix entry {v} is not a finite number"));
         }
+        Ok(())
+    }
+
+    /// Independent drive DOFs, and DOFs that can all be observed independently.
+    fn check_ranks(&self) -> Result<(), EngineError> {
+        let (nd, no, ndr, ndd) = (
+            self.dofs.len(),
+            self.observed.len(),
+            self.drives.len(),
+            self.drive_dofs.len(),
+        );
         if ndd > ndr {
-            return bad(format!(
+            return space_err(format!(
                 "space: {ndd} drive DOFs from {ndr} drive channels cannot be independent"
             ));
         }
         if rank(&self.drive_map) < ndd {
-            return bad(format!(
+            return space_err(format!(
                 "space.drive_map ({ndr} x {ndd}) is singular: its drive DOFs are not independent"
             ));
         }
         if nd > no || rank(&self.t) < nd {
-            return bad(format!(
+            return space_err(format!(
                 "space.t ({nd} x {no}) is singular: its DOFs cannot all be observed independently"
             ));
         }
+        Ok(())
+    }
+
+    /// Controlled drive DOFs and corrected response DOFs: given, known, and enough
+    /// corrected ones to determine the controlled drives.
+    fn check_selection(&self) -> Result<(), EngineError> {
         if self.controlled.is_empty() {
-            return bad("space: no DOF is controlled".into());
+            return space_err("space: no DOF is controlled".into());
         }
-        for c in &self.controlled {
-            if !self.drive_dofs.contains(c) {
-                return bad(format!(
-                    "controlled DOF '{c}' is not a drive DOF (drive DOFs are: {})",
-                    self.drive_dofs.join(", ")
-                ));
-            }
-        }
+        all_among(
+            &self.controlled,
+            "controlled",
+            (&self.drive_dofs, "drive", "drive DOFs"),
+        )?;
         if self.outputs.is_empty() {
-            return bad("space: no response DOF is corrected (outputs is empty)".into());
+            return space_err("space: no response DOF is corrected (outputs is empty)".into());
         }
-        for o in &self.outputs {
-            if !self.dofs.contains(o) {
-                return bad(format!(
-                    "corrected DOF '{o}' is not a response DOF (DOFs are: {})",
-                    self.dofs.join(", ")
-                ));
-            }
-        }
+        all_among(&self.outputs, "corrected", (&self.dofs, "response", "DOFs"))?;
         if self.outputs.len() < self.controlled.len() {
-            return bad(format!(
+            return space_err(format!(
                 "space: {} controlled drive DOFs but only {} corrected response DOFs ({}): \
                  the drives would not be determined",
                 self.controlled.len(),
@@ -343,22 +363,27 @@ impl ControlSpace {
                 self.outputs.join(", ")
             ));
         }
+        Ok(())
+    }
+
+    /// Weights positive and bands increasing, each of a response DOF.
+    fn check_weights_and_bands(&self) -> Result<(), EngineError> {
         for (d, w) in &self.weights {
             if !self.dofs.contains(d) {
-                return bad(format!("space.weights: '{d}' is not a response DOF"));
+                return space_err(format!("space.weights: '{d}' is not a response DOF"));
             }
             if !(w.is_finite() && *w > 0.0) {
-                return bad(format!(
+                return space_err(format!(
                     "space.weights.{d} = {w}: a weight must be a positive number"
                 ));
             }
         }
         for (d, (lo, hi)) in &self.bands {
             if !self.dofs.contains(d) {
-                return bad(format!("space.bands: '{d}' is not a response DOF"));
+                return space_err(format!("space.bands: '{d}' is not a response DOF"));
             }
             if !(lo.is_finite() && hi.is_finite() && *lo >= 0.0 && hi > lo) {
-                return bad(format!(
+                return space_err(format!(
                     "space.bands.{d} = [{lo}, {hi}]: need two increasing frequencies >= 0 Hz"
                 ));
             }
@@ -388,22 +413,12 @@ impl ControlSpace {
 
     /// Indices of the controlled drive DOFs, in drive-DOF order.
     pub fn controlled_indices(&self) -> Vec<usize> {
-        self.drive_dofs
-            .iter()
-            .enumerate()
-            .filter(|(_, d)| self.controlled.contains(d))
-            .map(|(i, _)| i)
-            .collect()
+        indices_of(&self.drive_dofs, &self.controlled)
     }
 
     /// Indices of the corrected response DOFs, in DOF order.
     pub fn output_indices(&self) -> Vec<usize> {
-        self.dofs
-            .iter()
-            .enumerate()
-            .filter(|(_, d)| self.outputs.contains(d))
-            .map(|(i, _)| i)
-            .collect()
+        indices_of(&self.dofs, &self.outputs)
     }
 
     /// The SI unit of drive DOF `k`: that of the drive channels it moves (the first
@@ -507,6 +522,36 @@ fn combine(m: &[Vec<f64>], x: &[&[f64]], n: usize) -> Vec<Vec<f64>> {
             y
         })
         .collect()
+}
+
+/// Refuses a `what` DOF of `list` that is not a `kind` DOF: one of `among`, which
+/// the message lists as `label`.
+fn all_among(
+    list: &[String],
+    what: &str,
+    (among, kind, label): (&[String], &str, &str),
+) -> Result<(), EngineError> {
+    match list.iter().find(|d| !among.contains(d)) {
+        Some(d) => space_err(format!(
+            "{what} DOF '{d}' is not a {kind} DOF ({label} are: {})",
+            among.join(", ")
+        )),
+        None => Ok(()),
+    }
+}
+
+/// The indices in `all` of the names `chosen` holds, in `all`'s order.
+fn indices_of(all: &[String], chosen: &[String]) -> Vec<usize> {
+    all.iter()
+        .enumerate()
+        .filter(|(_, d)| chosen.contains(d))
+        .map(|(i, _)| i)
+        .collect()
+}
+
+/// A control space refusal of `space` (the message names the key).
+fn space_err(message: String) -> Result<(), EngineError> {
+    Err(config("space", message))
 }
 
 fn first_duplicate(list: &[String]) -> Option<&String> {

@@ -309,6 +309,26 @@ pub enum Action {
     Stop(StopReason),
 }
 
+/// What [`Engine::step`] learned from a played update before deciding the next.
+struct Played {
+    /// The update's number.
+    update: usize,
+    /// The record of the update before it.
+    prev: Option<UpdateRecord>,
+    /// Relative rms error per DOF.
+    errors: BTreeMap<String, f64>,
+    /// Levels per DOF.
+    levels: Levels,
+    /// The combined error.
+    combined: f64,
+    /// Damage ratios per controlled DOF and slope.
+    damage: Option<BTreeMap<String, Vec<f64>>>,
+    /// Worse than the best update by more than the back-off's tolerance.
+    failed: bool,
+    /// The response DOFs the update corrected.
+    updated_outputs: Vec<String>,
+}
+
 /// The inverse model, ready to apply to records of any length.
 #[derive(Debug, Clone)]
 pub struct TwrInverse {
@@ -1306,13 +1326,56 @@ impl Engine {
         response: &Signals,
     ) -> Result<(State, Action), EngineError> {
         let mut st = state.clone();
-        let p = &mut st.progress;
-        let k = p.update;
+        let k = st.progress.update;
         if k == 0 {
             return Err(EngineError::OutOfOrder(
                 "step needs a state that has proposed a drive (call start first)",
             ));
         }
+        let played = self.record_update(&mut st, response)?;
+        if let Some(r) = self.stop_rule(&mut st.progress, &played) {
+            st.progress.stop = Some(r.clone());
+            return Ok((st, Action::Stop(r)));
+        }
+        let p = &mut st.progress;
+        let mut cursor = p.cursor.clone();
+        let Some((stage, group)) = self.schedule.next(&mut cursor, Some(&played.levels)) else {
+            p.stop = Some(StopReason::Complete);
+            return Ok((st, Action::Stop(StopReason::Complete)));
+        };
+        p.cursor = cursor;
+        // The error of this play, and with tracking the estimate of its repeatable part.
+        let err = self.play_error(response)?;
+        let welch = self.cfg.si.welch();
+        let lg = self.cfg.robust.line_gain.zip(inv.noise.as_ref());
+        let tracked = match lg {
+            Some((g, noise)) if g.track => Some(robust::track_estimate(
+                &err,
+                st.tracked().as_ref(),
+                noise,
+                &g,
+                self.fs(),
+                &welch,
+            )?),
+            _ => None,
+        };
+        // The drive just played, kept only to predict what the next one changes.
+        let old_drive = tracked.as_ref().map(|_| st.drive.clone());
+        if let Some(retreat) = self.back_off(&mut st, k, played.failed)? {
+            let next = self.propose(st, retreat, k + 1, stage, group)?;
+            return self.with_prediction(inv, old_drive, tracked, next);
+        }
+        let new_drive = self.corrected_drive(inv, &mut st, err, tracked.as_ref(), &group)?;
+        let next = self.propose(st, new_drive, k + 1, stage, group)?;
+        self.with_prediction(inv, old_drive, tracked, next)
+    }
+
+    /// Evaluates the response to update `k` (`st.progress.update`), records it in the
+    /// history and keeps the best drive; returns what the stop rules and the back-off
+    /// need.
+    fn record_update(&self, st: &mut State, response: &Signals) -> Result<Played, EngineError> {
+        let p = &mut st.progress;
+        let k = p.update;
         let (errors, levels, combined, monitors) = self.evaluate(response)?;
         let damage = self.damage_ratios(response)?;
         let stage_name = self
@@ -1333,14 +1396,10 @@ impl Engine {
             trust: None,
             damage: damage.clone(),
         });
-        // Best drive.
-        let best_err = p
-            .best
-            .and_then(|b| p.history.iter().find(|r| r.number == b))
-            .map(|r| r.error);
         let best_rec = p
             .best
             .and_then(|b| p.history.iter().find(|r| r.number == b));
+        let best_err = best_rec.map(|r| r.error);
         let failed = match (self.cfg.robust.backoff, best_rec) {
             (Some(b), Some(best)) => robust::update_failed(&b, best, combined, &errors, &p.group),
             _ => false,
@@ -1350,13 +1409,28 @@ impl Engine {
             st.best_drive = Some(st.drive.clone());
         }
         let updated_outputs = self.group_outputs(&st.progress.group);
-        let p = &mut st.progress;
-        // Divergence: per response DOF the update corrected.
+        Ok(Played {
+            update: k,
+            prev,
+            errors,
+            levels,
+            combined,
+            damage,
+            failed,
+            updated_outputs,
+        })
+    }
+
+    /// The stop rules after update `played.update`: divergence (a corrected DOF's
+    /// error rising over `divergence_updates` updates; recorded, and a stop when
+    /// `stop_on_divergence`), the error goal or the damage band, the cap on updates.
+    fn stop_rule(&self, p: &mut Progress, played: &Played) -> Option<StopReason> {
+        let k = played.update;
         let it = &self.cfg.iteration;
-        if let Some(prev) = prev {
-            for d in updated_outputs {
-                let (a, b) = (prev.errors[&d], errors[&d]);
-                let c = p.rising.entry(d).or_insert(0);
+        if let Some(prev) = &played.prev {
+            for d in &played.updated_outputs {
+                let (a, b) = (prev.errors[d], played.errors[d]);
+                let c = p.rising.entry(d.clone()).or_insert(0);
                 if b > a * (1.0 + it.divergence_tolerance) {
                     *c += 1;
                 } else {
@@ -1373,13 +1447,17 @@ impl Engine {
         if !rising.is_empty() && p.diverged_at.is_none() {
             p.diverged_at = Some(k);
         }
-        let stop = if !rising.is_empty() && it.stop_on_divergence {
+        let combined = played.combined;
+        if !rising.is_empty() && it.stop_on_divergence {
             Some(StopReason::Diverged {
                 update: k,
                 dofs: rising,
             })
         } else if it.error_goal.is_some_and(|g| combined <= g)
-            || damage.as_ref().is_some_and(|d| self.damage_within(d))
+            || played
+                .damage
+                .as_ref()
+                .is_some_and(|d| self.damage_within(d))
         {
             Some(StopReason::Goal {
                 update: k,
@@ -1389,21 +1467,13 @@ impl Engine {
             Some(StopReason::MaxUpdates)
         } else {
             None
-        };
-        if let Some(r) = stop {
-            p.stop = Some(r.clone());
-            return Ok((st, Action::Stop(r)));
         }
-        let lv: Levels = levels;
-        let mut cursor = p.cursor.clone();
-        let Some((stage, group)) = self.schedule.next(&mut cursor, Some(&lv)) else {
-            p.stop = Some(StopReason::Complete);
-            return Ok((st, Action::Stop(StopReason::Complete)));
-        };
-        p.cursor = cursor;
-        // The error of this play, and with tracking the estimate of its repeatable part.
+    }
+
+    /// `target - response` on the corrected response DOFs (`[dof][sample]`).
+    fn play_error(&self, response: &Signals) -> Result<Vec<Vec<f64>>, EngineError> {
         let resp = self.space.to_dofs(response)?;
-        let err: Vec<Vec<f64>> = self
+        Ok(self
             .ctrl_out
             .iter()
             .map(|&d| {
@@ -1414,67 +1484,74 @@ impl Engine {
                     .map(|(t, r)| t - r)
                     .collect()
             })
-            .collect();
-        let welch = self.cfg.si.welch();
-        let lg = self.cfg.robust.line_gain.zip(inv.noise.as_ref());
-        let tracked = match lg {
-            Some((g, noise)) if g.track => Some(robust::track_estimate(
-                &err,
-                st.tracked().as_ref(),
-                noise,
-                &g,
-                self.fs(),
-                &welch,
-            )?),
-            _ => None,
+            .collect())
+    }
+
+    /// The robust back-off after update `k`: a worse update (`failed`) is not
+    /// accepted; the next drive retries a fraction of the failed step from the best
+    /// drive (returned), and later updates go on with a smaller gain; an improving
+    /// update recovers the gain. `None`: no retreat (or no back-off).
+    fn back_off(
+        &self,
+        st: &mut State,
+        k: usize,
+        failed: bool,
+    ) -> Result<Option<Vec<Vec<f64>>>, EngineError> {
+        let Some(b) = self.cfg.robust.backoff else {
+            return Ok(None);
         };
-        // The drive just played, kept only to predict what the next one changes.
-        let old_drive = tracked.as_ref().map(|_| st.drive.clone());
-        if let Some(b) = self.cfg.robust.backoff {
-            // Not accepting a worse update: retry a fraction of the failed step from
-            // the best drive, and go on with a smaller gain.
-            let rp = st
-                .progress
-                .robust
-                .get_or_insert_with(RobustProgress::default);
-            if failed {
-                rp.gain_scale = (rp.gain_scale * b.factor).max(b.min_scale);
-                rp.retreats.push(k + 1);
-                let best = st.best_drive.as_ref().ok_or_else(|| {
-                    EngineError::OutOfOrder("back-off needs the best drive in memory")
-                })?;
-                let new_drive: Vec<Vec<f64>> = best
-                    .iter()
-                    .zip(&st.drive)
-                    .map(|(bd, cd)| {
-                        bd.iter()
-                            .zip(cd)
-                            .map(|(x0, x1)| x0 + b.factor * (x1 - x0))
-                            .collect()
-                    })
-                    .collect();
-                let next = self.propose(st, new_drive, k + 1, stage, group)?;
-                return self.with_prediction(inv, old_drive, tracked, next);
-            }
-            if st.progress.best == Some(k) {
-                rp.gain_scale = (rp.gain_scale / b.factor.sqrt()).min(1.0);
-            }
+        let rp = st
+            .progress
+            .robust
+            .get_or_insert_with(RobustProgress::default);
+        if failed {
+            rp.gain_scale = (rp.gain_scale * b.factor).max(b.min_scale);
+            rp.retreats.push(k + 1);
+            let best = st.best_drive.as_ref().ok_or(EngineError::OutOfOrder(
+                "back-off needs the best drive in memory",
+            ))?;
+            let retreat: Vec<Vec<f64>> = best
+                .iter()
+                .zip(&st.drive)
+                .map(|(bd, cd)| {
+                    bd.iter()
+                        .zip(cd)
+                        .map(|(x0, x1)| x0 + b.factor * (x1 - x0))
+                        .collect()
+                })
+                .collect();
+            return Ok(Some(retreat));
         }
-        // drive += C2 H^-1 (target - response) on the group.
-        let mut err = err;
-        if let Some((g, noise)) = lg {
-            // The gains act on the tracked estimate (with its variance as the floor), or
-            // on this play's error (with the noise floor).
-            if let Some(t) = &tracked {
+        if st.progress.best == Some(k) {
+            rp.gain_scale = (rp.gain_scale / b.factor.sqrt()).min(1.0);
+        }
+        Ok(None)
+    }
+
+    /// `drive += C2 H^-1 (target - response)` on `group`'s drive DOFs, the error first
+    /// weighted per line by the robust gains (on the tracked estimate, with its
+    /// variance as the floor, or on this play's error, with the noise floor), whose
+    /// trust is recorded in the update's record.
+    fn corrected_drive(
+        &self,
+        inv: &TwrInverse,
+        st: &mut State,
+        mut err: Vec<Vec<f64>>,
+        tracked: Option<&Tracked>,
+        group: &[String],
+    ) -> Result<Vec<Vec<f64>>, EngineError> {
+        if let Some((g, noise)) = self.cfg.robust.line_gain.zip(inv.noise.as_ref()) {
+            if let Some(t) = tracked {
                 err.clone_from(&t.residual);
             }
-            let floor = tracked.as_ref().map_or(&noise.psd, |t| &t.var);
+            let welch = self.cfg.si.welch();
+            let floor = tracked.map_or(&noise.psd, |t| &t.var);
             let (gains, epsd) = robust::line_gains(&err, self.fs(), floor, &g, &welch)?;
             robust::apply_line_gains(&mut err, self.fs(), &noise.freq, &gains);
             let rec = robust::trust_record(
                 self.output_names(),
                 noise,
-                tracked.as_ref().map(|t| t.var.as_slice()),
+                tracked.map(|t| t.var.as_slice()),
                 &epsd,
                 &gains,
                 self.cfg.inverse.band,
@@ -1484,15 +1561,15 @@ impl Engine {
             }
         }
         let delta = inv.kernel.apply(&err);
+        let it = &self.cfg.iteration;
         let c2 = it.c2 * st.progress.robust.as_ref().map_or(1.0, |r| r.gain_scale);
         let mut new_drive = st.drive.clone();
-        for (gi, kk) in self.group_inputs(&group) {
+        for (gi, kk) in self.group_inputs(group) {
             for (x, dx) in new_drive[gi].iter_mut().zip(&delta[kk]) {
                 *x += c2 * dx;
             }
         }
-        let next = self.propose(st, new_drive, k + 1, stage, group)?;
-        self.with_prediction(inv, old_drive, tracked, next)
+        Ok(new_drive)
     }
 
     /// With tracking, the residual predicted for the drive `next` proposes: the

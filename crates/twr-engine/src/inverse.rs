@@ -258,6 +258,19 @@ pub fn inverse_lines(
 mod tests {
     use super::*;
 
+    /// The block-diagonal inverse of two 1 x 1 blocks (DOF 0, DOF 1), default settings.
+    fn diagonal_blocks(freq: &[f64], h: &[DMatrix<Complex64>]) -> Vec<DMatrix<Complex64>> {
+        let groups = vec![(vec![0], vec![0]), (vec![1], vec![1])];
+        inverse_lines(
+            freq,
+            h,
+            None,
+            Some(&groups),
+            None,
+            &InverseConfig::default(),
+        )
+    }
+
     fn c(re: f64, im: f64) -> Complex64 {
         Complex64::new(re, im)
     }
@@ -334,15 +347,7 @@ mod tests {
         let hk =
             DMatrix::from_row_slice(2, 2, &[c(2.0, 0.0), c(0.5, 0.0), c(0.3, 0.0), c(4.0, 0.0)]);
         let h = vec![hk.clone(), hk.clone(), hk];
-        let groups = vec![(vec![0], vec![0]), (vec![1], vec![1])];
-        let inv = inverse_lines(
-            &freq,
-            &h,
-            None,
-            Some(&groups),
-            None,
-            &InverseConfig::default(),
-        );
+        let inv = diagonal_blocks(&freq, &h);
         assert_eq!(inv[0].norm(), 0.0);
         assert_eq!(inv[2].norm(), 0.0);
         assert!((inv[1][(0, 0)] - c(0.5, 0.0)).norm() < 1e-12);
@@ -360,21 +365,14 @@ mod tests {
             2,
             &[c(1.0, 0.0), c(0.0, 0.0), c(0.1, 0.0), c(1e-9, 0.0)],
         )];
-        let groups = vec![(vec![0], vec![0]), (vec![1], vec![1])];
-        let inv = inverse_lines(
-            &freq,
-            &h,
-            None,
-            Some(&groups),
-            None,
-            &InverseConfig::default(),
-        );
+        let inv = diagonal_blocks(&freq, &h);
         assert!((inv[0][(0, 0)] - c(1.0, 0.0)).norm() < 1e-12);
         assert_eq!(inv[0][(1, 1)], c(0.0, 0.0));
         let tik = InverseConfig {
             regularisation: Regularisation::Tikhonov { rel: 1e-4 },
             ..Default::default()
         };
+        let groups = vec![(vec![0], vec![0]), (vec![1], vec![1])];
         let inv = inverse_lines(&freq, &h, None, Some(&groups), None, &tik);
         assert!(inv[0][(1, 1)].norm() < 1e-3, "{}", inv[0][(1, 1)]);
     }

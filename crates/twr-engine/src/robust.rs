@@ -764,6 +764,18 @@ pub fn trust_record(
 mod tests {
     use super::*;
 
+    /// `n` samples of white noise at `fs` Hz over the whole band, `rms`, seeded.
+    fn white_noise(n: usize, fs: f64, rms: f64, seed: u64, stream: u64) -> Vec<f64> {
+        let spec = twr_core::noise::NoiseSpec {
+            shape: twr_core::noise::Shape::White,
+            f_lo: 0.0,
+            f_hi: fs / 2.0,
+            rms,
+            taper_s: 0.0,
+        };
+        twr_core::noise::noise(n, fs, &spec, seed, stream)
+    }
+
     #[test]
     fn variants_round_trip_by_name() {
         for v in VARIANTS {
@@ -827,16 +839,7 @@ mod tests {
             (taper..h - taper).all(|i| x[i] == x[i + h]),
             "second half repeats the first"
         );
-        let white = |rms: f64, stream: u64| {
-            let spec = twr_core::noise::NoiseSpec {
-                shape: twr_core::noise::Shape::White,
-                f_lo: 0.0,
-                f_hi: fs / 2.0,
-                rms,
-                taper_s: 0.0,
-            };
-            twr_core::noise::noise(n, fs, &spec, 3, stream)
-        };
+        let white = |rms: f64, stream: u64| white_noise(n, fs, rms, 3, stream);
         let v = white(0.1, 7);
         let y: Vec<f64> = x.iter().zip(&v).map(|(a, b)| 2.0 * a + b).collect();
         let xs = Signals::new(fs, vec!["Z".into()], vec!["m".into()], vec![x]).unwrap();
@@ -915,16 +918,7 @@ mod tests {
         let np = 2.0 / fs;
         let (welch, noise) = flat_floor(fs, 256, np);
         let lines = noise.freq.len();
-        let white = |rms: f64, stream: u64| {
-            let spec = twr_core::noise::NoiseSpec {
-                shape: twr_core::noise::Shape::White,
-                f_lo: 0.0,
-                f_hi: fs / 2.0,
-                rms,
-                taper_s: 0.0,
-            };
-            twr_core::noise::noise(n, fs, &spec, 11, stream)
-        };
+        let white = |rms: f64, stream: u64| white_noise(n, fs, rms, 11, stream);
         let band = twr_core::noise::NoiseSpec {
             shape: twr_core::noise::Shape::White,
             f_lo: 20.0,

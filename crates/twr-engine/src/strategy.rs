@@ -117,21 +117,25 @@ pub enum StrategyKind {
         dofs: Option<Vec<String>>,
     },
     /// DOF groups updated in turn, each with its own diagonal block of the inverse.
-    Staged {
-        /// The two groups (`None`: the DOFs with a target, then the zero-target DOFs).
-        groups: Option<Vec<Vec<String>>>,
-        /// The first group's level that ends its first stage, as a fraction of its
-        /// target rms (`None`: `iteration.two_stage.level`).
-        level: Option<f64>,
-        /// Most updates of the first stage (`None`: `iteration.two_stage.max_first`).
-        max_first: Option<usize>,
-        /// Total updates per group (`None`: `iteration.two_stage.z_updates` and
-        /// `p_updates`).
-        updates: Option<Vec<usize>>,
-        /// Which inverse a group's update comes from (`None`: [`StagedInverse::Blocks`],
-        /// the paper's decoupled loops).
-        inverse: Option<StagedInverse>,
-    },
+    Staged(StagedSpec),
+}
+
+/// The settings of a staged strategy (every one defaulted: the paper's two-stage).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StagedSpec {
+    /// The two groups (`None`: the DOFs with a target, then the zero-target DOFs).
+    pub groups: Option<Vec<Vec<String>>>,
+    /// The first group's level that ends its first stage, as a fraction of its
+    /// target rms (`None`: `iteration.two_stage.level`).
+    pub level: Option<f64>,
+    /// Most updates of the first stage (`None`: `iteration.two_stage.max_first`).
+    pub max_first: Option<usize>,
+    /// Total updates per group (`None`: `iteration.two_stage.z_updates` and
+    /// `p_updates`).
+    pub updates: Option<Vec<usize>>,
+    /// Which inverse a group's update comes from (`None`: [`StagedInverse::Blocks`],
+    /// the paper's decoupled loops).
+    pub inverse: Option<StagedInverse>,
 }
 
 /// Where a staged strategy's group update comes from.
@@ -187,13 +191,7 @@ impl StrategyKind {
     }
 
     fn staged() -> Self {
-        StrategyKind::Staged {
-            groups: None,
-            level: None,
-            max_first: None,
-            updates: None,
-            inverse: None,
-        }
+        StrategyKind::Staged(StagedSpec::default())
     }
 }
 
@@ -268,7 +266,7 @@ impl StrategySpec {
                 ..
             } => "modal-subset".into(),
             StrategySpec::General {
-                kind: StrategyKind::Staged { .. },
+                kind: StrategyKind::Staged(_),
                 ..
             } => "staged".into(),
         }
@@ -287,40 +285,16 @@ impl StrategySpec {
         target: &Signals,
         it: &IterConfig,
     ) -> Result<Plan, EngineError> {
-        let with_target = |names: &[String]| -> Vec<String> {
-            names
-                .iter()
-                .filter(|d| {
-                    target
-                        .index_of(d)
-                        .is_some_and(|i| target.channel(i).iter().any(|v| *v != 0.0))
-                })
-                .cloned()
-                .collect()
-        };
-        let fixed = |sp: ControlSpace, target: Signals| {
-            let schedule = it
-                .schedule
-                .clone()
-                .unwrap_or_else(|| Schedule::fixed(sp.controlled.clone(), it.updates));
-            Plan {
-                space: sp,
-                target,
-                schedule,
-                groups: None,
-                shares: false,
-            }
-        };
         match self {
             StrategySpec::Nonmodal => {
                 let (sp, t) = nonmodal_space(space, target)?;
-                Ok(fixed(sp, t))
+                Ok(fixed_plan(sp, t, it))
             }
             StrategySpec::Modal => {
                 let mut sp = space.clone();
                 sp.controlled = sp.drive_dofs.clone();
                 sp.outputs = sp.dofs.clone();
-                Ok(fixed(sp, target.clone()))
+                Ok(fixed_plan(sp, target.clone(), it))
             }
             StrategySpec::General {
                 kind: StrategyKind::ModalSubset { dofs },
@@ -328,90 +302,15 @@ impl StrategySpec {
             } => {
                 let dofs = match dofs {
                     Some(d) => d.clone(),
-                    None => with_target(&space.drive_dofs),
+                    None => with_target(target, &space.drive_dofs),
                 };
                 let sp = subset(space, &dofs, "strategy.dofs")?;
-                Ok(fixed(sp, target.clone()))
+                Ok(fixed_plan(sp, target.clone(), it))
             }
             StrategySpec::General {
-                kind:
-                    StrategyKind::Staged {
-                        groups,
-                        level,
-                        max_first,
-                        updates,
-                        inverse,
-                    },
+                kind: StrategyKind::Staged(staged),
                 ..
-            } => {
-                let groups = match groups {
-                    Some(g) => g.clone(),
-                    None => {
-                        let first = with_target(&space.drive_dofs);
-                        let second: Vec<String> = space
-                            .drive_dofs
-                            .iter()
-                            .filter(|d| !first.contains(d))
-                            .cloned()
-                            .collect();
-                        vec![first, second]
-                    }
-                };
-                if groups.len() != 2 || groups.iter().any(Vec::is_empty) {
-                    return Err(config(
-                        "strategy.groups",
-                        format!(
-                            "strategy.groups: the staged strategy needs two non-empty DOF groups \
-                         (the target's DOFs, then the DOFs to hold at zero), got [{}]; for \
-                         another order give [iteration.schedule]",
-                            groups
-                                .iter()
-                                .map(|g| format!("[{}]", g.join(", ")))
-                                .collect::<Vec<_>>()
-                                .join(", ")
-                        ),
-                    ));
-                }
-                let all: Vec<String> = groups.concat();
-                let sp = subset(space, &all, "strategy.groups")?;
-                let ts = &it.two_stage;
-                let (n_first, n_second) = match updates {
-                    None => (ts.z_updates, ts.p_updates),
-                    Some(u) if u.len() == 2 => (u[0], u[1]),
-                    Some(u) => {
-                        return Err(config(
-                            "strategy.updates",
-                            format!("strategy.updates = {u:?}: give one count per group (2)"),
-                        ))
-                    }
-                };
-                let mut level_dofs = with_target(&groups[0]);
-                if level_dofs.is_empty() {
-                    level_dofs = groups[0].clone();
-                }
-                let schedule = it.schedule.clone().unwrap_or_else(|| {
-                    Schedule::two_group(
-                        &groups[0],
-                        &level_dofs,
-                        &groups[1],
-                        level.unwrap_or(ts.level),
-                        max_first.unwrap_or(ts.max_first),
-                        n_first,
-                        n_second,
-                    )
-                });
-                let groups = match inverse.unwrap_or(StagedInverse::Blocks) {
-                    StagedInverse::Blocks => Some(groups),
-                    StagedInverse::Whole => None,
-                };
-                Ok(Plan {
-                    space: sp,
-                    target: target.clone(),
-                    schedule,
-                    shares: groups.is_none(),
-                    groups,
-                })
-            }
+            } => staged.plan(space, target, it),
         }
     }
 
@@ -457,6 +356,115 @@ impl StrategySpec {
             });
         }
         Ok(e)
+    }
+}
+
+/// The names among `names` whose target is not zero.
+fn with_target(target: &Signals, names: &[String]) -> Vec<String> {
+    names
+        .iter()
+        .filter(|d| {
+            target
+                .index_of(d)
+                .is_some_and(|i| target.channel(i).iter().any(|v| *v != 0.0))
+        })
+        .cloned()
+        .collect()
+}
+
+/// A single-stage plan: the configured schedule, or `iteration.updates` updates of
+/// every controlled DOF, with the whole inverse.
+fn fixed_plan(sp: ControlSpace, target: Signals, it: &IterConfig) -> Plan {
+    let schedule = it
+        .schedule
+        .clone()
+        .unwrap_or_else(|| Schedule::fixed(sp.controlled.clone(), it.updates));
+    Plan {
+        space: sp,
+        target,
+        schedule,
+        groups: None,
+        shares: false,
+    }
+}
+
+impl StagedSpec {
+    /// The two groups (default: the DOFs with a target, then the others), each
+    /// updated with its own diagonal block (or a share of the whole correction), on the
+    /// two-group schedule.
+    fn plan(
+        &self,
+        space: &ControlSpace,
+        target: &Signals,
+        it: &IterConfig,
+    ) -> Result<Plan, EngineError> {
+        let groups = match &self.groups {
+            Some(g) => g.clone(),
+            None => {
+                let first = with_target(target, &space.drive_dofs);
+                let second: Vec<String> = space
+                    .drive_dofs
+                    .iter()
+                    .filter(|d| !first.contains(d))
+                    .cloned()
+                    .collect();
+                vec![first, second]
+            }
+        };
+        if groups.len() != 2 || groups.iter().any(Vec::is_empty) {
+            return Err(config(
+                "strategy.groups",
+                format!(
+                    "strategy.groups: the staged strategy needs two non-empty DOF groups \
+                 (the target's DOFs, then the DOFs to hold at zero), got [{}]; for \
+                 another order give [iteration.schedule]",
+                    groups
+                        .iter()
+                        .map(|g| format!("[{}]", g.join(", ")))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            ));
+        }
+        let all: Vec<String> = groups.concat();
+        let sp = subset(space, &all, "strategy.groups")?;
+        let ts = &it.two_stage;
+        let (n_first, n_second) = match self.updates.as_deref() {
+            None => (ts.z_updates, ts.p_updates),
+            Some(u) if u.len() == 2 => (u[0], u[1]),
+            Some(u) => {
+                return Err(config(
+                    "strategy.updates",
+                    format!("strategy.updates = {u:?}: give one count per group (2)"),
+                ))
+            }
+        };
+        let mut level_dofs = with_target(target, &groups[0]);
+        if level_dofs.is_empty() {
+            level_dofs = groups[0].clone();
+        }
+        let schedule = it.schedule.clone().unwrap_or_else(|| {
+            Schedule::two_group(
+                &groups[0],
+                &level_dofs,
+                &groups[1],
+                self.level.unwrap_or(ts.level),
+                self.max_first.unwrap_or(ts.max_first),
+                n_first,
+                n_second,
+            )
+        });
+        let groups = match self.inverse.unwrap_or(StagedInverse::Blocks) {
+            StagedInverse::Blocks => Some(groups),
+            StagedInverse::Whole => None,
+        };
+        Ok(Plan {
+            space: sp,
+            target: target.clone(),
+            schedule,
+            shares: groups.is_none(),
+            groups,
+        })
     }
 }
 
@@ -583,15 +591,8 @@ impl Serialize for StrategySpec {
             } => s.serialize_str(a),
             StrategySpec::General {
                 alias: Some(a),
-                kind:
-                    StrategyKind::Staged {
-                        groups: None,
-                        level: None,
-                        max_first: None,
-                        updates: None,
-                        inverse: None,
-                    },
-            } => s.serialize_str(a),
+                kind: StrategyKind::Staged(st),
+            } if *st == StagedSpec::default() => s.serialize_str(a),
             StrategySpec::General { kind, .. } => {
                 let mut m = s.serialize_map(None)?;
                 match kind {
@@ -601,27 +602,21 @@ impl Serialize for StrategySpec {
                             m.serialize_entry("dofs", d)?;
                         }
                     }
-                    StrategyKind::Staged {
-                        groups,
-                        level,
-                        max_first,
-                        updates,
-                        inverse,
-                    } => {
+                    StrategyKind::Staged(st) => {
                         m.serialize_entry("kind", "staged")?;
-                        if let Some(i) = inverse {
+                        if let Some(i) = st.inverse {
                             m.serialize_entry("inverse", i.name())?;
                         }
-                        if let Some(g) = groups {
+                        if let Some(g) = &st.groups {
                             m.serialize_entry("groups", g)?;
                         }
-                        if let Some(l) = level {
-                            m.serialize_entry("level", l)?;
+                        if let Some(l) = st.level {
+                            m.serialize_entry("level", &l)?;
                         }
-                        if let Some(x) = max_first {
-                            m.serialize_entry("max_first", x)?;
+                        if let Some(x) = st.max_first {
+                            m.serialize_entry("max_first", &x)?;
                         }
-                        if let Some(u) = updates {
+                        if let Some(u) = &st.updates {
                             m.serialize_entry("updates", u)?;
                         }
                     }
@@ -696,13 +691,13 @@ impl StrategyTable {
                     .transpose()?;
                 Ok(StrategySpec::General {
                     alias: None,
-                    kind: StrategyKind::Staged {
+                    kind: StrategyKind::Staged(StagedSpec {
                         groups: self.groups,
                         level: self.level,
                         max_first: self.max_first,
                         updates: self.updates,
                         inverse,
-                    },
+                    }),
                 })
             }
             other => Err(ConfigError::new(

@@ -29,7 +29,7 @@ use twr_core::frf::Frf;
 
 use crate::error::{refused, Refusal, SessionError};
 
-pub use crate::config::{FilesConfig, RunConfig};
+pub use crate::config::{ConfigRecord, FilesConfig, RunConfig};
 pub use twr_engine::checks::align::Alignment;
 pub use twr_engine::engine::{Progress, StopReason};
 pub use twr_engine::ident::SiReport;
@@ -261,23 +261,6 @@ impl FrfFile {
         f.averages = self.averages;
         Ok(f)
     }
-}
-
-/// `session.json` (and part of `offline.json`): a session's configuration text as recorded, and the changes accepted since.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct ConfigRecord {
-    /// The session's `config.toml` as written when it started (or as a change was last
-    /// accepted).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub config: Option<String>,
-    /// Configuration changes accepted during the session, each as `WHEN: KEY ...`.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub config_changes: Vec<String>,
-    /// The text of the rig file the configuration names, as it was when the session
-    /// started (or a change was last accepted); absent without one (or in a session of
-    /// an older twr).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub rig_file: Option<String>,
 }
 
 /// `index.json`: a run folder's files with their checksums, and the seal of that list.

@@ -224,6 +224,50 @@ fn with_channel(s: &Signals, c: usize, f: impl Fn(&mut Vec<f64>)) -> Signals {
     Signals::new(s.fs(), s.names().to_vec(), s.units().to_vec(), data).unwrap()
 }
 
+/// Copies of the response `r` clipped three ways, each refused by the session in
+/// `dir`: a flat top at a channel's peak, a sample at the configured full scale, RPC
+/// III counts at the 16-bit limit.
+fn refuse_clipped_copies(dir: &Path, w: &Path, r: &Signals) {
+    // A flat top at the channel's peak.
+    let flat = with_channel(r, 0, |x| {
+        let (i, _) = x.iter().enumerate().fold((0, 0.0f64), |(im, m), (i, v)| {
+            if v.abs() > m {
+                (i, v.abs())
+            } else {
+                (im, m)
+            }
+        });
+        let v = x[i];
+        for y in &mut x[i..i + 6] {
+            *y = v;
+        }
+    });
+    let bad = write(&w.join("flat.csv"), &flat);
+    refused(
+        dir,
+        &bad,
+        "clipped: channel 'a1' stays at its largest |value|",
+    );
+
+    // At the configured recorder full scale.
+    let big = with_channel(r, 1, |x| x[100] = 0.06);
+    let bad = write(&w.join("fullscale.csv"), &big);
+    refused(dir, &bad, "clipped: channel 'a2' sample 100");
+
+    // RPC III counts at the 16-bit limit.
+    let peak = r.channel(0).iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let opts = Rpc3WriteOptions {
+        scales: Some(vec![0.8 * peak / 32767.0, 1e-7, 1e-7, 1e-7]),
+        overflow: OverflowPolicy::Clip,
+        ..Rpc3WriteOptions::default()
+    };
+    let f = rpc3::Rpc3File::from_signals(r, &opts).unwrap();
+    assert!(f.clipped[0] > 0);
+    let bad = w.join("clip.rsp");
+    rpc3::write_rpc3(&bad, &f).unwrap();
+    refused(dir, &bad, "is at the 16-bit limit");
+}
+
 #[test]
 fn wrong_stale_duplicated_or_clipped_responses_are_refused_and_change_nothing() {
     let tmp = tempfile::tempdir().unwrap();
@@ -265,44 +309,7 @@ fn wrong_stale_duplicated_or_clipped_responses_are_refused_and_change_nothing() 
     let bad = write(&w.join("volts.csv"), &volts);
     refused(&dir, &bad, "channel 'a2' is in 'V'");
 
-    // A flat top at the channel's peak.
-    let flat = with_channel(&r, 0, |x| {
-        let (i, _) = x.iter().enumerate().fold((0, 0.0f64), |(im, m), (i, v)| {
-            if v.abs() > m {
-                (i, v.abs())
-            } else {
-                (im, m)
-            }
-        });
-        let v = x[i];
-        for y in &mut x[i..i + 6] {
-            *y = v;
-        }
-    });
-    let bad = write(&w.join("flat.csv"), &flat);
-    refused(
-        &dir,
-        &bad,
-        "clipped: channel 'a1' stays at its largest |value|",
-    );
-
-    // At the configured recorder full scale.
-    let big = with_channel(&r, 1, |x| x[100] = 0.06);
-    let bad = write(&w.join("fullscale.csv"), &big);
-    refused(&dir, &bad, "clipped: channel 'a2' sample 100");
-
-    // RPC III counts at the 16-bit limit.
-    let peak = r.channel(0).iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let opts = Rpc3WriteOptions {
-        scales: Some(vec![0.8 * peak / 32767.0, 1e-7, 1e-7, 1e-7]),
-        overflow: OverflowPolicy::Clip,
-        ..Rpc3WriteOptions::default()
-    };
-    let f = rpc3::Rpc3File::from_signals(&r, &opts).unwrap();
-    assert!(f.clipped[0] > 0);
-    let bad = w.join("clip.rsp");
-    rpc3::write_rpc3(&bad, &f).unwrap();
-    refused(&dir, &bad, "is at the 16-bit limit");
+    refuse_clipped_copies(&dir, w, &r);
 
     // The drive file changed after twr wrote it.
     let drive = dir.join("si/drive.csv");
@@ -395,7 +402,9 @@ fn a_step_interrupted_anywhere_leaves_the_folder_before_or_after_it() {
             &dir,
             &r,
             &NextOptions {
-                fail: Some(FailPoint::BeforeCommit),
+                hook: offline::Hook {
+                    fail: Some(FailPoint::BeforeCommit),
+                },
                 ..Default::default()
             },
         )
@@ -409,7 +418,9 @@ fn a_step_interrupted_anywhere_leaves_the_folder_before_or_after_it() {
             &dir,
             &r,
             &NextOptions {
-                fail: Some(FailPoint::AfterMoves(1 + k % 3)),
+                hook: offline::Hook {
+                    fail: Some(FailPoint::AfterMoves(1 + k % 3)),
+                },
                 ..Default::default()
             },
         )
@@ -740,7 +751,13 @@ fn an_interrupted_undo_leaves_the_folder_before_or_after_it() {
         FailPoint::AfterMoves(0),
         FailPoint::BeforeState,
     ] {
-        let e = offline::undo(&dir, &offline::UndoOptions { fail: Some(fail) }).unwrap_err();
+        let e = offline::undo(
+            &dir,
+            &offline::UndoOptions {
+                hook: offline::Hook { fail: Some(fail) },
+            },
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("simulated failure"), "{fail:?}: {e}");
         let st = offline::status(&dir).unwrap();
         if fail == FailPoint::BeforeCommit {
@@ -806,7 +823,13 @@ fn undo_run_again_after_an_interrupted_one_takes_back_one_step_only() {
     // Killed after the commit (before and after the state moved): the user, who saw
     // no output, runs undo again; it completes the one undo and goes no further.
     for fail in [FailPoint::AfterMoves(0), FailPoint::BeforeState] {
-        offline::undo(&dir, &offline::UndoOptions { fail: Some(fail) }).unwrap_err();
+        offline::undo(
+            &dir,
+            &offline::UndoOptions {
+                hook: offline::Hook { fail: Some(fail) },
+            },
+        )
+        .unwrap_err();
         let out = undo(&dir).unwrap();
         assert!(out.completed_interrupted, "{fail:?}");
         assert_eq!(out.accepted, 2, "{fail:?}");

@@ -61,19 +61,34 @@ fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
     out
 }
 
+/// `run_session` of `cfg` on the pair, into `dir` (configuration paths from `base`),
+/// interrupted after `stop_after` updates if given.
+fn run_on_pair(
+    cfg: &RunConfig,
+    base: &std::path::Path,
+    dir: &std::path::Path,
+    stop_after: Option<usize>,
+) -> (twr_engine::Outcome, Summary) {
+    let opts = SessionOptions {
+        stop_after,
+        ..Default::default()
+    };
+    session::run_session(
+        cfg,
+        base,
+        dir,
+        Some(&pair_description()),
+        &mut player(),
+        &opts,
+    )
+    .unwrap()
+}
+
 #[test]
 fn a_session_writes_its_folder() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = config(Strategy::Modal);
-    let (out, summary) = session::run_session(
-        &cfg,
-        tmp.path(),
-        tmp.path(),
-        Some(&pair_description()),
-        &mut player(),
-        &SessionOptions::default(),
-    )
-    .unwrap();
+    let (out, summary) = run_on_pair(&cfg, tmp.path(), tmp.path(), None);
     assert_eq!(summary.status, "stopped");
     assert_eq!(summary.updates, 5);
     assert_eq!(out.state.progress.history.len(), 5);
@@ -141,28 +156,9 @@ fn resume_gives_the_same_result_as_an_uninterrupted_run() {
         let a = tempfile::tempdir().unwrap();
         let b = tempfile::tempdir().unwrap();
         let cfg = config(strategy);
-        let (_, full) = session::run_session(
-            &cfg,
-            a.path(),
-            a.path(),
-            Some(&pair_description()),
-            &mut player(),
-            &SessionOptions::default(),
-        )
-        .unwrap();
+        let (_, full) = run_on_pair(&cfg, a.path(), a.path(), None);
         // Interrupted after 3 updates, then resumed (twice: once to 4, once to the end).
-        let (_, part) = session::run_session(
-            &cfg,
-            b.path(),
-            b.path(),
-            Some(&pair_description()),
-            &mut player(),
-            &SessionOptions {
-                stop_after: Some(3),
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let (_, part) = run_on_pair(&cfg, b.path(), b.path(), Some(3));
         assert_eq!(part.status, "running");
         assert_eq!(part.updates, 3);
         let (_, mid) = session::resume_session(
@@ -198,27 +194,8 @@ fn resume_replays_a_proposed_drive_whose_response_was_lost() {
     let a = tempfile::tempdir().unwrap();
     let b = tempfile::tempdir().unwrap();
     let cfg = config(Strategy::ModalZ);
-    let (_, full) = session::run_session(
-        &cfg,
-        a.path(),
-        a.path(),
-        Some(&pair_description()),
-        &mut player(),
-        &SessionOptions::default(),
-    )
-    .unwrap();
-    let (_, _) = session::run_session(
-        &cfg,
-        b.path(),
-        b.path(),
-        Some(&pair_description()),
-        &mut player(),
-        &SessionOptions {
-            stop_after: Some(2),
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let (_, full) = run_on_pair(&cfg, a.path(), a.path(), None);
+    let (_, _) = run_on_pair(&cfg, b.path(), b.path(), Some(2));
     // A crash after update 3 was proposed and written but before its response: the
     // rig fails on that play. (Deleting the files instead would now be refused: the
     // run's index lists them.)
@@ -249,17 +226,16 @@ fn user_run(
 ) -> Result<Summary, SessionError> {
     let mut cfg = config(strategy);
     cfg.iteration.updates = updates;
-    session::run_user_session(
-        &cfg,
+    let job = session::NewSession {
+        cfg: &cfg,
+        base: dir,
         dir,
-        dir,
-        Some(&pair_description()),
-        &mut player(),
-        &SessionOptions::default(),
-        &mut twr_engine::run::Quiet,
-        force,
-    )
-    .map(|(_, s)| s)
+        rig: Some(&pair_description()),
+        opts: &SessionOptions::default(),
+        checks: session::Checks::User { force },
+    };
+    job.run(&mut player(), &mut twr_engine::run::Quiet)
+        .map(|(_, s)| s)
 }
 
 #[test]
@@ -348,15 +324,7 @@ updates = 2
     let cfg = RunConfig::from_toml_str(text, "test.toml").unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("s");
-    let (_, summary) = session::run_session(
-        &cfg,
-        &dir,
-        tmp.path(),
-        Some(&pair_description()),
-        &mut player(),
-        &SessionOptions::default(),
-    )
-    .unwrap();
+    let (_, summary) = run_on_pair(&cfg, &dir, tmp.path(), None);
     assert_eq!(summary.updates, 2);
     assert!(
         summary.si.warnings.iter().any(|w| w.contains("condition")),

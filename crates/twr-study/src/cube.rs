@@ -47,7 +47,7 @@ use twr_core::spectra::{psd, WelchConfig};
 use twr_core::{Kinematics, RigDescription, Signals};
 use twr_engine::robust::RobustConfig;
 use twr_engine::run::Player;
-use twr_engine::strategy::{StagedInverse, StrategyKind};
+use twr_engine::strategy::{StagedInverse, StagedSpec, StrategyKind};
 use twr_engine::PlayId;
 use twr_engine::{EngineError, StrategySpec};
 use twr_rig::cube6::{ACCELEROMETERS, QC_CHANNELS};
@@ -457,13 +457,11 @@ fn strategy(row: &str, name: &str) -> Result<StrategySpec, String> {
         },
         "staged" => StrategySpec::General {
             alias: Some(name.into()),
-            kind: StrategyKind::Staged {
+            kind: StrategyKind::Staged(StagedSpec {
                 groups: spindle.then(|| vec![first, strings(&["Roll", "Pitch", "Yaw"])]),
-                level: None,
-                max_first: None,
-                updates: None,
                 inverse: Some(StagedInverse::Whole),
-            },
+                ..StagedSpec::default()
+            }),
         },
         _ => StrategySpec::from_name(name).map_err(|e| e.to_string())?,
     })

@@ -190,7 +190,41 @@ pub fn cut_recording(
     played: &Signals,
     pending: &DriveRef<'_>,
 ) -> Result<Alignment, Rejection> {
-    let Some(ci) = sig.index_of(&copy.channel) else {
+    let (x, d) = copy_and_drive(sig, copy, played, pending)?;
+    let n = pending.samples;
+    let Some(m) = twr_core::align::locate(x, d) else {
+        return Err(misaligned(format!(
+            "channel '{}' holds no variation, so it is no copy of drive '{}' ([files].align)",
+            copy.channel, copy.drive
+        )));
+    };
+    judge_fit(&m, x.len() - n + 1, sig.fs(), copy)?;
+    let cut = &x[m.offset..m.offset + n];
+    let trend = twr_core::align::lag_trend(d, cut);
+    Ok(Alignment {
+        offset: m.offset,
+        offset_s: m.offset as f64 / sig.fs(),
+        recorded_samples: x.len(),
+        correlation: m.correlation,
+        fraction: twr_core::align::subsample_delay(d, cut),
+        shifted: None,
+        drift: trend.and_then(|t| t.drift),
+        rate: trend.and_then(|t| t.rate),
+        corrected_rate: None,
+        // Both halves measured, but not their drift: a half a whole sample or more off.
+        drift_beyond: trend.is_some_and(|t| t.drift.is_none()),
+    })
+}
+
+/// The recording's copy channel and the drive channel it copies: the copy present,
+/// finite and at least the drive's length, the drive channel with some variation.
+fn copy_and_drive<'a>(
+    sig: &'a Signals,
+    copy: &CopyOf<'_>,
+    played: &'a Signals,
+    pending: &DriveRef<'_>,
+) -> Result<(&'a [f64], &'a [f64]), Rejection> {
+    let Some(ci) = sig.index_of(copy.channel) else {
         return Err(misaligned(
             format!(
                 "no channel '{}', the copy of drive '{}' that [files].align cuts the recording at (the file has: {})",
@@ -220,7 +254,7 @@ pub fn cut_recording(
         ));
     }
     let d = played
-        .by_name(&copy.drive)
+        .by_name(copy.drive)
         .map_err(|e| misaligned(format!("[files].align: {e}")))?;
     if d.iter().all(|v| *v == d[0]) {
         return Err(misaligned(
@@ -230,16 +264,21 @@ pub fn cut_recording(
             ),
         ));
     }
-    let Some(m) = twr_core::align::locate(x, d) else {
-        return Err(misaligned(format!(
-            "channel '{}' holds no variation, so it is no copy of drive '{}' ([files].align)",
-            copy.channel, copy.drive
-        )));
-    };
-    let at = |l: usize| sample_at(l, sig.fs());
+    Ok((x, d))
+}
+
+/// Rejects a fit `m` (over `lags` possible lags, of a recording at `fs` Hz) that is no
+/// copy, is ambiguous (a second place fits almost as well), or sits at an end of the
+/// recording short of a copy's exactness.
+fn judge_fit(
+    m: &twr_core::align::Match,
+    lags: usize,
+    fs: f64,
+    copy: &CopyOf<'_>,
+) -> Result<(), Rejection> {
+    let at = |l: usize| sample_at(l, fs);
     // Which end of the recording the best fit sits at, when there is more than one lag:
     // the recorder may have started after the drive (first) or stopped before its end.
-    let lags = x.len() - n + 1;
     let first = match m.offset {
         _ if lags == 1 => None,
         0 => Some(true),
@@ -304,21 +343,7 @@ pub fn cut_recording(
             ),
         ));
     }
-    let cut = &x[m.offset..m.offset + n];
-    let trend = twr_core::align::lag_trend(d, cut);
-    Ok(Alignment {
-        offset: m.offset,
-        offset_s: m.offset as f64 / sig.fs(),
-        recorded_samples: x.len(),
-        correlation: m.correlation,
-        fraction: twr_core::align::subsample_delay(d, cut),
-        shifted: None,
-        drift: trend.and_then(|t| t.drift),
-        rate: trend.and_then(|t| t.rate),
-        corrected_rate: None,
-        // Both halves measured, but not their drift: a half a whole sample or more off.
-        drift_beyond: trend.is_some_and(|t| t.drift.is_none()),
-    })
+    Ok(())
 }
 
 /// The recorded samples `align.resample` interpolates from around the cut, each side.

@@ -17,6 +17,16 @@ pub struct Path {
 }
 
 impl Path {
+    /// A path of `gain` resonating at `f0` Hz with damping `zeta`, `delay` samples late.
+    pub const fn new(gain: f64, f0: f64, zeta: f64, delay: usize) -> Self {
+        Self {
+            gain,
+            f0,
+            zeta,
+            delay,
+        }
+    }
+
     fn coeffs(&self, fs: f64) -> (f64, f64, f64) {
         let th = 2.0 * PI * self.f0 / fs;
         let r = (-self.zeta * 2.0 * PI * self.f0 / fs).exp();
@@ -61,30 +71,10 @@ pub struct LinearRig {
 impl LinearRig {
     /// Two slightly different actuators with weak coupling.
     pub fn coupled() -> Self {
-        let p1 = Path {
-            gain: 1.0,
-            f0: 40.0,
-            zeta: 0.3,
-            delay: 2,
-        };
-        let p2 = Path {
-            gain: 0.97,
-            f0: 42.0,
-            zeta: 0.28,
-            delay: 2,
-        };
-        let c12 = Path {
-            gain: 0.05,
-            f0: 60.0,
-            zeta: 0.4,
-            delay: 3,
-        };
-        let c21 = Path {
-            gain: -0.03,
-            f0: 55.0,
-            zeta: 0.4,
-            delay: 3,
-        };
+        let p1 = Path::new(1.0, 40.0, 0.3, 2);
+        let p2 = Path::new(0.97, 42.0, 0.28, 2);
+        let c12 = Path::new(0.05, 60.0, 0.4, 3);
+        let c21 = Path::new(-0.03, 55.0, 0.4, 3);
         Self {
             paths: [[Some(p1), Some(c12)], [Some(c21), Some(p2)]],
             eps: [0.0; 2],

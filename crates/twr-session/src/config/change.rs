@@ -7,8 +7,26 @@
 
 use std::path::{Path, PathBuf};
 
+use serde::{Deserialize, Serialize};
+
 use crate::error::{refused, toml_at, Refusal, SessionError};
-use crate::schema::ConfigRecord;
+
+/// `session.json` (and part of `offline.json`): a session's configuration text as recorded, and the changes accepted since.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ConfigRecord {
+    /// The session's `config.toml` as written when it started (or as a change was last
+    /// accepted).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub config: Option<String>,
+    /// Configuration changes accepted during the session, each as `WHEN: KEY ...`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub config_changes: Vec<String>,
+    /// The text of the rig file the configuration names, as it was when the session
+    /// started (or a change was last accepted); absent without one (or in a session of
+    /// an older twr).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rig_file: Option<String>,
+}
 
 /// The path and text of the rig file the configuration `config_text` names (`[rig]
 /// file`, a relative path taken from `base`), when it names one that can be read;

@@ -47,7 +47,7 @@ impl RunConfig {
         let staged = matches!(
             &self.strategy,
             StrategySpec::General {
-                kind: StrategyKind::Staged { .. },
+                kind: StrategyKind::Staged(_),
                 ..
             }
         );

@@ -57,7 +57,7 @@ pub mod validate;
 #[cfg(test)]
 mod tests;
 
-pub use change::{config_change, refuse_unless_accepted, rig_file_text};
+pub use change::{config_change, refuse_unless_accepted, rig_file_text, ConfigRecord};
 pub use files::{AlignConfig, FilesConfig, RpcData};
 pub use load::{check_pairs, config_from_str, load_config, Prepared};
 pub use schema::{GeometrySpec, RigSpec, RunConfig, SpaceKind, SpaceSpec, TargetSpec};

@@ -27,19 +27,96 @@ impl RunConfig {
         &self,
         rig: Option<&RigDescription>,
     ) -> Result<ResolvedSpace, SessionError> {
-        let given = self.space.clone();
-        let kind = match (&given, rig.map(|r| &r.kinematics)) {
-            (Some(s), _) => s.kind,
-            (None, Some(Kinematics::Pair { .. })) => SpaceKind::Pair,
-            (None, Some(Kinematics::Cube6 { .. })) => SpaceKind::Cube6,
-            (None, Some(Kinematics::None)) => SpaceKind::Identity,
-            (None, None) => {
-                return Err(config("space", 
-                    "[space]: give the control space (kind, drives, responses): the rig does not describe itself",
-                ))
+        let kind = space_kind(self.space.as_ref(), rig)?;
+        let mut spec = self.space.clone().unwrap_or_else(|| SpaceSpec::of(kind));
+        let views = rig_views(rig, kind);
+        let view = self.view(&spec, &views)?;
+        let ch = Channels::resolve(&spec, kind, view.as_ref(), rig)?;
+        let mut space = built_space(&mut spec, kind, &ch, rig)?;
+        if kind != SpaceKind::Identity && kind != SpaceKind::Matrix {
+            space.drive_units = ch.drive_units.clone();
+            if let Some(u) = &spec.units {
+                space.units = u.clone();
             }
+        }
+        space.weights = spec.weights.clone();
+        space.bands = spec.bands.clone();
+        space.normalise = spec.normalise.clone();
+        space.validate()?;
+        check_normalise(&space)?;
+        let monitors: Vec<(String, Vec<String>)> = match &spec.monitors {
+            Some(m) => m.iter().map(|(k, v)| (k.clone(), v.clone())).collect(),
+            None => views,
         };
-        let mut spec = given.unwrap_or(SpaceSpec {
+        check_monitors(&space, &monitors)?;
+        spec.write_out(ch, &monitors);
+        Ok(ResolvedSpace {
+            space,
+            monitors,
+            spec,
+        })
+    }
+
+    /// The rig's view TWR observes: `observe`'s, or the rig's first (none when the rig
+    /// describes none); `observe` and `space.responses` both given is refused.
+    fn view(
+        &self,
+        spec: &SpaceSpec,
+        views: &[(String, Vec<String>)],
+    ) -> Result<Option<(String, Vec<String>)>, SessionError> {
+        if let (Some(o), Some(_)) = (&self.observe, &spec.responses) {
+            return Err(config(
+                "observe",
+                format!(
+                    "observe = \"{o}\" and space.responses both name what TWR observes: give one"
+                ),
+            ));
+        }
+        let Some(name) = &self.observe else {
+            return Ok(views.first().cloned());
+        };
+        match views.iter().find(|(n, _)| n == name) {
+            Some(v) => Ok(Some(v.clone())),
+            None => Err(config(
+                "observe",
+                format!(
+                    "observe = \"{name}\": the rig's views are: {}",
+                    if views.is_empty() {
+                        "none".to_string()
+                    } else {
+                        views
+                            .iter()
+                            .map(|(n, _)| n.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    }
+                ),
+            )),
+        }
+    }
+}
+
+/// The kind of space: `[space] kind`, or the one the rig's kinematics describe.
+fn space_kind(
+    given: Option<&SpaceSpec>,
+    rig: Option<&RigDescription>,
+) -> Result<SpaceKind, SessionError> {
+    match (given, rig.map(|r| &r.kinematics)) {
+        (Some(s), _) => Ok(s.kind),
+        (None, Some(Kinematics::Pair { .. })) => Ok(SpaceKind::Pair),
+        (None, Some(Kinematics::Cube6 { .. })) => Ok(SpaceKind::Cube6),
+        (None, Some(Kinematics::None)) => Ok(SpaceKind::Identity),
+        (None, None) => Err(config(
+            "space",
+            "[space]: give the control space (kind, drives, responses): the rig does not describe itself",
+        )),
+    }
+}
+
+impl SpaceSpec {
+    /// A `[space]` of `kind` with nothing else given.
+    fn of(kind: SpaceKind) -> Self {
+        SpaceSpec {
             kind,
             drives: None,
             responses: None,
@@ -54,38 +131,38 @@ impl RunConfig {
             bands: BTreeMap::new(),
             normalise: BTreeMap::new(),
             monitors: None,
-        });
-        let views = rig_views(rig, kind);
-        if let (Some(o), Some(_)) = (&self.observe, &spec.responses) {
-            return Err(config(
-                "observe",
-                format!(
-                    "observe = \"{o}\" and space.responses both name what TWR observes: give one"
-                ),
-            ));
         }
-        let view = match (&self.observe, views.first()) {
-            (None, first) => first.cloned(),
-            (Some(name), _) => Some(views.iter().find(|(n, _)| n == name).cloned().ok_or_else(
-                || {
-                    config(
-                        "observe",
-                        format!(
-                            "observe = \"{name}\": the rig's views are: {}",
-                            if views.is_empty() {
-                                "none".to_string()
-                            } else {
-                                views
-                                    .iter()
-                                    .map(|(n, _)| n.as_str())
-                                    .collect::<Vec<_>>()
-                                    .join(", ")
-                            }
-                        ),
-                    )
-                },
-            )?),
-        };
+    }
+
+    /// The section with the channels and monitors it resolved to written out, as a
+    /// session's `config.toml` states it (drive units only where not all metres).
+    fn write_out(&mut self, ch: Channels, monitors: &[(String, Vec<String>)]) {
+        self.drives = Some(ch.drives);
+        self.responses = Some(ch.responses);
+        if self.drive_units.is_none() && ch.drive_units.iter().any(|u| u != "m") {
+            self.drive_units = Some(ch.drive_units);
+        }
+        self.monitors = Some(monitors.iter().cloned().collect());
+    }
+}
+
+/// The channels of a space: drives and responses with their units.
+struct Channels {
+    drives: Vec<String>,
+    responses: Vec<String>,
+    drive_units: Vec<String>,
+    obs_units: Vec<String>,
+}
+
+impl Channels {
+    /// From `[space]`, then the observed view, then the rig's description; each
+    /// checked against the rig's channels.
+    fn resolve(
+        spec: &SpaceSpec,
+        kind: SpaceKind,
+        view: Option<&(String, Vec<String>)>,
+        rig: Option<&RigDescription>,
+    ) -> Result<Self, SessionError> {
         let drives = match (&spec.drives, rig) {
             (Some(d), _) => d.clone(),
             (None, Some(r)) => match (&r.kinematics, kind) {
@@ -104,7 +181,7 @@ impl RunConfig {
                 ))
             }
         };
-        let responses = match (&spec.responses, &view, rig) {
+        let responses = match (&spec.responses, view, rig) {
             (Some(r), _, _) => r.clone(),
             (None, Some((_, ch)), _) => ch.clone(),
             (None, None, Some(r)) => r.observed.iter().map(|c| c.name.clone()).collect(),
@@ -130,136 +207,148 @@ impl RunConfig {
                     .to_string()
             })
             .collect();
+        let ch = Self {
+            drives,
+            responses,
+            drive_units,
+            obs_units,
+        };
         if let Some(r) = rig {
-            for d in &drives {
-                if r.drive_unit(d).is_none() {
-                    return Err(config(
-                        "space.drives",
-                        format!(
-                            "space.drives: '{d}' is not a drive channel of the rig ({})",
-                            r.drives
-                                .iter()
-                                .map(|c| c.name.as_str())
-                                .collect::<Vec<_>>()
-                                .join(", ")
-                        ),
-                    ));
-                }
-            }
-            for o in &responses {
-                if r.observed_unit(o).is_none() {
-                    return Err(config(
-                        "space.responses",
-                        format!("space.responses: '{o}' is not a response channel of the rig"),
-                    ));
-                }
-            }
+            ch.check_against(r)?;
         }
-        fn refs(v: &[String]) -> Vec<&str> {
-            v.iter().map(String::as_str).collect()
-        }
-        let need = |what: &str, v: &[String], n: usize| -> Result<(), SessionError> {
-            if v.len() != n {
-                return Err(config(
-                    format!("space.{what}"),
-                    format!(
-                        "space.{what}: kind = \"{}\" needs {n} channels, got {} ({})",
-                        kind.name(),
-                        v.len(),
-                        v.join(", ")
-                    ),
-                ));
-            }
-            Ok(())
-        };
-        let mut space = match kind {
-            SpaceKind::Identity => {
-                let du = refs(&drive_units);
-                let units = spec.units.clone().unwrap_or(obs_units.clone());
-                ControlSpace::identity_mn(&refs(&drives), &du, &refs(&responses), &refs(&units))
-            }
-            SpaceKind::Pair => {
-                need("drives", &drives, 2)?;
-                need("responses", &responses, 2)?;
-                ControlSpace::pair(
-                    [&drives[0], &drives[1]],
-                    [&responses[0], &responses[1]],
-                    &["Z", "P"],
-                )
-            }
-            SpaceKind::Cube6 => {
-                need("drives", &drives, 6)?;
-                need("responses", &responses, 6)?;
-                let geometry = match (spec.geometry, rig.map(|r| &r.kinematics)) {
-                    (Some(g), _) => g.into(),
-                    (None, Some(Kinematics::Cube6 { geometry, .. })) => *geometry,
-                    _ => CubeGeometry::default(),
-                };
-                spec.geometry = Some(geometry.into());
-                let a: [&str; 6] = std::array::from_fn(|i| drives[i].as_str());
-                let o: [&str; 6] = std::array::from_fn(|i| responses[i].as_str());
-                ControlSpace::cube6(a, o, &geometry, &twr_core::kinematics::DOF6)?
-            }
-            SpaceKind::FourPoster => {
-                need("drives", &drives, 4)?;
-                need("responses", &responses, 4)?;
-                let a: [&str; 4] = std::array::from_fn(|i| drives[i].as_str());
-                let o: [&str; 4] = std::array::from_fn(|i| responses[i].as_str());
-                ControlSpace::four_poster(a, o, &twr_core::kinematics::FOUR_POSTER_DOFS)
-            }
-            SpaceKind::Matrix => {
-                matrix_space(&spec, &drives, &drive_units, &responses, &obs_units)?
-            }
-        };
-        if kind != SpaceKind::Identity && kind != SpaceKind::Matrix {
-            space.drive_units = drive_units.clone();
-            if let Some(u) = &spec.units {
-                space.units = u.clone();
-            }
-        }
-        space.weights = spec.weights.clone();
-        space.bands = spec.bands.clone();
-        space.normalise = spec.normalise.clone();
-        space.validate()?;
-        for (d, by) in &space.normalise {
-            if !space.dofs.contains(d) || !space.dofs.contains(by) {
-                return Err(config(
-                    "space.normalise",
-                    format!(
-                        "space.normalise.{d} = \"{by}\": both must be DOFs of the space ({})",
-                        space.dofs.join(", ")
-                    ),
-                ));
-            }
-        }
-        let monitors: Vec<(String, Vec<String>)> = match &spec.monitors {
-            Some(m) => m.iter().map(|(k, v)| (k.clone(), v.clone())).collect(),
-            None => views,
-        };
-        for (name, ch) in &monitors {
-            if ch.len() != space.observed.len() {
-                return Err(config(
-                    "space.monitors",
-                    format!(
-                        "space.monitors.{name}: {} channels, the space observes {}",
-                        ch.len(),
-                        space.observed.len()
-                    ),
-                ));
-            }
-        }
-        spec.drives = Some(drives);
-        spec.responses = Some(responses);
-        if spec.drive_units.is_none() && drive_units.iter().any(|u| u != "m") {
-            spec.drive_units = Some(drive_units);
-        }
-        spec.monitors = Some(monitors.iter().cloned().collect());
-        Ok(ResolvedSpace {
-            space,
-            monitors,
-            spec,
-        })
+        Ok(ch)
     }
+
+    /// Every drive and response a channel of the rig.
+    fn check_against(&self, r: &RigDescription) -> Result<(), SessionError> {
+        if let Some(d) = self.drives.iter().find(|d| r.drive_unit(d).is_none()) {
+            return Err(config(
+                "space.drives",
+                format!(
+                    "space.drives: '{d}' is not a drive channel of the rig ({})",
+                    r.drives
+                        .iter()
+                        .map(|c| c.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            ));
+        }
+        if let Some(o) = self.responses.iter().find(|o| r.observed_unit(o).is_none()) {
+            return Err(config(
+                "space.responses",
+                format!("space.responses: '{o}' is not a response channel of the rig"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Refuses other than `n` channels of `what` for a space of `kind`.
+    fn need(kind: SpaceKind, what: &str, v: &[String], n: usize) -> Result<(), SessionError> {
+        if v.len() != n {
+            return Err(config(
+                format!("space.{what}"),
+                format!(
+                    "space.{what}: kind = \"{}\" needs {n} channels, got {} ({})",
+                    kind.name(),
+                    v.len(),
+                    v.join(", ")
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+fn refs(v: &[String]) -> Vec<&str> {
+    v.iter().map(String::as_str).collect()
+}
+
+/// The space of `kind` on the channels `ch` (cube6: its geometry written into `spec`).
+fn built_space(
+    spec: &mut SpaceSpec,
+    kind: SpaceKind,
+    ch: &Channels,
+    rig: Option<&RigDescription>,
+) -> Result<ControlSpace, SessionError> {
+    let (drives, responses) = (&ch.drives, &ch.responses);
+    Ok(match kind {
+        SpaceKind::Identity => {
+            let units = spec.units.clone().unwrap_or(ch.obs_units.clone());
+            ControlSpace::identity_mn(
+                &refs(drives),
+                &refs(&ch.drive_units),
+                &refs(responses),
+                &refs(&units),
+            )
+        }
+        SpaceKind::Pair => {
+            Channels::need(kind, "drives", drives, 2)?;
+            Channels::need(kind, "responses", responses, 2)?;
+            ControlSpace::pair(
+                [&drives[0], &drives[1]],
+                [&responses[0], &responses[1]],
+                &["Z", "P"],
+            )
+        }
+        SpaceKind::Cube6 => {
+            Channels::need(kind, "drives", drives, 6)?;
+            Channels::need(kind, "responses", responses, 6)?;
+            let geometry = match (spec.geometry, rig.map(|r| &r.kinematics)) {
+                (Some(g), _) => g.into(),
+                (None, Some(Kinematics::Cube6 { geometry, .. })) => *geometry,
+                _ => CubeGeometry::default(),
+            };
+            spec.geometry = Some(geometry.into());
+            let a: [&str; 6] = std::array::from_fn(|i| drives[i].as_str());
+            let o: [&str; 6] = std::array::from_fn(|i| responses[i].as_str());
+            ControlSpace::cube6(a, o, &geometry, &twr_core::kinematics::DOF6)?
+        }
+        SpaceKind::FourPoster => {
+            Channels::need(kind, "drives", drives, 4)?;
+            Channels::need(kind, "responses", responses, 4)?;
+            let a: [&str; 4] = std::array::from_fn(|i| drives[i].as_str());
+            let o: [&str; 4] = std::array::from_fn(|i| responses[i].as_str());
+            ControlSpace::four_poster(a, o, &twr_core::kinematics::FOUR_POSTER_DOFS)
+        }
+        SpaceKind::Matrix => matrix_space(spec, drives, &ch.drive_units, responses, &ch.obs_units)?,
+    })
+}
+
+/// Each `space.normalise` entry between two DOFs of the space.
+fn check_normalise(space: &ControlSpace) -> Result<(), SessionError> {
+    for (d, by) in &space.normalise {
+        if !space.dofs.contains(d) || !space.dofs.contains(by) {
+            return Err(config(
+                "space.normalise",
+                format!(
+                    "space.normalise.{d} = \"{by}\": both must be DOFs of the space ({})",
+                    space.dofs.join(", ")
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Each monitor observing as many channels as the space.
+fn check_monitors(
+    space: &ControlSpace,
+    monitors: &[(String, Vec<String>)],
+) -> Result<(), SessionError> {
+    for (name, ch) in monitors {
+        if ch.len() != space.observed.len() {
+            return Err(config(
+                "space.monitors",
+                format!(
+                    "space.monitors.{name}: {} channels, the space observes {}",
+                    ch.len(),
+                    space.observed.len()
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The views of the rig that fit a space of `kind` (the pair's or the cube's).
@@ -428,12 +517,8 @@ pub fn target_in_space(
             ),
         ));
     }
-    Ok(Signals::new(
-        renamed.fs(),
-        space.dofs.clone(),
-        space.units.clone(),
-        data,
-    )?)
+    let (dofs, units) = (space.dofs.clone(), space.units.clone());
+    Ok(Signals::new(renamed.fs(), dofs, units, data)?)
 }
 
 /// A target channel's unit against its DOF's: equal, or none given.

@@ -38,6 +38,26 @@ pub enum FailPoint {
     BeforeState,
 }
 
+/// A test hook: where a step is made to fail, to prove that the folder stays
+/// consistent. Its field exists only with the feature `fault-injection`; without it a
+/// hook never fails a step.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Hook {
+    /// Fail the step at this point.
+    #[cfg(feature = "fault-injection")]
+    pub fail: Option<FailPoint>,
+}
+
+impl Hook {
+    /// Where the hook fails the step.
+    pub(super) fn point(self) -> Option<FailPoint> {
+        #[cfg(feature = "fault-injection")]
+        return self.fail;
+        #[cfg(not(feature = "fault-injection"))]
+        None
+    }
+}
+
 /// Stops the step at `at` when the test hook asks to.
 fn fail_at(st: &Path, hook: Option<FailPoint>, at: FailPoint) -> Result<(), SessionError> {
     if hook != Some(at) {

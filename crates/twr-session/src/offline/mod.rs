@@ -140,9 +140,9 @@ mod state;
 mod status;
 mod undo;
 
-pub use commit::recover;
 #[cfg(feature = "fault-injection")]
 pub use commit::FailPoint;
+pub use commit::{recover, Hook};
 pub use init::{init, init_from_file, Started};
 pub use next::{next, response_correlation, NextOptions, NextOutcome};
 pub use state::read_state;

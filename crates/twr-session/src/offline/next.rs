@@ -22,7 +22,7 @@ use twr_engine::stepper::check_si_limits;
 use twr_engine::UpdateRecord;
 
 use super::checks::{check_response, Against, Checked};
-use super::commit::{commit, FailPoint, StepFiles};
+use super::commit::{commit, Hook, StepFiles};
 use super::drive_files::stage_drive;
 use super::state::{all_monitors, check_align, check_config, engine_for, load, needed_channels};
 use super::state::{summary_bytes, Loaded};
@@ -50,19 +50,8 @@ pub struct NextOptions {
     /// low end of the SI band (see [`super::MAX_SI_SCALE_FACTOR`]); without it such a
     /// response is refused as mis-scaled.
     pub accept_si_scale: bool,
-    /// Test hook: fail the step at this point (the folder must stay consistent).
-    #[cfg(feature = "fault-injection")]
-    pub fail: Option<FailPoint>,
-}
-
-impl NextOptions {
-    /// Where the test hook fails the step (never without the feature).
-    fn fail_point(&self) -> Option<FailPoint> {
-        #[cfg(feature = "fault-injection")]
-        return self.fail;
-        #[cfg(not(feature = "fault-injection"))]
-        None
-    }
+    /// Test hook (feature `fault-injection`; empty otherwise).
+    pub hook: Hook,
 }
 
 /// What [`next`] did (serialised for the Python layer).
@@ -114,7 +103,7 @@ pub fn next(dir: &Path, response: &Path, opts: &NextOptions) -> Result<NextOutco
     let (state, action, report) = match pending.play {
         Play::Si { pass } => match step.identify(&engine, pass, &taken, response, opts)? {
             Identified::SecondPass => return step.commit(dir, opts),
-            Identified::Started(s, a, r) => (s, a, r),
+            Identified::Started(started) => *started,
         },
         Play::Update { number } => step.update(dir, &engine, number, &taken, response)?,
     };
@@ -368,8 +357,9 @@ struct Step {
 enum Identified {
     /// A second SI pass is staged: the step commits without an FRF.
     SecondPass,
-    /// The FRF is known and the first drive proposed.
-    Started(State, Action, SiReport),
+    /// The FRF is known and the first drive proposed (boxed: the state holds the
+    /// drives).
+    Started(Box<(State, Action, SiReport)>),
 }
 
 impl Step {
@@ -473,7 +463,7 @@ impl Step {
             .add(FRF_FILE, json_bytes(&FrfFile::from_frf(&frf), FRF_FILE)?);
         self.outcome.si_warnings = rep.warnings.clone();
         let (s, a) = engine.start(&inv)?;
-        Ok(Identified::Started(s, a, rep))
+        Ok(Identified::Started(Box::new((s, a, rep))))
     }
 
     /// Update `number` from the response: held to the FRF's prediction, then the
@@ -553,7 +543,7 @@ impl Step {
 
     /// Commits the step ([`commit`]) and returns what it did.
     fn commit(self, dir: &Path, opts: &NextOptions) -> Result<NextOutcome, SessionError> {
-        commit(dir, self.out, &self.new, opts.fail_point())?;
+        commit(dir, self.out, &self.new, opts.hook.point())?;
         Ok(self.outcome)
     }
 }

@@ -7,7 +7,7 @@ use serde::Serialize;
 use std::path::Path;
 
 use super::commit::{
-    committed_undo, recover, stage_and_apply, undo_state_file, FailPoint, StepFiles, UNDO_ADDED,
+    committed_undo, recover, stage_and_apply, undo_state_file, Hook, StepFiles, UNDO_ADDED,
     UNDO_RESTORE,
 };
 use super::state::{load, read_state};
@@ -21,19 +21,8 @@ use crate::store::read_json;
 /// Options of [`undo`].
 #[derive(Debug, Clone, Default)]
 pub struct UndoOptions {
-    /// Test hook: fail the undo at this point (the folder must stay consistent).
-    #[cfg(feature = "fault-injection")]
-    pub fail: Option<FailPoint>,
-}
-
-impl UndoOptions {
-    /// Where the test hook fails the undo (never without the feature).
-    fn fail_point(&self) -> Option<FailPoint> {
-        #[cfg(feature = "fault-injection")]
-        return self.fail;
-        #[cfg(not(feature = "fault-injection"))]
-        None
-    }
+    /// Test hook (feature `fault-injection`; empty otherwise).
+    pub hook: Hook,
 }
 
 /// What [`undo`] did (serialised for the Python layer).
@@ -120,7 +109,7 @@ pub fn undo(dir: &Path, opts: &UndoOptions) -> Result<UndoOutcome, SessionError>
         // The record goes with the step it records (restored files as copies).
         remove.push(rel.clone());
     }
-    stage_and_apply(dir, &restore, &remove, &before_bytes, opts.fail_point())?;
+    stage_and_apply(dir, &restore, &remove, &before_bytes, opts.hook.point())?;
     let config_changes = state
         .record
         .config_changes

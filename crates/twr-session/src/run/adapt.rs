@@ -11,14 +11,22 @@ use twr_engine::PlayId;
 
 use crate::error::SessionError;
 
+/// A player a session can play on: any [`Player`] whose error converts into a
+/// [`SessionError`] (a rig's, the engine's, a session's own, or none).
+pub trait SessionPlays: Player<Error: Into<SessionError>> {}
+
+impl<P: Player<Error: Into<SessionError>> + ?Sized> SessionPlays for P {}
+
+/// An observer a session can run beside its own persistence: any [`Observer`] whose
+/// error converts into a [`SessionError`].
+pub trait SessionObserves: Observer<Error: Into<SessionError>> {}
+
+impl<O: Observer<Error: Into<SessionError>> + ?Sized> SessionObserves for O {}
+
 /// A player whose errors are [`SessionError`]s.
 pub(crate) struct SessionPlayer<'a, P: ?Sized>(pub(crate) &'a mut P);
 
-impl<P> Player for SessionPlayer<'_, P>
-where
-    P: Player + ?Sized,
-    P::Error: Into<SessionError>,
-{
+impl<P: SessionPlays + ?Sized> Player for SessionPlayer<'_, P> {
     type Error = SessionError;
     fn play(&mut self, id: PlayId, drive: &Signals) -> Result<Signals, SessionError> {
         self.0.play(id, drive).map_err(Into::into)
@@ -28,11 +36,7 @@ where
 /// An observer whose errors are [`SessionError`]s.
 pub(crate) struct SessionObserver<'a, O: ?Sized>(pub(crate) &'a mut O);
 
-impl<O> Observer for SessionObserver<'_, O>
-where
-    O: Observer + ?Sized,
-    O::Error: Into<SessionError>,
-{
+impl<O: SessionObserves + ?Sized> Observer for SessionObserver<'_, O> {
     type Error = SessionError;
     fn si(&mut self, pass: usize, drive: &Signals, response: &Signals) -> Result<(), SessionError> {
         self.0.si(pass, drive, response).map_err(Into::into)

@@ -8,7 +8,7 @@
 //! `session.json` are written into `.twr-new-NAME-*` beside it, which is renamed into
 //! place, so a kill at any moment leaves either no session or one that `resume`
 //! finishes (from the identification on, with the same result). A user's configuration
-//! is checked whole before anything is written ([`run_user_session`],
+//! is checked whole before anything is written ([`NewSession`] with [`Checks::User`],
 //! [`RunConfig::validate`]). `session.json` records the configuration as the session
 //! started: `resume` refuses a `config.toml` edited since, naming the key that changed,
 //! unless the change is accepted (recorded there; the mechanism of offline sessions,
@@ -32,7 +32,7 @@ mod writer;
 
 use std::path::Path;
 use twr_core::{RigDescription, Signals};
-use twr_engine::run::{self, Observer, Outcome, Player};
+use twr_engine::run::{self, Outcome};
 use twr_engine::stepper::Stepper;
 
 use crate::config::RunConfig;
@@ -43,6 +43,7 @@ use crate::lock::SessionLock;
 use crate::schema::{ConfigRecord, RunIndex, Summary};
 use crate::store::{csv_bytes, json_bytes, rename_durably, write_atomic};
 use adapt::{SessionObserver, SessionPlayer};
+pub use adapt::{SessionObserves, SessionPlays};
 use writer::Writer;
 
 pub use resume::{accept_config, config_change, resume_session, resume_session_observed};
@@ -62,20 +63,17 @@ pub struct SessionOptions {
 /// What a run produced: the engine's outcome and the session's summary.
 pub type RunResult = Result<(Outcome, Summary), SessionError>;
 
-/// Runs a new session into `dir` (created; files in it are overwritten). `base`:
-/// folder of the configuration file (relative paths).
-pub fn run_session<P>(
+/// Runs a new session into `dir` (created; files in it are overwritten), with the
+/// checks the engine needs: the library's and the studies' way. `base`: folder of the
+/// configuration file (relative paths).
+pub fn run_session<P: SessionPlays + ?Sized>(
     cfg: &RunConfig,
     base: &Path,
     dir: &Path,
     rig: Option<&RigDescription>,
     player: &mut P,
     opts: &SessionOptions,
-) -> RunResult
-where
-    P: Player + ?Sized,
-    P::Error: Into<SessionError>,
-{
+) -> RunResult {
     let job = NewSession {
         cfg,
         base,
@@ -87,101 +85,54 @@ where
     job.run(player, &mut run::Quiet)
 }
 
-/// [`run_session`] with one more observer (e.g. a progress display) beside the
-/// session's own persistence.
-pub fn run_session_observed<P, O>(
-    cfg: &RunConfig,
-    base: &Path,
-    dir: &Path,
-    rig: Option<&RigDescription>,
-    player: &mut P,
-    opts: &SessionOptions,
-    extra: &mut O,
-) -> RunResult
-where
-    P: Player + ?Sized,
-    P::Error: Into<SessionError>,
-    O: Observer + ?Sized,
-    O::Error: Into<SessionError>,
-{
-    let job = NewSession {
-        cfg,
-        base,
-        dir,
-        rig,
-        opts,
-        checks: Checks::Engine,
-    };
-    job.run(player, extra)
-}
-
-/// [`run_session_observed`] for a configuration a user wrote: every key is first held
-/// to its range ([`RunConfig::validate`]) and, under the session's lock, `dir` must be
-/// empty or absent unless `force`. Nothing is written before these checks pass.
-#[allow(clippy::too_many_arguments)]
-pub fn run_user_session<P, O>(
-    cfg: &RunConfig,
-    base: &Path,
-    dir: &Path,
-    rig: Option<&RigDescription>,
-    player: &mut P,
-    opts: &SessionOptions,
-    extra: &mut O,
-    force: bool,
-) -> RunResult
-where
-    P: Player + ?Sized,
-    P::Error: Into<SessionError>,
-    O: Observer + ?Sized,
-    O::Error: Into<SessionError>,
-{
-    let job = NewSession {
-        cfg,
-        base,
-        dir,
-        rig,
-        opts,
-        checks: Checks::User { force },
-    };
-    job.run(player, extra)
-}
-
 /// How much a new session checks before it writes.
 #[derive(Debug, Clone, Copy)]
-enum Checks {
+pub enum Checks {
     /// What the engine needs (library callers, studies).
     Engine,
-    /// Every range of a user's configuration, and an empty folder unless `force`.
-    User { force: bool },
+    /// For a configuration a user wrote: every key held to its range
+    /// ([`RunConfig::validate`]) and, under the session's lock, the folder empty or
+    /// absent unless `force`. Nothing is written before these checks pass.
+    User {
+        /// Write into a folder that holds files.
+        force: bool,
+    },
 }
 
 /// What `twr run` and `twr demo` tell a user whose `--out` already holds files.
 const OCCUPIED_RUN: &str = "choose another --out, or pass --force to write into it";
 
-/// Refuses `dir` as the `--out` of a new run ([`run_user_session`] checks again under
+/// Refuses `dir` as the `--out` of a new run ([`Checks::User`] checks again under
 /// the session's lock): a file, or a folder that holds files unless `force`.
 pub fn check_run_folder(dir: &Path, force: bool) -> Result<(), SessionError> {
     check_new_folder(dir, force, OCCUPIED_RUN)
 }
 
 /// A new session to run: the configuration, where, and how much to check.
-struct NewSession<'a> {
-    cfg: &'a RunConfig,
-    base: &'a Path,
-    dir: &'a Path,
-    rig: Option<&'a RigDescription>,
-    opts: &'a SessionOptions,
-    checks: Checks,
+#[derive(Debug, Clone, Copy)]
+pub struct NewSession<'a> {
+    /// The configuration.
+    pub cfg: &'a RunConfig,
+    /// The folder relative paths of the configuration are taken from.
+    pub base: &'a Path,
+    /// The session folder (created; an earlier session's files in it are replaced).
+    pub dir: &'a Path,
+    /// The rig's description (its channels, space and views), when it has one.
+    pub rig: Option<&'a RigDescription>,
+    /// Options of the run.
+    pub opts: &'a SessionOptions,
+    /// How much is checked before anything is written.
+    pub checks: Checks,
 }
 
 impl NewSession<'_> {
-    fn run<P, O>(&self, player: &mut P, extra: &mut O) -> RunResult
-    where
-        P: Player + ?Sized,
-        P::Error: Into<SessionError>,
-        O: Observer + ?Sized,
-        O::Error: Into<SessionError>,
-    {
+    /// Runs the session, `extra` (e.g. a progress display) observing it beside the
+    /// session's own persistence.
+    pub fn run<P: SessionPlays + ?Sized, O: SessionObserves + ?Sized>(
+        &self,
+        player: &mut P,
+        extra: &mut O,
+    ) -> RunResult {
         let (cfg, dir) = (self.cfg, self.dir);
         let raw = cfg.load_target(self.base)?;
         let user = matches!(self.checks, Checks::User { .. });

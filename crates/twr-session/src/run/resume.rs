@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 use twr_core::frf::Frf;
 use twr_engine::engine::{Action, Engine, StopReason};
 use twr_engine::ident::SiReport;
-use twr_engine::run::{self, Observer, Outcome, Player};
+use twr_engine::run::{self, Observer, Outcome};
 
-use super::adapt::{SessionObserver, SessionPlayer};
+use super::adapt::{SessionObserver, SessionObserves, SessionPlayer, SessionPlays};
 use super::state::load_update_state;
 use super::writer::Writer;
 use super::{finish, RunResult, SessionOptions};
@@ -70,27 +70,21 @@ pub fn accept_config(dir: &Path, accept: bool) -> Result<(), SessionError> {
 }
 
 /// Continues the session in `dir` from its last complete update.
-pub fn resume_session<P>(dir: &Path, player: &mut P, opts: &SessionOptions) -> RunResult
-where
-    P: Player + ?Sized,
-    P::Error: Into<SessionError>,
-{
+pub fn resume_session<P: SessionPlays + ?Sized>(
+    dir: &Path,
+    player: &mut P,
+    opts: &SessionOptions,
+) -> RunResult {
     resume_session_observed(dir, player, opts, &mut run::Quiet)
 }
 
 /// [`resume_session`] with one more observer beside the session's persistence.
-pub fn resume_session_observed<P, O>(
+pub fn resume_session_observed<P: SessionPlays + ?Sized, O: SessionObserves + ?Sized>(
     dir: &Path,
     player: &mut P,
     opts: &SessionOptions,
     extra: &mut O,
-) -> RunResult
-where
-    P: Player + ?Sized,
-    P::Error: Into<SessionError>,
-    O: Observer + ?Sized,
-    O::Error: Into<SessionError>,
-{
+) -> RunResult {
     refuse_other_folders(dir)?;
     let _lock = SessionLock::acquire(dir)?;
     remove_stale_temporaries(dir);
@@ -114,58 +108,55 @@ where
     let inv = engine.inverse_for(&frf, &report)?;
     let mut w = writer(dir, &engine, &cfg, opts, Some(report.clone()), index);
     let last = last_proposed(dir, w.index.as_ref());
-    let identified = Identified {
-        engine: &engine,
-        inv: &inv,
+    let (state, action, last_response) = match last {
+        0 => {
+            let (state, action) = engine.start(&inv)?;
+            (state, action, None)
+        }
+        _ => {
+            let d = update_dir(dir, last);
+            let state = load_update_state(dir, last)?;
+            let resp_path = d.join(RESPONSE_FILE);
+            if !resp_path.exists() {
+                let drive = read_sig(&d.join(DRIVE_FILE))?;
+                let action = Action::Play {
+                    update: last,
+                    drive,
+                };
+                (state, action, None)
+            } else {
+                // The last proposal was played: its step, then on from there (or stopped
+                // there).
+                let resp = read_sig(&resp_path)?;
+                let (s, a) = engine.step(&inv, &state, &resp)?;
+                if let ControlFlow::Break(()) = w.stepped(&s)? {
+                    let mut s = s;
+                    if !matches!(a, Action::Stop(_)) {
+                        s.progress.stop = Some(StopReason::Interrupted);
+                    }
+                    let out = Outcome {
+                        frf,
+                        report,
+                        state: s,
+                        last_response: Some(resp),
+                    };
+                    return finish(&w, out);
+                }
+                (s, a, Some(resp))
+            }
+        }
+    };
+    let out = run::iterate(
+        &engine,
+        &inv,
         frf,
         report,
-    };
-    if last == 0 {
-        let (state, action) = engine.start(&inv)?;
-        let out = identified.iterate(
-            state,
-            action,
-            None,
-            player,
-            &mut run::Tee(&mut w, &mut extra),
-        )?;
-        return finish(&w, out);
-    }
-    let d = update_dir(dir, last);
-    let state = load_update_state(dir, last)?;
-    let resp_path = d.join(RESPONSE_FILE);
-    if !resp_path.exists() {
-        let drive = read_sig(&d.join(DRIVE_FILE))?;
-        let action = Action::Play {
-            update: last,
-            drive,
-        };
-        let out = identified.iterate(
-            state,
-            action,
-            None,
-            player,
-            &mut run::Tee(&mut w, &mut extra),
-        )?;
-        return finish(&w, out);
-    }
-    // The last proposal was played: its step, then on from there (or stopped there).
-    let resp = read_sig(&resp_path)?;
-    let (s, a) = engine.step(&inv, &state, &resp)?;
-    if let ControlFlow::Break(()) = w.stepped(&s)? {
-        let mut s = s;
-        if !matches!(a, Action::Stop(_)) {
-            s.progress.stop = Some(StopReason::Interrupted);
-        }
-        let out = Outcome {
-            frf: identified.frf,
-            report: identified.report,
-            state: s,
-            last_response: Some(resp),
-        };
-        return finish(&w, out);
-    }
-    let out = identified.iterate(s, a, Some(resp), player, &mut run::Tee(&mut w, &mut extra))?;
+        state,
+        action,
+        last_response,
+        player,
+        &mut run::Tee(&mut w, &mut extra),
+    )?;
     finish(&w, out)
 }
 
@@ -237,40 +228,4 @@ fn last_proposed(dir: &Path, index: Option<&RunIndex>) -> usize {
         last += 1;
     }
     last
-}
-
-/// What the iteration goes on from: the engine, its inverse, the FRF and SI report.
-struct Identified<'a> {
-    engine: &'a Engine,
-    inv: &'a twr_engine::engine::TwrInverse,
-    frf: Frf,
-    report: SiReport,
-}
-
-impl Identified<'_> {
-    /// Iterates from `state` and its pending `action` until the run stops.
-    fn iterate<P, O>(
-        self,
-        state: twr_engine::engine::State,
-        action: Action,
-        last_response: Option<twr_core::Signals>,
-        player: &mut P,
-        obs: &mut O,
-    ) -> Result<Outcome, SessionError>
-    where
-        P: Player<Error = SessionError> + ?Sized,
-        O: Observer<Error = SessionError> + ?Sized,
-    {
-        run::iterate(
-            self.engine,
-            self.inv,
-            self.frf,
-            self.report,
-            state,
-            action,
-            last_response,
-            player,
-            obs,
-        )
-    }
 }
