@@ -1,7 +1,7 @@
 //! `twr rainflow`: rainflow cycles (ASTM E1049-85) of every channel of a file, with the
 //! pseudo-damage they add up to.
 
-use crate::common::{check_output, read_file, select, write_json};
+use crate::common::{check_output, read_file, say, select, write_json};
 use anyhow::{Context, Result};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -87,7 +87,7 @@ pub fn rainflow_cmd(args: &RainflowArgs) -> Result<()> {
                 "channels": out,
             }),
         )?;
-        crate::say!("wrote {}", p.display());
+        say!("wrote {}", p.display());
     }
     Ok(())
 }
@@ -103,7 +103,7 @@ fn print_table(out: &[ChannelCycles]) {
     for d in &first.damage {
         head.push_str(&format!(" {:>12}", format!("D (m={})", d.slope)));
     }
-    crate::say!("{head}");
+    say!("{head}");
     for c in out {
         let full = c.cycles.iter().filter(|c| c.count == 1.0).count();
         let half = c.cycles.len() - full;
@@ -115,6 +115,6 @@ fn print_table(out: &[ChannelCycles]) {
         for d in &c.damage {
             line.push_str(&format!(" {:>12.4e}", d.damage));
         }
-        crate::say!("{line}");
+        say!("{line}");
     }
 }

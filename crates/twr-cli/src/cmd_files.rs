@@ -20,8 +20,7 @@ use twr_formats::rpc3::{
 use twr_formats::stream::{Block, TimeHistoryReader, Units};
 use twr_formats::{kind_of, Kind};
 
-use crate::cmd_spectra::CHUNK;
-use crate::common::check_output;
+use crate::common::{check_output, say, CHUNK};
 
 /// RPC III sample storage.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -204,7 +203,7 @@ pub fn convert(args: &ConvertArgs) -> Result<()> {
                 }
                 Ok(())
             })?;
-            crate::say!(
+            say!(
                 "wrote {}: {} channels, {} samples at {} Hz (CSV)",
                 args.output.display(),
                 h.n_channels(),
@@ -227,7 +226,7 @@ pub fn convert(args: &ConvertArgs) -> Result<()> {
                 twr_formats::uff::Encoding::Ascii
             };
             twr_formats::write_uff(&args.output, &s, encoding)?;
-            crate::say!(
+            say!(
                 "wrote {}: {} channels, {} samples at {} Hz (UFF {} time responses)",
                 args.output.display(),
                 s.n_channels(),
@@ -246,7 +245,7 @@ pub fn convert(args: &ConvertArgs) -> Result<()> {
                     );
                 }
             }
-            crate::say!(
+            say!(
                 "wrote {}: {} channels, {} samples at {} Hz (RPC III {})",
                 args.output.display(),
                 header.channels.len(),
@@ -456,6 +455,12 @@ fn exact(x: f64) -> String {
     }
 }
 
+/// The width of a text column: its longest entry, and at least the 4 characters of
+/// its heading (`name`, `unit`).
+fn column_width<'a>(cells: impl Iterator<Item = &'a str>) -> usize {
+    cells.map(|c| c.chars().count()).max().unwrap_or(4).max(4)
+}
+
 /// The text form of `twr info`.
 pub fn info_table(i: &FileInfo) -> String {
     let mut out = format!(
@@ -472,20 +477,8 @@ pub fn info_table(i: &FileInfo) -> String {
         exact(i.fs_hz),
         exact(i.duration_s)
     );
-    let w = i
-        .channels
-        .iter()
-        .map(|c| c.name.chars().count())
-        .max()
-        .unwrap_or(4)
-        .max(4);
-    let wu = i
-        .channels
-        .iter()
-        .map(|c| c.unit.chars().count())
-        .max()
-        .unwrap_or(4)
-        .max(4);
+    let w = column_width(i.channels.iter().map(|c| c.name.as_str()));
+    let wu = column_width(i.channels.iter().map(|c| c.unit.as_str()));
     let has_scale = i.channels.iter().any(|c| c.scale.is_some());
     out.push_str(&format!(
         "{:>3}  {:<w$}  {:<wu$}  {:>13}  {:>13}  {:>13}  {:>13}  {:>13}{}\n",
@@ -519,7 +512,11 @@ pub fn info_table(i: &FileInfo) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use std::path::{Path, PathBuf};
+
+    use twr_formats::rpc3::{self, DataType};
+
+    use super::{convert, exact, file_info, info_table, ConvertArgs, StorageArg};
 
     #[test]
     fn rates_and_durations_keep_every_digit_without_running_to_hundreds() {

@@ -1,7 +1,7 @@
 //! `twr metrics`: error metrics of a response against its target, per channel, and
 //! with `--damage` the pseudo-damage ratio per channel and Basquin slope.
 
-use crate::common::{check_output, parse_band, read_file as read, write_json};
+use crate::common::{check_output, parse_band, read_file as read, say, write_json};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use twr_core::durability::{channel_damage, check_slope, ChannelDamage, DEFAULT_SLOPES};
@@ -88,7 +88,7 @@ pub fn metrics(args: &MetricsArgs) -> Result<()> {
             p,
             &serde_json::json!({ "channels": channels, "band_hz": opts.band }),
         )?;
-        crate::say!("wrote {}", p.display());
+        say!("wrote {}", p.display());
     }
     Ok(())
 }
@@ -121,7 +121,7 @@ fn parse_normalise(given: &[String]) -> Result<Vec<(String, String)>> {
 
 /// The metrics table, one row per channel (rms in SI units, errors in % and dB).
 fn print_metrics(m: &[ChannelMetrics]) {
-    crate::say!(
+    say!(
         "{:<12} {:>12} {:>12} {:>10} {:>10} {:>10} {:>10}",
         "channel",
         "target rms",
@@ -137,7 +137,7 @@ fn print_metrics(m: &[ChannelMetrics]) {
         } else {
             String::new()
         };
-        crate::say!(
+        say!(
             "{:<12} {:>12.4e} {:>12.4e} {:>10.3} {:>10.3} {:>10.3} {:>10}{norm}",
             c.channel,
             c.target_rms,
@@ -185,8 +185,8 @@ fn damage_per_channel(
 }
 
 fn print_damage(d: &[ChannelDamage]) {
-    crate::say!();
-    crate::say!(
+    say!();
+    say!(
         "{:<12} {:>6} {:>14} {:>14} {:>10}",
         "channel",
         "slope",
@@ -196,7 +196,7 @@ fn print_damage(d: &[ChannelDamage]) {
     );
     for c in d {
         for s in &c.slopes {
-            crate::say!(
+            say!(
                 "{:<12} {:>6} {:>14.4e} {:>14.4e} {:>10.4}",
                 c.channel,
                 s.slope,

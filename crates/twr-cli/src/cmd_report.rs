@@ -1,6 +1,6 @@
 //! `twr report`: the HTML report (and PNG figures) of a session folder or of a study.
 
-use crate::common::check_output;
+use crate::common::{check_output, check_output_folder, say};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use twr_report::{load_session, load_study, study_report, write_html, write_pngs, SessionOptions};
@@ -59,7 +59,7 @@ fn parse_window(s: &str) -> Result<(f64, f64)> {
 /// folder, or a parent that is a file. `write_pngs` would find this only after the
 /// HTML report had been rewritten.
 fn check_png_dir(dir: &Path) -> Result<()> {
-    crate::common::check_output_folder(dir, "--png", "the PNG figures")
+    check_output_folder(dir, "--png", "the PNG figures")
 }
 
 /// Runs `twr report`. The output file and the `--png` folder are checked before the
@@ -108,10 +108,10 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     for w in &report.warnings {
         tracing::warn!("{w}");
     }
-    crate::say!("{}", out.display());
+    say!("{}", out.display());
     if let Some(dir) = &args.png {
         for p in write_pngs(&report, dir)? {
-            crate::say!("{}", p.display());
+            say!("{}", p.display());
         }
     }
     Ok(())

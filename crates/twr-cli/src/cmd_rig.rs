@@ -2,12 +2,16 @@
 //! CUBE, a state-space rig file) from the command line, through the one loader
 //! `twr_rig::spec`.
 
-use crate::common::check_output;
+use std::fmt::Write;
+use std::path::{Path, PathBuf};
+
 use anyhow::{bail, Context, Result};
-use std::path::PathBuf;
-use twr_rig::cube6::Cube6Info;
+use twr_core::{RigDescription, Signals};
+use twr_rig::cube6::{Cube6Info, Payload};
 use twr_rig::statespace::StateSpaceInfo;
-use twr_rig::{Overrides, RigInfo, RigModel, RigParams, RigReport, SquareWaveReport};
+use twr_rig::{Mode, Overrides, Physics, Pole, RigInfo, RigModel, RigReport, SquareWaveReport};
+
+use crate::common::{check_output, write_stdout};
 
 /// Play a drive on a virtual rig and write its response.
 ///
@@ -42,7 +46,7 @@ pub struct SimulateArgs {
     /// (orifice flow, spool saturation at the rated flow, noise, 450 kg payload;
     /// MODEL.md "Realistic hydraulics"). A rig file's own keys still win.
     #[arg(long, value_name = "linear|lab")]
-    pub physics: Option<twr_rig::Physics>,
+    pub physics: Option<Physics>,
     /// Which play of the seed's noise sequence this is (each play of a rig draws
     /// fresh noise). `twr run` numbers its plays 0 for the identification, 1 for its
     /// second pass and 100 + n for update n: pass the same to reproduce a noisy run
@@ -71,19 +75,6 @@ pub struct RigInfoArgs {
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
-}
-
-/// The 2-DOF table of a preset name or rig file (the calibration procedures are the
-/// 2-DOF table's).
-pub fn load_rig(spec: &str) -> Result<RigParams> {
-    match RigModel::load(spec, &Overrides::default())? {
-        RigModel::Table(p) => Ok(p),
-        other => bail!(
-            "rig '{spec}' ({}) is not the 2-DOF table: this command works on the 2-DOF \
-             table (presets B, C, D, E, E-prime, F or a `kind = \"table\"` rig file)",
-            other.name()
-        ),
-    }
 }
 
 /// `twr simulate`.
@@ -147,12 +138,7 @@ fn refuse_unstable(spec: &str, model: &RigModel) -> Result<()> {
 /// Refuses a drive channel of the rig in a unit other than the rig's (after the
 /// reader's conversion of known units to SI): an unknown unit (`furlong`) or another
 /// quantity (`N` for a position). A channel without a unit is taken in the rig's.
-fn check_drive_units(
-    spec: &str,
-    rig: &twr_core::RigDescription,
-    drive: &twr_core::Signals,
-    path: &std::path::Path,
-) -> Result<()> {
+fn check_drive_units(spec: &str, rig: &RigDescription, drive: &Signals, path: &Path) -> Result<()> {
     for (name, unit) in drive.names().iter().zip(drive.units()) {
         let Some(want) = rig.drives.iter().find(|c| &c.name == name) else {
             continue;
@@ -169,7 +155,7 @@ fn check_drive_units(
 }
 
 /// The first non-finite sample of `s`: channel name and sample index.
-fn first_non_finite(s: &twr_core::Signals) -> Option<(String, usize)> {
+fn first_non_finite(s: &Signals) -> Option<(String, usize)> {
     s.names().iter().zip(s.data()).find_map(|(n, x)| {
         x.iter()
             .position(|v| !v.is_finite())
@@ -194,17 +180,8 @@ pub fn rig_info(args: &RigInfoArgs) -> Result<()> {
     write_stdout(&text)
 }
 
-/// Writes to stdout, returning an error (not a panic) on a closed pipe.
-fn write_stdout(text: &str) -> Result<()> {
-    use std::io::Write;
-    let mut out = std::io::stdout().lock();
-    out.write_all(text.as_bytes())
-        .and_then(|_| out.flush())
-        .context("cannot write to stdout")
-}
-
+/// The text of `twr rig info` for the 2-DOF table.
 fn render_text(spec: &str, info: &RigInfo, sq: &SquareWaveReport) -> String {
-    use std::fmt::Write;
     let p = &info.params;
     let d = &info.derived;
     let mut s = String::new();
@@ -246,33 +223,18 @@ fn render_text(spec: &str, info: &RigInfo, sq: &SquareWaveReport) -> String {
         d.plant_step_s * 1e6,
         d.integrator
     );
-    let _ = writeln!(s, "oil-column modes (valves blocked):");
-    for m in &info.oil_column_modes {
-        let _ = writeln!(
-            s,
-            "  {:>5}  {:8.2} Hz  damping {:.3}",
-            m.dof, m.freq_hz, m.damping_ratio
-        );
-    }
-    let _ = writeln!(
-        s,
-        "closed loop: {} (spectral radius {:.6}); least damped poles:",
-        if info.stable { "STABLE" } else { "UNSTABLE" },
-        info.spectral_radius
+    write_modes(
+        &mut s,
+        "oil-column modes (valves blocked):",
+        &info.oil_column_modes,
+        5,
     );
-    let mut osc: Vec<_> = info
-        .closed_loop_poles
-        .iter()
-        .filter(|q| q.s_im > 0.0)
-        .collect();
-    osc.sort_by(|a, b| a.damping_ratio.total_cmp(&b.damping_ratio));
-    for q in osc.iter().take(4) {
-        let _ = writeln!(
-            s,
-            "  {:8.2} Hz  damping {:+.3}  |z| {:.6}",
-            q.freq_hz, q.damping_ratio, q.z_abs
-        );
-    }
+    write_closed_loop(
+        &mut s,
+        info.stable,
+        info.spectral_radius,
+        &info.closed_loop_poles,
+    );
     let _ = writeln!(
         s,
         "square-wave test ({} mm, {} Hz; paper 3.6: <= 5 % overshoot, no oscillation):",
@@ -282,28 +244,19 @@ fn render_text(spec: &str, info: &RigInfo, sq: &SquareWaveReport) -> String {
     for l in [&sq.z, &sq.pitch] {
         let _ = writeln!(
             s,
-            "  {:>5}  overshoot {:6.2} %  rise {:6.2} ms  tracking {:.3e} m rms  {}  {}",
+            "  {:>5}  overshoot {:6.2} %  rise {:6.2} ms  tracking {:.3e} m rms  {}",
             format!("{:?}", l.modal_loop),
             l.overshoot_pct,
             l.rise_time_s * 1e3,
             l.tracking_error_rms_m,
-            if l.oscillates {
-                "oscillates"
-            } else {
-                "no oscillation"
-            },
-            if l.meets_5pct_rule {
-                "OK"
-            } else {
-                "FAILS the 5 % rule"
-            }
+            square_wave_verdict(l.oscillates, l.meets_5pct_rule)
         );
     }
     s
 }
 
+/// The text of `twr rig info` for the 6-DOF CUBE.
 fn render_cube6(spec: &str, info: &Cube6Info) -> String {
-    use std::fmt::Write;
     let p = &info.params;
     let d = &info.derived;
     let mut s = String::new();
@@ -316,9 +269,9 @@ fn render_cube6(spec: &str, info: &Cube6Info) -> String {
         d.cg_m[1],
         d.cg_m[2],
         match &p.payload {
-            twr_rig::cube6::Payload::None => "none".to_string(),
-            twr_rig::cube6::Payload::Rigid(r) => format!("rigid {:.1} kg", r.mass_kg),
-            twr_rig::cube6::Payload::QuarterCar(q) => format!(
+            Payload::None => "none".to_string(),
+            Payload::Rigid(r) => format!("rigid {:.1} kg", r.mass_kg),
+            Payload::QuarterCar(q) => format!(
                 "quarter car ({:.0} kg unsprung, {:.0} kg body)",
                 q.unsprung_mass_kg, q.body_mass_kg
             ),
@@ -336,43 +289,26 @@ fn render_cube6(spec: &str, info: &Cube6Info) -> String {
         if p.noise { "on" } else { "off" },
         p.twr_observes
     );
-    let _ = writeln!(s, "oil-column modes (valves blocked):");
-    for m in &info.oil_column_modes {
-        let _ = writeln!(
-            s,
-            "  {:>5}  {:8.2} Hz  damping {:.3}",
-            m.dof, m.freq_hz, m.damping_ratio
-        );
-    }
-    if !info.specimen_modes.is_empty() {
-        let _ = writeln!(s, "quarter-car modes (table held):");
-        for m in &info.specimen_modes {
-            let _ = writeln!(
-                s,
-                "  {:>9}  {:8.2} Hz  damping {:.3}",
-                m.dof, m.freq_hz, m.damping_ratio
-            );
-        }
-    }
-    let _ = writeln!(
-        s,
-        "closed loop: {} (spectral radius {:.6}); least damped poles:",
-        if info.stable { "STABLE" } else { "UNSTABLE" },
-        info.spectral_radius
+    write_modes(
+        &mut s,
+        "oil-column modes (valves blocked):",
+        &info.oil_column_modes,
+        5,
     );
-    let mut osc: Vec<_> = info
-        .closed_loop_poles
-        .iter()
-        .filter(|q| q.s_im > 0.0)
-        .collect();
-    osc.sort_by(|a, b| a.damping_ratio.total_cmp(&b.damping_ratio));
-    for q in osc.iter().take(4) {
-        let _ = writeln!(
-            s,
-            "  {:8.2} Hz  damping {:+.3}  |z| {:.6}",
-            q.freq_hz, q.damping_ratio, q.z_abs
+    if !info.specimen_modes.is_empty() {
+        write_modes(
+            &mut s,
+            "quarter-car modes (table held):",
+            &info.specimen_modes,
+            9,
         );
     }
+    write_closed_loop(
+        &mut s,
+        info.stable,
+        info.spectral_radius,
+        &info.closed_loop_poles,
+    );
     let sq = &info.square_wave;
     let _ = writeln!(
         s,
@@ -383,28 +319,19 @@ fn render_cube6(spec: &str, info: &Cube6Info) -> String {
     for l in &sq.dofs {
         let _ = writeln!(
             s,
-            "  {:>5}  overshoot {:6.2} %  rise {:6.2} ms  cross-talk {:5.1} %  {}  {}",
+            "  {:>5}  overshoot {:6.2} %  rise {:6.2} ms  cross-talk {:5.1} %  {}",
             l.dof,
             l.overshoot_pct,
             l.rise_time_s * 1e3,
             100.0 * l.cross_talk_rel,
-            if l.oscillates {
-                "oscillates"
-            } else {
-                "no oscillation"
-            },
-            if l.meets_5pct_rule {
-                "OK"
-            } else {
-                "FAILS the 5 % rule"
-            }
+            square_wave_verdict(l.oscillates, l.meets_5pct_rule)
         );
     }
     s
 }
 
+/// The text of `twr rig info` for a state-space rig.
 fn render_statespace(spec: &str, info: &StateSpaceInfo) -> String {
-    use std::fmt::Write;
     let sp = &info.spec;
     let mut s = String::new();
     let _ = writeln!(
@@ -420,7 +347,7 @@ fn render_statespace(spec: &str, info: &StateSpaceInfo) -> String {
     let _ = writeln!(
         s,
         "{} (spectral radius {:.6}); poles:",
-        if info.stable { "STABLE" } else { "UNSTABLE" },
+        stability(info.stable),
         info.spectral_radius
     );
     for q in info.poles.iter().filter(|q| q.z_im >= 0.0) {
@@ -449,28 +376,72 @@ fn render_statespace(spec: &str, info: &StateSpaceInfo) -> String {
     s
 }
 
+/// A title line and one line per mode, its dominant motion right-aligned in `width`.
+fn write_modes(s: &mut String, title: &str, modes: &[Mode], width: usize) {
+    let _ = writeln!(s, "{title}");
+    for m in modes {
+        let _ = writeln!(
+            s,
+            "  {:>width$}  {:8.2} Hz  damping {:.3}",
+            m.dof, m.freq_hz, m.damping_ratio
+        );
+    }
+}
+
+/// How many of the least damped oscillating closed-loop poles `twr rig info` lists.
+const LEAST_DAMPED_SHOWN: usize = 4;
+
+/// The closed loop's verdict and its least damped oscillating poles (one of each
+/// conjugate pair), as the table and the CUBE report them.
+fn write_closed_loop(s: &mut String, stable: bool, spectral_radius: f64, poles: &[Pole]) {
+    let _ = writeln!(
+        s,
+        "closed loop: {} (spectral radius {spectral_radius:.6}); least damped poles:",
+        stability(stable)
+    );
+    let mut osc: Vec<&Pole> = poles.iter().filter(|q| q.s_im > 0.0).collect();
+    osc.sort_by(|a, b| a.damping_ratio.total_cmp(&b.damping_ratio));
+    for q in osc.iter().take(LEAST_DAMPED_SHOWN) {
+        let _ = writeln!(
+            s,
+            "  {:8.2} Hz  damping {:+.3}  |z| {:.6}",
+            q.freq_hz, q.damping_ratio, q.z_abs
+        );
+    }
+}
+
+/// The word for a closed loop's stability.
+fn stability(stable: bool) -> &'static str {
+    if stable {
+        "STABLE"
+    } else {
+        "UNSTABLE"
+    }
+}
+
+/// The two verdicts of a square-wave loop test (paper 3.6): oscillation, then the
+/// 5 % overshoot rule.
+fn square_wave_verdict(oscillates: bool, meets_5pct_rule: bool) -> String {
+    let oscillation = if oscillates {
+        "oscillates"
+    } else {
+        "no oscillation"
+    };
+    let rule = if meets_5pct_rule {
+        "OK"
+    } else {
+        "FAILS the 5 % rule"
+    };
+    format!("{oscillation}  {rule}")
+}
+
 #[cfg(test)]
 mod tests {
-    use super::*;
-    use twr_rig::{rig_info as analyse, square_wave_test, SquareWaveOptions};
-
-    #[test]
-    fn load_rig_takes_presets_and_files() {
-        assert_eq!(load_rig("F").unwrap().name, "F");
-        assert_eq!(load_rig("E'").unwrap().name, "E-prime");
-        let dir = tempfile::tempdir().unwrap();
-        let f = dir.path().join("r.toml");
-        std::fs::write(&f, "preset = \"C\"\npayload_kg = 100.0\n").unwrap();
-        let p = load_rig(f.to_str().unwrap()).unwrap();
-        assert_eq!((p.name.as_str(), p.payload_kg), ("C", 100.0));
-        std::fs::write(&f, "table_mass_kg = -5.0\n").unwrap();
-        let e = format!("{:#}", load_rig(f.to_str().unwrap()).unwrap_err());
-        assert!(e.contains("r.toml") && e.contains("table_mass_kg"), "{e}");
-        let e = load_rig("nope").unwrap_err().to_string();
-        assert!(e.contains("'nope'") && e.contains("B, C, D"), "{e}");
-        let e = load_rig("cube6-F").unwrap_err().to_string();
-        assert!(e.contains("cube6-F") && e.contains("2-DOF"), "{e}");
-    }
+    use super::{render_cube6, render_text};
+    use twr_rig::{
+        rig_info as analyse, square_wave_test, Overrides, RigModel, RigParams, RigReport,
+        SquareWaveOptions,
+    };
 
     #[test]
     fn cube6_text_report_lists_six_modes_and_every_loop() {

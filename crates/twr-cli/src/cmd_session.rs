@@ -1,7 +1,7 @@
 //! `twr session init | next | status`: offline iteration through files, for a rig whose
 //! controller (MTS, Instron, Servotest, Moog, ...) plays drive files and records
 //! response files. The engine is the one of `twr run`; the session folder holds its
-//! state between steps (see the twr-iter `offline` documentation).
+//! state between steps (see the twr-session `offline` documentation).
 //!
 //! This module uses only library crates (no other module of the binary), so the
 //! integration tests can compile it on its own.
@@ -173,6 +173,9 @@ pub fn init(a: &InitArgs, quiet: bool) -> Result<()> {
 
 /// `twr session next DIR --response FILE`.
 pub fn next(a: &NextArgs, quiet: bool) -> Result<()> {
+    // twr-session's `fault-injection` feature (on in its own tests, and so in a
+    // workspace-wide build) adds a field that the update fills.
+    #[allow(clippy::needless_update)]
     let opts = NextOptions {
         ignore_time: a.ignore_time,
         accept_config_change: a.accept_config_change,

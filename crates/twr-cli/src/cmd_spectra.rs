@@ -4,17 +4,19 @@
 //! accumulators of `twr_core::spectra`, so memory does not grow with the record, and the
 //! results are bit for bit those of the whole record in memory.
 
-use crate::common::{check_output, split_names, write_json, WelchArgs};
+use std::path::{Path, PathBuf};
+
 use anyhow::{bail, Context, Result};
+use num_complex::Complex64;
 use serde::Serialize;
-use std::path::PathBuf;
-use twr_core::frf::{frf_from_spectra, Estimator};
-use twr_core::spectra::{CrossSpectraStream, PsdStream, SpectraError};
+use twr_core::frf::{frf_from_spectra, refuse_dead_inputs, Estimator, Frf};
+use twr_core::spectra::{CrossSpectra, CrossSpectraStream, PsdStream, SpectraError, WelchConfig};
 use twr_core::stats::Stats;
 use twr_formats::stream::{Block, StreamHeader, TimeHistoryReader, Units};
+use twr_formats::uff::{self, Encoding};
+use twr_formats::{kind_of, Kind};
 
-/// Samples per channel read at a time (64 s at 1024 Hz: 24 channels take 12.6 MB).
-pub const CHUNK: usize = 1 << 16;
+use crate::common::{check_output, say, split_names, write_json, WelchArgs, CHUNK};
 
 /// Indices of the channels named in the comma-separated `names` (all when `None`);
 /// `what` names the option in errors. A name given twice is refused: the FRF of two
@@ -93,77 +95,203 @@ struct FrfJson<'a> {
     condition_number: Vec<Option<f64>>,
 }
 
+/// `twr frf`: checks the output and options, streams both records through the Welch
+/// accumulators, estimates the FRF, refuses one the inputs cannot support, and writes
+/// it as JSON or as a universal file.
 pub fn frf(args: &FrfArgs) -> Result<()> {
     check_output(&args.out, args.force)?;
-    let uff_out = matches!(twr_formats::kind_of(&args.out), Ok(twr_formats::Kind::Uff));
-    if args.binary && !uff_out {
-        anyhow::bail!(
-            "{}: --binary is for a universal file (.uff, .unv) output; this one is written as JSON",
-            args.out.display()
-        );
-    }
+    let uff_out = uff_output(args)?;
     let cfg = args.welch.config()?;
     let est: Estimator = args
         .estimator
         .parse()
         .map_err(|e| anyhow::anyhow!("--estimator: {e}"))?;
-    let mut drive = TimeHistoryReader::open(&args.drive, args.fs, Units::Si)?;
-    let mut response = TimeHistoryReader::open(&args.response, args.fs, Units::Si)?;
-    let (dh, rh) = (drive.header().clone(), response.header().clone());
-    let di = pick(&dh, &args.inputs, "inputs")?;
-    let ri = pick(&rh, &args.outputs, "outputs")?;
-    let what = || {
-        format!(
-            "FRF of {} to {}",
-            args.response.display(),
-            args.drive.display()
+    let mut streams = FrfStreams::open(args)?;
+    let cs = streams.cross_spectra(&cfg, est, args)?;
+    let frf = streams.estimate(&cs, est, args)?;
+    // A universal file by its extension (the kind time histories are chosen by);
+    // anything else is JSON.
+    if uff_out {
+        write_frf_uff(&frf, &streams, est, &cfg, args)?;
+    } else {
+        write_frf_json(&frf, est, &cfg, &args.out)?;
+    }
+    report_frf(&frf, &args.out);
+    Ok(())
+}
+
+/// Whether `--out` is a universal file; `--binary` is refused for any other output.
+fn uff_output(args: &FrfArgs) -> Result<bool> {
+    let uff_out = matches!(kind_of(&args.out), Ok(Kind::Uff));
+    if args.binary && !uff_out {
+        bail!(
+            "{}: --binary is for a universal file (.uff, .unv) output; this one is written as JSON",
+            args.out.display()
+        );
+    }
+    Ok(uff_out)
+}
+
+/// What every error of `twr frf` after its options are read is about.
+fn frf_context(args: &FrfArgs) -> String {
+    format!(
+        "FRF of {} to {}",
+        args.response.display(),
+        args.drive.display()
+    )
+}
+
+/// The drive and response of `twr frf` as streams, with the channels chosen of each.
+struct FrfStreams {
+    drive: TimeHistoryReader,
+    response: TimeHistoryReader,
+    dh: StreamHeader,
+    rh: StreamHeader,
+    /// Indices of the chosen drive (input) channels.
+    di: Vec<usize>,
+    /// Indices of the chosen response (output) channels.
+    ri: Vec<usize>,
+}
+
+impl FrfStreams {
+    /// Opens both files (in SI units) and picks `--inputs` and `--outputs`.
+    fn open(args: &FrfArgs) -> Result<Self> {
+        let drive = TimeHistoryReader::open(&args.drive, args.fs, Units::Si)?;
+        let response = TimeHistoryReader::open(&args.response, args.fs, Units::Si)?;
+        let (dh, rh) = (drive.header().clone(), response.header().clone());
+        let di = pick(&dh, &args.inputs, "inputs")?;
+        let ri = pick(&rh, &args.outputs, "outputs")?;
+        Ok(Self {
+            drive,
+            response,
+            dh,
+            rh,
+            di,
+            ri,
+        })
+    }
+
+    /// The cross-spectral matrices of the chosen channels, block by block; records of
+    /// other rates or lengths are refused (a CSV file's length is known only at its
+    /// end, so the rest of the longer one is counted for the message).
+    fn cross_spectra(
+        &mut self,
+        cfg: &WelchConfig,
+        est: Estimator,
+        args: &FrfArgs,
+    ) -> Result<CrossSpectra> {
+        let what = || frf_context(args);
+        if self.dh.fs != self.rh.fs {
+            return Err(SpectraError::SampleRateMismatch {
+                drive: self.dh.fs,
+                response: self.rh.fs,
+            })
+            .with_context(what);
+        }
+        let mismatch = |d: usize, r: usize| {
+            Err(SpectraError::LengthMismatch {
+                drive: d,
+                response: r,
+            })
+            .with_context(what)
+        };
+        if let (Some(d), Some(r)) = (self.dh.len, self.rh.len) {
+            if d != r {
+                return mismatch(d, r);
+            }
+        }
+        let mut acc = CrossSpectraStream::new(
+            self.di.len(),
+            self.ri.len(),
+            self.dh.fs,
+            cfg,
+            est.syy_mode(),
         )
-    };
-    if dh.fs != rh.fs {
-        return Err(SpectraError::SampleRateMismatch {
-            drive: dh.fs,
-            response: rh.fs,
-        })
-        .with_context(what);
-    }
-    let mismatch = |d: usize, r: usize| {
-        Err(SpectraError::LengthMismatch {
-            drive: d,
-            response: r,
-        })
-        .with_context(what)
-    };
-    if let (Some(d), Some(r)) = (dh.len, rh.len) {
-        if d != r {
-            return mismatch(d, r);
-        }
-    }
-    let mut acc = CrossSpectraStream::new(di.len(), ri.len(), dh.fs, &cfg, est.syy_mode())
         .with_context(what)?;
-    let (mut bd, mut br) = (Block::new(), Block::new());
-    loop {
-        let a = drive.read_block(CHUNK, &mut bd)?;
-        let b = response.read_block(CHUNK, &mut br)?;
-        if a != b {
-            // One record ends first (CSV files say their length only at their end).
-            let d = drive.position() + count_rest(&mut drive)?;
-            let r = response.position() + count_rest(&mut response)?;
-            return mismatch(d, r);
+        let (mut bd, mut br) = (Block::new(), Block::new());
+        loop {
+            let a = self.drive.read_block(CHUNK, &mut bd)?;
+            let b = self.response.read_block(CHUNK, &mut br)?;
+            if a != b {
+                // One record ends first (CSV files say their length only at their end).
+                let d = self.drive.position() + count_rest(&mut self.drive)?;
+                let r = self.response.position() + count_rest(&mut self.response)?;
+                return mismatch(d, r);
+            }
+            if a == 0 {
+                break;
+            }
+            acc.push(&bd.select(&self.di), &br.select(&self.ri))
+                .with_context(what)?;
         }
-        if a == 0 {
-            break;
-        }
-        acc.push(&bd.select(&di), &br.select(&ri))
-            .with_context(what)?;
+        acc.finish().with_context(what)
     }
-    let cs = acc.finish().with_context(what)?;
-    let names = |h: &StreamHeader, idx: &[usize]| -> Vec<String> {
-        idx.iter().map(|&i| h.names[i].clone()).collect()
+
+    /// The FRF of the spectra, refusing a dead input and inputs that cannot be told
+    /// apart (H there would be a guess, not a measurement).
+    fn estimate(&self, cs: &CrossSpectra, est: Estimator, args: &FrfArgs) -> Result<Frf> {
+        let inputs = names_of(&self.dh, &self.di);
+        refuse_dead_inputs(cs, &inputs).with_context(|| {
+            format!(
+                "{} (leave the channel out with --inputs)",
+                frf_context(args)
+            )
+        })?;
+        let frf = frf_from_spectra(cs, est, inputs, names_of(&self.rh, &self.ri))
+            .with_context(|| frf_context(args))?;
+        refuse_singular_inputs(&frf.freq, &frf.condition, &frf.inputs)
+            .with_context(|| format!("{}", args.drive.display()))?;
+        Ok(frf)
+    }
+}
+
+/// The names of the channels `idx` of a stream.
+fn names_of(h: &StreamHeader, idx: &[usize]) -> Vec<String> {
+    idx.iter().map(|&i| h.names[i].clone()).collect()
+}
+
+/// The units of the channels `idx` of a stream.
+fn units_of(h: &StreamHeader, idx: &[usize]) -> Vec<String> {
+    idx.iter().map(|&i| h.units[i].clone()).collect()
+}
+
+/// Writes the FRF as a universal file: per output and input the FRF and the ordinary
+/// coherence (dataset 58, or 58b with `--binary`), with a note of how it was made.
+fn write_frf_uff(
+    frf: &Frf,
+    streams: &FrfStreams,
+    est: Estimator,
+    cfg: &WelchConfig,
+    args: &FrfArgs,
+) -> Result<()> {
+    let note = format!(
+        "twr {} {} FRF, {} averages, {} block {}",
+        env!("CARGO_PKG_VERSION"),
+        est,
+        frf.averages,
+        cfg.window.name(),
+        cfg.block
+    );
+    let encoding = if args.binary {
+        Encoding::Binary
+    } else {
+        Encoding::Ascii
     };
-    twr_core::frf::refuse_dead_inputs(&cs, &names(&dh, &di))
-        .with_context(|| format!("{} (leave the channel out with --inputs)", what()))?;
-    let frf = frf_from_spectra(&cs, est, names(&dh, &di), names(&rh, &ri)).with_context(what)?;
-    let per = |part: fn(&num_complex::Complex64) -> f64| -> Vec<Vec<Vec<f64>>> {
+    let bytes = uff::from_frf(
+        frf,
+        &units_of(&streams.dh, &streams.di),
+        &units_of(&streams.rh, &streams.ri),
+        &note,
+    )
+    .and_then(|f| uff::encode_as(&f, encoding))
+    .with_context(|| format!("cannot write {}", args.out.display()))?;
+    twr_formats::atomic::write_bytes_atomic(&args.out, &bytes)
+        .with_context(|| format!("cannot write {}", args.out.display()))
+}
+
+/// Writes the FRF as the JSON of `twr frf` ([`FrfJson`]).
+fn write_frf_json(frf: &Frf, est: Estimator, cfg: &WelchConfig, out: &Path) -> Result<()> {
+    let per = |part: fn(&Complex64) -> f64| -> Vec<Vec<Vec<f64>>> {
         (0..frf.n_out())
             .map(|o| {
                 (0..frf.n_in())
@@ -172,37 +300,6 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
             })
             .collect()
     };
-    refuse_singular_inputs(&frf.freq, &frf.condition, &frf.inputs)
-        .with_context(|| format!("{}", args.drive.display()))?;
-    // A universal file by its extension (the kind time histories are chosen by);
-    // anything else is JSON.
-    if uff_out {
-        let units = |h: &StreamHeader, idx: &[usize]| -> Vec<String> {
-            idx.iter().map(|&i| h.units[i].clone()).collect()
-        };
-        let note = format!(
-            "twr {} {} FRF, {} averages, {} block {}",
-            env!("CARGO_PKG_VERSION"),
-            est,
-            frf.averages,
-            cfg.window.name(),
-            cfg.block
-        );
-        let bytes = twr_formats::uff::from_frf(&frf, &units(&dh, &di), &units(&rh, &ri), &note)
-            .and_then(|f| {
-                let encoding = if args.binary {
-                    twr_formats::uff::Encoding::Binary
-                } else {
-                    twr_formats::uff::Encoding::Ascii
-                };
-                twr_formats::uff::encode_as(&f, encoding)
-            })
-            .with_context(|| format!("cannot write {}", args.out.display()))?;
-        twr_formats::atomic::write_bytes_atomic(&args.out, &bytes)
-            .with_context(|| format!("cannot write {}", args.out.display()))?;
-        report_frf(&frf, &args.out);
-        return Ok(());
-    }
     let json = FrfJson {
         freq_hz: &frf.freq,
         inputs: &frf.inputs,
@@ -221,15 +318,13 @@ pub fn frf(args: &FrfArgs) -> Result<()> {
             .map(|c| c.is_finite().then_some(*c))
             .collect(),
     };
-    write_json(&args.out, &json)?;
-    report_frf(&frf, &args.out);
-    Ok(())
+    write_json(out, &json)
 }
 
 /// What `twr frf` says of the FRF it wrote to `out`.
-fn report_frf(frf: &twr_core::frf::Frf, out: &std::path::Path) {
+fn report_frf(frf: &Frf, out: &Path) {
     let worst = frf.condition.iter().cloned().fold(0.0, f64::max);
-    crate::say!(
+    say!(
         "FRF {} outputs x {} inputs, {} lines of {:.4} Hz, {} averages; worst input condition number {:.3e}",
         frf.n_out(),
         frf.n_in(),
@@ -238,7 +333,7 @@ fn report_frf(frf: &twr_core::frf::Frf, out: &std::path::Path) {
         frf.averages,
         worst
     );
-    crate::say!("wrote {}", out.display());
+    say!("wrote {}", out.display());
 }
 
 /// Refuses an FRF whose input cross-spectral matrix is singular at some line
@@ -310,6 +405,7 @@ fn count_rest(r: &mut TimeHistoryReader) -> Result<usize> {
     }
 }
 
+/// `twr psd`.
 pub fn psd(args: &PsdArgs) -> Result<()> {
     if let Some(out) = &args.out {
         check_output(out, args.force)?;
@@ -329,7 +425,7 @@ pub fn psd(args: &PsdArgs) -> Result<()> {
     let (freq, psds) = acc.finish().with_context(what)?;
     let stats = stats.finish();
     let df = h.fs / cfg.block as f64;
-    crate::say!(
+    say!(
         "{:<16} {:>14} {:>14} {:>12}",
         "channel",
         "rms",
@@ -342,7 +438,7 @@ pub fn psd(args: &PsdArgs) -> Result<()> {
             .iter()
             .enumerate()
             .fold((0, 0.0), |m, (k, v)| if *v > m.1 { (k, *v) } else { m });
-        crate::say!(
+        say!(
             "{:<16} {:>14.6e} {:>14.6e} {:>12.3}",
             h.names[c],
             stats[c].rms,
@@ -386,7 +482,7 @@ pub fn psd(args: &PsdArgs) -> Result<()> {
                 values,
             },
         )?;
-        crate::say!("wrote {}", out.display());
+        say!("wrote {}", out.display());
     }
     Ok(())
 }

@@ -7,20 +7,22 @@
 //! study file with `--json`. `twr study merge FILES... --json OUT` writes exactly the
 //! study file the whole run writes, from the case files.
 
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
-use std::path::{Path, PathBuf};
 use twr_engine::Strategy;
 use twr_rig::Physics;
 use twr_study::calibration::{CalibrationOutput, CalibrationSettings, CalibrationStudy};
+use twr_study::cube::{CubeSettings, CubeStudy};
 use twr_study::hydraulics::{HydraulicsOutput, HydraulicsSettings, HydraulicsStudy};
 use twr_study::paper::{PaperOutput, PaperSettings, PaperStudy};
 use twr_study::robust::{RobustOutput, RobustSettings, RobustStudy};
-use twr_study::twr::TwrSettings;
+use twr_study::twr::{TwrSettings, TARGETS};
 use twr_study::{CaseOutcome, Study, Whole};
 
-use crate::cmd_twr::pct;
-use crate::common::{check_output, split_names};
+use crate::common::{check_output, pct, quiet, say, split_names};
 use crate::progress;
 
 /// Parameter studies: whole, one case at a time (for a cluster), or merged.
@@ -98,11 +100,65 @@ impl TwrArgs {
     }
 }
 
+/// Which of the paper's conditions and strategies a study runs (the paper, robust and
+/// calibration studies share its grid).
+#[derive(Debug, Args)]
+pub struct GridArgs {
+    /// Only these conditions, comma-separated (of B, C, D, E, E-prime, F).
+    #[arg(long, value_name = "LIST")]
+    pub conditions: Option<String>,
+    /// Only these strategies, comma-separated (of nonmodal, modal, modal-z, two-stage).
+    #[arg(long, value_name = "LIST")]
+    pub strategies: Option<String>,
+}
+
+impl GridArgs {
+    /// `--conditions`, or `all` when not given (the study checks the names).
+    fn conditions(&self, all: Vec<String>) -> Vec<String> {
+        list_or(&self.conditions, all)
+    }
+
+    /// `--strategies`, or all four.
+    fn strategies(&self) -> Result<Vec<Strategy>> {
+        match &self.strategies {
+            None => Ok(Strategy::ALL.to_vec()),
+            Some(s) => split_names(s)
+                .iter()
+                .map(|n| {
+                    n.parse::<Strategy>()
+                        .with_context(|| "--strategies".to_string())
+                })
+                .collect(),
+        }
+    }
+}
+
+/// The settings `$settings { ... }` of a study on the paper's grid: the fields given,
+/// then what the shared options choose (`TwrArgs`, `--target`, [`GridArgs`]) out of
+/// the study's defaults `$d`, then the rest of `$d`. The paper, robust and calibration
+/// studies' settings share these fields by name but no type, so a macro fills them in
+/// one place. The fields given are evaluated first.
+macro_rules! on_paper_grid {
+    ($args:expr, $d:ident, $settings:ident { $($field:ident: $value:expr),* $(,)? }) => {{
+        // The paper study's own settings are all fields of the grid.
+        #[allow(clippy::needless_update)]
+        let settings = $settings {
+            $($field: $value,)*
+            twr: $args.twr.settings(),
+            targets: targets(&$args.target, $d.targets)?,
+            conditions: $args.grid.conditions($d.conditions),
+            strategies: $args.grid.strategies()?,
+            ..$d
+        };
+        settings
+    }};
+}
+
 /// `--target T`: only that target, checked.
 fn targets(target: &Option<String>, all: Vec<String>) -> Result<Vec<String>> {
     match target {
         None => Ok(all),
-        Some(t) if twr_study::twr::TARGETS.contains(&t.as_str()) => Ok(vec![t.clone()]),
+        Some(t) if TARGETS.contains(&t.as_str()) => Ok(vec![t.clone()]),
         Some(t) => bail!("--target '{t}': allowed are sine, road"),
     }
 }
@@ -110,20 +166,6 @@ fn targets(target: &Option<String>, all: Vec<String>) -> Result<Vec<String>> {
 /// A comma-separated list option, or `all` when not given.
 fn list_or(opt: &Option<String>, all: Vec<String>) -> Vec<String> {
     opt.as_ref().map_or(all, |s| split_names(s))
-}
-
-/// A comma-separated list of strategies, or all four.
-fn strategies(opt: &Option<String>) -> Result<Vec<Strategy>> {
-    match opt {
-        None => Ok(Strategy::ALL.to_vec()),
-        Some(s) => split_names(s)
-            .iter()
-            .map(|n| {
-                n.parse::<Strategy>()
-                    .with_context(|| "--strategies".to_string())
-            })
-            .collect(),
-    }
 }
 
 /// Lists, runs one case, or runs the whole study (then `show` prints its tables and
@@ -144,8 +186,8 @@ fn drive<S: Study>(
             .as_deref()
             .expect("clap requires --json with --case");
         match twr_study::run_case_file(&study, id, path, shard.force)? {
-            CaseOutcome::Ran => crate::say!("case {id} written to {}", path.display()),
-            CaseOutcome::Skipped => crate::say!(
+            CaseOutcome::Ran => say!("case {id} written to {}", path.display()),
+            CaseOutcome::Skipped => say!(
                 "case {id}: {} already holds its result for these settings; nothing to do",
                 path.display()
             ),
@@ -156,7 +198,7 @@ fn drive<S: Study>(
         check_output(p, shard.force)?;
     }
     let n = study.case_ids().len();
-    let t0 = std::time::Instant::now();
+    let t0 = Instant::now();
     let pb = progress::bar(n as u64, S::NAME);
     let whole = twr_study::run_whole(&study, &|id| {
         tracing::info!(study = S::NAME, case = %id, "case done");
@@ -164,17 +206,17 @@ fn drive<S: Study>(
         pb.inc(1);
     })?;
     pb.finish_and_clear();
-    if !crate::common::quiet() {
+    if !quiet() {
         show(&study, &whole);
     }
-    crate::say!(
+    say!(
         "{n} cases in {:.1} s (study {})",
         t0.elapsed().as_secs_f64(),
         S::NAME
     );
     if let Some(p) = &shard.json {
         write_text(p, &whole.json)?;
-        crate::say!("results written to {}", p.display());
+        say!("results written to {}", p.display());
     }
     after(&whole)
 }
@@ -202,12 +244,8 @@ pub struct PaperArgs {
     /// Only this target (`sine` or `road`).
     #[arg(long)]
     pub target: Option<String>,
-    /// Only these conditions, comma-separated (of B, C, D, E, E-prime, F).
-    #[arg(long, value_name = "LIST")]
-    pub conditions: Option<String>,
-    /// Only these strategies, comma-separated (of nonmodal, modal, modal-z, two-stage).
-    #[arg(long, value_name = "LIST")]
-    pub strategies: Option<String>,
+    #[command(flatten)]
+    pub grid: GridArgs,
     /// Write an HTML report with the paper-style bar charts to this file.
     #[arg(long, value_name = "FILE", conflicts_with_all = ["list", "case"])]
     pub report: Option<PathBuf>,
@@ -229,12 +267,8 @@ pub struct RobustArgs {
     /// Only this target (`sine` or `road`).
     #[arg(long)]
     pub target: Option<String>,
-    /// Only these conditions, comma-separated (of B, C, D, E, E-prime, F).
-    #[arg(long, value_name = "LIST")]
-    pub conditions: Option<String>,
-    /// Only these strategies, comma-separated (of nonmodal, modal, modal-z, two-stage).
-    #[arg(long, value_name = "LIST")]
-    pub strategies: Option<String>,
+    #[command(flatten)]
+    pub grid: GridArgs,
     /// Only these variants, comma-separated (of plain, si, gain, backoff, untracked, robust).
     #[arg(long, value_name = "LIST")]
     pub variants: Option<String>,
@@ -246,14 +280,14 @@ pub struct RobustArgs {
 /// `twr study paper`.
 fn paper(args: &PaperArgs) -> Result<()> {
     let d = PaperSettings::default();
-    let settings = PaperSettings {
-        twr: args.twr.settings(),
-        physics: args.physics,
-        noise: args.noise,
-        targets: targets(&args.target, d.targets)?,
-        conditions: list_or(&args.conditions, d.conditions),
-        strategies: strategies(&args.strategies)?,
-    };
+    let settings = on_paper_grid!(
+        args,
+        d,
+        PaperSettings {
+            physics: args.physics,
+            noise: args.noise,
+        }
+    );
     let study = PaperStudy::new(settings)?;
     if let Some(p) = &args.report {
         check_output(p, args.shard.force)?;
@@ -263,7 +297,7 @@ fn paper(args: &PaperArgs) -> Result<()> {
             let value: serde_json::Value = serde_json::from_str(&w.json)?;
             twr_report::write_study_report(&value, path)
                 .with_context(|| format!("writing the study report {}", path.display()))?;
-            crate::say!("report written to {}", path.display());
+            say!("report written to {}", path.display());
         }
         Ok(())
     })
@@ -279,7 +313,7 @@ fn print_paper(study: &PaperStudy, w: &Whole<PaperOutput>) {
         };
         print_paper_table(&w.output, s, t, title);
     }
-    crate::say!(
+    say!(
         "1 SI + {} updates (two-stage: 13, 8 Z + 5 P); errors as TWR observes (E: true positions, others: sensed); physics {}, rig noise {}",
         s.twr.updates,
         s.physics,
@@ -300,16 +334,16 @@ fn robust(args: &RobustArgs) -> Result<()> {
             })
             .collect::<Result<_>>()?,
     };
-    let settings = RobustSettings {
-        twr: args.twr.settings(),
-        physics: args.physics,
-        noise: args.noise,
-        targets: targets(&args.target, d.targets)?,
-        conditions: list_or(&args.conditions, d.conditions),
-        strategies: strategies(&args.strategies)?,
-        variants: list_or(&args.variants, d.variants),
-        seeds,
-    };
+    let settings = on_paper_grid!(
+        args,
+        d,
+        RobustSettings {
+            physics: args.physics,
+            noise: args.noise,
+            variants: list_or(&args.variants, d.variants),
+            seeds: seeds,
+        }
+    );
     let study = RobustStudy::new(settings)?;
     drive(study, &args.shard, print_robust, |_| Ok(()))
 }
@@ -318,7 +352,7 @@ fn robust(args: &RobustArgs) -> Result<()> {
 /// case over the seeds (best update's Z and P errors, and how many seeds diverged).
 fn print_robust(study: &RobustStudy, w: &Whole<RobustOutput>) {
     let s = study.settings();
-    crate::say!(
+    say!(
         "{:<6} {:<8} {:<10} {:<8} {:>12} {:>12} {:>12} {:>12} {:>9}",
         "target",
         "cond",
@@ -348,7 +382,7 @@ fn print_robust(study: &RobustStudy, w: &Whole<RobustOutput>) {
                     let max = |f: &dyn Fn(&twr_study::robust::RobustResult) -> f64| {
                         rows.iter().map(|r| f(r)).fold(f64::NAN, f64::max)
                     };
-                    crate::say!(
+                    say!(
                         "{:<6} {:<8} {:<10} {:<8} {:>12} {:>12} {:>12} {:>12} {:>6}/{}",
                         t,
                         c,
@@ -365,7 +399,7 @@ fn print_robust(study: &RobustStudy, w: &Whole<RobustOutput>) {
             }
         }
     }
-    crate::say!(
+    say!(
         "errors: relative rms as TWR observes (P by the Z target rms), worst over seeds {:?}; physics {}",
         s.seeds, s.physics
     );
@@ -373,7 +407,7 @@ fn print_robust(study: &RobustStudy, w: &Whole<RobustOutput>) {
 
 /// The two tables of one target (Z and P error in %, conditions x strategies).
 fn print_paper_table(r: &PaperOutput, s: &PaperSettings, target: &str, title: &str) {
-    crate::say!("{title}");
+    say!("{title}");
     let head: Vec<String> = s
         .strategies
         .iter()
@@ -383,8 +417,8 @@ fn print_paper_table(r: &PaperOutput, s: &PaperSettings, target: &str, title: &s
         ("Z", "Z relative rms error, %"),
         ("P", "Pitch relative rms error (by the Z target rms), %"),
     ] {
-        crate::say!("  {label}");
-        crate::say!("  {:>9} {}", "condition", head.join(" "));
+        say!("  {label}");
+        say!("  {:>9} {}", "condition", head.join(" "));
         for c in &s.conditions {
             let cells: Vec<String> = s
                 .strategies
@@ -400,10 +434,10 @@ fn print_paper_table(r: &PaperOutput, s: &PaperSettings, target: &str, title: &s
                     None => format!("{:>10}", "-"),
                 })
                 .collect();
-            crate::say!("  {c:>9} {}", cells.join(" "));
+            say!("  {c:>9} {}", cells.join(" "));
         }
     }
-    crate::say!(
+    say!(
         "  (* divergence detected: a controlled DOF's error rose over 3 consecutive updates of it)"
     );
 }
@@ -420,12 +454,8 @@ pub struct CalibrationArgs {
     /// Only this target (sine or road).
     #[arg(long)]
     pub target: Option<String>,
-    /// Only these conditions, comma-separated (of B, C, D, E, E-prime, F).
-    #[arg(long, value_name = "LIST")]
-    pub conditions: Option<String>,
-    /// Only these strategies, comma-separated (of nonmodal, modal, modal-z, two-stage).
-    #[arg(long, value_name = "LIST")]
-    pub strategies: Option<String>,
+    #[command(flatten)]
+    pub grid: GridArgs,
     /// Skip the PID tuning (3.6).
     #[arg(long)]
     pub no_pid: bool,
@@ -434,15 +464,14 @@ pub struct CalibrationArgs {
 /// `twr study calibration`.
 fn calibration(args: &CalibrationArgs) -> Result<()> {
     let d = CalibrationSettings::default();
-    let settings = CalibrationSettings {
-        twr: args.twr.settings(),
-        conditions: list_or(&args.conditions, d.conditions),
-        targets: targets(&args.target, d.targets)?,
-        strategies: strategies(&args.strategies)?,
-        tune_pid: !args.no_pid,
-        calibration_seed: args.twr.seed,
-        ..d
-    };
+    let settings = on_paper_grid!(
+        args,
+        d,
+        CalibrationSettings {
+            tune_pid: !args.no_pid,
+            calibration_seed: args.twr.seed,
+        }
+    );
     drive(
         CalibrationStudy::new(settings)?,
         &args.shard,
@@ -452,7 +481,7 @@ fn calibration(args: &CalibrationArgs) -> Result<()> {
 }
 
 fn print_calibration(r: &CalibrationOutput) {
-    crate::say!(
+    say!(
         "{:<6} {:<7} {:<10} {:>9} {:>9} {:>9} {:>9}",
         "target",
         "cond",
@@ -463,7 +492,7 @@ fn print_calibration(r: &CalibrationOutput) {
         "P after"
     );
     for c in &r.cases {
-        crate::say!(
+        say!(
             "{:<6} {:<7} {:<10} {:>8.2}% {:>8.2}% {:>8.2}% {:>8.2}%",
             c.target,
             c.condition,
@@ -475,7 +504,7 @@ fn print_calibration(r: &CalibrationOutput) {
         );
     }
     for c in &r.corrections {
-        crate::say!(
+        say!(
             "{}: measured span {:.2} %, valve loop {:.2} %, LVDT {:.2} %, offset {:.2} % of d/2",
             c.condition,
             c.span_mismatch_pct,
@@ -484,7 +513,7 @@ fn print_calibration(r: &CalibrationOutput) {
             c.offset_pct_of_half_spacing
         );
     }
-    crate::say!("errors: relative rms after the last update, as TWR observes (E: true positions; P relative to the Z target's rms)");
+    say!("errors: relative rms after the last update, as TWR observes (E: true positions; P relative to the Z target's rms)");
 }
 
 /// Arguments of `twr study hydraulics`: the TWR error floor against the hydraulic
@@ -520,7 +549,7 @@ fn hydraulics(args: &HydraulicsArgs) -> Result<()> {
 }
 
 fn print_hydraulics(s: &HydraulicsSettings, r: &HydraulicsOutput) {
-    crate::say!(
+    say!(
         "{:>8} {:>6} {:>5} {:>10} {:>7} {:>9} {:>9} {:>9} {:>9}",
         "P_s MPa",
         "T degC",
@@ -533,7 +562,7 @@ fn print_hydraulics(s: &HydraulicsSettings, r: &HydraulicsOutput) {
         "P error"
     );
     for h in &r.cases {
-        crate::say!(
+        say!(
             "{:>8.1} {:>6.0} {:>5.0} {:>10} {:>7.2} {:>9.2} {:>8.2}% {:>8.2}% {:>8.2}%",
             h.setting.supply_pressure_pa / 1e6,
             h.setting.oil_temperature_c,
@@ -546,7 +575,7 @@ fn print_hydraulics(s: &HydraulicsSettings, r: &HydraulicsOutput) {
             100.0 * h.twr.p_error
         );
     }
-    crate::say!(
+    say!(
         "TWR ({} strategy) on preset B with noise: the error floor follows the run-to-run non-repeatability, which no iteration removes",
         s.strategy
     );
@@ -576,7 +605,6 @@ pub struct CubeArgs {
 
 /// `twr study cube`.
 fn cube(args: &CubeArgs) -> Result<()> {
-    use twr_study::cube::{CubeSettings, CubeStudy};
     let settings = CubeSettings {
         seed: args.seed,
         target_s: args.target_s,
@@ -593,7 +621,7 @@ fn cube(args: &CubeArgs) -> Result<()> {
         |w| {
             if let Some(path) = &args.report {
                 write_text(path, &twr_study::cube::report_html(&w.output))?;
-                crate::say!("report written to {}", path.display());
+                say!("report written to {}", path.display());
             }
             Ok(())
         },
@@ -619,7 +647,7 @@ fn merge(args: &MergeArgs) -> Result<()> {
     check_output(&args.json, args.force)?;
     let m = twr_study::merge_files(&args.files)?;
     write_text(&args.json, &m.json)?;
-    crate::say!(
+    say!(
         "{} cases of study {} merged into {}",
         m.cases,
         m.study,

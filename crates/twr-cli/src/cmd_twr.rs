@@ -1,19 +1,24 @@
 //! `twr run` and `twr demo`: the TWR engine (twr-engine) on the virtual rig (twr-rig),
 //! with sessions in folders (twr-session).
 
+use std::path::{Path, PathBuf};
+use std::time::{Instant, SystemTime};
+
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use std::path::{Path, PathBuf};
 use twr_core::Signals;
 use twr_engine::run::{FnPlayer, Player};
 use twr_engine::{EngineError, PlayId};
-use twr_rig::{Overrides, Physics, RigModel, PHYSICS_NAMES};
+use twr_rig::{Overrides, Physics, RigModel, DEFAULT_PRESET, PHYSICS_NAMES};
 use twr_session::config::{refuse_unless_accepted, RigSpec};
+use twr_session::error::refused;
 use twr_session::layout::RUN_RECORD;
 use twr_session::run::{self as session, SessionOptions};
 use twr_session::schema::{RunInfo, Summary};
 use twr_session::{Refusal, RunConfig};
 
+use crate::common::{pct, quiet, say, write_json};
+use crate::interrupt;
 use crate::progress::SessionProgress;
 
 /// Arguments of `twr run`.
@@ -68,7 +73,7 @@ pub struct DemoArgs {
 
 /// A player on a virtual rig: the rig's noise of play `id` is drawn from stream
 /// `id.index()`, so a resumed session meets the same noise as an uninterrupted one.
-pub fn virtual_player(model: &RigModel, seed: u64) -> Result<Box<dyn Player<Error = EngineError>>> {
+fn virtual_player(model: &RigModel, seed: u64) -> Result<Box<dyn Player<Error = EngineError>>> {
     let mut rig = model.build(seed).context("building the virtual rig")?;
     Ok(Box::new(FnPlayer(
         move |id: PlayId, d: &Signals| -> Result<Signals, EngineError> {
@@ -78,12 +83,9 @@ pub fn virtual_player(model: &RigModel, seed: u64) -> Result<Box<dyn Player<Erro
     )))
 }
 
-/// The preset a `[rig]` without `preset` and `file` stands for.
-pub use twr_rig::DEFAULT_PRESET;
-
 /// The virtual rig of a run configuration's `[rig]` (paths relative to `base`): a
 /// preset of any kind or a rig file, with the `physics` and `noise` overrides.
-pub fn rig_model(spec: &RigSpec, base: &Path) -> Result<RigModel> {
+fn rig_model(spec: &RigSpec, base: &Path) -> Result<RigModel> {
     let physics = spec
         .physics
         .as_deref()
@@ -106,17 +108,8 @@ pub fn rig_model(spec: &RigSpec, base: &Path) -> Result<RigModel> {
     )?)
 }
 
-/// `x` (a fraction) in percent with 3 decimals, `-` when not finite.
-pub(crate) fn pct(x: f64) -> String {
-    if x.is_finite() {
-        format!("{:.3}", 100.0 * x)
-    } else {
-        "-".into()
-    }
-}
-
 /// Prints the per-update table of a session.
-pub fn print_history(s: &Summary) {
+fn print_history(s: &Summary) {
     // Columns: every DOF's error as TWR observes it (the engine's own), then the same
     // DOFs in the `true` monitor where the rig has one (an external reference).
     const ORDER: [&str; 7] = ["X", "Y", "Z", "P", "Roll", "Pitch", "Yaw"];
@@ -173,110 +166,134 @@ pub fn print_history(s: &Summary) {
 
 /// `twr run CONFIG.toml [--out DIR]`, `twr run --resume DIR`.
 pub fn run(args: RunArgs) -> Result<()> {
-    let started = std::time::Instant::now();
+    let started = Instant::now();
     let opts = SessionOptions {
         stop_after: args.stop_after,
         accept_config_change: args.accept_config_change,
     };
-    crate::interrupt::catch();
+    interrupt::catch();
     let (summary, dir) = if let Some(dir) = &args.resume {
-        if !dir.join("config.toml").is_file() {
-            bail!(
-                "{}: not a session folder (no config.toml); start a session with `twr run CONFIG`",
-                dir.display()
-            );
-        }
-        // An edit since the session started is refused (exit 3, naming the key) before
-        // its values are checked; the library checks again under the session's lock.
-        refuse_unless_accepted(
-            &dir.join("config.toml"),
-            session::config_change(dir)?.as_deref(),
-            args.accept_config_change,
-            RUN_RECORD,
-        )?;
-        let cfg = RunConfig::load(&dir.join("config.toml"))?;
-        // A hand-edited config.toml is held to the ranges a new run's is.
-        let fs = twr_formats::sample_rate(&dir.join("target.csv"), None)
-            .with_context(|| format!("{}: the session's target", dir.display()))?;
-        cfg.validate_ranges(fs)
-            .with_context(|| format!("{}", dir.join("config.toml").display()))?;
-        // `twr run` stored absolute paths in the session's config.toml.
-        let model = rig_model(&cfg.rig, dir)?;
-        let mut player = virtual_player(&model, cfg.seed)?;
-        let mut progress = SessionProgress::new();
-        let (_, s) = session::resume_session_observed(dir, player.as_mut(), &opts, &mut progress)?;
-        progress.finish();
-        say(&format!("resumed session {}", dir.display()));
-        write_run_info(dir, "twr run --resume", started);
-        write_report(dir);
-        (s, dir.clone())
+        (resume(dir, &opts, started)?, dir.clone())
     } else {
         let Some(path) = &args.config else {
             bail!("give a configuration file, or --resume DIR");
         };
-        let mut cfg = RunConfig::load(path)?;
-        for w in cfg.unused_keys_of_file(path) {
-            tracing::warn!("{w}");
-        }
-        let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        // Which rig and target, before their paths are resolved: both given is the
-        // error to name, not a missing file of one of them.
-        cfg.rig.source(&base, twr_rig::DEFAULT_PRESET)?;
-        cfg.target_file(&base)?;
-        // Store absolute paths in the session's config.toml, so --resume finds them.
-        for f in [&mut cfg.rig.file, &mut cfg.target.file]
-            .into_iter()
-            .flatten()
-        {
-            let p = base.join(&*f);
-            *f = p
-                .canonicalize()
-                .with_context(|| format!("{}: no such file", p.display()))?;
-        }
-        // The ranges first, so that a refused value names the file it is in (the
-        // session checks them again, without the file's name).
-        cfg.validate_ranges(cfg.target_fs(&base)?)
-            .with_context(|| format!("{}", path.display()))?;
-        let out = args.out.clone().unwrap_or_else(|| {
-            let stem = path
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_else(|| "twr".into());
-            base.join(format!("{stem}-session"))
-        });
-        let inputs: Vec<&Path> = [
-            Some(path.as_path()),
-            cfg.target.file.as_deref(),
-            cfg.rig.file.as_deref(),
-        ]
-        .into_iter()
-        .flatten()
-        .collect();
-        refuse_inputs_in(&out, &inputs)?;
-        let model = rig_model(&cfg.rig, &base)?;
-        let description = model.describe();
-        let mut player = virtual_player(&model, cfg.seed)?;
-        let mut progress = SessionProgress::new();
-        let (_, s) = session::run_user_session(
-            &cfg,
-            &base,
-            &out,
-            Some(&description),
-            player.as_mut(),
-            &opts,
-            &mut progress,
-            args.force,
-        )?;
-        progress.finish();
-        say(&format!("session written to {}", out.display()));
-        write_run_info(&out, "twr run", started);
-        write_report(&out);
-        (s, out)
+        start(path, &args, &opts, started)?
     };
-    if !crate::common::quiet() {
+    if !quiet() {
         print_history(&summary);
     }
     say_if_interrupted(&summary, &dir);
+    Ok(())
+}
+
+/// `twr run --resume DIR`: the session's own configuration, checked as a new run's
+/// would be, continued from its last complete update.
+fn resume(dir: &Path, opts: &SessionOptions, started: Instant) -> Result<Summary> {
+    let config = dir.join("config.toml");
+    if !config.is_file() {
+        bail!(
+            "{}: not a session folder (no config.toml); start a session with `twr run CONFIG`",
+            dir.display()
+        );
+    }
+    // An edit since the session started is refused (exit 3, naming the key) before
+    // its values are checked; the library checks again under the session's lock.
+    refuse_unless_accepted(
+        &config,
+        session::config_change(dir)?.as_deref(),
+        opts.accept_config_change,
+        RUN_RECORD,
+    )?;
+    let cfg = RunConfig::load(&config)?;
+    // A hand-edited config.toml is held to the ranges a new run's is.
+    let fs = twr_formats::sample_rate(&dir.join("target.csv"), None)
+        .with_context(|| format!("{}: the session's target", dir.display()))?;
+    cfg.validate_ranges(fs)
+        .with_context(|| format!("{}", config.display()))?;
+    // `twr run` stored absolute paths in the session's config.toml.
+    let model = rig_model(&cfg.rig, dir)?;
+    let mut player = virtual_player(&model, cfg.seed)?;
+    let mut progress = SessionProgress::new();
+    let (_, s) = session::resume_session_observed(dir, player.as_mut(), opts, &mut progress)?;
+    progress.finish();
+    say!("resumed session {}", dir.display());
+    write_run_info(dir, "twr run --resume", started);
+    write_report(dir);
+    Ok(s)
+}
+
+/// `twr run CONFIG.toml [--out DIR]`: the configuration checked (naming its file),
+/// its paths made absolute, then a new session in `--out` (default beside it).
+fn start(
+    path: &Path,
+    args: &RunArgs,
+    opts: &SessionOptions,
+    started: Instant,
+) -> Result<(Summary, PathBuf)> {
+    let mut cfg = RunConfig::load(path)?;
+    for w in cfg.unused_keys_of_file(path) {
+        tracing::warn!("{w}");
+    }
+    let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    // Which rig and target, before their paths are resolved: both given is the
+    // error to name, not a missing file of one of them.
+    cfg.rig.source(&base, DEFAULT_PRESET)?;
+    cfg.target_file(&base)?;
+    absolute_inputs(&mut cfg, &base)?;
+    // The ranges first, so that a refused value names the file it is in (the
+    // session checks them again, without the file's name).
+    cfg.validate_ranges(cfg.target_fs(&base)?)
+        .with_context(|| format!("{}", path.display()))?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        let stem = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "twr".into());
+        base.join(format!("{stem}-session"))
+    });
+    let inputs: Vec<&Path> = [
+        Some(path),
+        cfg.target.file.as_deref(),
+        cfg.rig.file.as_deref(),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    refuse_inputs_in(&out, &inputs)?;
+    let model = rig_model(&cfg.rig, &base)?;
+    let description = model.describe();
+    let mut player = virtual_player(&model, cfg.seed)?;
+    let mut progress = SessionProgress::new();
+    let (_, s) = session::run_user_session(
+        &cfg,
+        &base,
+        &out,
+        Some(&description),
+        player.as_mut(),
+        opts,
+        &mut progress,
+        args.force,
+    )?;
+    progress.finish();
+    say!("session written to {}", out.display());
+    write_run_info(&out, "twr run", started);
+    write_report(&out);
+    Ok((s, out))
+}
+
+/// Makes the rig and target file paths of `cfg` (relative to `base`) absolute, so
+/// that the session's config.toml finds them on `--resume`.
+fn absolute_inputs(cfg: &mut RunConfig, base: &Path) -> Result<()> {
+    for f in [&mut cfg.rig.file, &mut cfg.target.file]
+        .into_iter()
+        .flatten()
+    {
+        let p = base.join(&*f);
+        *f = p
+            .canonicalize()
+            .with_context(|| format!("{}: no such file", p.display()))?;
+    }
     Ok(())
 }
 
@@ -291,7 +308,7 @@ fn refuse_inputs_in(out: &Path, inputs: &[&Path]) -> Result<()> {
     for name in ["config.toml", "target.csv"] {
         let written = out.join(name);
         if let Some(input) = inputs.iter().find(|i| same(&written, i)) {
-            return Err(twr_session::error::refused(
+            return Err(refused(
                 Refusal::Occupied,
                 format!(
                     "--out {}: the session would write its own {name} over this run's input {}; choose another --out",
@@ -308,8 +325,8 @@ fn refuse_inputs_in(out: &Path, inputs: &[&Path]) -> Result<()> {
 /// After a session that Ctrl-C stopped early: says how to go on (on stderr, even with
 /// `-q`: the run did not do what was asked) and has `main` exit with 130.
 fn say_if_interrupted(s: &Summary, dir: &Path) {
-    if crate::interrupt::interrupted() && s.status == "running" {
-        crate::interrupt::mark_stopped_early();
+    if interrupt::interrupted() && s.status == "running" {
+        interrupt::mark_stopped_early();
         eprintln!(
             "interrupted (Ctrl-C) after update {}: the session is complete to there; continue with `twr run --resume {}`",
             s.updates,
@@ -320,7 +337,7 @@ fn say_if_interrupted(s: &Summary, dir: &Path) {
 
 /// `twr demo`: `two-stage` on preset F with the built-in road target.
 pub fn demo(args: DemoArgs) -> Result<()> {
-    let started = std::time::Instant::now();
+    let started = Instant::now();
     let mut cfg = RunConfig {
         seed: args.seed,
         ..RunConfig::default()
@@ -328,7 +345,7 @@ pub fn demo(args: DemoArgs) -> Result<()> {
     // --noise switches noise on; without it a bundle's own noise (lab) stays.
     cfg.rig.noise = args.noise.then_some(true);
     cfg.rig.physics = args.physics.map(|p| p.to_string());
-    if std::path::Path::new(&args.rig).is_file() {
+    if Path::new(&args.rig).is_file() {
         cfg.rig.file = Some(PathBuf::from(&args.rig));
     } else {
         cfg.rig.preset = Some(args.rig.clone());
@@ -338,7 +355,7 @@ pub fn demo(args: DemoArgs) -> Result<()> {
     let model = rig_model(&cfg.rig, Path::new("."))?;
     let description = model.describe();
     let mut player = virtual_player(&model, cfg.seed)?;
-    crate::say!(
+    say!(
         "twr demo: strategy {}, rig {} ({} drives, physics {}), road target (ISO 8608 class A, 1.6 mm rms, 60 s)",
         cfg.strategy,
         model.name(),
@@ -346,7 +363,7 @@ pub fn demo(args: DemoArgs) -> Result<()> {
         cfg.rig.physics.as_deref().unwrap_or("linear")
     );
     let mut progress = SessionProgress::new();
-    crate::interrupt::catch();
+    interrupt::catch();
     let (_, s) = session::run_user_session(
         &cfg,
         Path::new("."),
@@ -358,33 +375,26 @@ pub fn demo(args: DemoArgs) -> Result<()> {
         args.force,
     )?;
     progress.finish();
-    if !crate::common::quiet() {
+    if !quiet() {
         print_history(&s);
     }
-    say(&format!("session written to {}", args.out.display()));
+    say!("session written to {}", args.out.display());
     write_run_info(&args.out, "twr demo", started);
     write_report(&args.out);
     say_if_interrupted(&s, &args.out);
     Ok(())
 }
 
-/// Prints a line unless `-q`.
-fn say(line: &str) {
-    if !crate::common::quiet() {
-        println!("{line}");
-    }
-}
-
 /// Records which twr wrote the session and how long the command took (`run.json`, kept
 /// apart from `summary.json`, which must not depend on the wall clock).
-fn write_run_info(dir: &Path, command: &str, started: std::time::Instant) {
+fn write_run_info(dir: &Path, command: &str, started: Instant) {
     let info = RunInfo::new(
         env!("CARGO_PKG_VERSION"),
         command,
         started.elapsed().as_secs_f64(),
-        std::time::SystemTime::now(),
+        SystemTime::now(),
     );
-    if let Err(e) = crate::common::write_json(&dir.join("run.json"), &info) {
+    if let Err(e) = write_json(&dir.join("run.json"), &info) {
         eprintln!("warning: {e:#}");
     }
 }
@@ -393,7 +403,7 @@ fn write_run_info(dir: &Path, command: &str, started: std::time::Instant) {
 /// the run whose results are already on disk.
 fn write_report(dir: &Path) {
     match twr_report::write_session_report(dir, &twr_report::SessionOptions::default(), None) {
-        Ok(p) => say(&format!("report written to {}", p.display())),
+        Ok(p) => say!("report written to {}", p.display()),
         Err(e) => eprintln!(
             "warning: the report of {} could not be written: {e}",
             dir.display()

@@ -1,31 +1,63 @@
-//! What every command shares: output-file policy, JSON writing, option parsing.
+//! What every command shares: the `--quiet` switch and [`say!`], output-file policy,
+//! JSON and stdout writing, option parsing, reading time histories, and how they are
+//! shown (percentages, the streaming block size). A command family imports this module
+//! and no other family, so what two families need has its one home here.
+
+use std::io::Write;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
-use std::path::Path;
 use twr_core::spectra::{Detrend, WelchConfig};
 use twr_core::window::Window;
+use twr_core::Signals;
 
-static QUIET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+/// Samples per channel the streaming commands read at a time (64 s at 1024 Hz: 24
+/// channels take 12.6 MB), so memory does not grow with the record.
+pub const CHUNK: usize = 1 << 16;
+
+static QUIET: AtomicBool = AtomicBool::new(false);
 
 /// Set once from `--quiet` ("print only errors").
 pub fn set_quiet(q: bool) {
-    QUIET.store(q, std::sync::atomic::Ordering::Relaxed);
+    QUIET.store(q, Ordering::Relaxed);
 }
 
-/// True under `--quiet`: a command that succeeds prints nothing.
+/// True under `--quiet`: a command that succeeds prints nothing, and no progress is
+/// drawn.
 pub fn quiet() -> bool {
-    QUIET.load(std::sync::atomic::Ordering::Relaxed)
+    QUIET.load(Ordering::Relaxed)
 }
 
-/// `println!` unless `--quiet`: the human output of a command that succeeds.
-#[macro_export]
+/// `println!` unless `--quiet`: the human output of a command that succeeds. Imported
+/// by path (`use crate::common::say`), not exported at the crate root, so that a
+/// command module names only this module.
 macro_rules! say {
     ($($arg:tt)*) => {
         if !$crate::common::quiet() {
             println!($($arg)*);
         }
     };
+}
+pub(crate) use say;
+
+/// `x` (a fraction) in percent with 3 decimals, `-` when not finite: the error columns
+/// of the iteration and study tables.
+pub fn pct(x: f64) -> String {
+    if x.is_finite() {
+        format!("{:.3}", 100.0 * x)
+    } else {
+        "-".into()
+    }
+}
+
+/// Writes `text` to stdout, returning an error (not a panic) on a closed pipe.
+pub fn write_stdout(text: &str) -> Result<()> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|()| out.flush())
+        .context("cannot write to stdout")
 }
 
 /// Refuses an output path a file cannot be written to, before any work is done: a
@@ -154,17 +186,13 @@ pub fn split_names(s: &str) -> Vec<String> {
 
 /// Reads a time-history file (CSV or RPC III by extension); `fs` for CSV files without
 /// a time column. A directory is refused as one (by the reader).
-pub fn read_file(path: &Path, fs: Option<f64>) -> Result<twr_core::Signals> {
+pub fn read_file(path: &Path, fs: Option<f64>) -> Result<Signals> {
     Ok(twr_formats::read_signals(path, fs)?)
 }
 
 /// The channels of `s` named in the comma-separated `names` (all of them when `None`);
 /// `what` names the option in errors.
-pub fn select(
-    s: twr_core::Signals,
-    names: &Option<String>,
-    what: &str,
-) -> Result<twr_core::Signals> {
+pub fn select(s: Signals, names: &Option<String>, what: &str) -> Result<Signals> {
     match names {
         None => Ok(s),
         Some(list) => {

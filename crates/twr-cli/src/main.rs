@@ -1,6 +1,5 @@
 //! `twr`: Time Waveform Replication for multi-axis servo-hydraulic test rigs.
 
-mod calib_figures;
 mod cmd_calib;
 mod cmd_durability;
 mod cmd_files;
@@ -127,7 +126,6 @@ fn main() -> ExitCode {
     default_sigpipe();
     let cli = Cli::parse();
     init_logging(cli.quiet, cli.verbose);
-    progress::set_quiet(cli.quiet);
     common::set_quiet(cli.quiet);
     // The one global pool, built once; 0 asks rayon for its default (all cores).
     let threads = cli.threads.map_or(0, usize::from);

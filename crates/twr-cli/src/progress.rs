@@ -6,7 +6,6 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::convert::Infallible;
 use std::io::IsTerminal;
 use std::ops::ControlFlow;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 use twr_core::frf::Frf;
 use twr_core::Signals;
@@ -14,16 +13,12 @@ use twr_engine::engine::State;
 use twr_engine::ident::SiReport;
 use twr_engine::run::Observer;
 
-static QUIET: AtomicBool = AtomicBool::new(false);
-
-/// Set once from `--quiet`.
-pub fn set_quiet(q: bool) {
-    QUIET.store(q, Ordering::Relaxed);
-}
+use crate::common::quiet;
+use crate::interrupt::interrupted;
 
 /// Whether progress should be drawn: stderr is a terminal and not `--quiet`.
 pub fn visible() -> bool {
-    !QUIET.load(Ordering::Relaxed) && std::io::stderr().is_terminal()
+    !quiet() && std::io::stderr().is_terminal()
 }
 
 /// A spinner with a message and the elapsed time (hidden when not [`visible`]).
@@ -114,7 +109,7 @@ impl Observer for SessionProgress {
             self.pb
                 .set_message(format!("update {}: {}", r.number, errs.join(", ")));
         }
-        if crate::interrupt::interrupted() {
+        if interrupted() {
             return Ok(ControlFlow::Break(()));
         }
         Ok(ControlFlow::Continue(()))
