@@ -123,7 +123,8 @@ pub struct ChannelInfo {
 pub struct FileInfo {
     pub file: String,
     /// `csv`, `rpc3` or `uff`.
-    pub format: &'static str,
+    #[serde(serialize_with = "serialize_format")]
+    pub format: Kind,
     /// RPC III storage (`SHORT_INTEGER` or `FLOATING_POINT`); `binary` for a universal
     /// file of 58b time responses.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -135,6 +136,29 @@ pub struct FileInfo {
     /// Duration, s (samples / fs).
     pub duration_s: f64,
     pub channels: Vec<ChannelInfo>,
+}
+
+/// The name of a file kind in `twr info --json`.
+fn format_name(kind: Kind) -> &'static str {
+    match kind {
+        Kind::Csv => "csv",
+        Kind::Rpc3 => "rpc3",
+        Kind::Uff => "uff",
+    }
+}
+
+/// The name of a file kind in the text of `twr info`.
+fn format_title(kind: Kind) -> &'static str {
+    match kind {
+        Kind::Csv => "CSV",
+        Kind::Rpc3 => "RPC III",
+        Kind::Uff => "UFF 58",
+    }
+}
+
+/// [`FileInfo::format`] as its [`format_name`].
+fn serialize_format<S: serde::Serializer>(kind: &Kind, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(format_name(*kind))
 }
 
 /// Opens a file for streaming in its own units (or SI with `si`); an RPC III file's
@@ -402,11 +426,7 @@ pub fn file_info(path: &Path, fs: Option<f64>) -> Result<FileInfo> {
     let samples = r.position();
     Ok(FileInfo {
         file: path.display().to_string(),
-        format: match kind_of(path)? {
-            Kind::Rpc3 => "rpc3",
-            Kind::Uff => "uff",
-            Kind::Csv => "csv",
-        },
+        format: kind_of(path)?,
         // An RPC III file's storage; a binary universal file (58b).
         data_type: rpc
             .map(|f| f.data_type.keyword())
@@ -466,11 +486,7 @@ pub fn info_table(i: &FileInfo) -> String {
     let mut out = format!(
         "{}: {}{}, {} channels, {} samples at {} Hz, {} s\n",
         i.file,
-        match i.format {
-            "rpc3" => "RPC III",
-            "uff" => "UFF 58",
-            _ => "CSV",
-        },
+        format_title(i.format),
         i.data_type.map(|d| format!(" {d}")).unwrap_or_default(),
         i.channels.len(),
         i.samples,
@@ -515,6 +531,7 @@ mod tests {
     use std::path::{Path, PathBuf};
 
     use twr_formats::rpc3::{self, DataType};
+    use twr_formats::Kind;
 
     use super::{convert, exact, file_info, info_table, ConvertArgs, StorageArg};
 
@@ -546,7 +563,7 @@ mod tests {
     #[test]
     fn info_of_the_ncode_file() {
         let i = file_info(&ncode(), None).unwrap();
-        assert_eq!(i.format, "rpc3");
+        assert_eq!(i.format, Kind::Rpc3);
         assert_eq!(i.data_type, Some("SHORT_INTEGER"));
         assert_eq!(i.fs_hz, 250.0);
         assert_eq!(i.samples, 2048);
@@ -562,6 +579,7 @@ mod tests {
         );
         assert!(t.contains("FDO_54xLoc_sh"), "{t}");
         let j = serde_json::to_value(&i).unwrap();
+        assert_eq!(j["format"], "rpc3");
         assert_eq!(j["channels"][1]["unit"], "m/s^2");
         assert_eq!(j["fs_hz"], 250.0);
         let e = file_info(&ncode(), Some(200.0)).unwrap_err().to_string();

@@ -4,6 +4,7 @@ use crate::common::{check_output, check_output_folder, say};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use twr_report::{load_session, load_study, study_report, write_html, write_pngs, SessionOptions};
+use twr_session::layout::REPORT_FILE;
 
 /// Write the report of a session (or of a study) as one self-contained HTML file.
 ///
@@ -86,7 +87,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
         }
         // The default report is the folder's own and is always rewritten.
         None if study => args.dir.with_extension("html"),
-        None => args.dir.join("report.html"),
+        None => args.dir.join(REPORT_FILE),
     };
     if out.is_dir() {
         bail!("{} is a directory, not a file", out.display());

@@ -127,12 +127,20 @@ fn refuse_unstable(spec: &str, model: &RigModel) -> Result<()> {
             RigReport::Table { info, .. } => info.spectral_radius,
         },
     };
-    if radius.is_nan() || radius >= 1.0 - 1e-12 {
+    if !is_stable(radius) {
         bail!(
             "rig '{spec}': its closed loop is UNSTABLE (largest |z| of the closed-loop poles = {radius:.6}, needs < 1; see twr rig info {spec}); nothing was played. Pass --allow-unstable to play it anyway"
         );
     }
     Ok(())
+}
+
+/// The stability bound of a closed loop, as `twr rig info` judges the table and the
+/// CUBE: every |z| below 1 - 1e-12 (a NaN radius is not stable). TODO(lead): export
+/// `twr_rig::is_stable(spectral_radius: f64) -> bool` (today the private
+/// `shared::modal::is_stable`), then use it here.
+fn is_stable(spectral_radius: f64) -> bool {
+    spectral_radius < 1.0 - 1e-12
 }
 
 /// Refuses a drive channel of the rig in a unit other than the rig's (after the

@@ -12,18 +12,24 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
+use twr_engine::robust::VARIANTS;
 use twr_engine::Strategy;
 use twr_rig::Physics;
 use twr_study::calibration::{CalibrationOutput, CalibrationSettings, CalibrationStudy};
 use twr_study::cube::{CubeSettings, CubeStudy};
 use twr_study::hydraulics::{HydraulicsOutput, HydraulicsSettings, HydraulicsStudy};
-use twr_study::paper::{PaperOutput, PaperSettings, PaperStudy};
-use twr_study::robust::{RobustOutput, RobustSettings, RobustStudy};
-use twr_study::twr::{TwrSettings, TARGETS};
+use twr_study::paper::{PaperOutput, PaperSettings, PaperStudy, CONDITIONS};
+use twr_study::robust::{RobustOutput, RobustResult, RobustSettings, RobustStudy};
+use twr_study::twr::{TwrResult, TwrSettings, TARGETS};
 use twr_study::{CaseOutcome, Study, Whole};
 
-use crate::common::{check_output, pct, quiet, say, split_names};
+use crate::common::{check_output, help_naming, pct, quiet, say, split_names};
 use crate::progress;
+
+/// The built-in sine target of `twr_study::twr::TARGETS` (paper figure 12).
+/// TODO(lead): export `twr_study::twr::{SINE, ROAD}` (with `TARGETS = [SINE, ROAD]`,
+/// and use them in `TwrSettings::target`), then use them here.
+const SINE: &str = "sine";
 
 /// Parameter studies: whole, one case at a time (for a cluster), or merged.
 #[derive(Debug, Subcommand)]
@@ -104,11 +110,13 @@ impl TwrArgs {
 /// calibration studies share its grid).
 #[derive(Debug, Args)]
 pub struct GridArgs {
-    /// Only these conditions, comma-separated (of B, C, D, E, E-prime, F).
-    #[arg(long, value_name = "LIST")]
+    // Help: "Only these conditions, comma-separated (of B, C, ...)".
+    #[arg(long, value_name = "LIST",
+          help = help_naming("Only these conditions, comma-separated", &CONDITIONS))]
     pub conditions: Option<String>,
-    /// Only these strategies, comma-separated (of nonmodal, modal, modal-z, two-stage).
-    #[arg(long, value_name = "LIST")]
+    // Help: "Only these strategies, comma-separated (of nonmodal, ...)".
+    #[arg(long, value_name = "LIST",
+          help = help_naming("Only these strategies, comma-separated", &Strategy::ALL.map(Strategy::name)))]
     pub strategies: Option<String>,
 }
 
@@ -159,7 +167,7 @@ fn targets(target: &Option<String>, all: Vec<String>) -> Result<Vec<String>> {
     match target {
         None => Ok(all),
         Some(t) if TARGETS.contains(&t.as_str()) => Ok(vec![t.clone()]),
-        Some(t) => bail!("--target '{t}': allowed are sine, road"),
+        Some(t) => bail!("--target '{t}': allowed are {}", TARGETS.join(", ")),
     }
 }
 
@@ -239,7 +247,7 @@ pub struct PaperArgs {
     pub noise: bool,
     /// Physics of the table: `linear` (the paper's) or `lab` (orifice flow, rated-flow
     /// saturation, noise, 450 kg payload; MODEL.md "Realistic hydraulics").
-    #[arg(long, value_name = "linear|lab", default_value = "linear")]
+    #[arg(long, value_name = "linear|lab", default_value_t = Physics::Linear)]
     pub physics: Physics,
     /// Only this target (`sine` or `road`).
     #[arg(long)]
@@ -259,7 +267,7 @@ pub struct RobustArgs {
     #[command(flatten)]
     pub twr: TwrArgs,
     /// Physics of the table (default `lab`).
-    #[arg(long, value_name = "linear|lab", default_value = "lab")]
+    #[arg(long, value_name = "linear|lab", default_value_t = Physics::Lab)]
     pub physics: Physics,
     /// Switch the noise on on top of the physics (`lab` has it on anyway).
     #[arg(long)]
@@ -269,8 +277,9 @@ pub struct RobustArgs {
     pub target: Option<String>,
     #[command(flatten)]
     pub grid: GridArgs,
-    /// Only these variants, comma-separated (of plain, si, gain, backoff, untracked, robust).
-    #[arg(long, value_name = "LIST")]
+    // Help: "Only these variants, comma-separated (of plain, si, ...)".
+    #[arg(long, value_name = "LIST",
+          help = help_naming("Only these variants, comma-separated", &VARIANTS))]
     pub variants: Option<String>,
     /// Seeds of the SI and rig noise, comma-separated (default 1,2,3).
     #[arg(long, value_name = "LIST")]
@@ -307,9 +316,10 @@ fn paper(args: &PaperArgs) -> Result<()> {
 fn print_paper(study: &PaperStudy, w: &Whole<PaperOutput>) {
     let s = study.settings();
     for t in &s.targets {
-        let title = match t.as_str() {
-            "sine" => "Sine target, 5 Hz, 1 mm (paper figure 12): after the last update",
-            _ => "Road target, 1-50 Hz, 1.6 mm rms (paper figure 14): after the last update",
+        let title = if t == SINE {
+            "Sine target, 5 Hz, 1 mm (paper figure 12): after the last update"
+        } else {
+            "Road target, 1-50 Hz, 1.6 mm rms (paper figure 14): after the last update"
         };
         print_paper_table(&w.output, s, t, title);
     }
@@ -368,18 +378,8 @@ fn print_robust(study: &RobustStudy, w: &Whole<RobustOutput>) {
         for c in &s.conditions {
             for k in &s.strategies {
                 for v in &s.variants {
-                    let rows: Vec<_> = w
-                        .output
-                        .cases
-                        .iter()
-                        .filter(|r| {
-                            &r.case.target == t
-                                && &r.case.condition == c
-                                && r.case.strategy == k.name()
-                                && &r.variant == v
-                        })
-                        .collect();
-                    let max = |f: &dyn Fn(&twr_study::robust::RobustResult) -> f64| {
+                    let rows = robust_cases(&w.output, t, c, *k, v);
+                    let max = |f: &dyn Fn(&RobustResult) -> f64| {
                         rows.iter().map(|r| f(r)).fold(f64::NAN, f64::max)
                     };
                     say!(
@@ -405,6 +405,32 @@ fn print_robust(study: &RobustStudy, w: &Whole<RobustOutput>) {
     );
 }
 
+/// The robust study's cases of `target`, `condition`, `strategy` and `variant` (one
+/// per seed). TODO(lead): export it from twr-study as `RobustOutput::cases_of(&self,
+/// target: &str, condition: &str, strategy: Strategy, variant: &str) -> Vec<&RobustResult>`
+/// beside `PaperOutput::get`, which owns the names a case is matched by, then use it.
+fn robust_cases<'a>(
+    output: &'a RobustOutput,
+    target: &str,
+    condition: &str,
+    strategy: Strategy,
+    variant: &str,
+) -> Vec<&'a RobustResult> {
+    output
+        .cases
+        .iter()
+        .filter(|r| {
+            r.case.target == target
+                && r.case.condition == condition
+                && r.case.strategy == strategy.name()
+                && r.variant == variant
+        })
+        .collect()
+}
+
+/// One error of a paper-study case (a fraction), as a table shows it.
+type CaseError = fn(&TwrResult) -> f64;
+
 /// The two tables of one target (Z and P error in %, conditions x strategies).
 fn print_paper_table(r: &PaperOutput, s: &PaperSettings, target: &str, title: &str) {
     say!("{title}");
@@ -413,10 +439,13 @@ fn print_paper_table(r: &PaperOutput, s: &PaperSettings, target: &str, title: &s
         .iter()
         .map(|k| format!("{:>10}", k.name()))
         .collect();
-    for (dof, label) in [
-        ("Z", "Z relative rms error, %"),
-        ("P", "Pitch relative rms error (by the Z target rms), %"),
-    ] {
+    let tables: [(&str, CaseError); 2] = [
+        ("Z relative rms error, %", |k| k.z_error),
+        ("Pitch relative rms error (by the Z target rms), %", |k| {
+            k.p_error
+        }),
+    ];
+    for (label, error) in tables {
         say!("  {label}");
         say!("  {:>9} {}", "condition", head.join(" "));
         for c in &s.conditions {
@@ -424,13 +453,10 @@ fn print_paper_table(r: &PaperOutput, s: &PaperSettings, target: &str, title: &s
                 .strategies
                 .iter()
                 .map(|&k| match r.get(target, c, k) {
-                    Some(k) => {
-                        let v = if dof == "Z" { k.z_error } else { k.p_error };
-                        format!(
-                            "{:>10}",
-                            format!("{}{}", pct(v), if k.diverged { "*" } else { "" })
-                        )
-                    }
+                    Some(k) => format!(
+                        "{:>10}",
+                        format!("{}{}", pct(error(k)), if k.diverged { "*" } else { "" })
+                    ),
                     None => format!("{:>10}", "-"),
                 })
                 .collect();
@@ -526,7 +552,7 @@ pub struct HydraulicsArgs {
     #[command(flatten)]
     pub twr: TwrArgs,
     /// Target (sine or road).
-    #[arg(long, default_value = "sine")]
+    #[arg(long, default_value = SINE)]
     pub target: String,
 }
 

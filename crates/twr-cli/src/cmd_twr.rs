@@ -6,13 +6,14 @@ use std::time::{Instant, SystemTime};
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
+use twr_core::kinematics::DOF6;
 use twr_core::Signals;
 use twr_engine::run::{FnPlayer, Player};
 use twr_engine::{EngineError, PlayId};
 use twr_rig::{Overrides, Physics, RigModel, DEFAULT_PRESET, PHYSICS_NAMES};
 use twr_session::config::{refuse_unless_accepted, RigSpec};
 use twr_session::error::refused;
-use twr_session::layout::RUN_RECORD;
+use twr_session::layout::{CONFIG_FILE, RUN_INFO_FILE, RUN_RECORD, TARGET_FILE};
 use twr_session::run::{self as session, SessionOptions};
 use twr_session::schema::{RunInfo, Summary};
 use twr_session::{Refusal, RunConfig};
@@ -20,6 +21,23 @@ use twr_session::{Refusal, RunConfig};
 use crate::common::{pct, quiet, say, write_json};
 use crate::interrupt;
 use crate::progress::SessionProgress;
+
+/// The DOFs of an actuator pair, as `twr_engine::control::ControlSpace::pair` names
+/// them. TODO(lead): export `twr_engine::control::PAIR_DOFS: [&str; 2] = ["Z", "P"]`
+/// (and build `ControlSpace::pair` from it), then use it here.
+const PAIR_DOFS: [&str; 2] = ["Z", "P"];
+
+/// The view of a virtual rig's true positions (an external reference), as
+/// `twr_rig::describe` names it in the rig description's kinematics. TODO(lead):
+/// export `twr_rig::describe::TRUE_VIEW: &str = "true"` (beside `SENSED_VIEW =
+/// "sensed"`, both used by `ordered_views`), then use it here.
+const TRUE_VIEW: &str = "true";
+
+/// `Summary::status` of a session that can go on (`twr run --resume`). TODO(lead):
+/// export `twr_session::schema::Summary::is_running(&self) -> bool` (or the status
+/// constants `STATUS_RUNNING` / `STATUS_STOPPED` that `Summary::new` writes), then
+/// use it here.
+const STATUS_RUNNING: &str = "running";
 
 /// Arguments of `twr run`.
 #[derive(Debug, Args)]
@@ -108,20 +126,31 @@ fn rig_model(spec: &RigSpec, base: &Path) -> Result<RigModel> {
     )?)
 }
 
+/// The rank of a DOF among the columns of the per-update table: the rigid-body
+/// translations, then an actuator pair's DOFs, then the rotations (`X Y Z P Roll Pitch
+/// Yaw`); any other DOF after them.
+fn dof_rank(dof: &str) -> usize {
+    let (translations, rotations) = DOF6.split_at(3);
+    translations
+        .iter()
+        .chain(&PAIR_DOFS)
+        .chain(rotations)
+        .position(|d| *d == dof)
+        .unwrap_or(usize::MAX)
+}
+
 /// Prints the per-update table of a session.
 fn print_history(s: &Summary) {
     // Columns: every DOF's error as TWR observes it (the engine's own), then the same
-    // DOFs in the `true` monitor where the rig has one (an external reference).
-    const ORDER: [&str; 7] = ["X", "Y", "Z", "P", "Roll", "Pitch", "Yaw"];
-    let rank = |d: &str| ORDER.iter().position(|o| *o == d).unwrap_or(ORDER.len());
+    // DOFs in the true-position monitor where the rig has one (an external reference).
     let mut dofs: Vec<String> = s
         .history
         .first()
         .map(|r| r.errors.keys().cloned().collect())
         .unwrap_or_default();
-    dofs.sort_by_key(|d| (rank(d), d.clone()));
+    dofs.sort_by_key(|d| (dof_rank(d), d.clone()));
     // The true-position columns fit for a few DOFs; the report has them all.
-    let has_true = dofs.len() <= 3 && s.history.iter().any(|r| r.monitors.contains_key("true"));
+    let has_true = dofs.len() <= 3 && s.history.iter().any(|r| r.monitors.contains_key(TRUE_VIEW));
     let mut head = format!("{:>6}  {:>12}", "update", "updated");
     for d in &dofs {
         head.push_str(&format!("  {:>10}", format!("{d} err %")));
@@ -144,7 +173,7 @@ fn print_history(s: &Summary) {
             for d in &dofs {
                 let v = r
                     .monitors
-                    .get("true")
+                    .get(TRUE_VIEW)
                     .and_then(|m| m.get(d))
                     .copied()
                     .unwrap_or(f64::NAN);
@@ -190,10 +219,10 @@ pub fn run(args: RunArgs) -> Result<()> {
 /// `twr run --resume DIR`: the session's own configuration, checked as a new run's
 /// would be, continued from its last complete update.
 fn resume(dir: &Path, opts: &SessionOptions, started: Instant) -> Result<Summary> {
-    let config = dir.join("config.toml");
+    let config = dir.join(CONFIG_FILE);
     if !config.is_file() {
         bail!(
-            "{}: not a session folder (no config.toml); start a session with `twr run CONFIG`",
+            "{}: not a session folder (no {CONFIG_FILE}); start a session with `twr run CONFIG`",
             dir.display()
         );
     }
@@ -207,7 +236,7 @@ fn resume(dir: &Path, opts: &SessionOptions, started: Instant) -> Result<Summary
     )?;
     let cfg = RunConfig::load(&config)?;
     // A hand-edited config.toml is held to the ranges a new run's is.
-    let fs = twr_formats::sample_rate(&dir.join("target.csv"), None)
+    let fs = twr_formats::sample_rate(&dir.join(TARGET_FILE), None)
         .with_context(|| format!("{}: the session's target", dir.display()))?;
     cfg.validate_ranges(fs)
         .with_context(|| format!("{}", config.display()))?;
@@ -305,7 +334,7 @@ fn refuse_inputs_in(out: &Path, inputs: &[&Path]) -> Result<()> {
         (Ok(x), Ok(y)) => x == y,
         _ => false,
     };
-    for name in ["config.toml", "target.csv"] {
+    for name in [CONFIG_FILE, TARGET_FILE] {
         let written = out.join(name);
         if let Some(input) = inputs.iter().find(|i| same(&written, i)) {
             return Err(refused(
@@ -325,7 +354,7 @@ fn refuse_inputs_in(out: &Path, inputs: &[&Path]) -> Result<()> {
 /// After a session that Ctrl-C stopped early: says how to go on (on stderr, even with
 /// `-q`: the run did not do what was asked) and has `main` exit with 130.
 fn say_if_interrupted(s: &Summary, dir: &Path) {
-    if interrupt::interrupted() && s.status == "running" {
+    if interrupt::interrupted() && s.status == STATUS_RUNNING {
         interrupt::mark_stopped_early();
         eprintln!(
             "interrupted (Ctrl-C) after update {}: the session is complete to there; continue with `twr run --resume {}`",
@@ -360,7 +389,7 @@ pub fn demo(args: DemoArgs) -> Result<()> {
         cfg.strategy,
         model.name(),
         description.drives.len(),
-        cfg.rig.physics.as_deref().unwrap_or("linear")
+        args.physics.unwrap_or_default()
     );
     let mut progress = SessionProgress::new();
     interrupt::catch();
@@ -394,7 +423,7 @@ fn write_run_info(dir: &Path, command: &str, started: Instant) {
         started.elapsed().as_secs_f64(),
         SystemTime::now(),
     );
-    if let Err(e) = write_json(&dir.join("run.json"), &info) {
+    if let Err(e) = write_json(&dir.join(RUN_INFO_FILE), &info) {
         eprintln!("warning: {e:#}");
     }
 }

@@ -52,6 +52,13 @@ pub fn pct(x: f64) -> String {
     }
 }
 
+/// The help line `TEXT (of A, B, C)` of an option that takes names from a list its
+/// owning crate defines (presets, conditions, strategies, variants), so that the help
+/// names exactly what the owner accepts.
+pub fn help_naming(text: &str, names: &[&str]) -> String {
+    format!("{text} (of {})", names.join(", "))
+}
+
 /// Writes `text` to stdout, returning an error (not a panic) on a closed pipe.
 pub fn write_stdout(text: &str) -> Result<()> {
     let mut out = std::io::stdout().lock();

@@ -22,6 +22,9 @@ use std::process::ExitCode;
 /// exhaust a machine's memory before a single one works.
 const MAX_THREADS: i64 = 1024;
 
+/// Exit code of an input refused on purpose with nothing changed (DESIGN.md).
+const EXIT_REFUSED: u8 = 3;
+
 /// Time Waveform Replication (drive-file iteration) for servo-hydraulic test rigs.
 ///
 /// Identify a rig from noise runs, compute drives that make it reproduce a target,
@@ -195,7 +198,7 @@ fn exit_code(e: &anyhow::Error) -> ExitCode {
                 .is_some_and(twr_engine::EngineError::is_refusal)
     });
     if refused {
-        ExitCode::from(3)
+        ExitCode::from(EXIT_REFUSED)
     } else {
         ExitCode::FAILURE
     }

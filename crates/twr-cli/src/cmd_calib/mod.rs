@@ -16,7 +16,7 @@ use serde::Serialize;
 use twr_calib::{all, lvdt, offset, pid, span, valve, Table, VirtualTable};
 use twr_core::Signals;
 use twr_report::Figure;
-use twr_rig::{ControllerSettings, Overrides, RigModel, RigParams};
+use twr_rig::{ControllerSettings, Overrides, RigModel, RigParams, PRESETS};
 
 use crate::common::{check_output, check_output_folder, say, write_json};
 
@@ -57,8 +57,8 @@ pub struct CalibrateArgs {
     /// The procedure.
     #[arg(value_enum)]
     pub procedure: Procedure,
-    /// Rig: a preset (B, C, D, E, E-prime, F) or a rig file (TOML).
-    #[arg(long)]
+    // Help: "Rig: a preset (B, C, ...) or a rig file (TOML)", the 2-DOF table's presets.
+    #[arg(long, help = format!("Rig: a preset ({}) or a rig file (TOML)", PRESETS.join(", ")))]
     pub rig: String,
     /// Output directory (created if missing).
     #[arg(long)]
@@ -120,8 +120,9 @@ fn load_rig(spec: &str) -> Result<RigParams> {
         RigModel::Table(p) => Ok(p),
         other => bail!(
             "rig '{spec}' ({}) is not the 2-DOF table: this command works on the 2-DOF \
-             table (presets B, C, D, E, E-prime, F or a `kind = \"table\"` rig file)",
-            other.name()
+             table (presets {} or a `kind = \"table\"` rig file)",
+            other.name(),
+            PRESETS.join(", ")
         ),
     }
 }
