@@ -1,11 +1,13 @@
 //! `twr rainflow`: rainflow cycles (ASTM E1049-85) of every channel of a file, with the
 //! pseudo-damage they add up to.
 
-use crate::common::{check_output, read_file, say, select, write_json};
+use std::path::PathBuf;
+
 use anyhow::{Context, Result};
 use serde::Serialize;
-use std::path::PathBuf;
 use twr_core::durability::{damage_of_cycles, rainflow, Cycle, DEFAULT_SLOPES};
+
+use crate::common::{check_output, read_file, say, select, write_json};
 
 /// Rainflow cycles of every channel (ASTM E1049-85, the residue as half cycles).
 #[derive(Debug, clap::Args)]

@@ -1,13 +1,15 @@
 //! `twr metrics`: error metrics of a response against its target, per channel, and
 //! with `--damage` the pseudo-damage ratio per channel and Basquin slope.
 
-use crate::common::{check_output, parse_band, read_file as read, say, write_json};
-use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
 use twr_core::durability::{channel_damage, check_slope, ChannelDamage, DEFAULT_SLOPES};
 use twr_core::fftfilt::band_pass;
 use twr_core::metrics::{compare, ChannelMetrics, MetricOptions};
 use twr_core::Signals;
+
+use crate::common::{check_output, parse_band, read_file as read, say, write_json};
 
 /// Error metrics of a response against its target, per channel.
 #[derive(Debug, clap::Args)]

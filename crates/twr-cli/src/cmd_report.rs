@@ -1,10 +1,12 @@
 //! `twr report`: the HTML report (and PNG figures) of a session folder or of a study.
 
-use crate::common::{check_output, check_output_folder, say};
-use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
 use twr_report::{load_session, load_study, study_report, write_html, write_pngs, SessionOptions};
 use twr_session::layout::REPORT_FILE;
+
+use crate::common::{check_output, check_output_folder, say};
 
 /// Write the report of a session (or of a study) as one self-contained HTML file.
 ///

@@ -6,9 +6,10 @@
 //! This module uses only library crates (no other module of the binary), so the
 //! integration tests can compile it on its own.
 
+use std::path::{Path, PathBuf};
+
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
-use std::path::{Path, PathBuf};
 use twr_session::config::FilesConfig;
 use twr_session::offline::{self, NextOptions, StatusReport};
 use twr_session::schema::PendingDrive;

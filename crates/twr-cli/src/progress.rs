@@ -2,11 +2,12 @@
 //! `--quiet` is not given; every step is also logged through `tracing` (`-v`,
 //! `RUST_LOG=info`), so a run in a pipeline or CI leaves a readable trace.
 
-use indicatif::{ProgressBar, ProgressStyle};
 use std::convert::Infallible;
 use std::io::IsTerminal;
 use std::ops::ControlFlow;
 use std::time::Duration;
+
+use indicatif::{ProgressBar, ProgressStyle};
 use twr_core::frf::Frf;
 use twr_core::Signals;
 use twr_engine::engine::State;
