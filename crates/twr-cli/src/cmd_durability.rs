@@ -1,11 +1,13 @@
 //! `twr rainflow`: rainflow cycles (ASTM E1049-85) of every channel of a file, with the
 //! pseudo-damage they add up to.
 
-use crate::common::{check_output, read_file, select, write_json};
+use std::path::PathBuf;
+
 use anyhow::{Context, Result};
 use serde::Serialize;
-use std::path::PathBuf;
 use twr_core::durability::{damage_of_cycles, rainflow, Cycle, DEFAULT_SLOPES};
+
+use crate::common::{check_output, read_file, say, select, write_json};
 
 /// Rainflow cycles of every channel (ASTM E1049-85, the residue as half cycles).
 #[derive(Debug, clap::Args)]
@@ -87,7 +89,7 @@ pub fn rainflow_cmd(args: &RainflowArgs) -> Result<()> {
                 "channels": out,
             }),
         )?;
-        crate::say!("wrote {}", p.display());
+        say!("wrote {}", p.display());
     }
     Ok(())
 }
@@ -103,7 +105,7 @@ fn print_table(out: &[ChannelCycles]) {
     for d in &first.damage {
         head.push_str(&format!(" {:>12}", format!("D (m={})", d.slope)));
     }
-    crate::say!("{head}");
+    say!("{head}");
     for c in out {
         let full = c.cycles.iter().filter(|c| c.count == 1.0).count();
         let half = c.cycles.len() - full;
@@ -115,6 +117,6 @@ fn print_table(out: &[ChannelCycles]) {
         for d in &c.damage {
             line.push_str(&format!(" {:>12.4e}", d.damage));
         }
-        crate::say!("{line}");
+        say!("{line}");
     }
 }

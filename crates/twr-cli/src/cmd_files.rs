@@ -20,8 +20,7 @@ use twr_formats::rpc3::{
 use twr_formats::stream::{Block, TimeHistoryReader, Units};
 use twr_formats::{kind_of, Kind};
 
-use crate::cmd_spectra::CHUNK;
-use crate::common::check_output;
+use crate::common::{check_output, say, CHUNK};
 
 /// RPC III sample storage.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -124,7 +123,8 @@ pub struct ChannelInfo {
 pub struct FileInfo {
     pub file: String,
     /// `csv`, `rpc3` or `uff`.
-    pub format: &'static str,
+    #[serde(serialize_with = "serialize_format")]
+    pub format: Kind,
     /// RPC III storage (`SHORT_INTEGER` or `FLOATING_POINT`); `binary` for a universal
     /// file of 58b time responses.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -136,6 +136,29 @@ pub struct FileInfo {
     /// Duration, s (samples / fs).
     pub duration_s: f64,
     pub channels: Vec<ChannelInfo>,
+}
+
+/// The name of a file kind in `twr info --json`.
+fn format_name(kind: Kind) -> &'static str {
+    match kind {
+        Kind::Csv => "csv",
+        Kind::Rpc3 => "rpc3",
+        Kind::Uff => "uff",
+    }
+}
+
+/// The name of a file kind in the text of `twr info`.
+fn format_title(kind: Kind) -> &'static str {
+    match kind {
+        Kind::Csv => "CSV",
+        Kind::Rpc3 => "RPC III",
+        Kind::Uff => "UFF 58",
+    }
+}
+
+/// [`FileInfo::format`] as its [`format_name`].
+fn serialize_format<S: serde::Serializer>(kind: &Kind, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(format_name(*kind))
 }
 
 /// Opens a file for streaming in its own units (or SI with `si`); an RPC III file's
@@ -204,7 +227,7 @@ pub fn convert(args: &ConvertArgs) -> Result<()> {
                 }
                 Ok(())
             })?;
-            crate::say!(
+            say!(
                 "wrote {}: {} channels, {} samples at {} Hz (CSV)",
                 args.output.display(),
                 h.n_channels(),
@@ -227,7 +250,7 @@ pub fn convert(args: &ConvertArgs) -> Result<()> {
                 twr_formats::uff::Encoding::Ascii
             };
             twr_formats::write_uff(&args.output, &s, encoding)?;
-            crate::say!(
+            say!(
                 "wrote {}: {} channels, {} samples at {} Hz (UFF {} time responses)",
                 args.output.display(),
                 s.n_channels(),
@@ -246,7 +269,7 @@ pub fn convert(args: &ConvertArgs) -> Result<()> {
                     );
                 }
             }
-            crate::say!(
+            say!(
                 "wrote {}: {} channels, {} samples at {} Hz (RPC III {})",
                 args.output.display(),
                 header.channels.len(),
@@ -403,11 +426,7 @@ pub fn file_info(path: &Path, fs: Option<f64>) -> Result<FileInfo> {
     let samples = r.position();
     Ok(FileInfo {
         file: path.display().to_string(),
-        format: match kind_of(path)? {
-            Kind::Rpc3 => "rpc3",
-            Kind::Uff => "uff",
-            Kind::Csv => "csv",
-        },
+        format: kind_of(path)?,
         // An RPC III file's storage; a binary universal file (58b).
         data_type: rpc
             .map(|f| f.data_type.keyword())
@@ -456,36 +475,26 @@ fn exact(x: f64) -> String {
     }
 }
 
+/// The width of a text column: its longest entry, and at least the 4 characters of
+/// its heading (`name`, `unit`).
+fn column_width<'a>(cells: impl Iterator<Item = &'a str>) -> usize {
+    cells.map(|c| c.chars().count()).max().unwrap_or(4).max(4)
+}
+
 /// The text form of `twr info`.
 pub fn info_table(i: &FileInfo) -> String {
     let mut out = format!(
         "{}: {}{}, {} channels, {} samples at {} Hz, {} s\n",
         i.file,
-        match i.format {
-            "rpc3" => "RPC III",
-            "uff" => "UFF 58",
-            _ => "CSV",
-        },
+        format_title(i.format),
         i.data_type.map(|d| format!(" {d}")).unwrap_or_default(),
         i.channels.len(),
         i.samples,
         exact(i.fs_hz),
         exact(i.duration_s)
     );
-    let w = i
-        .channels
-        .iter()
-        .map(|c| c.name.chars().count())
-        .max()
-        .unwrap_or(4)
-        .max(4);
-    let wu = i
-        .channels
-        .iter()
-        .map(|c| c.unit.chars().count())
-        .max()
-        .unwrap_or(4)
-        .max(4);
+    let w = column_width(i.channels.iter().map(|c| c.name.as_str()));
+    let wu = column_width(i.channels.iter().map(|c| c.unit.as_str()));
     let has_scale = i.channels.iter().any(|c| c.scale.is_some());
     out.push_str(&format!(
         "{:>3}  {:<w$}  {:<wu$}  {:>13}  {:>13}  {:>13}  {:>13}  {:>13}{}\n",
@@ -519,7 +528,12 @@ pub fn info_table(i: &FileInfo) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use std::path::{Path, PathBuf};
+
+    use twr_formats::rpc3::{self, DataType};
+    use twr_formats::Kind;
+
+    use super::{convert, exact, file_info, info_table, ConvertArgs, StorageArg};
 
     #[test]
     fn rates_and_durations_keep_every_digit_without_running_to_hundreds() {
@@ -549,7 +563,7 @@ mod tests {
     #[test]
     fn info_of_the_ncode_file() {
         let i = file_info(&ncode(), None).unwrap();
-        assert_eq!(i.format, "rpc3");
+        assert_eq!(i.format, Kind::Rpc3);
         assert_eq!(i.data_type, Some("SHORT_INTEGER"));
         assert_eq!(i.fs_hz, 250.0);
         assert_eq!(i.samples, 2048);
@@ -565,6 +579,7 @@ mod tests {
         );
         assert!(t.contains("FDO_54xLoc_sh"), "{t}");
         let j = serde_json::to_value(&i).unwrap();
+        assert_eq!(j["format"], "rpc3");
         assert_eq!(j["channels"][1]["unit"], "m/s^2");
         assert_eq!(j["fs_hz"], 250.0);
         let e = file_info(&ncode(), Some(200.0)).unwrap_err().to_string();

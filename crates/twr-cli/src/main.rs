@@ -1,6 +1,5 @@
 //! `twr`: Time Waveform Replication for multi-axis servo-hydraulic test rigs.
 
-mod calib_figures;
 mod cmd_calib;
 mod cmd_durability;
 mod cmd_files;
@@ -22,6 +21,9 @@ use std::process::ExitCode;
 /// computations scale to, and far below the tens of thousands of OS threads that
 /// exhaust a machine's memory before a single one works.
 const MAX_THREADS: i64 = 1024;
+
+/// Exit code of an input refused on purpose with nothing changed (DESIGN.md).
+const EXIT_REFUSED: u8 = 3;
 
 /// Time Waveform Replication (drive-file iteration) for servo-hydraulic test rigs.
 ///
@@ -127,7 +129,6 @@ fn main() -> ExitCode {
     default_sigpipe();
     let cli = Cli::parse();
     init_logging(cli.quiet, cli.verbose);
-    progress::set_quiet(cli.quiet);
     common::set_quiet(cli.quiet);
     // The one global pool, built once; 0 asks rayon for its default (all cores).
     let threads = cli.threads.map_or(0, usize::from);
@@ -197,7 +198,7 @@ fn exit_code(e: &anyhow::Error) -> ExitCode {
                 .is_some_and(twr_engine::EngineError::is_refusal)
     });
     if refused {
-        ExitCode::from(3)
+        ExitCode::from(EXIT_REFUSED)
     } else {
         ExitCode::FAILURE
     }

@@ -2,28 +2,24 @@
 //! `--quiet` is not given; every step is also logged through `tracing` (`-v`,
 //! `RUST_LOG=info`), so a run in a pipeline or CI leaves a readable trace.
 
-use indicatif::{ProgressBar, ProgressStyle};
 use std::convert::Infallible;
 use std::io::IsTerminal;
 use std::ops::ControlFlow;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
+
+use indicatif::{ProgressBar, ProgressStyle};
 use twr_core::frf::Frf;
 use twr_core::Signals;
 use twr_engine::engine::State;
 use twr_engine::ident::SiReport;
 use twr_engine::run::Observer;
 
-static QUIET: AtomicBool = AtomicBool::new(false);
-
-/// Set once from `--quiet`.
-pub fn set_quiet(q: bool) {
-    QUIET.store(q, Ordering::Relaxed);
-}
+use crate::common::quiet;
+use crate::interrupt::interrupted;
 
 /// Whether progress should be drawn: stderr is a terminal and not `--quiet`.
 pub fn visible() -> bool {
-    !QUIET.load(Ordering::Relaxed) && std::io::stderr().is_terminal()
+    !quiet() && std::io::stderr().is_terminal()
 }
 
 /// A spinner with a message and the elapsed time (hidden when not [`visible`]).
@@ -114,7 +110,7 @@ impl Observer for SessionProgress {
             self.pb
                 .set_message(format!("update {}: {}", r.number, errs.join(", ")));
         }
-        if crate::interrupt::interrupted() {
+        if interrupted() {
             return Ok(ControlFlow::Break(()));
         }
         Ok(ControlFlow::Continue(()))

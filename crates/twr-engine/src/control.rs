@@ -141,7 +141,7 @@ impl ControlSpace {
     /// (metres); `controlled` names the DOFs TWR drives (`["Z", "P"]` or `["Z"]`).
     pub fn pair(drives: [&str; 2], observed: [&str; 2], controlled: &[&str]) -> Self {
         Self::square(
-            &["Z", "P"],
+            &PAIR_DOFS,
             "m",
             &observed,
             &drives,
@@ -539,6 +539,9 @@ fn all_among(
         None => Ok(()),
     }
 }
+
+/// The DOFs of an actuator pair (paper eq. 3-4): `Z = (a1 + a2)/2`, `P = (a1 - a2)/2`.
+pub const PAIR_DOFS: [&str; 2] = ["Z", "P"];
 
 /// The indices in `all` of the names `chosen` holds, in `all`'s order.
 fn indices_of(all: &[String], chosen: &[String]) -> Vec<usize> {

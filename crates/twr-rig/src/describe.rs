@@ -63,10 +63,15 @@ pub fn cube6_description(p: &Cube6Params) -> RigDescription {
     }
 }
 
+/// The view of a virtual rig's sensed positions (its LVDTs, what the controller reads).
+pub const SENSED_VIEW: &str = "sensed";
+/// The view of a virtual rig's true positions (an external reference).
+pub const TRUE_VIEW: &str = "true";
+
 /// The `sensed` and `true` views, the one TWR observes by default first.
 fn ordered_views<T>(observes: Observes, sensed: T, truth: T) -> Vec<(String, T)> {
-    let s = ("sensed".to_string(), sensed);
-    let t = ("true".to_string(), truth);
+    let s = (SENSED_VIEW.to_string(), sensed);
+    let t = (TRUE_VIEW.to_string(), truth);
     match observes {
         Observes::Sensed => vec![s, t],
         Observes::True => vec![t, s],

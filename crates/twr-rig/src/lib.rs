@@ -35,7 +35,7 @@ pub use table::analysis;
 pub use cube6::{Cube6Params, Cube6Rig};
 pub use describe::{cube6_description, table_description, table_description_observing};
 pub use shared::controller::PidGains;
-pub use shared::modal::{Mode, Pole};
+pub use shared::modal::{is_stable, Mode, Pole};
 pub use shared::square_wave::SquareWaveOptions;
 pub use shared::streams::MAX_PLAY;
 pub use spec::{preset_names, Overrides, RigModel, RigReport, SimRig, SpecError};

@@ -41,7 +41,7 @@ pub use twr_engine::ControlSpace;
 pub struct Summary {
     /// Strategy name.
     pub strategy: String,
-    /// `running` (resumable) or `stopped`.
+    /// [`Summary::RUNNING`] (resumable) or [`Summary::STOPPED`].
     pub status: String,
     /// Why it stopped.
     pub stop: Option<StopReason>,
@@ -58,14 +58,19 @@ pub struct Summary {
 }
 
 impl Summary {
+    /// [`Summary::status`] of a session that can go on (`twr run --resume`).
+    pub const RUNNING: &'static str = "running";
+    /// [`Summary::status`] of a session that has stopped.
+    pub const STOPPED: &'static str = "stopped";
+
     /// The summary of a session whose engine progress is `p`.
     pub fn new(strategy: &str, report: &SiReport, p: &Progress) -> Self {
         Self {
             strategy: strategy.into(),
             status: if matches!(p.stop, None | Some(StopReason::Interrupted)) {
-                "running".into()
+                Self::RUNNING.into()
             } else {
-                "stopped".into()
+                Self::STOPPED.into()
             },
             stop: p.stop.clone(),
             updates: p.history.len(),

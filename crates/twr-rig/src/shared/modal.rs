@@ -164,7 +164,7 @@ pub(crate) fn spectral_radius(abs: impl Iterator<Item = f64>) -> f64 {
 
 /// The stability bound of a closed loop: every |z| below 1 - 1e-12 (a pole within
 /// round-off of the unit circle counts as unstable).
-pub(crate) fn is_stable(spectral_radius: f64) -> bool {
+pub fn is_stable(spectral_radius: f64) -> bool {
     spectral_radius < 1.0 - 1e-12
 }
 

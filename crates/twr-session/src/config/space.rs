@@ -288,7 +288,7 @@ fn built_space(
             ControlSpace::pair(
                 [&drives[0], &drives[1]],
                 [&responses[0], &responses[1]],
-                &["Z", "P"],
+                &twr_engine::control::PAIR_DOFS,
             )
         }
         SpaceKind::Cube6 => {
