@@ -14,11 +14,11 @@ use twr_calib::VirtualTable;
 use twr_iter::Strategy;
 use twr_rig::{ControllerSettings, RigParams, VirtualRig};
 
+use crate::error::{CaseError, StudyError};
 use crate::framework::{CaseId, Study};
 use crate::json::f64_or_nan;
 use crate::memo::Memo;
 use crate::twr::{self, TwrCase, TwrResult, TwrSettings, TARGETS};
-use crate::StudyError;
 
 /// Settings of the calibration study.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -159,14 +159,15 @@ pub struct CalibrationStudy {
 impl CalibrationStudy {
     /// Calibrates `condition` (all procedures, the paper's order) on a table with the
     /// settings' measurement noise.
-    fn calibrate(&self, condition: &str) -> Result<Calibrated, String> {
+    fn calibrate(&self, condition: &str) -> Result<Calibrated, CaseError> {
         let s = &self.settings;
-        let p = RigParams::preset(condition).map_err(|e| e.to_string())?;
+        let p = RigParams::preset(condition)?;
         let mut calib = p.clone();
         calib.noise = s.calibration_noise;
-        let mut table = VirtualTable::new(calib, s.calibration_seed).map_err(|e| e.to_string())?;
+        let mut table = VirtualTable::new(calib, s.calibration_seed)
+            .map_err(|e| CaseError::Table(Box::new(e)))?;
         let rep = calibrate_all(&mut table, &AllOptions::default(), s.tune_pid)
-            .map_err(|e| format!("calibration: {e}"))?;
+            .map_err(|e| CaseError::Calibration(Box::new(e)))?;
         Ok(Calibrated {
             after: p.with_settings(&rep.settings_after),
             correction: Correction {
@@ -181,27 +182,19 @@ impl CalibrationStudy {
         })
     }
 
-    /// One TWR run of the case on the rig of `params`.
-    fn twr(
-        &self,
-        target_name: &str,
-        condition: &str,
-        strategy: Strategy,
-        params: &RigParams,
-    ) -> Result<TwrResult, String> {
+    /// The TWR run of `case` on a fresh rig of its parameters (`when`: before or
+    /// after the calibration, for the message of a failure).
+    fn twr(&self, case: &TwrCase<'_>, when: &'static str) -> Result<TwrResult, CaseError> {
         let s = &self.settings.twr;
-        let target = s.target(target_name).map_err(|e| e.to_string())?;
-        let rig = VirtualRig::new(params.clone(), s.seed).map_err(|e| e.to_string())?;
-        let mut player = twr::sequential_player(rig);
-        let case = TwrCase {
-            target_name,
-            target: &target,
-            condition,
-            strategy,
-            params,
-            pitch_trace: false,
+        let run = || -> Result<TwrResult, CaseError> {
+            let rig = VirtualRig::new(case.params.clone(), s.seed)?;
+            let mut player = twr::sequential_player(rig);
+            Ok(twr::run_twr(case, s, player.as_mut())?)
         };
-        twr::run_twr(&case, s, player.as_mut()).map_err(|e| e.to_string())
+        run().map_err(|e| CaseError::Calibrated {
+            when,
+            source: Box::new(e),
+        })
     }
 }
 
@@ -241,24 +234,38 @@ impl Study for CalibrationStudy {
 
     fn run_case(&self, id: &CaseId) -> Result<CalibrationCaseResult, StudyError> {
         let p = id.parts();
-        let [condition, target, strategy] = p.as_slice() else {
-            return Err(StudyError::case(id, "not CONDITION/TARGET/STRATEGY"));
+        let [condition, target_name, strategy] = p.as_slice() else {
+            return Err(StudyError::case(
+                id,
+                CaseError::NotAnId {
+                    expected: "CONDITION/TARGET/STRATEGY",
+                },
+            ));
         };
         let strategy: Strategy = strategy.parse().map_err(|e| StudyError::case(id, e))?;
         let cal = self
             .calibrated
             .get_or_try(&condition.to_string(), || self.calibrate(condition))
             .map_err(|e| StudyError::case(id, e))?;
+        let target = self.settings.twr.target(target_name)?;
         let before_params = RigParams::preset(condition).map_err(|e| StudyError::case(id, e))?;
+        let case = |params| TwrCase {
+            target_name,
+            target: &target,
+            condition,
+            strategy,
+            params,
+            pitch_trace: false,
+        };
         let before = self
-            .twr(target, condition, strategy, &before_params)
-            .map_err(|e| StudyError::case(id, format!("TWR before calibration: {e}")))?;
+            .twr(&case(&before_params), "before")
+            .map_err(|e| StudyError::case(id, e))?;
         let after = self
-            .twr(target, condition, strategy, &cal.after)
-            .map_err(|e| StudyError::case(id, format!("TWR after calibration: {e}")))?;
+            .twr(&case(&cal.after), "after")
+            .map_err(|e| StudyError::case(id, e))?;
         Ok(CalibrationCaseResult {
             case: CalibrationCase {
-                target: target.to_string(),
+                target: target_name.to_string(),
                 condition: condition.to_string(),
                 strategy: strategy.name().into(),
                 before: Errors::from(&before),

@@ -44,18 +44,19 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use twr_core::noise::{NoiseSpec, Shape};
 use twr_core::spectra::{psd, WelchConfig};
-use twr_core::{Kinematics, RigDescription, Signals};
-use twr_iter::config::{RunConfig, SpaceKind, SpaceSpec};
+use twr_core::{Kinematics, RigDescription, SignalError, Signals};
+use twr_iter::config::{Prepared, RunConfig, SpaceKind, SpaceSpec};
 use twr_iter::robust::RobustConfig;
 use twr_iter::run::{PlayId, Player};
 use twr_iter::strategy::{StagedInverse, StrategyKind};
 use twr_iter::{IterError, StrategySpec};
 use twr_rig::cube6::{ACCELEROMETERS, QC_CHANNELS};
-use twr_rig::{Cube6Params, Overrides, RigModel, SimRig};
+use twr_rig::{Cube6Params, Observes, Overrides, RigModel, SimRig};
 
+use crate::error::{CaseError, StudyError};
 use crate::framework::{CaseId, Study};
 use crate::json::f64_or_nan;
-use crate::StudyError;
+use crate::twr::monitor_space;
 
 /// Standard gravity, m/s^2.
 const G: f64 = 9.806_65;
@@ -92,6 +93,10 @@ const TWR_BAND: (f64, f64) = (2.0, 170.0);
 /// (measured, noise off: modal leaves 62 % rms in spindle_ax with weight 1, 0.02 % with
 /// 0.1; with 0.01 the rotations keep 3.8 %).
 const ROTATION_WEIGHT_M: f64 = 0.1;
+/// The rig preset of row `sdof`: the table with its 450 kg rigid payload.
+const PAYLOAD: &str = "cube6-450";
+/// The rig preset of rows `mdof` and `mdof-table`: the quarter car on the table.
+const QC: &str = "cube6-qc";
 /// The names of the table 1 rows.
 pub const ROWS: [&str; 3] = ["sdof", "mdof", "mdof-table"];
 /// The strategies of each row.
@@ -211,6 +216,30 @@ impl Player for SimPlayer {
     }
 }
 
+/// Band-limited random in [`BAND`] of `shape` at `rms` (1 s fades), `len` samples at
+/// `fs`, from noise stream `stream` of `seed`.
+fn band_random(len: usize, fs: f64, shape: Shape, rms: f64, seed: u64, stream: u64) -> Vec<f64> {
+    let spec = NoiseSpec {
+        shape,
+        f_lo: BAND.0,
+        f_hi: BAND.1,
+        rms,
+        taper_s: 1.0,
+    };
+    twr_core::noise::noise(len, fs, &spec, seed, stream)
+}
+
+/// An ASD proportional to f^`exponent` over [`BAND`] (given at 5, 10, 20, 40, 80 and
+/// 150 Hz).
+fn power_law(exponent: i32) -> Shape {
+    Shape::Asd(
+        [5.0, 10.0, 20.0, 40.0, 80.0, 150.0]
+            .iter()
+            .map(|&f: &f64| (f, f.powi(exponent)))
+            .collect(),
+    )
+}
+
 /// Displacement (m) whose acceleration is flat in [`BAND`] at `acc_rms` m/s^2 rms.
 fn displacement(len: usize, fs: f64, acc_rms: f64, seed: u64, stream: u64) -> Vec<f64> {
     // Acceleration PSD A flat: displacement PSD A / (2 pi f)^4, its variance the
@@ -218,18 +247,7 @@ fn displacement(len: usize, fs: f64, acc_rms: f64, seed: u64, stream: u64) -> Ve
     let a = acc_rms * acc_rms / (BAND.1 - BAND.0);
     let w4 = (2.0 * std::f64::consts::PI).powi(4);
     let var = a / w4 / 3.0 * (BAND.0.powi(-3) - BAND.1.powi(-3));
-    let pts: Vec<(f64, f64)> = [5.0, 10.0, 20.0, 40.0, 80.0, 150.0]
-        .iter()
-        .map(|&f: &f64| (f, f.powi(-4)))
-        .collect();
-    let spec = NoiseSpec {
-        shape: Shape::Asd(pts),
-        f_lo: BAND.0,
-        f_hi: BAND.1,
-        rms: var.sqrt(),
-        taper_s: 1.0,
-    };
-    twr_core::noise::noise(len, fs, &spec, seed, stream)
+    band_random(len, fs, power_law(-4), var.sqrt(), seed, stream)
 }
 
 /// Second difference times fs^2: the acceleration of a displacement, m/s^2.
@@ -242,18 +260,15 @@ fn accel(x: &[f64], fs: f64) -> Vec<f64> {
 }
 
 /// `a + b` on the channels `names` (both keyed by name, same length), in `a`'s units.
-fn plus(a: &Signals, b: &Signals, names: &[&str]) -> Result<Signals, String> {
-    let (a, b) = (
-        a.select(names).map_err(|e| e.to_string())?,
-        b.select(names).map_err(|e| e.to_string())?,
-    );
+fn plus(a: &Signals, b: &Signals, names: &[&str]) -> Result<Signals, SignalError> {
+    let (a, b) = (a.select(names)?, b.select(names)?);
     let data = a
         .data()
         .iter()
         .zip(b.data())
         .map(|(x, y)| x.iter().zip(y).map(|(u, v)| u + v).collect())
         .collect();
-    Signals::new(a.fs(), a.names().to_vec(), a.units().to_vec(), data).map_err(|e| e.to_string())
+    Signals::new(a.fs(), a.names().to_vec(), a.units().to_vec(), data)
 }
 
 /// The integral of a PSD over `band` (trapezoid on its lines).
@@ -268,14 +283,7 @@ fn band_power(f: &[f64], p: &[f64], band: (f64, f64)) -> f64 {
 
 /// Band-limited random (flat in [`BAND`]) at `rms`, in the signal's own unit.
 fn flat(len: usize, fs: f64, rms: f64, seed: u64, stream: u64) -> Vec<f64> {
-    let spec = NoiseSpec {
-        shape: Shape::White,
-        f_lo: BAND.0,
-        f_hi: BAND.1,
-        rms,
-        taper_s: 1.0,
-    };
-    twr_core::noise::noise(len, fs, &spec, seed, stream)
+    band_random(len, fs, Shape::White, rms, seed, stream)
 }
 
 /// The largest absolute value.
@@ -301,11 +309,11 @@ fn errors(
     response: &Signals,
     dofs: &[&str],
     translations: &[&str],
-) -> Result<BTreeMap<String, DofErrors>, String> {
+) -> Result<BTreeMap<String, DofErrors>, CaseError> {
     let fs = target.fs();
     let welch = WelchConfig::with_block(2048);
-    let spectra = |x: &[f64]| psd(x, fs, &welch).map_err(|e| e.to_string());
-    let chan = |s: &Signals, d: &str| s.by_name(d).map(<[f64]>::to_vec).map_err(|e| e.to_string());
+    let spectra = |x: &[f64]| psd(x, fs, &welch);
+    let chan = |s: &Signals, d: &str| s.by_name(d).map(<[f64]>::to_vec);
     // Largest translation target: rms, 55-85 Hz and 5-150 Hz rms.
     let mut ref_rms: f64 = 0.0;
     let mut ref_band: f64 = 0.0;
@@ -361,33 +369,39 @@ fn errors(
 }
 
 /// Signals of `names` (all in `unit`) at `fs`.
-fn signals(fs: f64, names: &[&str], unit: &str, data: Vec<Vec<f64>>) -> Result<Signals, String> {
+fn signals(
+    fs: f64,
+    names: &[&str],
+    unit: &str,
+    data: Vec<Vec<f64>>,
+) -> Result<Signals, SignalError> {
     Signals::new(
         fs,
         names.iter().map(|n| n.to_string()).collect(),
         vec![unit.into(); names.len()],
         data,
     )
-    .map_err(|e| e.to_string())
 }
 
 /// The `mdof` row's control space, written out as a `[space] kind = "matrix"` section:
 /// drives the rig's six actuators, drive DOFs the table's `X .. Yaw` (the cube6 drive
 /// map of the rig's geometry, pair coordinates), response DOFs [`SPINDLE_DOFS`] from the
 /// quarter car's four accelerometers and the table's nine (M = 13 channels).
-fn spindle_space(rig: &RigDescription, params: &Cube6Params) -> Result<SpaceSpec, String> {
+fn spindle_space(rig: &RigDescription, params: &Cube6Params) -> Result<SpaceSpec, CaseError> {
     let Kinematics::Cube6 {
         drives, geometry, ..
     } = &rig.kinematics
     else {
-        return Err(format!("rig {}: not a 6-DOF table", rig.name));
+        return Err(CaseError::NotCube6 {
+            rig: rig.name.clone(),
+        });
     };
     let (_, dm) = geometry
         .modal_transform()
-        .ok_or("the table's Jacobian is singular")?;
+        .ok_or(CaseError::SingularJacobian)?;
     let rot = params
         .angular_acceleration_rows()
-        .ok_or("the table accelerometers are collinear: a rotation is unseen")?;
+        .ok_or(CaseError::CollinearAccelerometers)?;
     let mut responses: Vec<String> = QC_CHANNELS.iter().map(|c| c.to_string()).collect();
     for s in ACCELEROMETERS {
         for ax in ["ax", "ay", "az"] {
@@ -436,7 +450,7 @@ fn spindle_space(rig: &RigDescription, params: &Cube6Params) -> Result<SpaceSpec
 /// the whole inverse's rows). On `mdof` the drive and response DOFs have their own
 /// names, so the translation group is named on both sides: drives `X Y Z` and the
 /// accelerations they correct; the rotations `Roll Pitch Yaw` are one name on both.
-fn strategy(row: &str, name: &str) -> Result<StrategySpec, String> {
+fn strategy(row: &str, name: &str) -> Result<StrategySpec, IterError> {
     let strings = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
     let first = strings(&[
         "X",
@@ -463,7 +477,7 @@ fn strategy(row: &str, name: &str) -> Result<StrategySpec, String> {
                 inverse: Some(StagedInverse::Whole),
             },
         },
-        _ => StrategySpec::from_name(name).map_err(|e| e.to_string())?,
+        _ => StrategySpec::from_name(name)?,
     })
 }
 
@@ -482,23 +496,23 @@ fn robust() -> RobustConfig {
 impl CubeStudy {
     /// The target of row `name`: table displacements (m) for `sdof` and `mdof-table`,
     /// the quarter car's accelerations (m/s^2) for `mdof`.
-    fn target(&self, name: &str) -> Result<Signals, String> {
+    fn target(&self, name: &str) -> Result<Signals, CaseError> {
         let s = &self.settings;
         let fs = 1024.0;
         let len = (s.target_s * fs).round() as usize;
         match name {
-            "sdof" => signals(
+            "sdof" => Ok(signals(
                 fs,
                 &["Z"],
                 "m",
                 vec![displacement(len, fs, s.sdof_rms_m_s2, s.seed, 0)],
-            ),
+            )?),
             "mdof" => {
                 let [su, sb] = self.spindle_vertical(len, fs)?;
                 let rms_z = twr_core::rms(&su);
                 let x = flat(len, fs, rms_z / 3.0, s.seed, 2);
                 let y = flat(len, fs, rms_z / 4.0, s.seed, 3);
-                signals(fs, &QC_CHANNELS, "m/s^2", vec![x, y, su, sb])
+                Ok(signals(fs, &QC_CHANNELS, "m/s^2", vec![x, y, su, sb])?)
             }
             _ => {
                 // Z scaled to its peak acceleration; X, Y at 1/3 and 1/4 of its rms.
@@ -509,7 +523,7 @@ impl CubeStudy {
                 let rms_z = k * twr_core::rms(&az);
                 let x = displacement(len, fs, rms_z / 3.0, s.seed, 2);
                 let y = displacement(len, fs, rms_z / 4.0, s.seed, 3);
-                signals(fs, &["X", "Y", "Z"], "m", vec![x, y, z])
+                Ok(signals(fs, &DOFS[..3], "m", vec![x, y, z])?)
             }
         }
     }
@@ -518,25 +532,13 @@ impl CubeStudy {
     /// (displacement PSD proportional to f^-2, [`BAND`]), scaled so that the spindle
     /// peaks at `mdof_peak_m_s2`. The quarter car is nonlinear (bump stop), so the road
     /// is rescaled and run again until the peak is within 1e-6.
-    fn spindle_vertical(&self, len: usize, fs: f64) -> Result<[Vec<f64>; 2], String> {
+    fn spindle_vertical(&self, len: usize, fs: f64) -> Result<[Vec<f64>; 2], CaseError> {
         let s = &self.settings;
-        let car = twr_rig::cube6::Cube6Params::preset("cube6-qc")
-            .map_err(|e| e.to_string())?
+        let car = Cube6Params::preset(QC)?
             .quarter_car()
             .copied()
-            .ok_or("preset cube6-qc has no quarter car")?;
-        let pts: Vec<(f64, f64)> = [5.0, 10.0, 20.0, 40.0, 80.0, 150.0]
-            .iter()
-            .map(|&f: &f64| (f, f.powi(-2)))
-            .collect();
-        let spec = NoiseSpec {
-            shape: Shape::Asd(pts),
-            f_lo: BAND.0,
-            f_hi: BAND.1,
-            rms: 1e-3,
-            taper_s: 1.0,
-        };
-        let mut road = twr_core::noise::noise(len, fs, &spec, s.seed, 1);
+            .ok_or(CaseError::NoQuarterCar)?;
+        let mut road = band_random(len, fs, power_law(-2), 1e-3, s.seed, 1);
         for _ in 0..8 {
             let out = car.road_response(&road, fs, 8);
             let k = s.mdof_peak_m_s2 / peak(&out[0]);
@@ -545,27 +547,63 @@ impl CubeStudy {
             }
             road.iter_mut().for_each(|v| *v *= k);
         }
-        Err("the quarter car's spindle peak did not settle on the road's scale".into())
+        Err(CaseError::PeakUnsettled)
     }
 
-    /// Runs row `name` with strategy `strategy`.
-    fn twr(&self, name: &str, strategy_name: &str) -> Result<CubeCase, String> {
+    /// Runs row `name` with strategy `strategy_name`: the run configured, the engine
+    /// run to its end, the last response and (with the noise on) the noise floor
+    /// evaluated.
+    fn twr(&self, name: &str, strategy_name: &str) -> Result<CubeCase, CaseError> {
         let s = &self.settings;
-        let condition = if name == "sdof" {
-            "cube6-450"
-        } else {
-            "cube6-qc"
-        };
+        let condition = condition(name);
         let model = RigModel::load(
             condition,
             &Overrides {
                 noise: Some(s.noise),
                 physics: None,
             },
-        )
-        .map_err(|e| e.to_string())?;
+        )?;
         let description = model.describe();
         let target = self.target(name)?;
+        let cfg = self.run_config(name, strategy_name, &target, &description)?;
+        let prepared = cfg.prepare(&target, Some(&description))?;
+        let mut player = SimPlayer(model.build(s.seed)?);
+        let out = twr_iter::run::run(&prepared.engine, &mut player, &mut twr_iter::run::Quiet)?;
+        let resp = out
+            .last_response
+            .as_ref()
+            .ok_or(CaseError::NoUpdatePlayed)?;
+        let eval = Evaluation::new(name, &prepared)?;
+        let dofs = eval.errors(&eval.observed_dofs(resp)?)?;
+        let floor = if s.noise {
+            Some(eval.noise_floor(&mut player, &description)?)
+        } else {
+            None
+        };
+        let p = &out.state.progress;
+        Ok(CubeCase {
+            name: name.into(),
+            strategy: strategy_name.into(),
+            condition: condition.into(),
+            diverged: p.diverged_at.is_some(),
+            stop: crate::twr::stop_name(p.stop.as_ref()),
+            iterations: p.history.len(),
+            dofs,
+            floor,
+        })
+    }
+
+    /// The run configuration of row `name` with strategy `strategy_name` for `target`
+    /// on the rig `description` describes: the study's seed, update counts and bands,
+    /// and on `mdof` the spindle space and SI levels.
+    fn run_config(
+        &self,
+        name: &str,
+        strategy_name: &str,
+        target: &Signals,
+        description: &RigDescription,
+    ) -> Result<RunConfig, CaseError> {
+        let s = &self.settings;
         let mut cfg = RunConfig {
             seed: s.seed,
             strategy: strategy(name, strategy_name)?,
@@ -578,117 +616,158 @@ impl CubeStudy {
         cfg.iteration.two_stage.z_updates = s.updates;
         cfg.iteration.two_stage.p_updates = s.updates;
         if name == "mdof" {
-            let params = Cube6Params::preset(condition).map_err(|e| e.to_string())?;
-            cfg.space = Some(spindle_space(&description, &params)?);
-            // SI levels: the drive DOFs are table positions, the targets accelerations.
-            let lv: Vec<f64> = ["spindle_ax", "spindle_ay", "spindle_az"]
-                .iter()
-                .map(|c| target.by_name(c).map(|x| si_level(twr_core::rms(x))))
-                .collect::<Result<_, _>>()
-                .map_err(|e| e.to_string())?;
-            let max = lv.iter().cloned().fold(0.0, f64::max);
-            let rot = cfg.si.zero_target_level * max;
-            for (d, l) in DOFS.iter().zip([lv[0], lv[1], lv[2], rot, rot, rot]) {
-                cfg.si.levels.insert(d.to_string(), l);
-            }
+            let params = Cube6Params::preset(condition(name))?;
+            cfg.space = Some(spindle_space(description, &params)?);
+            spindle_si_levels(&mut cfg, target)?;
         }
-        let prepared = cfg
-            .prepare(&target, Some(&description))
-            .map_err(|e| e.to_string())?;
-        let mut player = SimPlayer(model.build(s.seed).map_err(|e| e.to_string())?);
-        let out = twr_iter::run::run(&prepared.engine, &mut player, &mut twr_iter::run::Quiet)
-            .map_err(|e| e.to_string())?;
-        let p = &out.state.progress;
-        let resp = out.last_response.as_ref().ok_or("no update was played")?;
-        let space = &prepared.resolved.space;
-        // Errors over the target as given: the response without the lead-in and -out.
-        let (a, b) = prepared.engine.span();
+        Ok(cfg)
+    }
+}
+
+/// The rig condition (preset) of row `name`: the rigid payload for `sdof`, the quarter
+/// car otherwise.
+fn condition(name: &str) -> &'static str {
+    if name == "sdof" {
+        PAYLOAD
+    } else {
+        QC
+    }
+}
+
+/// The SI levels of the `mdof` row: the drive DOFs are table positions, the targets
+/// accelerations, so each translation's level is the displacement whose acceleration
+/// is near its target's ([`si_level`]) and the rotations get the zero-target share of
+/// the largest.
+fn spindle_si_levels(cfg: &mut RunConfig, target: &Signals) -> Result<(), SignalError> {
+    let lv: Vec<f64> = ["spindle_ax", "spindle_ay", "spindle_az"]
+        .iter()
+        .map(|c| target.by_name(c).map(|x| si_level(twr_core::rms(x))))
+        .collect::<Result<_, _>>()?;
+    let max = lv.iter().cloned().fold(0.0, f64::max);
+    let rot = cfg.si.zero_target_level * max;
+    for (d, l) in DOFS.iter().zip([lv[0], lv[1], lv[2], rot, rot, rot]) {
+        cfg.si.levels.insert(d.to_string(), l);
+    }
+    Ok(())
+}
+
+/// How a row's responses are evaluated: over the target as given (the response
+/// without the engine's lead-in and -out), in the row's DOFs.
+struct Evaluation<'a> {
+    /// The row.
+    name: &'a str,
+    /// The prepared run (space, monitors, engine).
+    prepared: &'a Prepared,
+    /// The target's samples in the played record.
+    span: (usize, usize),
+    /// Sample rate, Hz.
+    fs: f64,
+    /// The target the errors are against, in the evaluated DOFs (accelerations).
+    reference: Signals,
+}
+
+impl<'a> Evaluation<'a> {
+    /// The evaluation of row `name`'s run `prepared`.
+    fn new(name: &'a str, prepared: &'a Prepared) -> Result<Self, CaseError> {
         let t = prepared.engine.target_unpadded();
         let fs = t.fs();
-        let acc = |x: &Signals| -> Result<Signals, String> {
-            let data = DOFS
-                .iter()
-                .map(|d| x.by_name(d).map(|c| accel(c, fs)))
-                .collect::<Result<Vec<_>, _>>()
-                .map_err(|e| e.to_string())?;
-            signals(fs, &DOFS, "m/s^2", data)
+        let mut eval = Evaluation {
+            name,
+            prepared,
+            span: prepared.engine.span(),
+            fs,
+            reference: t.clone(),
         };
-        // The DOFs the errors are of, from a response: the accelerometers as TWR
-        // observed them (`mdof`), or the table's true motion (the rig's `true` view:
-        // differentiated LVDT noise would swamp the accelerations, which the lab
-        // measures with accelerometers), as accelerations.
-        let observed_dofs = |resp: &Signals| -> Result<Signals, String> {
-            if name == "mdof" {
-                return Ok(space.to_dofs(resp).map_err(|e| e.to_string())?.slice(a, b));
-            }
-            let observed = match prepared.resolved.monitors.iter().find(|(n, _)| n == "true") {
-                Some((_, ch)) => {
-                    let names: Vec<&str> = ch.iter().map(String::as_str).collect();
-                    resp.select(&names)
-                        .and_then(|r| r.renamed(space.observed.clone()))
-                        .map_err(|e| e.to_string())?
-                }
-                None => resp.clone(),
-            };
-            let y = space
-                .to_dofs(&observed)
-                .map_err(|e| e.to_string())?
-                .slice(a, b);
-            acc(&y)
-        };
-        let reference = if name == "mdof" { t.clone() } else { acc(t)? };
-        let keyed = |by_dof: BTreeMap<String, DofErrors>| -> BTreeMap<String, DofErrors> {
-            if name != "mdof" {
-                return by_dof;
-            }
-            SPINDLE_DOFS
-                .iter()
-                .zip(SPINDLE_KEYS)
-                .filter_map(|(d, k)| by_dof.get(*d).map(|e| (k.to_string(), e.clone())))
-                .collect()
-        };
-        let evaluated: &[&str] = if name == "mdof" { &SPINDLE_DOFS } else { &DOFS };
-        let dofs = keyed(errors(
-            &reference,
-            &observed_dofs(resp)?,
-            evaluated,
-            &evaluated[..3],
-        )?);
-        // The noise floor: the target plus the response to a zero drive, whose error is
-        // that response alone.
-        let floor = if s.noise {
-            let zeros = Signals::zeros(
-                fs,
-                description.drives.iter().map(|c| c.name.clone()).collect(),
-                description.drives.iter().map(|c| c.unit.clone()).collect(),
-                prepared.engine.target().len(),
-            )
-            .map_err(|e| e.to_string())?;
-            let noise = observed_dofs(
-                &player
-                    .play(PlayId::Update(0), &zeros)
-                    .map_err(|e| e.to_string())?,
-            )?;
-            let noisy = plus(&reference, &noise, evaluated)?;
-            Some(keyed(errors(
-                &reference,
-                &noisy,
-                evaluated,
-                &evaluated[..3],
-            )?))
+        if !eval.spindle() {
+            eval.reference = eval.accelerations(t)?;
+        }
+        Ok(eval)
+    }
+
+    /// Row `mdof`: the accelerometers are the DOFs evaluated.
+    fn spindle(&self) -> bool {
+        self.name == "mdof"
+    }
+
+    /// The DOFs the errors are of, in the response's DOF names.
+    fn evaluated(&self) -> &'static [&'static str] {
+        if self.spindle() {
+            &SPINDLE_DOFS
         } else {
-            None
+            &DOFS
+        }
+    }
+
+    /// The table DOFs `x` (displacements) as accelerations.
+    fn accelerations(&self, x: &Signals) -> Result<Signals, SignalError> {
+        let data = DOFS
+            .iter()
+            .map(|d| x.by_name(d).map(|c| accel(c, self.fs)))
+            .collect::<Result<Vec<_>, _>>()?;
+        signals(self.fs, &DOFS, "m/s^2", data)
+    }
+
+    /// The DOFs the errors are of, from a response: the accelerometers as TWR
+    /// observed them (`mdof`), or the table's true motion (the rig's `true` view:
+    /// differentiated LVDT noise would swamp the accelerations, which the lab
+    /// measures with accelerometers), as accelerations.
+    fn observed_dofs(&self, resp: &Signals) -> Result<Signals, CaseError> {
+        let space = &self.prepared.resolved.space;
+        let (a, b) = self.span;
+        if self.spindle() {
+            return Ok(space.to_dofs(resp)?.slice(a, b));
+        }
+        let truth = monitor_space(Observes::True);
+        let observed = match self
+            .prepared
+            .resolved
+            .monitors
+            .iter()
+            .find(|(n, _)| n == truth)
+        {
+            Some((_, ch)) => {
+                let names: Vec<&str> = ch.iter().map(String::as_str).collect();
+                resp.select(&names)
+                    .and_then(|r| r.renamed(space.observed.clone()))?
+            }
+            None => resp.clone(),
         };
-        Ok(CubeCase {
-            name: name.into(),
-            strategy: strategy_name.into(),
-            condition: condition.into(),
-            diverged: p.diverged_at.is_some(),
-            stop: crate::twr::stop_name(p.stop.as_ref()),
-            iterations: p.history.len(),
-            dofs,
-            floor,
-        })
+        let y = space.to_dofs(&observed)?.slice(a, b);
+        Ok(self.accelerations(&y)?)
+    }
+
+    /// The errors of `response` (evaluated DOFs) against the reference, keyed as the
+    /// study file keys the row's DOFs ([`row_dofs`]).
+    fn errors(&self, response: &Signals) -> Result<BTreeMap<String, DofErrors>, CaseError> {
+        let evaluated = self.evaluated();
+        let by_dof = errors(&self.reference, response, evaluated, &evaluated[..3])?;
+        if !self.spindle() {
+            return Ok(by_dof);
+        }
+        Ok(SPINDLE_DOFS
+            .iter()
+            .zip(SPINDLE_KEYS)
+            .filter_map(|(d, k)| by_dof.get(*d).map(|e| (k.to_string(), e.clone())))
+            .collect())
+    }
+
+    /// The noise floor: the errors of the target plus the response to a zero drive
+    /// (play 100 of `player`, on the rig `description` describes), whose error is that
+    /// response alone.
+    fn noise_floor(
+        &self,
+        player: &mut SimPlayer,
+        description: &RigDescription,
+    ) -> Result<BTreeMap<String, DofErrors>, CaseError> {
+        let zeros = Signals::zeros(
+            self.fs,
+            description.drives.iter().map(|c| c.name.clone()).collect(),
+            description.drives.iter().map(|c| c.unit.clone()).collect(),
+            self.prepared.engine.target().len(),
+        )?;
+        let noise = self.observed_dofs(&player.play(PlayId::Update(0), &zeros)?)?;
+        let noisy = plus(&self.reference, &noise, self.evaluated())?;
+        self.errors(&noisy)
     }
 }
 
@@ -739,7 +818,7 @@ impl Study for CubeStudy {
             [r, s] if ROWS.contains(r) && STRATEGIES.contains(s) => {
                 self.twr(r, s).map_err(|e| StudyError::case(id, e))
             }
-            _ => Err(StudyError::case(id, "no such case")),
+            _ => Err(StudyError::case(id, CaseError::NoSuch { what: "case" })),
         }
     }
 
@@ -1088,7 +1167,7 @@ mod tests {
         let case = |floor: Option<BTreeMap<String, DofErrors>>| CubeCase {
             name: "sdof".into(),
             strategy: "modal".into(),
-            condition: "cube6-450".into(),
+            condition: PAYLOAD.into(),
             diverged: false,
             stop: "complete".into(),
             iterations: 8,

@@ -202,8 +202,10 @@ fn assemble<S: Study>(
         settings: study.settings(),
         output: &output,
     };
-    let json = serde_json::to_string_pretty(&file)
-        .map_err(|e| StudyError::Settings(format!("cannot encode the study file: {e}")))?;
+    let json = serde_json::to_string_pretty(&file).map_err(|source| StudyError::Encode {
+        what: "study file",
+        source,
+    })?;
     Ok(Whole { output, json })
 }
 
@@ -241,7 +243,8 @@ pub fn run_case_file<S: Study>(
     if path.exists() && !force {
         let existing = read_case_file(path).map_err(|e| {
             StudyError::Refused(format!(
-                "{e}; it is not overwritten (pass --force to replace it)"
+                "{}; it is not overwritten (pass --force to replace it)",
+                e.sentence()
             ))
         })?;
         check_same_case::<S>(&existing, &settings, &id, path)?;
@@ -262,17 +265,21 @@ pub fn run_case_file<S: Study>(
         result: &result,
     };
     let text = serde_json::to_string_pretty(&file).map_err(|e| StudyError::case(&id, e))?;
-    twr_formats::atomic::write_bytes_atomic(path, text.as_bytes()).map_err(|e| StudyError::Io {
-        path: path.display().to_string(),
-        message: format!("cannot write the case file: {e}"),
+    twr_formats::atomic::write_bytes_atomic(path, text.as_bytes()).map_err(|source| {
+        StudyError::Write {
+            path: path.to_path_buf(),
+            source,
+        }
     })?;
     Ok(CaseOutcome::Ran)
 }
 
 /// The settings of `study` as JSON, as a case file records them.
 fn settings_value<S: Study>(study: &S) -> Result<Value, StudyError> {
-    through_json_text(study.settings())
-        .map_err(|e| StudyError::Settings(format!("cannot encode the settings: {e}")))
+    through_json_text(study.settings()).map_err(|source| StudyError::Encode {
+        what: "settings",
+        source,
+    })
 }
 
 /// Refuses `existing` (the file at `path`) unless it is case `id` of study `S` with
@@ -316,15 +323,13 @@ fn check_same_case<S: Study>(
 
 /// Reads a case file.
 pub fn read_case_file(path: &Path) -> Result<RawCaseFile, StudyError> {
-    let text = std::fs::read_to_string(path).map_err(|e| StudyError::Io {
-        path: path.display().to_string(),
-        message: e.to_string(),
+    let text = std::fs::read_to_string(path).map_err(|source| StudyError::Read {
+        path: path.to_path_buf(),
+        source,
     })?;
-    serde_json::from_str(&text).map_err(|e| StudyError::Io {
-        path: path.display().to_string(),
-        message: format!(
-            "not a twr study case file ({e}); case files are written by `twr study NAME --case ID --json FILE`"
-        ),
+    serde_json::from_str(&text).map_err(|source| StudyError::NotACaseFile {
+        path: path.to_path_buf(),
+        source,
     })
 }
 
@@ -404,13 +409,14 @@ pub fn merge_as<S: Study>(
             )));
         }
     }
-    let settings: S::Settings = serde_json::from_value(first.settings.clone()).map_err(|e| {
-        StudyError::Settings(format!(
-            "{}: the settings of study '{}' cannot be read: {e}",
-            first_path.display(),
-            S::NAME
-        ))
-    })?;
+    let settings: S::Settings =
+        serde_json::from_value(first.settings.clone()).map_err(|source| {
+            StudyError::RecordedSettings {
+                path: first_path.clone(),
+                study: S::NAME,
+                source,
+            }
+        })?;
     let study = S::new(settings)?;
     let ids = study.case_ids();
     let index: HashMap<&CaseId, usize> = ids.iter().enumerate().map(|(i, c)| (c, i)).collect();

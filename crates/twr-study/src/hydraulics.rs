@@ -7,13 +7,13 @@
 use serde::{Deserialize, Serialize};
 use twr_core::{Rig, Signals};
 use twr_iter::Strategy;
-use twr_rig::{RigParams, VirtualRig};
+use twr_rig::{Observes, RigParams, VirtualRig, DRIVE_CHANNELS};
 
 use crate::calibration::Errors;
+use crate::error::{CaseError, StudyError};
 use crate::framework::{CaseId, Study};
 use crate::json::f64_or_nan;
 use crate::twr::{self, TwrCase, TwrSettings};
-use crate::StudyError;
 
 /// One hydraulic environment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -49,14 +49,14 @@ impl HydraulicSetting {
 
     /// Preset B with noise on in this environment, validated.
     pub fn params(&self) -> Result<RigParams, StudyError> {
-        let mut p = RigParams::preset("B").map_err(|e| StudyError::Settings(e.to_string()))?;
+        let mut p = RigParams::preset(BASE).map_err(|e| StudyError::Preset(Box::new(e)))?;
         p.noise = true;
         p.supply_pressure_pa = self.supply_pressure_pa;
         p.oil_temperature_c = self.oil_temperature_c;
         p.oil_temperature_band_c = self.oil_temperature_band_c;
         p.oil_cleanliness = self.oil_cleanliness.clone();
         p.validate()
-            .map_err(|e| StudyError::Settings(format!("environments: {e}")))?;
+            .map_err(|source| StudyError::rig("environments", source))?;
         Ok(p)
     }
 }
@@ -158,60 +158,45 @@ pub struct HydraulicsStudy {
     ids: Vec<CaseId>,
 }
 
-/// The rms of Z = (a1 + a2)/2 of the sensed positions in `r`.
+/// The shaker condition every environment is applied to.
+const BASE: &str = "B";
+
+/// Z = (a1 + a2)/2 of the sensed positions in `r`.
 fn z_of(r: &Signals) -> Vec<f64> {
-    let a = r.by_name("a1").unwrap_or(&[]);
-    let b = r.by_name("a2").unwrap_or(&[]);
+    let [a, b] = DRIVE_CHANNELS.map(|c| r.by_name(c).unwrap_or(&[]));
     a.iter().zip(b).map(|(x, y)| 0.5 * (x + y)).collect()
 }
 
+/// Seconds of zero drive the noise at rest is measured over; the first tenth
+/// (settling) is dropped.
+const REST_S: f64 = 10.0;
+
 impl HydraulicsStudy {
-    /// The floor of environment `env`.
-    fn floor(&self, env: &HydraulicSetting) -> Result<HydraulicResult, String> {
+    /// The floor of environment `env` (the table `p` of it) against `target`.
+    fn floor(
+        &self,
+        env: &HydraulicSetting,
+        p: &RigParams,
+        target: &Signals,
+    ) -> Result<HydraulicResult, CaseError> {
         let s = &self.settings;
-        let target = s.twr.target(&s.target).map_err(|e| e.to_string())?;
-        let p = env.params().map_err(|e| e.to_string())?;
-        let factor = p
-            .hydraulic_noise_factor(p.oil_temperature_c)
-            .map_err(|e| e.to_string())?;
-        let mut rig = VirtualRig::new(p.clone(), s.rig_seed).map_err(|e| e.to_string())?;
-        let signals = |fs, names: &[&str], data| {
-            Signals::from_channels(fs, names, data).map_err(|e| e.to_string())
-        };
-        // noise at rest: 10 s of zero drive, the first second (settling) dropped
+        let factor = p.hydraulic_noise_factor(p.oil_temperature_c)?;
+        let mut rig = VirtualRig::new(p.clone(), s.rig_seed)?;
         let fs = target.fs();
-        let n = (10.0 * fs) as usize;
-        let r = rig
-            .play(&signals(fs, &["a1", "a2"], vec![vec![0.0; n]; 2])?)
-            .map_err(|e| e.to_string())?;
-        let a1 = r.by_name("a1_true").map_err(|e| e.to_string())?;
-        let noise_rms = twr_core::rms(&a1[n / 10..]);
-        // repeatability: the target as actuator drives, played twice
-        let z = target.channel(0).to_vec();
-        let p_t = target.channel(1).to_vec();
-        let d1: Vec<f64> = z.iter().zip(&p_t).map(|(a, b)| a + b).collect();
-        let d2: Vec<f64> = z.iter().zip(&p_t).map(|(a, b)| a - b).collect();
-        let drive = signals(fs, &["a1", "a2"], vec![d1, d2])?;
-        let ra = rig.play(&drive).map_err(|e| e.to_string())?;
-        let rb = rig.play(&drive).map_err(|e| e.to_string())?;
-        let diff: Vec<f64> = z_of(&ra)
-            .iter()
-            .zip(&z_of(&rb))
-            .map(|(a, b)| a - b)
-            .collect();
-        let nonrep = twr_core::rms(&diff) / twr_core::rms(&z).max(1e-300);
+        let noise_rms = rest_noise(&mut rig, fs)?;
+        let nonrep = non_repeatability(&mut rig, target)?;
         // TWR on a fresh rig of the same seed
-        let twr_rig = VirtualRig::new(p.clone(), s.rig_seed).map_err(|e| e.to_string())?;
+        let twr_rig = VirtualRig::new(p.clone(), s.rig_seed)?;
         let mut player = twr::sequential_player(twr_rig);
         let case = TwrCase {
             target_name: &s.target,
-            target: &target,
-            condition: "B",
+            target,
+            condition: BASE,
             strategy: s.strategy,
-            params: &p,
+            params: p,
             pitch_trace: false,
         };
-        let c = twr::run_twr(&case, &s.twr, player.as_mut()).map_err(|e| e.to_string())?;
+        let c = twr::run_twr(&case, &s.twr, player.as_mut())?;
         Ok(HydraulicResult {
             setting: env.clone(),
             noise_factor: factor,
@@ -221,6 +206,34 @@ impl HydraulicsStudy {
             twr: Errors::from(&c),
         })
     }
+}
+
+/// The table's position noise at rest, m rms: the true position of actuator 1 over
+/// [`REST_S`] of zero drive at `fs`, its first tenth dropped.
+fn rest_noise(rig: &mut VirtualRig, fs: f64) -> Result<f64, CaseError> {
+    let n = (REST_S * fs) as usize;
+    let zeros = Signals::from_channels(fs, &DRIVE_CHANNELS, vec![vec![0.0; n]; 2])?;
+    let r = rig.play(&zeros)?;
+    let a1 = r.by_name(Observes::True.channels()[0])?;
+    Ok(twr_core::rms(&a1[n / 10..]))
+}
+
+/// The rms difference of Z between two plays of the target (Z, P) as actuator drives,
+/// relative to the target's Z rms.
+fn non_repeatability(rig: &mut VirtualRig, target: &Signals) -> Result<f64, CaseError> {
+    let z = target.channel(0);
+    let p_t = target.channel(1);
+    let d1: Vec<f64> = z.iter().zip(p_t).map(|(a, b)| a + b).collect();
+    let d2: Vec<f64> = z.iter().zip(p_t).map(|(a, b)| a - b).collect();
+    let drive = Signals::from_channels(target.fs(), &DRIVE_CHANNELS, vec![d1, d2])?;
+    let ra = rig.play(&drive)?;
+    let rb = rig.play(&drive)?;
+    let diff: Vec<f64> = z_of(&ra)
+        .iter()
+        .zip(&z_of(&rb))
+        .map(|(a, b)| a - b)
+        .collect();
+    Ok(twr_core::rms(&diff) / twr_core::rms(z).max(1e-300))
 }
 
 impl Study for HydraulicsStudy {
@@ -260,12 +273,18 @@ impl Study for HydraulicsStudy {
     }
 
     fn run_case(&self, id: &CaseId) -> Result<HydraulicResult, StudyError> {
-        let i = self
-            .ids
-            .iter()
-            .position(|k| k == id)
-            .ok_or_else(|| StudyError::case(id, "no such environment"))?;
-        self.floor(&self.settings.environments[i])
+        let i = self.ids.iter().position(|k| k == id).ok_or_else(|| {
+            StudyError::case(
+                id,
+                CaseError::NoSuch {
+                    what: "environment",
+                },
+            )
+        })?;
+        let env = &self.settings.environments[i];
+        let target = self.settings.twr.target(&self.settings.target)?;
+        let params = env.params()?;
+        self.floor(env, &params, &target)
             .map_err(|e| StudyError::case(id, e))
     }
 

@@ -17,10 +17,15 @@
 //! - [`calibration`]: TWR before and after the paper's section 3 calibration;
 //! - [`hydraulics`]: the TWR error floor against the hydraulic environment (3.1);
 //! - [`robust`]: the paper's cases on `lab` physics, plain and robust, over seeds;
-//! - [`registry`]: the studies by name (what `twr study merge` dispatches on).
+//! - [`cube`]: the paper's table 1 on the virtual 6-DOF CUBE;
+//! - [`registry`]: the studies by name (what `twr study merge` dispatches on);
+//! - [`summary`]: the cases of a study file of the paper's cases as a report reads
+//!   them;
+//! - `error`: [`StudyError`] and [`CaseError`], why a study, a case or a merge failed.
 
 pub mod calibration;
 pub mod cube;
+mod error;
 pub mod framework;
 pub mod hydraulics;
 mod json;
@@ -28,60 +33,12 @@ mod memo;
 pub mod paper;
 pub mod registry;
 pub mod robust;
+pub mod summary;
 pub mod twr;
 
+pub use error::{CaseError, StudyError};
 pub use framework::{
     find_case, list_cases, merge_as, read_case_file, run_case_file, run_whole, CaseFile, CaseId,
     CaseOutcome, RawCaseFile, Study, Whole, TWR_VERSION,
 };
 pub use registry::{merge_files, MergeOutcome, STUDIES};
-
-use thiserror::Error;
-
-/// Why a study, a case or a merge could not be done.
-#[derive(Debug, Error)]
-pub enum StudyError {
-    /// A study setting is wrong (the message names it, its value and what is allowed).
-    #[error("study settings: {0}")]
-    Settings(String),
-    /// A case id the study does not have.
-    #[error("study '{study}' has no case '{id}' ({hint})")]
-    UnknownCase {
-        /// The study.
-        study: String,
-        /// The id asked for.
-        id: String,
-        /// What is allowed (a few ids, or how to list them).
-        hint: String,
-    },
-    /// A case failed while running.
-    #[error("case {id}: {message}")]
-    Case {
-        /// The case.
-        id: String,
-        /// What went wrong.
-        message: String,
-    },
-    /// An input refused on purpose, nothing written: a case file holding another case
-    /// or other settings, a merge with missing, duplicated or mixed cases.
-    #[error("{0}")]
-    Refused(String),
-    /// A file could not be read or written.
-    #[error("{path}: {message}")]
-    Io {
-        /// The file.
-        path: String,
-        /// What went wrong.
-        message: String,
-    },
-}
-
-impl StudyError {
-    /// A failure of case `id`.
-    pub fn case(id: &CaseId, e: impl std::fmt::Display) -> StudyError {
-        StudyError::Case {
-            id: id.to_string(),
-            message: e.to_string(),
-        }
-    }
-}

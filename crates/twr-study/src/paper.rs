@@ -8,11 +8,11 @@ use twr_iter::Strategy;
 use twr_rig::Physics;
 
 use crate::framework::{CaseId, Study};
-use crate::twr::{self, TwrCase, TwrResult, TwrSettings, TARGETS};
+use crate::twr::{self, Grid, TableCase, TwrResult, TwrSettings, SINE, TARGETS};
 use crate::StudyError;
 
-/// The paper's shaker conditions, in its order.
-pub const CONDITIONS: [&str; 6] = ["B", "C", "D", "E", "E-prime", "F"];
+/// The paper's shaker conditions, in its order: the virtual rig's presets.
+pub const CONDITIONS: [&str; 6] = twr_rig::PRESETS;
 
 /// Settings of the paper study.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -69,24 +69,15 @@ pub struct PaperStudy {
     settings: PaperSettings,
 }
 
-/// The parts of a case id.
-struct Parts<'a> {
-    target: &'a str,
-    condition: &'a str,
-    strategy: Strategy,
-}
-
 impl PaperStudy {
-    fn parts<'a>(&self, id: &'a CaseId) -> Result<Parts<'a>, StudyError> {
-        let p = id.parts();
-        let [target, condition, strategy] = p.as_slice() else {
-            return Err(StudyError::case(id, "not TARGET/CONDITION/STRATEGY"));
-        };
-        Ok(Parts {
-            target,
-            condition,
-            strategy: strategy.parse().map_err(|e| StudyError::case(id, e))?,
-        })
+    /// The grid of the settings' targets, conditions and strategies.
+    fn grid(&self) -> Grid<'_> {
+        let s = &self.settings;
+        Grid {
+            targets: &s.targets,
+            conditions: &s.conditions,
+            strategies: &s.strategies,
+        }
     }
 }
 
@@ -98,10 +89,9 @@ impl Study for PaperStudy {
 
     fn new(settings: PaperSettings) -> Result<Self, StudyError> {
         settings.twr.validate()?;
-        twr::check_list("targets", &settings.targets, twr::check_target)?;
-        twr::check_list("conditions", &settings.conditions, twr::check_condition)?;
-        twr::check_list("strategies", &settings.strategies, |_| Ok(()))?;
-        Ok(Self { settings })
+        let study = Self { settings };
+        study.grid().validate()?;
+        Ok(study)
     }
 
     fn settings(&self) -> &PaperSettings {
@@ -109,36 +99,20 @@ impl Study for PaperStudy {
     }
 
     fn case_ids(&self) -> Vec<CaseId> {
-        let s = &self.settings;
-        let mut out = Vec::new();
-        for t in &s.targets {
-            for c in &s.conditions {
-                for k in &s.strategies {
-                    out.push(CaseId::from_parts(&[t, c, k.name()]).expect("validated names"));
-                }
-            }
-        }
-        out
+        self.grid()
+            .cases()
+            .map(|parts| CaseId::from_parts(&parts).expect("validated names"))
+            .collect()
     }
 
     fn run_case(&self, id: &CaseId) -> Result<TwrResult, StudyError> {
-        let p = self.parts(id)?;
-        let s = &self.settings;
-        let target = s.twr.target(p.target)?;
-        let params = twr::condition_params(p.condition, s.physics, s.noise)
+        let p = Grid::parts(&id.parts(), "TARGET/CONDITION/STRATEGY")
             .map_err(|e| StudyError::case(id, e))?;
-        let mut player = twr::virtual_player(params.clone(), s.twr.seed)?;
-        let case = TwrCase {
-            target_name: p.target,
-            target: &target,
-            condition: p.condition,
-            strategy: p.strategy,
-            params: &params,
-            // The paper's figure 13: the pitch of the sine on the offset table.
-            pitch_trace: p.target == "sine" && p.condition == "F",
-        };
-        let mut r =
-            twr::run_twr(&case, &s.twr, player.as_mut()).map_err(|e| StudyError::case(id, e))?;
+        let s = &self.settings;
+        let mut table = TableCase::new(id, &p, &s.twr, s.physics, s.noise)?;
+        // The paper's figure 13: the pitch of the sine on the offset table.
+        let (case, player) = table.case(&p, p.target == SINE && p.condition == "F");
+        let mut r = twr::run_twr(&case, &s.twr, player).map_err(|e| StudyError::case(id, e))?;
         r.physics = Some(s.physics.to_string());
         Ok(r)
     }

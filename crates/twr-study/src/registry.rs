@@ -59,10 +59,10 @@ pub fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, StudyError> {
     Ok(out)
 }
 
-fn io(p: &Path, e: std::io::Error) -> StudyError {
-    StudyError::Io {
-        path: p.display().to_string(),
-        message: e.to_string(),
+fn io(p: &Path, source: std::io::Error) -> StudyError {
+    StudyError::Read {
+        path: p.to_path_buf(),
+        source,
     }
 }
 

@@ -11,10 +11,10 @@ use twr_iter::robust::{RobustConfig, VARIANTS};
 use twr_iter::Strategy;
 use twr_rig::Physics;
 
+use crate::error::{CaseError, StudyError};
 use crate::framework::{CaseId, Study};
-use crate::paper::CONDITIONS;
-use crate::twr::{self, TwrCase, TwrResult, TwrSettings, TARGETS};
-use crate::StudyError;
+use crate::paper::PaperSettings;
+use crate::twr::{self, Grid, GridParts, TableCase, TwrResult, TwrSettings};
 
 /// Settings of the robust study.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -40,13 +40,15 @@ pub struct RobustSettings {
 
 impl Default for RobustSettings {
     fn default() -> Self {
+        // The paper study's cases, on lab physics.
+        let paper = PaperSettings::default();
         Self {
-            twr: TwrSettings::default(),
+            twr: paper.twr,
             physics: Physics::Lab,
-            noise: false,
-            targets: TARGETS.map(String::from).to_vec(),
-            conditions: CONDITIONS.map(String::from).to_vec(),
-            strategies: Strategy::ALL.to_vec(),
+            noise: paper.noise,
+            targets: paper.targets,
+            conditions: paper.conditions,
+            strategies: paper.strategies,
             variants: VARIANTS.map(String::from).to_vec(),
             seeds: vec![1, 2, 3],
         }
@@ -95,35 +97,42 @@ pub struct RobustStudy {
     settings: RobustSettings,
 }
 
-struct Parts<'a> {
-    target: &'a str,
-    condition: &'a str,
-    strategy: Strategy,
+/// The parts of a case id the robust study adds to the grid's.
+struct Extra<'a> {
     variant: &'a str,
     seed: u64,
 }
 
+/// The shape of the robust study's case ids.
+const ID: &str = "TARGET/CONDITION/STRATEGY/VARIANT/SEED";
+
 impl RobustStudy {
-    fn parts<'a>(&self, id: &'a CaseId) -> Result<Parts<'a>, StudyError> {
-        let p = id.parts();
-        let [target, condition, strategy, variant, seed] = p.as_slice() else {
-            return Err(StudyError::case(
-                id,
-                "not TARGET/CONDITION/STRATEGY/VARIANT/SEED",
-            ));
+    /// The grid of the settings' targets, conditions and strategies.
+    fn grid(&self) -> Grid<'_> {
+        let s = &self.settings;
+        Grid {
+            targets: &s.targets,
+            conditions: &s.conditions,
+            strategies: &s.strategies,
+        }
+    }
+
+    /// The parts of `id`: the grid's, then the variant and the seed.
+    fn parts<'a>(id: &'a [&'a str]) -> Result<(GridParts<'a>, Extra<'a>), CaseError> {
+        let grid = Grid::parts(id, ID)?;
+        let [.., variant, seed] = *id else {
+            return Err(CaseError::NotAnId { expected: ID });
         };
-        Ok(Parts {
-            target,
-            condition,
-            strategy: strategy.parse().map_err(|e| StudyError::case(id, e))?,
-            variant,
-            seed: seed
-                .parse()
-                .map_err(|e| StudyError::case(id, format!("seed '{seed}': {e}")))?,
-        })
+        let seed = seed.parse().map_err(|source| CaseError::Seed {
+            seed: seed.to_string(),
+            source,
+        })?;
+        Ok((grid, Extra { variant, seed }))
     }
 }
 
+/// Refuses a variant that is not one of [`VARIANTS`]. The engine's refusal is a
+/// sentence naming the allowed variants, and the settings' refusal says it whole.
 #[allow(clippy::ptr_arg)] // a check_list validator of Vec<String>
 fn check_variant(v: &String) -> Result<(), StudyError> {
     RobustConfig::variant(v)
@@ -139,12 +148,12 @@ impl Study for RobustStudy {
 
     fn new(settings: RobustSettings) -> Result<Self, StudyError> {
         settings.twr.validate()?;
-        twr::check_list("targets", &settings.targets, twr::check_target)?;
-        twr::check_list("conditions", &settings.conditions, twr::check_condition)?;
-        twr::check_list("strategies", &settings.strategies, |_| Ok(()))?;
-        twr::check_list("variants", &settings.variants, check_variant)?;
-        twr::check_list("seeds", &settings.seeds, |_| Ok(()))?;
-        Ok(Self { settings })
+        let study = Self { settings };
+        study.grid().validate()?;
+        let s = &study.settings;
+        twr::check_list("variants", &s.variants, check_variant)?;
+        twr::check_list("seeds", &s.seeds, |_| Ok(()))?;
+        Ok(study)
     }
 
     fn settings(&self) -> &RobustSettings {
@@ -154,17 +163,13 @@ impl Study for RobustStudy {
     fn case_ids(&self) -> Vec<CaseId> {
         let s = &self.settings;
         let mut out = Vec::new();
-        for t in &s.targets {
-            for c in &s.conditions {
-                for k in &s.strategies {
-                    for v in &s.variants {
-                        for seed in &s.seeds {
-                            out.push(
-                                CaseId::from_parts(&[t, c, k.name(), v, &seed.to_string()])
-                                    .expect("validated names"),
-                            );
-                        }
-                    }
+        for [t, c, k] in self.grid().cases() {
+            for v in &s.variants {
+                for seed in &s.seeds {
+                    out.push(
+                        CaseId::from_parts(&[t, c, k, v, &seed.to_string()])
+                            .expect("validated names"),
+                    );
                 }
             }
         }
@@ -172,26 +177,17 @@ impl Study for RobustStudy {
     }
 
     fn run_case(&self, id: &CaseId) -> Result<RobustResult, StudyError> {
-        let p = self.parts(id)?;
+        let parts = id.parts();
+        let (p, extra) = Self::parts(&parts).map_err(|e| StudyError::case(id, e))?;
         let s = &self.settings;
         let tw = TwrSettings {
-            seed: p.seed,
+            seed: extra.seed,
             ..s.twr.clone()
         };
-        let target = tw.target(p.target)?;
-        let params = twr::condition_params(p.condition, s.physics, s.noise)
-            .map_err(|e| StudyError::case(id, e))?;
-        let robust = RobustConfig::variant(p.variant).map_err(|e| StudyError::case(id, e))?;
-        let mut player = twr::virtual_player(params.clone(), p.seed)?;
-        let case = TwrCase {
-            target_name: p.target,
-            target: &target,
-            condition: p.condition,
-            strategy: p.strategy,
-            params: &params,
-            pitch_trace: false,
-        };
-        let (mut r, repeat) = twr::run_twr_repeat(&case, &tw, robust, player.as_mut(), true)
+        let mut table = TableCase::new(id, &p, &tw, s.physics, s.noise)?;
+        let robust = RobustConfig::variant(extra.variant).map_err(|e| StudyError::case(id, e))?;
+        let (case, player) = table.case(&p, false);
+        let (mut r, repeat) = twr::run_twr_repeat(&case, &tw, robust, player, true)
             .map_err(|e| StudyError::case(id, e))?;
         r.physics = Some(s.physics.to_string());
         let best = r
@@ -201,8 +197,8 @@ impl Study for RobustStudy {
             best.map_or((f64::NAN, f64::NAN), |i| (i.z_error, i.p_error));
         Ok(RobustResult {
             case: r,
-            variant: p.variant.to_string(),
-            seed: p.seed,
+            variant: extra.variant.to_string(),
+            seed: extra.seed,
             z_error_best,
             p_error_best,
             z_error_repeat: repeat.map_or(f64::NAN, |r| r.z_error),

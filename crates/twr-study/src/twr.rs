@@ -10,14 +10,18 @@ use twr_iter::limits::DriveLimits;
 use twr_iter::robust::RobustConfig;
 use twr_iter::run::{self, FnPlayer, Player, Quiet};
 use twr_iter::{targets, Engine, EngineConfig, IterError, PlayId, Strategy};
-use twr_rig::{Observes, Physics, RigParamError, RigParams, VirtualRig};
+use twr_rig::{Observes, Physics, RigParamError, RigParams, VirtualRig, DRIVE_CHANNELS};
 
+use crate::error::{CaseError, StudyError};
+use crate::framework::CaseId;
 use crate::json::{f64_or_nan, vec_f64_or_nan};
-use crate::StudyError;
 
-/// The built-in targets a study runs: the 5 Hz sine (paper figure 12) and the road
-/// (figure 14), in that order.
-pub const TARGETS: [&str; 2] = ["sine", "road"];
+/// The 5 Hz, 1 mm sine target (paper figures 12 and 13).
+pub const SINE: &str = "sine";
+/// The road target (paper figure 14).
+pub const ROAD: &str = "road";
+/// The built-in targets a study runs: the sine and the road, in that order.
+pub const TARGETS: [&str; 2] = [SINE, ROAD];
 
 /// TWR settings shared by every study's runs (the paper's, unless changed).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -81,8 +85,8 @@ impl TwrSettings {
     /// The target `name` (`sine` or `road`), channels `Z`, `P`.
     pub fn target(&self, name: &str) -> Result<Signals, StudyError> {
         match name {
-            "sine" => Ok(targets::sine(targets::FS, self.sine_s)),
-            "road" => Ok(targets::road(targets::FS, self.road_s, self.target_seed)),
+            SINE => Ok(targets::sine(targets::FS, self.sine_s)),
+            ROAD => Ok(targets::road(targets::FS, self.road_s, self.target_seed)),
             other => Err(unknown_target(other)),
         }
     }
@@ -120,7 +124,7 @@ pub fn check_list<T: PartialEq + std::fmt::Display>(
 pub fn check_condition(name: &String) -> Result<(), StudyError> {
     RigParams::preset(name)
         .map(|_| ())
-        .map_err(|e| StudyError::Settings(format!("condition: {e}")))
+        .map_err(|source| StudyError::rig("condition", source))
 }
 
 /// Refuses a target other than `sine` and `road`.
@@ -130,6 +134,125 @@ pub fn check_target(name: &String) -> Result<(), StudyError> {
         Ok(())
     } else {
         Err(unknown_target(name))
+    }
+}
+
+/// The cases every study of the paper's cases spans: targets x conditions x
+/// strategies, in the settings' order. Case ids start `TARGET/CONDITION/STRATEGY`;
+/// a study may add parts after them (the robust study's variant and seed).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Grid<'a> {
+    /// Targets (`sine`, `road`).
+    pub targets: &'a [String],
+    /// Shaker conditions (virtual-rig presets).
+    pub conditions: &'a [String],
+    /// Strategies.
+    pub strategies: &'a [Strategy],
+}
+
+/// The first three parts of a case id of a [`Grid`].
+pub(crate) struct GridParts<'a> {
+    /// Target name.
+    pub target: &'a str,
+    /// Condition name.
+    pub condition: &'a str,
+    /// Strategy.
+    pub strategy: Strategy,
+}
+
+impl<'a> Grid<'a> {
+    /// Refuses an empty or repeated list, an unknown target and a condition that is not
+    /// a virtual-rig preset.
+    pub fn validate(&self) -> Result<(), StudyError> {
+        check_list("targets", self.targets, check_target)?;
+        check_list("conditions", self.conditions, check_condition)?;
+        check_list("strategies", self.strategies, |_| Ok(()))
+    }
+
+    /// The parts `[target, condition, strategy]` of every case, in study order.
+    pub fn cases(&self) -> impl Iterator<Item = [&'a str; 3]> + 'a {
+        let Grid {
+            targets,
+            conditions,
+            strategies,
+        } = *self;
+        targets.iter().flat_map(move |t| {
+            conditions.iter().flat_map(move |c| {
+                strategies
+                    .iter()
+                    .map(move |k| [t.as_str(), c.as_str(), k.name()])
+            })
+        })
+    }
+
+    /// The grid's parts of `parts` (an id's parts, `expected` naming all of them);
+    /// the parts after the grid's are the study's own.
+    pub fn parts<'p>(
+        parts: &[&'p str],
+        expected: &'static str,
+    ) -> Result<GridParts<'p>, CaseError> {
+        let [target, condition, strategy, ..] = *parts else {
+            return Err(CaseError::NotAnId { expected });
+        };
+        if parts.len() != expected.split('/').count() {
+            return Err(CaseError::NotAnId { expected });
+        }
+        Ok(GridParts {
+            target,
+            condition,
+            strategy: strategy.parse()?,
+        })
+    }
+}
+
+/// What a case on the virtual table plays on: its target, the table of its condition
+/// and a player on that table.
+pub(crate) struct TableCase {
+    /// The target (channels `Z`, `P`).
+    pub target: Signals,
+    /// The table's parameters.
+    pub params: RigParams,
+    /// A player on the table (noise of play `id` from stream `id.index()`).
+    pub player: Box<dyn Player>,
+}
+
+impl TableCase {
+    /// The case of `parts` (of case `id`) with the TWR settings `tw` (whose seed
+    /// seeds the rig's noise too), the physics bundle `physics` and `noise`.
+    pub fn new(
+        id: &CaseId,
+        parts: &GridParts<'_>,
+        tw: &TwrSettings,
+        physics: Physics,
+        noise: bool,
+    ) -> Result<TableCase, StudyError> {
+        let target = tw.target(parts.target)?;
+        let params = condition_params(parts.condition, physics, noise)
+            .map_err(|e| StudyError::case(id, e))?;
+        let player = virtual_player(params.clone(), tw.seed)?;
+        Ok(TableCase {
+            target,
+            params,
+            player,
+        })
+    }
+
+    /// The TWR case of `parts` on this table (`pitch_trace`: record the last update's
+    /// pitch) and the player to run it on.
+    pub fn case<'a>(
+        &'a mut self,
+        parts: &GridParts<'a>,
+        pitch_trace: bool,
+    ) -> (TwrCase<'a>, &'a mut dyn Player) {
+        let case = TwrCase {
+            target_name: parts.target,
+            target: &self.target,
+            condition: parts.condition,
+            strategy: parts.strategy,
+            params: &self.params,
+            pitch_trace,
+        };
+        (case, self.player.as_mut())
     }
 }
 
@@ -148,8 +271,19 @@ pub fn condition_params(
     Ok(p)
 }
 
-/// The virtual table's drive channels.
-const DRIVES: [&str; 2] = ["a1", "a2"];
+/// The monitor spaces every case records: the positions as the LVDTs sense them and
+/// the true positions, each named as the rig's [`Observes`] is in files.
+const MONITORS: [Observes; 2] = [Observes::Sensed, Observes::True];
+
+/// The name of the monitor space of `observes` (its name in rig files).
+// TODO(lead): twr-rig owns these names (`Observes` serialises as `sensed`, `true`);
+// an `Observes::name()` there would replace this copy.
+pub(crate) fn monitor_space(observes: Observes) -> &'static str {
+    match observes {
+        Observes::Sensed => "sensed",
+        Observes::True => "true",
+    }
+}
 
 /// The engine of `strategy` for the table of `params` (observed as its preset says:
 /// true positions for E, sensed otherwise) and the target `target_zp`, monitoring Z
@@ -173,20 +307,21 @@ pub fn engine_with(
 ) -> Result<Engine, IterError> {
     let mut cfg = settings.engine_config();
     cfg.robust = robust;
+    let monitors = MONITORS.map(|o| (monitor_space(o), o.channels()));
     strategy.engine(
         cfg,
-        DRIVES,
+        DRIVE_CHANNELS,
         params.twr_observes.channels(),
         target_zp,
-        &[("sensed", ["a1", "a2"]), ("true", ["a1_true", "a2_true"])],
+        &monitors,
     )
 }
 
 /// A player on the virtual rig of `params`: the noise of play `id` is drawn from
 /// stream `id.index()` (what `twr run` does, so a study case equals a session run).
 pub fn virtual_player(params: RigParams, seed: u64) -> Result<Box<dyn Player>, StudyError> {
-    let mut rig = VirtualRig::new(params, seed)
-        .map_err(|e| StudyError::Settings(format!("virtual rig: {e}")))?;
+    let mut rig =
+        VirtualRig::new(params, seed).map_err(|source| StudyError::rig("virtual rig", source))?;
     Ok(Box::new(FnPlayer(
         move |id: PlayId, d: &Signals| -> Result<Signals, IterError> {
             rig.set_plays(id.index());
@@ -404,10 +539,7 @@ fn monitor_error(
 
 /// The monitor space of what TWR observes on `params`' rig.
 fn seen_space(params: &RigParams) -> &'static str {
-    match params.twr_observes {
-        Observes::Sensed => "sensed",
-        Observes::True => "true",
-    }
+    monitor_space(params.twr_observes)
 }
 
 /// A player that remembers the last update it played (number and drive) when `keep`.
@@ -444,14 +576,15 @@ fn result_of(case: &TwrCase<'_>, out: &run::Outcome) -> TwrResult {
         })
         .collect();
     let last = |space: &str, dof: &str| h.last().map_or(f64::NAN, |r| monitor(r, space, dof));
+    let truth = monitor_space(Observes::True);
     TwrResult {
         target: case.target_name.into(),
         condition: case.condition.into(),
         strategy: case.strategy.name().into(),
         z_error: last(seen, "Z"),
         p_error: last(seen, "P"),
-        z_error_true: last("true", "Z"),
-        p_error_true: last("true", "P"),
+        z_error_true: last(truth, "Z"),
+        p_error_true: last(truth, "P"),
         diverged: out.state.progress.diverged_at.is_some(),
         stop: stop_name(out.stop()),
         iterations,

@@ -1,0 +1,252 @@
+//! Why a study, a case or a merge could not be done.
+//!
+//! Two kinds of message:
+//! - a failure (a case that could not run, a file that could not be read or written)
+//!   says what was being done, and its cause is the error's [`source`]: the CLI prints
+//!   the chain joined by `: ` (`case road/F/modal: rig: ...`), which is the sentence
+//!   the user reads;
+//! - a refusal ([`StudyError::Settings`], [`StudyError::Refused`]) is one sentence that
+//!   names the setting or the file, its value and what is allowed, whole in its own
+//!   `Display`.
+//!
+//! [`source`]: std::error::Error::source
+
+use std::num::ParseIntError;
+use std::path::PathBuf;
+use thiserror::Error;
+use twr_calib::CalibError;
+use twr_core::spectra::SpectraError;
+use twr_core::{RigError, SignalError};
+use twr_iter::IterError;
+use twr_rig::cube6::Cube6Error;
+use twr_rig::{RigParamError, SpecError};
+
+use crate::framework::CaseId;
+
+/// Why a study, a case or a merge could not be done.
+#[derive(Debug, Error)]
+pub enum StudyError {
+    /// A study setting is wrong (the message names it, its value and what is allowed).
+    #[error("study settings: {0}")]
+    Settings(String),
+    /// A setting the virtual rig refuses (`setting` names it: `condition`,
+    /// `environments`, `virtual rig`); the rig's reason is the source.
+    #[error("study settings: {setting}")]
+    Rig {
+        /// The setting.
+        setting: &'static str,
+        /// The rig's refusal.
+        #[source]
+        source: Box<RigParamError>,
+    },
+    /// The rig preset a study is built on does not exist (preset `B` of the hydraulics
+    /// study).
+    #[error("study settings")]
+    Preset(#[source] Box<RigParamError>),
+    /// The study's settings or its study file could not be written as JSON (`what`:
+    /// `settings`, `study file`).
+    #[error("study settings: cannot encode the {what}")]
+    Encode {
+        /// What was encoded.
+        what: &'static str,
+        /// The encoder's error.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// The settings recorded in a case file are not the study's.
+    #[error("study settings: {}: the settings of study '{study}' cannot be read", path.display())]
+    RecordedSettings {
+        /// The case file.
+        path: PathBuf,
+        /// The study.
+        study: &'static str,
+        /// Why they cannot be read.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// A case id the study does not have.
+    #[error("study '{study}' has no case '{id}' ({hint})")]
+    UnknownCase {
+        /// The study.
+        study: String,
+        /// The id asked for.
+        id: String,
+        /// What is allowed (a few ids, or how to list them).
+        hint: String,
+    },
+    /// A case failed while running.
+    #[error("case {id}")]
+    Case {
+        /// The case.
+        id: String,
+        /// What went wrong.
+        #[source]
+        source: Box<CaseError>,
+    },
+    /// An input refused on purpose, nothing written: a case file holding another case
+    /// or other settings, a merge with missing, duplicated or mixed cases.
+    #[error("{0}")]
+    Refused(String),
+    /// A file or folder could not be read.
+    #[error("{}", path.display())]
+    Read {
+        /// The file or folder.
+        path: PathBuf,
+        /// The system's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A case file could not be written.
+    #[error("{}: cannot write the case file", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The system's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A file is not a case file.
+    #[error(
+        "{}: not a twr study case file (case files are written by `twr study NAME --case ID --json FILE`)",
+        path.display()
+    )]
+    NotACaseFile {
+        /// The file.
+        path: PathBuf,
+        /// Why it is not one.
+        #[source]
+        source: serde_json::Error,
+    },
+}
+
+impl StudyError {
+    /// A failure of case `id`.
+    pub fn case(id: &CaseId, e: impl Into<CaseError>) -> StudyError {
+        StudyError::Case {
+            id: id.to_string(),
+            source: Box::new(e.into()),
+        }
+    }
+
+    /// The refusal of `setting` by the virtual rig.
+    pub(crate) fn rig(setting: &'static str, source: RigParamError) -> StudyError {
+        StudyError::Rig {
+            setting,
+            source: Box::new(source),
+        }
+    }
+
+    /// The error and its causes as one sentence, joined by `: ` as the CLI prints
+    /// them (for a refusal that tells why a file is refused).
+    pub(crate) fn sentence(&self) -> String {
+        let mut s = self.to_string();
+        let mut cause = std::error::Error::source(self);
+        while let Some(c) = cause {
+            s.push_str(": ");
+            s.push_str(&c.to_string());
+            cause = c.source();
+        }
+        s
+    }
+}
+
+/// Why a case could not run.
+#[derive(Debug, Error)]
+pub enum CaseError {
+    /// The engine refused or failed (configuration, identification, iteration).
+    #[error(transparent)]
+    Iter(#[from] IterError),
+    /// The 2-DOF table's parameters.
+    #[error(transparent)]
+    Rig(Box<RigParamError>),
+    /// The 6-DOF table's parameters.
+    #[error(transparent)]
+    Cube6(Box<Cube6Error>),
+    /// A virtual rig could not be loaded or built.
+    #[error(transparent)]
+    Spec(Box<SpecError>),
+    /// A rig could not play a drive.
+    #[error(transparent)]
+    Play(#[from] RigError),
+    /// A channel is missing or the signals do not fit together.
+    #[error(transparent)]
+    Signal(#[from] SignalError),
+    /// A spectrum could not be estimated.
+    #[error(transparent)]
+    Spectra(#[from] SpectraError),
+    /// The calibration procedures' table could not be set up.
+    #[error(transparent)]
+    Table(Box<CalibError>),
+    /// The calibration procedures failed.
+    #[error("calibration")]
+    Calibration(#[source] Box<CalibError>),
+    /// A TWR run of the calibration study (`when`: `before`, `after`) failed.
+    #[error("TWR {when} calibration")]
+    Calibrated {
+        /// Before or after the procedures.
+        when: &'static str,
+        /// What went wrong.
+        #[source]
+        source: Box<CaseError>,
+    },
+    /// A case result could not pass through its JSON text.
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+    /// The id is not made of the study's parts (`expected` names them, e.g.
+    /// `TARGET/CONDITION/STRATEGY`).
+    #[error("not {expected}")]
+    NotAnId {
+        /// The parts the study's ids have.
+        expected: &'static str,
+    },
+    /// The id's parts name no case of the study (`what`: `case`, `environment`).
+    #[error("no such {what}")]
+    NoSuch {
+        /// What was looked for.
+        what: &'static str,
+    },
+    /// The seed part of an id is not a number.
+    #[error("seed '{seed}'")]
+    Seed {
+        /// The part.
+        seed: String,
+        /// Why it is not a seed.
+        #[source]
+        source: ParseIntError,
+    },
+    /// The rig of a 6-DOF case is not a 6-DOF table.
+    #[error("rig {rig}: not a 6-DOF table")]
+    NotCube6 {
+        /// The rig's name.
+        rig: String,
+    },
+    /// The 6-DOF table's Jacobian has no inverse.
+    #[error("the table's Jacobian is singular")]
+    SingularJacobian,
+    /// The table's accelerometers do not see every rotation.
+    #[error("the table accelerometers are collinear: a rotation is unseen")]
+    CollinearAccelerometers,
+    /// The quarter-car preset carries no quarter car.
+    #[error("preset cube6-qc has no quarter car")]
+    NoQuarterCar,
+    /// The quarter car's road could not be scaled to the target peak.
+    #[error("the quarter car's spindle peak did not settle on the road's scale")]
+    PeakUnsettled,
+    /// The run played no update, so there is no response to evaluate.
+    #[error("no update was played")]
+    NoUpdatePlayed,
+}
+
+/// The rig, spec and 6-DOF parameter errors are large: a case error boxes them, so
+/// that a `Result` of it stays small.
+macro_rules! boxed_from {
+    ($($t:ty => $v:ident),* $(,)?) => {
+        $(impl From<$t> for CaseError {
+            fn from(e: $t) -> Self {
+                CaseError::$v(Box::new(e))
+            }
+        })*
+    };
+}
+
+boxed_from!(RigParamError => Rig, Cube6Error => Cube6, SpecError => Spec);
