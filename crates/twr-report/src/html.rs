@@ -4,9 +4,9 @@
 
 use maud::{html, Markup, PreEscaped, DOCTYPE};
 
+use crate::error::ReportError;
 use crate::model::{Figure, ReportData, Table};
 use crate::plot::figure_svg;
-use crate::ReportError;
 
 const CSS: &str = r#"
 :root { --ink: #1b1f24; --muted: #5b6470; --rule: #d5dae0; --accent: #1f56b8; }

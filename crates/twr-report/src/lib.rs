@@ -12,6 +12,8 @@
 //! Values in a [`ReportData`] are in display units (mm, mrad, %, dB), converted from
 //! the SI units of the files by the loaders.
 
+mod error;
+mod format;
 pub mod html;
 pub mod model;
 pub mod plot;
@@ -20,7 +22,8 @@ pub mod study;
 pub mod trust;
 
 use std::path::Path;
-use thiserror::Error;
+
+pub use error::ReportError;
 
 pub use model::{
     Axis, BarPanel, BarSeries, Figure, FigureKind, Grid, HLine, LegendPos, LinePanel, Panel,
@@ -29,30 +32,6 @@ pub use model::{
 pub use plot::{figure_png, figure_svg, write_figure_png};
 pub use session::{load_session, SessionOptions};
 pub use study::{load_study, study_report};
-
-/// Why a report could not be made.
-#[derive(Debug, Error)]
-pub enum ReportError {
-    /// A file could not be read or written, or its content is wrong.
-    #[error("{path}: {message}")]
-    Io {
-        /// The file or folder.
-        path: String,
-        /// What went wrong.
-        message: String,
-    },
-    /// A figure could not be drawn.
-    #[error("figure '{figure}': {message}")]
-    Plot {
-        /// Figure id.
-        figure: String,
-        /// Backend message.
-        message: String,
-    },
-    /// An option is wrong.
-    #[error("{0}")]
-    Options(String),
-}
 
 /// Builds the report of the session folder `dir` and writes it to `out` (default
 /// `DIR/report.html`); returns the path written. This is what `twr run`, `twr demo` and
@@ -71,7 +50,7 @@ pub fn write_session_report(
 /// Builds the study report from the study JSON value (`twr study paper --json`'s
 /// content) and writes it to `out`.
 pub fn write_study_report(study: &serde_json::Value, out: &Path) -> Result<(), ReportError> {
-    let s = study::study_from_value(study).map_err(ReportError::Options)?;
+    let s = study::study_from_value(study)?;
     write_html(&study_report(&s, study, None), out)
 }
 

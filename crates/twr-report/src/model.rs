@@ -5,6 +5,8 @@
 //! Values are stored in the units the axes name (the loaders convert SI to display
 //! units such as mm, see [`display_unit`]).
 
+use crate::format::file_safe;
+
 /// An RGB colour.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Rgb(pub u8, pub u8, pub u8);
@@ -489,4 +491,44 @@ pub fn display_unit(si: &str) -> (f64, String) {
         "" => (1.0, "-".into()),
         u => (1.0, u.to_string()),
     }
+}
+/// Up to this many DOFs share one figure of each per-channel kind; more get one folded
+/// figure per DOF (a 12-channel figure of 24 panels cannot be read).
+pub(crate) const FEW_DOFS: usize = 4;
+
+/// The figures of per-DOF `panels` (index in `dofs`, panel) made like `proto`: one figure of
+/// them all for a few DOFs; for more, one folded figure per DOF, its id and title
+/// naming the DOF.
+pub(crate) fn per_dof_figures(
+    dofs: &[String],
+    proto: Figure,
+    panels: Vec<(usize, Panel)>,
+) -> Vec<Figure> {
+    if dofs.len() <= FEW_DOFS {
+        let mut f = proto;
+        f.panels = panels.into_iter().map(|(_, p)| p).collect();
+        return vec![f];
+    }
+    let mut out: Vec<Figure> = Vec::new();
+    for (i, p) in panels {
+        match out.last_mut() {
+            Some(f) if f.id == dof_id(&proto.id, &dofs[i]) => f.panels.push(p),
+            _ => {
+                let mut f = proto.clone();
+                f.id = dof_id(&proto.id, &dofs[i]);
+                f.title = format!("{}: {}", dofs[i], proto.title);
+                f.panels = vec![p];
+                out.push(f.collapsed());
+            }
+        }
+    }
+    for f in &mut out {
+        f.columns = f.columns.min(f.panels.len()).max(1);
+    }
+    out
+}
+
+/// A file-name-safe figure id for DOF `dof` of figure `id`.
+fn dof_id(id: &str, dof: &str) -> String {
+    format!("{id}-{}", file_safe(dof))
 }

@@ -9,12 +9,14 @@ use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use plotters::style::text_anchor;
+use plotters::style::text_anchor::{self, VPos};
 use std::path::Path;
 use std::sync::OnceLock;
 
-use crate::model::{Axis, BarPanel, Figure, Grid, HLine, LegendPos, LinePanel, Panel, Rgb};
-use crate::ReportError;
+use crate::error::ReportError;
+use crate::model::{
+    Axis, BarPanel, BarSeries, Figure, Grid, HLine, LegendPos, LinePanel, Panel, Rgb,
+};
 
 /// The embedded font (DejaVu Sans, see `assets/DejaVu-LICENSE.txt`): plotters measures
 /// text with it (no fontconfig); the PNG backend also draws with it.
@@ -301,6 +303,11 @@ fn trim(s: String) -> String {
 }
 
 impl Prepared {
+    /// The axis as plotters' coordinate, with these ticks.
+    fn ticked(&self) -> TickedAxis {
+        TickedAxis::new(self.lo, self.hi, self.bold.clone(), self.light.clone())
+    }
+
     fn to_plot(&self, v: f64) -> Option<f64> {
         if self.log {
             (v > 0.0).then(|| v.log10())
@@ -563,10 +570,7 @@ fn draw_line_panel<DB: DrawingBackend>(
 ) -> DrawResult<DB> {
     let ax = x_prepared(&p.x, &[p], 8);
     let ay = y_prepared(&p.y, &[p], 6);
-    let xr = TickedAxis::new(ax.lo, ax.hi, ax.bold.clone(), ax.light.clone());
-    let yr = TickedAxis::new(ay.lo, ay.hi, ay.bold.clone(), ay.light.clone());
-    let top = p.legend == LegendPos::Top;
-    let entries: Vec<(String, RGBColor, Mark)> = if top {
+    let entries: Vec<(String, RGBColor, Mark)> = if p.legend == LegendPos::Top {
         p.series
             .iter()
             .filter(|s| !s.label.is_empty() && s.n_finite() > 0)
@@ -576,37 +580,89 @@ fn draw_line_panel<DB: DrawingBackend>(
         vec![]
     };
     let rest = header(area, &p.title, &entries)?;
-    let mut chart = ChartBuilder::on(&rest)
+    let mut chart = panel_chart(&rest, ax.ticked(), ay.ticked())?;
+    let fx = |v: &f64| ax.label(*v);
+    let fy = |v: &f64| ay.label(*v);
+    let axes = MeshLabels {
+        x_desc: &p.x.label,
+        y_desc: &p.y.label,
+        fx: &fx,
+        fy: &fy,
+        label_size: 12,
+        x_mesh: true,
+    };
+    axes.draw(&mut chart)?;
+    let any_label = draw_line_content(&mut chart, p, &ax, &ay, bitmap)?;
+    if any_label {
+        draw_legend(&mut chart, p.legend)?;
+    }
+    Ok(())
+}
+
+/// A panel's chart on `area`: its margins and tick label areas, the axes `xr`, `yr`.
+fn panel_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    xr: TickedAxis,
+    yr: TickedAxis,
+) -> Result<Chart<'a, DB>, DrawingAreaErrorKind<DB::ErrorType>> {
+    ChartBuilder::on(area)
         .margin(8)
         .margin_right(18)
         .x_label_area_size(46)
         .y_label_area_size(72)
-        .build_cartesian_2d(xr, yr)?;
-    let fx = |v: &f64| ax.label(*v);
-    let fy = |v: &f64| ay.label(*v);
-    chart
-        .configure_mesh()
-        .x_desc(p.x.label.as_str())
-        .y_desc(p.y.label.as_str())
-        .x_label_formatter(&fx)
-        .y_label_formatter(&fy)
-        .bold_line_style(BLACK.mix(0.16))
-        .light_line_style(BLACK.mix(0.06))
-        .axis_desc_style((FAMILY, 14))
-        .label_style((FAMILY, 12))
-        .draw()?;
-    let any_label = draw_line_content(&mut chart, p, &ax, &ay, bitmap)?;
-    if let (Some(pos), true) = (legend_pos(p.legend), any_label) {
-        chart
-            .configure_series_labels()
-            .position(pos)
-            .margin(8)
-            .background_style(WHITE.mix(0.88))
-            .border_style(BLACK.mix(0.35))
-            .label_font((FAMILY, 12))
-            .draw()?;
+        .build_cartesian_2d(xr, yr)
+}
+
+/// The chart of a panel: both axes ours ([`TickedAxis`]).
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<TickedAxis, TickedAxis>>;
+
+/// The grid and tick labels of a panel's chart.
+struct MeshLabels<'a> {
+    x_desc: &'a str,
+    y_desc: &'a str,
+    fx: &'a dyn Fn(&f64) -> String,
+    fy: &'a dyn Fn(&f64) -> String,
+    /// Tick label size, px.
+    label_size: u32,
+    /// Vertical grid lines (off for bars).
+    x_mesh: bool,
+}
+
+impl MeshLabels<'_> {
+    fn draw<'a, DB: DrawingBackend + 'a>(&self, chart: &mut Chart<'a, DB>) -> DrawResult<DB> {
+        let mut mesh = chart.configure_mesh();
+        if !self.x_mesh {
+            mesh.disable_x_mesh();
+        }
+        mesh.x_desc(self.x_desc)
+            .y_desc(self.y_desc)
+            .x_label_formatter(self.fx)
+            .y_label_formatter(self.fy)
+            .bold_line_style(BLACK.mix(0.16))
+            .light_line_style(BLACK.mix(0.06))
+            .axis_desc_style((FAMILY, 14))
+            .label_style((FAMILY, self.label_size))
+            .draw()
     }
-    Ok(())
+}
+
+/// The legend of the labelled curves or bars of `chart` in its corner `pos` (none
+/// for [`LegendPos::Top`], drawn by [`header`], and [`LegendPos::None`]).
+fn draw_legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    pos: LegendPos,
+) -> DrawResult<DB> {
+    let Some(pos) = legend_pos(pos) else {
+        return Ok(());
+    };
+    chart
+        .configure_series_labels()
+        .position(pos)
+        .margin(8)
+        .background_style(WHITE.mix(0.88))
+        .border_style(BLACK.mix(0.35))
+        .label_font((FAMILY, 12))
+        .draw()
 }
 
 /// Draws the shades, reference lines and curves of `p` on a chart whose axes are `ax`,
@@ -705,8 +761,71 @@ fn draw_grid_figure<DB: DrawingBackend>(
         Grid::ROW_LABEL_W as i32
     };
     let left = rl + GRID_Y_AREA as i32;
-    let cw = (w as i32 - left - 14) / cols as i32;
-    // One legend for the figure: every distinct labelled curve.
+    let mut layout = GridLayout {
+        left,
+        cw: (w as i32 - left - 14) / cols as i32,
+        top: Grid::LEGEND_H as i32,
+        heights: (0..rows).map(|r| fig.row_height_of(r) as i32).collect(),
+    };
+    draw_grid_legend(root, &panels, left)?;
+    if !grid.col_labels.is_empty() {
+        let cf = (FAMILY, 14).into_font().color(&BLACK).pos(centre());
+        for (c, l) in grid.col_labels.iter().enumerate().take(cols) {
+            let cx = left + c as i32 * layout.cw + layout.cw / 2;
+            root.draw(&Text::new(
+                l.clone(),
+                (cx, layout.top + Grid::COL_LABEL_H as i32 / 2),
+                cf.clone(),
+            ))?;
+        }
+        layout.top += Grid::COL_LABEL_H as i32;
+    }
+    let rot = (FAMILY, 13)
+        .into_font()
+        .transform(FontTransform::Rotate270)
+        .color(&BLACK)
+        .pos(centre());
+    for (r, l) in grid.row_labels.iter().enumerate().take(rows) {
+        root.draw(&Text::new(
+            l.clone(),
+            (rl / 2, layout.row_y(r) + layout.heights[r] / 2),
+            rot.clone(),
+        ))?;
+    }
+    let (row_axes, col_axes) = grid_axes(&panels, cols, &layout.heights);
+    for (k, p) in panels.iter().enumerate() {
+        let (r, c) = (k / cols, k % cols);
+        let cell = GridCell {
+            r,
+            c,
+            first_col: c == 0,
+            bottom: k + cols >= panels.len(),
+        };
+        layout.draw_panel(root, p, (&col_axes[c], &row_axes[r]), &cell, bitmap)?;
+    }
+    if let Some(p) = panels.first() {
+        let y = layout.top + layout.heights.iter().sum::<i32>() + GRID_X_TICKS as i32 + 14;
+        root.draw(&Text::new(
+            p.x.label.clone(),
+            (left + cols as i32 * layout.cw / 2, y),
+            (FAMILY, 14).into_font().color(&BLACK).pos(centre()),
+        ))?;
+    }
+    Ok(())
+}
+
+/// Text anchored at its centre.
+fn centre() -> text_anchor::Pos {
+    text_anchor::Pos::new(text_anchor::HPos::Center, VPos::Center)
+}
+
+/// One legend for a grid figure, in a row above the panels from `left`: every
+/// distinct labelled curve.
+fn draw_grid_legend<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    panels: &[&LinePanel],
+    left: i32,
+) -> DrawResult<DB> {
     let mut entries: Vec<(String, RGBColor, Mark)> = Vec::new();
     for s in panels.iter().flat_map(|p| p.series.iter()) {
         if !s.label.is_empty() && !entries.iter().any(|(l, _, _)| *l == s.label) {
@@ -714,7 +833,6 @@ fn draw_grid_figure<DB: DrawingBackend>(
         }
     }
     let small: TextStyle = (FAMILY, 12).into_font().color(&BLACK);
-    let centre = text_anchor::Pos::new(text_anchor::HPos::Center, text_anchor::VPos::Center);
     let mut x = left;
     for (label, c, mark) in &entries {
         let y = Grid::LEGEND_H as i32 / 2;
@@ -724,43 +842,21 @@ fn draw_grid_figure<DB: DrawingBackend>(
                 c.stroke_width(wd.max(2)),
             ))?;
         }
-        let lf = small.pos(text_anchor::Pos::new(
-            text_anchor::HPos::Left,
-            text_anchor::VPos::Center,
-        ));
+        let lf = small.pos(text_anchor::Pos::new(text_anchor::HPos::Left, VPos::Center));
         root.draw(&Text::new(label.clone(), (x + 24, y), lf))?;
         let (tw, _) = root.estimate_text_size(label, &small)?;
         x += 24 + tw as i32 + 18;
     }
-    let mut top = Grid::LEGEND_H as i32;
-    if !grid.col_labels.is_empty() {
-        let cf = (FAMILY, 14).into_font().color(&BLACK).pos(centre);
-        for (c, l) in grid.col_labels.iter().enumerate().take(cols) {
-            let cx = left + c as i32 * cw + cw / 2;
-            root.draw(&Text::new(
-                l.clone(),
-                (cx, top + Grid::COL_LABEL_H as i32 / 2),
-                cf.clone(),
-            ))?;
-        }
-        top += Grid::COL_LABEL_H as i32;
-    }
-    let heights: Vec<i32> = (0..rows).map(|r| fig.row_height_of(r) as i32).collect();
-    let row_y = |r: usize| top + heights[..r].iter().sum::<i32>();
-    let rot = (FAMILY, 13)
-        .into_font()
-        .transform(FontTransform::Rotate270)
-        .color(&BLACK)
-        .pos(centre);
-    for (r, l) in grid.row_labels.iter().enumerate().take(rows) {
-        root.draw(&Text::new(
-            l.clone(),
-            (rl / 2, row_y(r) + heights[r] / 2),
-            rot.clone(),
-        ))?;
-    }
-    // Shared ranges: y per row, x per column.
-    let row_axes: Vec<Prepared> = (0..rows)
+    Ok(())
+}
+
+/// The shared ranges of a grid: y per row (of its `heights`, px), x per column.
+fn grid_axes(
+    panels: &[&LinePanel],
+    cols: usize,
+    heights: &[i32],
+) -> (Vec<Prepared>, Vec<Prepared>) {
+    let row_axes = (0..heights.len())
         .map(|r| {
             let ps: Vec<&LinePanel> = panels.iter().skip(r * cols).take(cols).copied().collect();
             let ticks = (heights[r] / 45).clamp(2, 6) as usize;
@@ -769,7 +865,7 @@ fn draw_grid_figure<DB: DrawingBackend>(
                 .unwrap_or_else(|| prepare(&Axis::linear(""), None, false, 2))
         })
         .collect();
-    let col_axes: Vec<Prepared> = (0..cols)
+    let col_axes = (0..cols)
         .map(|c| {
             let ps: Vec<&LinePanel> = panels.iter().skip(c).step_by(cols).copied().collect();
             ps.first()
@@ -777,42 +873,70 @@ fn draw_grid_figure<DB: DrawingBackend>(
                 .unwrap_or_else(|| prepare(&Axis::linear(""), None, false, 2))
         })
         .collect();
-    let tf = (FAMILY, 12)
-        .into_font()
-        .color(&BLACK)
-        .pos(text_anchor::Pos::new(
-            text_anchor::HPos::Center,
-            text_anchor::VPos::Top,
-        ));
-    for (k, p) in panels.iter().enumerate() {
-        let (r, c) = (k / cols, k % cols);
-        let (ax, ay) = (&col_axes[c], &row_axes[r]);
-        let x0 = left + c as i32 * cw;
-        let y0 = row_y(r);
+    (row_axes, col_axes)
+}
+
+/// Where a grid's panels stand, px: from `left` (after the row labels and y tick
+/// area), columns `cw` wide, rows from `top` (under the legend and column labels) of
+/// their `heights`.
+struct GridLayout {
+    left: i32,
+    cw: i32,
+    top: i32,
+    heights: Vec<i32>,
+}
+
+/// A panel's cell in a grid: row, column, and whether it carries the y tick labels
+/// (first column) and the x tick labels (bottom of its column).
+struct GridCell {
+    r: usize,
+    c: usize,
+    first_col: bool,
+    bottom: bool,
+}
+
+impl GridLayout {
+    /// The top of row `r`.
+    fn row_y(&self, r: usize) -> i32 {
+        self.top + self.heights[..r].iter().sum::<i32>()
+    }
+
+    /// Draws panel `p` in its `cell` on the shared axes `(ax, ay)`: its title, its
+    /// mesh (tick labels at the grid's edges), a frame and its content.
+    fn draw_panel<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        p: &LinePanel,
+        (ax, ay): (&Prepared, &Prepared),
+        cell: &GridCell,
+        bitmap: bool,
+    ) -> DrawResult<DB> {
+        let x0 = self.left + cell.c as i32 * self.cw;
+        let y0 = self.row_y(cell.r);
         let title_h = if p.title.is_empty() { 0 } else { 16 };
         if title_h > 0 {
-            root.draw(&Text::new(
-                p.title.clone(),
-                (x0 + cw / 2, y0 + 2),
-                tf.clone(),
-            ))?;
+            let tf = (FAMILY, 12)
+                .into_font()
+                .color(&BLACK)
+                .pos(text_anchor::Pos::new(text_anchor::HPos::Center, VPos::Top));
+            root.draw(&Text::new(p.title.clone(), (x0 + self.cw / 2, y0 + 2), tf))?;
         }
-        let first_col = c == 0;
-        let bottom = k + cols >= panels.len();
         let (ya, xa) = (
-            if first_col { GRID_Y_AREA as i32 } else { 0 },
-            if bottom { GRID_X_TICKS as i32 } else { 0 },
+            if cell.first_col {
+                GRID_Y_AREA as i32
+            } else {
+                0
+            },
+            if cell.bottom { GRID_X_TICKS as i32 } else { 0 },
         );
         let area = root.clone().shrink(
             (x0 + 4 - ya, y0 + 3 + title_h),
-            (cw - 8 + ya, heights[r] - 6 - title_h + xa),
+            (self.cw - 8 + ya, self.heights[cell.r] - 6 - title_h + xa),
         );
-        let xr = TickedAxis::new(ax.lo, ax.hi, ax.bold.clone(), ax.light.clone());
-        let yr = TickedAxis::new(ay.lo, ay.hi, ay.bold.clone(), ay.light.clone());
         let mut chart = ChartBuilder::on(&area)
             .x_label_area_size(xa as u32)
             .y_label_area_size(ya as u32)
-            .build_cartesian_2d(xr, yr)?;
+            .build_cartesian_2d(ax.ticked(), ay.ticked())?;
         let fx = |v: &f64| ax.label(*v);
         let fy = |v: &f64| ay.label(*v);
         let mut mesh = chart.configure_mesh();
@@ -822,7 +946,7 @@ fn draw_grid_figure<DB: DrawingBackend>(
             .light_line_style(BLACK.mix(0.06))
             .axis_desc_style((FAMILY, 12))
             .label_style((FAMILY, 11));
-        if first_col {
+        if cell.first_col {
             mesh.y_desc(p.y.label.as_str());
         }
         mesh.draw()?;
@@ -832,16 +956,8 @@ fn draw_grid_figure<DB: DrawingBackend>(
             BLACK.mix(0.45).stroke_width(1),
         )))?;
         draw_line_content(&mut chart, p, ax, ay, bitmap)?;
+        Ok(())
     }
-    if let Some(p) = panels.first() {
-        let y = top + heights.iter().sum::<i32>() + GRID_X_TICKS as i32 + 14;
-        root.draw(&Text::new(
-            p.x.label.clone(),
-            (left + cols as i32 * cw / 2, y),
-            (FAMILY, 14).into_font().color(&BLACK).pos(centre),
-        ))?;
-    }
-    Ok(())
 }
 
 fn draw_hline<DB: DrawingBackend, X: Ranged<ValueType = f64>, Y: Ranged<ValueType = f64>>(
@@ -882,9 +998,66 @@ fn draw_bar_panel<DB: DrawingBackend>(
     p: &BarPanel,
 ) -> DrawResult<DB> {
     let n = p.categories.len().max(1);
-    let ns = p.series.len().max(1);
-    // Marked bars (e.g. diverged) may be huge: the range follows the others, and a
-    // marked bar over it is cut at the top with its value written on it.
+    let ay = bar_axis(p);
+    let xr = TickedAxis::new(
+        0.0,
+        n as f64,
+        (0..n).map(|i| i as f64 + 0.5).collect(),
+        vec![],
+    );
+    let entries: Vec<(String, RGBColor, Mark)> = if p.legend == LegendPos::Top {
+        p.series
+            .iter()
+            .filter(|s| !s.label.is_empty())
+            .map(|s| (s.label.clone(), color(s.color), Mark::Block))
+            .collect()
+    } else {
+        vec![]
+    };
+    let rest = header(area, &p.title, &entries)?;
+    let mut chart = panel_chart(&rest, xr, ay.ticked())?;
+    let cats = p.categories.clone();
+    let fx = move |v: &f64| cats.get(v.floor() as usize).cloned().unwrap_or_default();
+    let fy = |v: &f64| ay.label(*v);
+    let axes = MeshLabels {
+        x_desc: &p.x_label,
+        y_desc: &p.y.label,
+        fx: &fx,
+        fy: &fy,
+        label_size: 13,
+        x_mesh: false,
+    };
+    axes.draw(&mut chart)?;
+    let bars = Bars {
+        ay: &ay,
+        base: if ay.log {
+            ay.lo
+        } else {
+            0f64.clamp(ay.lo, ay.hi)
+        },
+        bar_w: 0.8 / p.series.len().max(1) as f64,
+        mark_note: &p.mark_note,
+    };
+    for (si, s) in p.series.iter().enumerate() {
+        bars.draw_series(&mut chart, si, s)?;
+    }
+    let ax = Prepared {
+        lo: 0.0,
+        hi: n as f64,
+        log: false,
+        bold: vec![],
+        light: vec![],
+    };
+    for h in &p.hlines {
+        draw_hline(&mut chart, h, &ax, &ay)?;
+    }
+    draw_legend(&mut chart, p.legend)
+}
+
+/// The y axis of a bar panel. Marked bars (e.g. diverged) may be huge: the range
+/// follows the others (and the reference lines), and a marked bar over it is cut at
+/// the top with its value written on it; a linear axis starts at zero.
+fn bar_axis(p: &BarPanel) -> Prepared {
     let normal = p.series.iter().flat_map(|s| {
         s.values
             .iter()
@@ -907,69 +1080,38 @@ fn draw_bar_panel<DB: DrawingBackend>(
         let lo = dy.map_or(0.0, |d| d.0.min(0.0));
         yaxis.range = Some((lo * 1.12, if hi > 0.0 { hi * 1.15 } else { 1.0 }));
     }
-    let ay = prepare(&yaxis, dy, true, 6);
-    let xr = TickedAxis::new(
-        0.0,
-        n as f64,
-        (0..n).map(|i| i as f64 + 0.5).collect(),
-        vec![],
-    );
-    let yr = TickedAxis::new(ay.lo, ay.hi, ay.bold.clone(), ay.light.clone());
-    let entries: Vec<(String, RGBColor, Mark)> = if p.legend == LegendPos::Top {
-        p.series
-            .iter()
-            .filter(|s| !s.label.is_empty())
-            .map(|s| (s.label.clone(), color(s.color), Mark::Block))
-            .collect()
-    } else {
-        vec![]
-    };
-    let rest = header(area, &p.title, &entries)?;
-    let mut chart = ChartBuilder::on(&rest)
-        .margin(8)
-        .margin_right(18)
-        .x_label_area_size(46)
-        .y_label_area_size(72)
-        .build_cartesian_2d(xr, yr)?;
-    let cats = p.categories.clone();
-    let fx = move |v: &f64| cats.get(v.floor() as usize).cloned().unwrap_or_default();
-    let fy = |v: &f64| ay.label(*v);
-    chart
-        .configure_mesh()
-        .disable_x_mesh()
-        .x_desc(p.x_label.as_str())
-        .y_desc(p.y.label.as_str())
-        .x_label_formatter(&fx)
-        .y_label_formatter(&fy)
-        .bold_line_style(BLACK.mix(0.16))
-        .light_line_style(BLACK.mix(0.06))
-        .axis_desc_style((FAMILY, 14))
-        .label_style((FAMILY, 13))
-        .draw()?;
-    let base = if ay.log {
-        ay.lo
-    } else {
-        0f64.clamp(ay.lo, ay.hi)
-    };
-    let group_w = 0.8;
-    let bar_w = group_w / ns as f64;
-    let note_style =
-        TextStyle::from((FAMILY, 11).into_font())
-            .color(&BLACK)
-            .pos(text_anchor::Pos::new(
-                text_anchor::HPos::Center,
-                text_anchor::VPos::Bottom,
-            ));
-    for (si, s) in p.series.iter().enumerate() {
+    prepare(&yaxis, dy, true, 6)
+}
+
+/// How a bar panel's bars are drawn: on the y axis `ay` from `base`, each `bar_w`
+/// wide (a group of one bar per series fills 0.8 of a category), marked bars noted
+/// with `mark_note`.
+struct Bars<'a> {
+    ay: &'a Prepared,
+    base: f64,
+    bar_w: f64,
+    mark_note: &'a str,
+}
+
+impl Bars<'_> {
+    /// The bars of series `s` (the `si`-th): one per category with a value, the
+    /// first labelled for the legend.
+    fn draw_series<'a, DB: DrawingBackend + 'a>(
+        &self,
+        chart: &mut Chart<'a, DB>,
+        si: usize,
+        s: &BarSeries,
+    ) -> DrawResult<DB> {
         let c = color(s.color);
         let mut labelled = false;
         for (ci, v) in s.values.iter().enumerate() {
             let Some(v) = *v else { continue };
-            let Some(top) = ay.to_plot(v) else { continue };
-            let x0 = ci as f64 + 0.1 + si as f64 * bar_w;
-            let x1 = x0 + bar_w * 0.92;
-            let clipped = top > ay.hi;
-            let top_c = top.min(ay.hi);
+            let Some(top) = self.ay.to_plot(v) else {
+                continue;
+            };
+            let x0 = ci as f64 + 0.1 + si as f64 * self.bar_w;
+            let x1 = x0 + self.bar_w * 0.92;
+            let top_c = top.min(self.ay.hi);
             let marked = s.marked.get(ci).copied().unwrap_or(false);
             let fill = if marked {
                 c.mix(0.35).filled()
@@ -977,7 +1119,7 @@ fn draw_bar_panel<DB: DrawingBackend>(
                 c.filled()
             };
             let ann = chart.draw_series(std::iter::once(Rectangle::new(
-                [(x0, base), (x1, top_c)],
+                [(x0, self.base), (x1, top_c)],
                 fill,
             )))?;
             if !labelled && !s.label.is_empty() {
@@ -987,72 +1129,75 @@ fn draw_bar_panel<DB: DrawingBackend>(
                 labelled = true;
             }
             if marked {
-                // Hatch: diagonal strokes over the pale bar.
-                let h = (ay.hi - ay.lo) / 14.0;
-                let mut y = base;
-                while y < top_c {
-                    let y1 = (y + h).min(top_c);
-                    chart.draw_series(std::iter::once(PathElement::new(
-                        vec![(x0, y), (x1, y1)],
-                        c.stroke_width(1),
-                    )))?;
-                    y += h;
-                }
+                self.hatch(chart, c, (x0, x1), top_c)?;
             }
+            let clipped = top > self.ay.hi;
             if clipped || marked {
-                let mut note = if clipped {
-                    format_number(v)
-                } else {
-                    String::new()
-                };
-                if marked && !p.mark_note.is_empty() {
-                    if !note.is_empty() {
-                        note.push(' ');
-                    }
-                    note.push_str(&p.mark_note);
-                }
-                let y = if clipped {
-                    ay.hi - 0.02 * (ay.hi - ay.lo)
-                } else {
-                    top_c
-                };
-                let style = if clipped {
-                    note_style.pos(text_anchor::Pos::new(
-                        text_anchor::HPos::Center,
-                        text_anchor::VPos::Top,
-                    ))
-                } else {
-                    note_style.clone()
-                };
-                chart.draw_series(std::iter::once(Text::new(
-                    note,
-                    ((x0 + x1) / 2.0, y),
-                    style,
-                )))?;
+                self.note(chart, v, (x0, x1), top_c, clipped, marked)?;
             }
         }
+        Ok(())
     }
-    for h in &p.hlines {
-        let ax = Prepared {
-            lo: 0.0,
-            hi: n as f64,
-            log: false,
-            bold: vec![],
-            light: vec![],
+
+    /// Hatch: diagonal strokes over the pale bar `xs` up to `top`.
+    fn hatch<'a, DB: DrawingBackend + 'a>(
+        &self,
+        chart: &mut Chart<'a, DB>,
+        c: RGBColor,
+        (x0, x1): (f64, f64),
+        top: f64,
+    ) -> DrawResult<DB> {
+        let h = (self.ay.hi - self.ay.lo) / 14.0;
+        let mut y = self.base;
+        while y < top {
+            let y1 = (y + h).min(top);
+            chart.draw_series(std::iter::once(PathElement::new(
+                vec![(x0, y), (x1, y1)],
+                c.stroke_width(1),
+            )))?;
+            y += h;
+        }
+        Ok(())
+    }
+
+    /// The note on bar `xs` of value `v`: its value where it is cut at the top
+    /// (`clipped`), the mark note where `marked`.
+    fn note<'a, DB: DrawingBackend + 'a>(
+        &self,
+        chart: &mut Chart<'a, DB>,
+        v: f64,
+        (x0, x1): (f64, f64),
+        top: f64,
+        clipped: bool,
+        marked: bool,
+    ) -> DrawResult<DB> {
+        let mut note = if clipped {
+            format_number(v)
+        } else {
+            String::new()
         };
-        draw_hline(&mut chart, h, &ax, &ay)?;
+        if marked && !self.mark_note.is_empty() {
+            if !note.is_empty() {
+                note.push(' ');
+            }
+            note.push_str(self.mark_note);
+        }
+        let (ay, vpos) = (self.ay, if clipped { VPos::Top } else { VPos::Bottom });
+        let y = if clipped {
+            ay.hi - 0.02 * (ay.hi - ay.lo)
+        } else {
+            top
+        };
+        let style = TextStyle::from((FAMILY, 11).into_font())
+            .color(&BLACK)
+            .pos(text_anchor::Pos::new(text_anchor::HPos::Center, vpos));
+        chart.draw_series(std::iter::once(Text::new(
+            note,
+            ((x0 + x1) / 2.0, y),
+            style,
+        )))?;
+        Ok(())
     }
-    if let Some(pos) = legend_pos(p.legend) {
-        chart
-            .configure_series_labels()
-            .position(pos)
-            .margin(8)
-            .background_style(WHITE.mix(0.88))
-            .border_style(BLACK.mix(0.35))
-            .label_font((FAMILY, 12))
-            .draw()?;
-    }
-    Ok(())
 }
 
 #[cfg(test)]

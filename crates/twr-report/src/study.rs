@@ -2,89 +2,28 @@
 //! of the Z and P errors per shaker condition and strategy (the paper's figures 12 and
 //! 14), one figure per target, and tables of the same numbers.
 //!
-//! The JSON read: an object with `cases`, each with `target`, `condition`, `strategy`,
-//! `z_error`, `p_error` (fractions, as TWR observes them), optionally `z_error_true`,
-//! `p_error_true` (true positions), `diverged` and `iterations`. Other scalar fields
-//! of the top-level object are shown in the header.
+//! The cases are read through twr-study's own type of them ([`StudySummary`]): per
+//! case `target`, `condition`, `strategy`, `z_error`, `p_error` (fractions, as TWR
+//! observes them), optionally `z_error_true`, `p_error_true` (true positions),
+//! `diverged`, `iterations` and `pitch_trace`. Other scalar fields of the top-level
+//! object are shown in the header, and the study's `settings` as `settings.key`.
 
-use serde::Deserialize;
 use serde_json::Value;
 use std::path::Path;
+use twr_iter::Strategy;
+use twr_rig::{RigParams, PRESETS};
+use twr_study::summary::{CaseSummary, StudySummary, SummaryError};
+use twr_study::twr::{ROAD, SINE, TARGETS};
 
+use crate::error::ReportError;
+use crate::format::{file_safe, fmt_sig};
 use crate::model::{
     palette, Axis, BarPanel, BarSeries, Figure, FigureKind, LegendPos, LinePanel, Panel,
     ReportData, Section, Series, Table,
 };
-use crate::session::fmt_sig;
-use crate::ReportError;
-
-/// One case of the study.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub struct StudyCase {
-    /// Target name (e.g. `sine`, `road`).
-    pub target: String,
-    /// Shaker condition (`B`, `C`, `D`, `E`, `E-prime`, `F`).
-    pub condition: String,
-    /// Strategy (`nonmodal`, `modal`, `modal-z`, `two-stage`).
-    pub strategy: String,
-    /// Relative rms error of Z (fraction).
-    pub z_error: Option<f64>,
-    /// Relative rms error of P, relative to the Z target level (fraction).
-    pub p_error: Option<f64>,
-    /// Z error of the true positions (fraction).
-    #[serde(default)]
-    pub z_error_true: Option<f64>,
-    /// P error of the true positions (fraction).
-    #[serde(default)]
-    pub p_error_true: Option<f64>,
-    /// The iteration diverged.
-    #[serde(default)]
-    pub diverged: bool,
-    /// Updates played: the study writes `iterations` as the list of its updates; a
-    /// plain count is accepted too.
-    #[serde(default, deserialize_with = "count_or_list")]
-    pub iterations: Option<usize>,
-    /// The pitch of the last update over a short window (paper figure 13), if the
-    /// study recorded it.
-    #[serde(default)]
-    pub pitch_trace: Option<PitchTrace>,
-}
-
-/// A short pitch time history of one case.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub struct PitchTrace {
-    /// Sample rate, Hz.
-    pub fs_hz: f64,
-    /// Time of the first sample, s.
-    pub start_s: f64,
-    /// Pitch P, m.
-    pub p_m: Vec<f64>,
-}
-
-/// `iterations` as a number, or as a list (its length).
-fn count_or_list<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<usize>, D::Error> {
-    match Option::<Value>::deserialize(d)? {
-        None | Some(Value::Null) => Ok(None),
-        Some(Value::Array(a)) => Ok(Some(a.len())),
-        Some(Value::Number(n)) => n
-            .as_u64()
-            .map(|n| Some(n as usize))
-            .ok_or_else(|| serde::de::Error::custom("iterations must be a count or a list")),
-        Some(_) => Err(serde::de::Error::custom(
-            "iterations must be a count or a list",
-        )),
-    }
-}
-
-/// The study file.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub struct StudyFile {
-    /// The cases.
-    pub cases: Vec<StudyCase>,
-}
 
 /// Reads the study JSON at `path`.
-pub fn load_study(path: &Path) -> Result<(StudyFile, Value), ReportError> {
+pub fn load_study(path: &Path) -> Result<(StudySummary, Value), ReportError> {
     let text = std::fs::read_to_string(path).map_err(|e| ReportError::Io {
         path: path.display().to_string(),
         message: e.to_string(),
@@ -93,44 +32,77 @@ pub fn load_study(path: &Path) -> Result<(StudyFile, Value), ReportError> {
         path: path.display().to_string(),
         message: format!("invalid JSON: {e}"),
     })?;
-    let f = study_from_value(&v).map_err(|e| ReportError::Io {
+    let f = study_from_value(&v).map_err(|error| ReportError::Study {
         path: path.display().to_string(),
-        message: e,
+        error,
     })?;
     Ok((f, v))
 }
 
 /// The study from its JSON value (as `twr study paper --json` writes it), e.g. from
 /// `serde_json::to_value(&results)` in memory.
-pub fn study_from_value(v: &Value) -> Result<StudyFile, String> {
-    let f: StudyFile =
-        serde_json::from_value(v.clone()).map_err(|e| format!("not a study file: {e}"))?;
-    if f.cases.is_empty() {
-        return Err("the study has no cases".into());
-    }
-    Ok(f)
+pub fn study_from_value(v: &Value) -> Result<StudySummary, SummaryError> {
+    StudySummary::from_value(v)
 }
 
-/// The paper's order of conditions and strategies; unknown names follow in file order.
-fn ordered(names: impl Iterator<Item = String>, known: &[&str]) -> Vec<String> {
+/// Names in the order of `known` (the names known to come in that order), then the
+/// unknown ones in file order; `key` gives a name's entry of `known` (its canonical
+/// spelling).
+fn ordered(
+    names: impl Iterator<Item = String>,
+    known: &[&str],
+    key: impl Fn(&str) -> Option<usize>,
+) -> Vec<String> {
     let mut all: Vec<String> = Vec::new();
     for n in names {
         if !all.contains(&n) {
             all.push(n);
         }
     }
-    let mut out: Vec<String> = known
-        .iter()
-        .filter(|k| all.iter().any(|a| a == *k))
-        .map(|s| s.to_string())
-        .collect();
-    out.extend(all.into_iter().filter(|a| !known.contains(&a.as_str())));
+    let mut out = Vec::new();
+    for k in 0..known.len() {
+        out.extend(all.iter().filter(|a| key(a) == Some(k)).cloned());
+    }
+    out.extend(all.into_iter().filter(|a| key(a).is_none()));
     out
 }
 
-const CONDITIONS: [&str; 7] = ["B", "C", "D", "E", "E-prime", "E'", "F"];
-const STRATEGIES: [&str; 4] = ["nonmodal", "modal", "modal-z", "two-stage"];
+/// The shaker conditions of the cases in the paper's order (the virtual rig's
+/// presets, an alias such as `E'` beside its preset), unknown ones after them.
+fn conditions(study: &StudySummary) -> Vec<String> {
+    let preset = |c: &str| {
+        let canonical = RigParams::preset(c).ok()?.name;
+        PRESETS.iter().position(|p| *p == canonical)
+    };
+    ordered(
+        study.cases.iter().map(|c| c.condition.clone()),
+        &PRESETS,
+        preset,
+    )
+}
 
+/// The strategies of the cases in the paper's order, unknown ones after them.
+fn strategies(study: &StudySummary) -> Vec<String> {
+    let known = Strategy::ALL.map(Strategy::name);
+    ordered(
+        study.cases.iter().map(|c| c.strategy.clone()),
+        &known,
+        |s| known.iter().position(|k| *k == s),
+    )
+}
+
+/// The targets of the cases, the study's own (sine, road) first.
+fn targets(study: &StudySummary) -> Vec<String> {
+    ordered(
+        study.cases.iter().map(|c| c.target.clone()),
+        &TARGETS,
+        |t| TARGETS.iter().position(|k| *k == t),
+    )
+}
+
+/// The paper's name of condition `c` (`E-prime` is its E').
+// TODO(lead): twr-rig owns the preset names; a `preset_label` there (the paper's
+// label of a preset) would replace this comparison.
 fn label_condition(c: &str) -> String {
     if c == "E-prime" {
         "E'".into()
@@ -142,12 +114,6 @@ fn label_condition(c: &str) -> String {
 /// The scalars of `v` (and lists of scalars, joined) as facts named by their dotted
 /// key path under `path`.
 fn setting_facts(path: &str, v: &Value, facts: &mut Vec<(String, String)>) {
-    let scalar = |v: &Value| match v {
-        Value::String(s) => Some(s.clone()),
-        Value::Number(n) => Some(n.to_string()),
-        Value::Bool(b) => Some(b.to_string()),
-        _ => None,
-    };
     match v {
         Value::Object(o) => {
             for (k, x) in o {
@@ -168,32 +134,162 @@ fn setting_facts(path: &str, v: &Value, facts: &mut Vec<(String, String)>) {
     }
 }
 
-/// The study report of `study` (`raw`: the whole JSON, for the header).
-pub fn study_report(study: &StudyFile, raw: &Value, title: Option<&str>) -> ReportData {
+/// A string, number or boolean as text.
+fn scalar(v: &Value) -> Option<String> {
+    match v {
+        Value::String(s) => Some(s.clone()),
+        Value::Number(n) => Some(n.to_string()),
+        Value::Bool(b) => Some(b.to_string()),
+        _ => None,
+    }
+}
+
+/// The header's facts: the case count, the top-level scalars of `raw` and its
+/// `settings` (twr-study's study files), the report's version.
+fn header_facts(study: &StudySummary, raw: &Value) -> Vec<(String, String)> {
     let mut facts = vec![("Cases".to_string(), study.cases.len().to_string())];
-    if let Some(o) = raw.as_object() {
-        for (k, v) in o {
-            match v {
-                Value::String(s) => facts.push((k.clone(), s.clone())),
-                Value::Number(n) => facts.push((k.clone(), n.to_string())),
-                Value::Bool(b) => facts.push((k.clone(), b.to_string())),
-                // the study's settings (twr-study's study files), as `settings.key`
-                Value::Object(_) if k == "settings" => setting_facts(k, v, &mut facts),
-                _ => {}
-            }
+    for (k, v) in raw.as_object().into_iter().flatten() {
+        match v {
+            Value::Object(_) if k == "settings" => setting_facts(k, v, &mut facts),
+            other => facts.extend(scalar(other).map(|s| (k.clone(), s))),
         }
     }
     facts.push((
         "Report".into(),
         format!("twr-report {}", env!("CARGO_PKG_VERSION")),
     ));
-    let targets = ordered(
-        study.cases.iter().map(|c| c.target.clone()),
-        &["sine", "road"],
-    );
-    let conds = ordered(study.cases.iter().map(|c| c.condition.clone()), &CONDITIONS);
-    let strats = ordered(study.cases.iter().map(|c| c.strategy.clone()), &STRATEGIES);
-    let mut warnings = Vec::new();
+    facts
+}
+
+/// The study's cases, and the orders its figures and tables show them in.
+struct Grid<'a> {
+    study: &'a StudySummary,
+    conds: Vec<String>,
+    strats: Vec<String>,
+}
+
+impl Grid<'_> {
+    /// The case of target `t`, condition `c` and strategy `s`, if the study has it.
+    fn find(&self, t: &str, c: &str, s: &str) -> Option<&CaseSummary> {
+        self.study
+            .cases
+            .iter()
+            .find(|k| k.target == t && k.condition == c && k.strategy == s)
+    }
+
+    /// The bars of `get` (a fraction, shown in %) on target `t`: a series per
+    /// strategy, a bar per condition, diverged cases marked.
+    fn bars(&self, t: &str, get: fn(&CaseSummary) -> Option<f64>, what: &str) -> Panel {
+        let series = self
+            .strats
+            .iter()
+            .enumerate()
+            .map(|(si, s)| BarSeries {
+                label: s.clone(),
+                values: self
+                    .conds
+                    .iter()
+                    .map(|c| self.find(t, c, s).and_then(get).map(|v| 100.0 * v))
+                    .collect(),
+                marked: self
+                    .conds
+                    .iter()
+                    .map(|c| self.find(t, c, s).is_some_and(|k| k.diverged))
+                    .collect(),
+                color: palette::cycle(si),
+            })
+            .collect();
+        Panel::Bars(BarPanel {
+            title: format!("{what}, {t} target"),
+            categories: self.conds.iter().map(|c| label_condition(c)).collect(),
+            x_label: "Shaker condition".into(),
+            y: Axis::linear(format!("{what} rel. rms error [%]")),
+            series,
+            hlines: vec![],
+            mark_note: "div.".into(),
+            legend: LegendPos::Top,
+        })
+    }
+
+    /// The section of target `t` (the `ti`-th): its bars of the observed errors, of
+    /// the true ones where the study has them, and the table of the numbers.
+    fn target_section(&self, ti: usize, t: &str) -> Section {
+        let fig_no = match t {
+            SINE => " (cf. paper figure 12)",
+            ROAD => " (cf. paper figure 14)",
+            _ => "",
+        };
+        let id = format!("study_{ti}_{}", file_safe(t));
+        let mut sec = Section {
+            title: format!("Target {t}"),
+            ..Default::default()
+        };
+        sec.figures.push(Figure::new(
+            id.clone(),
+            FigureKind::StudyBars,
+            format!("{t} target: relative rms error per condition and strategy{fig_no}"),
+            "Relative rms error of Z (left) and of the pitch P relative to the Z target level (right), \
+             as TWR observes them, after the last update. Hatched: the iteration diverged (bars over \
+             the axis are cut and carry their value).",
+            vec![self.bars(t, |c| c.z_error, "Z"), self.bars(t, |c| c.p_error, "Pitch")],
+            2,
+        ));
+        let has_true = self
+            .study
+            .cases
+            .iter()
+            .any(|c| c.target == t && (c.z_error_true.is_some() || c.p_error_true.is_some()));
+        if has_true {
+            sec.figures.push(Figure::new(
+                format!("{id}_true"),
+                FigureKind::StudyBars,
+                format!("{t} target: errors of the true positions"),
+                "The same errors computed from the true actuator positions (they differ from the observed \
+                 ones where the sensors are miscalibrated, condition E').",
+                vec![
+                    self.bars(t, |c| c.z_error_true, "Z (true)"),
+                    self.bars(t, |c| c.p_error_true, "Pitch (true)"),
+                ],
+                2,
+            ));
+        }
+        sec.tables.push(self.table(t));
+        sec
+    }
+
+    /// The table of target `t`: per condition and strategy `Z / P (updates)`.
+    fn table(&self, t: &str) -> Table {
+        let pct = |v: Option<f64>| v.map_or("-".into(), |v| fmt_sig(100.0 * v, 3));
+        let rows = self
+            .conds
+            .iter()
+            .map(|c| {
+                let mut row = vec![label_condition(c)];
+                row.extend(self.strats.iter().map(|s| match self.find(t, c, s) {
+                    Some(k) => format!(
+                        "{} / {}{}{}",
+                        pct(k.z_error),
+                        pct(k.p_error),
+                        k.iterations.map_or(String::new(), |n| format!(" ({n})")),
+                        if k.diverged { " div." } else { "" }
+                    ),
+                    None => "-".into(),
+                }));
+                row
+            })
+            .collect();
+        Table {
+            caption: format!("{t} target: Z / Pitch relative rms error [%] (updates played)"),
+            header: std::iter::once("condition".to_string())
+                .chain(self.strats.iter().cloned())
+                .collect(),
+            rows,
+        }
+    }
+}
+
+/// The warning naming the diverged cases, if any.
+fn diverged_warning(study: &StudySummary) -> Option<String> {
     let diverged: Vec<String> = study
         .cases
         .iter()
@@ -207,106 +303,22 @@ pub fn study_report(study: &StudyFile, raw: &Value, title: Option<&str>) -> Repo
             )
         })
         .collect();
-    if !diverged.is_empty() {
-        warnings.push(format!("diverged: {} (hatched bars)", diverged.join(", ")));
-    }
-    let find = |t: &str, c: &str, s: &str| {
-        study
-            .cases
-            .iter()
-            .find(|k| k.target == t && k.condition == c && k.strategy == s)
+    (!diverged.is_empty()).then(|| format!("diverged: {} (hatched bars)", diverged.join(", ")))
+}
+
+/// The study report of `study` (`raw`: the whole JSON, for the header).
+pub fn study_report(study: &StudySummary, raw: &Value, title: Option<&str>) -> ReportData {
+    let grid = Grid {
+        study,
+        conds: conditions(study),
+        strats: strategies(study),
     };
-    let mut sections = Vec::new();
-    for (ti, t) in targets.iter().enumerate() {
-        let fig_no = match t.as_str() {
-            "sine" => " (cf. paper figure 12)",
-            "road" => " (cf. paper figure 14)",
-            _ => "",
-        };
-        let bars = |get: fn(&StudyCase) -> Option<f64>, what: &str| -> Panel {
-            let series = strats
-                .iter()
-                .enumerate()
-                .map(|(si, s)| BarSeries {
-                    label: s.clone(),
-                    values: conds
-                        .iter()
-                        .map(|c| find(t, c, s).and_then(get).map(|v| 100.0 * v))
-                        .collect(),
-                    marked: conds
-                        .iter()
-                        .map(|c| find(t, c, s).is_some_and(|k| k.diverged))
-                        .collect(),
-                    color: palette::cycle(si),
-                })
-                .collect();
-            Panel::Bars(BarPanel {
-                title: format!("{what}, {t} target"),
-                categories: conds.iter().map(|c| label_condition(c)).collect(),
-                x_label: "Shaker condition".into(),
-                y: Axis::linear(format!("{what} rel. rms error [%]")),
-                series,
-                hlines: vec![],
-                mark_note: "div.".into(),
-                legend: LegendPos::Top,
-            })
-        };
-        let mut sec = Section {
-            title: format!("Target {t}"),
-            ..Default::default()
-        };
-        let mut panels = vec![bars(|c| c.z_error, "Z"), bars(|c| c.p_error, "Pitch")];
-        let has_true = study
-            .cases
-            .iter()
-            .any(|c| c.target == *t && (c.z_error_true.is_some() || c.p_error_true.is_some()));
-        sec.figures.push(Figure::new(
-            format!("study_{ti}_{}", t.replace(|c: char| !c.is_ascii_alphanumeric(), "_")),
-            FigureKind::StudyBars,
-            format!("{t} target: relative rms error per condition and strategy{fig_no}"),
-            "Relative rms error of Z (left) and of the pitch P relative to the Z target level (right), \
-             as TWR observes them, after the last update. Hatched: the iteration diverged (bars over \
-             the axis are cut and carry their value).",
-            std::mem::take(&mut panels),
-            2,
-        ));
-        if has_true {
-            sec.figures.push(Figure::new(
-                format!("study_{ti}_{}_true", t.replace(|c: char| !c.is_ascii_alphanumeric(), "_")),
-                FigureKind::StudyBars,
-                format!("{t} target: errors of the true positions"),
-                "The same errors computed from the true actuator positions (they differ from the observed \
-                 ones where the sensors are miscalibrated, condition E').",
-                vec![bars(|c| c.z_error_true, "Z (true)"), bars(|c| c.p_error_true, "Pitch (true)")],
-                2,
-            ));
-        }
-        let mut tab = Table {
-            caption: format!("{t} target: Z / Pitch relative rms error [%] (updates played)"),
-            header: std::iter::once("condition".to_string())
-                .chain(strats.iter().cloned())
-                .collect(),
-            rows: vec![],
-        };
-        for c in &conds {
-            let mut row = vec![label_condition(c)];
-            for s in &strats {
-                row.push(match find(t, c, s) {
-                    Some(k) => format!(
-                        "{} / {}{}{}",
-                        k.z_error.map_or("-".into(), |v| fmt_sig(100.0 * v, 3)),
-                        k.p_error.map_or("-".into(), |v| fmt_sig(100.0 * v, 3)),
-                        k.iterations.map_or(String::new(), |n| format!(" ({n})")),
-                        if k.diverged { " div." } else { "" }
-                    ),
-                    None => "-".into(),
-                });
-            }
-            tab.rows.push(row);
-        }
-        sec.tables.push(tab);
-        sections.push(sec);
-    }
+    let mut warnings: Vec<String> = diverged_warning(study).into_iter().collect();
+    let mut sections: Vec<Section> = targets(study)
+        .iter()
+        .enumerate()
+        .map(|(ti, t)| grid.target_section(ti, t))
+        .collect();
     match pitch_traces_figure(study) {
         Some(fig) => {
             sections.push(Section {
@@ -324,7 +336,7 @@ pub fn study_report(study: &StudyFile, raw: &Value, title: Option<&str>) -> Repo
         title: title
             .unwrap_or("TWR study: the paper's simulation study")
             .to_string(),
-        facts,
+        facts: header_facts(study, raw),
         warnings,
         sections,
         appendix: vec![],
@@ -333,7 +345,7 @@ pub fn study_report(study: &StudyFile, raw: &Value, title: Option<&str>) -> Repo
 
 /// The paper's figure 13: the pitch of the last update on condition F (sine target),
 /// one curve per strategy, in mm.
-fn pitch_traces_figure(study: &StudyFile) -> Option<Figure> {
+fn pitch_traces_figure(study: &StudySummary) -> Option<Figure> {
     let series: Vec<Series> = study
         .cases
         .iter()
@@ -371,4 +383,33 @@ fn pitch_traces_figure(study: &StudyFile) -> Option<Figure> {
         vec![Panel::Line(panel)],
         1,
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{conditions, strategies};
+    use twr_study::summary::StudySummary;
+
+    fn study(cases: &[(&str, &str)]) -> StudySummary {
+        let cases: Vec<serde_json::Value> = cases
+            .iter()
+            .map(|(c, s)| serde_json::json!({"target": "sine", "condition": c, "strategy": s}))
+            .collect();
+        StudySummary::from_value(&serde_json::json!({ "cases": cases })).unwrap()
+    }
+
+    /// Conditions in the presets' order, `E'` as its preset E-prime, unknown names
+    /// after them in file order; strategies likewise.
+    #[test]
+    fn conditions_and_strategies_come_in_the_papers_order() {
+        let s = study(&[
+            ("X", "zigzag"),
+            ("F", "two-stage"),
+            ("E'", "modal"),
+            ("B", "nonmodal"),
+            ("D", "modal"),
+        ]);
+        assert_eq!(conditions(&s), ["B", "D", "E'", "F", "X"]);
+        assert_eq!(strategies(&s), ["nonmodal", "modal", "two-stage", "zigzag"]);
+    }
 }

@@ -6,7 +6,8 @@ use twr_iter::engine::UpdateRecord;
 use twr_iter::robust::LineTrust;
 
 use crate::model::{
-    palette, Axis, Figure, FigureKind, HLine, LinePanel, Panel, Rgb, Section, Series, Table,
+    palette, per_dof_figures, Axis, Figure, FigureKind, HLine, LinePanel, Panel, Rgb, Section,
+    Series, Table,
 };
 
 /// Per-line trust of one update: the update number and what it recorded.
@@ -66,12 +67,23 @@ pub fn trust_section(
     backoff: Option<(f64, Vec<usize>)>,
 ) -> Option<Section> {
     let last = records.last()?;
-    let t = &last.trust;
-    let mut sec = Section {
+    let tracked = records.iter().any(|u| u.trust.estimate_var.is_some());
+    Some(Section {
         title: "Per-line trust (robust iteration)".into(),
-        ..Section::default()
-    };
-    sec.text.push(format!(
+        text: trust_text(records, last, tracked, backoff),
+        tables: vec![trust_table(records, band, tracked)],
+        figures: trust_figures(last),
+    })
+}
+
+/// What the gain does, whether the residuals were tracked and what back-off did.
+fn trust_text(
+    records: &[UpdateTrust],
+    last: &UpdateTrust,
+    tracked: bool,
+    backoff: Option<(f64, Vec<usize>)>,
+) -> Vec<String> {
+    let mut text = vec![format!(
         "Each update corrected the error line by line with the gain g = 1 - kappa N/E \
          (clipped to 0..1): N is the noise floor the identification measured from its \
          repeated halves (what no drive can correct), E the error's PSD. Lines whose error \
@@ -79,10 +91,9 @@ pub fn trust_section(
          play's noise. {} of the updates recorded trust; the figure shows update {}.",
         records.len(),
         last.number
-    ));
-    let tracked = records.iter().any(|u| u.trust.estimate_var.is_some());
+    )];
     if tracked {
-        sec.text.push(
+        text.push(
             "The residuals were tracked: E is the PSD of a per-line estimate of the \
              repeatable error (the previous estimate less what the FRF predicts the update \
              changed, combined with the new play in proportion to their variances), and N \
@@ -93,7 +104,7 @@ pub fn trust_section(
         );
     }
     if let Some((scale, retreats)) = backoff {
-        sec.text.push(if retreats.is_empty() {
+        text.push(if retreats.is_empty() {
             format!("Back-off: no update was worse than the best; gain scale {scale:.3}.")
         } else {
             format!(
@@ -107,6 +118,12 @@ pub fn trust_section(
             )
         });
     }
+    text
+}
+
+/// Per update and DOF in `band`: mean coherence and gain, the share of lines held
+/// back, and with tracking the estimate's variance over the noise floor.
+fn trust_table(records: &[UpdateTrust], band: (f64, f64), tracked: bool) -> Table {
     let mut rows = Vec::new();
     for u in records {
         for (d, dof) in u.trust.dofs.iter().enumerate() {
@@ -136,7 +153,7 @@ pub fn trust_section(
     if tracked {
         header.push("estimate variance / noise floor".into());
     }
-    sec.tables.push(Table {
+    Table {
         caption: format!(
             "Trust per update and DOF in the band {}-{} Hz: mean SI coherence, mean gain, \
              share of lines held back (gain < 0.5){}",
@@ -150,60 +167,59 @@ pub fn trust_section(
         ),
         header,
         rows,
+    }
+}
+
+/// The two panels of DOF `d` of `t`: gain and coherence per line; the error's PSD
+/// against the noise floor (and the tracked estimate's variance).
+fn trust_panels(t: &LineTrust, d: usize) -> [Panel; 2] {
+    let dof = &t.dofs[d];
+    let line =
+        |label: &str, y: &[f64], color| Series::line(label, t.freq.clone(), y.to_vec(), color);
+    let mut p = LinePanel::new(
+        format!("{dof}: gain and coherence per line"),
+        Axis::log("Frequency [Hz]"),
+        Axis::linear("[-]").with_range(0.0, 1.05),
+        vec![
+            line("SI coherence", &t.coherence[d], palette::SI),
+            line("update gain", &t.gain[d], GAIN).width(2),
+        ],
+    );
+    p.hlines.push(HLine {
+        y: 0.5,
+        label: "0.5".into(),
+        color: palette::ERROR,
+        width: 1,
     });
-    let mut panels = Vec::new();
-    for (d, dof) in t.dofs.iter().enumerate() {
-        let mut p = LinePanel::new(
-            format!("{dof}: gain and coherence per line"),
-            Axis::log("Frequency [Hz]"),
-            Axis::linear("[-]").with_range(0.0, 1.05),
-            vec![
-                Series::line(
-                    "SI coherence",
-                    t.freq.clone(),
-                    t.coherence[d].clone(),
-                    palette::SI,
-                ),
-                Series::line("update gain", t.freq.clone(), t.gain[d].clone(), GAIN).width(2),
-            ],
-        );
-        p.hlines.push(HLine {
-            y: 0.5,
-            label: "0.5".into(),
-            color: palette::ERROR,
-            width: 1,
-        });
-        panels.push(Panel::Line(p));
-        panels.push(Panel::Line(LinePanel::new(
+    let psd = vec![
+        line("error PSD", &t.error_psd[d], palette::LAST),
+        line("noise floor", &t.noise_psd[d], palette::ERROR),
+    ]
+    .into_iter()
+    .chain(
+        t.estimate_var
+            .as_ref()
+            .map(|v| line("tracked estimate's variance", &v[d], palette::SI)),
+    )
+    .collect();
+    [
+        Panel::Line(p),
+        Panel::Line(LinePanel::new(
             format!("{dof}: error and noise floor"),
             Axis::log("Frequency [Hz]"),
             Axis::log("PSD [unit^2/Hz]"),
-            vec![
-                Series::line(
-                    "error PSD",
-                    t.freq.clone(),
-                    t.error_psd[d].clone(),
-                    palette::LAST,
-                ),
-                Series::line(
-                    "noise floor",
-                    t.freq.clone(),
-                    t.noise_psd[d].clone(),
-                    palette::ERROR,
-                ),
-            ]
-            .into_iter()
-            .chain(t.estimate_var.as_ref().map(|v| {
-                Series::line(
-                    "tracked estimate's variance",
-                    t.freq.clone(),
-                    v[d].clone(),
-                    palette::SI,
-                )
-            }))
-            .collect(),
-        )));
-    }
+            psd,
+        )),
+    ]
+}
+
+/// The figure of the last recorded trust: one for a few DOFs, one folded figure per
+/// DOF (its two panels, opened on demand) for more.
+fn trust_figures(last: &UpdateTrust) -> Vec<Figure> {
+    let t = &last.trust;
+    let panels = (0..t.dofs.len())
+        .flat_map(|d| trust_panels(t, d).map(|p| (d, p)))
+        .collect();
     let fig = Figure::new(
         "trust",
         FigureKind::Other,
@@ -212,33 +228,10 @@ pub fn trust_section(
          error's PSD against the noise floor (and, with tracking, the variance of the \
          tracked estimate, which takes its place in the gain); where they meet, the gain \
          falls to zero.",
-        panels,
+        vec![],
         2,
     );
-    if t.dofs.len() <= FEW_DOFS {
-        sec.figures.push(fig);
-    } else {
-        // Many DOFs: one folded figure each (its two panels), opened on demand.
-        for (d, dof) in t.dofs.iter().enumerate() {
-            let mut f = fig.clone();
-            f.id = format!("trust-{}", file_safe(dof));
-            f.title = format!("{dof}: {}", fig.title);
-            f.panels = fig.panels[2 * d..2 * d + 2].to_vec();
-            sec.figures.push(f.collapsed());
-        }
-    }
-    Some(sec)
-}
-
-/// Up to this many DOFs share one trust figure; more get one folded figure each.
-const FEW_DOFS: usize = 4;
-
-/// `name` with every character but ASCII letters and digits replaced by `_` (figure ids
-/// name PNG files).
-fn file_safe(name: &str) -> String {
-    name.chars()
-        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
-        .collect()
+    per_dof_figures(&t.dofs, fig, panels)
 }
 
 #[cfg(test)]

@@ -1,12 +1,14 @@
 //! A report of a real session: the engine's own session writer (twr-iter) on the
 //! virtual rig (preset F, the 5 % force-centre offset), a short sine target.
 
+mod common;
+
 use std::path::Path;
 use twr_core::Signals;
 use twr_iter::run::{FnPlayer, PlayId};
 use twr_iter::session::{run_session, RunConfig, SessionOptions as RunOptions};
 use twr_iter::IterError;
-use twr_report::{load_session, FigureKind, Panel, SessionOptions};
+use twr_report::{load_session, FigureKind, Panel, ReportData, SessionOptions};
 use twr_rig::{RigParams, VirtualRig};
 
 const CONFIG: &str = r#"
@@ -28,9 +30,8 @@ p_updates = 2
 max_first = 2
 "#;
 
-#[test]
-fn report_of_an_engine_session_agrees_with_its_json() {
-    let dir = tempfile::tempdir().unwrap();
+/// Runs the engine's own session writer on the virtual rig (preset F) into `sdir`.
+fn run_engine_session(sdir: &Path) {
     let cfg = RunConfig::from_toml_str(CONFIG, "test config").unwrap();
     let mut rig = VirtualRig::new(RigParams::preset("F").unwrap(), cfg.seed).unwrap();
     let mut player = FnPlayer(
@@ -39,16 +40,22 @@ fn report_of_an_engine_session_agrees_with_its_json() {
             Ok(twr_core::Rig::play(&mut rig, d)?)
         },
     );
-    let sdir = dir.path().join("session");
     run_session(
         &cfg,
         Path::new("."),
-        &sdir,
+        sdir,
         Some(&twr_rig::table_description("preset F")),
         &mut player,
         &RunOptions::default(),
     )
     .unwrap();
+}
+
+#[test]
+fn report_of_an_engine_session_agrees_with_its_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let sdir = dir.path().join("session");
+    run_engine_session(&sdir);
 
     // The engine plays the target with a quiet lead-in and lead-out: the report must
     // line the responses up with the target to get the engine's errors.
@@ -63,6 +70,16 @@ fn report_of_an_engine_session_agrees_with_its_json() {
 
     let rep = load_session(&sdir, &SessionOptions::default()).unwrap();
     assert!(rep.warnings.is_empty(), "{:?}", rep.warnings);
+    assert_figures_carry_data(&rep);
+    let hist = common::history(&sdir);
+    assert_errors_are_the_engines(&rep, &hist);
+    assert_damage_closes_in(&rep, hist.len());
+    assert_trust_is_reported(&rep, &hist);
+    common::keep(&rep, "engine_report.html", "engine_png");
+}
+
+/// Every kind of figure a session has is there, its curves with data.
+fn assert_figures_carry_data(rep: &ReportData) {
     for k in [
         FigureKind::Spectra,
         FigureKind::SpectralError,
@@ -86,14 +103,12 @@ fn report_of_an_engine_session_agrees_with_its_json() {
             }
         }
     }
-    // The per-update table prints the engine's own errors (metrics.json).
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(sdir.join("summary.json")).unwrap()).unwrap();
-    let hist = summary["history"].as_array().unwrap();
-    let per = rep
-        .tables()
-        .find(|t| t.caption.starts_with("Errors per update"))
-        .unwrap();
+}
+
+/// The per-update table prints the engine's own errors (metrics.json), and the errors
+/// the report computes from the files agree with them.
+fn assert_errors_are_the_engines(rep: &ReportData, hist: &[serde_json::Value]) {
+    let per = common::table(rep, "Errors per update");
     assert!(per.caption.contains("metrics.json"), "{}", per.caption);
     assert_eq!(per.rows.len(), hist.len());
     for (row, rec) in per.rows.iter().zip(hist) {
@@ -108,14 +123,7 @@ fn report_of_an_engine_session_agrees_with_its_json() {
             );
         }
     }
-    // The errors computed by the report from the files agree with the engine's.
-    let conv = rep
-        .figures()
-        .find(|f| f.kind == FigureKind::Convergence)
-        .unwrap();
-    let Panel::Line(rel) = &conv.panels[0] else {
-        panic!()
-    };
+    let rel = common::convergence_errors(rep);
     for (k, rec) in hist.iter().enumerate() {
         let want = 100.0 * rec["errors"]["Z"].as_f64().unwrap();
         let got = rel.series[0].y[k];
@@ -125,26 +133,26 @@ fn report_of_an_engine_session_agrees_with_its_json() {
             k + 1
         );
     }
-    // Damage ratios per update: the first drive (C1 = 0.8) leaves the response low in
-    // damage, the last is close to the target's.
-    let dmg = rep
-        .tables()
-        .find(|t| t.caption.starts_with("Damage ratio per update"))
-        .expect("a damage table");
-    assert_eq!(dmg.rows.len(), hist.len());
+}
+
+/// Damage ratios per update (`updates` of them): the first drive (C1 = 0.8) leaves the
+/// response low in damage, the last is close to the target's.
+fn assert_damage_closes_in(rep: &ReportData, updates: usize) {
+    let dmg = common::table(rep, "Damage ratio per update");
+    assert_eq!(dmg.rows.len(), updates);
     assert_eq!(dmg.header[1], "Z m=3");
     let z3 = |row: &Vec<String>| row[1].parse::<f64>().unwrap();
     let (first, last) = (z3(&dmg.rows[0]), z3(dmg.rows.last().unwrap()));
     assert!(first < 0.75, "update 1: {first}");
     assert!((0.9..1.1).contains(&last), "last update: {last}");
-    // The default run configuration is twr's robust iteration: its per-line trust is
-    // in the report, one row per update that recorded it and controlled DOF.
+}
+
+/// The default run configuration is twr's robust iteration: its per-line trust is in
+/// the report, one row per update that recorded it and controlled DOF.
+fn assert_trust_is_reported(rep: &ReportData, hist: &[serde_json::Value]) {
     let with_trust = hist.iter().filter(|r| r.get("trust").is_some()).count();
     assert!(with_trust >= 1, "no update recorded trust");
-    let trust = rep
-        .tables()
-        .find(|t| t.caption.starts_with("Trust per update"))
-        .expect("a trust table");
+    let trust = common::table(rep, "Trust per update");
     // one row per recording update and corrected DOF (Z and P)
     assert_eq!(trust.rows.len(), 2 * with_trust);
     for row in &trust.rows {
@@ -156,12 +164,4 @@ fn report_of_an_engine_session_agrees_with_its_json() {
         );
     }
     assert!(rep.figures().any(|f| f.id == "trust"));
-    let html = twr_report::html::render(&rep).unwrap();
-    let keep = Path::new(env!("CARGO_TARGET_TMPDIR")).join("engine_report.html");
-    std::fs::write(keep, html).unwrap();
-    twr_report::write_pngs(
-        &rep,
-        &Path::new(env!("CARGO_TARGET_TMPDIR")).join("engine_png"),
-    )
-    .unwrap();
 }

@@ -3,13 +3,15 @@
 //! least-squares inverse). The FRF matrix is a grid of one magnitude and one phase
 //! panel per (response, drive) pair; the per-channel figures are folded one per DOF.
 
+mod common;
+
 use std::path::Path;
 use twr_core::noise::{noise, NoiseSpec, Shape};
 use twr_core::Signals;
 use twr_iter::run::{FnPlayer, PlayId};
 use twr_iter::session::{run_session, RunConfig, SessionOptions as RunOptions};
 use twr_iter::IterError;
-use twr_report::{load_session, FigureKind, Panel, SessionOptions};
+use twr_report::{load_session, FigureKind, Panel, ReportData, SessionOptions};
 use twr_rig::RigModel;
 
 const N: usize = 6;
@@ -124,13 +126,9 @@ fn make_session(w: &Path) -> std::path::PathBuf {
 
 /// `<polyline>` elements of an SVG with at least `min` points.
 fn long_polylines(svg: &str, min: usize) -> usize {
-    svg.match_indices("<polyline")
-        .filter(|(i, _)| {
-            let el = &svg[*i..];
-            let el = &el[..el.find("/>").unwrap_or(el.len())];
-            let p = el.find("points=\"").map(|j| &el[j + 8..]).unwrap_or("");
-            p[..p.find('"').unwrap_or(0)].split_whitespace().count() >= min
-        })
+    common::polyline_points(svg)
+        .iter()
+        .filter(|&&n| n >= min)
         .count()
 }
 
@@ -146,8 +144,27 @@ fn a_6_by_12_session_reports_its_frf_matrix_as_a_grid_and_folds_the_channels() {
         "{:?}",
         rep.warnings
     );
+    assert_frf_grid(&rep);
+    assert_coherence(&rep, &sdir);
+    assert_per_update_tables(&rep, &sdir);
+    assert_channels_fold(&rep);
+    let html = common::keep(&rep, "report_6x12.html", "png_6x12");
+    let folded = rep.figures().filter(|f| f.collapsed).count();
+    assert_eq!(html.matches("<details class=\"figure\">").count(), folded);
+    assert!(html.contains("data-panels=\"144\" data-columns=\"6\" data-layout=\"grid\""));
+    assert!(!html.contains("<script"), "no script");
+    assert_eq!(html.matches("<svg").count(), rep.figures().count());
+}
 
-    // The FRF grid: per response a magnitude and a phase row, a column per drive.
+/// The drives' names `d1` .. `d6`.
+fn drives() -> Vec<String> {
+    (1..=N).map(|i| format!("d{i}")).collect()
+}
+
+/// The FRF grid: per response a magnitude and a phase row, a column per drive, the
+/// matrix's structure in its panels, and an SVG with one long curve per panel and
+/// tick labels on the outer panels only.
+fn assert_frf_grid(rep: &ReportData) {
     let frf = rep
         .figures()
         .find(|f| f.kind == FigureKind::Frf)
@@ -155,7 +172,7 @@ fn a_6_by_12_session_reports_its_frf_matrix_as_a_grid_and_folds_the_channels() {
     let grid = frf.grid.as_ref().expect("the FRF matrix is a grid");
     assert_eq!(frf.panels.len(), 2 * N * M);
     assert_eq!(frf.columns, N);
-    let drives: Vec<String> = (1..=N).map(|i| format!("d{i}")).collect();
+    let drives = drives();
     assert_eq!(grid.col_labels, drives);
     assert_eq!(grid.row_labels.len(), 2 * M);
     assert_eq!(grid.row_labels[22], "y12");
@@ -212,8 +229,11 @@ fn a_6_by_12_session_reports_its_frf_matrix_as_a_grid_and_folds_the_channels() {
     let (w, h) = frf.size();
     assert_eq!(w, 1200);
     assert!((2000..3200).contains(&h), "height {h}");
+}
 
-    // Coherence: one small panel per response.
+/// Coherence: one small panel per response, and the median ordinary coherence per
+/// pair of the session in `sdir`.
+fn assert_coherence(rep: &ReportData, sdir: &Path) {
     let coh = rep.figures().find(|f| f.id == "coherence").unwrap();
     assert!(coh.grid.is_some());
     assert_eq!(coh.panels.len(), M);
@@ -221,11 +241,8 @@ fn a_6_by_12_session_reports_its_frf_matrix_as_a_grid_and_folds_the_channels() {
     // Per pair: y1 takes d1 directly and d2 by 0.3 (equal, uncorrelated SI drives: a
     // power share of 1/1.09 and 0.09/1.09) and nothing from d3. The estimate of a
     // coherence g from n Welch averages is biased up to about g + (1 - g) / n.
-    let pairs = rep
-        .tables()
-        .find(|t| t.caption.starts_with("Median ordinary coherence"))
-        .expect("a per-pair coherence table");
-    assert_eq!(pairs.header[1..], drives[..]);
+    let pairs = common::table(rep, "Median ordinary coherence");
+    assert_eq!(pairs.header[1..], drives()[..]);
     assert_eq!(pairs.rows.len(), M);
     let frf_file: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(sdir.join("frf.json")).unwrap()).unwrap();
@@ -241,23 +258,17 @@ fn a_6_by_12_session_reports_its_frf_matrix_as_a_grid_and_folds_the_channels() {
             "{y1:?}: {got} vs {want} ({n} averages)"
         );
     }
+}
 
-    // Every response is corrected (the identity space's outputs), so "controlled".
-    let fin = rep
-        .tables()
-        .find(|t| t.caption.starts_with("Errors of the last update"))
-        .unwrap();
+/// Every response is corrected (the identity space's outputs), so "controlled"; per
+/// update a row per quantity and a column per update (not 16 columns), with the
+/// engine's own errors (summary.json's history of the session in `sdir`).
+fn assert_per_update_tables(rep: &ReportData, sdir: &Path) {
+    let fin = common::table(rep, "Errors of the last update");
     assert_eq!(fin.rows.len(), M);
     assert!(fin.rows.iter().all(|r| r[1] == "yes"), "{:?}", fin.rows);
-    // Per update: a row per quantity and a column per update (not 16 columns), with
-    // the engine's own errors (summary.json's history).
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(sdir.join("summary.json")).unwrap()).unwrap();
-    let hist = summary["history"].as_array().unwrap();
-    let per = rep
-        .tables()
-        .find(|t| t.caption.starts_with("Errors per update"))
-        .unwrap();
+    let hist = common::history(sdir);
+    let per = common::table(rep, "Errors per update");
     assert_eq!(per.header.len(), 1 + hist.len());
     let y12 = per
         .rows
@@ -273,18 +284,17 @@ fn a_6_by_12_session_reports_its_frf_matrix_as_a_grid_and_folds_the_channels() {
             k + 1
         );
     }
-    let dmg = rep
-        .tables()
-        .find(|t| t.caption.starts_with("Damage ratio"))
-        .unwrap();
+    let dmg = common::table(rep, "Damage ratio");
     assert_eq!(
         dmg.rows.len(),
         M * twr_core::durability::DEFAULT_SLOPES.len()
     );
     assert_eq!(dmg.header.len(), 1 + hist.len());
+}
 
-    // Per channel: one folded figure per DOF of spectra, spectral error and traces,
-    // after an unfolded overview of every DOF's spectral error.
+/// Per channel: one folded figure per DOF of spectra, spectral error, traces and the
+/// robust iteration's trust, after an unfolded overview of every DOF's spectral error.
+fn assert_channels_fold(rep: &ReportData) {
     let over = rep
         .figures()
         .find(|f| f.id == "spectral_error_overview")
@@ -308,12 +318,4 @@ fn a_6_by_12_session_reports_its_frf_matrix_as_a_grid_and_folds_the_channels() {
         .collect();
     assert_eq!(trust.len(), M);
     assert!(trust.iter().all(|f| f.collapsed && f.panels.len() == 2));
-    let html = twr_report::html::render(&rep).unwrap();
-    let folded = rep.figures().filter(|f| f.collapsed).count();
-    assert_eq!(html.matches("<details class=\"figure\">").count(), folded);
-    assert!(html.contains("data-panels=\"144\" data-columns=\"6\" data-layout=\"grid\""));
-    assert!(!html.contains("<script"), "no script");
-    assert_eq!(html.matches("<svg").count(), rep.figures().count());
-    std::fs::write(keep.join("report_6x12.html"), &html).unwrap();
-    twr_report::write_pngs(&rep, &keep.join("png_6x12")).unwrap();
 }

@@ -6,20 +6,6 @@ mod common;
 use twr_core::metrics::signal_rms_error;
 use twr_report::{load_session, FigureKind, Panel, SessionOptions};
 
-/// Point counts of the `<polyline points="...">` elements of an SVG.
-fn polyline_points(svg: &str) -> Vec<usize> {
-    svg.match_indices("<polyline")
-        .map(|(i, _)| {
-            let rest = &svg[i..];
-            let end = rest.find("/>").unwrap_or(rest.len());
-            let el = &rest[..end];
-            let p = el.find("points=\"").map(|j| &el[j + 8..]).unwrap_or("");
-            let p = &p[..p.find('"').unwrap_or(0)];
-            p.split_whitespace().count()
-        })
-        .collect()
-}
-
 fn cell_number(s: &str) -> f64 {
     s.split_whitespace()
         .next()
@@ -72,7 +58,7 @@ fn every_figure_is_present_and_carries_data() {
             }
         }
         let svg = twr_report::figure_svg(fig).unwrap();
-        let pts = polyline_points(&svg);
+        let pts = common::polyline_points(&svg);
         let long = pts.iter().filter(|&&n| n >= 100).count();
         match k {
             // Z: target (to 40 Hz), SI, first, last; P: first, last.
@@ -172,13 +158,7 @@ fn numbers_agree_with_the_session_json() {
     let p = &fin.rows[1];
     assert_eq!((p[0].as_str(), p[1].as_str()), ("P", "no"));
     // The convergence figure plots the same relative errors.
-    let conv = rep
-        .figures()
-        .find(|f| f.kind == FigureKind::Convergence)
-        .unwrap();
-    let Panel::Line(rel) = &conv.panels[0] else {
-        panic!()
-    };
+    let rel = common::convergence_errors(&rep);
     for (k, (ez, _)) in w.errors.iter().enumerate() {
         assert!(
             (rel.series[0].y[k] - 100.0 * ez).abs() < 1e-9 * 100.0,

@@ -56,7 +56,7 @@ use twr_rig::{Cube6Params, Observes, Overrides, RigModel, SimRig};
 use crate::error::{CaseError, StudyError};
 use crate::framework::{CaseId, Study};
 use crate::json::f64_or_nan;
-use crate::twr::monitor_space;
+use crate::twr::{monitor_space, stop_name};
 
 /// Standard gravity, m/s^2.
 const G: f64 = 9.806_65;
@@ -586,7 +586,7 @@ impl CubeStudy {
             strategy: strategy_name.into(),
             condition: condition.into(),
             diverged: p.diverged_at.is_some(),
-            stop: crate::twr::stop_name(p.stop.as_ref()),
+            stop: stop_name(p.stop.as_ref()),
             iterations: p.history.len(),
             dofs,
             floor,
@@ -848,6 +848,43 @@ fn db(x: f64) -> String {
     }
 }
 
+/// A line of the study's tables: a case, one of its DOFs, that DOF's errors as text
+/// (rms %, 5-150 Hz %, max ASD dB, 55-85 Hz %) and its floor's (rms %, 5-150 Hz %;
+/// empty without a floor).
+struct Line<'a> {
+    case: &'a CubeCase,
+    dof: &'static str,
+    errors: [String; 4],
+    floor: [String; 2],
+}
+
+/// The lines of every case, its DOFs in the row's order.
+fn lines(out: &CubeOutput) -> Vec<Line<'_>> {
+    out.cases
+        .iter()
+        .flat_map(|c| {
+            row_dofs(&c.name).iter().filter_map(move |&dof| {
+                let e = c.dofs.get(dof)?;
+                let f = c.floor.as_ref().and_then(|f| f.get(dof));
+                Some(Line {
+                    case: c,
+                    dof,
+                    errors: [
+                        pct(e.rms_error),
+                        pct(e.rms_error_5_150),
+                        db(e.max_asd_db),
+                        pct(e.rms_error_55_85),
+                    ],
+                    floor: [
+                        f.map_or(String::new(), |f| pct(f.rms_error)),
+                        f.map_or(String::new(), |f| pct(f.rms_error_5_150)),
+                    ],
+                })
+            })
+        })
+        .collect()
+}
+
 /// The study as a plain-text table: one line per case and DOF (with the noise on,
 /// each DOF's floor beside its errors).
 pub fn table(out: &CubeOutput) -> String {
@@ -869,33 +906,27 @@ pub fn table(out: &CubeOutput) -> String {
         t.push_str(&format!(" {:>9} {:>12}", "floor %", "floor 5-150"));
     }
     t.push('\n');
-    for c in &out.cases {
-        for d in row_dofs(&c.name) {
-            let Some(e) = c.dofs.get(*d) else { continue };
-            t.push_str(&format!(
-                "{:<10} {:<13} {:<10} {:<8} {:>5} {:<10} {:>9} {:>10} {:>10} {:>10}",
-                c.name,
-                c.strategy,
-                c.condition,
-                // `limit: <violation>` in the file; its first word here
-                c.stop.split(':').next().unwrap_or_default(),
-                c.iterations,
-                d,
-                pct(e.rms_error),
-                pct(e.rms_error_5_150),
-                db(e.max_asd_db),
-                pct(e.rms_error_55_85)
-            ));
-            if floors {
-                let f = c.floor.as_ref().and_then(|f| f.get(*d));
-                t.push_str(&format!(
-                    " {:>9} {:>12}",
-                    f.map_or(String::new(), |f| pct(f.rms_error)),
-                    f.map_or(String::new(), |f| pct(f.rms_error_5_150))
-                ));
-            }
-            t.push('\n');
+    for Line {
+        case: c,
+        dof,
+        errors: [rms, band, asd, mid],
+        floor: [f_rms, f_band],
+    } in lines(out)
+    {
+        t.push_str(&format!(
+            "{:<10} {:<13} {:<10} {:<8} {:>5} {:<10} {rms:>9} {band:>10} {asd:>10} {mid:>10}",
+            c.name,
+            c.strategy,
+            c.condition,
+            // `limit: <violation>` in the file; its first word here
+            c.stop.split(':').next().unwrap_or_default(),
+            c.iterations,
+            dof,
+        ));
+        if floors {
+            t.push_str(&format!(" {f_rms:>9} {f_band:>12}"));
         }
+        t.push('\n');
     }
     t
 }
@@ -931,37 +962,26 @@ pub fn report_html(out: &CubeOutput) -> String {
         h.push_str("<th>floor rms %</th><th>floor 5-150 Hz %</th>");
     }
     h.push_str("<th>paper rms %</th><th>paper ASD dB</th></tr>");
-    for c in &out.cases {
-        let paper = PAPER.iter().find(|p| p.0 == c.name);
-        for &d in row_dofs(&c.name) {
-            let Some(e) = c.dofs.get(d) else { continue };
-            let (pr, pa) = match paper {
-                Some(p) if d == "Z" => (pct(p.1), db(p.2)),
-                _ => ("".into(), "".into()),
-            };
-            h.push_str(&format!(
-                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{d}</td>\
-                 <td>{}</td><td>{}</td><td>{}</td><td>{}</td>",
-                c.name,
-                c.strategy,
-                c.condition,
-                c.stop,
-                c.iterations,
-                pct(e.rms_error),
-                pct(e.rms_error_5_150),
-                db(e.max_asd_db),
-                pct(e.rms_error_55_85)
-            ));
-            if floors {
-                let f = c.floor.as_ref().and_then(|f| f.get(d));
-                h.push_str(&format!(
-                    "<td>{}</td><td>{}</td>",
-                    f.map_or(String::new(), |f| pct(f.rms_error)),
-                    f.map_or(String::new(), |f| pct(f.rms_error_5_150))
-                ));
-            }
-            h.push_str(&format!("<td>{pr}</td><td>{pa}</td></tr>"));
+    for Line {
+        case: c,
+        dof,
+        errors: [rms, band, asd, mid],
+        floor: [f_rms, f_band],
+    } in lines(out)
+    {
+        let (pr, pa) = match PAPER.iter().find(|p| p.0 == c.name) {
+            Some(p) if dof == "Z" => (pct(p.1), db(p.2)),
+            _ => ("".into(), "".into()),
+        };
+        h.push_str(&format!(
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{dof}</td>\
+             <td>{rms}</td><td>{band}</td><td>{asd}</td><td>{mid}</td>",
+            c.name, c.strategy, c.condition, c.stop, c.iterations,
+        ));
+        if floors {
+            h.push_str(&format!("<td>{f_rms}</td><td>{f_band}</td>"));
         }
+        h.push_str(&format!("<td>{pr}</td><td>{pa}</td></tr>"));
     }
     h.push_str("</table></body></html>\n");
     h

@@ -21,8 +21,6 @@ use twr_iter::IterError;
 use twr_rig::cube6::Cube6Error;
 use twr_rig::{RigParamError, SpecError};
 
-use crate::framework::CaseId;
-
 /// Why a study, a case or a merge could not be done.
 #[derive(Debug, Error)]
 pub enum StudyError {
@@ -120,8 +118,8 @@ pub enum StudyError {
 }
 
 impl StudyError {
-    /// A failure of case `id`.
-    pub fn case(id: &CaseId, e: impl Into<CaseError>) -> StudyError {
+    /// A failure of case `id` (a [`CaseId`](crate::CaseId)).
+    pub fn case(id: &impl std::fmt::Display, e: impl Into<CaseError>) -> StudyError {
         StudyError::Case {
             id: id.to_string(),
             source: Box::new(e.into()),

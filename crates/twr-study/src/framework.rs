@@ -24,7 +24,7 @@ use std::collections::HashMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use crate::StudyError;
+use crate::error::StudyError;
 
 /// The version of twr that ran a case, recorded in case and study files: results of
 /// different versions are not mixed.

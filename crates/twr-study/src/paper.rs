@@ -7,9 +7,9 @@ use serde::{Deserialize, Serialize};
 use twr_iter::Strategy;
 use twr_rig::Physics;
 
+use crate::error::StudyError;
 use crate::framework::{CaseId, Study};
 use crate::twr::{self, Grid, TableCase, TwrResult, TwrSettings, SINE, TARGETS};
-use crate::StudyError;
 
 /// The paper's shaker conditions, in its order: the virtual rig's presets.
 pub const CONDITIONS: [&str; 6] = twr_rig::PRESETS;

@@ -5,11 +5,11 @@ use std::path::{Path, PathBuf};
 
 use crate::calibration::CalibrationStudy;
 use crate::cube::CubeStudy;
+use crate::error::StudyError;
 use crate::framework::{merge_as, read_case_file, RawCaseFile, Study};
 use crate::hydraulics::HydraulicsStudy;
 use crate::paper::PaperStudy;
 use crate::robust::RobustStudy;
-use crate::StudyError;
 
 /// The names of the studies.
 pub const STUDIES: [&str; 5] = [

@@ -9,7 +9,7 @@ use twr_iter::engine::Progress;
 use twr_iter::ident::FrfFile;
 use twr_iter::{ControlSpace, UpdateRecord};
 
-use crate::ReportError;
+use crate::error::ReportError;
 
 /// One update as found on disk.
 pub(super) struct Update {

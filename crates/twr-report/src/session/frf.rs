@@ -3,7 +3,8 @@
 use twr_iter::ident::FrfFile;
 use twr_iter::ControlSpace;
 
-use super::metrics::{fmt_sig, shade_outside, Ctx};
+use super::metrics::{shade_outside, Ctx};
+use crate::format::fmt_sig;
 use crate::model::{
     palette, Axis, Figure, FigureKind, Grid, LegendPos, LinePanel, Panel, Section, Series, Table,
 };
@@ -14,106 +15,190 @@ pub(super) fn frf_section(f: &FrfFile, ctx: &Ctx, space: Option<&ControlSpace>) 
         title: "Identification".into(),
         ..Default::default()
     };
-    let no = f.outputs.len();
-    let nl = f.freq.len();
     let band = ctx.band;
-    let inb: Vec<usize> = (0..nl)
+    let inb: Vec<usize> = (0..f.freq.len())
         .filter(|&l| f.freq[l] >= band.0 && f.freq[l] <= band.1)
         .collect();
-    let fmin = f.freq.iter().cloned().find(|&v| v > 0.0).unwrap_or(0.1);
-    let fmax = f.freq.last().cloned().unwrap_or(1.0);
-    // Outside the SI band the drive has no energy and the estimate is noise: FRF
-    // curves stop a little above the band.
-    let f_hi = (1.5 * band.1).min(fmax);
-    let xa_h = || Axis::log("Frequency [Hz]").with_range(fmin, f_hi);
-    let xa = || Axis::log("Frequency [Hz]").with_range(fmin, fmax);
-    let shade = shade_outside(band, fmax);
-    let n_h = f.freq.iter().take_while(|&&v| v <= f_hi).count();
+    let axes = FrfAxes::new(f, band);
+    let n_h = f.freq.iter().take_while(|&&v| v <= axes.f_hi).count();
     let units = frf_units(f, ctx, space);
-    sec.figures.push(frf_grid(f, n_h, &units, xa_h, &shade));
+    sec.figures.push(frf_grid(
+        f,
+        n_h,
+        &units,
+        || Axis::log("Frequency [Hz]").with_range(axes.fmin, axes.f_hi),
+        &axes.shade,
+    ));
     let cond: Vec<f64> = f.condition.iter().map(|c| c.unwrap_or(f64::NAN)).collect();
+    sec.figures.extend(coherence_figures(
+        f,
+        &axes,
+        condition_panel(f, &cond, &axes),
+    ));
+    let cv = in_band_sorted(&cond, &inb);
+    if !cv.is_empty() {
+        sec.text.push(format!(
+            "Condition number of Sxx in the band: median {}, max {}.",
+            fmt_sig(cv[cv.len() / 2], 4),
+            fmt_sig(cv[cv.len() - 1], 4)
+        ));
+    }
+    sec.tables.push(coherence_table(f, &inb, band));
+    if let Some(pairs) = pair_coherence_table(f, &inb) {
+        sec.tables.push(pairs);
+    }
+    sec
+}
+
+/// The frequency axes of the identification's figures: from the first line above
+/// 0 Hz to the last; FRF curves end at `f_hi`, a little above the band (outside the SI
+/// band the drive has no energy and the estimate is noise).
+struct FrfAxes {
+    fmin: f64,
+    fmax: f64,
+    f_hi: f64,
+    /// Shaded intervals: outside the band.
+    shade: Vec<(f64, f64)>,
+}
+
+impl FrfAxes {
+    fn new(f: &FrfFile, band: (f64, f64)) -> Self {
+        let fmin = f.freq.iter().cloned().find(|&v| v > 0.0).unwrap_or(0.1);
+        let fmax = f.freq.last().cloned().unwrap_or(1.0);
+        FrfAxes {
+            fmin,
+            fmax,
+            f_hi: (1.5 * band.1).min(fmax),
+            shade: shade_outside(band, fmax),
+        }
+    }
+
+    /// The whole frequency axis (log).
+    fn x(&self) -> Axis {
+        Axis::log("Frequency [Hz]").with_range(self.fmin, self.fmax)
+    }
+}
+
+/// The finite values of `v` at the lines `inb`, sorted.
+fn in_band_sorted(v: &[f64], inb: &[usize]) -> Vec<f64> {
+    let mut out: Vec<f64> = inb
+        .iter()
+        .filter_map(|&l| v.get(l).copied())
+        .filter(|x| x.is_finite())
+        .collect();
+    out.sort_by(f64::total_cmp);
+    out
+}
+
+/// The condition number of Sxx per line (`cond`, NaN where unknown; no curve when the
+/// file has none per line).
+fn condition_panel(f: &FrfFile, cond: &[f64], axes: &FrfAxes) -> LinePanel {
     let mut pk = LinePanel::new(
         "Condition number of Sxx",
-        xa(),
+        axes.x(),
         Axis::log("Condition number [-]"),
-        if cond.len() == nl {
-            vec![
-                Series::line("cond(Sxx)", f.freq.clone(), cond.clone(), palette::cycle(4)).width(2),
-            ]
+        if cond.len() == f.freq.len() {
+            vec![Series::line(
+                "cond(Sxx)",
+                f.freq.clone(),
+                cond.to_vec(),
+                palette::cycle(4),
+            )
+            .width(2)]
         } else {
             vec![]
         },
     );
-    pk.shade_x = shade.clone();
+    pk.shade_x = axes.shade.clone();
     pk.legend = LegendPos::None;
+    pk
+}
+
+/// The coherence figures with the conditioning panel `pk`: one figure of both for a
+/// few outputs; for more, a grid of one small coherence panel per output (a dozen
+/// curves on one axis cannot be told apart) and the conditioning on its own.
+fn coherence_figures(f: &FrfFile, axes: &FrfAxes, pk: LinePanel) -> Vec<Figure> {
+    let no = f.outputs.len();
     let caption = "Multiple coherence per output DOF (1: the response is fully explained by the \
                    drives) and the condition number of the drive cross-spectral matrix (1 for a \
                    single drive).";
+    let panel = |title: String, series: Vec<Series>| {
+        let mut p = LinePanel::new(
+            title,
+            axes.x(),
+            Axis::linear("Coherence [-]").with_range(0.0, 1.05),
+            series,
+        );
+        p.shade_x = axes.shade.clone();
+        p
+    };
+    let curve = |o: usize, label: &str, color| {
+        Series::line(label, f.freq.clone(), f.coherence[o].clone(), color).width(2)
+    };
     if no <= FEW_OUTPUTS {
         let coh = (0..no)
-            .map(|o| {
-                Series::line(
-                    f.outputs[o].clone(),
-                    f.freq.clone(),
-                    f.coherence[o].clone(),
-                    palette::cycle(o),
-                )
-                .width(2)
-            })
+            .map(|o| curve(o, &f.outputs[o], palette::cycle(o)))
             .collect();
-        let mut pc = LinePanel::new(
-            "Multiple coherence",
-            xa(),
-            Axis::linear("Coherence [-]").with_range(0.0, 1.05),
-            coh,
-        );
-        pc.shade_x = shade.clone();
-        sec.figures.push(Figure::new(
+        return vec![Figure::new(
             "coherence",
             FigureKind::Coherence,
             "Coherence and conditioning of the identification",
             caption,
-            vec![Panel::Line(pc), Panel::Line(pk)],
+            vec![
+                Panel::Line(panel("Multiple coherence".into(), coh)),
+                Panel::Line(pk),
+            ],
             2,
-        ));
-    } else {
-        // One small panel per output: a dozen curves on one axis cannot be told apart.
-        let panels = (0..no)
-            .map(|o| {
-                let mut p = LinePanel::new(
-                    f.outputs[o].clone(),
-                    xa(),
-                    Axis::linear("Coherence [-]").with_range(0.0, 1.05),
-                    vec![
-                        Series::line("", f.freq.clone(), f.coherence[o].clone(), palette::TARGET)
-                            .width(2),
-                    ],
-                );
-                p.shade_x = shade.clone();
-                Panel::Line(p)
-            })
-            .collect();
-        sec.figures.push(
-            Figure::new(
-                "coherence",
-                FigureKind::Coherence,
-                "Multiple coherence per output",
-                caption,
-                panels,
-                no.min(GRID_COLUMNS),
-            )
-            .with_grid(Grid::default(), 120),
-        );
-        sec.figures.push(Figure::new(
+        )];
+    }
+    let panels = (0..no)
+        .map(|o| {
+            Panel::Line(panel(
+                f.outputs[o].clone(),
+                vec![curve(o, "", palette::TARGET)],
+            ))
+        })
+        .collect();
+    vec![
+        Figure::new(
+            "coherence",
+            FigureKind::Coherence,
+            "Multiple coherence per output",
+            caption,
+            panels,
+            no.min(GRID_COLUMNS),
+        )
+        .with_grid(Grid::default(), 120),
+        Figure::new(
             "condition",
             FigureKind::Coherence,
             "Conditioning of the identification",
             "Condition number of the drive cross-spectral matrix per line (1 for a single drive).",
             vec![Panel::Line(pk)],
             1,
-        ));
-    }
-    let mut t = Table {
+        ),
+    ]
+}
+
+/// The minimum and median multiple coherence per output over the lines `inb` of
+/// `band`.
+fn coherence_table(f: &FrfFile, inb: &[usize], band: (f64, f64)) -> Table {
+    let rows = f
+        .coherence
+        .iter()
+        .enumerate()
+        .filter_map(|(o, c)| {
+            let v = in_band_sorted(c, inb);
+            (!v.is_empty()).then(|| {
+                vec![
+                    f.outputs.get(o).cloned().unwrap_or_default(),
+                    fmt_sig(v[0], 4),
+                    fmt_sig(v[v.len() / 2], 4),
+                ]
+            })
+        })
+        .collect();
+    Table {
         caption: format!(
             "Identification in the band {}-{} Hz",
             fmt_sig(band.0, 3),
@@ -124,42 +209,8 @@ pub(super) fn frf_section(f: &FrfFile, ctx: &Ctx, space: Option<&ControlSpace>) 
             "min coherence".into(),
             "median coherence".into(),
         ],
-        rows: vec![],
-    };
-    for (o, c) in f.coherence.iter().enumerate() {
-        let mut v: Vec<f64> = inb
-            .iter()
-            .filter_map(|&l| c.get(l).copied())
-            .filter(|x| x.is_finite())
-            .collect();
-        v.sort_by(f64::total_cmp);
-        if v.is_empty() {
-            continue;
-        }
-        t.rows.push(vec![
-            f.outputs.get(o).cloned().unwrap_or_default(),
-            fmt_sig(v[0], 4),
-            fmt_sig(v[v.len() / 2], 4),
-        ]);
+        rows,
     }
-    let mut cv: Vec<f64> = inb
-        .iter()
-        .filter_map(|&l| cond.get(l).copied())
-        .filter(|x| x.is_finite())
-        .collect();
-    cv.sort_by(f64::total_cmp);
-    if !cv.is_empty() {
-        sec.text.push(format!(
-            "Condition number of Sxx in the band: median {}, max {}.",
-            fmt_sig(cv[cv.len() / 2], 4),
-            fmt_sig(cv[cv.len() - 1], 4)
-        ));
-    }
-    sec.tables.push(t);
-    if let Some(pairs) = pair_coherence_table(f, &inb) {
-        sec.tables.push(pairs);
-    }
-    sec
 }
 
 /// The median ordinary coherence in the band (lines `inb`) per output (rows) and drive

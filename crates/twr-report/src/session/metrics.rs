@@ -4,35 +4,17 @@
 use twr_core::metrics::{asd_error_db, peak_error, signal_rms_error};
 use twr_core::spectra::{psd, WelchConfig};
 use twr_core::{rms, Signals};
+use twr_iter::ControlSpace;
 
-use crate::model::{display_unit, Figure, Panel, Rgb, Series};
+use super::config::CfgView;
+use super::files::Update;
+use crate::model::{display_unit, palette, Rgb, Series};
 
 /// Samples of `[start, end)` s.
 pub(super) fn window_idx(fs: f64, len: usize, w: (f64, f64)) -> (usize, usize) {
     let a = ((w.0 * fs).round().max(0.0) as usize).min(len);
     let b = ((w.1 * fs).round().max(0.0) as usize).min(len);
     (a, b.max(a))
-}
-
-/// Significant-digit formatting for tables (4 digits).
-pub fn fmt_sig(v: f64, sig: usize) -> String {
-    if !v.is_finite() {
-        return if v.is_nan() { "-".into() } else { "inf".into() };
-    }
-    if v == 0.0 {
-        return "0".into();
-    }
-    let e = v.abs().log10().floor() as i32;
-    if !(-3..6).contains(&e) {
-        let d = sig.saturating_sub(1);
-        return format!("{v:.d$e}");
-    }
-    let d = (sig as i32 - 1 - e).clamp(0, 12) as usize;
-    format!("{v:.d$}")
-}
-
-pub(super) fn pct(v: f64) -> String {
-    fmt_sig(100.0 * v, 4)
 }
 
 /// Per-DOF metrics of one response against the target.
@@ -62,6 +44,46 @@ pub(super) struct Ctx {
 }
 
 impl Ctx {
+    /// The context of `target` (in the space's DOFs): its units (the file's, else the
+    /// space's, else m), the band and Welch block of the configuration, and each DOF's
+    /// normaliser (the engine's rule: its own rms, or the largest for a zero target).
+    pub(super) fn new(target: Signals, space: Option<&ControlSpace>, cv: &CfgView) -> Ctx {
+        let dofs: Vec<String> = target.names().to_vec();
+        let units: Vec<String> = target
+            .units()
+            .iter()
+            .enumerate()
+            .map(|(i, u)| {
+                if !u.is_empty() {
+                    u.clone()
+                } else {
+                    space
+                        .and_then(|s| s.units.get(i).cloned())
+                        .unwrap_or_else(|| "m".into())
+                }
+            })
+            .collect();
+        let trms: Vec<f64> = target.data().iter().map(|c| rms(c)).collect();
+        let tmax = trms.iter().cloned().fold(0.0, f64::max);
+        let zero_target: Vec<bool> = trms.iter().map(|&r| r <= 1e-9 * tmax).collect();
+        let norm: Vec<f64> = trms
+            .iter()
+            .zip(&zero_target)
+            .map(|(&r, &z)| if z { tmax } else { r })
+            .collect();
+        let block = cv.block.min(target.len()) & !1;
+        Ctx {
+            fs: target.fs(),
+            band: cv.band,
+            welch: WelchConfig::with_block(block.max(16)),
+            dofs,
+            units,
+            target,
+            norm,
+            zero_target,
+        }
+    }
+
     pub(super) fn metrics(&self, resp: &Signals) -> Vec<DofMetrics> {
         (0..self.dofs.len())
             .map(|i| {
@@ -126,6 +148,45 @@ impl Ctx {
     }
 }
 
+/// The first and the last played update's responses, with their legend labels.
+pub(super) struct Played<'a> {
+    /// The first update's response and label, when it is not also the last.
+    pub(super) first: Option<(&'a Signals, String)>,
+    /// The last update's response and label.
+    pub(super) last: (&'a Signals, String),
+}
+
+impl<'a> Played<'a> {
+    /// The responses of `first` and `last` (both played).
+    pub(super) fn new(first: &'a Update, last: &'a Update) -> Self {
+        let response = |u: &'a Update| u.response.as_ref().expect("played");
+        Played {
+            first: (first.number != last.number)
+                .then(|| (response(first), format!("update {}", first.number))),
+            last: (response(last), format!("update {} (last)", last.number)),
+        }
+    }
+
+    /// The series `make` draws of DOF `i` of the first (thin, in [`palette::FIRST`])
+    /// and the last response (`last_width` wide, in [`palette::LAST`]).
+    pub(super) fn series<T>(
+        &self,
+        i: usize,
+        last_width: u32,
+        make: impl Fn(&[f64], &str, Rgb, u32) -> Option<T>,
+    ) -> Vec<T> {
+        let first = self
+            .first
+            .as_ref()
+            .and_then(|(r, l)| make(r.channel(i), l, palette::FIRST, 1));
+        let (r, l) = &self.last;
+        first
+            .into_iter()
+            .chain(make(r.channel(i), l, palette::LAST, last_width))
+            .collect()
+    }
+}
+
 /// ASD series in display units (`unit^2/Hz`), skipping the 0 Hz line.
 pub(super) fn asd_series(
     ctx: &Ctx,
@@ -165,64 +226,4 @@ pub(super) fn db_series(ctx: &Ctx, i: usize, r: &[f64], label: &str, color: Rgb)
 
 pub(super) fn shade_outside(band: (f64, f64), fmax: f64) -> Vec<(f64, f64)> {
     vec![(1e-6, band.0), (band.1, fmax.max(band.1) * 10.0)]
-}
-
-/// Up to this many DOFs share one figure of each per-channel kind; more get one folded
-/// figure per DOF (a 12-channel figure of 24 panels cannot be read).
-pub(super) const FEW_DOFS: usize = 4;
-
-/// The figures of per-DOF `panels` (DOF index, panel) made like `proto`: one figure of
-/// them all for a few DOFs; for more, one folded figure per DOF, its id and title
-/// naming the DOF.
-pub(super) fn per_dof_figures(
-    ctx: &Ctx,
-    proto: Figure,
-    panels: Vec<(usize, Panel)>,
-) -> Vec<Figure> {
-    if ctx.dofs.len() <= FEW_DOFS {
-        let mut f = proto;
-        f.panels = panels.into_iter().map(|(_, p)| p).collect();
-        return vec![f];
-    }
-    let mut out: Vec<Figure> = Vec::new();
-    for (i, p) in panels {
-        match out.last_mut() {
-            Some(f) if f.id == dof_id(&proto.id, &ctx.dofs[i]) => f.panels.push(p),
-            _ => {
-                let mut f = proto.clone();
-                f.id = dof_id(&proto.id, &ctx.dofs[i]);
-                f.title = format!("{}: {}", ctx.dofs[i], proto.title);
-                f.panels = vec![p];
-                out.push(f.collapsed());
-            }
-        }
-    }
-    for f in &mut out {
-        f.columns = f.columns.min(f.panels.len()).max(1);
-    }
-    out
-}
-
-/// A file-name-safe figure id for DOF `dof` of figure `id`.
-fn dof_id(id: &str, dof: &str) -> String {
-    let safe: String = dof
-        .chars()
-        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
-        .collect();
-    format!("{id}-{safe}")
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    pub(super) fn table_numbers_keep_four_significant_digits() {
-        assert_eq!(fmt_sig(20.0535, 4), "20.05");
-        assert_eq!(fmt_sig(0.8223, 4), "0.8223");
-        assert_eq!(fmt_sig(3.198458e-5, 4), "3.198e-5");
-        assert_eq!(fmt_sig(-0.2154, 4), "-0.2154");
-        assert_eq!(fmt_sig(0.0, 4), "0");
-        assert_eq!(fmt_sig(f64::NAN, 4), "-");
-    }
 }

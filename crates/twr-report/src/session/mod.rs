@@ -39,18 +39,22 @@ mod spectra;
 mod traces;
 
 use std::path::Path;
-use twr_core::rms;
-use twr_core::spectra::WelchConfig;
+use twr_core::Signals;
+use twr_iter::ident::FrfFile;
 use twr_iter::session::{RunInfo, Summary};
-use twr_iter::StopReason;
+use twr_iter::{ControlSpace, StopReason};
 
-use crate::model::ReportData;
-use crate::ReportError;
-use config::config_view;
+use crate::error::ReportError;
+pub use crate::format::fmt_sig;
+use crate::model::{ReportData, Section};
+use crate::trust::{history_trust, trust_section};
+use config::{config_view, CfgView};
 use drive::drive_section;
-use files::*;
+use files::{
+    align, find_ts, io, last_update_state, last_with_prefix, read_frf, read_space, read_text,
+    read_ts, read_typed, strip_arrays, target_dofs, to_dofs, update_dirs, Update,
+};
 use frf::frf_section;
-pub use metrics::fmt_sig;
 use metrics::{Ctx, DofMetrics};
 use results::results_section;
 use spectra::spectra_section;
@@ -71,220 +75,40 @@ pub fn load_session(dir: &Path, opts: &SessionOptions) -> Result<ReportData, Rep
     if !dir.is_dir() {
         return Err(io(dir, "not a session folder (no such folder)"));
     }
-    let mut warnings = Vec::new();
-    let mut facts: Vec<(String, String)> = vec![("Session".into(), dir.display().to_string())];
-    let mut appendix = Vec::new();
-
-    // Configuration.
-    let cfg_path = dir.join("config.toml");
-    let cfg = if cfg_path.is_file() {
-        let text = read_text(&cfg_path)?;
-        let cfg = config::parse_config(&cfg_path, &text, &mut warnings);
-        appendix.push(("Configuration (config.toml)".to_string(), text));
-        cfg
-    } else {
-        None
+    let mut h = Header {
+        facts: vec![("Session".into(), dir.display().to_string())],
+        warnings: Vec::new(),
+        appendix: Vec::new(),
     };
-    let cv = config_view(cfg.as_ref(), &mut warnings);
-    facts.extend(cv.facts.iter().cloned());
-
-    // Summary and state.
-    let summary_path = dir.join("summary.json");
-    if !summary_path.is_file() {
-        warnings.push("no summary.json: versions, timings and the stop reason are unknown".into());
-    }
-    let summary: Option<Summary> = read_typed(&summary_path, "a session summary", &mut warnings)?;
+    let cv = h.config(dir)?;
+    let summary = h.summary(dir)?;
+    h.run_info(dir)?;
+    let space = read_space(dir, &mut h.warnings)?;
     if let Some(s) = &summary {
-        facts.extend(summary_facts(s));
-        let v = serde_json::to_value(s).unwrap_or_default();
-        appendix.push((
-            "Summary (summary.json)".to_string(),
-            serde_json::to_string_pretty(&strip_arrays(&v)).unwrap_or_default(),
-        ));
+        h.warnings.extend(summary_warnings(s));
     }
-    // Versions and timings of the command that wrote the session.
-    let run: Option<RunInfo> = read_typed(&dir.join("run.json"), "a run record", &mut warnings)?;
-    if let Some(r) = &run {
-        facts.push((
-            "Written by".into(),
-            format!("{} (twr {})", r.command, r.twr_version),
-        ));
-        facts.push(("Elapsed".into(), format!("{:.2} s", r.elapsed_s)));
-        facts.push(("Finished".into(), r.finished()));
-    }
-    let space = read_space(dir, &mut warnings)?;
-    if let Some(s) = &summary {
-        warnings.extend(s.si.warnings.iter().map(|w| format!("identification: {w}")));
-        match &s.stop {
-            None | Some(StopReason::Complete | StopReason::Goal { .. }) => {}
-            Some(stop) => warnings.push(format!("the iteration stopped: {stop}")),
-        }
-    }
-
-    // Target.
-    let tpath = find_ts(dir, "target")
-        .ok_or_else(|| io(dir, "no target.csv (the target the session replicates)"))?;
-    let traw = read_ts(&tpath)?;
-    let target = target_dofs(traw, space.as_ref(), &tpath)?;
-    let dofs: Vec<String> = target.names().to_vec();
-    let units: Vec<String> = target
-        .units()
-        .iter()
-        .enumerate()
-        .map(|(i, u)| {
-            if !u.is_empty() {
-                u.clone()
-            } else {
-                space
-                    .as_ref()
-                    .and_then(|s| s.units.get(i).cloned())
-                    .unwrap_or_else(|| "m".into())
-            }
-        })
-        .collect();
-    let fs = target.fs();
-    let trms: Vec<f64> = target.data().iter().map(|c| rms(c)).collect();
-    let tmax = trms.iter().cloned().fold(0.0, f64::max);
-    let zero_target: Vec<bool> = trms.iter().map(|&r| r <= 1e-9 * tmax).collect();
-    let norm: Vec<f64> = trms
-        .iter()
-        .zip(&zero_target)
-        .map(|(&r, &z)| if z { tmax } else { r })
-        .collect();
-    // A response DOF is "controlled" when TWR corrects it (the space's `outputs`: with
-    // M > N responses these are not the drive DOFs the space calls `controlled`).
-    let controlled: Vec<bool> = match &space {
-        Some(sp) => dofs.iter().map(|d| sp.outputs.contains(d)).collect(),
-        None => {
-            warnings.push("no control space (space.json): every DOF is taken as controlled".into());
-            vec![true; dofs.len()]
-        }
-    };
-    let block = cv.block.min(target.len()) & !1;
-    let ctx = Ctx {
-        fs,
-        band: cv.band,
-        welch: WelchConfig::with_block(block.max(16)),
-        dofs: dofs.clone(),
-        units,
-        target,
-        norm,
-        zero_target,
-    };
-    facts.push((
-        "Target file".into(),
-        format!(
-            "{} ({}), {} s at {} Hz",
-            tpath
-                .file_name()
-                .map(|n| n.to_string_lossy().to_string())
-                .unwrap_or_default(),
-            dofs.iter()
-                .zip(&controlled)
-                .map(|(d, c)| if *c {
-                    d.clone()
-                } else {
-                    format!("{d} (uncontrolled)")
-                })
-                .collect::<Vec<_>>()
-                .join(", "),
-            fmt_sig(ctx.target.duration(), 4),
-            fmt_sig(fs, 6)
-        ),
-    ));
-    facts.push((
-        "Band".into(),
-        format!("{}-{} Hz", fmt_sig(cv.band.0, 3), fmt_sig(cv.band.1, 4)),
-    ));
-
-    // Updates.
-    let mut updates = Vec::new();
-    for (n, p) in update_dirs(dir)? {
-        let drive = match find_ts(&p, "drive") {
-            Some(f) => Some(read_ts(&f)?),
-            None => {
-                warnings.push(format!("{}: no drive.csv", p.display()));
-                None
-            }
-        };
-        let response = match find_ts(&p, "response") {
-            Some(f) => {
-                let r = to_dofs(&read_ts(&f)?, &dofs, space.as_ref(), &f)?;
-                Some(align(r, &ctx.target, cv.pad_s, &f, &mut warnings)?)
-            }
-            None => {
-                warnings.push(format!(
-                    "{}: no response.csv (update not played?)",
-                    p.display()
-                ));
-                None
-            }
-        };
-        let metrics = read_typed(&p.join("metrics.json"), "an update record", &mut warnings)?;
-        updates.push(Update {
-            number: n,
-            drive,
-            response,
-            metrics,
-        });
-    }
+    let (ctx, controlled) = h.target(dir, space.as_ref(), &cv)?;
+    let updates = h.updates(dir, &ctx, space.as_ref(), &cv)?;
     let played: Vec<&Update> = updates.iter().filter(|u| u.response.is_some()).collect();
     if played.is_empty() {
-        warnings.push("no played update (update_NNN/response.csv) in the session".into());
+        h.warnings
+            .push("no played update (update_NNN/response.csv) in the session".into());
     }
-    facts.push(("Updates played".into(), played.len().to_string()));
-
-    // SI.
-    let si_dir = dir.join("si");
-    let si_resp = match last_with_prefix(&si_dir, "response") {
-        Some(p) => match to_dofs(&read_ts(&p)?, &dofs, space.as_ref(), &p) {
-            Ok(s) => Some(s),
-            Err(e) => {
-                warnings.push(e.to_string());
-                None
-            }
-        },
-        None => {
-            warnings.push("no si/response.csv: the identification response is not shown".into());
-            None
-        }
+    h.facts
+        .push(("Updates played".into(), played.len().to_string()));
+    let si = h.si(dir, &ctx.dofs, space.as_ref())?;
+    let frf = read_frf(dir, &mut h.warnings)?;
+    let found = Found {
+        ctx: &ctx,
+        controlled: &controlled,
+        space: space.as_ref(),
+        summary: summary.as_ref(),
+        updates: &updates,
+        played: &played,
+        si,
+        frf: frf.as_ref(),
     };
-    let si_drive = last_with_prefix(&si_dir, "drive")
-        .map(|p| read_ts(&p))
-        .transpose()?;
-
-    // FRF.
-    let frf = read_frf(dir, &mut warnings)?;
-
-    let metrics: Vec<(usize, Vec<DofMetrics>)> = played
-        .iter()
-        .map(|u| (u.number, ctx.metrics(u.response.as_ref().expect("played"))))
-        .collect();
-
-    let mut sections = Vec::new();
-    sections.push(results_section(&ctx, &controlled, &played, &metrics));
-    if let (Some(first), Some(last)) = (played.first(), played.last()) {
-        sections.push(spectra_section(&ctx, si_resp.as_ref(), first, last));
-        sections.push(traces_section(&ctx, &controlled, first, last, opts.window)?);
-    }
-    if let Some(f) = &frf {
-        sections.push(frf_section(f, &ctx, space.as_ref()));
-    }
-    if let Some(sum) = &summary {
-        // `run` and `session` both keep the engine's progress per update.
-        let backoff = last_update_state(dir)
-            .and_then(|p| p.robust)
-            .map(|r| (r.gain_scale, r.retreats));
-        if let Some(sec) = crate::trust::trust_section(
-            &crate::trust::history_trust(&sum.history),
-            ctx.band,
-            backoff,
-        ) {
-            sections.push(sec);
-        }
-    }
-    sections.push(drive_section(&cv, si_drive.as_ref(), &updates));
-
+    let sections = found.sections(dir, &cv, opts.window)?;
     let title = opts.title.clone().unwrap_or_else(|| {
         format!(
             "TWR session {}",
@@ -293,17 +117,278 @@ pub fn load_session(dir: &Path, opts: &SessionOptions) -> Result<ReportData, Rep
                 .unwrap_or_default()
         )
     });
-    facts.push((
+    h.facts.push((
         "Report".into(),
         format!("twr-report {}", env!("CARGO_PKG_VERSION")),
     ));
     Ok(ReportData {
         title,
-        facts,
-        warnings,
+        facts: h.facts,
+        warnings: h.warnings,
         sections,
-        appendix,
+        appendix: h.appendix,
     })
+}
+
+/// The report's header as the session's files are read, in the order they are: the
+/// facts, the warnings (what is missing or unreadable) and the appendix.
+struct Header {
+    facts: Vec<(String, String)>,
+    warnings: Vec<String>,
+    appendix: Vec<(String, String)>,
+}
+
+impl Header {
+    /// `config.toml` (shown verbatim in the appendix) and what the report takes of it.
+    fn config(&mut self, dir: &Path) -> Result<CfgView, ReportError> {
+        let cfg_path = dir.join("config.toml");
+        let cfg = if cfg_path.is_file() {
+            let text = read_text(&cfg_path)?;
+            let cfg = config::parse_config(&cfg_path, &text, &mut self.warnings);
+            self.appendix
+                .push(("Configuration (config.toml)".to_string(), text));
+            cfg
+        } else {
+            None
+        };
+        let cv = config_view(cfg.as_ref(), &mut self.warnings);
+        self.facts.extend(cv.facts.iter().cloned());
+        Ok(cv)
+    }
+
+    /// `summary.json`: its facts, and the file in the appendix (long arrays shortened).
+    fn summary(&mut self, dir: &Path) -> Result<Option<Summary>, ReportError> {
+        let summary_path = dir.join("summary.json");
+        if !summary_path.is_file() {
+            self.warnings
+                .push("no summary.json: versions, timings and the stop reason are unknown".into());
+        }
+        let summary: Option<Summary> =
+            read_typed(&summary_path, "a session summary", &mut self.warnings)?;
+        if let Some(s) = &summary {
+            self.facts.extend(summary_facts(s));
+            let v = serde_json::to_value(s).unwrap_or_default();
+            self.appendix.push((
+                "Summary (summary.json)".to_string(),
+                serde_json::to_string_pretty(&strip_arrays(&v)).unwrap_or_default(),
+            ));
+        }
+        Ok(summary)
+    }
+
+    /// `run.json`: versions and timings of the command that wrote the session.
+    fn run_info(&mut self, dir: &Path) -> Result<(), ReportError> {
+        let run: Option<RunInfo> =
+            read_typed(&dir.join("run.json"), "a run record", &mut self.warnings)?;
+        if let Some(r) = &run {
+            self.facts.push((
+                "Written by".into(),
+                format!("{} (twr {})", r.command, r.twr_version),
+            ));
+            self.facts
+                .push(("Elapsed".into(), format!("{:.2} s", r.elapsed_s)));
+            self.facts.push(("Finished".into(), r.finished()));
+        }
+        Ok(())
+    }
+
+    /// The target in the space's DOFs with what every section computes from it, and
+    /// which DOFs TWR controls.
+    fn target(
+        &mut self,
+        dir: &Path,
+        space: Option<&ControlSpace>,
+        cv: &CfgView,
+    ) -> Result<(Ctx, Vec<bool>), ReportError> {
+        let tpath = find_ts(dir, "target")
+            .ok_or_else(|| io(dir, "no target.csv (the target the session replicates)"))?;
+        let target = target_dofs(read_ts(&tpath)?, space, &tpath)?;
+        let ctx = Ctx::new(target, space, cv);
+        // A response DOF is "controlled" when TWR corrects it (the space's `outputs`:
+        // with M > N responses these are not the drive DOFs the space calls
+        // `controlled`).
+        let controlled: Vec<bool> = match space {
+            Some(sp) => ctx.dofs.iter().map(|d| sp.outputs.contains(d)).collect(),
+            None => {
+                self.warnings
+                    .push("no control space (space.json): every DOF is taken as controlled".into());
+                vec![true; ctx.dofs.len()]
+            }
+        };
+        self.facts.push((
+            "Target file".into(),
+            format!(
+                "{} ({}), {} s at {} Hz",
+                tpath
+                    .file_name()
+                    .map(|n| n.to_string_lossy().to_string())
+                    .unwrap_or_default(),
+                ctx.dofs
+                    .iter()
+                    .zip(&controlled)
+                    .map(|(d, c)| if *c {
+                        d.clone()
+                    } else {
+                        format!("{d} (uncontrolled)")
+                    })
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                fmt_sig(ctx.target.duration(), 4),
+                fmt_sig(ctx.fs, 6)
+            ),
+        ));
+        self.facts.push((
+            "Band".into(),
+            format!("{}-{} Hz", fmt_sig(cv.band.0, 3), fmt_sig(cv.band.1, 4)),
+        ));
+        Ok((ctx, controlled))
+    }
+
+    /// The updates `update_NNN/` in number order: drive, response (in the target's
+    /// DOFs, lined up with it) and the engine's record, each if there.
+    fn updates(
+        &mut self,
+        dir: &Path,
+        ctx: &Ctx,
+        space: Option<&ControlSpace>,
+        cv: &CfgView,
+    ) -> Result<Vec<Update>, ReportError> {
+        let mut updates = Vec::new();
+        for (n, p) in update_dirs(dir)? {
+            let drive = match find_ts(&p, "drive") {
+                Some(f) => Some(read_ts(&f)?),
+                None => {
+                    self.warnings.push(format!("{}: no drive.csv", p.display()));
+                    None
+                }
+            };
+            let response = match find_ts(&p, "response") {
+                Some(f) => {
+                    let r = to_dofs(&read_ts(&f)?, &ctx.dofs, space, &f)?;
+                    Some(align(r, &ctx.target, cv.pad_s, &f, &mut self.warnings)?)
+                }
+                None => {
+                    self.warnings.push(format!(
+                        "{}: no response.csv (update not played?)",
+                        p.display()
+                    ));
+                    None
+                }
+            };
+            let metrics = read_typed(
+                &p.join("metrics.json"),
+                "an update record",
+                &mut self.warnings,
+            )?;
+            updates.push(Update {
+                number: n,
+                drive,
+                response,
+                metrics,
+            });
+        }
+        Ok(updates)
+    }
+
+    /// The identification's last response (in the target's DOFs) and drive in `si/`.
+    fn si(
+        &mut self,
+        dir: &Path,
+        dofs: &[String],
+        space: Option<&ControlSpace>,
+    ) -> Result<Si, ReportError> {
+        let si_dir = dir.join("si");
+        let response = match last_with_prefix(&si_dir, "response") {
+            Some(p) => match to_dofs(&read_ts(&p)?, dofs, space, &p) {
+                Ok(s) => Some(s),
+                Err(e) => {
+                    self.warnings.push(e.to_string());
+                    None
+                }
+            },
+            None => {
+                self.warnings
+                    .push("no si/response.csv: the identification response is not shown".into());
+                None
+            }
+        };
+        let drive = last_with_prefix(&si_dir, "drive")
+            .map(|p| read_ts(&p))
+            .transpose()?;
+        Ok(Si { response, drive })
+    }
+}
+
+/// The identification's files as found.
+struct Si {
+    response: Option<Signals>,
+    drive: Option<Signals>,
+}
+
+/// The warnings of `summary.json`: the identification's, and a stop other than the
+/// planned end.
+fn summary_warnings(s: &Summary) -> Vec<String> {
+    let mut out: Vec<String> =
+        s.si.warnings
+            .iter()
+            .map(|w| format!("identification: {w}"))
+            .collect();
+    match &s.stop {
+        None | Some(StopReason::Complete | StopReason::Goal { .. }) => {}
+        Some(stop) => out.push(format!("the iteration stopped: {stop}")),
+    }
+    out
+}
+
+/// Everything read of the session that the sections are made of.
+struct Found<'a> {
+    ctx: &'a Ctx,
+    controlled: &'a [bool],
+    space: Option<&'a ControlSpace>,
+    summary: Option<&'a Summary>,
+    updates: &'a [Update],
+    played: &'a [&'a Update],
+    si: Si,
+    frf: Option<&'a FrfFile>,
+}
+
+impl Found<'_> {
+    /// The report's sections: results, spectra and traces of the first and last
+    /// played update, the FRF, the robust iteration's trust, the drives.
+    fn sections(
+        &self,
+        dir: &Path,
+        cv: &CfgView,
+        window: Option<(f64, f64)>,
+    ) -> Result<Vec<Section>, ReportError> {
+        let ctx = self.ctx;
+        let metrics: Vec<(usize, Vec<DofMetrics>)> = self
+            .played
+            .iter()
+            .map(|u| (u.number, ctx.metrics(u.response.as_ref().expect("played"))))
+            .collect();
+        let mut sections = vec![results_section(ctx, self.controlled, self.played, &metrics)];
+        if let (Some(first), Some(last)) = (self.played.first(), self.played.last()) {
+            sections.push(spectra_section(ctx, self.si.response.as_ref(), first, last));
+            sections.push(traces_section(ctx, self.controlled, first, last, window)?);
+        }
+        if let Some(f) = self.frf {
+            sections.push(frf_section(f, ctx, self.space));
+        }
+        if let Some(sum) = self.summary {
+            // `run` and `session` both keep the engine's progress per update.
+            let backoff = last_update_state(dir)
+                .and_then(|p| p.robust)
+                .map(|r| (r.gain_scale, r.retreats));
+            sections.extend(trust_section(
+                &history_trust(&sum.history),
+                ctx.band,
+                backoff,
+            ));
+        }
+        sections.push(drive_section(cv, self.si.drive.as_ref(), self.updates));
+        Ok(sections)
+    }
 }
 
 /// The header's facts from `summary.json`: where the iteration stands and why.

@@ -6,9 +6,11 @@ use twr_core::rms;
 use twr_iter::UpdateRecord;
 
 use super::files::Update;
-use super::metrics::{fmt_sig, pct, Ctx, DofMetrics, FEW_DOFS};
+use super::metrics::{Ctx, DofMetrics};
+use crate::format::{fmt_sig, pct};
 use crate::model::{
     palette, Axis, Figure, FigureKind, HLine, LinePanel, Panel, Rgb, Section, Series, Table,
+    FEW_DOFS,
 };
 
 /// Pseudo-damage ratio response/target per update, DOF with a target and Basquin
@@ -55,6 +57,8 @@ fn engine_error(m: &UpdateRecord, dof: &str) -> Option<f64> {
     m.errors.get(dof).copied()
 }
 
+/// The results section: the last update's errors per DOF, the errors and damage per
+/// update, the convergence figure.
 pub(super) fn results_section(
     ctx: &Ctx,
     controlled: &[bool],
@@ -65,12 +69,36 @@ pub(super) fn results_section(
         title: "Results".into(),
         ..Default::default()
     };
-    let Some((last_n, last)) = metrics.last() else {
+    let (Some((last_n, last)), Some(last_upd)) = (metrics.last(), played.last()) else {
         sec.text.push("No update was played.".into());
         return sec;
     };
-    let last_upd = played.last().expect("played");
-    // Final errors per DOF.
+    sec.tables
+        .push(final_errors(ctx, controlled, last_upd, *last_n, last));
+    let per = per_update(ctx, played, metrics);
+    let damage = damage_table(ctx, played, metrics);
+    if ctx.dofs.len() > FEW_DOFS {
+        // A column per DOF (and per slope) is too wide for many DOFs: a row each.
+        sec.tables.push(by_rows(per, "per update"));
+        sec.tables.push(by_rows(damage, "DOF and slope"));
+    } else {
+        sec.tables.push(per);
+        sec.tables.push(damage);
+    }
+    sec.figures
+        .push(convergence_figure(ctx, controlled, played, metrics));
+    sec
+}
+
+/// The errors per DOF of the last update `last_upd` (number `last_n`, metrics
+/// `last`); the relative rms error is the engine's own where its record has it.
+fn final_errors(
+    ctx: &Ctx,
+    controlled: &[bool],
+    last_upd: &Update,
+    last_n: usize,
+    last: &[DofMetrics],
+) -> Table {
     let mut t = Table {
         caption: format!("Errors of the last update ({last_n}) per DOF"),
         header: vec![
@@ -108,9 +136,12 @@ pub(super) fn results_section(
             m.max_db.map_or("-".into(), |v| fmt_sig(v, 3)),
         ]);
     }
-    sec.tables.push(t);
+    t
+}
 
-    // Per update, the engine's numbers.
+/// The errors per update: the engine's numbers (`metrics.json`) where there, else
+/// the report's own.
+fn per_update(ctx: &Ctx, played: &[&Update], metrics: &[(usize, Vec<DofMetrics>)]) -> Table {
     let any_engine = played.iter().any(|u| u.metrics.is_some());
     let mut h = vec!["update".to_string(), "stage".into(), "updated".into()];
     for d in &ctx.dofs {
@@ -141,65 +172,54 @@ pub(super) fn results_section(
         row.push(j.map_or("-".into(), |j| fmt_sig(j.drive_scale, 4)));
         per.rows.push(row);
     }
-    let damage = damage_table(ctx, played, metrics);
-    if ctx.dofs.len() > FEW_DOFS {
-        // A column per DOF (and per slope) is too wide for many DOFs: a row each.
-        sec.tables.push(by_rows(per, "per update"));
-        sec.tables.push(by_rows(damage, "DOF and slope"));
-    } else {
-        sec.tables.push(per);
-        sec.tables.push(damage);
-    }
+    per
+}
 
-    // Convergence figure.
-    let xs: Vec<f64> = metrics.iter().map(|(n, _)| *n as f64).collect();
-    let mut rel = Vec::new();
-    let mut sig = Vec::new();
-    let mut db = Vec::new();
+/// The curves of the convergence figure: per DOF the relative rms error (every DOF),
+/// the signal rms error and the max |ASD error| (DOFs with a target).
+struct Curves {
+    rel: Vec<Series>,
+    sig: Vec<Series>,
+    db: Vec<Series>,
+}
+
+/// The convergence curves of every DOF against the update numbers `xs`.
+fn dof_curves(
+    ctx: &Ctx,
+    controlled: &[bool],
+    xs: &[f64],
+    metrics: &[(usize, Vec<DofMetrics>)],
+) -> Curves {
+    let mut c = Curves {
+        rel: Vec::new(),
+        sig: Vec::new(),
+        db: Vec::new(),
+    };
+    let curve = |tag: &str, color: Rgb, y: Vec<f64>| {
+        Series::line(tag, xs.to_vec(), y, color)
+            .width(2)
+            .with_markers()
+    };
     for (i, d) in ctx.dofs.iter().enumerate() {
-        let c = palette::cycle(i);
+        let color = palette::cycle(i);
         let tag = if controlled[i] {
             d.clone()
         } else {
             format!("{d} (uncontrolled)")
         };
-        rel.push(
-            Series::line(
-                &tag,
-                xs.clone(),
-                metrics.iter().map(|(_, m)| 100.0 * m[i].rel).collect(),
-                c,
-            )
-            .width(2)
-            .with_markers(),
-        );
+        let of = |f: &dyn Fn(&DofMetrics) -> f64| metrics.iter().map(|(_, m)| f(&m[i])).collect();
+        c.rel.push(curve(&tag, color, of(&|m| 100.0 * m.rel)));
         if !ctx.zero_target[i] {
-            sig.push(
-                Series::line(
-                    &tag,
-                    xs.clone(),
-                    metrics.iter().map(|(_, m)| 100.0 * m[i].signal).collect(),
-                    c,
-                )
-                .width(2)
-                .with_markers(),
-            );
-            db.push(
-                Series::line(
-                    &tag,
-                    xs.clone(),
-                    metrics
-                        .iter()
-                        .map(|(_, m)| m[i].max_db.unwrap_or(f64::NAN))
-                        .collect(),
-                    c,
-                )
-                .width(2)
-                .with_markers(),
-            );
+            c.sig.push(curve(&tag, color, of(&|m| 100.0 * m.signal)));
+            c.db.push(curve(&tag, color, of(&|m| m.max_db.unwrap_or(f64::NAN))));
         }
     }
-    // Monitors (errors in another space, e.g. the true positions).
+    c
+}
+
+/// The monitors' errors per update (errors in another space, e.g. the true
+/// positions), in %, by `DOF (space)`, NaN where an update has none.
+fn monitor_errors(played: &[&Update]) -> BTreeMap<String, Vec<f64>> {
     let mut mon: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     for u in played {
         let Some(m) = u.metrics.as_ref() else {
@@ -218,10 +238,22 @@ pub(super) fn results_section(
             }
         }
     }
+    mon
+}
+
+/// The figure of the errors per update.
+fn convergence_figure(
+    ctx: &Ctx,
+    controlled: &[bool],
+    played: &[&Update],
+    metrics: &[(usize, Vec<DofMetrics>)],
+) -> Figure {
+    let xs: Vec<f64> = metrics.iter().map(|(n, _)| *n as f64).collect();
+    let Curves { mut rel, sig, db } = dof_curves(ctx, controlled, &xs, metrics);
     // A monitor equal to what TWR observes (e.g. `sensed` when it observes the sensed
     // positions) repeats a curve: only those that differ are drawn.
     let mut k = 0;
-    for (label, ys) in mon {
+    for (label, ys) in monitor_errors(played) {
         let dof = label.split(' ').next().unwrap_or("");
         if let Some(i) = ctx.dofs.iter().position(|d| d == dof) {
             let same = ys
@@ -266,7 +298,7 @@ pub(super) fn results_section(
             db,
         )),
     ];
-    sec.figures.push(Figure::new(
+    Figure::new(
         "convergence",
         FigureKind::Convergence,
         "Error per update",
@@ -274,8 +306,7 @@ pub(super) fn results_section(
          (positive: response too small) and the largest |ASD error| in the band, for each update.",
         panels,
         3,
-    ));
-    sec
+    )
 }
 
 /// `t` (a row per update, the first column its number) turned to a row per column and

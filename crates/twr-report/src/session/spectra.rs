@@ -4,13 +4,15 @@
 use twr_core::Signals;
 
 use super::files::Update;
-use super::metrics::{
-    asd_series, db_series, fmt_sig, per_dof_figures, shade_outside, Ctx, FEW_DOFS,
-};
+use super::metrics::{asd_series, db_series, shade_outside, Ctx, Played};
+use crate::format::fmt_sig;
 use crate::model::{
-    palette, Axis, Figure, FigureKind, Grid, HLine, LegendPos, LinePanel, Panel, Rgb, Section,
+    palette, per_dof_figures, Axis, Figure, FigureKind, Grid, HLine, LegendPos, LinePanel, Panel,
+    Rgb, Section, FEW_DOFS,
 };
 
+/// The spectra section: per DOF the target's and responses' ASDs and the ASD error
+/// of the first and last update, and with many DOFs an overview of the errors.
 pub(super) fn spectra_section(
     ctx: &Ctx,
     si: Option<&Signals>,
@@ -21,100 +23,13 @@ pub(super) fn spectra_section(
         title: "Spectra".into(),
         ..Default::default()
     };
-    let fmax = ctx.fs / 2.0;
-    let xr = (ctx.fs / ctx.welch.block as f64, fmax);
-    let fr = first.response.as_ref().expect("played");
-    let lr = last.response.as_ref().expect("played");
+    let played = Played::new(first, last);
     let mut asd = Vec::new();
     let mut err = Vec::new();
-    for (i, d) in ctx.dofs.iter().enumerate() {
-        let (_, u) = ctx.unit(i);
-        let mut s = Vec::new();
+    for i in 0..ctx.dofs.len() {
+        asd.push((i, Panel::Line(asd_panel(ctx, i, si, &played))));
         if !ctx.zero_target[i] {
-            s.extend(asd_series(
-                ctx,
-                i,
-                ctx.target.channel(i),
-                "target",
-                palette::TARGET,
-                4,
-            ));
-        }
-        // The SI drives a zero-target DOF with noise at the translation's level: its
-        // response would dwarf what the iteration leaves there.
-        if let (Some(si), false) = (si, ctx.zero_target[i]) {
-            s.extend(asd_series(
-                ctx,
-                i,
-                si.channel(i),
-                "SI response",
-                palette::SI,
-                1,
-            ));
-        }
-        if first.number != last.number {
-            s.extend(asd_series(
-                ctx,
-                i,
-                fr.channel(i),
-                &format!("update {}", first.number),
-                palette::FIRST,
-                1,
-            ));
-        }
-        s.extend(asd_series(
-            ctx,
-            i,
-            lr.channel(i),
-            &format!("update {} (last)", last.number),
-            palette::LAST,
-            2,
-        ));
-        let title = if ctx.zero_target[i] {
-            format!("{d}: response ASD (target 0)")
-        } else {
-            format!("{d}: target and response ASD")
-        };
-        let mut p = LinePanel::new(
-            title,
-            Axis::log("Frequency [Hz]").with_range(xr.0, xr.1),
-            Axis::log(format!("ASD [{u}\u{b2}/Hz]")),
-            s,
-        );
-        p.shade_x = shade_outside(ctx.band, fmax);
-        asd.push((i, Panel::Line(p)));
-        if !ctx.zero_target[i] {
-            let mut s = Vec::new();
-            if first.number != last.number {
-                s.extend(db_series(
-                    ctx,
-                    i,
-                    fr.channel(i),
-                    &format!("update {}", first.number),
-                    palette::FIRST,
-                ));
-            }
-            s.extend(db_series(
-                ctx,
-                i,
-                lr.channel(i),
-                &format!("update {} (last)", last.number),
-                palette::LAST,
-            ));
-            let mut p = LinePanel::new(
-                format!("{d}: ASD error"),
-                Axis::log("Frequency [Hz]").with_range(xr.0, xr.1),
-                Axis::linear("10 log10(ASD response / ASD target) [dB]"),
-                s,
-            );
-            p.shade_x = shade_outside(ctx.band, fmax);
-            p.vlines = vec![ctx.band.0, ctx.band.1];
-            for y in [3.0, -3.0] {
-                p.hlines
-                    .push(HLine::reference(y, format!("{y:+} dB"), Rgb(130, 130, 130)));
-            }
-            p.hlines.push(HLine::reference(0.0, "", Rgb(40, 40, 40)));
-            err.push((i, Panel::Line(p)));
+            err.push((i, Panel::Line(error_panel(ctx, i, &played))));
         }
     }
     let cols = if asd.len() > 1 { 2 } else { 1 };
@@ -137,7 +52,7 @@ pub(super) fn spectra_section(
         vec![],
         cols,
     );
-    sec.figures.extend(per_dof_figures(ctx, spectra, asd));
+    sec.figures.extend(per_dof_figures(&ctx.dofs, spectra, asd));
     if !err.is_empty() {
         let cols = if err.len() > 1 { 2 } else { 1 };
         let spectral_error = Figure::new(
@@ -150,9 +65,82 @@ pub(super) fn spectra_section(
             cols,
         );
         sec.figures
-            .extend(per_dof_figures(ctx, spectral_error, err));
+            .extend(per_dof_figures(&ctx.dofs, spectral_error, err));
     }
     sec
+}
+
+/// The ASD panel of DOF `i`: the target's, the identification response's (DOFs with a
+/// target) and the played responses'.
+fn asd_panel(ctx: &Ctx, i: usize, si: Option<&Signals>, played: &Played<'_>) -> LinePanel {
+    let d = &ctx.dofs[i];
+    let (_, u) = ctx.unit(i);
+    let mut s = Vec::new();
+    if !ctx.zero_target[i] {
+        s.extend(asd_series(
+            ctx,
+            i,
+            ctx.target.channel(i),
+            "target",
+            palette::TARGET,
+            4,
+        ));
+    }
+    // The SI drives a zero-target DOF with noise at the translation's level: its
+    // response would dwarf what the iteration leaves there.
+    if let (Some(si), false) = (si, ctx.zero_target[i]) {
+        s.extend(asd_series(
+            ctx,
+            i,
+            si.channel(i),
+            "SI response",
+            palette::SI,
+            1,
+        ));
+    }
+    s.extend(played.series(i, 2, |x, label, color, width| {
+        asd_series(ctx, i, x, label, color, width)
+    }));
+    let title = if ctx.zero_target[i] {
+        format!("{d}: response ASD (target 0)")
+    } else {
+        format!("{d}: target and response ASD")
+    };
+    let mut p = LinePanel::new(
+        title,
+        frequency_axis(ctx),
+        Axis::log(format!("ASD [{u}\u{b2}/Hz]")),
+        s,
+    );
+    p.shade_x = shade_outside(ctx.band, ctx.fs / 2.0);
+    p
+}
+
+/// The ASD error panel of DOF `i` (a DOF with a target): the played responses' dB
+/// per line, the band and ±3 dB marked.
+fn error_panel(ctx: &Ctx, i: usize, played: &Played<'_>) -> LinePanel {
+    let s = played.series(i, 2, |x, label, color, _| {
+        db_series(ctx, i, x, label, color)
+    });
+    let mut p = LinePanel::new(
+        format!("{}: ASD error", ctx.dofs[i]),
+        frequency_axis(ctx),
+        Axis::linear("10 log10(ASD response / ASD target) [dB]"),
+        s,
+    );
+    p.shade_x = shade_outside(ctx.band, ctx.fs / 2.0);
+    p.vlines = vec![ctx.band.0, ctx.band.1];
+    for y in [3.0, -3.0] {
+        p.hlines
+            .push(HLine::reference(y, format!("{y:+} dB"), Rgb(130, 130, 130)));
+    }
+    p.hlines.push(HLine::reference(0.0, "", Rgb(40, 40, 40)));
+    p
+}
+
+/// The frequency axis of the spectra: log, from the Welch resolution to Nyquist.
+fn frequency_axis(ctx: &Ctx) -> Axis {
+    Axis::log("Frequency [Hz]").with_range(ctx.fs / ctx.welch.block as f64, ctx.fs / 2.0)
 }
 
 /// Height of a row of the spectral-error overview, px.

@@ -2,9 +2,12 @@
 //! uncontrolled and zero-target DOFs.
 
 use super::files::Update;
-use super::metrics::{fmt_sig, per_dof_figures, window_idx, Ctx};
-use crate::model::{palette, Axis, Figure, FigureKind, LinePanel, Panel, Rgb, Section, Series};
-use crate::ReportError;
+use super::metrics::{window_idx, Ctx, Played};
+use crate::error::ReportError;
+use crate::format::fmt_sig;
+use crate::model::{
+    palette, per_dof_figures, Axis, Figure, FigureKind, LinePanel, Panel, Rgb, Section, Series,
+};
 
 pub(super) fn default_window(ctx: &Ctx) -> (f64, f64) {
     let dur = ctx.target.duration();
@@ -45,6 +48,9 @@ pub(super) fn trace(
     Series::line(label, t, y, color).width(width)
 }
 
+/// The time-trace section: the controlled DOFs over the window `window` (default
+/// [`default_window`]) with their error, the uncontrolled and zero-target DOFs over
+/// the window and the whole record.
 pub(super) fn traces_section(
     ctx: &Ctx,
     controlled: &[bool],
@@ -57,122 +63,32 @@ pub(super) fn traces_section(
         ..Default::default()
     };
     let win = window.unwrap_or_else(|| default_window(ctx));
-    if win.1 <= win.0 || win.0.is_nan() || win.1.is_nan() {
-        return Err(ReportError::Options(format!(
-            "--window {}:{} s: the end must be after the start",
-            win.0, win.1
-        )));
-    }
-    let n = ctx.target.len();
-    let w = window_idx(ctx.fs, n, win);
-    if w.1 - w.0 < 2 {
-        return Err(ReportError::Options(format!(
-            "--window {}:{} s is outside the record (0 to {} s)",
-            win.0,
-            win.1,
-            fmt_sig(ctx.target.duration(), 4)
-        )));
-    }
-    let fr = first.response.as_ref().expect("played");
-    let lr = last.response.as_ref().expect("played");
-    let xa = || Axis::linear("Time [s]").with_range(win.0, win.1.min(ctx.target.duration()));
+    let w = window_samples(ctx, win)?;
+    let played = Played::new(first, last);
+    let view = View {
+        ctx,
+        played: &played,
+        win,
+        w,
+    };
     let mut ctrl = Vec::new();
     let mut unc = Vec::new();
-    for (i, d) in ctx.dofs.iter().enumerate() {
-        let (_, u) = ctx.unit(i);
-        let t = ctx.target.channel(i);
-        let e = |r: &[f64]| -> Vec<f64> { t.iter().zip(r).map(|(a, b)| a - b).collect() };
-        let same = first.number == last.number;
-        let lbl_f = format!("update {}", first.number);
-        let lbl_l = format!("update {} (last)", last.number);
-        if controlled[i] && !ctx.zero_target[i] {
-            let mut s = vec![trace(ctx, i, t, w, "target", palette::TARGET, 3)];
-            if !same {
-                s.push(trace(ctx, i, fr.channel(i), w, &lbl_f, palette::FIRST, 1));
-            }
-            s.push(trace(ctx, i, lr.channel(i), w, &lbl_l, palette::LAST, 1));
-            ctrl.push((
-                i,
-                Panel::Line(LinePanel::new(
-                    format!("{d}: target and response"),
-                    xa(),
-                    Axis::linear(format!("{d} [{u}]")),
-                    s,
-                )),
-            ));
-            let mut s = Vec::new();
-            if !same {
-                s.push(trace(
-                    ctx,
-                    i,
-                    &e(fr.channel(i)),
-                    w,
-                    &lbl_f,
-                    palette::FIRST,
-                    1,
-                ));
-            }
-            s.push(trace(
-                ctx,
-                i,
-                &e(lr.channel(i)),
-                w,
-                &lbl_l,
-                palette::LAST,
-                2,
-            ));
-            ctrl.push((
-                i,
-                Panel::Line(LinePanel::new(
-                    format!("{d}: error (target - response)"),
-                    xa(),
-                    Axis::linear(format!("{d} error [{u}]")),
-                    s,
-                )),
-            ));
+    for (i, &is_controlled) in controlled.iter().enumerate().take(ctx.dofs.len()) {
+        if is_controlled && !ctx.zero_target[i] {
+            ctrl.extend(view.controlled(i).map(|p| (i, Panel::Line(p))));
         } else {
-            let mut s = Vec::new();
-            if !same {
-                s.push(trace(ctx, i, fr.channel(i), w, &lbl_f, palette::FIRST, 1));
-            }
-            s.push(trace(ctx, i, lr.channel(i), w, &lbl_l, palette::LAST, 2));
-            if !ctx.zero_target[i] {
-                s.insert(0, trace(ctx, i, t, w, "target", palette::TARGET, 3));
-            }
-            let what = if controlled[i] {
+            let what = if is_controlled {
                 "zero target"
             } else {
                 "uncontrolled"
             };
-            unc.push((
-                i,
-                Panel::Line(LinePanel::new(
-                    format!("{d} ({what}): window"),
-                    xa(),
-                    Axis::linear(format!("{d} [{u}]")),
-                    s,
-                )),
-            ));
-            let all = (0, n);
-            let mut s = Vec::new();
-            if !same {
-                s.push(trace(ctx, i, fr.channel(i), all, &lbl_f, palette::FIRST, 1));
-            }
-            s.push(trace(ctx, i, lr.channel(i), all, &lbl_l, palette::LAST, 1));
-            let mut p = LinePanel::new(
-                format!("{d} ({what}): whole record"),
-                Axis::linear("Time [s]"),
-                Axis::linear(format!("{d} [{u}]")),
-                s,
-            );
-            p.vlines = vec![win.0, win.1];
-            unc.push((i, Panel::Line(p)));
+            unc.extend(view.uncontrolled(i, what).map(|p| (i, Panel::Line(p))));
         }
     }
     let span = format!("{}-{} s", fmt_sig(win.0, 4), fmt_sig(win.1, 4));
     if !ctrl.is_empty() {
         sec.figures.extend(per_dof_figures(
-            ctx,
+            &ctx.dofs,
             Figure::new(
                 "traces",
                 FigureKind::Traces,
@@ -186,7 +102,7 @@ pub(super) fn traces_section(
     }
     if !unc.is_empty() {
         sec.figures.extend(per_dof_figures(
-            ctx,
+            &ctx.dofs,
             Figure::new(
                 "uncontrolled",
                 FigureKind::Uncontrolled,
@@ -202,4 +118,122 @@ pub(super) fn traces_section(
         ));
     }
     Ok(sec)
+}
+
+/// The samples of the window `win` (s), refused when it is empty or outside the
+/// record.
+fn window_samples(ctx: &Ctx, win: (f64, f64)) -> Result<(usize, usize), ReportError> {
+    if win.1 <= win.0 || win.0.is_nan() || win.1.is_nan() {
+        return Err(ReportError::Options(format!(
+            "--window {}:{} s: the end must be after the start",
+            win.0, win.1
+        )));
+    }
+    let w = window_idx(ctx.fs, ctx.target.len(), win);
+    if w.1 - w.0 < 2 {
+        return Err(ReportError::Options(format!(
+            "--window {}:{} s is outside the record (0 to {} s)",
+            win.0,
+            win.1,
+            fmt_sig(ctx.target.duration(), 4)
+        )));
+    }
+    Ok(w)
+}
+
+/// The traces' view of the session: the played responses over the window `win` (s,
+/// samples `w`).
+struct View<'a> {
+    ctx: &'a Ctx,
+    played: &'a Played<'a>,
+    win: (f64, f64),
+    w: (usize, usize),
+}
+
+impl View<'_> {
+    /// The time axis of the window.
+    fn time_axis(&self) -> Axis {
+        Axis::linear("Time [s]").with_range(self.win.0, self.win.1.min(self.ctx.target.duration()))
+    }
+
+    /// The target of DOF `i` over the window.
+    fn target(&self, i: usize) -> Series {
+        let ctx = self.ctx;
+        trace(
+            ctx,
+            i,
+            ctx.target.channel(i),
+            self.w,
+            "target",
+            palette::TARGET,
+            3,
+        )
+    }
+
+    /// The responses of DOF `i` over the samples `w`, the last one `last_width` wide;
+    /// `of` turns a response into what is drawn.
+    fn responses(
+        &self,
+        i: usize,
+        w: (usize, usize),
+        last_width: u32,
+        of: impl Fn(&[f64]) -> Vec<f64>,
+    ) -> Vec<Series> {
+        self.played.series(i, last_width, |r, label, color, width| {
+            Some(trace(self.ctx, i, &of(r), w, label, color, width))
+        })
+    }
+
+    /// A controlled DOF with a target: target and responses, and the error.
+    fn controlled(&self, i: usize) -> [LinePanel; 2] {
+        let (d, (_, u)) = (&self.ctx.dofs[i], self.ctx.unit(i));
+        let t = self.ctx.target.channel(i);
+        let mut s = vec![self.target(i)];
+        s.extend(self.responses(i, self.w, 1, <[f64]>::to_vec));
+        let error = self.responses(i, self.w, 2, |r| {
+            t.iter().zip(r).map(|(a, b)| a - b).collect()
+        });
+        [
+            LinePanel::new(
+                format!("{d}: target and response"),
+                self.time_axis(),
+                Axis::linear(format!("{d} [{u}]")),
+                s,
+            ),
+            LinePanel::new(
+                format!("{d}: error (target - response)"),
+                self.time_axis(),
+                Axis::linear(format!("{d} error [{u}]")),
+                error,
+            ),
+        ]
+    }
+
+    /// An uncontrolled or zero-target DOF (`what`): over the window (with its target,
+    /// if any) and over the whole record (the window marked).
+    fn uncontrolled(&self, i: usize, what: &str) -> [LinePanel; 2] {
+        let (d, (_, u)) = (&self.ctx.dofs[i], self.ctx.unit(i));
+        let mut s = Vec::new();
+        if !self.ctx.zero_target[i] {
+            s.push(self.target(i));
+        }
+        s.extend(self.responses(i, self.w, 2, <[f64]>::to_vec));
+        let all = (0, self.ctx.target.len());
+        let mut whole = LinePanel::new(
+            format!("{d} ({what}): whole record"),
+            Axis::linear("Time [s]"),
+            Axis::linear(format!("{d} [{u}]")),
+            self.responses(i, all, 1, <[f64]>::to_vec),
+        );
+        whole.vlines = vec![self.win.0, self.win.1];
+        [
+            LinePanel::new(
+                format!("{d} ({what}): window"),
+                self.time_axis(),
+                Axis::linear(format!("{d} [{u}]")),
+                s,
+            ),
+            whole,
+        ]
+    }
 }
