@@ -8,7 +8,12 @@
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
-use plotters::prelude::*;
+use plotters::prelude::{
+    BitMapBackend, Cartesian2d, ChartBuilder, ChartContext, Circle, Color, DrawingArea,
+    DrawingAreaErrorKind, DrawingBackend, FontStyle, FontTransform, IntoDrawingArea, IntoFont,
+    LineSeries, PathElement, RGBColor, Rectangle, SVGBackend, SeriesLabelPosition, Text, TextStyle,
+    BLACK, WHITE,
+};
 use plotters::style::text_anchor::{self, VPos};
 use std::path::Path;
 use std::sync::OnceLock;

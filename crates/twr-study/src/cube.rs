@@ -1032,6 +1032,18 @@ mod tests {
         assert_eq!(st.case_ids()[3].as_str(), "mdof/translations");
     }
 
+    /// Case `row/strategy` of `st`, checked to have run its `updates` to the end
+    /// without diverging.
+    fn completed(st: &CubeStudy, row: &str, strategy: &str, updates: usize) -> (CaseId, CubeCase) {
+        let id = CaseId::from_parts(&[row, strategy]).unwrap();
+        let c = st.run_case(&id).unwrap();
+        assert!(
+            !c.diverged && c.stop == "complete" && c.iterations == updates,
+            "{c:?}"
+        );
+        (id, c)
+    }
+
     fn short() -> CubeStudy {
         CubeStudy::new(CubeSettings {
             target_s: 10.0,
@@ -1046,12 +1058,7 @@ mod tests {
         // Remote parameter control, M > N: 6 drive DOFs, 7 response DOFs from 13
         // accelerometer channels, rotations controlled to zero.
         let st = short();
-        let id = CaseId::from_parts(&["mdof", "modal"]).unwrap();
-        let c = st.run_case(&id).unwrap();
-        assert!(
-            !c.diverged && c.stop == "complete" && c.iterations == 4,
-            "{c:?}"
-        );
+        let (id, c) = completed(&st, "mdof", "modal", 4);
         assert!(c.floor.is_none(), "no noise, no floor");
         let keys: Vec<&str> = c.dofs.keys().map(String::as_str).collect();
         let mut want = SPINDLE_KEYS.to_vec();
@@ -1082,12 +1089,7 @@ mod tests {
             ..CubeSettings::default()
         })
         .unwrap();
-        let id = CaseId::from_parts(&["mdof", "translations"]).unwrap();
-        let c = st.run_case(&id).unwrap();
-        assert!(
-            !c.diverged && c.stop == "complete" && c.iterations == 8,
-            "{c:?}"
-        );
+        let (_, c) = completed(&st, "mdof", "translations", 8);
         let floor = c.floor.as_ref().expect("a noise floor with the noise on");
         for (d, lo, hi) in [("X", 0.04, 0.08), ("Y", 0.03, 0.06), ("Z", 0.0025, 0.005)] {
             let (e, f) = (c.dofs[d].rms_error, floor[d].rms_error);
@@ -1140,18 +1142,8 @@ mod tests {
 
     #[test]
     fn noise_free_cases_converge_and_shard_like_the_whole() {
-        let st = CubeStudy::new(CubeSettings {
-            target_s: 10.0,
-            updates: 4,
-            ..CubeSettings::default()
-        })
-        .unwrap();
-        let id = CaseId::from_parts(&["sdof", "modal"]).unwrap();
-        let c = st.run_case(&id).unwrap();
-        assert!(
-            !c.diverged && c.stop == "complete" && c.iterations == 4,
-            "{c:?}"
-        );
+        let st = short();
+        let (id, c) = completed(&st, "sdof", "modal", 4);
         let z = &c.dofs["Z"];
         assert!(z.rms_error < 0.01, "Z {:?}", z);
         assert!(z.max_asd_db < 0.5, "Z {:?}", z);

@@ -16,7 +16,7 @@
 //! the same JSON text a case file holds (`serde_json` with `float_roundtrip` reads an
 //! `f64` back bit-identical), then assembles exactly as a merge does.
 
-use rayon::prelude::*;
+use rayon::iter::{IntoParallelRefIterator, ParallelIterator};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;

@@ -73,11 +73,7 @@ impl PaperStudy {
     /// The grid of the settings' targets, conditions and strategies.
     fn grid(&self) -> Grid<'_> {
         let s = &self.settings;
-        Grid {
-            targets: &s.targets,
-            conditions: &s.conditions,
-            strategies: &s.strategies,
-        }
+        Grid::new(&s.targets, &s.conditions, &s.strategies)
     }
 }
 
@@ -88,9 +84,8 @@ impl Study for PaperStudy {
     type Output = PaperOutput;
 
     fn new(settings: PaperSettings) -> Result<Self, StudyError> {
-        settings.twr.validate()?;
         let study = Self { settings };
-        study.grid().validate()?;
+        study.grid().validate(&study.settings.twr)?;
         Ok(study)
     }
 

@@ -110,11 +110,7 @@ impl RobustStudy {
     /// The grid of the settings' targets, conditions and strategies.
     fn grid(&self) -> Grid<'_> {
         let s = &self.settings;
-        Grid {
-            targets: &s.targets,
-            conditions: &s.conditions,
-            strategies: &s.strategies,
-        }
+        Grid::new(&s.targets, &s.conditions, &s.strategies)
     }
 
     /// The parts of `id`: the grid's, then the variant and the seed.
@@ -147,10 +143,9 @@ impl Study for RobustStudy {
     type Output = RobustOutput;
 
     fn new(settings: RobustSettings) -> Result<Self, StudyError> {
-        settings.twr.validate()?;
         let study = Self { settings };
-        study.grid().validate()?;
         let s = &study.settings;
+        study.grid().validate(&s.twr)?;
         twr::check_list("variants", &s.variants, check_variant)?;
         twr::check_list("seeds", &s.seeds, |_| Ok(()))?;
         Ok(study)

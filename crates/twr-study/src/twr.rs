@@ -161,9 +161,24 @@ pub(crate) struct GridParts<'a> {
 }
 
 impl<'a> Grid<'a> {
-    /// Refuses an empty or repeated list, an unknown target and a condition that is not
-    /// a virtual-rig preset.
-    pub fn validate(&self) -> Result<(), StudyError> {
+    /// The grid of `targets`, `conditions` and `strategies`.
+    pub fn new(
+        targets: &'a [String],
+        conditions: &'a [String],
+        strategies: &'a [Strategy],
+    ) -> Self {
+        Grid {
+            targets,
+            conditions,
+            strategies,
+        }
+    }
+
+    /// Refuses the TWR settings `twr` ([`TwrSettings::validate`]), then an empty or
+    /// repeated list, an unknown target and a condition that is not a virtual-rig
+    /// preset.
+    pub fn validate(&self, twr: &TwrSettings) -> Result<(), StudyError> {
+        twr.validate()?;
         check_list("targets", self.targets, check_target)?;
         check_list("conditions", self.conditions, check_condition)?;
         check_list("strategies", self.strategies, |_| Ok(()))
