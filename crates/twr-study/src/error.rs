@@ -7,7 +7,8 @@
 //!   the user reads;
 //! - a refusal ([`StudyError::Settings`], [`StudyError::Refused`]) is one sentence that
 //!   names the setting or the file, its value and what is allowed, whole in its own
-//!   `Display`.
+//!   `Display`; so is a cause that stands inside a sentence ([`StudyError::NotACaseFile`]),
+//!   kept typed in its variant.
 //!
 //! [`source`]: std::error::Error::source
 
@@ -103,17 +104,17 @@ pub enum StudyError {
         #[source]
         source: std::io::Error,
     },
-    /// A file is not a case file.
+    /// A file is not a case file. The decoder's reason stands inside the sentence
+    /// (kept typed in `error`, not as the source, which the CLI would print twice).
     #[error(
-        "{}: not a twr study case file (case files are written by `twr study NAME --case ID --json FILE`)",
+        "{}: not a twr study case file ({error}); case files are written by `twr study NAME --case ID --json FILE`",
         path.display()
     )]
     NotACaseFile {
         /// The file.
         path: PathBuf,
         /// Why it is not one.
-        #[source]
-        source: serde_json::Error,
+        error: serde_json::Error,
     },
 }
 

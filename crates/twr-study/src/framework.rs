@@ -327,9 +327,9 @@ pub fn read_case_file(path: &Path) -> Result<RawCaseFile, StudyError> {
         path: path.to_path_buf(),
         source,
     })?;
-    serde_json::from_str(&text).map_err(|source| StudyError::NotACaseFile {
+    serde_json::from_str(&text).map_err(|error| StudyError::NotACaseFile {
         path: path.to_path_buf(),
-        source,
+        error,
     })
 }
 

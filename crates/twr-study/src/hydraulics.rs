@@ -163,7 +163,9 @@ const BASE: &str = "B";
 
 /// Z = (a1 + a2)/2 of the sensed positions in `r`.
 fn z_of(r: &Signals) -> Vec<f64> {
-    let [a, b] = DRIVE_CHANNELS.map(|c| r.by_name(c).unwrap_or(&[]));
+    let [a, b] = Observes::Sensed
+        .channels()
+        .map(|c| r.by_name(c).unwrap_or(&[]));
     a.iter().zip(b).map(|(x, y)| 0.5 * (x + y)).collect()
 }
 

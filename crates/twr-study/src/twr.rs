@@ -286,6 +286,13 @@ pub fn condition_params(
     Ok(p)
 }
 
+/// The pair's translation DOF, as the engine's pair space names it.
+// TODO(lead): twr-iter (twr-engine) owns the pair's DOF names (`Strategy::engine`
+// builds its space on `["Z", "P"]`); a constant there would replace these copies.
+const Z: &str = "Z";
+/// The pair's pitch DOF, as the engine's pair space names it.
+const P: &str = "P";
+
 /// The monitor spaces every case records: the positions as the LVDTs sense them and
 /// the true positions, each named as the rig's [`Observes`] is in files.
 const MONITORS: [Observes; 2] = [Observes::Sensed, Observes::True];
@@ -530,8 +537,8 @@ pub fn run_twr_repeat(
             let resp = rec.inner.play(PlayId::Update(n + 1), &drive)?;
             let (_, _, _, monitors) = engine.evaluate(&resp)?;
             Some(Repeat {
-                z_error: monitor_error(&monitors, seen, "Z"),
-                p_error: monitor_error(&monitors, seen, "P"),
+                z_error: monitor_error(&monitors, seen, Z),
+                p_error: monitor_error(&monitors, seen, P),
             })
         }
         _ => None,
@@ -586,8 +593,8 @@ fn result_of(case: &TwrCase<'_>, out: &run::Outcome) -> TwrResult {
         .map(|r| Iteration {
             number: r.number,
             dof: r.updated.join("+"),
-            z_error: monitor(r, seen, "Z"),
-            p_error: monitor(r, seen, "P"),
+            z_error: monitor(r, seen, Z),
+            p_error: monitor(r, seen, P),
         })
         .collect();
     let last = |space: &str, dof: &str| h.last().map_or(f64::NAN, |r| monitor(r, space, dof));
@@ -596,10 +603,10 @@ fn result_of(case: &TwrCase<'_>, out: &run::Outcome) -> TwrResult {
         target: case.target_name.into(),
         condition: case.condition.into(),
         strategy: case.strategy.name().into(),
-        z_error: last(seen, "Z"),
-        p_error: last(seen, "P"),
-        z_error_true: last(truth, "Z"),
-        p_error_true: last(truth, "P"),
+        z_error: last(seen, Z),
+        p_error: last(seen, P),
+        z_error_true: last(truth, Z),
+        p_error_true: last(truth, P),
         diverged: out.state.progress.diverged_at.is_some(),
         stop: stop_name(out.stop()),
         iterations,
