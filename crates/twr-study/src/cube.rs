@@ -858,6 +858,49 @@ struct Line<'a> {
     floor: [String; 2],
 }
 
+impl Line<'_> {
+    /// The line of the text table (the floor's cells with `floors`).
+    fn text(&self, floors: bool) -> String {
+        let (c, [rms, band, asd, mid]) = (self.case, &self.errors);
+        let mut t = format!(
+            "{:<10} {:<13} {:<10} {:<8} {:>5} {:<10} {rms:>9} {band:>10} {asd:>10} {mid:>10}",
+            c.name,
+            c.strategy,
+            c.condition,
+            // `limit: <violation>` in the file; its first word here
+            c.stop.split(':').next().unwrap_or_default(),
+            c.iterations,
+            self.dof,
+        );
+        if floors {
+            let [f_rms, f_band] = &self.floor;
+            t.push_str(&format!(" {f_rms:>9} {f_band:>12}"));
+        }
+        t
+    }
+
+    /// The row of the HTML table (the floor's cells with `floors`), with the paper's
+    /// table 1 value beside the row's Z.
+    fn html(&self, floors: bool) -> String {
+        let (c, [rms, band, asd, mid]) = (self.case, &self.errors);
+        let (pr, pa) = match PAPER.iter().find(|p| p.0 == c.name) {
+            Some(p) if self.dof == "Z" => (pct(p.1), db(p.2)),
+            _ => ("".into(), "".into()),
+        };
+        let mut h = format!(
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>\
+             <td>{rms}</td><td>{band}</td><td>{asd}</td><td>{mid}</td>",
+            c.name, c.strategy, c.condition, c.stop, c.iterations, self.dof,
+        );
+        if floors {
+            let [f_rms, f_band] = &self.floor;
+            h.push_str(&format!("<td>{f_rms}</td><td>{f_band}</td>"));
+        }
+        h.push_str(&format!("<td>{pr}</td><td>{pa}</td></tr>"));
+        h
+    }
+}
+
 /// The lines of every case, its DOFs in the row's order.
 fn lines(out: &CubeOutput) -> Vec<Line<'_>> {
     out.cases
@@ -906,26 +949,8 @@ pub fn table(out: &CubeOutput) -> String {
         t.push_str(&format!(" {:>9} {:>12}", "floor %", "floor 5-150"));
     }
     t.push('\n');
-    for Line {
-        case: c,
-        dof,
-        errors: [rms, band, asd, mid],
-        floor: [f_rms, f_band],
-    } in lines(out)
-    {
-        t.push_str(&format!(
-            "{:<10} {:<13} {:<10} {:<8} {:>5} {:<10} {rms:>9} {band:>10} {asd:>10} {mid:>10}",
-            c.name,
-            c.strategy,
-            c.condition,
-            // `limit: <violation>` in the file; its first word here
-            c.stop.split(':').next().unwrap_or_default(),
-            c.iterations,
-            dof,
-        ));
-        if floors {
-            t.push_str(&format!(" {f_rms:>9} {f_band:>12}"));
-        }
+    for l in lines(out) {
+        t.push_str(&l.text(floors));
         t.push('\n');
     }
     t
@@ -962,26 +987,8 @@ pub fn report_html(out: &CubeOutput) -> String {
         h.push_str("<th>floor rms %</th><th>floor 5-150 Hz %</th>");
     }
     h.push_str("<th>paper rms %</th><th>paper ASD dB</th></tr>");
-    for Line {
-        case: c,
-        dof,
-        errors: [rms, band, asd, mid],
-        floor: [f_rms, f_band],
-    } in lines(out)
-    {
-        let (pr, pa) = match PAPER.iter().find(|p| p.0 == c.name) {
-            Some(p) if dof == "Z" => (pct(p.1), db(p.2)),
-            _ => ("".into(), "".into()),
-        };
-        h.push_str(&format!(
-            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{dof}</td>\
-             <td>{rms}</td><td>{band}</td><td>{asd}</td><td>{mid}</td>",
-            c.name, c.strategy, c.condition, c.stop, c.iterations,
-        ));
-        if floors {
-            h.push_str(&format!("<td>{f_rms}</td><td>{f_band}</td>"));
-        }
-        h.push_str(&format!("<td>{pr}</td><td>{pa}</td></tr>"));
+    for l in lines(out) {
+        h.push_str(&l.html(floors));
     }
     h.push_str("</table></body></html>\n");
     h
