@@ -80,7 +80,7 @@ pub enum StudyError {
         id: String,
         /// What went wrong.
         #[source]
-        source: Box<CaseError>,
+        source: CaseError,
     },
     /// An input refused on purpose, nothing written: a case file holding another case
     /// or other settings, a merge with missing, duplicated or mixed cases.
@@ -123,7 +123,7 @@ impl StudyError {
     pub fn case(id: &impl std::fmt::Display, e: impl Into<CaseError>) -> StudyError {
         StudyError::Case {
             id: id.to_string(),
-            source: Box::new(e.into()),
+            source: e.into(),
         }
     }
 
@@ -154,7 +154,7 @@ impl StudyError {
 pub enum CaseError {
     /// The engine refused or failed (configuration, identification, iteration).
     #[error(transparent)]
-    Iter(#[from] IterError),
+    Iter(Box<IterError>),
     /// The 2-DOF table's parameters.
     #[error(transparent)]
     Rig(Box<RigParamError>),
@@ -236,8 +236,8 @@ pub enum CaseError {
     NoUpdatePlayed,
 }
 
-/// The rig, spec and 6-DOF parameter errors are large: a case error boxes them, so
-/// that a `Result` of it stays small.
+/// The engine's, the rig's, the spec's and the 6-DOF parameters' errors are large: a
+/// case error boxes them, so that a `Result` of it stays small.
 macro_rules! boxed_from {
     ($($t:ty => $v:ident),* $(,)?) => {
         $(impl From<$t> for CaseError {
@@ -248,4 +248,56 @@ macro_rules! boxed_from {
     };
 }
 
-boxed_from!(RigParamError => Rig, Cube6Error => Cube6, SpecError => Spec);
+boxed_from!(
+    IterError => Iter,
+    RigParamError => Rig,
+    Cube6Error => Cube6,
+    SpecError => Spec,
+);
+
+#[cfg(test)]
+mod tests {
+    use super::{CaseError, StudyError};
+    use crate::framework::CaseId;
+    use twr_iter::Strategy;
+    use twr_rig::RigParams;
+
+    /// A failure says what was being done; its causes follow as its sources, typed,
+    /// and read as one sentence the way the CLI prints them.
+    #[test]
+    fn a_case_failure_reads_as_its_chain_of_causes() {
+        let id = CaseId::from_parts(&["sine", "F", "zigzag"]).unwrap();
+        let engine = "zigzag".parse::<Strategy>().unwrap_err();
+        let want = format!("case sine/F/zigzag: {engine}");
+        let e = StudyError::case(&id, engine);
+        assert_eq!(e.to_string(), "case sine/F/zigzag");
+        assert_eq!(e.sentence(), want);
+        let cause = std::error::Error::source(&e).expect("the case's cause");
+        assert!(matches!(
+            cause.downcast_ref::<CaseError>(),
+            Some(CaseError::Iter(_))
+        ));
+        let nested = StudyError::case(
+            &id,
+            CaseError::Calibrated {
+                when: "before",
+                source: Box::new(CaseError::NoUpdatePlayed),
+            },
+        );
+        assert_eq!(
+            nested.sentence(),
+            "case sine/F/zigzag: TWR before calibration: no update was played"
+        );
+    }
+
+    /// A setting the rig refuses names the setting, then the rig's reason.
+    #[test]
+    fn a_refused_condition_names_the_setting_and_the_rigs_reason() {
+        let rig = RigParams::preset("G").unwrap_err();
+        let reason = rig.to_string();
+        let e = StudyError::rig("condition", rig);
+        assert_eq!(e.to_string(), "study settings: condition");
+        assert_eq!(e.sentence(), format!("study settings: condition: {reason}"));
+        assert!(reason.contains("'G'"), "{reason}");
+    }
+}
