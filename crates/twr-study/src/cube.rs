@@ -21,7 +21,7 @@
 //!   target zero). The vertical target is an ISO 8608 road (PSD proportional to f^-2,
 //!   5-150 Hz) run through the quarter car ([`twr_rig::cube6::QuarterCar::road_response`])
 //!   and scaled to 3 g peak at the spindle; x and y are band-limited random (flat, 5-150
-//!   Hz) at 1/3 and 1/4 of the vertical rms (MODEL.md [est]).
+//!   Hz) at 1/3 and 1/4 of the vertical rms (MODEL.md \[est\]).
 //! - `mdof-table`: the quarter car on the table, but TWR on the table's own X, Y, Z (the
 //!   cube6 space, targets as table displacements like `sdof`): what the lab's table
 //!   motion would be iterated on without the spindle sensors.

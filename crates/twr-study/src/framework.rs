@@ -1,6 +1,6 @@
 //! The study framework: a [`Study`] is settings, a canonical list of case ids, a pure
 //! case runner and an assembly. Whole runs, single cases in files and merges of case
-//! files all go through [`assemble`], so they give the same bytes.
+//! files all go through `assemble`, so they give the same bytes.
 //!
 //! A case file (`twr study NAME --case ID --json FILE`):
 //!
