@@ -144,6 +144,33 @@ impl Default for HydraulicsSettings {
     }
 }
 
+impl HydraulicsSettings {
+    /// The case ids of the environments, in their order; refuses bad TWR settings, a
+    /// target other than `sine` and `road`, no environment, an environment the rig
+    /// refuses and one given twice.
+    fn case_ids(&self) -> Result<Vec<CaseId>, StudyError> {
+        self.twr.validate()?;
+        twr::check_target(&self.target)?;
+        if self.environments.is_empty() {
+            return Err(StudyError::Settings(
+                "environments: give at least one".into(),
+            ));
+        }
+        let mut ids = Vec::new();
+        for env in &self.environments {
+            env.params()?;
+            let id = env.case_id()?;
+            if ids.contains(&id) {
+                return Err(StudyError::Settings(format!(
+                    "environments: {id} given twice"
+                )));
+            }
+            ids.push(id);
+        }
+        Ok(ids)
+    }
+}
+
 /// The study's fields of the study file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HydraulicsOutput {
@@ -245,24 +272,7 @@ impl Study for HydraulicsStudy {
     type Output = HydraulicsOutput;
 
     fn new(settings: HydraulicsSettings) -> Result<Self, StudyError> {
-        settings.twr.validate()?;
-        twr::check_target(&settings.target)?;
-        if settings.environments.is_empty() {
-            return Err(StudyError::Settings(
-                "environments: give at least one".into(),
-            ));
-        }
-        let mut ids = Vec::new();
-        for env in &settings.environments {
-            env.params()?;
-            let id = env.case_id()?;
-            if ids.contains(&id) {
-                return Err(StudyError::Settings(format!(
-                    "environments: {id} given twice"
-                )));
-            }
-            ids.push(id);
-        }
+        let ids = settings.case_ids()?;
         Ok(Self { settings, ids })
     }
 
