@@ -5,11 +5,11 @@ use std::path::{Path, PathBuf};
 
 use crate::calibration::CalibrationStudy;
 use crate::cube::CubeStudy;
+use crate::error::StudyError;
 use crate::framework::{merge_as, read_case_file, RawCaseFile, Study};
 use crate::hydraulics::HydraulicsStudy;
 use crate::paper::PaperStudy;
 use crate::robust::RobustStudy;
-use crate::StudyError;
 
 /// The names of the studies.
 pub const STUDIES: [&str; 5] = [
@@ -59,10 +59,10 @@ pub fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, StudyError> {
     Ok(out)
 }
 
-fn io(p: &Path, e: std::io::Error) -> StudyError {
-    StudyError::Io {
-        path: p.display().to_string(),
-        message: e.to_string(),
+fn io(p: &Path, source: std::io::Error) -> StudyError {
+    StudyError::Read {
+        path: p.to_path_buf(),
+        source,
     }
 }
 

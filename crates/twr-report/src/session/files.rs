@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use twr_core::Signals;
 use twr_session::schema::{ControlSpace, FrfFile, Progress, UpdateRecord};
 
-use crate::ReportError;
+use crate::error::ReportError;
 
 /// One update as found on disk.
 pub(super) struct Update {
