@@ -26,10 +26,7 @@ use twr_study::{CaseOutcome, Study, Whole};
 use crate::common::{check_output, help_naming, pct, quiet, say, split_names};
 use crate::progress;
 
-/// The built-in sine target of `twr_study::twr::TARGETS` (paper figure 12).
-/// TODO(lead): export `twr_study::twr::{SINE, ROAD}` (with `TARGETS = [SINE, ROAD]`,
-/// and use them in `TwrSettings::target`), then use them here.
-const SINE: &str = "sine";
+use twr_study::twr::SINE;
 
 /// Parameter studies: whole, one case at a time (for a cluster), or merged.
 #[derive(Debug, Subcommand)]
@@ -378,7 +375,7 @@ fn print_robust(study: &RobustStudy, w: &Whole<RobustOutput>) {
         for c in &s.conditions {
             for k in &s.strategies {
                 for v in &s.variants {
-                    let rows = robust_cases(&w.output, t, c, *k, v);
+                    let rows = w.output.cases_of(t, c, *k, v);
                     let max = |f: &dyn Fn(&RobustResult) -> f64| {
                         rows.iter().map(|r| f(r)).fold(f64::NAN, f64::max)
                     };
@@ -403,29 +400,6 @@ fn print_robust(study: &RobustStudy, w: &Whole<RobustOutput>) {
         "errors: relative rms as TWR observes (P by the Z target rms), worst over seeds {:?}; physics {}",
         s.seeds, s.physics
     );
-}
-
-/// The robust study's cases of `target`, `condition`, `strategy` and `variant` (one
-/// per seed). TODO(lead): export it from twr-study as `RobustOutput::cases_of(&self,
-/// target: &str, condition: &str, strategy: Strategy, variant: &str) -> Vec<&RobustResult>`
-/// beside `PaperOutput::get`, which owns the names a case is matched by, then use it.
-fn robust_cases<'a>(
-    output: &'a RobustOutput,
-    target: &str,
-    condition: &str,
-    strategy: Strategy,
-    variant: &str,
-) -> Vec<&'a RobustResult> {
-    output
-        .cases
-        .iter()
-        .filter(|r| {
-            r.case.target == target
-                && r.case.condition == condition
-                && r.case.strategy == strategy.name()
-                && r.variant == variant
-        })
-        .collect()
 }
 
 /// One error of a paper-study case (a fraction), as a table shows it.

@@ -101,14 +101,8 @@ fn targets(study: &StudySummary) -> Vec<String> {
 }
 
 /// The paper's name of condition `c` (`E-prime` is its E').
-// TODO(lead): twr-rig owns the preset names; a `preset_label` there (the paper's
-// label of a preset) would replace this comparison.
 fn label_condition(c: &str) -> String {
-    if c == "E-prime" {
-        "E'".into()
-    } else {
-        c.into()
-    }
+    twr_rig::preset_label(c).into()
 }
 
 /// The scalars of `v` (and lists of scalars, joined) as facts named by their dotted

@@ -44,8 +44,9 @@ pub use table::analysis::{
     rig_info, square_wave_test, Derived, LoopTuning, ModalLoop, RigInfo, SquareWaveReport,
 };
 pub use table::params::{
-    cleanliness_code6, ControllerSettings, Integrator, Observes, Physics, RigParamError, RigParams,
-    DEFAULT_HYDRAULIC_NOISE, LAB_PAYLOAD_KG, LAB_RATED_FLOW, PHYSICS_NAMES, PRESETS,
+    cleanliness_code6, preset_label, ControllerSettings, Integrator, Observes, Physics,
+    RigParamError, RigParams, DEFAULT_HYDRAULIC_NOISE, LAB_PAYLOAD_KG, LAB_RATED_FLOW,
+    PHYSICS_NAMES, PRESETS,
 };
 pub use table::sim::{
     VirtualRig, DRIVE_CHANNELS, NOBS, N_OBSERVED, OBSERVED_CHANNELS, OBSERVED_UNITS,

@@ -91,6 +91,27 @@ pub struct RobustOutput {
     pub cases: Vec<RobustResult>,
 }
 
+impl RobustOutput {
+    /// The cases of `target`, `condition`, `strategy` and `variant` (one per seed).
+    pub fn cases_of(
+        &self,
+        target: &str,
+        condition: &str,
+        strategy: Strategy,
+        variant: &str,
+    ) -> Vec<&RobustResult> {
+        self.cases
+            .iter()
+            .filter(|r| {
+                r.case.target == target
+                    && r.case.condition == condition
+                    && r.case.strategy == strategy.name()
+                    && r.variant == variant
+            })
+            .collect()
+    }
+}
+
 /// The robust study.
 #[derive(Debug, Clone)]
 pub struct RobustStudy {

@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use twr_core::{Rig, Signals};
+use twr_engine::control::PAIR_DOFS;
 use twr_engine::engine::StopReason;
 use twr_engine::limits::DriveLimits;
 use twr_engine::robust::RobustConfig;
@@ -287,24 +288,17 @@ pub fn condition_params(
 }
 
 /// The pair's translation DOF, as the engine's pair space names it.
-// TODO(lead): twr-iter (twr-engine) owns the pair's DOF names (`Strategy::engine`
-// builds its space on `["Z", "P"]`); a constant there would replace these copies.
-const Z: &str = "Z";
+const Z: &str = PAIR_DOFS[0];
 /// The pair's pitch DOF, as the engine's pair space names it.
-const P: &str = "P";
+const P: &str = PAIR_DOFS[1];
 
 /// The monitor spaces every case records: the positions as the LVDTs sense them and
 /// the true positions, each named as the rig's [`Observes`] is in files.
 const MONITORS: [Observes; 2] = [Observes::Sensed, Observes::True];
 
 /// The name of the monitor space of `observes` (its name in rig files).
-// TODO(lead): twr-rig owns these names (`Observes` serialises as `sensed`, `true`);
-// an `Observes::name()` there would replace this copy.
 pub(crate) fn monitor_space(observes: Observes) -> &'static str {
-    match observes {
-        Observes::Sensed => "sensed",
-        Observes::True => "true",
-    }
+    observes.name()
 }
 
 /// The engine of `strategy` for the table of `params` (observed as its preset says:

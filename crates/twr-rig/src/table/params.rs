@@ -12,6 +12,15 @@ use thiserror::Error;
 /// Names accepted by [`RigParams::preset`].
 pub const PRESETS: [&str; 6] = ["B", "C", "D", "E", "E-prime", "F"];
 
+/// The paper's label of preset `name` (`E-prime` is its E'; the others are their own).
+pub fn preset_label(name: &str) -> &str {
+    if name == "E-prime" {
+        "E'"
+    } else {
+        name
+    }
+}
+
 /// Pitch inertia a 450 kg payload adds (MODEL.md: 105 kg m^2 in total at 450 kg, 36 of
 /// them the empty table's), kg m^2. A payload of `m` kg adds `m / 450` of it.
 pub const PAYLOAD_450_PITCH_INERTIA: f64 = 105.0 - 36.0;
@@ -178,6 +187,14 @@ pub enum Observes {
 }
 
 impl Observes {
+    /// The view's name in rig files and rig descriptions (`sensed`, `true`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Observes::Sensed => crate::describe::SENSED_VIEW,
+            Observes::True => crate::describe::TRUE_VIEW,
+        }
+    }
+
     /// The two response channels a TWR run should control.
     pub fn channels(self) -> [&'static str; 2] {
         match self {
