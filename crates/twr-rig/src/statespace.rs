@@ -24,8 +24,12 @@
 use crate::shared::lti::zoh;
 use crate::shared::modal::{eigenvalues, sort_by_magnitude, spectral_radius, Pole};
 use nalgebra::{DMatrix, DVector};
+use num_complex::Complex64;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
 use thiserror::Error;
+use twr_core::linalg::cond;
 use twr_core::rig::check_drive_channels;
 use twr_core::{Rig, RigError, Signals};
 
@@ -130,6 +134,20 @@ pub struct StateSpaceInfo {
 }
 
 impl StateSpaceSpec {
+    /// The spec as a complete rig file (`kind = "statespace"` first, then every key),
+    /// which [`StateSpaceSpec::from_table`] and `RigModel::load` read back to the same
+    /// spec, bit for bit (TOML floats are written in their shortest round-trip form).
+    /// `source` names the rig in an error.
+    pub fn to_toml_string(&self, source: &str) -> Result<String, StateSpaceError> {
+        toml::to_string(self)
+            .map(|body| format!("kind = \"statespace\"\n{body}"))
+            .map_err(|e| StateSpaceError {
+                source_name: source.into(),
+                key: "(file)".into(),
+                problem: format!("cannot be written as TOML: {e}"),
+            })
+    }
+
     /// Reads the spec from a TOML table without its `kind` key; errors name `source`.
     pub fn from_table(table: toml::Table, source: &str) -> Result<Self, StateSpaceError> {
         StateSpaceSpec::deserialize(toml::Value::Table(table)).map_err(|e| {
@@ -298,9 +316,73 @@ impl StateSpaceRig {
         }
     }
 
+    /// The exact frequency response of the rig as it plays, one `M x N` matrix (outputs x
+    /// inputs, dimensionless ratios of the outputs' units to the inputs') per frequency
+    /// of `freqs_hz` (Hz): `H(z) = C (z I - A_d)^-1 B_d + D` at `z = exp(j 2 pi f / fs)`.
+    ///
+    /// It is the transfer function of the **discrete** model `(A_d, B_d, C, D)`, the
+    /// matrices [`StateSpaceRig::play`](twr_core::Rig::play) steps, not the continuous
+    /// `C (j w I - A)^-1 B + D` of a `time = "continuous"` file: a play holds each drive
+    /// sample for 1/fs (the zero-order hold), which delays and shapes the response (a
+    /// phase lag of about `pi f / fs`, 2.9 degrees at 16 Hz at 1024 Hz, and a gain near
+    /// Nyquist that the continuous model does not have). A steady sine of frequency `f`
+    /// played on the rig leaves exactly `|H| sin(2 pi f t + arg H)` at the samples, so
+    /// an FRF identified from the rig's plays converges to this one, and this one is
+    /// the reference to compare it with. Periodic in `f` with period `fs`.
+    ///
+    /// Each line is one complex LU solve of the `n x n` system. A line whose `z` is
+    /// exactly a pole (possible only with `allow_unstable`) is `NaN` throughout.
+    pub fn frf(&self, freqs_hz: &[f64]) -> Vec<DMatrix<Complex64>> {
+        let phi = self.phi.map(real);
+        let gamma = self.gamma.map(real);
+        let c = self.c.map(real);
+        let d = self.d.map(real);
+        let fs = self.spec.fs;
+        freqs_hz
+            .par_iter()
+            .map(|&f| discrete_frf_line(&phi, &gamma, &c, &d, f / fs))
+            .collect()
+    }
+
+    /// The 2-norm condition number `sigma_max / sigma_min` of the exact FRF
+    /// ([`StateSpaceRig::frf`]) at each frequency of `freqs_hz` (Hz): how much a
+    /// least-squares inverse of that line amplifies relative errors (1 for an
+    /// isometry, `inf` where the rig loses a direction).
+    pub fn frf_cond(&self, freqs_hz: &[f64]) -> Vec<f64> {
+        cond_per_line(&self.frf(freqs_hz))
+    }
+
     fn units_out(&self) -> Vec<String> {
         self.spec.units_out.clone()
     }
+}
+
+fn real(v: f64) -> Complex64 {
+    Complex64::new(v, 0.0)
+}
+
+/// `C (z I - A)^-1 B + D` at `z = exp(j 2 pi f_norm)` (`f_norm` = f / fs).
+fn discrete_frf_line(
+    a: &DMatrix<Complex64>,
+    b: &DMatrix<Complex64>,
+    c: &DMatrix<Complex64>,
+    d: &DMatrix<Complex64>,
+    f_norm: f64,
+) -> DMatrix<Complex64> {
+    let n = a.nrows();
+    let z = Complex64::from_polar(1.0, 2.0 * PI * f_norm);
+    let resolvent = DMatrix::from_diagonal_element(n, n, z) - a;
+    match resolvent.lu().solve(b) {
+        Some(x) => c * x + d,
+        None => DMatrix::from_element(d.nrows(), d.ncols(), Complex64::new(f64::NAN, f64::NAN)),
+    }
+}
+
+/// The 2-norm condition number `sigma_max / sigma_min` of each FRF line (over its
+/// `min(M, N)` singular values; `inf` for a rank-deficient line, `NaN` for a line with
+/// non-finite entries), as `twr_core::linalg::cond` computes it.
+pub fn cond_per_line(frf: &[DMatrix<Complex64>]) -> Vec<f64> {
+    frf.par_iter().map(|h| cond(h.as_view())).collect()
 }
 
 fn check_names<E>(key: &str, names: &[String], err: &E) -> Result<(), StateSpaceError>
