@@ -14,7 +14,11 @@
 //!   [`closed_loop_poles`], [`square_wave_test`]: analysis and the tuning aid of paper
 //!   section 3.6.
 //! - [`cube6`]: the virtual 6-DOF CUBE (`CUBE6.md`), [`Cube6Rig`].
-//! - [`statespace`]: a linear state-space rig from a file (`STATESPACE.md`).
+//! - [`statespace`]: a linear state-space rig from a file (`STATESPACE.md`), with
+//!   its exact FRF ([`StateSpaceRig::frf`]).
+//! - [`anyrig`]: a reproducible family of random state-space rigs from a seed
+//!   ([`AnyRigSpec`]), the two rigs of issue 26 and the case list of
+//!   `twr study anyrig` ([`anyrig_cases`]).
 //! - [`spec`]: the one loader of every virtual rig (presets and rig files of every
 //!   kind), [`RigModel`]; [`describe`]: what each rig tells the iteration.
 //!
@@ -22,6 +26,7 @@
 //! square-wave test, range checks, noise streams) has one home in a private module
 //! that imports none of them; the README draws the modules and what each may import.
 
+pub mod anyrig;
 pub mod cube6;
 pub mod describe;
 mod shared;
@@ -32,6 +37,9 @@ pub mod table;
 /// The table's analysis, where `twr_rig::analysis::rig_info` has always been.
 pub use table::analysis;
 
+pub use anyrig::{
+    anyrig_case, anyrig_case_ids, anyrig_cases, AnyRigCase, AnyRigError, AnyRigSpec, ModalModel,
+};
 pub use cube6::{Cube6Params, Cube6Rig};
 pub use describe::{cube6_description, table_description, table_description_observing};
 pub use shared::controller::PidGains;
