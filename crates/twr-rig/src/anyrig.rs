@@ -133,7 +133,10 @@ pub struct ModalModel {
 }
 
 /// One case of `twr study anyrig`: a stable id, the rig and the band its target and
-/// condition numbers are stated over.
+/// condition numbers are stated over. A case is identified by its study seed and id
+/// ([`anyrig_case`] rebuilds it bit for bit); its JSON is a record, not a way to
+/// rebuild it (serde_json without its `float_roundtrip` feature may read a float back
+/// one ulp off, and a rig of other bits).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AnyRigCase {
@@ -566,9 +569,13 @@ impl ModalModel {
 }
 
 /// Lines from `band[0]` to `band[1]` Hz (both included when they fall on the grid)
-/// every `df` Hz.
+/// every `df` Hz; none for a non-positive `df` or a reversed band.
 pub fn band_lines(band: [f64; 2], df: f64) -> Vec<f64> {
-    let count = ((band[1] - band[0]) / df + 1e-9).floor() as usize + 1;
+    let span = band[1] - band[0];
+    if !(df > 0.0 && span >= 0.0 && (span / df).is_finite()) {
+        return Vec::new();
+    }
+    let count = (span / df + 1e-9).floor() as usize + 1;
     (0..count).map(|i| band[0] + i as f64 * df).collect()
 }
 

@@ -460,6 +460,45 @@ fn the_case_list_is_pinned() {
 const GOLDEN_CASE_LIST: u64 = 0x3808d3c185c8c149;
 
 #[test]
+fn band_lines_and_summaries_count_as_documented() {
+    let l = band_lines([2.0, 60.0], 0.5);
+    assert_eq!((l.len(), l[0], l[116]), (117, 2.0, 60.0));
+    assert_eq!(band_lines([2.0, 80.0], 1.0 / 64.0).len(), 4993);
+    assert!(band_lines([2.0, 1.0], 0.5).is_empty());
+    assert!(band_lines([2.0, 3.0], 0.0).is_empty());
+    let s = cond_summary(&[3.0, 1.0, 10.0, 2.0]);
+    assert_eq!((s.lines, s.min, s.median, s.max), (4, 1.0, 2.5, 10.0));
+    assert!(cond_summary(&[]).median.is_nan());
+}
+
+/// A case's JSON reads back to the same case to the last ulp or so (serde_json
+/// without its `float_roundtrip` feature may read a float one ulp off: a study
+/// rebuilds a case from its study seed and id, never from its JSON).
+#[test]
+fn a_case_reads_back_from_its_json() {
+    let cases = cases();
+    for case in cases {
+        let text = serde_json::to_string(case).unwrap();
+        let back: AnyRigCase = serde_json::from_str(&text).unwrap();
+        let (a, b) = (&back.spec, &case.spec);
+        assert_eq!(back.id, case.id);
+        assert_eq!(
+            (a.drives, a.responses, a.modes, a.seed),
+            (b.drives, b.responses, b.modes, b.seed)
+        );
+        let close = |x: f64, y: f64| (x - y).abs() <= 4.0 * f64::EPSILON * y.abs();
+        assert!(close(a.participation_cond, b.participation_cond));
+        assert!(close(a.band_hz[0], b.band_hz[0]) && close(a.band_hz[1], b.band_hz[1]));
+        assert_eq!(anyrig_case(1, &back.id).as_ref(), Some(case));
+    }
+    let spec_text = serde_json::to_string(&cases[5].spec).unwrap();
+    let e = serde_json::from_str::<AnyRigSpec>(&spec_text.replace("jitter", "jiter"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("jiter"), "{e}");
+}
+
+#[test]
 fn a_case_is_rebuilt_alone_as_the_list_builds_it() {
     let cases = cases();
     for i in [0, 7, 20, 31] {
