@@ -45,11 +45,16 @@ pub enum Estimator {
     H2,
     /// Total least squares (eigenvector of the augmented spectral matrix).
     Hv,
+    /// The best linear approximation from periodic excitation ([`crate::bla`]). Not a
+    /// Welch estimator: [`estimate_frf`] and [`frf_from_spectra`] refuse it
+    /// ([`SpectraError::NotWelch`]), and [`Estimator::from_str`](std::str::FromStr)
+    /// parses only the Welch estimators.
+    Bla,
 }
 
 impl std::str::FromStr for Estimator {
     type Err = String;
-    /// Parses `h1`, `h2`, `hv` (case-insensitive).
+    /// Parses the Welch estimators `h1`, `h2`, `hv` (case-insensitive).
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s.trim().to_ascii_lowercase().as_str() {
             "h1" => Ok(Estimator::H1),
@@ -68,7 +73,7 @@ impl Estimator {
     pub fn syy_mode(self) -> SyyMode {
         match self {
             Estimator::H2 => SyyMode::Full,
-            Estimator::H1 | Estimator::Hv => SyyMode::Diagonal,
+            Estimator::H1 | Estimator::Hv | Estimator::Bla => SyyMode::Diagonal,
         }
     }
 }
@@ -79,6 +84,7 @@ impl std::fmt::Display for Estimator {
             Estimator::H1 => "h1",
             Estimator::H2 => "h2",
             Estimator::Hv => "hv",
+            Estimator::Bla => "bla",
         })
     }
 }
@@ -289,6 +295,9 @@ pub fn frf_from_spectra(
             expected: no,
         });
     }
+    if est == Estimator::Bla {
+        return Err(SpectraError::NotWelch);
+    }
     if est == Estimator::H2 && ni != no {
         return Err(SpectraError::NotSquare {
             n_in: ni,
@@ -384,7 +393,8 @@ fn line_frf(cs: &CrossSpectra, l: usize, est: Estimator) -> LineFrf {
         }
     }
     let h = match est {
-        Estimator::H1 => x.transpose(),
+        // Bla is refused before any line is solved (frf_from_spectra).
+        Estimator::H1 | Estimator::Bla => x.transpose(),
         Estimator::H2 => {
             // conj(H) = S_yy S_xy^-1  <=>  S_xy^T conj(H)^T = S_yy^T.
             let a = sxy.transpose();
@@ -828,6 +838,9 @@ mod tests {
         let e = "h3".parse::<Estimator>().unwrap_err();
         assert!(e.contains("'h3'") && e.contains("h1, h2, hv"), "{e}");
         assert_eq!(Estimator::H2.to_string(), "h2");
+        // the BLA is named but not parsed: it is not made from Welch spectra
+        assert_eq!(Estimator::Bla.to_string(), "bla");
+        assert!("bla".parse::<Estimator>().is_err());
     }
 
     #[test]
@@ -906,6 +919,8 @@ mod tests {
         let r3 = Signals::from_channels(100.0, &["y", "z"], vec![vec![0.0; 64]; 2]).unwrap();
         let e = estimate_frf(&d, &r3, &WelchConfig::with_block(16), Estimator::H2).unwrap_err();
         assert!(matches!(e, SpectraError::NotSquare { n_in: 1, n_out: 2 }));
+        let e = estimate_frf(&d, &d, &WelchConfig::with_block(16), Estimator::Bla).unwrap_err();
+        assert_eq!(e, SpectraError::NotWelch);
     }
 
     #[test]

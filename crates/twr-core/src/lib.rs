@@ -1,11 +1,14 @@
 //! Core numerics of twr: time histories, the rig interface, windows, Welch spectra,
-//! FRF estimation, random drives, filters and error metrics.
+//! FRF estimation (Welch H1/H2/Hv, and the best linear approximation from periodic
+//! excitation), random drives and multisines, filters and error metrics.
 //!
 //! Pure numerics: nothing here reads or writes files or talks to a terminal.
 //! Units are SI throughout (s, Hz, m, rad, N, Pa, V).
 
 pub mod align;
+pub mod bla;
 pub mod durability;
+pub mod excitation;
 pub mod fftfilt;
 pub mod fftplan;
 pub mod filter;

@@ -196,6 +196,9 @@ pub enum SpectraError {
         given: usize,
         expected: usize,
     },
+    /// [`crate::frf::Estimator::Bla`] was asked of Welch spectra.
+    #[error("the BLA estimator needs a periodic excitation record and its layout (twr_core::bla), not Welch spectra")]
+    NotWelch,
     /// An FRF input whose auto spectrum is zero at every line (a channel zero, or
     /// constant and detrended, in every sample): the FRF would have a zero column from
     /// a singular input matrix ([`crate::frf::refuse_dead_inputs`]).
@@ -238,6 +241,40 @@ pub struct CrossSpectra {
 }
 
 impl CrossSpectra {
+    /// Spectral matrices from their blocks (for estimators that form their own sums, such
+    /// as [`crate::bla`]'s pooled period spectra): `sxx` (`n_x x n_x`) and `sxy` (`n_x x
+    /// n_y`) one column-major block per line, `syy_diag` the `n_y` output auto spectra
+    /// per line (`S_yy` is then [`SyyMode::Diagonal`]).
+    pub(crate) fn from_blocks(
+        freq: Vec<f64>,
+        (n_x, n_y): (usize, usize),
+        averages: usize,
+        sxx: Vec<Complex64>,
+        sxy: Vec<Complex64>,
+        syy_diag: &[f64],
+    ) -> CrossSpectra {
+        let nl = freq.len();
+        debug_assert_eq!(sxx.len(), nl * n_x * n_x);
+        debug_assert_eq!(sxy.len(), nl * n_x * n_y);
+        debug_assert_eq!(syy_diag.len(), nl * n_y);
+        let mut syy = vec![Complex64::new(f64::NAN, f64::NAN); nl * n_y * n_y];
+        for l in 0..nl {
+            for b in 0..n_y {
+                syy[l * n_y * n_y + b * n_y + b] = Complex64::new(syy_diag[l * n_y + b], 0.0);
+            }
+        }
+        CrossSpectra {
+            freq,
+            n_x,
+            n_y,
+            averages,
+            syy_full: false,
+            sxx,
+            sxy,
+            syy,
+        }
+    }
+
     /// Number of frequency lines.
     pub fn n_lines(&self) -> usize {
         self.freq.len()
