@@ -92,16 +92,55 @@ const D: [[f64; 2]; 3] = [[0.05, -0.02], [0.0, 0.03], [0.02, 0.04]];
 /// The rig: `y_o = sum_m phi[o][m] H_m(sum_i psi[i][m] u_i) + sum_i d[o][i] u_i`.
 struct System {
     sections: Vec<Section>,
+    phi: Vec<Vec<f64>>,
+    psi: Vec<Vec<f64>>,
+    d: Vec<Vec<f64>>,
     n_in: usize,
     n_out: usize,
 }
 
 impl System {
+    /// The 2 x 3 system of [`MODES`], [`PHI`], [`PSI`] and [`D`], or its first `n_in`
+    /// inputs and `n_out` outputs.
     fn new(n_in: usize, n_out: usize) -> System {
         System {
             sections: MODES.iter().map(|&m| Section::of(m, FS)).collect(),
+            phi: PHI[..n_out].iter().map(|r| r.to_vec()).collect(),
+            psi: PSI[..n_in].iter().map(|r| r.to_vec()).collect(),
+            d: D[..n_out].iter().map(|r| r[..n_in].to_vec()).collect(),
             n_in,
             n_out,
+        }
+    }
+
+    /// Issue 26's smaller rig rebuilt: 4 drives x 8 responses, 8 modes from 8 to 70 Hz
+    /// at 3 % damping, seeded mode shapes (no feedthrough).
+    fn four_by_eight() -> System {
+        let mut rng = ChaCha8Rng::seed_from_u64(48);
+        let modes = 8;
+        let sections = (0..modes)
+            .map(|m| {
+                let fd = 8.0 * (70.0f64 / 8.0).powf(m as f64 / (modes - 1) as f64);
+                Section::of(Mode { fd, zeta: 0.03 }, FS)
+            })
+            .collect();
+        let mut shape = |rows: usize| -> Vec<Vec<f64>> {
+            (0..rows)
+                .map(|_| {
+                    (0..modes)
+                        .map(|_| StandardNormal.sample(&mut rng))
+                        .collect()
+                })
+                .collect()
+        };
+        let (phi, psi) = (shape(8), shape(4));
+        System {
+            sections,
+            phi,
+            psi,
+            d: vec![vec![0.0; 4]; 8],
+            n_in: 4,
+            n_out: 8,
         }
     }
 
@@ -112,9 +151,9 @@ impl System {
                 .sections
                 .iter()
                 .enumerate()
-                .map(|(m, s)| s.response(f, FS) * (PHI[o][m] * PSI[i][m]))
+                .map(|(m, s)| s.response(f, FS) * (self.phi[o][m] * self.psi[i][m]))
                 .sum();
-            modal + D[o][i]
+            modal + self.d[o][i]
         })
     }
 
@@ -127,7 +166,7 @@ impl System {
             .enumerate()
             .map(|(m, s)| {
                 let drive: Vec<f64> = (0..n)
-                    .map(|t| (0..self.n_in).map(|i| PSI[i][m] * u[i][t]).sum())
+                    .map(|t| (0..self.n_in).map(|i| self.psi[i][m] * u[i][t]).sum())
                     .collect();
                 s.filter(&drive)
             })
@@ -136,8 +175,8 @@ impl System {
             .map(|o| {
                 (0..n)
                     .map(|t| {
-                        let q: f64 = (0..modal.len()).map(|m| PHI[o][m] * modal[m][t]).sum();
-                        let d: f64 = (0..self.n_in).map(|i| D[o][i] * u[i][t]).sum();
+                        let q: f64 = (0..modal.len()).map(|m| self.phi[o][m] * modal[m][t]).sum();
+                        let d: f64 = (0..self.n_in).map(|i| self.d[o][i] * u[i][t]).sum();
                         q + d
                     })
                     .collect()
@@ -627,4 +666,54 @@ fn records_that_do_not_fit_the_layout_are_refused_by_name() {
     bad.lines.push(128); // Nyquist of a 256-sample period
     let e = estimate_bla(&d, &r, &bad).unwrap_err();
     assert!(matches!(e, BlaError::Layout(_)), "{e}");
+}
+
+/// Issue 26's 4 x 8 rig (3 % damping, modes 8-70 Hz, 0.5 Hz lines): Welch H1 from
+/// noise-free random noise is off at the modes, the BLA is not.
+#[test]
+fn the_four_by_eight_rig_of_issue_26() {
+    let sys = System::four_by_eight();
+    let period = 256; // 0.5 Hz lines
+    let transient = transient_periods(0.03, 8.0, period as f64 / FS, 1e-13);
+    let mut sp = spec(4, period, transient, 2, 2);
+    sp.f_lo = 0.5;
+    sp.f_hi = 60.0;
+    sp.rms = vec![1.0; 4];
+    let ms = Multisine::new(&sp).unwrap();
+    let drive = ms.record(names("u", 4), vec![String::new(); 4]).unwrap();
+    let response = signals("y", sys.simulate(drive.data()));
+    let bla = estimate_bla(&drive, &response, ms.layout()).unwrap();
+    let worst = max(relative_errors(&bla, &sys));
+    let coh = max(bla.frf.coherence.iter().flatten().map(|c| (c - 1.0).abs()));
+    let u = uncorrelated(
+        names("u", 4),
+        vec![String::new(); 4],
+        FS,
+        drive.len(),
+        &vec![NoiseSpec::white(0.5, 60.0, 1.0); 4],
+        8,
+    )
+    .unwrap();
+    let y = signals("y", sys.simulate(u.data()));
+    let h1 = estimate_frf(&u, &y, &WelchConfig::with_block(period), Estimator::H1).unwrap();
+    let l8 = h1.line_of(8.0);
+    let exact = sys.frf(8.0);
+    let at_8 = (h1.block(l8).into_owned() - &exact).norm() / exact.norm();
+    let mut h1_err: Vec<f64> = (h1.line_of(2.0)..=h1.line_of(60.0))
+        .map(|l| {
+            let g = sys.frf(h1.freq[l]);
+            (h1.block(l).into_owned() - &g).norm() / g.norm()
+        })
+        .collect();
+    h1_err.sort_by(f64::total_cmp);
+    let median = h1_err[h1_err.len() / 2];
+    let coh8 = h1.coherence.iter().map(|c| c[l8]).fold(1.0, f64::min);
+    eprintln!(
+        "4 x 8: BLA worst {worst:.1e} (|coherence - 1| {coh:.1e}, {transient} transient periods); H1 at 8 Hz {at_8:.3} (coherence down to {coh8:.2}), median over 2-60 Hz {median:.3}"
+    );
+    // measured: BLA 1.8e-14 and 6.7e-16; H1 0.385 at 8 Hz with coherence 0.65 (the
+    // issue's 36 % and 0.71), median 0.020 over 2-60 Hz
+    assert!(worst < 1e-9 && coh < 1e-9);
+    assert!(at_8 > 0.2, "H1 at 8 Hz: {at_8}");
+    assert!(coh8 < 0.8, "H1 coherence at 8 Hz: {coh8}");
 }
