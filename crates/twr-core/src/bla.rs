@@ -729,3 +729,161 @@ fn residual_stats(
     }
     (var_mean, sums)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::excitation::{Multisine, MultisineSpec};
+
+    /// `y_o = sum_i b_oi * u_i`, FIR filters from rest: their transient is over after
+    /// their taps, well inside the one transient period.
+    fn fir_rig(u: &[&[f64]], taps: &[Vec<Vec<f64>>]) -> Vec<Vec<f64>> {
+        let n = u[0].len();
+        taps.iter()
+            .map(|row| {
+                (0..n)
+                    .map(|t| {
+                        row.iter()
+                            .zip(u)
+                            .map(|(b, x)| {
+                                (0..b.len().min(t + 1))
+                                    .map(|k| b[k] * x[t - k])
+                                    .sum::<f64>()
+                            })
+                            .sum()
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    fn fir_response(b: &[f64], f: f64, fs: f64) -> Complex64 {
+        b.iter()
+            .enumerate()
+            .map(|(k, v)| {
+                Complex64::from_polar(*v, -2.0 * std::f64::consts::PI * f * k as f64 / fs)
+            })
+            .sum()
+    }
+
+    fn design(n: usize) -> Multisine {
+        Multisine::new(&MultisineSpec {
+            fs: 100.0,
+            period: 64,
+            f_lo: 1.0,
+            f_hi: 40.0,
+            rms: vec![1.0; n],
+            shape: None,
+            transient: 1,
+            periods: 2,
+            realizations: 2,
+            fade: 0,
+            seed: 5,
+        })
+        .unwrap()
+    }
+
+    fn run(layout: &PeriodicLayout, u: &[Vec<f64>], y: &[Vec<f64>]) -> Bla {
+        let names = |p: &str, k: usize| (0..k).map(|i| format!("{p}{i}")).collect::<Vec<_>>();
+        let mut st = BlaStream::new(layout, names("u", u.len()), names("y", y.len())).unwrap();
+        let n = layout.realization_len();
+        for r in 0..layout.realizations {
+            let pu: Vec<&[f64]> = u.iter().map(|c| &c[r * n..(r + 1) * n]).collect();
+            let py: Vec<&[f64]> = y.iter().map(|c| &c[r * n..(r + 1) * n]).collect();
+            st.push_realization(&pu, &py).unwrap();
+        }
+        st.finish().unwrap()
+    }
+
+    fn record(ms: &Multisine) -> Vec<Vec<f64>> {
+        let mut u = vec![Vec::new(); ms.n_inputs()];
+        for r in 0..ms.layout().realizations {
+            for (c, part) in u.iter_mut().zip(ms.realization_record(r)) {
+                c.extend(part);
+            }
+        }
+        u
+    }
+
+    #[test]
+    fn more_experiments_than_inputs_are_solved_by_least_squares() {
+        // Three experiments of a 3-input design drive a 2-input rig with drives u0 and
+        // u1 + 0.5 u0: U is 2 x 3 and its rows are not orthogonal; least squares still
+        // gives the exact FRF.
+        let ms = design(3);
+        let all = record(&ms);
+        let mixed = all[1]
+            .iter()
+            .zip(&all[0])
+            .map(|(a, b)| a + 0.5 * b)
+            .collect();
+        let u = vec![all[0].clone(), mixed];
+        let mut layout = ms.layout().clone();
+        layout.n_inputs = 2;
+        let taps = vec![vec![vec![1.0, 0.5, -0.2], vec![0.0, 0.3, 0.1]]];
+        let us: Vec<&[f64]> = u.iter().map(Vec::as_slice).collect();
+        let y = fir_rig(&us, &taps);
+        let bla = run(&layout, &u, &y);
+        for l in 0..bla.frf.n_lines() {
+            for (i, b) in taps[0].iter().enumerate() {
+                let want = fir_response(b, bla.frf.freq[l], 100.0);
+                assert!((bla.frf.h(0, i, l) - want).norm() < 1e-12, "line {l}");
+            }
+        }
+        assert!(bla.frf.condition.iter().all(|&c| c > 1.0 + 1e-6 && c < 1e3));
+        assert_eq!(bla.frf.averages, 2 * 3 * 2);
+    }
+
+    #[test]
+    fn inputs_that_cannot_be_separated_give_a_finite_minimum_norm_answer() {
+        // Both drives the same signal: U U^H singular at every line; the pseudo-inverse
+        // splits the gain equally, and the condition number says so.
+        let ms = design(2);
+        let u0 = record(&ms).swap_remove(0);
+        let u = vec![u0.clone(), u0.clone()];
+        let y = vec![u0.iter().map(|v| 0.5 * v).collect::<Vec<f64>>()];
+        let bla = run(ms.layout(), &u, &y);
+        for l in 0..bla.frf.n_lines() {
+            assert!(
+                bla.frf.condition[l] > COND_LIMIT,
+                "line {l}: {}",
+                bla.frf.condition[l]
+            );
+            for i in 0..2 {
+                let h = bla.frf.h(0, i, l);
+                assert!(
+                    (h - Complex64::new(0.25, 0.0)).norm() < 1e-9,
+                    "line {l}: {h}"
+                );
+            }
+            assert!(bla.variances.noise(0, 0, l).is_finite());
+        }
+    }
+
+    #[test]
+    fn one_realization_has_no_total_variance() {
+        let ms = design(1);
+        let mut layout = ms.layout().clone();
+        layout.realizations = 1;
+        let u: Vec<Vec<f64>> = record(&ms)
+            .into_iter()
+            .map(|c| c[..layout.record_len()].to_vec())
+            .collect();
+        let y = vec![u[0].iter().map(|v| -v).collect()];
+        let bla = run(&layout, &u, &y);
+        assert!(bla.variances.total(0, 0, 0).is_none());
+        assert!(bla.variances.distortion(0, 0, 0).is_none());
+        assert!(bla.variances.total_block(0).is_none());
+        assert_eq!(bla.variances.noise_block(0).shape(), (1, 1));
+        assert!((bla.frf.h(0, 0, 3) + 1.0).norm() < 1e-12);
+        assert!(bla.transient.ratio.is_none() && !bla.transient.any_visible());
+    }
+
+    #[test]
+    fn a_layout_round_trips_through_json() {
+        let layout = design(2).layout().clone();
+        let text = serde_json::to_string(&layout).unwrap();
+        let back: PeriodicLayout = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, layout);
+    }
+}

@@ -69,7 +69,7 @@ use num_complex::Complex64;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::iter::{IntoParallelIterator, ParallelIterator};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::signals::{SignalError, Signals};
@@ -161,8 +161,9 @@ pub struct MultisineSpec {
 
 /// Where the periods of a periodic excitation record lie: what [`crate::bla`] needs to
 /// read a drive and response recorded with it. Made by [`Multisine::layout`]; a
-/// recording made by other means with the same structure can describe itself with one.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// recording made by other means with the same structure can describe itself with one
+/// (it serializes, so it can travel with a recording; the estimator validates it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PeriodicLayout {
     /// Sample rate, Hz.
     pub fs: f64,
